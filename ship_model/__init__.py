@@ -1,0 +1,35 @@
+"""Ship physics for gantry-mpc: ship data, hull hydrostatics, stability, deck elevation, roll model.
+
+Axes, units and the sign convention (written once, here; tested in
+``tests/ship_model/test_conventions.py``)
+-----------------------------------------------------------------------
+* SI inside: m, s, kg, N, N*m, rad. Files may use t, t*m and deg only under keys that say so
+  (``displacement_t``, ``heel_deg``, ``free_surface_moment_t_m``); they are converted once at load.
+* Ship axes: **x** forward from the aft perpendicular, **y** to port, **z** up from the keel (K).
+* **Heel** ``phi`` is the right-handed rotation of the ship about +x. Positive heel lifts the
+  port side (+y) and lowers the starboard side: a ship-fixed point (y, z) at heel ``phi`` has
+  the earth-frame height  ``z*cos(phi) + y*sin(phi)``  about the (heeled) roll axis.
+* **Heeling moment** ``moment_n_m`` is the moment about +x, in the same sense as heel, of the
+  forces in the upright ship: a weight ``m*g`` at transverse position ``y`` gives
+  ``moment_n_m = -m*g*y``. So a mass placed at +y (port) gives a negative moment and a negative
+  heel, and the deck at +y goes **down**. In a heeled ship the lever shrinks with ``cos(phi)``:
+  static equilibrium is ``Delta*g*GZ(phi) = moment_n_m*cos(phi)``.
+* **Righting lever** ``GZ(phi) = KN(Delta, phi) - KG_fluid*sin(phi)`` is odd in heel and positive
+  for positive heel in a stable ship; the restoring moment is ``-Delta*g*GZ(phi)``.
+* **Trim** ``trim_rad`` is the right-handed rotation about +y: positive trim puts the bow down
+  (trim by the head).
+* Deck elevation relative to the gantry's base level, heel only:
+  ``z = z_wl + (z_point - T)*cos(phi) + y*sin(phi)`` with ``z_wl`` the water level above the
+  gantry base and ``T`` the draft.
+"""
+
+from ship_model.constants import G_M_S2, RHO_SEAWATER_KG_M3
+from ship_model.errors import ConfigError, GantryMpcError, SolverError
+
+__all__ = [
+    "G_M_S2",
+    "RHO_SEAWATER_KG_M3",
+    "ConfigError",
+    "GantryMpcError",
+    "SolverError",
+]

@@ -25,11 +25,25 @@ Axes, units and the sign convention (written once, here; tested in
 
 from ship_model.constants import G_M_S2, RHO_SEAWATER_KG_M3
 from ship_model.errors import ConfigError, GantryMpcError, SolverError
+from ship_model.roll import (
+    LinearRollModel,
+    RollModel,
+    RollParams,
+    discretize_zoh,
+    roll_spectrum,
+    spectral_peak_period_s,
+)
 
 __all__ = [
     "G_M_S2",
     "RHO_SEAWATER_KG_M3",
     "ConfigError",
     "GantryMpcError",
+    "LinearRollModel",
+    "RollModel",
+    "RollParams",
     "SolverError",
+    "discretize_zoh",
+    "roll_spectrum",
+    "spectral_peak_period_s",
 ]

@@ -24,6 +24,7 @@ Axes, units and the sign convention (written once, here; tested in
 """
 
 from ship_model.constants import G_M_S2, RHO_SEAWATER_KG_M3
+from ship_model.deck import deck_elevation_m
 from ship_model.errors import ConfigError, GantryMpcError, SolverError
 from ship_model.roll import (
     LinearRollModel,
@@ -33,6 +34,7 @@ from ship_model.roll import (
     roll_spectrum,
     spectral_peak_period_s,
 )
+from ship_model.ship import LoadingCondition, Ship, load_ship, ship_from_dict
 
 __all__ = [
     "G_M_S2",
@@ -40,10 +42,15 @@ __all__ = [
     "ConfigError",
     "GantryMpcError",
     "LinearRollModel",
+    "LoadingCondition",
     "RollModel",
     "RollParams",
+    "Ship",
     "SolverError",
+    "deck_elevation_m",
     "discretize_zoh",
+    "load_ship",
     "roll_spectrum",
+    "ship_from_dict",
     "spectral_peak_period_s",
 ]

@@ -139,6 +139,15 @@ class LoadingCondition:
 
 
 def _readonly(name: str, value: ArrayLike, ndim: int = 1) -> np.ndarray:
+    """A read-only float64 copy (shared, not copied, if it already is one, as after replace)."""
+    if (
+        isinstance(value, np.ndarray)
+        and value.dtype == np.float64
+        and not value.flags.writeable
+        and value.ndim == ndim
+        and np.all(np.isfinite(value))
+    ):
+        return value
     try:
         a = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -314,10 +323,11 @@ class Ship:
         gm = self.km_m - c.kg_fluid_m
         if not gm > 0.0:
             raise ConfigError(
-                f"condition (kg_m, free_surface_moment): fluid GM is {gm:.3g} m <= 0: the ship "
-                "is unstable upright and would lie at an angle of loll; lower the centre of "
-                f"gravity (KG {c.kg_m:.3f} m, free-surface correction "
-                f"{c.kg_fluid_m - c.kg_m:.3f} m, KM {self.km_m:.3f} m)"
+                f"condition.kg_m: fluid GM is {gm:.3g} m <= 0: the ship is unstable upright "
+                "and would lie at an angle of loll; lower the centre of gravity or reduce the "
+                f"free-surface moment (KG {c.kg_m:.3f} m + free-surface correction "
+                f"{c.kg_fluid_m - c.kg_m:.3f} m = KG_fluid {c.kg_fluid_m:.3f} m, "
+                f"KM {self.km_m:.3f} m at {c.displacement_kg:.6g} kg)"
             )
 
         kn_row = self._kn_interp(c.displacement_kg)

@@ -214,6 +214,9 @@ def parse_ship_dict(doc: Mapping[str, Any]) -> dict[str, Any]:
     unknown = sorted(set(doc) - set(_SCHEMA))
     if unknown:
         raise ConfigError(f"[{unknown[0]}]: unknown table (allowed tables: {', '.join(_SCHEMA)})")
+    for table in _SCHEMA:
+        if table not in doc:
+            raise ConfigError(f"[{table}]: missing table (required tables: {', '.join(_SCHEMA)})")
     ship = _read_table(doc, "ship")
     cond = _read_table(doc, "condition")
     hyd = _read_table(doc, "hydrostatics")

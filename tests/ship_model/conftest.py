@@ -10,12 +10,13 @@ holds to 60 deg for drafts 8.67..9.33 m; the cross-curve rows stay inside that b
 from __future__ import annotations
 
 import copy
-import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pytest
+
+from ship_model.ship import Ship, ship_from_dict
 
 RHO = 1025.0
 
@@ -117,7 +118,13 @@ class Box:
         }
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
+def box_cls() -> type[Box]:
+    """The `Box` class, to build variants (``box_cls(kg_m=5.0)``)."""
+    return Box
+
+
+@pytest.fixture(scope="session")
 def box() -> Box:
     """The default box barge: L = 100, B = 10, D = 18, T = 9, KG = 4.6 (GM = 0.826 m)."""
     return Box()
@@ -129,11 +136,7 @@ def box_doc(box: Box) -> dict[str, Any]:
     return copy.deepcopy(box.doc())
 
 
-@pytest.fixture
-def box_ship(box: Box):  # noqa: ANN201
-    from ship_model.ship import ship_from_dict
-
+@pytest.fixture(scope="session")
+def box_ship(box: Box) -> Ship:
+    """The default box barge as a `Ship` (immutable, shared by the session)."""
     return ship_from_dict(box.doc())
-
-
-__all__ = ["Box", "math"]

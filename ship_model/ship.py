@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.interpolate import CubicSpline, PchipInterpolator
+from scipy.interpolate import CubicSpline, PchipInterpolator, PPoly
 from scipy.optimize import brentq
 
 from ship_model.constants import G_M_S2, RHO_SEAWATER_KG_M3
@@ -224,7 +224,7 @@ class Ship:
     _kn_interp: PchipInterpolator = field(init=False, repr=False)
     _kn_spline: CubicSpline = field(init=False, repr=False)
     _gz_spline: CubicSpline = field(init=False, repr=False)
-    _ld_spline: Any = field(init=False, repr=False)
+    _ld_spline: PPoly = field(init=False, repr=False)
 
     # ------------------------------------------------------------------ construction
     def __post_init__(self) -> None:
@@ -335,7 +335,11 @@ class Ship:
         set_(self, "_kn_spline", _odd_spline(heel, kn_row))
         gz_spline = _odd_spline(heel, kn_row - c.kg_fluid_m * np.sin(heel))
         set_(self, "_gz_spline", gz_spline)
-        set_(self, "_ld_spline", gz_spline.antiderivative())
+        # antiderivative of the positive half from 0 (A(0) = 0 exactly: no cancellation at
+        # small heels, where ld ~ GM*phi^2/2 is tiny)
+        i0 = int(np.searchsorted(gz_spline.x, 0.0))
+        half = PPoly(gz_spline.c[:, i0:], gz_spline.x[i0:], extrapolate=False)
+        set_(self, "_ld_spline", half.antiderivative())
 
     @classmethod
     def from_dict(cls, doc: Mapping[str, Any]) -> Ship:
@@ -434,7 +438,7 @@ class Ship:
     @property
     def heeling_moment_n_m(self) -> float:
         """The condition's own heeling moment from its TCG, ``-Delta*g*tcg`` (N*m)."""
-        return -self.displacement_kg * G_M_S2 * self.condition.tcg_m
+        return 0.0 - self.displacement_kg * G_M_S2 * self.condition.tcg_m  # no -0.0
 
     @property
     def heel_limit_rad(self) -> float:
@@ -490,7 +494,7 @@ class Ship:
         a = np.abs(phi)
         hmax = self.heel_limit_rad
         sp, ld = self._gz_spline, self._ld_spline
-        inside = ld(np.minimum(a, hmax)) - ld(0.0)
+        inside = ld(np.minimum(a, hmax))
         d = np.maximum(a - hmax, 0.0)
         g_end, s_end = float(sp(hmax)), float(sp(hmax, 1))
         return inside + g_end * d + 0.5 * s_end * d * d
@@ -526,7 +530,11 @@ class Ship:
 
         if f[i] == 0.0:
             return sign * float(grid[i])
-        root = brentq(fun, float(grid[i - 1]), float(grid[i]), xtol=1e-14, rtol=1e-14)
+        # absolute tolerance scaled by the small-angle estimate, so tiny moments keep their
+        # relative precision and brentq converges in a few steps
+        slope0 = max(float(self._gz_spline(0.0, 1)), 1e-6)
+        xtol = max(1e-12 * m / (wg * slope0), 1e-300)
+        root = brentq(fun, float(grid[i - 1]), float(grid[i]), xtol=xtol, rtol=1e-14, maxiter=200)
         return sign * float(root)
 
     def static_heel_rad(self, moment_n_m: float = 0.0) -> float:
@@ -590,8 +598,13 @@ class Ship:
         npts = max(int(abs(end - phis) / _SCAN_STEP_RAD), 16) + 1
         grid = np.linspace(phis, end, npts)
         w = work(grid)
+        if not w[0] > 0.0:
+            # moments so small that the energy surplus at the static heel rounds to <= 0:
+            # the linear-GZ limit is exact to the precision available
+            logger.debug("dynamic_heel_rad: moment %g N*m below resolution; linear limit", m)
+            return float(phi0 + 2.0 * (phis - phi0))
         idx = np.flatnonzero(w <= 0.0)
-        if idx.size == 0 or int(idx[0]) == 0:
+        if idx.size == 0:
             raise ConfigError(
                 f"moment_n_m: a sudden heeling moment of {m:.4g} N*m (own {own:.4g} N*m) "
                 "leaves the ship with a surplus of heeling energy "
@@ -606,8 +619,9 @@ class Ship:
                 lambda p: float(work(p)),
                 float(grid[i - 1]),
                 float(grid[i]),
-                xtol=1e-14,
+                xtol=max(1e-12 * abs(phis - phi0), 1e-300),
                 rtol=1e-14,
+                maxiter=200,
             )
         )
 

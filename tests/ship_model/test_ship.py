@@ -221,6 +221,35 @@ def test_stable_branch_and_capsize_moment(box, cos2_ship) -> None:
     assert any(v == pytest.approx(wg * gm / 2, rel=1e-3) for v in numbers)  # the maximum
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.floats(min_value=-0.97, max_value=0.97, allow_nan=False))
+def test_static_heel_solves_equilibrium_on_stable_branch(cos2_ship, frac: float) -> None:
+    """Any moment below capsize: the residual vanishes, the root is stable (the righting
+    moment grows faster than the heeling one) and the heel is odd in the moment."""
+    wg = cos2_ship.displacement_kg * G_M_S2
+    moment = frac * wg * 0.8 / 2
+    phi = cos2_ship.static_heel_rad(moment)
+    residual = wg * float(cos2_ship.gz_m(phi)) - moment * math.cos(phi)
+    assert abs(residual) <= 1e-9 * wg
+    stiffness = wg * float(cos2_ship.gz_slope_m_per_rad(phi)) + moment * math.sin(phi)
+    assert stiffness > 0.0
+    assert abs(phi) < 45 * DEG
+    assert cos2_ship.static_heel_rad(-moment) == -phi
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(min_value=1e3, max_value=4e7, allow_nan=False), st.sampled_from([1.0, -1.0]))
+def test_dynamic_heel_balances_the_areas(box_ship, magnitude: float, sign: float) -> None:
+    moment = sign * magnitude
+    wg = box_ship.displacement_kg * G_M_S2
+    phis = box_ship.static_heel_rad(moment)
+    phid = box_ship.dynamic_heel_rad(moment)
+    work = moment * math.sin(phid) - wg * float(box_ship.dynamic_stability_m_rad(phid))
+    assert abs(work) <= 1e-9 * abs(moment)
+    assert 1.5 * abs(phis) < abs(phid) <= 2.0 * abs(phis) * (1 + 1e-9)
+    assert math.copysign(1.0, phid) == sign
+
+
 # ---------------------------------------------------------------------------- dynamic heel
 @pytest.mark.parametrize("heel_deg", [0.1, 0.5])
 def test_dynamic_heel_twice_static_for_small_moments(box_ship, heel_deg: float) -> None:

@@ -341,6 +341,15 @@ class Ship:
         half = PPoly(gz_spline.c[:, i0:], gz_spline.x[i0:], extrapolate=False)
         set_(self, "_ld_spline", half.antiderivative())
 
+    def __repr__(self) -> str:  # the tables would drown the condition
+        c = self.condition
+        return (
+            f"Ship(name={self.name!r}, displacement_kg={c.displacement_kg:.6g}, "
+            f"draft_m={self.draft_m:.4f}, kg_m={c.kg_m:.4f}, kg_fluid_m={c.kg_fluid_m:.4f}, "
+            f"tcg_m={c.tcg_m:.4g}, gm_m={self.gm_m:.4f}, "
+            f"heel_limit_deg={math.degrees(self.heel_limit_rad):.3g})"
+        )
+
     @classmethod
     def from_dict(cls, doc: Mapping[str, Any]) -> Ship:
         """Build a ship from a ship document (the parsed TOML, file units); see `ship_from_dict`."""

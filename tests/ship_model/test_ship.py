@@ -393,6 +393,12 @@ def test_with_condition_rebuilds_gz(box, box_ship) -> None:
     assert ship.gm_m == pytest.approx(box_ship.gm_m - 0.4, abs=1e-12)
 
 
+def test_repr_is_short_and_names_the_condition(box_ship) -> None:
+    r = repr(box_ship)
+    assert len(r) < 250
+    assert "gm_m=0.8259" in r and "box barge" in r
+
+
 def test_lcg_defaults_to_lcb(box_doc) -> None:
     del box_doc["condition"]["lcg_m"]
     box_doc["hydrostatics"]["lcb_m"] = [48.0] * len(box_doc["hydrostatics"]["draft_m"])

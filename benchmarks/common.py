@@ -1,0 +1,142 @@
+"""What every benchmark shares: thread caps, CPU pinning, run metadata, statistics, JSON output.
+
+Import this module **before** numpy/scipy in a benchmark script (``cap_threads`` sets the
+BLAS/OpenMP environment variables, which only take effect before those libraries load; it then
+also applies ``threadpoolctl`` limits to anything already loaded).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+from collections.abc import Iterable, Mapping, Sequence
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+#: Bumped whenever a key of the JSON written by a benchmark changes meaning or disappears.
+SCHEMA_VERSION = 1
+
+_THREAD_VARS = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "BLIS_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+)
+
+
+def cap_threads(n_threads: int = 2, pin_cores: int | None = 2) -> dict[str, Any]:
+    """Cap BLAS/OpenMP threads at ``n_threads`` and pin the process to ``pin_cores`` cores.
+
+    Returns a dict describing what was applied (for the JSON metadata).
+    """
+    for var in _THREAD_VARS:
+        os.environ[var] = str(n_threads)
+    applied: dict[str, Any] = {"thread_env": {v: os.environ[v] for v in _THREAD_VARS}}
+    if pin_cores is not None and hasattr(os, "sched_setaffinity"):
+        available = sorted(os.sched_getaffinity(0))
+        cores = available[:pin_cores]
+        os.sched_setaffinity(0, cores)
+        applied["affinity"] = cores
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(limits=n_threads)
+        applied["threadpoolctl_limit"] = n_threads
+    except ImportError:  # pragma: no cover - optional
+        applied["threadpoolctl_limit"] = None
+    return applied
+
+
+def _git_commit() -> str | None:
+    root = Path(__file__).resolve().parents[1]
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def package_versions(names: Iterable[str]) -> dict[str, str | None]:
+    """Installed versions of the named distributions (None if absent)."""
+    out: dict[str, str | None] = {}
+    for name in names:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def run_metadata(extra_packages: Sequence[str] = ()) -> dict[str, Any]:
+    """Commit, package versions, CPU, BLAS kernel and thread caps of this run."""
+    blas: list[dict[str, Any]] = []
+    try:
+        from threadpoolctl import threadpool_info
+
+        blas = [
+            {k: d.get(k) for k in ("internal_api", "version", "num_threads", "architecture")}
+            for d in threadpool_info()
+        ]
+    except ImportError:  # pragma: no cover
+        pass
+    pkgs = ["gantry-mpc", "numpy", "scipy", "casadi", "osqp", "daqp", "control", *extra_packages]
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "git_commit": _git_commit(),
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "cpu": _cpu_model(),
+        "cpu_count": os.cpu_count(),
+        "affinity": sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+        "blas": blas,
+        "thread_env": {v: os.environ.get(v) for v in _THREAD_VARS},
+        "packages": package_versions(pkgs),
+    }
+
+
+def summarize(samples_s: Sequence[float]) -> dict[str, float | int]:
+    """Median, p99, max and mean of a list of durations, reported in microseconds."""
+    import numpy as np
+
+    a = np.asarray(samples_s, dtype=float) * 1e6
+    if a.size == 0:
+        return {"n": 0}
+    return {
+        "n": int(a.size),
+        "median_us": float(np.median(a)),
+        "p99_us": float(np.percentile(a, 99)),
+        "max_us": float(a.max()),
+        "mean_us": float(a.mean()),
+    }
+
+
+def write_json(path: str | os.PathLike[str], payload: Mapping[str, Any]) -> None:
+    """Write ``payload`` as indented JSON (creating the parent folder)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(json.dumps(payload, indent=2, sort_keys=False, default=float) + "\n")

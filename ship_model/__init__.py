@@ -26,6 +26,8 @@ Axes, units and the sign convention (written once, here; tested in
 from ship_model.constants import G_M_S2, RHO_SEAWATER_KG_M3
 from ship_model.deck import deck_elevation_m
 from ship_model.errors import ConfigError, GantryMpcError, SolverError
+from ship_model.hull import Hull, Hydrostatics
+from ship_model.parametric import box_hull, parametric_hull
 from ship_model.roll import (
     LinearRollModel,
     RollModel,
@@ -41,15 +43,19 @@ __all__ = [
     "RHO_SEAWATER_KG_M3",
     "ConfigError",
     "GantryMpcError",
+    "Hull",
+    "Hydrostatics",
     "LinearRollModel",
     "LoadingCondition",
     "RollModel",
     "RollParams",
     "Ship",
     "SolverError",
+    "box_hull",
     "deck_elevation_m",
     "discretize_zoh",
     "load_ship",
+    "parametric_hull",
     "roll_spectrum",
     "ship_from_dict",
     "spectral_peak_period_s",

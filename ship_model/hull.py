@@ -32,6 +32,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,6 +52,7 @@ __all__ = ["Hull", "Hydrostatics"]
 logger = logging.getLogger(__name__)
 
 _WATER_DENSITY_RANGE = (990.0, 1050.0)
+_PLANE_CACHE_SIZE = 8
 _CONDITION_KEYS = ("displacement_t", "kg_m", "free_surface_moment_t_m", "tcg_m", "lcg_m")
 
 
@@ -229,6 +231,14 @@ class _InclinedWaterplane:
         )
 
 
+def _kn_at(plane: _InclinedWaterplane, volume_m3: float, heel: float) -> float:
+    """KN = B_z sin(phi) - B_y cos(phi) at the level holding ``volume_m3`` (free sinkage)."""
+    h = plane.solve_level(volume_m3)
+    vol, moment = plane.volume_and_moment(h)
+    b_y, b_z = moment[1] / vol, moment[2] / vol
+    return float(b_z * math.sin(heel) - b_y * math.cos(heel))
+
+
 class Hull:
     """A closed hull mesh in ship axes with its hydrostatics and KN cross curves.
 
@@ -287,7 +297,8 @@ class Hull:
                 lo[1],
                 hi[1],
             )
-        self._planes: dict[float, _InclinedWaterplane] = {}
+        # A few inclined waterplanes (about 240 bytes per face each) kept for repeated calls.
+        self._planes: OrderedDict[float, _InclinedWaterplane] = OrderedDict()
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -348,15 +359,18 @@ class Hull:
         )
 
     # ------------------------------------------------------------------ upright hydrostatics
-    def _plane(self, heel_rad: float) -> _InclinedWaterplane:
+    def _plane(self, heel_rad: float, *, cache: bool = True) -> _InclinedWaterplane:
         key = float(heel_rad)
         plane = self._planes.get(key)
-        if plane is None:
-            u = np.array([0.0, math.sin(key), math.cos(key)])
-            plane = _InclinedWaterplane(self._tri, u)
-            if len(self._planes) > 256:
-                self._planes.clear()
+        if plane is not None:
+            self._planes.move_to_end(key)
+            return plane
+        u = np.array([0.0, math.sin(key), math.cos(key)])
+        plane = _InclinedWaterplane(self._tri, u)
+        if cache:
             self._planes[key] = plane
+            while len(self._planes) > _PLANE_CACHE_SIZE:
+                self._planes.popitem(last=False)
         return plane
 
     def _check_draft(self, draft_m: float) -> float:
@@ -456,12 +470,8 @@ class Hull:
         return self._plane(0.0).solve_level(disp / rho)
 
     # ------------------------------------------------------------------ cross curves
-    def _kn_one(self, volume_m3: float, heel: float) -> float:
-        plane = self._plane(heel)
-        h = plane.solve_level(volume_m3)
-        vol, moment = plane.volume_and_moment(h)
-        b_y, b_z = moment[1] / vol, moment[2] / vol
-        return float(b_z * math.sin(heel) - b_y * math.cos(heel))
+    def _kn_one(self, volume_m3: float, heel: float, *, cache: bool = True) -> float:
+        return _kn_at(self._plane(heel, cache=cache), volume_m3, heel)
 
     def kn_m(
         self,
@@ -500,7 +510,8 @@ class Hull:
         if not np.all(np.isfinite(heels)) or np.any(np.abs(heels) > math.pi):
             raise ConfigError("heel_rad: must be finite and within [-pi, pi]")
         flat = heels.reshape(-1)
-        out = np.array([self._kn_one(disp / rho, float(h)) for h in flat])
+        cache = flat.size <= _PLANE_CACHE_SIZE
+        out = np.array([self._kn_one(disp / rho, float(h), cache=cache) for h in flat])
         return out.reshape(heels.shape)
 
     def cross_curves(
@@ -530,9 +541,15 @@ class Hull:
         heels = np.atleast_1d(np.asarray(heels_rad, dtype=float))
         if disps.ndim != 1 or heels.ndim != 1:
             raise ConfigError("displacements_kg, heels_rad: must be 1-D arrays")
+        rho = _check_density(water_density_kg_m3)
+        volumes = [self._check_displacement(float(d), rho) / rho for d in disps]
+        if not np.all(np.isfinite(heels)) or np.any(np.abs(heels) > math.pi):
+            raise ConfigError("heels_rad: must be finite and within [-pi, pi]")
         out = np.empty((disps.size, heels.size))
-        for i, d in enumerate(disps):
-            out[i] = self.kn_m(float(d), heels, water_density_kg_m3=water_density_kg_m3)
+        for j, heel in enumerate(heels):
+            plane = self._plane(float(heel), cache=False)
+            for i, vol in enumerate(volumes):
+                out[i, j] = _kn_at(plane, vol, float(heel))
         return out
 
     # ------------------------------------------------------------------ ship file

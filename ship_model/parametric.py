@@ -13,16 +13,24 @@ exponent ``p`` (the one shape parameter that is solved), every section is
 * a flat bottom of half-width ``c = b - r_y`` at height ``z0(x)`` and a quarter-elliptic bilge of
   radii ``r_y`` (across) and ``r_z`` (up): U-shaped sections.
 
-Midbody: ``b = B/2``, ``z0 = 0``, ``r_y = r_z = r`` (the bilge radius). Entrance: the waterline
-``b = B/2 * (e + (1 - e) * (1 - t**q))`` with ``q = waterline_exponent_ratio * p`` (full
-waterlines) closes to a narrow stem (``e`` = ``stem_breadth_fraction``); the flat of bottom
-narrows and the bilge deepens, ``r_y = r + (b - r) t**p``, ``r_z = r + (k_f T - r) t**p``, so the
-forward sections are deep U's. Run: the waterline narrows only to the transom,
-``b = B/2 * (f + (1 - f)(1 - t**q))`` (``f`` = ``transom_breadth_fraction``), and the bottom rises
-to the transom's lower edge, ``z0 = h_tr T t**p`` (``h_tr`` = ``transom_height_fraction``, < 1:
-an immersed transom, which with the wide waterline aft gives the full waterplane of a modern
-container ship). Every one of these terms grows fuller with ``p``, so the block coefficient
-at the design draft rises monotonically with ``p`` and brentq finds it.
+The end shapes use the fullness function ``G(t, e) = 1 - t**e`` for ``e >= 1`` (tangent to the
+midbody) and ``(1 - t)**(1/e)`` for ``e < 1`` (fine, hollow ends), which falls from 1 to 0 over
+the end and rises with ``e``. Midbody: ``b = B/2``, ``z0 = 0``, ``r_y = r_z = r`` (the bilge
+radius). Entrance: the waterline ``b = B/2 * (e_s + (1 - e_s) G(t, q))`` with
+``q = waterline_exponent_ratio * p`` (full waterlines) closes to a narrow stem
+(``e_s`` = ``stem_breadth_fraction``); the flat of bottom narrows and the bilge deepens,
+``r_y = b - (b - r) G(t, p)``, ``r_z = r + (k_s T - r)(1 - G(t, p))`` (``k_s`` =
+``stem_bilge_depth_fraction``), so the forward sections are deep U's. Run: the waterline narrows
+only to the transom, ``b = B/2 * (f + (1 - f) G(t, q))`` (``f`` = ``transom_breadth_fraction``),
+and the bottom rises to the transom's lower edge, ``z0 = h_tr T (1 - G(t, p))`` (``h_tr`` =
+``transom_height_fraction``, < 1: an immersed transom, which with the wide waterline aft gives
+the full waterplane of a modern container ship). Every term grows fuller with ``p``, so the
+block coefficient at the design draft rises monotonically with ``p`` and brentq finds it in
+``p`` in [0.3, 40].
+
+The mesh is symmetric about y = 0 (mirrored vertices and quad diagonals), so KN is odd in heel
+and zero upright to rounding. Stations are clustered towards the perpendiculars; the prismatic
+midbody needs few. Refining ``n_stations`` and ``n_girth`` converges the tables at second order.
 """
 
 from __future__ import annotations
@@ -102,7 +110,9 @@ def _loop_mesh(xs: np.ndarray, halves: list[np.ndarray]) -> tuple[np.ndarray, np
         loops.append(np.column_stack([np.full(ys.size, x), ys, zs]))
     m = loops[0].shape[0]
     ns = len(loops)
-    verts = np.concatenate(loops + [loops[0].mean(axis=0)[None], loops[-1].mean(axis=0)[None]])
+    centres = np.array([loops[0].mean(axis=0), loops[-1].mean(axis=0)])
+    centres[:, 1] = 0.0  # on the centreline exactly
+    verts = np.concatenate(loops + [centres])
     i = np.arange(ns - 1)[:, None]
     k = np.arange(m)[None, :]
     k1 = (k + 1) % m

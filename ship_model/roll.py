@@ -31,7 +31,6 @@ from typing import TYPE_CHECKING
 
 import casadi
 import numpy as np
-import scipy.integrate
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
@@ -273,9 +272,11 @@ class RollModel:
     quadratic_damping_n_m_s2 : float
         ``b2`` (N*m*s^2).
     heel_limit_rad : float
-        The GZ interpolant covers ``[-heel_limit_rad, heel_limit_rad]``.
+        The GZ data (and the B-spline) cover ``[-heel_limit_rad, heel_limit_rad]``: the ship's
+        cross-curve range, at most 89 deg. Beyond it ``gz`` continues linearly with the end slope
+        (as `Ship.gz_m` does); `simulate` refuses to go there.
     gz : casadi.Function
-        ``"roll_gz"``: heel (rad) -> GZ (m), the interpolant.
+        ``"roll_gz"``: heel (rad) -> GZ (m), the interpolant (and its linear extension).
     ode : casadi.Function
         ``"roll_ode"``: ``(x[2] = [heel_rad, rate_rad_s], u[1] = moment_n_m) -> xdot[2]``.
     ode_jacobian : casadi.Function
@@ -317,7 +318,7 @@ class RollModel:
         self._weight_n = weight_n
         self._own_moment_n_m = float(ship.heeling_moment_n_m)
 
-        self.heel_limit_rad: float = min(_ship_heel_limit_rad(ship), _MAX_HEEL_RAD)
+        self.heel_limit_rad: float = min(float(ship.heel_limit_rad), _MAX_HEEL_RAD)
         n_half = max(4, int(math.ceil(self.heel_limit_rad / GZ_GRID_STEP_RAD)))
         half = np.linspace(0.0, self.heel_limit_rad, n_half + 1)
         grid = np.concatenate([-half[:0:-1], half])
@@ -326,12 +327,20 @@ class RollModel:
         gz_vals = np.concatenate([-gz_half[:0:-1], gz_half])
         if not np.all(np.isfinite(gz_vals)):
             raise ConfigError("ship.gz_m: returned non-finite values on the heel grid")
-        self._gz_interp = casadi.interpolant("roll_gz_bspline", "bspline", [grid], gz_vals)
-
+        interp = casadi.interpolant("roll_gz_bspline", "bspline", [grid], gz_vals)
         phi_mx = casadi.MX.sym("heel_rad")
-        self.gz = casadi.Function(
-            "roll_gz", [phi_mx], [self._gz_interp(phi_mx)], ["heel_rad"], ["gz_m"]
+        slope_end = float(
+            casadi.Function("s", [phi_mx], [casadi.jacobian(interp(phi_mx), phi_mx)])(grid[-1])
         )
+        lim, gz_end = float(grid[-1]), float(gz_vals[-1])
+        # inside the data: the B-spline; beyond it: the linear extension with the end slope, as
+        # Ship.gz_m does (C1), so that the ODE has no cliff where the interpolant's support ends
+        gz_expr = casadi.if_else(
+            phi_mx > lim,
+            gz_end + slope_end * (phi_mx - lim),
+            casadi.if_else(phi_mx < -lim, -gz_end + slope_end * (phi_mx + lim), interp(phi_mx)),
+        )
+        self.gz = casadi.Function("roll_gz", [phi_mx], [gz_expr], ["heel_rad"], ["gz_m"])
         x_mx = casadi.MX.sym("x", 2)
         u_mx = casadi.MX.sym("u", 1)
         phi_m, p_m = x_mx[0], x_mx[1]
@@ -340,7 +349,7 @@ class RollModel:
             self.linear_damping_n_m_s * p_m
             + self.quadratic_damping_n_m_s2 * p_m * casadi.sqrt(p_m**2 + eps**2)
         )
-        restoring = weight_n * self._gz_interp(phi_m)
+        restoring = weight_n * self.gz(phi_m)
         excitation = (self._own_moment_n_m + u_mx) * casadi.cos(phi_m)
         xdot = casadi.vertcat(p_m, (excitation - damping - restoring) / inertia)
         self.ode = casadi.Function("roll_ode", [x_mx, u_mx], [xdot], ["x", "u"], ["xdot"])
@@ -404,10 +413,10 @@ class RollModel:
         t_s: ArrayLike,
         moment_n_m: MomentInput = 0.0,
         *,
-        rtol: float = 1e-10,
-        atol: float = 1e-12,
+        rtol: float = 1e-12,
+        atol: float = 1e-14,
     ) -> tuple[NDArray, NDArray]:
-        """Integrate the nonlinear roll equation.
+        """Integrate the nonlinear roll equation (CasADi's CVODES on `ode`).
 
         Parameters
         ----------
@@ -417,9 +426,12 @@ class RollModel:
             Strictly increasing output times (s), n >= 2.
         moment_n_m : float, array_like of shape (n,), or callable
             External heeling moment ``u`` (N*m, on top of the condition's own moment): a constant,
-            samples on ``t_s`` (linearly interpolated between them) or a function of time (s).
+            samples on ``t_s`` (linearly interpolated between them, a CasADi ``'linear'``
+            interpolant of time) or a function of time (s) returning N*m (called back from the
+            integrator).
         rtol, atol : float
-            Tolerances of the integrator (scipy ``solve_ivp``, DOP853, on the CasADi ``ode``).
+            Relative and absolute tolerances of CVODES. The defaults keep the energy of an
+            undamped roll constant to ~1e-10 relative.
 
         Returns
         -------
@@ -431,8 +443,14 @@ class RollModel:
         ConfigError
             On malformed arguments.
         SolverError
-            If the heel leaves the GZ data range (``|heel| > heel_limit_rad``; the ship capsizes or
-            the data end) or the integrator fails.
+            If the heel leaves the GZ data range (``|heel| > heel_limit_rad``: the ship capsizes or
+            the data end), the moment callable fails or returns a non-finite value, or the
+            integrator fails.
+
+        Notes
+        -----
+        The CasADi functions of the model are built once in ``__init__``; the integrator is made
+        per call (its output grid is ``t_s``; a few milliseconds).
         """
         x0_ = np.array(x0, dtype=float).reshape(-1)
         if x0_.shape != (2,) or not np.all(np.isfinite(x0_)):
@@ -441,75 +459,83 @@ class RollModel:
         t = np.array(t_s, dtype=float).reshape(-1)
         if t.size < 2 or not np.all(np.isfinite(t)) or not np.all(np.diff(t) > 0.0):
             raise ConfigError("t_s: expected at least 2 finite, strictly increasing times")
-        moment = _moment_function(moment_n_m, t)
+        rt = require_range("rtol", rtol, 0.0, 1e-3, low_inclusive=False)
+        at = require_range("atol", atol, 0.0, 1e-3, low_inclusive=False)
 
-        ode = self.ode
-
-        def rhs(time_s: float, x: NDArray) -> NDArray:
-            return np.asarray(ode(x, moment(time_s))).reshape(2)
-
-        limit = self.heel_limit_rad
-
-        def leaves_range(time_s: float, x: NDArray) -> float:
-            return limit - abs(x[0])
-
-        leaves_range.terminal = True  # type: ignore[attr-defined]
-
-        sol = scipy.integrate.solve_ivp(
-            rhs,
-            (t[0], t[-1]),
-            x0_,
-            method="DOP853",
-            t_eval=t,
-            rtol=rtol,
-            atol=atol,
-            events=leaves_range,
-        )
-        if sol.status == 1:
-            t_out = float(sol.t_events[0][0])
+        x = casadi.MX.sym("x", 2)
+        time_sym = casadi.MX.sym("t")
+        dae: dict[str, casadi.MX] = {"t": time_sym, "x": x}
+        callback: _MomentCallback | None = None
+        if callable(moment_n_m):
+            callback = _MomentCallback(moment_n_m)
+            dae["ode"] = self.ode(x, callback(time_sym))
+        else:
+            arr = np.array(moment_n_m, dtype=float)
+            if arr.ndim == 0:
+                dae["ode"] = self.ode(x, require_finite("moment_n_m", float(arr)))
+            else:
+                arr = arr.reshape(-1)
+                if arr.shape != t.shape or not np.all(np.isfinite(arr)):
+                    raise ConfigError(
+                        f"moment_n_m: samples must be finite and match t_s (shape {t.shape}), "
+                        f"got shape {arr.shape}"
+                    )
+                u_of_t = casadi.interpolant("roll_moment", "linear", [t], arr)
+                dae["ode"] = self.ode(x, u_of_t(time_sym))
+        opts = {
+            "reltol": rt,
+            "abstol": at,
+            "max_num_steps": 1_000_000,
+            "disable_internal_warnings": True,
+        }
+        integrator = casadi.integrator("roll_sim", "cvodes", dae, float(t[0]), t[1:], opts)
+        try:
+            xf = np.array(integrator(x0=x0_)["xf"], dtype=float).reshape(2, -1)
+        except RuntimeError as exc:
+            cause = callback.error if callback is not None else None
+            msg = f"simulate: {cause}" if cause is not None else f"simulate: CVODES failed: {exc}"
+            raise SolverError(msg) from (cause or exc)
+        heel = np.concatenate([[x0_[0]], xf[0]])
+        rate = np.concatenate([[x0_[1]], xf[1]])
+        if not (np.all(np.isfinite(heel)) and np.all(np.isfinite(rate))):
+            raise SolverError("simulate: the integration returned non-finite values")
+        out = np.flatnonzero(np.abs(heel) > self.heel_limit_rad)
+        if out.size:
+            i = int(out[0])
             raise SolverError(
-                f"simulate: heel reached the end of the GZ data (+-{math.degrees(limit):.1f} deg) "
-                f"at t = {t_out:.3f} s"
+                f"simulate: heel {math.degrees(heel[i]):.1f} deg at t = {t[i]:.3f} s is beyond the "
+                f"GZ data (+-{math.degrees(self.heel_limit_rad):.1f} deg): the ship capsizes or "
+                "the data end"
             )
-        if sol.status != 0:
-            raise SolverError(f"simulate: integrator failed: {sol.message}")
-        return sol.y[0].copy(), sol.y[1].copy()
+        return heel, rate
 
 
-def _ship_heel_limit_rad(ship: Ship) -> float:
-    """Largest heel (rad) covered by the ship's cross-curve data."""
-    for name in ("heel_limit_rad", "max_heel_rad"):
-        value = getattr(ship, name, None)
-        if value is not None:
-            return float(value)
-    heels = getattr(ship, "heels_rad", None)
-    if heels is not None:
-        return float(np.max(np.abs(np.asarray(heels, dtype=float))))
-    raise ConfigError("ship: cannot find the heel range of its cross curves (heels_rad)")
+class _MomentCallback(casadi.Callback):
+    """A Python function of time (s) -> moment (N*m) as a CasADi function, for the integrator."""
 
+    def __init__(self, fn: Callable[[float], float]) -> None:
+        casadi.Callback.__init__(self)
+        self._fn = fn
+        self.error: Exception | None = None
+        self.construct("roll_moment_callback", {})
 
-def _moment_function(moment_n_m: MomentInput, t: NDArray) -> Callable[[float], float]:
-    """Turn a constant, samples on ``t`` or a callable into a function of time."""
-    if callable(moment_n_m):
-        fn = moment_n_m
+    def get_n_in(self) -> int:
+        return 1
 
-        def checked(time_s: float) -> float:
-            v = float(fn(time_s))
-            if not math.isfinite(v):
-                raise SolverError(f"moment_n_m: non-finite value {v!r} at t = {time_s:g} s")
-            return v
+    def get_n_out(self) -> int:
+        return 1
 
-        return checked
-    arr = np.array(moment_n_m, dtype=float)
-    if arr.ndim == 0:
-        const = require_finite("moment_n_m", float(arr))
-        return lambda _time_s: const
-    arr = arr.reshape(-1)
-    if arr.shape != t.shape or not np.all(np.isfinite(arr)):
-        raise ConfigError(
-            f"moment_n_m: samples must be finite and match t_s (shape {t.shape}), got {arr.shape}"
-        )
-    return lambda time_s: float(np.interp(time_s, t, arr))
+    def eval(self, arg: list) -> list:
+        time_s = float(arg[0])
+        try:
+            value = float(self._fn(time_s))
+        except Exception as exc:
+            self.error = SolverError(f"moment_n_m({time_s:g}) raised {exc!r}")
+            raise
+        if not math.isfinite(value):
+            self.error = SolverError(f"moment_n_m: non-finite value {value!r} at t = {time_s:g} s")
+            raise self.error
+        return [value]
 
 
 # ---------------------------------------------------------------------- spectrum

@@ -15,14 +15,16 @@ import pytest
 import scipy.integrate
 import scipy.linalg
 
-from ship_model import ConfigError
+from ship_model import G_M_S2, ConfigError, SolverError
 from ship_model.roll import (
     LinearRollModel,
+    RollModel,
     RollParams,
     discretize_zoh,
     roll_spectrum,
     spectral_peak_period_s,
 )
+from ship_model.ship import ship_from_dict
 
 
 # ---------------------------------------------------------------------------- linear / ZOH
@@ -200,3 +202,303 @@ def test_roll_params_reject_bad_values(kwargs: dict, field: str) -> None:
 def test_roll_params_range_in_message() -> None:
     with pytest.raises(ConfigError, match=r"linear_damping_ratio: 1.5 is outside .*\[0, 1\]"):
         RollParams(linear_damping_ratio=1.5)
+
+
+# ---------------------------------------------------------------------------- RollModel (box barge)
+# The box barge of conftest.py: wall-sided GZ = sin(phi)*(GM + BM/2*tan(phi)^2), exact to 60 deg.
+# A 1-deg cross-curve grid keeps the Ship's GZ spline within ~1e-7 m of the closed form.
+HEEL_DEG_FINE = np.arange(0.0, 61.0, 1.0)
+
+
+def _wall_sided_slope(box, phi: float) -> float:
+    """d/dphi of sin(phi)*(GM + BM/2*tan(phi)^2)."""
+    bm = float(box.bm(box.draft_m))
+    t = math.tan(phi)
+    return (
+        math.cos(phi) * (box.gm_m + 0.5 * bm * t * t) + math.sin(phi) * bm * t / math.cos(phi) ** 2
+    )
+
+
+@pytest.fixture(scope="module")
+def fine_box(box_cls):
+    return box_cls()
+
+
+@pytest.fixture(scope="module")
+def fine_ship(fine_box):
+    return ship_from_dict(fine_box.doc(heel_deg=HEEL_DEG_FINE))
+
+
+@pytest.fixture(scope="module")
+def heeled_box(box_cls):
+    # TCG 0.05 m to starboard: own moment +Delta*g*0.05, a positive static heel of ~3.5 deg
+    return box_cls(tcg_m=-0.05)
+
+
+@pytest.fixture(scope="module")
+def heeled_ship(heeled_box):
+    return ship_from_dict(heeled_box.doc(heel_deg=HEEL_DEG_FINE))
+
+
+def _first_extreme(t: np.ndarray, heel: np.ndarray, rate: np.ndarray) -> float:
+    """Heel at the first zero of the rate after the start (parabola through 3 samples)."""
+    i = int(np.flatnonzero(np.sign(rate[1:]) != np.sign(rate[1]))[0]) + 1
+    j = i if abs(rate[i]) < abs(rate[i - 1]) else i - 1
+    y0, y1, y2 = heel[j - 1], heel[j], heel[j + 1]
+    den = y0 - 2.0 * y1 + y2
+    d = 0.5 * (y0 - y2) / den
+    return float(y1 - 0.25 * (y0 - y2) * d)
+
+
+@pytest.mark.parametrize("which", ["fine", "heeled", "coarse"])
+def test_gz_interpolant_agrees_with_ship(which, fine_ship, heeled_ship, box_ship) -> None:
+    ship = {"fine": fine_ship, "heeled": heeled_ship, "coarse": box_ship}[which]
+    model = RollModel(ship)
+    phi = np.linspace(-model.heel_limit_rad, model.heel_limit_rad, 4001) * (1 - 1e-12)
+    phi = np.concatenate([phi, phi[:-1] + 0.37 * (phi[1] - phi[0])])  # off the sample grid too
+    gz = np.array(model.gz(phi.reshape(1, -1))).ravel()
+    assert np.max(np.abs(gz - ship.gz_m(phi))) < 1e-6
+    # beyond the data: the same linear extension as Ship.gz_m (C1, no cliff)
+    out = model.heel_limit_rad + np.radians([0.5, 3.0, 10.0])
+    for sgn in (1.0, -1.0):
+        got = np.array(model.gz((sgn * out).reshape(1, -1))).ravel()
+        np.testing.assert_allclose(got, ship.gz_m(sgn * out), atol=1e-6)
+
+
+def test_inertia_from_radius_added_inertia_and_period(fine_ship, fine_box) -> None:
+    delta = fine_ship.displacement_kg
+    m_imo = RollModel(fine_ship)
+    assert m_imo.inertia_kg_m2 == pytest.approx(delta * fine_ship.imo_gyration_radius_m**2)
+    m_k = RollModel(fine_ship, RollParams(gyration_radius_m=4.0, added_inertia_fraction=0.2))
+    assert m_k.inertia_kg_m2 == pytest.approx(1.2 * delta * 16.0, rel=1e-14)
+    # the period option: the linear upright period is that period (GM from KM vs dGZ/dphi(0)
+    # of the KN spline differ by < 1e-5 relative)
+    m_t = RollModel(fine_ship, RollParams(natural_period_s=9.5, linear_damping_ratio=0.1))
+    assert m_t.natural_period_s(0.0) == pytest.approx(9.5, rel=1e-5)
+    lin = m_t.linearize(0.0)
+    assert lin.damping_ratio == pytest.approx(0.1, rel=1e-5)
+    assert m_t.linear_damping_n_m_s == pytest.approx(
+        2 * 0.1 * math.sqrt(m_t.inertia_kg_m2 * delta * G_M_S2 * fine_box.gm_m), rel=1e-9
+    )
+
+
+def test_linear_upright_period_equals_closed_form(fine_ship, fine_box) -> None:
+    params = RollParams(gyration_radius_m=3.9, linear_damping_ratio=0.08)
+    model = RollModel(fine_ship, params)
+    lin = model.linearize()  # static heel of an upright box: 0
+    assert lin.heel_rad == 0.0
+    assert lin.moment_n_m == pytest.approx(0.0, abs=1e-6)
+    inertia = fine_ship.displacement_kg * 3.9**2
+    w_closed = math.sqrt(fine_ship.displacement_kg * G_M_S2 * fine_box.gm_m / inertia)
+    assert math.sqrt(-lin.A[1, 0]) == pytest.approx(w_closed, rel=1e-6)
+    lam = np.linalg.eigvals(lin.A)
+    wd = float(np.max(np.abs(lam.imag)))
+    zeta = -float(lam[0].real) / float(np.abs(lam[0]))
+    assert zeta == pytest.approx(0.08, rel=1e-5)
+    assert wd / math.sqrt(1.0 - zeta**2) == pytest.approx(w_closed, rel=1e-6)
+    assert lin.natural_period_s == pytest.approx(2 * math.pi / w_closed, rel=1e-6)
+    assert lin.natural_period_s == pytest.approx(fine_ship.roll_period_s(3.9), rel=1e-5)  # eq. 2
+    np.testing.assert_allclose(lin.A[0], [0.0, 1.0], atol=0)
+    np.testing.assert_allclose(lin.B[:, 0], [0.0, 1.0 / inertia], rtol=1e-14)
+
+
+@pytest.mark.parametrize("forced_heel_deg", [None, 8.0, -20.0])
+def test_linearisation_at_a_heel_matches_wall_sided_derivative(
+    forced_heel_deg, heeled_ship, heeled_box
+) -> None:
+    model = RollModel(heeled_ship, RollParams(linear_damping_ratio=0.0))
+    heel = None if forced_heel_deg is None else math.radians(forced_heel_deg)
+    lin = model.linearize(heel)
+    phi0 = lin.heel_rad
+    wg = heeled_ship.displacement_kg * G_M_S2
+    own = heeled_ship.heeling_moment_n_m
+    assert own == pytest.approx(wg * 0.05)
+    if heel is None:
+        assert phi0 == heeled_ship.static_heel_rad(0.0)
+        assert math.degrees(phi0) > 2.0
+        assert lin.moment_n_m == pytest.approx(0.0, abs=1e-9 * wg)
+    else:
+        assert phi0 == heel
+    # holding moment from the closed-form GZ
+    u0 = wg * float(heeled_box.gz(phi0)) / math.cos(phi0) - own
+    assert lin.moment_n_m == pytest.approx(u0, abs=1e-6 * wg)
+    gm_eff = _wall_sided_slope(heeled_box, phi0) + (u0 + own) * math.sin(phi0) / wg
+    inertia = model.inertia_kg_m2
+    assert lin.A[1, 0] == pytest.approx(-wg * gm_eff / inertia, rel=1e-6)
+    assert lin.natural_period_s == pytest.approx(
+        2 * math.pi * math.sqrt(inertia / (wg * gm_eff)), rel=1e-6
+    )
+    assert lin.B[1, 0] == pytest.approx(math.cos(phi0) / inertia, rel=1e-14)
+
+
+def test_static_heel_is_an_equilibrium_of_the_ode(heeled_ship) -> None:
+    model = RollModel(heeled_ship, RollParams(quadratic_damping_n_m_s2=1e8))
+    scale = heeled_ship.displacement_kg * G_M_S2 * heeled_ship.gm_m / model.inertia_kg_m2
+    for moment in (0.0, 2.0e7, -5.0e7):
+        phi_s = heeled_ship.static_heel_rad(moment)
+        xdot = np.array(model.ode([phi_s, 0.0], moment)).ravel()
+        assert xdot[0] == 0.0
+        assert abs(xdot[1]) < 1e-9 * scale
+        # and a nearby heel is not
+        xdot_off = np.array(model.ode([phi_s + 1e-3, 0.0], moment)).ravel()
+        assert abs(xdot_off[1]) > 1e-4 * scale
+
+
+def test_ode_jacobian_matches_finite_differences_with_quadratic_damping(heeled_ship) -> None:
+    model = RollModel(heeled_ship, RollParams(quadratic_damping_n_m_s2=3e9))
+    x = np.array([0.21, -0.037])
+    u = 1.5e7
+    A, B = (np.array(m) for m in model.ode_jacobian(x, u))
+    f = lambda xx, uu: np.array(model.ode(xx, uu)).ravel()  # noqa: E731
+    h = 1e-6
+    A_fd = np.column_stack([(f(x + h * e, u) - f(x - h * e, u)) / (2 * h) for e in np.eye(2)])
+    B_fd = (f(x, u + 1e3) - f(x, u - 1e3)) / 2e3
+    np.testing.assert_allclose(A, A_fd, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(B[:, 0], B_fd, rtol=1e-6, atol=1e-16)
+    # quadratic damping term: d/dp of b2*p*|p| = 2*b2*|p| (smoothing eps is negligible here)
+    b1, b2, inertia = model.linear_damping_n_m_s, 3e9, model.inertia_kg_m2
+    assert A[1, 1] == pytest.approx(-(b1 + 2 * b2 * abs(x[1])) / inertia, rel=1e-5)
+
+
+def test_fft_peak_of_free_decay_matches_linear_period(fine_ship) -> None:
+    model = RollModel(fine_ship, RollParams(linear_damping_ratio=0.02))
+    lin = model.linearize()
+    t = np.arange(0.0, 40.0 * lin.natural_period_s, 0.1)
+    heel, _ = model.simulate([math.radians(0.5), 0.0], t)
+    period_fft = spectral_peak_period_s(t, heel)
+    assert period_fft == pytest.approx(lin.natural_period_s, rel=0.01)
+    # and the decay rate is the damping ratio: log decrement over 10 periods
+    env0 = np.max(np.abs(heel[: int(lin.natural_period_s / 0.1)]))
+    i10 = int(10 * lin.natural_period_s / 0.1)
+    env10 = np.max(np.abs(heel[i10 : i10 + int(lin.natural_period_s / 0.1)]))
+    assert math.log(env0 / env10) / (2 * math.pi * 10) == pytest.approx(0.02, rel=0.05)
+
+
+def _energy(model, ship, heel, rate):
+    return 0.5 * model.inertia_kg_m2 * rate**2 + ship.displacement_kg * G_M_S2 * np.asarray(
+        ship.dynamic_stability_m_rad(heel)
+    )
+
+
+def test_undamped_free_roll_conserves_energy(fine_ship, fine_box) -> None:
+    model = RollModel(fine_ship, RollParams(linear_damping_ratio=0.0))
+    t = np.linspace(0.0, 60.0, 1201)
+    heel, rate = model.simulate([math.radians(35.0), 0.0], t)
+    e = _energy(model, fine_ship, heel, rate)
+    assert np.max(np.abs(e - e[0])) < 1e-8 * e[0]
+    # the closed-form dynamic stability of the box (independent of the Ship's spline)
+    e_cf = 0.5 * model.inertia_kg_m2 * rate**2 + fine_ship.displacement_kg * G_M_S2 * fine_box.ld(
+        heel
+    )
+    assert np.max(np.abs(e_cf - e_cf[0])) < 1e-5 * e_cf[0]
+    # it swings to -35 deg (symmetric GZ, no damping)
+    assert _first_extreme(t, heel, rate) == pytest.approx(-math.radians(35.0), abs=1e-6)
+
+
+def test_damped_roll_loses_energy_monotonically(fine_ship) -> None:
+    model = RollModel(
+        fine_ship, RollParams(linear_damping_ratio=0.05, quadratic_damping_n_m_s2=5e8)
+    )
+    t = np.linspace(0.0, 60.0, 1201)
+    heel, rate = model.simulate([math.radians(30.0), 0.05], t)
+    e = _energy(model, fine_ship, heel, rate)
+    assert np.all(np.diff(e) <= 1e-9 * e[0])
+    assert e[-1] < 0.1 * e[0]
+
+
+@pytest.mark.parametrize(
+    ("which", "static_heel_deg"), [("fine", 1.0), ("fine", 15.0), ("heeled", 12.0)]
+)
+def test_sudden_moment_first_extreme_is_the_dynamic_heel(
+    which, static_heel_deg, fine_ship, heeled_ship
+) -> None:
+    ship = {"fine": fine_ship, "heeled": heeled_ship}[which]
+    model = RollModel(ship, RollParams(linear_damping_ratio=0.0))
+    phi0 = ship.static_heel_rad(0.0)
+    # the moment that holds the ship statically at static_heel_deg (eq. 1 ~ eq. 6 at rest)
+    phi_s = math.radians(static_heel_deg)
+    moment = model.holding_moment_n_m(phi_s)
+    assert ship.static_heel_rad(moment) == pytest.approx(phi_s, abs=1e-10)
+    phi_d = ship.dynamic_heel_rad(moment)
+    period = model.natural_period_s()
+    t = np.arange(0.0, 0.8 * period, 2e-3)
+    heel, rate = model.simulate([phi0, 0.0], t, moment)
+    assert _first_extreme(t, heel, rate) == pytest.approx(phi_d, abs=1e-7)
+    if static_heel_deg > 10.0:
+        # the nonlinear GZ matters: the linear rule phi_d - phi0 = 2*(phi_s - phi0) is off
+        assert abs((phi_d - phi0) - 2.0 * (phi_s - phi0)) > math.radians(0.2)
+
+
+def test_simulate_moment_as_constant_samples_or_callable(heeled_ship) -> None:
+    model = RollModel(heeled_ship)
+    t = np.linspace(0.0, 20.0, 201)
+    x0 = [heeled_ship.static_heel_rad(0.0), 0.0]
+    m = 3.0e7
+    h_c, r_c = model.simulate(x0, t, m)
+    h_a, r_a = model.simulate(x0, t, np.full(t.shape, m))
+    h_f, r_f = model.simulate(x0, t, lambda _t: m)
+    np.testing.assert_allclose(h_a, h_c, atol=1e-10)
+    np.testing.assert_allclose(h_f, h_c, atol=1e-10)
+    np.testing.assert_allclose(r_f, r_c, atol=1e-10)
+    # a ramp given as samples is linearly interpolated: same as the callable np.interp
+    ramp = m * t / t[-1]
+    h_r, _ = model.simulate(x0, t, ramp)
+    h_rf, _ = model.simulate(x0, t, lambda s: float(np.interp(s, t, ramp)))
+    np.testing.assert_allclose(h_r, h_rf, atol=1e-10)
+    assert not np.allclose(h_r, h_c, atol=1e-4)
+
+
+def test_simulate_matches_linear_model_for_small_motion(heeled_ship) -> None:
+    model = RollModel(heeled_ship)
+    lin = model.linearize()
+    dt = 0.5
+    Ad, Bd = lin.discretize(dt)
+    t = np.arange(0.0, 30.0 + dt / 2, dt)
+    du = 2.0e5  # tiny step moment
+    dx0 = np.array([1e-4, 0.0])
+    heel, rate = model.simulate([lin.heel_rad + dx0[0], dx0[1]], t, lin.moment_n_m + du)
+    x = dx0.copy()
+    dev = [x.copy()]
+    for _ in t[1:]:
+        x = Ad @ x + Bd[:, 0] * du
+        dev.append(x.copy())
+    dev = np.array(dev)
+    amp = np.max(np.abs(dev[:, 0]))
+    np.testing.assert_allclose(heel - lin.heel_rad, dev[:, 0], atol=0.01 * amp)
+
+
+def test_simulate_raises_when_the_ship_capsizes(fine_ship) -> None:
+    model = RollModel(fine_ship, RollParams(linear_damping_ratio=0.0))
+    t = np.linspace(0.0, 30.0, 301)
+    with pytest.raises(SolverError, match="GZ data"):
+        model.simulate([math.radians(59.0), 0.5], t)
+
+
+def test_simulate_reports_a_failing_moment_callable(fine_ship) -> None:
+    model = RollModel(fine_ship)
+    t = np.linspace(0.0, 10.0, 11)
+
+    def bad(time_s: float) -> float:
+        if time_s > 3.0:
+            raise ZeroDivisionError("boom")
+        return 1e6
+
+    with pytest.raises(SolverError, match="boom"):
+        model.simulate([0.0, 0.0], t, bad)
+    with pytest.raises(SolverError, match="non-finite"):
+        model.simulate([0.0, 0.0], t, lambda s: math.nan if s > 2.0 else 0.0)
+
+
+def test_roll_model_rejects_bad_arguments(fine_ship) -> None:
+    model = RollModel(fine_ship)
+    t = np.linspace(0.0, 1.0, 11)
+    with pytest.raises(ConfigError, match="x0"):
+        model.simulate([0.0, 0.0, 0.0], t)
+    with pytest.raises(ConfigError, match="t_s"):
+        model.simulate([0.0, 0.0], t[::-1])
+    with pytest.raises(ConfigError, match="moment_n_m"):
+        model.simulate([0.0, 0.0], t, np.zeros(5))
+    with pytest.raises(ConfigError, match="heel_rad"):
+        model.linearize(math.radians(75.0))
+    with pytest.raises(ConfigError, match="params"):
+        RollModel(fine_ship, {"linear_damping_ratio": 0.1})  # type: ignore[arg-type]

@@ -1,5 +1,76 @@
 """Closed-loop simulator: plant, sensors, scenarios, baselines, metrics and the CLI."""
 
 from ship_model.errors import ConfigError, GantryMpcError
+from sim.baselines import (
+    ReactiveBaseline,
+    ReactiveBaselineConfig,
+    StaticBaseline,
+    StaticBaselineConfig,
+)
+from sim.closed_loop import CONTROLLERS, ControllerUnavailableError, SimResult, make_controller, run
+from sim.metrics import Metrics, TimeStats, compute_metrics, time_optimal_descent_s
+from sim.plant import (
+    PlantOutputs,
+    PlantParams,
+    PlantState,
+    SimulationError,
+    build_plant,
+    initial_state,
+    outputs,
+    transition,
+)
+from sim.scenario import (
+    ContainerConfig,
+    GantryLoad,
+    PlantConfig,
+    RollConfig,
+    Scenario,
+    SensorConfig,
+    SimConfig,
+    SwellConfig,
+    list_scenarios,
+    load_scenario,
+    scenario_from_dict,
+)
+from sim.sensors import Sensors
+from sim.task import HoistLimits, LandingTask
 
-__all__ = ["ConfigError", "GantryMpcError"]
+__all__ = [
+    "CONTROLLERS",
+    "ConfigError",
+    "ContainerConfig",
+    "ControllerUnavailableError",
+    "GantryLoad",
+    "GantryMpcError",
+    "HoistLimits",
+    "LandingTask",
+    "Metrics",
+    "PlantConfig",
+    "PlantOutputs",
+    "PlantParams",
+    "PlantState",
+    "ReactiveBaseline",
+    "ReactiveBaselineConfig",
+    "RollConfig",
+    "Scenario",
+    "SensorConfig",
+    "Sensors",
+    "SimConfig",
+    "SimResult",
+    "SimulationError",
+    "StaticBaseline",
+    "StaticBaselineConfig",
+    "SwellConfig",
+    "TimeStats",
+    "build_plant",
+    "compute_metrics",
+    "initial_state",
+    "list_scenarios",
+    "load_scenario",
+    "make_controller",
+    "outputs",
+    "run",
+    "scenario_from_dict",
+    "time_optimal_descent_s",
+    "transition",
+]

@@ -5,6 +5,11 @@ Subcommands
 ``stability [--ship NAME|FILE]``
     The stability summary of a ship in its loading condition (GM, roll periods, static and dynamic
     heel for the paper's 36 t container at 40 % of the breadth).
+``simulate [--scenario NAME|FILE] [--controller mpc|static|reactive] [--json OUT] [--plot PNG]``
+    One closed-loop landing (default: the bundled ``paper`` scenario with the MPC); prints the
+    metrics, writes them as JSON and plots the run.
+``scenarios``
+    The bundled scenarios with their descriptions.
 """
 
 from __future__ import annotations
@@ -58,6 +63,85 @@ def _stability(args: argparse.Namespace) -> int:
     return 0
 
 
+def _fmt(v: float, spec: str, unit: str = "") -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "n/a"
+    return f"{v:{spec}}{(' ' + unit) if unit else ''}"
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from sim.closed_loop import make_controller, run
+    from sim.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    changes = {}
+    if args.seed is not None or args.duration is not None:
+        import dataclasses
+
+        sim_cfg = sc.sim
+        if args.seed is not None:
+            sim_cfg = dataclasses.replace(sim_cfg, seed=args.seed)
+        if args.duration is not None:
+            sim_cfg = dataclasses.replace(sim_cfg, duration_s=args.duration)
+        changes["sim"] = sim_cfg
+    if changes:
+        sc = sc.replace(**changes)
+    controller = make_controller(args.controller, sc)
+    result = run(sc, controller, controller_name=args.controller)
+    m = result.metrics
+    st = m.step_time_us
+    rows = [
+        ("scenario", f"{sc.name} ({sc.ship.name})"),
+        ("controller", args.controller),
+        ("landed", "yes" if m.landed else "NO"),
+        ("touchdown relative velocity", _fmt(m.touchdown_rel_velocity_m_s, "+.3f", "m/s")),
+        ("landing time", _fmt(m.landing_time_s, ".2f", "s")),
+        ("time-optimal descent", _fmt(m.time_optimal_s, ".2f", "s")),
+        ("landing time / optimal", _fmt(m.landing_time_ratio, ".2f")),
+        ("min gap in approach", _fmt(m.min_gap_m, ".3f", "m")),
+        ("early contact", "YES" if m.early_contact else "no"),
+        ("dropped load", "YES" if m.dropped_load else "no"),
+        ("peak contact force", _fmt(m.peak_contact_force_n / 1e3, ".1f", "kN")),
+        ("load transferred at", _fmt(m.transfer_time_s, ".2f", "s")),
+        (
+            "residual roll",
+            f"{_fmt(m.residual_roll_deg, '.3f', 'deg')} about "
+            f"{m.static_heel_final_deg:+.3f} deg (window {m.residual_roll_window_s:.1f} s)",
+        ),
+        (
+            "step time median / p99 / max",
+            f"{_fmt(st.median, '.0f')} / {_fmt(st.p99, '.0f')} / {_fmt(st.max, '.0f')} us",
+        ),
+        ("command limit violations", str(m.command_violations)),
+        ("statuses", ", ".join(f"{k} {v}" for k, v in m.status_counts.items())),
+        ("wall time", f"{result.wall_time_s:.2f} s"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    print(f"Closed-loop landing: {sc.name} / {args.controller}")
+    for k, v in rows:
+        print(f"  {k:<{width}}  {v}")
+    if args.json:
+        result.to_json(args.json, series=args.json_series)
+        print(f"  metrics written to {args.json}")
+    if args.plot:
+        from sim.plot import plot_result
+
+        plot_result(result, args.plot)
+        print(f"  plot written to {args.plot}")
+    return 0
+
+
+def _scenarios(args: argparse.Namespace) -> int:
+    from sim.scenario import list_scenarios, load_scenario
+
+    names = list_scenarios()
+    width = max(len(n) for n in names)
+    for n in names:
+        sc = load_scenario(n)
+        print(f"{n:<{width}}  {sc.description}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gantry-mpc", description=__doc__.splitlines()[0])
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
@@ -69,6 +153,21 @@ def build_parser() -> argparse.ArgumentParser:
         "--y-fraction", type=float, default=0.4, help="transverse position over B, + port"
     )
     p.set_defaults(func=_stability)
+
+    from sim.closed_loop import CONTROLLERS
+
+    p = sub.add_parser("simulate", help="run one closed-loop landing and print its metrics")
+    p.add_argument("--scenario", default="paper", help="bundled scenario name or scenario TOML")
+    p.add_argument("--controller", default="mpc", choices=CONTROLLERS, help="hoist controller")
+    p.add_argument("--json", metavar="OUT", help="write the metrics as JSON")
+    p.add_argument("--json-series", action="store_true", help="include the time series in the JSON")
+    p.add_argument("--plot", metavar="OUT.png", help="plot the run (needs matplotlib)")
+    p.add_argument("--seed", type=int, help="override sim.seed")
+    p.add_argument("--duration", type=float, help="override sim.duration_s, s")
+    p.set_defaults(func=_simulate)
+
+    p = sub.add_parser("scenarios", help="list the bundled scenarios")
+    p.set_defaults(func=_scenarios)
     return parser
 
 

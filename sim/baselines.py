@@ -1,0 +1,297 @@
+"""Baseline hoist controllers behind the `controller.interface.HoistController` interface.
+
+`StaticBaseline`
+    The method the paper criticises: the landing height is computed once, from the *static* heel
+    with the container's weight on board (and its parallel sinkage). The hoist runs at full speed
+    down a braking profile that reaches creep speed at a conventional slow-down height above that
+    level, creeps until the load cell sees the rope unload, then pays out until the rope is slack.
+`ReactiveBaseline`
+    Gap following without prediction: the lowering speed is proportional to the laser gap,
+    limited to ``[creep, max]``, creep below a small gap; the same landing detection and pay-out.
+
+Both rate-limit their command to the hoist's acceleration limit at their control period, never
+raise from `step` and report `Status.BAD_MEASUREMENT` / `Status.GAP_DROPOUT` on bad samples.
+Sign: ``hoist_speed_ref_m_s`` positive up (lowering is negative).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+
+from controller.interface import Command, Measurement, Phase, Status
+from ship_model.constants import G_M_S2
+from ship_model.errors import ConfigError, require_range
+from sim.task import LandingTask
+
+__all__ = [
+    "ReactiveBaseline",
+    "ReactiveBaselineConfig",
+    "StaticBaseline",
+    "StaticBaselineConfig",
+]
+
+logger = logging.getLogger(__name__)
+
+
+def _check_common(prefix: str, cfg: StaticBaselineConfig | ReactiveBaselineConfig) -> None:
+    require_range(f"{prefix}.creep_speed_m_s", cfg.creep_speed_m_s, 0.0, 1.0, low_inclusive=False)
+    require_range(f"{prefix}.payout_speed_m_s", cfg.payout_speed_m_s, 0.0, 2.0, low_inclusive=False)
+    require_range(
+        f"{prefix}.landed_force_fraction",
+        cfg.landed_force_fraction,
+        0.05,
+        0.99,
+    )
+    require_range(f"{prefix}.released_force_fraction", cfg.released_force_fraction, 0.0, 0.5)
+    if cfg.released_force_fraction >= cfg.landed_force_fraction:
+        raise ConfigError(
+            f"{prefix}.released_force_fraction: {cfg.released_force_fraction:g} must be below "
+            f"landed_force_fraction ({cfg.landed_force_fraction:g})"
+        )
+    require_range(f"{prefix}.slack_m", cfg.slack_m, 0.0, 5.0)
+    require_range(f"{prefix}.contact_gap_m", cfg.contact_gap_m, -0.1, 0.5)
+
+
+@dataclass(frozen=True)
+class StaticBaselineConfig:
+    """Tuning of `StaticBaseline` (file table ``[static_baseline]``).
+
+    Parameters
+    ----------
+    slowdown_height_m : float
+        Height above the statically computed landing level where creep speed is reached, m.
+    creep_speed_m_s : float
+        Creep (landing) speed, m/s (magnitude).
+    braking_accel_fraction : float
+        Fraction of the hoist's acceleration limit used by the braking profile, (0, 1].
+    landed_force_fraction : float
+        The load is considered landed when the load cell reads below this fraction of the
+        container's weight (or, without a load cell, when the gap falls below ``contact_gap_m``).
+    released_force_fraction : float
+        The rope counts as unloaded below this fraction of the weight.
+    payout_speed_m_s : float
+        Pay-out speed while the weight passes to the ship, m/s (magnitude).
+    slack_m : float
+        Extra rope paid out after the rope is unloaded, m; then the hoist stops (released).
+    contact_gap_m : float
+        Gap reading that counts as contact when no load cell is fitted, m.
+    """
+
+    slowdown_height_m: float = 1.5
+    creep_speed_m_s: float = 0.1
+    braking_accel_fraction: float = 0.8
+    landed_force_fraction: float = 0.8
+    released_force_fraction: float = 0.02
+    payout_speed_m_s: float = 0.1
+    slack_m: float = 1.0
+    contact_gap_m: float = 0.01
+
+    def __post_init__(self) -> None:
+        p = "static_baseline"
+        require_range(f"{p}.slowdown_height_m", self.slowdown_height_m, 0.0, 20.0)
+        require_range(
+            f"{p}.braking_accel_fraction",
+            self.braking_accel_fraction,
+            0.0,
+            1.0,
+            low_inclusive=False,
+        )
+        _check_common(p, self)
+
+
+@dataclass(frozen=True)
+class ReactiveBaselineConfig:
+    """Tuning of `ReactiveBaseline` (file table ``[reactive_baseline]``).
+
+    Parameters
+    ----------
+    gain_1_s : float
+        Lowering speed per metre of measured gap, 1/s.
+    creep_speed_m_s : float
+        Smallest lowering speed (and the speed below ``creep_gap_m``), m/s.
+    creep_gap_m : float
+        Below this measured gap the hoist creeps (landing phase), m.
+    landed_force_fraction, released_force_fraction, payout_speed_m_s, slack_m, contact_gap_m
+        As in `StaticBaselineConfig`.
+    """
+
+    gain_1_s: float = 0.35
+    creep_speed_m_s: float = 0.1
+    creep_gap_m: float = 0.3
+    landed_force_fraction: float = 0.8
+    released_force_fraction: float = 0.02
+    payout_speed_m_s: float = 0.1
+    slack_m: float = 1.0
+    contact_gap_m: float = 0.01
+
+    def __post_init__(self) -> None:
+        p = "reactive_baseline"
+        require_range(f"{p}.gain_1_s", self.gain_1_s, 0.0, 20.0, low_inclusive=False)
+        require_range(f"{p}.creep_gap_m", self.creep_gap_m, 0.0, 10.0)
+        _check_common(p, self)
+
+
+class _BaselineCore:
+    """Shared state machine: landing detection, pay-out, release; rate limit; bad samples."""
+
+    def __init__(
+        self, task: LandingTask, cfg: StaticBaselineConfig | ReactiveBaselineConfig
+    ) -> None:
+        self.task = task
+        self.config = cfg
+        self._vmax = task.hoist.max_speed_m_s
+        self._dv = task.hoist.max_accel_m_s2 * task.control_period_s
+        self._weight_n = task.container_mass_kg * G_M_S2
+        self._creep = min(cfg.creep_speed_m_s, self._vmax)
+        self._payout = min(cfg.payout_speed_m_s, self._vmax)
+        self.reset()
+
+    def reset(self) -> None:
+        self._u = 0.0
+        self._phase = Phase.APPROACH
+        self._last_gap = math.nan
+        self._last_pos = math.nan
+        self._last_time = -math.inf
+        self._release_pos = math.nan
+
+    # -- helpers ------------------------------------------------------------------------
+    def _limit(self, v_des: float) -> float:
+        v = min(max(v_des, -self._vmax), self._vmax)
+        v = min(max(v, self._u - self._dv), self._u + self._dv)
+        self._u = v
+        return v
+
+    def _gap(self, m: Measurement) -> tuple[float, bool]:
+        """Measured gap, or dead reckoning from the encoder through a dropout."""
+        if math.isfinite(m.gap_m):
+            self._last_gap = m.gap_m
+            self._last_pos = m.hoist_position_m
+            return m.gap_m, False
+        if math.isfinite(self._last_gap):
+            return self._last_gap + (m.hoist_position_m - self._last_pos), True
+        return math.nan, True
+
+    def _landed(self, m: Measurement, gap_m: float) -> bool:
+        if math.isfinite(m.rope_force_n):
+            return m.rope_force_n < self.config.landed_force_fraction * self._weight_n
+        return math.isfinite(gap_m) and gap_m < self.config.contact_gap_m
+
+    def _after_touchdown(self, m: Measurement) -> float:
+        """Speed demand in LOAD_TRANSFER and RELEASED."""
+        cfg = self.config
+        if self._phase == Phase.LOAD_TRANSFER:
+            unloaded = (
+                m.rope_force_n < cfg.released_force_fraction * self._weight_n
+                if math.isfinite(m.rope_force_n)
+                else True
+            )
+            if unloaded and not math.isfinite(self._release_pos):
+                self._release_pos = m.hoist_position_m
+            if math.isfinite(self._release_pos) and (
+                self._release_pos - m.hoist_position_m >= cfg.slack_m
+            ):
+                self._phase = Phase.RELEASED
+                return 0.0
+            return -self._payout
+        return 0.0
+
+    def _command(self, v_des: float, status: Status, t0: float) -> Command:
+        u = self._limit(v_des)
+        return Command(
+            hoist_speed_ref_m_s=u,
+            phase=self._phase,
+            status=status,
+            fallback=status not in (Status.OK, Status.GAP_DROPOUT),
+            step_time_s=time.perf_counter() - t0,
+        )
+
+    def _valid(self, m: Measurement) -> bool:
+        try:
+            ok = (
+                math.isfinite(m.time_s)
+                and math.isfinite(m.hoist_position_m)
+                and math.isfinite(m.hoist_speed_m_s)
+                and not math.isinf(m.gap_m)
+                and not math.isinf(m.rope_force_n)
+            )
+        except (TypeError, AttributeError):
+            return False
+        return bool(ok)
+
+    def _desired(self, m: Measurement, gap_m: float) -> float:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def step(self, measurement: Measurement) -> Command:
+        """One control step; never raises on a bad measurement (safe, rate-limited command)."""
+        t0 = time.perf_counter()
+        m = measurement
+        if not self._valid(m):
+            return self._command(0.0, Status.BAD_MEASUREMENT, t0)
+        if m.time_s <= self._last_time:
+            return self._command(0.0, Status.STALE_MEASUREMENT, t0)
+        self._last_time = m.time_s
+        gap, dropout = self._gap(m)
+        status = Status.GAP_DROPOUT if dropout else Status.OK
+        if self._phase in (Phase.LOAD_TRANSFER, Phase.RELEASED):
+            return self._command(self._after_touchdown(m), status, t0)
+        if self._phase == Phase.TOUCHDOWN and self._landed(m, gap):
+            self._phase = Phase.LOAD_TRANSFER
+            return self._command(self._after_touchdown(m), status, t0)
+        v = self._desired(m, gap)
+        if not math.isfinite(v):
+            return self._command(0.0, Status.BAD_MEASUREMENT, t0)
+        return self._command(v, status, t0)
+
+
+class StaticBaseline(_BaselineCore):
+    """Conventional landing on the statically computed deck level (see module docstring).
+
+    Parameters
+    ----------
+    task : LandingTask
+        The landing as booked; the target is `LandingTask.static_landing_height_m`.
+    config : StaticBaselineConfig
+        Slow-down height, creep speed, detection thresholds.
+    """
+
+    def __init__(self, task: LandingTask, config: StaticBaselineConfig | None = None) -> None:
+        cfg = StaticBaselineConfig() if config is None else config
+        #: Landing surface height the method aims at (above the gantry base), m.
+        self.target_height_m: float = task.static_landing_height_m()
+        self._a_brake = cfg.braking_accel_fraction * task.hoist.max_accel_m_s2
+        super().__init__(task, cfg)
+
+    def _desired(self, m: Measurement, gap_m: float) -> float:
+        cfg = self.config
+        h = m.hoist_position_m - self.target_height_m - cfg.slowdown_height_m
+        if h > 0.0 and self._phase == Phase.APPROACH:
+            return -min(self._vmax, math.sqrt(self._creep**2 + 2.0 * self._a_brake * h))
+        self._phase = Phase.TOUCHDOWN
+        return -self._creep
+
+
+class ReactiveBaseline(_BaselineCore):
+    """Gap following without prediction (see module docstring).
+
+    Parameters
+    ----------
+    task : LandingTask
+        The landing (hoist limits, control period, container weight).
+    config : ReactiveBaselineConfig
+        Gain, creep speed and gap, detection thresholds.
+    """
+
+    def __init__(self, task: LandingTask, config: ReactiveBaselineConfig | None = None) -> None:
+        super().__init__(task, ReactiveBaselineConfig() if config is None else config)
+
+    def _desired(self, m: Measurement, gap_m: float) -> float:
+        cfg = self.config
+        if not math.isfinite(gap_m):
+            return 0.0  # no gap reading ever: hold (a safe stop, reported by the caller)
+        if gap_m < cfg.creep_gap_m or self._phase == Phase.TOUCHDOWN:
+            self._phase = Phase.TOUCHDOWN
+            return -self._creep
+        return -min(self._vmax, max(self._creep, cfg.gain_1_s * gap_m))

@@ -1,0 +1,426 @@
+"""The closed loop: plant + sensors + a `HoistController`, and its result (`SimResult`).
+
+`run` integrates the plant (`sim.plant`) at ``sim.dt_s`` and calls the controller every
+``sim.control_period_s`` (an integer number of plant steps) with a `Measurement` from
+`sim.sensors`; the command's speed reference is held until the next tick (zero-order hold),
+then delayed and lagged by the plant's drive. Each command is checked against the hoist's
+limits (finite, ``|u| <= v_max``, ``|du| <= a_max*period``): violations are counted in the
+metrics and the reference is clipped to the speed limit before it reaches the drive.
+
+`make_controller` builds the controllers by name: ``"static"`` and ``"reactive"`` (the
+baselines of `sim.baselines`) and ``"mpc"`` (`controller.mpc.LandingMPC`, adapted from the
+scenario's `LandingTask`).
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import logging
+import math
+import os
+import time
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from controller.interface import HoistController, Phase
+from ship_model.constants import G_M_S2
+from ship_model.errors import ConfigError, GantryMpcError
+from sim.baselines import ReactiveBaseline, StaticBaseline
+from sim.metrics import Metrics, compute_metrics
+from sim.plant import PlantParams, build_plant, initial_state, kernel
+from sim.scenario import Scenario
+from sim.sensors import Sensors
+
+__all__ = ["CONTROLLERS", "ControllerUnavailableError", "SimResult", "make_controller", "run"]
+
+logger = logging.getLogger(__name__)
+
+#: Controller names understood by `make_controller` (and the CLI).
+CONTROLLERS: tuple[str, ...] = ("mpc", "static", "reactive")
+
+#: Plant series recorded at every plant step (name -> meaning).
+SERIES: dict[str, str] = {
+    "t_s": "time, s",
+    "heel_rad": "heel, rad",
+    "roll_rate_rad_s": "roll rate, rad/s",
+    "heave_m": "parallel sinkage, m (+ deeper)",
+    "container_z_m": "container bottom height above the gantry base, m",
+    "container_v_m_s": "container vertical speed, m/s",
+    "rope_length_m": "unstretched rope length, m",
+    "drum_speed_m_s": "drum speed, m/s (+ hoisting)",
+    "drive_ref_m_s": "speed reference reaching the drive (after the dead time), m/s",
+    "deck_z_m": "landing surface height above the gantry base, m",
+    "deck_v_m_s": "landing surface vertical speed, m/s",
+    "gap_m": "container bottom minus landing surface, m",
+    "rel_velocity_m_s": "container minus deck vertical speed, m/s",
+    "rope_force_n": "rope force, N",
+    "contact_force_n": "contact force, N",
+    "encoder_position_m": "hoist encoder's container height (true, before noise), m",
+    "swell_moment_n_m": "swell roll moment, N*m",
+}
+
+
+class ControllerUnavailableError(GantryMpcError, RuntimeError):
+    """The requested controller cannot be built (e.g. the MPC module is not installed yet)."""
+
+
+@dataclass(frozen=True, eq=False)
+class SimResult:
+    """Outcome of one closed-loop run (frozen; arrays read-only).
+
+    Attributes
+    ----------
+    scenario, controller : str
+        Names.
+    metrics : Metrics
+        See `sim.metrics`.
+    series : Mapping[str, ndarray]
+        Plant series per plant step (`SERIES`), shape (n_steps + 1,).
+    ticks : Mapping[str, ndarray]
+        Per controller tick: ``t_s``, ``step`` (plant step), ``hoist_speed_ref_m_s``, ``phase``,
+        ``status``, ``fallback``, ``step_time_s``, ``solve_time_s``, ``wall_time_s`` (the
+        sim's own timing of ``step()``), ``gap_meas_m``.
+    dt_s, control_period_s, wall_time_s : float
+        Plant step, controller period and the run's wall time, s.
+    """
+
+    scenario: str
+    controller: str
+    metrics: Metrics
+    series: Mapping[str, np.ndarray]
+    ticks: Mapping[str, np.ndarray]
+    dt_s: float
+    control_period_s: float
+    wall_time_s: float
+    info: Mapping[str, Any] = field(default_factory=dict)
+
+    def to_dict(self, *, series: bool = False, series_every_s: float = 0.05) -> dict[str, Any]:
+        """JSON-ready dict: names, metrics (flattened keys the CLI promises) and optionally the
+        series decimated to ``series_every_s``."""
+        m = self.metrics.to_dict()
+        d: dict[str, Any] = {
+            "scenario": self.scenario,
+            "controller": self.controller,
+            "dt_s": self.dt_s,
+            "control_period_s": self.control_period_s,
+            "wall_time_s": self.wall_time_s,
+            **m,
+            "info": dict(self.info),
+        }
+        if series:
+            every = max(1, int(round(series_every_s / self.dt_s)))
+            d["series"] = {k: v[::every].tolist() for k, v in self.series.items()}
+            d["ticks"] = {k: v.tolist() for k, v in self.ticks.items()}
+        return d
+
+    def to_json(self, path: str | os.PathLike[str] | None = None, **kwargs: Any) -> str:
+        """The `to_dict` as JSON text; written to ``path`` if given."""
+        text = json.dumps(self.to_dict(**kwargs), indent=2, allow_nan=False)
+        if path is not None:
+            with open(path, "w", encoding="utf-8") as fh:
+                fh.write(text + "\n")
+        return text
+
+
+def make_controller(name: str, scenario: Scenario) -> HoistController:
+    """Build a controller by name for a scenario.
+
+    Parameters
+    ----------
+    name : str
+        ``"static"``, ``"reactive"`` or ``"mpc"``.
+    scenario : Scenario
+        Its `Scenario.task` (and baseline tables / ``[controller]`` table) configure it.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown name or a bad ``[controller]`` table.
+    ControllerUnavailableError
+        If ``"mpc"`` is asked for and ``controller.mpc`` cannot be imported.
+    """
+    task = scenario.task()
+    if name == "static":
+        return StaticBaseline(task, scenario.static_baseline)
+    if name == "reactive":
+        return ReactiveBaseline(task, scenario.reactive_baseline)
+    if name == "mpc":
+        return _make_mpc(scenario)
+    raise ConfigError(f"controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
+
+
+def _make_mpc(scenario: Scenario) -> HoistController:
+    try:
+        from controller import mpc as mpc_mod  # noqa: PLC0415 - optional until it lands
+    except ImportError as exc:
+        raise ControllerUnavailableError(
+            "controller: 'mpc' is not available (controller/mpc.py could not be imported: "
+            f"{exc}); use --controller static or reactive"
+        ) from exc
+    factory = getattr(mpc_mod, "from_landing_task", None)
+    task = scenario.task()
+    if factory is not None:
+        return factory(task)  # type: ignore[no-any-return]
+    cls = getattr(mpc_mod, "LandingMPC", None)
+    if cls is None:
+        raise ControllerUnavailableError("controller: controller.mpc has no LandingMPC")
+    return _construct_mpc(cls, mpc_mod, task)
+
+
+def _construct_mpc(cls: Any, mod: Any, task: Any) -> HoistController:
+    """Adapt the scenario's task to ``LandingMPC``'s constructor (by parameter names)."""
+    sig = inspect.signature(cls)
+    available: dict[str, Any] = {
+        "ship": task.ship,
+        "task": task,
+        "landing_point_m": task.landing_point_m,
+        "x_m": task.x_m,
+        "y_m": task.y_m,
+        "surface_height_m": task.surface_height_m,
+        "container_mass_kg": task.container_mass_kg,
+        "container_height_m": task.container_height_m,
+        "water_level_m": task.water_level_m,
+        "roll_params": task.roll_params,
+        "hoist": task.hoist,
+        "max_speed_m_s": task.hoist.max_speed_m_s,
+        "max_accel_m_s2": task.hoist.max_accel_m_s2,
+        "control_period_s": task.control_period_s,
+        "dt_s": task.control_period_s,
+    }
+    kwargs: dict[str, Any] = {}
+    for pname, p in sig.parameters.items():
+        if pname in ("config", "cfg") and p.kind != p.VAR_KEYWORD:
+            kwargs[pname] = _mpc_config(mod, task)
+        elif pname in available:
+            kwargs[pname] = available[pname]
+        elif p.default is inspect.Parameter.empty and p.kind not in (
+            p.VAR_POSITIONAL,
+            p.VAR_KEYWORD,
+        ):
+            raise ControllerUnavailableError(
+                f"controller: LandingMPC needs {pname!r}, which the simulator cannot supply"
+            )
+    return cls(**kwargs)  # type: ignore[no-any-return]
+
+
+def _mpc_config(mod: Any, task: Any) -> Any:
+    raw = dict(task.controller_config)
+    for fn in ("config_from_dict", "load_config", "MPCConfig.from_dict"):
+        obj: Any = mod
+        for part in fn.split("."):
+            obj = getattr(obj, part, None)
+            if obj is None:
+                break
+        if obj is not None:
+            return obj(raw)
+    return raw
+
+
+def run(
+    scenario: Scenario,
+    controller: HoistController,
+    *,
+    controller_name: str | None = None,
+    params: PlantParams | None = None,
+) -> SimResult:
+    """Run one closed-loop landing.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (plant, sensors, timing).
+    controller : HoistController
+        Any controller; ``reset()`` is called first.
+    controller_name : str, optional
+        Name for the result (default: the controller's class name).
+    params : PlantParams, optional
+        Prebuilt plant parameters (default: `build_plant(scenario)`).
+
+    Returns
+    -------
+    SimResult
+
+    Raises
+    ------
+    SimulationError
+        If the plant leaves its valid range.
+    """
+    wall0 = time.perf_counter()
+    P = build_plant(scenario) if params is None else params
+    K = kernel(P)
+    sc = scenario
+    spc = sc.sim.steps_per_control
+    n_ticks = P.n_steps // spc
+    n = n_ticks * spc + 1
+    sensors = Sensors(sc.sensors, dt_s=P.dt_s, duration_s=sc.sim.duration_s, seed=sc.sim.seed)
+
+    rec: dict[str, list[float]] = {k: [0.0] * n for k in SERIES}
+    r_t, r_phi, r_p, r_s = rec["t_s"], rec["heel_rad"], rec["roll_rate_rad_s"], rec["heave_m"]
+    r_zc, r_vc, r_l, r_vh = (
+        rec["container_z_m"],
+        rec["container_v_m_s"],
+        rec["rope_length_m"],
+        rec["drum_speed_m_s"],
+    )
+    r_u, r_zd, r_vd, r_gap = rec["drive_ref_m_s"], rec["deck_z_m"], rec["deck_v_m_s"], rec["gap_m"]
+    r_rv, r_tr, r_fc = rec["rel_velocity_m_s"], rec["rope_force_n"], rec["contact_force_n"]
+    r_enc, r_sw = rec["encoder_position_m"], rec["swell_moment_n_m"]
+    forces, rk4, swell = K.forces, K.rk4, K.swell
+    dt = P.dt_s
+    enc_scale = 1.0 + P.container_mass_kg * G_M_S2 / P.rope_ea_n
+    enc_off = P.trolley_height_m - P.container_height_m
+
+    def record(k: int, x: list[float], ua: float) -> None:
+        zd, vd, gap, tr, fc = forces(*x)
+        r_t[k] = k * dt
+        r_phi[k], r_p[k], r_s[k], _, r_zc[k], r_vc[k], r_l[k], r_vh[k] = x
+        r_u[k] = ua
+        r_zd[k], r_vd[k], r_gap[k], r_tr[k], r_fc[k] = zd, vd, gap, tr, fc
+        r_rv[k] = x[5] - vd
+        r_enc[k] = enc_off - x[6] * enc_scale
+        r_sw[k] = swell(k)
+
+    st = initial_state(sc, P)
+    x = st.vector()
+    queue: deque[float] = deque(st.ref_queue)
+    record(0, x, 0.0)
+
+    tk: dict[str, list[Any]] = {
+        k: []
+        for k in (
+            "t_s",
+            "step",
+            "hoist_speed_ref_m_s",
+            "phase",
+            "status",
+            "fallback",
+            "step_time_s",
+            "solve_time_s",
+            "wall_time_s",
+            "gap_meas_m",
+        )
+    }
+    vmax, dv = P.max_speed_m_s, P.max_accel_m_s2 * sc.sim.control_period_s
+    violations = 0
+    u_prev = 0.0
+    controller.reset()
+    hist = {
+        "gap_m": r_gap,
+        "encoder_position_m": r_enc,
+        "drum_speed_m_s": r_vh,
+        "rope_force_n": r_tr,
+        "heel_rad": r_phi,
+    }
+    k = 0
+    for _ in range(n_ticks):
+        meas = sensors.measure(k, hist)
+        w0 = time.perf_counter()
+        cmd = controller.step(meas)
+        wall = time.perf_counter() - w0
+        u = float(cmd.hoist_speed_ref_m_s)
+        if not math.isfinite(u):
+            violations += 1
+            u = 0.0
+        if abs(u) > vmax * (1.0 + 1e-9) or abs(u - u_prev) > dv * (1.0 + 1e-6) + 1e-12:
+            violations += 1
+        u = min(max(u, -vmax), vmax)
+        u_prev = u
+        tk["t_s"].append(k * dt)
+        tk["step"].append(k)
+        tk["hoist_speed_ref_m_s"].append(u)
+        tk["phase"].append(int(cmd.phase))
+        tk["status"].append(int(cmd.status))
+        tk["fallback"].append(bool(cmd.fallback))
+        tk["step_time_s"].append(float(cmd.step_time_s) if cmd.step_time_s > 0 else wall)
+        tk["solve_time_s"].append(float(cmd.solve_time_s))
+        tk["wall_time_s"].append(wall)
+        tk["gap_meas_m"].append(meas.gap_m)
+        for _sub in range(spc):
+            if queue:
+                queue.append(u)
+                ua = queue.popleft()
+            else:
+                ua = u
+            x = rk4(x, k, ua)
+            k += 1
+            record(k, x, ua)
+
+    series = {key: _ro(np.asarray(v, dtype=float)) for key, v in rec.items()}
+    ticks = {
+        key: _ro(
+            np.asarray(
+                v,
+                dtype=(
+                    bool
+                    if key == "fallback"
+                    else int
+                    if key in ("step", "phase", "status")
+                    else float
+                ),
+            )
+        )
+        for key, v in tk.items()
+    }
+
+    m = sc.container.mass_kg
+    moment = -m * G_M_S2 * sc.container.y_m
+    phi_final = P.static_heel_rad(moment, condition=-1)
+    period = P.natural_period_s(phi_final, condition=-1)
+    metrics = compute_metrics(
+        t_s=series["t_s"],
+        gap_m=series["gap_m"],
+        rel_velocity_m_s=series["rel_velocity_m_s"],
+        rope_force_n=series["rope_force_n"],
+        contact_force_n=series["contact_force_n"],
+        heel_rad=series["heel_rad"],
+        tick_step=ticks["step"],
+        tick_phase=ticks["phase"],
+        tick_status=ticks["status"],
+        tick_fallback=ticks["fallback"],
+        step_time_s=ticks["step_time_s"],
+        solve_time_s=ticks["solve_time_s"],
+        container_mass_kg=m,
+        start_height_m=sc.container.start_height_m,
+        max_speed_m_s=sc.hoist.max_speed_m_s,
+        max_accel_m_s2=sc.hoist.max_accel_m_s2,
+        static_heel_final_rad=phi_final,
+        roll_period_s=period,
+        command_violations=violations,
+    )
+    info = MappingProxyType(
+        {
+            "roll_period_s": period,
+            "initial_static_heel_deg": math.degrees(P.static_heel_rad(0.0, condition=0)),
+            "significant_swell_roll_deg": (
+                math.degrees(P.swell.significant_roll_rad) if P.swell is not None else 0.0
+            ),
+            "first_phase_change_s": _first_phase_change(ticks),
+        }
+    )
+    return SimResult(
+        scenario=sc.name,
+        controller=controller_name or type(controller).__name__,
+        metrics=metrics,
+        series=MappingProxyType(series),
+        ticks=MappingProxyType(ticks),
+        dt_s=dt,
+        control_period_s=sc.sim.control_period_s,
+        wall_time_s=time.perf_counter() - wall0,
+        info=info,
+    )
+
+
+def _first_phase_change(ticks: Mapping[str, np.ndarray]) -> float:
+    idx = np.flatnonzero(ticks["phase"] != int(Phase.APPROACH))
+    return float(ticks["t_s"][idx[0]]) if idx.size else math.nan
+
+
+def _ro(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a

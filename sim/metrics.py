@@ -1,0 +1,244 @@
+"""Landing metrics (DESIGN.md "Metrics"): one implementation for sim, benchmarks and tests.
+
+Definitions (all from the plant's true signals, not the sensors):
+
+* **first contact**: the first plant step with gap <= 0 (gap = container bottom minus landing
+  surface); the contact instant and the velocities are interpolated linearly within that step.
+* **touchdown relative velocity**: container minus deck vertical velocity at first contact,
+  m/s (negative: closing).
+* **landing time**: scenario start to first contact; **time-optimal**: the descent of the start
+  height (container bottom above the landing surface at t = 0) from rest to rest under the
+  hoist's speed and acceleration limits (`time_optimal_descent_s`); their ratio.
+* **min gap**: the smallest true gap while the controller's phase was ``APPROACH`` (or, if it
+  never left it, before first contact); it is <= 0 exactly when contact came early.
+* **early contact**: first contact while the controller's last command was in ``APPROACH``.
+* **dropped load**: the rope force reaching zero while the container is more than 1 cm above the
+  landing surface (any time in the run).
+* **peak contact force**: largest contact force over the run, N.
+* **load transferred**: from the first step after first contact at which the rope force stays
+  <= 2 % of the container's weight until the end of the run.
+* **residual roll**: the largest ``|heel - heel_static|`` over one natural roll period (of the
+  plant, at the new static heel) starting when the load is transferred; ``heel_static`` is the
+  plant's static heel with the container's weight on the deck and every other load applied.
+  If the run ends earlier, the window is shorter (reported).
+* **step time** / **solve time**: ``Command.step_time_s`` / ``solve_time_s`` over the run:
+  median, p99, max, in microseconds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from controller.interface import Phase, Status
+from ship_model.constants import G_M_S2
+from ship_model.errors import require_range
+
+__all__ = [
+    "DROPPED_LOAD_GAP_M",
+    "TRANSFER_FORCE_FRACTION",
+    "Metrics",
+    "TimeStats",
+    "compute_metrics",
+    "time_optimal_descent_s",
+]
+
+#: Gap above which a slack rope counts as a dropped load, m.
+DROPPED_LOAD_GAP_M: float = 0.01
+#: Rope force, as a fraction of the container's weight, below which the load counts as on deck.
+TRANSFER_FORCE_FRACTION: float = 0.02
+
+
+def time_optimal_descent_s(height_m: float, max_speed_m_s: float, max_accel_m_s2: float) -> float:
+    """Shortest rest-to-rest descent of ``height_m`` under speed and acceleration limits, s.
+
+    Trapezoid profile ``h/v + v/a`` when ``h >= v**2/a`` (the top speed is reached), else the
+    triangle ``2*sqrt(h/a)``.
+    """
+    h = require_range("height_m", height_m, 0.0, None)
+    v = require_range("max_speed_m_s", max_speed_m_s, 0.0, None, low_inclusive=False)
+    a = require_range("max_accel_m_s2", max_accel_m_s2, 0.0, None, low_inclusive=False)
+    if h >= v * v / a:
+        return h / v + v / a
+    return 2.0 * math.sqrt(h / a)
+
+
+@dataclass(frozen=True)
+class TimeStats:
+    """Median, p99 and max of a set of durations, in microseconds (nan if empty)."""
+
+    median: float
+    p99: float
+    max: float
+    n: int
+
+    @classmethod
+    def from_seconds(cls, values_s: Sequence[float]) -> TimeStats:
+        a = np.asarray(values_s, dtype=float) * 1e6
+        if a.size == 0:
+            return cls(math.nan, math.nan, math.nan, 0)
+        return cls(float(np.median(a)), float(np.percentile(a, 99)), float(np.max(a)), int(a.size))
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """The metrics of one closed-loop run (see the module docstring)."""
+
+    landed: bool
+    touchdown_rel_velocity_m_s: float
+    landing_time_s: float
+    time_optimal_s: float
+    landing_time_ratio: float
+    min_gap_m: float
+    early_contact: bool
+    dropped_load: bool
+    peak_contact_force_n: float
+    transferred: bool
+    transfer_time_s: float
+    residual_roll_deg: float
+    residual_roll_window_s: float
+    static_heel_final_deg: float
+    step_time_us: TimeStats
+    solve_time_us: TimeStats
+    command_violations: int = 0
+    fallback_steps: int = 0
+    status_counts: dict[str, int] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict (nan -> None)."""
+        return _clean(asdict(self))
+
+
+def _clean(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, np.floating | np.integer | np.bool_):
+        return _clean(obj.item())
+    return obj
+
+
+def compute_metrics(
+    *,
+    t_s: np.ndarray,
+    gap_m: np.ndarray,
+    rel_velocity_m_s: np.ndarray,
+    rope_force_n: np.ndarray,
+    contact_force_n: np.ndarray,
+    heel_rad: np.ndarray,
+    tick_step: np.ndarray,
+    tick_phase: np.ndarray,
+    tick_status: np.ndarray,
+    tick_fallback: np.ndarray,
+    step_time_s: np.ndarray,
+    solve_time_s: np.ndarray,
+    container_mass_kg: float,
+    start_height_m: float,
+    max_speed_m_s: float,
+    max_accel_m_s2: float,
+    static_heel_final_rad: float,
+    roll_period_s: float,
+    command_violations: int = 0,
+) -> Metrics:
+    """Metrics from the plant's true series (per plant step) and the controller ticks.
+
+    Parameters
+    ----------
+    t_s, gap_m, rel_velocity_m_s, rope_force_n, contact_force_n, heel_rad : ndarray, shape (n,)
+        Plant series at every plant step.
+    tick_step : ndarray of int, shape (m,)
+        Plant step at which each controller command took effect.
+    tick_phase, tick_status, tick_fallback : ndarray, shape (m,)
+        The commands' phase, status and fallback flag.
+    step_time_s, solve_time_s : ndarray, shape (m,)
+        The commands' ``step_time_s`` and ``solve_time_s``.
+    container_mass_kg, start_height_m, max_speed_m_s, max_accel_m_s2 : float
+        For the transfer threshold and the time-optimal descent.
+    static_heel_final_rad, roll_period_s : float
+        The plant's final static heel (container on deck) and its roll period there.
+    """
+    t = np.asarray(t_s, dtype=float)
+    gap = np.asarray(gap_m, dtype=float)
+    relv = np.asarray(rel_velocity_m_s, dtype=float)
+    rope = np.asarray(rope_force_n, dtype=float)
+    fc = np.asarray(contact_force_n, dtype=float)
+    heel = np.asarray(heel_rad, dtype=float)
+    ticks = np.asarray(tick_step, dtype=int)
+    phases = np.asarray(tick_phase, dtype=int)
+
+    t_opt = time_optimal_descent_s(start_height_m, max_speed_m_s, max_accel_m_s2)
+    contact = np.flatnonzero(gap <= 0.0)
+    landed = contact.size > 0
+    if landed:
+        kc = int(contact[0])
+        if kc > 0 and gap[kc - 1] > gap[kc]:
+            f = gap[kc - 1] / (gap[kc - 1] - gap[kc])
+            t_land = float(t[kc - 1] + f * (t[kc] - t[kc - 1]))
+            v_td = float(relv[kc - 1] + f * (relv[kc] - relv[kc - 1]))
+        else:
+            t_land, v_td = float(t[kc]), float(relv[kc])
+    else:
+        kc = gap.size
+        t_land, v_td = math.nan, math.nan
+
+    # phase of the command in force at each plant step
+    def phase_at(k: int) -> int:
+        i = int(np.searchsorted(ticks, k, side="right")) - 1
+        return int(phases[i]) if i >= 0 else int(Phase.APPROACH)
+
+    early = landed and phase_at(kc) == int(Phase.APPROACH)
+    not_approach = np.flatnonzero(phases != int(Phase.APPROACH))
+    k_end_approach = int(ticks[not_approach[0]]) if not_approach.size else kc
+    k_end = min(k_end_approach, kc) if not early else kc + 1
+    min_gap = float(np.min(gap[: max(k_end, 1)]))
+
+    dropped = bool(np.any((rope <= 0.0) & (gap > DROPPED_LOAD_GAP_M)))
+    peak = float(np.max(fc)) if fc.size else 0.0
+
+    thresh = TRANSFER_FORCE_FRACTION * container_mass_kg * G_M_S2
+    transferred = False
+    t_tr = math.nan
+    resid = math.nan
+    window = 0.0
+    if landed:
+        above = np.flatnonzero(rope > thresh)
+        k_tr = int(above[-1]) + 1 if above.size else 0
+        k_tr = max(k_tr, kc)
+        if k_tr < t.size and rope[-1] <= thresh:
+            transferred = True
+            t_tr = float(t[k_tr])
+            t_stop = t_tr + roll_period_s
+            sel = (t >= t_tr) & (t <= t_stop)
+            resid = math.degrees(float(np.max(np.abs(heel[sel] - static_heel_final_rad))))
+            window = float(min(t_stop, t[-1]) - t_tr)
+
+    statuses = np.asarray(tick_status, dtype=int)
+    counts = {Status(s).name: int(np.sum(statuses == s)) for s in np.unique(statuses)}
+    return Metrics(
+        landed=bool(landed),
+        touchdown_rel_velocity_m_s=v_td,
+        landing_time_s=t_land,
+        time_optimal_s=t_opt,
+        landing_time_ratio=t_land / t_opt if landed and t_opt > 0 else math.nan,
+        min_gap_m=min_gap,
+        early_contact=bool(early),
+        dropped_load=dropped,
+        peak_contact_force_n=peak,
+        transferred=transferred,
+        transfer_time_s=t_tr,
+        residual_roll_deg=resid,
+        residual_roll_window_s=window,
+        static_heel_final_deg=math.degrees(static_heel_final_rad),
+        step_time_us=TimeStats.from_seconds(step_time_s),
+        solve_time_us=TimeStats.from_seconds(solve_time_s),
+        command_violations=int(command_violations),
+        fallback_steps=int(np.sum(np.asarray(tick_fallback, dtype=bool))),
+        status_counts=counts,
+    )

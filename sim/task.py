@@ -1,0 +1,128 @@
+"""What a hoist controller is told about the landing it must make (`LandingTask`).
+
+The task is the controller's *belief*: the ship as booked (no knowledge of the plant's
+``gm_factor`` etc. or of other gantries' future loads), the landing point, the container, the
+hoist's limits and the control period. The baselines and the MPC adapter are built from it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from ship_model.constants import G_M_S2
+from ship_model.errors import require_range
+from ship_model.roll import RollParams
+from ship_model.ship import Ship
+
+
+@dataclass(frozen=True)
+class HoistLimits:
+    """Hoist drive limits that every controller must respect and the plant enforces.
+
+    Parameters
+    ----------
+    max_speed_m_s : float
+        Largest hoist speed magnitude, m/s, in (0, 5].
+    max_accel_m_s2 : float
+        Largest hoist acceleration magnitude, m/s^2, in (0, 5].
+    """
+
+    max_speed_m_s: float = 1.5
+    max_accel_m_s2: float = 0.6
+
+    def __post_init__(self) -> None:
+        require_range("hoist.max_speed_m_s", self.max_speed_m_s, 0.0, 5.0, low_inclusive=False)
+        require_range("hoist.max_accel_m_s2", self.max_accel_m_s2, 0.0, 5.0, low_inclusive=False)
+
+
+@dataclass(frozen=True)
+class LandingTask:
+    """The landing as the controller knows it (SI; heights above the gantry's base level).
+
+    Parameters
+    ----------
+    ship : Ship
+        The ship in her booked loading condition (without the container being landed).
+    x_m, y_m : float
+        Landing point, ship axes (x from the AP, y to port), m.
+    surface_height_m : float
+        Landing surface height above the keel at the landing point, m.
+    container_mass_kg : float
+        Mass of the container being landed, kg.
+    container_height_m : float
+        Container height, m (the spreader holds its top; the gap is measured at its bottom).
+    start_height_m : float
+        Container bottom above the landing surface at the start, m.
+    water_level_m : float
+        Water surface above the gantry's base level, m (usually negative).
+    hoist : HoistLimits
+        Speed and acceleration limits of the hoist.
+    control_period_s : float
+        Controller period, s.
+    roll_params : RollParams
+        The nominal roll parameters (gyration radius or period, damping).
+    controller_config : Mapping[str, Any]
+        The scenario's ``[controller]`` table, unparsed (MPC keys).
+    """
+
+    ship: Ship
+    x_m: float
+    y_m: float
+    surface_height_m: float
+    container_mass_kg: float
+    container_height_m: float
+    start_height_m: float
+    water_level_m: float
+    hoist: HoistLimits
+    control_period_s: float
+    roll_params: RollParams = field(default_factory=RollParams)
+    controller_config: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        require_range(
+            "container.mass_t",
+            self.container_mass_kg / 1000.0,
+            0.0,
+            80.0,
+            low_inclusive=False,
+            unit="t",
+        )
+        require_range("sim.control_period_s", self.control_period_s, 0.0, 1.0, low_inclusive=False)
+        object.__setattr__(
+            self, "controller_config", MappingProxyType(dict(self.controller_config))
+        )
+
+    @property
+    def landing_point_m(self) -> np.ndarray:
+        """Ship-fixed landing point ``(x, y, z above keel)``, shape (3,), m."""
+        return np.array([self.x_m, self.y_m, self.surface_height_m])
+
+    @property
+    def container_moment_n_m(self) -> float:
+        """Heeling moment of the container resting on the landing point (upright), N*m."""
+        return -self.container_mass_kg * G_M_S2 * self.y_m
+
+    def deck_height_m(self, heel_rad: float, sinkage_m: float = 0.0) -> float:
+        """Landing surface height above the gantry's base level at a heel, m."""
+        return float(
+            self.ship.deck_elevation_m(
+                self.landing_point_m,
+                heel_rad,
+                water_level_m=self.water_level_m,
+                sinkage_m=sinkage_m,
+            )
+        )
+
+    def static_landing_height_m(self) -> float:
+        """Landing surface height once the container's weight is on board and roll has died out.
+
+        The static heel under the container's moment (with the ship's own list) and the
+        parallel sinkage under its weight; what the conventional method aims at.
+        """
+        heel = self.ship.static_heel_rad(self.container_moment_n_m)
+        return self.deck_height_m(heel, self.ship.sinkage_m(self.container_mass_kg))

@@ -1,0 +1,552 @@
+"""Configuration of the landing MPC: frozen dataclasses, validated on construction, TOML in/out.
+
+Every key has a default; a TOML file (or dict) only lists what it changes. Unknown keys and
+tables are rejected, wrong types and out-of-range values raise `ConfigError` naming the field
+(``section.key``), the value and the allowed range. Sweeps use `dataclasses.replace`::
+
+    cfg = MPCConfig.from_toml("tuning.toml")
+    fast = dataclasses.replace(cfg, hoist=dataclasses.replace(cfg.hoist, max_jerk_m_s3=3.0))
+
+Layout of the TOML file (all tables optional)::
+
+    dt_s = 0.1
+    horizon_steps = 50
+    backend = "osqp"          # or "daqp"
+    [hoist]       # HoistLimits
+    [weights]     # CostWeights
+    [landing]     # LandingParams
+    [estimator]   # EstimatorParams
+    [measurement] # MeasurementLimits
+    [solver]      # SolverSettings
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+from ship_model.errors import ConfigError, require_range
+
+__all__ = [
+    "BACKENDS",
+    "TERMINAL_COSTS",
+    "CostWeights",
+    "EstimatorParams",
+    "HoistLimits",
+    "LandingParams",
+    "MPCConfig",
+    "MeasurementLimits",
+    "SolverSettings",
+]
+
+#: QP backends selectable with ``MPCConfig.backend``.
+BACKENDS: tuple[str, ...] = ("osqp", "daqp")
+
+#: Terminal costs selectable with ``CostWeights.terminal_cost``.
+TERMINAL_COSTS: tuple[str, ...] = ("dare", "stage", "none")
+
+# (low, high, low_inclusive, high_inclusive, unit); None = unbounded on that side.
+_Range = tuple[float | None, float | None, bool, bool, str]
+
+
+def _validate(obj: Any, section: str, ranges: Mapping[str, _Range]) -> None:
+    """Check the numeric fields of a frozen dataclass ``obj`` against ``ranges`` (in place)."""
+    for f in dataclasses.fields(obj):
+        name = f"{section}.{f.name}" if section else f.name
+        value = getattr(obj, f.name)
+        if f.name not in ranges:
+            continue
+        low, high, low_inc, high_inc, unit = ranges[f.name]
+        if f.type in ("int", int):
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ConfigError(f"{name}: expected an integer, got {value!r}")
+            require_range(
+                name, value, low, high, low_inclusive=low_inc, high_inclusive=high_inc, unit=unit
+            )
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{name}: expected a real number, got {value!r}")
+        v = require_range(
+            name, value, low, high, low_inclusive=low_inc, high_inclusive=high_inc, unit=unit
+        )
+        object.__setattr__(obj, f.name, v)
+
+
+def _require_bool(name: str, value: Any) -> None:
+    if not isinstance(value, bool):
+        raise ConfigError(f"{name}: expected true or false, got {value!r}")
+
+
+def _require_choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
+    if not isinstance(value, str) or value not in allowed:
+        raise ConfigError(f"{name}: {value!r} is not one of the allowed values {list(allowed)}")
+
+
+def _from_mapping(cls: type, data: Any, section: str) -> Any:
+    """Build the dataclass ``cls`` from a mapping, rejecting unknown keys."""
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{section}: expected a table of keys, got {type(data).__name__}")
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ConfigError(f"{section}: unknown key(s) {unknown}; allowed keys: {sorted(names)}")
+    return cls(**dict(data))
+
+
+@dataclass(frozen=True)
+class HoistLimits:
+    """Hoist drive limits and dynamics (section ``[hoist]``).
+
+    Parameters
+    ----------
+    max_lowering_speed_m_s : float
+        Largest lowering speed of the loaded hoist (m/s, a magnitude), in (0, 10].
+    max_hoisting_speed_m_s : float
+        Largest hoisting speed of the loaded hoist (m/s), in (0, 10].
+    max_acceleration_m_s2 : float
+        Limit on the change of the speed reference per second (m/s^2), in (0, 10].
+    max_jerk_m_s3 : float
+        Limit on the change of that acceleration per second (m/s^3), in (0, 100].
+    drive_lag_s : float
+        Time constant of the drive's first-order lag from speed reference to speed (s), in
+        [0.001, 5].
+    """
+
+    max_lowering_speed_m_s: float = 1.5
+    max_hoisting_speed_m_s: float = 1.5
+    max_acceleration_m_s2: float = 0.8
+    max_jerk_m_s3: float = 2.0
+    drive_lag_s: float = 0.15
+
+    _RANGES: ClassVar[dict[str, _Range]] = {
+        "max_lowering_speed_m_s": (0.0, 10.0, False, True, "m/s"),
+        "max_hoisting_speed_m_s": (0.0, 10.0, False, True, "m/s"),
+        "max_acceleration_m_s2": (0.0, 10.0, False, True, "m/s^2"),
+        "max_jerk_m_s3": (0.0, 100.0, False, True, "m/s^3"),
+        "drive_lag_s": (0.001, 5.0, True, True, "s"),
+    }
+
+    def __post_init__(self) -> None:
+        _validate(self, "hoist", self._RANGES)
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """Weights of the MPC cost (section ``[weights]``).
+
+    The stage cost, summed over the horizon, is
+    ``dt*(w_g*(gap - gap_target)**2 + w_v*v_rel**2 + w_a*a**2 + w_j*j**2)`` with ``a`` and ``j``
+    the acceleration and jerk of the speed reference; slack ``s`` on a soft constraint costs
+    ``rho_1*s + rho_2*s**2`` per step (exact L1 penalty plus a small quadratic part that keeps
+    the Hessian positive definite for DAQP).
+
+    Parameters
+    ----------
+    gap_weight_1_m2 : float
+        ``w_g`` (1/m^2), in [0, 1e6].
+    relative_velocity_weight_s2_m2 : float
+        ``w_v`` (s^2/m^2) on the container-minus-deck vertical velocity, in [0, 1e6].
+    acceleration_weight_s4_m2 : float
+        ``w_a`` (s^4/m^2), in (0, 1e6] (positive: it makes the input Hessian definite).
+    jerk_weight_s6_m2 : float
+        ``w_j`` (s^6/m^2), in [0, 1e6].
+    slack_linear_weight : float
+        ``rho_1`` per metre (gap) or metre per second (envelope) of violation per step, in
+        [1, 1e8]. Must exceed the constraint's multiplier for the penalty to be exact.
+    slack_quadratic_weight : float
+        ``rho_2``, in (0, 1e8].
+    terminal_cost : str
+        ``"dare"`` (infinite-horizon LQ cost-to-go, see controller/README.md), ``"stage"`` (one
+        more stage weight) or ``"none"``.
+    """
+
+    gap_weight_1_m2: float = 1.0
+    relative_velocity_weight_s2_m2: float = 1.0
+    acceleration_weight_s4_m2: float = 1.0
+    jerk_weight_s6_m2: float = 0.05
+    slack_linear_weight: float = 1.0e3
+    slack_quadratic_weight: float = 1.0e2
+    terminal_cost: str = "dare"
+
+    _RANGES: ClassVar[dict[str, _Range]] = {
+        "gap_weight_1_m2": (0.0, 1e6, True, True, "1/m^2"),
+        "relative_velocity_weight_s2_m2": (0.0, 1e6, True, True, "s^2/m^2"),
+        "acceleration_weight_s4_m2": (0.0, 1e6, False, True, "s^4/m^2"),
+        "jerk_weight_s6_m2": (0.0, 1e6, True, True, "s^6/m^2"),
+        "slack_linear_weight": (1.0, 1e8, True, True, ""),
+        "slack_quadratic_weight": (0.0, 1e8, False, True, ""),
+    }
+
+    def __post_init__(self) -> None:
+        _validate(self, "weights", self._RANGES)
+        _require_choice("weights.terminal_cost", self.terminal_cost, TERMINAL_COSTS)
+
+
+@dataclass(frozen=True)
+class LandingParams:
+    """Landing targets, the approach envelope, touchdown detection, load transfer (``[landing]``).
+
+    Parameters
+    ----------
+    gap_target_m : float
+        Gap the cost pulls towards (m), in [-1, 0): slightly below zero so that the plan makes
+        contact instead of hovering (see controller/README.md).
+    touchdown_speed_m_s : float
+        ``v_touch`` (m/s), in (0, 0.5]: the approach envelope's closing speed at zero gap.
+    envelope_gain_1_s : float
+        ``k`` (1/s), in (0, 20]: the envelope is ``closing speed <= v_touch + k*gap``.
+    contact_gap_m : float
+        Measured gap at or below which contact is declared (m), in [0, 0.2].
+    liftoff_gap_m : float
+        Measured gap above which the container is back in the air after a touchdown (m), in
+        (contact_gap_m, 1].
+    touchdown_force_drop_fraction : float
+        Rope-force drop, as a fraction of the hanging force, that confirms contact, in (0, 0.5].
+    touchdown_confirm_s : float
+        Without a rope-force reading: time in contact that confirms the touchdown (s), in [0, 5].
+    touchdown_press_speed_m_s : float
+        Lowering speed relative to the deck while contact is being confirmed (m/s), in [0, 0.1].
+    rope_stiffness_n_m : float
+        Vertical stiffness of the hoist ropes with the container on the deck (N/m), in
+        [1e4, 1e10]; converts a rope-force rate into a pay-out speed.
+    force_gain_1_s : float
+        Proportional gain of the rope-force loop during load transfer (1/s), in [0, 50].
+    transfer_period_factor : float
+        Duration of the rope-force ramp as a multiple of the undamped roll period at the
+        loaded static heel, in [0, 10]; 1 (one period) leaves no residual free oscillation in
+        the linear model. 0 releases at once.
+    release_force_fraction : float
+        Rope force, as a fraction of the hanging force, below which the load counts as
+        transferred, in (0, 0.5].
+    """
+
+    gap_target_m: float = -0.05
+    touchdown_speed_m_s: float = 0.02
+    envelope_gain_1_s: float = 1.0
+    contact_gap_m: float = 0.01
+    liftoff_gap_m: float = 0.05
+    touchdown_force_drop_fraction: float = 0.05
+    touchdown_confirm_s: float = 0.3
+    touchdown_press_speed_m_s: float = 0.01
+    rope_stiffness_n_m: float = 1.0e7
+    force_gain_1_s: float = 2.0
+    transfer_period_factor: float = 1.0
+    release_force_fraction: float = 0.02
+
+    _RANGES: ClassVar[dict[str, _Range]] = {
+        "gap_target_m": (-1.0, 0.0, True, False, "m"),
+        "touchdown_speed_m_s": (0.0, 0.5, False, True, "m/s"),
+        "envelope_gain_1_s": (0.0, 20.0, False, True, "1/s"),
+        "contact_gap_m": (0.0, 0.2, True, True, "m"),
+        "liftoff_gap_m": (0.0, 1.0, False, True, "m"),
+        "touchdown_force_drop_fraction": (0.0, 0.5, False, True, ""),
+        "touchdown_confirm_s": (0.0, 5.0, True, True, "s"),
+        "touchdown_press_speed_m_s": (0.0, 0.1, True, True, "m/s"),
+        "rope_stiffness_n_m": (1e4, 1e10, True, True, "N/m"),
+        "force_gain_1_s": (0.0, 50.0, True, True, "1/s"),
+        "transfer_period_factor": (0.0, 10.0, True, True, ""),
+        "release_force_fraction": (0.0, 0.5, False, True, ""),
+    }
+
+    def __post_init__(self) -> None:
+        _validate(self, "landing", self._RANGES)
+        if not self.liftoff_gap_m > self.contact_gap_m:
+            raise ConfigError(
+                f"landing.liftoff_gap_m: {self.liftoff_gap_m:g} m must exceed "
+                f"landing.contact_gap_m = {self.contact_gap_m:g} m; allowed ({self.contact_gap_m:g}"
+                ", 1] m"
+            )
+
+
+@dataclass(frozen=True)
+class EstimatorParams:
+    """Kalman filter noise model and outlier gate (section ``[estimator]``).
+
+    Standard deviations of white measurement noise per sample, of the process noise as
+    intensities (per square root of a second), and of the initial estimate.
+
+    Parameters
+    ----------
+    gap_noise_m : float
+        Laser gap noise (m), in (0, 1].
+    hoist_position_noise_m : float
+        Encoder position noise (m), in (0, 1].
+    hoist_speed_noise_m_s : float
+        Encoder speed noise (m/s), in (0, 1].
+    heel_noise_rad : float
+        Inclinometer noise (rad), in (0, 0.1].
+    roll_acceleration_noise_rad_s2 : float
+        Unmodelled roll acceleration (waves, other cargo), rad/s^2/sqrt(Hz), in (0, 1].
+    disturbance_walk_rad : float
+        Random walk of the steady disturbance, expressed as the static heel it causes,
+        rad/sqrt(s), in (0, 1].
+    hoist_acceleration_noise_m_s2 : float
+        Unmodelled hoist acceleration, m/s^2/sqrt(Hz), in (0, 10].
+    initial_heel_std_rad, initial_roll_rate_std_rad_s, initial_disturbance_std_rad : float
+        Initial uncertainty of the roll states, in (0, 1].
+    innovation_gate_sigma : float
+        A measurement whose normalised innovation exceeds this many standard deviations is
+        rejected as an outlier, in [2, 1000].
+    max_rejected_steps : int
+        After this many consecutive rejections of the same sensor the filter accepts it again
+        with the covariance reset (a real change, not an outlier), in [1, 1000].
+    """
+
+    gap_noise_m: float = 0.005
+    hoist_position_noise_m: float = 0.002
+    hoist_speed_noise_m_s: float = 0.01
+    heel_noise_rad: float = 5.0e-4
+    roll_acceleration_noise_rad_s2: float = 2.0e-4
+    disturbance_walk_rad: float = 2.0e-4
+    hoist_acceleration_noise_m_s2: float = 0.2
+    initial_heel_std_rad: float = 0.03
+    initial_roll_rate_std_rad_s: float = 0.01
+    initial_disturbance_std_rad: float = 0.03
+    innovation_gate_sigma: float = 6.0
+    max_rejected_steps: int = 10
+
+    _RANGES: ClassVar[dict[str, _Range]] = {
+        "gap_noise_m": (0.0, 1.0, False, True, "m"),
+        "hoist_position_noise_m": (0.0, 1.0, False, True, "m"),
+        "hoist_speed_noise_m_s": (0.0, 1.0, False, True, "m/s"),
+        "heel_noise_rad": (0.0, 0.1, False, True, "rad"),
+        "roll_acceleration_noise_rad_s2": (0.0, 1.0, False, True, "rad/s^2"),
+        "disturbance_walk_rad": (0.0, 1.0, False, True, "rad"),
+        "hoist_acceleration_noise_m_s2": (0.0, 10.0, False, True, "m/s^2"),
+        "initial_heel_std_rad": (0.0, 1.0, False, True, "rad"),
+        "initial_roll_rate_std_rad_s": (0.0, 1.0, False, True, "rad/s"),
+        "initial_disturbance_std_rad": (0.0, 1.0, False, True, "rad"),
+        "innovation_gate_sigma": (2.0, 1000.0, True, True, ""),
+        "max_rejected_steps": (1, 1000, True, True, ""),
+    }
+
+    def __post_init__(self) -> None:
+        _validate(self, "estimator", self._RANGES)
+
+
+@dataclass(frozen=True)
+class MeasurementLimits:
+    """Plausibility limits on measurements and the timing rules (section ``[measurement]``).
+
+    A reading outside its range is treated as missing for this step (status
+    ``BAD_MEASUREMENT``), never clipped into range.
+
+    Parameters
+    ----------
+    gap_min_m, gap_max_m : float
+        Plausible laser gap (m); ``gap_min_m`` in [-1, 0], ``gap_max_m`` in (0, 1000].
+    hoist_position_min_m, hoist_position_max_m : float
+        Plausible container height above the gantry base (m), in [-1000, 1000], min < max.
+    max_abs_hoist_speed_m_s : float
+        Plausible encoder speed magnitude (m/s), in (0, 50].
+    max_abs_heel_rad : float
+        Plausible inclinometer reading magnitude (rad), in (0, 1.5].
+    max_rope_force_factor : float
+        Plausible rope force as a multiple of the container's weight, in (1, 100].
+    min_rope_force_n : float
+        Plausible lowest rope force reading (N), in [-1e7, 0].
+    timing_tolerance : float
+        Time-stamp steps outside ``[1 - tol, 1 + tol] * dt_s`` raise the ``TIMING`` flag, in
+        [0, 1).
+    stale_timeout_s : float
+        A time-stamp step longer than this re-initialises the estimator (s), in (0, 3600].
+    max_plan_hold_steps : int
+        How many steps a previous plan may be followed when a step cannot solve (bad time stamp,
+        solver failure) before the command decelerates to zero, in [0, 400].
+    """
+
+    gap_min_m: float = -0.2
+    gap_max_m: float = 100.0
+    hoist_position_min_m: float = -100.0
+    hoist_position_max_m: float = 200.0
+    max_abs_hoist_speed_m_s: float = 5.0
+    max_abs_heel_rad: float = 0.6
+    max_rope_force_factor: float = 4.0
+    min_rope_force_n: float = -1.0e5
+    timing_tolerance: float = 0.5
+    stale_timeout_s: float = 1.0
+    max_plan_hold_steps: int = 5
+
+    _RANGES: ClassVar[dict[str, _Range]] = {
+        "gap_min_m": (-1.0, 0.0, True, True, "m"),
+        "gap_max_m": (0.0, 1000.0, False, True, "m"),
+        "hoist_position_min_m": (-1000.0, 1000.0, True, True, "m"),
+        "hoist_position_max_m": (-1000.0, 1000.0, True, True, "m"),
+        "max_abs_hoist_speed_m_s": (0.0, 50.0, False, True, "m/s"),
+        "max_abs_heel_rad": (0.0, 1.5, False, True, "rad"),
+        "max_rope_force_factor": (1.0, 100.0, False, True, ""),
+        "min_rope_force_n": (-1e7, 0.0, True, True, "N"),
+        "timing_tolerance": (0.0, 1.0, True, False, ""),
+        "stale_timeout_s": (0.0, 3600.0, False, True, "s"),
+        "max_plan_hold_steps": (0, 400, True, True, ""),
+    }
+
+    def __post_init__(self) -> None:
+        _validate(self, "measurement", self._RANGES)
+        if not self.hoist_position_max_m > self.hoist_position_min_m:
+            raise ConfigError(
+                f"measurement.hoist_position_max_m: {self.hoist_position_max_m:g} m must exceed "
+                f"measurement.hoist_position_min_m = {self.hoist_position_min_m:g} m"
+            )
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """QP solver settings (section ``[solver]``).
+
+    Parameters
+    ----------
+    osqp_eps_abs, osqp_eps_rel : float
+        OSQP absolute and relative tolerances, in [1e-10, 1e-2].
+    osqp_max_iter : int
+        OSQP iteration limit, in [10, 100000].
+    osqp_polishing : bool
+        Polish OSQP's solution (an active-set refinement; gives exact active constraints).
+    osqp_rho : float
+        OSQP's initial ADMM step, in [1e-6, 1e6].
+    osqp_adaptive_rho_interval : int
+        Iterations between rho updates, in [1, 10000]; a fixed number keeps the solve
+        deterministic (OSQP's automatic choice depends on the measured setup time).
+    daqp_iter_limit : int
+        DAQP iteration limit, in [10, 100000].
+    daqp_primal_tol : float
+        DAQP primal feasibility tolerance, in [1e-12, 1e-3].
+    """
+
+    osqp_eps_abs: float = 1.0e-6
+    osqp_eps_rel: float = 1.0e-6
+    osqp_max_iter: int = 4000
+    osqp_polishing: bool = True
+    osqp_rho: float = 0.1
+    osqp_adaptive_rho_interval: int = 25
+    daqp_iter_limit: int = 2000
+    daqp_primal_tol: float = 1.0e-7
+
+    _RANGES: ClassVar[dict[str, _Range]] = {
+        "osqp_eps_abs": (1e-10, 1e-2, True, True, ""),
+        "osqp_eps_rel": (1e-10, 1e-2, True, True, ""),
+        "osqp_max_iter": (10, 100000, True, True, ""),
+        "osqp_rho": (1e-6, 1e6, True, True, ""),
+        "osqp_adaptive_rho_interval": (1, 10000, True, True, ""),
+        "daqp_iter_limit": (10, 100000, True, True, ""),
+        "daqp_primal_tol": (1e-12, 1e-3, True, True, ""),
+    }
+
+    def __post_init__(self) -> None:
+        _validate(self, "solver", self._RANGES)
+        _require_bool("solver.osqp_polishing", self.osqp_polishing)
+
+
+_SECTIONS: dict[str, type] = {
+    "hoist": HoistLimits,
+    "weights": CostWeights,
+    "landing": LandingParams,
+    "estimator": EstimatorParams,
+    "measurement": MeasurementLimits,
+    "solver": SolverSettings,
+}
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Everything the landing controller is configured with (frozen; see the module docstring).
+
+    Parameters
+    ----------
+    dt_s : float
+        Controller sample time (s), in [0.005, 2]; `LandingMPC.step` is called once per sample.
+    horizon_steps : int
+        Prediction horizon ``N`` (steps), in [10, 400].
+    backend : str
+        QP backend: ``"osqp"`` (sparse QP) or ``"daqp"`` (condensed QP).
+    hoist, weights, landing, estimator, measurement, solver
+        The sections (see their classes).
+    """
+
+    dt_s: float = 0.1
+    horizon_steps: int = 50
+    backend: str = "osqp"
+    hoist: HoistLimits = field(default_factory=HoistLimits)
+    weights: CostWeights = field(default_factory=CostWeights)
+    landing: LandingParams = field(default_factory=LandingParams)
+    estimator: EstimatorParams = field(default_factory=EstimatorParams)
+    measurement: MeasurementLimits = field(default_factory=MeasurementLimits)
+    solver: SolverSettings = field(default_factory=SolverSettings)
+
+    _RANGES: ClassVar[dict[str, _Range]] = {
+        "dt_s": (0.005, 2.0, True, True, "s"),
+        "horizon_steps": (10, 400, True, True, "steps"),
+    }
+
+    def __post_init__(self) -> None:
+        _validate(self, "", self._RANGES)
+        _require_choice("backend", self.backend, BACKENDS)
+        for name, cls in _SECTIONS.items():
+            value = getattr(self, name)
+            if not isinstance(value, cls):
+                raise ConfigError(f"{name}: expected a {cls.__name__}, got {type(value).__name__}")
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def horizon_s(self) -> float:
+        """Prediction horizon in seconds, ``dt_s * horizon_steps``."""
+        return self.dt_s * self.horizon_steps
+
+    # ------------------------------------------------------------------ I/O
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> MPCConfig:
+        """Build a config from a nested mapping (the TOML layout); missing keys take defaults.
+
+        Raises
+        ------
+        ConfigError
+            On an unknown key or table, a wrong type or a value out of range (naming it).
+        """
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"config: expected a table of keys, got {type(data).__name__}")
+        top = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - top)
+        if unknown:
+            raise ConfigError(f"config: unknown key(s) {unknown}; allowed keys: {sorted(top)}")
+        kwargs: dict[str, Any] = {}
+        for key, value in data.items():
+            if key in _SECTIONS:
+                kwargs[key] = _from_mapping(_SECTIONS[key], value, key)
+            else:
+                if isinstance(value, Mapping):
+                    raise ConfigError(f"{key}: expected a value, got a table")
+                kwargs[key] = value
+        return cls(**kwargs)
+
+    @classmethod
+    def from_toml(cls, path: str | os.PathLike[str]) -> MPCConfig:
+        """Load a config from a TOML file (see the module docstring for the layout).
+
+        Raises
+        ------
+        ConfigError
+            If the file cannot be read or parsed, or on any invalid key or value.
+        """
+        try:
+            with open(path, "rb") as fh:
+                data = tomllib.load(fh)
+        except OSError as exc:
+            raise ConfigError(f"config file {os.fspath(path)!r}: cannot be read: {exc}") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"config file {os.fspath(path)!r}: invalid TOML: {exc}") from exc
+        return cls.from_dict(data)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The config as a nested dict of plain values (the TOML layout; inverse of from_dict)."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name in _SECTIONS:
+                out[f.name] = {g.name: getattr(value, g.name) for g in dataclasses.fields(value)}
+            else:
+                out[f.name] = value
+        return out

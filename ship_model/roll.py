@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -353,6 +353,14 @@ class RollModel:
         excitation = (self._own_moment_n_m + u_mx) * casadi.cos(phi_m)
         xdot = casadi.vertcat(p_m, (excitation - damping - restoring) / inertia)
         self.ode = casadi.Function("roll_ode", [x_mx, u_mx], [xdot], ["x", "u"], ["xdot"])
+        logger.debug(
+            "RollModel(%s): I = %.4g kg*m^2, b1 = %.4g N*m*s, b2 = %.4g N*m*s^2, GZ on +-%.1f deg",
+            getattr(ship, "name", "?"),
+            inertia,
+            self.linear_damping_n_m_s,
+            self.quadratic_damping_n_m_s2,
+            math.degrees(self.heel_limit_rad),
+        )
         self.ode_jacobian = casadi.Function(
             "roll_ode_jacobian",
             [x_mx, u_mx],
@@ -525,7 +533,7 @@ class _MomentCallback(casadi.Callback):
     def get_n_out(self) -> int:
         return 1
 
-    def eval(self, arg: list) -> list:
+    def eval(self, arg: Sequence[casadi.DM]) -> list[float]:
         time_s = float(arg[0])
         try:
             value = float(self._fn(time_s))

@@ -24,7 +24,7 @@ from ship_model.roll import (
     roll_spectrum,
     spectral_peak_period_s,
 )
-from ship_model.ship import ship_from_dict
+from ship_model.ship import load_ship, ship_from_dict
 
 
 # ---------------------------------------------------------------------------- linear / ZOH
@@ -502,3 +502,23 @@ def test_roll_model_rejects_bad_arguments(fine_ship) -> None:
         model.linearize(math.radians(75.0))
     with pytest.raises(ConfigError, match="params"):
         RollModel(fine_ship, {"linear_damping_ratio": 0.1})  # type: ignore[arg-type]
+
+
+def test_b354_periods_agree_with_eq2_and_imo() -> None:
+    ship = load_ship("b354")
+    model = RollModel(ship)  # IMO radius c*B, 5 % damping
+    t_eq2 = ship.roll_period_s(ship.imo_gyration_radius_m)
+    assert model.natural_period_s() == pytest.approx(t_eq2, rel=1e-3)
+    assert ship.roll_period_imo_s() == pytest.approx(
+        t_eq2 * 2.0 / (2.0 * math.pi / math.sqrt(G_M_S2))
+    )
+    # Fig. 9: a 36 t container at 0.4 B applied suddenly; the spectral peak is the damped period
+    moment = 36_000.0 * G_M_S2 * 0.4 * ship.breadth_m
+    phi_s = ship.static_heel_rad(moment)
+    lin = model.linearize(phi_s)
+    t = np.arange(0.0, 300.0, 0.1)
+    heel, _ = model.simulate([ship.static_heel_rad(0.0), 0.0], t, moment)
+    damped = lin.natural_period_s / math.sqrt(1.0 - lin.damping_ratio**2)
+    assert spectral_peak_period_s(t, heel) == pytest.approx(damped, rel=2e-3)
+    assert heel[-1] == pytest.approx(phi_s, abs=1e-2 * phi_s)  # settles at the static heel
+    assert np.max(heel) < ship.dynamic_heel_rad(moment)  # damping takes some of the overshoot

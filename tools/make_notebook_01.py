@@ -269,6 +269,8 @@ def build() -> nbformat.NotebookNode:
     nb.cells = [
         new_markdown_cell(src) if kind == "md" else new_code_cell(src) for kind, src in CELLS
     ]
+    for i, cell in enumerate(nb.cells):  # stable ids: regenerating gives the same file
+        cell["id"] = f"cell-{i:02d}"
     nb.metadata["kernelspec"] = {
         "display_name": "Python 3",
         "language": "python",

@@ -32,7 +32,7 @@ from controller.interface import HoistController, Phase
 from ship_model.constants import G_M_S2
 from ship_model.errors import ConfigError, GantryMpcError
 from sim.baselines import ReactiveBaseline, StaticBaseline
-from sim.metrics import Metrics, compute_metrics
+from sim.metrics import Metrics, _clean, compute_metrics
 from sim.plant import PlantParams, build_plant, initial_state, kernel
 from sim.scenario import Scenario
 from sim.sensors import Sensors
@@ -111,12 +111,12 @@ class SimResult:
             "control_period_s": self.control_period_s,
             "wall_time_s": self.wall_time_s,
             **m,
-            "info": dict(self.info),
+            "info": _clean(dict(self.info)),
         }
         if series:
             every = max(1, int(round(series_every_s / self.dt_s)))
-            d["series"] = {k: v[::every].tolist() for k, v in self.series.items()}
-            d["ticks"] = {k: v.tolist() for k, v in self.ticks.items()}
+            d["series"] = {k: _clean(v[::every].tolist()) for k, v in self.series.items()}
+            d["ticks"] = {k: _clean(v.tolist()) for k, v in self.ticks.items()}
         return d
 
     def to_json(self, path: str | os.PathLike[str] | None = None, **kwargs: Any) -> str:

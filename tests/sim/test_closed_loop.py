@@ -1,0 +1,185 @@
+"""Closed loop with the baselines; swell wiring; determinism; the result's JSON."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from controller.interface import Measurement, Phase
+from ship_model.constants import G_M_S2
+from sim.baselines import ReactiveBaseline, StaticBaseline
+from sim.closed_loop import make_controller, run
+from sim.plant import build_plant, initial_state, transition
+
+
+@pytest.fixture(scope="module")
+def paper_runs():
+    from sim.scenario import load_scenario
+
+    sc = load_scenario("paper")
+    sc = sc.replace(sim=dataclasses.replace(sc.sim, duration_s=60.0))
+    return sc, {
+        c: run(sc, make_controller(c, sc), controller_name=c) for c in ("static", "reactive")
+    }
+
+
+@pytest.mark.parametrize("name", ["static", "reactive"])
+def test_baselines_land_the_paper_case_without_early_contact(paper_runs, name):
+    sc, runs = paper_runs
+    m = runs[name].metrics
+    assert m.landed and m.transferred
+    assert not m.early_contact and not m.dropped_load
+    assert m.command_violations == 0
+    assert m.min_gap_m > 0.0
+    assert m.landing_time_s > m.time_optimal_s
+    # creep-speed landings: between 2 cm/s and 0.25 m/s closing on the rolling deck
+    assert -0.25 < m.touchdown_rel_velocity_m_s < -0.02
+    # the weight is on the deck at the end: the plant rests at the static heel of the ship's
+    # own solver, and the contact holds the weight
+    assert m.static_heel_final_deg == pytest.approx(
+        math.degrees(sc.ship.static_heel_rad(-sc.container.mass_kg * G_M_S2 * sc.container.y_m)),
+        abs=1e-5,
+    )
+    f_end = runs[name].series["contact_force_n"][-1]
+    assert f_end == pytest.approx(sc.container.mass_kg * G_M_S2, rel=0.05)
+
+
+def test_static_baseline_lands_hard_on_the_rolling_ship(paper_runs):
+    _, runs = paper_runs
+    s, r = runs["static"].metrics, runs["reactive"].metrics
+    # creep speed 0.1 m/s plus the deck's motion: about 0.1 m/s (recorded in the report)
+    assert abs(s.touchdown_rel_velocity_m_s) > 0.08
+    # the conventional method spends long in its slow-down zone: more than 1.8x the optimum
+    assert s.landing_time_ratio > 1.8
+    assert r.landing_time_s < s.landing_time_s
+
+
+def test_phases_advance_in_order(paper_runs):
+    _, runs = paper_runs
+    for res in runs.values():
+        ph = res.ticks["phase"]
+        assert ph[0] == Phase.APPROACH and ph[-1] == Phase.RELEASED
+        assert np.all(np.diff(ph) >= 0)
+        assert res.ticks["t_s"].size == 1200  # 60 s / 0.05 s
+
+
+def test_run_is_deterministic_and_json_is_complete(make_scenario):
+    sc = make_scenario({"sim": {"duration_s": 6.0}})
+    a = run(sc, make_controller("reactive", sc))
+    b = run(sc, make_controller("reactive", sc))
+    for k in a.series:
+        np.testing.assert_array_equal(a.series[k], b.series[k])
+    np.testing.assert_array_equal(a.ticks["gap_meas_m"], b.ticks["gap_meas_m"])
+    d = json.loads(a.to_json(series=True, series_every_s=0.5))
+    for key in (
+        "touchdown_rel_velocity_m_s",
+        "landing_time_s",
+        "time_optimal_s",
+        "min_gap_m",
+        "early_contact",
+        "dropped_load",
+        "peak_contact_force_n",
+        "residual_roll_deg",
+        "step_time_us",
+    ):
+        assert key in d
+    assert set(d["step_time_us"]) >= {"median", "p99", "max"}
+    assert len(d["series"]["t_s"]) == 13  # 0, 0.5, ..., 6.0 s
+    assert d["landing_time_s"] is None  # 6 s is not enough to land
+
+
+def test_swell_drives_the_plant_as_the_linear_response(make_scenario):
+    sc = make_scenario(
+        {
+            "roll": {"initial_heel_deg": 0.0, "quadratic_damping_n_m_s2": 0.0},
+            "swell": {"enabled": True, "roll_amplitude_deg": 1.0, "peak_period_s": 12.0},
+            "sim": {"dt_s": 0.005, "control_period_s": 0.05, "duration_s": 60.0},
+        }
+    )
+    P = build_plant(sc)
+    comps = P.swell
+    assert comps is not None
+    assert math.degrees(comps.significant_roll_rad) == pytest.approx(1.0, rel=1e-12)
+    # the linear steady-state response to the same harmonics
+    c = P.restoring_slope_n_m_rad(0.0)
+    w, a, th = comps.omega_rad_s, comps.amplitude_n_m, comps.phase_rad
+    h = 1.0 / (c - P.inertia_kg_m2 * w**2 + 1j * P.linear_damping_n_m_s * w)
+    assert 2.0 * math.sqrt(float(np.sum(np.abs(a * h) ** 2)) / 2.0) == pytest.approx(
+        math.radians(1.0), rel=1e-9
+    )
+    t = np.arange(0, P.n_steps + 1) * P.dt_s
+    lin = np.real(np.exp(1j * (np.outer(t, w) + th)) @ (a * h))
+    lin_rate = np.real(np.exp(1j * th) @ (1j * w * a * h))
+    s = dataclasses.replace(
+        initial_state(sc, P), heel_rad=float(lin[0]), roll_rate_rad_s=float(lin_rate)
+    )
+    heel = [s.heel_rad]
+    for _ in range(P.n_steps):
+        s = transition(s, 0.0, P)
+        heel.append(s.heel_rad)
+    err = np.array(heel) - lin
+    assert np.sqrt(np.mean(err**2)) < 0.02 * np.sqrt(np.mean(lin**2))
+    # the half-step moment series is the components' sum
+    k = 1234
+    assert P.swell_half_step_n_m[2 * k] == pytest.approx(
+        float(comps.moment_n_m(np.array([k * P.dt_s]))[0]), rel=1e-9
+    )
+
+
+def test_swell_by_moment_amplitude(make_scenario):
+    sc = make_scenario({"swell": {"enabled": True, "moment_amplitude_n_m": 2.0e6}})
+    P = build_plant(sc)
+    assert P.swell.significant_moment_n_m == pytest.approx(2.0e6, rel=1e-12)
+    series = np.asarray(P.swell_half_step_n_m)
+    # significant amplitude 2*std over the 90 s record: near the target (irregular sea)
+    assert 2.0 * np.std(series) == pytest.approx(2.0e6, rel=0.35)
+
+
+def test_busy_ship_other_gantries_list_the_ship(make_scenario):
+    from sim.scenario import load_scenario
+
+    sc = load_scenario("busy_ship")
+    sc = sc.replace(sim=dataclasses.replace(sc.sim, duration_s=25.0))
+    res = run(sc, make_controller("reactive", sc))
+    heel = res.series["heel_rad"]
+    t = res.series["t_s"]
+    # the 40 t at -7 m (starboard) from t = 2 s lifts port: the heel swings positive first
+    after = (t > 3.0) & (t < 12.0)
+    loaded = sc.ship.add_mass(40e3, 35.0, -7.0, 14.8).static_heel_rad()
+    assert loaded > 0 and heel[after].max() > 1.5 * loaded
+    assert np.all(heel[t < 2.0] == 0.0)
+
+
+finite_or_not = st.one_of(
+    st.floats(min_value=-100, max_value=100),
+    st.just(math.nan),
+    st.just(math.inf),
+    st.floats(min_value=-1e6, max_value=1e6),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seq=st.lists(
+        st.tuples(finite_or_not, finite_or_not, finite_or_not, finite_or_not, finite_or_not),
+        min_size=1,
+        max_size=40,
+    )
+)
+def test_baseline_commands_stay_within_limits_for_any_measurements(paper, seq):
+    task = paper.task()
+    vmax, dv = task.hoist.max_speed_m_s, task.hoist.max_accel_m_s2 * task.control_period_s
+    for ctrl in (StaticBaseline(task), ReactiveBaseline(task)):
+        u_prev = 0.0
+        for i, (gap, pos, spd, force, heel) in enumerate(seq):
+            cmd = ctrl.step(Measurement(0.05 * i, gap, pos, spd, force, heel))
+            u = cmd.hoist_speed_ref_m_s
+            assert math.isfinite(u) and abs(u) <= vmax
+            assert abs(u - u_prev) <= dv * (1 + 1e-9)
+            u_prev = u

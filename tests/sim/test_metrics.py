@@ -1,0 +1,127 @@
+"""Metrics: the time-optimal closed form against brute force; metric definitions on known series."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controller.interface import Phase, Status
+from ship_model.constants import G_M_S2
+from sim.metrics import TimeStats, compute_metrics, time_optimal_descent_s
+
+
+def _brute_force_descent_s(h: float, v: float, a: float, dt: float) -> float:
+    """Discrete-time time-optimal descent: accelerate while the remaining height allows a stop."""
+    x, s, t = 0.0, 0.0, 0.0
+    while x < h:
+        # largest speed from which we can still stop within the remaining height
+        s_next = min(s + a * dt, v, math.sqrt(max(2.0 * a * (h - x), 0.0)))
+        if s_next <= 0.0:
+            s_next = min(a * dt, h - x) if h - x > 1e-12 else 0.0
+            if s_next == 0.0:
+                break
+        x += 0.5 * (s + s_next) * dt
+        s, t = s_next, t + dt
+    return t
+
+
+@pytest.mark.parametrize(
+    ("h", "v", "a"), [(15.0, 1.5, 0.6), (2.0, 1.5, 0.6), (3.75, 1.5, 0.6), (0.3, 0.5, 2.0)]
+)
+def test_time_optimal_closed_form_matches_brute_force(h, v, a):
+    exact = time_optimal_descent_s(h, v, a)
+    brute = _brute_force_descent_s(h, v, a, 1e-4)
+    assert brute == pytest.approx(exact, rel=2e-3)
+
+
+def test_time_optimal_regimes_join_continuously():
+    v, a = 1.5, 0.6
+    h = v * v / a
+    assert time_optimal_descent_s(h * (1 + 1e-12), v, a) == pytest.approx(
+        time_optimal_descent_s(h * (1 - 1e-12), v, a), rel=1e-9
+    )
+    assert time_optimal_descent_s(15.0, 1.5, 0.6) == pytest.approx(12.5)  # 15/1.5 + 1.5/0.6
+    assert time_optimal_descent_s(1.0, 10.0, 1.0) == pytest.approx(2.0)  # 2*sqrt(1/1)
+
+
+def _series(n=2001, dt=0.01):
+    t = np.arange(n) * dt
+    return t
+
+
+def _base_kwargs(t, gap, rope, heel, phases_at, mass=1000.0):
+    ticks = np.arange(0, t.size, 5)
+    return dict(
+        t_s=t,
+        gap_m=gap,
+        rel_velocity_m_s=np.where(gap > 0, -0.1, 0.0),
+        rope_force_n=rope,
+        contact_force_n=np.where(gap < 0, -gap * 1e6, 0.0),
+        heel_rad=heel,
+        tick_step=ticks,
+        tick_phase=np.array([phases_at(k) for k in ticks]),
+        tick_status=np.full(ticks.size, int(Status.OK)),
+        tick_fallback=np.zeros(ticks.size, dtype=bool),
+        step_time_s=np.linspace(1e-6, 100e-6, ticks.size),
+        solve_time_s=np.zeros(ticks.size),
+        container_mass_kg=mass,
+        start_height_m=1.0,
+        max_speed_m_s=1.0,
+        max_accel_m_s2=1.0,
+        static_heel_final_rad=0.01,
+        roll_period_s=5.0,
+    )
+
+
+def test_metrics_on_a_synthetic_landing():
+    t = _series()
+    w = 1000.0 * G_M_S2
+    # gap falls linearly at 0.1 m/s to touch at t = 10 s, then stays 1 mm compressed
+    gap = np.where(t < 10.0, 0.1 * (10.0 - t), -0.001)
+    rope = np.where(t < 10.0, w, np.where(t < 11.0, w * (11.0 - t), 0.0))
+    heel = np.where(t < 10.5, 0.0, 0.01 + 0.002 * np.sin(2 * np.pi * (t - 11.0) / 5.0))
+    kw = _base_kwargs(t, gap, rope, heel, lambda k: Phase.APPROACH if k < 500 else Phase.TOUCHDOWN)
+    m = compute_metrics(**kw)
+    assert m.landed and not m.early_contact and not m.dropped_load
+    assert m.landing_time_s == pytest.approx(10.0, abs=0.011)
+    # interpolated within the contact step between -0.1 (gap 0.001) and 0 (gap -0.001)
+    assert m.touchdown_rel_velocity_m_s == pytest.approx(-0.05, rel=0.01)
+    assert m.time_optimal_s == pytest.approx(2.0)
+    assert m.landing_time_ratio == pytest.approx(5.0, rel=0.01)
+    # the approach ends with the tick at step 500 (t = 5 s): last approach step 499
+    assert m.min_gap_m == pytest.approx(0.1 * (10.0 - 4.99), abs=1e-9)
+    assert m.transferred and m.transfer_time_s == pytest.approx(10.98, abs=0.03)
+    assert m.residual_roll_deg == pytest.approx(math.degrees(0.002), rel=0.01)
+    assert m.peak_contact_force_n == pytest.approx(1000.0)
+    assert m.step_time_us.max == pytest.approx(100.0)
+
+
+def test_early_contact_and_dropped_load_are_detected():
+    t = _series()
+    w = 1000.0 * G_M_S2
+    gap = np.where(t < 10.0, 0.1 * (10.0 - t), -0.001)
+    # slack rope at t in [5, 6) while the container is 0.4..0.5 m up: a dropped load
+    rope = np.where((t >= 5.0) & (t < 6.0), 0.0, np.where(t < 10.0, w, 0.0))
+    heel = np.zeros_like(t)
+    kw = _base_kwargs(t, gap, rope, heel, lambda k: Phase.APPROACH)
+    m = compute_metrics(**kw)
+    assert m.early_contact and m.dropped_load
+    assert m.min_gap_m <= 0.0
+
+
+def test_no_contact_gives_nan_times_and_no_transfer():
+    t = _series()
+    gap = np.full(t.size, 2.0)
+    kw = _base_kwargs(t, gap, np.full(t.size, 9810.0), np.zeros(t.size), lambda k: Phase.APPROACH)
+    m = compute_metrics(**kw)
+    assert not m.landed and math.isnan(m.landing_time_s) and not m.transferred
+    assert m.to_dict()["landing_time_s"] is None
+
+
+def test_time_stats():
+    s = TimeStats.from_seconds(np.arange(1, 101) * 1e-6)
+    assert s.median == pytest.approx(50.5) and s.max == pytest.approx(100.0) and s.n == 100
+    assert 99.0 <= s.p99 <= 100.0
+    assert math.isnan(TimeStats.from_seconds([]).median)

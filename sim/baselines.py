@@ -262,10 +262,11 @@ class StaticBaseline(_BaselineCore):
         #: Landing surface height the method aims at (above the gantry base), m.
         self.target_height_m: float = task.static_landing_height_m()
         self._a_brake = cfg.braking_accel_fraction * task.hoist.max_accel_m_s2
+        self._static_cfg = cfg
         super().__init__(task, cfg)
 
     def _desired(self, m: Measurement, gap_m: float) -> float:
-        cfg = self.config
+        cfg = self._static_cfg
         h = m.hoist_position_m - self.target_height_m - cfg.slowdown_height_m
         if h > 0.0 and self._phase == Phase.APPROACH:
             return -min(self._vmax, math.sqrt(self._creep**2 + 2.0 * self._a_brake * h))
@@ -285,10 +286,12 @@ class ReactiveBaseline(_BaselineCore):
     """
 
     def __init__(self, task: LandingTask, config: ReactiveBaselineConfig | None = None) -> None:
-        super().__init__(task, ReactiveBaselineConfig() if config is None else config)
+        cfg = ReactiveBaselineConfig() if config is None else config
+        self._reactive_cfg = cfg
+        super().__init__(task, cfg)
 
     def _desired(self, m: Measurement, gap_m: float) -> float:
-        cfg = self.config
+        cfg = self._reactive_cfg
         if not math.isfinite(gap_m):
             return 0.0  # no gap reading ever: hold (a safe stop, reported by the caller)
         if gap_m < cfg.creep_gap_m or self._phase == Phase.TOUCHDOWN:

@@ -157,7 +157,7 @@ def make_controller(name: str, scenario: Scenario) -> HoistController:
 
 def _make_mpc(scenario: Scenario) -> HoistController:
     try:
-        from controller import mpc as mpc_mod  # noqa: PLC0415 - optional until it lands
+        from controller import mpc as mpc_mod  # type: ignore[attr-defined]
     except ImportError as exc:
         raise ControllerUnavailableError(
             "controller: 'mpc' is not available (controller/mpc.py could not be imported: "

@@ -77,7 +77,7 @@ class TimeStats:
     n: int
 
     @classmethod
-    def from_seconds(cls, values_s: Sequence[float]) -> TimeStats:
+    def from_seconds(cls, values_s: Sequence[float] | np.ndarray) -> TimeStats:
         a = np.asarray(values_s, dtype=float) * 1e6
         if a.size == 0:
             return cls(math.nan, math.nan, math.nan, 0)

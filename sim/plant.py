@@ -512,8 +512,8 @@ def transition(state: PlantState, hoist_speed_ref_m_s: float, params: PlantParam
         queue = state.ref_queue[1:] + (u,)
     else:
         applied, queue = u, ()
-    x = kernel(params).rk4(state.vector(), state.step, applied)
-    return PlantState(state.step + 1, *x, ref_queue=queue)
+    phi, p, s, sd, zc, vc, rl, vh = kernel(params).rk4(state.vector(), state.step, applied)
+    return PlantState(state.step + 1, phi, p, s, sd, zc, vc, rl, vh, ref_queue=queue)
 
 
 def outputs(state: PlantState, params: PlantParams) -> PlantOutputs:

@@ -27,11 +27,11 @@ def plot_result(result: SimResult, path: str | os.PathLike[str] | None = None) -
     Container and deck height; gap; relative velocity; hoist speed command (and drum speed);
     heel; rope and contact force. Returns the figure; saves it to ``path`` if given (PNG etc.).
     """
-    import matplotlib  # noqa: PLC0415 - optional dependency, imported lazily
+    import matplotlib  # optional dependency, imported lazily
 
     if path is not None:
         matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    import matplotlib.pyplot as plt
 
     s, tk, m = result.series, result.ticks, result.metrics
     t = s["t_s"]

@@ -680,7 +680,7 @@ def scenario_from_dict(
     ct = _Table(doc, "container")
     mass_t = ct.num("mass_t", 36.0)
     container = ContainerConfig(
-        mass_kg=float(mass_t) * 1000.0,
+        mass_kg=float(mass_t) * 1000.0,  # type: ignore[arg-type]
         x_m=ct.num("x_m", 0.5 * ship.length_m),  # type: ignore[arg-type]
         y_m=ct.num("y_m", 0.0),  # type: ignore[arg-type]
         surface_height_m=ct.num("surface_height_m", ship.depth_m),  # type: ignore[arg-type]

@@ -112,8 +112,8 @@ def make_swell_components(
     h2 = 1.0 / ((stiffness_n_m_rad - inertia_kg_m2 * w**2) ** 2 + (damping_n_m_s * w) ** 2)
     roll_sig_unit = 2.0 * math.sqrt(float(np.sum(a**2 * h2)) / 2.0)
     moment_sig_unit = 2.0 * math.sqrt(float(np.sum(a**2)) / 2.0)
-    if significant_roll_rad is not None:
-        c = significant_roll_rad / roll_sig_unit
+    if significant_moment_n_m is None:
+        c = float(significant_roll_rad) / roll_sig_unit  # type: ignore[arg-type]
     else:
         c = float(significant_moment_n_m) / moment_sig_unit
     amp = a * c

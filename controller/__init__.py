@@ -1,5 +1,86 @@
-"""Runtime hoist-speed controller: landing a container on a rolling deck (controller/README.md)."""
+"""Runtime hoist-speed controller for landing a container on a rolling deck.
 
+See controller/README.md for the formulation.
+"""
+
+from controller.config import (
+    CostWeights,
+    EstimatorParams,
+    HoistLimits,
+    LandingParams,
+    MeasurementLimits,
+    MPCConfig,
+    SolverSettings,
+)
+from controller.estimator import KalmanFilter, Sensor
+from controller.interface import Command, HoistController, Measurement, Phase, Status, StepFlag
+from controller.mpc import (
+    LandingController,
+    LandingModel,
+    LandingMPC,
+    LandingSite,
+    from_landing_task,
+    landing_model_from_ship,
+)
+from controller.prediction import (
+    OperatingPoint,
+    PredictionModel,
+    RollLinearization,
+    build_prediction_model,
+    deck_slope_m_rad,
+    oscillator_roll_model,
+    zoh,
+)
+from controller.qp import (
+    DAQPBackend,
+    LandingQP,
+    OSQPBackend,
+    QPCost,
+    QPLimits,
+    QPResult,
+    QPStatus,
+    make_backend,
+)
 from ship_model.errors import ConfigError, GantryMpcError, SolverError
 
-__all__ = ["ConfigError", "GantryMpcError", "SolverError"]
+__all__ = [
+    "Command",
+    "ConfigError",
+    "CostWeights",
+    "DAQPBackend",
+    "EstimatorParams",
+    "GantryMpcError",
+    "HoistController",
+    "HoistLimits",
+    "KalmanFilter",
+    "LandingController",
+    "LandingMPC",
+    "LandingModel",
+    "LandingParams",
+    "LandingQP",
+    "LandingSite",
+    "MPCConfig",
+    "Measurement",
+    "MeasurementLimits",
+    "OSQPBackend",
+    "OperatingPoint",
+    "Phase",
+    "PredictionModel",
+    "QPCost",
+    "QPLimits",
+    "QPResult",
+    "QPStatus",
+    "RollLinearization",
+    "Sensor",
+    "SolverError",
+    "SolverSettings",
+    "Status",
+    "StepFlag",
+    "build_prediction_model",
+    "deck_slope_m_rad",
+    "from_landing_task",
+    "landing_model_from_ship",
+    "make_backend",
+    "oscillator_roll_model",
+    "zoh",
+]

@@ -168,8 +168,8 @@ class CostWeights:
     relative_velocity_weight_s2_m2: float = 1.0
     acceleration_weight_s4_m2: float = 1.0
     jerk_weight_s6_m2: float = 0.05
-    slack_linear_weight: float = 1.0e3
-    slack_quadratic_weight: float = 1.0e2
+    slack_linear_weight: float = 1.0e2
+    slack_quadratic_weight: float = 1.0e1
     terminal_cost: str = "dare"
 
     _RANGES: ClassVar[dict[str, _Range]] = {
@@ -415,16 +415,22 @@ class SolverSettings:
         DAQP iteration limit, in [10, 100000].
     daqp_primal_tol : float
         DAQP primal feasibility tolerance, in [1e-12, 1e-3].
+    constraint_margin_m_s : float
+        The hard limits on the speed reference, its change and the change of that change are
+        tightened by this much inside the QP (m/s), in [0, 0.01], so that a solution that is
+        only accurate to the solver's tolerance still meets the true limits (the command's
+        final guard then clips nothing). Same for both backends.
     """
 
-    osqp_eps_abs: float = 1.0e-6
-    osqp_eps_rel: float = 1.0e-6
+    osqp_eps_abs: float = 1.0e-5
+    osqp_eps_rel: float = 1.0e-5
     osqp_max_iter: int = 4000
     osqp_polishing: bool = True
     osqp_rho: float = 0.1
     osqp_adaptive_rho_interval: int = 25
     daqp_iter_limit: int = 2000
     daqp_primal_tol: float = 1.0e-7
+    constraint_margin_m_s: float = 1.0e-4
 
     _RANGES: ClassVar[dict[str, _Range]] = {
         "osqp_eps_abs": (1e-10, 1e-2, True, True, ""),
@@ -434,6 +440,7 @@ class SolverSettings:
         "osqp_adaptive_rho_interval": (1, 10000, True, True, ""),
         "daqp_iter_limit": (10, 100000, True, True, ""),
         "daqp_primal_tol": (1e-12, 1e-3, True, True, ""),
+        "constraint_margin_m_s": (0.0, 0.01, True, True, "m/s"),
     }
 
     def __post_init__(self) -> None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import IntEnum
+from enum import IntEnum, IntFlag
 from typing import Protocol
 
 
@@ -38,6 +38,59 @@ class Status(IntEnum):
     CONSTRAINT_SLACK = 5
     #: The gap sensor gave no reading this step; the estimator predicted through it.
     GAP_DROPOUT = 6
+    #: A reading failed the estimator's innovation gate and was ignored this step.
+    OUTLIER_REJECTED = 7
+    #: The command was clipped to the hoist's limits, or its jerk exceeded the limit (see flags).
+    COMMAND_LIMITED = 8
+
+
+class StepFlag(IntFlag):
+    """Everything noteworthy about one step (``Command.flags``); ``status`` is the worst of them.
+
+    Added by the landing MPC; other controllers may leave ``flags`` at 0.
+    """
+
+    NONE = 0
+    #: Measurement fields: non-finite, of a wrong type or out of their plausible range.
+    BAD_TIME = 1 << 0
+    BAD_GAP = 1 << 1
+    BAD_POSITION = 1 << 2
+    BAD_SPEED = 1 << 3
+    BAD_ROPE_FORCE = 1 << 4
+    BAD_HEEL = 1 << 5
+    #: The time stamp did not advance.
+    STALE_TIME = 1 << 6
+    #: The time stamp advanced by more than the tolerance away from ``dt_s``.
+    TIMING_JITTER = 1 << 7
+    #: The gap reading was missing (nan).
+    GAP_DROPOUT = 1 << 8
+    #: Innovation-gate rejections.
+    GAP_OUTLIER = 1 << 9
+    HOIST_OUTLIER = 1 << 10
+    HEEL_OUTLIER = 1 << 11
+    #: The estimator was (re)initialised this step.
+    ESTIMATOR_RESET = 1 << 12
+    #: No estimate yet (no valid encoder reading since reset()).
+    NOT_INITIALIZED = 1 << 13
+    SOLVER_INACCURATE = 1 << 14
+    SOLVER_FAILED = 1 << 15
+    #: The command follows the last good plan (a step that could not solve).
+    PLAN_HELD = 1 << 16
+    #: The command decelerates towards zero speed (no usable plan).
+    DECELERATING = 1 << 17
+    CONSTRAINT_SLACK = 1 << 18
+    SPEED_CLIPPED = 1 << 19
+    ACCEL_CLIPPED = 1 << 20
+    #: The change of acceleration exceeded the jerk limit (speed and acceleration still hold).
+    JERK_EXCEEDED = 1 << 21
+    #: The previous acceleration was not viable for the jerk limit; the QP started from less.
+    JERK_RELAXED = 1 << 22
+    #: Load transfer without a rope-force reading (feed-forward only).
+    ROPE_FORCE_MISSING = 1 << 23
+    #: The container left the deck again after touchdown; back to the approach.
+    LIFTOFF = 1 << 24
+    #: An unexpected internal error was caught; the command is the safe fallback.
+    INTERNAL_ERROR = 1 << 25
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,6 +129,8 @@ class Command:
 
     ``hoist_speed_ref_m_s`` is always finite and inside the hoist's speed limits, and its change
     from the previous command respects the acceleration limit, whatever the status.
+    ``slack_m`` is the largest soft-constraint violation of the plan (gap in m, or the approach
+    envelope's closing speed in m/s times one second); ``flags`` is a `StepFlag` bitmask.
     """
 
     hoist_speed_ref_m_s: float
@@ -86,6 +141,7 @@ class Command:
     step_time_s: float = 0.0
     iterations: int = 0
     slack_m: float = 0.0
+    flags: int = 0
 
 
 class HoistController(Protocol):

@@ -137,6 +137,9 @@ class QPLimits:
     def from_config(cls, cfg: MPCConfig) -> QPLimits:
         """The limits of ``cfg``: hoist limits, the landing envelope and the gap floor.
 
+        The hard limits are tightened by ``solver.constraint_margin_m_s`` (at most half of
+        each), so that a solution accurate to the solver's tolerance meets the true limits.
+
         The soft gap bound is ``-v_touch/kappa``, the depth at which the envelope itself stops
         any further (virtual) closing, not 0: a literal ``gap >= 0`` on every predicted sample
         forces the plan to arrive with zero relative speed (it must then ride the deck without
@@ -144,11 +147,14 @@ class QPLimits:
         time. See controller/README.md, "How contact happens".
         """
         h, lp = cfg.hoist, cfg.landing
+        margin = cfg.solver.constraint_margin_m_s
+        du = h.max_acceleration_m_s2 * cfg.dt_s
+        ddu = h.max_jerk_m_s3 * cfg.dt_s**2
         return cls(
-            speed_min_m_s=-h.max_lowering_speed_m_s,
-            speed_max_m_s=h.max_hoisting_speed_m_s,
-            du_max_m_s=h.max_acceleration_m_s2 * cfg.dt_s,
-            ddu_max_m_s=h.max_jerk_m_s3 * cfg.dt_s**2,
+            speed_min_m_s=-h.max_lowering_speed_m_s + margin,
+            speed_max_m_s=h.max_hoisting_speed_m_s - margin,
+            du_max_m_s=du - min(margin, 0.5 * du),
+            ddu_max_m_s=ddu - min(margin, 0.5 * ddu),
             gap_min_m=-lp.touchdown_speed_m_s / lp.envelope_gain_1_s,
             envelope_speed_m_s=lp.touchdown_speed_m_s,
             envelope_gain_1_s=lp.envelope_gain_1_s,

@@ -226,9 +226,10 @@ def test_condensed_problem_is_the_sparse_problem() -> None:
 def test_config_limits_are_mapped() -> None:
     cfg = dataclasses.replace(_cfg(), dt_s=0.05)
     lim = QPLimits.from_config(cfg)
-    assert lim.du_max_m_s == pytest.approx(cfg.hoist.max_acceleration_m_s2 * 0.05)
-    assert lim.ddu_max_m_s == pytest.approx(cfg.hoist.max_jerk_m_s3 * 0.05**2)
-    assert lim.speed_min_m_s == -cfg.hoist.max_lowering_speed_m_s
+    margin = cfg.solver.constraint_margin_m_s
+    assert lim.du_max_m_s == pytest.approx(cfg.hoist.max_acceleration_m_s2 * 0.05 - margin)
+    assert lim.ddu_max_m_s == pytest.approx(cfg.hoist.max_jerk_m_s3 * 0.05**2 - margin)
+    assert lim.speed_min_m_s == pytest.approx(-cfg.hoist.max_lowering_speed_m_s + margin)
     assert lim.gap_min_m == pytest.approx(
         -cfg.landing.touchdown_speed_m_s / cfg.landing.envelope_gain_1_s
     )

@@ -1,0 +1,184 @@
+"""LandingController in the controller's own linear closed loop: landing, phases, load transfer."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from controller.config import MPCConfig
+from controller.interface import Command, Measurement, Phase, Status, StepFlag
+from controller.mpc import LandingController, max_viable_change
+from ship_model.constants import G_M_S2
+
+
+def _run(
+    ctl: LandingController, plant, seconds_after_release: float = 20.0, corrupt=None
+) -> tuple[list[Command], float]:
+    cmds: list[Command] = []
+    t_rel = math.nan
+    for k in range(3000):
+        m = plant.measure()
+        if corrupt is not None:
+            m = corrupt(k, m)
+        cmd = ctl.step(m)
+        cmds.append(cmd)
+        if cmd.phase == Phase.RELEASED and math.isnan(t_rel):
+            t_rel = plant.t_s
+        if plant.t_s > t_rel + seconds_after_release:
+            break
+        plant.advance(cmd.hoist_speed_ref_m_s)
+    return cmds, t_rel
+
+
+def _time_optimal_descent_s(height_m: float, cfg: MPCConfig) -> float:
+    v, a = cfg.hoist.max_lowering_speed_m_s, cfg.hoist.max_acceleration_m_s2
+    return height_m / v + v / a if height_m > v * v / a else 2 * math.sqrt(height_m / a)
+
+
+@pytest.mark.parametrize("backend", ["osqp", "daqp"])
+def test_lands_softly_without_early_contact_and_releases(backend: str, lin) -> None:
+    cfg = MPCConfig(backend=backend)
+    ctl = LandingController(cfg, lin.model())
+    # rolling ship (deck +-0.18 m), an unknown steady moment, sensor noise
+    k_roll = 1.04e9 * (2 * math.pi / lin.PERIOD_S) ** 2
+    plant = lin.Plant(heel0_rad=0.02, steady_moment_n_m=0.003 * k_roll, seed=3)
+    cmds, t_rel = _run(ctl, plant)
+    assert math.isfinite(plant.contact_time_s)
+    assert abs(plant.contact_vrel_m_s) <= 0.03
+    # no early contact: the plant's first contact comes while the controller is landing
+    # (approach or touchdown, never later), and touchdown is declared within a tick of it
+    tick = int(plant.contact_time_s / cfg.dt_s)
+    assert all(c.phase in (Phase.APPROACH, Phase.TOUCHDOWN) for c in cmds[: tick + 1])
+    assert cmds[tick + 1].phase >= Phase.TOUCHDOWN
+    assert not any(c.flags & StepFlag.LIFTOFF for c in cmds)
+    assert math.isfinite(t_rel)
+    # reasonably fast: within 1.6x the time-optimal descent of the same height
+    assert plant.contact_time_s < 1.6 * _time_optimal_descent_s(plant.start_height_m, cfg)
+    phases = [c.phase for c in cmds]
+    assert phases == sorted(phases)  # APPROACH -> TOUCHDOWN -> LOAD_TRANSFER -> RELEASED
+    statuses = {c.status for c in cmds}
+    assert statuses <= {Status.OK, Status.SOLVER_INACCURATE}
+
+
+def test_load_transfer_over_one_period_leaves_little_residual_roll(lin) -> None:
+    """Calm ship: the only roll is what the landing causes. Ramp (1 period) vs sudden."""
+
+    def residual(factor: float) -> tuple[float, float]:
+        cfg = MPCConfig(backend="daqp")
+        cfg = dataclasses.replace(
+            cfg, landing=dataclasses.replace(cfg.landing, transfer_period_factor=factor)
+        )
+        ctl = LandingController(cfg, lin.model())
+        plant = lin.Plant(heel0_rad=0.0, seed=5)
+        cmds, t_rel = _run(ctl, plant, seconds_after_release=2 * lin.PERIOD_S)
+        i_rel = int(round(t_rel / (plant.dt_s / plant.substeps)))
+        heel_after = -lin.MASS_KG * G_M_S2 * lin.Y_M / plant.k_roll
+        tail = np.asarray(plant.heel_log[i_rel:])
+        # the weight ends on the deck and the rope never takes it back after release
+        w = np.asarray(plant.weight_log[i_rel:])
+        assert w.min() > 0.97 * lin.MASS_KG * G_M_S2
+        return float(np.max(np.abs(tail - heel_after))), heel_after
+
+    ramp, heel_after = residual(1.0)
+    sudden, _ = residual(0.0)
+    assert sudden > 0.5 * abs(heel_after)  # a sudden transfer rolls the ship by ~ the heel change
+    assert ramp < 0.15 * sudden
+    assert ramp < 0.002  # rad: under 2 cm of deck motion at the landing point
+
+
+def test_gap_dropouts_and_outliers_are_survived(lin) -> None:
+    rng = np.random.default_rng(11)
+
+    def corrupt(k: int, m: Measurement) -> Measurement:
+        u = rng.random()
+        if u < 0.3:
+            return dataclasses.replace(m, gap_m=math.nan)
+        if u < 0.35 and m.gap_m > 0.5:
+            return dataclasses.replace(m, gap_m=m.gap_m + rng.choice([-2.0, 3.0]))
+        return m
+
+    cfg = MPCConfig(backend="daqp")
+    ctl = LandingController(cfg, lin.model())
+    plant = lin.Plant(heel0_rad=0.015, seed=8)
+    cmds, t_rel = _run(ctl, plant, corrupt=corrupt)
+    assert abs(plant.contact_vrel_m_s) <= 0.03 and math.isfinite(t_rel)
+    tick = int(plant.contact_time_s / cfg.dt_s)
+    assert all(c.phase in (Phase.APPROACH, Phase.TOUCHDOWN) for c in cmds[: tick + 1])
+    seen = {c.status for c in cmds}
+    assert Status.GAP_DROPOUT in seen and Status.OUTLIER_REJECTED in seen
+    assert any(c.flags & StepFlag.GAP_OUTLIER for c in cmds)
+
+
+def test_relinearisation_mid_approach_keeps_landing(lin) -> None:
+    """Another gantry's load heels the ship mid-approach; the model is re-linearised."""
+    lm = lin.model()
+    cfg = MPCConfig(backend="osqp")
+    ctl = LandingController(cfg, lm)
+    plant = lin.Plant(heel0_rad=0.0, seed=2)
+    pattern = (ctl.qp.A.indices.copy(), ctl.qp.A.indptr.copy(), ctl.qp.P.indices.copy())
+    moment = -20000.0 * G_M_S2 * (-6.0)  # 20 t placed 6 m to starboard by another gantry
+    heel_new = moment / plant.k_roll
+    new_before = dataclasses.replace(
+        lm.before,
+        roll=dataclasses.replace(lm.before.roll, heel_rad=heel_new, moment_n_m=moment),
+        deck_height_m=lm.before.deck_height_m + lin.Y_M * math.sin(heel_new),
+        deck_slope_m_rad=lin.Y_M * math.cos(heel_new),
+    )
+    cmds = []
+    for k in range(400):
+        if k == 30:
+            plant.steady_moment_n_m = moment
+            ctl.set_operating_points(before=new_before)
+        cmd = ctl.step(plant.measure())
+        cmds.append(cmd)
+        if math.isfinite(plant.contact_time_s):
+            break
+        plant.advance(cmd.hoist_speed_ref_m_s)
+    assert np.array_equal(ctl.qp.A.indices, pattern[0])
+    assert np.array_equal(ctl.qp.A.indptr, pattern[1])
+    assert np.array_equal(ctl.qp.P.indices, pattern[2])
+    assert ctl.kf.model.op.heel_rad == pytest.approx(heel_new)
+    assert abs(plant.contact_vrel_m_s) <= 0.03
+
+
+def test_reset_makes_runs_repeat_exactly(lin) -> None:
+    cfg = MPCConfig(backend="osqp")
+    ctl = LandingController(cfg, lin.model())
+    plant = lin.Plant(seed=4)
+    meas = []
+    for _ in range(60):
+        m = plant.measure()
+        meas.append(m)
+        plant.advance(ctl.step(m).hoist_speed_ref_m_s)
+    ctl.reset()
+    first = [ctl.step(m).hoist_speed_ref_m_s for m in meas]
+    ctl.reset()
+    second = [ctl.step(m).hoist_speed_ref_m_s for m in meas]
+    assert first == second
+
+
+def test_touchdown_returns_to_approach_on_liftoff(lin) -> None:
+    cfg = MPCConfig(backend="daqp")
+    ctl = LandingController(cfg, lin.model())
+    w = lin.MASS_KG * G_M_S2
+    t = 0.0
+    for gap in np.linspace(0.3, 0.02, 30):
+        ctl.step(Measurement(t, gap, 10.0 + gap, -0.05, w))
+        t += cfg.dt_s
+    cmd = ctl.step(Measurement(t, 0.005, 10.005, -0.02, w))
+    assert cmd.phase == Phase.TOUCHDOWN
+    cmd = ctl.step(Measurement(t + 0.1, 0.2, 10.2, 0.0, w))  # the deck fell away
+    assert cmd.phase == Phase.APPROACH and cmd.flags & StepFlag.LIFTOFF
+
+
+def test_max_viable_change_closed_form() -> None:
+    j = 0.02
+    for margin in (0.0, 0.005, 0.02, 0.0199999, 0.05, 0.2, 1.0):
+        u = max_viable_change(margin, j)
+        added = u + sum(max(u - i * j, 0.0) for i in range(1, 200))
+        assert added == pytest.approx(margin, abs=1e-12)
+        u2 = u + 1e-6
+        assert u2 + sum(max(u2 - i * j, 0.0) for i in range(1, 200)) > margin

@@ -104,6 +104,10 @@ def _simulate(args: argparse.Namespace) -> int:
         ("peak contact force", _fmt(m.peak_contact_force_n / 1e3, ".1f", "kN")),
         ("load transferred at", _fmt(m.transfer_time_s, ".2f", "s")),
         (
+            "rope force after transfer, max",
+            _fmt(m.rope_force_after_transfer_max_n / 1e3, ".1f", "kN"),
+        ),
+        (
             "residual roll",
             f"{_fmt(m.residual_roll_deg, '.3f', 'deg')} about "
             f"{m.static_heel_final_deg:+.3f} deg (window {m.residual_roll_window_s:.1f} s)",

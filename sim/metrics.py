@@ -15,8 +15,9 @@ Definitions (all from the plant's true signals, not the sensors):
 * **dropped load**: the rope force reaching zero while the container is more than 1 cm above the
   landing surface (any time in the run).
 * **peak contact force**: largest contact force over the run, N.
-* **load transferred**: from the first step after first contact at which the rope force stays
-  <= 2 % of the container's weight until the end of the run.
+* **load transferred**: at the first step after first contact at which the rope force is
+  <= 2 % of the container's weight; the largest rope force after that instant is reported too
+  (re-tension by a rolling deck; a real re-lift shows as a gap and in ``dropped_load``).
 * **residual roll**: the largest ``|heel - heel_static|`` over one natural roll period (of the
   plant, at the new static heel) starting when the load is transferred; ``heel_static`` is the
   plant's static heel with the container's weight on the deck and every other load applied.
@@ -99,6 +100,7 @@ class Metrics:
     peak_contact_force_n: float
     transferred: bool
     transfer_time_s: float
+    rope_force_after_transfer_max_n: float
     residual_roll_deg: float
     residual_roll_window_s: float
     static_heel_final_deg: float
@@ -205,15 +207,16 @@ def compute_metrics(
     thresh = TRANSFER_FORCE_FRACTION * container_mass_kg * G_M_S2
     transferred = False
     t_tr = math.nan
+    retension = math.nan
     resid = math.nan
     window = 0.0
     if landed:
-        above = np.flatnonzero(rope > thresh)
-        k_tr = int(above[-1]) + 1 if above.size else 0
-        k_tr = max(k_tr, kc)
-        if k_tr < t.size and rope[-1] <= thresh:
+        below = np.flatnonzero(rope[kc:] <= thresh)
+        if below.size:
+            k_tr = kc + int(below[0])
             transferred = True
             t_tr = float(t[k_tr])
+            retension = float(np.max(rope[k_tr:]))
             t_stop = t_tr + roll_period_s
             sel = (t >= t_tr) & (t <= t_stop)
             resid = math.degrees(float(np.max(np.abs(heel[sel] - static_heel_final_rad))))
@@ -233,6 +236,7 @@ def compute_metrics(
         peak_contact_force_n=peak,
         transferred=transferred,
         transfer_time_s=t_tr,
+        rope_force_after_transfer_max_n=retension,
         residual_roll_deg=resid,
         residual_roll_window_s=window,
         static_heel_final_deg=math.degrees(static_heel_final_rad),

@@ -122,6 +122,9 @@ class PlantParams:
     n_steps: int
     swell_half_step_n_m: tuple[float, ...] | None = None
     swell: SwellComponents | None = None
+    #: Added to the initial heel and rate (the swell's steady state at t = 0 if asked for).
+    initial_heel_offset_rad: float = 0.0
+    initial_rate_offset_rad_s: float = 0.0
 
     # ------------------------------------------------------------------ static helpers
     def restoring_n_m_at(self, heel_rad: float, condition: int = -1) -> float:
@@ -276,6 +279,7 @@ def build_plant(scenario: Scenario) -> PlantParams:
 
     swell_series = None
     comps = None
+    offsets = (0.0, 0.0)
     if sc.swell.enabled:
         phi_s = float(ship.static_heel_rad(0.0))
         # the plant's linear restoring slope at the booked static heel
@@ -301,6 +305,8 @@ def build_plant(scenario: Scenario) -> PlantParams:
         )
         t_half = np.arange(2 * n_steps + 3) * (0.5 * dt)
         swell_series = tuple(float(v) for v in comps.moment_n_m(t_half))
+        if sc.swell.steady_start:
+            offsets = comps.steady_response(0.0)
 
     return PlantParams(
         dt_s=dt,
@@ -335,21 +341,26 @@ def build_plant(scenario: Scenario) -> PlantParams:
         n_steps=n_steps,
         swell_half_step_n_m=swell_series,
         swell=comps,
+        initial_heel_offset_rad=offsets[0],
+        initial_rate_offset_rad_s=offsets[1],
     )
 
 
 def initial_state(scenario: Scenario, params: PlantParams) -> PlantState:
-    """Start: ship at the scenario's heel and rate, upright-draft heave at rest, the container
-    hanging at rest ``start_height_m`` above the landing surface with the rope statically
-    stretched, drive at rest."""
+    """The state at t = 0.
+
+    The ship at the scenario's heel and rate (plus the swell's linear steady state if asked for),
+    heave at rest at the booked draft; the container hanging at rest ``start_height_m`` above
+    the landing surface with the rope statically stretched; the drive at rest.
+    """
     sc = scenario
     z0 = sc.initial_deck_height_m() + sc.container.start_height_m
     w = params.container_mass_kg * G_M_S2
     l0 = (params.trolley_height_m - z0 - params.container_height_m) / (1.0 + w / params.rope_ea_n)
     return PlantState(
         step=0,
-        heel_rad=sc.initial_heel_rad,
-        roll_rate_rad_s=sc.roll.initial_rate_rad_s,
+        heel_rad=sc.initial_heel_rad + params.initial_heel_offset_rad,
+        roll_rate_rad_s=sc.roll.initial_rate_rad_s + params.initial_rate_offset_rad_s,
         heave_m=0.0,
         heave_rate_m_s=0.0,
         container_z_m=z0,

@@ -25,7 +25,8 @@ bad value raises `ConfigError` naming it (``"container.mass_t: -3 t is outside t
     plant's *linear* response, default 0.5) or ``moment_amplitude_n_m`` (significant amplitude
     of the moment itself), ``peak_period_s`` (14), ``gamma`` (3.3), ``n_components`` (128),
     ``min_frequency_factor`` / ``max_frequency_factor`` (0.5 / 3, band in units of the peak
-    frequency), ``seed_offset`` (1). See `sim.swell`.
+    frequency), ``seed_offset`` (1), ``steady_start`` (true: the ship starts in the swell's
+    linear steady-state roll). See `sim.swell`.
 ``[[gantry]]``
     Other gantries' loads: ``time_s``, ``mass_t`` (negative: discharge), ``x_m``, ``y_m``,
     ``z_m`` (centre of gravity above the keel), ``ramp_s`` (1: the load passes over linearly).
@@ -175,6 +176,9 @@ class SwellConfig:
         Frequency band in units of the peak frequency, (0, 1) and (1, 10].
     seed_offset : int
         Added to the scenario seed for the swell's random phases, >= 0.
+    steady_start : bool
+        Start the ship in the swell's linear steady-state roll (added to ``[roll]``'s initial
+        heel and rate) instead of at rest, so that the landing meets the developed sea state.
     """
 
     enabled: bool = False
@@ -186,6 +190,7 @@ class SwellConfig:
     min_frequency_factor: float = 0.5
     max_frequency_factor: float = 3.0
     seed_offset: int = 1
+    steady_start: bool = True
 
     def __post_init__(self) -> None:
         if self.roll_amplitude_rad is not None and self.moment_amplitude_n_m is not None:
@@ -726,6 +731,7 @@ def scenario_from_dict(
         min_frequency_factor=sw.num("min_frequency_factor", 0.5),  # type: ignore[arg-type]
         max_frequency_factor=sw.num("max_frequency_factor", 3.0),  # type: ignore[arg-type]
         seed_offset=sw.integer("seed_offset", 1),
+        steady_start=sw.boolean("steady_start", True),
     )
     sw.finish()
 

@@ -57,6 +57,8 @@ class SwellComponents:
         ``2*sqrt(sum a**2/2)``.
     significant_roll_rad : float
         Significant roll amplitude of the linear response used for the scaling, rad.
+    response_rad : ndarray of complex, shape (n,)
+        ``a_i*H(w_i)``: the linear steady-state roll response per component, rad.
     """
 
     amplitude_n_m: np.ndarray
@@ -64,6 +66,12 @@ class SwellComponents:
     phase_rad: np.ndarray
     significant_moment_n_m: float
     significant_roll_rad: float
+    response_rad: np.ndarray
+
+    def steady_response(self, t_s: float) -> tuple[float, float]:
+        """Heel deviation (rad) and rate (rad/s) of the linear steady-state response at ``t_s``."""
+        e = np.exp(1j * (self.omega_rad_s * t_s + self.phase_rad)) * self.response_rad
+        return float(np.real(np.sum(e))), float(np.real(np.sum(1j * self.omega_rad_s * e)))
 
     def moment_n_m(self, t_s: np.ndarray | float, *, chunk: int = 8192) -> np.ndarray:
         """``M(t)`` (N*m) at the times ``t_s`` (any 1-D array or scalar)."""
@@ -109,7 +117,8 @@ def make_swell_components(
     w = edges[:-1] + rng.uniform(0.0, 1.0, n_components) * dw
     theta = rng.uniform(0.0, 2.0 * math.pi, n_components)
     a = np.sqrt(2.0 * jonswap_shape(w, peak_period_s, gamma) * dw)
-    h2 = 1.0 / ((stiffness_n_m_rad - inertia_kg_m2 * w**2) ** 2 + (damping_n_m_s * w) ** 2)
+    h = 1.0 / (stiffness_n_m_rad - inertia_kg_m2 * w**2 + 1j * damping_n_m_s * w)
+    h2 = np.abs(h) ** 2
     roll_sig_unit = 2.0 * math.sqrt(float(np.sum(a**2 * h2)) / 2.0)
     moment_sig_unit = 2.0 * math.sqrt(float(np.sum(a**2)) / 2.0)
     if significant_moment_n_m is None:
@@ -117,7 +126,8 @@ def make_swell_components(
     else:
         c = float(significant_moment_n_m) / moment_sig_unit
     amp = a * c
-    for arr in (amp, w, theta):
+    resp = amp * h
+    for arr in (amp, w, theta, resp):
         arr.setflags(write=False)
     return SwellComponents(
         amplitude_n_m=amp,
@@ -125,4 +135,5 @@ def make_swell_components(
         phase_rad=theta,
         significant_moment_n_m=moment_sig_unit * c,
         significant_roll_rad=roll_sig_unit * c,
+        response_rad=resp,
     )

@@ -116,9 +116,10 @@ def test_swell_drives_the_plant_as_the_linear_response(make_scenario):
     t = np.arange(0, P.n_steps + 1) * P.dt_s
     lin = np.real(np.exp(1j * (np.outer(t, w) + th)) @ (a * h))
     lin_rate = np.real(np.exp(1j * th) @ (1j * w * a * h))
-    s = dataclasses.replace(
-        initial_state(sc, P), heel_rad=float(lin[0]), roll_rate_rad_s=float(lin_rate)
-    )
+    # steady_start (the default) starts the plant in that steady state
+    s = initial_state(sc, P)
+    assert s.heel_rad == pytest.approx(float(lin[0]), rel=1e-9, abs=1e-15)
+    assert s.roll_rate_rad_s == pytest.approx(float(lin_rate), rel=1e-9, abs=1e-15)
     heel = [s.heel_rad]
     for _ in range(P.n_steps):
         s = transition(s, 0.0, P)
@@ -183,3 +184,18 @@ def test_baseline_commands_stay_within_limits_for_any_measurements(paper, seq):
             assert math.isfinite(u) and abs(u) <= vmax
             assert abs(u - u_prev) <= dv * (1 + 1e-9)
             u_prev = u
+
+
+def test_mpc_lands_the_paper_case_softer_than_the_baselines(paper_runs):
+    pytest.importorskip("controller.mpc")
+    sc, runs = paper_runs
+    res = run(sc, make_controller("mpc", sc), controller_name="mpc")
+    m = res.metrics
+    assert m.landed and not m.early_contact and not m.dropped_load
+    assert m.command_violations == 0
+    for name in ("static", "reactive"):
+        assert abs(m.touchdown_rel_velocity_m_s) < 0.5 * abs(
+            runs[name].metrics.touchdown_rel_velocity_m_s
+        )
+    assert m.landing_time_s < runs["static"].metrics.landing_time_s
+    assert m.step_time_us.n == res.ticks["t_s"].size

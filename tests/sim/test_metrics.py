@@ -93,6 +93,7 @@ def test_metrics_on_a_synthetic_landing():
     # the approach ends with the tick at step 500 (t = 5 s): last approach step 499
     assert m.min_gap_m == pytest.approx(0.1 * (10.0 - 4.99), abs=1e-9)
     assert m.transferred and m.transfer_time_s == pytest.approx(10.98, abs=0.03)
+    assert m.rope_force_after_transfer_max_n <= 0.02 * w + 1e-9
     assert m.residual_roll_deg == pytest.approx(math.degrees(0.002), rel=0.01)
     assert m.peak_contact_force_n == pytest.approx(1000.0)
     assert m.step_time_us.max == pytest.approx(100.0)

@@ -47,6 +47,7 @@ def test_defaults_fill_every_key(paper):
         ({"roll": {"initial_heel_deg": 45.0}}, "roll.initial_heel_deg"),
         ({"swell": {"enabled": 1}}, "swell.enabled: expected true or false"),
         ({"swell": {"peak_period_s": 1.0}}, "swell.peak_period_s"),
+        ({"swell": {"steady_start": "yes"}}, "swell.steady_start: expected true or false"),
         ({"swell": {"roll_amplitude_deg": 1.0, "moment_amplitude_n_m": 1e6}}, "give at most one"),
         ({"plant": {"gm_factor": 0.0}}, "plant.gm_factor"),
         ({"plant": {"rope_stiffness": 1.0}}, "plant.rope_stiffness: unknown key"),

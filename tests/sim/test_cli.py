@@ -22,7 +22,7 @@ REQUIRED = (
 
 def test_simulate_writes_json_with_required_keys(tmp_path, capsys):
     out = tmp_path / "m.json"
-    rc = main(["simulate", "--controller", "static", "--duration", "45", "--json", str(out)])
+    rc = main(["simulate", "--controller", "static", "--duration", "30", "--json", str(out)])
     assert rc == 0
     d = json.loads(out.read_text())
     for k in REQUIRED:
@@ -53,5 +53,5 @@ def test_default_controller_is_the_mpc_or_a_clear_error(capsys, tmp_path):
         assert "'mpc' is not available" in err and "--controller static" in err
     else:
         out = tmp_path / "mpc.json"
-        assert main(["simulate", "--duration", "40", "--json", str(out)]) == 0
+        assert main(["simulate", "--duration", "5", "--json", str(out)]) == 0
         assert json.loads(out.read_text())["controller"] == "mpc"

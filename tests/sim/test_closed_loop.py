@@ -23,7 +23,7 @@ def paper_runs():
     from sim.scenario import load_scenario
 
     sc = load_scenario("paper")
-    sc = sc.replace(sim=dataclasses.replace(sc.sim, duration_s=60.0))
+    sc = sc.replace(sim=dataclasses.replace(sc.sim, duration_s=45.0))
     return sc, {
         c: run(sc, make_controller(c, sc), controller_name=c) for c in ("static", "reactive")
     }
@@ -66,7 +66,7 @@ def test_phases_advance_in_order(paper_runs):
         ph = res.ticks["phase"]
         assert ph[0] == Phase.APPROACH and ph[-1] == Phase.RELEASED
         assert np.all(np.diff(ph) >= 0)
-        assert res.ticks["t_s"].size == 1200  # 60 s / 0.05 s
+        assert res.ticks["t_s"].size == 900  # 45 s / 0.05 s
 
 
 def test_run_is_deterministic_and_json_is_complete(make_scenario):

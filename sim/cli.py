@@ -100,6 +100,7 @@ def _simulate(args: argparse.Namespace) -> int:
         ("landing time / optimal", _fmt(m.landing_time_ratio, ".2f")),
         ("min gap in approach", _fmt(m.min_gap_m, ".3f", "m")),
         ("early contact", "YES" if m.early_contact else "no"),
+        ("load transfer before contact", _fmt(m.transfer_before_contact_s, ".2f", "s")),
         ("dropped load", "YES" if m.dropped_load else "no"),
         ("peak contact force", _fmt(m.peak_contact_force_n / 1e3, ".1f", "kN")),
         ("load transferred at", _fmt(m.transfer_time_s, ".2f", "s")),

@@ -12,6 +12,8 @@ Definitions (all from the plant's true signals, not the sensors):
 * **min gap**: the smallest true gap while the controller's phase was ``APPROACH`` (or, if it
   never left it, before first contact); it is <= 0 exactly when contact came early.
 * **early contact**: first contact while the controller's last command was in ``APPROACH``.
+* **transfer before contact**: how long before first contact the controller entered
+  ``LOAD_TRANSFER`` (a false touchdown detection), s; 0 if it did not.
 * **dropped load**: the rope force reaching zero while the container is more than 1 cm above the
   landing surface (any time in the run).
 * **peak contact force**: largest contact force over the run, N.
@@ -96,6 +98,7 @@ class Metrics:
     landing_time_ratio: float
     min_gap_m: float
     early_contact: bool
+    transfer_before_contact_s: float
     dropped_load: bool
     peak_contact_force_n: float
     transferred: bool
@@ -201,6 +204,15 @@ def compute_metrics(
     k_end = min(k_end_approach, kc) if not early else kc + 1
     min_gap = float(np.min(gap[: max(k_end, 1)]))
 
+    k_transfer_phase = np.flatnonzero(phases >= int(Phase.LOAD_TRANSFER))
+    t_phase = (
+        float(t[min(int(ticks[k_transfer_phase[0]]), t.size - 1)])
+        if k_transfer_phase.size
+        else math.inf
+    )
+    t_ref = t_land if landed else float(t[-1])
+    before = max(0.0, t_ref - t_phase) if math.isfinite(t_phase) else 0.0
+
     dropped = bool(np.any((rope <= 0.0) & (gap > DROPPED_LOAD_GAP_M)))
     peak = float(np.max(fc)) if fc.size else 0.0
 
@@ -232,6 +244,7 @@ def compute_metrics(
         landing_time_ratio=t_land / t_opt if landed and t_opt > 0 else math.nan,
         min_gap_m=min_gap,
         early_contact=bool(early),
+        transfer_before_contact_s=before,
         dropped_load=dropped,
         peak_contact_force_n=peak,
         transferred=transferred,

@@ -94,6 +94,7 @@ def test_metrics_on_a_synthetic_landing():
     assert m.min_gap_m == pytest.approx(0.1 * (10.0 - 4.99), abs=1e-9)
     assert m.transferred and m.transfer_time_s == pytest.approx(10.98, abs=0.03)
     assert m.rope_force_after_transfer_max_n <= 0.02 * w + 1e-9
+    assert m.transfer_before_contact_s == 0.0
     assert m.residual_roll_deg == pytest.approx(math.degrees(0.002), rel=0.01)
     assert m.peak_contact_force_n == pytest.approx(1000.0)
     assert m.step_time_us.max == pytest.approx(100.0)
@@ -110,6 +111,15 @@ def test_early_contact_and_dropped_load_are_detected():
     m = compute_metrics(**kw)
     assert m.early_contact and m.dropped_load
     assert m.min_gap_m <= 0.0
+
+
+def test_transfer_declared_before_contact_is_measured():
+    t = _series()
+    gap = np.where(t < 10.0, 0.1 * (10.0 - t), -0.001)
+    phase = lambda k: Phase.APPROACH if k < 700 else Phase.LOAD_TRANSFER  # noqa: E731
+    kw = _base_kwargs(t, gap, np.full(t.size, 9810.0), np.zeros(t.size), phase)
+    m = compute_metrics(**kw)
+    assert m.transfer_before_contact_s == pytest.approx(10.0 - 7.0, abs=0.011)
 
 
 def test_no_contact_gives_nan_times_and_no_transfer():

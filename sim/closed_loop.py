@@ -156,6 +156,16 @@ def make_controller(name: str, scenario: Scenario) -> HoistController:
 
 
 def _make_mpc(scenario: Scenario) -> HoistController:
+    dt = scenario.controller.get("dt_s")
+    period = scenario.sim.control_period_s
+    if dt is not None and (
+        isinstance(dt, bool) or not isinstance(dt, int | float) or abs(dt - period) > 1e-9
+    ):
+        raise ConfigError(
+            f"controller.dt_s: {dt!r} s differs from sim.control_period_s = {period:g} s (the "
+            "simulator calls the controller every control period; leave controller.dt_s out "
+            "to take it from [sim])"
+        )
     try:
         from controller import mpc as mpc_mod  # type: ignore[attr-defined]
     except ImportError as exc:

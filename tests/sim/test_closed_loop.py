@@ -199,3 +199,13 @@ def test_mpc_lands_the_paper_case_softer_than_the_baselines(paper_runs):
         )
     assert m.landing_time_s < runs["static"].metrics.landing_time_s
     assert m.step_time_us.n == res.ticks["t_s"].size
+
+
+def test_mpc_period_must_match_the_control_period(make_scenario):
+    from ship_model import ConfigError
+
+    sc = make_scenario({"controller": {"dt_s": 0.1}})
+    with pytest.raises(ConfigError, match="controller.dt_s"):
+        make_controller("mpc", sc)
+    with pytest.raises(ConfigError, match="not one of"):
+        make_controller("pid", sc)

@@ -199,6 +199,10 @@ class LandingParams:
         ``v_touch`` (m/s), in (0, 0.5]: the approach envelope's closing speed at zero gap.
     envelope_gain_1_s : float
         ``k`` (1/s), in (0, 20]: the envelope is ``closing speed <= v_touch + k*gap``.
+    plan_acceleration_fraction : float
+        Beyond its first step the plan uses only this fraction of the acceleration limit, in
+        (0, 1]: a reserve that keeps a plan braking at the limit along the envelope feasible
+        when the deck or the drive do a little worse than predicted.
     contact_gap_m : float
         Measured gap at or below which contact is declared (m), in [0, 0.2].
     liftoff_gap_m : float
@@ -227,6 +231,7 @@ class LandingParams:
     gap_target_m: float = -0.05
     touchdown_speed_m_s: float = 0.02
     envelope_gain_1_s: float = 1.0
+    plan_acceleration_fraction: float = 0.85
     contact_gap_m: float = 0.01
     liftoff_gap_m: float = 0.05
     touchdown_force_drop_fraction: float = 0.05
@@ -241,6 +246,7 @@ class LandingParams:
         "gap_target_m": (-1.0, 0.0, True, False, "m"),
         "touchdown_speed_m_s": (0.0, 0.5, False, True, "m/s"),
         "envelope_gain_1_s": (0.0, 20.0, False, True, "1/s"),
+        "plan_acceleration_fraction": (0.0, 1.0, False, True, ""),
         "contact_gap_m": (0.0, 0.2, True, True, "m"),
         "liftoff_gap_m": (0.0, 1.0, False, True, "m"),
         "touchdown_force_drop_fraction": (0.0, 0.5, False, True, ""),

@@ -9,20 +9,23 @@ Phases (``Command.phase``)
 --------------------------
 ``APPROACH``
     The QP plans the speed reference (see `controller.qp`). Contact is declared when the laser
-    gap reads ``<= landing.contact_gap_m``, or when the rope force drops by
-    ``touchdown_force_drop_fraction`` of the hanging force while the gap is small.
+    gap reads ``<= landing.contact_gap_m`` (during a gap dropout: when the rope force drops by
+    ``touchdown_force_drop_fraction`` of the hanging force with the estimated gap that small;
+    the rope force alone is no evidence, it also dips when the container accelerates down or
+    bounces on the ropes).
 ``TOUCHDOWN``
     The hoist follows the estimated deck speed, lowering ``touchdown_press_speed_m_s`` relative
-    to it, until the rope force has dropped by the same fraction (or, without a rope-force
-    reading, until ``touchdown_confirm_s`` of contact). A gap reopening beyond
-    ``liftoff_gap_m`` returns to ``APPROACH`` (flag ``LIFTOFF``).
+    to it, until the rope force has stayed dropped by that fraction, with the gap at contact,
+    for ``touchdown_confirm_s`` (without a rope-force reading: the gap at contact for that
+    long). A gap reopening beyond ``liftoff_gap_m`` returns to ``APPROACH`` (flag ``LIFTOFF``).
 ``LOAD_TRANSFER``
     The rope-force reference ramps linearly from the hanging force down by the container's
     weight over ``transfer_period_factor`` undamped roll periods at the loaded static heel (a
     linear ramp of exactly one period leaves no free oscillation of the linear roll model).
     Speed reference: the deck speed plus ``(dF_ref/dt + k_F*(F_ref - F))/k_rope``. The hoist never
-    pays out relative to the deck while the laser sees a gap above ``contact_gap_m``, and a gap
-    beyond ``liftoff_gap_m`` (the container back in the air) returns to ``APPROACH``.
+    pays out relative to the deck while the laser sees a gap above ``contact_gap_m``; a gap
+    beyond ``liftoff_gap_m`` (the container back in the air) returns to ``APPROACH``, and the
+    ropes carrying the whole load again (the container not resting) return to ``TOUCHDOWN``.
 ``RELEASED``
     The container's weight is on the ship. The hoist keeps following the estimated deck speed
     (the rope stays just relieved while the ship rolls) and pays out further only if the rope
@@ -529,23 +532,38 @@ class LandingController:
         f_drop = f_ok and f <= (1.0 - lp.touchdown_force_drop_fraction) * self._f_hang
 
         # ---- phases
+        # contact evidence: the laser gap first; the rope force (which also dips when the
+        # container accelerates downwards or bounces on the ropes) only with the gap small or,
+        # during a gap dropout, with the estimated gap small
+        gap_contact = gap_ok and gap <= lp.contact_gap_m
         if self.phase == Phase.APPROACH:
-            near = (gap_ok and gap <= lp.liftoff_gap_m) or kf.gap_m() <= lp.liftoff_gap_m
-            if (gap_ok and gap <= lp.contact_gap_m) or (f_drop and near):
+            if gap_contact or (not gap_ok and f_drop and kf.gap_m() <= lp.contact_gap_m):
                 self.phase = Phase.TOUCHDOWN
                 self._t_contact = t
                 self._plan_valid = False
         elif self.phase == Phase.TOUCHDOWN:
-            if gap_ok and gap > lp.liftoff_gap_m and not f_drop:
+            # evidence must hold for touchdown_confirm_s without interruption (a light
+            # container's rope force dips by a few per cent when it bounces on the ropes)
+            evidence = (f_drop and (gap_contact or not gap_ok)) or (not f_ok and gap_contact)
+            if gap_ok and gap > lp.liftoff_gap_m:
                 self.phase = Phase.APPROACH
                 flags |= StepFlag.LIFTOFF
-            elif f_drop or (not f_ok and t - self._t_contact >= lp.touchdown_confirm_s):
+            elif not evidence:
+                self._t_contact = t
+            elif t - self._t_contact >= lp.touchdown_confirm_s - 1e-9:
                 self.phase = Phase.LOAD_TRANSFER
                 self._t_transfer = t
                 self._f_start = self._f_hang
         elif self.phase == Phase.LOAD_TRANSFER:
+            held = f_ok and f >= (1.0 - 0.5 * lp.touchdown_force_drop_fraction) * self._f_hang
             if gap_ok and gap > lp.liftoff_gap_m:
                 self.phase = Phase.APPROACH
+                flags |= StepFlag.LIFTOFF
+            elif held and t - self._t_transfer >= lp.touchdown_confirm_s:
+                # the ropes carry the whole load again: the container is not resting on the
+                # deck; press again
+                self.phase = Phase.TOUCHDOWN
+                self._t_contact = t
                 flags |= StepFlag.LIFTOFF
             else:
                 period = self.transfer_period_s
@@ -609,17 +627,26 @@ class LandingController:
         x0[3] = kf.x[3] - self._pred.op.deck_height_m
         x0[4] = kf.x[4]
         x0[5] = self._r_prev
+        # the QP's hard constraints are feasible iff the previous change can still be braked at
+        # the (QP's) jerk limit before the speed limit: sum_{i>=1} max(|du_prev| - i*j, 0) <=
+        # margin, i.e. |du_prev| <= max_viable_change(margin, j) + j; otherwise start from less
         du_prev = self._du_prev
+        ql = self.qp.limits
+        j = ql.ddu_max_m_s
+        # (a clamp within 1e-6 m/s is round-off of a plan that ends exactly on the bound; the
+        # QP's margin keeps the true jerk limit)
         if du_prev > 0.0:
-            cap = max_viable_change(self._v_hi - self._r_prev, self._ddu)
+            cap = max_viable_change(ql.speed_max_m_s - self._r_prev, j) + j
             if du_prev > cap:
+                if du_prev - cap > 1e-6:
+                    flags |= StepFlag.JERK_RELAXED
                 du_prev = cap
-                flags |= StepFlag.JERK_RELAXED
         elif du_prev < 0.0:
-            cap = max_viable_change(self._r_prev - self._v_lo, self._ddu)
+            cap = max_viable_change(self._r_prev - ql.speed_min_m_s, j) + j
             if -du_prev > cap:
+                if -du_prev - cap > 1e-6:
+                    flags |= StepFlag.JERK_RELAXED
                 du_prev = -cap
-                flags |= StepFlag.JERK_RELAXED
         x0[6] = du_prev
         res = self._backend.solve(x0)
         self.last_result = res
@@ -828,12 +855,17 @@ def from_landing_task(task: Any) -> LandingMPC:
     Reads ``task.ship``, ``roll_params``, ``x_m``, ``y_m``, ``surface_height_m``,
     ``water_level_m``, ``container_height_m``, ``container_mass_kg``, ``control_period_s``,
     ``controller_config`` (a dict in the `MPCConfig` TOML layout) and, when the config does
-    not set them, the hoist limits ``task.hoist.max_speed_m_s`` / ``max_accel_m_s2``.
+    not set them: ``dt_s`` from ``control_period_s`` (with ``horizon_steps`` keeping the default
+    horizon of 5 s) and the hoist limits ``task.hoist.max_speed_m_s`` / ``max_accel_m_s2``.
     """
     raw: dict[str, Any] = dict(getattr(task, "controller_config", None) or {})
     cfg = MPCConfig.from_dict(raw)
     if "dt_s" not in raw and getattr(task, "control_period_s", None) is not None:
-        cfg = dataclasses.replace(cfg, dt_s=float(task.control_period_s))
+        dt = float(task.control_period_s)
+        n = cfg.horizon_steps
+        if "horizon_steps" not in raw:  # keep the default horizon in seconds
+            n = min(400, max(10, int(round(MPCConfig().horizon_s / dt))))
+        cfg = dataclasses.replace(cfg, dt_s=dt, horizon_steps=n)
     hoist = getattr(task, "hoist", None)
     given = raw.get("hoist", {}) if isinstance(raw.get("hoist", {}), dict) else {}
     changes: dict[str, float] = {}

@@ -7,7 +7,7 @@ reference)::
                                                            + rho2*(sg_k^2 + se_k^2)
     s.t. x_{k+1} = A x_k + B u_k                       k = 0..N-1   (x_0 given)
          v_lo <= r_prev(x_{k+1}) <= v_hi               speed reference (hard)
-         |u_k| <= a_max*dt                              acceleration (hard)
+         |u_k| <= a_max*dt  (k >= 1: times plan_du_fraction) acceleration (hard)
          |u_k - u_{k-1}| <= j_max*dt^2                  jerk (hard; u_{-1} = du_prev(x_0))
          g(x_k) + sg_k >= g_min                         gap (soft)        k = 1..N
          -v_rel(x_k) - kappa*g(x_k) - se_k <= v_touch   approach envelope (soft)
@@ -109,6 +109,10 @@ class QPLimits:
         disables it.
     envelope_gain_1_s : float
         ``kappa`` (1/s).
+    plan_du_fraction : float
+        Beyond the first step the plan may use only this fraction of ``du_max_m_s``, in (0, 1]:
+        a reserve of acceleration to absorb what the model did not predict, so that a plan
+        braking at the limit along the envelope does not become infeasible at the next step.
     """
 
     speed_min_m_s: float
@@ -118,6 +122,7 @@ class QPLimits:
     gap_min_m: float = 0.0
     envelope_speed_m_s: float = 0.02
     envelope_gain_1_s: float = 0.5
+    plan_du_fraction: float = 1.0
 
     def __post_init__(self) -> None:
         if not (self.speed_min_m_s <= 0.0 <= self.speed_max_m_s):
@@ -132,6 +137,8 @@ class QPLimits:
             raise ConfigError("gap_min_m/envelope_speed_m_s: must not be nan")
         if not (math.isfinite(self.envelope_gain_1_s) and self.envelope_gain_1_s >= 0.0):
             raise ConfigError(f"envelope_gain_1_s: {self.envelope_gain_1_s:g}; allowed [0, inf)")
+        if not (0.0 < self.plan_du_fraction <= 1.0):
+            raise ConfigError(f"plan_du_fraction: {self.plan_du_fraction:g}; allowed (0, 1]")
 
     @classmethod
     def from_config(cls, cfg: MPCConfig) -> QPLimits:
@@ -158,6 +165,7 @@ class QPLimits:
             gap_min_m=-lp.touchdown_speed_m_s / lp.envelope_gain_1_s,
             envelope_speed_m_s=lp.touchdown_speed_m_s,
             envelope_gain_1_s=lp.envelope_gain_1_s,
+            plan_du_fraction=lp.plan_acceleration_fraction,
         )
 
 
@@ -454,6 +462,9 @@ class LandingQP:
         l0[sl], u0[sl] = _inf(lim.speed_min_m_s), _inf(lim.speed_max_m_s)
         sl = slice(self.r_acc, self.r_acc + N)
         l0[sl], u0[sl] = -_inf(lim.du_max_m_s), _inf(lim.du_max_m_s)
+        sl = slice(self.r_acc + 1, self.r_acc + N)
+        l0[sl] *= lim.plan_du_fraction
+        u0[sl] *= lim.plan_du_fraction
         sl = slice(self.r_jerk, self.r_jerk + N)
         l0[sl], u0[sl] = -_inf(lim.ddu_max_m_s), _inf(lim.ddu_max_m_s)
         Lx[self.r_jerk, DREF] = 1.0
@@ -506,9 +517,9 @@ class LandingQP:
         self.lg0 = self.l0[rows].copy()
         self.ug0 = self.u0[rows].copy()
         # simple bounds on w = [u, sg, se]
-        lim = self.limits
-        self.lb0 = np.concatenate([np.full(N, -_inf(lim.du_max_m_s)), np.zeros(2 * N)])
-        self.ub0 = np.concatenate([np.full(N, _inf(lim.du_max_m_s)), np.full(2 * N, INF)])
+        acc = slice(self.r_acc, self.r_acc + N)
+        self.lb0 = np.concatenate([self.l0[acc], np.zeros(2 * N)])
+        self.ub0 = np.concatenate([self.u0[acc], np.full(2 * N, INF)])
         self.condensed_rows = rows
 
     def _build(self, model: PredictionModel) -> None:

@@ -1,0 +1,238 @@
+"""The ``serve`` subcommand: run the OPC UA gateway for one controller and one landing.
+
+``gantry-mpc serve [--endpoint opc.tcp://127.0.0.1:4840] [--controller mpc|static|reactive]
+[--scenario NAME|FILE] [--config MPC.toml] [--ship NAME|FILE] [--landing-point X Y Z]
+[--container-t T] [--watchdog-timeout S] [--run-for S]``
+
+The landing is taken from a scenario (default ``paper``: ship, container, hoist limits, control
+period), with the ship, the landing point (ship axes: x from the AP, y to port, z the landing
+surface above the keel, m) and the container mass overridden from the command line, and the
+controller configured from an MPCConfig TOML (``--config``; it becomes the scenario's
+``[controller]`` table and its ``dt_s``, if given, the control period). The server prints
+the endpoint it listens on (with the real port when ``:0`` was asked for) and runs until
+Ctrl-C / SIGTERM or ``--run-for`` seconds.
+
+`add_serve_parser` adds the subcommand to any ``argparse`` subparsers (``sim.cli`` does); this
+module also runs standalone: ``python -m gateway.cli serve ...``, and has a second subcommand
+for the other end of the wire, the simulated PLC: ``python -m gateway.cli plc --endpoint URL
+[--scenario NAME|FILE] [--period S] [--duration S] [--json OUT]`` runs one landing of the
+scenario's plant through that gateway and prints its metrics as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import dataclasses
+import json
+import logging
+import signal
+import sys
+import tomllib
+from collections.abc import Sequence
+from typing import Any
+
+from gateway.server import DEFAULT_ENDPOINT, GatewayConfig, GatewayServer
+from ship_model.errors import ConfigError, GantryMpcError
+
+__all__ = ["add_serve_parser", "build_serve", "main", "plc_command", "serve_command"]
+
+logger = logging.getLogger(__name__)
+
+
+def add_serve_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``serve`` subcommand to ``subparsers`` (from ``ArgumentParser.add_subparsers``).
+
+    The handler is `serve_command` (``args.func``).
+    """
+    from sim.closed_loop import CONTROLLERS
+
+    p = subparsers.add_parser(
+        "serve",
+        help="run the OPC UA gateway (PLC interface) for one controller",
+        description=__doc__.splitlines()[0],
+    )
+    p.add_argument(
+        "--endpoint",
+        default=DEFAULT_ENDPOINT,
+        help="opc.tcp://HOST:PORT on loopback (port 0 = any free port; default %(default)s)",
+    )
+    p.add_argument("--controller", default="mpc", choices=CONTROLLERS, help="hoist controller")
+    p.add_argument("--scenario", default="paper", help="scenario giving the landing (name or TOML)")
+    p.add_argument("--config", metavar="MPC.toml", help="MPCConfig TOML for the controller")
+    p.add_argument("--ship", help="bundled ship name or ship TOML (overrides the scenario's)")
+    p.add_argument(
+        "--landing-point",
+        nargs=3,
+        type=float,
+        metavar=("X_M", "Y_M", "Z_M"),
+        help="landing point, ship axes (x from the AP, y to port, surface above the keel), m",
+    )
+    p.add_argument("--container-t", type=float, help="container mass, t")
+    p.add_argument(
+        "--watchdog-timeout",
+        type=float,
+        default=0.5,
+        metavar="S",
+        help="measurement age that commands the safe stop, s (default %(default)s)",
+    )
+    p.add_argument(
+        "--heartbeat-period", type=float, default=0.1, metavar="S", help="heartbeat period, s"
+    )
+    p.add_argument(
+        "--step-in-thread", action="store_true", help="run controller steps in a worker thread"
+    )
+    p.add_argument("--run-for", type=float, metavar="S", help="stop after S seconds")
+    p.set_defaults(func=serve_command)
+    return p
+
+
+def build_serve(args: argparse.Namespace) -> tuple[Any, Any, GatewayConfig]:
+    """The scenario, the controller and the gateway config the ``serve`` arguments describe.
+
+    Raises
+    ------
+    ConfigError
+        On a bad file, landing point, mass or option (naming it).
+    ControllerUnavailableError
+        If the MPC is asked for and not available.
+    """
+    from ship_model.ship import load_ship
+    from sim.closed_loop import make_controller
+    from sim.scenario import load_scenario
+
+    sc = load_scenario(args.scenario)
+    if args.ship:
+        sc = sc.replace(ship=load_ship(args.ship), ship_source=str(args.ship))
+    container = sc.container
+    if args.landing_point is not None:
+        x, y, z = (float(v) for v in args.landing_point)
+        container = dataclasses.replace(container, x_m=x, y_m=y, surface_height_m=z)
+    if args.container_t is not None:
+        container = dataclasses.replace(container, mass_kg=float(args.container_t) * 1000.0)
+    if container is not sc.container:
+        sc = sc.replace(container=container)
+    if args.config:
+        from controller.config import MPCConfig
+
+        mpc_cfg = MPCConfig.from_toml(args.config)  # validates (raises ConfigError)
+        with open(args.config, "rb") as fh:
+            raw = tomllib.load(fh)
+        sim_cfg = sc.sim
+        if "dt_s" in raw and mpc_cfg.dt_s != sim_cfg.control_period_s:
+            # The config's controller period is the PLC's cycle (sim checks they agree).
+            logger.info("serve: control period %.3f s from %s", mpc_cfg.dt_s, args.config)
+            sim_cfg = dataclasses.replace(sim_cfg, control_period_s=mpc_cfg.dt_s)
+        sc = sc.replace(controller=raw, sim=sim_cfg)
+    controller = make_controller(args.controller, sc)
+    timeout = float(args.watchdog_timeout)
+    cfg = GatewayConfig.from_task(
+        sc.task(),
+        endpoint=args.endpoint,
+        controller_name=args.controller,
+        scenario_name=sc.name,
+        watchdog_timeout_s=timeout,
+        watchdog_period_s=min(0.02, timeout) if timeout > 0 else 0.02,
+        heartbeat_period_s=float(args.heartbeat_period),
+        step_in_thread=bool(args.step_in_thread),
+    )
+    return sc, controller, cfg
+
+
+async def _serve(controller: Any, cfg: GatewayConfig, run_for_s: float | None) -> int:
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            loop.add_signal_handler(sig, stop.set)
+        except (NotImplementedError, RuntimeError, ValueError):  # pragma: no cover - platform
+            pass
+    async with GatewayServer(controller, cfg) as gw:
+        print(
+            f"gantry-mpc gateway listening on {gw.endpoint} "
+            f"(controller {cfg.controller_name}, watchdog {cfg.watchdog_timeout_s:g} s)",
+            flush=True,
+        )
+        await gw.serve(duration_s=run_for_s, stop_event=stop)
+        s = gw.stats
+    print(
+        f"gateway stopped: {s.steps} steps, {s.watchdog_trips} watchdog trips, "
+        f"{s.bad_inputs} bad inputs, {s.internal_errors} internal errors",
+        flush=True,
+    )
+    return 0
+
+
+def serve_command(args: argparse.Namespace) -> int:
+    """Handler of ``serve``: build the gateway and run it (blocks)."""
+    if args.run_for is not None and not args.run_for >= 0.0:
+        raise ConfigError(f"--run-for: {args.run_for!r} s must be >= 0")
+    if not getattr(args, "verbose", False):
+        logging.getLogger("asyncua").setLevel(logging.ERROR)
+    _, controller, cfg = build_serve(args)
+    return asyncio.run(_serve(controller, cfg, args.run_for))
+
+
+def plc_command(args: argparse.Namespace) -> int:
+    """Handler of ``plc``: one landing through an external gateway; prints the metrics."""
+    import numpy as np
+
+    from gateway.plc import simulate_landing
+    from sim.scenario import load_scenario
+
+    if not getattr(args, "verbose", False):
+        logging.getLogger("asyncua").setLevel(logging.ERROR)
+    sc = load_scenario(args.scenario)
+    if args.duration is not None:
+        sc = sc.replace(sim=dataclasses.replace(sc.sim, duration_s=float(args.duration)))
+    out = simulate_landing(sc, endpoint=args.endpoint, period_s=args.period)
+    d = out.result.to_dict()
+    lat = out.timing.latency_s[np.isfinite(out.timing.latency_s)] * 1e6
+
+    def pct(q: float) -> float | None:
+        return float(np.percentile(lat, q)) if lat.size else None
+
+    d["plc"] = {
+        "endpoint": args.endpoint,
+        "cycles": int(out.timing.reads.size),
+        "failures": int(out.timing.failures),
+        "latency_p50_us": pct(50),
+        "latency_p99_us": pct(99),
+        "latency_max_us": pct(100),
+    }
+    text = json.dumps(d, indent=2, allow_nan=False)
+    print(text)
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            fh.write(text + "\n")
+    return 0 if out.timing.failures == 0 else 1
+
+
+def _add_plc_parser(subparsers: Any) -> None:
+    p = subparsers.add_parser("plc", help="run the simulated PLC (one landing) against a gateway")
+    p.add_argument("--endpoint", required=True, help="the gateway's endpoint")
+    p.add_argument("--scenario", default="paper", help="scenario (name or TOML) of the plant")
+    p.add_argument("--period", type=float, metavar="S", help="pace cycles on the wall clock, s")
+    p.add_argument("--duration", type=float, metavar="S", help="override sim.duration_s, s")
+    p.add_argument("--json", metavar="OUT", help="also write the JSON to OUT")
+    p.set_defaults(func=plc_command)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m gateway.cli serve|plc ...`` (``serve`` as in ``gantry-mpc serve``)."""
+    parser = argparse.ArgumentParser(prog="python -m gateway.cli")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_serve_parser(sub)
+    _add_plc_parser(sub)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING)
+    try:
+        return int(args.func(args))
+    except GantryMpcError as exc:
+        print(f"gantry-mpc: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

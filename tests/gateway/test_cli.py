@@ -1,0 +1,119 @@
+"""``serve``: arguments -> scenario, controller and gateway config; the process end to end."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+pytest.importorskip("asyncua")
+
+import gateway  # noqa: E402
+from controller.interface import Measurement, Status  # noqa: E402
+from gateway.cli import add_serve_parser, build_serve  # noqa: E402
+from gateway.plc import PlcClient  # noqa: E402
+from ship_model.errors import ConfigError  # noqa: E402
+
+
+def _parse(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_serve_parser(sub)
+    return parser.parse_args(["serve", *argv])
+
+
+def test_defaults_are_loopback_and_the_mpc() -> None:
+    args = _parse()
+    assert args.endpoint == "opc.tcp://127.0.0.1:4840"
+    assert args.controller == "mpc"
+    assert args.func.__name__ == "serve_command"
+
+
+def test_landing_point_mass_and_ship_reach_the_controller_and_config() -> None:
+    args = _parse(
+        "--controller", "reactive", "--landing-point", "60", "-5.5", "13.5",
+        "--container-t", "30", "--ship", "b354", "--endpoint", "opc.tcp://127.0.0.1:0",
+        "--watchdog-timeout", "1.5",
+    )  # fmt: skip
+    sc, ctrl, cfg = build_serve(args)
+    assert (sc.container.x_m, sc.container.y_m, sc.container.surface_height_m) == (60, -5.5, 13.5)
+    assert ctrl.task.y_m == -5.5 and ctrl.task.container_mass_kg == 30_000.0
+    assert cfg.landing_point_m == (60.0, -5.5, 13.5)
+    assert cfg.container_mass_kg == 30_000.0
+    assert cfg.watchdog_timeout_s == 1.5 and cfg.watchdog_period_s <= 1.5
+    assert cfg.controller_name == "reactive" and cfg.ship_name == sc.ship.name
+    assert cfg.max_accel_m_s2 == sc.hoist.max_accel_m_s2
+
+
+def test_mpc_config_file_sets_the_period(tmp_path: Path) -> None:
+    pytest.importorskip("controller.mpc")
+    toml = tmp_path / "mpc.toml"
+    toml.write_text("dt_s = 0.1\nhorizon_steps = 30\n[weights]\ngap_weight_1_m2 = 2.0\n")
+    sc, ctrl, cfg = build_serve(_parse("--config", str(toml), "--endpoint", "opc.tcp://[::1]:0"))
+    assert cfg.control_period_s == 0.1 == sc.sim.control_period_s
+    assert ctrl.config.dt_s == 0.1 and ctrl.config.horizon_steps == 30
+    assert ctrl.config.weights.gap_weight_1_m2 == 2.0
+
+
+@pytest.mark.parametrize(
+    "argv, match",
+    [
+        (("--landing-point", "70", "50", "13.5"), "container.y_m"),
+        (("--container-t", "-3"), "container.mass_t"),
+        (("--endpoint", "opc.tcp://10.0.0.2:4840"), "loopback"),
+        (("--watchdog-timeout", "0"), "watchdog_timeout_s"),
+    ],
+)
+def test_bad_arguments_raise_config_errors(argv: tuple[str, ...], match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        build_serve(_parse("--controller", "reactive", *argv))
+
+
+def test_bad_config_file_names_the_key(tmp_path: Path) -> None:
+    toml = tmp_path / "bad.toml"
+    toml.write_text("[weights]\nno_such_weight = 1.0\n")
+    with pytest.raises(ConfigError, match="no_such_weight"):
+        build_serve(_parse("--controller", "reactive", "--config", str(toml)))
+
+
+def test_serve_process_end_to_end() -> None:
+    root = Path(gateway.__file__).resolve().parents[1]
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(root), env.get("PYTHONPATH")) if p)
+    cmd = [
+        sys.executable, "-m", "gateway.cli", "serve", "--controller", "reactive",
+        "--endpoint", "opc.tcp://127.0.0.1:0", "--landing-point", "60", "5", "13.5",
+        "--container-t", "30", "--run-for", "120",
+    ]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        line = ""
+        deadline = time.monotonic() + 90.0
+        while "listening on" not in line:
+            assert time.monotonic() < deadline and proc.poll() is None, proc.stderr.read()
+            line = proc.stdout.readline()
+        endpoint = line.split("listening on ", 1)[1].split()[0]
+        assert endpoint.startswith("opc.tcp://127.0.0.1:") and not endpoint.endswith(":0")
+
+        async def body() -> Any:
+            async with PlcClient(endpoint) as plc:
+                await plc.reset()
+                ex = await plc.exchange(Measurement(0.05, 14.0, 20.0, 0.0, 30_000.0 * 9.81))
+                return plc.config, ex
+
+        config, ex = asyncio.run(asyncio.wait_for(body(), 60.0))
+        assert config["landing_x_m"] == 60.0 and config["container_mass_kg"] == 30_000.0
+        assert config["controller"] == "reactive"
+        assert ex.command.status == Status.OK and ex.command.hoist_speed_ref_m_s < 0.0
+    finally:
+        proc.terminate()  # SIGTERM: a clean stop
+        out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert "gateway stopped: 1 steps" in out

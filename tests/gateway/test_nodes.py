@@ -1,0 +1,76 @@
+"""The node layout table: consistent with the controller interface and with the README."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from controller.interface import Command, Measurement, Phase, Status, StepFlag
+from gateway import nodes as N
+
+
+def _names(group: str) -> list[str]:
+    return [n.name for n in N.NODES if n.group == group]
+
+
+def test_node_ids_unique_and_grouped() -> None:
+    ids = [n.node_id for n in N.NODES]
+    assert len(ids) == len(set(ids))
+    assert {n.group for n in N.NODES} == set(N.GROUPS)
+    assert all(n.node_id == f"{n.group}.{n.name}" for n in N.NODES)
+
+
+def test_only_measurements_are_client_writable() -> None:
+    assert {n.group for n in N.NODES if n.writable} == {N.MEASUREMENT}
+    assert all(n.writable for n in N.NODES if n.group == N.MEASUREMENT)
+
+
+def test_measurement_nodes_are_the_measurement_fields_plus_sequence() -> None:
+    fields = [f.name for f in dataclasses.fields(Measurement)]
+    assert sorted(_names(N.MEASUREMENT)) == sorted([*fields, "sequence"])
+    assert sorted(N.MEASUREMENT_WRITE_ORDER) == sorted(_names(N.MEASUREMENT))
+    assert N.MEASUREMENT_WRITE_ORDER[-1] == "sequence"
+    assert all(N.node(N.MEASUREMENT, f).data_type == "Double" for f in fields)
+
+
+def test_command_nodes_cover_every_command_field() -> None:
+    fields = [f.name for f in dataclasses.fields(Command)]
+    assert sorted(_names(N.COMMAND)) == sorted([*fields, "sequence"])
+
+
+def test_integer_types_hold_the_enums() -> None:
+    # Command.flags is UInt32: every StepFlag bit must fit; phase/status fit Int32.
+    assert max(int(f) for f in StepFlag) < 2**31
+    assert N.node(N.COMMAND, "flags").data_type == "UInt32"
+    assert max(int(p) for p in Phase) < 2**31 and max(int(s) for s in Status) < 2**31
+    assert N.node(N.COMMAND, "status").initial == int(Status.STALE_MEASUREMENT)
+
+
+def test_units_are_in_the_names() -> None:
+    suffix = {
+        "m": "_m",
+        "s": "_s",
+        "m/s": "_m_s",
+        "N": "_n",
+        "rad": "_rad",
+        "kg": "_kg",
+        "m/s^2": "_m_s2",
+    }
+    for n in N.NODES:
+        if n.unit:
+            assert n.name.endswith(suffix[n.unit]), n.node_id
+
+
+def test_bad_spec_raises() -> None:
+    with pytest.raises(ValueError, match="data_type"):
+        N.NodeSpec(N.COMMAND, "x", "Float", "", False, 0.0, "")
+    with pytest.raises(ValueError, match="unit"):
+        N.NodeSpec(N.COMMAND, "x", "Double", "furlong", False, 0.0, "")
+
+
+def test_readme_documents_the_layout() -> None:
+    readme = Path(N.__file__).with_name("README.md").read_text(encoding="utf-8")
+    assert N.readme_table() in readme, "regenerate the table: python -m gateway.nodes"
+    assert N.NAMESPACE_URI in readme

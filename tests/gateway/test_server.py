@@ -1,0 +1,414 @@
+"""The gateway server: configuration checks, the handshake, bad inputs, controller failures,
+the limiter and the watchdog (through a real OPC UA client on loopback)."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from typing import Any
+
+import pytest
+
+pytest.importorskip("asyncua")
+
+from asyncua import ua  # noqa: E402
+
+from controller.interface import Measurement, Status, StepFlag  # noqa: E402
+from gateway import nodes as N  # noqa: E402
+from gateway.plc import PlcClient  # noqa: E402
+from gateway.server import GatewayConfig, GatewayThread, check_endpoint  # noqa: E402
+from ship_model.constants import G_M_S2  # noqa: E402
+from ship_model.errors import ConfigError  # noqa: E402
+from sim.baselines import ReactiveBaseline  # noqa: E402
+
+BODY_TIMEOUT_S = 120.0
+
+
+def run_async(coro: Any) -> Any:
+    """Run a test body on a fresh event loop with a generous deadline."""
+
+    async def bounded() -> Any:
+        return await asyncio.wait_for(coro, BODY_TIMEOUT_S)
+
+    return asyncio.run(bounded())
+
+
+# ---------------------------------------------------------------------------- configuration
+
+
+@pytest.mark.parametrize(
+    "endpoint, match",
+    [
+        ("opc.tcp://0.0.0.0:4840", "loopback"),
+        ("opc.tcp://192.168.1.10:4840", "loopback"),
+        ("opc.tcp://plc.example.com:4840", "loopback"),
+        ("http://127.0.0.1:4840", "opc.tcp"),
+        ("opc.tcp://127.0.0.1", "no port"),
+        ("opc.tcp://127.0.0.1:99999", "port"),
+    ],
+)
+def test_endpoint_must_be_loopback_opc_tcp(endpoint: str, match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        GatewayConfig(endpoint=endpoint)
+
+
+def test_loopback_endpoints_accepted() -> None:
+    assert check_endpoint("opc.tcp://127.0.0.1:4840") == ("127.0.0.1", 4840)
+    assert check_endpoint("opc.tcp://localhost:0/gantry") == ("localhost", 0)
+    assert check_endpoint("opc.tcp://[::1]:4841")[1] == 4841
+
+
+@pytest.mark.parametrize(
+    "changes, field",
+    [
+        ({"watchdog_timeout_s": 0.0}, "watchdog_timeout_s"),
+        ({"watchdog_timeout_s": 0.1, "watchdog_period_s": 0.2}, "watchdog_period_s"),
+        ({"max_accel_m_s2": -1.0}, "max_accel_m_s2"),
+        ({"max_speed_m_s": math.nan}, "max_speed_m_s"),
+        ({"control_period_s": 5.0}, "control_period_s"),
+        ({"history_size": 1.5}, "history_size"),
+        ({"step_in_thread": "yes"}, "step_in_thread"),
+        ({"landing_point_m": (1.0, 2.0)}, "landing_point_m"),
+    ],
+)
+def test_bad_config_names_the_field(changes: dict[str, Any], field: str) -> None:
+    with pytest.raises(ConfigError, match=field):
+        GatewayConfig(**changes)
+
+
+def test_config_from_task(paper_short: Any) -> None:
+    task = paper_short.task()
+    cfg = GatewayConfig.from_task(task, controller_name="reactive")
+    assert cfg.max_speed_m_s == task.hoist.max_speed_m_s
+    assert cfg.max_accel_m_s2 == task.hoist.max_accel_m_s2
+    assert cfg.control_period_s == task.control_period_s
+    assert cfg.landing_point_m == (task.x_m, task.y_m, task.surface_height_m)
+    assert cfg.container_mass_kg == task.container_mass_kg
+
+
+# ---------------------------------------------------------------------------- helpers
+
+
+def _meas(k: int, **over: float) -> Measurement:
+    """A plausible sample at tick k: container 14 m above the deck, hanging on the rope."""
+    vals = {
+        "time_s": 0.05 * k,
+        "gap_m": 14.0,
+        "hoist_position_m": 20.0,
+        "hoist_speed_m_s": 0.0,
+        "rope_force_n": 36_000.0 * G_M_S2,
+        "heel_rad": math.nan,
+    }
+    vals.update(over)
+    return Measurement(**vals)
+
+
+def _items(m: Measurement, seq: int, **over: Any) -> list[tuple[str, Any]]:
+    vals = {f: getattr(m, f) for f in N.MEASUREMENT_WRITE_ORDER if f != "sequence"}
+    vals["sequence"] = seq
+    vals.update(over)
+    return [(name, vals[name]) for name in N.MEASUREMENT_WRITE_ORDER if name in vals]
+
+
+async def _answer(plc: PlcClient, seq: int) -> Any:
+    """Read the command; the gateway answers inside the Write, so one read must do."""
+    got, cmd, _ = await plc.read_command()
+    assert got == seq
+    return cmd
+
+
+async def _fresh(plc: PlcClient, ctrl: Any) -> None:
+    ctrl.mode = "ok"
+    await plc.reset()
+
+
+# ---------------------------------------------------------------------------- handshake
+
+
+def test_config_nodes_and_write_access(switchable_gateway: Any, paper_short: Any) -> None:
+    gw, _ = switchable_gateway
+
+    async def body() -> None:
+        async with PlcClient(gw.endpoint) as plc:
+            cfg = plc.config
+            task = paper_short.task()
+            assert cfg["layout_version"] == N.LAYOUT_VERSION
+            assert cfg["controller"] == "reactive"
+            assert cfg["landing_y_m"] == task.y_m
+            assert cfg["container_mass_kg"] == task.container_mass_kg
+            assert cfg["max_accel_m_s2"] == task.hoist.max_accel_m_s2
+            # The command is the gateway's: a client may not write it.
+            codes = await plc._client.uaclient.write_attributes(
+                [plc.node_id(N.COMMAND, "hoist_speed_ref_m_s")],
+                [ua.DataValue(ua.Variant(-1.0, ua.VariantType.Double))],
+                ua.AttributeIds.Value,
+            )
+            assert not codes[0].is_good()
+            got, cmd, _ = await plc.read_command()
+            assert cmd.hoist_speed_ref_m_s != -1.0
+
+    run_async(body())
+
+
+def test_values_pass_exactly_and_one_step_per_sequence(switchable_gateway: Any) -> None:
+    gw, ctrl = switchable_gateway
+
+    async def body() -> None:
+        async with PlcClient(gw.endpoint) as plc:
+            await _fresh(plc, ctrl)
+            steps0 = gw.server.stats.steps
+            m = _meas(1, gap_m=0.1 + 0.2, hoist_position_m=1.0 / 3.0, heel_rad=-1e-300)
+            ex = await plc.exchange(m)
+            assert ex.reads == 1  # the command was in place when the Write returned
+            assert ctrl.received[-1] == m  # bit-exact doubles, NaN rope force aside
+            # A retry of the same sequence is ignored; a new one steps once.
+            codes = await plc.write_values(_items(_meas(2), ex.sequence))
+            assert all(c.is_good() for c in codes)
+            assert gw.server.stats.steps == steps0 + 1
+            dup = (await plc.read_group(N.DIAGNOSTICS))["duplicate_sequences"]
+            assert dup >= 1
+            ex2 = await plc.exchange(_meas(2))
+            assert ex2.sequence == ex.sequence + 1
+            assert gw.server.stats.steps == steps0 + 2
+            assert ex2.command.status == Status.OK
+
+    run_async(body())
+
+
+# ---------------------------------------------------------------------------- bad inputs
+
+
+@pytest.mark.parametrize(
+    "variant",
+    [
+        ua.Variant("12.0", ua.VariantType.String),
+        ua.Variant(12.0, ua.VariantType.Float),
+        ua.Variant(12, ua.VariantType.Int32),
+        ua.Variant(True, ua.VariantType.Boolean),
+    ],
+    ids=["string", "float32", "int32", "bool"],
+)
+def test_wrong_type_is_refused_and_reported(switchable_gateway: Any, variant: ua.Variant) -> None:
+    gw, ctrl = switchable_gateway
+
+    async def body() -> None:
+        async with PlcClient(gw.endpoint) as plc:
+            await _fresh(plc, ctrl)
+            await plc.exchange(_meas(1))
+            bad0 = gw.server.stats.bad_inputs
+            seq = (await plc.read_command())[0] + 1
+            codes = await plc.write_values(_items(_meas(2), seq, gap_m=variant))
+            assert codes[N.MEASUREMENT_WRITE_ORDER.index("gap_m")].value == (
+                ua.StatusCodes.BadTypeMismatch
+            )
+            assert codes[-1].is_good()
+            cmd = await _answer(plc, seq)
+            assert cmd.status == Status.BAD_MEASUREMENT
+            assert cmd.flags & StepFlag.BAD_GAP
+            assert math.isnan(ctrl.received[-1].gap_m)  # not the previous cycle's 14 m
+            assert math.isfinite(cmd.hoist_speed_ref_m_s)
+            assert abs(cmd.hoist_speed_ref_m_s) <= gw.server.config.max_speed_m_s
+            assert gw.server.stats.bad_inputs == bad0 + 1
+            # The gateway carries on: the next good cycle is nominal.
+            ex = await plc.exchange(_meas(3))
+            assert ex.command.status == Status.OK
+
+    run_async(body())
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("time_s", math.nan),
+        ("hoist_position_m", math.nan),
+        ("hoist_speed_m_s", math.inf),
+        ("gap_m", -math.inf),
+    ],
+)
+def test_non_finite_values_give_bad_measurement(
+    switchable_gateway: Any, field: str, value: float
+) -> None:
+    gw, ctrl = switchable_gateway
+
+    async def body() -> None:
+        async with PlcClient(gw.endpoint) as plc:
+            await _fresh(plc, ctrl)
+            await plc.exchange(_meas(1))
+            ex = await plc.exchange(_meas(2, **{field: value}))
+            assert ex.command.status == Status.BAD_MEASUREMENT
+            assert ex.command.fallback
+            assert math.isfinite(ex.command.hoist_speed_ref_m_s)
+
+    run_async(body())
+
+
+def test_nan_gap_is_a_dropout(switchable_gateway: Any) -> None:
+    gw, ctrl = switchable_gateway
+
+    async def body() -> None:
+        async with PlcClient(gw.endpoint) as plc:
+            await _fresh(plc, ctrl)
+            await plc.exchange(_meas(1))
+            ex = await plc.exchange(_meas(2, gap_m=math.nan))
+            assert ex.command.status == Status.GAP_DROPOUT
+            assert not ex.command.flags & StepFlag.BAD_GAP
+
+    run_async(body())
+
+
+def test_bad_status_code_and_missing_fields(switchable_gateway: Any) -> None:
+    gw, ctrl = switchable_gateway
+
+    async def body() -> None:
+        async with PlcClient(gw.endpoint) as plc:
+            await _fresh(plc, ctrl)
+            await plc.exchange(_meas(1))
+            seq = (await plc.read_command())[0] + 1
+            bad = ua.DataValue(
+                ua.Variant(20.0, ua.VariantType.Double),
+                StatusCode=ua.StatusCode(ua.StatusCodes.BadSensorFailure),
+            )
+            codes = await plc.write_values(_items(_meas(2), seq, hoist_position_m=bad))
+            assert all(c.is_good() for c in codes)
+            cmd = await _answer(plc, seq)
+            assert cmd.status == Status.BAD_MEASUREMENT
+            assert cmd.flags & StepFlag.BAD_POSITION
+            assert math.isnan(ctrl.received[-1].hoist_position_m)
+            # Only the sequence written: every required field is missing this cycle.
+            codes = await plc.write_values([("sequence", seq + 1)])
+            cmd = await _answer(plc, seq + 1)
+            required = StepFlag.BAD_TIME | StepFlag.BAD_GAP | StepFlag.BAD_POSITION
+            required |= StepFlag.BAD_SPEED
+            assert cmd.flags & required == required
+            assert not cmd.flags & (StepFlag.BAD_ROPE_FORCE | StepFlag.BAD_HEEL)
+            assert cmd.status == Status.BAD_MEASUREMENT
+
+    run_async(body())
+
+
+def test_sequence_of_wrong_type_does_not_step(switchable_gateway: Any) -> None:
+    gw, ctrl = switchable_gateway
+
+    async def body() -> None:
+        async with PlcClient(gw.endpoint) as plc:
+            await _fresh(plc, ctrl)
+            ex = await plc.exchange(_meas(1))
+            steps0 = gw.server.stats.steps
+            codes = await plc.write_values(
+                _items(_meas(2), 0, sequence=ua.Variant(ex.sequence + 1, ua.VariantType.Int64))
+            )
+            assert codes[-1].value == ua.StatusCodes.BadTypeMismatch
+            assert gw.server.stats.steps == steps0
+            assert (await plc.read_command())[0] == ex.sequence
+
+    run_async(body())
+
+
+# ---------------------------------------------------------------------------- controller faults
+
+
+@pytest.mark.parametrize("mode", ["raise", "nan", "garbage"])
+def test_controller_failure_gives_safe_command(switchable_gateway: Any, mode: str) -> None:
+    gw, ctrl = switchable_gateway
+    cfg = gw.server.config
+    dv = cfg.max_accel_m_s2 * cfg.control_period_s
+
+    async def body() -> None:
+        async with PlcClient(gw.endpoint) as plc:
+            await _fresh(plc, ctrl)
+            u = 0.0
+            for k in range(1, 11):  # the reactive baseline ramps the lowering speed up
+                u = (await plc.exchange(_meas(k))).command.hoist_speed_ref_m_s
+            assert u < -5 * dv
+            errors0 = gw.server.stats.internal_errors
+            ctrl.mode = mode
+            cmd = (await plc.exchange(_meas(11))).command
+            assert cmd.status == Status.SOLVER_FAILED
+            assert cmd.fallback
+            assert cmd.flags & StepFlag.INTERNAL_ERROR
+            assert cmd.hoist_speed_ref_m_s == pytest.approx(u + dv, abs=1e-12)  # decelerates
+            assert gw.server.stats.internal_errors == errors0 + 1
+            diag = await plc.read_group(N.DIAGNOSTICS)
+            assert diag["last_error"]
+            ctrl.mode = "ok"
+            cmd = (await plc.exchange(_meas(12))).command
+            assert cmd.status in (Status.OK, Status.COMMAND_LIMITED)
+
+    run_async(body())
+
+
+def test_limiter_clips_a_command_beyond_the_limits(switchable_gateway: Any) -> None:
+    gw, ctrl = switchable_gateway
+    cfg = gw.server.config
+    dv = cfg.max_accel_m_s2 * cfg.control_period_s
+
+    async def body() -> None:
+        async with PlcClient(gw.endpoint) as plc:
+            await _fresh(plc, ctrl)
+            u0 = (await plc.exchange(_meas(1))).command.hoist_speed_ref_m_s
+            ctrl.mode = "too_fast"  # asks for -5 m/s at once
+            us = [u0]
+            for k in range(2, 62):
+                cmd = (await plc.exchange(_meas(k))).command
+                assert cmd.status == Status.COMMAND_LIMITED
+                us.append(cmd.hoist_speed_ref_m_s)
+            steps = [b - a for a, b in zip(us, us[1:], strict=False)]
+            assert max(abs(s) for s in steps) <= dv * (1 + 1e-9)
+            assert min(us) == -cfg.max_speed_m_s  # reached and held the speed limit exactly
+            assert cmd.flags & StepFlag.SPEED_CLIPPED
+
+    run_async(body())
+
+
+# ---------------------------------------------------------------------------- watchdog
+
+
+def test_stalled_plc_trips_the_watchdog(paper_short: Any, helpers: Any) -> None:
+    timeout = 1.0
+    ctrl = helpers.SwitchableController(ReactiveBaseline(paper_short.task()))
+    cfg = helpers.gateway_config(paper_short, watchdog_timeout_s=timeout, watchdog_period_s=0.02)
+    a, dv = cfg.max_accel_m_s2, cfg.max_accel_m_s2 * cfg.control_period_s
+
+    async def body(gw: GatewayThread) -> None:
+        async with PlcClient(gw.endpoint) as plc:
+            await plc.reset()
+            for k in range(1, 16):
+                ex = await plc.exchange(_meas(k))
+            u_stall = ex.command.hoist_speed_ref_m_s
+            assert u_stall < -10 * dv
+            trips0 = gw.server.stats.watchdog_trips
+            # Stall: only read (reads are not measurements) until the hoist is stopped.
+            deadline = time.monotonic() + 60.0
+            for _ in range(3000):
+                got, cmd, _ = await plc.read_command()
+                if cmd.status == Status.STALE_MEASUREMENT and cmd.hoist_speed_ref_m_s == 0.0:
+                    break
+                assert time.monotonic() < deadline, "watchdog did not stop the hoist"
+                await asyncio.sleep(0.02)
+            assert got == ex.sequence  # the watchdog answers no measurement
+            assert cmd.fallback and cmd.flags & StepFlag.STALE_TIME
+            diag = await plc.read_group(N.DIAGNOSTICS)
+            assert diag["watchdog_tripped"] is True
+            assert diag["measurement_age_s"] > timeout
+            assert gw.server.stats.watchdog_trips == trips0 + 1
+            # The ramp: from the last step's command to zero, never faster than a_max.
+            hist = gw.server.history
+            last_step = max(i for i, r in enumerate(hist) if r.source == "step")
+            ramp = hist[last_step:]
+            assert all(r.source == "watchdog" for r in ramp[1:]) and len(ramp) > 2
+            assert ramp[1].server_time_s - ramp[0].server_time_s >= timeout
+            for r0, r1 in zip(ramp, ramp[1:], strict=False):
+                du = r1.command.hoist_speed_ref_m_s - r0.command.hoist_speed_ref_m_s
+                assert 0.0 <= du <= a * (r1.server_time_s - r0.server_time_s) + 1e-12
+                assert r1.command.status == Status.STALE_MEASUREMENT
+            assert ramp[-1].command.hoist_speed_ref_m_s == 0.0
+            # Fresh measurements end the trip; the limiter ramps the controller back in.
+            ex = await plc.exchange(_meas(16))
+            assert ex.command.status == Status.COMMAND_LIMITED
+            assert ex.command.flags & StepFlag.ACCEL_CLIPPED
+            assert abs(ex.command.hoist_speed_ref_m_s) <= dv * (1 + 1e-9)
+            assert (await plc.read_group(N.DIAGNOSTICS))["watchdog_tripped"] is False
+
+    with GatewayThread(ctrl, cfg) as gw:
+        run_async(body(gw))

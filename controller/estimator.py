@@ -152,6 +152,7 @@ class KalmanFilter:
         self._rejected = np.zeros(4, dtype=np.int64)
         self._eye = np.eye(NE)
         self.initialized = False
+        self.model: PredictionModel = model
         self.set_model(model, rebase=False)
 
     # ------------------------------------------------------------------ model

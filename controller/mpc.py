@@ -66,7 +66,7 @@ from controller.prediction import (
     build_prediction_model,
     deck_slope_m_rad,
 )
-from controller.qp import LandingQP, QPCost, QPLimits, QPStatus, make_backend
+from controller.qp import LandingQP, QPCost, QPLimits, QPResult, QPStatus, make_backend
 from ship_model.constants import G_M_S2
 from ship_model.errors import ConfigError, require_range
 
@@ -309,7 +309,7 @@ class LandingController:
         self._f_start = self._weight
         self._weight_on_deck = 0.0
         self._plan[:] = 0.0
-        self.last_result = None
+        self.last_result: QPResult | None = None
 
     def set_operating_points(
         self, before: OperatingPoint | None = None, after: OperatingPoint | None = None
@@ -484,6 +484,7 @@ class LandingController:
             kf.initialize(z, v_init)
             flags |= StepFlag.ESTIMATOR_RESET
             if not self._started:
+                # bumpless start from the measured speed, unless a command went out already
                 self._started = True
                 r0 = v_init
                 if r0 > self._v_hi or r0 < self._v_lo:
@@ -757,6 +758,7 @@ class LandingController:
             self._plan_valid = False
         self._r_prev = r
         self._du_prev = du
+        self._started = True  # once a command is out, the next ones continue from it
         status = _status(flags)
         if flags & (StepFlag.PLAN_HELD | StepFlag.DECELERATING | StepFlag.INTERNAL_ERROR):
             fallback = True

@@ -102,10 +102,17 @@ AE_MASK, BE_MASK, A_MASK, B_MASK = _masks()
 class RollLinearizationLike(Protocol):
     """Anything with a continuous linear roll model (e.g. ``ship_model.LinearRollModel``)."""
 
-    A: Any
-    B: Any
-    heel_rad: float
-    moment_n_m: float
+    @property
+    def A(self) -> Any: ...  # noqa: N802 - textbook name
+
+    @property
+    def B(self) -> Any: ...  # noqa: N802 - textbook name
+
+    @property
+    def heel_rad(self) -> float: ...
+
+    @property
+    def moment_n_m(self) -> float: ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -202,7 +209,7 @@ def zoh(A: ArrayLike, B: ArrayLike, dt_s: float) -> tuple[NDArray[np.float64], N
     return ex[:n, :n].copy(), ex[:n, n:].copy()
 
 
-def _matrix(name: str, value: ArrayLike, shape: tuple[int, int]) -> NDArray[np.float64]:
+def _matrix(name: str, value: Any, shape: tuple[int, int]) -> NDArray[np.float64]:
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -244,10 +251,11 @@ class OperatingPoint:
     moment_arm_m: float = 0.0
 
     def __post_init__(self) -> None:
-        A = _matrix("roll.A", getattr(self.roll, "A", None), (2, 2))
-        B = _matrix("roll.B", getattr(self.roll, "B", None), (2, 1))
-        require_finite("roll.heel_rad", getattr(self.roll, "heel_rad", None))
-        require_finite("roll.moment_n_m", getattr(self.roll, "moment_n_m", None))
+        roll: Any = self.roll
+        A = _matrix("roll.A", getattr(roll, "A", None), (2, 2))
+        B = _matrix("roll.B", getattr(roll, "B", None), (2, 1))
+        require_finite("roll.heel_rad", getattr(roll, "heel_rad", math.nan))
+        require_finite("roll.moment_n_m", getattr(roll, "moment_n_m", math.nan))
         if abs(A[0, 0]) > 1e-12 or abs(A[0, 1] - 1.0) > 1e-12 or abs(B[0, 0]) > 1e-300:
             raise ConfigError(
                 "roll.A/roll.B: expected the form A = [[0, 1], [a21, a22]], B = [[0], [b2]] "

@@ -182,3 +182,35 @@ def test_max_viable_change_closed_form() -> None:
         assert added == pytest.approx(margin, abs=1e-12)
         u2 = u + 1e-6
         assert u2 + sum(max(u2 - i * j, 0.0) for i in range(1, 200)) > margin
+
+
+def test_landing_mpc_from_the_b354_ship() -> None:
+    from controller.mpc import LandingMPC, LandingSite
+    from ship_model import RollModel, RollParams, load_ship
+
+    ship = load_ship("b354")
+    params = RollParams()
+    site = LandingSite(x_m=70.0, y_m=8.8, z_m=13.5, water_level_m=-2.5)
+    cfg = MPCConfig(backend="daqp")
+    mpc = LandingMPC(cfg, ship, params, site, 36000.0)
+    lm = mpc.model
+    loaded = ship.add_mass(36000.0, 70.0, 8.8, 13.5 + 0.5 * site.container_height_m)
+    # the two operating points: the static heels before and after the weight is on the ship
+    assert lm.before.heel_rad == pytest.approx(ship.static_heel_rad(0.0), abs=1e-12)
+    assert lm.after.heel_rad == pytest.approx(loaded.static_heel_rad(0.0), rel=1e-9)
+    assert lm.after.heel_rad < -0.01  # a 36 t weight to port heels her ~1.2 deg to port-down
+    assert mpc.transfer_period_s == pytest.approx(RollModel(loaded, params).natural_period_s())
+    # deck at the landing point: ship_model's deck elevation, and its heel slope
+    deck = ship.deck_elevation_m(site.point_m, lm.before.heel_rad, water_level_m=-2.5)
+    assert lm.before.deck_height_m == pytest.approx(float(deck))
+    assert lm.before.deck_slope_m_rad == pytest.approx(8.8, rel=1e-6)  # upright: dz/dphi = y
+    # another gantry puts 20 t at 6 m to starboard: re-linearised, same sparsity
+    pattern = (mpc.qp.A.indices.copy(), mpc.qp.P.indices.copy())
+    mpc.update_heeling_moment(-20000.0 * G_M_S2 * -6.0)
+    assert mpc.model.before.heel_rad == pytest.approx(ship.static_heel_rad(20000.0 * G_M_S2 * 6.0))
+    assert np.array_equal(mpc.qp.A.indices, pattern[0])
+    assert np.array_equal(mpc.qp.P.indices, pattern[1])
+    # and it steps (no CasADi in step; the command is sane)
+    z0 = lm.before.deck_height_m + 12.0
+    cmds = [mpc.step(Measurement(0.1 * k, 12.0 - 0.05 * k, z0 - 0.05 * k, -0.5)) for k in range(5)]
+    assert all(c.status == Status.OK and c.hoist_speed_ref_m_s < 0 for c in cmds)

@@ -233,3 +233,46 @@ def test_config_limits_are_mapped() -> None:
     assert lim.gap_min_m == pytest.approx(
         -cfg.landing.touchdown_speed_m_s / cfg.landing.envelope_gain_1_s
     )
+
+
+def _land_state_feedback(gap_min_m: float | None) -> tuple[float, float]:
+    """State-feedback landing on the exact model (10 m, deck rolling); (contact time, v_rel)."""
+    cfg = MPCConfig(backend="daqp")
+    model = _model()
+    lim = QPLimits.from_config(cfg)
+    if gap_min_m is not None:
+        lim = dataclasses.replace(lim, gap_min_m=gap_min_m)
+    qp = LandingQP(model, QPCost.from_config(cfg), lim, cfg.horizon_steps)
+    be = DAQPBackend(qp, cfg)
+    fine = _model_dt(cfg.dt_s / 10)
+    x = np.array([0.02, 0.0, 0.0, 10.0, 0.0, 0.0, 0.0])
+    r = du_prev = t = 0.0
+    for _ in range(300):
+        x0 = x.copy()
+        x0[REF], x0[DREF] = r, du_prev
+        du_prev = float(be.solve(x0).du_m_s[0])
+        r += du_prev
+        for _ in range(10):
+            x[:5] = fine.Ae @ x[:5] + fine.Be[:, 0] * r
+            t += cfg.dt_s / 10
+            if fine.C_gap @ x <= 0.0:
+                return t, float(fine.C_vrel @ x)
+    return math.inf, math.nan
+
+
+def _model_dt(dt_s: float):
+    roll = oscillator_roll_model(15.0, 0.05, 1.4e10)
+    return build_prediction_model(OperatingPoint(roll, 10.0, 8.8, 8.8), dt_s, 0.15)
+
+
+def test_the_gap_floor_makes_contact_happen() -> None:
+    """A literal gap >= 0 makes every plan arrive at zero relative speed: the container creeps.
+
+    With the floor -v_touch/kappa the envelope sets the contact speed, about v_touch.
+    """
+    v_touch = MPCConfig().landing.touchdown_speed_m_s
+    t_floor, v_floor = _land_state_feedback(None)
+    t_zero, v_zero = _land_state_feedback(0.0)
+    assert 0.5 * v_touch <= -v_floor <= 1.05 * v_touch
+    assert abs(v_zero) < 0.05 * v_touch  # arrives at a standstill (creeps onto the deck)
+    assert t_floor < t_zero

@@ -1,27 +1,17 @@
 """PLC gateway prototype: an OPC UA server exposing a hoist controller, and a simulated PLC.
 
-Needs the optional dependency ``asyncua`` (extra ``opcua``). See gateway/README.md for the node
-layout and the handshake. Import direction: ``gateway -> sim -> controller -> ship_model``.
+Needs the optional dependency ``asyncua`` (extra ``opcua``) for the server and the PLC client;
+`gateway.nodes` (the layout) and `gateway.cli.add_serve_parser` import without it, so the
+names below load on first use. See gateway/README.md for the node layout and the handshake.
+Import direction: ``gateway -> sim -> controller -> ship_model``.
 """
 
-from gateway.nodes import LAYOUT_VERSION, NAMESPACE_URI, NODES, NodeSpec
-from gateway.plc import (
-    Exchange,
-    GatewayRun,
-    PlcClient,
-    PlcTiming,
-    RemoteController,
-    simulate_landing,
-)
-from gateway.server import (
-    DEFAULT_ENDPOINT,
-    CommandRecord,
-    GatewayConfig,
-    GatewayServer,
-    GatewayStats,
-    GatewayThread,
-    check_endpoint,
-)
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from gateway.nodes import DEFAULT_ENDPOINT, LAYOUT_VERSION, NAMESPACE_URI, NODES, NodeSpec
 
 __all__ = [
     "DEFAULT_ENDPOINT",
@@ -42,3 +32,32 @@ __all__ = [
     "check_endpoint",
     "simulate_landing",
 ]
+
+#: Names that need asyncua -> the module that defines them (imported on first access).
+_LAZY = {
+    "CommandRecord": "gateway.server",
+    "GatewayConfig": "gateway.server",
+    "GatewayServer": "gateway.server",
+    "GatewayStats": "gateway.server",
+    "GatewayThread": "gateway.server",
+    "check_endpoint": "gateway.server",
+    "Exchange": "gateway.plc",
+    "GatewayRun": "gateway.plc",
+    "PlcClient": "gateway.plc",
+    "PlcTiming": "gateway.plc",
+    "RemoteController": "gateway.plc",
+    "simulate_landing": "gateway.plc",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'gateway' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -12,7 +12,9 @@ controller configured from an MPCConfig TOML (``--config``; it becomes the scena
 the endpoint it listens on (with the real port when ``:0`` was asked for) and runs until
 Ctrl-C / SIGTERM or ``--run-for`` seconds.
 
-`add_serve_parser` adds the subcommand to any ``argparse`` subparsers (``sim.cli`` does); this
+`add_serve_parser` adds the subcommand to any ``argparse`` subparsers (``sim.cli`` does) and
+needs no asyncua (the server is imported when ``serve`` runs: without the ``opcua`` extra it
+fails then with a `GantryMpcError` saying so); this
 module also runs standalone: ``python -m gateway.cli serve ...``, and has a second subcommand
 for the other end of the wire, the simulated PLC: ``python -m gateway.cli plc --endpoint URL
 [--scenario NAME|FILE] [--period S] [--duration S] [--json OUT]`` runs one landing of the
@@ -30,10 +32,13 @@ import signal
 import sys
 import tomllib
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from gateway.server import DEFAULT_ENDPOINT, GatewayConfig, GatewayServer
+from gateway.nodes import DEFAULT_ENDPOINT
 from ship_model.errors import ConfigError, GantryMpcError
+
+if TYPE_CHECKING:
+    from gateway.server import GatewayConfig
 
 __all__ = ["add_serve_parser", "build_serve", "main", "plc_command", "serve_command"]
 
@@ -101,6 +106,8 @@ def build_serve(args: argparse.Namespace) -> tuple[Any, Any, GatewayConfig]:
     from sim.closed_loop import make_controller
     from sim.scenario import load_scenario
 
+    GatewayConfig = _server().GatewayConfig  # noqa: N806 - the class
+
     sc = load_scenario(args.scenario)
     if args.ship:
         sc = sc.replace(ship=load_ship(args.ship), ship_source=str(args.ship))
@@ -139,7 +146,20 @@ def build_serve(args: argparse.Namespace) -> tuple[Any, Any, GatewayConfig]:
     return sc, controller, cfg
 
 
+def _server() -> Any:
+    """``gateway.server`` (asyncua), or a `GantryMpcError` naming the missing extra."""
+    try:
+        from gateway import server
+    except ImportError as exc:
+        raise GantryMpcError(
+            f"serve needs the optional dependency asyncua ({exc}); "
+            "install it with: pip install 'gantry-mpc[opcua]'"
+        ) from exc
+    return server
+
+
 async def _serve(controller: Any, cfg: GatewayConfig, run_for_s: float | None) -> int:
+    GatewayServer = _server().GatewayServer  # noqa: N806 - the class
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -177,6 +197,7 @@ def plc_command(args: argparse.Namespace) -> int:
     """Handler of ``plc``: one landing through an external gateway; prints the metrics."""
     import numpy as np
 
+    _server()
     from gateway.plc import simulate_landing
     from sim.scenario import load_scenario
 

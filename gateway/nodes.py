@@ -27,6 +27,7 @@ from typing import Any
 
 __all__ = [
     "COMMAND",
+    "DEFAULT_ENDPOINT",
     "CONFIG",
     "DIAGNOSTICS",
     "GROUPS",
@@ -43,6 +44,8 @@ __all__ = [
     "readme_table",
 ]
 
+#: Default server endpoint (loopback only; the prototype has no OPC UA security).
+DEFAULT_ENDPOINT = "opc.tcp://127.0.0.1:4840"
 #: Namespace of every gateway node (clients resolve its index with ``get_namespace_index``).
 NAMESPACE_URI = "urn:gantry-mpc:gateway"
 #: BrowseName (and NodeId string) of the gateway's object under ``Objects``.

@@ -305,6 +305,9 @@ class PlcTiming:
         Write round trip, and Write-to-answer latency, s (nan for a failed cycle).
     reads : ndarray
         Read requests per cycle (0 for a failed cycle).
+    step_s : ndarray
+        The controller's step time as the gateway reported it (``Command.step_time_s``), s
+        (nan for a failed cycle); ``latency_s - step_s`` is the transport's share.
     period_s : float or None
         The pacing period (None: lock-step as fast as possible).
     failures : int
@@ -315,6 +318,7 @@ class PlcTiming:
     write_s: np.ndarray
     latency_s: np.ndarray
     reads: np.ndarray
+    step_s: np.ndarray
     period_s: float | None
     failures: int
 
@@ -361,6 +365,7 @@ class RemoteController:
         self._w: list[float] = []
         self._lat: list[float] = []
         self._reads: list[int] = []
+        self._step: list[float] = []
         self.failures = 0
         #: The last exception that gave a fallback (None if none).
         self.last_error: BaseException | None = None
@@ -448,6 +453,7 @@ class RemoteController:
         self._w.append(ex.write_s)
         self._lat.append(ex.latency_s)
         self._reads.append(ex.reads)
+        self._step.append(ex.command.step_time_s)
         cmd = ex.command
         if not math.isfinite(cmd.hoist_speed_ref_m_s):
             return self._fallback(GantryMpcError("gateway sent a non-finite speed reference"))
@@ -477,6 +483,7 @@ class RemoteController:
         self._w.append(math.nan)
         self._lat.append(math.nan)
         self._reads.append(0)
+        self._step.append(math.nan)
         cfg = self.gateway_config
         a = cfg.get("max_accel_m_s2") or 0.1
         dt = cfg.get("control_period_s") or 0.05
@@ -500,6 +507,7 @@ class RemoteController:
             write_s=np.asarray(self._w, dtype=float),
             latency_s=np.asarray(self._lat, dtype=float),
             reads=np.asarray(self._reads, dtype=int),
+            step_s=np.asarray(self._step, dtype=float),
             period_s=self.period_s,
             failures=self.failures,
         )

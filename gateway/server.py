@@ -78,7 +78,7 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 #: Default endpoint (loopback only).
-DEFAULT_ENDPOINT = "opc.tcp://127.0.0.1:4840"
+DEFAULT_ENDPOINT = N.DEFAULT_ENDPOINT
 
 _U32 = 0xFFFFFFFF
 

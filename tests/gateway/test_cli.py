@@ -117,3 +117,26 @@ def test_serve_process_end_to_end() -> None:
         out, err = proc.communicate(timeout=60)
     assert proc.returncode == 0, err
     assert "gateway stopped: 1 steps" in out
+
+
+def test_serve_parser_imports_without_asyncua() -> None:
+    # sim.cli adds `serve` to every gantry-mpc invocation: that must not need the opcua extra.
+    root = Path(gateway.__file__).resolve().parents[1]
+    code = (
+        "import sys, argparse\n"
+        "sys.modules['asyncua'] = None  # as if not installed\n"
+        "from gateway.cli import add_serve_parser\n"
+        "import gateway\n"
+        "p = argparse.ArgumentParser(); add_serve_parser(p.add_subparsers())\n"
+        "try:\n"
+        "    gateway.GatewayServer\n"
+        "except ImportError:\n"
+        "    print('lazy-ok')\n"
+    )
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(root), env.get("PYTHONPATH")) if p)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120
+    )
+    assert out.returncode == 0, out.stderr
+    assert "lazy-ok" in out.stdout

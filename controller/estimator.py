@@ -151,6 +151,10 @@ class KalmanFilter:
         self._tmp = np.zeros((NE, NE))
         self._rejected = np.zeros(4, dtype=np.int64)
         self._eye = np.eye(NE)
+        self._ph = np.zeros(NE)
+        self._k = np.zeros(NE)
+        self._ikh = np.zeros((NE, NE))
+        self._t1 = np.zeros((NE, NE))
         self.initialized = False
         self.model: PredictionModel = model
         self.set_model(model, rebase=False)
@@ -231,7 +235,8 @@ class KalmanFilter:
         h = self._h[sensor]
         r = self._r[sensor]
         nu = value - self.predicted_measurement(sensor, weight_on_deck_n)
-        Ph = self.P @ h
+        Ph = self._ph
+        np.matmul(self.P, h, out=Ph)
         S = float(h @ Ph) + r
         gate = self.params.innovation_gate_sigma
         outcome = 0
@@ -247,15 +252,22 @@ class KalmanFilter:
             self.P[idx, :] = 0.0
             self.P[:, idx] = 0.0
             self.P[idx, idx] = self._P0[idx, idx]
-            Ph = self.P @ h
+            np.matmul(self.P, h, out=Ph)
             S = float(h @ Ph) + r
             outcome = 2
         self._rejected[sensor] = 0
-        K = Ph / S
+        K = self._k
+        np.divide(Ph, S, out=K)
         self.x += K * nu
-        # Joseph form: P = (I - K h) P (I - K h)' + K r K'
-        IKH = self._eye - np.outer(K, h)
-        self.P[:] = IKH @ self.P @ IKH.T + r * np.outer(K, K)
+        # Joseph form, in preallocated buffers: P = (I - K h) P (I - K h)' + r K K'
+        IKH, T1 = self._ikh, self._t1
+        np.outer(K, h, out=IKH)
+        np.subtract(self._eye, IKH, out=IKH)
+        np.matmul(IKH, self.P, out=T1)
+        np.matmul(T1, IKH.T, out=self.P)
+        np.outer(K, K, out=T1)
+        T1 *= r
+        self.P += T1
         self._symmetrize()
         return outcome
 

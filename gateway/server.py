@@ -32,12 +32,16 @@ Safety
   from the last command written): a no-op on a controller that keeps its contract, it matters
   after the watchdog has decelerated the hoist behind the controller's back
   (``Status.COMMAND_LIMITED`` with ``SPEED_CLIPPED`` / ``ACCEL_CLIPPED``).
-* Watchdog: a periodic task. Once the first measurement has arrived, if none arrives for more
-  than ``watchdog_timeout_s`` (server monotonic clock) it writes the safe command every
-  ``watchdog_period_s``: the speed reference ramps to zero at ``max_accel_m_s2`` (from the moment
-  of the trip), then holds, with ``Status.STALE_MEASUREMENT``, ``fallback`` true and
-  ``StepFlag.STALE_TIME | DECELERATING``; ``Command.sequence`` is left at the last answered
-  sequence. The next fresh measurement ends the trip (the limiter ramps the command back).
+* Watchdog: a periodic task. A measurement is *fresh* when its ``time_s`` advances past the
+  last one. Once the first measurement has arrived, if no fresh one arrives for more than
+  ``watchdog_timeout_s`` (server monotonic clock) the gateway trips: every
+  ``watchdog_period_s`` it writes the safe command (the speed reference ramps to zero at
+  ``max_accel_m_s2`` from the moment of the trip, then holds) with ``Status.STALE_MEASUREMENT``,
+  ``fallback`` true and ``StepFlag.STALE_TIME | DECELERATING``, leaving ``Command.sequence`` at
+  the last answered sequence. Two cases: a stalled PLC (no writes) and a PLC that keeps
+  cycling with a frozen time stamp; in the second, each new sequence still steps the controller
+  (its state follows the PLC) but is answered with the safe ramp. The next fresh measurement
+  ends the trip (the limiter ramps the controller's commands back in).
 * Bound to loopback only: the prototype has no OPC UA security (``None`` policy, anonymous
   users without write access to anything but ``Measurement.*``).
 
@@ -328,10 +332,11 @@ class GatewayServer:
         hist = self.config.history_size
         self._history: collections.deque[CommandRecord] = collections.deque(maxlen=max(hist, 1))
         self._keep_history = hist > 0
+        self._hist_lock = threading.Lock()  # `history` may be read from another thread
         self._clear_state()
         self._u = 0.0
         self._t_u = self._t_start
-        self._last_rx = self._t_start
+        self._fresh_rx = self._t_start
         self._counts = dict.fromkeys(
             (
                 "steps",
@@ -350,6 +355,7 @@ class GatewayServer:
 
     def _clear_state(self) -> None:
         self._last_seq: int | None = None
+        self._last_time_s: float | None = None
         self._fresh: set[str] = set()
         self._phase = Phase.APPROACH
 
@@ -382,7 +388,10 @@ class GatewayServer:
     @property
     def history(self) -> tuple[CommandRecord, ...]:
         """The last ``config.history_size`` commands written (oldest first)."""
-        return tuple(self._history) if self._keep_history else ()
+        if not self._keep_history:
+            return ()
+        with self._hist_lock:
+            return tuple(self._history)
 
     # ------------------------------------------------------------------ lifecycle
     async def start(self) -> None:
@@ -609,20 +618,51 @@ class GatewayServer:
             await self._count("duplicate_sequences")
             return
         self._last_seq = seq
-        self._last_rx = rx
         meas, in_flags = self._snapshot(fresh)
-        self._armed = True
-        if self._tripped:
-            self._tripped = False
-            await self._write(f"{N.DIAGNOSTICS}.watchdog_tripped", False)
-            logger.info("gateway: fresh measurement (sequence %d), watchdog released", seq)
+        t = meas.time_s
+        advanced = math.isfinite(t) and (self._last_time_s is None or t > self._last_time_s)
+        if not self._armed:
+            self._armed, self._fresh_rx = True, rx
+        if advanced:
+            self._last_time_s, self._fresh_rx = t, rx
+            if self._tripped:
+                self._tripped = False
+                await self._write(f"{N.DIAGNOSTICS}.watchdog_tripped", False)
+                logger.info("gateway: fresh measurement (sequence %d), watchdog released", seq)
+        # The controller steps on every new sequence, so that its state follows the PLC's.
         cmd = await self._controller_step(meas)
         if in_flags:
             await self._count("bad_inputs")
             status = cmd.status if cmd.status in _FALLBACK_STATUSES else Status.BAD_MEASUREMENT
             cmd = dataclasses.replace(cmd, status=status, flags=int(cmd.flags) | in_flags)
-        await self._publish(cmd, seq, "step")
+        now = time.monotonic()
+        if not self._tripped and now - self._fresh_rx > self.config.watchdog_timeout_s:
+            await self._trip(now, "measurement time stamp has not advanced")
+        if self._tripped:
+            # Writes go on, but their time stamp is frozen: the answer is the safe ramp.
+            cmd = self._safe_command(
+                Status.STALE_MEASUREMENT,
+                int(cmd.flags) | int(StepFlag.STALE_TIME | StepFlag.DECELERATING),
+                now - self._t_u,
+                step_time_s=cmd.step_time_s,
+            )
+            await self._publish(cmd, seq, "step", limit=False)
+        else:
+            await self._publish(cmd, seq, "step")
         await self._count("steps")
+
+    async def _trip(self, now: float, reason: str) -> None:
+        """Enter the watchdog's safe stop (call with the lock held)."""
+        self._tripped = True
+        self._t_u = now  # the ramp starts at the trip, not at the last command
+        await self._count("watchdog_trips")
+        await self._write(f"{N.DIAGNOSTICS}.watchdog_tripped", True)
+        logger.warning(
+            "gateway: %s for %.3f s (> %.3f s): safe stop",
+            reason,
+            now - self._fresh_rx,
+            self.config.watchdog_timeout_s,
+        )
 
     async def _controller_step(self, meas: Measurement) -> Command:
         t0 = time.perf_counter()
@@ -725,7 +765,9 @@ class GatewayServer:
         if seq is not None:
             await self._write(f"{N.COMMAND}.sequence", seq)
         if self._keep_history:
-            self._history.append(CommandRecord(self._t_u - self._t_start, source, seq, cmd))
+            rec = CommandRecord(self._t_u - self._t_start, source, seq, cmd)
+            with self._hist_lock:
+                self._history.append(rec)
 
     # ------------------------------------------------------------------ periodic tasks
     async def _watchdog_loop(self) -> None:
@@ -738,7 +780,7 @@ class GatewayServer:
                 await self._internal_error(exc)
 
     async def _watchdog_tick(self, now: float) -> None:
-        age = now - self._last_rx if self._armed else math.nan
+        age = now - self._fresh_rx if self._armed else math.nan
         await self._write(f"{N.DIAGNOSTICS}.measurement_age_s", age)
         if not self._armed or age <= self.config.watchdog_timeout_s:
             return
@@ -746,18 +788,10 @@ class GatewayServer:
         if lock is None:  # pragma: no cover
             return
         async with lock:
-            if time.monotonic() - self._last_rx <= self.config.watchdog_timeout_s:
+            if time.monotonic() - self._fresh_rx <= self.config.watchdog_timeout_s:
                 return  # a measurement arrived while we waited for the lock
             if not self._tripped:
-                self._tripped = True
-                self._t_u = now  # the ramp starts at the trip, not at the last command
-                await self._count("watchdog_trips")
-                await self._write(f"{N.DIAGNOSTICS}.watchdog_tripped", True)
-                logger.warning(
-                    "gateway: no measurement for %.3f s (> %.3f s): safe stop",
-                    age,
-                    self.config.watchdog_timeout_s,
-                )
+                await self._trip(now, "no fresh measurement")
             last = self._last_cmd
             if (
                 self._u == 0.0

@@ -47,6 +47,7 @@ class SwitchableController:
     def __init__(self, inner: ReactiveBaseline) -> None:
         self.inner = inner
         self.mode = "ok"
+        self.fixed_u_m_s = 0.0
         self.received: list[Measurement] = []
 
     def reset(self) -> None:
@@ -63,6 +64,8 @@ class SwitchableController:
             return "not a command"
         if self.mode == "too_fast":
             return Command(-5.0, Phase.APPROACH, Status.OK)
+        if self.mode == "hold":  # ignores the time stamp: keeps lowering at a fixed speed
+            return Command(self.fixed_u_m_s, Phase.APPROACH, Status.OK)
         return self.inner.step(measurement)
 
 

@@ -363,16 +363,37 @@ def test_limiter_clips_a_command_beyond_the_limits(switchable_gateway: Any) -> N
 
 # ---------------------------------------------------------------------------- watchdog
 
+WATCHDOG_TIMEOUT_S = 1.0
 
-def test_stalled_plc_trips_the_watchdog(paper_short: Any, helpers: Any) -> None:
-    timeout = 1.0
+
+@pytest.fixture(scope="module")
+def watchdog_gateway(paper_short: Any, helpers: Any) -> Any:
     ctrl = helpers.SwitchableController(ReactiveBaseline(paper_short.task()))
-    cfg = helpers.gateway_config(paper_short, watchdog_timeout_s=timeout, watchdog_period_s=0.02)
+    cfg = helpers.gateway_config(
+        paper_short, watchdog_timeout_s=WATCHDOG_TIMEOUT_S, watchdog_period_s=0.02
+    )
+    with GatewayThread(ctrl, cfg) as gw:
+        yield gw, ctrl
+
+
+def _check_ramp(ramp: Any, a: float) -> None:
+    """Consecutive commands move towards zero no faster than ``a`` (server clock), end at 0."""
+    for r0, r1 in zip(ramp, ramp[1:], strict=False):
+        du = r1.command.hoist_speed_ref_m_s - r0.command.hoist_speed_ref_m_s
+        assert 0.0 <= du <= a * (r1.server_time_s - r0.server_time_s) + 1e-12
+    assert all(r.command.status == Status.STALE_MEASUREMENT for r in ramp[1:])
+    assert all(r.command.fallback for r in ramp[1:])
+    assert ramp[-1].command.hoist_speed_ref_m_s == 0.0
+
+
+def test_stalled_plc_trips_the_watchdog(watchdog_gateway: Any) -> None:
+    gw, ctrl = watchdog_gateway
+    cfg = gw.server.config
     a, dv = cfg.max_accel_m_s2, cfg.max_accel_m_s2 * cfg.control_period_s
 
-    async def body(gw: GatewayThread) -> None:
+    async def body() -> None:
         async with PlcClient(gw.endpoint) as plc:
-            await plc.reset()
+            await _fresh(plc, ctrl)
             for k in range(1, 16):
                 ex = await plc.exchange(_meas(k))
             u_stall = ex.command.hoist_speed_ref_m_s
@@ -390,19 +411,16 @@ def test_stalled_plc_trips_the_watchdog(paper_short: Any, helpers: Any) -> None:
             assert cmd.fallback and cmd.flags & StepFlag.STALE_TIME
             diag = await plc.read_group(N.DIAGNOSTICS)
             assert diag["watchdog_tripped"] is True
-            assert diag["measurement_age_s"] > timeout
+            assert diag["measurement_age_s"] > WATCHDOG_TIMEOUT_S
             assert gw.server.stats.watchdog_trips == trips0 + 1
             # The ramp: from the last step's command to zero, never faster than a_max.
             hist = gw.server.history
             last_step = max(i for i, r in enumerate(hist) if r.source == "step")
             ramp = hist[last_step:]
             assert all(r.source == "watchdog" for r in ramp[1:]) and len(ramp) > 2
-            assert ramp[1].server_time_s - ramp[0].server_time_s >= timeout
-            for r0, r1 in zip(ramp, ramp[1:], strict=False):
-                du = r1.command.hoist_speed_ref_m_s - r0.command.hoist_speed_ref_m_s
-                assert 0.0 <= du <= a * (r1.server_time_s - r0.server_time_s) + 1e-12
-                assert r1.command.status == Status.STALE_MEASUREMENT
-            assert ramp[-1].command.hoist_speed_ref_m_s == 0.0
+            # Not before the timeout (0.9: the record's clock starts after the receipt).
+            assert ramp[1].server_time_s - ramp[0].server_time_s >= 0.9 * WATCHDOG_TIMEOUT_S
+            _check_ramp(ramp, a)
             # Fresh measurements end the trip; the limiter ramps the controller back in.
             ex = await plc.exchange(_meas(16))
             assert ex.command.status == Status.COMMAND_LIMITED
@@ -410,5 +428,51 @@ def test_stalled_plc_trips_the_watchdog(paper_short: Any, helpers: Any) -> None:
             assert abs(ex.command.hoist_speed_ref_m_s) <= dv * (1 + 1e-9)
             assert (await plc.read_group(N.DIAGNOSTICS))["watchdog_tripped"] is False
 
-    with GatewayThread(ctrl, cfg) as gw:
-        run_async(body(gw))
+    run_async(body())
+
+
+def test_frozen_time_stamp_trips_the_watchdog(watchdog_gateway: Any) -> None:
+    gw, ctrl = watchdog_gateway
+    cfg = gw.server.config
+    a, dv = cfg.max_accel_m_s2, cfg.max_accel_m_s2 * cfg.control_period_s
+
+    async def body() -> None:
+        async with PlcClient(gw.endpoint) as plc:
+            await _fresh(plc, ctrl)
+            for k in range(1, 16):
+                ex = await plc.exchange(_meas(k))
+            ctrl.fixed_u_m_s = ex.command.hoist_speed_ref_m_s
+            assert ctrl.fixed_u_m_s < -10 * dv
+            ctrl.mode = "hold"  # a controller that would keep lowering on stale data
+            trips0 = gw.server.stats.watchdog_trips
+            n_steps0 = len(ctrl.received)
+            # The PLC keeps cycling, but its samples carry the same time stamp (k = 15).
+            deadline = time.monotonic() + 60.0
+            for _ in range(1200):
+                ex = await plc.exchange(_meas(15))
+                assert ex.reads == 1  # every cycle is answered ...
+                cmd = ex.command
+                if cmd.status == Status.STALE_MEASUREMENT and cmd.hoist_speed_ref_m_s == 0.0:
+                    break
+                assert time.monotonic() < deadline, "the frozen time stamp did not trip"
+                await asyncio.sleep(0.02)
+            assert gw.server.stats.watchdog_trips == trips0 + 1
+            assert len(ctrl.received) > n_steps0  # ... and the controller kept stepping
+            hist = gw.server.history
+            # From the last fresh measurement's answer on: the controller's speed until the
+            # timeout, then the safe ramp (answers and watchdog ticks alike).
+            fresh_seq = ex.sequence - (len(ctrl.received) - n_steps0)
+            i0 = max(i for i, r in enumerate(hist) if r.sequence == fresh_seq)
+            tail = hist[i0:]
+            i_trip = next(i for i, r in enumerate(tail) if r.command.status != Status.OK)
+            assert all(r.command.hoist_speed_ref_m_s == ctrl.fixed_u_m_s for r in tail[:i_trip])
+            t_trip = tail[i_trip].server_time_s - tail[0].server_time_s
+            assert t_trip >= 0.9 * WATCHDOG_TIMEOUT_S
+            _check_ramp(tail[i_trip - 1 :], a)
+            # An advancing time stamp ends it.
+            ctrl.mode = "ok"
+            ex = await plc.exchange(_meas(16))
+            assert ex.command.status != Status.STALE_MEASUREMENT
+            assert abs(ex.command.hoist_speed_ref_m_s) <= dv * (1 + 1e-9)
+
+    run_async(body())

@@ -31,8 +31,10 @@ import argparse  # noqa: E402
 import dataclasses  # noqa: E402
 import logging  # noqa: E402
 import os  # noqa: E402
+import queue  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
+import threading  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
@@ -66,26 +68,49 @@ def _start_server_process(
         f"{run_for_s:g}",
     ]
     proc = subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=_ROOT
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env, cwd=_ROOT
     )
+    lines: queue.Queue[str] = queue.Queue()
+
+    def pump() -> None:
+        for text in proc.stdout or ():
+            lines.put(text)
+
+    threading.Thread(target=pump, daemon=True).start()
     deadline = time.monotonic() + 120.0
     line = ""
     while "listening on" not in line:
         if proc.poll() is not None or time.monotonic() > deadline:
             proc.kill()
-            raise RuntimeError(f"gateway server did not start: {proc.stderr.read()}")
-        line = proc.stdout.readline() if proc.stdout is not None else ""
+            proc.wait(timeout=30)
+            raise RuntimeError("gateway server did not start (run gateway.cli serve by hand)")
+        try:
+            line = lines.get(timeout=1.0)
+        except queue.Empty:
+            continue
+    _SERVER_LINES[proc.pid] = lines
     return proc, line.split("listening on ", 1)[1].split()[0]
 
 
+_SERVER_LINES: dict[int, queue.Queue[str]] = {}
+
+
 def _stop_server_process(proc: subprocess.Popen[str]) -> str:
-    proc.terminate()
+    proc.terminate()  # our own child, by its handle
     try:
-        out, _ = proc.communicate(timeout=30)
+        proc.wait(timeout=30)
     except subprocess.TimeoutExpired:
         proc.kill()
-        out, _ = proc.communicate(timeout=30)
-    return out.strip().splitlines()[-1] if out.strip() else ""
+        proc.wait(timeout=30)
+    lines = _SERVER_LINES.pop(proc.pid, None)
+    last = ""
+    deadline = time.monotonic() + 5.0
+    while lines is not None and time.monotonic() < deadline:
+        try:
+            last = lines.get(timeout=0.5).strip() or last
+        except queue.Empty:
+            break
+    return last
 
 
 def _lockstep_stats(timing: Any, warmup: int) -> dict[str, Any]:

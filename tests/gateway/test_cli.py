@@ -5,8 +5,10 @@ from __future__ import annotations
 import argparse
 import asyncio
 import os
+import queue
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -93,12 +95,18 @@ def test_serve_process_end_to_end() -> None:
         "--container-t", "30", "--run-for", "120",
     ]  # fmt: skip
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    lines: queue.Queue[str] = queue.Queue()
+    reader = threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout], daemon=True)
+    reader.start()
     try:
         line = ""
         deadline = time.monotonic() + 90.0
         while "listening on" not in line:
-            assert time.monotonic() < deadline and proc.poll() is None, proc.stderr.read()
-            line = proc.stdout.readline()
+            assert time.monotonic() < deadline and proc.poll() is None, "server did not start"
+            try:
+                line = lines.get(timeout=1.0)
+            except queue.Empty:
+                continue
         endpoint = line.split("listening on ", 1)[1].split()[0]
         assert endpoint.startswith("opc.tcp://127.0.0.1:") and not endpoint.endswith(":0")
 
@@ -114,9 +122,19 @@ def test_serve_process_end_to_end() -> None:
         assert ex.command.status == Status.OK and ex.command.hoist_speed_ref_m_s < 0.0
     finally:
         proc.terminate()  # SIGTERM: a clean stop
-        out, err = proc.communicate(timeout=60)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=60)
+        reader.join(timeout=30)
+    err = proc.stderr.read()
+    proc.stderr.close()
     assert proc.returncode == 0, err
-    assert "gateway stopped: 1 steps" in out
+    out = []
+    while not lines.empty():
+        out.append(lines.get())
+    assert any("gateway stopped: 1 steps" in x for x in out), out
 
 
 def test_serve_parser_imports_without_asyncua() -> None:

@@ -78,6 +78,16 @@ def test_mpc_landing_through_opcua_equals_in_process(paper_short: Any) -> None:
     assert out.timing.failures == 0
 
 
+def test_step_in_a_worker_thread_gives_the_same_commands(paper_short: Any) -> None:
+    # GatewayConfig.step_in_thread: the step leaves the event loop, the answer is still in
+    # place when the Write returns (the write callback awaits it).
+    sc = paper_short.replace(sim=dataclasses.replace(paper_short.sim, duration_s=6.0))
+    r0 = run(sc, make_controller("reactive", sc), controller_name="reactive")
+    out = simulate_landing(sc, "reactive", step_in_thread=True, watchdog_timeout_s=30.0)
+    _assert_same_run(r0, out.result)
+    assert np.all(out.timing.reads == 1)
+
+
 def test_plc_falls_back_when_the_gateway_dies(paper_short: Any, helpers: Any) -> None:
     task = paper_short.task()
     cfg = helpers.gateway_config(paper_short)

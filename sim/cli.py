@@ -173,6 +173,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("scenarios", help="list the bundled scenarios")
     p.set_defaults(func=_scenarios)
+    # The OPC UA gateway's `serve` subcommand; gateway.cli imports without asyncua (the
+    # `opcua` extra) and `serve` then says what to install.
+    from gateway.cli import add_serve_parser
+
+    add_serve_parser(sub)
     return parser
 
 

@@ -475,19 +475,34 @@ def targets(
     if n50:
         best = min(n50, key=lambda p: p["step_us"].get("median_us", math.inf))
         s = best["step_us"]
-        add(f"N=50 fastest backend ({best['backend']}) step median us", s.get("median_us"),
-            "<= 30", s.get("median_us", math.inf) <= 30.0)  # fmt: skip
-        add(f"N=50 fastest backend ({best['backend']}) step p99 us", s.get("p99_us"),
-            "<= 80", s.get("p99_us", math.inf) <= 80.0)  # fmt: skip
-        add(f"N=50 fastest backend ({best['backend']}) step max us (after the first)",
-            s.get("max_us"), "<= 1000", s.get("max_us", math.inf) <= 1000.0)  # fmt: skip
+        add(
+            f"N=50 fastest backend ({best['backend']}) step median us",
+            s.get("median_us"),
+            "<= 30",
+            s.get("median_us", math.inf) <= 30.0,
+        )
+        add(
+            f"N=50 fastest backend ({best['backend']}) step p99 us",
+            s.get("p99_us"),
+            "<= 80",
+            s.get("p99_us", math.inf) <= 80.0,
+        )
+        add(
+            f"N=50 fastest backend ({best['backend']}) step max us (after the first)",
+            s.get("max_us"),
+            "<= 1000",
+            s.get("max_us", math.inf) <= 1000.0,
+        )
     o50 = by.get(("osqp", 50))
     if o50:
         s = o50["step_us"]
-        add("N=50 osqp step median us", s.get("median_us"), "<= 150",
-            s.get("median_us", math.inf) <= 150.0)  # fmt: skip
-        add("N=50 osqp step p99 us", s.get("p99_us"), "<= 400",
-            s.get("p99_us", math.inf) <= 400.0)  # fmt: skip
+        add(
+            "N=50 osqp step median us",
+            s.get("median_us"),
+            "<= 150",
+            s.get("median_us", math.inf) <= 150.0,
+        )
+        add("N=50 osqp step p99 us", s.get("p99_us"), "<= 400", s.get("p99_us", math.inf) <= 400.0)
     o200 = by.get(("osqp", 200))
     if o50 and o200:
         r = o200["step_us"]["median_us"] / o50["step_us"]["median_us"]
@@ -501,18 +516,27 @@ def targets(
             return e.get(key) if e.get("available") and "error" not in e else None
 
         r = ratio("osqp_default", "ratio_p99_vs_ours_osqp")
-        add("same QP N=50: naive OSQP p99 / ours_osqp p99", r, ">= 4",
-            None if r is None else r >= 4.0)  # fmt: skip
+        add(
+            "same QP N=50: naive OSQP p99 / ours_osqp p99",
+            r,
+            ">= 4",
+            None if r is None else r >= 4.0,
+        )
         best_ours = "ours_daqp"
         if "ours_osqp" in sv and sv["ours_osqp"].get("call_us") and sv["ours_daqp"].get("call_us"):
             if sv["ours_osqp"]["call_us"]["median_us"] < sv["ours_daqp"]["call_us"]["median_us"]:
                 best_ours = "ours_osqp"
         r = ratio("do_mpc", f"ratio_median_vs_{best_ours}")
-        add(f"same QP N=50: do-mpc median / {best_ours} median", r, ">= 300",
-            None if r is None else r >= 300.0)  # fmt: skip
+        add(
+            f"same QP N=50: do-mpc median / {best_ours} median",
+            r,
+            ">= 300",
+            None if r is None else r >= 300.0,
+        )
         r = ratio("casadi_qpoases", f"ratio_p99_vs_{best_ours}")
-        add(f"same QP N=50: qpOASES p99 / {best_ours} p99", r, "> 1",
-            None if r is None else r > 1.0)  # fmt: skip
+        add(
+            f"same QP N=50: qpOASES p99 / {best_ours} p99", r, "> 1", None if r is None else r > 1.0
+        )
     # where the condensed backend stops paying off
     ns = sorted({n for (_, n) in by})
     cross = None
@@ -673,6 +697,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "targets": targets(pooled, comparisons),
         "wall_time_s": time.perf_counter() - t_start,
     }
+    payload = _json_clean(payload)
     write_json(args.out, payload)
     text = format_report(payload)
     md = Path(args.out).with_suffix(".md")
@@ -680,6 +705,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(text)
     print(f"\nwrote {args.out} and {md}", file=sys.stderr)
     return 0
+
+
+def _json_clean(obj: Any) -> Any:
+    """nan/inf -> None, numpy scalars -> Python (strict JSON)."""
+    if isinstance(obj, dict):
+        return {str(k): _json_clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_clean(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return _json_clean(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
 def _controller_config(sc: Scenario) -> dict[str, Any] | None:

@@ -1,0 +1,880 @@
+"""Landing quality over a seeded Monte-Carlo of scenarios: the MPC against both baselines.
+
+``python -m benchmarks.landing [--n 200] [--workers 2] [--out out/landing.json]
+[--scheduler ADDRESS] [--seed 0] [--backend daqp]``
+
+Each case is the paper's landing (``sim/scenarios/paper.toml``: B-354, the hatch cover at
+x = 70 m) with, drawn from one seeded generator per case (`sample_cases`):
+
+* **ship variant** (what the controller is told, the booked ship): fluid GM in [0.75, 1.45] m
+  through the loading condition's KG, the roll gyration radius 0.9-1.1 of the IMO ``c*B`` (so
+  the roll period varies with both, about 13-21 s);
+* **initial roll**: amplitude 0-2 deg (a quarter of the cases start calm) at a uniform phase
+  of the free roll (heel and rate from the booked natural period);
+* **container**: 5-45 t, transverse position -8.8 to +8.8 m (40 % of the breadth either side);
+  start height 5-20 m;
+* **swell** in half of the cases: JONSWAP, significant roll 0.2-1.2 deg, peak period 8-16 s;
+* **plant-versus-model mismatch** (``[plant]``, unknown to the controller): GM x [0.8, 1.2],
+  roll inertia x [0.85, 1.15], roll damping x [0.5, 1.5];
+* **sensors**: laser noise 2-10 mm, latency 0-60 ms, dropouts 0-5 %; encoder noise 0.5-2 mm and
+  2-10 mm/s; load-cell noise 1-4 kN, latency 0-30 ms; a seed per case.
+
+Every case is run with the MPC, the static-method baseline and the reactive baseline on the
+**same** sampled scenario (same seed: the same swell and sensor noise), and with the
+**instant-release reference**: the same MPC with ``landing.transfer_period_factor = 0``, whose
+approach is identical (deterministic controller, same seed) up to the touchdown confirmation,
+after which the rope-force reference steps to zero instead of ramping over one roll period (the
+force loop and the hoist limits then release the weight in well under a second, against a
+roll period of 13-21 s). The residual-roll target compares the MPC's residual roll with that
+reference, case by case. Beside it the linear prediction from the plant's own state at the
+start of the MPC's transfer is reported: the amplitude ``sqrt(e^2 + (p/w)^2)`` of the free roll
+about the new static heel that an instant release there would leave (``e`` the heel minus the
+loaded static heel, ``p`` the roll rate, ``w`` the plant's natural frequency).
+
+Metrics are those of `sim.metrics` (DESIGN.md). All runs of a case last the longest of
+``a*t_opt + b*T + 10 s`` over the runs (``t_opt`` the time-optimal descent, ``T`` the loaded roll
+period; ``a, b`` per controller, enough for its landing, transfer and a full residual-roll
+window; a shorter window is counted): one length, because `sim.sensors` draws the noise and
+dropouts for the run's length, and different lengths would give different realisations.
+
+Parallel over local processes (``--workers``, `concurrent.futures.ProcessPoolExecutor`), or on
+a Dask cluster with ``--scheduler ADDRESS`` (``dask.distributed``, the optional extra
+``dask``). Output: the JSON (``--out``), a summary table on stdout and next to it (``.md``), and
+CDF and histogram plots (``<out>_cdf.png``, ``<out>_hist.png``). A progress bar goes to stderr.
+
+`tuning_run` / `tuning_sweep` (landing quality and step time of one MPC configuration on one
+scenario) serve ``notebooks/02_mpc_tuning.ipynb``.
+"""
+
+from __future__ import annotations
+
+from benchmarks.common import cap_threads
+
+_CAPS = cap_threads(2, 2)
+
+import argparse  # noqa: E402
+import dataclasses  # noqa: E402
+import logging  # noqa: E402
+import math  # noqa: E402
+import os  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+import traceback  # noqa: E402
+from collections.abc import Callable, Iterable, Sequence  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from benchmarks.common import run_metadata, summarize, write_json  # noqa: E402
+
+__all__ = [
+    "BENCHMARK",
+    "CONTROLLER_RUNS",
+    "build_case_scenario",
+    "main",
+    "run_case",
+    "sample_cases",
+    "summarize_cases",
+    "tuning_run",
+    "tuning_sweep",
+]
+
+logger = logging.getLogger(__name__)
+
+#: Name written into the JSON.
+BENCHMARK = "landing"
+#: The runs of every case: name -> (controller, [controller] overrides, (a, b) of the duration).
+CONTROLLER_RUNS: dict[str, tuple[str, dict[str, Any], tuple[float, float]]] = {
+    "mpc": ("mpc", {}, (1.8, 2.3)),
+    "static": ("static", {}, (2.6, 1.3)),
+    "reactive": ("reactive", {}, (2.6, 1.3)),
+    "mpc_instant_release": ("mpc", {"landing": {"transfer_period_factor": 0.0}}, (1.8, 1.3)),
+}
+_DEG = math.pi / 180.0
+
+
+# ---------------------------------------------------------------------------- sampling
+def sample_cases(n: int, seed: int = 0) -> list[dict[str, Any]]:
+    """``n`` cases (plain dicts, JSON-ready), each drawn from its own generator ``(seed, i)``.
+
+    Case ``i`` does not depend on ``n``: the first 20 cases of ``--n 200`` are those of
+    ``--n 20``.
+    """
+    cases = []
+    for i in range(int(n)):
+        rng = np.random.default_rng([int(seed), i])
+        calm = bool(rng.random() < 0.25)
+        swell = bool(rng.random() < 0.5)
+        case = {
+            "index": i,
+            "seed": int(seed) * 100_003 + i,
+            "gm_m": float(rng.uniform(0.75, 1.45)),
+            "gyration_factor": float(rng.uniform(0.9, 1.1)),
+            "initial_roll_amplitude_deg": 0.0 if calm else float(rng.uniform(0.0, 2.0)),
+            "initial_roll_phase_rad": float(rng.uniform(0.0, 2.0 * math.pi)),
+            "container_mass_t": float(rng.uniform(5.0, 45.0)),
+            "container_y_m": float(rng.uniform(-8.8, 8.8)),
+            "start_height_m": float(rng.uniform(5.0, 20.0)),
+            "swell_enabled": swell,
+            "swell_roll_amplitude_deg": float(rng.uniform(0.2, 1.2)),
+            "swell_peak_period_s": float(rng.uniform(8.0, 16.0)),
+            "gm_factor": float(rng.uniform(0.8, 1.2)),
+            "inertia_factor": float(rng.uniform(0.85, 1.15)),
+            "damping_factor": float(rng.uniform(0.5, 1.5)),
+            "gap_noise_std_m": float(rng.uniform(0.002, 0.010)),
+            "gap_latency_s": float(rng.uniform(0.0, 0.06)),
+            "gap_dropout_probability": float(rng.uniform(0.0, 0.05)),
+            "encoder_position_noise_std_m": float(rng.uniform(0.0005, 0.002)),
+            "encoder_speed_noise_std_m_s": float(rng.uniform(0.002, 0.010)),
+            "load_cell_noise_std_n": float(rng.uniform(1000.0, 4000.0)),
+            "load_cell_latency_s": float(rng.uniform(0.0, 0.03)),
+        }
+        cases.append(case)
+    return cases
+
+
+def build_case_scenario(
+    case: dict[str, Any],
+    *,
+    base: str = "paper",
+    duration_s: float | None = None,
+    controller: dict[str, Any] | None = None,
+) -> Any:
+    """The `sim.scenario.Scenario` of a sampled case (see the module docstring).
+
+    ``controller`` is merged into the scenario's ``[controller]`` table (one level deep).
+    """
+    from ship_model import RollModel
+    from sim.scenario import RollConfig, SwellConfig, load_scenario
+
+    sc = load_scenario(base)
+    ship0 = sc.ship
+    cond = ship0.condition
+    ship = ship0.with_condition(
+        dataclasses.replace(cond, kg_m=cond.kg_m + (ship0.gm_m - case["gm_m"]))
+    )
+    params = dataclasses.replace(
+        sc.roll.params,
+        gyration_radius_m=ship.imo_gyration_radius_m * case["gyration_factor"],
+        natural_period_s=None,
+    )
+    heel0 = float(ship.static_heel_rad(0.0))
+    period = RollModel(ship, params).natural_period_s(heel0)
+    amp = case["initial_roll_amplitude_deg"] * _DEG
+    ph = case["initial_roll_phase_rad"]
+    roll = RollConfig(
+        initial_heel_rad=heel0 + amp * math.cos(ph),
+        initial_rate_rad_s=-amp * (2.0 * math.pi / period) * math.sin(ph),
+        params=params,
+    )
+    swell = SwellConfig(
+        enabled=bool(case["swell_enabled"]),
+        roll_amplitude_rad=case["swell_roll_amplitude_deg"] * _DEG,
+        peak_period_s=case["swell_peak_period_s"],
+    )
+    container = dataclasses.replace(
+        sc.container,
+        mass_kg=case["container_mass_t"] * 1000.0,
+        y_m=case["container_y_m"],
+        start_height_m=case["start_height_m"],
+    )
+    plant = dataclasses.replace(
+        sc.plant,
+        gm_factor=case["gm_factor"],
+        inertia_factor=case["inertia_factor"],
+        damping_factor=case["damping_factor"],
+    )
+    sensors = dataclasses.replace(
+        sc.sensors,
+        gap_noise_std_m=case["gap_noise_std_m"],
+        gap_latency_s=case["gap_latency_s"],
+        gap_dropout_probability=case["gap_dropout_probability"],
+        encoder_position_noise_std_m=case["encoder_position_noise_std_m"],
+        encoder_speed_noise_std_m_s=case["encoder_speed_noise_std_m_s"],
+        load_cell_noise_std_n=case["load_cell_noise_std_n"],
+        load_cell_latency_s=case["load_cell_latency_s"],
+    )
+    sim = dataclasses.replace(
+        sc.sim,
+        seed=int(case["seed"]),
+        duration_s=float(duration_s) if duration_s is not None else sc.sim.duration_s,
+    )
+    ctrl = dict(sc.controller)
+    for key, value in (controller or {}).items():
+        ctrl[key] = {**dict(ctrl.get(key, {})), **value} if isinstance(value, dict) else value
+    return sc.replace(
+        name=f"mc{int(case['index']):04d}",
+        ship=ship,
+        roll=roll,
+        swell=swell,
+        container=container,
+        plant=plant,
+        sensors=sensors,
+        sim=sim,
+        controller=ctrl,
+    )
+
+
+# ---------------------------------------------------------------------------- one case
+_METRIC_KEYS = (
+    "landed",
+    "touchdown_rel_velocity_m_s",
+    "landing_time_s",
+    "time_optimal_s",
+    "landing_time_ratio",
+    "min_gap_m",
+    "early_contact",
+    "transfer_before_contact_s",
+    "dropped_load",
+    "transferred",
+    "transfer_time_s",
+    "residual_roll_deg",
+    "residual_roll_window_s",
+    "static_heel_final_deg",
+    "command_violations",
+    "fallback_steps",
+)
+
+
+def _linear_instant_release_deg(res: Any) -> float | None:
+    """Free-roll amplitude an instant release at the MPC's transfer start would leave (deg)."""
+    from controller.interface import Phase
+
+    ph = np.asarray(res.ticks["phase"])
+    idx = np.flatnonzero(ph >= int(Phase.LOAD_TRANSFER))
+    if idx.size == 0:
+        return None
+    k = int(res.ticks["step"][idx[0]])
+    heel = float(res.series["heel_rad"][k])
+    rate = float(res.series["roll_rate_rad_s"][k])
+    period = float(res.info.get("roll_period_s", math.nan))
+    if not math.isfinite(period) or period <= 0.0:
+        return None
+    w = 2.0 * math.pi / period
+    e = heel - math.radians(res.metrics.static_heel_final_deg)
+    return math.degrees(math.hypot(e, rate / w))
+
+
+def _one_run(
+    case: dict[str, Any],
+    run_name: str,
+    backend: str | None,
+    base: str,
+    duration_s: float | None = None,
+) -> dict[str, Any]:
+    from sim.closed_loop import make_controller, run
+
+    ctrl_name, overrides, _ab = CONTROLLER_RUNS[run_name]
+    ctrl_cfg = {k: (dict(v) if isinstance(v, dict) else v) for k, v in overrides.items()}
+    if ctrl_name == "mpc" and backend is not None:
+        ctrl_cfg["backend"] = backend
+    duration = duration_s if duration_s is not None else case_duration_s(case, base)
+    sc = build_case_scenario(case, base=base, duration_s=duration, controller=ctrl_cfg)
+    t0 = time.perf_counter()
+    ctrl = make_controller(ctrl_name, sc)
+    res = run(sc, ctrl, controller_name=run_name)
+    md = res.metrics.to_dict()
+    out = {k: md.get(k) for k in _METRIC_KEYS}
+    out["step_time_us"] = md.get("step_time_us")
+    out["solve_time_us"] = md.get("solve_time_us")
+    out["status_counts"] = md.get("status_counts")
+    out["duration_s"] = duration
+    out["roll_period_s"] = res.info.get("roll_period_s")
+    out["wall_time_s"] = time.perf_counter() - t0
+    if ctrl_name == "mpc":
+        out["linear_instant_release_deg"] = _linear_instant_release_deg(res)
+    return out
+
+
+def case_duration_s(case: dict[str, Any], base: str = "paper") -> float:
+    """Run length of every run of a case: the longest ``a*t_opt + b*T + 10 s`` of `CONTROLLER_RUNS`.
+
+    One length for all runs, because the sensors' noise and dropouts are drawn for the run's
+    length: runs of different lengths would not see the same sensor realisation.
+    """
+    from sim.metrics import time_optimal_descent_s
+
+    sc = build_case_scenario(case, base=base)
+    t_opt = time_optimal_descent_s(
+        sc.container.start_height_m, sc.hoist.max_speed_m_s, sc.hoist.max_accel_m_s2
+    )
+    period = _loaded_period_s(sc)
+    return max(a * t_opt + b * period + 10.0 for _c, _o, (a, b) in CONTROLLER_RUNS.values())
+
+
+def _loaded_period_s(sc: Any) -> float:
+    """Natural roll period of the booked ship with the container on board (s)."""
+    from ship_model import RollModel
+
+    c = sc.container
+    loaded = sc.ship.add_mass(c.mass_kg, c.x_m, c.y_m, c.surface_height_m + 0.5 * c.height_m)
+    heel = loaded.static_heel_rad(0.0)
+    period = RollModel(loaded, sc.roll.params).natural_period_s(heel)
+    if not math.isfinite(period):  # pragma: no cover - a stable ship has a period
+        period = 20.0
+    return float(period)
+
+
+def run_case(
+    case: dict[str, Any],
+    runs: Sequence[str] = tuple(CONTROLLER_RUNS),
+    backend: str | None = "daqp",
+    base: str = "paper",
+    duration_s: float | None = None,
+) -> dict[str, Any]:
+    """All runs of one case (module docstring); never raises (a failed run records its error).
+
+    ``duration_s`` fixes the run length (default: `case_duration_s`).
+    """
+    t0 = time.perf_counter()
+    out: dict[str, Any] = {"case": case, "runs": {}}
+    for name in runs:
+        try:
+            out["runs"][name] = _one_run(case, name, backend, base, duration_s)
+        except Exception as exc:  # one failed run must not stop the sweep
+            out["runs"][name] = {
+                "error": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(limit=3),
+            }
+    out["wall_time_s"] = time.perf_counter() - t0
+    out["pid"] = os.getpid()
+    return out
+
+
+# ---------------------------------------------------------------------------- execution
+class _Progress:
+    """A plain-text progress bar on stderr."""
+
+    def __init__(self, total: int, label: str, stream: Any = None, width: int = 30) -> None:
+        self.total, self.label, self.width = total, label, width
+        self.stream = stream if stream is not None else sys.stderr
+        self.done = 0
+        self.failed = 0
+        self.t0 = time.perf_counter()
+        self._draw()
+
+    def update(self, failed: bool = False) -> None:
+        self.done += 1
+        self.failed += int(failed)
+        self._draw()
+
+    def _draw(self) -> None:
+        frac = self.done / self.total if self.total else 1.0
+        fill = int(round(frac * self.width))
+        el = time.perf_counter() - self.t0
+        eta = el / self.done * (self.total - self.done) if self.done else math.nan
+        eta_s = f"{eta:5.0f} s" if math.isfinite(eta) else "    ? s"
+        self.stream.write(
+            f"\r{self.label} [{'#' * fill}{'.' * (self.width - fill)}] {self.done}/{self.total}"
+            f" failed {self.failed}  {el:5.0f} s  eta {eta_s}"
+        )
+        if self.done >= self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def _failed(result: dict[str, Any]) -> bool:
+    return any("error" in r for r in result["runs"].values())
+
+
+def execute(
+    cases: Sequence[dict[str, Any]],
+    *,
+    workers: int = 2,
+    scheduler: str | None = None,
+    backend: str | None = "daqp",
+    runs: Sequence[str] = tuple(CONTROLLER_RUNS),
+    progress: bool = True,
+    duration_s: float | None = None,
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Run every case: in this process (``workers <= 1``), on local processes, or on Dask.
+
+    Returns the results in case order and a description of the executor.
+    """
+    bar = _Progress(len(cases), "landing MC", stream=None if progress else open(os.devnull, "w"))
+    results: dict[int, dict[str, Any]] = {}
+
+    def done(res: dict[str, Any]) -> None:
+        results[int(res["case"]["index"])] = res
+        bar.update(_failed(res))
+
+    if scheduler:
+        info = _run_dask(cases, scheduler, backend, runs, done, duration_s)
+    elif workers <= 1:
+        for case in cases:
+            done(run_case(case, runs, backend, duration_s=duration_s))
+        info = {"executor": "serial", "workers": 1}
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            futs = [
+                pool.submit(run_case, case, tuple(runs), backend, "paper", duration_s)
+                for case in cases
+            ]
+            for fut in as_completed(futs):
+                done(fut.result())
+        info = {"executor": "processes", "workers": int(workers), "start_method": "spawn"}
+    return [results[int(c["index"])] for c in cases], info
+
+
+def _run_dask(
+    cases: Sequence[dict[str, Any]],
+    address: str,
+    backend: str | None,
+    runs: Sequence[str],
+    done: Callable[[dict[str, Any]], None],
+    duration_s: float | None = None,
+) -> dict[str, Any]:
+    try:
+        from distributed import Client, as_completed
+    except ImportError as exc:
+        raise SystemExit(
+            "benchmarks.landing: --scheduler needs dask.distributed (pip install "
+            f"'gantry-mpc[dask]'): {exc}"
+        ) from exc
+    with Client(address, timeout=30) as client:
+        n_workers = len(client.scheduler_info().get("workers", {}))
+        futs = client.map(
+            run_case,
+            list(cases),
+            runs=tuple(runs),
+            backend=backend,
+            duration_s=duration_s,
+            pure=False,
+            key=[f"landing-case-{int(c['index'])}" for c in cases],
+        )
+        for fut in as_completed(futs):
+            done(fut.result())
+    return {"executor": "dask", "scheduler": address, "workers": n_workers}
+
+
+# ---------------------------------------------------------------------------- statistics
+def _pct(values: Iterable[float | None]) -> dict[str, float | int | None]:
+    a = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if a.size == 0:
+        return {"n": 0, "p50": None, "p95": None, "max": None}
+    return {
+        "n": int(a.size),
+        "p50": float(np.percentile(a, 50)),
+        "p95": float(np.percentile(a, 95)),
+        "max": float(a.max()),
+    }
+
+
+def summarize_cases(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Distributions per run and the comparisons of the issue's targets."""
+    names = list(CONTROLLER_RUNS)
+    per: dict[str, Any] = {}
+    for name in names:
+        rs = [r["runs"][name] for r in results if name in r["runs"]]
+        ok = [r for r in rs if "error" not in r]
+        landed = [r for r in ok if r["landed"]]
+        per[name] = {
+            "runs": len(rs),
+            "errors": len(rs) - len(ok),
+            "not_landed": len(ok) - len(landed),
+            "early_contacts": int(sum(bool(r["early_contact"]) for r in ok)),
+            "dropped_loads": int(sum(bool(r["dropped_load"]) for r in ok)),
+            "not_transferred": int(sum(not r["transferred"] for r in landed)),
+            "short_residual_window": int(
+                sum(
+                    1
+                    for r in landed
+                    if r["transferred"]
+                    and r["roll_period_s"]
+                    and (r["residual_roll_window_s"] or 0.0) < 0.999 * r["roll_period_s"]
+                )
+            ),
+            "command_violations": int(sum(int(r["command_violations"] or 0) for r in ok)),
+            "abs_touchdown_rel_velocity_m_s": _pct(
+                abs(r["touchdown_rel_velocity_m_s"]) for r in landed
+            ),
+            "landing_time_ratio": _pct(r["landing_time_ratio"] for r in landed),
+            "landing_time_s": _pct(r["landing_time_s"] for r in landed),
+            "residual_roll_deg": _pct(r["residual_roll_deg"] for r in landed),
+            "step_time_median_us": _pct((r.get("step_time_us") or {}).get("median") for r in ok),
+            "step_time_max_us": _pct((r.get("step_time_us") or {}).get("max") for r in ok),
+        }
+    # residual roll against the instant release, case by case (both transferred)
+    ratios, lin_ratios, calm_ratios = [], [], []
+    for r in results:
+        m, ref = r["runs"].get("mpc", {}), r["runs"].get("mpc_instant_release", {})
+        if "error" in m or "error" in ref or not m.get("transferred") or not ref.get("transferred"):
+            continue
+        rr, r0 = m["residual_roll_deg"], ref["residual_roll_deg"]
+        if rr is None or r0 is None or r0 <= 0.0:
+            continue
+        ratios.append(rr / r0)
+        c = r["case"]
+        if c["initial_roll_amplitude_deg"] == 0.0 and not c["swell_enabled"]:
+            calm_ratios.append(rr / r0)
+        lin = m.get("linear_instant_release_deg")
+        if lin:
+            lin_ratios.append(rr / lin)
+    mpc, st = per.get("mpc", {}), per.get("static", {})
+    comp: dict[str, Any] = {
+        "residual_roll_over_instant_release": _pct(ratios),
+        "residual_roll_over_instant_release_calm_cases": _pct(calm_ratios),
+        "residual_roll_over_linear_instant_release": _pct(lin_ratios),
+    }
+    try:
+        v_key = "abs_touchdown_rel_velocity_m_s"
+        comp["static_p95_abs_v_over_mpc"] = st[v_key]["p95"] / mpc[v_key]["p95"]
+        comp["mpc_median_landing_time_over_static"] = (
+            mpc["landing_time_s"]["p50"] / st["landing_time_s"]["p50"]
+        )
+    except (KeyError, TypeError, ZeroDivisionError):
+        pass
+    return {"per_run": per, "comparisons": comp}
+
+
+def targets(summary: dict[str, Any]) -> list[dict[str, Any]]:
+    """The issue's Monte-Carlo targets on a summary (`summarize_cases`)."""
+    per, comp = summary["per_run"], summary["comparisons"]
+    m = per.get("mpc")
+    rows: list[dict[str, Any]] = []
+
+    def add(name: str, value: Any, limit: str, met: bool | None) -> None:
+        rows.append({"target": name, "value": value, "limit": limit, "met": met})
+
+    if not m:
+        return rows
+    v = m["abs_touchdown_rel_velocity_m_s"]
+    add("p95 |touchdown rel. velocity| m/s", v["p95"], "<= 0.03", _le(v["p95"], 0.03))
+    add("max |touchdown rel. velocity| m/s", v["max"], "<= 0.08", _le(v["max"], 0.08))
+    add("early contacts", m["early_contacts"], "0", m["early_contacts"] == 0)
+    add("dropped loads", m["dropped_loads"], "0", m["dropped_loads"] == 0)
+    add("not landed", m["not_landed"] + m["errors"], "0", m["not_landed"] + m["errors"] == 0)
+    lt = m["landing_time_ratio"]["p50"]
+    add("median landing time / time-optimal", lt, "<= 1.15", _le(lt, 1.15))
+    r = comp.get("static_p95_abs_v_over_mpc")
+    add("static p95 |v| / MPC p95 |v|", r, ">= 5", None if r is None else r >= 5.0)
+    r = comp.get("mpc_median_landing_time_over_static")
+    add("MPC median landing time / static", r, "<= 0.75 (25 % faster)", _le(r, 0.75))
+    rr = comp["residual_roll_over_instant_release"]
+    add("residual roll / instant release, median", rr["p50"], "<= 0.25", _le(rr["p50"], 0.25))
+    add("residual roll / instant release, p95", rr["p95"], "<= 0.25", _le(rr["p95"], 0.25))
+    rc = comp["residual_roll_over_instant_release_calm_cases"]
+    add(
+        "  calm cases (no initial roll, no swell), median",
+        rc["p50"],
+        "<= 0.25",
+        _le(rc["p50"], 0.25),
+    )
+    return rows
+
+
+def _le(v: float | None, limit: float) -> bool | None:
+    return None if v is None else bool(v <= limit)
+
+
+# ---------------------------------------------------------------------------- report
+def _f(v: Any, nd: int = 3) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.{nd}f}"
+    return str(v)
+
+
+def format_report(payload: dict[str, Any]) -> str:
+    """The summary tables (markdown)."""
+    s = payload["summary"]
+    per = s["per_run"]
+    meta = payload["metadata"]
+    lines = [
+        f"# Landing Monte-Carlo: {payload['config']['n']} cases, seed {payload['config']['seed']}"
+        f" ({payload['executor']['executor']}, {payload['executor'].get('workers')} workers,"
+        f" MPC backend {payload['config']['backend']}, commit {meta.get('git_commit')})",
+        "",
+        "| run | landed | early contacts | dropped loads | not transferred |"
+        " abs v_td p50 m/s | p95 | max | landing/optimal p50 | p95 | max |"
+        " landing time p50 s | residual roll p50 deg | p95 | max |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, p in per.items():
+        v, lt, rr, ts = (
+            p["abs_touchdown_rel_velocity_m_s"],
+            p["landing_time_ratio"],
+            p["residual_roll_deg"],
+            p["landing_time_s"],
+        )
+        landed = p["runs"] - p["errors"] - p["not_landed"]
+        lines.append(
+            f"| {name} | {landed}/{p['runs']} | {p['early_contacts']} | {p['dropped_loads']} |"
+            f" {p['not_transferred']} | {_f(v['p50'], 4)} | {_f(v['p95'], 4)} | {_f(v['max'], 4)} |"
+            f" {_f(lt['p50'])} | {_f(lt['p95'])} | {_f(lt['max'])} | {_f(ts['p50'], 1)} |"
+            f" {_f(rr['p50'])} | {_f(rr['p95'])} | {_f(rr['max'])} |"
+        )
+    c = s["comparisons"]
+    lines += [
+        "",
+        "| comparison | p50 | p95 | max | n |",
+        "|---|---|---|---|---|",
+    ]
+    for key in (
+        "residual_roll_over_instant_release",
+        "residual_roll_over_instant_release_calm_cases",
+        "residual_roll_over_linear_instant_release",
+    ):
+        d = c[key]
+        lines.append(
+            f"| {key.replace('_', ' ')} | {_f(d['p50'])} | {_f(d['p95'])} | {_f(d['max'])} |"
+            f" {d['n']} |"
+        )
+    lines += ["", "| target (issue 5) | value | limit | met |", "|---|---|---|---|"]
+    for t in payload["targets"]:
+        met = "-" if t["met"] is None else ("yes" if t["met"] else "NO")
+        lines.append(f"| {t['target']} | {_f(t['value'])} | {t['limit']} | {met} |")
+    return "\n".join(lines)
+
+
+def write_plots(payload: dict[str, Any], out: Path) -> list[str]:
+    """CDFs and histograms of the distributions, next to the JSON; returns the file names."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:  # pragma: no cover - matplotlib is in the dev and plot extras
+        logger.warning("matplotlib missing: no plots")
+        return []
+    results = payload["cases"]
+    quantities = (
+        ("|touchdown rel. velocity|, m/s", lambda r: abs(r["touchdown_rel_velocity_m_s"])),
+        ("landing time / time-optimal", lambda r: r["landing_time_ratio"]),
+        ("residual roll, deg", lambda r: r["residual_roll_deg"]),
+    )
+
+    def values(run: str, fn: Callable[[dict[str, Any]], Any]) -> np.ndarray:
+        vals = []
+        for res in results:
+            r = res["runs"].get(run, {})
+            if "error" in r or not r.get("landed"):
+                continue
+            try:
+                v = fn(r)
+            except TypeError:
+                continue
+            if v is not None and math.isfinite(v):
+                vals.append(v)
+        return np.sort(np.asarray(vals, dtype=float))
+
+    files = []
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8))
+    for ax, (label, fn) in zip(axes.flat, quantities, strict=False):
+        for run in CONTROLLER_RUNS:
+            a = values(run, fn)
+            if a.size:
+                ax.step(a, np.arange(1, a.size + 1) / a.size, where="post", label=run)
+        ax.set_xlabel(label)
+        ax.set_ylabel("fraction of cases")
+        ax.grid(True, alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+    axes[0, 0].set_xscale("log")
+    ax = axes[1, 1]
+    ratios = []
+    for res in results:
+        m, ref = res["runs"].get("mpc", {}), res["runs"].get("mpc_instant_release", {})
+        if m.get("residual_roll_deg") and ref.get("residual_roll_deg"):
+            ratios.append(m["residual_roll_deg"] / ref["residual_roll_deg"])
+    if ratios:
+        a = np.sort(ratios)
+        ax.step(a, np.arange(1, a.size + 1) / a.size, where="post", label="MPC / instant release")
+        ax.axvline(0.25, ls="--", c="k", lw=0.8, label="target 0.25")
+        ax.legend(fontsize=8)
+    ax.set_xlabel("residual roll: MPC over instant release")
+    ax.grid(True, alpha=0.3)
+    fig.suptitle(f"Landing Monte-Carlo, {len(results)} cases (CDFs)")
+    fig.tight_layout()
+    p = out.with_name(out.stem + "_cdf.png")
+    fig.savefig(p, dpi=100)
+    plt.close(fig)
+    files.append(p.name)
+
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4))
+    for ax, (label, fn) in zip(axes, quantities, strict=True):
+        data = [values(run, fn) for run in ("mpc", "static", "reactive")]
+        allv = np.concatenate([d for d in data if d.size]) if any(d.size for d in data) else None
+        if allv is None:
+            continue
+        bins = np.linspace(float(allv.min()), float(allv.max()) + 1e-12, 30)
+        for run, d in zip(("mpc", "static", "reactive"), data, strict=True):
+            if d.size:
+                ax.hist(d, bins=bins, alpha=0.5, label=run)
+        ax.set_xlabel(label)
+        ax.set_ylabel("cases")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+    fig.tight_layout()
+    p = out.with_name(out.stem + "_hist.png")
+    fig.savefig(p, dpi=100)
+    plt.close(fig)
+    files.append(p.name)
+    return files
+
+
+# ---------------------------------------------------------------------------- tuning
+def tuning_run(
+    scenario: Any,
+    *,
+    dt_s: float | None = None,
+    horizon_steps: int | None = None,
+    backend: str = "daqp",
+    controller: dict[str, Any] | None = None,
+    label: str | None = None,
+) -> dict[str, Any]:
+    """Landing quality and step time of one MPC configuration on ``scenario``.
+
+    ``dt_s`` sets the scenario's control period (the controller runs at it); ``horizon_steps``
+    and ``controller`` (``[controller]`` keys, e.g. ``{"weights": {...}}``) configure the MPC.
+    Returns a flat row: the configuration, the landing metrics and the step/solve medians and
+    p99 over the steps that solved a QP (first step excluded).
+    """
+    from sim.closed_loop import make_controller, run
+
+    sc = scenario
+    if dt_s is not None:
+        sc = sc.replace(sim=dataclasses.replace(sc.sim, control_period_s=float(dt_s)))
+    ctrl = dict(sc.controller)
+    for key, value in (controller or {}).items():
+        ctrl[key] = {**dict(ctrl.get(key, {})), **value} if isinstance(value, dict) else value
+    ctrl["backend"] = backend
+    if horizon_steps is not None:
+        ctrl["horizon_steps"] = int(horizon_steps)
+    sc = sc.replace(controller=ctrl)
+    mpc = make_controller("mpc", sc)
+    res = run(sc, mpc, controller_name="mpc")
+    cfg = mpc.config
+    solve = np.asarray(res.ticks["solve_time_s"])
+    wall = np.asarray(res.ticks["wall_time_s"])
+    qp = solve > 0.0
+    qp[0] = False
+    st, sv = summarize(wall[qp].tolist()), summarize(solve[qp].tolist())
+    m = res.metrics
+    return {
+        "label": label or f"N={cfg.horizon_steps}, dt={cfg.dt_s:g}",
+        "dt_s": cfg.dt_s,
+        "horizon_steps": cfg.horizon_steps,
+        "horizon_s": cfg.horizon_s,
+        "backend": backend,
+        "weights": dataclasses.asdict(cfg.weights),
+        "landed": m.landed,
+        "touchdown_rel_velocity_m_s": m.touchdown_rel_velocity_m_s,
+        "abs_touchdown_rel_velocity_m_s": abs(m.touchdown_rel_velocity_m_s),
+        "landing_time_s": m.landing_time_s,
+        "landing_time_ratio": m.landing_time_ratio,
+        "early_contact": m.early_contact,
+        "slack_steps": int(m.status_counts.get("CONSTRAINT_SLACK", 0)),
+        "step_median_us": st.get("median_us", math.nan),
+        "step_p99_us": st.get("p99_us", math.nan),
+        "solve_median_us": sv.get("median_us", math.nan),
+    }
+
+
+def tuning_sweep(scenario: Any, variants: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """`tuning_run` for each dict of keyword arguments in ``variants`` (in order)."""
+    return [tuning_run(scenario, **v) for v in variants]
+
+
+# ---------------------------------------------------------------------------- CLI
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m benchmarks.landing", description=__doc__.split("\n\n")[0]
+    )
+    p.add_argument("--n", type=int, default=200, help="number of cases")
+    p.add_argument("--workers", type=int, default=2, help="local processes (1: in process)")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port)")
+    p.add_argument("--out", type=Path, default=Path("out/landing.json"))
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--backend", default="daqp", choices=["osqp", "daqp"], help="MPC backend")
+    p.add_argument("--runs", default=",".join(CONTROLLER_RUNS), help="which runs per case")
+    p.add_argument(
+        "--duration-s",
+        type=float,
+        default=None,
+        help="fixed run length (smoke tests; default: per case)",
+    )
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the Monte-Carlo; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING)
+    caps = cap_threads(2, 2)
+    runs = tuple(r.strip() for r in args.runs.split(",") if r.strip())
+    unknown = [r for r in runs if r not in CONTROLLER_RUNS]
+    if unknown:
+        raise SystemExit(f"--runs: unknown {unknown}; allowed {list(CONTROLLER_RUNS)}")
+    t0 = time.perf_counter()
+    cases = sample_cases(args.n, args.seed)
+    results, info = execute(
+        cases,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        backend=args.backend,
+        runs=runs,
+        progress=not args.quiet,
+        duration_s=args.duration_s,
+    )
+    summary = summarize_cases(results)
+    payload: dict[str, Any] = {
+        "benchmark": BENCHMARK,
+        "metadata": {**run_metadata(["dask", "distributed", "matplotlib"]), "caps": caps},
+        "config": {
+            "n": args.n,
+            "seed": args.seed,
+            "backend": args.backend,
+            "base_scenario": "paper",
+            "duration_s": args.duration_s,
+            "runs": {
+                r: {
+                    "controller": CONTROLLER_RUNS[r][0],
+                    "overrides": CONTROLLER_RUNS[r][1],
+                    "duration_a_b": CONTROLLER_RUNS[r][2],
+                }
+                for r in runs
+            },
+            "sampling": "see benchmarks/landing.py (module docstring, sample_cases)",
+        },
+        "executor": info,
+        "summary": summary,
+        "targets": [],
+        "cases": results,
+        "wall_time_s": 0.0,
+    }
+    payload["targets"] = targets(summary)
+    payload["wall_time_s"] = time.perf_counter() - t0
+    write_json(args.out, _json_clean(payload))
+    text = format_report(payload)
+    md = Path(args.out).with_suffix(".md")
+    plots = [] if args.no_plots else write_plots(payload, Path(args.out))
+    md.write_text(text + "\n" + "".join(f"\n![{p}]({p})\n" for p in plots))
+    print(text)
+    print(f"\nwrote {args.out}, {md.name} {' '.join(plots)}", file=sys.stderr)
+    return 0
+
+
+def _json_clean(obj: Any) -> Any:
+    """nan/inf -> None, numpy scalars -> Python (strict JSON)."""
+    if isinstance(obj, dict):
+        return {str(k): _json_clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_clean(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return _json_clean(obj.item())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,219 @@
+"""Smoke tests of the benchmarks at tiny sizes: they run, write strict JSON with the promised keys,
+and their bookkeeping holds (same cases for every controller, serial == processes == Dask,
+peers agree on the solution). No timing is asserted."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+if importlib.util.find_spec("benchmarks") is None:  # benchmarks/ is a folder, not installed
+    sys.path.insert(0, str(ROOT))
+
+from benchmarks import landing, solve_time  # noqa: E402
+from benchmarks.common import SCHEMA_VERSION  # noqa: E402
+
+_HAS_DASK = importlib.util.find_spec("distributed") is not None
+
+
+def _strict_json(path: Path) -> dict:
+    """Parse JSON refusing NaN/Infinity (which json.dumps would write by default)."""
+
+    def bad(const: str) -> float:
+        raise ValueError(f"{path.name}: non-standard JSON constant {const}")
+
+    return json.loads(path.read_text(), parse_constant=bad)
+
+
+# ---------------------------------------------------------------------------- solve_time
+@pytest.fixture(scope="module")
+def solve_time_payload(tmp_path_factory: pytest.TempPathFactory) -> dict:
+    out = tmp_path_factory.mktemp("st") / "solve_time.json"
+    rc = solve_time.main(
+        [
+            "--scenarios", "paper", "--horizons", "10", "--backends", "osqp,daqp",
+            "--duration-s", "4", "--warmup-s", "0.5", "--qp-horizons", "10",
+            "--slow-peer-horizons", "10", "--peer-steps", "3", "--out", str(out),
+        ]
+    )  # fmt: skip
+    assert rc == 0
+    assert out.with_suffix(".md").is_file()
+    return _strict_json(out)
+
+
+def test_solve_time_json_has_the_expected_keys(solve_time_payload: dict) -> None:
+    d = solve_time_payload
+    assert d["benchmark"] == "solve_time"
+    meta = d["metadata"]
+    assert meta["schema_version"] == SCHEMA_VERSION
+    for key in ("git_commit", "packages", "cpu", "blas", "thread_env", "affinity"):
+        assert key in meta
+    assert meta["thread_env"]["OMP_NUM_THREADS"] == "2"
+    assert len(meta["affinity"]) <= 2
+    assert d["config"]["controller_config"]["weights"]["terminal_cost"] in ("dare", "stage", "none")
+    runs = d["closed_loop"]["runs"]
+    assert {(r["backend"], r["horizon_steps"]) for r in runs} == {("osqp", 10), ("daqp", 10)}
+    for r in runs:
+        for key in ("step_us", "controller_step_us", "solve_us", "iterations", "status_counts"):
+            assert key in r
+        # 4 s at the 0.05 s control period, the first step left out of the statistics
+        assert r["ticks"] == 80
+        assert r["qp_steps"] == r["step_us"]["n"] == r["solve_us"]["n"] <= 79
+        assert sum(r["status_counts"].values()) == r["ticks"]
+        s = r["step_us"]
+        assert s["median_us"] <= s["p99_us"] <= s["max_us"]
+    assert len(d["closed_loop"]["pooled"]) == 2
+    assert any(t["target"].startswith("smallest N") for t in d["targets"])
+
+
+def test_solve_time_peers_solve_the_same_qp(solve_time_payload: dict) -> None:
+    (cmp,) = solve_time_payload["same_qp"]
+    assert cmp["horizon_steps"] == 10 and cmp["states"] > 0
+    sv = cmp["solvers"]
+    assert set(sv) == set(solve_time.PEERS)
+    assert sv["ours_daqp"]["du0_abs_diff_vs_daqp_m_s"]["max"] == 0.0
+    assert sv["ours_daqp"]["ratio_median_vs_ours_daqp"] == pytest.approx(1.0)
+    # every available peer solves the same QP: the first input agrees with DAQP's (m/s)
+    tol = {"osqp_default": 2e-2, "ours_osqp": 1e-3}
+    for name, e in sv.items():
+        if not e["available"]:
+            assert "error" in e  # an unavailable peer says why
+            continue
+        assert e["failures"] == 0, name
+        assert e["du0_abs_diff_vs_daqp_m_s"]["max"] <= tol.get(name, 1e-4), name
+        assert e["states"] == (3 if name in solve_time.SLOW_PEERS else cmp["states"])
+
+
+def test_recorded_x0_reproduce_the_controller_plan() -> None:
+    """The recorded x0 and the controller's own QP give back the plan it applied."""
+    from sim.scenario import load_scenario
+
+    sc = load_scenario("paper")
+    qp, cfg, x0s = solve_time.record_qp_sequence(sc, "daqp", 10, duration_s=1.0)
+    assert qp.N == 10 and cfg.horizon_steps == 10
+    assert len(x0s) == 20  # one QP per control period of the approach
+    assert all(x.shape == (7,) and np.all(np.isfinite(x)) for x in x0s)
+    # the hoist speed state x0[5] is the previous reference: it changes by the planned du
+    from controller import DAQPBackend
+
+    be = DAQPBackend(qp, cfg)
+    for x_now, x_next in zip(x0s[:-1], x0s[1:], strict=True):
+        du = be.solve(x_now).du_m_s[0]
+        assert x_next[5] == pytest.approx(x_now[5] + du, abs=1e-6)
+
+
+# ---------------------------------------------------------------------------- landing
+def test_sampled_cases_are_seeded_prefix_stable_and_in_range() -> None:
+    a = landing.sample_cases(5, seed=3)
+    b = landing.sample_cases(2, seed=3)
+    assert a[:2] == b
+    assert landing.sample_cases(2, seed=4)[0] != a[0]
+    for c in a:
+        assert 0.8 <= c["gm_factor"] <= 1.2
+        assert 0.85 <= c["inertia_factor"] <= 1.15
+        assert 0.5 <= c["damping_factor"] <= 1.5
+        assert abs(c["container_y_m"]) <= 8.8
+        sc = landing.build_case_scenario(c)
+        assert sc.plant.gm_factor == c["gm_factor"]
+        assert sc.ship.gm_m == pytest.approx(c["gm_m"], abs=1e-9)
+        assert sc.container.mass_kg == pytest.approx(1000.0 * c["container_mass_t"])
+        assert sc.sim.seed == c["seed"]
+        # the initial roll: amplitude about the static heel as sampled
+        amp = math.radians(c["initial_roll_amplitude_deg"])
+        heel0 = sc.ship.static_heel_rad(0.0)
+        assert abs(sc.roll.initial_heel_rad - heel0) <= amp + 1e-12
+
+
+@pytest.fixture(scope="module")
+def landing_processes(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
+    out = tmp_path_factory.mktemp("la") / "landing.json"
+    rc = landing.main(
+        ["--n", "2", "--workers", "2", "--runs", "mpc,static", "--duration-s", "10",
+         "--quiet", "--out", str(out)]
+    )  # fmt: skip
+    assert rc == 0
+    return _strict_json(out), out
+
+
+def test_landing_json_has_the_expected_keys(landing_processes: tuple[dict, Path]) -> None:
+    d, out = landing_processes
+    assert d["benchmark"] == "landing"
+    assert d["metadata"]["schema_version"] == SCHEMA_VERSION
+    assert d["executor"] == {"executor": "processes", "workers": 2, "start_method": "spawn"}
+    assert len(d["cases"]) == 2
+    for i, res in enumerate(d["cases"]):
+        assert res["case"] == landing.sample_cases(2)[i]  # the same cases for every run
+        assert set(res["runs"]) == {"mpc", "static"}
+        for r in res["runs"].values():
+            assert "error" not in r, r.get("traceback")
+            for key in (
+                "landed",
+                "touchdown_rel_velocity_m_s",
+                "landing_time_ratio",
+                "early_contact",
+                "dropped_load",
+                "residual_roll_deg",
+                "duration_s",
+            ):
+                assert key in r  # fmt: skip
+            assert r["duration_s"] == 10.0
+    per = d["summary"]["per_run"]
+    for name in ("mpc", "static"):
+        p = per[name]
+        assert p["runs"] == 2
+        for key in ("abs_touchdown_rel_velocity_m_s", "landing_time_ratio", "residual_roll_deg"):
+            assert set(p[key]) == {"n", "p50", "p95", "max"}
+    assert {t["target"] for t in d["targets"]} >= {"early contacts", "dropped loads"}
+    md = out.with_suffix(".md").read_text()
+    assert "| mpc |" in md and "| static |" in md
+    assert out.with_name("landing_cdf.png").stat().st_size > 0
+    assert out.with_name("landing_hist.png").stat().st_size > 0
+
+
+def test_landing_processes_equal_in_process(landing_processes: tuple[dict, Path]) -> None:
+    d, _ = landing_processes
+    case = d["cases"][1]["case"]
+    here = landing.run_case(case, ("static",), duration_s=10.0)["runs"]["static"]
+    there = d["cases"][1]["runs"]["static"]
+    for key in ("touchdown_rel_velocity_m_s", "landing_time_s", "min_gap_m", "landed"):
+        assert here[key] == there[key]
+
+
+@pytest.mark.skipif(not _HAS_DASK, reason="dask.distributed is not installed (extra 'dask')")
+def test_landing_on_a_local_dask_cluster(
+    tmp_path: Path, landing_processes: tuple[dict, Path]
+) -> None:
+    from distributed import LocalCluster
+
+    out = tmp_path / "dask.json"
+    with LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=False,
+        protocol="tcp",
+        host="127.0.0.1",
+        dashboard_address=None,
+    ) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://127.0.0.1:")
+        rc = landing.main(
+            ["--n", "2", "--scheduler", address, "--runs", "mpc,static", "--duration-s", "10",
+             "--quiet", "--no-plots", "--out", str(out)]
+        )  # fmt: skip
+    assert rc == 0
+    d = _strict_json(out)
+    assert d["executor"]["executor"] == "dask" and d["executor"]["workers"] == 1
+    # the cluster computes exactly what the local processes computed
+    local, _ = landing_processes
+    for a, b in zip(d["cases"], local["cases"], strict=True):
+        assert a["case"] == b["case"]
+        for run in ("mpc", "static"):
+            for key in ("touchdown_rel_velocity_m_s", "landing_time_s", "residual_roll_deg"):
+                assert a["runs"][run][key] == b["runs"][run][key]

@@ -8,6 +8,13 @@ from sim.baselines import (
     StaticBaselineConfig,
 )
 from sim.closed_loop import CONTROLLERS, ControllerUnavailableError, SimResult, make_controller, run
+from sim.faults import (
+    FaultConfig,
+    FaultInjector,
+    FaultyBackend,
+    fault_config_from_dict,
+    install_solver_faults,
+)
 from sim.metrics import Metrics, TimeStats, compute_metrics, time_optimal_descent_s
 from sim.plant import (
     PlantOutputs,
@@ -40,6 +47,9 @@ __all__ = [
     "ConfigError",
     "ContainerConfig",
     "ControllerUnavailableError",
+    "FaultConfig",
+    "FaultInjector",
+    "FaultyBackend",
     "GantryLoad",
     "GantryMpcError",
     "HoistLimits",
@@ -64,7 +74,9 @@ __all__ = [
     "TimeStats",
     "build_plant",
     "compute_metrics",
+    "fault_config_from_dict",
     "initial_state",
+    "install_solver_faults",
     "list_scenarios",
     "load_scenario",
     "make_controller",

@@ -108,6 +108,17 @@ def _simulate(args: argparse.Namespace) -> int:
             "rope force after transfer, max",
             _fmt(m.rope_force_after_transfer_max_n / 1e3, ".1f", "kN"),
         ),
+        ("released (controller) at", _fmt(m.release_time_s, ".2f", "s")),
+        (
+            "rope force after release, max",
+            _fmt(m.rope_force_after_release_max_n / 1e3, ".1f", "kN")
+            + (
+                f" ({m.rope_force_after_release_max_n / (sc.container.mass_kg * G_M_S2):.2f} of "
+                f"the weight; above 10 % for {m.rope_retension_s:.1f} s)"
+                if m.released
+                else ""
+            ),
+        ),
         (
             "residual roll",
             f"{_fmt(m.residual_roll_deg, '.3f', 'deg')} about "
@@ -117,7 +128,7 @@ def _simulate(args: argparse.Namespace) -> int:
             "step time median / p99 / max",
             f"{_fmt(st.median, '.0f')} / {_fmt(st.p99, '.0f')} / {_fmt(st.max, '.0f')} us",
         ),
-        ("command limit violations", str(m.command_violations)),
+        ("command limit violations", f"{m.command_violations} (jerk: {m.jerk_violations})"),
         ("statuses", ", ".join(f"{k} {v}" for k, v in m.status_counts.items())),
         ("wall time", f"{result.wall_time_s:.2f} s"),
     ]
@@ -126,7 +137,7 @@ def _simulate(args: argparse.Namespace) -> int:
     for k, v in rows:
         print(f"  {k:<{width}}  {v}")
     if args.json:
-        result.to_json(args.json, series=args.json_series)
+        result.to_json(args.json, series=args.json_series, timing=not args.no_timing)
         print(f"  metrics written to {args.json}")
     if args.plot:
         from sim.plot import plot_result
@@ -166,6 +177,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", default="mpc", choices=CONTROLLERS, help="hoist controller")
     p.add_argument("--json", metavar="OUT", help="write the metrics as JSON")
     p.add_argument("--json-series", action="store_true", help="include the time series in the JSON")
+    p.add_argument(
+        "--no-timing",
+        action="store_true",
+        help="leave wall-clock figures out of the JSON (bit-identical for the same seed)",
+    )
     p.add_argument("--plot", metavar="OUT.png", help="plot the run (needs matplotlib)")
     p.add_argument("--seed", type=int, help="override sim.seed")
     p.add_argument("--duration", type=float, help="override sim.duration_s, s")

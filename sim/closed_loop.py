@@ -4,8 +4,14 @@
 ``sim.control_period_s`` (an integer number of plant steps) with a `Measurement` from
 `sim.sensors`; the command's speed reference is held until the next tick (zero-order hold),
 then delayed and lagged by the plant's drive. Each command is checked against the hoist's
-limits (finite, ``|u| <= v_max``, ``|du| <= a_max*period``): violations are counted in the
-metrics and the reference is clipped to the speed limit before it reaches the drive.
+limits (finite, ``|u| <= v_max``, ``|du| <= a_max*period``, and, for a controller with a jerk
+limit, ``|du_k - du_{k-1}| <= j_max*period**2``): violations are counted in the metrics and the
+reference is clipped to the speed limit before it reaches the drive.
+
+The scenario's ``[faults]`` (`sim.faults`) act between the sensors and the controller (the
+measurement), between the controller and the drive (saturation, stuck drive, a slower drive
+from a given time on) and inside the MPC (a `sim.faults.FaultyBackend` around its QP backend,
+removed again when the run ends).
 
 `make_controller` builds the controllers by name: ``"static"`` and ``"reactive"`` (the
 baselines of `sim.baselines`) and ``"mpc"`` (`controller.mpc.LandingMPC`, adapted from the
@@ -14,6 +20,7 @@ scenario's `LandingTask`).
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import json
 import logging
@@ -32,6 +39,7 @@ from controller.interface import HoistController, Phase
 from ship_model.constants import G_M_S2
 from ship_model.errors import ConfigError, GantryMpcError
 from sim.baselines import ReactiveBaseline, StaticBaseline
+from sim.faults import FaultConfig, FaultInjector, install_solver_faults
 from sim.metrics import Metrics, _clean, compute_metrics
 from sim.plant import PlantParams, build_plant, initial_state, kernel
 from sim.scenario import Scenario
@@ -66,6 +74,11 @@ SERIES: dict[str, str] = {
 }
 
 
+#: Wall-clock keys of `SimResult.to_dict` (left out with ``timing=False``).
+_TIMING_KEYS = ("wall_time_s", "step_time_us", "solve_time_us")
+_TIMING_TICKS = ("step_time_s", "solve_time_s", "wall_time_s")
+
+
 class ControllerUnavailableError(GantryMpcError, RuntimeError):
     """The requested controller cannot be built (e.g. the MPC module is not installed yet)."""
 
@@ -84,8 +97,9 @@ class SimResult:
         Plant series per plant step (`SERIES`), shape (n_steps + 1,).
     ticks : Mapping[str, ndarray]
         Per controller tick: ``t_s``, ``step`` (plant step), ``hoist_speed_ref_m_s``, ``phase``,
-        ``status``, ``fallback``, ``step_time_s``, ``solve_time_s``, ``wall_time_s`` (the
-        sim's own timing of ``step()``), ``gap_meas_m``.
+        ``status``, ``flags`` (`controller.interface.StepFlag` bits, 0 for controllers without),
+        ``fallback``, ``step_time_s``, ``solve_time_s``, ``wall_time_s`` (the sim's own timing
+        of ``step()``), ``gap_meas_m``.
     dt_s, control_period_s, wall_time_s : float
         Plant step, controller period and the run's wall time, s.
     """
@@ -100,9 +114,16 @@ class SimResult:
     wall_time_s: float
     info: Mapping[str, Any] = field(default_factory=dict)
 
-    def to_dict(self, *, series: bool = False, series_every_s: float = 0.05) -> dict[str, Any]:
+    def to_dict(
+        self, *, series: bool = False, series_every_s: float = 0.05, timing: bool = True
+    ) -> dict[str, Any]:
         """JSON-ready dict: names, metrics (flattened keys the CLI promises) and optionally the
-        series decimated to ``series_every_s``."""
+        series decimated to ``series_every_s``.
+
+        ``timing=False`` leaves out every wall-clock figure (``wall_time_s``, ``step_time_us``,
+        ``solve_time_us`` and the per-tick times): what remains is a pure function of the
+        scenario, its seed and the controller (bit-identical between runs).
+        """
         m = self.metrics.to_dict()
         d: dict[str, Any] = {
             "scenario": self.scenario,
@@ -113,10 +134,17 @@ class SimResult:
             **m,
             "info": _clean(dict(self.info)),
         }
+        if not timing:
+            for key in _TIMING_KEYS:
+                d.pop(key, None)
         if series:
             every = max(1, int(round(series_every_s / self.dt_s)))
             d["series"] = {k: _clean(v[::every].tolist()) for k, v in self.series.items()}
-            d["ticks"] = {k: _clean(v.tolist()) for k, v in self.ticks.items()}
+            d["ticks"] = {
+                k: _clean(v.tolist())
+                for k, v in self.ticks.items()
+                if timing or k not in _TIMING_TICKS
+            }
         return d
 
     def to_json(self, path: str | os.PathLike[str] | None = None, **kwargs: Any) -> str:
@@ -238,6 +266,8 @@ def run(
     *,
     controller_name: str | None = None,
     params: PlantParams | None = None,
+    faults: FaultConfig | None = None,
+    stop_after_contact_s: float | None = None,
 ) -> SimResult:
     """Run one closed-loop landing.
 
@@ -251,6 +281,10 @@ def run(
         Name for the result (default: the controller's class name).
     params : PlantParams, optional
         Prebuilt plant parameters (default: `build_plant(scenario)`).
+    faults : FaultConfig, optional
+        Faults to inject (default: the scenario's ``[faults]``).
+    stop_after_contact_s : float, optional
+        End the run this long after the first contact (default: run the scenario's duration).
 
     Returns
     -------
@@ -269,6 +303,31 @@ def run(
     n_ticks = P.n_steps // spc
     n = n_ticks * spc + 1
     sensors = Sensors(sc.sensors, dt_s=P.dt_s, duration_s=sc.sim.duration_s, seed=sc.sim.seed)
+    fcfg = sc.faults if faults is None else faults
+    inj: FaultInjector | None = None
+    if fcfg.active:
+        inj = FaultInjector(
+            fcfg,
+            dt_s=P.dt_s,
+            control_period_s=sc.sim.control_period_s,
+            n_ticks=n_ticks,
+            seed=sc.sim.seed,
+        )
+    k_drive = n + 1  # plant step from which the faulted drive acts
+    rk4_faulted = None
+    if inj is not None and fcfg.drive_faulted:
+        k_drive = int(math.ceil(fcfg.drive_fault_start_s / P.dt_s - 1e-9))
+        P_drive = dataclasses.replace(
+            P,
+            hoist_lag_s=P.hoist_lag_s * fcfg.drive_lag_factor,
+            max_accel_m_s2=P.max_accel_m_s2 * fcfg.drive_accel_factor,
+        )
+        rk4_faulted = kernel(P_drive).rk4
+    stop_steps = (
+        None
+        if stop_after_contact_s is None
+        else int(math.ceil(max(0.0, stop_after_contact_s) / P.dt_s))
+    )
 
     rec: dict[str, list[float]] = {k: [0.0] * n for k in SERIES}
     r_t, r_phi, r_p, r_s = rec["t_s"], rec["heel_rad"], rec["roll_rate_rad_s"], rec["heave_m"]
@@ -309,6 +368,7 @@ def run(
             "hoist_speed_ref_m_s",
             "phase",
             "status",
+            "flags",
             "fallback",
             "step_time_s",
             "solve_time_s",
@@ -317,9 +377,12 @@ def run(
         )
     }
     vmax, dv = P.max_speed_m_s, P.max_accel_m_s2 * sc.sim.control_period_s
+    jmax = _jerk_limit_m_s3(controller)
+    ddv = math.inf if jmax is None else jmax * sc.sim.control_period_s**2
     violations = 0
+    jerk_violations = 0
     u_prev = 0.0
-    controller.reset()
+    du_prev = 0.0
     hist = {
         "gap_m": r_gap,
         "encoder_position_m": r_enc,
@@ -327,39 +390,68 @@ def run(
         "rope_force_n": r_tr,
         "heel_rad": r_phi,
     }
+    installed = None
+    if inj is not None and fcfg.solver_fault != "none":
+        if install_solver_faults(controller, inj):
+            installed = controller._backend  # type: ignore[attr-defined]
     k = 0
-    for _ in range(n_ticks):
-        meas = sensors.measure(k, hist)
-        w0 = time.perf_counter()
-        cmd = controller.step(meas)
-        wall = time.perf_counter() - w0
-        u = float(cmd.hoist_speed_ref_m_s)
-        if not math.isfinite(u):
-            violations += 1
-            u = 0.0
-        if abs(u) > vmax * (1.0 + 1e-9) or abs(u - u_prev) > dv * (1.0 + 1e-6) + 1e-12:
-            violations += 1
-        u = min(max(u, -vmax), vmax)
-        u_prev = u
-        tk["t_s"].append(k * dt)
-        tk["step"].append(k)
-        tk["hoist_speed_ref_m_s"].append(u)
-        tk["phase"].append(int(cmd.phase))
-        tk["status"].append(int(cmd.status))
-        tk["fallback"].append(bool(cmd.fallback))
-        tk["step_time_s"].append(float(cmd.step_time_s) if cmd.step_time_s > 0 else wall)
-        tk["solve_time_s"].append(float(cmd.solve_time_s))
-        tk["wall_time_s"].append(wall)
-        tk["gap_meas_m"].append(meas.gap_m)
-        for _sub in range(spc):
-            if queue:
-                queue.append(u)
-                ua = queue.popleft()
-            else:
-                ua = u
-            x = rk4(x, k, ua)
-            k += 1
-            record(k, x, ua)
+    contact_step: int | None = None
+    try:
+        controller.reset()
+        for i in range(n_ticks):
+            meas = sensors.measure(k, hist) if inj is None else inj.measure(i, k, sensors, hist)
+            w0 = time.perf_counter()
+            cmd = controller.step(meas)
+            wall = time.perf_counter() - w0
+            u = float(cmd.hoist_speed_ref_m_s)
+            unsafe = False
+            if not math.isfinite(u):
+                unsafe = True
+                u = 0.0
+            du = u - u_prev
+            if abs(u) > vmax * (1.0 + 1e-9) or abs(du) > dv * (1.0 + 1e-6) + 1e-12:
+                unsafe = True
+            violations += unsafe
+            if i >= 2 and abs(du - du_prev) > ddv * (1.0 + 1e-6) + 1e-12:
+                jerk_violations += 1
+            u = min(max(u, -vmax), vmax)
+            du_prev = u - u_prev
+            u_prev = u
+            tk["t_s"].append(k * dt)
+            tk["step"].append(k)
+            tk["hoist_speed_ref_m_s"].append(u)
+            tk["phase"].append(int(cmd.phase))
+            tk["status"].append(int(cmd.status))
+            tk["flags"].append(int(getattr(cmd, "flags", 0)))
+            tk["fallback"].append(bool(cmd.fallback))
+            tk["step_time_s"].append(float(cmd.step_time_s) if cmd.step_time_s > 0 else wall)
+            tk["solve_time_s"].append(float(cmd.solve_time_s))
+            tk["wall_time_s"].append(wall)
+            tk["gap_meas_m"].append(meas.gap_m)
+            for _sub in range(spc):
+                ud = u if inj is None else inj.drive_reference(k * dt, u, vmax)
+                if queue:
+                    queue.append(ud)
+                    ua = queue.popleft()
+                else:
+                    ua = ud
+                x = rk4(x, k, ua) if k < k_drive else rk4_faulted(x, k, ua)  # type: ignore[misc]
+                k += 1
+                record(k, x, ua)
+                if contact_step is None and r_gap[k] <= 0.0:
+                    contact_step = k
+            if (
+                stop_steps is not None
+                and contact_step is not None
+                and k - contact_step >= stop_steps
+            ):
+                break
+    finally:
+        if installed is not None and getattr(controller, "_backend", None) is installed:
+            controller._backend = installed.inner  # type: ignore[attr-defined]
+    if k + 1 < n:  # stopped early: keep what was simulated
+        for v in rec.values():
+            del v[k + 1 :]
 
     series = {key: _ro(np.asarray(v, dtype=float)) for key, v in rec.items()}
     ticks = {
@@ -370,7 +462,7 @@ def run(
                     bool
                     if key == "fallback"
                     else int
-                    if key in ("step", "phase", "status")
+                    if key in ("step", "phase", "status", "flags")
                     else float
                 ),
             )
@@ -379,8 +471,7 @@ def run(
     }
 
     m = sc.container.mass_kg
-    moment = -m * G_M_S2 * sc.container.y_m
-    phi_final = P.static_heel_rad(moment, condition=-1)
+    phi_final = P.loaded_static_heel_rad(condition=-1)
     period = P.natural_period_s(phi_final, condition=-1)
     metrics = compute_metrics(
         t_s=series["t_s"],
@@ -402,6 +493,7 @@ def run(
         static_heel_final_rad=phi_final,
         roll_period_s=period,
         command_violations=violations,
+        jerk_violations=jerk_violations,
     )
     info = MappingProxyType(
         {
@@ -411,6 +503,10 @@ def run(
                 math.degrees(P.swell.significant_roll_rad) if P.swell is not None else 0.0
             ),
             "first_phase_change_s": _first_phase_change(ticks),
+            "jerk_limit_m_s3": math.nan if jmax is None else jmax,
+            "stopped_early": k + 1 < n,
+            "faults_injected": {} if inj is None else dict(inj.counts),
+            "solver_faults_installed": installed is not None,
         }
     )
     return SimResult(
@@ -424,6 +520,15 @@ def run(
         wall_time_s=time.perf_counter() - wall0,
         info=info,
     )
+
+
+def _jerk_limit_m_s3(controller: Any) -> float | None:
+    """The controller's own jerk limit (``config.hoist.max_jerk_m_s3``), if it has one."""
+    hoist = getattr(getattr(controller, "config", None), "hoist", None)
+    j = getattr(hoist, "max_jerk_m_s3", None)
+    if isinstance(j, int | float) and not isinstance(j, bool) and math.isfinite(j) and j > 0:
+        return float(j)
+    return None
 
 
 def _first_phase_change(ticks: Mapping[str, np.ndarray]) -> float:

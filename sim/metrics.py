@@ -20,10 +20,17 @@ Definitions (all from the plant's true signals, not the sensors):
 * **load transferred**: at the first step after first contact at which the rope force is
   <= 2 % of the container's weight; the largest rope force after that instant is reported too
   (re-tension by a rolling deck; a real re-lift shows as a gap and in ``dropped_load``).
+* **released**: the controller's first command in phase ``RELEASED``; after it, the largest
+  rope force (**rope force after release**) and the time the rope carries more than
+  ``RETENSION_FORCE_FRACTION`` of the container's weight (**re-tension time**): a released
+  container whose rope takes load again as the deck rolls away under the hook.
 * **residual roll**: the largest ``|heel - heel_static|`` over one natural roll period (of the
   plant, at the new static heel) starting when the load is transferred; ``heel_static`` is the
   plant's static heel with the container's weight on the deck and every other load applied.
   If the run ends earlier, the window is shorter (reported).
+* **command violations**: commands that are non-finite, beyond the speed limit or change by more
+  than the acceleration limit in one period; **jerk violations**: changes of that change beyond
+  the controller's jerk limit (from the third command on; only for controllers that have one).
 * **step time** / **solve time**: ``Command.step_time_s`` / ``solve_time_s`` over the run:
   median, p99, max, in microseconds.
 """
@@ -43,6 +50,7 @@ from ship_model.errors import require_range
 
 __all__ = [
     "DROPPED_LOAD_GAP_M",
+    "RETENSION_FORCE_FRACTION",
     "TRANSFER_FORCE_FRACTION",
     "Metrics",
     "TimeStats",
@@ -54,6 +62,8 @@ __all__ = [
 DROPPED_LOAD_GAP_M: float = 0.01
 #: Rope force, as a fraction of the container's weight, below which the load counts as on deck.
 TRANSFER_FORCE_FRACTION: float = 0.02
+#: Rope force, as a fraction of the container's weight, above which a released rope re-tensions.
+RETENSION_FORCE_FRACTION: float = 0.10
 
 
 def time_optimal_descent_s(height_m: float, max_speed_m_s: float, max_accel_m_s2: float) -> float:
@@ -112,6 +122,11 @@ class Metrics:
     command_violations: int = 0
     fallback_steps: int = 0
     status_counts: dict[str, int] = field(default_factory=dict)
+    released: bool = False
+    release_time_s: float = math.nan
+    rope_force_after_release_max_n: float = math.nan
+    rope_retension_s: float = 0.0
+    jerk_violations: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict (nan -> None)."""
@@ -151,6 +166,7 @@ def compute_metrics(
     static_heel_final_rad: float,
     roll_period_s: float,
     command_violations: int = 0,
+    jerk_violations: int = 0,
 ) -> Metrics:
     """Metrics from the plant's true series (per plant step) and the controller ticks.
 
@@ -168,6 +184,8 @@ def compute_metrics(
         For the transfer threshold and the time-optimal descent.
     static_heel_final_rad, roll_period_s : float
         The plant's final static heel (container on deck) and its roll period there.
+    command_violations, jerk_violations : int
+        Counted by the closed loop (see the module docstring).
     """
     t = np.asarray(t_s, dtype=float)
     gap = np.asarray(gap_m, dtype=float)
@@ -234,6 +252,16 @@ def compute_metrics(
             resid = math.degrees(float(np.max(np.abs(heel[sel] - static_heel_final_rad))))
             window = float(min(t_stop, t[-1]) - t_tr)
 
+    released = np.flatnonzero(phases == int(Phase.RELEASED))
+    t_rel, rope_rel, retension = math.nan, math.nan, 0.0
+    if released.size:
+        k_rel = min(int(ticks[released[0]]), t.size - 1)
+        t_rel = float(t[k_rel])
+        rope_rel = float(np.max(rope[k_rel:]))
+        dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+        w = container_mass_kg * G_M_S2
+        retension = float(np.sum(rope[k_rel:] > RETENSION_FORCE_FRACTION * w)) * dt
+
     statuses = np.asarray(tick_status, dtype=int)
     counts = {Status(s).name: int(np.sum(statuses == s)) for s in np.unique(statuses)}
     return Metrics(
@@ -258,4 +286,9 @@ def compute_metrics(
         command_violations=int(command_violations),
         fallback_steps=int(np.sum(np.asarray(tick_fallback, dtype=bool))),
         status_counts=counts,
+        released=bool(released.size),
+        release_time_s=t_rel,
+        rope_force_after_release_max_n=rope_rel,
+        rope_retension_s=retension,
+        jerk_violations=int(jerk_violations),
     )

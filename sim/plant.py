@@ -4,12 +4,16 @@ Higher fidelity than the controller's linear model. State (SI, heights above the
 sign convention of `ship_model`):
 
 ``heel_rad, roll_rate_rad_s``
-    ``I*phi'' + b1*phi' + b2*phi'*|phi'| + Q(phi, t) = -F_c*y*cos(phi) + M_swell(t)`` with the
+    ``I*phi'' + b1*phi' + b2*phi'*|phi'| + Q(phi, t) = -F_c*dz_d/dphi + M_swell(t)`` with the
     net restoring moment ``Q = Delta*g*(GZ(phi) - dKG*sin(phi)) - M_own*cos(phi)`` from the
     ship's **full GZ curve** (``Ship.gz_m``, tabulated every 0.01 deg and interpolated linearly),
     ``dKG = (1 - gm_factor)*GM`` the plant's KG error, ``M_own`` the condition's list moment and
-    ``F_c`` the contact force of the container on the deck (its lever shrinks with ``cos(phi)``
-    as in the static equilibrium ``Delta*g*GZ = M*cos(phi)``). ``I`` and ``b1, b2`` come from
+    ``F_c`` the contact force of the container on the deck, acting at the landing point with the
+    lever ``dz_d/dphi = y*cos(phi) - (z_p - T_0)*sin(phi)`` (the derivative of the deck height
+    below: the contact is a spring between the container and that point, so the coupling is
+    conservative, and the weight resting on the deck acts like a mass added at the landing
+    surface, ``Ship.add_mass`` at ``z_p``, up to the change of the cross curves with
+    displacement). ``I`` and ``b1, b2`` come from
     `ship_model.roll.RollModel` with the scenario's nominal `RollParams` times ``inertia_factor``
     / ``damping_factor``.
     **Other gantries** change the loading condition through `Ship.add_mass` (displacement, KG,
@@ -143,15 +147,24 @@ class PlantParams:
         def fun(p: float) -> float:
             return self.restoring_n_m_at(p, condition) - moment_n_m * math.cos(p)
 
-        lo, hi = -math.radians(30.0), math.radians(30.0)
-        grid = np.linspace(lo, hi, 601)
-        vals = np.array([fun(float(p)) for p in grid])
-        idx = np.flatnonzero(np.diff(np.sign(vals)) != 0)
-        if idx.size == 0:
-            raise SimulationError("no static heel within +-30 deg")
-        # the root closest to upright
-        i = int(idx[np.argmin(np.abs(grid[idx]))])
-        return float(brentq(fun, float(grid[i]), float(grid[i + 1]), xtol=1e-13))
+        return _root_near_upright(fun)
+
+    def contact_lever_m(self, heel_rad: float) -> float:
+        """``dz_d/dphi`` (m): the lever of a vertical force at the landing point at a heel."""
+        return self.y_m * math.cos(heel_rad) - self.surface_rel_m * math.sin(heel_rad)
+
+    def loaded_static_heel_rad(self, condition: int = -1) -> float:
+        """Plant's static heel (rad) with the container's whole weight resting on the deck.
+
+        Solves ``Q_j(phi) = -m*g*dz_d/dphi`` (the contact moment of the plant's kernel) near
+        upright.
+        """
+        w = self.container_mass_kg * G_M_S2
+
+        def fun(p: float) -> float:
+            return self.restoring_n_m_at(p, condition) + w * self.contact_lever_m(p)
+
+        return _root_near_upright(fun)
 
     def restoring_slope_n_m_rad(self, heel_rad: float, condition: int = -1) -> float:
         """``dQ_j/dphi`` (N*m/rad) by a central difference over 0.1 deg."""
@@ -174,6 +187,18 @@ class PlantParams:
             - self.container_height_m
             - rope_length_m * (1.0 + w / self.rope_ea_n)
         )
+
+
+def _root_near_upright(fun: Callable[[float], float]) -> float:
+    """The root of ``fun`` within +-30 deg closest to upright (rad)."""
+    lo, hi = -math.radians(30.0), math.radians(30.0)
+    grid = np.linspace(lo, hi, 601)
+    vals = np.array([fun(float(p)) for p in grid])
+    idx = np.flatnonzero(np.diff(np.sign(vals)) != 0)
+    if idx.size == 0:
+        raise SimulationError("no static heel within +-30 deg")
+    i = int(idx[np.argmin(np.abs(grid[idx]))])
+    return float(brentq(fun, float(grid[i]), float(grid[i + 1]), xtol=1e-13))
 
 
 @dataclass(frozen=True)
@@ -444,7 +469,8 @@ class _Kernel:
                 raise SimulationError(f"rope length {rl:.3f} m at t = {t:.3f} s is not positive")
             _, _, _, tr, fc = forces(phi, p, s, sd, zc, vc, rl, vh)
             q, s_eq = restoring(phi, t)
-            pd = (msw - fc * y * math.cos(phi) - q - b1 * p - b2 * p * abs(p)) * inv_i
+            lever = y * math.cos(phi) - zrel * math.sin(phi)
+            pd = (msw - fc * lever - q - b1 * p - b2 * p * abs(p)) * inv_i
             sdd = (fc - kh * (s - s_eq) - ch * sd) * inv_mh
             ac = (tr + fc) * inv_m - g
             a = (u - vh) * inv_lag

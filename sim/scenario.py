@@ -42,6 +42,8 @@ bad value raises `ConfigError` naming it (``"container.mass_t: -3 t is outside t
     Passed unparsed to the controller's config loader (MPC keys).
 ``[static_baseline]``, ``[reactive_baseline]``
     See `sim.baselines.StaticBaselineConfig` / `ReactiveBaselineConfig`.
+``[faults]``
+    Fault injection (sensors, timing, drive, solver); nothing by default. See `sim.faults`.
 ``[sim]``
     ``duration_s`` (90), ``dt_s`` (plant step, 0.001), ``control_period_s`` (0.05, an integer
     multiple of ``dt_s``), ``seed`` (0), ``water_level_m`` (water surface above the gantry's
@@ -66,6 +68,7 @@ from ship_model.errors import ConfigError, require_range
 from ship_model.roll import RollParams
 from ship_model.ship import Ship, load_ship
 from sim.baselines import ReactiveBaselineConfig, StaticBaselineConfig
+from sim.faults import FaultConfig, fault_config_from_dict
 from sim.task import HoistLimits, LandingTask
 
 __all__ = [
@@ -464,6 +467,7 @@ class Scenario:
     controller: Mapping[str, Any] = field(default_factory=dict)
     static_baseline: StaticBaselineConfig = field(default_factory=StaticBaselineConfig)
     reactive_baseline: ReactiveBaselineConfig = field(default_factory=ReactiveBaselineConfig)
+    faults: FaultConfig = field(default_factory=FaultConfig)
     description: str = ""
     ship_source: str = ""
     source: str | None = None
@@ -651,6 +655,7 @@ def scenario_from_dict(
         "controller",
         "static_baseline",
         "reactive_baseline",
+        "faults",
         "sim",
     }
     unknown = sorted(set(doc) - known)
@@ -779,6 +784,7 @@ def scenario_from_dict(
     static_cfg = _fields_table(doc, "static_baseline", StaticBaselineConfig)
     reactive_cfg = _fields_table(doc, "reactive_baseline", ReactiveBaselineConfig)
     sim = _fields_table(doc, "sim", SimConfig)
+    faults = fault_config_from_dict(doc.get("faults"))
 
     ctrl = doc.get("controller", {})
     if not isinstance(ctrl, Mapping):
@@ -798,6 +804,7 @@ def scenario_from_dict(
         controller=dict(ctrl),
         static_baseline=static_cfg,
         reactive_baseline=reactive_cfg,
+        faults=faults,
         description=description,
         ship_source=source,
     )

@@ -5,6 +5,8 @@ from __future__ import annotations
 import importlib.util
 import json
 
+import numpy as np
+
 from sim.cli import main
 
 REQUIRED = (
@@ -20,18 +22,56 @@ REQUIRED = (
 )
 
 
-def test_simulate_writes_json_with_required_keys(tmp_path, capsys):
+def test_simulate_writes_json_with_required_keys_and_a_png(tmp_path, capsys):
     out = tmp_path / "m.json"
-    rc = main(["simulate", "--controller", "static", "--duration", "30", "--json", str(out)])
+    png = tmp_path / "run.png"
+    rc = main(
+        [
+            "simulate",
+            "--controller",
+            "static",
+            "--duration",
+            "40",
+            "--json",
+            str(out),
+            "--plot",
+            str(png),
+        ]
+    )
     assert rc == 0
+    # the PNG: a real image (signature, size) with something drawn on it
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    import matplotlib.image
+
+    img = matplotlib.image.imread(png)
+    assert img.shape[0] > 1000 and img.shape[1] > 800  # six stacked panels
+    assert float(np.std(img[..., :3])) > 0.05  # not blank
+    # several colours: curves and the phase bands, not one flat fill
+    assert np.unique((img[..., :3] * 15).astype(int).reshape(-1, 3), axis=0).shape[0] > 20
     d = json.loads(out.read_text())
     for k in REQUIRED:
         assert k in d, k
     assert set(d["step_time_us"]) >= {"median", "p99", "max"}
     assert d["scenario"] == "paper" and d["controller"] == "static"
     assert d["early_contact"] is False and d["landing_time_s"] > d["time_optimal_s"]
+    assert d["released"] is True and d["jerk_violations"] == 0
+    assert d["rope_force_after_release_max_n"] >= 0.0
     text = capsys.readouterr().out
     assert "touchdown relative velocity" in text and "landing time / optimal" in text
+    assert "rope force after release, max" in text
+    assert f"plot written to {png}" in text
+
+
+def test_simulate_json_without_timing_is_reproducible(tmp_path):
+    outs = []
+    for i in range(2):
+        out = tmp_path / f"m{i}.json"
+        argv = ["simulate", "--controller", "reactive", "--duration", "8", "--json", str(out)]
+        assert main([*argv, "--no-timing"]) == 0
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1]
+    d = json.loads(outs[0])
+    assert "step_time_us" not in d and "wall_time_s" not in d
 
 
 def test_scenarios_lists_the_bundled_ones(capsys):

@@ -40,11 +40,12 @@ def test_baselines_land_the_paper_case_without_early_contact(paper_runs, name):
     assert m.landing_time_s > m.time_optimal_s
     # creep-speed landings: between 2 cm/s and 0.25 m/s closing on the rolling deck
     assert -0.25 < m.touchdown_rel_velocity_m_s < -0.02
-    # the weight is on the deck at the end: the plant rests at the static heel of the ship's
-    # own solver, and the contact holds the weight
+    # the weight is on the deck at the end: the plant's static heel is ship_model's for the
+    # container added at the landing surface, and the contact holds the weight
+    c = sc.container
+    loaded = sc.ship.add_mass(c.mass_kg, c.x_m, c.y_m, c.surface_height_m)
     assert m.static_heel_final_deg == pytest.approx(
-        math.degrees(sc.ship.static_heel_rad(-sc.container.mass_kg * G_M_S2 * sc.container.y_m)),
-        abs=1e-5,
+        math.degrees(loaded.static_heel_rad()), rel=1e-3
     )
     f_end = runs[name].series["contact_force_n"][-1]
     assert f_end == pytest.approx(sc.container.mass_kg * G_M_S2, rel=0.05)
@@ -186,19 +187,68 @@ def test_baseline_commands_stay_within_limits_for_any_measurements(paper, seq):
             u_prev = u
 
 
-def test_mpc_lands_the_paper_case_softer_than_the_baselines(paper_runs):
+@pytest.fixture(scope="module")
+def landings():
+    """Each bundled scenario landed by each controller, stopped 0.5 s after first contact."""
+    from sim.scenario import list_scenarios, load_scenario
+
+    cache: dict[str, dict] = {}
+
+    def get(name: str) -> dict:
+        if name not in cache:
+            sc = load_scenario(name)
+            cache[name] = {
+                c: run(sc, make_controller(c, sc), controller_name=c, stop_after_contact_s=0.5)
+                for c in ("mpc", "static", "reactive")
+            }
+        return cache[name]
+
+    get.names = list_scenarios()  # type: ignore[attr-defined]
+    return get
+
+
+@pytest.mark.parametrize("scenario", ["paper", "swell", "busy_ship", "light_container"])
+def test_mpc_lands_softer_than_both_baselines(landings, scenario):
     pytest.importorskip("controller.mpc")
-    sc, runs = paper_runs
-    res = run(sc, make_controller("mpc", sc), controller_name="mpc")
-    m = res.metrics
+    runs = landings(scenario)
+    m = runs["mpc"].metrics
     assert m.landed and not m.early_contact and not m.dropped_load
-    assert m.command_violations == 0
+    assert m.command_violations == 0 and m.jerk_violations == 0
+    assert runs["mpc"].info["stopped_early"]
     for name in ("static", "reactive"):
-        assert abs(m.touchdown_rel_velocity_m_s) < 0.5 * abs(
-            runs[name].metrics.touchdown_rel_velocity_m_s
-        )
+        b = runs[name].metrics
+        assert b.landed
+        assert abs(m.touchdown_rel_velocity_m_s) < 0.5 * abs(b.touchdown_rel_velocity_m_s), name
     assert m.landing_time_s < runs["static"].metrics.landing_time_s
-    assert m.step_time_us.n == res.ticks["t_s"].size
+    # the run really stopped 0.5 s after the first contact
+    assert runs["mpc"].series["t_s"][-1] == pytest.approx(m.landing_time_s + 0.5, abs=0.06)
+
+
+def test_landing_and_release_settle_at_the_new_loading_conditions_static_heel(make_scenario):
+    # a whole landing and release (reactive baseline) on a heavily damped ship: the plant comes
+    # to rest at ship_model's static heel for the ship with the container on board
+    sc = make_scenario(
+        {
+            "roll": {"initial_heel_deg": 0.0, "linear_damping_ratio": 1.0},
+            "plant": {"heave_damping_ratio": 1.0},
+            "sim": {"dt_s": 0.002, "duration_s": 75.0},
+        }
+    )
+    res = run(sc, make_controller("reactive", sc))
+    m = res.metrics
+    assert m.landed and m.transferred and m.released
+    assert res.series["rope_force_n"][-1] == 0.0  # released: the ship carries it all
+    c = sc.container
+    loaded = sc.ship.add_mass(c.mass_kg, c.x_m, c.y_m, c.surface_height_m)
+    heel = res.series["heel_rad"]
+    assert np.ptp(heel[-2500:]) < 1e-7  # at rest over the last 5 s
+    assert heel[-1] == pytest.approx(loaded.static_heel_rad(), rel=1e-3)
+    assert heel[-1] == pytest.approx(math.radians(m.static_heel_final_deg), abs=1e-7)
+    assert res.series["heave_m"][-1] == pytest.approx(loaded.draft_m - sc.ship.draft_m, rel=2e-3)
+    # with the container's centre of gravity half its height higher the heel is 0.3 % larger:
+    # the plant's container stays level, its weight acts at the landing surface
+    at_cg = sc.ship.add_mass(c.mass_kg, c.x_m, c.y_m, c.surface_height_m + 0.5 * c.height_m)
+    assert heel[-1] == pytest.approx(at_cg.static_heel_rad(), rel=5e-3)
 
 
 def test_mpc_period_must_match_the_control_period(make_scenario):

@@ -133,9 +133,12 @@ def test_container_resting_on_deck_compresses_contact_and_lists_the_ship(make_sc
     assert min(outputs(s, P).rope_force_n for s in states[::100]) == 0.0
     assert final.contact_force_n == pytest.approx(weight, rel=1e-4)
     assert -final.gap_m == pytest.approx(weight / sc.plant.contact_stiffness_n_m, rel=1e-4)
-    moment = -weight * sc.container.y_m
-    assert states[-1].heel_rad == pytest.approx(sc.ship.static_heel_rad(moment), abs=2e-6)
-    assert states[-1].heel_rad == pytest.approx(P.static_heel_rad(moment), abs=1e-7)
+    # the weight on the deck acts like the mass added at the landing surface (ship_model's
+    # new loading condition); the plant keeps the booked cross curves, hence 1e-3
+    c = sc.container
+    loaded = sc.ship.add_mass(c.mass_kg, c.x_m, c.y_m, c.surface_height_m)
+    assert states[-1].heel_rad == pytest.approx(loaded.static_heel_rad(), rel=1e-3)
+    assert states[-1].heel_rad == pytest.approx(P.loaded_static_heel_rad(), abs=1e-7)
     assert states[-1].heave_m == pytest.approx(sc.ship.sinkage_m(sc.container.mass_kg), rel=1e-3)
 
 
@@ -225,3 +228,90 @@ def test_gm_factor_moves_the_plant_period(make_scenario):
     assert soft.natural_period_s(0.0) / base.natural_period_s(0.0) == pytest.approx(
         1.0 / 0.9, rel=2e-3
     )
+
+
+def _drop_energy_run(make_scenario, *, damped: bool, dt_s: float, duration_s: float, drop_m: float):
+    """Drop the container from ``drop_m`` above the deck on a slack rope, drive at rest.
+
+    Returns (energy per plant step relative to the initial one, in units of m*g*drop_m; gap).
+    The energy is kinetic (roll, heave, container) plus potential: the exact integral of the
+    plant's restoring table (piecewise linear), the heave spring, gravity on the container, the
+    contact spring ``k_c*min(gap, 0)**2/2`` and the rope ``(EA/L)*e**2/2``.
+    """
+    changes: dict = {
+        "roll": {"initial_heel_deg": 0.0, "quadratic_damping_n_m_s2": 0.0},
+        "sim": {"dt_s": dt_s, "control_period_s": 0.05},
+    }
+    if not damped:
+        changes["plant"] = {
+            "damping_factor": 0.0,
+            "heave_damping_ratio": 0.0,
+            "contact_damping_ratio": 0.0,
+            "rope_damping_ratio": 0.0,
+        }
+    sc = make_scenario(changes)
+    P = build_plant(sc)
+    st0 = initial_state(sc, P)
+    deck0 = outputs(st0, P).deck_z_m
+    st = dataclasses.replace(
+        st0,
+        container_z_m=deck0 + drop_m,
+        rope_length_m=st0.rope_length_m + sc.container.start_height_m - drop_m + 2.0,
+    )
+    tab = np.asarray(P.restoring_n_m[0])
+    h = P.heel_table_step_rad
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (tab[1:] + tab[:-1]) * h)])
+
+    def work(phi: float) -> float:
+        u = (phi - P.heel_table_min_rad) / h
+        i = int(u)
+        f = u - i
+        return cum[i] + tab[i] * f * h + (tab[i + 1] - tab[i]) * f * f * h / 2.0
+
+    w0 = work(0.0)
+    m = P.container_mass_kg
+    top = P.trolley_height_m - P.container_height_m
+
+    def energy(s: PlantState) -> tuple[float, float]:
+        o = outputs(s, P)
+        e = top - s.container_z_m - s.rope_length_m
+        return (
+            0.5 * P.inertia_kg_m2 * s.roll_rate_rad_s**2
+            + work(s.heel_rad)
+            - w0
+            + 0.5 * P.heave_mass_kg * s.heave_rate_m_s**2
+            + 0.5 * P.heave_stiffness_n_m * s.heave_m**2
+            + 0.5 * m * s.container_v_m_s**2
+            + m * G_M_S2 * s.container_z_m
+            + 0.5 * P.contact_stiffness_n_m * min(o.gap_m, 0.0) ** 2
+            + (0.5 * P.rope_ea_n / s.rope_length_m * e * e if e > 0.0 else 0.0)
+        ), o.gap_m
+
+    states = _run(P, st, int(round(duration_s / dt_s)))
+    eg = np.array([energy(s) for s in states])
+    return (eg[:, 0] - eg[0, 0]) / (m * G_M_S2 * drop_m), eg[:, 1]
+
+
+def test_contact_creates_no_energy_undamped_bounces_conserve_it(make_scenario):
+    errs = []
+    for dt in (0.002, 0.001):
+        de, gap = _drop_energy_run(
+            make_scenario, damped=False, dt_s=dt, duration_s=10.0, drop_m=0.5
+        )
+        # a real elastic bounce: the container leaves the deck again, many times
+        bounces = np.sum((gap[1:] > 0.0) & (gap[:-1] <= 0.0))
+        assert bounces >= 10
+        errs.append(np.max(np.abs(de)))
+    # conserved to the integrator's error at the contact kink (second order in dt)
+    assert errs[1] < 2e-3
+    assert errs[1] < 0.5 * errs[0]
+
+
+def test_contact_with_damping_never_raises_the_energy(make_scenario):
+    de, gap = _drop_energy_run(make_scenario, damped=True, dt_s=0.001, duration_s=10.0, drop_m=0.5)
+    assert np.max(de) <= 1e-9
+    # the drop's energy is dissipated (the container comes to rest on the deck) ...
+    assert de[-1] < -1.0
+    assert gap[-1] < 0.0 and np.all(gap[-2000:] < 0.0)
+    # ... and the energy never rises between two plant steps by more than round-off
+    assert np.max(np.diff(de)) <= 1e-9

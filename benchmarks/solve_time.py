@@ -36,6 +36,7 @@ _CAPS = cap_threads(2, 2)
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
+import gc  # noqa: E402
 import logging  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
@@ -194,8 +195,12 @@ def closed_loop_timing(
     duration_s: float | None = None,
     warmup_s: float = 3.0,
     controller: dict[str, Any] | None = None,
+    disable_gc: bool = False,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """One timed closed-loop run of the MPC (after an untimed warm-up run).
+
+    ``disable_gc`` switches Python's cyclic garbage collector off for the timed run (what a
+    real-time deployment would do; reference counting still frees everything here).
 
     Returns
     -------
@@ -219,7 +224,15 @@ def closed_loop_timing(
     if warmup_s > 0.0:
         warm = scenario_variant(sc, duration_s=min(warmup_s, sc.sim.duration_s))
         run(warm, rec, controller_name="mpc")
-    res = run(sc, rec, controller_name="mpc")
+    gc_was_enabled = gc.isenabled()
+    if disable_gc:
+        gc.collect()
+        gc.disable()
+    try:
+        res = run(sc, rec, controller_name="mpc")
+    finally:
+        if gc_was_enabled:
+            gc.enable()
     samples = _timing_from(res, rec.commands)
     statuses: dict[str, int] = {}
     qp_statuses: dict[str, int] = {}
@@ -235,6 +248,7 @@ def closed_loop_timing(
         "dt_s": float(cfg.dt_s) if cfg is not None else sc.sim.control_period_s,
         "horizon_s": float(cfg.horizon_s) if cfg is not None else math.nan,
         "duration_s": sc.sim.duration_s,
+        "gc_disabled": bool(disable_gc),
         "build_s": build_s,
         "ticks": len(rec.commands),
         **_summarise_samples([samples]),
@@ -394,8 +408,8 @@ def _closed_loop_table(pooled: list[dict[str, Any]]) -> list[str]:
     lines = [
         "| backend | N | horizon s | QP steps | step median us | step p99 us | step max us |"
         " solve median us | solve p99 us | solve max us | iter median | iter p99 | iter max |"
-        " first step us |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        " first step us | QP step statuses |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for p in pooled:
         s, v, it = p["step_us"], p["solve_us"], p["iterations"]
@@ -406,6 +420,7 @@ def _closed_loop_table(pooled: list[dict[str, Any]]) -> list[str]:
             f" {_f(v.get('median_us'))} | {_f(v.get('p99_us'))} | {_f(v.get('max_us'))} |"
             f" {_f(it.get('median'), 0)} | {_f(it.get('p99'), 0)} | {_f(it.get('max'))} |"
             f" {_f(first)} |"
+            f" {', '.join(f'{k} {v}' for k, v in p.get('qp_status_counts', {}).items())} |"
         )
     return lines
 
@@ -610,6 +625,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--record-backend", default="osqp", help="backend of the recorded run")
     p.add_argument("--peers", type=_names, default=list(PEERS))
     p.add_argument("--peer-steps", type=int, default=None, help="states for the slow peers")
+    p.add_argument(
+        "--disable-gc", action="store_true", help="cyclic GC off during the timed closed-loop runs"
+    )
     p.add_argument("-v", "--verbose", action="store_true")
     return p
 
@@ -637,7 +655,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             for name, sc in scenarios.items():
                 print(f"closed loop: {backend} N={n} {name} ...", file=sys.stderr, flush=True)
                 summary, smp = closed_loop_timing(
-                    sc, backend, n, duration_s=duration, warmup_s=args.warmup_s
+                    sc,
+                    backend,
+                    n,
+                    duration_s=duration,
+                    warmup_s=args.warmup_s,
+                    disable_gc=args.disable_gc,
                 )
                 runs.append(summary)
                 samples.append(smp)
@@ -652,6 +675,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                     "horizon_s": first["horizon_s"],
                     "scenarios": list(scenarios),
                     **_summarise_samples(samples),
+                    "qp_status_counts": _sum_counts(
+                        r["qp_status_counts"] for r in runs[-len(scenarios) :]
+                    ),
+                    "status_counts": _sum_counts(
+                        r["status_counts"] for r in runs[-len(scenarios) :]
+                    ),
                 }
             )
 
@@ -689,6 +718,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "peers": args.peers,
             "peer_steps": peer_steps,
             "quick": quick,
+            "disable_gc": args.disable_gc,
             "controller_config": _controller_config(qp_sc),
             "statistics": "QP steps after the first step; step = wall time around step()",
         },
@@ -705,6 +735,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(text)
     print(f"\nwrote {args.out} and {md}", file=sys.stderr)
     return 0
+
+
+def _sum_counts(counts: Any) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for c in counts:
+        for k, v in c.items():
+            out[k] = out.get(k, 0) + int(v)
+    return out
 
 
 def _json_clean(obj: Any) -> Any:

@@ -670,7 +670,15 @@ def write_plots(payload: dict[str, Any], out: Path) -> list[str]:
         for run in CONTROLLER_RUNS:
             a = values(run, fn)
             if a.size:
-                ax.step(a, np.arange(1, a.size + 1) / a.size, where="post", label=run)
+                dashed = run == "mpc_instant_release"  # its approach is the MPC's: drawn over it
+                ax.step(
+                    a,
+                    np.arange(1, a.size + 1) / a.size,
+                    where="post",
+                    label=run,
+                    ls="--" if dashed else "-",
+                    lw=1.0 if dashed else 1.6,
+                )
         ax.set_xlabel(label)
         ax.set_ylabel("fraction of cases")
         ax.grid(True, alpha=0.3)

@@ -187,9 +187,13 @@ class NaiveOSQPPeer:
         qp = self.qp
         self._solver = self._osqp.OSQP()
         self._solver.setup(
-            P=qp.P.copy(), q=qp.q0.copy(), A=qp.A.copy(), l=qp.l0.copy(), u=qp.u0.copy(),
+            P=qp.P.copy(),
+            q=qp.q0.copy(),
+            A=qp.A.copy(),
+            l=qp.l0.copy(),
+            u=qp.u0.copy(),
             verbose=False,
-        )  # fmt: skip
+        )
 
     def solve(self, x0: NDArray[np.float64]) -> PeerResult:
         qp = self.qp
@@ -307,9 +311,7 @@ class OptiIpoptPeer:
         lo = np.flatnonzero((l0 != u0) & (l0 > -_BIG))
         hi = np.flatnonzero((l0 != u0) & (u0 < _BIG))
         if eq.size:
-            opti.subject_to(
-                self._dm(A[eq]) @ z == ca.DM(l0[eq]) + ca.DM(Lx[eq]) @ p
-            )  # fmt: skip
+            opti.subject_to(self._dm(A[eq]) @ z == ca.DM(l0[eq]) + ca.DM(Lx[eq]) @ p)
         if lo.size:
             opti.subject_to(self._dm(A[lo]) @ z >= ca.DM(l0[lo]) + ca.DM(Lx[lo]) @ p)
         if hi.size:
@@ -420,14 +422,20 @@ class DoMpcPeer:
         rho1 = cost.slack_linear_weight
         if math.isfinite(lim.gap_min_m):
             mpc.set_nl_cons(
-                "gap", -(c_gap @ x_next), -lim.gap_min_m, soft_constraint=True,
+                "gap",
+                -(c_gap @ x_next),
+                -lim.gap_min_m,
+                soft_constraint=True,
                 penalty_term_cons=rho1,
-            )  # fmt: skip
+            )
         if math.isfinite(lim.envelope_speed_m_s):
             mpc.set_nl_cons(
-                "envelope", c_env @ x_next, lim.envelope_speed_m_s, soft_constraint=True,
+                "envelope",
+                c_env @ x_next,
+                lim.envelope_speed_m_s,
+                soft_constraint=True,
                 penalty_term_cons=rho1,
-            )  # fmt: skip
+            )
         mpc.setup()
         mpc.x0 = np.zeros((qp.nx, 1))
         mpc.set_initial_guess()

@@ -31,11 +31,13 @@ start of the MPC's transfer is reported: the amplitude ``sqrt(e^2 + (p/w)^2)`` o
 about the new static heel that an instant release there would leave (``e`` the heel minus the
 loaded static heel, ``p`` the roll rate, ``w`` the plant's natural frequency).
 
-Metrics are those of `sim.metrics` (DESIGN.md). All runs of a case last the longest of
-``a*t_opt + b*T + 10 s`` over the runs (``t_opt`` the time-optimal descent, ``T`` the loaded roll
-period; ``a, b`` per controller, enough for its landing, transfer and a full residual-roll
-window; a shorter window is counted): one length, because `sim.sensors` draws the noise and
-dropouts for the run's length, and different lengths would give different realisations.
+Metrics are those of `sim.metrics` (DESIGN.md). Every run of a case has the same scenario
+length, ``3.5*t_opt + 2.3*T + 10 s`` (``t_opt`` the time-optimal descent, ``T`` the loaded
+roll period): one length, because `sim.sensors` draws the noise and dropouts for the scenario's
+length, and different lengths would give different realisations. Each run stops ``k*T + 8 s``
+after its first contact (``sim.closed_loop.run(stop_after_contact_s=)``; ``k`` = 2.3 for the
+MPC: touchdown, the one-period ramp, a full residual-roll window; 1.3 for the others); a
+window cut short is counted (``short_residual_window``).
 
 Parallel over local processes (``--workers``, `concurrent.futures.ProcessPoolExecutor`), or on
 a Dask cluster with ``--scheduler ADDRESS`` (``dask.distributed``, the optional extra
@@ -84,13 +86,16 @@ logger = logging.getLogger(__name__)
 
 #: Name written into the JSON.
 BENCHMARK = "landing"
-#: The runs of every case: name -> (controller, [controller] overrides, (a, b) of the duration).
-CONTROLLER_RUNS: dict[str, tuple[str, dict[str, Any], tuple[float, float]]] = {
-    "mpc": ("mpc", {}, (1.8, 2.3)),
-    "static": ("static", {}, (2.6, 1.3)),
-    "reactive": ("reactive", {}, (2.6, 1.3)),
-    "mpc_instant_release": ("mpc", {"landing": {"transfer_period_factor": 0.0}}, (1.8, 1.3)),
+#: The runs of every case: name -> (controller, [controller] overrides, roll periods the run
+#: goes on after the first contact: touchdown, transfer and a full residual-roll window).
+CONTROLLER_RUNS: dict[str, tuple[str, dict[str, Any], float]] = {
+    "mpc": ("mpc", {}, 2.3),
+    "static": ("static", {}, 1.3),
+    "reactive": ("reactive", {}, 1.3),
+    "mpc_instant_release": ("mpc", {"landing": {"transfer_period_factor": 0.0}}, 1.3),
 }
+#: Scenario length of a case: ``DURATION_T_OPT*t_opt + DURATION_PERIODS*T + 10 s``.
+DURATION_T_OPT, DURATION_PERIODS = 3.5, 2.3
 _DEG = math.pi / 180.0
 
 
@@ -265,21 +270,25 @@ def _one_run(
 ) -> dict[str, Any]:
     from sim.closed_loop import make_controller, run
 
-    ctrl_name, overrides, _ab = CONTROLLER_RUNS[run_name]
+    ctrl_name, overrides, periods_after = CONTROLLER_RUNS[run_name]
     ctrl_cfg = {k: (dict(v) if isinstance(v, dict) else v) for k, v in overrides.items()}
     if ctrl_name == "mpc" and backend is not None:
         ctrl_cfg["backend"] = backend
+    probe = build_case_scenario(case, base=base)
+    period = _loaded_period_s(probe)
     duration = duration_s if duration_s is not None else case_duration_s(case, base)
+    stop_after = periods_after * period + 8.0
     sc = build_case_scenario(case, base=base, duration_s=duration, controller=ctrl_cfg)
     t0 = time.perf_counter()
     ctrl = make_controller(ctrl_name, sc)
-    res = run(sc, ctrl, controller_name=run_name)
+    res = run(sc, ctrl, controller_name=run_name, stop_after_contact_s=stop_after)
     md = res.metrics.to_dict()
     out = {k: md.get(k) for k in _METRIC_KEYS}
     out["step_time_us"] = md.get("step_time_us")
     out["solve_time_us"] = md.get("solve_time_us")
     out["status_counts"] = md.get("status_counts")
     out["duration_s"] = duration
+    out["stop_after_contact_s"] = stop_after
     out["roll_period_s"] = res.info.get("roll_period_s")
     out["wall_time_s"] = time.perf_counter() - t0
     if ctrl_name == "mpc":
@@ -288,10 +297,10 @@ def _one_run(
 
 
 def case_duration_s(case: dict[str, Any], base: str = "paper") -> float:
-    """Run length of every run of a case: the longest ``a*t_opt + b*T + 10 s`` of `CONTROLLER_RUNS`.
+    """Scenario length of every run of a case (s): ``3.5*t_opt + 2.3*T + 10 s``.
 
-    One length for all runs, because the sensors' noise and dropouts are drawn for the run's
-    length: runs of different lengths would not see the same sensor realisation.
+    One length for all runs, because the sensors' noise and dropouts are drawn for the
+    scenario's length: runs of different lengths would not see the same sensor realisation.
     """
     from sim.metrics import time_optimal_descent_s
 
@@ -300,7 +309,7 @@ def case_duration_s(case: dict[str, Any], base: str = "paper") -> float:
         sc.container.start_height_m, sc.hoist.max_speed_m_s, sc.hoist.max_accel_m_s2
     )
     period = _loaded_period_s(sc)
-    return max(a * t_opt + b * period + 10.0 for _c, _o, (a, b) in CONTROLLER_RUNS.values())
+    return DURATION_T_OPT * t_opt + DURATION_PERIODS * period + 10.0
 
 
 def _loaded_period_s(sc: Any) -> float:
@@ -847,7 +856,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 r: {
                     "controller": CONTROLLER_RUNS[r][0],
                     "overrides": CONTROLLER_RUNS[r][1],
-                    "duration_a_b": CONTROLLER_RUNS[r][2],
+                    "roll_periods_after_contact": CONTROLLER_RUNS[r][2],
                 }
                 for r in runs
             },

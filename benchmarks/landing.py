@@ -23,20 +23,23 @@ Every case is run with the MPC, the static-method baseline and the reactive base
 **same** sampled scenario (same seed: the same swell and sensor noise), and with the
 **instant-release reference**: the same MPC with ``landing.transfer_period_factor = 0``, whose
 approach is identical (deterministic controller, same seed) up to the touchdown confirmation,
-after which the rope-force reference steps to zero instead of ramping over one roll period (the
-force loop and the hoist limits then release the weight in well under a second, against a
-roll period of 13-21 s). The residual-roll target compares the MPC's residual roll with that
-reference, case by case. Beside it the linear prediction from the plant's own state at the
-start of the MPC's transfer is reported: the amplitude ``sqrt(e^2 + (p/w)^2)`` of the free roll
-about the new static heel that an instant release there would leave (``e`` the heel minus the
-loaded static heel, ``p`` the roll rate, ``w`` the plant's natural frequency).
+after which the rope-force reference steps to zero instead of ramping over one roll period.
+The force loop (gain 2/s) and the hoist limits then bring the rope force below 2 % of the
+weight some 3-5 s after the first contact; a linear ramp of that length leaves
+``sin(w*tau/2)/(w*tau/2)`` = 93-98 % of the free roll of a truly instant release at the roll
+periods here (13-21 s), so it stands for one. The residual-roll target compares the MPC's
+residual roll with that reference, case by case. Beside it the linear prediction from the
+plant's own state at the start of the MPC's transfer is reported: the amplitude
+``sqrt(e^2 + (p/w)^2)`` of the free roll about the new static heel that an instant release
+there would leave (``e`` the heel minus the loaded static heel, ``p`` the roll rate, ``w`` the
+plant's natural frequency).
 
 Metrics are those of `sim.metrics` (DESIGN.md). Every run of a case has the same scenario
-length, ``3.5*t_opt + 2.3*T + 10 s`` (``t_opt`` the time-optimal descent, ``T`` the loaded
+length, ``3.5*t_opt + 2.5*T + 10 s`` (``t_opt`` the time-optimal descent, ``T`` the loaded
 roll period): one length, because `sim.sensors` draws the noise and dropouts for the scenario's
 length, and different lengths would give different realisations. Each run stops ``k*T + 8 s``
-after its first contact (``sim.closed_loop.run(stop_after_contact_s=)``; ``k`` = 2.3 for the
-MPC: touchdown, the one-period ramp, a full residual-roll window; 1.3 for the others); a
+after its first contact (``sim.closed_loop.run(stop_after_contact_s=)``; ``k`` = 2.5 for the
+MPC: touchdown, the one-period ramp, a full residual-roll window; 1.2 for the others); a
 window cut short is counted (``short_residual_window``).
 
 Parallel over local processes (``--workers``, `concurrent.futures.ProcessPoolExecutor`), or on
@@ -89,13 +92,13 @@ BENCHMARK = "landing"
 #: The runs of every case: name -> (controller, [controller] overrides, roll periods the run
 #: goes on after the first contact: touchdown, transfer and a full residual-roll window).
 CONTROLLER_RUNS: dict[str, tuple[str, dict[str, Any], float]] = {
-    "mpc": ("mpc", {}, 2.3),
-    "static": ("static", {}, 1.3),
-    "reactive": ("reactive", {}, 1.3),
-    "mpc_instant_release": ("mpc", {"landing": {"transfer_period_factor": 0.0}}, 1.3),
+    "mpc": ("mpc", {}, 2.5),
+    "static": ("static", {}, 1.2),
+    "reactive": ("reactive", {}, 1.2),
+    "mpc_instant_release": ("mpc", {"landing": {"transfer_period_factor": 0.0}}, 1.2),
 }
 #: Scenario length of a case: ``DURATION_T_OPT*t_opt + DURATION_PERIODS*T + 10 s``.
-DURATION_T_OPT, DURATION_PERIODS = 3.5, 2.3
+DURATION_T_OPT, DURATION_PERIODS = 3.5, 2.5
 _DEG = math.pi / 180.0
 
 
@@ -297,7 +300,7 @@ def _one_run(
 
 
 def case_duration_s(case: dict[str, Any], base: str = "paper") -> float:
-    """Scenario length of every run of a case (s): ``3.5*t_opt + 2.3*T + 10 s``.
+    """Scenario length of every run of a case (s): ``3.5*t_opt + 2.5*T + 10 s``.
 
     One length for all runs, because the sensors' noise and dropouts are drawn for the
     scenario's length: runs of different lengths would not see the same sensor realisation.

@@ -5,13 +5,13 @@
 
 1. **Closed loop.** For every bundled scenario (or ``--scenarios``), backend and horizon ``N``
    (``[controller] backend, horizon_steps``; ``dt_s`` is the scenario's control period), one
-   untimed warm-up run of ``--warmup-s`` seconds, then the timed run of ``--duration-s`` seconds
-   (`sim.closed_loop.run`). Per step: the wall time of the whole ``step()`` as the simulator
-   measures it around the call (estimator, vector update, solve, checks), the controller's own
-   ``Command.step_time_s`` and the QP solve alone (``Command.solve_time_s``), iterations,
-   statuses. Statistics over the steps that solved a QP, **after the first step** (the first
-   step initialises the estimator and solves cold; its time is reported apart), pooled over the
-   scenarios and per scenario.
+   untimed warm-up run of ``--warmup-s`` seconds, then the timed run of at most
+   ``--duration-s`` seconds, ended 2 s after the first contact (`sim.closed_loop.run`). Per
+   step: the wall time of the whole ``step()`` as the simulator measures it around the call
+   (estimator, vector update, solve, checks), the controller's own ``Command.step_time_s`` and
+   the QP solve alone (``Command.solve_time_s``), iterations, statuses. Statistics over the
+   steps that solved a QP, **after the first step** (the first step initialises the estimator
+   and solves cold; its time is reported apart), pooled over the scenarios and per scenario.
 2. **The same QP.** At each ``--qp-horizons`` ``N`` the sequence of initial states ``x0`` of a
    closed-loop run (``--qp-scenario``, ``--record-backend``) is recorded from the controller's
    QP backend, and the controller's own `controller.LandingQP` (identical matrices and bounds)
@@ -69,6 +69,8 @@ logger = logging.getLogger(__name__)
 BENCHMARK = "solve_time"
 #: Peers that are too slow for every horizon and every state.
 SLOW_PEERS: tuple[str, ...] = ("casadi_opti_ipopt", "do_mpc")
+#: The closed-loop runs end this long after the first contact (the QP steps are over by then).
+STOP_AFTER_CONTACT_S = 2.0
 #: States solved (then the solver reset) before a peer's timed pass.
 PEER_WARMUP_STEPS = 10
 
@@ -229,7 +231,7 @@ def closed_loop_timing(
         gc.collect()
         gc.disable()
     try:
-        res = run(sc, rec, controller_name="mpc")
+        res = run(sc, rec, controller_name="mpc", stop_after_contact_s=STOP_AFTER_CONTACT_S)
     finally:
         if gc_was_enabled:
             gc.enable()
@@ -294,7 +296,7 @@ def record_qp_sequence(
     attr, backend_obj = _find_backend(ctrl)
     proxy = _X0Recorder(backend_obj)
     setattr(ctrl, attr, proxy)
-    run(sc, ctrl, controller_name="mpc")
+    run(sc, ctrl, controller_name="mpc", stop_after_contact_s=STOP_AFTER_CONTACT_S)
     setattr(ctrl, attr, backend_obj)
     return backend_obj.qp, ctrl.config, proxy.x0s
 
@@ -617,7 +619,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenarios", type=_names, default=None, help="default: all bundled")
     p.add_argument("--out", type=Path, default=Path("out/solve_time.json"))
     p.add_argument("--quick", action="store_true", help="paper only, N 10 and 50, short runs")
-    p.add_argument("--duration-s", type=float, default=None, help="closed-loop run length (30)")
+    p.add_argument("--duration-s", type=float, default=None, help="closed-loop run length (40)")
     p.add_argument("--warmup-s", type=float, default=3.0, help="untimed warm-up run length")
     p.add_argument("--qp-scenario", default="paper")
     p.add_argument("--qp-horizons", type=_ints, default=None, help="same-QP N list (50,200)")
@@ -640,7 +642,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     quick = args.quick
     horizons = args.horizons or ([10, 50] if quick else [10, 20, 50, 100, 200, 400])
     scen_names = args.scenarios or (["paper"] if quick else list_scenarios())
-    duration = args.duration_s or (22.0 if quick else 30.0)
+    duration = args.duration_s or (22.0 if quick else 40.0)
     qp_horizons = args.qp_horizons or ([50] if quick else [50, 200])
     peer_steps = args.peer_steps or (20 if quick else None)
     t_start = time.perf_counter()

@@ -98,8 +98,8 @@ class SimResult:
     ticks : Mapping[str, ndarray]
         Per controller tick: ``t_s``, ``step`` (plant step), ``hoist_speed_ref_m_s``, ``phase``,
         ``status``, ``flags`` (`controller.interface.StepFlag` bits, 0 for controllers without),
-        ``fallback``, ``step_time_s``, ``solve_time_s``, ``wall_time_s`` (the sim's own timing
-        of ``step()``), ``gap_meas_m``.
+        ``fallback``, ``step_time_s``, ``solve_time_s``, ``iterations`` (of the QP solve),
+        ``wall_time_s`` (the sim's own timing of ``step()``), ``gap_meas_m``.
     dt_s, control_period_s, wall_time_s : float
         Plant step, controller period and the run's wall time, s.
     """
@@ -372,6 +372,7 @@ def run(
             "fallback",
             "step_time_s",
             "solve_time_s",
+            "iterations",
             "wall_time_s",
             "gap_meas_m",
         )
@@ -426,6 +427,7 @@ def run(
             tk["fallback"].append(bool(cmd.fallback))
             tk["step_time_s"].append(float(cmd.step_time_s) if cmd.step_time_s > 0 else wall)
             tk["solve_time_s"].append(float(cmd.solve_time_s))
+            tk["iterations"].append(int(getattr(cmd, "iterations", 0)))
             tk["wall_time_s"].append(wall)
             tk["gap_meas_m"].append(meas.gap_m)
             for _sub in range(spc):
@@ -462,7 +464,7 @@ def run(
                     bool
                     if key == "fallback"
                     else int
-                    if key in ("step", "phase", "status", "flags")
+                    if key in ("step", "phase", "status", "flags", "iterations")
                     else float
                 ),
             )

@@ -3,8 +3,10 @@
 Every key has a default that injects nothing; an unknown key or a bad value raises `ConfigError`
 naming ``faults.<key>``, the value and the allowed range. Times are seconds from the start of the
 run; a start time of ``inf`` (the default) means never. All random draws are made up front, per
-controller tick, from ``numpy.random.default_rng([seed, seed_offset])``: a seed fixes every fault,
-whatever the controller does.
+controller tick, each kind of fault from its own stream
+``numpy.random.default_rng([seed, seed_offset, kind])``: a seed fixes every fault, whatever the
+controller does; adding one fault does not move the draws of another, and a longer run only
+appends draws (the first ticks see the same faults).
 
 Random faults (rates per second, drawn independently at each controller tick with probability
 ``rate*control_period_s``) act only inside the window
@@ -190,7 +192,7 @@ class FaultConfig:
     solver_fault_start_s: float = 0.0
     solver_fault_duration_s: float = _INF
     solver_fault_probability: float = 1.0
-    solver_timeout_iterations: int = 5
+    solver_timeout_iterations: int = 25
 
     def __post_init__(self) -> None:
         p = "faults"
@@ -340,28 +342,24 @@ class FaultInjector:
         self.dt_s = dt_s
         self.period_s = control_period_s
         n = max(int(n_ticks), 1)
-        rng = np.random.default_rng([seed, c.seed_offset])
         t = np.arange(n) * control_period_s
         inside = (t >= c.window_start_s) & (t < c.window_start_s + c.window_duration_s)
 
-        def bern(rate_hz: float) -> np.ndarray:
-            draw = rng.uniform(0.0, 1.0, n)
-            return inside & (draw < min(1.0, rate_hz * control_period_s))
+        def uniform(kind: int) -> np.ndarray:
+            return np.random.default_rng([seed, c.seed_offset, kind]).uniform(0.0, 1.0, n)
 
-        def prob(p: float) -> np.ndarray:
-            draw = rng.uniform(0.0, 1.0, n)
-            return inside & (draw < p)
+        def bern(kind: int, rate_hz: float) -> np.ndarray:
+            return inside & (uniform(kind) < min(1.0, rate_hz * control_period_s))
 
-        # fixed order of draws: adding a fault never changes the draws of the others
-        self._dropout = bern(c.gap_dropout_rate_hz)
-        self._spike = bern(c.gap_spike_rate_hz)
-        self._spike_sign = np.where(rng.uniform(0.0, 1.0, n) < 0.5, -1.0, 1.0)
-        self._corrupt = bern(c.corrupt_rate_hz)
-        jitter = rng.uniform(0.0, 1.0, n) * c.latency_jitter_s
+        self._dropout = bern(0, c.gap_dropout_rate_hz)
+        self._spike = bern(1, c.gap_spike_rate_hz)
+        self._spike_sign = np.where(uniform(2) < 0.5, -1.0, 1.0)
+        self._corrupt = bern(3, c.corrupt_rate_hz)
+        jitter = uniform(4) * c.latency_jitter_s
         self._jitter_steps = np.where(inside, np.round(jitter / dt_s), 0).astype(int)
-        self._out_of_order = prob(c.out_of_order_probability)
-        self._stale = prob(c.stale_probability)
-        sol = rng.uniform(0.0, 1.0, n) < c.solver_fault_probability
+        self._out_of_order = inside & (uniform(5) < c.out_of_order_probability)
+        self._stale = inside & (uniform(6) < c.stale_probability)
+        sol = uniform(7) < c.solver_fault_probability
         t_end = c.solver_fault_start_s + c.solver_fault_duration_s
         self._solver = (
             sol & (t >= c.solver_fault_start_s) & (t < t_end)

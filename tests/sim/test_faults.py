@@ -212,7 +212,7 @@ def test_solver_faults_in_the_mpc(make_scenario, mode):
         assert np.all(fl[window] & StepFlag.SOLVER_FAILED)
         assert np.all(res.ticks["fallback"][window])
     else:
-        # an iterate after 5 iterations: flagged inaccurate (or failed), never silent
+        # an iterate after 25 iterations: flagged inaccurate (or failed), never silent
         assert np.all(fl[window] & (StepFlag.SOLVER_INACCURATE | StepFlag.SOLVER_FAILED))
     assert not np.any(fl[t < 3.0] & StepFlag.SOLVER_FAILED)
 
@@ -261,3 +261,9 @@ def test_faults_table_reads_lists_and_infinities(make_scenario):
     )
     assert sc.faults.gap_burst_start_s == (1.0, 5.5)
     assert sc.faults.corrupt_value == math.inf and sc.faults.active
+
+
+def test_a_longer_run_sees_the_same_faults_first():
+    cfg = FaultConfig(gap_dropout_rate_hz=3.0, gap_spike_rate_hz=2.0, stale_probability=0.05)
+    short, long = _deliver(cfg, n_ticks=200), _deliver(cfg, n_ticks=600)
+    assert short == long[:200]

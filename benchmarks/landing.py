@@ -97,6 +97,8 @@ CONTROLLER_RUNS: dict[str, tuple[str, dict[str, Any], float]] = {
     "reactive": ("reactive", {}, 1.2),
     "mpc_instant_release": ("mpc", {"landing": {"transfer_period_factor": 0.0}}, 1.2),
 }
+#: Instant-release residual roll above which a calm case counts as a large release (deg).
+LARGE_RELEASE_ROLL_DEG = 0.25
 #: Scenario length of a case: ``DURATION_T_OPT*t_opt + DURATION_PERIODS*T + 10 s``.
 DURATION_T_OPT, DURATION_PERIODS = 3.5, 2.5
 _DEG = math.pi / 180.0
@@ -512,7 +514,7 @@ def summarize_cases(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "step_time_max_us": _pct((r.get("step_time_us") or {}).get("max") for r in ok),
         }
     # residual roll against the instant release, case by case (both transferred)
-    ratios, lin_ratios, calm_ratios = [], [], []
+    ratios, lin_ratios, calm_ratios, large_ratios = [], [], [], []
     for r in results:
         m, ref = r["runs"].get("mpc", {}), r["runs"].get("mpc_instant_release", {})
         if "error" in m or "error" in ref or not m.get("transferred") or not ref.get("transferred"):
@@ -524,6 +526,8 @@ def summarize_cases(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         c = r["case"]
         if c["initial_roll_amplitude_deg"] == 0.0 and not c["swell_enabled"]:
             calm_ratios.append(rr / r0)
+            if r0 > LARGE_RELEASE_ROLL_DEG:
+                large_ratios.append(rr / r0)
         lin = m.get("linear_instant_release_deg")
         if lin:
             lin_ratios.append(rr / lin)
@@ -531,6 +535,7 @@ def summarize_cases(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     comp: dict[str, Any] = {
         "residual_roll_over_instant_release": _pct(ratios),
         "residual_roll_over_instant_release_calm_cases": _pct(calm_ratios),
+        "residual_roll_over_instant_release_calm_cases_above_0_25_deg": _pct(large_ratios),
         "residual_roll_over_linear_instant_release": _pct(lin_ratios),
     }
     try:
@@ -631,6 +636,7 @@ def format_report(payload: dict[str, Any]) -> str:
     for key in (
         "residual_roll_over_instant_release",
         "residual_roll_over_instant_release_calm_cases",
+        "residual_roll_over_instant_release_calm_cases_above_0_25_deg",
         "residual_roll_over_linear_instant_release",
     ):
         d = c[key]

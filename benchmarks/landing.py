@@ -582,6 +582,13 @@ def targets(summary: dict[str, Any]) -> list[dict[str, Any]]:
         "<= 0.25",
         _le(rc["p50"], 0.25),
     )
+    rl = comp["residual_roll_over_instant_release_calm_cases_above_0_25_deg"]
+    add(
+        "  calm cases whose instant release leaves > 0.25 deg, median",
+        rl["p50"],
+        "<= 0.25",
+        _le(rl["p50"], 0.25),
+    )
     return rows
 
 

@@ -177,7 +177,8 @@ def _expected_flags(
 ) -> tuple[StepFlag, bool, bool]:
     """The flags a measurement must raise, whether its time stamp is accepted, and whether it is
     unambiguous (a rope force above ``max_rope_force_factor`` times the weight may or may not be
-    plausible: the limit scales with the hanging force the controller has measured)."""
+    plausible: the limit scales with the hanging force the controller has measured; a time
+    stamp far ahead may count as a jump or as implausible)."""
     lim = cfg.measurement
     exp = StepFlag.NONE
     get = (lambda k: getattr(m, k, None)) if m is not None else (lambda k: None)
@@ -188,6 +189,9 @@ def _expected_flags(
     elif last_t is not None and not t > last_t:
         exp |= StepFlag.STALE_TIME
         time_ok = False
+    clear = True
+    if time_ok and (abs(t) > 1e9 or (last_t is not None and t - last_t > lim.stale_timeout_s)):
+        clear = False  # a jump far ahead: a re-initialisation or an implausible time stamp
     g = _num(get("gap_m"))
     if g is None or math.isinf(g) or (math.isfinite(g) and not lim.gap_min_m <= g <= lim.gap_max_m):
         exp |= StepFlag.BAD_GAP
@@ -204,7 +208,6 @@ def _expected_flags(
     if v is None or not math.isfinite(v) or abs(v) > lim.max_abs_hoist_speed_m_s:
         exp |= StepFlag.BAD_SPEED
     f = _num(get("rope_force_n"))
-    clear = True
     if f is None or math.isinf(f) or (math.isfinite(f) and not lim.min_rope_force_n <= f <= 1e20):
         exp |= StepFlag.BAD_ROPE_FORCE
     elif math.isfinite(f) and f > lim.max_rope_force_factor * weight_n:
@@ -260,6 +263,12 @@ def _run_program(ctl, sc, segments: list[tuple]) -> None:
         assert isinstance(cmd.status, Status) and isinstance(cmd.phase, Phase)
         assert math.isfinite(cmd.solve_time_s) and math.isfinite(cmd.step_time_s)
         flags = StepFlag(cmd.flags)
+        t_num = _num(getattr(m, "time_s", None)) if m is not None else None
+        time_flags = StepFlag.STALE_TIME | StepFlag.BAD_TIME
+        if exp & time_flags and t_num is not None and abs(t_num) > 1e9:
+            # an absurd time stamp behind the last one: stale or implausible, either says it
+            assert flags & time_flags, (i, m, exp, flags)
+            exp = (exp & ~time_flags) | StepFlag.BAD_TIME if flags & StepFlag.BAD_TIME else exp
         assert exp & flags == exp, (i, m, exp, flags)
         if exp & StepFlag.STALE_TIME:
             worst = Status.STALE_MEASUREMENT
@@ -275,9 +284,14 @@ def _run_program(ctl, sc, segments: list[tuple]) -> None:
             and worst in (Status.OK, Status.GAP_DROPOUT)
             and not flags & StepFlag.NOT_INITIALIZED
         ):
-            assert cmd.status not in (Status.BAD_MEASUREMENT, Status.STALE_MEASUREMENT), (i, m)
-        if time_ok:
-            last_t = _num(getattr(m, "time_s", None))
+            assert cmd.status not in (Status.BAD_MEASUREMENT, Status.STALE_MEASUREMENT), (
+                i,
+                m,
+                cmd.status,
+                flags,
+            )
+        if time_ok and not flags & (StepFlag.BAD_TIME | StepFlag.STALE_TIME):
+            last_t = _num(getattr(m, "time_s", None))  # the controller took this time stamp
         _COUNT["phases"].add(cmd.phase)
         du_prev, u_prev = du, r
         toy.advance(r, cfg.dt_s)

@@ -10,6 +10,7 @@ import numpy as np
 
 from controller.interface import Phase
 from sim.closed_loop import SimResult
+from sim.metrics import RETENSION_FORCE_FRACTION
 
 __all__ = ["plot_result"]
 
@@ -19,6 +20,11 @@ _PHASE_COLOURS = {
     Phase.LOAD_TRANSFER: "#d9ead3",
     Phase.RELEASED: "#dfe7f5",
 }
+
+
+def _weight_kn(result: SimResult) -> float:
+    """The container's weight (kN) from the hanging rope force at the start of the run."""
+    return float(result.series["rope_force_n"][0]) / 1e3
 
 
 def plot_result(result: SimResult, path: str | os.PathLike[str] | None = None) -> Any:
@@ -82,6 +88,16 @@ def plot_result(result: SimResult, path: str | os.PathLike[str] | None = None) -
     axes[4].legend(loc="upper right")
     axes[5].plot(t, s["rope_force_n"] / 1e3, label="rope")
     axes[5].plot(t, s["contact_force_n"] / 1e3, label="contact")
+    if m.released:
+        # a released rope should stay unloaded: the re-tension threshold of the metrics
+        w_kn = _weight_kn(result)
+        axes[5].axhline(
+            RETENSION_FORCE_FRACTION * w_kn,
+            ls=":",
+            c="k",
+            lw=0.8,
+            label=f"re-tension ({RETENSION_FORCE_FRACTION:.0%} of weight)",
+        )
     axes[5].set_ylabel("force, kN")
     axes[5].set_xlabel("time, s")
     axes[5].legend(loc="upper right")

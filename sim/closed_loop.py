@@ -39,7 +39,7 @@ from controller.interface import HoistController, Phase
 from ship_model.constants import G_M_S2
 from ship_model.errors import ConfigError, GantryMpcError
 from sim.baselines import ReactiveBaseline, StaticBaseline
-from sim.faults import FaultConfig, FaultInjector, install_solver_faults
+from sim.faults import FaultConfig, FaultInjector, FaultyBackend, install_solver_faults
 from sim.metrics import Metrics, _clean, compute_metrics
 from sim.plant import PlantParams, build_plant, initial_state, kernel
 from sim.scenario import Scenario
@@ -391,7 +391,7 @@ def run(
         "rope_force_n": r_tr,
         "heel_rad": r_phi,
     }
-    installed = None
+    installed: FaultyBackend | None = None
     if inj is not None and fcfg.solver_fault != "none":
         if install_solver_faults(controller, inj):
             installed = controller._backend  # type: ignore[attr-defined]
@@ -449,8 +449,10 @@ def run(
             ):
                 break
     finally:
-        if installed is not None and getattr(controller, "_backend", None) is installed:
-            controller._backend = installed.inner  # type: ignore[attr-defined]
+        if installed is not None:
+            inner = installed.inner
+            if getattr(controller, "_backend", None) is installed:
+                controller._backend = inner  # type: ignore[attr-defined]
     if k + 1 < n:  # stopped early: keep what was simulated
         for v in rec.values():
             del v[k + 1 :]

@@ -19,16 +19,17 @@ sensor noise and the fault draws are the same realisations). Outcomes per run (`
 
 ``--quick``: the paper and swell scenarios only, each run stopped 1 s after first contact
 (release and dropped loads after touchdown are then not covered). ``--strict``: exit status 1
-if a requirement above fails. Runs are spread over ``--workers`` local processes with one
-BLAS thread each. The JSON holds the metadata of `benchmarks.common.run_metadata`, the fault
-catalogue and every run's metrics.
+if a requirement above fails. ``--scenarios`` / ``--faults`` select a subset. Runs are spread
+over ``--workers`` local processes (BLAS/OpenMP capped at 2 threads, as in every benchmark; the
+MPC's matrices are too small for BLAS threading to matter). The JSON holds the metadata of
+`benchmarks.common.run_metadata`, the fault catalogue and every run's metrics.
 """
 
 from __future__ import annotations
 
 from benchmarks.common import cap_threads
 
-_CAPS = cap_threads(1, 2)
+_CAPS = cap_threads(2, 2)
 
 import argparse  # noqa: E402
 import copy  # noqa: E402
@@ -304,11 +305,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=50.0, help="run length, s")
     parser.add_argument("--strict", action="store_true", help="exit 1 if a requirement fails")
     parser.add_argument("--faults", nargs="*", help="only these faults (names)")
+    parser.add_argument("--scenarios", nargs="*", help="only these bundled scenarios")
     args = parser.parse_args(argv)
 
     from sim.scenario import list_scenarios
 
     scenarios = ["paper", "swell"] if args.quick else list_scenarios()
+    if args.scenarios:
+        scenarios = [s for s in list_scenarios() if s in args.scenarios]
     names = [f.name for f in FAULTS if not args.faults or f.name in args.faults or f.name == "none"]
     cases = [(s, f) for s in scenarios for f in names]
     t0 = time.perf_counter()

@@ -11,7 +11,7 @@ Layout of the TOML file (all tables optional)::
 
     dt_s = 0.1
     horizon_steps = 50
-    backend = "osqp"          # or "daqp"
+    backend = "daqp"          # or "osqp"
     [hoist]       # HoistLimits
     [weights]     # CostWeights
     [landing]     # LandingParams
@@ -285,6 +285,8 @@ class EstimatorParams:
         Encoder speed noise (m/s), in (0, 1].
     heel_noise_rad : float
         Inclinometer noise (rad), in (0, 0.1].
+    heel_rate_noise_rad_s : float
+        Roll-rate sensor (gyro) noise (rad/s), in (0, 0.1].
     roll_acceleration_noise_rad_s2 : float
         Unmodelled roll acceleration (waves, other cargo), rad/s^2/sqrt(Hz), in (0, 1].
     disturbance_walk_rad : float
@@ -300,12 +302,18 @@ class EstimatorParams:
     max_rejected_steps : int
         After this many consecutive rejections of the same sensor the filter accepts it again
         with the covariance reset (a real change, not an outlier), in [1, 1000].
+    steady_state_tolerance : float
+        The filter runs on its precomputed steady-state gains while the sensor set is the same
+        as in the previous steps; after a change (dropout, rejection, re-initialisation) it
+        runs time-varying until every covariance entry is within this fraction of
+        ``sqrt(P_ii P_jj)`` of the steady state, in [0, 0.1] (0: never steady-state).
     """
 
     gap_noise_m: float = 0.005
     hoist_position_noise_m: float = 0.002
     hoist_speed_noise_m_s: float = 0.01
     heel_noise_rad: float = 5.0e-4
+    heel_rate_noise_rad_s: float = 2.0e-4
     roll_acceleration_noise_rad_s2: float = 2.0e-4
     disturbance_walk_rad: float = 2.0e-4
     hoist_acceleration_noise_m_s2: float = 0.2
@@ -314,12 +322,14 @@ class EstimatorParams:
     initial_disturbance_std_rad: float = 0.03
     innovation_gate_sigma: float = 6.0
     max_rejected_steps: int = 10
+    steady_state_tolerance: float = 1.0e-2
 
     _RANGES: ClassVar[dict[str, _Range]] = {
         "gap_noise_m": (0.0, 1.0, False, True, "m"),
         "hoist_position_noise_m": (0.0, 1.0, False, True, "m"),
         "hoist_speed_noise_m_s": (0.0, 1.0, False, True, "m/s"),
         "heel_noise_rad": (0.0, 0.1, False, True, "rad"),
+        "heel_rate_noise_rad_s": (0.0, 0.1, False, True, "rad/s"),
         "roll_acceleration_noise_rad_s2": (0.0, 1.0, False, True, "rad/s^2"),
         "disturbance_walk_rad": (0.0, 1.0, False, True, "rad"),
         "hoist_acceleration_noise_m_s2": (0.0, 10.0, False, True, "m/s^2"),
@@ -328,6 +338,7 @@ class EstimatorParams:
         "initial_disturbance_std_rad": (0.0, 1.0, False, True, "rad"),
         "innovation_gate_sigma": (2.0, 1000.0, True, True, ""),
         "max_rejected_steps": (1, 1000, True, True, ""),
+        "steady_state_tolerance": (0.0, 0.1, True, True, ""),
     }
 
     def __post_init__(self) -> None:
@@ -351,6 +362,8 @@ class MeasurementLimits:
         Plausible encoder speed magnitude (m/s), in (0, 50].
     max_abs_heel_rad : float
         Plausible inclinometer reading magnitude (rad), in (0, 1.5].
+    max_abs_heel_rate_rad_s : float
+        Plausible roll-rate reading magnitude (rad/s), in (0, 5].
     max_rope_force_factor : float
         Plausible rope force as a multiple of the container's weight, in (1, 100].
     min_rope_force_n : float
@@ -371,6 +384,7 @@ class MeasurementLimits:
     hoist_position_max_m: float = 200.0
     max_abs_hoist_speed_m_s: float = 5.0
     max_abs_heel_rad: float = 0.6
+    max_abs_heel_rate_rad_s: float = 0.5
     max_rope_force_factor: float = 4.0
     min_rope_force_n: float = -1.0e5
     timing_tolerance: float = 0.5
@@ -384,6 +398,7 @@ class MeasurementLimits:
         "hoist_position_max_m": (-1000.0, 1000.0, True, True, "m"),
         "max_abs_hoist_speed_m_s": (0.0, 50.0, False, True, "m/s"),
         "max_abs_heel_rad": (0.0, 1.5, False, True, "rad"),
+        "max_abs_heel_rate_rad_s": (0.0, 5.0, False, True, "rad/s"),
         "max_rope_force_factor": (1.0, 100.0, False, True, ""),
         "min_rope_force_n": (-1e7, 0.0, True, True, "N"),
         "timing_tolerance": (0.0, 1.0, True, False, ""),
@@ -417,10 +432,21 @@ class SolverSettings:
     osqp_adaptive_rho_interval : int
         Iterations between rho updates, in [1, 10000]; a fixed number keeps the solve
         deterministic (OSQP's automatic choice depends on the measured setup time).
+    osqp_check_termination : int
+        Iterations between OSQP's termination checks, in [1, 1000].
+    osqp_scaling_iterations : int
+        Ruiz equilibration iterations at setup, in [0, 100].
+    osqp_shift_dual : bool
+        Warm-start OSQP's dual with the previous one shifted by one step (true) or as it was
+        (false); the primal is always shifted.
     daqp_iter_limit : int
         DAQP iteration limit, in [10, 100000].
     daqp_primal_tol : float
         DAQP primal feasibility tolerance, in [1e-12, 1e-3].
+    daqp_iteration_time_s : float
+        Nominal cost of one DAQP iteration (s), in [1e-8, 1e-2]: DAQP's iteration cap is
+        ``min(daqp_iter_limit, deadline_s / daqp_iteration_time_s)`` (a deterministic bound
+        beside DAQP's own time limit).
     constraint_margin_m_s : float
         The hard limits on the speed reference, its change and the change of that change are
         tightened by this much inside the QP (m/s), in [0, 0.01], so that a solution that is
@@ -428,14 +454,18 @@ class SolverSettings:
         final guard then clips nothing). Same for both backends.
     """
 
-    osqp_eps_abs: float = 1.0e-5
-    osqp_eps_rel: float = 1.0e-5
+    osqp_eps_abs: float = 1.0e-4
+    osqp_eps_rel: float = 1.0e-4
     osqp_max_iter: int = 4000
-    osqp_polishing: bool = True
+    osqp_polishing: bool = False
     osqp_rho: float = 0.1
     osqp_adaptive_rho_interval: int = 25
+    osqp_check_termination: int = 5
+    osqp_scaling_iterations: int = 10
+    osqp_shift_dual: bool = False
     daqp_iter_limit: int = 2000
     daqp_primal_tol: float = 1.0e-7
+    daqp_iteration_time_s: float = 2.0e-6
     constraint_margin_m_s: float = 1.0e-4
 
     _RANGES: ClassVar[dict[str, _Range]] = {
@@ -444,14 +474,18 @@ class SolverSettings:
         "osqp_max_iter": (10, 100000, True, True, ""),
         "osqp_rho": (1e-6, 1e6, True, True, ""),
         "osqp_adaptive_rho_interval": (1, 10000, True, True, ""),
+        "osqp_check_termination": (1, 1000, True, True, ""),
+        "osqp_scaling_iterations": (0, 100, True, True, ""),
         "daqp_iter_limit": (10, 100000, True, True, ""),
         "daqp_primal_tol": (1e-12, 1e-3, True, True, ""),
+        "daqp_iteration_time_s": (1e-8, 1e-2, True, True, "s"),
         "constraint_margin_m_s": (0.0, 0.01, True, True, "m/s"),
     }
 
     def __post_init__(self) -> None:
         _validate(self, "solver", self._RANGES)
         _require_bool("solver.osqp_polishing", self.osqp_polishing)
+        _require_bool("solver.osqp_shift_dual", self.osqp_shift_dual)
 
 
 _SECTIONS: dict[str, type] = {
@@ -475,14 +509,24 @@ class MPCConfig:
     horizon_steps : int
         Prediction horizon ``N`` (steps), in [10, 400].
     backend : str
-        QP backend: ``"osqp"`` (sparse QP) or ``"daqp"`` (condensed QP).
+        QP backend: ``"daqp"`` (condensed QP, the default: faster at every horizon measured,
+        see controller/README.md) or ``"osqp"`` (sparse QP).
+    deadline_s : float or None
+        Time limit of one QP solve (s), in (0, dt_s]; None (the default, omitted in TOML): the
+        sample time ``dt_s``. OSQP's ``time_limit``; DAQP's time limit and iteration cap. A
+        solve that hits it is not used: the command follows the previous plan shifted by one
+        step (see controller/README.md, fallbacks). A limit that can trigger in normal
+        operation makes the commands depend on the machine's load (wall time): keep it a
+        safety bound, well above the measured solve times. `solve_deadline_s` is the value
+        in force.
     hoist, weights, landing, estimator, measurement, solver
         The sections (see their classes).
     """
 
     dt_s: float = 0.1
     horizon_steps: int = 50
-    backend: str = "osqp"
+    backend: str = "daqp"
+    deadline_s: float | None = None
     hoist: HoistLimits = field(default_factory=HoistLimits)
     weights: CostWeights = field(default_factory=CostWeights)
     landing: LandingParams = field(default_factory=LandingParams)
@@ -498,12 +542,29 @@ class MPCConfig:
     def __post_init__(self) -> None:
         _validate(self, "", self._RANGES)
         _require_choice("backend", self.backend, BACKENDS)
+        if self.deadline_s is not None:
+            if isinstance(self.deadline_s, bool) or not isinstance(self.deadline_s, (int, float)):
+                raise ConfigError(f"deadline_s: expected a real number, got {self.deadline_s!r}")
+            d = require_range(
+                "deadline_s", self.deadline_s, 0.0, 2.0, low_inclusive=False, unit="s"
+            )
+            object.__setattr__(self, "deadline_s", d)
+        if self.deadline_s is not None and self.deadline_s > self.dt_s:
+            raise ConfigError(
+                f"deadline_s: {self.deadline_s:g} s exceeds dt_s = {self.dt_s:g} s; allowed "
+                f"(0, {self.dt_s:g}] s (a solve must end within the sample)"
+            )
         for name, cls in _SECTIONS.items():
             value = getattr(self, name)
             if not isinstance(value, cls):
                 raise ConfigError(f"{name}: expected a {cls.__name__}, got {type(value).__name__}")
 
     # ------------------------------------------------------------------ derived
+    @property
+    def solve_deadline_s(self) -> float:
+        """The QP's time limit in force (s): ``deadline_s``, or ``dt_s`` when it is None."""
+        return self.dt_s if self.deadline_s is None else float(self.deadline_s)
+
     @property
     def horizon_s(self) -> float:
         """Prediction horizon in seconds, ``dt_s * horizon_steps``."""
@@ -560,6 +621,6 @@ class MPCConfig:
             value = getattr(self, f.name)
             if f.name in _SECTIONS:
                 out[f.name] = {g.name: getattr(value, g.name) for g in dataclasses.fields(value)}
-            else:
+            elif value is not None:  # (TOML has no null: an omitted key is its default)
                 out[f.name] = value
         return out

@@ -6,27 +6,46 @@ point's heel, roll rate, the unknown steady heeling moment as the static heel it
 Inputs ``[r, dM]``: the speed reference applied over the last sample and a known heeling
 moment (N*m, e.g. the part of the container's weight already resting on the deck).
 
-Measurements, each a scalar processed sequentially (their noises are independent):
+Measurements, each a scalar processed sequentially in the order position, speed, gap, heel,
+heel rate (their noises are independent):
 
 * laser gap ``gap = z - (z_deck0 - s*W) - c*dphi`` (``deck = z - gap``; ``W`` the weight on the
   deck, ``s`` the parallel sinkage per newton),
 * encoder position ``z`` and speed ``v``,
-* inclinometer ``phi0 + dphi`` (optional).
+* inclinometer ``phi0 + dphi`` and roll-rate sensor ``p`` (both optional).
 
-Why time-varying and not steady-state: the set of measurements changes from sample to sample
-(gap dropouts, a missing inclinometer, gated outliers, encoder faults) and the model is
-re-linearised when the static heel changes; the time-varying covariance handles each case
-exactly, widens the innovation gates during a dropout and is cheap for five states (a few
-5x5 products per sample, numpy only). The filter is deterministic.
+Two paths, the same filter
+--------------------------
+*Time-varying* (`predict`, `update`): the covariance is propagated and each measurement
+updates it. It handles every case exactly: a changing set of measurements (gap dropouts, a
+missing inclinometer, gated outliers, encoder faults), irregular time stamps (several
+predictions), re-initialisation, a new linearisation; it widens the innovation gates during a
+dropout.
+
+*Steady state* (`filter_step`, the controller's hot path): with the same sensors every sample
+the covariance converges to the solution of the filter DARE, and the sequential gains and
+innovation variances converge with it. They are precomputed (`prepare`) for every sensor set
+whose DARE exists (those with the gap or the inclinometer: without either the disturbance is
+not observable). While the filter is at that steady state and the sample has exactly that
+sensor set, one step is a handful of float operations with the precomputed gains; the
+covariance stays at its steady value. Anything else (another sensor set, a rejected reading,
+several predictions) runs the time-varying path from the steady covariance, and the filter
+returns to the steady path once every covariance entry is within
+``steady_state_tolerance * sqrt(P_ii P_jj)`` of the steady state of the current set. Both
+paths give the same estimate to round-off where they overlap (tested).
 
 Outliers: a reading whose normalised innovation ``|nu|/sqrt(S)`` exceeds the gate is rejected
 (the filter predicts through it). After ``max_rejected_steps`` consecutive rejections of the
 same sensor the reading is accepted as a genuine change: the covariance of the states it sees
 is reset to the initial one and the measurement is applied (flag ``ESTIMATOR_RESET``).
+
+The filter is deterministic.
 """
 
 from __future__ import annotations
 
+import logging
+import math
 from enum import IntEnum
 
 import numpy as np
@@ -36,7 +55,9 @@ from numpy.typing import NDArray
 from controller.config import EstimatorParams
 from controller.prediction import NE, PredictionModel
 
-__all__ = ["KalmanFilter", "Sensor"]
+__all__ = ["ORDER", "KalmanFilter", "Sensor"]
+
+logger = logging.getLogger(__name__)
 
 
 class Sensor(IntEnum):
@@ -46,6 +67,66 @@ class Sensor(IntEnum):
     POSITION = 1
     SPEED = 2
     HEEL = 3
+    HEEL_RATE = 4
+
+
+#: Processing order of the measurements within one sample.
+ORDER: tuple[Sensor, ...] = (
+    Sensor.POSITION,
+    Sensor.SPEED,
+    Sensor.GAP,
+    Sensor.HEEL,
+    Sensor.HEEL_RATE,
+)
+_NS = len(Sensor)
+_S_GAP, _S_POS, _S_SPD, _S_HEEL, _S_RATE = (int(s) for s in Sensor)
+_BIT = [1 << int(s) for s in Sensor]  # sensor set as a bitmask (bit = Sensor value)
+_POS, _SPD, _GAP, _HEEL, _RATE = (_BIT[int(s)] for s in Sensor)
+#: Sensor sets that get a precomputed steady state (encoder plus gap and/or inclinometer).
+_STEADY_SETS = tuple(
+    _POS | _SPD | extra
+    for extra in (
+        _GAP,
+        _GAP | _HEEL,
+        _GAP | _RATE,
+        _GAP | _HEEL | _RATE,
+        _HEEL,
+        _HEEL | _RATE,
+    )
+)
+
+
+#: Upper-triangle storage of the symmetric 5x5 covariance: entry (i, j), i <= j, row-major.
+_TRI = [(i, j) for i in range(NE) for j in range(i, NE)]
+_TRI_INDEX = {ij: t for t, ij in enumerate(_TRI)}
+#: Positions in that storage of column j, rows 0..4 (P[i][j] = P[j][i]).
+_COL = tuple(tuple(_TRI_INDEX[(min(i, j), max(i, j))] for i in range(NE)) for j in range(NE))
+
+
+def _to_tri(P: NDArray) -> list[float]:
+    return [float(P[i, j]) for i, j in _TRI]
+
+
+def _from_tri(p: list[float] | tuple[float, ...]) -> NDArray[np.float64]:
+    P = np.zeros((NE, NE))
+    for t, (i, j) in enumerate(_TRI):
+        P[i, j] = P[j, i] = p[t]
+    return P
+
+
+class _Steady:
+    """Precomputed steady state of one sensor set: posterior covariance, gains, gates."""
+
+    __slots__ = ("gains", "mask", "p", "tol")
+
+    def __init__(self, mask: int, p: tuple, gains: tuple, tol: tuple) -> None:
+        self.mask = mask
+        #: posterior covariance, upper triangle (`_TRI`)
+        self.p = p
+        #: per sensor (index = Sensor): (k0..k4, gate threshold on nu^2) or None
+        self.gains = gains
+        #: convergence tolerance per covariance entry
+        self.tol = tol
 
 
 class _FilterModel:
@@ -77,12 +158,14 @@ class _FilterModel:
         self.AeT = np.ascontiguousarray(model.Ae.T)
         self.Be = np.ascontiguousarray(model.Be)
         c = op.deck_slope_m_rad
-        h = np.zeros((4, NE))
+        self.c = float(c)
+        h = np.zeros((_NS, NE))
         h[Sensor.GAP, 0] = -c
         h[Sensor.GAP, 3] = 1.0
         h[Sensor.POSITION, 3] = 1.0
         h[Sensor.SPEED, 4] = 1.0
         h[Sensor.HEEL, 0] = 1.0
+        h[Sensor.HEEL_RATE, 1] = 1.0
         self.h = h
         self.r = np.array(
             [
@@ -90,9 +173,10 @@ class _FilterModel:
                 p.hoist_position_noise_m**2,
                 p.hoist_speed_noise_m_s**2,
                 p.heel_noise_rad**2,
+                p.heel_rate_noise_rad_s**2,
             ]
         )
-        self.offset = np.zeros(4)
+        self.offset = np.zeros(_NS)
         self.offset[Sensor.GAP] = -op.deck_height_m
         self.offset[Sensor.HEEL] = op.heel_rad
         self.P0 = np.diag(
@@ -104,6 +188,61 @@ class _FilterModel:
                 p.hoist_speed_noise_m_s**2,
             ]
         )
+        self.qd = tuple(_to_tri(self.Qd))
+        self.p0 = tuple(_to_tri(self.P0))
+        self.r_list = tuple(float(v) for v in self.r)
+        # the hot path's scalars (structure of Ae, Be: prediction.AE_MASK, BE_MASK)
+        Ae, Be = self.Ae, self.Be
+        self.coef = (
+            float(Ae[0, 0]),
+            float(Ae[0, 1]),
+            float(Ae[0, 2]),
+            float(Ae[1, 0]),
+            float(Ae[1, 1]),
+            float(Ae[1, 2]),
+            float(Ae[2, 2]),
+            float(Ae[3, 3]),
+            float(Ae[3, 4]),
+            float(Ae[4, 4]),
+            float(Be[3, 0]),
+            float(Be[4, 0]),
+            float(Be[0, 1]),
+            float(Be[1, 1]),
+        )
+        self.gap_offset = float(self.offset[Sensor.GAP])
+        self.heel0 = float(op.heel_rad)
+        gate2 = p.innovation_gate_sigma**2
+        self.steady: dict[int, _Steady] = {}
+        tol = p.steady_state_tolerance
+        if tol > 0.0:
+            for mask in _STEADY_SETS:
+                st = self._steady_state(mask, gate2, tol)
+                if st is not None:
+                    self.steady[mask] = st
+
+    def _steady_state(self, mask: int, gate2: float, tol: float) -> _Steady | None:
+        sensors = [s for s in ORDER if mask & _BIT[int(s)]]
+        H = self.h[sensors]
+        R = np.diag(self.r[sensors])
+        try:
+            P = scipy.linalg.solve_discrete_are(self.AeT, H.T, self.Qd, R)
+        except (np.linalg.LinAlgError, ValueError) as exc:  # pragma: no cover - not detectable
+            logger.debug("no steady-state filter for sensor set %#x: %s", mask, exc)
+            return None
+        P = 0.5 * (P + P.T)
+        gains: list[tuple[float, ...] | None] = [None] * _NS
+        eye = np.eye(NE)
+        for s in sensors:
+            h, r = self.h[s], self.r[s]
+            ph = P @ h
+            S = float(h @ ph) + r
+            K = ph / S
+            ikh = eye - np.outer(K, h)
+            P = ikh @ P @ ikh.T + r * np.outer(K, K)
+            gains[int(s)] = (*(float(k) for k in K), gate2 * S)
+        P = 0.5 * (P + P.T)
+        d = np.sqrt(np.maximum(np.diag(P), 0.0))
+        return _Steady(mask, tuple(_to_tri(P)), tuple(gains), tuple(_to_tri(tol * np.outer(d, d))))
 
 
 def _discrete_process_noise(Ae_c: NDArray, G: NDArray, Qc: NDArray, dt: float) -> NDArray:
@@ -119,15 +258,91 @@ def _discrete_process_noise(Ae_c: NDArray, G: NDArray, Qc: NDArray, dt: float) -
     return 0.5 * (Qd + Qd.T)
 
 
+#: `KalmanFilter.filter_step` result bits: sensor ``s`` rejected -> bit ``2*s``, accepted after
+#: repeated rejections with its covariance reset -> bit ``2*s + 1``.
+REJECTED_BIT = tuple(1 << (2 * int(s)) for s in Sensor)
+RESET_BIT = tuple(1 << (2 * int(s) + 1) for s in Sensor)
+_NAN = math.nan
+_INF = math.inf
+
+
+def _predict_cov(p: list[float], c: tuple[float, ...], q: tuple[float, ...]) -> list[float]:
+    """``Ae P Ae' + Qd`` on the upper triangle, with the structure of ``Ae`` (AE_MASK)."""
+    a00, a01, a02, a10, a11, a12, a22, a33, a34, a44 = c[:10]
+    p00, p01, p02, p03, p04, p11, p12, p13, p14, p22, p23, p24, p33, p34, p44 = p
+    # T = Ae P (rows 0..4; P symmetric: P[j][k] = P[k][j])
+    t00 = a00 * p00 + a01 * p01 + a02 * p02
+    t01 = a00 * p01 + a01 * p11 + a02 * p12
+    t02 = a00 * p02 + a01 * p12 + a02 * p22
+    t03 = a00 * p03 + a01 * p13 + a02 * p23
+    t04 = a00 * p04 + a01 * p14 + a02 * p24
+    t10 = a10 * p00 + a11 * p01 + a12 * p02
+    t11 = a10 * p01 + a11 * p11 + a12 * p12
+    t12 = a10 * p02 + a11 * p12 + a12 * p22
+    t13 = a10 * p03 + a11 * p13 + a12 * p23
+    t14 = a10 * p04 + a11 * p14 + a12 * p24
+    t22 = a22 * p22
+    t23 = a22 * p23
+    t24 = a22 * p24
+    t33 = a33 * p33 + a34 * p34
+    t34 = a33 * p34 + a34 * p44
+    t44 = a44 * p44
+    # P' = T Ae' (upper triangle) + Qd
+    return [
+        t00 * a00 + t01 * a01 + t02 * a02 + q[0],
+        t00 * a10 + t01 * a11 + t02 * a12 + q[1],
+        t02 * a22 + q[2],
+        t03 * a33 + t04 * a34 + q[3],
+        t04 * a44 + q[4],
+        t10 * a10 + t11 * a11 + t12 * a12 + q[5],
+        t12 * a22 + q[6],
+        t13 * a33 + t14 * a34 + q[7],
+        t14 * a44 + q[8],
+        t22 * a22 + q[9],
+        t23 * a33 + t24 * a34 + q[10],
+        t24 * a44 + q[11],
+        t33 * a33 + t34 * a34 + q[12],
+        t34 * a44 + q[13],
+        t44 * a44 + q[14],
+    ]
+
+
+def _rank1(p: list[float], k: tuple[float, ...], h: tuple[float, ...]) -> list[float]:
+    """``P - k h'`` on the upper triangle (``h = P @ hrow``: the update is symmetric)."""
+    k0, k1, k2, k3, k4 = k
+    h0, h1, h2, h3, h4 = h
+    return [
+        p[0] - k0 * h0,
+        p[1] - k0 * h1,
+        p[2] - k0 * h2,
+        p[3] - k0 * h3,
+        p[4] - k0 * h4,
+        p[5] - k1 * h1,
+        p[6] - k1 * h2,
+        p[7] - k1 * h3,
+        p[8] - k1 * h4,
+        p[9] - k2 * h2,
+        p[10] - k2 * h3,
+        p[11] - k2 * h4,
+        p[12] - k3 * h3,
+        p[13] - k3 * h4,
+        p[14] - k4 * h4,
+    ]
+
+
 class KalmanFilter:
-    """Time-varying Kalman filter on the estimator model of a `PredictionModel`.
+    """Kalman filter on the estimator model of a `PredictionModel` (see the module docstring).
+
+    The covariance is kept as its 15 distinct entries in plain floats (five states: the
+    structured float arithmetic costs a fraction of the numpy calls it replaces); `P` gives it
+    as an array.
 
     Parameters
     ----------
     model : PredictionModel
         Supplies ``Ae``, ``Be`` (discrete, per ``dt_s``), the deck slope and height.
     params : EstimatorParams
-        Noise model and gate.
+        Noise model, gate, steady-state tolerance.
     deck_sinkage_m_n : float
         Parallel sinkage of the deck per newton of weight resting on it (m/N).
 
@@ -135,8 +350,6 @@ class KalmanFilter:
     ----------
     x : ndarray, shape (5,)
         The estimate (read only outside the filter).
-    P : ndarray, shape (5, 5)
-        Its covariance.
     initialized : bool
     """
 
@@ -146,22 +359,34 @@ class KalmanFilter:
         self.params = params
         self.deck_sinkage_m_n = float(deck_sinkage_m_n)
         self.x = np.zeros(NE)
-        self.P = np.zeros((NE, NE))
-        self._xp = np.zeros(NE)
-        self._tmp = np.zeros((NE, NE))
-        self._rejected = np.zeros(4, dtype=np.int64)
-        self._eye = np.eye(NE)
-        self._ph = np.zeros(NE)
-        self._k = np.zeros(NE)
-        self._ikh = np.zeros((NE, NE))
-        self._t1 = np.zeros((NE, NE))
+        self._p: list[float] = [0.0] * len(_TRI)
+        self._rejected = [0] * _NS
+        self._gate2 = params.innovation_gate_sigma**2
+        self._max_rejected = params.max_rejected_steps
         self.initialized = False
+        self._steady: _Steady | None = None
         self.model: PredictionModel = model
         self.set_model(model, rebase=False)
 
+    # ------------------------------------------------------------------ state
+    @property
+    def P(self) -> NDArray[np.float64]:  # noqa: N802 - textbook name
+        """The covariance, shape (5, 5) (a new array)."""
+        return _from_tri(self._p)
+
+    @P.setter
+    def P(self, value: NDArray[np.float64]) -> None:  # noqa: N802 - textbook name
+        self._p = _to_tri(np.asarray(value, dtype=float))
+        self._steady = None
+
+    @property
+    def steady(self) -> bool:
+        """Whether the next nominal sample takes the steady-state path."""
+        return self._steady is not None
+
     # ------------------------------------------------------------------ model
     def prepare(self, model: PredictionModel) -> _FilterModel:
-        """Precompute the filter's matrices for ``model`` (not hot path: matrix exponentials)."""
+        """Precompute the filter's matrices for ``model`` (not hot path: expm, DAREs)."""
         return _FilterModel(model, self.params)
 
     def set_model(self, model: PredictionModel | _FilterModel, *, rebase: bool = True) -> None:
@@ -169,7 +394,7 @@ class KalmanFilter:
 
         With ``rebase``, the estimate is carried over: the absolute heel is kept
         (``dphi += phi0_old - phi0_new``) and the disturbance keeps its moment
-        (``d *= K_old/K_new``); the covariance is kept.
+        (``d *= K_old/K_new``); the covariance is kept (the filter leaves its steady state).
         """
         fm = model if isinstance(model, _FilterModel) else self.prepare(model)
         if rebase and self.initialized:
@@ -181,50 +406,289 @@ class KalmanFilter:
         self.model = fm.model
         self.Qd, self.Ae, self.AeT, self.Be = fm.Qd, fm.Ae, fm.AeT, fm.Be
         self._h, self._r, self._offset, self._P0 = fm.h, fm.r, fm.offset, fm.P0
+        self._steady = None
 
     # ------------------------------------------------------------------ life cycle
     def reset(self) -> None:
         """Forget the estimate (the next `initialize` starts afresh)."""
         self.x[:] = 0.0
-        self.P[:] = 0.0
-        self._rejected[:] = 0
+        self._p = [0.0] * len(_TRI)
+        self._rejected = [0] * _NS
         self.initialized = False
+        self._steady = None
 
     def initialize(self, position_m: float, speed_m_s: float) -> None:
         """Start from the encoder: ``z``, ``v`` measured; roll at the operating point, uncertain."""
         self.x[:] = 0.0
         self.x[3] = position_m
         self.x[4] = speed_m_s
-        self.P[:] = self._P0
-        self._rejected[:] = 0
+        self._p = list(self._fm.p0)
+        self._rejected = [0] * _NS
         self.initialized = True
+        self._steady = None
 
-    # ------------------------------------------------------------------ filter
-    def predict(self, speed_ref_m_s: float, moment_n_m: float = 0.0, steps: int = 1) -> None:
-        """Propagate ``steps`` samples with the inputs held."""
+    # ------------------------------------------------------------------ the hot path
+    def filter_step(
+        self,
+        speed_ref_m_s: float,
+        moment_n_m: float,
+        steps: int,
+        gap_m: float,
+        position_m: float,
+        speed_m_s: float,
+        heel_rad: float = _NAN,
+        heel_rate_rad_s: float = _NAN,
+        weight_on_deck_n: float = 0.0,
+    ) -> int:
+        """Predict ``steps`` samples, then apply the finite readings (``nan`` = absent).
+
+        The steady-state path when possible, else the time-varying one (module docstring).
+
+        Returns
+        -------
+        int
+            Bitmask: `REJECTED_BIT` [sensor] for a reading rejected by the gate,
+            `RESET_BIT` [sensor] for one accepted after repeated rejections.
+        """
+        mask = 0
+        if position_m == position_m:
+            mask |= _POS
+        if speed_m_s == speed_m_s:
+            mask |= _SPD
+        if gap_m == gap_m:
+            mask |= _GAP
+        if heel_rad == heel_rad:
+            mask |= _HEEL
+        if heel_rate_rad_s == heel_rate_rad_s:
+            mask |= _RATE
+        st = self._steady
+        if st is not None and steps == 1 and st.mask == mask:  # (no pending rejections)
+            if self._steady_step(
+                st,
+                speed_ref_m_s,
+                moment_n_m,
+                gap_m,
+                position_m,
+                speed_m_s,
+                heel_rad,
+                heel_rate_rad_s,
+                weight_on_deck_n,
+            ):
+                return 0
+            # a reading failed its gate: redo this sample on the time-varying path, from the
+            # steady covariance (which the filter holds), which rejects the same reading
+        self._steady = None
+        self.predict(speed_ref_m_s, moment_n_m, steps)
+        xs = self.x.tolist()
+        out = 0
+        upd = self._update_xs
+        if mask & _POS:
+            res = upd(_S_POS, position_m, 0.0, xs)
+            if res:
+                out |= REJECTED_BIT[_S_POS] if res == 1 else RESET_BIT[_S_POS]
+        if mask & _SPD:
+            res = upd(_S_SPD, speed_m_s, 0.0, xs)
+            if res:
+                out |= REJECTED_BIT[_S_SPD] if res == 1 else RESET_BIT[_S_SPD]
+        if mask & _GAP:
+            res = upd(_S_GAP, gap_m, weight_on_deck_n, xs)
+            if res:
+                out |= REJECTED_BIT[_S_GAP] if res == 1 else RESET_BIT[_S_GAP]
+        if mask & _HEEL:
+            res = upd(_S_HEEL, heel_rad, 0.0, xs)
+            if res:
+                out |= REJECTED_BIT[_S_HEEL] if res == 1 else RESET_BIT[_S_HEEL]
+        if mask & _RATE:
+            res = upd(_S_RATE, heel_rate_rad_s, 0.0, xs)
+            if res:
+                out |= REJECTED_BIT[_S_RATE] if res == 1 else RESET_BIT[_S_RATE]
+        x = self.x
+        x[0] = xs[0]
+        x[1] = xs[1]
+        x[2] = xs[2]
+        x[3] = xs[3]
+        x[4] = xs[4]
+        if out == 0:
+            cand = self._fm.steady.get(mask)
+            if cand is not None:
+                p = self._p
+                for a, b, tol in zip(p, cand.p, cand.tol, strict=True):
+                    if abs(a - b) > tol:
+                        break
+                else:
+                    self._p = list(cand.p)
+                    self._steady = cand
+        return out
+
+    def _steady_step(
+        self,
+        st: _Steady,
+        r: float,
+        moment: float,
+        gap: float,
+        z: float,
+        v: float,
+        heel: float,
+        rate: float,
+        weight: float,
+    ) -> bool:
+        """One sample with the steady gains; False (nothing changed) if a gate fails."""
+        fm = self._fm
+        a00, a01, a02, a10, a11, a12, a22, a33, a34, a44, b3, b4, m0, m1 = fm.coef
+        x0, x1, x2, x3, x4 = self.x.tolist()
+        p0 = a00 * x0 + a01 * x1 + a02 * x2 + m0 * moment
+        p1 = a10 * x0 + a11 * x1 + a12 * x2 + m1 * moment
+        p2 = a22 * x2
+        p3 = a33 * x3 + a34 * x4 + b3 * r
+        p4 = a44 * x4 + b4 * r
+        g = st.gains
+        mask = st.mask
+        # position
+        k = g[1]
+        nu = z - p3
+        if nu * nu > k[5]:
+            return False
+        p0 += k[0] * nu
+        p1 += k[1] * nu
+        p2 += k[2] * nu
+        p3 += k[3] * nu
+        p4 += k[4] * nu
+        # speed
+        k = g[2]
+        nu = v - p4
+        if nu * nu > k[5]:
+            return False
+        p0 += k[0] * nu
+        p1 += k[1] * nu
+        p2 += k[2] * nu
+        p3 += k[3] * nu
+        p4 += k[4] * nu
+        if mask & _GAP:
+            k = g[0]
+            nu = gap - (p3 - fm.c * p0 + fm.gap_offset + self.deck_sinkage_m_n * weight)
+            if nu * nu > k[5]:
+                return False
+            p0 += k[0] * nu
+            p1 += k[1] * nu
+            p2 += k[2] * nu
+            p3 += k[3] * nu
+            p4 += k[4] * nu
+        if mask & _HEEL:
+            k = g[3]
+            nu = heel - (p0 + fm.heel0)
+            if nu * nu > k[5]:
+                return False
+            p0 += k[0] * nu
+            p1 += k[1] * nu
+            p2 += k[2] * nu
+            p3 += k[3] * nu
+            p4 += k[4] * nu
+        if mask & _RATE:
+            k = g[4]
+            nu = rate - p1
+            if nu * nu > k[5]:
+                return False
+            p0 += k[0] * nu
+            p1 += k[1] * nu
+            p2 += k[2] * nu
+            p3 += k[3] * nu
+            p4 += k[4] * nu
+        x = self.x
+        x[0] = p0
+        x[1] = p1
+        x[2] = p2
+        x[3] = p3
+        x[4] = p4
+        return True
+
+    def extrapolate(self, speed_ref_m_s: float, moment_n_m: float = 0.0, steps: int = 1) -> None:
+        """Propagate the estimate only (no covariance, no measurement): the roll after release.
+
+        Nothing measures the deck once the container rests on it; the controller then uses
+        the rope force and this keeps the roll estimate moving. Leaves the steady path.
+        """
+        self._steady = None
+        a00, a01, a02, a10, a11, a12, a22, a33, a34, a44, b3, b4, m0, m1 = self._fm.coef
+        x0, x1, x2, x3, x4 = self.x.tolist()
         for _ in range(steps):
-            np.matmul(self.Ae, self.x, out=self._xp)
-            self._xp += self.Be[:, 0] * speed_ref_m_s
-            self._xp += self.Be[:, 1] * moment_n_m
-            self.x[:] = self._xp
-            np.matmul(self.Ae, self.P, out=self._tmp)
-            np.matmul(self._tmp, self.AeT, out=self.P)
-            self.P += self.Qd
-        self._symmetrize()
+            x0, x1, x2, x3, x4 = (
+                a00 * x0 + a01 * x1 + a02 * x2 + m0 * moment_n_m,
+                a10 * x0 + a11 * x1 + a12 * x2 + m1 * moment_n_m,
+                a22 * x2,
+                a33 * x3 + a34 * x4 + b3 * speed_ref_m_s,
+                a44 * x4 + b4 * speed_ref_m_s,
+            )
+        x = self.x
+        x[0] = x0
+        x[1] = x1
+        x[2] = x2
+        x[3] = x3
+        x[4] = x4
 
-    def _symmetrize(self) -> None:
-        np.add(self.P, self.P.T, out=self._tmp)
-        np.multiply(self._tmp, 0.5, out=self.P)
+    # ------------------------------------------------------------------ time-varying filter
+    def predict(self, speed_ref_m_s: float, moment_n_m: float = 0.0, steps: int = 1) -> None:
+        """Propagate ``steps`` samples with the inputs held (time-varying path)."""
+        self._steady = None
+        fm = self._fm
+        coef, qd = fm.coef, fm.qd
+        a00, a01, a02, a10, a11, a12, a22, a33, a34, a44, b3, b4, m0, m1 = coef
+        x0, x1, x2, x3, x4 = self.x.tolist()
+        p = self._p
+        for _ in range(steps):
+            x0, x1, x2, x3, x4 = (
+                a00 * x0 + a01 * x1 + a02 * x2 + m0 * moment_n_m,
+                a10 * x0 + a11 * x1 + a12 * x2 + m1 * moment_n_m,
+                a22 * x2,
+                a33 * x3 + a34 * x4 + b3 * speed_ref_m_s,
+                a44 * x4 + b4 * speed_ref_m_s,
+            )
+            p = _predict_cov(p, coef, qd)
+        self._p = p
+        x = self.x
+        x[0] = x0
+        x[1] = x1
+        x[2] = x2
+        x[3] = x3
+        x[4] = x4
 
-    def predicted_measurement(self, sensor: Sensor, weight_on_deck_n: float = 0.0) -> float:
+    def predicted_measurement(self, sensor: Sensor | int, weight_on_deck_n: float = 0.0) -> float:
         """The filter's prediction of one measurement."""
-        off = self._offset[sensor]
-        if sensor == Sensor.GAP:
-            off += self.deck_sinkage_m_n * weight_on_deck_n
-        return float(self._h[sensor] @ self.x + off)
+        return self._predicted(int(sensor), weight_on_deck_n, self.x.tolist())
+
+    def _predicted(self, s: int, weight_on_deck_n: float, xs: list[float]) -> float:
+        fm = self._fm
+        if s == _S_GAP:
+            return xs[3] - fm.c * xs[0] + fm.gap_offset + self.deck_sinkage_m_n * weight_on_deck_n
+        if s == _S_POS:
+            return xs[3]
+        if s == _S_SPD:
+            return xs[4]
+        if s == _S_HEEL:
+            return xs[0] + fm.heel0
+        return xs[1]
+
+    def _ph(self, sensor: int) -> tuple[float, ...]:
+        """``P h`` for the sensor's measurement row (sparse)."""
+        p = self._p
+        if sensor == _S_GAP:
+            c = self._fm.c
+            return (
+                p[3] - c * p[0],
+                p[7] - c * p[1],
+                p[10] - c * p[2],
+                p[12] - c * p[3],
+                p[13] - c * p[4],
+            )
+        col = _COL[_STATE_OF[sensor]]
+        return (p[col[0]], p[col[1]], p[col[2]], p[col[3]], p[col[4]])
+
+    def _innovation_variance(self, s: int, ph: tuple[float, ...]) -> float:
+        """``h' P h + r`` from ``P h``."""
+        hph = ph[3] - self._fm.c * ph[0] if s == _S_GAP else ph[_STATE_OF[s]]
+        return hph + self._fm.r_list[s]
 
     def update(self, sensor: Sensor, value: float, weight_on_deck_n: float = 0.0) -> int:
-        """Apply one scalar measurement with the innovation gate.
+        """Apply one scalar measurement with the innovation gate (time-varying path).
 
         Returns
         -------
@@ -232,43 +696,47 @@ class KalmanFilter:
             0 accepted, 1 rejected as an outlier, 2 accepted after repeated rejections with the
             covariance reset (a genuine change).
         """
-        h = self._h[sensor]
-        r = self._r[sensor]
-        nu = value - self.predicted_measurement(sensor, weight_on_deck_n)
-        Ph = self._ph
-        np.matmul(self.P, h, out=Ph)
-        S = float(h @ Ph) + r
-        gate = self.params.innovation_gate_sigma
-        outcome = 0
-        if nu * nu > gate * gate * S:
-            self._rejected[sensor] += 1
-            if self._rejected[sensor] < self.params.max_rejected_steps:
+        xs = self.x.tolist()
+        out = self._update_xs(int(sensor), float(value), float(weight_on_deck_n), xs)
+        self.x[:] = xs
+        return out
+
+    def _update_xs(self, s: int, value: float, weight_on_deck_n: float, xs: list[float]) -> int:
+        """`update` on the estimate ``xs`` (a list, changed in place) and the covariance."""
+        self._steady = None
+        nu = value - self._predicted(s, weight_on_deck_n, xs)
+        ph = self._ph(s)
+        S = self._innovation_variance(s, ph)
+        if nu * nu > self._gate2 * S:
+            self._rejected[s] += 1
+            if self._rejected[s] < self._max_rejected:
                 return 1
             # persistent: accept as a genuine change, reset what this sensor sees
+            h = self._h[s]
             seen = np.abs(h) > 0.0
-            if sensor == Sensor.GAP:
+            if s == _S_GAP:
                 seen[:3] = True  # the deck is the roll (and the disturbance)
             idx = np.flatnonzero(seen)
-            self.P[idx, :] = 0.0
-            self.P[:, idx] = 0.0
-            self.P[idx, idx] = self._P0[idx, idx]
-            np.matmul(self.P, h, out=Ph)
-            S = float(h @ Ph) + r
+            P = _from_tri(self._p)
+            P[idx, :] = 0.0
+            P[:, idx] = 0.0
+            P[idx, idx] = self._P0[idx, idx]
+            self._p = _to_tri(P)
+            ph = self._ph(s)
+            S = self._innovation_variance(s, ph)
             outcome = 2
-        self._rejected[sensor] = 0
-        K = self._k
-        np.divide(Ph, S, out=K)
-        self.x += K * nu
-        # Joseph form, in preallocated buffers: P = (I - K h) P (I - K h)' + r K K'
-        IKH, T1 = self._ikh, self._t1
-        np.outer(K, h, out=IKH)
-        np.subtract(self._eye, IKH, out=IKH)
-        np.matmul(IKH, self.P, out=T1)
-        np.matmul(T1, IKH.T, out=self.P)
-        np.outer(K, K, out=T1)
-        T1 *= r
-        self.P += T1
-        self._symmetrize()
+        else:
+            outcome = 0
+        self._rejected[s] = 0
+        # x += K nu, P -= K (P h)' with K = P h / S
+        inv = 1.0 / S
+        k = (ph[0] * inv, ph[1] * inv, ph[2] * inv, ph[3] * inv, ph[4] * inv)
+        xs[0] += k[0] * nu
+        xs[1] += k[1] * nu
+        xs[2] += k[2] * nu
+        xs[3] += k[3] * nu
+        xs[4] += k[4] * nu
+        self._p = _rank1(self._p, k, ph)
         return outcome
 
     # ------------------------------------------------------------------ outputs
@@ -278,13 +746,19 @@ class KalmanFilter:
 
     def deck_speed_m_s(self) -> float:
         """Estimated vertical speed of the deck at the landing point, ``c*p`` (m/s)."""
-        return float(self.model.op.deck_slope_m_rad * self.x[1])
+        return self._fm.c * float(self.x[1])
 
     def std(self) -> NDArray[np.float64]:
         """Standard deviations of the estimate, shape (5,)."""
-        return np.sqrt(np.maximum(np.diag(self.P), 0.0))
+        p = self._p
+        return np.sqrt(np.maximum([p[_TRI_INDEX[(i, i)]] for i in range(NE)], 0.0))
 
     @property
     def is_finite(self) -> bool:
         """Whether the estimate and covariance are finite (checked before use)."""
-        return bool(np.all(np.isfinite(self.x)) and np.all(np.isfinite(self.P)))
+        s = sum(self._p) + float(self.x.sum())
+        return s == s and s != _INF and s != -_INF
+
+
+#: The state each unit-row sensor measures (index: Sensor; the gap's row is not a unit row).
+_STATE_OF = (-1, 3, 4, 0, 1)

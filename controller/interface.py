@@ -91,6 +91,8 @@ class StepFlag(IntFlag):
     LIFTOFF = 1 << 24
     #: An unexpected internal error was caught; the command is the safe fallback.
     INTERNAL_ERROR = 1 << 25
+    #: The QP hit its time limit (``deadline_s``) or iteration cap: not used (fallback).
+    SOLVER_TIMEOUT = 1 << 26
 
 
 @dataclass(frozen=True, slots=True)

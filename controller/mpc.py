@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 
 from controller.config import MPCConfig
-from controller.estimator import KalmanFilter, Sensor
+from controller.estimator import REJECTED_BIT, RESET_BIT, KalmanFilter, Sensor
 from controller.interface import Command, Measurement, Phase, Status, StepFlag
 from controller.prediction import (
     NX,
@@ -88,18 +88,55 @@ _MAX_PREDICT_STEPS = 50
 _SLACK_TOL = 1e-5
 #: A clip smaller than this is round-off of the limits themselves (m/s).
 _CLIP_TOL = 1e-9
+#: Round-off between the jerk window and the braking bound on the edge of the viable set (m/s).
+_EDGE_TOL = 1e-12
+
+_NAN = math.nan
+_INF = math.inf
+#: Time stamps beyond this magnitude are not plausible (s).
+_HUGE = 1.0e15
+_perf_counter = time.perf_counter
+
+# StepFlag bits as plain ints (IntFlag arithmetic costs microseconds on the hot path)
+_F_BAD_TIME = int(StepFlag.BAD_TIME)
+_F_BAD_GAP = int(StepFlag.BAD_GAP)
+_F_BAD_POSITION = int(StepFlag.BAD_POSITION)
+_F_BAD_SPEED = int(StepFlag.BAD_SPEED)
+_F_BAD_ROPE_FORCE = int(StepFlag.BAD_ROPE_FORCE)
+_F_BAD_HEEL = int(StepFlag.BAD_HEEL)
+_F_STALE = int(StepFlag.STALE_TIME)
+_F_JITTER = int(StepFlag.TIMING_JITTER)
+_F_GAP_DROPOUT = int(StepFlag.GAP_DROPOUT)
+_F_GAP_OUTLIER = int(StepFlag.GAP_OUTLIER)
+_F_HOIST_OUTLIER = int(StepFlag.HOIST_OUTLIER)
+_F_HEEL_OUTLIER = int(StepFlag.HEEL_OUTLIER)
+_F_EST_RESET = int(StepFlag.ESTIMATOR_RESET)
+_F_NOT_INIT = int(StepFlag.NOT_INITIALIZED)
+_F_SOLVER_INACCURATE = int(StepFlag.SOLVER_INACCURATE)
+_F_SOLVER_FAILED = int(StepFlag.SOLVER_FAILED)
+_F_SOLVER_TIMEOUT = int(StepFlag.SOLVER_TIMEOUT)
+_F_PLAN_HELD = int(StepFlag.PLAN_HELD)
+_F_DECEL = int(StepFlag.DECELERATING)
+_F_SLACK = int(StepFlag.CONSTRAINT_SLACK)
+_F_SPEED_CLIPPED = int(StepFlag.SPEED_CLIPPED)
+_F_ACCEL_CLIPPED = int(StepFlag.ACCEL_CLIPPED)
+_F_JERK_EXCEEDED = int(StepFlag.JERK_EXCEEDED)
+_F_JERK_RELAXED = int(StepFlag.JERK_RELAXED)
+_F_ROPE_MISSING = int(StepFlag.ROPE_FORCE_MISSING)
+_F_LIFTOFF = int(StepFlag.LIFTOFF)
+_F_INTERNAL = int(StepFlag.INTERNAL_ERROR)
 
 _BAD = (
-    StepFlag.BAD_TIME
-    | StepFlag.BAD_GAP
-    | StepFlag.BAD_POSITION
-    | StepFlag.BAD_SPEED
-    | StepFlag.BAD_ROPE_FORCE
-    | StepFlag.BAD_HEEL
-    | StepFlag.NOT_INITIALIZED
+    _F_BAD_TIME
+    | _F_BAD_GAP
+    | _F_BAD_POSITION
+    | _F_BAD_SPEED
+    | _F_BAD_ROPE_FORCE
+    | _F_BAD_HEEL
+    | _F_NOT_INIT
 )
-_LIMITED = StepFlag.SPEED_CLIPPED | StepFlag.ACCEL_CLIPPED | StepFlag.JERK_EXCEEDED
-_OUTLIER = StepFlag.GAP_OUTLIER | StepFlag.HOIST_OUTLIER | StepFlag.HEEL_OUTLIER
+_LIMITED = _F_SPEED_CLIPPED | _F_ACCEL_CLIPPED | _F_JERK_EXCEEDED
+_OUTLIER = _F_GAP_OUTLIER | _F_HOIST_OUTLIER | _F_HEEL_OUTLIER
 
 
 def max_viable_change(margin_m_s: float, jerk_step_m_s: float) -> float:
@@ -119,6 +156,17 @@ def max_viable_change(margin_m_s: float, jerk_step_m_s: float) -> float:
     while j * (n + 1) * (n + 2) / 2.0 <= e:
         n += 1
     return (e + j * n * (n + 1) / 2.0) / (n + 1)
+
+
+def _braking_speed(u: float, jerk_step_m_s: float) -> float:
+    """``u + sum_{i>=1} max(u - i*j, 0)``: the speed a change ``u`` adds when braked at the jerk
+    limit (the inverse of `max_viable_change`)."""
+    total = u
+    i = 1
+    while u - i * jerk_step_m_s > 0.0:
+        total += u - i * jerk_step_m_s
+        i += 1
+    return total
 
 
 @dataclass(frozen=True, eq=False)
@@ -271,6 +319,34 @@ class LandingController:
         self._du_max = cfg.hoist.max_acceleration_m_s2 * cfg.dt_s
         self._ddu = cfg.hoist.max_jerk_m_s3 * cfg.dt_s**2
         self._weight = model.weight_n
+        # measurement plausibility limits and landing constants as plain floats (hot path)
+        lim, lp = cfg.measurement, cfg.landing
+        self._lim = (
+            lim.gap_min_m,
+            lim.gap_max_m,
+            lim.hoist_position_min_m,
+            lim.hoist_position_max_m,
+            lim.max_abs_hoist_speed_m_s,
+            lim.min_rope_force_n,
+            lim.max_rope_force_factor,
+            lim.max_abs_heel_rad,
+        )
+        # speed margins beyond which the braking bound `max_viable_change` exceeds the
+        # acceleration limit (so it need not be evaluated): dmax + sum_i max(dmax - i*j, 0)
+        self._far = _braking_speed(self._du_max, self._ddu)
+        ql = QPLimits.from_config(cfg)
+        self._far_qp = _braking_speed(self._du_max, ql.ddu_max_m_s)
+        # the solver's accuracy: a clip or a slack below it is the solver's tolerance (a clip
+        # is still applied: the command meets the limit exactly), beyond it a flag. DAQP
+        # solves to ~1e-7; OSQP (ADMM) to its tolerances
+        acc = cfg.solver.constraint_margin_m_s
+        if cfg.backend == "osqp":
+            acc = max(acc, 10.0 * max(cfg.solver.osqp_eps_abs, cfg.solver.osqp_eps_rel))
+        self._clip_tol = max(_CLIP_TOL, acc)
+        self._slack_tol = max(_SLACK_TOL, acc)
+        self._timing_tol = lim.timing_tolerance
+        self._stale_s = lim.stale_timeout_s
+        self._k_rope = lp.rope_stiffness_n_m
         self._pred_before = self._build(model.before)
         self._pred_after = self._build(model.after)
         self._pred = self._pred_before
@@ -308,7 +384,7 @@ class LandingController:
         self._t_transfer = 0.0
         self._f_start = self._weight
         self._weight_on_deck = 0.0
-        self._plan[:] = 0.0
+        self._plan = np.zeros(self._N)
         self.last_result: QPResult | None = None
 
     def set_operating_points(
@@ -316,8 +392,9 @@ class LandingController:
     ) -> None:
         """Re-linearisation (a new static heel: another gantry's load, re-identified roll).
 
-        Not for the hot path. The QP keeps its sparsity (matrix values updated in the solver
-        workspace) and the estimate is carried over (`KalmanFilter.set_model`).
+        Not for the hot path. The QP's matrices do not depend on the operating point (the
+        roll enters only the vectors' gains, see `controller.qp`); the estimate is carried
+        over (`KalmanFilter.set_model`).
         """
         if before is not None:
             self._pred_before = self._build(before)
@@ -357,7 +434,7 @@ class LandingController:
     # ------------------------------------------------------------------ step
     def step(self, measurement: Measurement) -> Command:
         """One controller tick; never raises (see the module docstring)."""
-        t0 = time.perf_counter()
+        t0 = _perf_counter()
         try:
             return self._step(measurement, t0)
         except Exception:  # the last line of defence: step() must not raise
@@ -368,163 +445,135 @@ class LandingController:
                 r = min(max(self._r_prev, self._v_lo), self._v_hi)
                 if not math.isfinite(r):
                     r = 0.0
-                return Command(r, Phase(self.phase), Status.SOLVER_FAILED, fallback=True)
+                return Command(r, self.phase, Status.SOLVER_FAILED, fallback=True)
 
     def _emergency(self, t0: float) -> Command:
         self._plan_valid = False
-        flags = StepFlag.INTERNAL_ERROR | StepFlag.DECELERATING
         du = self._toward(0.0)
-        return self._finish(du, flags, t0, 0.0, 0, 0.0, fallback=True)
+        return self._finish(du, _F_INTERNAL | _F_DECEL, t0, 0.0, 0, 0.0, True)
 
     # ------------------------------------------------------------------ measurement checks
-    def _read(self, m: Any) -> tuple[float, float, float, float, float, float, StepFlag]:
-        lim = self.config.measurement
-        flags = StepFlag.NONE
-
-        def num(name: str) -> tuple[float, bool]:
-            try:
-                v = getattr(m, name)
-            except Exception:
-                return math.nan, False
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-                return math.nan, False
-            try:
-                f = float(v)
-            except (TypeError, ValueError, OverflowError):
-                return math.nan, False
-            return f, True
-
-        t, ok = num("time_s")
-        if not ok or not math.isfinite(t):
-            flags |= StepFlag.BAD_TIME
-            t = math.nan
-        gap, ok = num("gap_m")
-        if (
-            not ok
-            or math.isinf(gap)
-            or (math.isfinite(gap) and not (lim.gap_min_m <= gap <= lim.gap_max_m))
-        ):
-            flags |= StepFlag.BAD_GAP
-            gap = math.nan
-        elif math.isnan(gap):
-            flags |= StepFlag.GAP_DROPOUT
-        z, ok = num("hoist_position_m")
-        if not ok or not (
-            math.isfinite(z) and lim.hoist_position_min_m <= z <= lim.hoist_position_max_m
-        ):
-            flags |= StepFlag.BAD_POSITION
-            z = math.nan
-        v, ok = num("hoist_speed_m_s")
-        if not ok or not (math.isfinite(v) and abs(v) <= lim.max_abs_hoist_speed_m_s):
-            flags |= StepFlag.BAD_SPEED
-            v = math.nan
-        f, ok = num("rope_force_n")
-        f_max = lim.max_rope_force_factor * max(self._f_hang, self._weight)
-        if (
-            not ok
-            or math.isinf(f)
-            or (math.isfinite(f) and not (lim.min_rope_force_n <= f <= f_max))
-        ):
-            flags |= StepFlag.BAD_ROPE_FORCE
-            f = math.nan
-        heel, ok = num("heel_rad")
-        if not ok or math.isinf(heel) or (math.isfinite(heel) and abs(heel) > lim.max_abs_heel_rad):
-            flags |= StepFlag.BAD_HEEL
-            heel = math.nan
+    def _read(self, m: Any) -> tuple[float, float, float, float, float, float, int]:
+        """The fields of ``m`` as floats (nan where missing or implausible) and the flags."""
+        g_lo, g_hi, z_lo, z_hi, v_max, f_lo, f_factor, heel_max = self._lim
+        flags = 0
+        t = _field(m, "time_s")
+        if t is None or not -_HUGE < t < _HUGE:
+            flags |= _F_BAD_TIME
+            t = _NAN
+        gap = _field(m, "gap_m")
+        if gap is None:
+            flags |= _F_BAD_GAP
+            gap = _NAN
+        elif gap != gap:
+            flags |= _F_GAP_DROPOUT
+        elif not g_lo <= gap <= g_hi:
+            flags |= _F_BAD_GAP
+            gap = _NAN
+        z = _field(m, "hoist_position_m")
+        if z is None or not z_lo <= z <= z_hi:
+            flags |= _F_BAD_POSITION
+            z = _NAN
+        v = _field(m, "hoist_speed_m_s")
+        if v is None or not -v_max <= v <= v_max:
+            flags |= _F_BAD_SPEED
+            v = _NAN
+        f = _field(m, "rope_force_n")
+        if f is None:
+            flags |= _F_BAD_ROPE_FORCE
+            f = _NAN
+        elif f == f and not f_lo <= f <= f_factor * max(self._f_hang, self._weight):
+            flags |= _F_BAD_ROPE_FORCE
+            f = _NAN
+        heel = _field(m, "heel_rad")
+        if heel is None:
+            flags |= _F_BAD_HEEL
+            heel = _NAN
+        elif heel == heel and not -heel_max <= heel <= heel_max:
+            flags |= _F_BAD_HEEL
+            heel = _NAN
         return t, gap, z, v, f, heel, flags
 
     # ------------------------------------------------------------------ the tick
     def _step(self, m: Measurement, t0: float) -> Command:
         t, gap, z, v, f, heel, flags = self._read(m)
-        cfg = self.config
-        lp = cfg.landing
+        lp = self.config.landing
+        phase = self.phase
 
         # ---- time
         steps = 1
         reinit = False
-        if flags & StepFlag.BAD_TIME:
-            time_ok = False
-        elif self._t_last is not None and not t > self._t_last:
-            flags |= StepFlag.STALE_TIME
-            time_ok = False
-        else:
-            time_ok = True
-            if self._t_last is not None:
-                dts = t - self._t_last
-                ratio = dts / self._dt
-                if abs(ratio - 1.0) > cfg.measurement.timing_tolerance:
-                    flags |= StepFlag.TIMING_JITTER
-                if dts > cfg.measurement.stale_timeout_s:
-                    reinit = True
-                steps = max(1, min(_MAX_PREDICT_STEPS, int(round(ratio))))
-            self._t_last = t
-        if not time_ok:
+        if flags & _F_BAD_TIME:
             return self._fallback_command(flags, t0)
+        t_last = self._t_last
+        if t_last is not None:
+            if not t > t_last:
+                return self._fallback_command(flags | _F_STALE, t0)
+            dts = t - t_last
+            ratio = dts / self._dt
+            if abs(ratio - 1.0) > self._timing_tol:
+                flags |= _F_JITTER
+                steps = max(1, min(_MAX_PREDICT_STEPS, int(round(ratio))))
+            if dts > self._stale_s:
+                reinit = True
+        self._t_last = t
 
         # ---- estimator
         kf = self.kf
-        contact_phase = self.phase in (Phase.TOUCHDOWN, Phase.LOAD_TRANSFER)
-        f_ok = math.isfinite(f)
+        contact_phase = phase is Phase.TOUCHDOWN or phase is Phase.LOAD_TRANSFER
+        f_ok = f == f
         if contact_phase:
             if f_ok:
                 w = self._f_hang - f
                 self._weight_on_deck = min(max(w, 0.0), self._weight)
-        elif self.phase == Phase.APPROACH:
+        elif phase is Phase.APPROACH:
             self._weight_on_deck = 0.0
-        moment = (
-            -self._weight_on_deck * self.model.before.moment_arm_m
-            if self.phase != Phase.RELEASED
-            else 0.0
-        )
         if not kf.initialized or reinit:
-            if not math.isfinite(z):
-                flags |= StepFlag.NOT_INITIALIZED
-                return self._fallback_command(flags, t0)
-            v_init = v if math.isfinite(v) else self._r_prev
+            if z != z:
+                return self._fallback_command(flags | _F_NOT_INIT, t0)
+            v_init = v if v == v else self._r_prev
             kf.initialize(z, v_init)
-            flags |= StepFlag.ESTIMATOR_RESET
+            flags |= _F_EST_RESET
             if not self._started:
                 # bumpless start from the measured speed, unless a command went out already
                 self._started = True
                 r0 = v_init
                 if r0 > self._v_hi or r0 < self._v_lo:
-                    flags |= StepFlag.SPEED_CLIPPED
+                    flags |= _F_SPEED_CLIPPED
                     r0 = min(max(r0, self._v_lo), self._v_hi)
                 self._r_prev = r0
                 self._du_prev = 0.0
+            gap_used = gap if phase is not Phase.RELEASED else _NAN
+            if contact_phase and f_ok and gap_used == gap_used:
+                gap_used -= self._weight_on_deck / self._k_rope  # see below
+            if gap_used == gap_used or heel == heel:
+                out = kf.filter_step(
+                    self._r_prev, 0.0, 0, gap_used, _NAN, _NAN, heel, _NAN, self._weight_on_deck
+                )
+                flags |= _outcome_flags(out)
+        elif phase is Phase.RELEASED:
+            # the container rests on the deck: nothing measures it any more; the roll estimate
+            # is extrapolated (the RELEASED commands use the rope force and the encoder)
+            kf.extrapolate(self._r_prev, 0.0, steps)
         else:
-            kf.predict(self._r_prev, moment, steps)
-            if math.isfinite(z):
-                if kf.update(Sensor.POSITION, z) == 1:
-                    flags |= StepFlag.HOIST_OUTLIER
-            if math.isfinite(v):
-                if kf.update(Sensor.SPEED, v) == 1:
-                    flags |= StepFlag.HOIST_OUTLIER
-        if math.isfinite(gap) and self.phase != Phase.RELEASED:
+            moment = -self._weight_on_deck * self.model.before.moment_arm_m
             g_eff = gap
-            if contact_phase and f_ok:
+            if contact_phase and f_ok and gap == gap:
                 # the encoder follows the rope end: in contact it runs below the container by
                 # the relieved rope stretch
-                g_eff = gap - self._weight_on_deck / lp.rope_stiffness_n_m
-            out = kf.update(Sensor.GAP, g_eff, self._weight_on_deck)
-            if out == 1:
-                flags |= StepFlag.GAP_OUTLIER
-            elif out == 2:
-                flags |= StepFlag.ESTIMATOR_RESET
-        if math.isfinite(heel):
-            out = kf.update(Sensor.HEEL, heel)
-            if out == 1:
-                flags |= StepFlag.HEEL_OUTLIER
-            elif out == 2:
-                flags |= StepFlag.ESTIMATOR_RESET
+                g_eff = gap - self._weight_on_deck / self._k_rope
+            out = kf.filter_step(
+                self._r_prev, moment, steps, g_eff, z, v, heel, _NAN, self._weight_on_deck
+            )
+            if out:
+                flags |= _outcome_flags(out)
         if not kf.is_finite:  # cannot happen with finite inputs; be safe anyway
             kf.reset()
-            flags |= StepFlag.ESTIMATOR_RESET | StepFlag.NOT_INITIALIZED
-            return self._fallback_command(flags, t0)
+            return self._fallback_command(flags | _F_EST_RESET | _F_NOT_INIT, t0)
 
         # ---- hanging force (filtered while clearly in the air)
-        gap_ok = math.isfinite(gap)
-        if self.phase == Phase.APPROACH and f_ok and (not gap_ok or gap > lp.liftoff_gap_m):
+        gap_ok = gap == gap
+        if phase is Phase.APPROACH and f_ok and (not gap_ok or gap > lp.liftoff_gap_m):
             if not self._f_hang_measured:
                 self._f_hang = f
                 self._f_hang_measured = True
@@ -537,35 +586,35 @@ class LandingController:
         # container accelerates downwards or bounces on the ropes) only with the gap small or,
         # during a gap dropout, with the estimated gap small
         gap_contact = gap_ok and gap <= lp.contact_gap_m
-        if self.phase == Phase.APPROACH:
+        if phase is Phase.APPROACH:
             if gap_contact or (not gap_ok and f_drop and kf.gap_m() <= lp.contact_gap_m):
                 self.phase = Phase.TOUCHDOWN
                 self._t_contact = t
                 self._plan_valid = False
-        elif self.phase == Phase.TOUCHDOWN:
+        elif phase is Phase.TOUCHDOWN:
             # evidence must hold for touchdown_confirm_s without interruption (a light
             # container's rope force dips by a few per cent when it bounces on the ropes)
             evidence = (f_drop and (gap_contact or not gap_ok)) or (not f_ok and gap_contact)
             if gap_ok and gap > lp.liftoff_gap_m:
                 self.phase = Phase.APPROACH
-                flags |= StepFlag.LIFTOFF
+                flags |= _F_LIFTOFF
             elif not evidence:
                 self._t_contact = t
             elif t - self._t_contact >= lp.touchdown_confirm_s - 1e-9:
                 self.phase = Phase.LOAD_TRANSFER
                 self._t_transfer = t
                 self._f_start = self._f_hang
-        elif self.phase == Phase.LOAD_TRANSFER:
+        elif phase is Phase.LOAD_TRANSFER:
             held = f_ok and f >= (1.0 - 0.5 * lp.touchdown_force_drop_fraction) * self._f_hang
             if gap_ok and gap > lp.liftoff_gap_m:
                 self.phase = Phase.APPROACH
-                flags |= StepFlag.LIFTOFF
+                flags |= _F_LIFTOFF
             elif held and t - self._t_transfer >= lp.touchdown_confirm_s:
                 # the ropes carry the whole load again: the container is not resting on the
                 # deck; press again
                 self.phase = Phase.TOUCHDOWN
                 self._t_contact = t
-                flags |= StepFlag.LIFTOFF
+                flags |= _F_LIFTOFF
             else:
                 period = self.transfer_period_s
                 if t - self._t_transfer >= period:
@@ -577,13 +626,14 @@ class LandingController:
                         self._release()
 
         # ---- command
-        if self.phase == Phase.APPROACH:
+        phase = self.phase
+        if phase is Phase.APPROACH:
             return self._mpc_command(flags, t0)
-        if self.phase == Phase.TOUCHDOWN:
+        if phase is Phase.TOUCHDOWN:
             target = kf.deck_speed_m_s() - lp.touchdown_press_speed_m_s
             du = self._toward(target)
-            return self._finish(du, flags, t0, 0.0, 0, 0.0, fallback=False)
-        if self.phase == Phase.LOAD_TRANSFER:
+            return self._finish(du, flags, t0, 0.0, 0, 0.0, False)
+        if phase is Phase.LOAD_TRANSFER:
             period = self.transfer_period_s
             tau = t - self._t_transfer
             if period > 0.0 and tau < period:
@@ -593,25 +643,25 @@ class LandingController:
                 f_ref = self._f_start - self._weight
                 df_ref = 0.0
             v_deck = kf.deck_speed_m_s() + self.model.deck_sinkage_m_n * df_ref
-            k_rope = lp.rope_stiffness_n_m
+            k_rope = self._k_rope
             if f_ok:
                 target = v_deck + (df_ref + lp.force_gain_1_s * (f_ref - f)) / k_rope
             else:
                 target = v_deck + df_ref / k_rope
-                flags |= StepFlag.ROPE_FORCE_MISSING
+                flags |= _F_ROPE_MISSING
             if gap_ok and gap > lp.contact_gap_m:
                 target = max(target, v_deck)  # never pay out while the laser sees a gap
             du = self._toward(target)
-            return self._finish(du, flags, t0, 0.0, 0, 0.0, fallback=False)
+            return self._finish(du, flags, t0, 0.0, 0, 0.0, False)
         # RELEASED: follow the deck, paying out only if the rope takes load again
         v_deck = kf.deck_speed_m_s()
         target = v_deck
         if f_ok:
             thr = self._f_start - self._weight + lp.release_force_fraction * self._weight
             if f > thr:
-                target = v_deck - lp.force_gain_1_s * (f - thr) / lp.rope_stiffness_n_m
+                target = v_deck - lp.force_gain_1_s * (f - thr) / self._k_rope
         du = self._toward(target)
-        return self._finish(du, flags, t0, 0.0, 0, 0.0, fallback=False)
+        return self._finish(du, flags, t0, 0.0, 0, 0.0, False)
 
     def _release(self) -> None:
         # the estimator switches to the precomputed loaded model (no matrices are built); the
@@ -621,12 +671,14 @@ class LandingController:
         self.kf.set_model(self._kf_after, rebase=True)
 
     # ------------------------------------------------------------------ approach
-    def _mpc_command(self, flags: StepFlag, t0: float) -> Command:
-        kf = self.kf
+    def _mpc_command(self, flags: int, t0: float) -> Command:
+        x = self.kf.x
         x0 = self._x0
-        x0[0:3] = kf.x[0:3]
-        x0[3] = kf.x[3] - self._pred.op.deck_height_m
-        x0[4] = kf.x[4]
+        x0[0] = x[0]
+        x0[1] = x[1]
+        x0[2] = x[2]
+        x0[3] = x[3] - self._pred.op.deck_height_m
+        x0[4] = x[4]
         x0[5] = self._r_prev
         # the QP's hard constraints are feasible iff the previous change can still be braked at
         # the (QP's) jerk limit before the speed limit: sum_{i>=1} max(|du_prev| - i*j, 0) <=
@@ -634,73 +686,73 @@ class LandingController:
         du_prev = self._du_prev
         ql = self.qp.limits
         j = ql.ddu_max_m_s
-        # (a clamp within 1e-6 m/s is round-off of a plan that ends exactly on the bound; the
-        # QP's margin keeps the true jerk limit)
-        if du_prev > 0.0:
+        # (a clamp within the solver's accuracy is its tolerance or round-off of a plan that
+        # ends exactly on the bound, not flagged)
+        if du_prev > 0.0 and ql.speed_max_m_s - self._r_prev < self._far_qp:
             cap = max_viable_change(ql.speed_max_m_s - self._r_prev, j) + j
             if du_prev > cap:
-                if du_prev - cap > 1e-6:
-                    flags |= StepFlag.JERK_RELAXED
+                if du_prev - cap > self._clip_tol:
+                    flags |= _F_JERK_RELAXED
                 du_prev = cap
-        elif du_prev < 0.0:
+        elif du_prev < 0.0 and self._r_prev - ql.speed_min_m_s < self._far_qp:
             cap = max_viable_change(self._r_prev - ql.speed_min_m_s, j) + j
             if -du_prev > cap:
-                if -du_prev - cap > 1e-6:
-                    flags |= StepFlag.JERK_RELAXED
+                if -du_prev - cap > self._clip_tol:
+                    flags |= _F_JERK_RELAXED
                 du_prev = -cap
         x0[6] = du_prev
         res = self._backend.solve(x0)
         self.last_result = res
-        if res.status is QPStatus.FAILED:
-            flags |= StepFlag.SOLVER_FAILED
+        st = res.status
+        if st is QPStatus.FAILED or st is QPStatus.TIMEOUT:
+            flags |= _F_SOLVER_FAILED
+            if st is QPStatus.TIMEOUT:
+                flags |= _F_SOLVER_TIMEOUT
             return self._fallback_command(flags, t0, res.solve_time_s, res.iterations)
-        if res.status is QPStatus.INACCURATE:
-            flags |= StepFlag.SOLVER_INACCURATE
-        slack = max(res.gap_slack_m, res.envelope_slack_m_s * 1.0)
-        if slack > _SLACK_TOL:
-            flags |= StepFlag.CONSTRAINT_SLACK
+        if st is QPStatus.INACCURATE:
+            flags |= _F_SOLVER_INACCURATE
+        slack = res.gap_slack_m
+        if res.envelope_slack_m_s > slack:
+            slack = res.envelope_slack_m_s  # (m/s over one second)
+        if slack > self._slack_tol:
+            flags |= _F_SLACK
         else:
             slack = 0.0
-        np.copyto(self._plan, res.du_m_s)
+        plan = res.du_m_s  # a fresh copy: the plan is kept as is
+        self._plan = plan
         self._plan_valid = True
         self._plan_pos = 0
         self._hold = 0
         return self._finish(
-            float(self._plan[0]),
-            flags,
-            t0,
-            res.solve_time_s,
-            res.iterations,
-            slack,
-            False,
-            keep_plan=True,
+            float(plan[0]), flags, t0, res.solve_time_s, res.iterations, slack, False, True
         )
 
     # ------------------------------------------------------------------ fallbacks and limits
     def _fallback_command(
-        self, flags: StepFlag, t0: float, solve_time: float = 0.0, iterations: int = 0
+        self, flags: int, t0: float, solve_time: float = 0.0, iterations: int = 0
     ) -> Command:
-        lim = self.config.measurement
         if (
-            self.phase == Phase.APPROACH
+            self.phase is Phase.APPROACH
             and self._plan_valid
-            and self._hold < lim.max_plan_hold_steps
+            and self._hold < self.config.measurement.max_plan_hold_steps
             and self._plan_pos + 1 < self._N
         ):
             self._plan_pos += 1
             self._hold += 1
-            flags |= StepFlag.PLAN_HELD
             du = float(self._plan[self._plan_pos])
-            return self._finish(du, flags, t0, solve_time, iterations, 0.0, True, keep_plan=True)
+            return self._finish(
+                du, flags | _F_PLAN_HELD, t0, solve_time, iterations, 0.0, True, True
+            )
         self._plan_valid = False
-        flags |= StepFlag.DECELERATING
         target = 0.0
-        if self.phase in (Phase.TOUCHDOWN, Phase.LOAD_TRANSFER) and self.kf.initialized:
+        if (
+            self.phase is Phase.TOUCHDOWN or self.phase is Phase.LOAD_TRANSFER
+        ) and self.kf.initialized:
             target = self.kf.deck_speed_m_s()
             if not math.isfinite(target):
                 target = 0.0
         du = self._toward(target)
-        return self._finish(du, flags, t0, solve_time, iterations, 0.0, True)
+        return self._finish(du, flags | _F_DECEL, t0, solve_time, iterations, 0.0, True)
 
     def _toward(self, target_m_s: float) -> float:
         """A change of the reference towards ``target_m_s`` within accel, jerk and speed limits."""
@@ -720,78 +772,152 @@ class LandingController:
     def _finish(
         self,
         du: float,
-        flags: StepFlag,
+        flags: int,
         t0: float,
         solve_time: float,
         iterations: int,
         slack: float,
         fallback: bool,
-        *,
         keep_plan: bool = False,
     ) -> Command:
+        """The final guard: every command within the speed, acceleration and jerk limits.
+
+        The change ``du`` is clamped to the acceleration limit and to what can still be braked
+        at the jerk limit before the speed limit (`max_viable_change`; this keeps the speed
+        limit now and later), then to the jerk window around the previous change. From a
+        viable previous command (every command this guard lets out is one) the jerk window
+        always meets the other two; if it did not, speed and acceleration win and
+        ``JERK_EXCEEDED`` is set. A clip beyond round-off sets ``ACCEL_CLIPPED`` (acceleration
+        or jerk) or ``SPEED_CLIPPED``.
+        """
         if not keep_plan:
             self._plan_valid = False
-        if not math.isfinite(du):
+        if du != du or du == _INF or du == -_INF:
             du = 0.0
-            flags |= StepFlag.INTERNAL_ERROR
-        if du > self._du_max:
-            if du - self._du_max > _CLIP_TOL:
-                flags |= StepFlag.ACCEL_CLIPPED
-            du = self._du_max
-        elif du < -self._du_max:
-            if -self._du_max - du > _CLIP_TOL:
-                flags |= StepFlag.ACCEL_CLIPPED
-            du = -self._du_max
-        r = self._r_prev + du
-        if r > self._v_hi:
-            if r - self._v_hi > _CLIP_TOL:
-                flags |= StepFlag.SPEED_CLIPPED
+            flags |= _F_INTERNAL
+        r, up, ddu, dmax = self._r_prev, self._du_prev, self._ddu, self._du_max
+        tol = self._clip_tol
+        # acceleration, then speed with braking at the jerk limit
+        e_hi = self._v_hi - r
+        e_lo = r - self._v_lo
+        far = self._far
+        if e_hi >= far:
+            hi = dmax
+        else:
+            hi = max_viable_change(e_hi, ddu) if e_hi > 0.0 else e_hi
+            if hi > dmax:
+                hi = dmax
+        if e_lo >= far:
+            lo = -dmax
+        else:
+            lo = -max_viable_change(e_lo, ddu) if e_lo > 0.0 else -e_lo
+            if lo < -dmax:
+                lo = -dmax
+        if du > hi:
+            if du - hi > tol:
+                flags |= _F_ACCEL_CLIPPED if hi == dmax else _F_SPEED_CLIPPED
+            du = hi
+        elif du < lo:
+            if lo - du > tol:
+                flags |= _F_ACCEL_CLIPPED if lo == -dmax else _F_SPEED_CLIPPED
+            du = lo
+        # jerk window (a state braking exactly at the jerk limit sits on the edge of the
+        # viable set: the two bounds then agree up to round-off, _EDGE_TOL)
+        j_hi = up + ddu
+        j_lo = up - ddu
+        if du > j_hi:
+            if j_hi >= lo:
+                if du - j_hi > tol:
+                    flags |= _F_ACCEL_CLIPPED
+                du = j_hi
+            else:
+                du = lo
+                if lo - j_hi > _EDGE_TOL:
+                    flags |= _F_JERK_EXCEEDED
+        elif du < j_lo:
+            if j_lo <= hi:
+                if j_lo - du > tol:
+                    flags |= _F_ACCEL_CLIPPED
+                du = j_lo
+            else:
+                du = hi
+                if j_lo - hi > _EDGE_TOL:
+                    flags |= _F_JERK_EXCEEDED
+        r = r + du
+        if r > self._v_hi:  # round-off of the closed form
             r = self._v_hi
         elif r < self._v_lo:
-            if self._v_lo - r > _CLIP_TOL:
-                flags |= StepFlag.SPEED_CLIPPED
             r = self._v_lo
         du = r - self._r_prev
-        if abs(du - self._du_prev) > self._ddu * (1.0 + 1e-9) + _CLIP_TOL:
-            flags |= StepFlag.JERK_EXCEEDED
-        if keep_plan and flags & (StepFlag.ACCEL_CLIPPED | StepFlag.SPEED_CLIPPED):
+        if keep_plan and flags & (_F_ACCEL_CLIPPED | _F_SPEED_CLIPPED):
             self._plan_valid = False
         self._r_prev = r
         self._du_prev = du
         self._started = True  # once a command is out, the next ones continue from it
-        status = _status(flags)
-        if flags & (StepFlag.PLAN_HELD | StepFlag.DECELERATING | StepFlag.INTERNAL_ERROR):
+        if flags & (_F_PLAN_HELD | _F_DECEL | _F_INTERNAL):
             fallback = True
         return Command(
-            hoist_speed_ref_m_s=r,
-            phase=Phase(self.phase),
-            status=status,
-            fallback=fallback,
-            solve_time_s=solve_time,
-            step_time_s=time.perf_counter() - t0,
-            iterations=int(iterations),
-            slack_m=slack,
-            flags=int(flags),
+            r,
+            self.phase,
+            _status(flags),
+            fallback,
+            solve_time,
+            _perf_counter() - t0,
+            iterations,
+            slack,
+            flags,
         )
 
 
-def _status(flags: StepFlag) -> Status:
+def _field(m: Any, name: str) -> float | None:
+    """``m.name`` as a float (``nan`` stays ``nan``); None if missing or not a real number."""
+    try:
+        v = getattr(m, name)
+    except Exception:
+        return None
+    if type(v) is float:
+        return v
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        return None
+    try:
+        return float(v)
+    except (TypeError, ValueError, OverflowError):
+        return None
+
+
+def _outcome_flags(out: int) -> int:
+    """`StepFlag` bits for the estimator's `filter_step` result."""
+    flags = 0
+    if out & (REJECTED_BIT[Sensor.POSITION] | REJECTED_BIT[Sensor.SPEED]):
+        flags |= _F_HOIST_OUTLIER
+    if out & REJECTED_BIT[Sensor.GAP]:
+        flags |= _F_GAP_OUTLIER
+    if out & (REJECTED_BIT[Sensor.HEEL] | REJECTED_BIT[Sensor.HEEL_RATE]):
+        flags |= _F_HEEL_OUTLIER
+    if out & (RESET_BIT[Sensor.GAP] | RESET_BIT[Sensor.HEEL] | RESET_BIT[Sensor.HEEL_RATE]):
+        flags |= _F_EST_RESET
+    return flags
+
+
+def _status(flags: int) -> Status:
     """The single most important status of a step's flags."""
-    if flags & (StepFlag.SOLVER_FAILED | StepFlag.INTERNAL_ERROR):
+    if not flags:
+        return Status.OK
+    if flags & (_F_SOLVER_FAILED | _F_INTERNAL):
         return Status.SOLVER_FAILED
-    if flags & StepFlag.STALE_TIME:
+    if flags & _F_STALE:
         return Status.STALE_MEASUREMENT
     if flags & _BAD:
         return Status.BAD_MEASUREMENT
     if flags & _LIMITED:
         return Status.COMMAND_LIMITED
-    if flags & StepFlag.GAP_DROPOUT:
+    if flags & _F_GAP_DROPOUT:
         return Status.GAP_DROPOUT
     if flags & _OUTLIER:
         return Status.OUTLIER_REJECTED
-    if flags & StepFlag.SOLVER_INACCURATE:
+    if flags & _F_SOLVER_INACCURATE:
         return Status.SOLVER_INACCURATE
-    if flags & StepFlag.CONSTRAINT_SLACK:
+    if flags & _F_SLACK:
         return Status.CONSTRAINT_SLACK
     return Status.OK
 

@@ -3,31 +3,43 @@
 Problem (horizon ``N``, model of `controller.prediction`, inputs ``u_k`` = change of the speed
 reference)::
 
-    min  sum_{k=0}^{N-1} l(x_k, u_k) + V_f(x_N) + sum_{k=1}^{N} rho1*(sg_k + se_k)
-                                                           + rho2*(sg_k^2 + se_k^2)
+    min  sum_{k=0}^{N-1} l(x_k, u_k) + V_f(x_N) + rho1*(sg + se) + rho2*(sg^2 + se^2)
     s.t. x_{k+1} = A x_k + B u_k                       k = 0..N-1   (x_0 given)
          v_lo <= r_prev(x_{k+1}) <= v_hi               speed reference (hard)
          |u_k| <= a_max*dt  (k >= 1: times plan_du_fraction) acceleration (hard)
          |u_k - u_{k-1}| <= j_max*dt^2                  jerk (hard; u_{-1} = du_prev(x_0))
-         g(x_k) + sg_k >= g_min                         gap (soft)        k = 1..N
-         -v_rel(x_k) - kappa*g(x_k) - se_k <= v_touch   approach envelope (soft)
-         sg_k, se_k >= 0
+         g(x_k) + sg >= g_min                           gap (soft)        k = 1..N
+         -v_rel(x_k) - kappa*g(x_k) - se <= v_touch     approach envelope (soft)
+         sg, se >= 0
 
 with ``l`` and ``V_f`` quadratic in the deviation coordinates ``xi`` of the prediction model
-(see `stage_cost`, `terminal_cost`).
+(see `stage_cost`, `terminal_cost`). One slack per soft constraint family bounds its violation
+over the whole horizon (an exact l-infinity penalty: with ``rho1`` above the sum of the family's
+multipliers the slack is zero whenever the constraint can be met).
+
+**The roll is eliminated.** The roll states ``[dphi, p, d]`` are not affected by the hoist:
+their whole trajectory over the horizon is a linear function of ``x_0`` (``Ar^k``). So the QP's
+variables are the hoist states ``s_k = [h, v, r_prev]`` (``k = 1..N``), the inputs and the two
+slacks, and the deck's predicted motion enters only the *vectors*: the bounds of the gap and
+envelope rows and the linear cost term (both affine in ``x_0``). The problem is the same as with
+the roll states as variables (the same plan), smaller (4N + 2 variables, 8N + 2 rows), and a new
+operating point (another gantry's load, the container's weight on the ship) changes only the
+``x_0``-gain matrices of those vectors; ``P`` and ``A`` depend on ``dt``, the drive lag and the
+weights only.
 
 `LandingQP` holds the data of both forms:
 
-* sparse (variables ``z = [x_1..x_N, u_0..u_{N-1}, sg_1..sg_N, se_1..se_N]``): ``P``
-  (upper triangle) and ``A`` in CSC with a pattern fixed by the model's *structure*
-  (`prediction.A_MASK` ...), so `LandingQP.set_model` changes values only;
+* sparse (variables ``z = [s_1..s_N, u_0..u_{N-1}, sg, se]``): ``P`` (upper triangle) and ``A``
+  in CSC with a pattern fixed by the model's *structure* (`prediction.A_MASK` ...), never by
+  values; ``q = q0 + Qlin x0``, ``l = l0 + Lx x0``, ``u = u0 + Lx x0``;
 * condensed (variables ``w = [u, sg, se]``, the states eliminated): ``H``, ``f = F x0 + f0``,
-  simple bounds on ``w`` and general rows ``lo(x0) <= A_c w <= hi(x0)``.
+  simple bounds on ``w`` and general rows ``lo(x0) <= Ag w <= hi(x0)``.
 
-Per step only ``q, l, u`` (sparse) or ``f`` and the bounds (condensed) change, as affine
-functions of ``x0``. `OSQPBackend` solves the sparse form (warm-started with the previous
-solution shifted by one step), `DAQPBackend` the condensed form (hot-started from the
-workspace's previous working set). Both return a `QPResult`.
+Per step only those vectors change. Each backend forms all of its vectors with **one**
+matrix-vector product (`LandingQP.sparse_gain` / `condensed_gain` stacked) into a preallocated
+buffer whose slices the solver reads. `OSQPBackend` solves the sparse form (warm-started with
+the previous primal and dual solution shifted by one step), `DAQPBackend` the condensed form
+(hot-started from the workspace's previous working set). Both return a `QPResult`.
 """
 
 from __future__ import annotations
@@ -37,7 +49,7 @@ import math
 import time
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 import scipy.linalg
@@ -60,7 +72,9 @@ from controller.prediction import (
 from ship_model.errors import ConfigError, SolverError
 
 __all__ = [
+    "HOIST",
     "INF",
+    "NS",
     "DAQPBackend",
     "LandingQP",
     "OSQPBackend",
@@ -78,16 +92,26 @@ logger = logging.getLogger(__name__)
 
 #: Stand-in for an infinite bound (OSQP's and DAQP's own infinity).
 INF: float = 1.0e30
+_NAN = math.nan
+
+#: Indices (in the prediction model's state) of the hoist states kept as QP variables.
+HOIST: tuple[int, int, int] = (HEIGHT, SPEED, REF)
+#: Number of hoist states per stage in the sparse QP.
+NS: int = 3
+_ROLL = (0, 1, 2)  # dphi, p, d: autonomous, eliminated
 
 
 class QPStatus(IntEnum):
     """Outcome of one QP solve."""
 
     SOLVED = 0
-    #: A solution was returned but flagged inaccurate / the iteration limit was hit.
+    #: A solution was returned but flagged inaccurate by the solver; it is usable.
     INACCURATE = 1
-    #: No usable solution.
+    #: No usable solution (infeasible, numerical failure, non-finite result).
     FAILED = 2
+    #: The time or iteration limit was hit: no usable solution (an active-set iterate is not
+    #: feasible, an ADMM iterate not accurate), treated as a failure by the controller.
+    TIMEOUT = 3
 
 
 @dataclass(frozen=True)
@@ -258,53 +282,28 @@ def terminal_cost(model: PredictionModel, cost: QPCost) -> NDArray[np.float64]:
     return 0.5 * (P + P.T)
 
 
-class _Pattern:
-    """A fixed sparse pattern: entry list ``(rows, cols)`` and its CSC permutation."""
+def _combine(
+    rows: list[int], cols: list[int], vals: list[float], shape: tuple[int, int]
+) -> tuple[sp.csc_matrix, NDArray[np.int64], NDArray[np.int64]]:
+    """CSC matrix from triplets, duplicates summed, explicit zeros kept (pattern = the triplets).
 
-    def __init__(self, rows: NDArray[np.int64], cols: NDArray[np.int64], shape: tuple[int, int]):
-        self.shape = shape
-        order = np.lexsort((rows, cols))
-        r, c = rows[order], cols[order]
-        dup = (np.diff(r) == 0) & (np.diff(c) == 0)
-        if np.any(dup):  # pragma: no cover - construction error
-            raise SolverError("internal: duplicate entries in a QP matrix pattern")
-        self.order = order
-        self.indices = r.astype(np.int32)
-        self.indptr = np.zeros(shape[1] + 1, dtype=np.int32)
-        np.cumsum(np.bincount(c, minlength=shape[1]), out=self.indptr[1:])
-
-    def csc(self, vals: NDArray[np.float64]) -> sp.csc_matrix:
-        """CSC matrix with the values ``vals`` (entry-list order); explicit zeros are kept."""
-        m = sp.csc_matrix(
-            (vals[self.order], self.indices.copy(), self.indptr.copy()), shape=self.shape
-        )
-        m.has_sorted_indices = True
-        return m
-
-    def data(self, vals: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The CSC data array for the values ``vals`` (entry-list order)."""
-        return np.ascontiguousarray(vals[self.order])
-
-
-class _Entries:
-    """Accumulates ``(row, col, value)`` triplets."""
-
-    def __init__(self) -> None:
-        self.rows: list[int] = []
-        self.cols: list[int] = []
-        self.vals: list[float] = []
-
-    def add(self, r: int, c: int, v: float) -> None:
-        self.rows.append(r)
-        self.cols.append(c)
-        self.vals.append(float(v))
-
-    def arrays(self) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
-        return (
-            np.asarray(self.rows, dtype=np.int64),
-            np.asarray(self.cols, dtype=np.int64),
-            np.asarray(self.vals, dtype=float),
-        )
+    Returns the matrix and the sorted unique ``(rows, cols)`` of its pattern, which depend on
+    the triplets' positions only, never on their values.
+    """
+    r = np.asarray(rows, dtype=np.int64)
+    c = np.asarray(cols, dtype=np.int64)
+    v = np.asarray(vals, dtype=float)
+    key = c * shape[0] + r  # column-major order = CSC order
+    uniq, inv = np.unique(key, return_inverse=True)
+    data = np.zeros(uniq.size)
+    np.add.at(data, inv, v)
+    ur = (uniq % shape[0]).astype(np.int32)
+    uc = (uniq // shape[0]).astype(np.int64)
+    indptr = np.zeros(shape[1] + 1, dtype=np.int32)
+    np.cumsum(np.bincount(uc, minlength=shape[1]), out=indptr[1:])
+    m = sp.csc_matrix((data, ur, indptr), shape=shape)
+    m.has_sorted_indices = True
+    return m, ur.astype(np.int64), uc
 
 
 class LandingQP:
@@ -320,16 +319,30 @@ class LandingQP:
 
     Attributes
     ----------
+    N : int
+        Horizon.
+    nx : int
+        Size of the initial state ``x0`` (7, the prediction model's state).
+    ns : int
+        Hoist states per stage among the sparse variables (3: ``h, v, r_prev``).
     n, m : int
-        Sparse variables and constraint rows.
+        Sparse variables ``4N + 2`` and constraint rows ``8N + 2``.
     P, A : scipy.sparse.csc_matrix
         Sparse cost (upper triangle) and constraints; their patterns never change.
+    q0, Qlin, l0, u0, Lx : ndarray
+        ``q = q0 + Qlin x0`` (n,), ``l = l0 + Lx x0``, ``u = u0 + Lx x0`` (m,).
     nc : int
-        Condensed variables ``3N``.
+        Condensed variables ``N + 2``.
     H : ndarray, shape (nc, nc)
         Condensed Hessian.
+    F, f0 : ndarray
+        ``f = F x0 + f0``.
     Ag : ndarray, shape (4N - 1, nc)
         Condensed general rows (speed, jerk for k >= 1, gap, envelope).
+    Gg, lg0, ug0 : ndarray
+        Their bounds ``lg0 + Gg x0 <= Ag w <= ug0 + Gg x0``.
+    lb0, ub0 : ndarray, shape (nc,)
+        Simple bounds on ``w`` (the first input's are further narrowed by the jerk window).
     """
 
     def __init__(
@@ -341,123 +354,175 @@ class LandingQP:
         self.N = N
         self.cost = cost
         self.limits = limits
-        nx = NX
-        self.nx = nx
+        self.nx = NX
+        self.ns = NS
         # variable layout
         self.ix0 = 0
-        self.iu0 = N * nx
-        self.isg0 = self.iu0 + N
-        self.ise0 = self.isg0 + N
-        self.n = self.ise0 + N
+        self.iu0 = N * NS
+        self.isg = self.iu0 + N
+        self.ise = self.isg + 1
+        self.n = self.ise + 1
         # row layout
         self.r_dyn = 0
-        self.r_speed = N * nx
+        self.r_speed = N * NS
         self.r_acc = self.r_speed + N
         self.r_jerk = self.r_acc + N
         self.r_gap = self.r_jerk + N
         self.r_env = self.r_gap + N
         self.r_slack = self.r_env + N
-        self.m = self.r_slack + 2 * N
-        self.nc = 3 * N
+        self.m = self.r_slack + 2
+        self.nc = N + 2
+        self._pattern: tuple[NDArray[np.int64], ...] | None = None
         self._build(model)
 
     # ------------------------------------------------------------------ index helpers
     def ix(self, k: int, i: int) -> int:
-        """Sparse index of state ``i`` of ``x_k`` (``k`` = 1..N)."""
-        return (k - 1) * self.nx + i
+        """Sparse index of hoist state ``i`` (``HEIGHT``, ``SPEED`` or ``REF``) of ``x_k``."""
+        return (k - 1) * NS + HOIST.index(i)
 
     def iu(self, k: int) -> int:
         """Sparse index of ``u_k`` (``k`` = 0..N-1)."""
         return self.iu0 + k
 
     # ------------------------------------------------------------------ construction
-    def _p_entries(self, model: PredictionModel) -> _Entries:
-        N, nx = self.N, self.nx
+    def _roll_powers(self, model: PredictionModel) -> NDArray[np.float64]:
+        """``Ar^k`` for k = 0..N, shape (N + 1, 3, 3) (the autonomous roll block)."""
+        Ar = np.asarray(model.A)[:3, :3]
+        out = np.zeros((self.N + 1, 3, 3))
+        out[0] = np.eye(3)
+        for k in range(1, self.N + 1):
+            out[k] = Ar @ out[k - 1]
+        return out
+
+    def _cost_terms(
+        self, model: PredictionModel, Rk: NDArray[np.float64]
+    ) -> tuple[list[int], list[int], list[float], NDArray, NDArray]:
+        """P triplets (upper triangle), ``q0`` and ``Qlin`` from the stage and terminal costs.
+
+        Each stage's cost is a quadratic form in ``y_k = [x_k; u_k]`` (8) with ``x_k`` made of
+        known parts (the roll, linear in ``x0``) and variables. For the variable positions
+        ``V`` and the known ones ``K`` (``y_K = L x0``)::
+
+            P[var_V, var_V] += 2 W[V, V],  Qlin[var_V] += 2 W[V, K] L,  q0[var_V] += w[V]
+        """
+        N = self.N
         Qd, Sd, R = stage_cost(model, self.cost)
         Pd = terminal_cost(model, self.cost)
         T = model.T_dev
-        Qx = T.T @ Qd @ T
-        Sx = (T.T @ Sd)[:, 0]
-        Px = T.T @ Pd @ T
-        self._Qx, self._Sx, self._R, self._Px = Qx, Sx, R, Px
-        self._Qd, self._Sd, self._Pd = Qd, Sd, Pd
-        e = _Entries()
-        for k in range(1, N + 1):
-            W = Qx if k < N else Px
-            for i in range(nx):
-                for j in range(i, nx):
-                    e.add(self.ix(k, i), self.ix(k, j), 2.0 * W[i, j])
-        for k in range(N):
-            if k >= 1:
-                for i in range(nx):
-                    e.add(self.ix(k, i), self.iu(k), 2.0 * Sx[i])
-            e.add(self.iu(k), self.iu(k), 2.0 * R)
-        rho2 = self.cost.slack_quadratic_weight
-        for k in range(N):
-            e.add(self.isg0 + k, self.isg0 + k, 2.0 * rho2)
-        for k in range(N):
-            e.add(self.ise0 + k, self.ise0 + k, 2.0 * rho2)
-        return e
-
-    def _a_entries(self, model: PredictionModel) -> _Entries:
-        N, nx = self.N, self.nx
-        A, B = model.A, model.B[:, 0]
-        kap = self.limits.envelope_gain_1_s
-        c_gap = model.C_gap
-        c_env = -model.C_vrel - kap * model.C_gap
-        e = _Entries()
-        for k in range(N):  # x_{k+1} - A x_k - B u_k = (A x0 if k == 0)
-            row = self.r_dyn + k * nx
-            for i in range(nx):
-                e.add(row + i, self.ix(k + 1, i), 1.0)
-                if k >= 1:
-                    for j in range(nx):
-                        if A_MASK[i, j]:
-                            e.add(row + i, self.ix(k, j), -A[i, j])
-                if B_MASK[i, 0]:
-                    e.add(row + i, self.iu(k), -B[i])
-        for k in range(N):
-            e.add(self.r_speed + k, self.ix(k + 1, REF), 1.0)
-        for k in range(N):
-            e.add(self.r_acc + k, self.iu(k), 1.0)
-        for k in range(N):
-            e.add(self.r_jerk + k, self.iu(k), 1.0)
-            if k >= 1:
-                e.add(self.r_jerk + k, self.iu(k - 1), -1.0)
-        for k in range(N):
-            for i in (HEEL, HEIGHT):
-                e.add(self.r_gap + k, self.ix(k + 1, i), c_gap[i])
-            e.add(self.r_gap + k, self.isg0 + k, 1.0)
-        for k in range(N):
-            for i in (HEEL, RATE, HEIGHT, SPEED):
-                e.add(self.r_env + k, self.ix(k + 1, i), c_env[i])
-            e.add(self.r_env + k, self.ise0 + k, -1.0)
-        for k in range(N):
-            e.add(self.r_slack + k, self.isg0 + k, 1.0)
-        for k in range(N):
-            e.add(self.r_slack + N + k, self.ise0 + k, 1.0)
-        return e
-
-    def _vectors(self, model: PredictionModel) -> None:
-        """Static parts and ``x0``-gains of ``q, l, u``: ``q = q0 + Qlin x0`` and so on."""
-        N, nx, lim = self.N, self.nx, self.limits
-        g_ref = self.cost.gap_target_m
         t = np.zeros(6)
-        t[0] = g_ref
-        T = model.T_dev
+        t[0] = self.cost.gap_target_m
+        # stage weights in y = [x (7); u]
+        W = np.zeros((NX + 1, NX + 1))
+        W[:NX, :NX] = T.T @ Qd @ T
+        W[:NX, NX] = (T.T @ Sd)[:, 0]
+        W[NX, :NX] = W[:NX, NX]
+        W[NX, NX] = R
+        w = np.zeros(NX + 1)
+        w[:NX] = -2.0 * (T.T @ (Qd @ t))
+        w[NX] = -2.0 * float(t @ Sd[:, 0])
+        Wf = T.T @ Pd @ T
+        wf = -2.0 * (T.T @ (Pd @ t))
+        self._Qd, self._Sd, self._R, self._Pd = Qd, Sd, R, Pd
+        rows: list[int] = []
+        cols: list[int] = []
+        vals: list[float] = []
         q0 = np.zeros(self.n)
-        lin_stage = -2.0 * (T.T @ (self._Qd @ t))
-        lin_term = -2.0 * (T.T @ (self._Pd @ t))
-        for k in range(1, N + 1):
-            q0[self.ix(k, 0) : self.ix(k, 0) + nx] = lin_stage if k < N else lin_term
-        q0[self.iu0 : self.iu0 + N] = -2.0 * float(t @ self._Sd[:, 0])
-        q0[self.isg0 :] = self.cost.slack_linear_weight
-        Qlin = np.zeros((self.n, nx))
-        Qlin[self.iu(0), :] = 2.0 * self._Sx
+        Qlin = np.zeros((self.n, NX))
+        for k in range(N + 1):
+            terminal = k == N
+            Wk, wk = (Wf, wf) if terminal else (W, w)
+            if k == 0:
+                var_pos = [NX]
+                var_idx = [self.iu(0)]
+                known_pos = list(range(NX))
+                L = np.eye(NX)
+            else:
+                var_pos = [HEIGHT, SPEED, REF, DREF]
+                var_idx = [self.ix(k, i) for i in HOIST] + [self.iu(k - 1)]
+                if not terminal:
+                    var_pos.append(NX)
+                    var_idx.append(self.iu(k))
+                known_pos = list(_ROLL)
+                L = np.zeros((3, NX))
+                L[:, 0:3] = Rk[k]
+            Wvv = Wk[np.ix_(var_pos, var_pos)]
+            Wvk = Wk[np.ix_(var_pos, known_pos)]
+            for a, ia in enumerate(var_idx):
+                for b, ib in enumerate(var_idx):
+                    if ia <= ib:  # upper triangle of the Hessian 2*W (each pair once)
+                        rows.append(ia)
+                        cols.append(ib)
+                        vals.append(2.0 * Wvv[a, b])
+            Qlin[var_idx, :] += 2.0 * (Wvk @ L)
+            q0[var_idx] += wk[var_pos]
+        rho1 = self.cost.slack_linear_weight
+        rho2 = self.cost.slack_quadratic_weight
+        for i in (self.isg, self.ise):
+            rows.append(i)
+            cols.append(i)
+            vals.append(2.0 * rho2)
+            q0[i] = rho1
+        return rows, cols, vals, q0, Qlin
+
+    def _constraint_terms(
+        self, model: PredictionModel, Rk: NDArray[np.float64]
+    ) -> tuple[list[int], list[int], list[float], NDArray, NDArray, NDArray]:
+        """A triplets and ``l0, u0, Lx`` (``l = l0 + Lx x0``, ``u = u0 + Lx x0``)."""
+        N, lim = self.N, self.limits
+        hoist = list(HOIST)
+        Ah = np.asarray(model.A)[np.ix_(hoist, hoist)]
+        Bh = np.asarray(model.B)[hoist, 0]
+        Ah_mask = A_MASK[np.ix_(hoist, hoist)]
+        Bh_mask = B_MASK[hoist, 0]
+        c = model.deck_slope_m_rad
+        kap = lim.envelope_gain_1_s
+        rows: list[int] = []
+        cols: list[int] = []
+        vals: list[float] = []
+
+        def add(r: int, col: int, v: float) -> None:
+            rows.append(r)
+            cols.append(col)
+            vals.append(float(v))
+
         l0 = np.zeros(self.m)
         u0 = np.zeros(self.m)
-        Lx = np.zeros((self.m, nx))
-        Lx[self.r_dyn : self.r_dyn + nx, :] = model.A
+        Lx = np.zeros((self.m, NX))
+        for k in range(N):  # s_{k+1} - Ah s_k - Bh u_k = (Ah s_0 if k == 0)
+            row = self.r_dyn + k * NS
+            for a in range(NS):
+                add(row + a, self.ix(k + 1, HOIST[a]), 1.0)
+                if k >= 1:
+                    for b in range(NS):
+                        if Ah_mask[a, b]:
+                            add(row + a, self.ix(k, HOIST[b]), -Ah[a, b])
+                if Bh_mask[a]:
+                    add(row + a, self.iu(k), -Bh[a])
+            if k == 0:
+                Lx[row : row + NS, hoist] = Ah
+        for k in range(N):
+            add(self.r_speed + k, self.ix(k + 1, REF), 1.0)
+        for k in range(N):
+            add(self.r_acc + k, self.iu(k), 1.0)
+        for k in range(N):
+            add(self.r_jerk + k, self.iu(k), 1.0)
+            if k >= 1:
+                add(self.r_jerk + k, self.iu(k - 1), -1.0)
+        # deck at x_{k+1}: c*dphi_{k+1} = c*Rk[k+1][0] @ x0[0:3]; its speed c*Rk[k+1][1] @ ...
+        for k in range(N):
+            row = self.r_gap + k
+            add(row, self.ix(k + 1, HEIGHT), 1.0)
+            add(row, self.isg, 1.0)
+            Lx[row, 0:3] = c * Rk[k + 1][0]
+        for k in range(N):
+            row = self.r_env + k
+            add(row, self.ix(k + 1, HEIGHT), -kap)
+            add(row, self.ix(k + 1, SPEED), -1.0)
+            add(row, self.ise, -1.0)
+            Lx[row, 0:3] = -c * Rk[k + 1][1] - kap * c * Rk[k + 1][0]
+        add(self.r_slack, self.isg, 1.0)
+        add(self.r_slack + 1, self.ise, 1.0)
+
         sl = slice(self.r_speed, self.r_speed + N)
         l0[sl], u0[sl] = _inf(lim.speed_min_m_s), _inf(lim.speed_max_m_s)
         sl = slice(self.r_acc, self.r_acc + N)
@@ -474,34 +539,88 @@ class LandingQP:
         l0[sl], u0[sl] = -INF, _inf(lim.envelope_speed_m_s)
         sl = slice(self.r_slack, self.m)
         l0[sl], u0[sl] = 0.0, INF
+        self._Ah, self._Bh = Ah, Bh
+        return rows, cols, vals, l0, u0, Lx
+
+    def _outputs(self, model: PredictionModel, Rk: NDArray[np.float64]) -> None:
+        """Gap and relative velocity at k = 0..N as ``Yx x0 + Yu du`` (plan diagnostics)."""
+        N = self.N
+        c = model.deck_slope_m_rad
+        Yx = np.zeros((2 * (N + 1), NX))
+        Yu = np.zeros((2 * (N + 1), N))
+        Phi, Gam = self._Phi_h, self._Gam_h  # hoist: (N, 3, 3) on s0, (N, 3, N) on u
+        for k in range(N + 1):
+            if k == 0:
+                Yx[k, HEIGHT], Yx[k, HEEL] = 1.0, -c
+                Yx[N + 1 + k, SPEED], Yx[N + 1 + k, RATE] = 1.0, -c
+                continue
+            Yx[k, list(HOIST)] = Phi[k - 1][0]
+            Yx[k, 0:3] -= c * Rk[k][0]
+            Yu[k] = Gam[k - 1][0]
+            Yx[N + 1 + k, list(HOIST)] = Phi[k - 1][1]
+            Yx[N + 1 + k, 0:3] -= c * Rk[k][1]
+            Yu[N + 1 + k] = Gam[k - 1][1]
+        self.Yx, self.Yu = Yx, Yu
+
+    def _build(self, model: PredictionModel) -> None:
+        self.model = model
+        Rk = self._roll_powers(model)
+        pr, pc, pv, q0, Qlin = self._cost_terms(model, Rk)
+        ar, ac, av, l0, u0, Lx = self._constraint_terms(model, Rk)
+        P, p_r, p_c = _combine(pr, pc, pv, (self.n, self.n))
+        A, a_r, a_c = _combine(ar, ac, av, (self.m, self.n))
+        pattern = (p_r, p_c, a_r, a_c)
+        if self._pattern is not None and not all(
+            np.array_equal(x, y) for x, y in zip(pattern, self._pattern, strict=True)
+        ):  # pragma: no cover - guarded by construction (masks, not values)
+            raise SolverError("internal: re-linearisation changed the QP's sparsity pattern")
+        self._pattern = pattern
+        self.P, self.A = P, A
         self.q0, self.Qlin, self.l0, self.u0, self.Lx = q0, Qlin, l0, u0, Lx
+        self._Rk = Rk
+        self._condense(model)
+        self._outputs(model, Rk)
+        for arr in (self.q0, self.Qlin, self.l0, self.u0, self.Lx, self.H, self.F, self.f0):
+            arr.setflags(write=False)
+        for arr in (self.Ag, self.Gg, self.lg0, self.ug0, self.lb0, self.ub0, self.Yx, self.Yu):
+            arr.setflags(write=False)
+
+    def set_model(self, model: PredictionModel) -> None:
+        """Re-linearisation: new values (vectors' gains; matrices only if dt/lag changed).
+
+        Raises
+        ------
+        SolverError
+            If the new model would change the pattern (it cannot, by construction; checked).
+        """
+        self._build(model)
 
     def _condense(self, model: PredictionModel) -> None:
-        N, nx, n, nc = self.N, self.nx, self.n, self.nc
-        A, B = model.A, model.B
-        Phi = np.zeros((N * nx, nx))
-        Gam = np.zeros((N * nx, N))
-        Ak = np.eye(nx)
-        for k in range(N):  # rows of x_{k+1}
-            Ak = A @ Ak
-            Phi[k * nx : (k + 1) * nx] = Ak
-            if k == 0:
-                Gam[0:nx, 0] = B[:, 0]
-            else:
-                Gam[k * nx : (k + 1) * nx, :k] = A @ Gam[(k - 1) * nx : k * nx, :k]
-                Gam[k * nx : (k + 1) * nx, k] = B[:, 0]
+        N, n, nc = self.N, self.n, self.nc
+        Ah, Bh = self._Ah, self._Bh
+        # hoist states s_{k+1} = Phi_k s0 + Gam_k u
+        Phi_h = np.zeros((N, NS, NS))
+        Gam_h = np.zeros((N, NS, N))
+        Ak = np.eye(NS)
+        for k in range(N):
+            Ak = Ah @ Ak
+            Phi_h[k] = Ak
+            if k > 0:
+                Gam_h[k, :, :k] = Ah @ Gam_h[k - 1, :, :k]
+            Gam_h[k, :, k] = Bh
+        self._Phi_h, self._Gam_h = Phi_h, Gam_h
         E = np.zeros((n, nc))
-        E[: N * nx, :N] = Gam
-        E[N * nx :, :] = np.eye(nc)
-        M0 = np.zeros((n, nx))
-        M0[: N * nx] = Phi
+        M0 = np.zeros((n, NX))
+        for k in range(N):
+            E[k * NS : (k + 1) * NS, :N] = Gam_h[k]
+            M0[k * NS : (k + 1) * NS, list(HOIST)] = Phi_h[k]
+        E[self.iu0 :, :] = np.eye(nc)
         Pfull = (self.P + sp.triu(self.P, 1).T).tocsc()
-        PE = Pfull @ E
-        H = E.T @ PE
-        self.H = 0.5 * (H + H.T)
-        self.F = E.T @ (Pfull @ M0 + self.Qlin)
+        H = E.T @ (Pfull @ E)
+        self.H = np.ascontiguousarray(0.5 * (H + H.T))
+        self.F = np.ascontiguousarray(E.T @ (Pfull @ M0 + self.Qlin))
         self.f0 = E.T @ self.q0
-        self._E, self._M0, self._Phi, self._Gam = E, M0, Phi, Gam
+        self._E, self._M0 = E, M0
         # general rows: speed, jerk k >= 1, gap, envelope (the unit rows become simple bounds)
         rows = np.concatenate(
             [
@@ -512,55 +631,14 @@ class LandingQP:
             ]
         )
         AI = self.A[rows, :]
-        self.Ag = np.asarray(AI @ E)
+        self.Ag = np.ascontiguousarray(AI @ E)
         self.Gg = self.Lx[rows] - np.asarray(AI @ M0)
         self.lg0 = self.l0[rows].copy()
         self.ug0 = self.u0[rows].copy()
-        # simple bounds on w = [u, sg, se]
         acc = slice(self.r_acc, self.r_acc + N)
-        self.lb0 = np.concatenate([self.l0[acc], np.zeros(2 * N)])
-        self.ub0 = np.concatenate([self.u0[acc], np.full(2 * N, INF)])
+        self.lb0 = np.concatenate([self.l0[acc], np.zeros(2)])
+        self.ub0 = np.concatenate([self.u0[acc], np.full(2, INF)])
         self.condensed_rows = rows
-
-    def _build(self, model: PredictionModel) -> None:
-        self.model = model
-        pe = self._p_entries(model)
-        ae = self._a_entries(model)
-        pr, pc, pv = pe.arrays()
-        ar, ac, av = ae.arrays()
-        self._p_pattern = _Pattern(pr, pc, (self.n, self.n))
-        self._a_pattern = _Pattern(ar, ac, (self.m, self.n))
-        self._p_rows, self._p_cols = pr, pc
-        self._a_rows, self._a_cols = ar, ac
-        self.P = self._p_pattern.csc(pv)
-        self.A = self._a_pattern.csc(av)
-        self._vectors(model)
-        self._condense(model)
-
-    def set_model(self, model: PredictionModel) -> None:
-        """Re-linearisation: new matrix *values*, the same sparsity pattern.
-
-        Raises
-        ------
-        SolverError
-            If the new model would change the pattern (it cannot, by construction; checked).
-        """
-        pe = self._p_entries(model)
-        ae = self._a_entries(model)
-        pr, pc, pv = pe.arrays()
-        ar, ac, av = ae.arrays()
-        if not (
-            np.array_equal(pr, self._p_rows)
-            and np.array_equal(pc, self._p_cols)
-            and np.array_equal(ar, self._a_rows)
-            and np.array_equal(ac, self._a_cols)
-        ):  # pragma: no cover - guarded by construction
-            raise SolverError("internal: re-linearisation changed the QP's sparsity pattern")
-        self.model = model
-        self.P = self._p_pattern.csc(pv)
-        self.A = self._a_pattern.csc(av)
-        self._vectors(model)
-        self._condense(model)
 
     @property
     def Px(self) -> NDArray[np.float64]:  # noqa: N802 - OSQP's name
@@ -572,7 +650,31 @@ class LandingQP:
         """CSC data of ``A`` (for ``OSQP.update(Ax=...)``)."""
         return np.ascontiguousarray(self.A.data)
 
-    # ------------------------------------------------------------------ per step
+    # ------------------------------------------------------------------ stacked per-step maps
+    def sparse_gain(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(G, g0)`` with ``[q; l; u] = G x0 + g0`` (shapes (n + 2m, 7), (n + 2m,))."""
+        G = np.vstack([self.Qlin, self.Lx, self.Lx])
+        g0 = np.concatenate([self.q0, self.l0, self.u0])
+        return np.ascontiguousarray(G), g0
+
+    def condensed_gain(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(G, g0)`` with ``[f; bu; bl; du_prev + ddu; du_prev - ddu] = G x0 + g0``.
+
+        ``bu = [ub; ug]`` and ``bl = [lb; lg]`` are DAQP's bounds (simple bounds first); the
+        last two entries narrow the first input's simple bounds to the jerk window.
+        """
+        nc, ng = self.nc, self.Ag.shape[0]
+        Z = np.zeros((nc, NX))
+        e = np.zeros((2, NX))
+        e[:, DREF] = 1.0
+        G = np.vstack([self.F, Z, self.Gg, Z, self.Gg, e])
+        ddu = _inf(self.limits.ddu_max_m_s)
+        g0 = np.concatenate([self.f0, self.ub0, self.ug0, self.lb0, self.lg0, [ddu, -ddu]])
+        if g0.shape[0] != nc + 2 * (nc + ng) + 2:  # pragma: no cover - internal invariant
+            raise SolverError("internal: condensed vector layout")
+        return np.ascontiguousarray(G), g0
+
+    # ------------------------------------------------------------------ per step (reference)
     def sparse_vectors(
         self,
         x0: NDArray[np.float64],
@@ -586,8 +688,6 @@ class LandingQP:
         np.matmul(self.Lx, x0, out=lo)
         np.add(self.u0, lo, out=hi)
         lo += self.l0
-        np.clip(lo, -INF, INF, out=lo)
-        np.clip(hi, -INF, INF, out=hi)
 
     def condensed_vectors(
         self,
@@ -609,12 +709,18 @@ class LandingQP:
         np.matmul(self.Gg, x0, out=lg)
         np.add(self.ug0, lg, out=ug)
         lg += self.lg0
-        np.clip(lg, -INF, INF, out=lg)
-        np.clip(ug, -INF, INF, out=ug)
 
     def states_from_inputs(self, x0: NDArray[np.float64], du: NDArray[np.float64]) -> NDArray:
         """Predicted states ``x_1..x_N`` (shape (N, 7)) for the inputs ``du`` (not hot path)."""
-        return (self._Phi @ x0 + self._Gam @ du).reshape(self.N, self.nx)
+        N = self.N
+        X = np.zeros((N, NX))
+        X[:, 0:3] = np.einsum("kij,j->ki", self._Rk[1:], x0[0:3])
+        s = np.einsum("kij,j->ki", self._Phi_h, x0[list(HOIST)]) + np.einsum(
+            "kij,j->ki", self._Gam_h, du
+        )
+        X[:, list(HOIST)] = s
+        X[:, DREF] = du  # x_k's previous change is u_{k-1}
+        return X
 
     def sparse_point(self, x0: NDArray[np.float64], w: NDArray[np.float64]) -> NDArray:
         """The sparse variable vector ``z`` for condensed variables ``w`` (not hot path)."""
@@ -632,17 +738,17 @@ def _inf(v: float) -> float:
     return max(-INF, min(INF, float(v)))
 
 
-@dataclass(frozen=True)
-class QPResult:
-    """One solve of the landing QP.
+class QPResult(NamedTuple):
+    """One solve of the landing QP (an immutable tuple: cheap to build on the hot path).
 
     Attributes
     ----------
     status : QPStatus
     du_m_s : ndarray, shape (N,)
-        The planned changes of the speed reference (a copy).
+        The planned changes of the speed reference (an array no solver writes again; zeros
+        when not solved).
     gap_slack_m, envelope_slack_m_s : float
-        Largest slack used on the gap and on the envelope over the horizon.
+        Slack used on the gap and on the envelope (the largest violation over the horizon).
     iterations : int
     solve_time_s : float
         Wall time of the solver call alone.
@@ -672,13 +778,18 @@ class QPBackend(Protocol):
 
 
 class OSQPBackend:
-    """OSQP on the sparse form: set up once; per step ``update(q, l, u)`` and a shifted warm start.
+    """OSQP on the sparse form: set up once; per step ``q, l, u`` and a shifted warm start.
+
+    The hot path calls the OSQP extension object directly (``update_data_vec``, ``warm_start``,
+    ``solve``): the Python wrapper's ``update`` allocates clipped copies and its ``solve``
+    builds a namespace of every info field each call (~20 us together at N = 50). Both are
+    used when the extension object is not reachable (another osqp version).
 
     Parameters
     ----------
     qp : LandingQP
     cfg : MPCConfig
-        Its ``solver`` section is used.
+        Its ``solver`` section and ``deadline_s`` (OSQP's ``time_limit``) are used.
     """
 
     def __init__(self, qp: LandingQP, cfg: MPCConfig) -> None:
@@ -687,57 +798,67 @@ class OSQPBackend:
         self._osqp = osqp
         self.qp = qp
         s = cfg.solver
-        self._settings = dict(
+        self._settings: dict[str, Any] = dict(
             verbose=False,
             eps_abs=s.osqp_eps_abs,
             eps_rel=s.osqp_eps_rel,
             max_iter=s.osqp_max_iter,
             polishing=s.osqp_polishing,
             rho=s.osqp_rho,
+            adaptive_rho=True,
             adaptive_rho_interval=s.osqp_adaptive_rho_interval,
+            check_termination=s.osqp_check_termination,
+            check_dualgap=False,
             warm_starting=True,
-            check_termination=5,
+            scaling=s.osqp_scaling_iterations,
             polish_refine_iter=3,
+            time_limit=cfg.solve_deadline_s,
         )
-        self._solved = osqp.SolverStatus.OSQP_SOLVED
-        self._inaccurate = {
-            osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
-            osqp.SolverStatus.OSQP_MAX_ITER_REACHED,
-            osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED,
+        self._shift_dual = s.osqp_shift_dual
+        self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
+        self._inaccurate = int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
+        self._timeout = {
+            int(osqp.SolverStatus.OSQP_MAX_ITER_REACHED),
+            int(osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED),
         }
-        n, m, N, nx = qp.n, qp.m, qp.N, qp.nx
-        self._q = np.zeros(n)
-        self._l = np.zeros(m)
-        self._u = np.zeros(m)
+        n, m, N = qp.n, qp.m, qp.N
+        G, g0 = qp.sparse_gain()
+        self._GT, self._g0 = np.ascontiguousarray(G.T), g0  # x0 @ G' is the faster gemv
+        self._v = np.zeros(n + 2 * m)
+        self._q = self._v[:n]
+        self._l = self._v[n : n + m]
+        self._u = self._v[n + m :]
         self._z = np.zeros(n)
         self._y = np.zeros(m)
         self._zs = np.zeros(n)
         self._ys = np.zeros(m)
-        # shift maps: z_k <- z_{k+1} within each block, the last one repeated
+        self._du = self._z[qp.iu0 : qp.iu0 + N]
+        # shift maps: each block's stage k <- k+1, the last one repeated (states: propagated)
         zs = np.arange(n)
-        for blk0, width in ((0, nx), (qp.iu0, 1), (qp.isg0, 1), (qp.ise0, 1)):
+        for blk0, width in ((0, NS), (qp.iu0, 1)):
             for k in range(N - 1):
                 zs[blk0 + k * width : blk0 + (k + 1) * width] = np.arange(
                     blk0 + (k + 1) * width, blk0 + (k + 2) * width
                 )
-        zs[qp.iu0 + N - 1] = -1  # last input: zero
         self._zshift = zs
         ys = np.arange(m)
         for blk0, width in (
-            (qp.r_dyn, nx),
+            (qp.r_dyn, NS),
             (qp.r_speed, 1),
             (qp.r_acc, 1),
             (qp.r_jerk, 1),
             (qp.r_gap, 1),
             (qp.r_env, 1),
-            (qp.r_slack, 1),
-            (qp.r_slack + N, 1),
         ):
             for k in range(N - 1):
                 ys[blk0 + k * width : blk0 + (k + 1) * width] = np.arange(
                     blk0 + (k + 1) * width, blk0 + (k + 2) * width
                 )
         self._yshift = ys
+        self._last = slice(qp.ix(N, HEIGHT), qp.ix(N, HEIGHT) + NS)
+        self._prev_last = slice(qp.ix(N - 1, HEIGHT), qp.ix(N - 1, HEIGHT) + NS)
+        self._AhT = np.ascontiguousarray(qp._Ah.T)
+        self._sN = np.zeros(NS)
         self._has_solution = False
         self._setup()
 
@@ -746,12 +867,20 @@ class OSQPBackend:
         self._solver = self._osqp.OSQP()
         self._solver.setup(
             P=qp.P.copy(),
-            q=qp.q0.copy(),
+            q=np.array(qp.q0),
             A=qp.A.copy(),
-            l=qp.l0.copy(),
-            u=qp.u0.copy(),
+            l=np.array(qp.l0),
+            u=np.array(qp.u0),
             **self._settings,
         )
+        self._pushed = (self.qp.Px, self.qp.Ax)
+        self._M0T = np.ascontiguousarray(self.qp._M0.T)
+        self._cold = True
+        self._ext = getattr(self._solver, "_solver", None)
+        if self._ext is not None and not all(
+            hasattr(self._ext, a) for a in ("update_data_vec", "warm_start", "solve", "info")
+        ):  # pragma: no cover - another osqp version
+            self._ext = None
         self._has_solution = False
 
     def reset(self) -> None:
@@ -759,53 +888,100 @@ class OSQPBackend:
         self._setup()
 
     def update_matrices(self) -> None:
-        """Push new matrix values (same pattern) after `LandingQP.set_model`."""
-        self._solver.update(Px=self.qp.Px, Ax=self.qp.Ax)
+        """Push the new vector maps (and matrix values, if changed) after `LandingQP.set_model`."""
+        qp = self.qp
+        G, self._g0 = qp.sparse_gain()
+        self._GT = np.ascontiguousarray(G.T)
+        self._AhT = np.ascontiguousarray(qp._Ah.T)
+        Px, Ax = qp.Px, qp.Ax
+        if np.array_equal(Px, self._pushed[0]) and np.array_equal(Ax, self._pushed[1]):
+            return  # a new operating point changes only the vector maps: no refactorisation
+        self._solver.update(Px=Px, Ax=Ax)
+        self._pushed = (Px, Ax)
 
     def _shift(self) -> None:
-        qp = self.qp
-        np.take(self._z, np.maximum(self._zshift, 0), out=self._zs)
-        self._zs[qp.iu0 + qp.N - 1] = 0.0
-        xN = self._z[qp.ix(qp.N, 0) : qp.ix(qp.N, 0) + qp.nx]
-        self._zs[qp.ix(qp.N, 0) : qp.ix(qp.N, 0) + qp.nx] = qp.model.A @ xN
-        np.take(self._y, self._yshift, out=self._ys)
+        """The warm start: the previous primal solution shifted by one step (the last state
+        propagated with a zero last input) and the previous dual solution, shifted too when
+        ``solver.osqp_shift_dual`` (measured on the paper scenario at N = 50: the unshifted
+        dual with the shifted primal needs the fewest iterations, see controller/README.md)."""
+        z, zs = self._z, self._zs
+        np.take(z, self._zshift, out=zs)
+        zs[self.qp.iu0 + self.qp.N - 1] = 0.0
+        np.dot(z[self._last], self._AhT, out=self._sN)  # s_N propagated with u = 0
+        zs[self._last] = self._sN
+        if self._shift_dual:
+            np.take(self._y, self._yshift, out=self._ys)
+        else:
+            np.copyto(self._ys, self._y)
 
     def solve(self, x0: NDArray[np.float64]) -> QPResult:
         """Solve for the initial state ``x0`` (shape (7,))."""
         qp = self.qp
-        qp.sparse_vectors(x0, self._q, self._l, self._u)
-        self._solver.update(q=self._q, l=self._l, u=self._u)
-        if self._has_solution:
-            self._shift()
-            self._solver.warm_start(x=self._zs, y=self._ys)
+        np.dot(x0, self._GT, out=self._v)
+        self._v += self._g0
+        ext = self._ext
         t0 = time.perf_counter()
-        res = self._solver.solve(raise_error=False)
+        if ext is not None:
+            ext.update_data_vec(q=self._q, l=self._l, u=self._u)
+            if self._has_solution:
+                self._shift()
+                ext.warm_start(self._zs, self._ys)
+            elif self._cold:  # first solve, or after a failure: the free trajectory
+                # (zero inputs, states propagated from x0: the dynamics rows hold exactly)
+                np.dot(x0, self._M0T, out=self._zs)
+                self._ys[:] = 0.0
+                ext.warm_start(self._zs, self._ys)
+                self._cold = False
+            ext.solve()
+            info = ext.info
+            st = int(info.status_val)
+            it = int(info.iter)
+        else:  # pragma: no cover - another osqp version
+            self._solver.update(q=self._q, l=self._l, u=self._u)
+            if self._has_solution:
+                self._shift()
+                self._solver.warm_start(x=self._zs, y=self._ys)
+            res = self._solver.solve(raise_error=False)
+            st, it = int(res.info.status_val), int(res.info.iter)
         t1 = time.perf_counter()
-        st = res.info.status_val
         if st == self._solved:
             status = QPStatus.SOLVED
-        elif st in self._inaccurate:
+        elif st == self._inaccurate:
             status = QPStatus.INACCURATE
+        elif st in self._timeout:
+            status = QPStatus.TIMEOUT
         else:
             status = QPStatus.FAILED
-        x = res.x
-        if status is QPStatus.FAILED or x is None or not np.all(np.isfinite(x)):
+        if status is QPStatus.SOLVED or status is QPStatus.INACCURATE:
+            sol = ext.solution if ext is not None else res
+            x = sol.x
+            # the values used at once are checked here; every later use of the plan goes
+            # through the controller's guard, which replaces a non-finite change
+            chk = float(x[qp.iu0]) + float(x[qp.isg]) + float(x[qp.ise]) if x is not None else _NAN
+            if chk != chk or abs(chk) == math.inf:
+                status = QPStatus.FAILED
+            else:
+                self._z = x  # a fresh array from the solver
+                self._y = sol.y
+                self._du = x[qp.iu0 : qp.iu0 + qp.N]
+        if status is QPStatus.FAILED or status is QPStatus.TIMEOUT:
             self._has_solution = False
-            return QPResult(
-                QPStatus.FAILED, np.zeros(qp.N), 0.0, 0.0, int(res.info.iter), t1 - t0, int(st)
-            )
-        np.copyto(self._z, x)
-        np.copyto(self._y, res.y)
+            # after a failure restart from zero; after a time or iteration limit continue from
+            # OSQP's own iterate (the next QP is close: it converges over the next solves)
+            self._cold = status is QPStatus.FAILED
+            return QPResult(status, np.zeros(qp.N), 0.0, 0.0, it, t1 - t0, st)
         self._has_solution = True
         z = self._z
+        sg = float(z[qp.isg])
+        se = float(z[qp.ise])
         return QPResult(
             status,
-            z[qp.iu0 : qp.iu0 + qp.N].copy(),
-            float(max(0.0, z[qp.isg0 : qp.isg0 + qp.N].max())),
-            float(max(0.0, z[qp.ise0 : qp.ise0 + qp.N].max())),
-            int(res.info.iter),
+            self._du,  # a view of the solver's fresh solution array: nobody else writes it
+            sg if sg > 0.0 else 0.0,
+            se if se > 0.0 else 0.0,
+            it,
             t1 - t0,
-            int(st),
+            st,
         )
 
     @property
@@ -814,15 +990,25 @@ class OSQPBackend:
         return self._z
 
 
+#: DAQP exit flags (daqp's constants.h).
+_DAQP_OPTIMAL, _DAQP_SOFT_OPTIMAL = 1, 2
+_DAQP_ITERLIMIT, _DAQP_TIMELIMIT = -4, -7
+
+
 class DAQPBackend:
     """DAQP on the condensed form, hot-started from its workspace.
 
     The condensed ``H`` and constraint rows are formed at (re)linearisation; a step forms only
-    ``f`` and the bounds (matrix-vector products with ``x0``). DAQP's Python ``Model`` keeps its
-    workspace between solves: after ``update(f=, bupper=, blower=)`` the next ``solve`` starts
-    from the previous solve's working set (the active constraints), which is the hot start.
-    The working set cannot be shifted by one step through the Python API without passing
-    ``sense`` flags, which would restart the factorisation; the unshifted set is used.
+    ``f`` and the bounds (one matrix-vector product with ``x0`` into a buffer whose slices DAQP
+    reads). DAQP's Python ``Model`` keeps its workspace between solves: after
+    ``update(f=, bupper=, blower=)`` the next ``solve`` starts from the previous solve's working
+    set (the active constraints), which is the hot start. The working set cannot be shifted
+    by one step through the Python API without passing ``sense`` flags, which would restart
+    the factorisation; the unshifted set is used.
+
+    ``deadline_s`` is DAQP's ``time_limit`` and caps its iterations
+    (``solver.daqp_iteration_time_s`` per iteration, a deterministic bound); hitting either
+    gives `QPStatus.TIMEOUT` (a dual active-set iterate is not primal feasible: never used).
 
     Parameters
     ----------
@@ -835,76 +1021,96 @@ class DAQPBackend:
 
         self._daqp = daqp
         self.qp = qp
+        s = cfg.solver
+        cap = int(cfg.solve_deadline_s / s.daqp_iteration_time_s)
+        self.iteration_limit = max(10, min(s.daqp_iter_limit, cap))
         self._settings = {
-            "iter_limit": cfg.solver.daqp_iter_limit,
-            "primal_tol": cfg.solver.daqp_primal_tol,
+            "iter_limit": self.iteration_limit,
+            "primal_tol": s.daqp_primal_tol,
+            "time_limit": cfg.solve_deadline_s,
         }
-        nc, ng = qp.nc, qp.Ag.shape[0]
-        self._f = np.zeros(nc)
-        self._lb = np.zeros(nc)
-        self._ub = np.zeros(nc)
-        self._lg = np.zeros(ng)
-        self._ug = np.zeros(ng)
-        self._bl = np.zeros(nc + ng)
-        self._bu = np.zeros(nc + ng)
-        self._w = np.zeros(nc)
+        self._w = np.zeros(qp.nc)
+        self._load()
         self._setup()
 
-    def _setup(self) -> None:
+    def _load(self) -> None:
         qp = self.qp
+        nc, ng = qp.nc, qp.Ag.shape[0]
+        G, self._g0 = qp.condensed_gain()
+        self._GT = np.ascontiguousarray(G.T)  # x0 @ G' is the faster gemv
+        self._v = np.zeros(self._g0.shape[0])
+        self._f = self._v[:nc]
+        self._bu = self._v[nc : 2 * nc + ng]
+        self._bl = self._v[2 * nc + ng : 3 * nc + 2 * ng]
+        self._i_hi = 3 * nc + 2 * ng
+        self._i_ub0 = nc
+        self._i_lb0 = 2 * nc + ng
+        self._ub_first = float(qp.ub0[0])
+        self._lb_first = float(qp.lb0[0])
+        self._H = np.array(qp.H, order="C")  # DAQP wants writable buffers
+        self._A = np.array(qp.Ag, order="C")
+
+    def _fill(self, x0: NDArray[np.float64]) -> None:
+        v = self._v
+        np.dot(x0, self._GT, out=v)
+        v += self._g0
+        hi = v[self._i_hi]
+        lo = v[self._i_hi + 1]
+        v[self._i_ub0] = hi if hi < self._ub_first else self._ub_first
+        v[self._i_lb0] = lo if lo > self._lb_first else self._lb_first
+
+    def _setup(self) -> None:
         self._model = self._daqp.Model()
-        self._H = np.ascontiguousarray(qp.H)
-        self._A = np.ascontiguousarray(qp.Ag)
-        x0 = np.zeros(NX)
-        self._fill(x0)
+        self._fill(np.zeros(NX))
         sense = np.zeros(self._bu.shape[0], dtype=np.int32)
         flag, _ = self._model.setup(self._H, self._f, self._A, self._bu, self._bl, sense)
         if flag < 0:
             raise SolverError(f"DAQP setup failed with exit flag {flag}")
         self._model.settings = self._settings
 
-    def _fill(self, x0: NDArray[np.float64]) -> None:
-        qp, nc = self.qp, self.qp.nc
-        qp.condensed_vectors(x0, self._f, self._lb, self._ub, self._lg, self._ug)
-        self._bl[:nc] = self._lb
-        self._bl[nc:] = self._lg
-        self._bu[:nc] = self._ub
-        self._bu[nc:] = self._ug
-
     def reset(self) -> None:
         """A fresh workspace (no hot start; not for the hot path)."""
         self._setup()
 
     def update_matrices(self) -> None:
-        """Push the new condensed ``H`` and rows after `LandingQP.set_model` (same shapes)."""
-        self._H = np.ascontiguousarray(self.qp.H)
-        self._A = np.ascontiguousarray(self.qp.Ag)
+        """Push the new condensed ``H``, rows and vector maps after `LandingQP.set_model`."""
+        H_old, A_old = self._H, self._A
+        self._load()
+        if np.array_equal(H_old, self._H) and np.array_equal(A_old, self._A):
+            return  # only the vector maps changed (a new operating point)
         self._model.update(H=self._H, A=self._A)
 
     def solve(self, x0: NDArray[np.float64]) -> QPResult:
         """Solve for the initial state ``x0`` (shape (7,))."""
-        qp = self.qp
-        N = qp.N
+        N = self.qp.N
         self._fill(x0)
-        self._model.update(f=self._f, bupper=self._bu, blower=self._bl)
+        model = self._model
         t0 = time.perf_counter()
-        w, _fval, flag, info = self._model.solve()
+        model.update(f=self._f, bupper=self._bu, blower=self._bl)
+        w, _fval, flag, info = model.solve()
         t1 = time.perf_counter()
-        it = int(info.get("iterations", 0)) if isinstance(info, dict) else 0
-        if flag == 1 or flag == 2:
+        it = int(info["iterations"])
+        if flag == _DAQP_OPTIMAL or flag == _DAQP_SOFT_OPTIMAL:
             status = QPStatus.SOLVED
-        elif flag == -4:
-            status = QPStatus.INACCURATE
+        elif flag == _DAQP_ITERLIMIT or flag == _DAQP_TIMELIMIT:
+            status = QPStatus.TIMEOUT
         else:
             status = QPStatus.FAILED
-        if status is QPStatus.FAILED or w is None or not np.all(np.isfinite(w)):
-            return QPResult(QPStatus.FAILED, np.zeros(N), 0.0, 0.0, it, t1 - t0, int(flag))
-        np.copyto(self._w, w)
+        if status is QPStatus.SOLVED:
+            # the values used at once (later uses of the plan pass the controller's guard)
+            chk = float(w[0]) + float(w[N]) + float(w[N + 1])
+            if chk != chk or abs(chk) == math.inf:
+                status = QPStatus.FAILED
+        if status is not QPStatus.SOLVED:
+            return QPResult(status, np.zeros(N), 0.0, 0.0, it, t1 - t0, int(flag))
+        self._w = w  # a fresh array from DAQP
+        sg = float(w[N])
+        se = float(w[N + 1])
         return QPResult(
             status,
-            self._w[:N].copy(),
-            float(max(0.0, self._w[N : 2 * N].max())),
-            float(max(0.0, self._w[2 * N :].max())),
+            w[:N],  # a view of that fresh array: nobody else writes it
+            sg if sg > 0.0 else 0.0,
+            se if se > 0.0 else 0.0,
             it,
             t1 - t0,
             int(flag),

@@ -129,3 +129,51 @@ def test_rebase_keeps_the_absolute_heel_and_the_moment(lin) -> None:
     moment_before = 0.001 * lm.before.stiffness_n_m_rad
     assert kf.x[2] * lm.after.stiffness_n_m_rad == pytest.approx(moment_before)
     assert math.isfinite(kf.gap_m())
+
+
+def test_steady_state_path_equals_the_time_varying_filter(lin) -> None:
+    """At the steady state the precomputed gains give the time-varying filter's estimate."""
+    import copy
+
+    kf = _filter(lin)
+    kf.initialize(20.0, 0.0)
+    rng = np.random.default_rng(4)
+    p = kf.params
+    x = np.array([0.01, 0.0, 0.002, 20.0, 0.0])
+    k = 0
+    while not kf.steady:  # the covariance converges (minutes: the disturbance walk is slow)
+        x = kf.Ae @ x
+        gap = x[3] - kf.model.op.deck_height_m - kf.model.op.deck_slope_m_rad * x[0]
+        kf.filter_step(0.0, 0.0, 1, gap, x[3], x[4])
+        k += 1
+        assert k < 20000
+    P_steady = kf.P
+    for _ in range(20):
+        x = kf.Ae @ x
+        gap = x[3] - kf.model.op.deck_height_m - kf.model.op.deck_slope_m_rad * x[0]
+        meas = (
+            gap + p.gap_noise_m * rng.normal(),
+            x[3] + p.hoist_position_noise_m * rng.normal(),
+            x[4] + p.hoist_speed_noise_m_s * rng.normal(),
+        )
+        tv = copy.deepcopy(kf)
+        tv._steady = None  # the same state, forced onto the time-varying path
+        tv.predict(0.0)
+        order = (Sensor.POSITION, Sensor.SPEED, Sensor.GAP)
+        for s, v in zip(order, meas[1:] + meas[:1], strict=True):
+            assert tv.update(s, v) == 0
+        assert kf.filter_step(0.0, 0.0, 1, *meas) == 0
+        assert kf.steady
+        np.testing.assert_allclose(kf.x, tv.x, rtol=1e-11, atol=1e-14)
+        # and the time-varying covariance stays at the steady one
+        np.testing.assert_allclose(tv.P, P_steady, rtol=1e-8, atol=1e-16)
+    # a dropout leaves the steady path; the filter returns to it once converged again
+    kf.filter_step(0.0, 0.0, 1, math.nan, x[3], x[4])
+    assert not kf.steady
+    assert kf.P[0, 0] > P_steady[0, 0]
+    for _ in range(400):
+        x = kf.Ae @ x
+        gap = x[3] - kf.model.op.deck_height_m - kf.model.op.deck_slope_m_rad * x[0]
+        kf.filter_step(0.0, 0.0, 1, gap, x[3], x[4])
+    assert kf.steady
+    np.testing.assert_allclose(kf.P, P_steady)

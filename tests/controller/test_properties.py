@@ -1,4 +1,5 @@
-"""Property tests: for ANY measurement sequence step() never raises and the command stays safe."""
+"""Property tests: for ANY measurement sequence step() never raises and every command is finite
+and inside the speed, acceleration and jerk limits."""
 
 from __future__ import annotations
 
@@ -73,14 +74,20 @@ def _check(cmds: list[Command], cfg: MPCConfig) -> None:
     v_lo = -cfg.hoist.max_lowering_speed_m_s
     v_hi = cfg.hoist.max_hoisting_speed_m_s
     dv = cfg.hoist.max_acceleration_m_s2 * cfg.dt_s
+    ddv = cfg.hoist.max_jerk_m_s3 * cfg.dt_s**2
     prev = None
+    du_prev = None
     for c in cmds:
         assert isinstance(c, Command)
         r = c.hoist_speed_ref_m_s
         assert isinstance(r, float) and math.isfinite(r)
         assert v_lo <= r <= v_hi
         if prev is not None:
-            assert abs(r - prev) <= dv * (1 + 1e-12) + 1e-15
+            du = r - prev
+            assert abs(du) <= dv * (1 + 1e-12) + 1e-15
+            if du_prev is not None:  # jerk: the change of the change (from the third command)
+                assert abs(du - du_prev) <= ddv * (1 + 1e-9) + 1e-12
+            du_prev = du
         assert isinstance(c.status, Status) and isinstance(c.phase, Phase)
         assert math.isfinite(c.solve_time_s) and math.isfinite(c.step_time_s)
         assert math.isfinite(c.slack_m) and c.slack_m >= 0.0

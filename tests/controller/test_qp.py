@@ -43,13 +43,20 @@ TIGHT = SolverSettings(
 )
 
 
-def _model(slope: float = 8.8, period_s: float = 15.0, zeta: float = 0.05, heel: float = 0.0):
+def _model(
+    slope: float = 8.8,
+    period_s: float = 15.0,
+    zeta: float = 0.05,
+    heel: float = 0.0,
+    drive_lag_s: float = 0.15,
+):
     roll = oscillator_roll_model(period_s, zeta, 1.4e10, heel_rad=heel)
-    return build_prediction_model(OperatingPoint(roll, 10.0, slope, 8.8), 0.1, 0.15)
+    return build_prediction_model(OperatingPoint(roll, 10.0, slope, 8.8), 0.1, drive_lag_s)
 
 
 def _cfg(N: int = 30) -> MPCConfig:
-    return MPCConfig(horizon_steps=N, solver=TIGHT)
+    # tight tolerances and no time limit to speak of (deadline_s = dt_s): reference solves
+    return MPCConfig(horizon_steps=N, solver=TIGHT, deadline_s=0.1)
 
 
 def _unconstrained() -> QPLimits:
@@ -115,7 +122,7 @@ def _kkt_certificate(qp: LandingQP, x0: np.ndarray, lam: np.ndarray) -> tuple[np
     kinds = {}
     for name, start, count in (
         ("du", 0, qp.N),
-        ("slack", qp.N, 2 * qp.N),
+        ("slack", qp.N, 2),
         ("speed", nc, qp.N),
         ("jerk", nc + qp.N, qp.N - 1),
         ("gap", nc + 2 * qp.N - 1, qp.N),
@@ -141,7 +148,9 @@ def test_osqp_daqp_and_kkt_certificate_agree(height_m, speed_m_s, du_prev_m_s) -
     _w, _f, _flag, info = daqp_be._model.solve()  # same problem again: its multipliers
     w_kkt, kinds = _kkt_certificate(qp, x0, np.asarray(info["lam"]))
     # the certificate covers a genuinely constrained plan
-    assert kinds["du"] + kinds["jerk"] + kinds["speed"] + kinds["envelope"] >= 3, kinds
+    assert kinds["du"] + kinds["jerk"] + kinds["speed"] + kinds["envelope"] + kinds["gap"] >= 3, (
+        kinds
+    )
     for du in (r_o.du_m_s, r_d.du_m_s):
         np.testing.assert_allclose(du, w_kkt[: qp.N], atol=1e-5)
         # the speed-reference plan, the quantity sent to the drive
@@ -169,23 +178,40 @@ def test_both_backends_report_the_same_active_constraints() -> None:
 
 
 def test_relinearisation_keeps_the_sparsity_and_updates_values() -> None:
+    """A new operating point changes the vectors' x0-gains only; a new drive lag the values.
+
+    The roll is eliminated from the QP (its trajectory is a function of x0), so another
+    gantry's load or the container's weight on the ship leaves P and A unchanged; a model with
+    another drive lag changes their values, never their pattern. Either way the updated
+    workspaces solve like a fresh setup.
+    """
     cfg = _cfg(25)
     qp = LandingQP(_model(), QPCost.from_config(cfg), QPLimits.from_config(cfg), 25)
-    P0, A0 = qp.P.copy(), qp.A.copy()
+    P0, A0, Lx0, Qlin0 = qp.P.copy(), qp.A.copy(), qp.Lx.copy(), qp.Qlin.copy()
     osqp_be, daqp_be = OSQPBackend(qp, cfg), DAQPBackend(qp, cfg)
-    x0 = np.array([0.01, 0.0, 0.0, 2.0, -0.8, -0.8, 0.0])
+    x0 = np.array([0.01, 0.002, 0.0, 2.0, -0.8, -0.8, 0.0])
     osqp_be.solve(x0)
     daqp_be.solve(x0)
-    # very different operating points, including a zero deck slope (values that vanish)
-    for new in (_model(slope=0.0, period_s=11.0, heel=0.03), _model(slope=-5.0, zeta=0.2)):
+    # very different operating points, including a zero deck slope (values that vanish), and
+    # a different drive lag
+    for new, same_matrices in (
+        (_model(slope=0.0, period_s=11.0, heel=0.03), True),
+        (_model(slope=-5.0, zeta=0.2), True),
+        (_model(drive_lag_s=0.3), False),
+    ):
         qp.set_model(new)
         assert np.array_equal(qp.P.indices, P0.indices) and np.array_equal(qp.P.indptr, P0.indptr)
         assert np.array_equal(qp.A.indices, A0.indices) and np.array_equal(qp.A.indptr, A0.indptr)
-        assert not np.allclose(qp.A.data, A0.data)
+        if same_matrices:
+            np.testing.assert_array_equal(qp.A.data, A0.data)
+            assert not np.allclose(qp.Lx, Lx0) or not np.allclose(qp.Qlin, Qlin0)
+        else:
+            assert not np.allclose(qp.A.data, A0.data)
         osqp_be.update_matrices()
         daqp_be.update_matrices()
         fresh = LandingQP(new, QPCost.from_config(cfg), QPLimits.from_config(cfg), 25)
         ref = DAQPBackend(fresh, cfg).solve(x0)
+        assert ref.status is QPStatus.SOLVED
         np.testing.assert_allclose(osqp_be.solve(x0).du_m_s, ref.du_m_s, atol=1e-5)
         np.testing.assert_allclose(daqp_be.solve(x0).du_m_s, ref.du_m_s, atol=1e-8)
         assert sp.linalg.norm(fresh.P - qp.P) < 1e-12 * sp.linalg.norm(fresh.P)
@@ -224,7 +250,7 @@ def test_condensed_problem_is_the_sparse_problem() -> None:
 
 
 def test_config_limits_are_mapped() -> None:
-    cfg = dataclasses.replace(_cfg(), dt_s=0.05)
+    cfg = dataclasses.replace(_cfg(), dt_s=0.05, deadline_s=0.05)
     lim = QPLimits.from_config(cfg)
     margin = cfg.solver.constraint_margin_m_s
     assert lim.du_max_m_s == pytest.approx(cfg.hoist.max_acceleration_m_s2 * 0.05 - margin)

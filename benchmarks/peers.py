@@ -36,10 +36,12 @@ Solvers (`make_peer` names):
     (the previous solution). How it differs from our QP, exactly: (1) do-mpc applies its
     nonlinear constraints at stage ``k`` to ``(x_k, u_k)``; the gap and envelope rows of our QP
     act on ``x_{k+1}``, so they are written as functions of ``A x_k + B u_k`` (the same rows);
-    (2) do-mpc's soft constraints cost ``rho1*eps`` only: our ``rho2*eps^2`` term is missing,
-    which changes nothing while no slack is needed and lets slack be cheaper when it is;
-    (3) do-mpc also keeps ``x_0`` as a variable fixed by an equality, and a default input-change
-    penalty of zero (``set_rterm(du=0)``).
+    (2) do-mpc's soft constraints (one slack per family over the whole horizon,
+    ``nl_cons_single_slack``, as ours) cost ``rho1*eps`` only: our ``rho2*eps^2`` term is
+    missing, which changes nothing while no slack is needed and lets slack be cheaper when it is;
+    (3) do-mpc keeps the whole state (roll, disturbance and hoist) as variables, with ``x_0``
+    fixed by an equality (our QP eliminates the roll, which the hoist cannot move: the same
+    problem, fewer variables), and an input-change penalty of zero (``set_rterm(du=0)``).
 """
 
 from __future__ import annotations
@@ -391,6 +393,7 @@ class DoMpcPeer:
         mpc.settings.t_step = pm.dt_s
         mpc.settings.state_discretization = "discrete"
         mpc.settings.store_full_solution = False
+        mpc.settings.nl_cons_single_slack = True  # one slack per soft family, as ours
         mpc.settings.nlpsol_opts = {
             "ipopt.print_level": 0,
             "ipopt.sb": "yes",

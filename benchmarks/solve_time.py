@@ -624,7 +624,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--qp-scenario", default="paper")
     p.add_argument("--qp-horizons", type=_ints, default=None, help="same-QP N list (50,200)")
     p.add_argument("--slow-peer-horizons", type=_ints, default=[50])
-    p.add_argument("--record-backend", default="osqp", help="backend of the recorded run")
+    p.add_argument("--record-backend", default="daqp", help="backend of the recorded run")
     p.add_argument("--peers", type=_names, default=list(PEERS))
     p.add_argument("--peer-steps", type=int, default=None, help="states for the slow peers")
     p.add_argument(

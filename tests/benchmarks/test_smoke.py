@@ -81,7 +81,8 @@ def test_solve_time_peers_solve_the_same_qp(solve_time_payload: dict) -> None:
     assert sv["ours_daqp"]["du0_abs_diff_vs_daqp_m_s"]["max"] == 0.0
     assert sv["ours_daqp"]["ratio_median_vs_ours_daqp"] == pytest.approx(1.0)
     # every available peer solves the same QP: the first input agrees with DAQP's (m/s)
-    tol = {"osqp_default": 2e-2, "ours_osqp": 1e-3}
+    # (OSQP runs at eps 1e-4 without polishing: its first input is that accurate, not exact)
+    tol = {"osqp_default": 2e-2, "ours_osqp": 5e-3}
     for name, e in sv.items():
         if not e["available"]:
             assert "error" in e  # an unavailable peer says why

@@ -18,7 +18,7 @@ from controller.mpc import (
     LandingController,
     LandingModel,
     LandingMPC,
-    LandingSite,
+    LandingPoint,
     from_landing_task,
     landing_model_from_ship,
 )
@@ -57,8 +57,8 @@ __all__ = [
     "LandingMPC",
     "LandingModel",
     "LandingParams",
+    "LandingPoint",
     "LandingQP",
-    "LandingSite",
     "MPCConfig",
     "Measurement",
     "MeasurementLimits",

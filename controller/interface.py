@@ -8,9 +8,12 @@ Sign convention: vertical positions are heights above the gantry's base level (z
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import IntEnum, IntFlag
 from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
 
 
 class Phase(IntEnum):
@@ -93,6 +96,8 @@ class StepFlag(IntFlag):
     INTERNAL_ERROR = 1 << 25
     #: The QP hit its time limit (``deadline_s``) or iteration cap: not used (fallback).
     SOLVER_TIMEOUT = 1 << 26
+    #: The roll-rate reading was non-finite, of a wrong type or out of range.
+    BAD_HEEL_RATE = 1 << 27
 
 
 @dataclass(frozen=True, slots=True)
@@ -103,9 +108,9 @@ class Measurement:
     ----------
     time_s : float
         Time stamp of the sample, s (monotonic).
-    gap_m : float
-        Laser gap from the container's bottom to the landing surface below, m. ``nan`` when the
-        sensor gave no reading (dropout).
+    gap_m : float or None
+        Laser gap from the container's bottom to the landing surface below, m. ``None`` or
+        ``nan`` when the sensor gave no reading (dropout).
     hoist_position_m : float
         Height of the container's bottom above the gantry's base level, from the hoist encoder, m.
     hoist_speed_m_s : float
@@ -115,14 +120,31 @@ class Measurement:
     heel_rad : float
         Ship heel from an optional inclinometer, rad (``nan`` if not fitted), sign convention of
         ``ship_model``.
+    heel_rate_rad_s : float
+        Roll rate from an optional gyro / IMU, rad/s (``nan`` if not fitted), same sign.
     """
 
     time_s: float
-    gap_m: float
+    gap_m: float | None
     hoist_position_m: float
     hoist_speed_m_s: float
     rope_force_n: float = math.nan
     heel_rad: float = math.nan
+    heel_rate_rad_s: float = math.nan
+
+
+def read_only(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``a`` made read-only (in place) and returned."""
+    a.setflags(write=False)
+    return a
+
+
+#: The empty plan of a command that has none (read-only).
+NO_PLAN: NDArray[np.float64] = read_only(np.zeros(0))
+
+
+def _no_plan() -> NDArray[np.float64]:
+    return NO_PLAN
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,9 +152,19 @@ class Command:
     """What a controller returns from one ``step()``.
 
     ``hoist_speed_ref_m_s`` is always finite and inside the hoist's speed limits, and its change
-    from the previous command respects the acceleration limit, whatever the status.
-    ``slack_m`` is the largest soft-constraint violation of the plan (gap in m, or the approach
-    envelope's closing speed in m/s times one second); ``flags`` is a `StepFlag` bitmask.
+    from the previous command respects the acceleration limit (the landing MPC: and the jerk
+    limit), whatever the status. ``slack_m`` is the largest soft-constraint violation of the
+    plan (gap in m, or the approach envelope's closing speed in m/s times one second);
+    ``flags`` is a `StepFlag` bitmask.
+
+    The plan (controllers that plan; `NO_PLAN`, an empty array, otherwise): ``plan_time_s``
+    holds the time offsets ``k*dt`` from now, ``plan_gap_m`` the predicted gap at them (the
+    first is the current estimate), ``plan_speed_ref_m_s`` the planned speed reference applied
+    from each offset (the last repeats the one before: the reference is held). The three are
+    read-only arrays of the same length (not part of ``==``). ``touchdown_time_s`` is when the
+    plan predicts the gap to reach zero (s from now, interpolated between samples; ``nan`` if
+    not within the horizon or when not approaching), ``touchdown_rel_velocity_m_s`` the
+    relative velocity (container minus deck, m/s) predicted then.
     """
 
     hoist_speed_ref_m_s: float
@@ -144,6 +176,12 @@ class Command:
     iterations: int = 0
     slack_m: float = 0.0
     flags: int = 0
+    touchdown_time_s: float = math.nan
+    touchdown_rel_velocity_m_s: float = math.nan
+    # (not compared: == and hash stay those of the scalar fields)
+    plan_time_s: NDArray[np.float64] = field(default_factory=_no_plan, compare=False)
+    plan_gap_m: NDArray[np.float64] = field(default_factory=_no_plan, compare=False)
+    plan_speed_ref_m_s: NDArray[np.float64] = field(default_factory=_no_plan, compare=False)
 
 
 class HoistController(Protocol):

@@ -2,8 +2,8 @@
 
 `LandingController` is the core: it takes a `LandingModel` (two operating points of the linear
 roll model at the landing point: container hanging, container's weight on the ship) and needs
-no ship data. `LandingMPC` builds that model from a ``ship_model.Ship``, ``RollParams`` and a
-`LandingSite` (CasADi linearisation at construction, never in ``step()``).
+no ship data. `LandingMPC` builds that model from a ``ship_model.Ship`` and a
+`LandingPoint` (CasADi linearisation at construction, never in ``step()``).
 
 Phases (``Command.phase``)
 --------------------------
@@ -51,14 +51,22 @@ import dataclasses
 import logging
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from controller.config import MPCConfig
 from controller.estimator import REJECTED_BIT, RESET_BIT, KalmanFilter, Sensor
-from controller.interface import Command, Measurement, Phase, Status, StepFlag
+from controller.interface import (
+    NO_PLAN,
+    Command,
+    Measurement,
+    Phase,
+    Status,
+    StepFlag,
+    read_only,
+)
 from controller.prediction import (
     NX,
     OperatingPoint,
@@ -74,7 +82,7 @@ __all__ = [
     "LandingController",
     "LandingMPC",
     "LandingModel",
-    "LandingSite",
+    "LandingPoint",
     "from_landing_task",
     "landing_model_from_ship",
     "max_viable_change",
@@ -104,6 +112,7 @@ _F_BAD_POSITION = int(StepFlag.BAD_POSITION)
 _F_BAD_SPEED = int(StepFlag.BAD_SPEED)
 _F_BAD_ROPE_FORCE = int(StepFlag.BAD_ROPE_FORCE)
 _F_BAD_HEEL = int(StepFlag.BAD_HEEL)
+_F_BAD_HEEL_RATE = int(StepFlag.BAD_HEEL_RATE)
 _F_STALE = int(StepFlag.STALE_TIME)
 _F_JITTER = int(StepFlag.TIMING_JITTER)
 _F_GAP_DROPOUT = int(StepFlag.GAP_DROPOUT)
@@ -133,6 +142,7 @@ _BAD = (
     | _F_BAD_SPEED
     | _F_BAD_ROPE_FORCE
     | _F_BAD_HEEL
+    | _F_BAD_HEEL_RATE
     | _F_NOT_INIT
 )
 _LIMITED = _F_SPEED_CLIPPED | _F_ACCEL_CLIPPED | _F_JERK_EXCEEDED
@@ -156,6 +166,12 @@ def max_viable_change(margin_m_s: float, jerk_step_m_s: float) -> float:
     while j * (n + 1) * (n + 2) / 2.0 <= e:
         n += 1
     return (e + j * n * (n + 1) / 2.0) / (n + 1)
+
+
+def _default_roll_params() -> Any:
+    from ship_model import RollParams
+
+    return RollParams()
 
 
 def _braking_speed(u: float, jerk_step_m_s: float) -> float:
@@ -209,8 +225,8 @@ class LandingModel:
 
 
 @dataclass(frozen=True)
-class LandingSite:
-    """Where the container lands.
+class LandingPoint:
+    """Where the container lands, and what it is.
 
     Parameters
     ----------
@@ -218,29 +234,44 @@ class LandingSite:
         Ship-fixed position of the landing point (m): x forward from the AP, y to port.
     z_m : float
         Height of the landing surface above the keel (m), > 0.
+    mass_kg : float
+        Mass of the container being landed (kg), in (0, 1e6].
     water_level_m : float
         Water surface above the gantry's base level (m; usually negative).
     container_height_m : float
         Height of the container (m), in (0, 10]; its centre of gravity is taken at half of it
         above the landing surface.
+    roll_params : ship_model.RollParams
+        Roll inertia and damping of the ship (default: ``RollParams()``, the IMO gyration
+        radius and 5 % linear damping).
     """
 
     x_m: float
     y_m: float
     z_m: float
+    mass_kg: float
     water_level_m: float = 0.0
     container_height_m: float = 2.59
+    roll_params: Any = field(default_factory=_default_roll_params)
 
     def __post_init__(self) -> None:
         for name in ("x_m", "y_m", "water_level_m"):
             object.__setattr__(
-                self, name, require_range(f"site.{name}", getattr(self, name), unit="m")
+                self, name, require_range(f"landing_point.{name}", getattr(self, name), unit="m")
             )
-        object.__setattr__(
-            self, "z_m", require_range("site.z_m", self.z_m, 0.0, None, low_inclusive=False)
+        z = require_range("landing_point.z_m", self.z_m, 0.0, None, low_inclusive=False, unit="m")
+        object.__setattr__(self, "z_m", z)
+        m = require_range(
+            "landing_point.mass_kg", self.mass_kg, 0.0, 1e6, low_inclusive=False, unit="kg"
         )
+        object.__setattr__(self, "mass_kg", m)
         h = require_range(
-            "site.container_height_m", self.container_height_m, 0.0, 10.0, low_inclusive=False
+            "landing_point.container_height_m",
+            self.container_height_m,
+            0.0,
+            10.0,
+            low_inclusive=False,
+            unit="m",
         )
         object.__setattr__(self, "container_height_m", h)
 
@@ -250,24 +281,19 @@ class LandingSite:
         return np.array([self.x_m, self.y_m, self.z_m])
 
 
-def _operating_point(ship: Any, roll_params: Any, site: LandingSite, moment_n_m: float):
-    """Linearise the roll at the static heel under ``moment_n_m`` and the deck at the site."""
+def _operating_point(ship: Any, point: LandingPoint, moment_n_m: float) -> OperatingPoint:
+    """Linearise the roll at the static heel under ``moment_n_m`` and the deck at the point."""
     from ship_model import RollModel
 
     heel = float(ship.static_heel_rad(moment_n_m))
-    roll = RollModel(ship, roll_params).linearize(heel)
-    deck = float(ship.deck_elevation_m(site.point_m, heel, water_level_m=site.water_level_m))
-    slope = deck_slope_m_rad(site.y_m, site.z_m, float(ship.draft_m), heel)
-    return OperatingPoint(roll, deck, slope, site.y_m)
+    roll = RollModel(ship, point.roll_params).linearize(heel)
+    deck = float(ship.deck_elevation_m(point.point_m, heel, water_level_m=point.water_level_m))
+    slope = deck_slope_m_rad(point.y_m, point.z_m, float(ship.draft_m), heel)
+    return OperatingPoint(roll, deck, slope, point.y_m)
 
 
 def landing_model_from_ship(
-    ship: Any,
-    roll_params: Any,
-    site: LandingSite,
-    container_mass_kg: float,
-    *,
-    extra_moment_n_m: float = 0.0,
+    ship: Any, point: LandingPoint, *, extra_moment_n_m: float = 0.0
 ) -> LandingModel:
     """Build the `LandingModel` from ship data (CasADi linearisation; not for the hot path).
 
@@ -275,19 +301,18 @@ def landing_model_from_ship(
     ----------
     ship : ship_model.Ship
         The ship before the container is landed.
-    roll_params : ship_model.RollParams
-        Roll inertia and damping.
-    site : LandingSite
-    container_mass_kg : float
+    point : LandingPoint
+        The landing point, the container and the roll parameters.
     extra_moment_n_m : float
         A known external heeling moment (N*m), e.g. another gantry's load, in both points.
     """
-    mass = require_range("container_mass_kg", container_mass_kg, 0.0, 1e6, low_inclusive=False)
-    before = _operating_point(ship, roll_params, site, extra_moment_n_m)
-    loaded = ship.add_mass(mass, site.x_m, site.y_m, site.z_m + 0.5 * site.container_height_m)
-    after = _operating_point(loaded, roll_params, site, extra_moment_n_m)
+    before = _operating_point(ship, point, extra_moment_n_m)
+    loaded = ship.add_mass(
+        point.mass_kg, point.x_m, point.y_m, point.z_m + 0.5 * point.container_height_m
+    )
+    after = _operating_point(loaded, point, extra_moment_n_m)
     sinkage = 1.0 / (float(ship.tpc_kg_m) * G_M_S2)
-    return LandingModel(before, after, mass, sinkage)
+    return LandingModel(before, after, point.mass_kg, sinkage)
 
 
 class LandingController:
@@ -344,6 +369,7 @@ class LandingController:
             acc = max(acc, 10.0 * max(cfg.solver.osqp_eps_abs, cfg.solver.osqp_eps_rel))
         self._clip_tol = max(_CLIP_TOL, acc)
         self._slack_tol = max(_SLACK_TOL, acc)
+        self._rate_max = lim.max_abs_heel_rate_rad_s
         self._timing_tol = lim.timing_tolerance
         self._stale_s = lim.stale_timeout_s
         self._k_rope = lp.rope_stiffness_n_m
@@ -359,7 +385,15 @@ class LandingController:
         self._kf_after = self.kf.prepare(self._pred_after)
         self._x0 = np.zeros(NX)
         self._plan = np.zeros(self._N)
+        # plan outputs: gap, relative velocity, speed reference at k = 0..N (the QP's maps)
+        self._load_output_maps()
+        self._y2 = np.zeros(3 * (self._N + 1))
+        self._plan_t = read_only(np.arange(self._N + 1, dtype=np.float64) * self._dt)
         self.reset()
+
+    def _load_output_maps(self) -> None:
+        self._YxT = np.ascontiguousarray(self.qp.Yx.T)
+        self._Yu = np.ascontiguousarray(self.qp.Yu)
 
     def _build(self, op: OperatingPoint) -> PredictionModel:
         return build_prediction_model(op, self._dt, self.config.hoist.drive_lag_s)
@@ -385,6 +419,8 @@ class LandingController:
         self._f_start = self._weight
         self._weight_on_deck = 0.0
         self._plan = np.zeros(self._N)
+        self._plan_out: np.ndarray | None = None  # 3 (N + 1): gap, v_rel, speed reference
+        self._td = (_NAN, _NAN)
         self.last_result: QPResult | None = None
 
     def set_operating_points(
@@ -402,6 +438,7 @@ class LandingController:
             self._pred = self._pred_before
             self.qp.set_model(self._pred)
             self._backend.update_matrices()
+            self._load_output_maps()
             if self.phase != Phase.RELEASED:
                 self.kf.set_model(self._kf_before, rebase=True)
         if after is not None:
@@ -453,7 +490,7 @@ class LandingController:
         return self._finish(du, _F_INTERNAL | _F_DECEL, t0, 0.0, 0, 0.0, True)
 
     # ------------------------------------------------------------------ measurement checks
-    def _read(self, m: Any) -> tuple[float, float, float, float, float, float, int]:
+    def _read(self, m: Any) -> tuple[float, float, float, float, float, float, float, int]:
         """The fields of ``m`` as floats (nan where missing or implausible) and the flags."""
         g_lo, g_hi, z_lo, z_hi, v_max, f_lo, f_factor, heel_max = self._lim
         flags = 0
@@ -463,7 +500,10 @@ class LandingController:
             t = _NAN
         gap = _field(m, "gap_m")
         if gap is None:
-            flags |= _F_BAD_GAP
+            if getattr(m, "gap_m", 0.0) is None:  # the sensor gave nothing: a dropout
+                flags |= _F_GAP_DROPOUT
+            else:
+                flags |= _F_BAD_GAP
             gap = _NAN
         elif gap != gap:
             flags |= _F_GAP_DROPOUT
@@ -492,11 +532,18 @@ class LandingController:
         elif heel == heel and not -heel_max <= heel <= heel_max:
             flags |= _F_BAD_HEEL
             heel = _NAN
-        return t, gap, z, v, f, heel, flags
+        rate = _field(m, "heel_rate_rad_s") if hasattr(m, "heel_rate_rad_s") else _NAN
+        if rate is None:
+            flags |= _F_BAD_HEEL_RATE
+            rate = _NAN
+        elif rate == rate and not -self._rate_max <= rate <= self._rate_max:
+            flags |= _F_BAD_HEEL_RATE
+            rate = _NAN
+        return t, gap, z, v, f, heel, rate, flags
 
     # ------------------------------------------------------------------ the tick
     def _step(self, m: Measurement, t0: float) -> Command:
-        t, gap, z, v, f, heel, flags = self._read(m)
+        t, gap, z, v, f, heel, rate, flags = self._read(m)
         lp = self.config.landing
         phase = self.phase
 
@@ -546,9 +593,9 @@ class LandingController:
             gap_used = gap if phase is not Phase.RELEASED else _NAN
             if contact_phase and f_ok and gap_used == gap_used:
                 gap_used -= self._weight_on_deck / self._k_rope  # see below
-            if gap_used == gap_used or heel == heel:
+            if gap_used == gap_used or heel == heel or rate == rate:
                 out = kf.filter_step(
-                    self._r_prev, 0.0, 0, gap_used, _NAN, _NAN, heel, _NAN, self._weight_on_deck
+                    self._r_prev, 0.0, 0, gap_used, _NAN, _NAN, heel, rate, self._weight_on_deck
                 )
                 flags |= _outcome_flags(out)
         elif phase is Phase.RELEASED:
@@ -563,7 +610,7 @@ class LandingController:
                 # the relieved rope stretch
                 g_eff = gap - self._weight_on_deck / self._k_rope
             out = kf.filter_step(
-                self._r_prev, moment, steps, g_eff, z, v, heel, _NAN, self._weight_on_deck
+                self._r_prev, moment, steps, g_eff, z, v, heel, rate, self._weight_on_deck
             )
             if out:
                 flags |= _outcome_flags(out)
@@ -723,9 +770,33 @@ class LandingController:
         self._plan_valid = True
         self._plan_pos = 0
         self._hold = 0
+        self._plan_outputs(x0, plan)
         return self._finish(
             float(plan[0]), flags, t0, res.solve_time_s, res.iterations, slack, False, True
         )
+
+    def _plan_outputs(self, x0: np.ndarray, du: np.ndarray) -> None:
+        """The predicted gap and speed-reference plan, and the predicted touchdown.
+
+        One array ``Yx x0 + Yu du`` (the QP's output maps) holds the gap, the relative velocity
+        and the speed reference at k = 0..N; the command's arrays are read-only views of it.
+        """
+        n1 = self._N + 1
+        y = np.dot(x0, self._YxT)
+        np.dot(self._Yu, du, out=self._y2)
+        y += self._y2
+        y.setflags(write=False)
+        self._plan_out = y
+        gap = y[:n1]
+        # first sample k >= 1 at or below zero gap, interpolated from k - 1
+        k = int((gap <= 0.0).argmax())
+        if k == 0 or gap[k] > 0.0:
+            self._td = (_NAN, _NAN)
+            return
+        g0, g1 = float(gap[k - 1]), float(gap[k])
+        w = g0 / (g0 - g1) if g0 > g1 else 1.0
+        v0, v1 = float(y[n1 + k - 1]), float(y[n1 + k])
+        self._td = ((k - 1 + w) * self._dt, v0 + w * (v1 - v0))
 
     # ------------------------------------------------------------------ fallbacks and limits
     def _fallback_command(
@@ -856,6 +927,22 @@ class LandingController:
         self._started = True  # once a command is out, the next ones continue from it
         if flags & (_F_PLAN_HELD | _F_DECEL | _F_INTERNAL):
             fallback = True
+        po = self._plan_out
+        if keep_plan and po is not None:
+            pos = self._plan_pos
+            n1 = self._N + 1
+            td_t, td_v = self._td
+            # (views of the read-only output array; a held plan shifted by its steps)
+            pt = self._plan_t[: n1 - pos] if pos else self._plan_t
+            pg = po[pos:n1]
+            ps = po[2 * n1 + pos : 3 * n1]
+            if pos:
+                td_t -= pos * self._dt
+                if not td_t > 0.0:
+                    td_t = td_v = _NAN
+        else:
+            pt = pg = ps = NO_PLAN
+            td_t = td_v = _NAN
         return Command(
             r,
             self.phase,
@@ -866,6 +953,11 @@ class LandingController:
             iterations,
             slack,
             flags,
+            td_t,
+            td_v,
+            pt,
+            pg,
+            ps,
         )
 
 
@@ -923,17 +1015,17 @@ def _status(flags: int) -> Status:
 
 
 class LandingMPC(LandingController):
-    """The landing MPC built from ship data.
+    """The landing MPC built from ship data: ``LandingMPC(ship, landing_point, config)``.
 
     Parameters
     ----------
-    config : MPCConfig
     ship : ship_model.Ship
         The ship before the container is landed.
-    roll_params : ship_model.RollParams
-    site : LandingSite
-    container_mass_kg : float
-        Mass of the container (kg).
+    landing_point : LandingPoint
+        Where the container lands (ship axes, surface above the keel), its mass, and the roll
+        parameters.
+    config : MPCConfig, optional
+        Default ``MPCConfig()``.
 
     Notes
     -----
@@ -942,37 +1034,27 @@ class LandingMPC(LandingController):
     """
 
     def __init__(
-        self,
-        config: MPCConfig,
-        ship: Any,
-        roll_params: Any,
-        site: LandingSite,
-        container_mass_kg: float,
+        self, ship: Any, landing_point: LandingPoint, config: MPCConfig | None = None
     ) -> None:
-        if not isinstance(site, LandingSite):
-            raise ConfigError(f"site: expected a LandingSite, got {type(site).__name__}")
+        if not isinstance(landing_point, LandingPoint):
+            raise ConfigError(
+                f"landing_point: expected a LandingPoint, got {type(landing_point).__name__}"
+            )
+        cfg = MPCConfig() if config is None else config
         self.ship = ship
-        self.roll_params = roll_params
-        self.site = site
+        self.landing_point = landing_point
         self._extra_moment_n_m = 0.0
-        super().__init__(
-            config, landing_model_from_ship(ship, roll_params, site, container_mass_kg)
-        )
+        super().__init__(cfg, landing_model_from_ship(ship, landing_point))
 
     def update_heeling_moment(self, extra_moment_n_m: float) -> None:
         """A known external heeling moment changed (e.g. another gantry's load), N*m.
 
         Call it when the moment is applied: the model is re-linearised about the new static
-        heel (not for the hot path: CasADi) and the QP's matrix values are updated in place.
+        heel (not for the hot path: CasADi); the QP's vector maps and the estimator's matrices
+        are replaced, the QP's matrices are unchanged (the roll is not a QP variable).
         """
         moment = require_range("extra_moment_n_m", extra_moment_n_m, unit="N*m")
-        lm = landing_model_from_ship(
-            self.ship,
-            self.roll_params,
-            self.site,
-            self.model.container_mass_kg,
-            extra_moment_n_m=moment,
-        )
+        lm = landing_model_from_ship(self.ship, self.landing_point, extra_moment_n_m=moment)
         self._extra_moment_n_m = moment
         self.set_operating_points(lm.before, lm.after)
 
@@ -1008,11 +1090,13 @@ def from_landing_task(task: Any) -> LandingMPC:
             changes["max_acceleration_m_s2"] = float(amax)
     if changes:
         cfg = dataclasses.replace(cfg, hoist=dataclasses.replace(cfg.hoist, **changes))
-    site = LandingSite(
+    point = LandingPoint(
         x_m=task.x_m,
         y_m=task.y_m,
         z_m=task.surface_height_m,
+        mass_kg=task.container_mass_kg,
         water_level_m=task.water_level_m,
         container_height_m=getattr(task, "container_height_m", 2.59),
+        roll_params=task.roll_params,
     )
-    return LandingMPC(cfg, task.ship, task.roll_params, site, task.container_mass_kg)
+    return LandingMPC(task.ship, point, cfg)

@@ -543,23 +543,30 @@ class LandingQP:
         return rows, cols, vals, l0, u0, Lx
 
     def _outputs(self, model: PredictionModel, Rk: NDArray[np.float64]) -> None:
-        """Gap and relative velocity at k = 0..N as ``Yx x0 + Yu du`` (plan diagnostics)."""
+        """The plan's outputs as ``Yx x0 + Yu du``, 3 blocks of N + 1 rows (k = 0..N): the gap,
+        the relative velocity and the speed reference applied from sample k (the last block's
+        k = N repeats N - 1: the reference is held)."""
         N = self.N
         c = model.deck_slope_m_rad
-        Yx = np.zeros((2 * (N + 1), NX))
-        Yu = np.zeros((2 * (N + 1), N))
+        n1 = N + 1
+        Yx = np.zeros((3 * n1, NX))
+        Yu = np.zeros((3 * n1, N))
         Phi, Gam = self._Phi_h, self._Gam_h  # hoist: (N, 3, 3) on s0, (N, 3, N) on u
-        for k in range(N + 1):
+        hoist = list(HOIST)
+        for k in range(n1):
+            g, v, r = k, n1 + k, 2 * n1 + k
             if k == 0:
-                Yx[k, HEIGHT], Yx[k, HEEL] = 1.0, -c
-                Yx[N + 1 + k, SPEED], Yx[N + 1 + k, RATE] = 1.0, -c
-                continue
-            Yx[k, list(HOIST)] = Phi[k - 1][0]
-            Yx[k, 0:3] -= c * Rk[k][0]
-            Yu[k] = Gam[k - 1][0]
-            Yx[N + 1 + k, list(HOIST)] = Phi[k - 1][1]
-            Yx[N + 1 + k, 0:3] -= c * Rk[k][1]
-            Yu[N + 1 + k] = Gam[k - 1][1]
+                Yx[g, HEIGHT], Yx[g, HEEL] = 1.0, -c
+                Yx[v, SPEED], Yx[v, RATE] = 1.0, -c
+            else:
+                Yx[g, hoist] = Phi[k - 1][0]
+                Yx[g, 0:3] -= c * Rk[k][0]
+                Yu[g] = Gam[k - 1][0]
+                Yx[v, hoist] = Phi[k - 1][1]
+                Yx[v, 0:3] -= c * Rk[k][1]
+                Yu[v] = Gam[k - 1][1]
+            Yx[r, REF] = 1.0
+            Yu[r, : min(k, N - 1) + 1] = 1.0
         self.Yx, self.Yu = Yx, Yu
 
     def _build(self, model: PredictionModel) -> None:

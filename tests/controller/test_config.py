@@ -92,3 +92,19 @@ def test_every_field_is_documented_and_range_checked(cls) -> None:
         assert re.search(rf"\b{f.name}\b", doc), f"{cls.__name__}.{f.name} is undocumented"
         if f.type in ("float", "int") and cls is not MPCConfig:
             assert f.name in ranges, f"{cls.__name__}.{f.name} has no range check"
+
+
+def test_deadline_defaults_to_the_sample_and_may_not_exceed_it() -> None:
+    cfg = MPCConfig()
+    assert cfg.deadline_s is None and cfg.solve_deadline_s == cfg.dt_s
+    assert "deadline_s" not in cfg.to_dict()  # TOML has no null: omitted means the default
+    assert MPCConfig.from_dict(cfg.to_dict()) == cfg
+    short = MPCConfig(dt_s=0.05, deadline_s=0.01)
+    assert short.solve_deadline_s == 0.01
+    assert MPCConfig.from_dict(short.to_dict()) == short
+    with pytest.raises(ConfigError, match=r"deadline_s: 0.2 s exceeds dt_s = 0.1 s"):
+        MPCConfig(deadline_s=0.2)
+    with pytest.raises(ConfigError, match="deadline_s"):
+        MPCConfig(deadline_s=-1.0)
+    with pytest.raises(ConfigError, match="deadline_s"):
+        MPCConfig(deadline_s="fast")

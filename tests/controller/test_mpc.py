@@ -185,32 +185,46 @@ def test_max_viable_change_closed_form() -> None:
 
 
 def test_landing_mpc_from_the_b354_ship() -> None:
-    from controller.mpc import LandingMPC, LandingSite
+    from controller import Command, LandingMPC, LandingPoint, Measurement, MPCConfig
     from ship_model import RollModel, RollParams, load_ship
 
     ship = load_ship("b354")
     params = RollParams()
-    site = LandingSite(x_m=70.0, y_m=8.8, z_m=13.5, water_level_m=-2.5)
-    cfg = MPCConfig(backend="daqp")
-    mpc = LandingMPC(cfg, ship, params, site, 36000.0)
+    point = LandingPoint(x_m=70.0, y_m=8.8, z_m=13.5, mass_kg=36000.0, water_level_m=-2.5)
+    assert point.roll_params == params  # the default
+    mpc = LandingMPC(ship, point, MPCConfig())
+    assert mpc.config.backend == "daqp"
     lm = mpc.model
-    loaded = ship.add_mass(36000.0, 70.0, 8.8, 13.5 + 0.5 * site.container_height_m)
+    loaded = ship.add_mass(36000.0, 70.0, 8.8, 13.5 + 0.5 * point.container_height_m)
     # the two operating points: the static heels before and after the weight is on the ship
     assert lm.before.heel_rad == pytest.approx(ship.static_heel_rad(0.0), abs=1e-12)
     assert lm.after.heel_rad == pytest.approx(loaded.static_heel_rad(0.0), rel=1e-9)
     assert lm.after.heel_rad < -0.01  # a 36 t weight to port heels her ~1.2 deg to port-down
     assert mpc.transfer_period_s == pytest.approx(RollModel(loaded, params).natural_period_s())
     # deck at the landing point: ship_model's deck elevation, and its heel slope
-    deck = ship.deck_elevation_m(site.point_m, lm.before.heel_rad, water_level_m=-2.5)
+    deck = ship.deck_elevation_m(point.point_m, lm.before.heel_rad, water_level_m=-2.5)
     assert lm.before.deck_height_m == pytest.approx(float(deck))
     assert lm.before.deck_slope_m_rad == pytest.approx(8.8, rel=1e-6)  # upright: dz/dphi = y
-    # another gantry puts 20 t at 6 m to starboard: re-linearised, same sparsity
-    pattern = (mpc.qp.A.indices.copy(), mpc.qp.P.indices.copy())
+    # another gantry puts 20 t at 6 m to starboard: re-linearised, same matrices
+    P, A = mpc.qp.P.copy(), mpc.qp.A.copy()
     mpc.update_heeling_moment(-20000.0 * G_M_S2 * -6.0)
     assert mpc.model.before.heel_rad == pytest.approx(ship.static_heel_rad(20000.0 * G_M_S2 * 6.0))
-    assert np.array_equal(mpc.qp.A.indices, pattern[0])
-    assert np.array_equal(mpc.qp.P.indices, pattern[1])
+    assert np.array_equal(mpc.qp.A.indices, A.indices)
+    assert np.array_equal(mpc.qp.P.indices, P.indices)
+    np.testing.assert_array_equal(mpc.qp.A.data, A.data)  # the roll is not a QP variable
     # and it steps (no CasADi in step; the command is sane)
     z0 = lm.before.deck_height_m + 12.0
     cmds = [mpc.step(Measurement(0.1 * k, 12.0 - 0.05 * k, z0 - 0.05 * k, -0.5)) for k in range(5)]
+    assert all(isinstance(c, Command) for c in cmds)
     assert all(c.status == Status.OK and c.hoist_speed_ref_m_s < 0 for c in cmds)
+
+
+def test_bad_landing_points_raise() -> None:
+    from controller import ConfigError, LandingPoint
+
+    with pytest.raises(ConfigError, match="landing_point.mass_kg"):
+        LandingPoint(70.0, 8.8, 13.5, mass_kg=-1.0)
+    with pytest.raises(ConfigError, match="landing_point.z_m"):
+        LandingPoint(70.0, 8.8, 0.0, mass_kg=36000.0)
+    with pytest.raises(ConfigError, match="landing_point.container_height_m"):
+        LandingPoint(70.0, 8.8, 13.5, mass_kg=36000.0, container_height_m=20.0)

@@ -66,6 +66,8 @@ class LinearLandingPlant:
     contact_vrel_m_s: float = math.nan
     heel_log: list = field(default_factory=list)
     weight_log: list = field(default_factory=list)
+    #: rope end (the container while it hangs) minus deck, per sub-step
+    gap_log: list = field(default_factory=list)
 
     def __post_init__(self) -> None:
         wn = 2 * math.pi / PERIOD_S
@@ -106,6 +108,7 @@ class LinearLandingPlant:
             self._contact()
             self.heel_log.append(self.roll[0])
             self.weight_log.append(self.weight_on_deck_n)
+            self.gap_log.append(self.hoist[0] - self.deck_m())
 
     def container_m(self) -> float:
         return max(self.hoist[0], self.deck_m()) if self.weight_on_deck_n > 0 else self.hoist[0]

@@ -63,6 +63,41 @@ def test_lands_softly_without_early_contact_and_releases(backend: str, lin) -> N
     assert statuses <= {Status.OK, Status.SOLVER_INACCURATE}
 
 
+@pytest.mark.parametrize("backend", ["daqp", "osqp"])
+def test_two_degrees_of_heel_ten_metres_up_lands_softly_and_never_early(backend, lin) -> None:
+    """The issue's closed-loop test on the linear model: from 2 deg initial heel (the deck at
+    the landing point rolls +-0.31 m) and 10 m above the deck, touchdown |v_rel| < 0.02 m/s and
+    the gap never below zero before touchdown; speed, acceleration and jerk limits hold."""
+    cfg = MPCConfig(backend=backend)
+    ctl = LandingController(cfg, lin.model())
+    plant = lin.Plant(heel0_rad=math.radians(2.0), start_height_m=10.0, seed=7)
+    cmds = []
+    while len(cmds) < 400:
+        cmd = ctl.step(plant.measure())
+        cmds.append(cmd)
+        plant.advance(cmd.hoist_speed_ref_m_s)
+        if math.isfinite(plant.contact_time_s) and cmd.phase >= Phase.TOUCHDOWN:
+            break
+    assert math.isfinite(plant.contact_time_s)
+    assert abs(plant.contact_vrel_m_s) < 0.02
+    gaps = np.asarray(plant.gap_log)
+    i_contact = int(round(plant.contact_time_s / (plant.dt_s / plant.substeps))) - 1
+    assert gaps[:i_contact].min() > 0.0  # the first zero crossing is the contact
+    tick = int(plant.contact_time_s / cfg.dt_s)
+    # contact only while landing: in the approach or in touchdown (declared by the laser at
+    # <= contact_gap_m, i.e. up to a centimetre before the contact itself)
+    assert all(c.phase in (Phase.APPROACH, Phase.TOUCHDOWN) for c in cmds[: tick + 1])
+    # after contact the rope end runs below the deck only by the relieved rope stretch until
+    # the controller takes over (touchdown within a tick)
+    assert gaps[i_contact:].min() > -lin.MASS_KG * G_M_S2 / plant.rope_stiffness_n_m - 1e-3
+    r = np.array([c.hoist_speed_ref_m_s for c in cmds])
+    du = np.diff(r)
+    assert np.all(np.abs(r) <= cfg.hoist.max_lowering_speed_m_s)
+    assert np.all(np.abs(du) <= cfg.hoist.max_acceleration_m_s2 * cfg.dt_s * (1 + 1e-12))
+    assert np.all(np.abs(np.diff(du)) <= cfg.hoist.max_jerk_m_s3 * cfg.dt_s**2 * (1 + 1e-9))
+    assert not any(c.status == Status.CONSTRAINT_SLACK for c in cmds)
+
+
 def test_load_transfer_over_one_period_leaves_little_residual_roll(lin) -> None:
     """Calm ship: the only roll is what the landing causes. Ramp (1 period) vs sudden."""
 

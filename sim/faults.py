@@ -19,9 +19,10 @@ Laser gap sensor
     and ``gap_freeze_duration_s``: the sensor repeats its last reading from before the start.
     ``gap_bias_start_s`` and ``gap_bias_rate_m_s``: a bias growing linearly from the start.
 Any measurement field
-    ``corrupt_field`` (``time_s``, ``gap_m``, ``hoist_position_m``, ``hoist_speed_m_s``,
-    ``rope_force_n``, ``heel_rad``), ``corrupt_value`` (any float: ``nan``, ``inf``, ``-inf``,
-    ``1e300``...), ``corrupt_rate_hz``: that field replaced by that value at random ticks.
+    ``corrupt_field`` (a field of `controller.interface.Measurement`: ``time_s``, ``gap_m``,
+    ``hoist_position_m``, ``hoist_speed_m_s``, ``rope_force_n``, ``heel_rad``...),
+    ``corrupt_value`` (any float: ``nan``, ``inf``, ``-inf``, ``1e300``...),
+    ``corrupt_rate_hz``: that field replaced by that value at random ticks.
 Timing
     ``latency_jitter_s``: each measurement is taken up to this much before the tick (uniform,
     rounded to plant steps) and stamped with its true sample time (irregular time stamps).
@@ -35,8 +36,8 @@ Hoist drive (from ``drive_fault_start_s`` on)
     ``drive_stuck_duration_s``: the drive ignores the reference and brakes to standstill
     (reference 0 through its lag) for that long.
 QP solver (a `FaultyBackend` around the MPC's backend)
-    ``solver_fault``: ``"none"``, ``"timeout"`` (the solve stops after
-    ``solver_timeout_iterations`` iterations and returns what it has, as a time limit would) or
+    ``solver_fault``: ``"none"``, ``"timeout"`` (the solve is cut to
+    ``solver_timeout_iterations`` iterations and reported as timed out, as a time limit would) or
     ``"infeasible"`` (the solve reports the problem infeasible, no solution);
     ``solver_fault_start_s``, ``solver_fault_duration_s``, ``solver_fault_probability`` (per
     solve inside that window).
@@ -76,14 +77,7 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 #: Fields of `controller.interface.Measurement` that ``corrupt_field`` may name.
-MEASUREMENT_FIELDS: tuple[str, ...] = (
-    "time_s",
-    "gap_m",
-    "hoist_position_m",
-    "hoist_speed_m_s",
-    "rope_force_n",
-    "heel_rad",
-)
+MEASUREMENT_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Measurement))
 #: Values of ``solver_fault``.
 SOLVER_FAULTS: tuple[str, ...] = ("none", "timeout", "infeasible")
 
@@ -478,8 +472,9 @@ class FaultyBackend:
     ``"infeasible"``: returns a ``FAILED`` result (no solution) with OSQP's primal-infeasible
     status code, without calling the solver. ``"timeout"``: calls the solver with its iteration
     budget cut to ``solver_timeout_iterations`` (OSQP ``max_iter``, DAQP ``iter_limit``) and
-    returns whatever it reports (typically ``INACCURATE`` with an unconverged iterate, which
-    the controller uses, or ``FAILED``).
+    reports the solve as timed out with that iterate: ``QPStatus.TIMEOUT`` where the controller
+    has it (no usable solution), else ``INACCURATE`` (a solution flagged inaccurate, as OSQP's
+    time limit is reported by older backends); a solve that already failed stays ``FAILED``.
     """
 
     #: OSQP's status code for a primal infeasible problem.
@@ -509,7 +504,13 @@ class FaultyBackend:
             raw = self.INFEASIBLE_RAW_STATUS
             return QPResult(QPStatus.FAILED, np.zeros(n), 0.0, 0.0, 0, 0.0, raw)
         if mode == "timeout":
-            return self._truncated_solve(x0)
+            res = self._truncated_solve(x0)
+            if res.status is QPStatus.FAILED:
+                return res
+            status = getattr(QPStatus, "TIMEOUT", QPStatus.INACCURATE)
+            if hasattr(res, "_replace"):  # a NamedTuple
+                return res._replace(status=status)
+            return dataclasses.replace(res, status=status)
         return self.inner.solve(x0)
 
     def _truncated_solve(self, x0: np.ndarray) -> Any:

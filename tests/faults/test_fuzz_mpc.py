@@ -24,6 +24,7 @@ states). Each test counts the steps it ran and asserts the count; together at le
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -59,6 +60,7 @@ SEVERITY = (
     Status.CONSTRAINT_SLACK,
     Status.OK,
 )
+_FIELDS = tuple(f.name for f in dataclasses.fields(Measurement))
 BAD_VALUES = (math.nan, math.inf, -math.inf, 1e300, -1e300, -5.0e3, None, "12.5", True, [1.0])
 
 
@@ -144,14 +146,7 @@ def _corrupt(
             t = BAD_VALUES[rng.integers(0, len(BAD_VALUES))]
         return Measurement(t, m.gap_m, m.hoist_position_m, m.hoist_speed_m_s, m.rope_force_n)
     if kind in ("fields", "garbage"):
-        vals = {
-            "time_s": m.time_s,
-            "gap_m": m.gap_m,
-            "hoist_position_m": m.hoist_position_m,
-            "hoist_speed_m_s": m.hoist_speed_m_s,
-            "rope_force_n": m.rope_force_n,
-            "heel_rad": m.heel_rad,
-        }
+        vals = {f.name: getattr(m, f.name) for f in dataclasses.fields(Measurement)}
         for key in vals:
             if key == "time_s" and kind == "fields":
                 continue
@@ -193,7 +188,11 @@ def _expected_flags(
     if time_ok and (abs(t) > 1e9 or (last_t is not None and t - last_t > lim.stale_timeout_s)):
         clear = False  # a jump far ahead: a re-initialisation or an implausible time stamp
     g = _num(get("gap_m"))
-    if g is None or math.isinf(g) or (math.isfinite(g) and not lim.gap_min_m <= g <= lim.gap_max_m):
+    if m is not None and getattr(m, "gap_m", 0.0) is None:
+        exp |= StepFlag.GAP_DROPOUT  # None is a dropout (controller.interface.Measurement)
+    elif (
+        g is None or math.isinf(g) or (math.isfinite(g) and not lim.gap_min_m <= g <= lim.gap_max_m)
+    ):
         exp |= StepFlag.BAD_GAP
     elif math.isnan(g):
         exp |= StepFlag.GAP_DROPOUT
@@ -215,6 +214,12 @@ def _expected_flags(
     h = _num(get("heel_rad"))
     if h is None or math.isinf(h) or (math.isfinite(h) and abs(h) > lim.max_abs_heel_rad):
         exp |= StepFlag.BAD_HEEL
+    rate_lim = getattr(lim, "max_abs_heel_rate_rad_s", None)
+    # (an object without the attribute: the gyro is not fitted, like nan)
+    if rate_lim is not None and m is not None and hasattr(m, "heel_rate_rad_s"):
+        hr = _num(get("heel_rate_rad_s"))
+        if hr is None or math.isinf(hr) or (math.isfinite(hr) and abs(hr) > rate_lim):
+            exp |= StepFlag.BAD_HEEL_RATE
     return exp, time_ok, clear
 
 
@@ -229,6 +234,7 @@ _BAD = (
     | StepFlag.BAD_SPEED
     | StepFlag.BAD_ROPE_FORCE
     | StepFlag.BAD_HEEL
+    | getattr(StepFlag, "BAD_HEEL_RATE", 0)
 )
 
 

@@ -212,8 +212,11 @@ def test_solver_faults_in_the_mpc(make_scenario, mode):
         assert np.all(fl[window] & StepFlag.SOLVER_FAILED)
         assert np.all(res.ticks["fallback"][window])
     else:
-        # an iterate after 25 iterations: flagged inaccurate (or failed), never silent
-        assert np.all(fl[window] & (StepFlag.SOLVER_INACCURATE | StepFlag.SOLVER_FAILED))
+        # reported as timed out (or, by a controller without a timeout status, inaccurate or
+        # failed), never silent
+        said = StepFlag.SOLVER_INACCURATE | StepFlag.SOLVER_FAILED
+        said |= getattr(StepFlag, "SOLVER_TIMEOUT", 0)
+        assert np.all(fl[window] & said)
     assert not np.any(fl[t < 3.0] & StepFlag.SOLVER_FAILED)
 
 

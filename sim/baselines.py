@@ -16,6 +16,7 @@ Sign: ``hoist_speed_ref_m_s`` positive up (lowering is negative).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -166,10 +167,11 @@ class _BaselineCore:
 
     def _gap(self, m: Measurement) -> tuple[float, bool]:
         """Measured gap, or dead reckoning from the encoder through a dropout."""
-        if math.isfinite(m.gap_m):
-            self._last_gap = m.gap_m
+        g = m.gap_m
+        if g is not None and math.isfinite(g):
+            self._last_gap = g
             self._last_pos = m.hoist_position_m
-            return m.gap_m, False
+            return g, False
         if math.isfinite(self._last_gap):
             return self._last_gap + (m.hoist_position_m - self._last_pos), True
         return math.nan, True
@@ -214,7 +216,7 @@ class _BaselineCore:
                 math.isfinite(m.time_s)
                 and math.isfinite(m.hoist_position_m)
                 and math.isfinite(m.hoist_speed_m_s)
-                and not math.isinf(m.gap_m)
+                and not math.isinf(m.gap_m)  # type: ignore[arg-type]
                 and not math.isinf(m.rope_force_n)
             )
         except (TypeError, AttributeError):
@@ -228,6 +230,8 @@ class _BaselineCore:
         """One control step; never raises on a bad measurement (safe, rate-limited command)."""
         t0 = time.perf_counter()
         m = measurement
+        if isinstance(m, Measurement) and m.gap_m is None:  # None: a dropout, like nan
+            m = dataclasses.replace(m, gap_m=math.nan)
         if not self._valid(m):
             return self._command(0.0, Status.BAD_MEASUREMENT, t0)
         if m.time_s <= self._last_time:

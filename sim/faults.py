@@ -407,7 +407,8 @@ class FaultInjector:
         if tick < self._out_of_order.size and self._out_of_order[tick] and tick >= 2:
             self.counts["out_of_order"] += 1
             m = self._clean[tick - 2]
-        gap = m.gap_m
+        raw = m.gap_m
+        gap = math.nan if raw is None else float(raw)  # None: a dropout, like nan
         changed = False
         # frozen laser: the last reading before the freeze, repeated
         if t < c.gap_freeze_start_s:

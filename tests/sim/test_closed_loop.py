@@ -259,3 +259,16 @@ def test_mpc_period_must_match_the_control_period(make_scenario):
         make_controller("mpc", sc)
     with pytest.raises(ConfigError, match="not one of"):
         make_controller("pid", sc)
+
+
+def test_baselines_take_a_missing_gap_as_a_dropout(paper):
+    from controller.interface import Status
+
+    task = paper.task()
+    for ctrl in (StaticBaseline(task), ReactiveBaseline(task)):
+        ok = ctrl.step(Measurement(0.0, 10.0, 20.0, 0.0, 3.5e5))
+        assert ok.status == Status.OK
+        # None (controller.interface: no reading) is a dropout, dead-reckoned from the encoder
+        cmd = ctrl.step(Measurement(0.05, None, 19.9, -0.1, 3.5e5))
+        assert cmd.status == Status.GAP_DROPOUT and math.isfinite(cmd.hoist_speed_ref_m_s)
+        assert ctrl._gap(Measurement(0.1, None, 19.5, -0.1, 3.5e5)) == (pytest.approx(9.5), True)

@@ -226,6 +226,16 @@ class LandingParams:
     release_force_fraction : float
         Rope force, as a fraction of the hanging force, below which the load counts as
         transferred, in (0, 0.5].
+    release_slack_factor : float
+        After release the hook is lowered by this multiple of the deck's predicted rise at the
+        landing point (from the estimated roll amplitude about the loaded static heel), in
+        [1, 10], plus ``release_slack_margin_m``, then held: the deck's roll (and a swell a
+        little larger than the roll seen at release) never tensions the rope again.
+    release_slack_margin_m : float
+        Extra slack paid out after release (m), in [0, 2]; also the step by which the slack
+        grows if the rope takes load again anyway.
+    release_payout_speed_m_s : float
+        Lowering speed of that pay-out (m/s), in (0, 2].
     """
 
     gap_target_m: float = -0.05
@@ -241,6 +251,9 @@ class LandingParams:
     force_gain_1_s: float = 2.0
     transfer_period_factor: float = 1.0
     release_force_fraction: float = 0.02
+    release_slack_factor: float = 1.5
+    release_slack_margin_m: float = 0.1
+    release_payout_speed_m_s: float = 0.3
 
     _RANGES: ClassVar[dict[str, _Range]] = {
         "gap_target_m": (-1.0, 0.0, True, False, "m"),
@@ -256,6 +269,9 @@ class LandingParams:
         "force_gain_1_s": (0.0, 50.0, True, True, "1/s"),
         "transfer_period_factor": (0.0, 10.0, True, True, ""),
         "release_force_fraction": (0.0, 0.5, False, True, ""),
+        "release_slack_factor": (1.0, 10.0, True, True, ""),
+        "release_slack_margin_m": (0.0, 2.0, True, True, "m"),
+        "release_payout_speed_m_s": (0.0, 2.0, False, True, "m/s"),
     }
 
     def __post_init__(self) -> None:

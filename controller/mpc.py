@@ -27,10 +27,11 @@ Phases (``Command.phase``)
     beyond ``liftoff_gap_m`` (the container back in the air) returns to ``APPROACH``, and the
     ropes carrying the whole load again (the container not resting) return to ``TOUCHDOWN``.
 ``RELEASED``
-    The container's weight is on the ship. The hoist keeps following the estimated deck speed
-    (the rope stays just relieved while the ship rolls) and pays out further only if the rope
-    force rises above the release threshold again; unlocking the spreader and hoisting away
-    are the crane's sequence, outside this controller.
+    The container's weight is on the ship. The hook is lowered by the deck's predicted rise
+    (from the estimated roll about the loaded static heel) times ``release_slack_factor`` plus
+    ``release_slack_margin_m`` and then held, so that the roll never tensions the rope again;
+    more slack if it does anyway. Unlocking the spreader and hoisting away are the crane's
+    sequence, outside this controller.
 
 Robustness
 ----------
@@ -418,6 +419,11 @@ class LandingController:
         self._t_transfer = 0.0
         self._f_start = self._weight
         self._weight_on_deck = 0.0
+        self._z_released = math.nan
+        self._payout_target_m = math.nan
+        self._t_retension = 0.0
+        #: The slack paid out at release (m; nan before), for diagnostics.
+        self.release_slack_m = math.nan
         self._plan = np.zeros(self._N)
         self._plan_out: np.ndarray | None = None  # 3 (N + 1): gap, v_rel, speed reference
         self._td = (_NAN, _NAN)
@@ -670,7 +676,7 @@ class LandingController:
                     if (f_ok and f <= thr) or (
                         not f_ok and t - self._t_transfer >= period + lp.touchdown_confirm_s
                     ):
-                        self._release()
+                        self._release(z, t)
 
         # ---- command
         phase = self.phase
@@ -700,22 +706,50 @@ class LandingController:
                 target = max(target, v_deck)  # never pay out while the laser sees a gap
             du = self._toward(target)
             return self._finish(du, flags, t0, 0.0, 0, 0.0, False)
-        # RELEASED: follow the deck, paying out only if the rope takes load again
-        v_deck = kf.deck_speed_m_s()
-        target = v_deck
+        # RELEASED: lower the hook by the slack decided at release, then hold; more slack if
+        # the rope takes load again anyway
         if f_ok:
             thr = self._f_start - self._weight + lp.release_force_fraction * self._weight
-            if f > thr:
-                target = v_deck - lp.force_gain_1_s * (f - thr) / self._k_rope
+            if f > thr and t - self._t_retension >= self._dt * 5:
+                self._payout_target_m -= lp.release_slack_margin_m
+                self._t_retension = t
+        target = 0.0
+        if z == z:
+            self._z_released = z
+        remaining = self._z_released - self._payout_target_m
+        if remaining > 0.0:
+            target = -min(
+                lp.release_payout_speed_m_s,
+                math.sqrt(self._du_max / self._dt * remaining),  # braking at half a_max
+            )
         du = self._toward(target)
         return self._finish(du, flags, t0, 0.0, 0, 0.0, False)
 
-    def _release(self) -> None:
-        # the estimator switches to the precomputed loaded model (no matrices are built); the
-        # QP keeps the approach model, which RELEASED does not use
+    def _release(self, z_m: float, t_s: float) -> None:
+        """Enter RELEASED: the estimator switches to the precomputed loaded model (no matrices
+        are built; the QP keeps the approach model, which RELEASED does not use), and the slack
+        to pay out is fixed: the deck's largest rise above its present height over the roll the
+        filter estimates about the loaded static heel, ``|c| a - c e`` for the deviation ``e``
+        and the amplitude ``a = sqrt(e^2 + (p/w)^2)``, times ``release_slack_factor``, plus
+        ``release_slack_margin_m``."""
+        lp = self.config.landing
         self.phase = Phase.RELEASED
         self._weight_on_deck = self._weight
-        self.kf.set_model(self._kf_after, rebase=True)
+        kf = self.kf
+        kf.set_model(self._kf_after, rebase=True)
+        op = self._pred_after.op
+        x = kf.x
+        e = float(x[0] - x[2])  # deviation from the equilibrium (with the steady moment)
+        w = 2.0 * math.pi / op.natural_period_s
+        a = math.hypot(e, float(x[1]) / w)
+        c = op.deck_slope_m_rad
+        rise = max(0.0, abs(c) * a - c * e)
+        slack = lp.release_slack_factor * rise + lp.release_slack_margin_m
+        z = z_m if z_m == z_m else float(x[3])
+        self._z_released = z
+        self._payout_target_m = z - slack
+        self.release_slack_m = slack
+        self._t_retension = t_s
 
     # ------------------------------------------------------------------ approach
     def _mpc_command(self, flags: int, t0: float) -> Command:

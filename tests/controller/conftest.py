@@ -137,4 +137,5 @@ def lin() -> SimpleNamespace:
         Y_M=Y_M,
         MASS_KG=MASS_KG,
         DECK_M=DECK_M,
+        SINKAGE_M_N=SINKAGE_M_N,
     )

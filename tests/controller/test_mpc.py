@@ -263,3 +263,37 @@ def test_bad_landing_points_raise() -> None:
         LandingPoint(70.0, 8.8, 0.0, mass_kg=36000.0)
     with pytest.raises(ConfigError, match="landing_point.container_height_m"):
         LandingPoint(70.0, 8.8, 13.5, mass_kg=36000.0, container_height_m=20.0)
+
+
+def test_after_release_the_hook_pays_out_the_deck_rise_and_holds(lin) -> None:
+    """A rolling deck at release: the hook is lowered by the predicted rise plus a margin and
+    held; the roll never tensions the rope again (the weight stays on the deck)."""
+    cfg = MPCConfig()
+    ctl = LandingController(cfg, lin.model())
+    plant = lin.Plant(heel0_rad=math.radians(2.0), seed=9)
+    cmds, t_rel = _run(ctl, plant, seconds_after_release=2 * lin.PERIOD_S)
+    assert math.isfinite(t_rel)
+    sub = plant.dt_s / plant.substeps
+    i_rel = int(round(t_rel / sub))
+    slack = ctl.release_slack_m
+    deck = _deck_m(plant, lin)
+    rise = float(np.max(deck[i_rel:]) - deck[i_rel])
+    assert rise > 0.05  # the deck does rise after release (a genuine test of the slack)
+    assert slack >= rise  # the slack covers the deck's rise that followed
+    w = np.asarray(plant.weight_log[i_rel:])
+    assert w.min() > 0.99 * lin.MASS_KG * G_M_S2  # the rope never took load again
+    released = [c for c in cmds if c.phase == Phase.RELEASED]
+    assert all(c.hoist_speed_ref_m_s == 0.0 for c in released[-50:])  # it holds
+    # the hook went down by the slack (the jerk-limited stop from the deck-following speed at
+    # release adds a few centimetres)
+    hook = np.asarray(plant.gap_log) + deck
+    lowered = float(hook[i_rel] - hook[-1])
+    assert slack <= lowered <= slack + 0.1
+    assert all(not c.fallback and c.status == Status.OK for c in released)
+
+
+def _deck_m(plant, lin) -> np.ndarray:
+    """The deck height at the landing point per sub-step (the plant's own geometry)."""
+    heel = np.asarray(plant.heel_log)
+    w = np.asarray(plant.weight_log)
+    return lin.DECK_M + lin.Y_M * heel - lin.SINKAGE_M_N * w

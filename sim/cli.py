@@ -119,6 +119,7 @@ def _simulate(args: argparse.Namespace) -> int:
                 else ""
             ),
         ),
+        ("rope paid out after release", _fmt(m.payout_after_release_m, ".2f", "m")),
         (
             "residual roll",
             f"{_fmt(m.residual_roll_deg, '.3f', 'deg')} about "

@@ -498,6 +498,7 @@ def run(
         roll_period_s=period,
         command_violations=violations,
         jerk_violations=jerk_violations,
+        rope_length_m=series["rope_length_m"],
     )
     info = MappingProxyType(
         {

@@ -23,7 +23,10 @@ Definitions (all from the plant's true signals, not the sensors):
 * **released**: the controller's first command in phase ``RELEASED``; after it, the largest
   rope force (**rope force after release**) and the time the rope carries more than
   ``RETENSION_FORCE_FRACTION`` of the container's weight (**re-tension time**): a released
-  container whose rope takes load again as the deck rolls away under the hook.
+  container whose rope takes load again as the deck rolls away under the hook. Also the rope
+  paid out after release (**pay-out after release**, the largest increase of the unstretched
+  rope length over its value at release): the slack a controller gives, and a hook that keeps
+  running down after the load is on deck.
 * **residual roll**: the largest ``|heel - heel_static|`` over one natural roll period (of the
   plant, at the new static heel) starting when the load is transferred; ``heel_static`` is the
   plant's static heel with the container's weight on the deck and every other load applied.
@@ -127,6 +130,7 @@ class Metrics:
     rope_force_after_release_max_n: float = math.nan
     rope_retension_s: float = 0.0
     jerk_violations: int = 0
+    payout_after_release_m: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict (nan -> None)."""
@@ -167,6 +171,7 @@ def compute_metrics(
     roll_period_s: float,
     command_violations: int = 0,
     jerk_violations: int = 0,
+    rope_length_m: np.ndarray | None = None,
 ) -> Metrics:
     """Metrics from the plant's true series (per plant step) and the controller ticks.
 
@@ -186,6 +191,8 @@ def compute_metrics(
         The plant's final static heel (container on deck) and its roll period there.
     command_violations, jerk_violations : int
         Counted by the closed loop (see the module docstring).
+    rope_length_m : ndarray, shape (n,), optional
+        Unstretched rope length per plant step (for the pay-out after release).
     """
     t = np.asarray(t_s, dtype=float)
     gap = np.asarray(gap_m, dtype=float)
@@ -253,7 +260,7 @@ def compute_metrics(
             window = float(min(t_stop, t[-1]) - t_tr)
 
     released = np.flatnonzero(phases == int(Phase.RELEASED))
-    t_rel, rope_rel, retension = math.nan, math.nan, 0.0
+    t_rel, rope_rel, retension, payout = math.nan, math.nan, 0.0, math.nan
     if released.size:
         k_rel = min(int(ticks[released[0]]), t.size - 1)
         t_rel = float(t[k_rel])
@@ -261,6 +268,9 @@ def compute_metrics(
         dt = float(t[1] - t[0]) if t.size > 1 else 0.0
         w = container_mass_kg * G_M_S2
         retension = float(np.sum(rope[k_rel:] > RETENSION_FORCE_FRACTION * w)) * dt
+        if rope_length_m is not None:
+            length = np.asarray(rope_length_m, dtype=float)
+            payout = float(np.max(length[k_rel:]) - length[k_rel])
 
     statuses = np.asarray(tick_status, dtype=int)
     counts = {Status(s).name: int(np.sum(statuses == s)) for s in np.unique(statuses)}
@@ -291,4 +301,5 @@ def compute_metrics(
         rope_force_after_release_max_n=rope_rel,
         rope_retension_s=retension,
         jerk_violations=int(jerk_violations),
+        payout_after_release_m=payout,
     )

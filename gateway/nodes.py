@@ -69,6 +69,7 @@ UNECE_UNITS: dict[str, tuple[str, str]] = {
     "m/s^2": ("MSK", "metre per second squared"),
     "N": ("NEW", "newton"),
     "rad": ("C81", "radian"),
+    "rad/s": ("2A", "radian per second"),
     "kg": ("KGM", "kilogram"),
 }
 
@@ -151,6 +152,7 @@ NODES: tuple[NodeSpec, ...] = (
     _m("hoist_speed_m_s", "Double", "m/s", _NAN, "Container vertical speed (encoder), + up"),
     _m("rope_force_n", "Double", "N", _NAN, "Rope force (load cell); optional, NaN = none"),
     _m("heel_rad", "Double", "rad", _NAN, "Ship heel (inclinometer); optional, NaN = none"),
+    _m("heel_rate_rad_s", "Double", "rad/s", _NAN, "Roll rate (gyro); optional, NaN = none"),
     # Command: the gateway's answer, ``sequence`` written last.
     _c("sequence", "UInt32", "", 0, "The Measurement.sequence answered; written LAST"),
     _c("hoist_speed_ref_m_s", "Double", "m/s", 0.0, "Hoist speed reference, + up"),
@@ -162,6 +164,8 @@ NODES: tuple[NodeSpec, ...] = (
     _c("step_time_s", "Double", "s", 0.0, "Controller step time"),
     _c("iterations", "UInt32", "", 0, "Solver iterations of this step"),
     _c("slack_m", "Double", "m", 0.0, "Largest soft-constraint violation of the plan"),
+    _c("touchdown_time_s", "Double", "s", _NAN, "Predicted time to touchdown; NaN = none"),
+    _c("touchdown_rel_velocity_m_s", "Double", "m/s", _NAN, "Predicted touchdown rel. velocity"),
     # Diagnostics: written by the gateway.
     _d("heartbeat", "UInt32", "", 0, "Incremented every heartbeat_period_s (wraps)"),
     _d("server_time_s", "Double", "s", 0.0, "Gateway monotonic clock since start"),
@@ -202,6 +206,7 @@ MEASUREMENT_WRITE_ORDER: tuple[str, ...] = (
     "hoist_speed_m_s",
     "rope_force_n",
     "heel_rad",
+    "heel_rate_rad_s",
     "sequence",
 )
 

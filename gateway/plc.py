@@ -64,6 +64,8 @@ _CMD_NAMES = (
     "step_time_s",
     "iterations",
     "slack_m",
+    "touchdown_time_s",
+    "touchdown_rel_velocity_m_s",
 )
 
 
@@ -220,6 +222,7 @@ class PlcClient:
             "hoist_speed_m_s": float(m.hoist_speed_m_s),
             "rope_force_n": float(m.rope_force_n),
             "heel_rad": float(m.heel_rad),
+            "heel_rate_rad_s": float(getattr(m, "heel_rate_rad_s", math.nan)),
             "sequence": int(sequence) & _U32,
         }
         dvs = [ua.DataValue(ua.Variant(vals[n], _MEAS_TYPES[n])) for n in N.MEASUREMENT_WRITE_ORDER]
@@ -233,7 +236,7 @@ class PlcClient:
         """``(Command.sequence, the command, Diagnostics.heartbeat)`` in one Read request."""
         dvs = await self._client.uaclient.read_attributes(self._read_ids, ua.AttributeIds.Value)
         v = [dv.Value.Value if dv.Value is not None else None for dv in dvs]
-        seq, u, phase, status, fallback, flags, solve, step, iters, slack, beat = v
+        seq, u, phase, status, fallback, flags, solve, step, iters, slack, t_td, v_td, beat = v
         cmd = Command(
             hoist_speed_ref_m_s=float(u) if isinstance(u, float) else math.nan,
             phase=_enum(Phase, phase, Phase.APPROACH),
@@ -244,6 +247,8 @@ class PlcClient:
             iterations=int(iters or 0),
             slack_m=float(slack or 0.0),
             flags=int(flags or 0),
+            touchdown_time_s=float(t_td) if isinstance(t_td, float) else math.nan,
+            touchdown_rel_velocity_m_s=float(v_td) if isinstance(v_td, float) else math.nan,
         )
         return (int(seq) if isinstance(seq, int) else -1), cmd, int(beat or 0)
 

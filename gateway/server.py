@@ -94,6 +94,7 @@ _FIELDS: dict[str, tuple[StepFlag, bool]] = {
     "hoist_speed_m_s": (StepFlag.BAD_SPEED, True),
     "rope_force_n": (StepFlag.BAD_ROPE_FORCE, False),
     "heel_rad": (StepFlag.BAD_HEEL, False),
+    "heel_rate_rad_s": (StepFlag.BAD_HEEL_RATE, False),
 }
 
 #: Controller statuses that already say "this command is a fallback"; the gateway keeps them.
@@ -111,6 +112,8 @@ _COMMAND_ORDER = (
     "step_time_s",
     "iterations",
     "slack_m",
+    "touchdown_time_s",
+    "touchdown_rel_velocity_m_s",
 )
 
 
@@ -434,7 +437,8 @@ class GatewayServer:
                 code, desc = N.UNECE_UNITS[spec.unit]
                 eu = ua.EUInformation(
                     NamespaceUri="http://www.opcfoundation.org/UA/units/un/cefact",
-                    UnitId=(ord(code[0]) << 16) | (ord(code[1]) << 8) | ord(code[2]),
+                    # OPC UA Part 8: the common code's characters packed big-endian.
+                    UnitId=int.from_bytes(code.encode("ascii"), "big"),
                     DisplayName=ua.LocalizedText(spec.unit),
                     Description=ua.LocalizedText(desc),
                 )
@@ -759,6 +763,8 @@ class GatewayServer:
             "step_time_s": float(cmd.step_time_s),
             "iterations": max(int(cmd.iterations), 0) & _U32,
             "slack_m": float(cmd.slack_m),
+            "touchdown_time_s": float(cmd.touchdown_time_s),
+            "touchdown_rel_velocity_m_s": float(cmd.touchdown_rel_velocity_m_s),
         }
         for name in _COMMAND_ORDER:
             await self._write(f"{N.COMMAND}.{name}", values[name])
@@ -866,6 +872,8 @@ def _normalise(out: Any) -> Command:
         iterations=int(out.iterations),
         slack_m=finite(out.slack_m),
         flags=int(out.flags),
+        touchdown_time_s=float(getattr(out, "touchdown_time_s", math.nan)),
+        touchdown_rel_velocity_m_s=float(getattr(out, "touchdown_rel_velocity_m_s", math.nan)),
     )
 
 

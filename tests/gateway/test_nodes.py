@@ -36,7 +36,8 @@ def test_measurement_nodes_are_the_measurement_fields_plus_sequence() -> None:
 
 
 def test_command_nodes_cover_every_command_field() -> None:
-    fields = [f.name for f in dataclasses.fields(Command)]
+    # The plan arrays (compare=False) are for plotting in process, not PLC nodes.
+    fields = [f.name for f in dataclasses.fields(Command) if f.compare]
     assert sorted(_names(N.COMMAND)) == sorted([*fields, "sequence"])
 
 
@@ -57,6 +58,7 @@ def test_units_are_in_the_names() -> None:
         "rad": "_rad",
         "kg": "_kg",
         "m/s^2": "_m_s2",
+        "rad/s": "_rad_s",
     }
     for n in N.NODES:
         if n.unit:

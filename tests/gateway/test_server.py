@@ -99,6 +99,7 @@ def _meas(k: int, **over: float) -> Measurement:
         "hoist_speed_m_s": 0.0,
         "rope_force_n": 36_000.0 * G_M_S2,
         "heel_rad": math.nan,
+        "heel_rate_rad_s": 0.0,
     }
     vals.update(over)
     return Measurement(**vals)

@@ -223,6 +223,15 @@ class LandingParams:
         Duration of the rope-force ramp as a multiple of the undamped roll period at the
         loaded static heel, in [0, 10]; 1 (one period) leaves no residual free oscillation in
         the linear model. 0 releases at once.
+    transfer_timing : bool
+        Time and size the rope-force ramp against the roll already present at touchdown so
+        that the oscillation the ramp leaves cancels it (see controller/README.md); false: the
+        ramp of ``transfer_period_factor`` periods starts at once.
+    transfer_min_roll_rad : float
+        Below this estimated roll amplitude about the static heel (rad), in [0, 0.1], the
+        ramp is not timed (one that starts at once leaves about this much).
+    transfer_min_s : float
+        Shortest timed ramp (s), in [0.1, 60].
     release_force_fraction : float
         Rope force, as a fraction of the hanging force, below which the load counts as
         transferred, in (0, 0.5].
@@ -250,6 +259,9 @@ class LandingParams:
     rope_stiffness_n_m: float = 1.0e7
     force_gain_1_s: float = 2.0
     transfer_period_factor: float = 1.0
+    transfer_timing: bool = True
+    transfer_min_roll_rad: float = 0.002
+    transfer_min_s: float = 2.0
     release_force_fraction: float = 0.02
     release_slack_factor: float = 1.5
     release_slack_margin_m: float = 0.1
@@ -268,6 +280,8 @@ class LandingParams:
         "rope_stiffness_n_m": (1e4, 1e10, True, True, "N/m"),
         "force_gain_1_s": (0.0, 50.0, True, True, "1/s"),
         "transfer_period_factor": (0.0, 10.0, True, True, ""),
+        "transfer_min_roll_rad": (0.0, 0.1, True, True, "rad"),
+        "transfer_min_s": (0.1, 60.0, True, True, "s"),
         "release_force_fraction": (0.0, 0.5, False, True, ""),
         "release_slack_factor": (1.0, 10.0, True, True, ""),
         "release_slack_margin_m": (0.0, 2.0, True, True, "m"),
@@ -276,6 +290,7 @@ class LandingParams:
 
     def __post_init__(self) -> None:
         _validate(self, "landing", self._RANGES)
+        _require_bool("landing.transfer_timing", self.transfer_timing)
         if not self.liftoff_gap_m > self.contact_gap_m:
             raise ConfigError(
                 f"landing.liftoff_gap_m: {self.liftoff_gap_m:g} m must exceed "

@@ -419,6 +419,11 @@ class LandingController:
         self._t_transfer = 0.0
         self._f_start = self._weight
         self._weight_on_deck = 0.0
+        self._t_ramp0 = 0.0
+        self._T_ramp = 0.0
+        self._f_hold = self._weight
+        #: (ramp start s, ramp duration s, roll amplitude rad at touchdown) of the transfer
+        self.transfer_plan: tuple[float, float, float] = (_NAN, _NAN, _NAN)
         self._z_released = math.nan
         self._payout_target_m = math.nan
         self._t_retension = 0.0
@@ -657,6 +662,7 @@ class LandingController:
                 self.phase = Phase.LOAD_TRANSFER
                 self._t_transfer = t
                 self._f_start = self._f_hang
+                self._plan_transfer(t, f if f_ok else _NAN)
         elif phase is Phase.LOAD_TRANSFER:
             held = f_ok and f >= (1.0 - 0.5 * lp.touchdown_force_drop_fraction) * self._f_hang
             if gap_ok and gap > lp.liftoff_gap_m:
@@ -669,13 +675,11 @@ class LandingController:
                 self._t_contact = t
                 flags |= _F_LIFTOFF
             else:
-                period = self.transfer_period_s
-                if t - self._t_transfer >= period:
+                t_end = self._t_ramp0 + self._T_ramp
+                if t >= t_end - 1e-9:
                     f_end = self._f_start - self._weight
                     thr = f_end + lp.release_force_fraction * self._weight
-                    if (f_ok and f <= thr) or (
-                        not f_ok and t - self._t_transfer >= period + lp.touchdown_confirm_s
-                    ):
+                    if (f_ok and f <= thr) or (not f_ok and t >= t_end + lp.touchdown_confirm_s):
                         self._release(z, t)
 
         # ---- command
@@ -687,13 +691,17 @@ class LandingController:
             du = self._toward(target)
             return self._finish(du, flags, t0, 0.0, 0, 0.0, False)
         if phase is Phase.LOAD_TRANSFER:
-            period = self.transfer_period_s
-            tau = t - self._t_transfer
-            if period > 0.0 and tau < period:
-                f_ref = self._f_start - self._weight * tau / period
-                df_ref = -self._weight / period
+            T = self._T_ramp
+            tau = t - self._t_ramp0
+            f_end = self._f_start - self._weight
+            if tau < 0.0:  # waiting for the roll phase: hold the force of the touchdown
+                f_ref = self._f_hold
+                df_ref = 0.0
+            elif T > 0.0 and tau < T:
+                f_ref = self._f_hold + (f_end - self._f_hold) * tau / T
+                df_ref = (f_end - self._f_hold) / T
             else:
-                f_ref = self._f_start - self._weight
+                f_ref = f_end
                 df_ref = 0.0
             v_deck = kf.deck_speed_m_s() + self.model.deck_sinkage_m_n * df_ref
             k_rope = self._k_rope
@@ -724,6 +732,67 @@ class LandingController:
             )
         du = self._toward(target)
         return self._finish(du, flags, t0, 0.0, 0, 0.0, False)
+
+    def _plan_transfer(self, t_s: float, f_n: float) -> None:
+        """When and how fast the rope force ramps down (at the start of LOAD_TRANSFER).
+
+        Untimed: a ramp of ``transfer_period_factor`` roll periods from now (one period leaves
+        no free oscillation of the linear roll). Timed (``transfer_timing``, with a roll of
+        amplitude ``a`` about the static heel present): a ramp of the moment over ``T`` moves
+        the equilibrium by ``dh`` (the static heel change still to come) and leaves the
+        oscillation ``-dh S(T) cos(w (t - t_m))`` about it, ``S = sin(wT/2)/(wT/2)``, ``t_m`` the
+        ramp's midpoint. With ``|dh S(T)|`` equal to the amplitude at ``t_m`` and ``t_m`` at the
+        phase where the two are opposite, the transfer cancels the roll. Both branches of
+        ``S`` (positive for ``wT < 2 pi``, negative up to ``4 pi``) are tried; the one that
+        ends first wins. A roll larger than ``|dh S(transfer_min_s)|`` is reduced, not
+        cancelled.
+        """
+        lp = self.config.landing
+        f_end = self._f_start - self._weight
+        f_hold = f_n if f_n == f_n else self._f_start * (1.0 - lp.touchdown_force_drop_fraction)
+        f_hold = min(max(f_hold, f_end), self._f_start)
+        self._f_hold = f_hold
+        self._t_ramp0 = t_s
+        self._T_ramp = self.transfer_period_s
+        self.transfer_plan = (t_s, self._T_ramp, _NAN)
+        if not lp.transfer_timing or self._weight <= 0.0:
+            self._f_hold = self._f_start  # the untimed ramp starts at the hanging force
+            return
+        before, after = self._pred_before.op, self._pred_after.op
+        frac = (f_hold - f_end) / self._weight  # the part of the weight still to transfer
+        dh = (after.heel_rad - before.heel_rad) * frac
+        x = self.kf.x
+        e = float(x[0] - x[2])  # roll about the present equilibrium (with the steady moment)
+        w = 2.0 * math.pi / after.natural_period_s
+        zeta = after.damping_ratio
+        a = math.hypot(e, float(x[1]) / w)
+        if a < lp.transfer_min_roll_rad or abs(dh) < 1e-9 or a > 2.0 * abs(dh):
+            # nothing to cancel, or too little weight to cancel much of it (a light
+            # container on a rolling ship): the untimed ramp
+            self._f_hold = self._f_start
+            return
+        phi = math.atan2(float(x[1]) / w, e)  # e(t) = a cos(w (t - t_c) - phi)
+        best: tuple[float, float, float] | None = None
+        for branch in (1, 2):
+            T = lp.transfer_min_s
+            t_m = t_s + 0.5 * T
+            for _ in range(3):  # the amplitude at t_m decays with the damping: iterate
+                a_m = a * math.exp(-zeta * w * (t_m - t_s))
+                T = _ramp_duration(a_m / abs(dh), w, branch, lp.transfer_min_s)
+                if T != T:
+                    break
+                s_T = math.sin(0.5 * w * T) / (0.5 * w * T)
+                psi = 0.0 if dh * s_T > 0.0 else math.pi  # the free phase to meet at t_m
+                k0 = (w * (t_s + 0.5 * T - t_s) - phi - psi) / (2.0 * math.pi)
+                t_m = t_s + (phi + psi + 2.0 * math.pi * math.ceil(k0)) / w
+            if T != T:
+                continue
+            end = t_m + 0.5 * T
+            if best is None or end < best[0] + best[1]:
+                best = (t_m - 0.5 * T, T, a)
+        if best is not None:
+            self._t_ramp0, self._T_ramp = best[0], best[1]
+            self.transfer_plan = best
 
     def _release(self, z_m: float, t_s: float) -> None:
         """Enter RELEASED: the estimator switches to the precomputed loaded model (no matrices
@@ -993,6 +1062,38 @@ class LandingController:
             pg,
             ps,
         )
+
+
+def _ramp_duration(ratio: float, w: float, branch: int, t_min: float) -> float:
+    """The ramp duration ``T`` with ``|S(T)| = ratio``, ``S = sin(x)/x``, ``x = w T/2``.
+
+    Branch 1: ``x`` in (0, pi] (``S`` from 1 down to 0); a ratio above ``S(t_min)`` gives
+    ``t_min``. Branch 2: ``x`` in (pi, 4.4934] (``S`` from 0 down to its minimum -0.2172); nan
+    when the ratio is beyond it. Bisection (pure floats).
+    """
+    x_min = 0.5 * w * t_min
+    if branch == 1:
+        lo, hi = 1e-12, math.pi
+        if ratio >= math.sin(max(x_min, 1e-12)) / max(x_min, 1e-12) or x_min >= math.pi:
+            return t_min if x_min < math.pi else _NAN
+        lo = max(lo, x_min)
+        for _ in range(60):  # S decreasing on (0, pi)
+            mid = 0.5 * (lo + hi)
+            if math.sin(mid) / mid > ratio:
+                lo = mid
+            else:
+                hi = mid
+    else:
+        lo, hi = max(math.pi, x_min), 4.493409457909064
+        if lo >= hi or ratio > -math.sin(hi) / hi:
+            return _NAN
+        for _ in range(60):  # |S| increasing on (pi, 4.4934)
+            mid = 0.5 * (lo + hi)
+            if -math.sin(mid) / mid < ratio:
+                lo = mid
+            else:
+                hi = mid
+    return 2.0 * 0.5 * (lo + hi) / w
 
 
 def _field(m: Any, name: str) -> float | None:

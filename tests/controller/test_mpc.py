@@ -297,3 +297,28 @@ def _deck_m(plant, lin) -> np.ndarray:
     heel = np.asarray(plant.heel_log)
     w = np.asarray(plant.weight_log)
     return lin.DECK_M + lin.Y_M * heel - lin.SINKAGE_M_N * w
+
+
+def test_a_transfer_timed_to_the_roll_cancels_the_roll_already_there(lin) -> None:
+    """The ship still rolls at touchdown (1 deg initial heel): the ramp timed and sized against
+    that roll leaves a fraction of what a ramp started at once leaves (linear model)."""
+
+    def residual(timing: bool) -> tuple[float, tuple]:
+        cfg = MPCConfig()
+        cfg = dataclasses.replace(
+            cfg, landing=dataclasses.replace(cfg.landing, transfer_timing=timing)
+        )
+        ctl = LandingController(cfg, lin.model())
+        plant = lin.Plant(heel0_rad=math.radians(1.0), seed=5)
+        _cmds, t_rel = _run(ctl, plant, seconds_after_release=lin.PERIOD_S)
+        i_rel = int(round(t_rel / (plant.dt_s / plant.substeps)))
+        heel_after = -lin.MASS_KG * G_M_S2 * lin.Y_M / plant.k_roll
+        tail = np.asarray(plant.heel_log[i_rel:])
+        return float(np.max(np.abs(tail - heel_after))), ctl.transfer_plan
+
+    untimed, plan0 = residual(False)
+    timed, plan1 = residual(True)
+    assert untimed > math.radians(0.3)  # the roll left over from the start is still there
+    assert timed < 0.25 * untimed
+    assert plan0[1] == pytest.approx(lin.PERIOD_S, rel=0.05)  # the one-period ramp
+    assert plan1[1] < plan0[1] and plan1[2] > 0.0  # a shorter ramp, planned on the roll

@@ -245,6 +245,15 @@ class LandingParams:
         grows if the rope takes load again anyway.
     release_payout_speed_m_s : float
         Lowering speed of that pay-out (m/s), in (0, 2].
+    release_retension_fraction : float
+        After release, a rope force above the tare plus this fraction of the container's weight,
+        held for ``release_retension_s``, counts as the rope taking load again, in (0, 1]. It
+        must sit well above the load cell's noise (a light box's weight is only a few kN).
+    release_retension_s : float
+        How long the rope force must stay above that threshold (s), in [0, 5].
+    release_extra_slack_max_m : float
+        Most slack added after release on top of the slack paid out at release (m), in
+        [0, 10]: the hook never keeps running down onto the container.
     """
 
     gap_target_m: float = -0.05
@@ -266,6 +275,9 @@ class LandingParams:
     release_slack_factor: float = 1.5
     release_slack_margin_m: float = 0.1
     release_payout_speed_m_s: float = 0.3
+    release_retension_fraction: float = 0.1
+    release_retension_s: float = 0.2
+    release_extra_slack_max_m: float = 1.0
 
     _RANGES: ClassVar[dict[str, _Range]] = {
         "gap_target_m": (-1.0, 0.0, True, False, "m"),
@@ -285,6 +297,9 @@ class LandingParams:
         "release_force_fraction": (0.0, 0.5, False, True, ""),
         "release_slack_factor": (1.0, 10.0, True, True, ""),
         "release_slack_margin_m": (0.0, 2.0, True, True, "m"),
+        "release_retension_fraction": (0.0, 1.0, False, True, ""),
+        "release_retension_s": (0.0, 5.0, True, True, "s"),
+        "release_extra_slack_max_m": (0.0, 10.0, True, True, "m"),
         "release_payout_speed_m_s": (0.0, 2.0, False, True, "m/s"),
     }
 

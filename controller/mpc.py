@@ -427,6 +427,8 @@ class LandingController:
         self._z_released = math.nan
         self._payout_target_m = math.nan
         self._t_retension = 0.0
+        self._t_above = _NAN
+        self._extra_slack_m = 0.0
         #: The slack paid out at release (m; nan before), for diagnostics.
         self.release_slack_m = math.nan
         self._plan = np.zeros(self._N)
@@ -717,10 +719,23 @@ class LandingController:
         # RELEASED: lower the hook by the slack decided at release, then hold; more slack if
         # the rope takes load again anyway
         if f_ok:
-            thr = self._f_start - self._weight + lp.release_force_fraction * self._weight
-            if f > thr and t - self._t_retension >= self._dt * 5:
-                self._payout_target_m -= lp.release_slack_margin_m
-                self._t_retension = t
+            # the rope takes load again: above a threshold clear of the load cell's noise, for
+            # release_retension_s, and at most release_extra_slack_max_m of extra slack in all
+            thr = self._f_start - self._weight + lp.release_retension_fraction * self._weight
+            if f > thr:
+                if self._t_above != self._t_above:
+                    self._t_above = t
+                if (
+                    t - self._t_above >= lp.release_retension_s
+                    and t - self._t_retension >= self._dt * 5
+                    and self._extra_slack_m + lp.release_slack_margin_m
+                    <= lp.release_extra_slack_max_m + 1e-12
+                ):
+                    self._payout_target_m -= lp.release_slack_margin_m
+                    self._extra_slack_m += lp.release_slack_margin_m
+                    self._t_retension = t
+            else:
+                self._t_above = _NAN
         target = 0.0
         if z == z:
             self._z_released = z
@@ -819,6 +834,8 @@ class LandingController:
         self._payout_target_m = z - slack
         self.release_slack_m = slack
         self._t_retension = t_s
+        self._t_above = _NAN
+        self._extra_slack_m = 0.0
 
     # ------------------------------------------------------------------ approach
     def _mpc_command(self, flags: int, t0: float) -> Command:

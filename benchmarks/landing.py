@@ -21,7 +21,8 @@ x = 70 m) with, drawn from one seeded generator per case (`sample_cases`):
 
 Every case is run with the MPC, the static-method baseline and the reactive baseline on the
 **same** sampled scenario (same seed: the same swell and sensor noise), and with the
-**instant-release reference**: the same MPC with ``landing.transfer_period_factor = 0``, whose
+**instant-release reference**: the same MPC with ``landing.transfer_period_factor = 0`` (and
+``transfer_timing = false`` where the controller has it), whose
 approach is identical (deterministic controller, same seed) up to the touchdown confirmation,
 after which the rope-force reference steps to zero instead of ramping over one roll period.
 The force loop (gain 2/s) and the hoist limits then bring the rope force below 2 % of the
@@ -279,6 +280,10 @@ def _one_run(
     ctrl_cfg = {k: (dict(v) if isinstance(v, dict) else v) for k, v in overrides.items()}
     if ctrl_name == "mpc" and backend is not None:
         ctrl_cfg["backend"] = backend
+    if run_name == "mpc_instant_release" and _has_landing_key("transfer_timing"):
+        # a controller that times the ramp against the roll would otherwise still wait for
+        # the right phase and size the ramp: the reference is an immediate release
+        ctrl_cfg["landing"] = {**ctrl_cfg.get("landing", {}), "transfer_timing": False}
     probe = build_case_scenario(case, base=base)
     period = _loaded_period_s(probe)
     duration = duration_s if duration_s is not None else case_duration_s(case, base)
@@ -299,6 +304,15 @@ def _one_run(
     if ctrl_name == "mpc":
         out["linear_instant_release_deg"] = _linear_instant_release_deg(res)
     return out
+
+
+def _has_landing_key(name: str) -> bool:
+    """Whether the controller's ``[landing]`` table knows ``name`` (older versions do not)."""
+    import dataclasses as dc
+
+    from controller.config import LandingParams
+
+    return name in {f.name for f in dc.fields(LandingParams)}
 
 
 def case_duration_s(case: dict[str, Any], base: str = "paper") -> float:

@@ -133,15 +133,23 @@ def _find_backend(ctrl: Any) -> tuple[str, Any]:
 
 
 class _X0Recorder:
-    """Proxy of a QP backend that keeps a copy of every ``x0`` it is asked to solve for."""
+    """Proxy of a QP backend that keeps a copy of every ``x0`` it is asked to solve for.
+
+    Only the QPs without the post-contact relaxation (``free_from`` None, the whole approach
+    but its last second or two) are kept: the peers are set up with the QP's fixed bounds.
+    """
 
     def __init__(self, backend: Any) -> None:
         self._inner = backend
         self.x0s: list[np.ndarray] = []
+        self.relaxed = 0
 
-    def solve(self, x0: np.ndarray) -> Any:
-        self.x0s.append(np.array(x0, dtype=float))
-        return self._inner.solve(x0)
+    def solve(self, x0: np.ndarray, free_from: int | None = None) -> Any:
+        if free_from is None:
+            self.x0s.append(np.array(x0, dtype=float))
+        else:
+            self.relaxed += 1
+        return self._inner.solve(x0, free_from)
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._inner, name)

@@ -165,7 +165,7 @@ class CostWeights:
     """
 
     gap_weight_1_m2: float = 1.0
-    relative_velocity_weight_s2_m2: float = 1.0
+    relative_velocity_weight_s2_m2: float = 0.3
     acceleration_weight_s4_m2: float = 1.0
     jerk_weight_s6_m2: float = 0.05
     slack_linear_weight: float = 1.0e2
@@ -198,7 +198,24 @@ class LandingParams:
     touchdown_speed_m_s : float
         ``v_touch`` (m/s), in (0, 0.5]: the approach envelope's closing speed at zero gap.
     envelope_gain_1_s : float
-        ``k`` (1/s), in (0, 20]: the envelope is ``closing speed <= v_touch + k*gap``.
+        ``k`` (1/s), in (0, 20]: the envelope's last segment, at the deck, is
+        ``closing speed <= v_touch + k*gap``.
+    envelope_segments : int
+        Chords of a braking curve above that last segment, in [0, 8] (0: the envelope is the
+        last segment alone). With ``S`` chords the envelope is the concave piecewise-linear
+        ``min(v_touch + k*gap, v_i + k_i*gap)``: it lets the hoist brake late and hard instead
+        of approaching the deck exponentially (see controller/README.md, "The approach
+        envelope").
+    envelope_deceleration_fraction : float
+        Deceleration of a plan riding the envelope, as a fraction of
+        ``hoist.max_acceleration_m_s2``, in (0, 1]: no segment asks for more (the rest is the
+        reserve for the deck's own acceleration and what the model does not predict).
+    plan_contact_window_s : float
+        The plan keeps the envelope and the gap floor this long (s) past the contact it
+        predicted at the previous step, in [0, 60]; later samples only cap the closing speed
+        at ``v_touch``. Without it every plan must stop at the floor within the horizon and
+        the container creeps over its last centimetres. A window at least the horizon's
+        length keeps the envelope everywhere.
     plan_acceleration_fraction : float
         Beyond its first step the plan uses only this fraction of the acceleration limit, in
         (0, 1]: a reserve that keeps a plan braking at the limit along the envelope feasible
@@ -258,7 +275,10 @@ class LandingParams:
 
     gap_target_m: float = -0.05
     touchdown_speed_m_s: float = 0.02
-    envelope_gain_1_s: float = 1.0
+    envelope_gain_1_s: float = 2.0
+    envelope_segments: int = 6
+    envelope_deceleration_fraction: float = 0.7
+    plan_contact_window_s: float = 0.2
     plan_acceleration_fraction: float = 0.85
     contact_gap_m: float = 0.01
     liftoff_gap_m: float = 0.05
@@ -283,6 +303,9 @@ class LandingParams:
         "gap_target_m": (-1.0, 0.0, True, False, "m"),
         "touchdown_speed_m_s": (0.0, 0.5, False, True, "m/s"),
         "envelope_gain_1_s": (0.0, 20.0, False, True, "1/s"),
+        "envelope_segments": (0, 8, True, True, ""),
+        "envelope_deceleration_fraction": (0.0, 1.0, False, True, ""),
+        "plan_contact_window_s": (0.0, 60.0, True, True, "s"),
         "plan_acceleration_fraction": (0.0, 1.0, False, True, ""),
         "contact_gap_m": (0.0, 0.2, True, True, "m"),
         "liftoff_gap_m": (0.0, 1.0, False, True, "m"),

@@ -374,6 +374,9 @@ class LandingController:
         self._timing_tol = lim.timing_tolerance
         self._stale_s = lim.stale_timeout_s
         self._k_rope = lp.rope_stiffness_n_m
+        self._contact_window_s = lp.plan_contact_window_s
+        # a predicted contact is used while the plan it came from could still be held
+        self._td_memory_s = (lim.max_plan_hold_steps + 1.5) * self._dt
         self._pred_before = self._build(model.before)
         self._pred_after = self._build(model.after)
         self._pred = self._pred_before
@@ -434,6 +437,8 @@ class LandingController:
         self._plan = np.zeros(self._N)
         self._plan_out: np.ndarray | None = None  # 3 (N + 1): gap, v_rel, speed reference
         self._td = (_NAN, _NAN)
+        self._t_td_pred = _NAN  # absolute time of the contact the last solved plan predicted
+        self._t_solved = _NAN  # time of that solve
         self.last_result: QPResult | None = None
 
     def set_operating_points(
@@ -647,6 +652,8 @@ class LandingController:
         # during a gap dropout, with the estimated gap small
         gap_contact = gap_ok and gap <= lp.contact_gap_m
         if phase is Phase.APPROACH:
+            # (a noisy sample may declare it a little early: TOUCHDOWN then closes at the
+            # touchdown speed until the laser confirms the contact)
             if gap_contact or (not gap_ok and f_drop and kf.gap_m() <= lp.contact_gap_m):
                 self.phase = Phase.TOUCHDOWN
                 self._t_contact = t
@@ -689,7 +696,13 @@ class LandingController:
         if phase is Phase.APPROACH:
             return self._mpc_command(flags, t0)
         if phase is Phase.TOUCHDOWN:
-            target = kf.deck_speed_m_s() - lp.touchdown_press_speed_m_s
+            # until the laser confirms the contact, close at the envelope's touchdown speed
+            # (a noisy sample at the contact gap must not leave the last centimetres to the
+            # slower press)
+            press = lp.touchdown_press_speed_m_s
+            if gap_ok and gap > lp.contact_gap_m and lp.touchdown_speed_m_s > press:
+                press = lp.touchdown_speed_m_s
+            target = kf.deck_speed_m_s() - press
             du = self._toward(target)
             return self._finish(du, flags, t0, 0.0, 0, 0.0, False)
         if phase is Phase.LOAD_TRANSFER:
@@ -868,7 +881,16 @@ class LandingController:
                     flags |= _F_JERK_RELAXED
                 du_prev = -cap
         x0[6] = du_prev
-        res = self._backend.solve(x0)
+        # past the contact the previous plan predicted (plus a window) the envelope and the
+        # floor give way to the contact cap (see LandingQP; vectors only)
+        t_now = self._t_last if self._t_last is not None else 0.0
+        free_from = None
+        t_td = self._t_td_pred
+        if t_td == t_td and t_now - self._t_solved <= self._td_memory_s:
+            k_free = (t_td - t_now + self._contact_window_s) / self._dt
+            if k_free < self._N:
+                free_from = max(1, int(math.ceil(k_free - 1e-9)))
+        res = self._backend.solve(x0, free_from)
         self.last_result = res
         st = res.status
         if st is QPStatus.FAILED or st is QPStatus.TIMEOUT:
@@ -891,6 +913,9 @@ class LandingController:
         self._plan_pos = 0
         self._hold = 0
         self._plan_outputs(x0, plan)
+        self._t_solved = t_now
+        td_t = self._td[0]
+        self._t_td_pred = t_now + td_t if td_t == td_t else _NAN
         return self._finish(
             float(plan[0]), flags, t0, res.solve_time_s, res.iterations, slack, False, True
         )

@@ -9,8 +9,16 @@ reference)::
          |u_k| <= a_max*dt  (k >= 1: times plan_du_fraction) acceleration (hard)
          |u_k - u_{k-1}| <= j_max*dt^2                  jerk (hard; u_{-1} = du_prev(x_0))
          g(x_k) + sg >= g_min                           gap (soft)        k = 1..N
-         -v_rel(x_k) - kappa*g(x_k) - se <= v_touch     approach envelope (soft)
+         -v_rel(x_k) - kappa_i*g(x_k) - se <= v_i       approach envelope (soft), i = 0..S
+         -v_rel(x_k) - se <= v_touch                    contact cap (soft, after contact)
          sg, se >= 0
+
+The envelope is concave and piecewise linear, ``closing <= min_i (v_i + kappa_i*g)``: the last
+segment ``(v_0, kappa_0) = (v_touch, kappa)`` at the deck and ``S`` chords of a braking curve
+above it (`envelope_pieces`). Rows of samples after the contact the previous plan predicted
+(plus a window) are relaxed per step, vectors only (``free_from`` of the backends' ``solve``):
+there the gap floor and the envelope give way to the contact cap, so that a plan need not
+stop at the floor within the horizon.
 
 with ``l`` and ``V_f`` quadratic in the deviation coordinates ``xi`` of the prediction model
 (see `stage_cost`, `terminal_cost`). One slack per soft constraint family bounds its violation
@@ -22,10 +30,10 @@ their whole trajectory over the horizon is a linear function of ``x_0`` (``Ar^k`
 variables are the hoist states ``s_k = [h, v, r_prev]`` (``k = 1..N``), the inputs and the two
 slacks, and the deck's predicted motion enters only the *vectors*: the bounds of the gap and
 envelope rows and the linear cost term (both affine in ``x_0``). The problem is the same as with
-the roll states as variables (the same plan), smaller (4N + 2 variables, 8N + 2 rows), and a new
-operating point (another gantry's load, the container's weight on the ship) changes only the
-``x_0``-gain matrices of those vectors; ``P`` and ``A`` depend on ``dt``, the drive lag and the
-weights only.
+the roll states as variables (the same plan), smaller (4N + 2 variables, (9 + S)N + 2 rows),
+and a new operating point (another gantry's load, the container's weight on the ship) changes
+only the ``x_0``-gain matrices of those vectors; ``P`` and ``A`` depend on ``dt``, the drive lag
+and the weights only.
 
 `LandingQP` holds the data of both forms:
 
@@ -83,6 +91,7 @@ __all__ = [
     "QPLimits",
     "QPResult",
     "QPStatus",
+    "envelope_pieces",
     "make_backend",
     "stage_cost",
     "terminal_cost",
@@ -137,6 +146,9 @@ class QPLimits:
         Beyond the first step the plan may use only this fraction of ``du_max_m_s``, in (0, 1]:
         a reserve of acceleration to absorb what the model did not predict, so that a plan
         braking at the limit along the envelope does not become infeasible at the next step.
+    envelope_pieces : tuple of (float, float)
+        The envelope's segments above the last one, ``(v_i m/s, kappa_i 1/s)`` each (see
+        `envelope_pieces`); empty: the single segment ``v_touch + kappa*gap``.
     """
 
     speed_min_m_s: float
@@ -147,6 +159,7 @@ class QPLimits:
     envelope_speed_m_s: float = 0.02
     envelope_gain_1_s: float = 0.5
     plan_du_fraction: float = 1.0
+    envelope_pieces: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         if not (self.speed_min_m_s <= 0.0 <= self.speed_max_m_s):
@@ -163,6 +176,12 @@ class QPLimits:
             raise ConfigError(f"envelope_gain_1_s: {self.envelope_gain_1_s:g}; allowed [0, inf)")
         if not (0.0 < self.plan_du_fraction <= 1.0):
             raise ConfigError(f"plan_du_fraction: {self.plan_du_fraction:g}; allowed (0, 1]")
+        for i, (v, k) in enumerate(self.envelope_pieces):
+            if not (math.isfinite(v) and math.isfinite(k) and v >= 0.0 and k >= 0.0):
+                raise ConfigError(
+                    f"envelope_pieces[{i}]: ({v!r}, {k!r}); allowed finite speed >= 0 m/s and "
+                    "gain >= 0 1/s"
+                )
 
     @classmethod
     def from_config(cls, cfg: MPCConfig) -> QPLimits:
@@ -190,7 +209,65 @@ class QPLimits:
             envelope_speed_m_s=lp.touchdown_speed_m_s,
             envelope_gain_1_s=lp.envelope_gain_1_s,
             plan_du_fraction=lp.plan_acceleration_fraction,
+            envelope_pieces=envelope_pieces(
+                lp.touchdown_speed_m_s,
+                lp.envelope_gain_1_s,
+                lp.envelope_deceleration_fraction * h.max_acceleration_m_s2,
+                h.max_lowering_speed_m_s,
+                lp.envelope_segments,
+            ),
         )
+
+
+def envelope_pieces(
+    touchdown_speed_m_s: float,
+    gain_1_s: float,
+    deceleration_m_s2: float,
+    max_speed_m_s: float,
+    segments: int,
+) -> tuple[tuple[float, float], ...]:
+    """The approach envelope's chords above its last segment ``v_touch + kappa*gap``.
+
+    A container riding the envelope decelerates at ``closing*kappa_i`` on segment ``i``. The
+    last segment is kept up to the closing speed ``v_1 = a/kappa`` at which that reaches the
+    deceleration ``a``; above it ``segments`` chords of the braking curve
+    ``v^2 = v_1^2 + 2*a_c*(gap - g_1)`` join closing speeds in geometric progression
+    ``v_1*r^j`` up to ``max_speed_m_s``. A chord from ``v_j`` to ``r*v_j`` asks for at most
+    ``a_c*2r/(1 + r)`` at its top, so ``a_c = a*(1 + r)/(2r)`` keeps every segment within ``a``.
+    The envelope ``min`` over the segments is concave (the chords of a concave curve, their
+    slopes falling with the gap), so each segment is one linear row of the QP.
+
+    Returns
+    -------
+    tuple of (float, float)
+        ``(v_i, kappa_i)``, closing speed at zero gap (m/s) and gain (1/s) of each chord
+        (``closing <= v_i + kappa_i*gap``), slopes decreasing; empty when ``segments`` is 0 or
+        the last segment already reaches ``max_speed_m_s`` within the deceleration.
+    """
+    v_t, k0, a, v_max = (
+        float(touchdown_speed_m_s),
+        float(gain_1_s),
+        float(deceleration_m_s2),
+        float(max_speed_m_s),
+    )
+    if int(segments) < 1 or not (k0 > 0.0 and a > 0.0 and v_max > 0.0):
+        return ()
+    v1 = a / k0
+    if v1 <= v_t or v1 >= v_max:
+        return ()
+    g1 = (v1 - v_t) / k0
+    n = int(segments)
+    r = (v_max / v1) ** (1.0 / n)
+    a_c = a * (1.0 + r) / (2.0 * r)
+    out = []
+    v_lo, g_lo = v1, g1
+    for j in range(1, n + 1):
+        v_hi = v1 * r**j
+        g_hi = g1 + (v_hi * v_hi - v1 * v1) / (2.0 * a_c)
+        k = (v_hi - v_lo) / (g_hi - g_lo)
+        out.append((v_lo - k * g_lo, k))
+        v_lo, g_lo = v_hi, g_hi
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -326,7 +403,9 @@ class LandingQP:
     ns : int
         Hoist states per stage among the sparse variables (3: ``h, v, r_prev``).
     n, m : int
-        Sparse variables ``4N + 2`` and constraint rows ``8N + 2``.
+        Sparse variables ``4N + 2`` and constraint rows ``(9 + S)N + 2`` (``S`` chords).
+    envelope : tuple of (float, float)
+        The envelope's segments ``(v_i, kappa_i)``, the last one (at the deck) first.
     P, A : scipy.sparse.csc_matrix
         Sparse cost (upper triangle) and constraints; their patterns never change.
     q0, Qlin, l0, u0, Lx : ndarray
@@ -337,8 +416,8 @@ class LandingQP:
         Condensed Hessian.
     F, f0 : ndarray
         ``f = F x0 + f0``.
-    Ag : ndarray, shape (4N - 1, nc)
-        Condensed general rows (speed, jerk for k >= 1, gap, envelope).
+    Ag : ndarray, shape ((5 + S)N - 1, nc)
+        Condensed general rows (speed, jerk for k >= 1, gap, envelope segments, contact cap).
     Gg, lg0, ug0 : ndarray
         Their bounds ``lg0 + Gg x0 <= Ag w <= ug0 + Gg x0``.
     lb0, ub0 : ndarray, shape (nc,)
@@ -369,13 +448,33 @@ class LandingQP:
         self.r_jerk = self.r_acc + N
         self.r_gap = self.r_jerk + N
         self.r_env = self.r_gap + N
-        self.r_slack = self.r_env + N
+        #: envelope segments (rows r_env + i*N + k), the last one (at the deck) first
+        self.envelope = ((limits.envelope_speed_m_s, limits.envelope_gain_1_s),) + tuple(
+            limits.envelope_pieces
+        )
+        self.n_env = len(self.envelope)
+        self.r_cap = self.r_env + self.n_env * N
+        self.r_slack = self.r_cap + N
         self.m = self.r_slack + 2
         self.nc = N + 2
         self._pattern: tuple[NDArray[np.int64], ...] | None = None
         self._build(model)
 
     # ------------------------------------------------------------------ index helpers
+    def relaxed_rows(self, free_from: int) -> tuple[slice, list[slice], slice]:
+        """Sparse row slices relaxed for the samples ``x_{k+1}``, ``k >= free_from``.
+
+        Returns the gap-floor slice (lower bounds to ``-INF``), the envelope slices (upper
+        bounds to ``INF``) and the contact-cap slice (upper bounds from ``INF`` to
+        ``cap_speed_m_s + Lx x0``: the cap applies only past the contact), all of
+        ``k >= free_from``. ``l0``, ``u0`` are the problem without any relaxation.
+        """
+        N = self.N
+        j = max(0, min(N, int(free_from)))
+        gap = slice(self.r_gap + j, self.r_gap + N)
+        env = [slice(self.r_env + i * N + j, self.r_env + (i + 1) * N) for i in range(self.n_env)]
+        return gap, env, slice(self.r_cap + j, self.r_cap + N)
+
     def ix(self, k: int, i: int) -> int:
         """Sparse index of hoist state ``i`` (``HEIGHT``, ``SPEED`` or ``REF``) of ``x_k``."""
         return (k - 1) * NS + HOIST.index(i)
@@ -475,7 +574,6 @@ class LandingQP:
         Ah_mask = A_MASK[np.ix_(hoist, hoist)]
         Bh_mask = B_MASK[hoist, 0]
         c = model.deck_slope_m_rad
-        kap = lim.envelope_gain_1_s
         rows: list[int] = []
         cols: list[int] = []
         vals: list[float] = []
@@ -514,12 +612,18 @@ class LandingQP:
             add(row, self.ix(k + 1, HEIGHT), 1.0)
             add(row, self.isg, 1.0)
             Lx[row, 0:3] = c * Rk[k + 1][0]
-        for k in range(N):
-            row = self.r_env + k
-            add(row, self.ix(k + 1, HEIGHT), -kap)
+        for i, (_v_i, kap) in enumerate(self.envelope):
+            for k in range(N):
+                row = self.r_env + i * N + k
+                add(row, self.ix(k + 1, HEIGHT), -kap)
+                add(row, self.ix(k + 1, SPEED), -1.0)
+                add(row, self.ise, -1.0)
+                Lx[row, 0:3] = -c * Rk[k + 1][1] - kap * c * Rk[k + 1][0]
+        for k in range(N):  # the contact cap: closing <= v_touch (relaxed unless past contact)
+            row = self.r_cap + k
             add(row, self.ix(k + 1, SPEED), -1.0)
             add(row, self.ise, -1.0)
-            Lx[row, 0:3] = -c * Rk[k + 1][1] - kap * c * Rk[k + 1][0]
+            Lx[row, 0:3] = -c * Rk[k + 1][1]
         add(self.r_slack, self.isg, 1.0)
         add(self.r_slack + 1, self.ise, 1.0)
 
@@ -535,8 +639,12 @@ class LandingQP:
         Lx[self.r_jerk, DREF] = 1.0
         sl = slice(self.r_gap, self.r_gap + N)
         l0[sl], u0[sl] = _inf(lim.gap_min_m), INF
-        sl = slice(self.r_env, self.r_env + N)
-        l0[sl], u0[sl] = -INF, _inf(lim.envelope_speed_m_s)
+        for i, (v_i, _kap) in enumerate(self.envelope):
+            sl = slice(self.r_env + i * N, self.r_env + (i + 1) * N)
+            l0[sl], u0[sl] = -INF, _inf(v_i)
+        sl = slice(self.r_cap, self.r_cap + N)
+        l0[sl], u0[sl] = -INF, INF  # inactive unless relaxed (`relaxed_rows`)
+        self.cap_speed_m_s = _inf(lim.envelope_speed_m_s)
         sl = slice(self.r_slack, self.m)
         l0[sl], u0[sl] = 0.0, INF
         self._Ah, self._Bh = Ah, Bh
@@ -628,13 +736,13 @@ class LandingQP:
         self.F = np.ascontiguousarray(E.T @ (Pfull @ M0 + self.Qlin))
         self.f0 = E.T @ self.q0
         self._E, self._M0 = E, M0
-        # general rows: speed, jerk k >= 1, gap, envelope (the unit rows become simple bounds)
+        # general rows: speed, jerk k >= 1, gap, envelope segments, contact cap (the unit rows
+        # become simple bounds)
         rows = np.concatenate(
             [
                 np.arange(self.r_speed, self.r_speed + N),
                 np.arange(self.r_jerk + 1, self.r_jerk + N),
-                np.arange(self.r_gap, self.r_gap + N),
-                np.arange(self.r_env, self.r_env + N),
+                np.arange(self.r_gap, self.r_slack),
             ]
         )
         AI = self.A[rows, :]
@@ -688,13 +796,21 @@ class LandingQP:
         q: NDArray[np.float64],
         lo: NDArray[np.float64],
         hi: NDArray[np.float64],
+        free_from: int | None = None,
     ) -> None:
-        """Fill ``q, l, u`` (preallocated, shapes (n,), (m,), (m,)) for the initial state ``x0``."""
+        """Fill ``q, l, u`` (preallocated, shapes (n,), (m,), (m,)) for the initial state ``x0``
+        (``free_from``: the post-contact relaxation, `relaxed_rows`; None: none)."""
         np.matmul(self.Qlin, x0, out=q)
         q += self.q0
         np.matmul(self.Lx, x0, out=lo)
         np.add(self.u0, lo, out=hi)
         lo += self.l0
+        if free_from is not None and free_from < self.N:
+            gap, env, cap = self.relaxed_rows(free_from)
+            lo[gap] = -INF
+            for sl in env:
+                hi[sl] = INF
+            hi[cap] = self.cap_speed_m_s + self.Lx[cap] @ x0
 
     def condensed_vectors(
         self,
@@ -704,8 +820,10 @@ class LandingQP:
         ub: NDArray[np.float64],
         lg: NDArray[np.float64],
         ug: NDArray[np.float64],
+        free_from: int | None = None,
     ) -> None:
-        """Fill the condensed linear term and bounds for ``x0`` (all preallocated)."""
+        """Fill the condensed linear term and bounds for ``x0`` (all preallocated;
+        ``free_from`` as for `sparse_vectors`)."""
         np.matmul(self.F, x0, out=f)
         f += self.f0
         np.copyto(lb, self.lb0)
@@ -716,6 +834,14 @@ class LandingQP:
         np.matmul(self.Gg, x0, out=lg)
         np.add(self.ug0, lg, out=ug)
         lg += self.lg0
+        if free_from is not None and free_from < self.N:
+            gap, env, cap = self.relaxed_rows(free_from)
+            o = 2 * self.N - 1 - self.r_gap  # sparse row r >= r_gap is general row r + o
+            lg[gap.start + o : gap.stop + o] = -INF
+            for sl in env:
+                ug[sl.start + o : sl.stop + o] = INF
+            cg = slice(cap.start + o, cap.stop + o)
+            ug[cg] = self.cap_speed_m_s + self.Gg[cg] @ x0
 
     def states_from_inputs(self, x0: NDArray[np.float64], du: NDArray[np.float64]) -> NDArray:
         """Predicted states ``x_1..x_N`` (shape (N, 7)) for the inputs ``du`` (not hot path)."""
@@ -777,7 +903,7 @@ class QPBackend(Protocol):
 
     qp: LandingQP
 
-    def solve(self, x0: NDArray[np.float64]) -> QPResult: ...
+    def solve(self, x0: NDArray[np.float64], free_from: int | None = None) -> QPResult: ...
 
     def update_matrices(self) -> None: ...
 
@@ -855,7 +981,8 @@ class OSQPBackend:
             (qp.r_acc, 1),
             (qp.r_jerk, 1),
             (qp.r_gap, 1),
-            (qp.r_env, 1),
+            *((qp.r_env + i * N, 1) for i in range(qp.n_env)),
+            (qp.r_cap, 1),
         ):
             for k in range(N - 1):
                 ys[blk0 + k * width : blk0 + (k + 1) * width] = np.arange(
@@ -921,11 +1048,22 @@ class OSQPBackend:
         else:
             np.copyto(self._ys, self._y)
 
-    def solve(self, x0: NDArray[np.float64]) -> QPResult:
-        """Solve for the initial state ``x0`` (shape (7,))."""
+    def solve(self, x0: NDArray[np.float64], free_from: int | None = None) -> QPResult:
+        """Solve for the initial state ``x0`` (shape (7,)).
+
+        ``free_from``: relax the gap floor and the envelope of the samples ``x_{k+1}``,
+        ``k >= free_from``, which get the contact cap instead (None: none relaxed).
+        """
         qp = self.qp
         np.dot(x0, self._GT, out=self._v)
         self._v += self._g0
+        if free_from is not None and free_from < qp.N:
+            gap, env, cap = qp.relaxed_rows(free_from)
+            self._l[gap] = -INF
+            u = self._u
+            for sl in env:
+                u[sl] = INF
+            u[cap] = qp.cap_speed_m_s + qp.Lx[cap] @ x0
         ext = self._ext
         t0 = time.perf_counter()
         if ext is not None:
@@ -1057,7 +1195,7 @@ class DAQPBackend:
         self._H = np.array(qp.H, order="C")  # DAQP wants writable buffers
         self._A = np.array(qp.Ag, order="C")
 
-    def _fill(self, x0: NDArray[np.float64]) -> None:
+    def _fill(self, x0: NDArray[np.float64], free_from: int | None = None) -> None:
         v = self._v
         np.dot(x0, self._GT, out=v)
         v += self._g0
@@ -1065,6 +1203,18 @@ class DAQPBackend:
         lo = v[self._i_hi + 1]
         v[self._i_ub0] = hi if hi < self._ub_first else self._ub_first
         v[self._i_lb0] = lo if lo > self._lb_first else self._lb_first
+        qp = self.qp
+        if free_from is not None and free_from < qp.N:
+            gap, env, cap = qp.relaxed_rows(free_from)
+            # sparse row r >= r_gap is condensed general row 2N - 1 + (r - r_gap)
+            o = 2 * qp.N - 1 - qp.r_gap
+            o_u = self._i_ub0 + qp.nc + o
+            o_l = self._i_lb0 + qp.nc + o
+            v[gap.start + o_l : gap.stop + o_l] = -INF
+            for sl in env:
+                v[sl.start + o_u : sl.stop + o_u] = INF
+            cg = slice(cap.start + o, cap.stop + o)
+            v[cap.start + o_u : cap.stop + o_u] = qp.cap_speed_m_s + qp.Gg[cg] @ x0
 
     def _setup(self) -> None:
         self._model = self._daqp.Model()
@@ -1087,10 +1237,10 @@ class DAQPBackend:
             return  # only the vector maps changed (a new operating point)
         self._model.update(H=self._H, A=self._A)
 
-    def solve(self, x0: NDArray[np.float64]) -> QPResult:
-        """Solve for the initial state ``x0`` (shape (7,))."""
+    def solve(self, x0: NDArray[np.float64], free_from: int | None = None) -> QPResult:
+        """Solve for the initial state ``x0`` (shape (7,)); ``free_from`` as for OSQP."""
         N = self.qp.N
-        self._fill(x0)
+        self._fill(x0, free_from)
         model = self._model
         t0 = time.perf_counter()
         model.update(f=self._f, bupper=self._bu, blower=self._bl)

@@ -496,7 +496,7 @@ class FaultyBackend:
     def solution(self) -> Any:
         return self.inner.solution
 
-    def solve(self, x0: np.ndarray) -> Any:
+    def solve(self, x0: np.ndarray, free_from: int | None = None) -> Any:
         from controller.qp import QPResult, QPStatus
 
         mode = self.injector.solver_fault_now()
@@ -505,16 +505,16 @@ class FaultyBackend:
             raw = self.INFEASIBLE_RAW_STATUS
             return QPResult(QPStatus.FAILED, np.zeros(n), 0.0, 0.0, 0, 0.0, raw)
         if mode == "timeout":
-            res = self._truncated_solve(x0)
+            res = self._truncated_solve(x0, free_from)
             if res.status is QPStatus.FAILED:
                 return res
             status = getattr(QPStatus, "TIMEOUT", QPStatus.INACCURATE)
             if hasattr(res, "_replace"):  # a NamedTuple
                 return res._replace(status=status)
             return dataclasses.replace(res, status=status)
-        return self.inner.solve(x0)
+        return self.inner.solve(x0, free_from)
 
-    def _truncated_solve(self, x0: np.ndarray) -> Any:
+    def _truncated_solve(self, x0: np.ndarray, free_from: int | None = None) -> Any:
         budget = self.injector.config.solver_timeout_iterations
         inner = self.inner
         osqp_solver = getattr(inner, "_solver", None)
@@ -523,14 +523,14 @@ class FaultyBackend:
             full = inner._settings["max_iter"]
             osqp_solver.update_settings(max_iter=budget)
             try:
-                return inner.solve(x0)
+                return inner.solve(x0, free_from)
             finally:
                 osqp_solver.update_settings(max_iter=full)
         if daqp_model is not None and hasattr(inner, "_settings"):
             full_settings = dict(inner._settings)
             daqp_model.settings = {**full_settings, "iter_limit": budget}
             try:
-                return inner.solve(x0)
+                return inner.solve(x0, free_from)
             finally:
                 daqp_model.settings = full_settings
         raise ConfigError(  # pragma: no cover - only with an unknown backend

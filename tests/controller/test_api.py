@@ -123,11 +123,11 @@ class _Failing:
     def update_matrices(self) -> None:
         self.inner.update_matrices()
 
-    def solve(self, x0):
+    def solve(self, x0, free_from=None):
         self.n += 1
         if self.n > self.after:
             return QPResult(self.status, np.zeros(self.qp.N), 0.0, 0.0, 7, 1e-3, -1)
-        return self.inner.solve(x0)
+        return self.inner.solve(x0, free_from)
 
 
 @pytest.mark.parametrize("status", [QPStatus.FAILED, QPStatus.TIMEOUT])

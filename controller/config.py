@@ -353,6 +353,27 @@ class EstimatorParams:
         as in the previous steps; after a change (dropout, rejection, re-initialisation) it
         runs time-varying until every covariance entry is within this fraction of
         ``sqrt(P_ii P_jj)`` of the steady state, in [0, 0.1] (0: never steady-state).
+    timestamp_resolution_s : float
+        The filter predicts over the real interval between two measurement time stamps, in
+        whole samples plus sub-steps of ``dt_s / round(dt_s / timestamp_resolution_s)`` (at most
+        1000 sub-steps per sample; precomputed), s, in [1e-5, 0.1].
+    drive_monitor_time_constant_s : float
+        Time constant of the drive-tracking monitor: the encoder speed is compared with a model
+        of the drive (first-order lag ``hoist.drive_lag_s`` driven by the commands sent) that is
+        pulled towards the encoder with this time constant (s), in [0.05, 10].
+    drive_fault_speed_error_m_s : float
+        A monitor residual (encoder minus model speed) against the direction of the commanded
+        acceleration beyond this, for ``drive_fault_confirm_s``, flags ``DRIVE_FAULT``
+        (m/s), in (0, 5].
+    drive_fault_confirm_s : float
+        How long the residual must persist (s), in [0, 10].
+    drive_fault_acceleration_fraction : float
+        While the drive is flagged the plan's acceleration bounds are scaled by this fraction
+        (a drive that under-achieves its acceleration must brake earlier), in (0, 1].
+    drive_stuck_speed_m_s : float
+        A drive whose encoder speed stays below this while the model expects more than
+        ``drive_fault_speed_error_m_s`` is taken as stuck: the command ramps to a stop (m/s),
+        in (0, 1].
     """
 
     gap_noise_m: float = 0.005
@@ -369,6 +390,12 @@ class EstimatorParams:
     innovation_gate_sigma: float = 6.0
     max_rejected_steps: int = 10
     steady_state_tolerance: float = 1.0e-2
+    timestamp_resolution_s: float = 1.0e-3
+    drive_monitor_time_constant_s: float = 1.0
+    drive_fault_speed_error_m_s: float = 0.1
+    drive_fault_confirm_s: float = 0.3
+    drive_fault_acceleration_fraction: float = 0.45
+    drive_stuck_speed_m_s: float = 0.02
 
     _RANGES: ClassVar[dict[str, _Range]] = {
         "gap_noise_m": (0.0, 1.0, False, True, "m"),
@@ -385,6 +412,12 @@ class EstimatorParams:
         "innovation_gate_sigma": (2.0, 1000.0, True, True, ""),
         "max_rejected_steps": (1, 1000, True, True, ""),
         "steady_state_tolerance": (0.0, 0.1, True, True, ""),
+        "timestamp_resolution_s": (1e-5, 0.1, True, True, "s"),
+        "drive_monitor_time_constant_s": (0.05, 10.0, True, True, "s"),
+        "drive_fault_speed_error_m_s": (0.0, 5.0, False, True, "m/s"),
+        "drive_fault_confirm_s": (0.0, 10.0, True, True, "s"),
+        "drive_fault_acceleration_fraction": (0.0, 1.0, False, True, ""),
+        "drive_stuck_speed_m_s": (0.0, 1.0, False, True, "m/s"),
     }
 
     def __post_init__(self) -> None:
@@ -422,6 +455,25 @@ class MeasurementLimits:
     max_plan_hold_steps : int
         How many steps a previous plan may be followed when a step cannot solve (bad time stamp,
         solver failure) before the command decelerates to zero, in [0, 400].
+    frozen_gap_window_s : float
+        A laser gap that stays within ``frozen_gap_tolerance_m`` of one value for this long
+        while the encoder and the deck estimate say it must have moved by more than
+        ``frozen_gap_min_motion_m`` is declared frozen (``GAP_FROZEN``): it is not used (a
+        dropout) until it changes again (s), in (0, 10]. Longer than the laser's own sample
+        period (a slower laser repeats its readings legitimately).
+    frozen_gap_tolerance_m : float
+        What counts as the same reading (m), in [0, 0.1].
+    frozen_gap_min_motion_m : float
+        The motion of the gap (from the encoder and the deck estimate) over the window beyond
+        which a constant reading is implausible (m), in (0, 10].
+    blind_gap_timeout_s : float
+        A gap not measured (dropouts, a frozen laser) for longer than this while the estimated
+        gap is within ``blind_gap_margin_m`` plus three standard deviations of its
+        uncertainty makes the approach end in a creep: the controller enters ``TOUCHDOWN``
+        (the touchdown press speed relative to the estimated deck) and waits for the rope
+        force (s), in [0, 10].
+    blind_gap_margin_m : float
+        See ``blind_gap_timeout_s`` (m), in [0, 10].
     """
 
     gap_min_m: float = -0.2
@@ -436,6 +488,11 @@ class MeasurementLimits:
     timing_tolerance: float = 0.5
     stale_timeout_s: float = 1.0
     max_plan_hold_steps: int = 5
+    frozen_gap_window_s: float = 0.25
+    frozen_gap_tolerance_m: float = 1.0e-4
+    frozen_gap_min_motion_m: float = 0.02
+    blind_gap_timeout_s: float = 0.2
+    blind_gap_margin_m: float = 0.3
 
     _RANGES: ClassVar[dict[str, _Range]] = {
         "gap_min_m": (-1.0, 0.0, True, True, "m"),
@@ -450,6 +507,11 @@ class MeasurementLimits:
         "timing_tolerance": (0.0, 1.0, True, False, ""),
         "stale_timeout_s": (0.0, 3600.0, False, True, "s"),
         "max_plan_hold_steps": (0, 400, True, True, ""),
+        "frozen_gap_window_s": (0.0, 10.0, False, True, "s"),
+        "frozen_gap_tolerance_m": (0.0, 0.1, True, True, "m"),
+        "frozen_gap_min_motion_m": (0.0, 10.0, False, True, "m"),
+        "blind_gap_timeout_s": (0.0, 10.0, True, True, "s"),
+        "blind_gap_margin_m": (0.0, 10.0, True, True, "m"),
     }
 
     def __post_init__(self) -> None:

@@ -53,9 +53,12 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from controller.config import EstimatorParams
-from controller.prediction import NE, PredictionModel
+from controller.prediction import NE, PredictionModel, build_prediction_model
 
-__all__ = ["ORDER", "KalmanFilter", "Sensor"]
+__all__ = ["MAX_SUBSTEPS", "ORDER", "KalmanFilter", "Sensor"]
+
+#: Most sub-steps per sample of the time-stamp-aware prediction.
+MAX_SUBSTEPS = 1000
 
 logger = logging.getLogger(__name__)
 
@@ -192,25 +195,10 @@ class _FilterModel:
         self.p0 = tuple(_to_tri(self.P0))
         self.r_list = tuple(float(v) for v in self.r)
         # the hot path's scalars (structure of Ae, Be: prediction.AE_MASK, BE_MASK)
-        Ae, Be = self.Ae, self.Be
-        self.coef = (
-            float(Ae[0, 0]),
-            float(Ae[0, 1]),
-            float(Ae[0, 2]),
-            float(Ae[1, 0]),
-            float(Ae[1, 1]),
-            float(Ae[1, 2]),
-            float(Ae[2, 2]),
-            float(Ae[3, 3]),
-            float(Ae[3, 4]),
-            float(Ae[4, 4]),
-            float(Be[3, 0]),
-            float(Be[4, 0]),
-            float(Be[0, 1]),
-            float(Be[1, 1]),
-        )
+        self.coef = _coef(self.Ae, self.Be)
         self.gap_offset = float(self.offset[Sensor.GAP])
         self.heel0 = float(op.heel_rad)
+        self._substeps(model, p, Ac, G, Qc)
         gate2 = p.innovation_gate_sigma**2
         self.steady: dict[int, _Steady] = {}
         tol = p.steady_state_tolerance
@@ -219,6 +207,32 @@ class _FilterModel:
                 st = self._steady_state(mask, gate2, tol)
                 if st is not None:
                     self.steady[mask] = st
+
+    def _substeps(
+        self, model: PredictionModel, p: EstimatorParams, Ac: NDArray, G: NDArray, Qc: NDArray
+    ) -> None:
+        """The transition over ``j`` sub-steps of ``dt_s / n_sub``, ``j = 0..n_sub - 1``.
+
+        ``Ae(j d)`` and ``Be(j d)`` by composing the one-sub-step model (exact for held inputs),
+        ``Qd((j+1) d) = Ae(d) Qd(j d) Ae(d)' + Qd(d)``: the prediction over a whole number of
+        sub-steps is the one a filter discretised at that interval makes.
+        """
+        n_sub = int(round(model.dt_s / p.timestamp_resolution_s))
+        n_sub = min(max(n_sub, 1), MAX_SUBSTEPS)
+        self.n_sub = n_sub
+        self.sub_dt_s = model.dt_s / n_sub
+        self.sub_coef: list[tuple[float, ...]] = [()]
+        self.sub_qd: list[tuple[float, ...]] = [()]
+        if n_sub == 1:
+            return
+        m1 = build_prediction_model(model.op, self.sub_dt_s, model.drive_lag_s)
+        A1, B1 = np.asarray(m1.Ae), np.asarray(m1.Be)
+        Q1 = _discrete_process_noise(Ac, G, Qc, self.sub_dt_s)
+        A, B, Q = A1.copy(), B1.copy(), Q1.copy()
+        for _ in range(1, n_sub):
+            self.sub_coef.append(_coef(A, B))
+            self.sub_qd.append(tuple(_to_tri(0.5 * (Q + Q.T))))
+            A, B, Q = A1 @ A, A1 @ B + B1, A1 @ Q @ A1.T + Q1
 
     def _steady_state(self, mask: int, gate2: float, tol: float) -> _Steady | None:
         sensors = [s for s in ORDER if mask & _BIT[int(s)]]
@@ -243,6 +257,26 @@ class _FilterModel:
         P = 0.5 * (P + P.T)
         d = np.sqrt(np.maximum(np.diag(P), 0.0))
         return _Steady(mask, tuple(_to_tri(P)), tuple(gains), tuple(_to_tri(tol * np.outer(d, d))))
+
+
+def _coef(Ae: NDArray, Be: NDArray) -> tuple[float, ...]:
+    """The hot path's scalars of ``Ae``, ``Be`` (their structure: prediction.AE_MASK, BE_MASK)."""
+    return (
+        float(Ae[0, 0]),
+        float(Ae[0, 1]),
+        float(Ae[0, 2]),
+        float(Ae[1, 0]),
+        float(Ae[1, 1]),
+        float(Ae[1, 2]),
+        float(Ae[2, 2]),
+        float(Ae[3, 3]),
+        float(Ae[3, 4]),
+        float(Ae[4, 4]),
+        float(Be[3, 0]),
+        float(Be[4, 0]),
+        float(Be[0, 1]),
+        float(Be[1, 1]),
+    )
 
 
 def _discrete_process_noise(Ae_c: NDArray, G: NDArray, Qc: NDArray, dt: float) -> NDArray:
@@ -439,8 +473,10 @@ class KalmanFilter:
         heel_rad: float = _NAN,
         heel_rate_rad_s: float = _NAN,
         weight_on_deck_n: float = 0.0,
+        substeps: int = 0,
     ) -> int:
-        """Predict ``steps`` samples, then apply the finite readings (``nan`` = absent).
+        """Predict ``steps`` samples and ``substeps`` sub-steps (`split_interval`), then apply
+        the finite readings (``nan`` = absent).
 
         The steady-state path when possible, else the time-varying one (module docstring).
 
@@ -462,7 +498,7 @@ class KalmanFilter:
         if heel_rate_rad_s == heel_rate_rad_s:
             mask |= _RATE
         st = self._steady
-        if st is not None and steps == 1 and st.mask == mask:  # (no pending rejections)
+        if st is not None and steps == 1 and substeps == 0 and st.mask == mask:
             if self._steady_step(
                 st,
                 speed_ref_m_s,
@@ -478,7 +514,7 @@ class KalmanFilter:
             # a reading failed its gate: redo this sample on the time-varying path, from the
             # steady covariance (which the filter holds), which rejects the same reading
         self._steady = None
-        self.predict(speed_ref_m_s, moment_n_m, steps)
+        self.predict(speed_ref_m_s, moment_n_m, steps, substeps)
         xs = self.x.tolist()
         out = 0
         upd = self._update_xs
@@ -626,15 +662,38 @@ class KalmanFilter:
         x[4] = x4
 
     # ------------------------------------------------------------------ time-varying filter
-    def predict(self, speed_ref_m_s: float, moment_n_m: float = 0.0, steps: int = 1) -> None:
-        """Propagate ``steps`` samples with the inputs held (time-varying path)."""
+    def split_interval(self, interval_s: float) -> tuple[int, int]:
+        """``(steps, substeps)``: a time-stamp interval in whole samples and sub-steps.
+
+        Rounded to the nearest sub-step (``timestamp_resolution_s``); a nominal interval gives
+        ``(1, 0)``.
+        """
+        fm = self._fm
+        n = int(round(interval_s / fm.sub_dt_s)) if interval_s > 0.0 else 0
+        return divmod(n, fm.n_sub)
+
+    def predict(
+        self,
+        speed_ref_m_s: float,
+        moment_n_m: float = 0.0,
+        steps: int = 1,
+        substeps: int = 0,
+    ) -> None:
+        """Propagate ``steps`` samples and ``substeps`` sub-steps of ``dt_s / n_sub`` with the
+        inputs held (time-varying path; see `split_interval`)."""
         self._steady = None
         fm = self._fm
         coef, qd = fm.coef, fm.qd
-        a00, a01, a02, a10, a11, a12, a22, a33, a34, a44, b3, b4, m0, m1 = coef
         x0, x1, x2, x3, x4 = self.x.tolist()
         p = self._p
-        for _ in range(steps):
+        if 0 < substeps < fm.n_sub:
+            coef, qd = fm.sub_coef[substeps], fm.sub_qd[substeps]
+            steps += 1  # the sub-steps first (the order does not matter: held inputs, LTI)
+        a00, a01, a02, a10, a11, a12, a22, a33, a34, a44, b3, b4, m0, m1 = coef
+        for i in range(steps):
+            if i == 1 and coef is not fm.coef:
+                coef, qd = fm.coef, fm.qd
+                a00, a01, a02, a10, a11, a12, a22, a33, a34, a44, b3, b4, m0, m1 = coef
             x0, x1, x2, x3, x4 = (
                 a00 * x0 + a01 * x1 + a02 * x2 + m0 * moment_n_m,
                 a10 * x0 + a11 * x1 + a12 * x2 + m1 * moment_n_m,

@@ -465,6 +465,40 @@ class LandingController:
             after=self._pred_after.op,
         )
 
+    # ------------------------------------------------------------------ backend hook
+    @property
+    def backend(self) -> Any:
+        """The QP backend the controller solves with (`OSQPBackend`, `DAQPBackend`, or one
+        installed by `set_backend`)."""
+        return self._backend
+
+    def set_backend(self, backend: Any) -> Any:
+        """Install another QP backend on the controller's `LandingQP`; returns the previous one.
+
+        For wrappers (fault injection, logging, a solver under test): ``backend`` must offer
+        ``solve(x0) -> QPResult``, ``reset()``, ``update_matrices()`` and a ``qp`` attribute
+        that is this controller's `LandingQP` (the same problem, so the plan's output maps
+        stay valid). Not for the hot path; the warm start is the backend's own.
+
+        Raises
+        ------
+        ConfigError
+            If ``backend`` lacks one of those methods or solves another problem.
+        """
+        for name in ("solve", "reset", "update_matrices"):
+            if not callable(getattr(backend, name, None)):
+                raise ConfigError(
+                    f"backend: {type(backend).__name__} has no method {name}(); expected a QP "
+                    "backend (solve, reset, update_matrices)"
+                )
+        if getattr(backend, "qp", None) is not self.qp:
+            raise ConfigError(
+                f"backend: {type(backend).__name__}.qp is not this controller's LandingQP"
+            )
+        previous = self._backend
+        self._backend = backend
+        return previous
+
     # ------------------------------------------------------------------ diagnostics
     @property
     def prediction_model(self) -> PredictionModel:
@@ -560,8 +594,9 @@ class LandingController:
         lp = self.config.landing
         phase = self.phase
 
-        # ---- time
+        # ---- time: the filter predicts over the real interval between the time stamps
         steps = 1
+        substeps = 0
         reinit = False
         if flags & _F_BAD_TIME:
             return self._fallback_command(flags, t0)
@@ -573,7 +608,10 @@ class LandingController:
             ratio = dts / self._dt
             if abs(ratio - 1.0) > self._timing_tol:
                 flags |= _F_JITTER
-                steps = max(1, min(_MAX_PREDICT_STEPS, int(round(ratio))))
+            if ratio != 1.0:
+                steps, substeps = self.kf.split_interval(dts)
+                if steps > _MAX_PREDICT_STEPS:
+                    steps, substeps = _MAX_PREDICT_STEPS, 0
             if dts > self._stale_s:
                 reinit = True
         self._t_last = t
@@ -623,7 +661,16 @@ class LandingController:
                 # the relieved rope stretch
                 g_eff = gap - self._weight_on_deck / self._k_rope
             out = kf.filter_step(
-                self._r_prev, moment, steps, g_eff, z, v, heel, rate, self._weight_on_deck
+                self._r_prev,
+                moment,
+                steps,
+                g_eff,
+                z,
+                v,
+                heel,
+                rate,
+                self._weight_on_deck,
+                substeps,
             )
             if out:
                 flags |= _outcome_flags(out)

@@ -14,6 +14,7 @@ from sim.faults import (
     FaultyBackend,
     fault_config_from_dict,
     install_solver_faults,
+    uninstall_solver_faults,
 )
 from sim.metrics import Metrics, TimeStats, compute_metrics, time_optimal_descent_s
 from sim.plant import (
@@ -85,4 +86,5 @@ __all__ = [
     "scenario_from_dict",
     "time_optimal_descent_s",
     "transition",
+    "uninstall_solver_faults",
 ]

@@ -39,7 +39,13 @@ from controller.interface import HoistController, Phase
 from ship_model.constants import G_M_S2
 from ship_model.errors import ConfigError, GantryMpcError
 from sim.baselines import ReactiveBaseline, StaticBaseline
-from sim.faults import FaultConfig, FaultInjector, FaultyBackend, install_solver_faults
+from sim.faults import (
+    FaultConfig,
+    FaultInjector,
+    FaultyBackend,
+    install_solver_faults,
+    uninstall_solver_faults,
+)
 from sim.metrics import Metrics, _clean, compute_metrics
 from sim.plant import PlantParams, build_plant, initial_state, kernel
 from sim.scenario import Scenario
@@ -394,7 +400,7 @@ def run(
     installed: FaultyBackend | None = None
     if inj is not None and fcfg.solver_fault != "none":
         if install_solver_faults(controller, inj):
-            installed = controller._backend  # type: ignore[attr-defined]
+            installed = controller.backend  # type: ignore[attr-defined]
     k = 0
     contact_step: int | None = None
     try:
@@ -449,10 +455,8 @@ def run(
             ):
                 break
     finally:
-        if installed is not None:
-            inner = installed.inner
-            if getattr(controller, "_backend", None) is installed:
-                controller._backend = inner  # type: ignore[attr-defined]
+        if installed is not None and getattr(controller, "backend", None) is installed:
+            uninstall_solver_faults(controller)
     if k + 1 < n:  # stopped early: keep what was simulated
         for v in rec.values():
             del v[k + 1 :]

@@ -72,6 +72,7 @@ __all__ = [
     "FaultyBackend",
     "fault_config_from_dict",
     "install_solver_faults",
+    "uninstall_solver_faults",
 ]
 
 logger = logging.getLogger(__name__)
@@ -542,13 +543,22 @@ def install_solver_faults(controller: Any, injector: FaultInjector) -> bool:
     """Wrap ``controller``'s QP backend in a `FaultyBackend` (in place).
 
     Returns False (nothing installed) if the controller has no QP backend (the baselines).
-    Uses the private attribute ``_backend`` of `controller.mpc.LandingController`; see the
-    module docstring of `sim.faults` for the hook the controller could offer instead.
+    Uses the controller's public hook (`controller.mpc.LandingController.backend` and
+    ``set_backend``); `uninstall_solver_faults` puts the inner backend back.
     """
-    inner = getattr(controller, "_backend", None)
-    if inner is None or not hasattr(inner, "solve"):
+    inner = getattr(controller, "backend", None)
+    if inner is None or not hasattr(inner, "solve") or not hasattr(controller, "set_backend"):
         return False
     if isinstance(inner, FaultyBackend):
         inner = inner.inner
-    controller._backend = FaultyBackend(inner, injector)
+    controller.set_backend(FaultyBackend(inner, injector))
+    return True
+
+
+def uninstall_solver_faults(controller: Any) -> bool:
+    """Remove a `FaultyBackend` installed by `install_solver_faults`; True if one was removed."""
+    wrapper = getattr(controller, "backend", None)
+    if not isinstance(wrapper, FaultyBackend):
+        return False
+    controller.set_backend(wrapper.inner)
     return True

@@ -199,9 +199,9 @@ def test_solver_faults_in_the_mpc(make_scenario, mode):
         duration_s=6.0,
     )
     ctl = make_controller("mpc", sc)
-    inner = ctl._backend
+    inner = ctl.backend
     res = run(sc, ctl, controller_name="mpc")
-    assert ctl._backend is inner  # the wrapper is removed after the run
+    assert ctl.backend is inner  # the wrapper is removed after the run
     assert res.info["solver_faults_installed"]
     assert res.info["faults_injected"]["solver_fault"] == 20
     t, st, fl = res.ticks["t_s"], res.ticks["status"], res.ticks["flags"]
@@ -229,7 +229,7 @@ def test_faulty_backend_passes_through_outside_its_window(make_scenario):
     b = run(sc, ctl, faults=faults)
     assert b.info["solver_faults_installed"]
     np.testing.assert_array_equal(a.ticks["hoist_speed_ref_m_s"], b.ticks["hoist_speed_ref_m_s"])
-    assert not isinstance(ctl._backend, FaultyBackend)
+    assert not isinstance(ctl.backend, FaultyBackend)
 
 
 # ---------------------------------------------------------------------------- the table

@@ -370,10 +370,11 @@ class EstimatorParams:
     drive_fault_acceleration_fraction : float
         While the drive is flagged the plan's acceleration bounds are scaled by this fraction
         (a drive that under-achieves its acceleration must brake earlier), in (0, 1].
-    drive_stuck_speed_m_s : float
-        A drive whose encoder speed stays below this while the model expects more than
-        ``drive_fault_speed_error_m_s`` is taken as stuck: the command ramps to a stop (m/s),
-        in (0, 1].
+    drive_hold_speed_error_m_s : float
+        A monitor residual against the commanded acceleration beyond this (m/s), for
+        ``drive_fault_confirm_s``, means the drive does not follow at all (stuck, braking,
+        saturated): the reference is ramped towards the measured speed (a stuck drive gets a
+        stop, no wind-up) until the residual falls below it again, in (0, 5].
     """
 
     gap_noise_m: float = 0.005
@@ -395,7 +396,7 @@ class EstimatorParams:
     drive_fault_speed_error_m_s: float = 0.1
     drive_fault_confirm_s: float = 0.3
     drive_fault_acceleration_fraction: float = 0.45
-    drive_stuck_speed_m_s: float = 0.02
+    drive_hold_speed_error_m_s: float = 0.3
 
     _RANGES: ClassVar[dict[str, _Range]] = {
         "gap_noise_m": (0.0, 1.0, False, True, "m"),
@@ -417,7 +418,7 @@ class EstimatorParams:
         "drive_fault_speed_error_m_s": (0.0, 5.0, False, True, "m/s"),
         "drive_fault_confirm_s": (0.0, 10.0, True, True, "s"),
         "drive_fault_acceleration_fraction": (0.0, 1.0, False, True, ""),
-        "drive_stuck_speed_m_s": (0.0, 1.0, False, True, "m/s"),
+        "drive_hold_speed_error_m_s": (0.0, 5.0, False, True, "m/s"),
     }
 
     def __post_init__(self) -> None:
@@ -473,7 +474,9 @@ class MeasurementLimits:
         (the touchdown press speed relative to the estimated deck) and waits for the rope
         force (s), in [0, 10].
     blind_gap_margin_m : float
-        See ``blind_gap_timeout_s`` (m), in [0, 10].
+        See ``blind_gap_timeout_s`` (m), in [0, 10]. Also where a flagged drive
+        (``DRIVE_FAULT``) ends its approach in that creep: with the drive not doing what the
+        plan assumes, the last part is closed on the measured gap.
     """
 
     gap_min_m: float = -0.2

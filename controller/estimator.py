@@ -803,6 +803,13 @@ class KalmanFilter:
         """Estimated gap from the container's bottom to the deck (m)."""
         return self.predicted_measurement(Sensor.GAP, weight_on_deck_n)
 
+    def gap_std_m(self) -> float:
+        """Standard deviation of the estimated gap (m), from the covariance."""
+        p = self._p
+        c = self._fm.c
+        var = p[12] - 2.0 * c * p[3] + c * c * p[0]
+        return math.sqrt(var) if var > 0.0 else 0.0
+
     def deck_speed_m_s(self) -> float:
         """Estimated vertical speed of the deck at the landing point, ``c*p`` (m/s)."""
         return self._fm.c * float(self.x[1])

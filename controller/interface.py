@@ -45,6 +45,9 @@ class Status(IntEnum):
     OUTLIER_REJECTED = 7
     #: The command was clipped to the hoist's limits, or its jerk exceeded the limit (see flags).
     COMMAND_LIMITED = 8
+    #: The hoist drive does not follow the speed reference (under-achieved acceleration, lag,
+    #: or stuck); the plan uses reduced acceleration bounds, a stuck drive gets a stop command.
+    DRIVE_FAULT = 9
 
 
 class StepFlag(IntFlag):
@@ -98,6 +101,14 @@ class StepFlag(IntFlag):
     SOLVER_TIMEOUT = 1 << 26
     #: The roll-rate reading was non-finite, of a wrong type or out of range.
     BAD_HEEL_RATE = 1 << 27
+    #: The laser gap stayed constant while the encoder and the deck estimate say it must have
+    #: moved: a frozen sensor; the reading is not used (a dropout) until it changes again.
+    GAP_FROZEN = 1 << 28
+    #: The gap has not been measured for a while close to the deck: the approach ends in a
+    #: creep (``TOUCHDOWN`` on the pessimistic estimated gap) until the rope force confirms.
+    BLIND_TOUCHDOWN = 1 << 29
+    #: The drive does not follow the reference (`Status.DRIVE_FAULT`).
+    DRIVE_FAULT = 1 << 30
 
 
 @dataclass(frozen=True, slots=True)

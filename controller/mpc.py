@@ -75,7 +75,16 @@ from controller.prediction import (
     build_prediction_model,
     deck_slope_m_rad,
 )
-from controller.qp import LandingQP, QPCost, QPLimits, QPResult, QPStatus, make_backend
+from controller.qp import (
+    DAQPBackend,
+    LandingQP,
+    OSQPBackend,
+    QPCost,
+    QPLimits,
+    QPResult,
+    QPStatus,
+    make_backend,
+)
 from ship_model.constants import G_M_S2
 from ship_model.errors import ConfigError, require_range
 
@@ -135,6 +144,9 @@ _F_JERK_RELAXED = int(StepFlag.JERK_RELAXED)
 _F_ROPE_MISSING = int(StepFlag.ROPE_FORCE_MISSING)
 _F_LIFTOFF = int(StepFlag.LIFTOFF)
 _F_INTERNAL = int(StepFlag.INTERNAL_ERROR)
+_F_GAP_FROZEN = int(StepFlag.GAP_FROZEN)
+_F_BLIND = int(StepFlag.BLIND_TOUCHDOWN)
+_F_DRIVE_FAULT = int(StepFlag.DRIVE_FAULT)
 
 _BAD = (
     _F_BAD_TIME
@@ -145,6 +157,7 @@ _BAD = (
     | _F_BAD_HEEL
     | _F_BAD_HEEL_RATE
     | _F_NOT_INIT
+    | _F_GAP_FROZEN
 )
 _LIMITED = _F_SPEED_CLIPPED | _F_ACCEL_CLIPPED | _F_JERK_EXCEEDED
 _OUTLIER = _F_GAP_OUTLIER | _F_HOIST_OUTLIER | _F_HEEL_OUTLIER
@@ -435,6 +448,7 @@ class LandingController:
         self._plan_out: np.ndarray | None = None  # 3 (N + 1): gap, v_rel, speed reference
         self._td = (_NAN, _NAN)
         self.last_result: QPResult | None = None
+        self._reset_monitors()
 
     def set_operating_points(
         self, before: OperatingPoint | None = None, after: OperatingPoint | None = None
@@ -451,6 +465,9 @@ class LandingController:
             self._pred = self._pred_before
             self.qp.set_model(self._pred)
             self._backend.update_matrices()
+            scale = self.plan_acceleration_scale
+            self._acc_applied = 1.0  # the backend reloaded the configured bounds
+            self._set_plan_acceleration_scale(scale)
             self._load_output_maps()
             if self.phase != Phase.RELEASED:
                 self.kf.set_model(self._kf_before, rebase=True)
@@ -597,6 +614,7 @@ class LandingController:
         # ---- time: the filter predicts over the real interval between the time stamps
         steps = 1
         substeps = 0
+        dts = 0.0
         reinit = False
         if flags & _F_BAD_TIME:
             return self._fallback_command(flags, t0)
@@ -615,6 +633,18 @@ class LandingController:
             if dts > self._stale_s:
                 reinit = True
         self._t_last = t
+
+        # ---- sensor and drive monitors (frozen laser, drive tracking)
+        if phase is Phase.APPROACH or phase is Phase.TOUCHDOWN:
+            if gap == gap and self._frozen_gap(gap, t, dts):
+                flags |= _F_GAP_FROZEN
+                gap = _NAN  # not used: the filter runs on the encoder and the model
+            if self.kf.initialized and not reinit:
+                flags |= self._drive_monitor(v, dts)
+        else:
+            self._dm_v = _NAN
+            if self._drive_fault:
+                flags |= _F_DRIVE_FAULT
 
         # ---- estimator
         kf = self.kf
@@ -693,21 +723,37 @@ class LandingController:
         # container accelerates downwards or bounces on the ropes) only with the gap small or,
         # during a gap dropout, with the estimated gap small
         gap_contact = gap_ok and gap <= lp.contact_gap_m
+        if gap_ok or self._t_gap != self._t_gap:
+            self._t_gap = t
         if phase is Phase.APPROACH:
             if gap_contact or (not gap_ok and f_drop and kf.gap_m() <= lp.contact_gap_m):
                 self.phase = Phase.TOUCHDOWN
                 self._t_contact = t
                 self._plan_valid = False
+            elif (not gap_ok and self._blind_close(t)) or (
+                self._drive_fault and kf.gap_m() < self.config.measurement.blind_gap_margin_m
+            ):
+                # the gap has not been measured for a while and may be small: creep down on
+                # the pessimistic estimate and let the rope force confirm the contact
+                self.phase = Phase.TOUCHDOWN
+                self._t_contact = t
+                self._plan_valid = False
+                self._blind = True
         elif phase is Phase.TOUCHDOWN:
             # evidence must hold for touchdown_confirm_s without interruption (a light
             # container's rope force dips by a few per cent when it bounces on the ropes)
             evidence = (f_drop and (gap_contact or not gap_ok)) or (not f_ok and gap_contact)
-            if gap_ok and gap > lp.liftoff_gap_m:
+            lift = lp.liftoff_gap_m
+            if self._blind:  # a creep from blind_gap_margin_m: lifted off only above it
+                lift += self.config.measurement.blind_gap_margin_m
+            if gap_ok and gap > lift:
+                self._blind = False
                 self.phase = Phase.APPROACH
                 flags |= _F_LIFTOFF
             elif not evidence:
                 self._t_contact = t
             elif t - self._t_contact >= lp.touchdown_confirm_s - 1e-9:
+                self._blind = False
                 self.phase = Phase.LOAD_TRANSFER
                 self._t_transfer = t
                 self._f_start = self._f_hang
@@ -736,7 +782,17 @@ class LandingController:
         if phase is Phase.APPROACH:
             return self._mpc_command(flags, t0)
         if phase is Phase.TOUCHDOWN:
-            target = kf.deck_speed_m_s() - lp.touchdown_press_speed_m_s
+            closing = lp.touchdown_press_speed_m_s
+            if self._blind:
+                # the approach envelope on the pessimistic gap (estimate less 3 sigma)
+                flags |= _F_BLIND
+                g_pess = kf.gap_m() - 3.0 * kf.gap_std_m()
+                blind = lp.touchdown_speed_m_s + lp.envelope_gain_1_s * max(g_pess, 0.0)
+                if blind > closing:
+                    closing = blind
+            target = kf.deck_speed_m_s() - closing
+            if self._drive_stuck:
+                target = self._v_meas
             du = self._toward(target)
             return self._finish(du, flags, t0, 0.0, 0, 0.0, False)
         if phase is Phase.LOAD_TRANSFER:
@@ -884,8 +940,163 @@ class LandingController:
         self._t_above = _NAN
         self._extra_slack_m = 0.0
 
+    # ------------------------------------------------------------------ monitors
+    def _reset_monitors(self) -> None:
+        """Forget the frozen-laser, blind-approach and drive-tracking monitors."""
+        self._fz_ref = _NAN  # the reading a streak of equal readings started with
+        self._fz_t0 = _NAN
+        self._fz_motion = 0.0  # gap motion expected from the encoder and the deck over it
+        self._gap_frozen = False
+        self._t_gap = _NAN  # last time a gap reading was used
+        self._blind = False
+        self._dm_v = _NAN  # the drive model's speed (m/s)
+        self._dm_t_bad = _NAN  # since when the residual is beyond the threshold
+        self._drive_fault = False
+        self._drive_stuck = False
+        self._v_meas = 0.0
+        self._set_plan_acceleration_scale(1.0)
+
+    def _frozen_gap(self, gap: float, t: float, dts: float) -> bool:
+        """Whether the laser reading ``gap`` is frozen (see ``measurement.frozen_gap_*``).
+
+        A streak of readings within ``frozen_gap_tolerance_m`` of its first one is frozen once
+        it has lasted ``frozen_gap_window_s`` and the gap should have moved by more than
+        ``frozen_gap_min_motion_m`` over it: the encoder speed minus the estimated deck speed,
+        integrated over the streak. It stays frozen until the reading changes.
+        """
+        lim = self.config.measurement
+        ref = self._fz_ref
+        if ref == ref and abs(gap - ref) <= lim.frozen_gap_tolerance_m:
+            kf = self.kf
+            if kf.initialized:
+                self._fz_motion += (float(kf.x[4]) - kf.deck_speed_m_s()) * dts
+            if (
+                not self._gap_frozen
+                and t - self._fz_t0 >= lim.frozen_gap_window_s - 1e-9
+                and abs(self._fz_motion) > lim.frozen_gap_min_motion_m
+            ):
+                self._gap_frozen = True
+                logger.warning("laser gap frozen at %.3f m since t = %.2f s", ref, self._fz_t0)
+        else:
+            self._fz_ref = gap
+            self._fz_t0 = t
+            self._fz_motion = 0.0
+            self._gap_frozen = False
+        return self._gap_frozen
+
+    def _blind_close(self, t: float) -> bool:
+        """No gap reading for ``blind_gap_timeout_s`` and the pessimistic estimated gap (less
+        three standard deviations) within ``blind_gap_margin_m``."""
+        lim = self.config.measurement
+        if not t - self._t_gap > lim.blind_gap_timeout_s:
+            return False
+        kf = self.kf
+        return kf.gap_m() - 3.0 * kf.gap_std_m() < lim.blind_gap_margin_m
+
+    def _drive_monitor(self, v: float, dts: float) -> int:
+        """Drive tracking: the encoder speed against a drive model driven by the commands.
+
+        The model ``v_m' = (r - v_m)/tau + (v - v_m)/T`` (``tau`` the configured drive lag,
+        ``r`` the reference sent, ``T`` = ``estimator.drive_monitor_time_constant_s``) follows
+        the commands and is pulled towards the encoder slowly; a drive that follows its
+        reference keeps the residual ``v - v_m`` at the noise. A residual beyond
+        ``drive_fault_speed_error_m_s`` against the direction the model accelerates, held for
+        ``drive_fault_confirm_s``, flags the drive (``DRIVE_FAULT``; sticky until `reset`):
+        the plan's acceleration bounds are scaled by ``drive_fault_acceleration_fraction``.
+        While the residual exceeds ``drive_hold_speed_error_m_s`` the drive does not follow at
+        all (stuck, braking, saturated): the reference ramps towards the measured speed (a
+        stuck drive gets a stop; no wind-up) until it follows again.
+        """
+        ep = self.config.estimator
+        if v != v or not dts > 0.0:
+            return _F_DRIVE_FAULT if self._drive_fault else 0
+        vm = self._dm_v
+        if vm != vm:
+            self._dm_v = v
+            return _F_DRIVE_FAULT if self._drive_fault else 0
+        r = self._r_prev
+        tau = self.config.hoist.drive_lag_s
+        a = math.exp(-dts / tau) if tau > 0.0 else 0.0
+        demand = r - vm  # the direction the model accelerates
+        vm = r + (vm - r) * a  # exact lag over dts with r held
+        vm += (v - vm) * min(1.0, dts / ep.drive_monitor_time_constant_s)
+        self._dm_v = vm
+        res = v - vm
+        bad = abs(res) > ep.drive_fault_speed_error_m_s and res * demand < 0.0
+        t = self._t_last if self._t_last is not None else 0.0
+        if bad:
+            if self._dm_t_bad != self._dm_t_bad:
+                self._dm_t_bad = t
+            if t - self._dm_t_bad >= ep.drive_fault_confirm_s - 1e-9:
+                if not self._drive_fault:
+                    logger.warning("hoist drive does not follow the reference (t = %.2f s)", t)
+                    self._drive_fault = True
+                    self._set_plan_acceleration_scale(ep.drive_fault_acceleration_fraction)
+            self._drive_stuck = (
+                t - self._dm_t_bad >= ep.drive_fault_confirm_s - 1e-9
+                and abs(res) > ep.drive_hold_speed_error_m_s
+            )
+        else:
+            self._dm_t_bad = _NAN
+            self._drive_stuck = False
+        self._v_meas = v
+        return _F_DRIVE_FAULT if self._drive_fault else 0
+
+    def _set_plan_acceleration_scale(self, scale: float) -> None:
+        """Scale the acceleration bounds of the QP's plan (vectors only, no matrix is built).
+
+        The backends form their bounds per step as ``G x0 + g0``; the acceleration rows of
+        ``g0`` (OSQP: rows ``r_acc`` of ``l`` and ``u``; DAQP: the simple bounds of the inputs)
+        are replaced by the configured ones times ``scale``. A wrapper installed by
+        `set_backend` is looked through (``inner``).
+        """
+        if scale == getattr(self, "_acc_applied", 1.0):
+            return
+        b = self._backend
+        while not hasattr(b, "_g0") and hasattr(b, "inner"):
+            b = b.inner
+        g0 = getattr(b, "_g0", None)
+        if g0 is None:
+            return
+        qp, N = self.qp, self._N
+        if isinstance(b, OSQPBackend):
+            n, m = qp.n, qp.m
+            idx = np.concatenate(
+                [
+                    np.arange(n + qp.r_acc, n + qp.r_acc + N),
+                    np.arange(n + m + qp.r_acc, n + m + qp.r_acc + N),
+                ]
+            )
+            base = np.concatenate([qp.l0[qp.r_acc : qp.r_acc + N], qp.u0[qp.r_acc : qp.r_acc + N]])
+        elif isinstance(b, DAQPBackend):
+            nc, ng = qp.nc, qp.Ag.shape[0]
+            idx = np.concatenate([np.arange(nc, nc + N), np.arange(2 * nc + ng, 2 * nc + ng + N)])
+            base = np.concatenate([qp.ub0[:N], qp.lb0[:N]])
+        else:  # pragma: no cover - an unknown backend keeps its bounds
+            return
+        g0[idx] = base * scale
+        if isinstance(b, DAQPBackend):
+            b._ub_first = float(qp.ub0[0]) * scale
+            b._lb_first = float(qp.lb0[0]) * scale
+        self._acc_applied = scale
+
+    @property
+    def drive_fault(self) -> bool:
+        """Whether the drive-tracking monitor has flagged the drive (until `reset`)."""
+        return self._drive_fault
+
+    @property
+    def plan_acceleration_scale(self) -> float:
+        """The factor on the plan's acceleration bounds in force (1 unless the drive is
+        flagged)."""
+        return getattr(self, "_acc_applied", 1.0)
+
     # ------------------------------------------------------------------ approach
     def _mpc_command(self, flags: int, t0: float) -> Command:
+        if self._drive_stuck:  # a drive that does not follow: the reference to its speed
+            self._plan_valid = False
+            du = self._toward(self._v_meas)
+            return self._finish(du, flags | _F_DECEL, t0, 0.0, 0, 0.0, True)
         x = self.kf.x
         x0 = self._x0
         x0[0] = x[0]
@@ -914,6 +1125,17 @@ class LandingController:
                 if -du_prev - cap > self._clip_tol:
                     flags |= _F_JERK_RELAXED
                 du_prev = -cap
+        scale = self.plan_acceleration_scale
+        if scale < 1.0:
+            # reduced acceleration bounds (a drive fault): the first change must be reachable
+            # from the previous one at the jerk limit (the command's guard keeps the real one)
+            cap = ql.du_max_m_s * scale + j
+            if du_prev > cap:
+                du_prev = cap
+                flags |= _F_JERK_RELAXED
+            elif du_prev < -cap:
+                du_prev = -cap
+                flags |= _F_JERK_RELAXED
         x0[6] = du_prev
         res = self._backend.solve(x0)
         self.last_result = res
@@ -1196,6 +1418,8 @@ def _status(flags: int) -> Status:
         return Status.OK
     if flags & (_F_SOLVER_FAILED | _F_INTERNAL):
         return Status.SOLVER_FAILED
+    if flags & _F_DRIVE_FAULT:
+        return Status.DRIVE_FAULT
     if flags & _F_STALE:
         return Status.STALE_MEASUREMENT
     if flags & _BAD:

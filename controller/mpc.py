@@ -1005,7 +1005,8 @@ class LandingController:
         the plan's acceleration bounds are scaled by ``drive_fault_acceleration_fraction``.
         While the residual exceeds ``drive_hold_speed_error_m_s`` the drive does not follow at
         all (stuck, braking, saturated): the reference ramps towards the measured speed (a
-        stuck drive gets a stop; no wind-up) until it follows again.
+        stuck drive gets a stop; no wind-up) until the residual is back below
+        ``drive_fault_speed_error_m_s``.
         """
         ep = self.config.estimator
         if v != v or not dts > 0.0:
@@ -1022,7 +1023,10 @@ class LandingController:
         vm += (v - vm) * min(1.0, dts / ep.drive_monitor_time_constant_s)
         self._dm_v = vm
         res = v - vm
-        bad = abs(res) > ep.drive_fault_speed_error_m_s and res * demand < 0.0
+        # (against the demanded acceleration; while held, any large residual keeps it)
+        bad = abs(res) > ep.drive_fault_speed_error_m_s and (
+            res * demand < 0.0 or self._drive_stuck
+        )
         t = self._t_last if self._t_last is not None else 0.0
         if bad:
             if self._dm_t_bad != self._dm_t_bad:
@@ -1032,9 +1036,9 @@ class LandingController:
                     logger.warning("hoist drive does not follow the reference (t = %.2f s)", t)
                     self._drive_fault = True
                     self._set_plan_acceleration_scale(ep.drive_fault_acceleration_fraction)
-            self._drive_stuck = (
-                t - self._dm_t_bad >= ep.drive_fault_confirm_s - 1e-9
-                and abs(res) > ep.drive_hold_speed_error_m_s
+            # (hysteresis: held until the residual is back below the fault threshold)
+            self._drive_stuck = t - self._dm_t_bad >= ep.drive_fault_confirm_s - 1e-9 and (
+                self._drive_stuck or abs(res) > ep.drive_hold_speed_error_m_s
             )
         else:
             self._dm_t_bad = _NAN

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from controller.config import MPCConfig
+from controller.config import EstimatorParams, MPCConfig
 from controller.interface import Command, Measurement, Phase, Status
 from controller.mpc import LandingController
 
@@ -146,7 +146,10 @@ def test_bad_readings_are_reported_not_used(lin) -> None:
 
 
 def test_stale_steps_follow_the_last_plan_then_decelerate(lin) -> None:
-    cfg = MPCConfig(backend="daqp", horizon_steps=20)
+    # (the encoder says -1 m/s whatever the reference: the drive-tracking monitor, which would
+    # rightly flag that drive, is switched off to test the plan hold alone)
+    est = EstimatorParams(drive_fault_speed_error_m_s=5.0, drive_hold_speed_error_m_s=5.0)
+    cfg = MPCConfig(backend="daqp", horizon_steps=20, estimator=est)
     ctl = LandingController(cfg, lin.model())
     for k in range(30):  # descend at speed
         c = ctl.step(Measurement(0.1 * k, 12.0 - 0.1 * k, 22.0 - 0.1 * k, -1.0))

@@ -1,0 +1,275 @@
+"""Fault detectors: time-stamp-aware prediction, frozen laser, drive tracking, the backend hook.
+
+Each detector is held against an independent expectation: a plain numpy Kalman filter
+discretised (``expm``, Van Loan) at each true interval; a closed loop on the controller's own
+linear plant (`conftest.LinearLandingPlant`) with the fault injected in the measurement or the
+drive, checked on the plant's true contact and on the plans' own speed references.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from controller.config import EstimatorParams, MPCConfig
+from controller.estimator import KalmanFilter, Sensor
+from controller.interface import Measurement, Phase, Status, StepFlag
+from controller.mpc import LandingController
+from controller.prediction import build_prediction_model
+from ship_model.errors import ConfigError
+
+DT, TAU = 0.1, 0.15
+
+
+# ---------------------------------------------------------------------------- time stamps
+def _continuous(lin, p: EstimatorParams):
+    """The estimator's continuous model, written out independently of the filter."""
+    op = lin.model().before
+    A = np.asarray(op.roll.A, dtype=float)
+    b2 = float(np.asarray(op.roll.B, dtype=float)[1, 0])
+    Ac = np.zeros((5, 5))
+    Ac[0, 1] = 1.0
+    Ac[1, 0], Ac[1, 1], Ac[1, 2] = A[1, 0], A[1, 1], -A[1, 0]
+    Ac[3, 4] = 1.0
+    Ac[4, 4] = -1.0 / TAU
+    Bc = np.zeros((5, 2))
+    Bc[4, 0] = 1.0 / TAU
+    Bc[1, 1] = b2
+    G = np.zeros((5, 3))
+    G[1, 0] = G[2, 1] = G[4, 2] = 1.0
+    Qc = np.diag(
+        [
+            p.roll_acceleration_noise_rad_s2**2,
+            p.disturbance_walk_rad**2,
+            p.hoist_acceleration_noise_m_s2**2,
+        ]
+    )
+    return op, Ac, Bc, G @ Qc @ G.T
+
+
+def _discretise(Ac, Bc, W, tau_s):
+    n, m = Ac.shape[0], Bc.shape[1]
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = Ac, Bc
+    E = scipy.linalg.expm(M * tau_s)
+    V = np.zeros((2 * n, 2 * n))
+    V[:n, :n], V[:n, n:], V[n:, n:] = -Ac, W, Ac.T
+    F = scipy.linalg.expm(V * tau_s)
+    Ad = F[n:, n:].T
+    return E[:n, :n], E[:n, n:], Ad @ F[:n, n:]
+
+
+def test_split_interval_in_samples_and_substeps(lin) -> None:
+    kf = KalmanFilter(build_prediction_model(lin.model().before, DT, TAU), EstimatorParams())
+    assert kf.split_interval(DT) == (1, 0)
+    assert kf.split_interval(0.137) == (1, 37)
+    assert kf.split_interval(0.063) == (0, 63)
+    assert kf.split_interval(0.25) == (2, 50)
+
+
+def test_irregular_time_stamps_give_the_filter_run_on_the_true_intervals(lin) -> None:
+    """Intervals of 60..140 ms (a 1 ms grid, as the simulator's latency jitter makes): the
+    filter predicting in samples + sub-steps equals a Kalman filter discretised at each true
+    interval by expm (and its covariance too)."""
+    p = EstimatorParams(innovation_gate_sigma=1000.0)
+    model = build_prediction_model(lin.model().before, DT, TAU)
+    kf = KalmanFilter(model, p)
+    op, Ac, Bc, W = _continuous(lin, p)
+    H = np.zeros((3, 5))
+    H[0, 3] = 1.0  # position
+    H[1, 4] = 1.0  # speed
+    H[2, 0], H[2, 3] = -op.deck_slope_m_rad, 1.0  # gap
+    R = [p.hoist_position_noise_m**2, p.hoist_speed_noise_m_s**2, p.gap_noise_m**2]
+    off = [0.0, 0.0, -op.deck_height_m]
+    rng = np.random.default_rng(11)
+    kf.initialize(20.0, -0.5)
+    x = kf.x.copy()
+    P = kf.P
+    for _ in range(40):
+        tau = int(rng.integers(60, 141)) * 1e-3
+        r = float(rng.uniform(-1.0, 0.0))
+        z, v = 20.0 + rng.normal() * 0.05, -0.5 + rng.normal() * 0.05
+        gap = z - op.deck_height_m + rng.normal() * 0.02
+        steps, sub = kf.split_interval(tau)
+        kf.filter_step(r, 0.0, steps, gap, z, v, substeps=sub)
+        Ad, Bd, Qd = _discretise(Ac, Bc, W, tau)
+        x = Ad @ x + Bd @ np.array([r, 0.0])
+        P = Ad @ P @ Ad.T + Qd
+        for h, rr, o, y in zip(H, R, off, (z, v, gap), strict=True):
+            S = h @ P @ h + rr
+            K = P @ h / S
+            x = x + K * (y - (h @ x + o))
+            P = P - np.outer(K, h @ P)
+    np.testing.assert_allclose(kf.x, x, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(kf.P, P, rtol=1e-6, atol=1e-12)
+
+
+def test_nominal_stamps_keep_the_steady_path(lin) -> None:
+    """A regular stamp is one whole sample: the hot path is unchanged."""
+    kf = KalmanFilter(build_prediction_model(lin.model().before, DT, TAU), EstimatorParams())
+    assert kf.split_interval(0.1 + 1e-15) == (1, 0)
+    assert kf.predicted_measurement(Sensor.POSITION) == 0.0
+
+
+# ---------------------------------------------------------------------------- closed loops
+def _land(ctl, plant, corrupt=None, drive=None, max_steps: int = 600):
+    cmds = []
+    for k in range(max_steps):
+        m = plant.measure()
+        if corrupt is not None:
+            m = corrupt(k, m)
+        cmd = ctl.step(m)
+        cmds.append(cmd)
+        if cmd.phase >= Phase.LOAD_TRANSFER:
+            break
+        plant.advance(cmd.hoist_speed_ref_m_s if drive is None else drive(cmd))
+    return cmds
+
+
+def test_a_frozen_laser_is_flagged_within_its_window_and_the_approach_ends_in_a_creep(
+    lin,
+) -> None:
+    """The laser freezes 4 m above the deck and never recovers. Expected: GAP_FROZEN within
+    ``frozen_gap_window_s`` (plus one tick) of the freeze, never before; the approach ends in
+    the blind creep (TOUCHDOWN before the plant's first contact); the container meets the deck
+    no faster than the envelope's touchdown speed plus the pessimistic margin allows."""
+    cfg = MPCConfig()
+    ctl = LandingController(cfg, lin.model())
+    plant = lin.Plant(heel0_rad=0.01, seed=4)
+    frozen: dict[str, float] = {}
+
+    def corrupt(k: int, m: Measurement) -> Measurement:
+        if "t" not in frozen and m.gap_m is not None and m.gap_m < 4.0:
+            frozen["t"], frozen["gap"] = m.time_s, m.gap_m
+        if "t" in frozen and m.time_s > frozen["t"]:
+            return Measurement(
+                m.time_s, frozen["gap"], m.hoist_position_m, m.hoist_speed_m_s, m.rope_force_n
+            )
+        return m
+
+    cmds = _land(ctl, plant, corrupt)
+    t = np.array([k * DT for k in range(len(cmds))])
+    fl = np.array([c.flags for c in cmds])
+    is_frozen = (fl & StepFlag.GAP_FROZEN) != 0
+    assert not is_frozen[t <= frozen["t"] + 1e-9].any()
+    t_flag = t[np.argmax(is_frozen)]
+    assert is_frozen.any() and t_flag <= frozen["t"] + cfg.measurement.frozen_gap_window_s + DT
+    assert all(
+        c.status == Status.BAD_MEASUREMENT for c, f in zip(cmds, is_frozen, strict=True) if f
+    )
+    # the creep: TOUCHDOWN (flagged blind) before the plant touched the deck
+    assert math.isfinite(plant.contact_time_s)
+    tick = int(plant.contact_time_s / DT)
+    assert cmds[tick].phase == Phase.TOUCHDOWN and cmds[tick].flags & StepFlag.BLIND_TOUCHDOWN
+    assert abs(plant.contact_vrel_m_s) <= cfg.landing.touchdown_speed_m_s + 0.03
+    # the commanded closing speed near the deck is the creep's, not the approach's
+    v_deck_max = lin.Y_M * 0.01 * 2 * math.pi / lin.PERIOD_S
+    near = [c.hoist_speed_ref_m_s for c in cmds[tick - 3 : tick + 1]]
+    assert min(near) >= -(cfg.landing.touchdown_speed_m_s + 0.05 + v_deck_max)
+
+
+def test_a_fault_free_landing_raises_no_detector(lin) -> None:
+    ctl = LandingController(MPCConfig(), lin.model())
+    plant = lin.Plant(heel0_rad=0.02, seed=3)
+    cmds = _land(ctl, plant)
+    bad = StepFlag.GAP_FROZEN | StepFlag.DRIVE_FAULT | StepFlag.BLIND_TOUCHDOWN
+    assert not any(c.flags & bad for c in cmds)
+    assert ctl.plan_acceleration_scale == 1.0 and not ctl.drive_fault
+
+
+class _HalfAccelerationDrive:
+    """The drive's acceleration limited to half the configured one (a rate limit on the
+    reference it follows)."""
+
+    def __init__(self, cfg: MPCConfig) -> None:
+        self.step = 0.5 * cfg.hoist.max_acceleration_m_s2 * cfg.dt_s
+        self.r = 0.0
+
+    def __call__(self, cmd) -> float:
+        e = cmd.hoist_speed_ref_m_s - self.r
+        self.r += min(max(e, -self.step), self.step)
+        return self.r
+
+
+@pytest.mark.parametrize("backend", ["daqp", "osqp"])
+def test_a_halved_acceleration_drive_is_flagged_and_the_plan_bound_falls(backend, lin) -> None:
+    cfg = MPCConfig(backend=backend)
+    ctl = LandingController(cfg, lin.model())
+    plant = lin.Plant(heel0_rad=0.01, seed=6)
+    drive = _HalfAccelerationDrive(cfg)
+    cmds = _land(ctl, plant, drive=drive)
+    flagged = [i for i, c in enumerate(cmds) if c.flags & StepFlag.DRIVE_FAULT]
+    assert flagged and flagged[0] < 40  # within the first 4 s of the descent
+    assert cmds[flagged[0]].status == Status.DRIVE_FAULT
+    frac = cfg.estimator.drive_fault_acceleration_fraction
+    assert ctl.plan_acceleration_scale == frac
+    # every later fresh plan's speed reference changes by at most the scaled bound per step
+    du_max = cfg.hoist.max_acceleration_m_s2 * cfg.dt_s * frac
+    for c in cmds[flagged[0] + 2 :]:
+        if c.plan_speed_ref_m_s.size > 2 and not c.fallback:
+            steps = np.diff(np.asarray(c.plan_speed_ref_m_s[:-1]))
+            assert np.max(np.abs(steps[1:])) <= du_max * (1 + 1e-3) + 1e-6
+    # no early contact: the plant's first contact is in TOUCHDOWN
+    assert math.isfinite(plant.contact_time_s)
+    assert cmds[int(plant.contact_time_s / DT)].phase == Phase.TOUCHDOWN
+    # a reset forgets the fault
+    ctl.reset()
+    assert ctl.plan_acceleration_scale == 1.0 and not ctl.drive_fault
+
+
+def test_a_stuck_drive_gets_a_stop_command_and_a_status(lin) -> None:
+    """The drive ignores the reference (stands still) from 2 s to 4 s: the controller says
+    DRIVE_FAULT and ramps its reference to the measured speed (~0), it does not keep
+    demanding speed (no wind-up)."""
+    cfg = MPCConfig()
+    ctl = LandingController(cfg, lin.model())
+    plant = lin.Plant(heel0_rad=0.0, seed=2)
+    state = {"k": 0}
+
+    def drive(cmd) -> float:
+        state["k"] += 1
+        return 0.0 if 20 <= state["k"] < 40 else cmd.hoist_speed_ref_m_s
+
+    cmds = _land(ctl, plant, drive=drive, max_steps=45)
+    during = cmds[20:41]
+    assert any(c.status == Status.DRIVE_FAULT for c in during)
+    hold = [i for i in range(20, 41) if cmds[i].flags & StepFlag.DECELERATING]
+    assert hold, "no hold command while the drive stood still"
+    refs = [cmds[i].hoist_speed_ref_m_s for i in range(hold[0], 41)]
+    assert all(b >= a - 1e-12 for a, b in zip(refs, refs[1:], strict=False))  # ramps to a stop
+    assert refs[-1] > -0.6
+
+
+# ---------------------------------------------------------------------------- backend hook
+def test_set_backend_installs_a_wrapper_and_checks_it(lin) -> None:
+    ctl = LandingController(MPCConfig(), lin.model())
+    inner = ctl.backend
+    calls = []
+
+    class Counting:
+        qp = ctl.qp
+
+        def solve(self, x0):
+            calls.append(1)
+            return inner.solve(x0)
+
+        def reset(self):
+            inner.reset()
+
+        def update_matrices(self):
+            inner.update_matrices()
+
+    assert ctl.set_backend(Counting()) is inner
+    plant = lin.Plant(seed=1)
+    for _ in range(5):
+        cmd = ctl.step(plant.measure())
+        plant.advance(cmd.hoist_speed_ref_m_s)
+    assert len(calls) == 5
+    with pytest.raises(ConfigError, match="backend"):
+        ctl.set_backend(object())
+    other = LandingController(MPCConfig(), lin.model())
+    with pytest.raises(ConfigError, match="LandingQP"):
+        ctl.set_backend(other.backend)

@@ -100,6 +100,9 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
+#: Largest gain (1/s) of the blind creep's envelope on the pessimistic gap estimate.
+_BLIND_GAIN_1_S = 0.5
+
 #: Most samples the estimator predicts across when time stamps jump (longer gaps re-initialise).
 _MAX_PREDICT_STEPS = 50
 #: Slack below this is solver round-off, not a violation (m, or m/s).
@@ -794,7 +797,10 @@ class LandingController:
                 # the approach envelope on the pessimistic gap (estimate less 3 sigma)
                 flags |= _F_BLIND
                 g_pess = kf.gap_m() - 3.0 * kf.gap_std_m()
-                blind = lp.touchdown_speed_m_s + lp.envelope_gain_1_s * max(g_pess, 0.0)
+                # (at no more than _BLIND_GAIN_1_S: without the laser the estimate drifts, and
+                # the deck-side gain of the approach envelope would turn that into speed)
+                k_blind = min(lp.envelope_gain_1_s, _BLIND_GAIN_1_S)
+                blind = lp.touchdown_speed_m_s + k_blind * max(g_pess, 0.0)
                 if blind > closing:
                     closing = blind
             elif gap_ok and gap > lp.contact_gap_m and lp.touchdown_speed_m_s > closing:
@@ -1162,7 +1168,8 @@ class LandingController:
             k_free = (t_td - t_now + self._contact_window_s) / self._dt
             if k_free < self._N:
                 free_from = max(1, int(math.ceil(k_free - 1e-9)))
-        res = self._backend.solve(x0, free_from)
+        be = self._backend
+        res = be.solve(x0) if free_from is None else be.solve(x0, free_from)
         self.last_result = res
         st = res.status
         if st is QPStatus.FAILED or st is QPStatus.TIMEOUT:

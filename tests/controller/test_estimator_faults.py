@@ -252,9 +252,9 @@ def test_set_backend_installs_a_wrapper_and_checks_it(lin) -> None:
     class Counting:
         qp = ctl.qp
 
-        def solve(self, x0):
+        def solve(self, x0, free_from=None):
             calls.append(1)
-            return inner.solve(x0)
+            return inner.solve(x0, free_from)
 
         def reset(self):
             inner.reset()

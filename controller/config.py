@@ -398,6 +398,13 @@ class EstimatorParams:
         ``drive_fault_confirm_s``, means the drive does not follow at all (stuck, braking,
         saturated): the reference is ramped towards the measured speed (a stuck drive gets a
         stop, no wind-up) until the residual falls below it again, in (0, 5].
+    gap_latency_s, heel_latency_s, heel_rate_latency_s : float
+        Mean age of the laser, inclinometer and roll-rate readings when they reach the
+        controller (the sensor's latency plus half its sample period when it is sampled
+        slower than the controller), s, in [0, 0.5]. The filter compares each reading with
+        the state that long ago (``h e^(-A L) x`` less the inputs over ``L``): a laser that
+        lags by 30 ms reads 4.5 cm long while the container descends at 1.5 m/s, which the
+        filter would otherwise put into the heel. The encoder is taken as current.
     """
 
     gap_noise_m: float = 0.005
@@ -420,6 +427,9 @@ class EstimatorParams:
     drive_fault_confirm_s: float = 0.3
     drive_fault_acceleration_fraction: float = 0.45
     drive_hold_speed_error_m_s: float = 0.3
+    gap_latency_s: float = 0.03
+    heel_latency_s: float = 0.075
+    heel_rate_latency_s: float = 0.0
 
     _RANGES: ClassVar[dict[str, _Range]] = {
         "gap_noise_m": (0.0, 1.0, False, True, "m"),
@@ -442,6 +452,9 @@ class EstimatorParams:
         "drive_fault_confirm_s": (0.0, 10.0, True, True, "s"),
         "drive_fault_acceleration_fraction": (0.0, 1.0, False, True, ""),
         "drive_hold_speed_error_m_s": (0.0, 5.0, False, True, "m/s"),
+        "gap_latency_s": (0.0, 0.5, True, True, "s"),
+        "heel_latency_s": (0.0, 0.5, True, True, "s"),
+        "heel_rate_latency_s": (0.0, 0.5, True, True, "s"),
     }
 
     def __post_init__(self) -> None:

@@ -14,6 +14,12 @@ heel rate (their noises are independent):
 * encoder position ``z`` and speed ``v``,
 * inclinometer ``phi0 + dphi`` and roll-rate sensor ``p`` (both optional).
 
+Sensor latency: the laser, inclinometer and roll-rate readings are ``L`` old when they arrive
+(``gap_latency_s``, ``heel_latency_s``, ``heel_rate_latency_s``). Each is compared with the
+state then, ``y = h x(t - L) = h e^(-A L) x(t) - h e^(-A L) Gamma(L) u`` (the inputs ``u``
+held over the last sample, as they are), so its row is ``h e^(-A L)`` plus an input term.
+`gap_m` is the gap now (the undelayed row). The encoder is taken as current.
+
 Two paths, the same filter
 --------------------------
 *Time-varying* (`predict`, `update`): the covariance is propagated and each measurement
@@ -169,6 +175,20 @@ class _FilterModel:
         h[Sensor.SPEED, 4] = 1.0
         h[Sensor.HEEL, 0] = 1.0
         h[Sensor.HEEL_RATE, 1] = 1.0
+        #: undelayed rows (what the states mean now: gap_m, the reset of what a sensor sees)
+        self.h_now = h.copy()
+        #: the rows of the delayed readings and their input coefficients [r, dM]
+        self.hu = np.zeros((_NS, 2))
+        Bc = np.zeros((NE, 2))
+        Bc[4, 0] = 1.0 / model.drive_lag_s
+        Bc[1, 1] = float(np.asarray(op.roll.B, dtype=float)[1, 0])
+        for s, lat in (
+            (Sensor.GAP, p.gap_latency_s),
+            (Sensor.HEEL, p.heel_latency_s),
+            (Sensor.HEEL_RATE, p.heel_rate_latency_s),
+        ):
+            if lat > 0.0:
+                h[s], self.hu[s] = _delayed_row(Ac, Bc, self.h_now[s], lat)
         self.h = h
         self.r = np.array(
             [
@@ -198,6 +218,16 @@ class _FilterModel:
         self.coef = _coef(self.Ae, self.Be)
         self.gap_offset = float(self.offset[Sensor.GAP])
         self.heel0 = float(op.heel_rad)
+        # the delayed rows as plain floats: (h0..h4, h_r, h_M) for gap, heel, heel rate
+        self.hg = (*(float(v) for v in h[Sensor.GAP]), *(float(v) for v in self.hu[Sensor.GAP]))
+        self.hh = (*(float(v) for v in h[Sensor.HEEL]), *(float(v) for v in self.hu[Sensor.HEEL]))
+        self.hr = (
+            *(float(v) for v in h[Sensor.HEEL_RATE]),
+            *(float(v) for v in self.hu[Sensor.HEEL_RATE]),
+        )
+        #: the row (tuple) of each sensor, None for the encoder's unit rows
+        self.rows = [None] * _NS
+        self.rows[_S_GAP], self.rows[_S_HEEL], self.rows[_S_RATE] = self.hg, self.hh, self.hr
         self._substeps(model, p, Ac, G, Qc)
         gate2 = p.innovation_gate_sigma**2
         self.steady: dict[int, _Steady] = {}
@@ -257,6 +287,31 @@ class _FilterModel:
         P = 0.5 * (P + P.T)
         d = np.sqrt(np.maximum(np.diag(P), 0.0))
         return _Steady(mask, tuple(_to_tri(P)), tuple(gains), tuple(_to_tri(tol * np.outer(d, d))))
+
+
+def _delayed_row(Ac: NDArray, Bc: NDArray, h: NDArray, latency_s: float) -> tuple[NDArray, NDArray]:
+    """``(h e^(-A L), -h e^(-A L) Gamma(L))``: a reading of ``h x`` taken ``L`` ago, in terms of
+    the state now and the inputs held over ``L`` (``x(t) = e^(A L) x(t - L) + Gamma(L) u``)."""
+    n, m = Bc.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = Ac
+    M[:n, n:] = Bc
+    E = scipy.linalg.expm(M * latency_s)
+    back = np.linalg.inv(E[:n, :n])
+    row = h @ back
+    return row, -(row @ E[:n, n:])
+
+
+def _ph_row(p: list[float], h: tuple[float, ...]) -> tuple[float, ...]:
+    """``P h`` from the upper triangle (`_TRI`) and a full row ``h`` (its first five entries)."""
+    h0, h1, h2, h3, h4 = h[0], h[1], h[2], h[3], h[4]
+    return (
+        p[0] * h0 + p[1] * h1 + p[2] * h2 + p[3] * h3 + p[4] * h4,
+        p[1] * h0 + p[5] * h1 + p[6] * h2 + p[7] * h3 + p[8] * h4,
+        p[2] * h0 + p[6] * h1 + p[9] * h2 + p[10] * h3 + p[11] * h4,
+        p[3] * h0 + p[7] * h1 + p[10] * h2 + p[12] * h3 + p[13] * h4,
+        p[4] * h0 + p[8] * h1 + p[11] * h2 + p[13] * h3 + p[14] * h4,
+    )
 
 
 def _coef(Ae: NDArray, Be: NDArray) -> tuple[float, ...]:
@@ -394,6 +449,8 @@ class KalmanFilter:
         self.deck_sinkage_m_n = float(deck_sinkage_m_n)
         self.x = np.zeros(NE)
         self._p: list[float] = [0.0] * len(_TRI)
+        #: the inputs [r, dM] held since the last prediction (the delayed readings' input term)
+        self._u = (0.0, 0.0)
         self._rejected = [0] * _NS
         self._gate2 = params.innovation_gate_sigma**2
         self._max_rejected = params.max_rejected_steps
@@ -599,9 +656,21 @@ class KalmanFilter:
         p2 += k[2] * nu
         p3 += k[3] * nu
         p4 += k[4] * nu
+        self._u = (r, moment)
         if mask & _GAP:
             k = g[0]
-            nu = gap - (p3 - fm.c * p0 + fm.gap_offset + self.deck_sinkage_m_n * weight)
+            h = fm.hg
+            nu = gap - (
+                h[0] * p0
+                + h[1] * p1
+                + h[2] * p2
+                + h[3] * p3
+                + h[4] * p4
+                + h[5] * r
+                + h[6] * moment
+                + fm.gap_offset
+                + self.deck_sinkage_m_n * weight
+            )
             if nu * nu > k[5]:
                 return False
             p0 += k[0] * nu
@@ -611,7 +680,17 @@ class KalmanFilter:
             p4 += k[4] * nu
         if mask & _HEEL:
             k = g[3]
-            nu = heel - (p0 + fm.heel0)
+            h = fm.hh
+            nu = heel - (
+                h[0] * p0
+                + h[1] * p1
+                + h[2] * p2
+                + h[3] * p3
+                + h[4] * p4
+                + h[5] * r
+                + h[6] * moment
+                + fm.heel0
+            )
             if nu * nu > k[5]:
                 return False
             p0 += k[0] * nu
@@ -621,7 +700,10 @@ class KalmanFilter:
             p4 += k[4] * nu
         if mask & _RATE:
             k = g[4]
-            nu = rate - p1
+            h = fm.hr
+            nu = rate - (
+                h[0] * p0 + h[1] * p1 + h[2] * p2 + h[3] * p3 + h[4] * p4 + h[5] * r + h[6] * moment
+            )
             if nu * nu > k[5]:
                 return False
             p0 += k[0] * nu
@@ -682,6 +764,7 @@ class KalmanFilter:
         """Propagate ``steps`` samples and ``substeps`` sub-steps of ``dt_s / n_sub`` with the
         inputs held (time-varying path; see `split_interval`)."""
         self._steady = None
+        self._u = (speed_ref_m_s, moment_n_m)
         fm = self._fm
         coef, qd = fm.coef, fm.qd
         x0, x1, x2, x3, x4 = self.x.tolist()
@@ -711,39 +794,42 @@ class KalmanFilter:
         x[4] = x4
 
     def predicted_measurement(self, sensor: Sensor | int, weight_on_deck_n: float = 0.0) -> float:
-        """The filter's prediction of one measurement."""
+        """The filter's prediction of one measurement as it arrives (with its latency: the
+        reading of the state ``L`` ago, under the inputs held since the last prediction)."""
         return self._predicted(int(sensor), weight_on_deck_n, self.x.tolist())
 
     def _predicted(self, s: int, weight_on_deck_n: float, xs: list[float]) -> float:
         fm = self._fm
-        if s == _S_GAP:
-            return xs[3] - fm.c * xs[0] + fm.gap_offset + self.deck_sinkage_m_n * weight_on_deck_n
         if s == _S_POS:
             return xs[3]
         if s == _S_SPD:
             return xs[4]
+        h = fm.rows[s]
+        r, m = self._u
+        y = h[0] * xs[0] + h[1] * xs[1] + h[2] * xs[2] + h[3] * xs[3] + h[4] * xs[4]
+        y += h[5] * r + h[6] * m
+        if s == _S_GAP:
+            return y + fm.gap_offset + self.deck_sinkage_m_n * weight_on_deck_n
         if s == _S_HEEL:
-            return xs[0] + fm.heel0
-        return xs[1]
+            return y + fm.heel0
+        return y
 
     def _ph(self, sensor: int) -> tuple[float, ...]:
-        """``P h`` for the sensor's measurement row (sparse)."""
+        """``P h`` for the sensor's (delayed) measurement row."""
         p = self._p
-        if sensor == _S_GAP:
-            c = self._fm.c
-            return (
-                p[3] - c * p[0],
-                p[7] - c * p[1],
-                p[10] - c * p[2],
-                p[12] - c * p[3],
-                p[13] - c * p[4],
-            )
+        h = self._fm.rows[sensor]
+        if h is not None:
+            return _ph_row(p, h)
         col = _COL[_STATE_OF[sensor]]
         return (p[col[0]], p[col[1]], p[col[2]], p[col[3]], p[col[4]])
 
     def _innovation_variance(self, s: int, ph: tuple[float, ...]) -> float:
         """``h' P h + r`` from ``P h``."""
-        hph = ph[3] - self._fm.c * ph[0] if s == _S_GAP else ph[_STATE_OF[s]]
+        h = self._fm.rows[s]
+        if h is None:
+            hph = ph[_STATE_OF[s]]
+        else:
+            hph = h[0] * ph[0] + h[1] * ph[1] + h[2] * ph[2] + h[3] * ph[3] + h[4] * ph[4]
         return hph + self._fm.r_list[s]
 
     def update(self, sensor: Sensor, value: float, weight_on_deck_n: float = 0.0) -> int:
@@ -771,7 +857,7 @@ class KalmanFilter:
             if self._rejected[s] < self._max_rejected:
                 return 1
             # persistent: accept as a genuine change, reset what this sensor sees
-            h = self._h[s]
+            h = self._fm.h_now[s]
             seen = np.abs(h) > 0.0
             if s == _S_GAP:
                 seen[:3] = True  # the deck is the roll (and the disturbance)
@@ -800,8 +886,10 @@ class KalmanFilter:
 
     # ------------------------------------------------------------------ outputs
     def gap_m(self, weight_on_deck_n: float = 0.0) -> float:
-        """Estimated gap from the container's bottom to the deck (m)."""
-        return self.predicted_measurement(Sensor.GAP, weight_on_deck_n)
+        """Estimated gap from the container's bottom to the deck now (m)."""
+        fm = self._fm
+        x = self.x
+        return float(x[3] - fm.c * x[0] + fm.gap_offset + self.deck_sinkage_m_n * weight_on_deck_n)
 
     def gap_std_m(self) -> float:
         """Standard deviation of the estimated gap (m), from the covariance."""

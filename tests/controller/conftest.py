@@ -8,6 +8,7 @@ causes, an unknown steady heeling moment, sensor noise.
 
 from __future__ import annotations
 
+import collections
 import math
 from dataclasses import dataclass, field
 from types import SimpleNamespace
@@ -61,6 +62,8 @@ class LinearLandingPlant:
     start_height_m: float = 10.0
     noise: bool = True
     seed: int = 0
+    #: age of the laser reading (whole sub-steps; the controller's default gap_latency_s)
+    gap_latency_s: float = 0.03
     t_s: float = 0.0
     contact_time_s: float = math.nan
     contact_vrel_m_s: float = math.nan
@@ -83,6 +86,10 @@ class LinearLandingPlant:
         self.hoist = np.array([DECK_M + Y_M * self.heel0_rad + self.start_height_m, 0.0])
         self.weight_on_deck_n = 0.0
         self.rng = np.random.default_rng(self.seed)
+        n_lat = int(round(self.gap_latency_s / h))
+        self._laser = collections.deque(
+            [self.container_m() - self.deck_m()] * (n_lat + 1), n_lat + 1
+        )
 
     # deck and container
     def deck_m(self) -> float:
@@ -109,13 +116,14 @@ class LinearLandingPlant:
             self.heel_log.append(self.roll[0])
             self.weight_log.append(self.weight_on_deck_n)
             self.gap_log.append(self.hoist[0] - self.deck_m())
+            self._laser.append(self.container_m() - self.deck_m())
 
     def container_m(self) -> float:
         return max(self.hoist[0], self.deck_m()) if self.weight_on_deck_n > 0 else self.hoist[0]
 
     def measure(self) -> Measurement:
         n = self.rng.normal(size=4) if self.noise else np.zeros(4)
-        gap = self.container_m() - self.deck_m()
+        gap = self._laser[0]  # the reading gap_latency_s old
         return Measurement(
             time_s=self.t_s,
             gap_m=gap + 0.003 * n[0],

@@ -81,9 +81,12 @@ def test_irregular_time_stamps_give_the_filter_run_on_the_true_intervals(lin) ->
     H = np.zeros((3, 5))
     H[0, 3] = 1.0  # position
     H[1, 4] = 1.0  # speed
-    H[2, 0], H[2, 3] = -op.deck_slope_m_rad, 1.0  # gap
+    H[2, 0], H[2, 3] = -op.deck_slope_m_rad, 1.0  # gap now
+    # the laser reads the gap gap_latency_s ago: x(t - L) = Phi(L)^-1 (x(t) - Gamma(L) u)
+    Phi_L, Gam_L, _ = _discretise(Ac, Bc, W, p.gap_latency_s)
+    assert p.gap_latency_s > 0.0
+    H[2] = H[2] @ np.linalg.inv(Phi_L)
     R = [p.hoist_position_noise_m**2, p.hoist_speed_noise_m_s**2, p.gap_noise_m**2]
-    off = [0.0, 0.0, -op.deck_height_m]
     rng = np.random.default_rng(11)
     kf.initialize(20.0, -0.5)
     x = kf.x.copy()
@@ -98,6 +101,7 @@ def test_irregular_time_stamps_give_the_filter_run_on_the_true_intervals(lin) ->
         Ad, Bd, Qd = _discretise(Ac, Bc, W, tau)
         x = Ad @ x + Bd @ np.array([r, 0.0])
         P = Ad @ P @ Ad.T + Qd
+        off = [0.0, 0.0, -op.deck_height_m - H[2] @ Gam_L @ np.array([r, 0.0])]
         for h, rr, o, y in zip(H, R, off, (z, v, gap), strict=True):
             S = h @ P @ h + rr
             K = P @ h / S
@@ -273,3 +277,39 @@ def test_set_backend_installs_a_wrapper_and_checks_it(lin) -> None:
     other = LandingController(MPCConfig(), lin.model())
     with pytest.raises(ConfigError, match="LandingQP"):
         ctl.set_backend(other.backend)
+
+
+@pytest.mark.parametrize("modelled", [True, False])
+def test_laser_latency_is_compensated(lin, modelled: bool) -> None:
+    """A descent at 1.5 m/s on a rolling ship, the laser 60 ms late (exact, noise-free readings
+    of the gap 60 ms ago from a 1 ms simulation of the model): with the latency in the filter
+    the gap estimate now is right to a millimetre; without, it is off by about v*L = 9 cm
+    for a while (the heel states take it) -- the check can fail."""
+    lat = 0.06
+    p = EstimatorParams(gap_latency_s=lat if modelled else 0.0, innovation_gate_sigma=1000.0)
+    op, Ac, Bc, W = _continuous(lin, p)
+    kf = KalmanFilter(build_prediction_model(op, DT, TAU), p)
+    fine = 1e-3
+    Ad1, Bd1, _ = _discretise(Ac, Bc, W, fine)
+    c = op.deck_slope_m_rad
+    x = np.array([0.02, 0.0, 0.0, 25.0, 0.0])
+    hist = []  # true gap at each ms
+    n_lat = int(round(lat / fine))
+    kf.initialize(25.0, 0.0)
+    errors = []
+    for k in range(120):  # 12 s
+        r = -1.5 if k >= 5 else 0.0
+        for _ in range(int(round(DT / fine))):
+            hist.append(x[3] - op.deck_height_m - c * x[0])
+            x = Ad1 @ x + Bd1 @ np.array([r, 0.0])
+        gap_now = x[3] - op.deck_height_m - c * x[0]
+        laser = hist[-n_lat]  # the gap L ago
+        kf.filter_step(r, 0.0, 1, laser, x[3], x[4])
+        if k >= 40:  # after the roll states have converged, while descending at 1.5 m/s
+            errors.append(kf.gap_m() - gap_now)
+    assert abs(x[4] + 1.5) < 1e-3
+    worst = max(abs(e) for e in errors)
+    if modelled:
+        assert worst < 2e-3
+    else:
+        assert worst > 0.03

@@ -11,11 +11,14 @@ static-method baseline on the same scenario. Only imports from the packages and 
 
 from __future__ import annotations
 
-import argparse
+import sys
 from pathlib import Path
 
-import nbformat
-from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+TOOLS = Path(__file__).resolve().parent
+if str(TOOLS) not in sys.path:  # also under ``python -m tools.make_notebook_03``
+    sys.path.insert(0, str(TOOLS))
+
+import _notebook  # noqa: E402
 
 CELLS: list[tuple[str, str]] = [
     (
@@ -185,35 +188,9 @@ ax.grid(True, alpha=0.3)""",
 ]
 
 
-def build() -> nbformat.NotebookNode:
-    """The notebook object (cells in `CELLS` order)."""
-    nb = new_notebook()
-    nb.cells = [
-        new_markdown_cell(src) if kind == "md" else new_code_cell(src) for kind, src in CELLS
-    ]
-    for i, cell in enumerate(nb.cells):  # stable ids: regenerating gives the same file
-        cell["id"] = f"cell-{i:02d}"
-    nb.metadata["kernelspec"] = {
-        "display_name": "Python 3",
-        "language": "python",
-        "name": "python3",
-    }
-    nb.metadata["language_info"] = {"name": "python"}
-    return nb
-
-
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--out",
-        type=Path,
-        default=Path(__file__).resolve().parent.parent / "notebooks" / "03_closed_loop.ipynb",
-    )
-    args = parser.parse_args(argv)
-    nb = build()
-    nbformat.validate(nb)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    nbformat.write(nb, args.out)
+    """Write the notebook (``--out`` defaults to ``notebooks/03_closed_loop.ipynb``)."""
+    _notebook.main(CELLS, "03_closed_loop.ipynb", __doc__, argv)
 
 
 if __name__ == "__main__":

@@ -76,9 +76,7 @@ from controller.prediction import (
     deck_slope_m_rad,
 )
 from controller.qp import (
-    DAQPBackend,
     LandingQP,
-    OSQPBackend,
     QPCost,
     QPLimits,
     QPResult,
@@ -400,6 +398,7 @@ class LandingController:
             self._pred, QPCost.from_config(cfg), QPLimits.from_config(cfg), cfg.horizon_steps
         )
         self._backend = make_backend(self.qp, cfg)
+        self._acc_applied = 1.0  # the plan's acceleration scale in force (DRIVE_FAULT)
         self.kf = KalmanFilter(self._pred, cfg.estimator, model.deck_sinkage_m_n)
         self._kf_before = self.kf.prepare(self._pred_before)
         self._kf_after = self.kf.prepare(self._pred_after)
@@ -472,10 +471,7 @@ class LandingController:
             self._kf_before = self.kf.prepare(self._pred_before)
             self._pred = self._pred_before
             self.qp.set_model(self._pred)
-            self._backend.update_matrices()
-            scale = self.plan_acceleration_scale
-            self._acc_applied = 1.0  # the backend reloaded the configured bounds
-            self._set_plan_acceleration_scale(scale)
+            self._backend.update_matrices()  # (keeps its acceleration scale)
             self._load_output_maps()
             if self.phase != Phase.RELEASED:
                 self.kf.set_model(self._kf_before, rebase=True)
@@ -522,6 +518,8 @@ class LandingController:
             )
         previous = self._backend
         self._backend = backend
+        want, self._acc_applied = self._acc_applied, _NAN
+        self._set_plan_acceleration_scale(want)  # the drive-fault scale holds on the new one
         return previous
 
     # ------------------------------------------------------------------ diagnostics
@@ -1065,41 +1063,19 @@ class LandingController:
         return _F_DRIVE_FAULT if self._drive_fault else 0
 
     def _set_plan_acceleration_scale(self, scale: float) -> None:
-        """Scale the acceleration bounds of the QP's plan (vectors only, no matrix is built).
-
-        The backends form their bounds per step as ``G x0 + g0``; the acceleration rows of
-        ``g0`` (OSQP: rows ``r_acc`` of ``l`` and ``u``; DAQP: the simple bounds of the inputs)
-        are replaced by the configured ones times ``scale``. A wrapper installed by
-        `set_backend` is looked through (``inner``).
-        """
-        if scale == getattr(self, "_acc_applied", 1.0):
+        """Scale the acceleration bounds of the QP's plan (vectors only, no matrix is built):
+        the backend's `set_acceleration_scale` (a wrapper installed by `set_backend` is looked
+        through, ``inner``; a backend without the method keeps its bounds)."""
+        if scale == self._acc_applied:
             return
         b = self._backend
-        while not hasattr(b, "_g0") and hasattr(b, "inner"):
+        while not hasattr(b, "set_acceleration_scale") and hasattr(b, "inner"):
             b = b.inner
-        g0 = getattr(b, "_g0", None)
-        if g0 is None:
+        setter = getattr(b, "set_acceleration_scale", None)
+        if setter is None:
+            self._acc_applied = 1.0
             return
-        qp, N = self.qp, self._N
-        if isinstance(b, OSQPBackend):
-            n, m = qp.n, qp.m
-            idx = np.concatenate(
-                [
-                    np.arange(n + qp.r_acc, n + qp.r_acc + N),
-                    np.arange(n + m + qp.r_acc, n + m + qp.r_acc + N),
-                ]
-            )
-            base = np.concatenate([qp.l0[qp.r_acc : qp.r_acc + N], qp.u0[qp.r_acc : qp.r_acc + N]])
-        elif isinstance(b, DAQPBackend):
-            nc, ng = qp.nc, qp.Ag.shape[0]
-            idx = np.concatenate([np.arange(nc, nc + N), np.arange(2 * nc + ng, 2 * nc + ng + N)])
-            base = np.concatenate([qp.ub0[:N], qp.lb0[:N]])
-        else:  # pragma: no cover - an unknown backend keeps its bounds
-            return
-        g0[idx] = base * scale
-        if isinstance(b, DAQPBackend):
-            b._ub_first = float(qp.ub0[0]) * scale
-            b._lb_first = float(qp.lb0[0]) * scale
+        setter(scale)
         self._acc_applied = scale
 
     @property
@@ -1111,7 +1087,7 @@ class LandingController:
     def plan_acceleration_scale(self) -> float:
         """The factor on the plan's acceleration bounds in force (1 unless the drive is
         flagged)."""
-        return getattr(self, "_acc_applied", 1.0)
+        return self._acc_applied
 
     # ------------------------------------------------------------------ approach
     def _mpc_command(self, flags: int, t0: float) -> Command:

@@ -77,7 +77,7 @@ from controller.prediction import (
     SPEED,
     PredictionModel,
 )
-from ship_model.errors import ConfigError, SolverError
+from ship_model.errors import ConfigError, SolverError, require_range
 
 __all__ = [
     "HOIST",
@@ -957,6 +957,7 @@ class OSQPBackend:
         n, m, N = qp.n, qp.m, qp.N
         G, g0 = qp.sparse_gain()
         self._GT, self._g0 = np.ascontiguousarray(G.T), g0  # x0 @ G' is the faster gemv
+        self.acceleration_scale = 1.0
         self._v = np.zeros(n + 2 * m)
         self._q = self._v[:n]
         self._l = self._v[n : n + m]
@@ -1027,11 +1028,24 @@ class OSQPBackend:
         G, self._g0 = qp.sparse_gain()
         self._GT = np.ascontiguousarray(G.T)
         self._AhT = np.ascontiguousarray(qp._Ah.T)
+        self._scale_acceleration()
         Px, Ax = qp.Px, qp.Ax
         if np.array_equal(Px, self._pushed[0]) and np.array_equal(Ax, self._pushed[1]):
             return  # a new operating point changes only the vector maps: no refactorisation
         self._solver.update(Px=Px, Ax=Ax)
         self._pushed = (Px, Ax)
+
+    def set_acceleration_scale(self, scale: float) -> None:
+        """Scale the plan's acceleration bounds by ``scale`` in (0, 1] (a drive that
+        under-achieves its acceleration; vectors only, kept through `update_matrices`)."""
+        self.acceleration_scale = _check_scale(scale)
+        self._scale_acceleration()
+
+    def _scale_acceleration(self) -> None:
+        qp, N = self.qp, self.qp.N
+        n, m, r = qp.n, qp.m, qp.r_acc
+        self._g0[n + r : n + r + N] = qp.l0[r : r + N] * self.acceleration_scale
+        self._g0[n + m + r : n + m + r + N] = qp.u0[r : r + N] * self.acceleration_scale
 
     def _shift(self) -> None:
         """The warm start: the previous primal solution shifted by one step (the last state
@@ -1175,6 +1189,7 @@ class DAQPBackend:
             "time_limit": cfg.solve_deadline_s,
         }
         self._w = np.zeros(qp.nc)
+        self.acceleration_scale = 1.0
         self._load()
         self._setup()
 
@@ -1190,10 +1205,23 @@ class DAQPBackend:
         self._i_hi = 3 * nc + 2 * ng
         self._i_ub0 = nc
         self._i_lb0 = 2 * nc + ng
-        self._ub_first = float(qp.ub0[0])
-        self._lb_first = float(qp.lb0[0])
         self._H = np.array(qp.H, order="C")  # DAQP wants writable buffers
         self._A = np.array(qp.Ag, order="C")
+        self._scale_acceleration()
+
+    def set_acceleration_scale(self, scale: float) -> None:
+        """Scale the plan's acceleration bounds by ``scale`` in (0, 1] (a drive that
+        under-achieves its acceleration; vectors only, kept through `update_matrices`)."""
+        self.acceleration_scale = _check_scale(scale)
+        self._scale_acceleration()
+
+    def _scale_acceleration(self) -> None:
+        qp, N, c = self.qp, self.qp.N, self.acceleration_scale
+        nc, ng = qp.nc, qp.Ag.shape[0]
+        self._g0[nc : nc + N] = qp.ub0[:N] * c
+        self._g0[2 * nc + ng : 2 * nc + ng + N] = qp.lb0[:N] * c
+        self._ub_first = float(qp.ub0[0]) * c
+        self._lb_first = float(qp.lb0[0]) * c
 
     def _fill(self, x0: NDArray[np.float64], free_from: int | None = None) -> None:
         v = self._v
@@ -1277,6 +1305,10 @@ class DAQPBackend:
     def solution(self) -> NDArray[np.float64]:
         """The last condensed solution ``w = [u, sg, se]`` (a view)."""
         return self._w
+
+
+def _check_scale(scale: float) -> float:
+    return float(require_range("acceleration_scale", scale, 0.0, 1.0, low_inclusive=False))
 
 
 def make_backend(qp: LandingQP, cfg: MPCConfig) -> OSQPBackend | DAQPBackend:

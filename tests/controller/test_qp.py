@@ -33,6 +33,7 @@ from controller.qp import (
     stage_cost,
     terminal_cost,
 )
+from ship_model.errors import ConfigError
 
 TIGHT = SolverSettings(
     osqp_eps_abs=1e-9,
@@ -362,3 +363,34 @@ def test_both_backends_equal_an_independent_ipopt_solve(height_m, speed_m_s, du_
         or z[qp.ise] > 1e-6
     )
     assert active
+
+
+def test_acceleration_scale_is_the_problem_with_the_smaller_limit() -> None:
+    """`set_acceleration_scale(c)` on either backend solves the QP built with ``c*du_max``
+    (an independent setup), and keeps doing so after a relinearisation."""
+    cfg = _cfg(30)
+    lim = QPLimits.from_config(cfg)
+    cost = QPCost.from_config(cfg)
+    x0 = np.array([0.01, 0.002, 0.0, 4.0, -1.3, -1.3, 0.0])  # must brake hard
+    qp = LandingQP(_model(), cost, lim, 30)
+    backends = (OSQPBackend(qp, cfg), DAQPBackend(qp, cfg))
+    full = backends[1].solve(x0)
+    assert np.max(np.abs(full.du_m_s)) > 0.55 * lim.du_max_m_s  # the halved limit will bind
+    for be in backends:
+        be.set_acceleration_scale(0.5)
+        assert be.acceleration_scale == 0.5
+    half = dataclasses.replace(lim, du_max_m_s=0.5 * lim.du_max_m_s)
+    for k, model in enumerate((_model(), _model(slope=-5.0, period_s=11.0, heel=0.03))):
+        if k:
+            qp.set_model(model)
+            for be in backends:
+                be.update_matrices()
+        ref = DAQPBackend(LandingQP(model, cost, half, 30), cfg).solve(x0)
+        assert ref.status is QPStatus.SOLVED
+        assert np.max(np.abs(ref.du_m_s)) <= half.du_max_m_s * (1 + 1e-9)
+        o, d = (be.solve(x0) for be in backends)
+        np.testing.assert_allclose(d.du_m_s, ref.du_m_s, atol=1e-8)
+        np.testing.assert_allclose(o.du_m_s, ref.du_m_s, atol=1e-5)
+    for bad in (0.0, 1.5, math.nan):
+        with pytest.raises(ConfigError, match="acceleration_scale"):
+            backends[0].set_acceleration_scale(bad)

@@ -164,7 +164,7 @@ class CostWeights:
         more stage weight) or ``"none"``.
     """
 
-    gap_weight_1_m2: float = 1.0
+    gap_weight_1_m2: float = 10.0
     relative_velocity_weight_s2_m2: float = 0.3
     acceleration_weight_s4_m2: float = 1.0
     jerk_weight_s6_m2: float = 0.05

@@ -61,7 +61,12 @@ def test_lands_softly_without_early_contact_and_releases(backend: str, lin) -> N
     assert phases == sorted(phases)  # APPROACH -> TOUCHDOWN -> LOAD_TRANSFER -> RELEASED
     statuses = {c.status for c in cmds}
     if backend == "daqp":
-        assert statuses <= {Status.OK, Status.SOLVER_INACCURATE}
+        # exact solves; with the gap weight 10 the plan rides the envelope, and one tick in
+        # ~250 cannot meet it after a noisy estimate (measured: one 0.9 mm/s slack, the same
+        # for slack weights 1e2..1e4, so a real infeasibility, not an inexact penalty)
+        slack = [c.slack_m for c in cmds if c.status == Status.CONSTRAINT_SLACK]
+        assert statuses <= {Status.OK, Status.SOLVER_INACCURATE, Status.CONSTRAINT_SLACK}
+        assert len(slack) <= 2 and max(slack, default=0.0) < 0.002
     else:
         # ADMM at its default 1e-4 tolerances lands a braking plan on the acceleration bound
         # and on the envelope only to about 1e-3: a tick or two in 500 flag that (measured:
@@ -106,11 +111,10 @@ def test_two_degrees_of_heel_ten_metres_up_lands_softly_and_never_early(backend,
     assert np.all(np.abs(r) <= cfg.hoist.max_lowering_speed_m_s)
     assert np.all(np.abs(du) <= cfg.hoist.max_acceleration_m_s2 * cfg.dt_s * (1 + 1e-12))
     assert np.all(np.abs(np.diff(du)) <= cfg.hoist.max_jerk_m_s3 * cfg.dt_s**2 * (1 + 1e-9))
+    # the envelope is soft: with the gap weight 10 the plan rides it through the braking from
+    # 1.5 m/s, and a few ticks cannot meet it exactly (measured: DAQP 3, OSQP 5, all 1-2.2 mm/s)
     slack = [c.slack_m for c in cmds if c.status == Status.CONSTRAINT_SLACK]
-    if backend == "daqp":
-        assert not slack
-    else:  # ADMM's 1e-4 tolerances: see test_lands_softly_without_early_contact_and_releases
-        assert len(slack) <= 3 and max(slack, default=0.0) < 0.005
+    assert len(slack) <= 6 and max(slack, default=0.0) < 0.004
 
 
 def test_load_transfer_over_one_period_leaves_little_residual_roll(lin) -> None:
@@ -215,8 +219,10 @@ def test_touchdown_returns_to_approach_on_liftoff(lin) -> None:
     ctl = LandingController(cfg, lin.model())
     w = lin.MASS_KG * G_M_S2
     t = 0.0
+    v = -0.05
     for gap in np.linspace(0.3, 0.02, 30):
-        ctl.step(Measurement(t, gap, 10.0 + gap, -0.05, w))
+        # (the encoder speed follows the commands: a drive that does not would be flagged)
+        v = ctl.step(Measurement(t, gap, 10.0 + gap, v, w)).hoist_speed_ref_m_s
         t += cfg.dt_s
     cmd = ctl.step(Measurement(t, 0.005, 10.005, -0.02, w))
     assert cmd.phase == Phase.TOUCHDOWN

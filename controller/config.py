@@ -398,6 +398,13 @@ class EstimatorParams:
         ``drive_fault_confirm_s``, means the drive does not follow at all (stuck, braking,
         saturated): the reference is ramped towards the measured speed (a stuck drive gets a
         stop, no wind-up) until the residual falls below it again, in (0, 5].
+    drive_lag_max_factor : float
+        The drive's lag is identified online from the encoder and the commands (least squares
+        on ``v_(k+1) - r = alpha (v_k - r)``, forgetting factor 0.98, samples with
+        ``|v - r| > 2 cm/s``) and clipped to ``[1, drive_lag_max_factor]`` times
+        ``hoist.drive_lag_s``. While the drive is flagged (``DRIVE_FAULT``) the plan starts from
+        where the slower drive will take the container, ``z + (v - r)(tau_est - tau)``, and the
+        creep's pessimistic gap is shifted the same way; in [1, 20] (1: off).
     gap_latency_s, heel_latency_s, heel_rate_latency_s : float
         Mean age of the laser, inclinometer and roll-rate readings when they reach the
         controller (the sensor's latency plus half its sample period when it is sampled
@@ -427,6 +434,7 @@ class EstimatorParams:
     drive_fault_confirm_s: float = 0.3
     drive_fault_acceleration_fraction: float = 0.45
     drive_hold_speed_error_m_s: float = 0.3
+    drive_lag_max_factor: float = 5.0
     gap_latency_s: float = 0.03
     heel_latency_s: float = 0.075
     heel_rate_latency_s: float = 0.0
@@ -452,6 +460,7 @@ class EstimatorParams:
         "drive_fault_confirm_s": (0.0, 10.0, True, True, "s"),
         "drive_fault_acceleration_fraction": (0.0, 1.0, False, True, ""),
         "drive_hold_speed_error_m_s": (0.0, 5.0, False, True, "m/s"),
+        "drive_lag_max_factor": (1.0, 20.0, True, True, ""),
         "gap_latency_s": (0.0, 0.5, True, True, "s"),
         "heel_latency_s": (0.0, 0.5, True, True, "s"),
         "heel_rate_latency_s": (0.0, 0.5, True, True, "s"),

@@ -98,6 +98,9 @@ __all__ = [
 
 logger = logging.getLogger(__name__)
 
+#: Drive-lag identification: forgetting factor, least |v - r| (m/s) of a sample used.
+_LAG_FORGET = 0.98
+_LAG_MIN_ERROR_M_S = 0.02
 #: Largest gain (1/s) of the blind creep's envelope on the pessimistic gap estimate.
 _BLIND_GAIN_1_S = 0.5
 
@@ -794,7 +797,7 @@ class LandingController:
             if self._blind:
                 # the approach envelope on the pessimistic gap (estimate less 3 sigma)
                 flags |= _F_BLIND
-                g_pess = kf.gap_m() - 3.0 * kf.gap_std_m()
+                g_pess = kf.gap_m() - 3.0 * kf.gap_std_m() + self._lag_shift_m(float(kf.x[4]))
                 # (at no more than _BLIND_GAIN_1_S: without the laser the estimate drifts, and
                 # the deck-side gain of the approach envelope would turn that into speed)
                 k_blind = min(lp.envelope_gain_1_s, _BLIND_GAIN_1_S)
@@ -971,6 +974,11 @@ class LandingController:
         self._drive_stuck = False
         self._v_meas = 0.0
         self._set_plan_acceleration_scale(1.0)
+        # the drive lag identified online (`_identify_lag`): least-squares sums and the estimate
+        self._lag_v = _NAN  # the encoder speed of the previous sample
+        self._lag_sxy = 0.0
+        self._lag_sxx = 0.0
+        self.drive_lag_estimate_s = self.config.hoist.drive_lag_s
 
     def _frozen_gap(self, gap: float, t: float, dts: float) -> bool:
         """Whether the laser reading ``gap`` is frozen (see ``measurement.frozen_gap_*``).
@@ -1060,7 +1068,38 @@ class LandingController:
             self._dm_t_bad = _NAN
             self._drive_stuck = False
         self._v_meas = v
+        self._identify_lag(v, r, dts)
         return _F_DRIVE_FAULT if self._drive_fault else 0
+
+    def _identify_lag(self, v: float, r: float, dts: float) -> None:
+        """The drive's lag from the encoder: least squares on ``v_(k+1) - r = alpha (v_k - r)``
+        with ``r`` the reference held over the sample (see ``estimator.drive_lag_max_factor``)."""
+        v_prev = self._lag_v
+        self._lag_v = v
+        tau0 = self.config.hoist.drive_lag_s
+        f_max = self.config.estimator.drive_lag_max_factor
+        if v_prev != v_prev or f_max <= 1.0 or tau0 <= 0.0 or self._drive_stuck:
+            return
+        e0 = v_prev - r
+        if abs(e0) < _LAG_MIN_ERROR_M_S:
+            return
+        self._lag_sxy = _LAG_FORGET * self._lag_sxy + (v - r) * e0
+        self._lag_sxx = _LAG_FORGET * self._lag_sxx + e0 * e0
+        alpha = self._lag_sxy / self._lag_sxx
+        if alpha <= 0.0:
+            tau = tau0
+        elif alpha >= math.exp(-dts / (f_max * tau0)):
+            tau = f_max * tau0
+        else:
+            tau = -dts / math.log(alpha)
+        self.drive_lag_estimate_s = min(max(tau, tau0), f_max * tau0)
+
+    def _lag_shift_m(self, v: float) -> float:
+        """How much further (m, negative: down) the flagged drive takes the container than
+        the configured lag predicts, at speed ``v`` towards the held reference."""
+        if not self._drive_fault:
+            return 0.0
+        return (v - self._r_prev) * (self.drive_lag_estimate_s - self.config.hoist.drive_lag_s)
 
     def _set_plan_acceleration_scale(self, scale: float) -> None:
         """Scale the acceleration bounds of the QP's plan (vectors only, no matrix is built):
@@ -1100,7 +1139,7 @@ class LandingController:
         x0[0] = x[0]
         x0[1] = x[1]
         x0[2] = x[2]
-        x0[3] = x[3] - self._pred.op.deck_height_m
+        x0[3] = x[3] - self._pred.op.deck_height_m + self._lag_shift_m(x[4])
         x0[4] = x[4]
         x0[5] = self._r_prev
         # the QP's hard constraints are feasible iff the previous change can still be braked at

@@ -923,9 +923,12 @@ class OSQPBackend:
     qp : LandingQP
     cfg : MPCConfig
         Its ``solver`` section and ``deadline_s`` (OSQP's ``time_limit``) are used.
+    time_limit_s : float, optional
+        OSQP's ``time_limit`` instead of ``cfg.solve_deadline_s`` (s, > 0): for reference
+        solves at tight tolerances, whose result must not depend on the machine's load.
     """
 
-    def __init__(self, qp: LandingQP, cfg: MPCConfig) -> None:
+    def __init__(self, qp: LandingQP, cfg: MPCConfig, time_limit_s: float | None = None) -> None:
         import osqp  # local: keeps the import cost out of modules that do not use it
 
         self._osqp = osqp
@@ -945,7 +948,9 @@ class OSQPBackend:
             warm_starting=True,
             scaling=s.osqp_scaling_iterations,
             polish_refine_iter=3,
-            time_limit=cfg.solve_deadline_s,
+            time_limit=cfg.solve_deadline_s
+            if time_limit_s is None
+            else require_range("time_limit_s", time_limit_s, 0.0, None, low_inclusive=False),
         )
         self._shift_dual = s.osqp_shift_dual
         self._solved = int(osqp.SolverStatus.OSQP_SOLVED)

@@ -139,7 +139,7 @@ def test_relaxed_plan_passes_the_floor_at_capped_speed_and_matches_both_backends
     qp, cfg = _qp()
     x0 = np.array([0.0, 0.0, 0.0, 0.15, -0.1, -0.1, 0.0])  # on the envelope's right side
     rd = DAQPBackend(qp, cfg).solve(x0, free_from)
-    ro = OSQPBackend(qp, cfg).solve(x0, free_from)
+    ro = OSQPBackend(qp, cfg, time_limit_s=30.0).solve(x0, free_from)
     assert rd.status is QPStatus.SOLVED and ro.status is QPStatus.SOLVED
     assert rd.envelope_slack_m_s < 1e-7 and rd.gap_slack_m < 1e-7
     np.testing.assert_allclose(ro.du_m_s, rd.du_m_s, atol=1e-5)

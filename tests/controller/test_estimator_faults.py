@@ -313,3 +313,23 @@ def test_laser_latency_is_compensated(lin, modelled: bool) -> None:
         assert worst < 2e-3
     else:
         assert worst > 0.03
+
+
+def test_a_slow_drive_is_identified_and_the_plan_allows_for_it(lin) -> None:
+    """The drive's speed loop 3x slower than configured (0.45 s against 0.15 s): the lag is
+    identified from the encoder to a few per cent, and starting the plan and the creep where
+    the slower drive will take the container lands softer than ignoring it (measured on this
+    plant: -0.075 m/s against -0.137 m/s; the deck rises at ~4 cm/s at contact)."""
+    out = {}
+    for factor in (5.0, 1.0):  # identification on / off
+        cfg = MPCConfig(estimator=EstimatorParams(drive_lag_max_factor=factor))
+        ctl = LandingController(cfg, lin.model())
+        plant = lin.Plant(heel0_rad=0.02, seed=3, drive_lag_s=0.45)
+        cmds = _land(ctl, plant)
+        assert ctl.drive_fault
+        assert math.isfinite(plant.contact_time_s)
+        assert cmds[int(plant.contact_time_s / DT)].phase == Phase.TOUCHDOWN  # not early
+        out[factor] = (ctl.drive_lag_estimate_s, plant.contact_vrel_m_s)
+    assert out[5.0][0] == pytest.approx(0.45, rel=0.05)
+    assert out[1.0][0] == MPCConfig().hoist.drive_lag_s  # off: the configured lag
+    assert abs(out[5.0][1]) < abs(out[1.0][1]) - 0.03

@@ -55,6 +55,11 @@ def _model(
     return build_prediction_model(OperatingPoint(roll, 10.0, slope, 8.8), 0.1, drive_lag_s)
 
 
+#: OSQP's wall-clock limit for the tight reference solves (thousands of iterations: a loaded
+#: machine must not turn them into SOLVED_INACCURATE)
+REF_TIME_LIMIT_S = 30.0
+
+
 def _cfg(N: int = 30) -> MPCConfig:
     # tight tolerances and no time limit to speak of (deadline_s = dt_s): reference solves
     return MPCConfig(horizon_steps=N, solver=TIGHT, deadline_s=0.1)
@@ -73,7 +78,7 @@ def test_unconstrained_mpc_with_dare_terminal_cost_is_the_lqr() -> None:
     K, P_lqr, _ = control.dlqr(model.A_dev, model.B_dev, Q, np.array([[R]]), S)
     np.testing.assert_allclose(terminal_cost(model, cost), P_lqr, rtol=1e-8, atol=1e-10)
     rng = np.random.default_rng(7)
-    backends = (OSQPBackend(qp, cfg), DAQPBackend(qp, cfg))
+    backends = (OSQPBackend(qp, cfg, REF_TIME_LIMIT_S), DAQPBackend(qp, cfg))
     for _ in range(3):
         x0 = np.zeros(7)
         x0[HEEL], x0[RATE], x0[2] = rng.normal(0, 0.01, 3)
@@ -142,7 +147,7 @@ def test_osqp_daqp_and_kkt_certificate_agree(height_m, speed_m_s, du_prev_m_s) -
     model = _model()
     qp = LandingQP(model, QPCost.from_config(cfg), QPLimits.from_config(cfg), cfg.horizon_steps)
     x0 = np.array([0.015, 0.003, 0.002, height_m, speed_m_s, speed_m_s, du_prev_m_s])
-    osqp_be, daqp_be = OSQPBackend(qp, cfg), DAQPBackend(qp, cfg)
+    osqp_be, daqp_be = OSQPBackend(qp, cfg, REF_TIME_LIMIT_S), DAQPBackend(qp, cfg)
     r_o = osqp_be.solve(x0)
     r_d = daqp_be.solve(x0)
     assert r_o.status is QPStatus.SOLVED and r_d.status is QPStatus.SOLVED
@@ -163,7 +168,7 @@ def test_both_backends_report_the_same_active_constraints() -> None:
     cfg = _cfg(40)
     qp = LandingQP(_model(), QPCost.from_config(cfg), QPLimits.from_config(cfg), 40)
     x0 = np.array([0.015, 0.003, 0.0, 6.0, -1.2, -1.2, -0.05])
-    r_o = OSQPBackend(qp, cfg).solve(x0)
+    r_o = OSQPBackend(qp, cfg, REF_TIME_LIMIT_S).solve(x0)
     r_d = DAQPBackend(qp, cfg).solve(x0)
     X_o = qp.states_from_inputs(x0, r_o.du_m_s)
     X_d = qp.states_from_inputs(x0, r_d.du_m_s)
@@ -189,7 +194,7 @@ def test_relinearisation_keeps_the_sparsity_and_updates_values() -> None:
     cfg = _cfg(25)
     qp = LandingQP(_model(), QPCost.from_config(cfg), QPLimits.from_config(cfg), 25)
     P0, A0, Lx0, Qlin0 = qp.P.copy(), qp.A.copy(), qp.Lx.copy(), qp.Qlin.copy()
-    osqp_be, daqp_be = OSQPBackend(qp, cfg), DAQPBackend(qp, cfg)
+    osqp_be, daqp_be = OSQPBackend(qp, cfg, REF_TIME_LIMIT_S), DAQPBackend(qp, cfg)
     x0 = np.array([0.01, 0.002, 0.0, 2.0, -0.8, -0.8, 0.0])
     osqp_be.solve(x0)
     daqp_be.solve(x0)
@@ -347,7 +352,10 @@ def test_both_backends_equal_an_independent_ipopt_solve(height_m, speed_m_s, du_
     z = _ipopt_solve(qp, x0)
     du_ref = z[qp.iu0 : qp.iu0 + qp.N]
     default = dataclasses.replace(cfg, solver=SolverSettings())
-    for res in (DAQPBackend(qp, default).solve(x0), OSQPBackend(qp, cfg).solve(x0)):
+    for res in (
+        DAQPBackend(qp, default).solve(x0),
+        OSQPBackend(qp, cfg, REF_TIME_LIMIT_S).solve(x0),
+    ):
         assert res.status is QPStatus.SOLVED
         assert abs(res.du_m_s[0] - du_ref[0]) < 1e-4
         np.testing.assert_allclose(res.du_m_s, du_ref, atol=1e-4)
@@ -373,7 +381,7 @@ def test_acceleration_scale_is_the_problem_with_the_smaller_limit() -> None:
     cost = QPCost.from_config(cfg)
     x0 = np.array([0.01, 0.002, 0.0, 4.0, -1.3, -1.3, 0.0])  # must brake hard
     qp = LandingQP(_model(), cost, lim, 30)
-    backends = (OSQPBackend(qp, cfg), DAQPBackend(qp, cfg))
+    backends = (OSQPBackend(qp, cfg, REF_TIME_LIMIT_S), DAQPBackend(qp, cfg))
     full = backends[1].solve(x0)
     assert np.max(np.abs(full.du_m_s)) > 0.55 * lim.du_max_m_s  # the halved limit will bind
     for be in backends:

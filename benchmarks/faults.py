@@ -84,6 +84,15 @@ FAULTS: tuple[Fault, ...] = (
         _f(gap_bias_start_s=5.0, gap_bias_rate_m_s=0.005),
     ),
     Fault(
+        "gap_bias_drift_incl",
+        "the same drift with the ship's inclinometer fed to the controller (the laser-drift "
+        "monitor's second reference; laser + encoder alone cannot tell a drift from a heel)",
+        {
+            "faults": {"gap_bias_start_s": 5.0, "gap_bias_rate_m_s": 0.005},
+            "sensors": {"inclinometer_enabled": True},
+        },
+    ),
+    Fault(
         "gap_inf",
         "laser: +inf readings, 1 per second",
         _f(corrupt_field="gap_m", corrupt_value=math.inf, corrupt_rate_hz=1.0),

@@ -522,6 +522,16 @@ class MeasurementLimits:
         See ``blind_gap_timeout_s`` (m), in [0, 10]. Also where a flagged drive
         (``DRIVE_FAULT``) ends its approach in that creep: with the drive not doing what the
         plan assumes, the last part is closed on the measured gap.
+    gap_drift_sigma, gap_drift_margin_m, gap_drift_max_closing_speed_m_s, gap_drift_confirm_s
+        The laser-drift monitor, which runs only while an inclinometer reading arrives (with
+        the laser and the encoder alone a drift cannot be told from the ship heeling away). A
+        second filter runs on the encoder and the inclinometer only; while the closing speed
+        is below ``gap_drift_max_closing_speed_m_s`` (m/s, in (0, 5]: a laser latency other
+        than the configured one biases a fast descent), a difference between the two gap
+        estimates beyond ``gap_drift_sigma`` (in [1, 100]) standard deviations (the two
+        filters' variances added) plus ``gap_drift_margin_m`` (m, in [0, 1]), held for
+        ``gap_drift_confirm_s`` (s, in [0, 10]), flags ``GAP_DRIFT``: the laser is not used for
+        the rest of the landing and the estimate restarts from the laser-free one.
     """
 
     gap_min_m: float = -0.2
@@ -541,6 +551,10 @@ class MeasurementLimits:
     frozen_gap_min_motion_m: float = 0.02
     blind_gap_timeout_s: float = 0.2
     blind_gap_margin_m: float = 0.3
+    gap_drift_sigma: float = 3.0
+    gap_drift_margin_m: float = 0.01
+    gap_drift_max_closing_speed_m_s: float = 0.3
+    gap_drift_confirm_s: float = 0.2
 
     _RANGES: ClassVar[dict[str, _Range]] = {
         "gap_min_m": (-1.0, 0.0, True, True, "m"),
@@ -560,6 +574,10 @@ class MeasurementLimits:
         "frozen_gap_min_motion_m": (0.0, 10.0, False, True, "m"),
         "blind_gap_timeout_s": (0.0, 10.0, True, True, "s"),
         "blind_gap_margin_m": (0.0, 10.0, True, True, "m"),
+        "gap_drift_sigma": (1.0, 100.0, True, True, ""),
+        "gap_drift_margin_m": (0.0, 1.0, True, True, "m"),
+        "gap_drift_max_closing_speed_m_s": (0.0, 5.0, False, True, "m/s"),
+        "gap_drift_confirm_s": (0.0, 10.0, True, True, "s"),
     }
 
     def __post_init__(self) -> None:

@@ -109,6 +109,9 @@ class StepFlag(IntFlag):
     BLIND_TOUCHDOWN = 1 << 29
     #: The drive does not follow the reference (`Status.DRIVE_FAULT`).
     DRIVE_FAULT = 1 << 30
+    #: The laser disagrees with the gap from the encoder and the inclinometer (a drifting
+    #: laser): it is not used for the rest of the landing, the approach ends in the creep.
+    GAP_DRIFT = 1 << 31
 
 
 @dataclass(frozen=True, slots=True)

@@ -151,6 +151,7 @@ _F_INTERNAL = int(StepFlag.INTERNAL_ERROR)
 _F_GAP_FROZEN = int(StepFlag.GAP_FROZEN)
 _F_BLIND = int(StepFlag.BLIND_TOUCHDOWN)
 _F_DRIVE_FAULT = int(StepFlag.DRIVE_FAULT)
+_F_GAP_DRIFT = int(StepFlag.GAP_DRIFT)
 
 _BAD = (
     _F_BAD_TIME
@@ -162,6 +163,7 @@ _BAD = (
     | _F_BAD_HEEL_RATE
     | _F_NOT_INIT
     | _F_GAP_FROZEN
+    | _F_GAP_DRIFT
 )
 _LIMITED = _F_SPEED_CLIPPED | _F_ACCEL_CLIPPED | _F_JERK_EXCEEDED
 _OUTLIER = _F_GAP_OUTLIER | _F_HOIST_OUTLIER | _F_HEEL_OUTLIER
@@ -403,6 +405,9 @@ class LandingController:
         self._backend = make_backend(self.qp, cfg)
         self._acc_applied = 1.0  # the plan's acceleration scale in force (DRIVE_FAULT)
         self.kf = KalmanFilter(self._pred, cfg.estimator, model.deck_sinkage_m_n)
+        #: the laser-drift monitor's filter: the same model on the encoder and the
+        #: inclinometer only (see ``measurement.gap_drift_*``)
+        self.kf_no_laser = KalmanFilter(self._pred, cfg.estimator, model.deck_sinkage_m_n)
         self._kf_before = self.kf.prepare(self._pred_before)
         self._kf_after = self.kf.prepare(self._pred_after)
         self._x0 = np.zeros(NX)
@@ -426,6 +431,8 @@ class LandingController:
         self.kf.set_model(self._kf_before, rebase=False)
         self._backend.reset()
         self.kf.reset()
+        self.kf_no_laser.set_model(self._kf_before, rebase=False)
+        self.kf_no_laser.reset()
         self.phase = Phase.APPROACH
         self._r_prev = 0.0
         self._du_prev = 0.0
@@ -478,6 +485,7 @@ class LandingController:
             self._load_output_maps()
             if self.phase != Phase.RELEASED:
                 self.kf.set_model(self._kf_before, rebase=True)
+            self.kf_no_laser.set_model(self._kf_before, rebase=True)
         if after is not None:
             self._pred_after = self._build(after)
             self._kf_after = self.kf.prepare(self._pred_after)
@@ -648,6 +656,9 @@ class LandingController:
             if gap == gap and self._frozen_gap(gap, t, dts):
                 flags |= _F_GAP_FROZEN
                 gap = _NAN  # not used: the filter runs on the encoder and the model
+            if self._gap_drift:
+                flags |= _F_GAP_DRIFT
+                gap = _NAN
             if self.kf.initialized and not reinit:
                 flags |= self._drive_monitor(v, dts)
         else:
@@ -670,6 +681,8 @@ class LandingController:
                 return self._fallback_command(flags | _F_NOT_INIT, t0)
             v_init = v if v == v else self._r_prev
             kf.initialize(z, v_init)
+            if self._heel_seen:
+                self.kf_no_laser.initialize(z, v_init)
             flags |= _F_EST_RESET
             if not self._started:
                 # bumpless start from the measured speed, unless a command went out already
@@ -713,6 +726,13 @@ class LandingController:
             )
             if out:
                 flags |= _outcome_flags(out)
+            if phase is Phase.APPROACH or phase is Phase.TOUCHDOWN:
+                if heel == heel and not self._heel_seen:  # an inclinometer: start the monitor
+                    self._heel_seen = True
+                    if z == z:
+                        self.kf_no_laser.initialize(z, v if v == v else self._r_prev)
+                if self._heel_seen:
+                    flags |= self._drift_monitor(moment, steps, z, v, heel, rate, substeps, t, gap)
         if not kf.is_finite:  # cannot happen with finite inputs; be safe anyway
             kf.reset()
             return self._fallback_command(flags | _F_EST_RESET | _F_NOT_INIT, t0)
@@ -966,6 +986,9 @@ class LandingController:
         self._fz_t0 = _NAN
         self._fz_motion = 0.0  # gap motion expected from the encoder and the deck over it
         self._gap_frozen = False
+        self._gap_drift = False  # the laser drifts: not used until reset
+        self._heel_seen = False  # an inclinometer reading has arrived (the monitor runs)
+        self._dr_t_bad = _NAN  # since when the two gap estimates disagree
         self._t_gap = _NAN  # last time a gap reading was used
         self._blind = False
         self._dm_v = _NAN  # the drive model's speed (m/s)
@@ -1007,6 +1030,55 @@ class LandingController:
             self._fz_motion = 0.0
             self._gap_frozen = False
         return self._gap_frozen
+
+    def _drift_monitor(
+        self,
+        moment: float,
+        steps: int,
+        z: float,
+        v: float,
+        heel: float,
+        rate: float,
+        substeps: int,
+        t: float,
+        gap: float,
+    ) -> int:
+        """The laser against the gap from the encoder and the inclinometer (see
+        ``measurement.gap_drift_*``); `GAP_DRIFT` once confirmed."""
+        ref = self.kf_no_laser
+        if not ref.initialized:
+            return 0
+        ref.filter_step(self._r_prev, moment, steps, _NAN, z, v, heel, rate, 0.0, substeps)
+        if not ref.is_finite:  # pragma: no cover - finite inputs
+            ref.initialize(z, v)
+            return 0
+        if self._gap_drift or gap != gap or self.phase is not Phase.APPROACH:
+            return 0
+        lim = self.config.measurement
+        kf = self.kf
+        closing = kf.deck_speed_m_s() - float(kf.x[4])
+        if abs(closing) > lim.gap_drift_max_closing_speed_m_s:
+            self._dr_t_bad = _NAN
+            return 0
+        diff = kf.gap_m() - ref.gap_m()
+        sigma = math.sqrt(kf.gap_std_m() ** 2 + ref.gap_std_m() ** 2)
+        if abs(diff) <= lim.gap_drift_sigma * sigma + lim.gap_drift_margin_m:
+            self._dr_t_bad = _NAN
+            return 0
+        if self._dr_t_bad != self._dr_t_bad:
+            self._dr_t_bad = t
+        if t - self._dr_t_bad < lim.gap_drift_confirm_s - 1e-9:
+            return 0
+        logger.warning(
+            "laser gap disagrees with the encoder and the inclinometer by %.3f m (t = %.2f s): "
+            "not used for the rest of the landing",
+            diff,
+            t,
+        )
+        self._gap_drift = True
+        kf.x[:] = ref.x
+        kf.P = ref.P
+        return _F_GAP_DRIFT
 
     def _blind_close(self, t: float) -> bool:
         """No gap reading for ``blind_gap_timeout_s`` and the pessimistic estimated gap (less

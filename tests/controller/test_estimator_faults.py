@@ -333,3 +333,48 @@ def test_a_slow_drive_is_identified_and_the_plan_allows_for_it(lin) -> None:
     assert out[5.0][0] == pytest.approx(0.45, rel=0.05)
     assert out[1.0][0] == MPCConfig().hoist.drive_lag_s  # off: the configured lag
     assert abs(out[5.0][1]) < abs(out[1.0][1]) - 0.03
+
+
+def _drifting_laser(plant, rate_m_s: float, start_s: float, inclinometer: bool, seed: int = 5):
+    """The measurement with the laser reading ``rate_m_s`` per second long from ``start_s``,
+    and the plant's heel from an inclinometer (5e-4 rad noise) when ``inclinometer``."""
+    rng = np.random.default_rng(seed)
+
+    def corrupt(k, m: Measurement) -> Measurement:
+        gap = m.gap_m
+        if gap is not None and m.time_s > start_s:
+            gap += rate_m_s * (m.time_s - start_s)
+        heel = float(plant.roll[0]) + 5e-4 * rng.normal() if inclinometer else math.nan
+        return Measurement(
+            m.time_s, gap, m.hoist_position_m, m.hoist_speed_m_s, m.rope_force_n, heel
+        )
+
+    return corrupt
+
+
+@pytest.mark.parametrize(("rate_m_s", "inclinometer"), [(0.0, True), (0.01, True), (0.01, False)])
+def test_a_drifting_laser_is_caught_by_the_inclinometer_and_not_without(
+    lin, rate_m_s: float, inclinometer: bool
+) -> None:
+    """A laser drifting to read 1 cm/s long from 2 s. With an inclinometer the laser-free
+    filter disagrees, GAP_DRIFT is flagged and the approach ends in the creep (contact in
+    TOUCHDOWN, soft); without fault it is never flagged. Without the inclinometer nothing can
+    tell the drift from the ship heeling away: the contact comes early (the limitation the
+    design's sensors have, see controller/README.md)."""
+    cfg = MPCConfig(estimator=EstimatorParams(heel_latency_s=0.0))  # the heel read at once
+    ctl = LandingController(cfg, lin.model())
+    plant = lin.Plant(heel0_rad=0.02, seed=3)
+    cmds = _land(ctl, plant, corrupt=_drifting_laser(plant, rate_m_s, 2.0, inclinometer))
+    flagged = [c for c in cmds if c.flags & StepFlag.GAP_DRIFT]
+    assert math.isfinite(plant.contact_time_s)
+    phase_at_contact = cmds[int(plant.contact_time_s / DT)].phase
+    if rate_m_s == 0.0:
+        assert not flagged
+        assert phase_at_contact == Phase.TOUCHDOWN
+    elif inclinometer:
+        assert flagged and flagged[0].status == Status.BAD_MEASUREMENT
+        assert phase_at_contact == Phase.TOUCHDOWN
+        assert abs(plant.contact_vrel_m_s) < 0.04
+    else:
+        assert not flagged
+        assert phase_at_contact == Phase.APPROACH  # early: undetectable with laser + encoder

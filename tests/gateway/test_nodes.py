@@ -43,7 +43,7 @@ def test_command_nodes_cover_every_command_field() -> None:
 
 def test_integer_types_hold_the_enums() -> None:
     # Command.flags is UInt32: every StepFlag bit must fit; phase/status fit Int32.
-    assert max(int(f) for f in StepFlag) < 2**31
+    assert max(int(f) for f in StepFlag) < 2**32  # (bit 31, GAP_DRIFT, is the last)
     assert N.node(N.COMMAND, "flags").data_type == "UInt32"
     assert max(int(p) for p in Phase) < 2**31 and max(int(s) for s in Status) < 2**31
     assert N.node(N.COMMAND, "status").initial == int(Status.STALE_MEASUREMENT)

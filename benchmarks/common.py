@@ -119,6 +119,13 @@ def run_metadata(extra_packages: Sequence[str] = ()) -> dict[str, Any]:
     }
 
 
+def note_commit_change(meta: dict[str, Any]) -> dict[str, Any]:
+    """``meta`` (taken at the start of a run) with ``git_commit_end`` added if the checkout
+    changed while the run went on (the workers may have imported either version)."""
+    end = _git_commit()
+    return meta if end == meta.get("git_commit") else {**meta, "git_commit_end": end}
+
+
 def summarize(samples_s: Sequence[float]) -> dict[str, float | int]:
     """Median, p99, max and mean of a list of durations, reported in microseconds."""
     import numpy as np

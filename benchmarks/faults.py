@@ -42,7 +42,7 @@ from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 from dataclasses import dataclass, field  # noqa: E402
 from typing import Any  # noqa: E402
 
-from benchmarks.common import run_metadata, write_json  # noqa: E402
+from benchmarks.common import note_commit_change, run_metadata, write_json  # noqa: E402
 
 #: The sudden unannounced heeling moment: another gantry lands 40 t to starboard (lifting the
 #: port side where the container is landed), released at once, during the final approach.
@@ -324,6 +324,7 @@ def main(argv: list[str] | None = None) -> int:
         scenarios = [s for s in list_scenarios() if s in args.scenarios]
     names = [f.name for f in FAULTS if not args.faults or f.name in args.faults or f.name == "none"]
     cases = [(s, f) for s in scenarios for f in names]
+    meta = run_metadata()  # the commit the run starts on
     t0 = time.perf_counter()
     if args.workers > 1:
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
@@ -349,7 +350,7 @@ def main(argv: list[str] | None = None) -> int:
     for line in failed:
         print(f"  {line}")
     payload = {
-        **run_metadata(),
+        **note_commit_change(meta),
         "thread_caps": _CAPS,
         "benchmark": "faults",
         "quick": args.quick,

@@ -72,7 +72,12 @@ from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from benchmarks.common import run_metadata, summarize, write_json  # noqa: E402
+from benchmarks.common import (  # noqa: E402
+    note_commit_change,
+    run_metadata,
+    summarize,
+    write_json,
+)
 
 __all__ = [
     "BENCHMARK",
@@ -862,6 +867,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if unknown:
         raise SystemExit(f"--runs: unknown {unknown}; allowed {list(CONTROLLER_RUNS)}")
     t0 = time.perf_counter()
+    meta = run_metadata(["dask", "distributed", "matplotlib"])  # the commit the run starts on
     cases = sample_cases(args.n, args.seed)
     results, info = execute(
         cases,
@@ -875,7 +881,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     summary = summarize_cases(results)
     payload: dict[str, Any] = {
         "benchmark": BENCHMARK,
-        "metadata": {**run_metadata(["dask", "distributed", "matplotlib"]), "caps": caps},
+        "metadata": {**note_commit_change(meta), "caps": caps},
         "config": {
             "n": args.n,
             "seed": args.seed,

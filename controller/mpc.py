@@ -75,14 +75,7 @@ from controller.prediction import (
     build_prediction_model,
     deck_slope_m_rad,
 )
-from controller.qp import (
-    LandingQP,
-    QPCost,
-    QPLimits,
-    QPResult,
-    QPStatus,
-    make_backend,
-)
+from controller.qp import LandingQP, QPCost, QPLimits, QPResult, QPStatus, make_backend
 from ship_model.constants import G_M_S2
 from ship_model.errors import ConfigError, require_range
 
@@ -393,6 +386,8 @@ class LandingController:
         self._timing_tol = lim.timing_tolerance
         self._stale_s = lim.stale_timeout_s
         self._k_rope = lp.rope_stiffness_n_m
+        self._tau0 = cfg.hoist.drive_lag_s  # the configured drive lag (> 0, validated)
+        self._lag_f_max = cfg.estimator.drive_lag_max_factor
         self._contact_window_s = lp.plan_contact_window_s
         # a predicted contact is used while the plan it came from could still be held
         self._td_memory_s = (lim.max_plan_hold_steps + 1.5) * self._dt
@@ -1001,7 +996,7 @@ class LandingController:
         self._lag_v = _NAN  # the encoder speed of the previous sample
         self._lag_sxy = 0.0
         self._lag_sxx = 0.0
-        self.drive_lag_estimate_s = self.config.hoist.drive_lag_s
+        self._lag_dts = self._dt  # the interval of the last sample used
 
     def _frozen_gap(self, gap: float, t: float, dts: float) -> bool:
         """Whether the laser reading ``gap`` is frozen (see ``measurement.frozen_gap_*``).
@@ -1144,34 +1139,40 @@ class LandingController:
         return _F_DRIVE_FAULT if self._drive_fault else 0
 
     def _identify_lag(self, v: float, r: float, dts: float) -> None:
-        """The drive's lag from the encoder: least squares on ``v_(k+1) - r = alpha (v_k - r)``
-        with ``r`` the reference held over the sample (see ``estimator.drive_lag_max_factor``)."""
+        """The drive's lag from the encoder: the least-squares sums of
+        ``v_(k+1) - r = alpha (v_k - r)`` with ``r`` the reference held over the sample (see
+        ``estimator.drive_lag_max_factor``; the lag itself: `drive_lag_estimate_s`)."""
         v_prev = self._lag_v
         self._lag_v = v
-        tau0 = self.config.hoist.drive_lag_s
-        f_max = self.config.estimator.drive_lag_max_factor
-        if v_prev != v_prev or f_max <= 1.0 or tau0 <= 0.0 or self._drive_stuck:
+        if v_prev != v_prev or self._lag_f_max <= 1.0 or self._drive_stuck:
             return
         e0 = v_prev - r
         if abs(e0) < _LAG_MIN_ERROR_M_S:
             return
         self._lag_sxy = _LAG_FORGET * self._lag_sxy + (v - r) * e0
         self._lag_sxx = _LAG_FORGET * self._lag_sxx + e0 * e0
+        self._lag_dts = dts
+
+    @property
+    def drive_lag_estimate_s(self) -> float:
+        """The drive's lag identified from the encoder (s), in ``[1, drive_lag_max_factor]``
+        times ``hoist.drive_lag_s`` (the configured lag until a sample is used)."""
+        tau0, f_max = self._tau0, self._lag_f_max
+        if not self._lag_sxx > 0.0:
+            return tau0
         alpha = self._lag_sxy / self._lag_sxx
         if alpha <= 0.0:
-            tau = tau0
-        elif alpha >= math.exp(-dts / (f_max * tau0)):
-            tau = f_max * tau0
-        else:
-            tau = -dts / math.log(alpha)
-        self.drive_lag_estimate_s = min(max(tau, tau0), f_max * tau0)
+            return tau0
+        if alpha >= math.exp(-self._lag_dts / (f_max * tau0)):
+            return f_max * tau0
+        return min(max(-self._lag_dts / math.log(alpha), tau0), f_max * tau0)
 
     def _lag_shift_m(self, v: float) -> float:
         """How much further (m, negative: down) the flagged drive takes the container than
         the configured lag predicts, at speed ``v`` towards the held reference."""
         if not self._drive_fault:
             return 0.0
-        return (v - self._r_prev) * (self.drive_lag_estimate_s - self.config.hoist.drive_lag_s)
+        return (v - self._r_prev) * (self.drive_lag_estimate_s - self._tau0)
 
     def _set_plan_acceleration_scale(self, scale: float) -> None:
         """Scale the acceleration bounds of the QP's plan (vectors only, no matrix is built):

@@ -405,6 +405,14 @@ class EstimatorParams:
         ``hoist.drive_lag_s``. While the drive is flagged (``DRIVE_FAULT``) the plan starts from
         where the slower drive will take the container, ``z + (v - r)(tau_est - tau)``, and the
         creep's pessimistic gap is shifted the same way; in [1, 20] (1: off).
+    drive_lag_replan_factor : float
+        While the drive is flagged, an identified lag this many times (or 1/this) the lag the
+        plan's model has makes the controller rebuild the QP with the identified lag (at most
+        three times per landing; the step that does it takes tens of milliseconds, the QP's
+        construction: N = 100, about 35 ms on the benchmark machine). The plan then predicts
+        the slow drive itself and the height shift above uses the remaining difference. The
+        estimator keeps the configured lag (the encoder corrects its speed every sample);
+        `reset` restores the configured lag. In [1, 100] (above ``drive_lag_max_factor``: off).
     gap_latency_s, heel_latency_s, heel_rate_latency_s : float
         Mean age of the laser, inclinometer and roll-rate readings when they reach the
         controller (the sensor's latency plus half its sample period when it is sampled
@@ -435,6 +443,7 @@ class EstimatorParams:
     drive_fault_acceleration_fraction: float = 0.45
     drive_hold_speed_error_m_s: float = 0.3
     drive_lag_max_factor: float = 5.0
+    drive_lag_replan_factor: float = 1.25
     gap_latency_s: float = 0.03
     heel_latency_s: float = 0.075
     heel_rate_latency_s: float = 0.0
@@ -461,6 +470,7 @@ class EstimatorParams:
         "drive_fault_acceleration_fraction": (0.0, 1.0, False, True, ""),
         "drive_hold_speed_error_m_s": (0.0, 5.0, False, True, "m/s"),
         "drive_lag_max_factor": (1.0, 20.0, True, True, ""),
+        "drive_lag_replan_factor": (1.0, 100.0, True, True, ""),
         "gap_latency_s": (0.0, 0.5, True, True, "s"),
         "heel_latency_s": (0.0, 0.5, True, True, "s"),
         "heel_rate_latency_s": (0.0, 0.5, True, True, "s"),

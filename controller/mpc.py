@@ -93,6 +93,8 @@ logger = logging.getLogger(__name__)
 
 #: Drive-lag identification: forgetting factor, least |v - r| (m/s) of a sample used.
 _LAG_FORGET = 0.98
+#: Most QP rebuilds for an identified drive lag per landing (`estimator.drive_lag_replan_factor`).
+_MAX_LAG_REPLANS = 3
 _LAG_MIN_ERROR_M_S = 0.02
 #: Largest gain (1/s) of the blind creep's envelope on the pessimistic gap estimate.
 _BLIND_GAIN_1_S = 0.5
@@ -388,6 +390,11 @@ class LandingController:
         self._k_rope = lp.rope_stiffness_n_m
         self._tau0 = cfg.hoist.drive_lag_s  # the configured drive lag (> 0, validated)
         self._lag_f_max = cfg.estimator.drive_lag_max_factor
+        self._lag_replan = cfg.estimator.drive_lag_replan_factor
+        #: the drive lag of the plan's (the QP's) model: the configured one until a flagged
+        #: drive's identified lag replaces it (`_replan_for_lag`)
+        self._tau_plan = self._tau0
+        self._lag_replans = 0
         self._contact_window_s = lp.plan_contact_window_s
         # a predicted contact is used while the plan it came from could still be held
         self._td_memory_s = (lim.max_plan_hold_steps + 1.5) * self._dt
@@ -423,6 +430,13 @@ class LandingController:
     # ------------------------------------------------------------------ life cycle
     def reset(self) -> None:
         """Start a new landing: APPROACH, no estimate, zero previous command, fresh solver."""
+        if self._tau_plan != self._tau0:  # the plan back on the configured drive lag
+            self._tau_plan = self._tau0
+            self._pred = self._pred_before
+            self.qp.set_model(self._pred)
+            self._backend.update_matrices()
+            self._load_output_maps()
+        self._lag_replans = 0
         self.kf.set_model(self._kf_before, rebase=False)
         self._backend.reset()
         self.kf.reset()
@@ -475,6 +489,8 @@ class LandingController:
             self._pred_before = self._build(before)
             self._kf_before = self.kf.prepare(self._pred_before)
             self._pred = self._pred_before
+            if self._tau_plan != self._tau0:  # (a replanned drive lag is kept)
+                self._pred = build_prediction_model(before, self._dt, self._tau_plan)
             self.qp.set_model(self._pred)
             self._backend.update_matrices()  # (keeps its acceleration scale)
             self._load_output_maps()
@@ -1172,7 +1188,30 @@ class LandingController:
         the configured lag predicts, at speed ``v`` towards the held reference."""
         if not self._drive_fault:
             return 0.0
-        return (v - self._r_prev) * (self.drive_lag_estimate_s - self._tau0)
+        return (v - self._r_prev) * (self.drive_lag_estimate_s - self._tau_plan)
+
+    def _replan_for_lag(self) -> None:
+        """Rebuild the QP on the identified drive lag when it differs from the plan's by
+        ``estimator.drive_lag_replan_factor`` (a flagged drive; at most three times per
+        landing; not the hot path: the QP's construction)."""
+        if self._lag_replans >= _MAX_LAG_REPLANS or self._drive_stuck:
+            return
+        tau = self.drive_lag_estimate_s
+        f = self._lag_replan
+        if self._tau_plan / f < tau < self._tau_plan * f:
+            return
+        self._lag_replans += 1
+        logger.warning(
+            "hoist drive lag identified as %.3f s (configured %.3f s): the plan's model is "
+            "rebuilt on it",
+            tau,
+            self._tau0,
+        )
+        self._tau_plan = tau
+        self._pred = build_prediction_model(self._pred_before.op, self._dt, tau)
+        self.qp.set_model(self._pred)
+        self._backend.update_matrices()  # (keeps its acceleration scale)
+        self._load_output_maps()
 
     def _set_plan_acceleration_scale(self, scale: float) -> None:
         """Scale the acceleration bounds of the QP's plan (vectors only, no matrix is built):
@@ -1207,6 +1246,8 @@ class LandingController:
             self._plan_valid = False
             du = self._toward(self._v_meas)
             return self._finish(du, flags | _F_DECEL, t0, 0.0, 0, 0.0, True)
+        if self._drive_fault:
+            self._replan_for_lag()
         x = self.kf.x
         x0 = self._x0
         x0[0] = x[0]

@@ -8,6 +8,7 @@ drive, checked on the plant's true contact and on the plans' own speed reference
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -319,10 +320,12 @@ def test_a_slow_drive_is_identified_and_the_plan_allows_for_it(lin) -> None:
     """The drive's speed loop 3x slower than configured (0.45 s against 0.15 s): the lag is
     identified from the encoder to a few per cent, and starting the plan and the creep where
     the slower drive will take the container lands softer than ignoring it (measured on this
-    plant: -0.075 m/s against -0.137 m/s; the deck rises at ~4 cm/s at contact)."""
+    plant, the QP rebuild off: -0.075 m/s against -0.137 m/s; the deck rises at ~4 cm/s at
+    contact)."""
     out = {}
     for factor in (5.0, 1.0):  # identification on / off
-        cfg = MPCConfig(estimator=EstimatorParams(drive_lag_max_factor=factor))
+        est = EstimatorParams(drive_lag_max_factor=factor, drive_lag_replan_factor=100.0)
+        cfg = MPCConfig(estimator=est)
         ctl = LandingController(cfg, lin.model())
         plant = lin.Plant(heel0_rad=0.02, seed=3, drive_lag_s=0.45)
         cmds = _land(ctl, plant)
@@ -333,6 +336,40 @@ def test_a_slow_drive_is_identified_and_the_plan_allows_for_it(lin) -> None:
     assert out[5.0][0] == pytest.approx(0.45, rel=0.05)
     assert out[1.0][0] == MPCConfig().hoist.drive_lag_s  # off: the configured lag
     assert abs(out[5.0][1]) < abs(out[1.0][1]) - 0.03
+
+
+def test_the_plan_is_rebuilt_on_the_identified_lag_and_reset_restores_it(lin) -> None:
+    """The same slow drive with the QP rebuilt on the identified lag (the default): the plan
+    predicts the slow drive and lands softer than the height shift alone (the rebuild off);
+    `reset` puts the configured lag back. Oracle: the landing with the true lag configured
+    (measured: -0.050 m/s rebuilt, -0.075 shift only, -0.022 known; the rebuilt plan still
+    brakes at the flagged drive's reduced acceleration and ends in the creep)."""
+    tau0 = MPCConfig().hoist.drive_lag_s
+    out = {}
+    for label, est, hoist_lag in (
+        ("rebuild", EstimatorParams(), tau0),
+        ("shift only", EstimatorParams(drive_lag_replan_factor=100.0), tau0),
+        ("known", EstimatorParams(), 0.45),
+    ):
+        cfg = MPCConfig(
+            estimator=est, hoist=dataclasses.replace(MPCConfig().hoist, drive_lag_s=hoist_lag)
+        )
+        ctl = LandingController(cfg, lin.model())
+        plant = lin.Plant(heel0_rad=0.02, seed=3, drive_lag_s=0.45)
+        cmds = _land(ctl, plant)
+        assert math.isfinite(plant.contact_time_s)
+        assert cmds[int(plant.contact_time_s / DT)].phase == Phase.TOUCHDOWN  # not early
+        out[label] = plant.contact_vrel_m_s
+        if label == "rebuild":
+            assert ctl.qp.model.drive_lag_s == pytest.approx(0.45, rel=0.1)
+            # (rebuilt again only when the estimate moves by the replan factor, 1.25)
+            assert 0.8 < ctl.qp.model.drive_lag_s / ctl.drive_lag_estimate_s < 1.25
+            ctl.reset()
+            assert ctl.qp.model.drive_lag_s == tau0
+        if label == "shift only":
+            assert ctl.qp.model.drive_lag_s == tau0
+    assert abs(out["rebuild"]) < abs(out["shift only"]) - 0.01
+    assert abs(out["rebuild"]) < abs(out["known"]) + 0.04
 
 
 def _drifting_laser(plant, rate_m_s: float, start_s: float, inclinometer: bool, seed: int = 5):

@@ -178,6 +178,12 @@ MPC_CASES = [
         "[2, 1000]",
     ),
     ({"estimator": {"max_rejected_steps": 0}}, "estimator.max_rejected_steps", "0", "[1, 1000]"),
+    (
+        {"estimator": {"drive_lag_replan_factor": 0.5}},
+        "estimator.drive_lag_replan_factor",
+        "0.5",
+        "[1, 100]",
+    ),
     ({"measurement": {"timing_tolerance": 1.0}}, "measurement.timing_tolerance", "1", "[0, 1)"),
     (
         {"measurement": {"max_plan_hold_steps": 500}},

@@ -93,9 +93,9 @@ logger = logging.getLogger(__name__)
 
 #: Drive-lag identification: forgetting factor, least |v - r| (m/s) of a sample used.
 _LAG_FORGET = 0.98
+_LAG_MIN_ERROR_M_S = 0.02
 #: Most QP rebuilds for an identified drive lag per landing (`estimator.drive_lag_replan_factor`).
 _MAX_LAG_REPLANS = 3
-_LAG_MIN_ERROR_M_S = 0.02
 #: Largest gain (1/s) of the blind creep's envelope on the pessimistic gap estimate.
 _BLIND_GAIN_1_S = 0.5
 

@@ -424,18 +424,23 @@ class LandingController:
         self._YxT = np.ascontiguousarray(self.qp.Yx.T)
         self._Yu = np.ascontiguousarray(self.qp.Yu)
 
-    def _build(self, op: OperatingPoint) -> PredictionModel:
-        return build_prediction_model(op, self._dt, self.config.hoist.drive_lag_s)
+    def _build(self, op: OperatingPoint, drive_lag_s: float | None = None) -> PredictionModel:
+        lag = self._tau0 if drive_lag_s is None else drive_lag_s
+        return build_prediction_model(op, self._dt, lag)
+
+    def _use_plan_model(self, model: PredictionModel) -> None:
+        """The QP, its backend and the plan's output maps on ``model`` (not the hot path)."""
+        self._pred = model
+        self.qp.set_model(model)
+        self._backend.update_matrices()  # (keeps its acceleration scale)
+        self._load_output_maps()
 
     # ------------------------------------------------------------------ life cycle
     def reset(self) -> None:
         """Start a new landing: APPROACH, no estimate, zero previous command, fresh solver."""
         if self._tau_plan != self._tau0:  # the plan back on the configured drive lag
             self._tau_plan = self._tau0
-            self._pred = self._pred_before
-            self.qp.set_model(self._pred)
-            self._backend.update_matrices()
-            self._load_output_maps()
+            self._use_plan_model(self._pred_before)
         self._lag_replans = 0
         self.kf.set_model(self._kf_before, rebase=False)
         self._backend.reset()
@@ -488,12 +493,11 @@ class LandingController:
         if before is not None:
             self._pred_before = self._build(before)
             self._kf_before = self.kf.prepare(self._pred_before)
-            self._pred = self._pred_before
-            if self._tau_plan != self._tau0:  # (a replanned drive lag is kept)
-                self._pred = build_prediction_model(before, self._dt, self._tau_plan)
-            self.qp.set_model(self._pred)
-            self._backend.update_matrices()  # (keeps its acceleration scale)
-            self._load_output_maps()
+            # (a replanned drive lag is kept)
+            plan = self._pred_before
+            if self._tau_plan != self._tau0:
+                plan = self._build(before, self._tau_plan)
+            self._use_plan_model(plan)
             if self.phase != Phase.RELEASED:
                 self.kf.set_model(self._kf_before, rebase=True)
             self.kf_no_laser.set_model(self._kf_before, rebase=True)
@@ -1208,10 +1212,7 @@ class LandingController:
             self._tau0,
         )
         self._tau_plan = tau
-        self._pred = build_prediction_model(self._pred_before.op, self._dt, tau)
-        self.qp.set_model(self._pred)
-        self._backend.update_matrices()  # (keeps its acceleration scale)
-        self._load_output_maps()
+        self._use_plan_model(self._build(self._pred_before.op, tau))
 
     def _set_plan_acceleration_scale(self, scale: float) -> None:
         """Scale the acceleration bounds of the QP's plan (vectors only, no matrix is built):

@@ -420,6 +420,19 @@ class EstimatorParams:
         the state that long ago (``h e^(-A L) x`` less the inputs over ``L``): a laser that
         lags by 30 ms reads 4.5 cm long while the container descends at 1.5 m/s, which the
         filter would otherwise put into the heel. The encoder is taken as current.
+    wave_period_s : float
+        Period of the wave-moment resonator (s): 0 (no wave model) or in [2, 60]. With a
+        period the filter adds the swell's roll moment as two states, expressed as the static
+        heel it would cause (``w``, ``w'``), a damped oscillator driven by white noise,
+        ``w'' = -wn^2 w - 2 zeta wn w' + noise`` (``wn = 2 pi / wave_period_s``), acting on the
+        roll like the disturbance ``d``. Set it to the swell's peak period (a forecast or a wave
+        buoy); a period 25 % off still does most of the good (controller/README.md §3). The
+        plan holds the estimated moment over the horizon.
+    wave_damping_ratio : float
+        The resonator's damping ratio, in (0, 1]: the bandwidth of the swell it expects.
+    wave_moment_std_rad : float
+        Standard deviation of the resonator's stationary moment, as the static heel it would
+        cause (rad), in (0, 0.1]: sets its process noise and initial uncertainty.
     """
 
     gap_noise_m: float = 0.005
@@ -447,6 +460,9 @@ class EstimatorParams:
     gap_latency_s: float = 0.03
     heel_latency_s: float = 0.075
     heel_rate_latency_s: float = 0.0
+    wave_period_s: float = 0.0
+    wave_damping_ratio: float = 0.3
+    wave_moment_std_rad: float = 0.005
 
     _RANGES: ClassVar[dict[str, _Range]] = {
         "gap_noise_m": (0.0, 1.0, False, True, "m"),
@@ -474,10 +490,18 @@ class EstimatorParams:
         "gap_latency_s": (0.0, 0.5, True, True, "s"),
         "heel_latency_s": (0.0, 0.5, True, True, "s"),
         "heel_rate_latency_s": (0.0, 0.5, True, True, "s"),
+        "wave_period_s": (0.0, 60.0, True, True, "s"),
+        "wave_damping_ratio": (0.0, 1.0, False, True, ""),
+        "wave_moment_std_rad": (0.0, 0.1, False, True, "rad"),
     }
 
     def __post_init__(self) -> None:
         _validate(self, "estimator", self._RANGES)
+        if 0.0 < self.wave_period_s < 2.0:
+            raise ConfigError(
+                f"estimator.wave_period_s: {self.wave_period_s:g} s is outside the allowed "
+                "values: 0 (no wave model) or [2, 60] s"
+            )
 
 
 @dataclass(frozen=True)

@@ -53,6 +53,7 @@ from __future__ import annotations
 import logging
 import math
 from enum import IntEnum
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -61,7 +62,16 @@ from numpy.typing import NDArray
 from controller.config import EstimatorParams
 from controller.prediction import NE, PredictionModel, build_prediction_model
 
-__all__ = ["MAX_SUBSTEPS", "ORDER", "KalmanFilter", "Sensor"]
+__all__ = [
+    "MAX_SUBSTEPS",
+    "NW",
+    "ORDER",
+    "KalmanFilter",
+    "Sensor",
+    "WaveKalmanFilter",
+    "make_filter",
+    "wave_filter_matrices",
+]
 
 #: Most sub-steps per sample of the time-stamp-aware prediction.
 MAX_SUBSTEPS = 1000
@@ -916,3 +926,338 @@ class KalmanFilter:
 
 #: The state each unit-row sensor measures (index: Sensor; the gap's row is not a unit row).
 _STATE_OF = (-1, 3, 4, 0, 1)
+
+
+# ---------------------------------------------------------------------------- wave model
+#: States of the wave filter: the estimator's five, then the wave moment ``w`` and ``w'``
+#: (the static heel the swell's roll moment would cause, rad, and its rate, rad/s).
+NW: int = NE + 2
+_WAVE, _WAVE_RATE = NE, NE + 1
+#: States a persistent gap reading resets in the wave filter (the deck is the roll, the
+#: disturbance and the wave moment).
+_GAP_SEEN_WAVE = (0, 1, 2, _WAVE, _WAVE_RATE)
+
+
+def wave_filter_matrices(
+    model: PredictionModel, p: EstimatorParams
+) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Continuous ``(Ac, Bc, G, Qc)`` of the wave filter's model (7 states, inputs ``[r, dM]``).
+
+    The estimator model of `build_prediction_model` with the wave moment as a second
+    disturbance, ``p' = a21 (dphi - d - w) + a22 p + b2 dM``, and the resonator
+    ``w'' = -wn^2 w - 2 zeta wn w' + n_w`` whose white noise gives ``w`` the stationary standard
+    deviation ``wave_moment_std_rad`` (intensity ``4 zeta wn^3 sigma^2``).
+    """
+    A = np.asarray(model.op.roll.A, dtype=float)
+    b2 = float(np.asarray(model.op.roll.B, dtype=float)[1, 0])
+    a21, a22 = A[1, 0], A[1, 1]
+    wn = 2.0 * math.pi / p.wave_period_s
+    zeta = p.wave_damping_ratio
+    Ac = np.zeros((NW, NW))
+    Ac[0, 1] = 1.0
+    Ac[1, 0], Ac[1, 1], Ac[1, 2], Ac[1, _WAVE] = a21, a22, -a21, -a21
+    Ac[3, 4] = 1.0
+    Ac[4, 4] = -1.0 / model.drive_lag_s
+    Ac[_WAVE, _WAVE_RATE] = 1.0
+    Ac[_WAVE_RATE, _WAVE] = -wn * wn
+    Ac[_WAVE_RATE, _WAVE_RATE] = -2.0 * zeta * wn
+    Bc = np.zeros((NW, 2))
+    Bc[4, 0] = 1.0 / model.drive_lag_s
+    Bc[1, 1] = b2
+    G = np.zeros((NW, 4))
+    G[1, 0] = G[2, 1] = G[4, 2] = G[_WAVE_RATE, 3] = 1.0
+    Qc = np.diag(
+        [
+            p.roll_acceleration_noise_rad_s2**2,
+            p.disturbance_walk_rad**2,
+            p.hoist_acceleration_noise_m_s2**2,
+            4.0 * zeta * wn**3 * p.wave_moment_std_rad**2,
+        ]
+    )
+    return Ac, Bc, G, Qc
+
+
+def _zoh(Ac: NDArray, Bc: NDArray, dt: float) -> tuple[NDArray, NDArray]:
+    n, m = Bc.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = Ac
+    M[:n, n:] = Bc
+    E = scipy.linalg.expm(M * dt)
+    return E[:n, :n], E[:n, n:]
+
+
+class _WaveFilterModel:
+    """The wave filter's matrices for one linearisation (numpy arrays, no steady state)."""
+
+    def __init__(self, model: PredictionModel, p: EstimatorParams) -> None:
+        self.model = model
+        op = model.op
+        Ac, Bc, G, Qc = wave_filter_matrices(model, p)
+        self.Ae, self.Be = _zoh(Ac, Bc, model.dt_s)
+        self.AeT = np.ascontiguousarray(self.Ae.T)
+        self.Qd = _discrete_process_noise(Ac, G, Qc, model.dt_s)
+        c = float(op.deck_slope_m_rad)
+        self.c = c
+        h = np.zeros((_NS, NW))
+        h[Sensor.GAP, 0], h[Sensor.GAP, 3] = -c, 1.0
+        h[Sensor.POSITION, 3] = 1.0
+        h[Sensor.SPEED, 4] = 1.0
+        h[Sensor.HEEL, 0] = 1.0
+        h[Sensor.HEEL_RATE, 1] = 1.0
+        self.h_now = h.copy()
+        self.hu = np.zeros((_NS, 2))
+        for s, lat in (
+            (Sensor.GAP, p.gap_latency_s),
+            (Sensor.HEEL, p.heel_latency_s),
+            (Sensor.HEEL_RATE, p.heel_rate_latency_s),
+        ):
+            if lat > 0.0:
+                h[s], self.hu[s] = _delayed_row(Ac, Bc, self.h_now[s], lat)
+        self.h = h
+        self.r = np.array(
+            [
+                p.gap_noise_m**2,
+                p.hoist_position_noise_m**2,
+                p.hoist_speed_noise_m_s**2,
+                p.heel_noise_rad**2,
+                p.heel_rate_noise_rad_s**2,
+            ]
+        )
+        self.offset = np.zeros(_NS)
+        self.offset[Sensor.GAP] = -op.deck_height_m
+        self.offset[Sensor.HEEL] = op.heel_rad
+        wn = 2.0 * math.pi / p.wave_period_s
+        sw = p.wave_moment_std_rad
+        self.P0 = np.diag(
+            [
+                p.initial_heel_std_rad**2,
+                p.initial_roll_rate_std_rad_s**2,
+                p.initial_disturbance_std_rad**2,
+                p.hoist_position_noise_m**2,
+                p.hoist_speed_noise_m_s**2,
+                sw**2,
+                (wn * sw) ** 2,
+            ]
+        )
+        self.gap_offset = float(self.offset[Sensor.GAP])
+        self.heel0 = float(op.heel_rad)
+        self.steady: dict[int, _Steady] = {}
+        # sub-steps (`KalmanFilter.split_interval`): the model over j sub-steps, j < n_sub
+        n_sub = min(max(int(round(model.dt_s / p.timestamp_resolution_s)), 1), MAX_SUBSTEPS)
+        self.n_sub = n_sub
+        self.sub_dt_s = model.dt_s / n_sub
+        self.sub: list[tuple[NDArray, NDArray, NDArray] | None] = [None]
+        if n_sub > 1:
+            A1, B1 = _zoh(Ac, Bc, self.sub_dt_s)
+            Q1 = _discrete_process_noise(Ac, G, Qc, self.sub_dt_s)
+            A, B, Q = A1.copy(), B1.copy(), Q1.copy()
+            for _ in range(1, n_sub):
+                self.sub.append((A, B, 0.5 * (Q + Q.T)))
+                A, B, Q = A1 @ A, A1 @ B + B1, A1 @ Q @ A1.T + Q1
+
+
+class WaveKalmanFilter(KalmanFilter):
+    """`KalmanFilter` with the swell's roll moment as two more states (``estimator.wave_period_s``).
+
+    State ``x = [dphi, p, d, z, v, w, w']``: the first five as in `KalmanFilter`, then the wave
+    moment as the static heel it would cause and its rate (`wave_filter_matrices`). The
+    filter is the time-varying one on numpy arrays (no steady-state path: a 7x7 covariance);
+    the rest is as in `KalmanFilter` (sequential scalar updates in `ORDER`, the sensors'
+    latencies, the innovation gate and its reset, sub-step predictions). Without the swell's
+    moment in the model the filter reads the roll it drives as a mis-predicted free roll and
+    the deck-speed estimate lags (controller/README.md §3).
+    """
+
+    def __init__(
+        self, model: PredictionModel, params: EstimatorParams, deck_sinkage_m_n: float = 0.0
+    ) -> None:
+        if not params.wave_period_s > 0.0:
+            raise ValueError("WaveKalmanFilter needs estimator.wave_period_s > 0")
+        super().__init__(model, params, deck_sinkage_m_n)
+        self.x = np.zeros(NW)
+        self._P = np.zeros((NW, NW))
+
+    @property
+    def P(self) -> NDArray[np.float64]:  # noqa: N802 - textbook name
+        """The covariance (a copy), shape (7, 7)."""
+        return self._P.copy()
+
+    @P.setter
+    def P(self, value: NDArray[np.float64]) -> None:  # noqa: N802 - textbook name
+        P = np.array(value, dtype=float).reshape(NW, NW)
+        self._P = 0.5 * (P + P.T)
+        self._steady = None
+
+    def prepare(self, model: PredictionModel) -> _WaveFilterModel:  # type: ignore[override]
+        """Precompute the wave filter's matrices for ``model`` (not hot path)."""
+        return _WaveFilterModel(model, self.params)
+
+    def set_model(
+        self, model: PredictionModel | _FilterModel | _WaveFilterModel, *, rebase: bool = True
+    ) -> None:
+        """As `KalmanFilter.set_model`; the wave moment keeps its moment too."""
+        fm = model if isinstance(model, _WaveFilterModel) else self.prepare(model)  # type: ignore[arg-type]
+        if rebase and self.initialized:
+            old = self.model.op
+            new = fm.model.op
+            k = old.stiffness_n_m_rad / new.stiffness_n_m_rad
+            self.x[0] += old.heel_rad - new.heel_rad
+            self.x[2] *= k
+            self.x[_WAVE] *= k
+            self.x[_WAVE_RATE] *= k
+        self._fm = fm  # type: ignore[assignment]
+        self.model = fm.model
+        self.Qd, self.Ae, self.AeT, self.Be = fm.Qd, fm.Ae, fm.AeT, fm.Be
+        self._h, self._r, self._offset, self._P0 = fm.h, fm.r, fm.offset, fm.P0
+        self._steady = None
+
+    def reset(self) -> None:
+        """Forget the estimate (the next `initialize` starts afresh)."""
+        super().reset()
+        self._P = np.zeros((NW, NW))
+
+    def initialize(self, position_m: float, speed_m_s: float) -> None:
+        """Start from the encoder, the roll and the wave moment uncertain."""
+        self.x[:] = 0.0
+        self.x[3] = position_m
+        self.x[4] = speed_m_s
+        self._P = self._fm.P0.copy()
+        self._rejected = [0] * _NS
+        self.initialized = True
+        self._steady = None
+
+    def filter_step(
+        self,
+        speed_ref_m_s: float,
+        moment_n_m: float,
+        steps: int,
+        gap_m: float,
+        position_m: float,
+        speed_m_s: float,
+        heel_rad: float = _NAN,
+        heel_rate_rad_s: float = _NAN,
+        weight_on_deck_n: float = 0.0,
+        substeps: int = 0,
+    ) -> int:
+        """As `KalmanFilter.filter_step` (always the time-varying path)."""
+        self.predict(speed_ref_m_s, moment_n_m, steps, substeps)
+        out = 0
+        for s, value in (
+            (_S_POS, position_m),
+            (_S_SPD, speed_m_s),
+            (_S_GAP, gap_m),
+            (_S_HEEL, heel_rad),
+            (_S_RATE, heel_rate_rad_s),
+        ):
+            if value == value:
+                res = self._update(s, value, weight_on_deck_n if s == _S_GAP else 0.0)
+                if res:
+                    out |= REJECTED_BIT[s] if res == 1 else RESET_BIT[s]
+        return out
+
+    def predict(
+        self,
+        speed_ref_m_s: float,
+        moment_n_m: float = 0.0,
+        steps: int = 1,
+        substeps: int = 0,
+    ) -> None:
+        """As `KalmanFilter.predict`."""
+        self._u = (speed_ref_m_s, moment_n_m)
+        fm = self._fm
+        u = np.array([speed_ref_m_s, moment_n_m])
+        x, P = self.x, self._P
+        if 0 < substeps < fm.n_sub:
+            A, B, Q = fm.sub[substeps]  # type: ignore[attr-defined]
+            x = A @ x + B @ u
+            P = A @ P @ A.T + Q
+        Ae, AeT, Be, Qd = fm.Ae, fm.AeT, fm.Be, fm.Qd
+        for _ in range(steps):
+            x = Ae @ x + Be @ u
+            P = Ae @ P @ AeT + Qd
+        self.x[:] = x
+        self._P = P
+
+    def extrapolate(self, speed_ref_m_s: float, moment_n_m: float = 0.0, steps: int = 1) -> None:
+        """As `KalmanFilter.extrapolate` (the wave moment goes on oscillating)."""
+        fm = self._fm
+        u = np.array([speed_ref_m_s, moment_n_m])
+        x = self.x
+        for _ in range(steps):
+            x = fm.Ae @ x + fm.Be @ u
+        self.x[:] = x
+
+    def _predicted(self, s: int, weight_on_deck_n: float, xs: Any) -> float:
+        fm = self._fm
+        if s == _S_POS:
+            return float(xs[3])
+        if s == _S_SPD:
+            return float(xs[4])
+        r, m = self._u
+        y = float(fm.h[s] @ np.asarray(xs)) + fm.hu[s, 0] * r + fm.hu[s, 1] * m
+        if s == _S_GAP:
+            return y + fm.gap_offset + self.deck_sinkage_m_n * weight_on_deck_n
+        if s == _S_HEEL:
+            return y + fm.heel0
+        return y
+
+    def update(self, sensor: Sensor, value: float, weight_on_deck_n: float = 0.0) -> int:
+        """As `KalmanFilter.update`."""
+        return self._update(int(sensor), float(value), float(weight_on_deck_n))
+
+    def _update(self, s: int, value: float, weight_on_deck_n: float) -> int:
+        fm = self._fm
+        nu = value - self._predicted(s, weight_on_deck_n, self.x)
+        h = fm.h[s]
+        P = self._P
+        ph = P @ h
+        S = float(h @ ph) + fm.r[s]
+        if nu * nu > self._gate2 * S:
+            self._rejected[s] += 1
+            if self._rejected[s] < self._max_rejected:
+                return 1
+            # persistent: accept as a genuine change, reset what this sensor sees
+            seen = np.abs(fm.h_now[s]) > 0.0
+            if s == _S_GAP:
+                seen[list(_GAP_SEEN_WAVE)] = True
+            idx = np.flatnonzero(seen)
+            P = P.copy()
+            P[idx, :] = 0.0
+            P[:, idx] = 0.0
+            P[idx, idx] = fm.P0[idx, idx]
+            ph = P @ h
+            S = float(h @ ph) + fm.r[s]
+            outcome = 2
+        else:
+            outcome = 0
+        self._rejected[s] = 0
+        k = ph / S
+        self.x += k * nu
+        P = P - np.outer(k, ph)
+        self._P = 0.5 * (P + P.T)
+        return outcome
+
+    def gap_std_m(self) -> float:
+        """Standard deviation of the estimated gap (m), from the covariance."""
+        h = self._fm.h_now[_S_GAP]
+        var = float(h @ self._P @ h)
+        return math.sqrt(var) if var > 0.0 else 0.0
+
+    def std(self) -> NDArray[np.float64]:
+        """Standard deviations of the estimate, shape (7,)."""
+        return np.sqrt(np.maximum(np.diag(self._P), 0.0))
+
+    @property
+    def is_finite(self) -> bool:
+        """Whether the estimate and covariance are finite (checked before use)."""
+        return bool(np.isfinite(self._P).all() and np.isfinite(self.x).all())
+
+
+def make_filter(
+    model: PredictionModel, params: EstimatorParams, deck_sinkage_m_n: float = 0.0
+) -> KalmanFilter:
+    """The controller's filter: `WaveKalmanFilter` with ``params.wave_period_s > 0``, else
+    `KalmanFilter`."""
+    if params.wave_period_s > 0.0:
+        return WaveKalmanFilter(model, params, deck_sinkage_m_n)
+    return KalmanFilter(model, params, deck_sinkage_m_n)

@@ -58,7 +58,7 @@ from typing import Any
 import numpy as np
 
 from controller.config import MPCConfig
-from controller.estimator import REJECTED_BIT, RESET_BIT, KalmanFilter, Sensor
+from controller.estimator import REJECTED_BIT, RESET_BIT, KalmanFilter, Sensor, make_filter
 from controller.interface import (
     NO_PLAN,
     Command,
@@ -406,10 +406,12 @@ class LandingController:
         )
         self._backend = make_backend(self.qp, cfg)
         self._acc_applied = 1.0  # the plan's acceleration scale in force (DRIVE_FAULT)
-        self.kf = KalmanFilter(self._pred, cfg.estimator, model.deck_sinkage_m_n)
+        self.kf: KalmanFilter = make_filter(self._pred, cfg.estimator, model.deck_sinkage_m_n)
         #: the laser-drift monitor's filter: the same model on the encoder and the
         #: inclinometer only (see ``measurement.gap_drift_*``)
-        self.kf_no_laser = KalmanFilter(self._pred, cfg.estimator, model.deck_sinkage_m_n)
+        self.kf_no_laser = make_filter(self._pred, cfg.estimator, model.deck_sinkage_m_n)
+        #: the plan holds the wave filter's moment estimate over the horizon (in d)
+        self._wave = cfg.estimator.wave_period_s > 0.0
         self._kf_before = self.kf.prepare(self._pred_before)
         self._kf_after = self.kf.prepare(self._pred_after)
         self._x0 = np.zeros(NX)
@@ -1253,7 +1255,7 @@ class LandingController:
         x0 = self._x0
         x0[0] = x[0]
         x0[1] = x[1]
-        x0[2] = x[2]
+        x0[2] = x[2] + x[5] if self._wave else x[2]
         x0[3] = x[3] - self._pred.op.deck_height_m + self._lag_shift_m(x[4])
         x0[4] = x[4]
         x0[5] = self._r_prev

@@ -25,6 +25,9 @@ Every case is run with the MPC, the static-method baseline and the reactive base
 ``transfer_timing = false`` where the controller has it), whose
 approach is identical (deterministic controller, same seed) up to the touchdown confirmation,
 after which the rope-force reference steps to zero instead of ramping over one roll period.
+(Opt-in, ``--runs ...,mpc_wave``: the MPC with the wave filter, ``estimator.wave_period_s`` set
+to each swell case's peak period, as a crane with a swell forecast runs it; calm cases as
+``mpc``.)
 The force loop (gain 2/s) and the hoist limits then bring the rope force below 2 % of the
 weight some 3-5 s after the first contact; a linear ramp of that length leaves
 ``sin(w*tau/2)/(w*tau/2)`` = 93-98 % of the free roll of a truly instant release at the roll
@@ -82,6 +85,8 @@ from benchmarks.common import (  # noqa: E402
 __all__ = [
     "BENCHMARK",
     "CONTROLLER_RUNS",
+    "DEFAULT_RUNS",
+    "run_controller_config",
     "build_case_scenario",
     "main",
     "run_case",
@@ -102,7 +107,12 @@ CONTROLLER_RUNS: dict[str, tuple[str, dict[str, Any], float]] = {
     "static": ("static", {}, 1.2),
     "reactive": ("reactive", {}, 1.2),
     "mpc_instant_release": ("mpc", {"landing": {"transfer_period_factor": 0.0}}, 1.2),
+    # opt-in (``--runs``): the MPC with the wave filter at each swell case's peak period, as a
+    # crane with a swell forecast runs it (``estimator.wave_period_s``; off in calm cases)
+    "mpc_wave": ("mpc", {}, 2.5),
 }
+#: The runs of a case unless ``--runs`` says otherwise.
+DEFAULT_RUNS: tuple[str, ...] = ("mpc", "static", "reactive", "mpc_instant_release")
 #: Instant-release residual roll above which a calm case counts as a large release (deg).
 LARGE_RELEASE_ROLL_DEG = 0.25
 #: Scenario length of a case: ``DURATION_T_OPT*t_opt + DURATION_PERIODS*T + 10 s``.
@@ -272,6 +282,24 @@ def _linear_instant_release_deg(res: Any) -> float | None:
     return math.degrees(math.hypot(e, rate / w))
 
 
+def run_controller_config(
+    case: dict[str, Any], run_name: str, backend: str | None
+) -> dict[str, Any]:
+    """The ``[controller]`` overrides of one run of a case (`CONTROLLER_RUNS`)."""
+    ctrl_name, overrides, _ = CONTROLLER_RUNS[run_name]
+    ctrl_cfg = {k: (dict(v) if isinstance(v, dict) else v) for k, v in overrides.items()}
+    if ctrl_name == "mpc" and backend is not None:
+        ctrl_cfg["backend"] = backend
+    if run_name == "mpc_instant_release" and _has_landing_key("transfer_timing"):
+        # a controller that times the ramp against the roll would otherwise still wait for
+        # the right phase and size the ramp: the reference is an immediate release
+        ctrl_cfg["landing"] = {**ctrl_cfg.get("landing", {}), "transfer_timing": False}
+    if run_name == "mpc_wave" and case.get("swell_enabled"):
+        est = {**ctrl_cfg.get("estimator", {}), "wave_period_s": float(case["swell_peak_period_s"])}
+        ctrl_cfg["estimator"] = est
+    return ctrl_cfg
+
+
 def _one_run(
     case: dict[str, Any],
     run_name: str,
@@ -281,14 +309,8 @@ def _one_run(
 ) -> dict[str, Any]:
     from sim.closed_loop import make_controller, run
 
-    ctrl_name, overrides, periods_after = CONTROLLER_RUNS[run_name]
-    ctrl_cfg = {k: (dict(v) if isinstance(v, dict) else v) for k, v in overrides.items()}
-    if ctrl_name == "mpc" and backend is not None:
-        ctrl_cfg["backend"] = backend
-    if run_name == "mpc_instant_release" and _has_landing_key("transfer_timing"):
-        # a controller that times the ramp against the roll would otherwise still wait for
-        # the right phase and size the ramp: the reference is an immediate release
-        ctrl_cfg["landing"] = {**ctrl_cfg.get("landing", {}), "transfer_timing": False}
+    ctrl_name, _, periods_after = CONTROLLER_RUNS[run_name]
+    ctrl_cfg = run_controller_config(case, run_name, backend)
     probe = build_case_scenario(case, base=base)
     period = _loaded_period_s(probe)
     duration = duration_s if duration_s is not None else case_duration_s(case, base)
@@ -351,7 +373,7 @@ def _loaded_period_s(sc: Any) -> float:
 
 def run_case(
     case: dict[str, Any],
-    runs: Sequence[str] = tuple(CONTROLLER_RUNS),
+    runs: Sequence[str] = DEFAULT_RUNS,
     backend: str | None = "daqp",
     base: str = "paper",
     duration_s: float | None = None,
@@ -417,7 +439,7 @@ def execute(
     workers: int = 2,
     scheduler: str | None = None,
     backend: str | None = "daqp",
-    runs: Sequence[str] = tuple(CONTROLLER_RUNS),
+    runs: Sequence[str] = DEFAULT_RUNS,
     progress: bool = True,
     duration_s: float | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
@@ -504,6 +526,8 @@ def summarize_cases(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     per: dict[str, Any] = {}
     for name in names:
         rs = [r["runs"][name] for r in results if name in r["runs"]]
+        if not rs:  # a run not asked for (``--runs``)
+            continue
         ok = [r for r in rs if "error" not in r]
         landed = [r for r in ok if r["landed"]]
         per[name] = {
@@ -845,7 +869,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("out/landing.json"))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--backend", default="daqp", choices=["osqp", "daqp"], help="MPC backend")
-    p.add_argument("--runs", default=",".join(CONTROLLER_RUNS), help="which runs per case")
+    p.add_argument(
+        "--runs",
+        default=",".join(DEFAULT_RUNS),
+        help=f"which runs per case, of {','.join(CONTROLLER_RUNS)}",
+    )
     p.add_argument(
         "--duration-s",
         type=float,

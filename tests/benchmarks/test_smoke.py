@@ -132,6 +132,22 @@ def test_sampled_cases_are_seeded_prefix_stable_and_in_range() -> None:
         assert abs(sc.roll.initial_heel_rad - heel0) <= amp + 1e-12
 
 
+def test_the_wave_run_tells_the_mpc_the_swell_period_only_in_swell() -> None:
+    cases = landing.sample_cases(8, seed=0)
+    swell = next(c for c in cases if c["swell_enabled"])
+    calm = next(c for c in cases if not c["swell_enabled"])
+    cfg = landing.run_controller_config(swell, "mpc_wave", "daqp")
+    assert cfg["estimator"]["wave_period_s"] == swell["swell_peak_period_s"]
+    assert "estimator" not in landing.run_controller_config(calm, "mpc_wave", "daqp")
+    assert "estimator" not in landing.run_controller_config(swell, "mpc", "daqp")
+    assert "mpc_wave" not in landing.DEFAULT_RUNS
+    sc = landing.build_case_scenario(swell, controller=cfg)
+    from controller.estimator import WaveKalmanFilter
+    from sim.closed_loop import make_controller
+
+    assert isinstance(make_controller("mpc", sc).kf, WaveKalmanFilter)
+
+
 @pytest.fixture(scope="module")
 def landing_processes(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, Path]:
     out = tmp_path_factory.mktemp("la") / "landing.json"

@@ -995,6 +995,8 @@ class _WaveFilterModel:
         Ac, Bc, G, Qc = wave_filter_matrices(model, p)
         self.Ae, self.Be = _zoh(Ac, Bc, model.dt_s)
         self.AeT = np.ascontiguousarray(self.Ae.T)
+        self.be_r = np.ascontiguousarray(self.Be[:, 0])
+        self.be_m = np.ascontiguousarray(self.Be[:, 1])
         self.Qd = _discrete_process_noise(Ac, G, Qc, model.dt_s)
         c = float(op.deck_slope_m_rad)
         self.c = c
@@ -1014,6 +1016,9 @@ class _WaveFilterModel:
             if lat > 0.0:
                 h[s], self.hu[s] = _delayed_row(Ac, Bc, self.h_now[s], lat)
         self.h = h
+        #: the rows one by one (contiguous), their input terms and noise variances as floats
+        self.rows_w = tuple(np.ascontiguousarray(h[s]) for s in range(_NS))
+        self.hu_w = tuple((float(self.hu[s, 0]), float(self.hu[s, 1])) for s in range(_NS))
         self.r = np.array(
             [
                 p.gap_noise_m**2,
@@ -1023,6 +1028,7 @@ class _WaveFilterModel:
                 p.heel_rate_noise_rad_s**2,
             ]
         )
+        self.r_w = tuple(float(v) for v in self.r)
         self.offset = np.zeros(_NS)
         self.offset[Sensor.GAP] = -op.deck_height_m
         self.offset[Sensor.HEEL] = op.heel_rad
@@ -1165,18 +1171,20 @@ class WaveKalmanFilter(KalmanFilter):
         """As `KalmanFilter.predict`."""
         self._u = (speed_ref_m_s, moment_n_m)
         fm = self._fm
-        u = np.array([speed_ref_m_s, moment_n_m])
         x, P = self.x, self._P
         if 0 < substeps < fm.n_sub:
             A, B, Q = fm.sub[substeps]  # type: ignore[attr-defined]
-            x = A @ x + B @ u
+            x = A @ x + B @ np.array([speed_ref_m_s, moment_n_m])
             P = A @ P @ A.T + Q
-        Ae, AeT, Be, Qd = fm.Ae, fm.AeT, fm.Be, fm.Qd
+        Ae, AeT, Qd = fm.Ae, fm.AeT, fm.Qd
+        bu = fm.be_r * speed_ref_m_s  # type: ignore[attr-defined]
+        if moment_n_m != 0.0:
+            bu = bu + fm.be_m * moment_n_m  # type: ignore[attr-defined]
         for _ in range(steps):
-            x = Ae @ x + Be @ u
+            x = Ae @ x + bu
             P = Ae @ P @ AeT + Qd
         self.x[:] = x
-        self._P = P
+        self._P = 0.5 * (P + P.T)
 
     def extrapolate(self, speed_ref_m_s: float, moment_n_m: float = 0.0, steps: int = 1) -> None:
         """As `KalmanFilter.extrapolate` (the wave moment goes on oscillating)."""
@@ -1194,7 +1202,8 @@ class WaveKalmanFilter(KalmanFilter):
         if s == _S_SPD:
             return float(xs[4])
         r, m = self._u
-        y = float(fm.h[s] @ np.asarray(xs)) + fm.hu[s, 0] * r + fm.hu[s, 1] * m
+        hu = fm.hu_w[s]
+        y = float(fm.rows_w[s] @ xs) + hu[0] * r + hu[1] * m
         if s == _S_GAP:
             return y + fm.gap_offset + self.deck_sinkage_m_n * weight_on_deck_n
         if s == _S_HEEL:
@@ -1207,11 +1216,17 @@ class WaveKalmanFilter(KalmanFilter):
 
     def _update(self, s: int, value: float, weight_on_deck_n: float) -> int:
         fm = self._fm
-        nu = value - self._predicted(s, weight_on_deck_n, self.x)
-        h = fm.h[s]
+        h = fm.rows_w[s]
         P = self._P
-        ph = P @ h
-        S = float(h @ ph) + fm.r[s]
+        j = _STATE_OF[s]
+        if s == _S_POS or s == _S_SPD:  # unit rows: a column of P
+            nu = value - float(self.x[j])
+            ph = P[:, j].copy()
+            S = float(ph[j]) + fm.r_w[s]
+        else:
+            nu = value - self._predicted(s, weight_on_deck_n, self.x)
+            ph = P @ h
+            S = float(h @ ph) + fm.r_w[s]
         if nu * nu > self._gate2 * S:
             self._rejected[s] += 1
             if self._rejected[s] < self._max_rejected:
@@ -1226,15 +1241,15 @@ class WaveKalmanFilter(KalmanFilter):
             P[:, idx] = 0.0
             P[idx, idx] = fm.P0[idx, idx]
             ph = P @ h
-            S = float(h @ ph) + fm.r[s]
+            S = float(h @ ph) + fm.r_w[s]
             outcome = 2
         else:
             outcome = 0
         self._rejected[s] = 0
         k = ph / S
         self.x += k * nu
-        P = P - np.outer(k, ph)
-        self._P = 0.5 * (P + P.T)
+        # P - k (P h)': symmetric (k is P h / S), kept so to round-off by the symmetric product
+        self._P = P - (ph[:, None] * ph) / S
         return outcome
 
     def gap_std_m(self) -> float:

@@ -18,8 +18,8 @@ and load transfer), the corruptions are laid over them. Every step must:
 The controller is the one the simulator builds for the bundled paper scenario (5 s horizon),
 once with the DAQP backend (`N_EXAMPLES_DAQP` examples: 10,000 steps) and once with OSQP, the
 simulator's default (`N_EXAMPLES_OSQP`: fewer, OSQP spends its whole iteration budget on absurd
-states). Each test counts the steps it ran and asserts the count; together at least
-`MIN_FUZZED_STEPS` + 2,500.
+states), and with DAQP and the wave filter (`N_EXAMPLES_WAVE`). Each test counts the steps it
+ran and asserts the count; together at least `MIN_FUZZED_STEPS` + 5,000.
 """
 
 from __future__ import annotations
@@ -39,10 +39,11 @@ from ship_model.constants import G_M_S2
 
 pytest.importorskip("controller.mpc")
 
-#: Steps per hypothesis example and numbers of examples: 100 x (100 + 25) = 12,500 steps.
+#: Steps per hypothesis example and numbers of examples: 100 x (100 + 25 + 25) = 15,000 steps.
 STEPS_PER_EXAMPLE = 100
 N_EXAMPLES_DAQP = 100
 N_EXAMPLES_OSQP = 25
+N_EXAMPLES_WAVE = 25
 MIN_FUZZED_STEPS = 10_000
 
 _COUNT: dict = {"steps": 0, "examples": 0, "phases": set()}
@@ -64,14 +65,15 @@ _FIELDS = tuple(f.name for f in dataclasses.fields(Measurement))
 BAD_VALUES = (math.nan, math.inf, -math.inf, 1e300, -1e300, -5.0e3, None, "12.5", True, [1.0])
 
 
-def _mpc(backend: str):
+def _mpc(backend: str, wave_period_s: float = 0.0):
     from sim.closed_loop import make_controller
     from sim.scenario import load_scenario
 
     sc = load_scenario("paper")
-    sc = sc.replace(controller={"backend": backend})
+    sc = sc.replace(controller={"backend": backend, "estimator": {"wave_period_s": wave_period_s}})
     ctl = make_controller("mpc", sc)
     assert ctl.config.backend == backend and ctl.config.horizon_s == pytest.approx(5.0)
+    assert ctl.config.estimator.wave_period_s == wave_period_s
     return ctl, sc
 
 
@@ -320,12 +322,16 @@ def _fuzzer(n_examples: int):
 
 
 @pytest.mark.parametrize(
-    ("backend", "n_examples", "min_steps"),
-    [("daqp", N_EXAMPLES_DAQP, MIN_FUZZED_STEPS), ("osqp", N_EXAMPLES_OSQP, 2_500)],
+    ("backend", "wave_period_s", "n_examples", "min_steps"),
+    [
+        ("daqp", 0.0, N_EXAMPLES_DAQP, MIN_FUZZED_STEPS),
+        ("osqp", 0.0, N_EXAMPLES_OSQP, 2_500),
+        ("daqp", 10.0, N_EXAMPLES_WAVE, 2_500),  # the wave filter (estimator.wave_period_s)
+    ],
 )
-def test_fuzz_step(backend, n_examples, min_steps) -> None:
+def test_fuzz_step(backend, wave_period_s, n_examples, min_steps) -> None:
     _COUNT.update(steps=0, examples=0, phases=set())
-    _fuzzer(n_examples)(_mpc(backend))
+    _fuzzer(n_examples)(_mpc(backend, wave_period_s))
     assert _COUNT["examples"] >= n_examples
     assert _COUNT["steps"] >= min_steps, _COUNT
     assert _COUNT["steps"] == _COUNT["examples"] * STEPS_PER_EXAMPLE

@@ -60,7 +60,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from controller.config import EstimatorParams
-from controller.prediction import NE, PredictionModel, build_prediction_model
+from controller.prediction import NE, PredictionModel, build_prediction_model, zoh
 
 __all__ = [
     "MAX_SUBSTEPS",
@@ -148,79 +148,119 @@ class _Steady:
         self.tol = tol
 
 
+def _estimator_continuous(
+    model: PredictionModel, p: EstimatorParams
+) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+    """Continuous ``(Ac, Bc, G, Qc)`` of the estimator model ``[dphi, p, d, z, v]`` (as in
+    `build_prediction_model`), inputs ``[r, dM]``, process noises on the roll acceleration, the
+    disturbance and the hoist acceleration."""
+    A = np.asarray(model.op.roll.A, dtype=float)
+    Ac = np.zeros((NE, NE))
+    Ac[0, 1] = 1.0
+    Ac[1, 0], Ac[1, 1], Ac[1, 2] = A[1, 0], A[1, 1], -A[1, 0]
+    Ac[3, 4] = 1.0
+    Ac[4, 4] = -1.0 / model.drive_lag_s
+    Bc = np.zeros((NE, 2))
+    Bc[4, 0] = 1.0 / model.drive_lag_s
+    Bc[1, 1] = float(np.asarray(model.op.roll.B, dtype=float)[1, 0])
+    G = np.zeros((NE, 3))
+    G[1, 0] = 1.0
+    G[2, 1] = 1.0
+    G[4, 2] = 1.0
+    Qc = np.diag(
+        [
+            p.roll_acceleration_noise_rad_s2**2,
+            p.disturbance_walk_rad**2,
+            p.hoist_acceleration_noise_m_s2**2,
+        ]
+    )
+    return Ac, Bc, G, Qc
+
+
+def _measurement_model(
+    Ac: NDArray, Bc: NDArray, model: PredictionModel, p: EstimatorParams
+) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
+    """``(h_now, h, hu, r, offset)``: each sensor's row now and as it arrives (with its latency,
+    `_delayed_row`), the delayed rows' input coefficients ``[r, dM]``, the noise variances and
+    the offsets. For any state vector that starts with ``[dphi, p, d, z, v]``."""
+    op = model.op
+    c = float(op.deck_slope_m_rad)
+    h = np.zeros((_NS, Ac.shape[0]))
+    h[Sensor.GAP, 0] = -c
+    h[Sensor.GAP, 3] = 1.0
+    h[Sensor.POSITION, 3] = 1.0
+    h[Sensor.SPEED, 4] = 1.0
+    h[Sensor.HEEL, 0] = 1.0
+    h[Sensor.HEEL_RATE, 1] = 1.0
+    h_now = h.copy()
+    hu = np.zeros((_NS, 2))
+    for s, lat in (
+        (Sensor.GAP, p.gap_latency_s),
+        (Sensor.HEEL, p.heel_latency_s),
+        (Sensor.HEEL_RATE, p.heel_rate_latency_s),
+    ):
+        if lat > 0.0:
+            h[s], hu[s] = _delayed_row(Ac, Bc, h_now[s], lat)
+    r = np.array(
+        [
+            p.gap_noise_m**2,
+            p.hoist_position_noise_m**2,
+            p.hoist_speed_noise_m_s**2,
+            p.heel_noise_rad**2,
+            p.heel_rate_noise_rad_s**2,
+        ]
+    )
+    offset = np.zeros(_NS)
+    offset[Sensor.GAP] = -op.deck_height_m
+    offset[Sensor.HEEL] = op.heel_rad
+    return h_now, h, hu, r, offset
+
+
+def _initial_variances(p: EstimatorParams) -> list[float]:
+    """Initial variances of ``[dphi, p, d, z, v]``."""
+    return [
+        p.initial_heel_std_rad**2,
+        p.initial_roll_rate_std_rad_s**2,
+        p.initial_disturbance_std_rad**2,
+        p.hoist_position_noise_m**2,
+        p.hoist_speed_noise_m_s**2,
+    ]
+
+
+def _n_substeps(dt_s: float, p: EstimatorParams) -> int:
+    return min(max(int(round(dt_s / p.timestamp_resolution_s)), 1), MAX_SUBSTEPS)
+
+
+def _composed_substeps(
+    A1: NDArray, B1: NDArray, Q1: NDArray, n_sub: int
+) -> list[tuple[NDArray, NDArray, NDArray]]:
+    """The model over ``j`` sub-steps, ``j = 1..n_sub - 1``, by composing the one-sub-step
+    model (exact for held inputs): ``Qd((j+1) d) = Ae(d) Qd(j d) Ae(d)' + Qd(d)``."""
+    out = []
+    A, B, Q = A1.copy(), B1.copy(), Q1.copy()
+    for _ in range(1, n_sub):
+        out.append((A, B, 0.5 * (Q + Q.T)))
+        A, B, Q = A1 @ A, A1 @ B + B1, A1 @ Q @ A1.T + Q1
+    return out
+
+
 class _FilterModel:
     """The filter's precomputed matrices for one linearisation."""
 
     def __init__(self, model: PredictionModel, p: EstimatorParams) -> None:
         self.model = model
         op = model.op
-        A = np.asarray(op.roll.A, dtype=float)
-        # continuous estimator matrix (as in build_prediction_model) for the process noise
-        Ac = np.zeros((NE, NE))
-        Ac[0, 1] = 1.0
-        Ac[1, 0], Ac[1, 1], Ac[1, 2] = A[1, 0], A[1, 1], -A[1, 0]
-        Ac[3, 4] = 1.0
-        Ac[4, 4] = -1.0 / model.drive_lag_s
-        G = np.zeros((NE, 3))
-        G[1, 0] = 1.0
-        G[2, 1] = 1.0
-        G[4, 2] = 1.0
-        Qc = np.diag(
-            [
-                p.roll_acceleration_noise_rad_s2**2,
-                p.disturbance_walk_rad**2,
-                p.hoist_acceleration_noise_m_s2**2,
-            ]
-        )
+        Ac, Bc, G, Qc = _estimator_continuous(model, p)
         self.Qd = _discrete_process_noise(Ac, G, Qc, model.dt_s)
         self.Ae = np.ascontiguousarray(model.Ae)
         self.AeT = np.ascontiguousarray(model.Ae.T)
         self.Be = np.ascontiguousarray(model.Be)
-        c = op.deck_slope_m_rad
-        self.c = float(c)
-        h = np.zeros((_NS, NE))
-        h[Sensor.GAP, 0] = -c
-        h[Sensor.GAP, 3] = 1.0
-        h[Sensor.POSITION, 3] = 1.0
-        h[Sensor.SPEED, 4] = 1.0
-        h[Sensor.HEEL, 0] = 1.0
-        h[Sensor.HEEL_RATE, 1] = 1.0
-        #: undelayed rows (what the states mean now: gap_m, the reset of what a sensor sees)
-        self.h_now = h.copy()
-        #: the rows of the delayed readings and their input coefficients [r, dM]
-        self.hu = np.zeros((_NS, 2))
-        Bc = np.zeros((NE, 2))
-        Bc[4, 0] = 1.0 / model.drive_lag_s
-        Bc[1, 1] = float(np.asarray(op.roll.B, dtype=float)[1, 0])
-        for s, lat in (
-            (Sensor.GAP, p.gap_latency_s),
-            (Sensor.HEEL, p.heel_latency_s),
-            (Sensor.HEEL_RATE, p.heel_rate_latency_s),
-        ):
-            if lat > 0.0:
-                h[s], self.hu[s] = _delayed_row(Ac, Bc, self.h_now[s], lat)
-        self.h = h
-        self.r = np.array(
-            [
-                p.gap_noise_m**2,
-                p.hoist_position_noise_m**2,
-                p.hoist_speed_noise_m_s**2,
-                p.heel_noise_rad**2,
-                p.heel_rate_noise_rad_s**2,
-            ]
-        )
-        self.offset = np.zeros(_NS)
-        self.offset[Sensor.GAP] = -op.deck_height_m
-        self.offset[Sensor.HEEL] = op.heel_rad
-        self.P0 = np.diag(
-            [
-                p.initial_heel_std_rad**2,
-                p.initial_roll_rate_std_rad_s**2,
-                p.initial_disturbance_std_rad**2,
-                p.hoist_position_noise_m**2,
-                p.hoist_speed_noise_m_s**2,
-            ]
-        )
+        self.c = float(op.deck_slope_m_rad)
+        #: h_now: the undelayed rows (what the states mean now: gap_m, the reset of what a
+        #: sensor sees); h, hu: the rows of the delayed readings and their input coefficients
+        self.h_now, self.h, self.hu, self.r, self.offset = _measurement_model(Ac, Bc, model, p)
+        h = self.h
+        self.P0 = np.diag(_initial_variances(p))
         self.qd = tuple(_to_tri(self.Qd))
         self.p0 = tuple(_to_tri(self.P0))
         self.r_list = tuple(float(v) for v in self.r)
@@ -257,8 +297,7 @@ class _FilterModel:
         ``Qd((j+1) d) = Ae(d) Qd(j d) Ae(d)' + Qd(d)``: the prediction over a whole number of
         sub-steps is the one a filter discretised at that interval makes.
         """
-        n_sub = int(round(model.dt_s / p.timestamp_resolution_s))
-        n_sub = min(max(n_sub, 1), MAX_SUBSTEPS)
+        n_sub = _n_substeps(model.dt_s, p)
         self.n_sub = n_sub
         self.sub_dt_s = model.dt_s / n_sub
         self.sub_coef: list[tuple[float, ...]] = [()]
@@ -266,13 +305,10 @@ class _FilterModel:
         if n_sub == 1:
             return
         m1 = build_prediction_model(model.op, self.sub_dt_s, model.drive_lag_s)
-        A1, B1 = np.asarray(m1.Ae), np.asarray(m1.Be)
         Q1 = _discrete_process_noise(Ac, G, Qc, self.sub_dt_s)
-        A, B, Q = A1.copy(), B1.copy(), Q1.copy()
-        for _ in range(1, n_sub):
+        for A, B, Q in _composed_substeps(np.asarray(m1.Ae), np.asarray(m1.Be), Q1, n_sub):
             self.sub_coef.append(_coef(A, B))
-            self.sub_qd.append(tuple(_to_tri(0.5 * (Q + Q.T))))
-            A, B, Q = A1 @ A, A1 @ B + B1, A1 @ Q @ A1.T + Q1
+            self.sub_qd.append(tuple(_to_tri(Q)))
 
     def _steady_state(self, mask: int, gate2: float, tol: float) -> _Steady | None:
         sensors = [s for s in ORDER if mask & _BIT[int(s)]]
@@ -497,17 +533,25 @@ class KalmanFilter:
         (``dphi += phi0_old - phi0_new``) and the disturbance keeps its moment
         (``d *= K_old/K_new``); the covariance is kept (the filter leaves its steady state).
         """
-        fm = model if isinstance(model, _FilterModel) else self.prepare(model)
+        fm = self._as_prepared(model)
         if rebase and self.initialized:
-            old = self.model.op
-            new = fm.model.op
-            self.x[0] += old.heel_rad - new.heel_rad
-            self.x[2] *= old.stiffness_n_m_rad / new.stiffness_n_m_rad
+            self._rebase(self.model.op, fm.model.op)
         self._fm = fm
         self.model = fm.model
         self.Qd, self.Ae, self.AeT, self.Be = fm.Qd, fm.Ae, fm.AeT, fm.Be
         self._h, self._r, self._offset, self._P0 = fm.h, fm.r, fm.offset, fm.P0
         self._steady = None
+
+    def _as_prepared(self, model: Any) -> _FilterModel:
+        return model if isinstance(model, _FilterModel) else self.prepare(model)
+
+    def _rebase(self, old: Any, new: Any) -> None:
+        """Carry the estimate to a new operating point (`set_model`)."""
+        self.x[0] += old.heel_rad - new.heel_rad
+        self.x[2] *= old.stiffness_n_m_rad / new.stiffness_n_m_rad
+
+    def _initial_covariance(self) -> None:
+        self._p = list(self._fm.p0)
 
     # ------------------------------------------------------------------ life cycle
     def reset(self) -> None:
@@ -523,7 +567,7 @@ class KalmanFilter:
         self.x[:] = 0.0
         self.x[3] = position_m
         self.x[4] = speed_m_s
-        self._p = list(self._fm.p0)
+        self._initial_covariance()
         self._rejected = [0] * _NS
         self.initialized = True
         self._steady = None
@@ -948,42 +992,24 @@ def wave_filter_matrices(
     ``w'' = -wn^2 w - 2 zeta wn w' + n_w`` whose white noise gives ``w`` the stationary standard
     deviation ``wave_moment_std_rad`` (intensity ``4 zeta wn^3 sigma^2``).
     """
-    A = np.asarray(model.op.roll.A, dtype=float)
-    b2 = float(np.asarray(model.op.roll.B, dtype=float)[1, 0])
-    a21, a22 = A[1, 0], A[1, 1]
+    A5, B5, G5, Q5 = _estimator_continuous(model, p)
     wn = 2.0 * math.pi / p.wave_period_s
     zeta = p.wave_damping_ratio
     Ac = np.zeros((NW, NW))
-    Ac[0, 1] = 1.0
-    Ac[1, 0], Ac[1, 1], Ac[1, 2], Ac[1, _WAVE] = a21, a22, -a21, -a21
-    Ac[3, 4] = 1.0
-    Ac[4, 4] = -1.0 / model.drive_lag_s
+    Ac[:NE, :NE] = A5
+    Ac[1, _WAVE] = A5[1, 2]  # the wave moment acts on the roll as d does
     Ac[_WAVE, _WAVE_RATE] = 1.0
     Ac[_WAVE_RATE, _WAVE] = -wn * wn
     Ac[_WAVE_RATE, _WAVE_RATE] = -2.0 * zeta * wn
     Bc = np.zeros((NW, 2))
-    Bc[4, 0] = 1.0 / model.drive_lag_s
-    Bc[1, 1] = b2
+    Bc[:NE] = B5
     G = np.zeros((NW, 4))
-    G[1, 0] = G[2, 1] = G[4, 2] = G[_WAVE_RATE, 3] = 1.0
-    Qc = np.diag(
-        [
-            p.roll_acceleration_noise_rad_s2**2,
-            p.disturbance_walk_rad**2,
-            p.hoist_acceleration_noise_m_s2**2,
-            4.0 * zeta * wn**3 * p.wave_moment_std_rad**2,
-        ]
-    )
+    G[:NE, :3] = G5
+    G[_WAVE_RATE, 3] = 1.0
+    Qc = np.zeros((4, 4))
+    Qc[:3, :3] = Q5
+    Qc[3, 3] = 4.0 * zeta * wn**3 * p.wave_moment_std_rad**2
     return Ac, Bc, G, Qc
-
-
-def _zoh(Ac: NDArray, Bc: NDArray, dt: float) -> tuple[NDArray, NDArray]:
-    n, m = Bc.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = Ac
-    M[:n, n:] = Bc
-    E = scipy.linalg.expm(M * dt)
-    return E[:n, :n], E[:n, n:]
 
 
 class _WaveFilterModel:
@@ -993,73 +1019,32 @@ class _WaveFilterModel:
         self.model = model
         op = model.op
         Ac, Bc, G, Qc = wave_filter_matrices(model, p)
-        self.Ae, self.Be = _zoh(Ac, Bc, model.dt_s)
+        self.Ae, self.Be = zoh(Ac, Bc, model.dt_s)
         self.AeT = np.ascontiguousarray(self.Ae.T)
         self.be_r = np.ascontiguousarray(self.Be[:, 0])
         self.be_m = np.ascontiguousarray(self.Be[:, 1])
         self.Qd = _discrete_process_noise(Ac, G, Qc, model.dt_s)
-        c = float(op.deck_slope_m_rad)
-        self.c = c
-        h = np.zeros((_NS, NW))
-        h[Sensor.GAP, 0], h[Sensor.GAP, 3] = -c, 1.0
-        h[Sensor.POSITION, 3] = 1.0
-        h[Sensor.SPEED, 4] = 1.0
-        h[Sensor.HEEL, 0] = 1.0
-        h[Sensor.HEEL_RATE, 1] = 1.0
-        self.h_now = h.copy()
-        self.hu = np.zeros((_NS, 2))
-        for s, lat in (
-            (Sensor.GAP, p.gap_latency_s),
-            (Sensor.HEEL, p.heel_latency_s),
-            (Sensor.HEEL_RATE, p.heel_rate_latency_s),
-        ):
-            if lat > 0.0:
-                h[s], self.hu[s] = _delayed_row(Ac, Bc, self.h_now[s], lat)
-        self.h = h
+        self.c = float(op.deck_slope_m_rad)
+        self.h_now, self.h, self.hu, self.r, self.offset = _measurement_model(Ac, Bc, model, p)
         #: the rows one by one (contiguous), their input terms and noise variances as floats
-        self.rows_w = tuple(np.ascontiguousarray(h[s]) for s in range(_NS))
+        self.rows_w = tuple(np.ascontiguousarray(self.h[s]) for s in range(_NS))
         self.hu_w = tuple((float(self.hu[s, 0]), float(self.hu[s, 1])) for s in range(_NS))
-        self.r = np.array(
-            [
-                p.gap_noise_m**2,
-                p.hoist_position_noise_m**2,
-                p.hoist_speed_noise_m_s**2,
-                p.heel_noise_rad**2,
-                p.heel_rate_noise_rad_s**2,
-            ]
-        )
         self.r_w = tuple(float(v) for v in self.r)
-        self.offset = np.zeros(_NS)
-        self.offset[Sensor.GAP] = -op.deck_height_m
-        self.offset[Sensor.HEEL] = op.heel_rad
         wn = 2.0 * math.pi / p.wave_period_s
         sw = p.wave_moment_std_rad
-        self.P0 = np.diag(
-            [
-                p.initial_heel_std_rad**2,
-                p.initial_roll_rate_std_rad_s**2,
-                p.initial_disturbance_std_rad**2,
-                p.hoist_position_noise_m**2,
-                p.hoist_speed_noise_m_s**2,
-                sw**2,
-                (wn * sw) ** 2,
-            ]
-        )
+        self.P0 = np.diag([*_initial_variances(p), sw**2, (wn * sw) ** 2])
         self.gap_offset = float(self.offset[Sensor.GAP])
         self.heel0 = float(op.heel_rad)
         self.steady: dict[int, _Steady] = {}
         # sub-steps (`KalmanFilter.split_interval`): the model over j sub-steps, j < n_sub
-        n_sub = min(max(int(round(model.dt_s / p.timestamp_resolution_s)), 1), MAX_SUBSTEPS)
+        n_sub = _n_substeps(model.dt_s, p)
         self.n_sub = n_sub
         self.sub_dt_s = model.dt_s / n_sub
         self.sub: list[tuple[NDArray, NDArray, NDArray] | None] = [None]
         if n_sub > 1:
-            A1, B1 = _zoh(Ac, Bc, self.sub_dt_s)
+            A1, B1 = zoh(Ac, Bc, self.sub_dt_s)
             Q1 = _discrete_process_noise(Ac, G, Qc, self.sub_dt_s)
-            A, B, Q = A1.copy(), B1.copy(), Q1.copy()
-            for _ in range(1, n_sub):
-                self.sub.append((A, B, 0.5 * (Q + Q.T)))
-                A, B, Q = A1 @ A, A1 @ B + B1, A1 @ Q @ A1.T + Q1
+            self.sub.extend(_composed_substeps(A1, B1, Q1, n_sub))
 
 
 class WaveKalmanFilter(KalmanFilter):
@@ -1073,6 +1058,8 @@ class WaveKalmanFilter(KalmanFilter):
     moment in the model the filter reads the roll it drives as a mis-predicted free roll and
     the deck-speed estimate lags (controller/README.md §3).
     """
+
+    _fm: _WaveFilterModel  # type: ignore[assignment]
 
     def __init__(
         self, model: PredictionModel, params: EstimatorParams, deck_sinkage_m_n: float = 0.0
@@ -1098,39 +1085,23 @@ class WaveKalmanFilter(KalmanFilter):
         """Precompute the wave filter's matrices for ``model`` (not hot path)."""
         return _WaveFilterModel(model, self.params)
 
-    def set_model(
-        self, model: PredictionModel | _FilterModel | _WaveFilterModel, *, rebase: bool = True
-    ) -> None:
-        """As `KalmanFilter.set_model`; the wave moment keeps its moment too."""
-        fm = model if isinstance(model, _WaveFilterModel) else self.prepare(model)  # type: ignore[arg-type]
-        if rebase and self.initialized:
-            old = self.model.op
-            new = fm.model.op
-            k = old.stiffness_n_m_rad / new.stiffness_n_m_rad
-            self.x[0] += old.heel_rad - new.heel_rad
-            self.x[2] *= k
-            self.x[_WAVE] *= k
-            self.x[_WAVE_RATE] *= k
-        self._fm = fm  # type: ignore[assignment]
-        self.model = fm.model
-        self.Qd, self.Ae, self.AeT, self.Be = fm.Qd, fm.Ae, fm.AeT, fm.Be
-        self._h, self._r, self._offset, self._P0 = fm.h, fm.r, fm.offset, fm.P0
-        self._steady = None
+    def _as_prepared(self, model: Any) -> _WaveFilterModel:  # type: ignore[override]
+        return model if isinstance(model, _WaveFilterModel) else self.prepare(model)
+
+    def _rebase(self, old: Any, new: Any) -> None:
+        """As `KalmanFilter._rebase`; the wave moment keeps its moment too."""
+        super()._rebase(old, new)
+        k = old.stiffness_n_m_rad / new.stiffness_n_m_rad
+        self.x[_WAVE] *= k
+        self.x[_WAVE_RATE] *= k
+
+    def _initial_covariance(self) -> None:
+        self._P = self._fm.P0.copy()
 
     def reset(self) -> None:
         """Forget the estimate (the next `initialize` starts afresh)."""
         super().reset()
         self._P = np.zeros((NW, NW))
-
-    def initialize(self, position_m: float, speed_m_s: float) -> None:
-        """Start from the encoder, the roll and the wave moment uncertain."""
-        self.x[:] = 0.0
-        self.x[3] = position_m
-        self.x[4] = speed_m_s
-        self._P = self._fm.P0.copy()
-        self._rejected = [0] * _NS
-        self.initialized = True
-        self._steady = None
 
     def filter_step(
         self,
@@ -1173,13 +1144,13 @@ class WaveKalmanFilter(KalmanFilter):
         fm = self._fm
         x, P = self.x, self._P
         if 0 < substeps < fm.n_sub:
-            A, B, Q = fm.sub[substeps]  # type: ignore[attr-defined]
+            A, B, Q = fm.sub[substeps]  # type: ignore[misc]  # sub[0] is None, never used
             x = A @ x + B @ np.array([speed_ref_m_s, moment_n_m])
             P = A @ P @ A.T + Q
         Ae, AeT, Qd = fm.Ae, fm.AeT, fm.Qd
-        bu = fm.be_r * speed_ref_m_s  # type: ignore[attr-defined]
+        bu = fm.be_r * speed_ref_m_s
         if moment_n_m != 0.0:
-            bu = bu + fm.be_m * moment_n_m  # type: ignore[attr-defined]
+            bu = bu + fm.be_m * moment_n_m
         for _ in range(steps):
             x = Ae @ x + bu
             P = Ae @ P @ AeT + Qd

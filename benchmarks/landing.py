@@ -282,6 +282,47 @@ def _linear_instant_release_deg(res: Any) -> float | None:
     return math.degrees(math.hypot(e, rate / w))
 
 
+def _best_transfer_roll_deg(res: Any, weight_n: float) -> dict[str, float] | None:
+    """The least free roll any transfer of the rest of the load could leave (deg), and its parts.
+
+    From the plant's state at the start of the MPC's transfer (phase ``LOAD_TRANSFER``): the
+    equilibrium then, with the part ``f`` of the weight already on the deck, is
+    ``phi_0 = phi_h + f*D`` (``phi_h`` the static heel with the container hanging, ``D`` the
+    whole change to the loaded static heel); the free roll about it has the amplitude
+    ``a = sqrt((phi - phi_0)^2 + (p/w)^2)``. Moving the rest, ``(1 - f)*D``, monotonically
+    (the rope force only decreasing) adds to the free roll's phasor the ramp's phasor, whose
+    length is at most ``(1 - f)*|D|`` (the linear undamped roll: each increment of the
+    equilibrium starts a free oscillation of its own size); the free roll left afterwards is
+    at least ``max(0, a - (1 - f)*|D|)``, whatever the timing and the shape of the ramp.
+    A lower bound for a free roll only: with swell the roll is forced and the bound does not
+    apply (the summary uses it for the swell-free cases).
+    """
+    from controller.interface import Phase
+
+    ph = np.asarray(res.ticks["phase"])
+    idx = np.flatnonzero(ph >= int(Phase.LOAD_TRANSFER))
+    period = float(res.info.get("roll_period_s", math.nan))
+    hanging = res.info.get("hanging_static_heel_final_deg")
+    if idx.size == 0 or hanging is None or not math.isfinite(period) or period <= 0.0:
+        return None
+    k = int(res.ticks["step"][idx[0]])
+    heel = float(res.series["heel_rad"][k])
+    rate = float(res.series["roll_rate_rad_s"][k])
+    if weight_n <= 0.0:
+        return None
+    on_deck = min(1.0, max(0.0, 1.0 - float(res.series["rope_force_n"][k]) / weight_n))
+    phi_h = math.radians(float(hanging))
+    change = math.radians(res.metrics.static_heel_final_deg) - phi_h
+    w = 2.0 * math.pi / period
+    free = math.hypot(heel - (phi_h + on_deck * change), rate / w)
+    rest = (1.0 - on_deck) * abs(change)
+    return {
+        "free_roll_at_transfer_deg": math.degrees(free),
+        "transfer_heel_change_deg": math.degrees(rest),
+        "best_transfer_roll_deg": math.degrees(max(0.0, free - rest)),
+    }
+
+
 def run_controller_config(
     case: dict[str, Any], run_name: str, backend: str | None
 ) -> dict[str, Any]:
@@ -307,6 +348,7 @@ def _one_run(
     base: str,
     duration_s: float | None = None,
 ) -> dict[str, Any]:
+    from ship_model.constants import G_M_S2
     from sim.closed_loop import make_controller, run
 
     ctrl_name, _, periods_after = CONTROLLER_RUNS[run_name]
@@ -330,6 +372,7 @@ def _one_run(
     out["wall_time_s"] = time.perf_counter() - t0
     if ctrl_name == "mpc":
         out["linear_instant_release_deg"] = _linear_instant_release_deg(res)
+        out.update(_best_transfer_roll_deg(res, sc.container.mass_kg * G_M_S2) or {})
     return out
 
 
@@ -558,6 +601,7 @@ def summarize_cases(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         }
     # residual roll against the instant release, case by case (both transferred)
     ratios, lin_ratios, calm_ratios, large_ratios = [], [], [], []
+    cancellable, beyond = [], []
     for r in results:
         m, ref = r["runs"].get("mpc", {}), r["runs"].get("mpc_instant_release", {})
         if "error" in m or "error" in ref or not m.get("transferred") or not ref.get("transferred"):
@@ -574,12 +618,18 @@ def summarize_cases(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         lin = m.get("linear_instant_release_deg")
         if lin:
             lin_ratios.append(rr / lin)
+        free, change = m.get("free_roll_at_transfer_deg"), m.get("transfer_heel_change_deg")
+        if not c["swell_enabled"] and free is not None and change is not None:
+            # a free roll the rest of the load can cancel (`_best_transfer_roll_deg`), or not
+            (cancellable if free <= change else beyond).append(rr / r0)
     mpc, st = per.get("mpc", {}), per.get("static", {})
     comp: dict[str, Any] = {
         "residual_roll_over_instant_release": _pct(ratios),
         "residual_roll_over_instant_release_calm_cases": _pct(calm_ratios),
         "residual_roll_over_instant_release_calm_cases_above_0_25_deg": _pct(large_ratios),
         "residual_roll_over_linear_instant_release": _pct(lin_ratios),
+        "residual_roll_over_instant_release_swell_free_cancellable": _pct(cancellable),
+        "residual_roll_over_instant_release_swell_free_beyond_the_load": _pct(beyond),
     }
     try:
         v_key = "abs_touchdown_rel_velocity_m_s"
@@ -632,6 +682,14 @@ def targets(summary: dict[str, Any]) -> list[dict[str, Any]]:
         "<= 0.25",
         _le(rl["p50"], 0.25),
     )
+    rs = comp.get("residual_roll_over_instant_release_swell_free_cancellable")
+    if rs is not None:
+        add(
+            "  swell-free cases whose free roll the load can cancel, median",
+            rs["p50"],
+            "<= 0.25",
+            _le(rs["p50"], 0.25),
+        )
     return rows
 
 
@@ -688,7 +746,11 @@ def format_report(payload: dict[str, Any]) -> str:
         "residual_roll_over_instant_release_calm_cases",
         "residual_roll_over_instant_release_calm_cases_above_0_25_deg",
         "residual_roll_over_linear_instant_release",
+        "residual_roll_over_instant_release_swell_free_cancellable",
+        "residual_roll_over_instant_release_swell_free_beyond_the_load",
     ):
+        if key not in c:  # a summary written before the key existed
+            continue
         d = c[key]
         lines.append(
             f"| {key.replace('_', ' ')} | {_f(d['p50'])} | {_f(d['p95'])} | {_f(d['max'])} |"

@@ -508,6 +508,8 @@ def run(
         {
             "roll_period_s": period,
             "initial_static_heel_deg": math.degrees(P.static_heel_rad(0.0, condition=0)),
+            # the final loading condition with the container's weight still on the hook
+            "hanging_static_heel_final_deg": math.degrees(P.static_heel_rad(0.0, condition=-1)),
             "significant_swell_roll_deg": (
                 math.degrees(P.swell.significant_roll_rad) if P.swell is not None else 0.0
             ),

@@ -36,7 +36,14 @@ residual roll with that reference, case by case. Beside it the linear prediction
 plant's own state at the start of the MPC's transfer is reported: the amplitude
 ``sqrt(e^2 + (p/w)^2)`` of the free roll about the new static heel that an instant release
 there would leave (``e`` the heel minus the loaded static heel, ``p`` the roll rate, ``w`` the
-plant's natural frequency).
+plant's natural frequency). And, from the same state, what a transfer can do at all
+(`_best_transfer_roll_deg`): the free roll ``a`` about the equilibrium of that moment, the heel
+change ``D`` still to come, and ``max(0, a - |D|)``, the least free roll any monotone transfer
+of the rest of the load leaves (linear undamped roll, whatever its timing and shape). A roll
+larger than the load's heel change can be reduced by ``|D|`` at most; below the 25 % target
+only by waiting for the damping. The swell-free cases are reported in two groups: the roll
+the load can cancel (``a <= |D|``, where the target is a property of the transfer) and the
+rest.
 
 Metrics are those of `sim.metrics` (DESIGN.md). Every run of a case has the same scenario
 length, ``3.5*t_opt + 2.5*T + 10 s`` (``t_opt`` the time-optimal descent, ``T`` the loaded

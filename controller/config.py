@@ -655,6 +655,12 @@ class SolverSettings:
         Nominal cost of one DAQP iteration (s), in [1e-8, 1e-2]: DAQP's iteration cap is
         ``min(daqp_iter_limit, deadline_s / daqp_iteration_time_s)`` (a deterministic bound
         beside DAQP's own time limit).
+    daqp_move_blocks : int
+        Move blocking for the DAQP backend, 0 (off, the default) or in [2, horizon_steps]:
+        the plan's speed changes are held constant over this many blocks of the horizon, of
+        lengths growing from one step (`controller.qp.move_blocks`), so the condensed QP has
+        ``daqp_move_blocks + 2`` variables instead of ``N + 2``. The first block is the first
+        step alone: the command sent is as free as without blocking. OSQP ignores it.
     constraint_margin_m_s : float
         The hard limits on the speed reference, its change and the change of that change are
         tightened by this much inside the QP (m/s), in [0, 0.01], so that a solution that is
@@ -674,6 +680,7 @@ class SolverSettings:
     daqp_iter_limit: int = 2000
     daqp_primal_tol: float = 1.0e-7
     daqp_iteration_time_s: float = 2.0e-6
+    daqp_move_blocks: int = 0
     constraint_margin_m_s: float = 1.0e-4
 
     _RANGES: ClassVar[dict[str, _Range]] = {
@@ -687,6 +694,7 @@ class SolverSettings:
         "daqp_iter_limit": (10, 100000, True, True, ""),
         "daqp_primal_tol": (1e-12, 1e-3, True, True, ""),
         "daqp_iteration_time_s": (1e-8, 1e-2, True, True, "s"),
+        "daqp_move_blocks": (0, 400, True, True, ""),
         "constraint_margin_m_s": (0.0, 0.01, True, True, "m/s"),
     }
 
@@ -766,6 +774,12 @@ class MPCConfig:
             value = getattr(self, name)
             if not isinstance(value, cls):
                 raise ConfigError(f"{name}: expected a {cls.__name__}, got {type(value).__name__}")
+        blocks = self.solver.daqp_move_blocks
+        if blocks != 0 and not 2 <= blocks <= self.horizon_steps:
+            raise ConfigError(
+                f"solver.daqp_move_blocks: {blocks} is neither 0 (off) nor in "
+                f"[2, {self.horizon_steps}] (2 to horizon_steps)"
+            )
 
     # ------------------------------------------------------------------ derived
     @property

@@ -93,6 +93,7 @@ __all__ = [
     "QPStatus",
     "envelope_pieces",
     "make_backend",
+    "move_blocks",
     "stage_cost",
     "terminal_cost",
 ]
@@ -866,6 +867,24 @@ class LandingQP:
         return float(0.5 * z @ (Pfull @ z) + q @ z)
 
 
+def move_blocks(horizon_steps: int, blocks: int) -> NDArray[np.int64]:
+    """Block lengths for move blocking: ``blocks`` lengths summing to ``horizon_steps``.
+
+    The first block is the first step alone; the boundaries of the others follow
+    ``round(N (i / blocks)^2)`` (each block at least one step), so the blocks grow linearly
+    along the horizon: fine where the plan is sent soon, coarse at its end.
+    """
+    N, nb = int(horizon_steps), int(blocks)
+    if not 1 <= nb <= N:
+        raise ConfigError(f"move blocks: {nb} is not in [1, {N}] (1 to the horizon's steps)")
+    edges = [0, 1]
+    for i in range(2, nb + 1):
+        edge = round(N * (i / nb) ** 2)
+        edges.append(min(max(edge, edges[-1] + 1), N - (nb - i)))
+    edges[-1] = N
+    return np.diff(np.asarray(edges, dtype=np.int64))
+
+
 def _inf(v: float) -> float:
     """Map +-inf (and values beyond) to +-`INF`."""
     return max(-INF, min(INF, float(v)))
@@ -1195,13 +1214,43 @@ class DAQPBackend:
         }
         self._w = np.zeros(qp.nc)
         self.acceleration_scale = 1.0
+        N, nb = qp.N, cfg.solver.daqp_move_blocks
+        #: block lengths of the plan's inputs (all ones without move blocking)
+        self.blocks = move_blocks(N, nb) if nb else np.ones(N, dtype=np.int64)
+        self._blocked = bool(nb) and self.blocks.shape[0] < N
+        self._nu = int(self.blocks.shape[0])  # input variables of the condensed QP
+        self._first = np.concatenate([[0], np.cumsum(self.blocks)[:-1]])  # first step of each
+        # T: the condensed variables [u; sg; se] from the blocked ones [v; sg; se]
+        T = np.zeros((qp.nc, self._nu + 2))
+        T[np.arange(N), np.repeat(np.arange(self._nu), self.blocks)] = 1.0
+        T[N, self._nu] = T[N + 1, self._nu + 1] = 1.0
+        self._T = T
         self._load()
         self._setup()
 
     def _load(self) -> None:
         qp = self.qp
-        nc, ng = qp.nc, qp.Ag.shape[0]
+        N, nu = qp.N, self._nu
+        nc, ng = nu + 2, qp.Ag.shape[0]
         G, self._g0 = qp.condensed_gain()
+        H, A = qp.H, qp.Ag
+        if self._blocked:
+            # f -> T' f; the simple bounds of u: those of each block's first step (the same
+            # for every step of a block: only the first step's differ, and it is a block of
+            # its own); the general rows keep their order (zero rows inside a block stay)
+            T = self._T
+            n0, m0 = qp.nc, qp.nc + ng
+            sel = np.concatenate(
+                [
+                    n0 + self._first, [n0 + N, n0 + N + 1], np.arange(n0 + qp.nc, n0 + m0),
+                    n0 + m0 + self._first, [n0 + m0 + N, n0 + m0 + N + 1],
+                    np.arange(n0 + m0 + qp.nc, n0 + 2 * m0), [n0 + 2 * m0, n0 + 2 * m0 + 1],
+                ]
+            )  # fmt: skip
+            G = np.vstack([T.T @ G[:n0], G[sel]])
+            self._g0 = np.concatenate([T.T @ self._g0[:n0], self._g0[sel]])
+            H = T.T @ H @ T
+            A = A @ T
         self._GT = np.ascontiguousarray(G.T)  # x0 @ G' is the faster gemv
         self._v = np.zeros(self._g0.shape[0])
         self._f = self._v[:nc]
@@ -1210,8 +1259,9 @@ class DAQPBackend:
         self._i_hi = 3 * nc + 2 * ng
         self._i_ub0 = nc
         self._i_lb0 = 2 * nc + ng
-        self._H = np.array(qp.H, order="C")  # DAQP wants writable buffers
-        self._A = np.array(qp.Ag, order="C")
+        self._nc = nc
+        self._H = np.array(0.5 * (H + H.T), order="C")  # DAQP wants writable buffers
+        self._A = np.array(A, order="C")
         self._scale_acceleration()
 
     def set_acceleration_scale(self, scale: float) -> None:
@@ -1221,10 +1271,11 @@ class DAQPBackend:
         self._scale_acceleration()
 
     def _scale_acceleration(self) -> None:
-        qp, N, c = self.qp, self.qp.N, self.acceleration_scale
-        nc, ng = qp.nc, qp.Ag.shape[0]
-        self._g0[nc : nc + N] = qp.ub0[:N] * c
-        self._g0[2 * nc + ng : 2 * nc + ng + N] = qp.lb0[:N] * c
+        qp, nu, c = self.qp, self._nu, self.acceleration_scale
+        nc, ng = self._nc, qp.Ag.shape[0]
+        first = self._first
+        self._g0[nc : nc + nu] = qp.ub0[first] * c
+        self._g0[2 * nc + ng : 2 * nc + ng + nu] = qp.lb0[first] * c
         self._ub_first = float(qp.ub0[0]) * c
         self._lb_first = float(qp.lb0[0]) * c
 
@@ -1241,8 +1292,8 @@ class DAQPBackend:
             gap, env, cap = qp.relaxed_rows(free_from)
             # sparse row r >= r_gap is condensed general row 2N - 1 + (r - r_gap)
             o = 2 * qp.N - 1 - qp.r_gap
-            o_u = self._i_ub0 + qp.nc + o
-            o_l = self._i_lb0 + qp.nc + o
+            o_u = self._i_ub0 + self._nc + o
+            o_l = self._i_lb0 + self._nc + o
             v[gap.start + o_l : gap.stop + o_l] = -INF
             for sl in env:
                 v[sl.start + o_u : sl.stop + o_u] = INF
@@ -1272,7 +1323,7 @@ class DAQPBackend:
 
     def solve(self, x0: NDArray[np.float64], free_from: int | None = None) -> QPResult:
         """Solve for the initial state ``x0`` (shape (7,)); ``free_from`` as for OSQP."""
-        N = self.qp.N
+        N = self._nu
         self._fill(x0, free_from)
         model = self._model
         t0 = time.perf_counter()
@@ -1292,13 +1343,15 @@ class DAQPBackend:
             if chk != chk or abs(chk) == math.inf:
                 status = QPStatus.FAILED
         if status is not QPStatus.SOLVED:
-            return QPResult(status, np.zeros(N), 0.0, 0.0, it, t1 - t0, int(flag))
-        self._w = w  # a fresh array from DAQP
-        sg = float(w[N])
-        se = float(w[N + 1])
+            return QPResult(status, np.zeros(self.qp.N), 0.0, 0.0, it, t1 - t0, int(flag))
+        if self._blocked:
+            w = self._T @ w  # the plan's inputs, step by step
+        self._w = w  # a fresh array
+        sg = float(w[-2])
+        se = float(w[-1])
         return QPResult(
             status,
-            w[:N],  # a view of that fresh array: nobody else writes it
+            w[: self.qp.N],  # a view of that fresh array: nobody else writes it
             sg if sg > 0.0 else 0.0,
             se if se > 0.0 else 0.0,
             it,

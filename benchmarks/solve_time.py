@@ -119,6 +119,22 @@ def scenario_variant(
     return scenario.replace(**changes)
 
 
+#: Closed-loop backend names beyond the controller's own: name -> the backend it runs.
+BACKEND_VARIANTS: dict[str, str] = {"daqp_blocked": "daqp"}
+
+
+def backend_run(name: str, horizon_steps: int, move_blocks: int) -> tuple[str, dict[str, Any]]:
+    """The controller backend and extra ``[controller]`` keys of a closed-loop backend name.
+
+    ``daqp_blocked``: DAQP with ``solver.daqp_move_blocks = min(move_blocks, N)``.
+    """
+    if name == "daqp_blocked":
+        if move_blocks < 2:
+            raise SystemExit(f"--move-blocks: {move_blocks} is below 2 (allowed: 2 to N)")
+        return "daqp", {"solver": {"daqp_move_blocks": min(move_blocks, int(horizon_steps))}}
+    return name, {}
+
+
 def _find_backend(ctrl: Any) -> tuple[str, Any]:
     """The attribute of ``ctrl`` holding its QP backend (duck-typed: ``solve`` and ``qp``)."""
     qp = getattr(ctrl, "qp", None)
@@ -257,6 +273,7 @@ def closed_loop_timing(
         "horizon_steps": int(horizon_steps),
         "dt_s": float(cfg.dt_s) if cfg is not None else sc.sim.control_period_s,
         "horizon_s": float(cfg.horizon_s) if cfg is not None else math.nan,
+        "daqp_move_blocks": int(cfg.solver.daqp_move_blocks) if cfg is not None else 0,
         "duration_s": sc.sim.duration_s,
         "gc_disabled": bool(disable_gc),
         "build_s": build_s,
@@ -623,7 +640,15 @@ def build_parser() -> argparse.ArgumentParser:
         prog="python -m benchmarks.solve_time", description=__doc__.split("\n\n")[0]
     )
     p.add_argument("--horizons", type=_ints, default=None, help="N list (10,20,50,100,200,400)")
-    p.add_argument("--backends", type=_names, default=["osqp", "daqp"])
+    p.add_argument(
+        "--backends",
+        type=_names,
+        default=["osqp", "daqp"],
+        help="osqp, daqp, and daqp_blocked (DAQP with solver.daqp_move_blocks = --move-blocks)",
+    )
+    p.add_argument(
+        "--move-blocks", type=int, default=12, help="blocks of the daqp_blocked runs (12)"
+    )
     p.add_argument("--scenarios", type=_names, default=None, help="default: all bundled")
     p.add_argument("--out", type=Path, default=Path("out/solve_time.json"))
     p.add_argument("--quick", action="store_true", help="paper only, N 10 and 50, short runs")
@@ -664,14 +689,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             first: dict[str, Any] | None = None
             for name, sc in scenarios.items():
                 print(f"closed loop: {backend} N={n} {name} ...", file=sys.stderr, flush=True)
+                real, extra = backend_run(backend, n, args.move_blocks)
                 summary, smp = closed_loop_timing(
                     sc,
-                    backend,
+                    real,
                     n,
                     duration_s=duration,
                     warmup_s=args.warmup_s,
+                    controller=extra,
                     disable_gc=args.disable_gc,
                 )
+                summary["backend"] = backend
                 runs.append(summary)
                 samples.append(smp)
                 first = first or summary
@@ -718,6 +746,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "config": {
             "horizons": horizons,
             "backends": args.backends,
+            "move_blocks": args.move_blocks if "daqp_blocked" in args.backends else None,
             "scenarios": list(scenarios),
             "duration_s": duration,
             "warmup_s": args.warmup_s,

@@ -38,7 +38,8 @@ def solve_time_payload(tmp_path_factory: pytest.TempPathFactory) -> dict:
     out = tmp_path_factory.mktemp("st") / "solve_time.json"
     rc = solve_time.main(
         [
-            "--scenarios", "paper", "--horizons", "10", "--backends", "osqp,daqp",
+            "--scenarios", "paper", "--horizons", "10", "--backends", "osqp,daqp,daqp_blocked",
+            "--move-blocks", "4",
             "--duration-s", "4", "--warmup-s", "0.5", "--qp-horizons", "10",
             "--slow-peer-horizons", "10", "--peer-steps", "3", "--out", str(out),
         ]
@@ -59,7 +60,13 @@ def test_solve_time_json_has_the_expected_keys(solve_time_payload: dict) -> None
     assert len(meta["affinity"]) <= 2
     assert d["config"]["controller_config"]["weights"]["terminal_cost"] in ("dare", "stage", "none")
     runs = d["closed_loop"]["runs"]
-    assert {(r["backend"], r["horizon_steps"]) for r in runs} == {("osqp", 10), ("daqp", 10)}
+    assert {(r["backend"], r["horizon_steps"]) for r in runs} == {
+        ("osqp", 10),
+        ("daqp", 10),
+        ("daqp_blocked", 10),
+    }
+    blocks = {r["backend"]: r["daqp_move_blocks"] for r in runs}
+    assert blocks == {"osqp": 0, "daqp": 0, "daqp_blocked": 4}
     for r in runs:
         for key in ("step_us", "controller_step_us", "solve_us", "iterations", "status_counts"):
             assert key in r
@@ -69,7 +76,7 @@ def test_solve_time_json_has_the_expected_keys(solve_time_payload: dict) -> None
         assert sum(r["status_counts"].values()) == r["ticks"]
         s = r["step_us"]
         assert s["median_us"] <= s["p99_us"] <= s["max_us"]
-    assert len(d["closed_loop"]["pooled"]) == 2
+    assert len(d["closed_loop"]["pooled"]) == 3
     assert any(t["target"].startswith("smallest N") for t in d["targets"])
 
 

@@ -1,12 +1,15 @@
 """Solve time of the landing MPC on 2 cores: closed-loop runs and the same QP in peer tools.
 
 ``python -m benchmarks.solve_time [--horizons 10,20,50,100,200,400] [--backends osqp,daqp]
-[--scenarios paper,swell,...] [--out out/solve_time.json] [--quick]``
+[--move-blocks 12] [--scenarios paper,swell,...] [--out out/solve_time.json] [--quick]``
 
 1. **Closed loop.** For every bundled scenario (or ``--scenarios``), backend and horizon ``N``
    (``[controller] backend, horizon_steps``; ``dt_s`` is the scenario's control period), one
    untimed warm-up run of ``--warmup-s`` seconds, then the timed run of at most
-   ``--duration-s`` seconds, ended 2 s after the first contact (`sim.closed_loop.run`). Per
+   ``--duration-s`` seconds, ended 2 s after the first contact (`sim.closed_loop.run`).
+   Besides the controller's backends, ``--backends ...,daqp_blocked`` runs DAQP with move
+   blocking (``solver.daqp_move_blocks = --move-blocks``, at most ``N``): a smaller QP, not the
+   same plan (controller/README.md §2). Per
    step: the wall time of the whole ``step()`` as the simulator measures it around the call
    (estimator, vector update, solve, checks), the controller's own ``Command.step_time_s`` and
    the QP solve alone (``Command.solve_time_s``), iterations, statuses. Statistics over the
@@ -513,7 +516,8 @@ def targets(
     def add(name: str, value: float | None, limit: str, ok: bool | None) -> None:
         out.append({"target": name, "value": value, "limit": limit, "met": ok})
 
-    n50 = [p for (b, n), p in by.items() if n == 50]
+    # the controller's own backends: a variant (move blocking) solves a smaller QP, another plan
+    n50 = [p for (b, n), p in by.items() if n == 50 and b not in BACKEND_VARIANTS]
     if n50:
         best = min(n50, key=lambda p: p["step_us"].get("median_us", math.inf))
         s = best["step_us"]
@@ -535,6 +539,15 @@ def targets(
             "<= 1000",
             s.get("max_us", math.inf) <= 1000.0,
         )
+    for variant in BACKEND_VARIANTS:
+        v50 = by.get((variant, 50))
+        if v50:
+            add(
+                f"N=50 {variant} step median us (report: a smaller QP, not the same plan)",
+                v50["step_us"].get("median_us"),
+                "(report)",
+                None,
+            )
     o50 = by.get(("osqp", 50))
     if o50:
         s = o50["step_us"]

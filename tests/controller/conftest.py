@@ -147,3 +147,45 @@ def lin() -> SimpleNamespace:
         DECK_M=DECK_M,
         SINKAGE_M_N=SINKAGE_M_N,
     )
+
+
+def ipopt_sparse_solve(qp, x0: np.ndarray, equal_inputs=()) -> np.ndarray:
+    """The sparse QP of ``qp`` at ``x0`` (P, q, A, l, u as the backends get them) solved by
+    CasADi Opti with IPOPT at tight tolerances: an independent solver, an interior point.
+
+    ``equal_inputs``: pairs ``(j, k)`` of inputs held equal (``u_j = u_k``, move blocking).
+    """
+    import casadi as ca
+    import scipy.sparse as sp
+
+    from controller.qp import INF
+
+    q, lo, hi = np.zeros(qp.n), np.zeros(qp.m), np.zeros(qp.m)
+    qp.sparse_vectors(x0, q, lo, hi)
+    Pfull = (qp.P + sp.triu(qp.P, 1).T).toarray()
+    A = qp.A.toarray()
+    opti = ca.Opti()
+    z = opti.variable(qp.n)
+    opti.minimize(0.5 * ca.bilin(ca.DM(Pfull), z, z) + ca.dot(ca.DM(q), z))
+    eq = np.flatnonzero(lo == hi)
+    ineq_lo = np.flatnonzero((lo != hi) & (lo > -INF / 2))
+    ineq_hi = np.flatnonzero((lo != hi) & (hi < INF / 2))
+    opti.subject_to(ca.DM(A[eq]) @ z == ca.DM(lo[eq]))
+    opti.subject_to(ca.DM(A[ineq_lo]) @ z >= ca.DM(lo[ineq_lo]))
+    opti.subject_to(ca.DM(A[ineq_hi]) @ z <= ca.DM(hi[ineq_hi]))
+    for j, k in equal_inputs:
+        opti.subject_to(z[qp.iu0 + j] == z[qp.iu0 + k])
+    opti.solver(
+        "ipopt",
+        {"print_time": False},
+        {"print_level": 0, "sb": "yes", "tol": 1e-12, "acceptable_tol": 1e-12},
+    )
+    sol = opti.solve()
+    assert sol.stats()["success"]
+    return np.asarray(sol.value(z)).ravel()
+
+
+@pytest.fixture(scope="session")
+def ipopt_qp():
+    """`ipopt_sparse_solve`: the independent reference solve of a `LandingQP`."""
+    return ipopt_sparse_solve

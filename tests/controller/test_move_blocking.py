@@ -13,11 +13,10 @@ import dataclasses
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 
 from controller.config import MPCConfig, SolverSettings
 from controller.prediction import OperatingPoint, build_prediction_model, oscillator_roll_model
-from controller.qp import INF, DAQPBackend, LandingQP, QPCost, QPLimits, QPStatus, move_blocks
+from controller.qp import DAQPBackend, LandingQP, QPCost, QPLimits, QPStatus, move_blocks
 from ship_model.errors import ConfigError
 
 
@@ -60,44 +59,12 @@ def test_move_blocks_out_of_range_name_the_key() -> None:
         move_blocks(10, 11)
 
 
-def _ipopt_blocked(qp: LandingQP, x0: np.ndarray, blocks: np.ndarray) -> np.ndarray:
-    """The sparse QP at ``x0`` with ``u_k = u_{k+1}`` inside each block, by IPOPT."""
-    import casadi as ca
-
-    q, lo, hi = np.zeros(qp.n), np.zeros(qp.m), np.zeros(qp.m)
-    qp.sparse_vectors(x0, q, lo, hi)
-    Pfull = (qp.P + sp.triu(qp.P, 1).T).toarray()
-    A = qp.A.toarray()
-    opti = ca.Opti()
-    z = opti.variable(qp.n)
-    opti.minimize(0.5 * ca.bilin(ca.DM(Pfull), z, z) + ca.dot(ca.DM(q), z))
-    eq = np.flatnonzero(lo == hi)
-    ineq_lo = np.flatnonzero((lo != hi) & (lo > -INF / 2))
-    ineq_hi = np.flatnonzero((lo != hi) & (hi < INF / 2))
-    opti.subject_to(ca.DM(A[eq]) @ z == ca.DM(lo[eq]))
-    opti.subject_to(ca.DM(A[ineq_lo]) @ z >= ca.DM(lo[ineq_lo]))
-    opti.subject_to(ca.DM(A[ineq_hi]) @ z <= ca.DM(hi[ineq_hi]))
-    k = 0
-    for length in blocks:
-        for j in range(k, k + int(length) - 1):
-            opti.subject_to(z[qp.iu0 + j] == z[qp.iu0 + j + 1])
-        k += int(length)
-    opti.solver(
-        "ipopt",
-        {"print_time": False},
-        {"print_level": 0, "sb": "yes", "tol": 1e-12, "acceptable_tol": 1e-12},
-    )
-    sol = opti.solve()
-    assert sol.stats()["success"]
-    return np.asarray(sol.value(z)).ravel()
-
-
 @pytest.mark.parametrize(
     ("height_m", "speed_m_s", "du_prev_m_s"),
     [(6.0, -1.2, -0.05), (1.2, -1.0, 0.0), (0.3, -0.3, 0.02)],
 )
 def test_blocked_daqp_equals_an_independent_solve_of_the_blocked_problem(
-    height_m: float, speed_m_s: float, du_prev_m_s: float
+    height_m: float, speed_m_s: float, du_prev_m_s: float, ipopt_qp
 ) -> None:
     cfg = _cfg(30, 8)
     qp = _qp(cfg)
@@ -105,7 +72,12 @@ def test_blocked_daqp_equals_an_independent_solve_of_the_blocked_problem(
     x0 = np.array([0.015, 0.003, 0.002, height_m, speed_m_s, speed_m_s, du_prev_m_s])
     res = be.solve(x0)
     assert res.status is QPStatus.SOLVED
-    z = _ipopt_blocked(qp, x0, be.blocks)
+    # the blocks as equality rows of the sparse QP: u_k = u_{k+1} inside each block
+    edges = np.concatenate([[0], np.cumsum(be.blocks)])
+    pairs = [
+        (j, j + 1) for a, b in zip(edges[:-1], edges[1:], strict=True) for j in range(a, b - 1)
+    ]
+    z = ipopt_qp(qp, x0, pairs)
     du_ref = z[qp.iu0 : qp.iu0 + qp.N]
     np.testing.assert_allclose(res.du_m_s, du_ref, atol=1e-4)
     np.testing.assert_allclose(np.cumsum(res.du_m_s), np.cumsum(du_ref), atol=1e-4)

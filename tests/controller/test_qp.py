@@ -310,46 +310,20 @@ def test_the_gap_floor_makes_contact_happen() -> None:
     assert t_floor < t_zero
 
 
-def _ipopt_solve(qp: LandingQP, x0: np.ndarray) -> np.ndarray:
-    """The sparse QP of ``qp`` at ``x0`` (P, q, A, l, u as the backends get them) solved by
-    CasADi Opti with IPOPT at tight tolerances: an independent solver, an interior point."""
-    import casadi as ca
-
-    q, lo, hi = np.zeros(qp.n), np.zeros(qp.m), np.zeros(qp.m)
-    qp.sparse_vectors(x0, q, lo, hi)
-    Pfull = (qp.P + sp.triu(qp.P, 1).T).toarray()
-    A = qp.A.toarray()
-    opti = ca.Opti()
-    z = opti.variable(qp.n)
-    opti.minimize(0.5 * ca.bilin(ca.DM(Pfull), z, z) + ca.dot(ca.DM(q), z))
-    eq = np.flatnonzero(lo == hi)
-    ineq_lo = np.flatnonzero((lo != hi) & (lo > -INF / 2))
-    ineq_hi = np.flatnonzero((lo != hi) & (hi < INF / 2))
-    opti.subject_to(ca.DM(A[eq]) @ z == ca.DM(lo[eq]))
-    opti.subject_to(ca.DM(A[ineq_lo]) @ z >= ca.DM(lo[ineq_lo]))
-    opti.subject_to(ca.DM(A[ineq_hi]) @ z <= ca.DM(hi[ineq_hi]))
-    opti.solver(
-        "ipopt",
-        {"print_time": False},
-        {"print_level": 0, "sb": "yes", "tol": 1e-12, "acceptable_tol": 1e-12},
-    )
-    sol = opti.solve()
-    assert sol.stats()["success"]
-    return np.asarray(sol.value(z)).ravel()
-
-
 @pytest.mark.parametrize(
     ("height_m", "speed_m_s", "du_prev_m_s"),
     [(6.0, -1.2, -0.05), (1.2, -1.0, 0.0), (0.3, -0.3, 0.02)],
 )
-def test_both_backends_equal_an_independent_ipopt_solve(height_m, speed_m_s, du_prev_m_s) -> None:
+def test_both_backends_equal_an_independent_ipopt_solve(
+    height_m, speed_m_s, du_prev_m_s, ipopt_qp
+) -> None:
     """The issue's test: the QP's solution equals CasADi Opti + IPOPT on the same problem to
     1e-4 on the first input and on the plan. DAQP at its default settings; OSQP at tight
     tolerances (at its default 1e-4 the plan is within ~1e-3 of the solution, see README)."""
     cfg = _cfg(30)
     qp = LandingQP(_model(), QPCost.from_config(cfg), QPLimits.from_config(cfg), 30)
     x0 = np.array([0.015, 0.003, 0.002, height_m, speed_m_s, speed_m_s, du_prev_m_s])
-    z = _ipopt_solve(qp, x0)
+    z = ipopt_qp(qp, x0)
     du_ref = z[qp.iu0 : qp.iu0 + qp.N]
     default = dataclasses.replace(cfg, solver=SolverSettings())
     for res in (

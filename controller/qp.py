@@ -220,6 +220,12 @@ class QPLimits:
         )
 
 
+#: Smallest relative span ``1 - v_1/v_max`` that gets the envelope chords (1 %). Below it the
+#: last segment stays alone: chords over less would be rows for nothing, computed from
+#: differences of nearly equal numbers.
+_CHORD_SPAN_MIN = 1e-2
+
+
 def envelope_pieces(
     touchdown_speed_m_s: float,
     gain_1_s: float,
@@ -243,7 +249,8 @@ def envelope_pieces(
     tuple of (float, float)
         ``(v_i, kappa_i)``, closing speed at zero gap (m/s) and gain (1/s) of each chord
         (``closing <= v_i + kappa_i*gap``), slopes decreasing; empty when ``segments`` is 0 or
-        the last segment already reaches ``max_speed_m_s`` within the deceleration.
+        the last segment already reaches ``max_speed_m_s`` (or within 1 % of it) within the
+        deceleration.
     """
     v_t, k0, a, v_max = (
         float(touchdown_speed_m_s),
@@ -254,7 +261,8 @@ def envelope_pieces(
     if int(segments) < 1 or not (k0 > 0.0 and a > 0.0 and v_max > 0.0):
         return ()
     v1 = a / k0
-    if v1 <= v_t or v1 >= v_max:
+    if v1 <= v_t or v1 >= v_max * (1.0 - _CHORD_SPAN_MIN):
+        # the last segment already reaches the speed limit, or nearly (_CHORD_SPAN_MIN)
         return ()
     g1 = (v1 - v_t) / k0
     n = int(segments)

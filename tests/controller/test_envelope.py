@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from controller.config import LandingParams, MPCConfig, SolverSettings
@@ -38,6 +38,7 @@ def _envelope(v_t: float, k0: float, pieces, g: np.ndarray) -> np.ndarray:
 
 
 @settings(max_examples=200, deadline=None)
+@example(v_t=0.0625, k0=0.5000000000000001, a=1.5, v_max=3.0, n=1)  # a/k0 a rounding below v_max
 @given(
     v_t=st.floats(0.005, 0.1),
     k0=st.floats(0.5, 8.0),
@@ -48,7 +49,7 @@ def _envelope(v_t: float, k0: float, pieces, g: np.ndarray) -> np.ndarray:
 def test_envelope_chords_are_concave_continuous_and_within_the_deceleration(v_t, k0, a, v_max, n):
     pieces = envelope_pieces(v_t, k0, a, v_max, n)
     v1 = a / k0
-    if not (v_t < v1 < v_max):
+    if not (v_t < v1 < v_max * (1.0 - 1e-2)):  # no chords, or chords spanning under 1 %
         assert pieces == ()
         return
     assert len(pieces) == n

@@ -270,21 +270,29 @@ _METRIC_KEYS = (
 )
 
 
-def _linear_instant_release_deg(res: Any) -> float | None:
-    """Free-roll amplitude an instant release at the MPC's transfer start would leave (deg)."""
+def _transfer_start(res: Any) -> tuple[int, float, float, float] | None:
+    """The plant step at which the MPC's transfer starts (phase ``LOAD_TRANSFER``), the heel
+    (rad) and roll rate (rad/s) there and the plant's natural frequency (rad/s); None if the
+    run has no transfer or no roll period."""
     from controller.interface import Phase
 
     ph = np.asarray(res.ticks["phase"])
     idx = np.flatnonzero(ph >= int(Phase.LOAD_TRANSFER))
-    if idx.size == 0:
+    period = float(res.info.get("roll_period_s", math.nan))
+    if idx.size == 0 or not math.isfinite(period) or period <= 0.0:
         return None
     k = int(res.ticks["step"][idx[0]])
     heel = float(res.series["heel_rad"][k])
     rate = float(res.series["roll_rate_rad_s"][k])
-    period = float(res.info.get("roll_period_s", math.nan))
-    if not math.isfinite(period) or period <= 0.0:
+    return k, heel, rate, 2.0 * math.pi / period
+
+
+def _linear_instant_release_deg(res: Any) -> float | None:
+    """Free-roll amplitude an instant release at the MPC's transfer start would leave (deg)."""
+    start = _transfer_start(res)
+    if start is None:
         return None
-    w = 2.0 * math.pi / period
+    _, heel, rate, w = start
     e = heel - math.radians(res.metrics.static_heel_final_deg)
     return math.degrees(math.hypot(e, rate / w))
 
@@ -304,23 +312,14 @@ def _best_transfer_roll_deg(res: Any, weight_n: float) -> dict[str, float] | Non
     A lower bound for a free roll only: with swell the roll is forced and the bound does not
     apply (the summary uses it for the swell-free cases).
     """
-    from controller.interface import Phase
-
-    ph = np.asarray(res.ticks["phase"])
-    idx = np.flatnonzero(ph >= int(Phase.LOAD_TRANSFER))
-    period = float(res.info.get("roll_period_s", math.nan))
+    start = _transfer_start(res)
     hanging = res.info.get("hanging_static_heel_final_deg")
-    if idx.size == 0 or hanging is None or not math.isfinite(period) or period <= 0.0:
+    if start is None or hanging is None or weight_n <= 0.0:
         return None
-    k = int(res.ticks["step"][idx[0]])
-    heel = float(res.series["heel_rad"][k])
-    rate = float(res.series["roll_rate_rad_s"][k])
-    if weight_n <= 0.0:
-        return None
+    k, heel, rate, w = start
     on_deck = min(1.0, max(0.0, 1.0 - float(res.series["rope_force_n"][k]) / weight_n))
     phi_h = math.radians(float(hanging))
     change = math.radians(res.metrics.static_heel_final_deg) - phi_h
-    w = 2.0 * math.pi / period
     free = math.hypot(heel - (phi_h + on_deck * change), rate / w)
     rest = (1.0 - on_deck) * abs(change)
     return {

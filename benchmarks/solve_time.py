@@ -132,8 +132,6 @@ def backend_run(name: str, horizon_steps: int, move_blocks: int) -> tuple[str, d
     ``daqp_blocked``: DAQP with ``solver.daqp_move_blocks = min(move_blocks, N)``.
     """
     if name == "daqp_blocked":
-        if move_blocks < 2:
-            raise SystemExit(f"--move-blocks: {move_blocks} is below 2 (allowed: 2 to N)")
         return "daqp", {"solver": {"daqp_move_blocks": min(move_blocks, int(horizon_steps))}}
     return name, {}
 
@@ -682,7 +680,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; returns the exit code."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if "daqp_blocked" in args.backends and args.move_blocks < 2:
+        parser.error(f"--move-blocks: {args.move_blocks} is below 2 (allowed: 2 to N)")
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING)
     caps = cap_threads(2, 2)
     quick = args.quick

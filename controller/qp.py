@@ -1205,9 +1205,13 @@ class DAQPBackend:
     ----------
     qp : LandingQP
     cfg : MPCConfig
+    time_limit_s : float, optional
+        DAQP's ``time_limit`` instead of ``cfg.solve_deadline_s`` (s, > 0); the iteration cap
+        stays the deadline's. For runs whose result must not depend on the machine's load
+        (recorded replays, reference solves): the iteration cap is then the only budget.
     """
 
-    def __init__(self, qp: LandingQP, cfg: MPCConfig) -> None:
+    def __init__(self, qp: LandingQP, cfg: MPCConfig, time_limit_s: float | None = None) -> None:
         import daqp
 
         self._daqp = daqp
@@ -1218,7 +1222,9 @@ class DAQPBackend:
         self._settings = {
             "iter_limit": self.iteration_limit,
             "primal_tol": s.daqp_primal_tol,
-            "time_limit": cfg.solve_deadline_s,
+            "time_limit": cfg.solve_deadline_s
+            if time_limit_s is None
+            else require_range("time_limit_s", time_limit_s, 0.0, None, low_inclusive=False),
         }
         self._w = np.zeros(qp.nc)
         self.acceleration_scale = 1.0

@@ -1,0 +1,88 @@
+"""Record the replay traces of ``tests/data/replay/`` (see `sim.replay`).
+
+The cases: the four bundled scenarios with both QP backends (the scenario's duration), and
+every single fault of the fault campaign (`benchmarks.faults.FAULTS`, not the combinations) on
+the paper scenario with the default backend (the campaign's 50 s). Each trace holds the
+measurements that reached the MPC and its commands; ``tests/controller/test_replay.py`` feeds
+the measurements to a fresh controller and compares.
+
+Run it when the controller's behaviour is meant to change (and say so in the commit), or when
+the pinned package versions change; never to make a refactor's replay pass::
+
+    python tools/make_replay_traces.py [--out tests/data/replay] [--cases NAME ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import importlib.resources
+import sys
+import time
+import tomllib
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from benchmarks.faults import FAULTS, apply_patch  # noqa: E402
+from sim.replay import record, save_trace  # noqa: E402
+from sim.scenario import list_scenarios  # noqa: E402
+
+#: Length of the fault cases (s): the fault campaign's default run.
+FAULT_DURATION_S = 50.0
+#: Scenario the single faults are recorded on.
+FAULT_SCENARIO = "paper"
+
+
+def _bundled(name: str) -> dict[str, Any]:
+    text = importlib.resources.files("sim.scenarios").joinpath(f"{name}.toml").read_text()
+    return tomllib.loads(text)
+
+
+def cases() -> dict[str, dict[str, Any]]:
+    """Trace name -> scenario document."""
+    out: dict[str, dict[str, Any]] = {}
+    for sc in list_scenarios():
+        for backend in ("daqp", "osqp"):
+            doc = copy.deepcopy(_bundled(sc))
+            doc.setdefault("controller", {})["backend"] = backend
+            out[f"{sc}_{backend}"] = doc
+    for fault in FAULTS:
+        if fault.combined or fault.name == "none":
+            continue
+        doc = apply_patch(_bundled(FAULT_SCENARIO), fault.patch)
+        doc.setdefault("sim", {})["duration_s"] = FAULT_DURATION_S
+        out[f"fault_{fault.name}"] = doc
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(REPO / "tests" / "data" / "replay"))
+    parser.add_argument("--cases", nargs="*", help="only these trace names")
+    args = parser.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    todo = cases()
+    if args.cases:
+        unknown = sorted(set(args.cases) - set(todo))
+        if unknown:
+            parser.error(f"unknown case(s) {unknown}; known: {sorted(todo)}")
+        todo = {k: v for k, v in todo.items() if k in args.cases}
+    for name, doc in todo.items():
+        t0 = time.perf_counter()
+        trace = record(doc, name)
+        path = out / f"{name}.npz"
+        save_trace(trace, path)
+        print(
+            f"{name}: {trace.n_steps} steps, {path.stat().st_size / 1024:.0f} KiB, "
+            f"{time.perf_counter() - t0:.1f} s"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

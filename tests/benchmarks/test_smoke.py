@@ -152,7 +152,7 @@ def test_the_wave_run_tells_the_mpc_the_swell_period_only_in_swell() -> None:
     from controller.estimator import WaveKalmanFilter
     from sim.closed_loop import make_controller
 
-    assert isinstance(make_controller("mpc", sc).kf, WaveKalmanFilter)
+    assert isinstance(make_controller("mpc", sc).observer.filter, WaveKalmanFilter)
 
 
 @pytest.fixture(scope="module")

@@ -32,9 +32,9 @@ def test_a_none_gap_is_a_dropout_and_bad_heel_rates_are_reported(lin) -> None:
     assert cmd.status == Status.GAP_DROPOUT and cmd.flags & StepFlag.GAP_DROPOUT
     assert not cmd.flags & StepFlag.BAD_GAP
     for rate in (math.inf, 3.0, "0.1"):
-        cmd = ctl.step(Measurement(ctl._t_last + 0.1, 5.0, 15.0, 0.0, heel_rate_rad_s=rate))
+        cmd = ctl.step(Measurement(ctl.clock.last_time_s + 0.1, 5.0, 15.0, 0.0, heel_rate_rad_s=rate))
         assert cmd.status == Status.BAD_MEASUREMENT and cmd.flags & StepFlag.BAD_HEEL_RATE, rate
-    ok = ctl.step(Measurement(ctl._t_last + 0.1, 5.0, 15.0, 0.0, heel_rate_rad_s=0.001))
+    ok = ctl.step(Measurement(ctl.clock.last_time_s + 0.1, 5.0, 15.0, 0.0, heel_rate_rad_s=0.001))
     assert not ok.flags & StepFlag.BAD_HEEL_RATE
 
 
@@ -76,11 +76,11 @@ def test_the_command_carries_the_plan_read_only_and_consistent(lin) -> None:
     assert cmd.plan_speed_ref_m_s[0] == pytest.approx(cmd.hoist_speed_ref_m_s, abs=1e-12)
     assert cmd.plan_speed_ref_m_s[N] == cmd.plan_speed_ref_m_s[N - 1]
     # the gap plan is the QP's prediction of its own plan (independent reconstruction)
-    x0 = ctl._x0
-    X = ctl.qp.states_from_inputs(x0, ctl._plan)
+    x0 = ctl.planner.initial_state
+    X = ctl.qp.states_from_inputs(x0, ctl.planner.plan)
     gap = X @ ctl.prediction_model.C_gap
     np.testing.assert_allclose(cmd.plan_gap_m[1:], gap, atol=1e-10)
-    assert cmd.plan_gap_m[0] == pytest.approx(ctl.kf.gap_m(), abs=1e-10)
+    assert cmd.plan_gap_m[0] == pytest.approx(ctl.observer.gap_m(), abs=1e-10)
     np.testing.assert_allclose(cmd.plan_speed_ref_m_s[:N], X[:, REF], atol=1e-12)
     # commands without a plan carry empty arrays
     assert Command(0.0, Phase.APPROACH, Status.OK).plan_gap_m.size == 0
@@ -135,7 +135,7 @@ def test_solver_failure_holds_the_shifted_plan_then_decelerates_and_holds(lin, s
     cfg = MPCConfig()
     cfg = dataclasses.replace(cfg, measurement=dataclasses.replace(cfg.measurement))
     ctl = LandingController(cfg, lin.model())
-    ctl._backend = _Failing(ctl._backend, 30, status)
+    ctl.planner.backend = _Failing(ctl.backend, 30, status)
     plant = lin.Plant(heel0_rad=0.0, seed=3)
     cmds = _approach(ctl, plant, 30)
     last = cmds[-1]

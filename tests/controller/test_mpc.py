@@ -194,7 +194,7 @@ def test_relinearisation_mid_approach_keeps_landing(lin) -> None:
     assert np.array_equal(ctl.qp.A.indices, pattern[0])
     assert np.array_equal(ctl.qp.A.indptr, pattern[1])
     assert np.array_equal(ctl.qp.P.indices, pattern[2])
-    assert ctl.kf.model.op.heel_rad == pytest.approx(heel_new)
+    assert ctl.observer.filter.model.op.heel_rad == pytest.approx(heel_new)
     assert abs(plant.contact_vrel_m_s) <= 0.03
 
 

@@ -253,7 +253,7 @@ def test_a_swell_landing_with_the_wave_filter() -> None:
     ctrl["estimator"] = {**dict(ctrl.get("estimator", {})), "wave_period_s": sc.swell.peak_period_s}
     sc = sc.replace(controller=ctrl, sim=dataclasses.replace(sc.sim, duration_s=45.0))
     mpc = make_controller("mpc", sc)
-    assert isinstance(mpc.kf, WaveKalmanFilter)
+    assert isinstance(mpc.observer.filter, WaveKalmanFilter)
     res = run(sc, mpc, controller_name="mpc")
     m = res.metrics
     assert m.landed and not m.early_contact and not m.dropped_load

@@ -49,7 +49,7 @@ MIN_FUZZED_STEPS = 10_000
 _COUNT: dict = {"steps": 0, "examples": 0, "phases": set()}
 
 KINDS = ("landing", "contact", "time", "fields", "garbage")
-#: Most severe first (`controller.mpc._status`'s order).
+#: Most severe first (`controller.status.status_of`'s order).
 SEVERITY = (
     Status.SOLVER_FAILED,
     Status.STALE_MEASUREMENT,

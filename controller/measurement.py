@@ -1,0 +1,184 @@
+"""Measurement check: a `Measurement`'s fields as checked floats and flags, and the sample clock.
+
+Each field is checked for type, finiteness and plausible range (``[measurement]`` of
+`MPCConfig`); a bad field becomes ``nan`` for the step with its ``BAD_*`` flag, a missing or
+``nan`` gap is a dropout (``GAP_DROPOUT``: the filter predicts through it). The clock turns the
+time stamps into the interval the estimator predicts over: a time stamp that does not advance is
+stale (``STALE_TIME``), one off the nominal interval by more than the tolerance is jitter
+(``TIMING_JITTER``), a gap longer than ``stale_timeout_s`` re-initialises the estimate.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from controller.config import MPCConfig
+from controller.status import (
+    F_BAD_GAP,
+    F_BAD_HEEL,
+    F_BAD_HEEL_RATE,
+    F_BAD_POSITION,
+    F_BAD_ROPE_FORCE,
+    F_BAD_SPEED,
+    F_BAD_TIME,
+    F_GAP_DROPOUT,
+    F_JITTER,
+)
+
+__all__ = ["CheckedMeasurement", "MeasurementCheck", "SampleClock", "SampleInterval"]
+
+_NAN = math.nan
+#: Time stamps beyond this magnitude are not plausible (s).
+MAX_ABS_TIME_S = 1.0e15
+
+
+class CheckedMeasurement(NamedTuple):
+    """A measurement's fields as floats (``nan``: missing or implausible) and their flags."""
+
+    time_s: float
+    gap_m: float
+    hoist_position_m: float
+    hoist_speed_m_s: float
+    rope_force_n: float
+    heel_rad: float
+    heel_rate_rad_s: float
+    flags: int
+
+
+class MeasurementCheck:
+    """The plausibility limits of ``config.measurement``, applied field by field."""
+
+    def __init__(self, config: MPCConfig) -> None:
+        lim = config.measurement
+        self._gap_min_m = lim.gap_min_m
+        self._gap_max_m = lim.gap_max_m
+        self._position_min_m = lim.hoist_position_min_m
+        self._position_max_m = lim.hoist_position_max_m
+        self._max_abs_speed_m_s = lim.max_abs_hoist_speed_m_s
+        self._min_rope_force_n = lim.min_rope_force_n
+        self._max_rope_force_factor = lim.max_rope_force_factor
+        self._max_abs_heel_rad = lim.max_abs_heel_rad
+        self._max_abs_heel_rate_rad_s = lim.max_abs_heel_rate_rad_s
+
+    def check(self, m: Any, *, rope_force_scale_n: float) -> CheckedMeasurement:
+        """The fields of ``m`` checked; rope forces above ``max_rope_force_factor`` times
+        ``rope_force_scale_n`` (the larger of the hanging force and the container's weight, N)
+        are implausible."""
+        flags = 0
+        t = _field(m, "time_s")
+        if t is None or not -MAX_ABS_TIME_S < t < MAX_ABS_TIME_S:
+            flags |= F_BAD_TIME
+            t = _NAN
+        gap = _field(m, "gap_m")
+        if gap is None:
+            if getattr(m, "gap_m", 0.0) is None:  # the sensor gave nothing: a dropout
+                flags |= F_GAP_DROPOUT
+            else:
+                flags |= F_BAD_GAP
+            gap = _NAN
+        elif math.isnan(gap):
+            flags |= F_GAP_DROPOUT
+        elif not self._gap_min_m <= gap <= self._gap_max_m:
+            flags |= F_BAD_GAP
+            gap = _NAN
+        z = _field(m, "hoist_position_m")
+        if z is None or not self._position_min_m <= z <= self._position_max_m:
+            flags |= F_BAD_POSITION
+            z = _NAN
+        v = _field(m, "hoist_speed_m_s")
+        v_max = self._max_abs_speed_m_s
+        if v is None or not -v_max <= v <= v_max:
+            flags |= F_BAD_SPEED
+            v = _NAN
+        f = _field(m, "rope_force_n")
+        if f is None:
+            flags |= F_BAD_ROPE_FORCE
+            f = _NAN
+        elif not math.isnan(f) and not (
+            self._min_rope_force_n <= f <= self._max_rope_force_factor * rope_force_scale_n
+        ):
+            flags |= F_BAD_ROPE_FORCE
+            f = _NAN
+        heel = _field(m, "heel_rad")
+        heel_max = self._max_abs_heel_rad
+        if heel is None:
+            flags |= F_BAD_HEEL
+            heel = _NAN
+        elif not math.isnan(heel) and not -heel_max <= heel <= heel_max:
+            flags |= F_BAD_HEEL
+            heel = _NAN
+        rate = _field(m, "heel_rate_rad_s") if hasattr(m, "heel_rate_rad_s") else _NAN
+        rate_max = self._max_abs_heel_rate_rad_s
+        if rate is None:
+            flags |= F_BAD_HEEL_RATE
+            rate = _NAN
+        elif not math.isnan(rate) and not -rate_max <= rate <= rate_max:
+            flags |= F_BAD_HEEL_RATE
+            rate = _NAN
+        return CheckedMeasurement(t, gap, z, v, f, heel, rate, flags)
+
+
+def _field(m: Any, name: str) -> float | None:
+    """``m.name`` as a float (``nan`` stays ``nan``); None if missing or not a real number."""
+    try:
+        v = getattr(m, name)
+    except Exception:
+        return None
+    if type(v) is float:
+        return v
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        return None
+    try:
+        return float(v)
+    except (TypeError, ValueError, OverflowError):
+        return None
+
+
+class SampleInterval(NamedTuple):
+    """The interval since the last usable sample (`SampleClock.advance`)."""
+
+    #: Seconds since the last sample (0 at the first).
+    dt_s: float
+    #: Whether it is exactly the controller's sample time (or the first sample).
+    nominal: bool
+    #: Longer than ``stale_timeout_s``: the estimate restarts from this sample.
+    reinit: bool
+    #: ``TIMING_JITTER`` or 0.
+    flags: int
+
+
+class SampleClock:
+    """The last usable time stamp, and the interval to each new one."""
+
+    def __init__(self, config: MPCConfig) -> None:
+        self._dt_s = config.dt_s
+        self._timing_tolerance = config.measurement.timing_tolerance
+        self._stale_timeout_s = config.measurement.stale_timeout_s
+        #: The time stamp of the last usable sample (s; None before the first).
+        self.last_time_s: float | None = None
+
+    def reset(self) -> None:
+        self.last_time_s = None
+
+    def advance(self, time_s: float) -> SampleInterval | None:
+        """The interval to ``time_s`` (a checked, finite time stamp), or None when it does not
+        advance (the step is stale); a usable one becomes the last time stamp."""
+        t_last = self.last_time_s
+        dts = 0.0
+        nominal = True
+        reinit = False
+        flags = 0
+        if t_last is not None:
+            if not time_s > t_last:
+                return None
+            dts = time_s - t_last
+            ratio = dts / self._dt_s
+            if abs(ratio - 1.0) > self._timing_tolerance:
+                flags = F_JITTER
+            nominal = ratio == 1.0
+            reinit = dts > self._stale_timeout_s
+        self.last_time_s = time_s
+        return SampleInterval(dts, nominal, reinit, flags)

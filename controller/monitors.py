@@ -1,0 +1,344 @@
+"""Fault monitors: frozen laser, laser drift, blind gap, drive tracking and the drive's lag.
+
+Each monitor keeps its own state, reads the observer through its public methods and returns
+flags; none writes another stage's state. A change a monitor wants elsewhere comes back as a
+`Request` that the controller applies in one place (`LandingController`): the plan's
+acceleration bounds scaled for a flagged drive, the observer restarted from the laser-free
+filter once the laser is found drifting. The thresholds are the ``measurement.frozen_gap_*``,
+``gap_drift_*``, ``blind_gap_*`` and ``estimator.drive_*`` fields of `MPCConfig`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from enum import IntEnum
+from typing import Any
+
+from controller.config import MPCConfig
+from controller.status import F_DRIVE_FAULT, F_GAP_DRIFT
+
+__all__ = [
+    "BlindGapMonitor",
+    "DriveMonitor",
+    "FrozenGapMonitor",
+    "GapDriftMonitor",
+    "Request",
+]
+
+logger = logging.getLogger(__name__)
+
+#: Drive-lag identification: forgetting factor of the least-squares sums.
+LAG_FORGETTING_FACTOR = 0.98
+#: Drive-lag identification: least ``|v - r|`` (m/s) of a sample used.
+LAG_MIN_SPEED_ERROR_M_S = 0.02
+#: Round-off allowed on a confirmation time (s): a condition held for ``window - 1e-9`` counts.
+CONFIRM_ROUNDING_S = 1e-9
+#: Standard deviations taken off the estimated gap for the pessimistic one of the blind creep.
+BLIND_GAP_SIGMA = 3.0
+_NAN = math.nan
+
+
+class Request(IntEnum):
+    """What a monitor asks of another stage (applied by the controller)."""
+
+    #: The drive is flagged: scale the plan's acceleration bounds by
+    #: ``estimator.drive_fault_acceleration_fraction``.
+    SCALE_PLAN_ACCELERATION = 1
+    #: The laser drifts: the observer restarts from the laser-free filter's estimate.
+    RESTART_WITHOUT_LASER = 2
+
+
+class FrozenGapMonitor:
+    """A laser reading that stays constant while the gap must have moved.
+
+    A streak of readings within ``frozen_gap_tolerance_m`` of its first one is frozen once it
+    has lasted ``frozen_gap_window_s`` and the gap should have moved by more than
+    ``frozen_gap_min_motion_m`` over it: the encoder speed minus the estimated deck speed,
+    integrated over the streak. It stays frozen until the reading changes.
+    """
+
+    def __init__(self, config: MPCConfig) -> None:
+        lim = config.measurement
+        self._tolerance_m = lim.frozen_gap_tolerance_m
+        self._window_s = lim.frozen_gap_window_s
+        self._min_motion_m = lim.frozen_gap_min_motion_m
+        self.reset()
+
+    def reset(self) -> None:
+        self._streak_gap_m = _NAN  # the reading a streak of equal readings started with
+        self._streak_start_s = _NAN
+        self._expected_motion_m = 0.0  # gap motion expected from the encoder and the deck
+        self.frozen = False
+
+    def update(self, *, gap_m: float, time_s: float, dt_s: float, observer: Any) -> bool:
+        """Whether the reading ``gap_m`` (finite) is frozen."""
+        ref = self._streak_gap_m
+        if not math.isnan(ref) and abs(gap_m - ref) <= self._tolerance_m:
+            if observer.initialized:
+                self._expected_motion_m += (
+                    observer.container_speed_m_s() - observer.deck_speed_m_s()
+                ) * dt_s
+            if (
+                not self.frozen
+                and time_s - self._streak_start_s >= self._window_s - CONFIRM_ROUNDING_S
+                and abs(self._expected_motion_m) > self._min_motion_m
+            ):
+                self.frozen = True
+                logger.warning(
+                    "laser gap frozen at %.3f m since t = %.2f s", ref, self._streak_start_s
+                )
+        else:
+            self._streak_gap_m = gap_m
+            self._streak_start_s = time_s
+            self._expected_motion_m = 0.0
+            self.frozen = False
+        return self.frozen
+
+
+class GapDriftMonitor:
+    """The laser against the gap from the encoder and the inclinometer.
+
+    Runs once an inclinometer reading has arrived: a second filter (``reference``, the same
+    model without the laser) follows the encoder and the inclinometer. A gap difference beyond
+    ``gap_drift_sigma`` standard deviations plus ``gap_drift_margin_m``, at closing speeds
+    under ``gap_drift_max_closing_speed_m_s``, held for ``gap_drift_confirm_s``, flags the laser
+    (``GAP_DRIFT``; not used again until `reset`) and requests the observer's restart from the
+    reference.
+
+    Parameters
+    ----------
+    config : MPCConfig
+    reference : KalmanFilter
+        The laser-free filter (the same kind and model as the observer's).
+    """
+
+    def __init__(self, config: MPCConfig, reference: Any) -> None:
+        lim = config.measurement
+        self._max_closing_m_s = lim.gap_drift_max_closing_speed_m_s
+        self._sigma = lim.gap_drift_sigma
+        self._margin_m = lim.gap_drift_margin_m
+        self._confirm_s = lim.gap_drift_confirm_s
+        self.reference = reference
+        self.reset_state()
+
+    def reset_state(self) -> None:
+        """Forget the monitor's own state (the reference filter is reset by its owner)."""
+        #: The laser drifts: not used until reset.
+        self.drifting = False
+        #: An inclinometer reading has arrived: the monitor runs.
+        self.active = False
+        self._disagree_since_s = _NAN
+
+    def start(self, *, position_m: float, speed_m_s: float) -> None:
+        """(Re)start the reference filter from the encoder."""
+        self.reference.initialize(position_m, speed_m_s)
+
+    def update(
+        self,
+        *,
+        observer: Any,
+        approaching: bool,
+        speed_ref_m_s: float,
+        moment_n_m: float,
+        steps: int,
+        substeps: int,
+        position_m: float,
+        speed_m_s: float,
+        heel_rad: float,
+        heel_rate_rad_s: float,
+        gap_m: float,
+        time_s: float,
+    ) -> tuple[int, Request | None]:
+        """Advance the reference filter and compare (flags, request)."""
+        ref = self.reference
+        if not ref.initialized:
+            return 0, None
+        ref.filter_step(
+            speed_ref_m_s,
+            moment_n_m,
+            steps,
+            _NAN,
+            position_m,
+            speed_m_s,
+            heel_rad,
+            heel_rate_rad_s,
+            0.0,
+            substeps,
+        )
+        if not ref.is_finite:  # pragma: no cover - finite inputs
+            ref.initialize(position_m, speed_m_s)
+            return 0, None
+        if self.drifting or math.isnan(gap_m) or not approaching:
+            return 0, None
+        closing = observer.deck_speed_m_s() - observer.container_speed_m_s()
+        if abs(closing) > self._max_closing_m_s:
+            self._disagree_since_s = _NAN
+            return 0, None
+        diff = observer.gap_m() - ref.gap_m()
+        sigma = math.sqrt(observer.gap_std_m() ** 2 + ref.gap_std_m() ** 2)
+        if abs(diff) <= self._sigma * sigma + self._margin_m:
+            self._disagree_since_s = _NAN
+            return 0, None
+        if math.isnan(self._disagree_since_s):
+            self._disagree_since_s = time_s
+        if time_s - self._disagree_since_s < self._confirm_s - CONFIRM_ROUNDING_S:
+            return 0, None
+        logger.warning(
+            "laser gap disagrees with the encoder and the inclinometer by %.3f m (t = %.2f s): "
+            "not used for the rest of the landing",
+            diff,
+            time_s,
+        )
+        self.drifting = True
+        return F_GAP_DRIFT, Request.RESTART_WITHOUT_LASER
+
+
+class BlindGapMonitor:
+    """No gap reading for ``blind_gap_timeout_s`` close to the deck: the approach should end in
+    the blind creep."""
+
+    def __init__(self, config: MPCConfig) -> None:
+        lim = config.measurement
+        self._timeout_s = lim.blind_gap_timeout_s
+        #: Pessimistic gap estimates below this are close (m).
+        self.margin_m = lim.blind_gap_margin_m
+        self.reset()
+
+    def reset(self) -> None:
+        self._last_gap_s = _NAN  # last time a gap reading was used
+
+    def update(self, *, gap_seen: bool, time_s: float) -> None:
+        if gap_seen or math.isnan(self._last_gap_s):
+            self._last_gap_s = time_s
+
+    def pessimistic_gap_m(self, observer: Any) -> float:
+        """The estimated gap less `BLIND_GAP_SIGMA` standard deviations (m)."""
+        return observer.gap_m() - BLIND_GAP_SIGMA * observer.gap_std_m()
+
+    def close(self, *, time_s: float, observer: Any) -> bool:
+        """No gap reading for the timeout and the pessimistic gap within the margin."""
+        if not time_s - self._last_gap_s > self._timeout_s:
+            return False
+        return self.pessimistic_gap_m(observer) < self.margin_m
+
+
+class DriveMonitor:
+    """Drive tracking: the encoder speed against a drive model driven by the commands.
+
+    The model ``v_m' = (r - v_m)/tau + (v - v_m)/T`` (``tau`` the configured drive lag, ``r``
+    the reference sent, ``T`` = ``estimator.drive_monitor_time_constant_s``) follows the
+    commands and is pulled towards the encoder slowly; a drive that follows its reference keeps
+    the residual ``v - v_m`` at the noise. A residual beyond ``drive_fault_speed_error_m_s``
+    against the direction the model accelerates, held for ``drive_fault_confirm_s``, flags the
+    drive (``DRIVE_FAULT``; sticky until `reset`) and requests the plan's acceleration bounds
+    scaled by ``drive_fault_acceleration_fraction``. While the residual exceeds
+    ``drive_hold_speed_error_m_s`` the drive does not follow at all (stuck, braking,
+    saturated): ``stuck`` (the controller ramps the reference towards the measured speed: a
+    stuck drive gets a stop; no wind-up) until the residual is back below
+    ``drive_fault_speed_error_m_s``.
+
+    The drive's lag is identified from the encoder by least squares on
+    ``v_(k+1) - r = alpha (v_k - r)``, ``r`` the reference held over the sample
+    (`lag_estimate_s`, in ``[1, estimator.drive_lag_max_factor]`` times the configured lag).
+    """
+
+    def __init__(self, config: MPCConfig) -> None:
+        ep = config.estimator
+        self._lag_s = config.hoist.drive_lag_s  # the configured drive lag (> 0, validated)
+        self._time_constant_s = ep.drive_monitor_time_constant_s
+        self._fault_error_m_s = ep.drive_fault_speed_error_m_s
+        self._hold_error_m_s = ep.drive_hold_speed_error_m_s
+        self._confirm_s = ep.drive_fault_confirm_s
+        self._lag_factor_max = ep.drive_lag_max_factor
+        self._dt_s = config.dt_s
+        self.reset()
+
+    def reset(self) -> None:
+        self._model_speed_m_s = _NAN  # the drive model's speed
+        self._bad_since_s = _NAN  # since when the residual is beyond the threshold
+        #: The drive is flagged (until reset).
+        self.fault = False
+        #: The drive does not follow at all: the reference goes to `measured_speed_m_s`.
+        self.stuck = False
+        #: The last encoder speed used (m/s).
+        self.measured_speed_m_s = 0.0
+        # the lag identification's least-squares sums
+        self._lag_v_prev = _NAN  # the encoder speed of the previous sample
+        self._lag_sxy = 0.0
+        self._lag_sxx = 0.0
+        self._lag_dt_s = self._dt_s  # the interval of the last sample used
+
+    def idle(self) -> int:
+        """Outside the approach and the touchdown: the drive model restarts; the fault flag."""
+        self._model_speed_m_s = _NAN
+        return F_DRIVE_FAULT if self.fault else 0
+
+    def update(
+        self, *, speed_m_s: float, dt_s: float, speed_ref_m_s: float, time_s: float
+    ) -> tuple[int, Request | None]:
+        """One sample of the encoder speed ``speed_m_s`` after ``dt_s`` with the reference
+        ``speed_ref_m_s`` held (flags, request)."""
+        if math.isnan(speed_m_s) or not dt_s > 0.0:
+            return (F_DRIVE_FAULT if self.fault else 0), None
+        v = speed_m_s
+        vm = self._model_speed_m_s
+        if math.isnan(vm):
+            self._model_speed_m_s = v
+            return (F_DRIVE_FAULT if self.fault else 0), None
+        r = speed_ref_m_s
+        tau = self._lag_s
+        a = math.exp(-dt_s / tau) if tau > 0.0 else 0.0
+        demand = r - vm  # the direction the model accelerates
+        vm = r + (vm - r) * a  # exact lag over dt_s with r held
+        vm += (v - vm) * min(1.0, dt_s / self._time_constant_s)
+        self._model_speed_m_s = vm
+        res = v - vm
+        request = None
+        # (against the demanded acceleration; while held, any large residual keeps it)
+        bad = abs(res) > self._fault_error_m_s and (res * demand < 0.0 or self.stuck)
+        t = time_s
+        if bad:
+            if math.isnan(self._bad_since_s):
+                self._bad_since_s = t
+            if t - self._bad_since_s >= self._confirm_s - CONFIRM_ROUNDING_S:
+                if not self.fault:
+                    logger.warning("hoist drive does not follow the reference (t = %.2f s)", t)
+                    self.fault = True
+                    request = Request.SCALE_PLAN_ACCELERATION
+            # (hysteresis: held until the residual is back below the fault threshold)
+            self.stuck = t - self._bad_since_s >= self._confirm_s - CONFIRM_ROUNDING_S and (
+                self.stuck or abs(res) > self._hold_error_m_s
+            )
+        else:
+            self._bad_since_s = _NAN
+            self.stuck = False
+        self.measured_speed_m_s = v
+        self._identify_lag(v, r, dt_s)
+        return (F_DRIVE_FAULT if self.fault else 0), request
+
+    def _identify_lag(self, v: float, r: float, dt_s: float) -> None:
+        v_prev = self._lag_v_prev
+        self._lag_v_prev = v
+        if math.isnan(v_prev) or self._lag_factor_max <= 1.0 or self.stuck:
+            return
+        e0 = v_prev - r
+        if abs(e0) < LAG_MIN_SPEED_ERROR_M_S:
+            return
+        self._lag_sxy = LAG_FORGETTING_FACTOR * self._lag_sxy + (v - r) * e0
+        self._lag_sxx = LAG_FORGETTING_FACTOR * self._lag_sxx + e0 * e0
+        self._lag_dt_s = dt_s
+
+    @property
+    def lag_estimate_s(self) -> float:
+        """The drive's lag identified from the encoder (s), in ``[1, drive_lag_max_factor]``
+        times ``hoist.drive_lag_s`` (the configured lag until a sample is used)."""
+        tau0, f_max = self._lag_s, self._lag_factor_max
+        if not self._lag_sxx > 0.0:
+            return tau0
+        alpha = self._lag_sxy / self._lag_sxx
+        if alpha <= 0.0:
+            return tau0
+        if alpha >= math.exp(-self._lag_dt_s / (f_max * tau0)):
+            return f_max * tau0
+        return min(max(-self._lag_dt_s / math.log(alpha), tau0), f_max * tau0)

@@ -1,0 +1,332 @@
+"""Contact phases: the touchdown press, the load-transfer ramp and the release.
+
+TOUCHDOWN
+    The hoist follows the estimated deck speed, lowering ``touchdown_press_speed_m_s``
+    relative to it (until the laser confirms the contact: the envelope's
+    ``touchdown_speed_m_s``; in the blind creep: the approach envelope on the pessimistic gap,
+    at a gain of at most `BLIND_GAIN_1_S`).
+LOAD_TRANSFER
+    The rope-force reference ramps from the force at touchdown down by the container's weight
+    (`LoadTransfer.start`: untimed over ``transfer_period_factor`` roll periods, or timed to
+    cancel the roll present). Speed reference: the deck speed plus
+    ``(dF_ref/dt + k_F*(F_ref - F))/k_rope``; never paying out relative to the deck while the
+    laser sees a gap.
+RELEASED
+    The hook is lowered by the slack fixed at release (`LoadTransfer.release`) and held; more
+    slack when the roll tensions the rope again anyway.
+"""
+
+from __future__ import annotations
+
+import math
+
+from controller.config import MPCConfig
+from controller.prediction import OperatingPoint
+from controller.status import F_ROPE_MISSING
+
+__all__ = ["BLIND_GAIN_1_S", "LoadTransfer"]
+
+#: Largest gain (1/s) of the blind creep's envelope on the pessimistic gap estimate: without
+#: the laser the estimate drifts, and the deck-side gain of the approach envelope would turn
+#: that into speed.
+BLIND_GAIN_1_S = 0.5
+#: Least static-heel change (rad) a timed transfer is planned for.
+MIN_HEEL_CHANGE_RAD = 1e-9
+#: Round-off allowed on the end of the ramp (s).
+RAMP_END_ROUNDING_S = 1e-9
+#: Round-off allowed on the extra slack's cap (m).
+SLACK_CAP_ROUNDING_M = 1e-12
+#: Extra slack is added at most once per this many samples.
+RETENSION_INTERVAL_STEPS = 5
+#: The largest |sin(x)/x| past its first zero (at x = 4.4934): the second branch's limit.
+_SINC_SECOND_EXTREMUM_X = 4.493409457909064
+_SINC_BISECTIONS = 60
+_NAN = math.nan
+
+
+class LoadTransfer:
+    """The contact phases' commands and the release (see the module docstring).
+
+    Parameters
+    ----------
+    config : MPCConfig
+        ``landing`` section, ``dt_s`` and the hoist's acceleration limit.
+    weight_n : float
+        The container's weight (N).
+    deck_sinkage_m_n : float
+        Parallel sinkage of the deck per newton resting on it (m/N).
+    """
+
+    def __init__(self, config: MPCConfig, weight_n: float, deck_sinkage_m_n: float) -> None:
+        self._lp = config.landing
+        self._dt_s = config.dt_s
+        self._change_max_m_s = config.hoist.max_acceleration_m_s2 * config.dt_s
+        self._weight_n = weight_n
+        self._sinkage_m_n = deck_sinkage_m_n
+        self.reset()
+
+    def reset(self) -> None:
+        #: The hanging force when the transfer started (N).
+        self.start_force_n = self._weight_n
+        self._ramp_start_s = 0.0
+        self._ramp_duration_s = 0.0
+        self._hold_force_n = self._weight_n  # the force held until the ramp starts
+        #: (ramp start s, ramp duration s, roll amplitude rad at touchdown) of the transfer.
+        self.plan: tuple[float, float, float] = (_NAN, _NAN, _NAN)
+        self._released_height_m = _NAN
+        self._payout_target_m = _NAN
+        self._retension_s = 0.0
+        self._above_since_s = _NAN
+        self._extra_slack_m = 0.0
+        #: The slack paid out at release (m; nan before).
+        self.release_slack_m = _NAN
+
+    # ------------------------------------------------------------------ TOUCHDOWN
+    def touchdown_speed_m_s(
+        self,
+        *,
+        deck_speed_m_s: float,
+        gap_m: float,
+        blind: bool,
+        pessimistic_gap_m: float,
+    ) -> float:
+        """The press's speed reference: the deck's speed less the closing speed."""
+        lp = self._lp
+        closing = lp.touchdown_press_speed_m_s
+        if blind:
+            # the approach envelope on the pessimistic gap
+            k_blind = min(lp.envelope_gain_1_s, BLIND_GAIN_1_S)
+            creep = lp.touchdown_speed_m_s + k_blind * max(pessimistic_gap_m, 0.0)
+            if creep > closing:
+                closing = creep
+        elif (
+            not math.isnan(gap_m) and gap_m > lp.contact_gap_m and lp.touchdown_speed_m_s > closing
+        ):
+            # until the laser confirms the contact, close at the envelope's touchdown speed (a
+            # noisy sample at the contact gap must not leave the last centimetres to the
+            # slower press)
+            closing = lp.touchdown_speed_m_s
+        return deck_speed_m_s - closing
+
+    # ------------------------------------------------------------------ LOAD_TRANSFER
+    @property
+    def ramp_end_s(self) -> float:
+        return self._ramp_start_s + self._ramp_duration_s
+
+    def start(
+        self,
+        *,
+        time_s: float,
+        rope_force_n: float,
+        hanging_force_n: float,
+        before: OperatingPoint,
+        after: OperatingPoint,
+        roll: tuple[float, float],
+    ) -> None:
+        """When and how fast the rope force ramps down (at the start of LOAD_TRANSFER).
+
+        Untimed: a ramp of ``transfer_period_factor`` roll periods from now (one period leaves
+        no free oscillation of the linear roll). Timed (``transfer_timing``, with a roll of
+        amplitude ``a`` about the static heel present): a ramp of the moment over ``T`` moves
+        the equilibrium by ``dh`` (the static heel change still to come) and leaves the
+        oscillation ``-dh S(T) cos(w (t - t_m))`` about it, ``S = sin(wT/2)/(wT/2)``, ``t_m`` the
+        ramp's midpoint. With ``|dh S(T)|`` equal to the amplitude at ``t_m`` and ``t_m`` at the
+        phase where the two are opposite, the transfer cancels the roll. Both branches of
+        ``S`` (positive for ``wT < 2 pi``, negative up to ``4 pi``) are tried; the one that
+        ends first wins. A roll larger than ``|dh S(transfer_min_s)|`` is reduced, not
+        cancelled.
+
+        ``roll``: the heel's deviation from the present equilibrium (rad) and the roll rate
+        (rad/s), from the observer; ``rope_force_n`` nan when not measured.
+        """
+        lp = self._lp
+        weight = self._weight_n
+        self.start_force_n = hanging_force_n
+        f_end = self.start_force_n - weight
+        f_hold = (
+            rope_force_n
+            if not math.isnan(rope_force_n)
+            else self.start_force_n * (1.0 - lp.touchdown_force_drop_fraction)
+        )
+        f_hold = min(max(f_hold, f_end), self.start_force_n)
+        self._hold_force_n = f_hold
+        self._ramp_start_s = time_s
+        self._ramp_duration_s = lp.transfer_period_factor * after.natural_period_s
+        self.plan = (time_s, self._ramp_duration_s, _NAN)
+        if not lp.transfer_timing or weight <= 0.0:
+            self._hold_force_n = self.start_force_n  # the untimed ramp starts at the hanging force
+            return
+        frac = (f_hold - f_end) / weight  # the part of the weight still to transfer
+        dh = (after.heel_rad - before.heel_rad) * frac
+        e, p = roll  # roll about the present equilibrium (with the steady moment)
+        w = 2.0 * math.pi / after.natural_period_s
+        zeta = after.damping_ratio
+        a = math.hypot(e, p / w)
+        if a < lp.transfer_min_roll_rad or abs(dh) < MIN_HEEL_CHANGE_RAD or a > 2.0 * abs(dh):
+            # nothing to cancel, or too little weight to cancel much of it (a light
+            # container on a rolling ship): the untimed ramp
+            self._hold_force_n = self.start_force_n
+            return
+        phi = math.atan2(p / w, e)  # e(t) = a cos(w (t - t_c) - phi)
+        best: tuple[float, float, float] | None = None
+        t_s = time_s
+        for branch in (1, 2):
+            T = lp.transfer_min_s
+            t_m = t_s + 0.5 * T
+            for _ in range(3):  # the amplitude at t_m decays with the damping: iterate
+                a_m = a * math.exp(-zeta * w * (t_m - t_s))
+                T = _ramp_duration(a_m / abs(dh), w, branch, lp.transfer_min_s)
+                if math.isnan(T):
+                    break
+                s_T = math.sin(0.5 * w * T) / (0.5 * w * T)
+                psi = 0.0 if dh * s_T > 0.0 else math.pi  # the free phase to meet at t_m
+                k0 = (w * (t_s + 0.5 * T - t_s) - phi - psi) / (2.0 * math.pi)
+                t_m = t_s + (phi + psi + 2.0 * math.pi * math.ceil(k0)) / w
+            if math.isnan(T):
+                continue
+            end = t_m + 0.5 * T
+            if best is None or end < best[0] + best[1]:
+                best = (t_m - 0.5 * T, T, a)
+        if best is not None:
+            self._ramp_start_s, self._ramp_duration_s = best[0], best[1]
+            self.plan = best
+
+    def transfer_speed_m_s(
+        self, *, time_s: float, rope_force_n: float, gap_m: float, deck_speed_m_s: float
+    ) -> tuple[float, int]:
+        """The ramp's speed reference (m/s) and flags (``ROPE_FORCE_MISSING``)."""
+        lp = self._lp
+        T = self._ramp_duration_s
+        tau = time_s - self._ramp_start_s
+        f_end = self.start_force_n - self._weight_n
+        f_hold = self._hold_force_n
+        if tau < 0.0:  # waiting for the roll phase: hold the force of the touchdown
+            f_ref = f_hold
+            df_ref = 0.0
+        elif T > 0.0 and tau < T:
+            f_ref = f_hold + (f_end - f_hold) * tau / T
+            df_ref = (f_end - f_hold) / T
+        else:
+            f_ref = f_end
+            df_ref = 0.0
+        v_deck = deck_speed_m_s + self._sinkage_m_n * df_ref
+        k_rope = lp.rope_stiffness_n_m
+        flags = 0
+        if not math.isnan(rope_force_n):
+            target = v_deck + (df_ref + lp.force_gain_1_s * (f_ref - rope_force_n)) / k_rope
+        else:
+            target = v_deck + df_ref / k_rope
+            flags = F_ROPE_MISSING
+        if not math.isnan(gap_m) and gap_m > lp.contact_gap_m:
+            target = max(target, v_deck)  # never pay out while the laser sees a gap
+        return target, flags
+
+    def ready_to_release(self, *, time_s: float, rope_force_n: float) -> bool:
+        """The ramp has ended and the rope force is down to ``release_force_fraction`` of the
+        weight above its end (without a reading: ``touchdown_confirm_s`` after the end)."""
+        lp = self._lp
+        t_end = self.ramp_end_s
+        if not time_s >= t_end - RAMP_END_ROUNDING_S:
+            return False
+        f_end = self.start_force_n - self._weight_n
+        thr = f_end + lp.release_force_fraction * self._weight_n
+        if not math.isnan(rope_force_n):
+            return rope_force_n <= thr
+        return time_s >= t_end + lp.touchdown_confirm_s
+
+    # ------------------------------------------------------------------ RELEASED
+    def release(
+        self,
+        *,
+        time_s: float,
+        position_m: float,
+        estimated_height_m: float,
+        after: OperatingPoint,
+        roll: tuple[float, float],
+    ) -> None:
+        """Fix the slack to pay out: the deck's largest rise above its present height over the
+        roll the observer estimates about the loaded static heel (``roll``: deviation ``e``,
+        rate ``p``), ``|c| a - c e`` for the amplitude ``a = sqrt(e^2 + (p/w)^2)``, times
+        ``release_slack_factor``, plus ``release_slack_margin_m``."""
+        lp = self._lp
+        e, p = roll
+        w = 2.0 * math.pi / after.natural_period_s
+        a = math.hypot(e, p / w)
+        c = after.deck_slope_m_rad
+        rise = max(0.0, abs(c) * a - c * e)
+        slack = lp.release_slack_factor * rise + lp.release_slack_margin_m
+        z = position_m if not math.isnan(position_m) else estimated_height_m
+        self._released_height_m = z
+        self._payout_target_m = z - slack
+        self.release_slack_m = slack
+        self._retension_s = time_s
+        self._above_since_s = _NAN
+        self._extra_slack_m = 0.0
+
+    def released_speed_m_s(self, *, time_s: float, rope_force_n: float, position_m: float) -> float:
+        """Lower the hook by the slack decided at release, then hold; more slack if the rope
+        takes load again (above ``release_retension_fraction`` of the weight, for
+        ``release_retension_s``, at most ``release_extra_slack_max_m`` in all)."""
+        lp = self._lp
+        t = time_s
+        f = rope_force_n
+        if not math.isnan(f):
+            thr = (
+                self.start_force_n - self._weight_n + lp.release_retension_fraction * self._weight_n
+            )
+            if f > thr:
+                if math.isnan(self._above_since_s):
+                    self._above_since_s = t
+                if (
+                    t - self._above_since_s >= lp.release_retension_s
+                    and t - self._retension_s >= self._dt_s * RETENSION_INTERVAL_STEPS
+                    and self._extra_slack_m + lp.release_slack_margin_m
+                    <= lp.release_extra_slack_max_m + SLACK_CAP_ROUNDING_M
+                ):
+                    self._payout_target_m -= lp.release_slack_margin_m
+                    self._extra_slack_m += lp.release_slack_margin_m
+                    self._retension_s = t
+            else:
+                self._above_since_s = _NAN
+        target = 0.0
+        if not math.isnan(position_m):
+            self._released_height_m = position_m
+        remaining = self._released_height_m - self._payout_target_m
+        if remaining > 0.0:
+            target = -min(
+                lp.release_payout_speed_m_s,
+                math.sqrt(self._change_max_m_s / self._dt_s * remaining),  # braking at half a_max
+            )
+        return target
+
+
+def _ramp_duration(ratio: float, w: float, branch: int, t_min: float) -> float:
+    """The ramp duration ``T`` with ``|S(T)| = ratio``, ``S = sin(x)/x``, ``x = w T/2``.
+
+    Branch 1: ``x`` in (0, pi] (``S`` from 1 down to 0); a ratio above ``S(t_min)`` gives
+    ``t_min``. Branch 2: ``x`` in (pi, 4.4934] (``S`` from 0 down to its minimum -0.2172); nan
+    when the ratio is beyond it. Bisection (pure floats).
+    """
+    x_min = 0.5 * w * t_min
+    if branch == 1:
+        lo, hi = 1e-12, math.pi
+        if ratio >= math.sin(max(x_min, 1e-12)) / max(x_min, 1e-12) or x_min >= math.pi:
+            return t_min if x_min < math.pi else _NAN
+        lo = max(lo, x_min)
+        for _ in range(_SINC_BISECTIONS):  # S decreasing on (0, pi)
+            mid = 0.5 * (lo + hi)
+            if math.sin(mid) / mid > ratio:
+                lo = mid
+            else:
+                hi = mid
+    else:
+        lo, hi = max(math.pi, x_min), _SINC_SECOND_EXTREMUM_X
+        if lo >= hi or ratio > -math.sin(hi) / hi:
+            return _NAN
+        for _ in range(_SINC_BISECTIONS):  # |S| increasing on (pi, 4.4934)
+            mid = 0.5 * (lo + hi)
+            if -math.sin(mid) / mid < ratio:
+                lo = mid
+            else:
+                hi = mid
+    return 2.0 * 0.5 * (lo + hi) / w

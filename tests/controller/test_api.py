@@ -32,7 +32,9 @@ def test_a_none_gap_is_a_dropout_and_bad_heel_rates_are_reported(lin) -> None:
     assert cmd.status == Status.GAP_DROPOUT and cmd.flags & StepFlag.GAP_DROPOUT
     assert not cmd.flags & StepFlag.BAD_GAP
     for rate in (math.inf, 3.0, "0.1"):
-        cmd = ctl.step(Measurement(ctl.clock.last_time_s + 0.1, 5.0, 15.0, 0.0, heel_rate_rad_s=rate))
+        cmd = ctl.step(
+            Measurement(ctl.clock.last_time_s + 0.1, 5.0, 15.0, 0.0, heel_rate_rad_s=rate)
+        )
         assert cmd.status == Status.BAD_MEASUREMENT and cmd.flags & StepFlag.BAD_HEEL_RATE, rate
     ok = ctl.step(Measurement(ctl.clock.last_time_s + 0.1, 5.0, 15.0, 0.0, heel_rate_rad_s=0.001))
     assert not ok.flags & StepFlag.BAD_HEEL_RATE

@@ -136,19 +136,6 @@ def backend_run(name: str, horizon_steps: int, move_blocks: int) -> tuple[str, d
     return name, {}
 
 
-def _find_backend(ctrl: Any) -> tuple[str, Any]:
-    """The attribute of ``ctrl`` holding its QP backend (duck-typed: ``solve`` and ``qp``)."""
-    qp = getattr(ctrl, "qp", None)
-    for name, value in vars(ctrl).items():
-        if callable(getattr(value, "solve", None)) and getattr(value, "qp", None) is not None:
-            if qp is None or value.qp is qp:
-                return name, value
-    raise RuntimeError(
-        "benchmarks.solve_time: cannot find the MPC's QP backend (an attribute with solve() and "
-        "qp); the x0 sequence cannot be recorded"
-    )
-
-
 class _X0Recorder:
     """Proxy of a QP backend that keeps a copy of every ``x0`` it is asked to solve for.
 
@@ -319,11 +306,11 @@ def record_qp_sequence(
         controller=controller,
     )
     ctrl = make_controller("mpc", sc)
-    attr, backend_obj = _find_backend(ctrl)
+    backend_obj = ctrl.backend
     proxy = _X0Recorder(backend_obj)
-    setattr(ctrl, attr, proxy)
+    ctrl.set_backend(proxy)  # the controller's public hook (LandingController.set_backend)
     run(sc, ctrl, controller_name="mpc", stop_after_contact_s=STOP_AFTER_CONTACT_S)
-    setattr(ctrl, attr, backend_obj)
+    ctrl.set_backend(backend_obj)
     return backend_obj.qp, ctrl.config, proxy.x0s
 
 

@@ -570,7 +570,7 @@ class Hull:
         description: str | None = None,
         generated_by: str | None = None,
     ) -> dict[str, Any]:
-        """Write a ship file (the format of the ship-file brief) from this hull.
+        """Write a ship file (the format of `ship_model.shipfile`) from this hull.
 
         Parameters
         ----------

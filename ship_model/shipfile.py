@@ -1,9 +1,32 @@
-"""Parsing and validation of the ship TOML file format (see ``/work/briefs/shipfile.md``).
+"""The ship TOML file format: its tables and keys, their parsing and validation.
 
 The file holds the ship's particulars, one loading condition, the hydrostatic table (against
-draft) and the KN cross curves (against displacement and heel). Units are SI except under keys
-that say otherwise (``displacement_t``, ``free_surface_moment_t_m``, ``heel_deg``,
-``tpc_t_cm``); they are converted here, once:
+draft) and the KN cross curves (against displacement and heel); the bundled example is
+``ship_model/data/b354.toml``, and `ship_model.Hull.to_ship_toml` writes one from a hull mesh.
+Four tables, all required; a key marked (opt) may be left out:
+
+``[ship]``
+    ``name`` (str); ``length_m`` (between perpendiculars), ``breadth_m``, ``depth_m`` (moulded),
+    all > 0; ``water_density_kg_m3`` (opt, default 1025, in [990, 1050]); ``synthetic`` (opt,
+    bool: the tables are computed, not from a stability booklet); ``description``,
+    ``generated_by`` (opt, free text); ``kn_trim`` (opt, ``"held"`` (default) or ``"free"``:
+    how the KN cross curves were computed).
+``[condition]``
+    ``displacement_t`` (inside both tables' displacement ranges); ``kg_m`` (solid VCG above the
+    keel, > 0); ``free_surface_moment_t_m`` (opt, >= 0, default 0); ``tcg_m`` (opt, + to port,
+    default 0); ``lcg_m`` (opt, from the AP; default the LCB at the displacement, when the
+    hydrostatics have ``lcb_m``).
+``[hydrostatics]``
+    Arrays of one length n >= 2, one row per draft: ``draft_m`` and ``displacement_t`` (both
+    strictly increasing, > 0), ``kb_m``, ``km_m`` (> 0), and exactly one of
+    ``waterplane_area_m2`` and ``tpc_t_cm``; ``lcb_m``, ``lcf_m`` (from the AP), ``kml_m`` (opt).
+``[cross_curves]``
+    ``heel_deg`` (at least 4 angles, from 0, strictly increasing, reaching 60 and at most 90),
+    ``displacement_t`` (at least 2, strictly increasing, > 0) and ``kn_m``, one row of KN (m)
+    per displacement, one column per heel; KN at heel 0 must be 0 (within 1 mm).
+
+Units are SI except under keys that say otherwise (``displacement_t``,
+``free_surface_moment_t_m``, ``heel_deg``, ``tpc_t_cm``); they are converted here, once:
 
 * t -> kg (x 1000), t*m -> kg*m (x 1000), deg -> rad,
 * ``tpc_t_cm`` (tonnes per cm immersion) -> waterplane area ``Awp = TPC * 1e5 / rho`` (m^2).

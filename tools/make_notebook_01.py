@@ -2,7 +2,7 @@
 
 Usage::
 
-    /work/venv/bin/python tools/make_notebook_01.py [--out notebooks/01_ship_stability.ipynb]
+    python tools/make_notebook_01.py [--out notebooks/01_ship_stability.ipynb]
 
 The notebook shows the paper's figures (Krata et al. 2012, Figs. 5, 7, 8, 9) for the bundled
 reference ship B-354. It only imports from ``ship_model`` and plots; all physics lives in the

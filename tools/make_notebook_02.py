@@ -2,7 +2,7 @@
 
 Usage::
 
-    /work/venv/bin/python tools/make_notebook_02.py [--out notebooks/02_mpc_tuning.ipynb]
+    python tools/make_notebook_02.py [--out notebooks/02_mpc_tuning.ipynb]
 
 The notebook sweeps the MPC's horizon, sample time and weights on one closed-loop landing and
 plots landing quality against solve time. It holds no logic: the runs are

@@ -2,7 +2,7 @@
 
 Usage::
 
-    /work/venv/bin/python tools/make_notebook_03.py [--out notebooks/03_closed_loop.ipynb]
+    python tools/make_notebook_03.py [--out notebooks/03_closed_loop.ipynb]
 
 One landing end to end: the paper's scenario in `sim` with the landing MPC, the run's metrics,
 `sim.plot.plot_result`, the touchdown and the load transfer up close, the step times, and the

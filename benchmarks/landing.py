@@ -45,7 +45,7 @@ only by waiting for the damping. The swell-free cases are reported in two groups
 the load can cancel (``a <= |D|``, where the target is a property of the transfer) and the
 rest.
 
-Metrics are those of `sim.metrics` (DESIGN.md). Every run of a case has the same scenario
+Metrics are those of `sim.metrics`. Every run of a case has the same scenario
 length, ``3.5*t_opt + 2.5*T + 10 s`` (``t_opt`` the time-optimal descent, ``T`` the loaded
 roll period): one length, because `sim.sensors` draws the noise and dropouts for the scenario's
 length, and different lengths would give different realisations. Each run stops ``k*T + 8 s``
@@ -570,7 +570,7 @@ def _pct(values: Iterable[float | None]) -> dict[str, float | int | None]:
 
 
 def summarize_cases(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Distributions per run and the comparisons of the issue's targets."""
+    """Distributions per run and the comparisons the targets (`targets`) are judged on."""
     names = list(CONTROLLER_RUNS)
     per: dict[str, Any] = {}
     for name in names:
@@ -649,7 +649,7 @@ def summarize_cases(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 
 def targets(summary: dict[str, Any]) -> list[dict[str, Any]]:
-    """The issue's Monte-Carlo targets on a summary (`summarize_cases`)."""
+    """The Monte-Carlo's targets (the limits below) evaluated on a summary (`summarize_cases`)."""
     per, comp = summary["per_run"], summary["comparisons"]
     m = per.get("mpc")
     rows: list[dict[str, Any]] = []

@@ -1,4 +1,4 @@
-"""The landing MPC in closed loop with its own linear model (issue 3, "must show").
+"""The landing MPC in closed loop with its own linear model: B-354, 36 t, 2 deg of heel.
 
 ``python -m benchmarks.linear_landing [--landings 3] [--horizon 50] [--out results.json]``
 

@@ -507,7 +507,8 @@ def _peer_table(cmp: dict[str, Any]) -> list[str]:
 def targets(
     pooled: list[dict[str, Any]], comparisons: list[dict[str, Any]]
 ) -> list[dict[str, Any]]:
-    """The issue's solve-time targets, evaluated on this run's numbers (None: not measured)."""
+    """The solve-time targets (the limits below), evaluated on this run's numbers (None: not
+    measured)."""
     by = {(p["backend"], p["horizon_steps"]): p for p in pooled}
     out: list[dict[str, Any]] = []
 

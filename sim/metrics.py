@@ -1,4 +1,4 @@
-"""Landing metrics (DESIGN.md "Metrics"): one implementation for sim, benchmarks and tests.
+"""Landing metrics: one implementation, and the definitions, for sim, benchmarks and tests.
 
 Definitions (all from the plant's true signals, not the sensors):
 

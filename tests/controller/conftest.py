@@ -21,8 +21,8 @@ from controller.mpc import LandingModel
 from controller.prediction import OperatingPoint, RollLinearization, oscillator_roll_model, zoh
 from ship_model.constants import G_M_S2
 
-#: B-354 numbers (ship_model b354, IMO gyration radius): roll period 16.7 s, inertia 1.04e9 kg m^2
-#: (the brief guessed 1.4e10), landing 8.8 m (40 % of B) to port.
+#: B-354 numbers (ship_model b354, IMO gyration radius): roll period 16.7 s, inertia 1.04e9 kg m^2,
+#: landing 8.8 m (40 % of B) to port.
 PERIOD_S = 16.7
 ZETA = 0.05
 INERTIA_KG_M2 = 1.04e9

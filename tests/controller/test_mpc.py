@@ -81,7 +81,7 @@ def test_lands_softly_without_early_contact_and_releases(backend: str, lin) -> N
 
 @pytest.mark.parametrize("backend", ["daqp", "osqp"])
 def test_two_degrees_of_heel_ten_metres_up_lands_softly_and_never_early(backend, lin) -> None:
-    """The issue's closed-loop test on the linear model: from 2 deg initial heel (the deck at
+    """Closed loop on the linear model: from 2 deg initial heel (the deck at
     the landing point rolls +-0.31 m) and 10 m above the deck, touchdown |v_rel| < 0.02 m/s and
     the gap never below zero before touchdown; speed, acceleration and jerk limits hold."""
     cfg = MPCConfig(backend=backend)

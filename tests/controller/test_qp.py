@@ -317,9 +317,9 @@ def test_the_gap_floor_makes_contact_happen() -> None:
 def test_both_backends_equal_an_independent_ipopt_solve(
     height_m, speed_m_s, du_prev_m_s, ipopt_qp
 ) -> None:
-    """The issue's test: the QP's solution equals CasADi Opti + IPOPT on the same problem to
-    1e-4 on the first input and on the plan. DAQP at its default settings; OSQP at tight
-    tolerances (at its default 1e-4 the plan is within ~1e-3 of the solution, see README)."""
+    """The QP's solution equals CasADi Opti + IPOPT on the same problem to 1e-4 on the first
+    input and on the plan. DAQP at its default settings; OSQP at tight tolerances (at its
+    default 1e-4 the plan is within ~1e-3 of the solution)."""
     cfg = _cfg(30)
     qp = LandingQP(_model(), QPCost.from_config(cfg), QPLimits.from_config(cfg), 30)
     x0 = np.array([0.015, 0.003, 0.002, height_m, speed_m_s, speed_m_s, du_prev_m_s])

@@ -251,6 +251,6 @@ def test_a_scenarios_controller_table_is_validated_as_an_mpc_config():
 
 
 def test_enough_cases():
-    # issue 6: at least 30 bad values across the three file kinds, each naming key, value, range
+    # at least 30 bad values across the three file kinds, each naming key, value and range
     assert len(SHIP_CASES) + len(SCENARIO_CASES) + len(MPC_CASES) >= 30
     assert min(len(SHIP_CASES), len(SCENARIO_CASES), len(MPC_CASES)) >= 10

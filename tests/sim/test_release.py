@@ -10,7 +10,8 @@ from sim.scenario import load_scenario
 
 def test_light_container_release_pays_out_bounded_slack() -> None:
     # The 4 t box weighs ~39 kN against a 2 kN load-cell noise: noise must not read as the rope
-    # taking load again (an earlier controller kept lowering the hook by 14 m).
+    # taking load again (each noise peak would grow the slack by release_slack_margin_m and
+    # lower the hook by metres).
     sc = load_scenario("light_container")
     sc = dataclasses.replace(sc, sim=dataclasses.replace(sc.sim, duration_s=60.0))
     res = run(sc, make_controller("mpc", sc), controller_name="mpc")

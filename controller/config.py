@@ -725,8 +725,8 @@ class MPCConfig:
     horizon_steps : int
         Prediction horizon ``N`` (steps), in [10, 400].
     backend : str
-        QP backend: ``"daqp"`` (condensed QP, the default: faster at every horizon measured,
-        see controller/README.md) or ``"osqp"`` (sparse QP).
+        QP backend: ``"daqp"`` (condensed QP, the default: the faster one up to N = 200, alike
+        with OSQP at 400; controller/README.md §7-8) or ``"osqp"`` (sparse QP).
     deadline_s : float or None
         Time limit of one QP solve (s), in (0, dt_s]; None (the default, omitted in TOML): the
         sample time ``dt_s``. OSQP's ``time_limit``; DAQP's time limit and iteration cap. A

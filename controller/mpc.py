@@ -53,7 +53,12 @@ from controller.landing_model import (
     LandingPoint,
     landing_model_from_ship,
 )
-from controller.measurement import MeasurementCheck, SampleClock
+from controller.measurement import (
+    CheckedMeasurement,
+    MeasurementCheck,
+    SampleClock,
+    SampleInterval,
+)
 from controller.monitors import (
     BlindGapMonitor,
     DriveMonitor,
@@ -300,49 +305,79 @@ class LandingController:
         return self._command(change_m_s=change, flags=F_INTERNAL | F_DECEL, t0=t0, fallback=True)
 
     def _step(self, m: Measurement, t0: float) -> Command:
-        sup, obs, guard = self.supervisor, self.observer, self.guard
-        # ---- measurement check and the sample clock
-        t, gap, z, v, f, heel, rate, flags = self.measurement_check.check(
+        """The tick, stage by stage (see the module docstring)."""
+        sup = self.supervisor
+        checked = self.measurement_check.check(
             m, rope_force_scale_n=max(sup.hanging_force_n, self._weight_n)
         )
+        flags = checked.flags
         if flags & F_BAD_TIME:
             return self._fallback(flags=flags, t0=t0)
-        interval = self.clock.advance(t)
+        interval = self.clock.advance(checked.time_s)
         if interval is None:
             return self._fallback(flags=flags | F_STALE, t0=t0)
         flags |= interval.flags
-        dts = interval.dt_s
-        reinit = interval.reinit
-        steps, substeps = obs.steps(interval)
         phase = sup.phase
+        gap_m, monitor_flags, request = self._monitor(checked, interval, phase)
+        flags |= monitor_flags
+        sup.load_on_deck(rope_force_n=checked.rope_force_n)
+        flags, usable = self._observe(checked, gap_m, interval, phase, flags)
+        if request is not None:
+            self._apply(request)
+        if not usable:
+            return self._fallback(flags=flags, t0=t0)
+        flags |= self._supervise(checked, gap_m)
+        return self._phase_command(checked, gap_m, flags, t0)
 
-        # ---- monitors of the laser and the drive
+    def _monitor(
+        self, checked: CheckedMeasurement, interval: SampleInterval, phase: Phase
+    ) -> tuple[float, int, Request | None]:
+        """The laser's and the drive's monitors: the gap the observer may use, flags, and the
+        drive monitor's request."""
+        gap = checked.gap_m
+        flags = 0
         request = None
         if phase is Phase.APPROACH or phase is Phase.TOUCHDOWN:
+            obs = self.observer
             if not math.isnan(gap) and self.frozen_gap.update(
-                gap_m=gap, time_s=t, dt_s=dts, observer=obs
+                gap_m=gap, time_s=checked.time_s, dt_s=interval.dt_s, observer=obs
             ):
                 flags |= F_GAP_FROZEN
                 gap = _NAN  # not used: the filter runs on the encoder and the model
             if self.gap_drift.drifting:
                 flags |= F_GAP_DRIFT
                 gap = _NAN
-            if obs.initialized and not reinit:
+            if obs.initialized and not interval.reinit:
                 drive_flags, request = self.drive.update(
-                    speed_m_s=v, dt_s=dts, speed_ref_m_s=guard.speed_ref_m_s, time_s=t
+                    speed_m_s=checked.hoist_speed_m_s,
+                    dt_s=interval.dt_s,
+                    speed_ref_m_s=self.guard.speed_ref_m_s,
+                    time_s=checked.time_s,
                 )
                 flags |= drive_flags
         else:
             flags |= self.drive.idle()
+        return gap, flags, request
 
-        # ---- ship-motion observer
-        sup.load_on_deck(rope_force_n=f)
-        on_deck = sup.weight_on_deck_n
+    def _observe(
+        self,
+        checked: CheckedMeasurement,
+        gap: float,
+        interval: SampleInterval,
+        phase: Phase,
+        flags: int,
+    ) -> tuple[int, bool]:
+        """The observer's update (and the laser-drift monitor's, which runs beside it); the
+        flags, and whether there is a usable estimate."""
+        obs, guard = self.observer, self.guard
+        t, _, z, v, f, heel, rate, _ = checked
+        on_deck = self.supervisor.weight_on_deck_n
         contact_phase = phase is Phase.TOUCHDOWN or phase is Phase.LOAD_TRANSFER
         f_ok = not math.isnan(f)
-        if not obs.initialized or reinit:
+        steps, substeps = obs.steps(interval)
+        if not obs.initialized or interval.reinit:
             if math.isnan(z):
-                return self._fallback(flags=flags | F_NOT_INIT, t0=t0)
+                return flags | F_NOT_INIT, False
             v_init = v if not math.isnan(v) else guard.speed_ref_m_s
             obs.initialize(z, v_init)
             if self.gap_drift.active:
@@ -417,27 +452,39 @@ class LandingController:
                     flags |= drift_flags
                     if drift_request is not None:
                         self._apply(drift_request)
-        if request is not None:
-            self._apply(request)
         if not obs.is_finite:  # cannot happen with finite inputs; be safe anyway
             obs.reset()
-            return self._fallback(flags=flags | F_EST_RESET | F_NOT_INIT, t0=t0)
+            return flags | F_EST_RESET | F_NOT_INIT, False
+        return flags, True
 
-        # ---- phase supervisor
+    def _supervise(self, checked: CheckedMeasurement, gap: float) -> int:
+        """The phase supervisor's transition and what it does to the other stages; flags."""
+        t = checked.time_s
         self.blind_gap.update(gap_seen=not math.isnan(gap), time_s=t)
-        transition = sup.update(
+        transition = self.supervisor.update(
             time_s=t,
             gap_m=gap,
-            rope_force_n=f,
-            observer=obs,
+            rope_force_n=checked.rope_force_n,
+            observer=self.observer,
             blind_monitor=self.blind_gap,
             drive_fault=self.drive.fault,
             transfer=self.transfer,
         )
-        if transition is not Transition.NONE:
-            flags |= self._enter(transition, time_s=t, rope_force_n=f, position_m=z)
+        if transition is Transition.NONE:
+            return 0
+        return self._enter(
+            transition,
+            time_s=t,
+            rope_force_n=checked.rope_force_n,
+            position_m=checked.hoist_position_m,
+        )
 
-        # ---- the phase's command
+    def _phase_command(
+        self, checked: CheckedMeasurement, gap: float, flags: int, t0: float
+    ) -> Command:
+        """The command of the phase the supervisor is in."""
+        sup, obs, guard = self.supervisor, self.observer, self.guard
+        t, f = checked.time_s, checked.rope_force_n
         phase = sup.phase
         if phase is Phase.APPROACH:
             return self._approach_command(flags=flags, t0=t0, time_s=t)
@@ -464,7 +511,9 @@ class LandingController:
             return self._command(
                 change_m_s=guard.toward(target), flags=flags | transfer_flags, t0=t0
             )
-        target = self.transfer.released_speed_m_s(time_s=t, rope_force_n=f, position_m=z)
+        target = self.transfer.released_speed_m_s(
+            time_s=t, rope_force_n=f, position_m=checked.hoist_position_m
+        )
         return self._command(change_m_s=guard.toward(target), flags=flags, t0=t0)
 
     # ------------------------------------------------------------------ requests, transitions

@@ -31,6 +31,8 @@ __all__ = [
     "solver_accuracy",
 ]
 
+_isnan = math.isnan
+
 #: A clip smaller than this is round-off of the limits themselves (m/s).
 CLIP_TOLERANCE_M_S = 1e-9
 #: Round-off between the jerk window and the braking bound on the edge of the viable set (m/s).
@@ -147,7 +149,7 @@ class CommandGuard:
         flags of what was clipped. The new command is ``speed_ref_m_s``."""
         du = change_m_s
         flags = 0
-        if math.isnan(du) or du == _INF or du == -_INF:
+        if _isnan(du) or du == _INF or du == -_INF:
             du = 0.0
             flags = F_INTERNAL
         r, up, ddu, dmax = (

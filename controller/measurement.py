@@ -28,9 +28,19 @@ from controller.status import (
     F_JITTER,
 )
 
-__all__ = ["CheckedMeasurement", "MeasurementCheck", "SampleClock", "SampleInterval"]
+__all__ = [
+    "CheckedMeasurement",
+    "MeasurementCheck",
+    "SampleClock",
+    "SampleInterval",
+    "new_tuple",
+]
 
 _NAN = math.nan
+_isnan = math.isnan
+#: ``tuple.__new__(Cls, values)`` builds a NamedTuple in half the time of ``Cls(*values)``
+#: (~0.15 against ~0.3 us here), which counts on the hot path.
+new_tuple = tuple.__new__
 #: Time stamps beyond this magnitude are not plausible (s).
 MAX_ABS_TIME_S = 1.0e15
 
@@ -79,7 +89,7 @@ class MeasurementCheck:
             else:
                 flags |= F_BAD_GAP
             gap = _NAN
-        elif math.isnan(gap):
+        elif _isnan(gap):
             flags |= F_GAP_DROPOUT
         elif not self._gap_min_m <= gap <= self._gap_max_m:
             flags |= F_BAD_GAP
@@ -97,7 +107,7 @@ class MeasurementCheck:
         if f is None:
             flags |= F_BAD_ROPE_FORCE
             f = _NAN
-        elif not math.isnan(f) and not (
+        elif not _isnan(f) and not (
             self._min_rope_force_n <= f <= self._max_rope_force_factor * rope_force_scale_n
         ):
             flags |= F_BAD_ROPE_FORCE
@@ -107,7 +117,7 @@ class MeasurementCheck:
         if heel is None:
             flags |= F_BAD_HEEL
             heel = _NAN
-        elif not math.isnan(heel) and not -heel_max <= heel <= heel_max:
+        elif not _isnan(heel) and not -heel_max <= heel <= heel_max:
             flags |= F_BAD_HEEL
             heel = _NAN
         rate = _field(m, "heel_rate_rad_s") if hasattr(m, "heel_rate_rad_s") else _NAN
@@ -115,10 +125,10 @@ class MeasurementCheck:
         if rate is None:
             flags |= F_BAD_HEEL_RATE
             rate = _NAN
-        elif not math.isnan(rate) and not -rate_max <= rate <= rate_max:
+        elif not _isnan(rate) and not -rate_max <= rate <= rate_max:
             flags |= F_BAD_HEEL_RATE
             rate = _NAN
-        return CheckedMeasurement(t, gap, z, v, f, heel, rate, flags)
+        return new_tuple(CheckedMeasurement, (t, gap, z, v, f, heel, rate, flags))
 
 
 def _field(m: Any, name: str) -> float | None:
@@ -181,4 +191,4 @@ class SampleClock:
             nominal = ratio == 1.0
             reinit = dts > self._stale_timeout_s
         self.last_time_s = time_s
-        return SampleInterval(dts, nominal, reinit, flags)
+        return new_tuple(SampleInterval, (dts, nominal, reinit, flags))

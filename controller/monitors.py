@@ -37,6 +37,7 @@ CONFIRM_ROUNDING_S = 1e-9
 #: Standard deviations taken off the estimated gap for the pessimistic one of the blind creep.
 BLIND_GAP_SIGMA = 3.0
 _NAN = math.nan
+_isnan = math.isnan
 
 
 class Request(IntEnum):
@@ -74,7 +75,7 @@ class FrozenGapMonitor:
     def update(self, *, gap_m: float, time_s: float, dt_s: float, observer: Any) -> bool:
         """Whether the reading ``gap_m`` (finite) is frozen."""
         ref = self._streak_gap_m
-        if not math.isnan(ref) and abs(gap_m - ref) <= self._tolerance_m:
+        if not _isnan(ref) and abs(gap_m - ref) <= self._tolerance_m:
             if observer.initialized:
                 self._expected_motion_m += (
                     observer.container_speed_m_s() - observer.deck_speed_m_s()
@@ -169,7 +170,7 @@ class GapDriftMonitor:
         if not ref.is_finite:  # pragma: no cover - finite inputs
             ref.initialize(position_m, speed_m_s)
             return 0, None
-        if self.drifting or math.isnan(gap_m) or not approaching:
+        if self.drifting or _isnan(gap_m) or not approaching:
             return 0, None
         closing = observer.deck_speed_m_s() - observer.container_speed_m_s()
         if abs(closing) > self._max_closing_m_s:
@@ -180,7 +181,7 @@ class GapDriftMonitor:
         if abs(diff) <= self._sigma * sigma + self._margin_m:
             self._disagree_since_s = _NAN
             return 0, None
-        if math.isnan(self._disagree_since_s):
+        if _isnan(self._disagree_since_s):
             self._disagree_since_s = time_s
         if time_s - self._disagree_since_s < self._confirm_s - CONFIRM_ROUNDING_S:
             return 0, None
@@ -209,7 +210,7 @@ class BlindGapMonitor:
         self._last_gap_s = _NAN  # last time a gap reading was used
 
     def update(self, *, gap_seen: bool, time_s: float) -> None:
-        if gap_seen or math.isnan(self._last_gap_s):
+        if gap_seen or _isnan(self._last_gap_s):
             self._last_gap_s = time_s
 
     def pessimistic_gap_m(self, observer: Any) -> float:
@@ -279,11 +280,11 @@ class DriveMonitor:
     ) -> tuple[int, Request | None]:
         """One sample of the encoder speed ``speed_m_s`` after ``dt_s`` with the reference
         ``speed_ref_m_s`` held (flags, request)."""
-        if math.isnan(speed_m_s) or not dt_s > 0.0:
+        if _isnan(speed_m_s) or not dt_s > 0.0:
             return (F_DRIVE_FAULT if self.fault else 0), None
         v = speed_m_s
         vm = self._model_speed_m_s
-        if math.isnan(vm):
+        if _isnan(vm):
             self._model_speed_m_s = v
             return (F_DRIVE_FAULT if self.fault else 0), None
         r = speed_ref_m_s
@@ -299,7 +300,7 @@ class DriveMonitor:
         bad = abs(res) > self._fault_error_m_s and (res * demand < 0.0 or self.stuck)
         t = time_s
         if bad:
-            if math.isnan(self._bad_since_s):
+            if _isnan(self._bad_since_s):
                 self._bad_since_s = t
             if t - self._bad_since_s >= self._confirm_s - CONFIRM_ROUNDING_S:
                 if not self.fault:
@@ -320,7 +321,7 @@ class DriveMonitor:
     def _identify_lag(self, v: float, r: float, dt_s: float) -> None:
         v_prev = self._lag_v_prev
         self._lag_v_prev = v
-        if math.isnan(v_prev) or self._lag_factor_max <= 1.0 or self.stuck:
+        if _isnan(v_prev) or self._lag_factor_max <= 1.0 or self.stuck:
             return
         e0 = v_prev - r
         if abs(e0) < LAG_MIN_SPEED_ERROR_M_S:

@@ -103,6 +103,7 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 _NAN = math.nan
+_isnan = math.isnan
 _perf_counter = time.perf_counter
 #: Clips that leave the plan: a command the guard changed is not the plan's (not held later).
 _PLAN_BREAKING_CLIPS = F_ACCEL_CLIPPED | F_SPEED_CLIPPED
@@ -339,7 +340,7 @@ class LandingController:
         request = None
         if phase is Phase.APPROACH or phase is Phase.TOUCHDOWN:
             obs = self.observer
-            if not math.isnan(gap) and self.frozen_gap.update(
+            if not _isnan(gap) and self.frozen_gap.update(
                 gap_m=gap, time_s=checked.time_s, dt_s=interval.dt_s, observer=obs
             ):
                 flags |= F_GAP_FROZEN
@@ -373,12 +374,12 @@ class LandingController:
         t, _, z, v, f, heel, rate, _ = checked
         on_deck = self.supervisor.weight_on_deck_n
         contact_phase = phase is Phase.TOUCHDOWN or phase is Phase.LOAD_TRANSFER
-        f_ok = not math.isnan(f)
-        steps, substeps = obs.steps(interval)
+        f_ok = not _isnan(f)
+        steps, substeps = (1, 0) if interval.nominal else obs.steps(interval)
         if not obs.initialized or interval.reinit:
-            if math.isnan(z):
+            if _isnan(z):
                 return flags | F_NOT_INIT, False
-            v_init = v if not math.isnan(v) else guard.speed_ref_m_s
+            v_init = v if not _isnan(v) else guard.speed_ref_m_s
             obs.initialize(z, v_init)
             if self.gap_drift.active:
                 self.gap_drift.start(position_m=z, speed_m_s=v_init)
@@ -387,9 +388,9 @@ class LandingController:
                 # bumpless start from the measured speed, unless a command went out already
                 flags |= guard.start_from(v_init)
             gap_used = gap if phase is not Phase.RELEASED else _NAN
-            if contact_phase and f_ok and not math.isnan(gap_used):
+            if contact_phase and f_ok and not _isnan(gap_used):
                 gap_used -= on_deck / self._rope_stiffness_n_m  # see below
-            if not (math.isnan(gap_used) and math.isnan(heel) and math.isnan(rate)):
+            if not (_isnan(gap_used) and _isnan(heel) and _isnan(rate)):
                 flags |= obs.update(
                     speed_ref_m_s=guard.speed_ref_m_s,
                     moment_n_m=0.0,
@@ -409,7 +410,7 @@ class LandingController:
         else:
             moment = -on_deck * self.model.before.moment_arm_m
             g_eff = gap
-            if contact_phase and f_ok and not math.isnan(gap):
+            if contact_phase and f_ok and not _isnan(gap):
                 # the encoder follows the rope end: in contact it runs below the container by
                 # the relieved rope stretch
                 g_eff = gap - on_deck / self._rope_stiffness_n_m
@@ -427,12 +428,12 @@ class LandingController:
             )
             if phase is Phase.APPROACH or phase is Phase.TOUCHDOWN:
                 drift = self.gap_drift
-                if not math.isnan(heel) and not drift.active:  # an inclinometer: start it
+                if not _isnan(heel) and not drift.active:  # an inclinometer: start it
                     drift.active = True
-                    if not math.isnan(z):
+                    if not _isnan(z):
                         drift.start(
                             position_m=z,
-                            speed_m_s=v if not math.isnan(v) else guard.speed_ref_m_s,
+                            speed_m_s=v if not _isnan(v) else guard.speed_ref_m_s,
                         )
                 if drift.active:
                     drift_flags, drift_request = drift.update(
@@ -460,7 +461,7 @@ class LandingController:
     def _supervise(self, checked: CheckedMeasurement, gap: float) -> int:
         """The phase supervisor's transition and what it does to the other stages; flags."""
         t = checked.time_s
-        self.blind_gap.update(gap_seen=not math.isnan(gap), time_s=t)
+        self.blind_gap.update(gap_seen=not _isnan(gap), time_s=t)
         transition = self.supervisor.update(
             time_s=t,
             gap_m=gap,

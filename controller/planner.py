@@ -31,6 +31,7 @@ from controller.guard import (
     solver_accuracy,
 )
 from controller.interface import NO_PLAN, read_only
+from controller.measurement import new_tuple
 from controller.prediction import NX, OperatingPoint, PredictionModel, build_prediction_model
 from controller.qp import LandingQP, QPCost, QPLimits, QPResult, QPStatus, make_backend
 from controller.status import (
@@ -56,6 +57,7 @@ _TOUCHDOWN_MEMORY_EXTRA_STEPS = 1.5
 #: Round-off of the step index at which the contact window ends (steps).
 _STEP_ROUNDING = 1e-9
 _NAN = math.nan
+_isnan = math.isnan
 
 
 class PlanStep(NamedTuple):
@@ -308,7 +310,7 @@ class Planner:
         # floor give way to the contact cap (see LandingQP; vectors only)
         free_from = None
         t_td = self._touchdown_at_s
-        if not math.isnan(t_td) and time_s - self._solved_at_s <= self._touchdown_memory_s:
+        if not _isnan(t_td) and time_s - self._solved_at_s <= self._touchdown_memory_s:
             k_free = (t_td - time_s + self._contact_window_s) / self._dt_s
             if k_free < self._n_steps:
                 free_from = max(1, int(math.ceil(k_free - _STEP_ROUNDING)))
@@ -320,7 +322,7 @@ class Planner:
             flags |= F_SOLVER_FAILED
             if st is QPStatus.TIMEOUT:
                 flags |= F_SOLVER_TIMEOUT
-            return PlanStep(_NAN, flags, res.solve_time_s, res.iterations, 0.0, False)
+            return new_tuple(PlanStep, (_NAN, flags, res.solve_time_s, res.iterations, 0.0, False))
         if st is QPStatus.INACCURATE:
             flags |= F_SOLVER_INACCURATE
         slack = res.gap_slack_m
@@ -338,8 +340,10 @@ class Planner:
         self._predict_outputs(x0, plan)
         self._solved_at_s = time_s
         td_t = self._touchdown[0]
-        self._touchdown_at_s = time_s + td_t if not math.isnan(td_t) else _NAN
-        return PlanStep(float(plan[0]), flags, res.solve_time_s, res.iterations, slack, True)
+        self._touchdown_at_s = time_s + td_t if not _isnan(td_t) else _NAN
+        return new_tuple(
+            PlanStep, (float(plan[0]), flags, res.solve_time_s, res.iterations, slack, True)
+        )
 
     def _predict_outputs(self, x0: NDArray[np.float64], du: NDArray[np.float64]) -> None:
         """The predicted gap and speed-reference plan, and the predicted touchdown.

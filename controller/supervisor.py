@@ -29,6 +29,8 @@ from controller.interface import Phase
 
 __all__ = ["PhaseSupervisor", "Transition"]
 
+_isnan = math.isnan
+
 #: Time constant (s) of the hanging-force filter (a first-order lag on the rope force).
 HANGING_FORCE_TIME_CONSTANT_S = 1.0
 #: In LOAD_TRANSFER, the ropes carry the whole load again when the rope force is back above
@@ -95,7 +97,7 @@ class PhaseSupervisor:
         hanging force less the rope force (within [0, weight]); none while approaching."""
         phase = self.phase
         if phase is Phase.TOUCHDOWN or phase is Phase.LOAD_TRANSFER:
-            if not math.isnan(rope_force_n):
+            if not _isnan(rope_force_n):
                 w = self.hanging_force_n - rope_force_n
                 self.weight_on_deck_n = min(max(w, 0.0), self._weight_n)
         elif phase is Phase.APPROACH:
@@ -117,8 +119,8 @@ class PhaseSupervisor:
         load transfer's release condition (all read, none written)."""
         t = time_s
         f = rope_force_n
-        f_ok = not math.isnan(f)
-        gap_ok = not math.isnan(gap_m)
+        f_ok = not _isnan(f)
+        gap_ok = not _isnan(gap_m)
         phase = self.phase
         if phase is Phase.APPROACH and f_ok and (not gap_ok or gap_m > self._liftoff_gap_m):
             if not self._hanging_measured:

@@ -42,6 +42,7 @@ RETENSION_INTERVAL_STEPS = 5
 _SINC_SECOND_EXTREMUM_X = 4.493409457909064
 _SINC_BISECTIONS = 60
 _NAN = math.nan
+_isnan = math.isnan
 
 
 class LoadTransfer:
@@ -99,9 +100,7 @@ class LoadTransfer:
             creep = lp.touchdown_speed_m_s + k_blind * max(pessimistic_gap_m, 0.0)
             if creep > closing:
                 closing = creep
-        elif (
-            not math.isnan(gap_m) and gap_m > lp.contact_gap_m and lp.touchdown_speed_m_s > closing
-        ):
+        elif not _isnan(gap_m) and gap_m > lp.contact_gap_m and lp.touchdown_speed_m_s > closing:
             # until the laser confirms the contact, close at the envelope's touchdown speed (a
             # noisy sample at the contact gap must not leave the last centimetres to the
             # slower press)
@@ -145,7 +144,7 @@ class LoadTransfer:
         f_end = self.start_force_n - weight
         f_hold = (
             rope_force_n
-            if not math.isnan(rope_force_n)
+            if not _isnan(rope_force_n)
             else self.start_force_n * (1.0 - lp.touchdown_force_drop_fraction)
         )
         f_hold = min(max(f_hold, f_end), self.start_force_n)
@@ -176,13 +175,13 @@ class LoadTransfer:
             for _ in range(3):  # the amplitude at t_m decays with the damping: iterate
                 a_m = a * math.exp(-zeta * w * (t_m - t_s))
                 T = _ramp_duration(a_m / abs(dh), w, branch, lp.transfer_min_s)
-                if math.isnan(T):
+                if _isnan(T):
                     break
                 s_T = math.sin(0.5 * w * T) / (0.5 * w * T)
                 psi = 0.0 if dh * s_T > 0.0 else math.pi  # the free phase to meet at t_m
                 k0 = (w * (t_s + 0.5 * T - t_s) - phi - psi) / (2.0 * math.pi)
                 t_m = t_s + (phi + psi + 2.0 * math.pi * math.ceil(k0)) / w
-            if math.isnan(T):
+            if _isnan(T):
                 continue
             end = t_m + 0.5 * T
             if best is None or end < best[0] + best[1]:
@@ -212,12 +211,12 @@ class LoadTransfer:
         v_deck = deck_speed_m_s + self._sinkage_m_n * df_ref
         k_rope = lp.rope_stiffness_n_m
         flags = 0
-        if not math.isnan(rope_force_n):
+        if not _isnan(rope_force_n):
             target = v_deck + (df_ref + lp.force_gain_1_s * (f_ref - rope_force_n)) / k_rope
         else:
             target = v_deck + df_ref / k_rope
             flags = F_ROPE_MISSING
-        if not math.isnan(gap_m) and gap_m > lp.contact_gap_m:
+        if not _isnan(gap_m) and gap_m > lp.contact_gap_m:
             target = max(target, v_deck)  # never pay out while the laser sees a gap
         return target, flags
 
@@ -230,7 +229,7 @@ class LoadTransfer:
             return False
         f_end = self.start_force_n - self._weight_n
         thr = f_end + lp.release_force_fraction * self._weight_n
-        if not math.isnan(rope_force_n):
+        if not _isnan(rope_force_n):
             return rope_force_n <= thr
         return time_s >= t_end + lp.touchdown_confirm_s
 
@@ -255,7 +254,7 @@ class LoadTransfer:
         c = after.deck_slope_m_rad
         rise = max(0.0, abs(c) * a - c * e)
         slack = lp.release_slack_factor * rise + lp.release_slack_margin_m
-        z = position_m if not math.isnan(position_m) else estimated_height_m
+        z = position_m if not _isnan(position_m) else estimated_height_m
         self._released_height_m = z
         self._payout_target_m = z - slack
         self.release_slack_m = slack
@@ -270,12 +269,12 @@ class LoadTransfer:
         lp = self._lp
         t = time_s
         f = rope_force_n
-        if not math.isnan(f):
+        if not _isnan(f):
             thr = (
                 self.start_force_n - self._weight_n + lp.release_retension_fraction * self._weight_n
             )
             if f > thr:
-                if math.isnan(self._above_since_s):
+                if _isnan(self._above_since_s):
                     self._above_since_s = t
                 if (
                     t - self._above_since_s >= lp.release_retension_s
@@ -289,7 +288,7 @@ class LoadTransfer:
             else:
                 self._above_since_s = _NAN
         target = 0.0
-        if not math.isnan(position_m):
+        if not _isnan(position_m):
             self._released_height_m = position_m
         remaining = self._released_height_m - self._payout_target_m
         if remaining > 0.0:

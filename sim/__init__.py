@@ -33,14 +33,13 @@ from sim.scenario import (
     PlantConfig,
     RollConfig,
     Scenario,
-    SensorConfig,
     SimConfig,
     SwellConfig,
     list_scenarios,
     load_scenario,
     scenario_from_dict,
 )
-from sim.sensors import Sensors
+from sim.sensors import SensorConfig, Sensors
 from sim.task import HoistLimits, LandingTask
 
 __all__ = [

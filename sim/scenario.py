@@ -37,7 +37,7 @@ bad value raises `ConfigError` naming it (``"container.mass_t: -3 t is outside t
     See `PlantConfig` (model-plant mismatch factors, drive lag and dead time, rope, contact,
     heave).
 ``[sensors]``
-    See `SensorConfig`.
+    See `sim.sensors.SensorConfig`.
 ``[controller]``
     Passed unparsed to the controller's config loader (MPC keys).
 ``[static_baseline]``, ``[reactive_baseline]``
@@ -69,6 +69,7 @@ from ship_model.roll import RollParams
 from ship_model.ship import Ship, load_ship
 from sim.baselines import ReactiveBaselineConfig, StaticBaselineConfig
 from sim.faults import FaultConfig, fault_config_from_dict
+from sim.sensors import SensorConfig
 from sim.task import HoistLimits, LandingTask
 
 __all__ = [
@@ -77,7 +78,6 @@ __all__ = [
     "PlantConfig",
     "RollConfig",
     "Scenario",
-    "SensorConfig",
     "SimConfig",
     "SwellConfig",
     "list_scenarios",
@@ -336,65 +336,6 @@ class PlantConfig:
         _rng(f"{p}.contact_damping_ratio", self.contact_damping_ratio, 0.0, 2.0)
         _rng(f"{p}.heave_added_mass_fraction", self.heave_added_mass_fraction, 0.0, 5.0)
         _rng(f"{p}.heave_damping_ratio", self.heave_damping_ratio, 0.0, 2.0)
-
-
-@dataclass(frozen=True)
-class SensorConfig:
-    """Sensor models (file table ``[sensors]``; see `sim.sensors`). Rates in Hz, latencies in s.
-
-    Every sensor samples at its own rate; a measurement at a controller tick holds each
-    sensor's latest sample taken at least its latency before the tick. Noise is white
-    Gaussian (seeded), one draw per sample.
-    """
-
-    gap_noise_std_m: float = 0.005
-    gap_latency_s: float = 0.02
-    gap_rate_hz: float = 50.0
-    gap_dropout_probability: float = 0.02
-    gap_max_range_m: float = 40.0
-    encoder_position_noise_std_m: float = 0.001
-    encoder_speed_noise_std_m_s: float = 0.005
-    encoder_rate_hz: float = 100.0
-    encoder_latency_s: float = 0.0
-    load_cell_enabled: bool = True
-    load_cell_noise_std_n: float = 2000.0
-    load_cell_rate_hz: float = 100.0
-    load_cell_latency_s: float = 0.01
-    inclinometer_enabled: bool = False
-    inclinometer_noise_std_rad: float = 0.02 * _DEG
-    inclinometer_bias_rad: float = 0.0
-    inclinometer_rate_hz: float = 20.0
-    inclinometer_latency_s: float = 0.05
-    seed_offset: int = 2
-
-    def __post_init__(self) -> None:
-        p = "sensors"
-        _rng(f"{p}.gap_noise_std_m", self.gap_noise_std_m, 0.0, 1.0, "m")
-        _rng(
-            f"{p}.gap_dropout_probability",
-            self.gap_dropout_probability,
-            0.0,
-            1.0,
-            "",
-            high_inclusive=False,
-        )
-        _rng(f"{p}.gap_max_range_m", self.gap_max_range_m, 0.0, 200.0, "m", low_inclusive=False)
-        _rng(f"{p}.encoder_position_noise_std_m", self.encoder_position_noise_std_m, 0.0, 0.1)
-        _rng(f"{p}.encoder_speed_noise_std_m_s", self.encoder_speed_noise_std_m_s, 0.0, 1.0)
-        _rng(f"{p}.load_cell_noise_std_n", self.load_cell_noise_std_n, 0.0, 1e6, "N")
-        _rng(f"{p}.inclinometer_noise_std_deg", self.inclinometer_noise_std_rad / _DEG, 0.0, 5.0)
-        _rng(f"{p}.inclinometer_bias_deg", self.inclinometer_bias_rad / _DEG, -5.0, 5.0)
-        for s in ("gap", "encoder", "load_cell", "inclinometer"):
-            _rng(
-                f"{p}.{s}_rate_hz",
-                getattr(self, f"{s}_rate_hz"),
-                0.0,
-                1000.0,
-                "Hz",
-                low_inclusive=False,
-            )
-            _rng(f"{p}.{s}_latency_s", getattr(self, f"{s}_latency_s"), 0.0, 1.0, "s")
-        _rng(f"{p}.seed_offset", self.seed_offset, 0, None)
 
 
 @dataclass(frozen=True)

@@ -26,9 +26,74 @@ from dataclasses import dataclass
 import numpy as np
 
 from controller.interface import Measurement
-from sim.scenario import SensorConfig
+from ship_model.errors import require_range
 
-__all__ = ["SensorChannel", "Sensors"]
+__all__ = ["SensorChannel", "SensorConfig", "Sensors"]
+
+_DEG = math.pi / 180.0
+
+
+def _rng(name: str, v: float, lo: float | None, hi: float | None, unit: str = "", **kw: bool):
+    return require_range(name, v, lo, hi, unit=unit, **kw)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Sensor models (file table ``[sensors]``; see `sim.sensors`). Rates in Hz, latencies in s.
+
+    Every sensor samples at its own rate; a measurement at a controller tick holds each
+    sensor's latest sample taken at least its latency before the tick. Noise is white
+    Gaussian (seeded), one draw per sample.
+    """
+
+    gap_noise_std_m: float = 0.005
+    gap_latency_s: float = 0.02
+    gap_rate_hz: float = 50.0
+    gap_dropout_probability: float = 0.02
+    gap_max_range_m: float = 40.0
+    encoder_position_noise_std_m: float = 0.001
+    encoder_speed_noise_std_m_s: float = 0.005
+    encoder_rate_hz: float = 100.0
+    encoder_latency_s: float = 0.0
+    load_cell_enabled: bool = True
+    load_cell_noise_std_n: float = 2000.0
+    load_cell_rate_hz: float = 100.0
+    load_cell_latency_s: float = 0.01
+    inclinometer_enabled: bool = False
+    inclinometer_noise_std_rad: float = 0.02 * _DEG
+    inclinometer_bias_rad: float = 0.0
+    inclinometer_rate_hz: float = 20.0
+    inclinometer_latency_s: float = 0.05
+    seed_offset: int = 2
+
+    def __post_init__(self) -> None:
+        p = "sensors"
+        _rng(f"{p}.gap_noise_std_m", self.gap_noise_std_m, 0.0, 1.0, "m")
+        _rng(
+            f"{p}.gap_dropout_probability",
+            self.gap_dropout_probability,
+            0.0,
+            1.0,
+            "",
+            high_inclusive=False,
+        )
+        _rng(f"{p}.gap_max_range_m", self.gap_max_range_m, 0.0, 200.0, "m", low_inclusive=False)
+        _rng(f"{p}.encoder_position_noise_std_m", self.encoder_position_noise_std_m, 0.0, 0.1)
+        _rng(f"{p}.encoder_speed_noise_std_m_s", self.encoder_speed_noise_std_m_s, 0.0, 1.0)
+        _rng(f"{p}.load_cell_noise_std_n", self.load_cell_noise_std_n, 0.0, 1e6, "N")
+        _rng(f"{p}.inclinometer_noise_std_deg", self.inclinometer_noise_std_rad / _DEG, 0.0, 5.0)
+        _rng(f"{p}.inclinometer_bias_deg", self.inclinometer_bias_rad / _DEG, -5.0, 5.0)
+        for s in ("gap", "encoder", "load_cell", "inclinometer"):
+            _rng(
+                f"{p}.{s}_rate_hz",
+                getattr(self, f"{s}_rate_hz"),
+                0.0,
+                1000.0,
+                "Hz",
+                low_inclusive=False,
+            )
+            _rng(f"{p}.{s}_latency_s", getattr(self, f"{s}_latency_s"), 0.0, 1.0, "s")
+        _rng(f"{p}.seed_offset", self.seed_offset, 0, None)
 
 
 @dataclass(frozen=True)

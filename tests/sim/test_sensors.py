@@ -8,8 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from sim.scenario import SensorConfig
-from sim.sensors import Sensors
+from sim.sensors import SensorConfig, Sensors
 
 DT = 0.001
 

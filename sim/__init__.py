@@ -40,7 +40,7 @@ from sim.scenario import (
     scenario_from_dict,
 )
 from sim.sensors import SensorConfig, Sensors
-from sim.task import HoistLimits, LandingTask
+from sim.task import HoistLimits, LandingTask, mpc_from_task
 
 __all__ = [
     "CONTROLLERS",
@@ -80,6 +80,7 @@ __all__ = [
     "list_scenarios",
     "load_scenario",
     "make_controller",
+    "mpc_from_task",
     "outputs",
     "run",
     "scenario_from_dict",

@@ -14,8 +14,8 @@ from a given time on) and inside the MPC (a `sim.faults.FaultyBackend` around it
 removed again when the run ends).
 
 `make_controller` builds the controllers by name: ``"static"`` and ``"reactive"`` (the
-baselines of `sim.baselines`) and ``"mpc"`` (`controller.mpc.LandingMPC`, adapted from the
-scenario's `LandingTask`).
+baselines of `sim.baselines`) and ``"mpc"`` (`controller.LandingMPC`, built from the
+scenario's `LandingTask` by `sim.task.mpc_from_task`).
 """
 
 from __future__ import annotations
@@ -50,6 +50,7 @@ from sim.metrics import Metrics, _clean, compute_metrics
 from sim.plant import PlantParams, build_plant, initial_state, kernel
 from sim.scenario import Scenario
 from sim.sensors import Sensors
+from sim.task import mpc_from_task
 
 __all__ = ["CONTROLLERS", "ControllerUnavailableError", "SimResult", "make_controller", "run"]
 
@@ -201,20 +202,13 @@ def _make_mpc(scenario: Scenario) -> HoistController:
             "to take it from [sim])"
         )
     try:
-        from controller import mpc as mpc_mod  # type: ignore[attr-defined]
+        from controller import mpc  # noqa: F401
     except ImportError as exc:
         raise ControllerUnavailableError(
             "controller: 'mpc' is not available (controller/mpc.py could not be imported: "
             f"{exc}); use --controller static or reactive"
         ) from exc
-    factory = getattr(mpc_mod, "from_landing_task", None)
-    task = scenario.task()
-    if factory is not None:
-        return factory(task)  # type: ignore[no-any-return]
-    cls = getattr(mpc_mod, "LandingMPC", None)
-    if cls is None:
-        raise ControllerUnavailableError("controller: controller.mpc has no LandingMPC")
-    return _construct_mpc(cls, mpc_mod, task)
+    return mpc_from_task(scenario.task())
 
 
 def _construct_mpc(cls: Any, mod: Any, task: Any) -> HoistController:

@@ -2,11 +2,13 @@
 
 The task is the controller's *belief*: the ship as booked (no knowledge of the plant's
 ``gm_factor`` etc. or of other gantries' future loads), the landing point, the container, the
-hoist's limits and the control period. The baselines and the MPC adapter are built from it.
+hoist's limits and the control period. The baselines and the MPC (`mpc_from_task`) are built
+from it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -14,10 +16,13 @@ from typing import Any
 
 import numpy as np
 
+from controller import LandingMPC, LandingPoint, MPCConfig
 from ship_model.constants import G_M_S2
 from ship_model.errors import require_range
 from ship_model.roll import RollParams
 from ship_model.ship import Ship
+
+__all__ = ["HoistLimits", "LandingTask", "mpc_from_task"]
 
 
 @dataclass(frozen=True)
@@ -126,3 +131,49 @@ class LandingTask:
         """
         heel = self.ship.static_heel_rad(self.container_moment_n_m)
         return self.deck_height_m(heel, self.ship.sinkage_m(self.container_mass_kg))
+
+
+def mpc_from_task(task: LandingTask) -> LandingMPC:
+    """The `controller.LandingMPC` for a landing task.
+
+    The config is ``MPCConfig.from_dict(task.controller_config)`` (the scenario's
+    ``[controller]`` table), completed from the task where the table is silent: ``dt_s`` is the
+    control period, with ``horizon_steps`` keeping the default horizon in seconds (within
+    ``horizon_steps``' allowed range) unless the table sets it; the hoist's speed limits (both
+    directions) and acceleration limit are the task's. The landing point is the task's point,
+    container mass and height, water level and roll parameters.
+
+    Raises
+    ------
+    ConfigError
+        On a bad ``[controller]`` table (naming the key).
+    """
+    raw: dict[str, Any] = dict(task.controller_config)
+    cfg = MPCConfig.from_dict(raw)
+    if "dt_s" not in raw:
+        dt = float(task.control_period_s)
+        n = cfg.horizon_steps
+        if "horizon_steps" not in raw:  # keep the default horizon in seconds
+            lo, hi = MPCConfig._RANGES["horizon_steps"][:2]
+            n = min(hi, max(lo, int(round(MPCConfig().horizon_s / dt))))
+        cfg = dataclasses.replace(cfg, dt_s=dt, horizon_steps=n)
+    given = raw.get("hoist", {}) if isinstance(raw.get("hoist", {}), dict) else {}
+    changes: dict[str, float] = {}
+    if "max_lowering_speed_m_s" not in given:
+        changes["max_lowering_speed_m_s"] = float(task.hoist.max_speed_m_s)
+    if "max_hoisting_speed_m_s" not in given:
+        changes["max_hoisting_speed_m_s"] = float(task.hoist.max_speed_m_s)
+    if "max_acceleration_m_s2" not in given:
+        changes["max_acceleration_m_s2"] = float(task.hoist.max_accel_m_s2)
+    if changes:
+        cfg = dataclasses.replace(cfg, hoist=dataclasses.replace(cfg.hoist, **changes))
+    point = LandingPoint(
+        x_m=task.x_m,
+        y_m=task.y_m,
+        z_m=task.surface_height_m,
+        mass_kg=task.container_mass_kg,
+        water_level_m=task.water_level_m,
+        container_height_m=task.container_height_m,
+        roll_params=task.roll_params,
+    )
+    return LandingMPC(task.ship, point, cfg)

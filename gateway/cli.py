@@ -99,8 +99,6 @@ def build_serve(args: argparse.Namespace) -> tuple[Any, Any, GatewayConfig]:
     ------
     ConfigError
         On a bad file, landing point, mass or option (naming it).
-    ControllerUnavailableError
-        If the MPC is asked for and not available.
     """
     from ship_model.ship import load_ship
     from sim.closed_loop import make_controller

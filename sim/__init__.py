@@ -7,7 +7,7 @@ from sim.baselines import (
     StaticBaseline,
     StaticBaselineConfig,
 )
-from sim.closed_loop import CONTROLLERS, ControllerUnavailableError, SimResult, make_controller, run
+from sim.closed_loop import CONTROLLERS, SimResult, make_controller, run
 from sim.faults import (
     FaultConfig,
     FaultInjector,
@@ -46,7 +46,6 @@ __all__ = [
     "CONTROLLERS",
     "ConfigError",
     "ContainerConfig",
-    "ControllerUnavailableError",
     "FaultConfig",
     "FaultInjector",
     "FaultyBackend",

@@ -21,7 +21,6 @@ scenario's `LandingTask` by `sim.task.mpc_from_task`).
 from __future__ import annotations
 
 import dataclasses
-import inspect
 import json
 import logging
 import math
@@ -37,7 +36,7 @@ import numpy as np
 
 from controller.interface import HoistController, Phase
 from ship_model.constants import G_M_S2
-from ship_model.errors import ConfigError, GantryMpcError
+from ship_model.errors import ConfigError
 from sim.baselines import ReactiveBaseline, StaticBaseline
 from sim.faults import (
     FaultConfig,
@@ -50,9 +49,9 @@ from sim.metrics import Metrics, _clean, compute_metrics
 from sim.plant import PlantParams, build_plant, initial_state, kernel
 from sim.scenario import Scenario
 from sim.sensors import Sensors
-from sim.task import mpc_from_task
+from sim.task import LandingTask, mpc_from_task
 
-__all__ = ["CONTROLLERS", "ControllerUnavailableError", "SimResult", "make_controller", "run"]
+__all__ = ["CONTROLLERS", "SimResult", "make_controller", "run"]
 
 logger = logging.getLogger(__name__)
 
@@ -84,10 +83,6 @@ SERIES: dict[str, str] = {
 #: Wall-clock keys of `SimResult.to_dict` (left out with ``timing=False``).
 _TIMING_KEYS = ("wall_time_s", "step_time_us", "solve_time_us")
 _TIMING_TICKS = ("step_time_s", "solve_time_s", "wall_time_s")
-
-
-class ControllerUnavailableError(GantryMpcError, RuntimeError):
-    """The requested controller cannot be built (e.g. the MPC module is not installed yet)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -177,8 +172,6 @@ def make_controller(name: str, scenario: Scenario) -> HoistController:
     ------
     ConfigError
         For an unknown name or a bad ``[controller]`` table.
-    ControllerUnavailableError
-        If ``"mpc"`` is asked for and ``controller.mpc`` cannot be imported.
     """
     task = scenario.task()
     if name == "static":
@@ -186,11 +179,12 @@ def make_controller(name: str, scenario: Scenario) -> HoistController:
     if name == "reactive":
         return ReactiveBaseline(task, scenario.reactive_baseline)
     if name == "mpc":
-        return _make_mpc(scenario)
+        return _make_mpc(scenario, task)
     raise ConfigError(f"controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
 
 
-def _make_mpc(scenario: Scenario) -> HoistController:
+def _make_mpc(scenario: Scenario, task: LandingTask) -> HoistController:
+    """`mpc_from_task`, once the ``[controller]`` table's period (if any) is the sim's."""
     dt = scenario.controller.get("dt_s")
     period = scenario.sim.control_period_s
     if dt is not None and (
@@ -201,63 +195,7 @@ def _make_mpc(scenario: Scenario) -> HoistController:
             "simulator calls the controller every control period; leave controller.dt_s out "
             "to take it from [sim])"
         )
-    try:
-        from controller import mpc  # noqa: F401
-    except ImportError as exc:
-        raise ControllerUnavailableError(
-            "controller: 'mpc' is not available (controller/mpc.py could not be imported: "
-            f"{exc}); use --controller static or reactive"
-        ) from exc
-    return mpc_from_task(scenario.task())
-
-
-def _construct_mpc(cls: Any, mod: Any, task: Any) -> HoistController:
-    """Adapt the scenario's task to ``LandingMPC``'s constructor (by parameter names)."""
-    sig = inspect.signature(cls)
-    available: dict[str, Any] = {
-        "ship": task.ship,
-        "task": task,
-        "landing_point_m": task.landing_point_m,
-        "x_m": task.x_m,
-        "y_m": task.y_m,
-        "surface_height_m": task.surface_height_m,
-        "container_mass_kg": task.container_mass_kg,
-        "container_height_m": task.container_height_m,
-        "water_level_m": task.water_level_m,
-        "roll_params": task.roll_params,
-        "hoist": task.hoist,
-        "max_speed_m_s": task.hoist.max_speed_m_s,
-        "max_accel_m_s2": task.hoist.max_accel_m_s2,
-        "control_period_s": task.control_period_s,
-        "dt_s": task.control_period_s,
-    }
-    kwargs: dict[str, Any] = {}
-    for pname, p in sig.parameters.items():
-        if pname in ("config", "cfg") and p.kind != p.VAR_KEYWORD:
-            kwargs[pname] = _mpc_config(mod, task)
-        elif pname in available:
-            kwargs[pname] = available[pname]
-        elif p.default is inspect.Parameter.empty and p.kind not in (
-            p.VAR_POSITIONAL,
-            p.VAR_KEYWORD,
-        ):
-            raise ControllerUnavailableError(
-                f"controller: LandingMPC needs {pname!r}, which the simulator cannot supply"
-            )
-    return cls(**kwargs)  # type: ignore[no-any-return]
-
-
-def _mpc_config(mod: Any, task: Any) -> Any:
-    raw = dict(task.controller_config)
-    for fn in ("config_from_dict", "load_config", "MPCConfig.from_dict"):
-        obj: Any = mod
-        for part in fn.split("."):
-            obj = getattr(obj, part, None)
-            if obj is None:
-                break
-        if obj is not None:
-            return obj(raw)
-    return raw
+    return mpc_from_task(task)
 
 
 def run(

@@ -1073,6 +1073,13 @@ class OSQPBackend:
         self.acceleration_scale = _check_scale(scale)
         self._scale_acceleration()
 
+    def set_iteration_limit(self, iterations: int | None) -> None:
+        """Cut OSQP's ``max_iter`` to ``iterations`` (an integer in [1, 100000]) from the next
+        solve on; None restores the configured ``solver.osqp_max_iter`` (so does `reset`).
+        A solve that reaches the limit reports `QPStatus.TIMEOUT`. Not for the hot path."""
+        limit = self._settings["max_iter"] if iterations is None else _check_iterations(iterations)
+        self._solver.update_settings(max_iter=limit)
+
     def _scale_acceleration(self) -> None:
         qp, N = self.qp, self.qp.N
         n, m, r = qp.n, qp.m, qp.r_acc
@@ -1278,6 +1285,16 @@ class DAQPBackend:
         self.acceleration_scale = _check_scale(scale)
         self._scale_acceleration()
 
+    def set_iteration_limit(self, iterations: int | None) -> None:
+        """Cut DAQP's ``iter_limit`` to ``iterations`` (an integer in [1, 100000]) from the
+        next solve on; None restores the configured `iteration_limit` (so does `reset`).
+        A solve that reaches the limit reports `QPStatus.TIMEOUT`. Not for the hot path."""
+        if iterations is None:
+            self._model.settings = self._settings
+        else:
+            limit = _check_iterations(iterations)
+            self._model.settings = {**self._settings, "iter_limit": limit}
+
     def _scale_acceleration(self) -> None:
         qp, nu, c = self.qp, self._nu, self.acceleration_scale
         nc, ng = self._nc, qp.Ag.shape[0]
@@ -1375,6 +1392,17 @@ class DAQPBackend:
 
 def _check_scale(scale: float) -> float:
     return float(require_range("acceleration_scale", scale, 0.0, 1.0, low_inclusive=False))
+
+
+#: Allowed values of `set_iteration_limit`'s argument (the solver settings' own upper bound).
+_ITERATIONS_RANGE = (1, 100000)
+
+
+def _check_iterations(iterations: int) -> int:
+    lo, hi = _ITERATIONS_RANGE
+    if isinstance(iterations, bool) or not isinstance(iterations, int | np.integer):
+        raise ConfigError(f"iterations: expected an integer in [{lo}, {hi}], got {iterations!r}")
+    return int(require_range("iterations", iterations, lo, hi))
 
 
 def make_backend(qp: LandingQP, cfg: MPCConfig) -> OSQPBackend | DAQPBackend:

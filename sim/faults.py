@@ -59,6 +59,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from controller.interface import Measurement
+from controller.qp import DAQPBackend, OSQPBackend, QPResult, QPStatus
 from ship_model.errors import ConfigError, require_range
 
 if TYPE_CHECKING:
@@ -473,16 +474,15 @@ class FaultyBackend:
 
     ``"infeasible"``: returns a ``FAILED`` result (no solution) with OSQP's primal-infeasible
     status code, without calling the solver. ``"timeout"``: calls the solver with its iteration
-    budget cut to ``solver_timeout_iterations`` (OSQP ``max_iter``, DAQP ``iter_limit``) and
-    reports the solve as timed out with that iterate: ``QPStatus.TIMEOUT`` where the controller
-    has it (no usable solution), else ``INACCURATE`` (a solution flagged inaccurate, as OSQP's
-    time limit is reported by older backends); a solve that already failed stays ``FAILED``.
+    limit cut to ``solver_timeout_iterations`` (the backend's ``set_iteration_limit``) and
+    reports the solve as ``QPStatus.TIMEOUT`` (no usable solution); a solve that already failed
+    stays ``FAILED``.
     """
 
     #: OSQP's status code for a primal infeasible problem.
     INFEASIBLE_RAW_STATUS = -3
 
-    def __init__(self, inner: Any, injector: FaultInjector) -> None:
+    def __init__(self, inner: OSQPBackend | DAQPBackend, injector: FaultInjector) -> None:
         self.inner = inner
         self.injector = injector
         self.qp = inner.qp
@@ -494,49 +494,25 @@ class FaultyBackend:
         self.inner.update_matrices()
 
     @property
-    def solution(self) -> Any:
+    def solution(self) -> np.ndarray:
         return self.inner.solution
 
-    def solve(self, x0: np.ndarray, free_from: int | None = None) -> Any:
-        from controller.qp import QPResult, QPStatus
-
+    def solve(self, x0: np.ndarray, free_from: int | None = None) -> QPResult:
         mode = self.injector.solver_fault_now()
         if mode == "infeasible":
             n = self.qp.N
             raw = self.INFEASIBLE_RAW_STATUS
             return QPResult(QPStatus.FAILED, np.zeros(n), 0.0, 0.0, 0, 0.0, raw)
         if mode == "timeout":
-            res = self._truncated_solve(x0, free_from)
+            self.inner.set_iteration_limit(self.injector.config.solver_timeout_iterations)
+            try:
+                res = self.inner.solve(x0, free_from)
+            finally:
+                self.inner.set_iteration_limit(None)
             if res.status is QPStatus.FAILED:
                 return res
-            status = getattr(QPStatus, "TIMEOUT", QPStatus.INACCURATE)
-            if hasattr(res, "_replace"):  # a NamedTuple
-                return res._replace(status=status)
-            return dataclasses.replace(res, status=status)
+            return res._replace(status=QPStatus.TIMEOUT)
         return self.inner.solve(x0, free_from)
-
-    def _truncated_solve(self, x0: np.ndarray, free_from: int | None = None) -> Any:
-        budget = self.injector.config.solver_timeout_iterations
-        inner = self.inner
-        osqp_solver = getattr(inner, "_solver", None)
-        daqp_model = getattr(inner, "_model", None)
-        if osqp_solver is not None and hasattr(osqp_solver, "update_settings"):
-            full = inner._settings["max_iter"]
-            osqp_solver.update_settings(max_iter=budget)
-            try:
-                return inner.solve(x0, free_from)
-            finally:
-                osqp_solver.update_settings(max_iter=full)
-        if daqp_model is not None and hasattr(inner, "_settings"):
-            full_settings = dict(inner._settings)
-            daqp_model.settings = {**full_settings, "iter_limit": budget}
-            try:
-                return inner.solve(x0, free_from)
-            finally:
-                daqp_model.settings = full_settings
-        raise ConfigError(  # pragma: no cover - only with an unknown backend
-            f"faults.solver_fault: cannot cut the iterations of a {type(inner).__name__}"
-        )
 
 
 def install_solver_faults(controller: Any, injector: FaultInjector) -> bool:

@@ -376,3 +376,31 @@ def test_acceleration_scale_is_the_problem_with_the_smaller_limit() -> None:
     for bad in (0.0, 1.5, math.nan):
         with pytest.raises(ConfigError, match="acceleration_scale"):
             backends[0].set_acceleration_scale(bad)
+
+
+@pytest.mark.parametrize("backend", ["osqp", "daqp"])
+def test_a_cut_iteration_limit_times_out_and_none_restores_the_configured_one(backend) -> None:
+    cfg = _cfg(40)
+    qp = LandingQP(_model(), QPCost.from_config(cfg), QPLimits.from_config(cfg), 40)
+    x0 = np.array([0.015, 0.003, 0.002, 6.0, -1.2, -1.2, -0.05])
+
+    def fresh():
+        return OSQPBackend(qp, cfg, REF_TIME_LIMIT_S) if backend == "osqp" else DAQPBackend(qp, cfg)
+
+    full = fresh().solve(x0)
+    assert full.status is QPStatus.SOLVED and full.iterations >= 4
+    cut = full.iterations // 2
+    be = fresh()
+    be.set_iteration_limit(cut)
+    short = be.solve(x0)
+    assert short.status is QPStatus.TIMEOUT
+    assert 0 < short.iterations <= cut
+    restored = fresh()
+    restored.set_iteration_limit(cut)
+    restored.set_iteration_limit(None)
+    again = restored.solve(x0)
+    assert again.status is QPStatus.SOLVED and again.iterations == full.iterations
+    assert np.array_equal(again.du_m_s, full.du_m_s)
+    for bad in (0, -3, 100001, 2.5, True, "25"):
+        with pytest.raises(ConfigError, match=r"iterations: .*\[1, 100000\]"):
+            be.set_iteration_limit(bad)  # type: ignore[arg-type]

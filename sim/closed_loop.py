@@ -27,14 +27,14 @@ import math
 import os
 import time
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 
-from controller.interface import HoistController, Phase
+from controller.interface import Command, HoistController, Measurement, Phase
 from ship_model.constants import G_M_S2
 from ship_model.errors import ConfigError
 from sim.baselines import ReactiveBaseline, StaticBaseline
@@ -234,39 +234,171 @@ def run(
         If the plant leaves its valid range.
     """
     wall0 = time.perf_counter()
-    P = build_plant(scenario) if params is None else params
-    K = kernel(P)
     sc = scenario
-    spc = sc.sim.steps_per_control
-    n_ticks = P.n_steps // spc
-    n = n_ticks * spc + 1
-    sensors = Sensors(sc.sensors, dt_s=P.dt_s, duration_s=sc.sim.duration_s, seed=sc.sim.seed)
-    fcfg = sc.faults if faults is None else faults
-    inj: FaultInjector | None = None
-    if fcfg.active:
-        inj = FaultInjector(
-            fcfg,
-            dt_s=P.dt_s,
-            control_period_s=sc.sim.control_period_s,
-            n_ticks=n_ticks,
-            seed=sc.sim.seed,
-        )
-    k_drive = n + 1  # plant step from which the faulted drive acts
-    rk4_faulted = None
-    if inj is not None and fcfg.drive_faulted:
-        k_drive = int(math.ceil(fcfg.drive_fault_start_s / P.dt_s - 1e-9))
-        P_drive = dataclasses.replace(
-            P,
-            hoist_lag_s=P.hoist_lag_s * fcfg.drive_lag_factor,
-            max_accel_m_s2=P.max_accel_m_s2 * fcfg.drive_accel_factor,
-        )
-        rk4_faulted = kernel(P_drive).rk4
-    stop_steps = (
-        None
-        if stop_after_contact_s is None
-        else int(math.ceil(max(0.0, stop_after_contact_s) / P.dt_s))
+    P = build_plant(sc) if params is None else params
+    loop = _PlantLoop(sc, P, sc.faults if faults is None else faults, stop_after_contact_s)
+    ticks = _TickLog()
+    jmax = _jerk_limit_m_s3(controller)
+    check = _CommandCheck(P.max_speed_m_s, P.max_accel_m_s2, sc.sim.control_period_s, jmax)
+    installed = loop.install_solver_faults(controller)
+    try:
+        controller.reset()
+        for i in range(loop.n_ticks):
+            meas = loop.measure(i)
+            w0 = time.perf_counter()
+            cmd = controller.step(meas)
+            wall = time.perf_counter() - w0
+            u = check.limit(i, cmd.hoist_speed_ref_m_s)
+            ticks.append(loop.k * loop.dt_s, loop.k, u, cmd, wall, meas)
+            loop.advance(u)
+            if loop.stop_reached():
+                break
+    finally:
+        if installed is not None and getattr(controller, "backend", None) is installed:
+            uninstall_solver_faults(controller)
+    series = loop.series()
+    tick_arrays = ticks.arrays()
+    phi_final = P.loaded_static_heel_rad(condition=-1)
+    period = P.natural_period_s(phi_final, condition=-1)
+    return SimResult(
+        scenario=sc.name,
+        controller=controller_name or type(controller).__name__,
+        metrics=_metrics(sc, series, tick_arrays, check, phi_final, period),
+        series=MappingProxyType(series),
+        ticks=MappingProxyType(tick_arrays),
+        dt_s=P.dt_s,
+        control_period_s=sc.sim.control_period_s,
+        wall_time_s=time.perf_counter() - wall0,
+        info=_info(P, tick_arrays, loop, installed, jmax, period),
     )
 
+
+class _PlantLoop:
+    """The plant, its sensors and the run's faults, advanced one control period at a time.
+
+    Every plant step is recorded (`SERIES`); ``k`` is the current plant step, ``x`` the
+    plant's state vector there. One use: built at the start of a run.
+    """
+
+    def __init__(
+        self,
+        sc: Scenario,
+        P: PlantParams,
+        fcfg: FaultConfig,
+        stop_after_contact_s: float | None,
+    ) -> None:
+        K = kernel(P)
+        self.dt_s = P.dt_s
+        self.max_speed_m_s = P.max_speed_m_s
+        self.steps_per_control = spc = sc.sim.steps_per_control
+        self.n_ticks = P.n_steps // spc
+        self.n = n = self.n_ticks * spc + 1
+        self.sensors = Sensors(
+            sc.sensors, dt_s=P.dt_s, duration_s=sc.sim.duration_s, seed=sc.sim.seed
+        )
+        self.faults = fcfg
+        self.injector: FaultInjector | None = None
+        if fcfg.active:
+            self.injector = FaultInjector(
+                fcfg,
+                dt_s=P.dt_s,
+                control_period_s=sc.sim.control_period_s,
+                n_ticks=self.n_ticks,
+                seed=sc.sim.seed,
+            )
+        self._rk4 = K.rk4
+        self._k_drive = n + 1  # plant step from which the faulted drive acts
+        self._rk4_faulted = None
+        if self.injector is not None and fcfg.drive_faulted:
+            self._k_drive = int(math.ceil(fcfg.drive_fault_start_s / P.dt_s - 1e-9))
+            P_drive = dataclasses.replace(
+                P,
+                hoist_lag_s=P.hoist_lag_s * fcfg.drive_lag_factor,
+                max_accel_m_s2=P.max_accel_m_s2 * fcfg.drive_accel_factor,
+            )
+            self._rk4_faulted = kernel(P_drive).rk4
+        self._stop_steps = (
+            None
+            if stop_after_contact_s is None
+            else int(math.ceil(max(0.0, stop_after_contact_s) / P.dt_s))
+        )
+        self.rec, self._record = _recorder(P, K, n)
+        #: what the sensors read, per plant step
+        self.hist = {
+            "gap_m": self.rec["gap_m"],
+            "encoder_position_m": self.rec["encoder_position_m"],
+            "drum_speed_m_s": self.rec["drum_speed_m_s"],
+            "rope_force_n": self.rec["rope_force_n"],
+            "heel_rad": self.rec["heel_rad"],
+        }
+        st = initial_state(sc, P)
+        self.x = st.vector()
+        self.queue: deque[float] = deque(st.ref_queue)
+        self._record(0, self.x, 0.0)
+        self.k = 0
+        self.contact_step: int | None = None
+
+    def install_solver_faults(self, controller: HoistController) -> FaultyBackend | None:
+        """Wrap the controller's QP backend if the faults include the solver's; the wrapper."""
+        inj = self.injector
+        if inj is not None and self.faults.solver_fault != "none":
+            if install_solver_faults(controller, inj):
+                return controller.backend  # type: ignore[attr-defined, no-any-return]
+        return None
+
+    def measure(self, i: int) -> Measurement:
+        """The measurement at controller tick ``i`` (plant step ``k``), faults applied."""
+        inj = self.injector
+        if inj is None:
+            return self.sensors.measure(self.k, self.hist)
+        return inj.measure(i, self.k, self.sensors, self.hist)
+
+    def advance(self, u_m_s: float) -> None:
+        """Hold the reference ``u_m_s`` over one control period (the drive's faults and dead
+        time between it and the plant), recording every plant step and the first contact."""
+        inj, queue, record, gap = self.injector, self.queue, self._record, self.rec["gap_m"]
+        rk4, rk4_faulted, k_drive = self._rk4, self._rk4_faulted, self._k_drive
+        dt, vmax = self.dt_s, self.max_speed_m_s
+        x, k, contact_step = self.x, self.k, self.contact_step
+        for _sub in range(self.steps_per_control):
+            ud = u_m_s if inj is None else inj.drive_reference(k * dt, u_m_s, vmax)
+            if queue:
+                queue.append(ud)
+                ua = queue.popleft()
+            else:
+                ua = ud
+            x = rk4(x, k, ua) if k < k_drive else rk4_faulted(x, k, ua)  # type: ignore[misc]
+            k += 1
+            record(k, x, ua)
+            if contact_step is None and gap[k] <= 0.0:
+                contact_step = k
+        self.x, self.k, self.contact_step = x, k, contact_step
+
+    def stop_reached(self) -> bool:
+        """Whether the run has gone ``stop_after_contact_s`` past the first contact."""
+        return (
+            self._stop_steps is not None
+            and self.contact_step is not None
+            and self.k - self.contact_step >= self._stop_steps
+        )
+
+    @property
+    def stopped_early(self) -> bool:
+        return self.k + 1 < self.n
+
+    def series(self) -> dict[str, np.ndarray]:
+        """The recorded series as read-only arrays, up to the last simulated step."""
+        if self.stopped_early:  # keep what was simulated
+            for v in self.rec.values():
+                del v[self.k + 1 :]
+        return {key: _ro(np.asarray(v, dtype=float)) for key, v in self.rec.items()}
+
+
+def _recorder(
+    P: PlantParams, K: Any, n: int
+) -> tuple[dict[str, list[float]], Callable[[int, list[float], float], None]]:
+    """The `SERIES` lists for ``n`` plant steps and the function that fills step ``k`` from
+    the state vector ``x`` and the reference ``ua`` acting on the drive."""
     rec: dict[str, list[float]] = {k: [0.0] * n for k in SERIES}
     r_t, r_phi, r_p, r_s = rec["t_s"], rec["heel_rad"], rec["roll_rate_rad_s"], rec["heave_m"]
     r_zc, r_vc, r_l, r_vh = (
@@ -278,7 +410,7 @@ def run(
     r_u, r_zd, r_vd, r_gap = rec["drive_ref_m_s"], rec["deck_z_m"], rec["deck_v_m_s"], rec["gap_m"]
     r_rv, r_tr, r_fc = rec["rel_velocity_m_s"], rec["rope_force_n"], rec["contact_force_n"]
     r_enc, r_sw = rec["encoder_position_m"], rec["swell_moment_n_m"]
-    forces, rk4, swell = K.forces, K.rk4, K.swell
+    forces, swell = K.forces, K.swell
     dt = P.dt_s
     enc_scale = 1.0 + P.container_mass_kg * G_M_S2 / P.rope_ea_n
     enc_off = P.trolley_height_m - P.container_height_m
@@ -293,127 +425,105 @@ def run(
         r_enc[k] = enc_off - x[6] * enc_scale
         r_sw[k] = swell(k)
 
-    st = initial_state(sc, P)
-    x = st.vector()
-    queue: deque[float] = deque(st.ref_queue)
-    record(0, x, 0.0)
+    return rec, record
 
-    tk: dict[str, list[Any]] = {
-        k: []
-        for k in (
-            "t_s",
-            "step",
-            "hoist_speed_ref_m_s",
-            "phase",
-            "status",
-            "flags",
-            "fallback",
-            "step_time_s",
-            "solve_time_s",
-            "iterations",
-            "wall_time_s",
-            "gap_meas_m",
-        )
-    }
-    vmax, dv = P.max_speed_m_s, P.max_accel_m_s2 * sc.sim.control_period_s
-    jmax = _jerk_limit_m_s3(controller)
-    ddv = math.inf if jmax is None else jmax * sc.sim.control_period_s**2
-    violations = 0
-    jerk_violations = 0
-    u_prev = 0.0
-    du_prev = 0.0
-    hist = {
-        "gap_m": r_gap,
-        "encoder_position_m": r_enc,
-        "drum_speed_m_s": r_vh,
-        "rope_force_n": r_tr,
-        "heel_rad": r_phi,
-    }
-    installed: FaultyBackend | None = None
-    if inj is not None and fcfg.solver_fault != "none":
-        if install_solver_faults(controller, inj):
-            installed = controller.backend  # type: ignore[attr-defined]
-    k = 0
-    contact_step: int | None = None
-    try:
-        controller.reset()
-        for i in range(n_ticks):
-            meas = sensors.measure(k, hist) if inj is None else inj.measure(i, k, sensors, hist)
-            w0 = time.perf_counter()
-            cmd = controller.step(meas)
-            wall = time.perf_counter() - w0
-            u = float(cmd.hoist_speed_ref_m_s)
-            unsafe = False
-            if not math.isfinite(u):
-                unsafe = True
-                u = 0.0
-            du = u - u_prev
-            if abs(u) > vmax * (1.0 + 1e-9) or abs(du) > dv * (1.0 + 1e-6) + 1e-12:
-                unsafe = True
-            violations += unsafe
-            if i >= 2 and abs(du - du_prev) > ddv * (1.0 + 1e-6) + 1e-12:
-                jerk_violations += 1
-            u = min(max(u, -vmax), vmax)
-            du_prev = u - u_prev
-            u_prev = u
-            tk["t_s"].append(k * dt)
-            tk["step"].append(k)
-            tk["hoist_speed_ref_m_s"].append(u)
-            tk["phase"].append(int(cmd.phase))
-            tk["status"].append(int(cmd.status))
-            tk["flags"].append(int(getattr(cmd, "flags", 0)))
-            tk["fallback"].append(bool(cmd.fallback))
-            tk["step_time_s"].append(float(cmd.step_time_s) if cmd.step_time_s > 0 else wall)
-            tk["solve_time_s"].append(float(cmd.solve_time_s))
-            tk["iterations"].append(int(getattr(cmd, "iterations", 0)))
-            tk["wall_time_s"].append(wall)
-            tk["gap_meas_m"].append(meas.gap_m)
-            for _sub in range(spc):
-                ud = u if inj is None else inj.drive_reference(k * dt, u, vmax)
-                if queue:
-                    queue.append(ud)
-                    ua = queue.popleft()
-                else:
-                    ua = ud
-                x = rk4(x, k, ua) if k < k_drive else rk4_faulted(x, k, ua)  # type: ignore[misc]
-                k += 1
-                record(k, x, ua)
-                if contact_step is None and r_gap[k] <= 0.0:
-                    contact_step = k
-            if (
-                stop_steps is not None
-                and contact_step is not None
-                and k - contact_step >= stop_steps
-            ):
-                break
-    finally:
-        if installed is not None and getattr(controller, "backend", None) is installed:
-            uninstall_solver_faults(controller)
-    if k + 1 < n:  # stopped early: keep what was simulated
-        for v in rec.values():
-            del v[k + 1 :]
 
-    series = {key: _ro(np.asarray(v, dtype=float)) for key, v in rec.items()}
-    ticks = {
-        key: _ro(
-            np.asarray(
-                v,
-                dtype=(
-                    bool
-                    if key == "fallback"
-                    else int
-                    if key in ("step", "phase", "status", "flags", "iterations")
-                    else float
-                ),
-            )
-        )
-        for key, v in tk.items()
+class _CommandCheck:
+    """Each command checked against the hoist's limits (violations counted), then clipped to
+    the speed limit: finite, ``|u| <= v_max``, ``|du| <= a_max*period`` and, with a jerk
+    limit, ``|du_k - du_{k-1}| <= j_max*period**2``."""
+
+    def __init__(
+        self,
+        max_speed_m_s: float,
+        max_accel_m_s2: float,
+        period_s: float,
+        jerk_limit_m_s3: float | None,
+    ) -> None:
+        self.vmax, self.dv = max_speed_m_s, max_accel_m_s2 * period_s
+        self.ddv = math.inf if jerk_limit_m_s3 is None else jerk_limit_m_s3 * period_s**2
+        self.violations = 0
+        self.jerk_violations = 0
+        self._u_prev = 0.0
+        self._du_prev = 0.0
+
+    def limit(self, i: int, hoist_speed_ref_m_s: float) -> float:
+        """The reference of tick ``i`` that reaches the drive, m/s (0 if not finite)."""
+        vmax, u_prev = self.vmax, self._u_prev
+        u = float(hoist_speed_ref_m_s)
+        unsafe = False
+        if not math.isfinite(u):
+            unsafe = True
+            u = 0.0
+        du = u - u_prev
+        if abs(u) > vmax * (1.0 + 1e-9) or abs(du) > self.dv * (1.0 + 1e-6) + 1e-12:
+            unsafe = True
+        self.violations += unsafe
+        if i >= 2 and abs(du - self._du_prev) > self.ddv * (1.0 + 1e-6) + 1e-12:
+            self.jerk_violations += 1
+        u = min(max(u, -vmax), vmax)
+        self._du_prev = u - u_prev
+        self._u_prev = u
+        return u
+
+
+class _TickLog:
+    """Per controller tick: the columns of `SimResult.ticks`."""
+
+    #: column -> dtype of its array
+    COLUMNS: dict[str, type] = {
+        "t_s": float,
+        "step": int,
+        "hoist_speed_ref_m_s": float,
+        "phase": int,
+        "status": int,
+        "flags": int,
+        "fallback": bool,
+        "step_time_s": float,
+        "solve_time_s": float,
+        "iterations": int,
+        "wall_time_s": float,
+        "gap_meas_m": float,
     }
 
-    m = sc.container.mass_kg
-    phi_final = P.loaded_static_heel_rad(condition=-1)
-    period = P.natural_period_s(phi_final, condition=-1)
-    metrics = compute_metrics(
+    def __init__(self) -> None:
+        self.columns: dict[str, list[Any]] = {k: [] for k in self.COLUMNS}
+
+    def append(
+        self, t_s: float, step: int, u_m_s: float, cmd: Command, wall_s: float, meas: Measurement
+    ) -> None:
+        """One tick: its time and plant step, the reference sent, the command, the sim's own
+        timing of ``step()``, and the measured gap."""
+        tk = self.columns
+        tk["t_s"].append(t_s)
+        tk["step"].append(step)
+        tk["hoist_speed_ref_m_s"].append(u_m_s)
+        tk["phase"].append(int(cmd.phase))
+        tk["status"].append(int(cmd.status))
+        tk["flags"].append(int(getattr(cmd, "flags", 0)))
+        tk["fallback"].append(bool(cmd.fallback))
+        tk["step_time_s"].append(float(cmd.step_time_s) if cmd.step_time_s > 0 else wall_s)
+        tk["solve_time_s"].append(float(cmd.solve_time_s))
+        tk["iterations"].append(int(getattr(cmd, "iterations", 0)))
+        tk["wall_time_s"].append(wall_s)
+        tk["gap_meas_m"].append(meas.gap_m)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The columns as read-only arrays."""
+        return {key: _ro(np.asarray(v, dtype=self.COLUMNS[key])) for key, v in self.columns.items()}
+
+
+def _metrics(
+    sc: Scenario,
+    series: Mapping[str, np.ndarray],
+    ticks: Mapping[str, np.ndarray],
+    check: _CommandCheck,
+    static_heel_final_rad: float,
+    roll_period_s: float,
+) -> Metrics:
+    """The run's `Metrics` from its series and ticks (and the plant's final static heel and
+    roll period there)."""
+    return compute_metrics(
         t_s=series["t_s"],
         gap_m=series["gap_m"],
         rel_velocity_m_s=series["rel_velocity_m_s"],
@@ -426,19 +536,31 @@ def run(
         tick_fallback=ticks["fallback"],
         step_time_s=ticks["step_time_s"],
         solve_time_s=ticks["solve_time_s"],
-        container_mass_kg=m,
+        container_mass_kg=sc.container.mass_kg,
         start_height_m=sc.container.start_height_m,
         max_speed_m_s=sc.hoist.max_speed_m_s,
         max_accel_m_s2=sc.hoist.max_accel_m_s2,
-        static_heel_final_rad=phi_final,
-        roll_period_s=period,
-        command_violations=violations,
-        jerk_violations=jerk_violations,
+        static_heel_final_rad=static_heel_final_rad,
+        roll_period_s=roll_period_s,
+        command_violations=check.violations,
+        jerk_violations=check.jerk_violations,
         rope_length_m=series["rope_length_m"],
     )
-    info = MappingProxyType(
+
+
+def _info(
+    P: PlantParams,
+    ticks: Mapping[str, np.ndarray],
+    loop: _PlantLoop,
+    installed: FaultyBackend | None,
+    jmax: float | None,
+    roll_period_s: float,
+) -> Mapping[str, Any]:
+    """`SimResult.info`: the plant's reference figures and what happened in the run."""
+    inj = loop.injector
+    return MappingProxyType(
         {
-            "roll_period_s": period,
+            "roll_period_s": roll_period_s,
             "initial_static_heel_deg": math.degrees(P.static_heel_rad(0.0, condition=0)),
             # the final loading condition with the container's weight still on the hook
             "hanging_static_heel_final_deg": math.degrees(P.static_heel_rad(0.0, condition=-1)),
@@ -447,21 +569,10 @@ def run(
             ),
             "first_phase_change_s": _first_phase_change(ticks),
             "jerk_limit_m_s3": math.nan if jmax is None else jmax,
-            "stopped_early": k + 1 < n,
+            "stopped_early": loop.stopped_early,
             "faults_injected": {} if inj is None else dict(inj.counts),
             "solver_faults_installed": installed is not None,
         }
-    )
-    return SimResult(
-        scenario=sc.name,
-        controller=controller_name or type(controller).__name__,
-        metrics=metrics,
-        series=MappingProxyType(series),
-        ticks=MappingProxyType(ticks),
-        dt_s=dt,
-        control_period_s=sc.sim.control_period_s,
-        wall_time_s=time.perf_counter() - wall0,
-        info=info,
     )
 
 

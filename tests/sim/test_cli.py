@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 
 import numpy as np
@@ -86,12 +85,7 @@ def test_bad_scenario_is_a_clean_error(capsys):
     assert "no_such_scenario" in capsys.readouterr().err
 
 
-def test_default_controller_is_the_mpc_or_a_clear_error(capsys, tmp_path):
-    if importlib.util.find_spec("controller.mpc") is None:
-        assert main(["simulate", "--duration", "1"]) == 2
-        err = capsys.readouterr().err
-        assert "'mpc' is not available" in err and "--controller static" in err
-    else:
-        out = tmp_path / "mpc.json"
-        assert main(["simulate", "--duration", "5", "--json", str(out)]) == 0
-        assert json.loads(out.read_text())["controller"] == "mpc"
+def test_default_controller_is_the_mpc(tmp_path):
+    out = tmp_path / "mpc.json"
+    assert main(["simulate", "--duration", "5", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["controller"] == "mpc"

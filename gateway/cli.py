@@ -12,13 +12,13 @@ controller configured from an MPCConfig TOML (``--config``; it becomes the scena
 the endpoint it listens on (with the real port when ``:0`` was asked for) and runs until
 Ctrl-C / SIGTERM or ``--run-for`` seconds.
 
-`add_serve_parser` adds the subcommand to any ``argparse`` subparsers (``sim.cli`` does) and
-needs no asyncua (the server is imported when ``serve`` runs: without the ``opcua`` extra it
-fails then with a `GantryMpcError` saying so); this
-module also runs standalone: ``python -m gateway.cli serve ...``, and has a second subcommand
-for the other end of the wire, the simulated PLC: ``python -m gateway.cli plc --endpoint URL
-[--scenario NAME|FILE] [--period S] [--duration S] [--json OUT]`` runs one landing of the
-scenario's plant through that gateway and prints its metrics as JSON.
+`add_serve_parser` adds the subcommand to any ``argparse`` subparsers (`gantry_mpc_cli`
+does) and needs no asyncua (the server is imported when ``serve`` runs: without the ``opcua``
+extra it fails then with a `GantryMpcError` saying so); this module also runs standalone:
+``python -m gateway.cli serve ...``, and has a second subcommand for the other end of the wire,
+the simulated PLC: ``python -m gateway.cli plc --endpoint URL [--scenario NAME|FILE]
+[--period S] [--duration S] [--json OUT]`` runs one landing of the scenario's plant through
+that gateway and prints its metrics as JSON.
 """
 
 from __future__ import annotations

@@ -1,4 +1,7 @@
-"""The ``gantry-mpc`` command line.
+"""The simulator's subcommands of the ``gantry-mpc`` command line (`gantry_mpc_cli`).
+
+`add_stability_parser`, `add_simulate_parser` and `add_scenarios_parser` add them to any
+``argparse`` subparsers; ``python -m sim.cli`` runs them alone.
 
 Subcommands
 -----------
@@ -19,9 +22,18 @@ import logging
 import math
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from ship_model.constants import G_M_S2
 from ship_model.errors import GantryMpcError
+
+__all__ = [
+    "add_scenarios_parser",
+    "add_simulate_parser",
+    "add_stability_parser",
+    "main",
+    "run_command",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -159,21 +171,25 @@ def _scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="gantry-mpc", description=__doc__.splitlines()[0])
-    parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
-    sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("stability", help="stability summary of a ship in its loading condition")
+def add_stability_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``stability`` subcommand to ``subparsers`` (handler: ``args.func``)."""
+    p = subparsers.add_parser(
+        "stability", help="stability summary of a ship in its loading condition"
+    )
     p.add_argument("--ship", default="b354", help="bundled ship name or ship TOML path")
     p.add_argument("--container-t", type=float, default=36.0, help="container mass, t")
     p.add_argument(
         "--y-fraction", type=float, default=0.4, help="transverse position over B, + port"
     )
     p.set_defaults(func=_stability)
+    return p
 
+
+def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``simulate`` subcommand to ``subparsers`` (handler: ``args.func``)."""
     from sim.closed_loop import CONTROLLERS
 
-    p = sub.add_parser("simulate", help="run one closed-loop landing and print its metrics")
+    p = subparsers.add_parser("simulate", help="run one closed-loop landing and print its metrics")
     p.add_argument("--scenario", default="paper", help="bundled scenario name or scenario TOML")
     p.add_argument("--controller", default="mpc", choices=CONTROLLERS, help="hoist controller")
     p.add_argument("--json", metavar="OUT", help="write the metrics as JSON")
@@ -187,19 +203,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="override sim.seed")
     p.add_argument("--duration", type=float, help="override sim.duration_s, s")
     p.set_defaults(func=_simulate)
+    return p
 
-    p = sub.add_parser("scenarios", help="list the bundled scenarios")
+
+def add_scenarios_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``scenarios`` subcommand to ``subparsers`` (handler: ``args.func``)."""
+    p = subparsers.add_parser("scenarios", help="list the bundled scenarios")
     p.set_defaults(func=_scenarios)
-    # The OPC UA gateway's `serve` subcommand; gateway.cli imports without asyncua (the
-    # `opcua` extra) and `serve` then says what to install.
-    from gateway.cli import add_serve_parser
-
-    add_serve_parser(sub)
-    return parser
+    return p
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+def run_command(parser: argparse.ArgumentParser, argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` (with ``-v``/``--verbose``) and run the subcommand's ``args.func``.
+
+    Returns its exit code; a `GantryMpcError` is printed as ``gantry-mpc: error: ...`` and
+    gives 2.
+    """
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING)
     try:
@@ -207,6 +226,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except GantryMpcError as exc:
         print(f"gantry-mpc: error: {exc}", file=sys.stderr)
         return 2
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m sim.cli stability|simulate|scenarios ...`` (as in ``gantry-mpc``)."""
+    parser = argparse.ArgumentParser(prog="python -m sim.cli", description=__doc__.splitlines()[0])
+    parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_stability_parser(sub)
+    add_simulate_parser(sub)
+    add_scenarios_parser(sub)
+    return run_command(parser, argv)
 
 
 if __name__ == "__main__":

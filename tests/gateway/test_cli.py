@@ -138,7 +138,8 @@ def test_serve_process_end_to_end() -> None:
 
 
 def test_serve_parser_imports_without_asyncua() -> None:
-    # sim.cli adds `serve` to every gantry-mpc invocation: that must not need the opcua extra.
+    # gantry_mpc_cli adds `serve` to every gantry-mpc invocation: that must not need the opcua
+    # extra.
     root = Path(gateway.__file__).resolve().parents[1]
     code = (
         "import sys, argparse\n"

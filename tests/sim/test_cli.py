@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import ast
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 
+import sim
 from sim.cli import main
 
 REQUIRED = (
@@ -89,3 +94,26 @@ def test_default_controller_is_the_mpc(tmp_path):
     out = tmp_path / "mpc.json"
     assert main(["simulate", "--duration", "5", "--json", str(out)]) == 0
     assert json.loads(out.read_text())["controller"] == "mpc"
+
+
+def test_sim_does_not_import_the_gateway():
+    # imports flow gateway -> sim: the gantry-mpc CLI composes them from above (gantry_mpc_cli)
+    code = (
+        "import sys, sim, sim.cli\n"
+        "assert sim.cli.main(['scenarios']) == 0\n"
+        "print(sorted(m for m in sys.modules if m.split('.')[0] == 'gateway'))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+    )
+    assert out.stdout.strip().splitlines()[-1] == "[]"
+    # nor lazily, inside a function
+    for path in Path(sim.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                names = [node.module or ""]
+            else:
+                continue
+            assert not any(n.split(".")[0] == "gateway" for n in names), (path.name, names)

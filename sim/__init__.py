@@ -40,7 +40,7 @@ from sim.scenario import (
     scenario_from_dict,
 )
 from sim.sensors import SensorConfig, Sensors
-from sim.task import HoistLimits, LandingTask, mpc_from_task
+from sim.task import HoistDrive, LandingTask, mpc_from_task
 
 __all__ = [
     "CONTROLLERS",
@@ -51,7 +51,7 @@ __all__ = [
     "FaultyBackend",
     "GantryLoad",
     "GantryMpcError",
-    "HoistLimits",
+    "HoistDrive",
     "LandingTask",
     "Metrics",
     "PlantConfig",

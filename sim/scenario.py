@@ -70,7 +70,7 @@ from ship_model.ship import Ship, load_ship
 from sim.baselines import ReactiveBaselineConfig, StaticBaselineConfig
 from sim.faults import FaultConfig, fault_config_from_dict
 from sim.sensors import SensorConfig
-from sim.task import HoistLimits, LandingTask
+from sim.task import HoistDrive, LandingTask
 
 __all__ = [
     "ContainerConfig",
@@ -401,7 +401,7 @@ class Scenario:
     roll: RollConfig = field(default_factory=RollConfig)
     swell: SwellConfig = field(default_factory=SwellConfig)
     gantries: tuple[GantryLoad, ...] = ()
-    hoist: HoistLimits = field(default_factory=HoistLimits)
+    hoist: HoistDrive = field(default_factory=HoistDrive)
     plant: PlantConfig = field(default_factory=PlantConfig)
     sensors: SensorConfig = field(default_factory=SensorConfig)
     sim: SimConfig = field(default_factory=SimConfig)
@@ -711,7 +711,7 @@ def scenario_from_dict(
             raise ConfigError(str(exc).replace("gantry.", f"gantry[{i}].", 1)) from exc
     gantries.sort(key=lambda g: g.time_s)
 
-    hoist = _fields_table(doc, "hoist", HoistLimits)
+    hoist = _fields_table(doc, "hoist", HoistDrive)
     plant = _fields_table(doc, "plant", PlantConfig)
     sensors = _fields_table(
         doc,

@@ -22,12 +22,16 @@ from ship_model.errors import require_range
 from ship_model.roll import RollParams
 from ship_model.ship import Ship
 
-__all__ = ["HoistLimits", "LandingTask", "mpc_from_task"]
+__all__ = ["HoistDrive", "LandingTask", "mpc_from_task"]
 
 
 @dataclass(frozen=True)
-class HoistLimits:
-    """Hoist drive limits that every controller must respect and the plant enforces.
+class HoistDrive:
+    """The crane's hoist drive as rated (the scenario's ``[hoist]`` table): the speed and
+    acceleration limits that every controller must respect and the plant's drive enforces.
+
+    The MPC's own limits (`controller.HoistLimits`: lowering and hoisting speed, acceleration,
+    jerk) are set from these by `mpc_from_task` where its config does not give them.
 
     Parameters
     ----------
@@ -65,8 +69,8 @@ class LandingTask:
         Container bottom above the landing surface at the start, m.
     water_level_m : float
         Water surface above the gantry's base level, m (usually negative).
-    hoist : HoistLimits
-        Speed and acceleration limits of the hoist.
+    hoist : HoistDrive
+        Speed and acceleration limits of the hoist drive.
     control_period_s : float
         Controller period, s.
     roll_params : RollParams
@@ -83,7 +87,7 @@ class LandingTask:
     container_height_m: float
     start_height_m: float
     water_level_m: float
-    hoist: HoistLimits
+    hoist: HoistDrive
     control_period_s: float
     roll_params: RollParams = field(default_factory=RollParams)
     controller_config: Mapping[str, Any] = field(default_factory=dict)

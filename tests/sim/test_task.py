@@ -7,7 +7,7 @@ import dataclasses
 import pytest
 
 from controller import MPCConfig
-from sim.task import HoistLimits, mpc_from_task
+from sim.task import HoistDrive, mpc_from_task
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +35,7 @@ def test_the_kept_horizon_stays_within_the_allowed_steps(task, period_s, steps):
 def test_the_controller_table_wins_where_it_speaks(task):
     t = dataclasses.replace(
         task,
-        hoist=HoistLimits(max_speed_m_s=1.2, max_accel_m_s2=0.4),
+        hoist=HoistDrive(max_speed_m_s=1.2, max_accel_m_s2=0.4),
         controller_config={"horizon_steps": 30, "hoist": {"max_lowering_speed_m_s": 1.0}},
     )
     cfg = mpc_from_task(t).config

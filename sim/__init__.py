@@ -7,7 +7,7 @@ from sim.baselines import (
     StaticBaseline,
     StaticBaselineConfig,
 )
-from sim.closed_loop import CONTROLLERS, ControllerUnavailableError, SimResult, make_controller, run
+from sim.closed_loop import CONTROLLERS, SimResult, make_controller, run
 from sim.faults import (
     FaultConfig,
     FaultInjector,
@@ -33,27 +33,25 @@ from sim.scenario import (
     PlantConfig,
     RollConfig,
     Scenario,
-    SensorConfig,
     SimConfig,
     SwellConfig,
     list_scenarios,
     load_scenario,
     scenario_from_dict,
 )
-from sim.sensors import Sensors
-from sim.task import HoistLimits, LandingTask
+from sim.sensors import SensorConfig, Sensors
+from sim.task import HoistDrive, LandingTask, mpc_from_task
 
 __all__ = [
     "CONTROLLERS",
     "ConfigError",
     "ContainerConfig",
-    "ControllerUnavailableError",
     "FaultConfig",
     "FaultInjector",
     "FaultyBackend",
     "GantryLoad",
     "GantryMpcError",
-    "HoistLimits",
+    "HoistDrive",
     "LandingTask",
     "Metrics",
     "PlantConfig",
@@ -81,6 +79,7 @@ __all__ = [
     "list_scenarios",
     "load_scenario",
     "make_controller",
+    "mpc_from_task",
     "outputs",
     "run",
     "scenario_from_dict",

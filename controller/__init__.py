@@ -19,7 +19,6 @@ from controller.mpc import (
     LandingModel,
     LandingMPC,
     LandingPoint,
-    from_landing_task,
     landing_model_from_ship,
 )
 from controller.prediction import (
@@ -78,7 +77,6 @@ __all__ = [
     "StepFlag",
     "build_prediction_model",
     "deck_slope_m_rad",
-    "from_landing_task",
     "landing_model_from_ship",
     "make_backend",
     "oscillator_roll_model",

@@ -48,7 +48,6 @@ from controller.estimator import make_filter
 from controller.guard import CommandGuard, max_viable_change
 from controller.interface import NO_PLAN, Command, Measurement, Phase, Status
 from controller.landing_model import (
-    CONTAINER_HEIGHT_M,
     LandingModel,
     LandingPoint,
     landing_model_from_ship,
@@ -95,7 +94,6 @@ __all__ = [
     "LandingMPC",
     "LandingModel",
     "LandingPoint",
-    "from_landing_task",
     "landing_model_from_ship",
     "max_viable_change",
 ]
@@ -722,46 +720,3 @@ class LandingMPC(LandingController):
         lm = landing_model_from_ship(self.ship, self.landing_point, extra_moment_n_m=moment)
         self._extra_moment_n_m = moment
         self.set_operating_points(lm.before, lm.after)
-
-
-def from_landing_task(task: Any) -> LandingMPC:
-    """Build a `LandingMPC` from a simulator landing task (duck-typed; used by ``sim``).
-
-    Reads ``task.ship``, ``roll_params``, ``x_m``, ``y_m``, ``surface_height_m``,
-    ``water_level_m``, ``container_height_m``, ``container_mass_kg``, ``control_period_s``,
-    ``controller_config`` (a dict in the `MPCConfig` TOML layout) and, when the config does
-    not set them: ``dt_s`` from ``control_period_s`` (with ``horizon_steps`` keeping the default
-    horizon of 5 s) and the hoist limits ``task.hoist.max_speed_m_s`` / ``max_accel_m_s2``.
-    """
-    raw: dict[str, Any] = dict(getattr(task, "controller_config", None) or {})
-    cfg = MPCConfig.from_dict(raw)
-    if "dt_s" not in raw and getattr(task, "control_period_s", None) is not None:
-        dt = float(task.control_period_s)
-        n = cfg.horizon_steps
-        if "horizon_steps" not in raw:  # keep the default horizon in seconds
-            n = min(400, max(10, int(round(MPCConfig().horizon_s / dt))))
-        cfg = dataclasses.replace(cfg, dt_s=dt, horizon_steps=n)
-    hoist = getattr(task, "hoist", None)
-    given = raw.get("hoist", {}) if isinstance(raw.get("hoist", {}), dict) else {}
-    changes: dict[str, float] = {}
-    if hoist is not None:
-        vmax = getattr(hoist, "max_speed_m_s", None)
-        amax = getattr(hoist, "max_accel_m_s2", None)
-        if vmax is not None and "max_lowering_speed_m_s" not in given:
-            changes["max_lowering_speed_m_s"] = float(vmax)
-        if vmax is not None and "max_hoisting_speed_m_s" not in given:
-            changes["max_hoisting_speed_m_s"] = float(vmax)
-        if amax is not None and "max_acceleration_m_s2" not in given:
-            changes["max_acceleration_m_s2"] = float(amax)
-    if changes:
-        cfg = dataclasses.replace(cfg, hoist=dataclasses.replace(cfg.hoist, **changes))
-    point = LandingPoint(
-        x_m=task.x_m,
-        y_m=task.y_m,
-        z_m=task.surface_height_m,
-        mass_kg=task.container_mass_kg,
-        water_level_m=task.water_level_m,
-        container_height_m=getattr(task, "container_height_m", CONTAINER_HEIGHT_M),
-        roll_params=task.roll_params,
-    )
-    return LandingMPC(task.ship, point, cfg)

@@ -1,8 +1,10 @@
 """Record the replay traces of ``tests/data/replay/`` (see `sim.replay`).
 
-The cases: the four bundled scenarios with both QP backends (the scenario's duration), and
-every single fault of the fault campaign (`benchmarks.faults.FAULTS`, not the combinations) on
-the paper scenario with the default backend (the campaign's 50 s). Each trace holds the
+The cases: the four bundled scenarios with both QP backends (the scenario's duration); every
+single fault of the fault campaign (`benchmarks.faults.FAULTS`, not the combinations) on the
+paper scenario with the default backend (the campaign's 50 s); and the wave filter
+(``estimator.wave_period_s`` at the swell's peak period) on the swell scenario and on the
+laser drift seen with the inclinometer. Each trace holds the
 measurements that reached the MPC and its commands; ``tests/controller/test_replay.py`` feeds
 the measurements to a fresh controller and compares.
 
@@ -56,6 +58,18 @@ def cases() -> dict[str, dict[str, Any]]:
         doc = apply_patch(_bundled(FAULT_SCENARIO), fault.patch)
         doc.setdefault("sim", {})["duration_s"] = FAULT_DURATION_S
         out[f"fault_{fault.name}"] = doc
+    # the wave filter (off by default): the swell at its peak period, and the drift monitor's
+    # laser-free reference filter of the wave filter's kind
+    swell = _bundled("swell")
+    wave = {"estimator": {"wave_period_s": float(swell["swell"]["peak_period_s"])}}
+    doc = copy.deepcopy(swell)
+    doc.setdefault("controller", {}).update(copy.deepcopy(wave))
+    out["swell_daqp_wave"] = doc
+    drift = next(f for f in FAULTS if f.name == "gap_bias_drift_incl")
+    doc = apply_patch(_bundled("swell"), drift.patch)
+    doc.setdefault("sim", {})["duration_s"] = FAULT_DURATION_S
+    doc.setdefault("controller", {}).update(copy.deepcopy(wave))
+    out["fault_gap_bias_drift_incl_wave"] = doc
     return out
 
 

@@ -53,7 +53,7 @@ from __future__ import annotations
 import logging
 import math
 from enum import IntEnum
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import scipy.linalg
@@ -68,6 +68,7 @@ __all__ = [
     "ORDER",
     "KalmanFilter",
     "Sensor",
+    "ShipFilter",
     "WaveKalmanFilter",
     "make_filter",
     "wave_filter_matrices",
@@ -401,6 +402,56 @@ _NAN = math.nan
 _INF = math.inf
 
 
+class _SensorGate:
+    """The innovation gate of each sensor, and its reset after repeated rejections (both
+    filters hold one)."""
+
+    __slots__ = ("_gate2", "_max_rejected", "rejected")
+
+    def __init__(self, params: EstimatorParams) -> None:
+        self._gate2 = params.innovation_gate_sigma**2
+        self._max_rejected = params.max_rejected_steps
+        #: consecutive rejections per sensor (index: Sensor)
+        self.rejected = [0] * _NS
+
+    def reset(self) -> None:
+        self.rejected = [0] * _NS
+
+    def judge(self, sensor: int, nu: float, S: float) -> int:
+        """0: accept the innovation ``nu`` (variance ``S``); 1: reject it as an outlier; 2: accept
+        it as a genuine change after ``max_rejected_steps`` rejections in a row (the caller then
+        resets the covariance of what the sensor sees)."""
+        if nu * nu > self._gate2 * S:
+            self.rejected[sensor] += 1
+            if self.rejected[sensor] < self._max_rejected:
+                return 1
+            self.rejected[sensor] = 0
+            return 2
+        self.rejected[sensor] = 0
+        return 0
+
+
+def _rebase(x: NDArray[np.float64], old: Any, new: Any, moment_states: tuple[int, ...]) -> None:
+    """Carry an estimate to a new operating point (`KalmanFilter.set_model`): the absolute heel
+    is kept (``dphi += phi0_old - phi0_new``) and each moment state keeps its moment (``*=
+    K_old/K_new``)."""
+    x[0] += old.heel_rad - new.heel_rad
+    k = old.stiffness_n_m_rad / new.stiffness_n_m_rad
+    for i in moment_states:
+        x[i] *= k
+
+
+def _split_interval(fm: Any, interval_s: float) -> tuple[int, int]:
+    """``(steps, substeps)`` of an interval for a prepared model (`KalmanFilter.split_interval`)."""
+    n = int(round(interval_s / fm.sub_dt_s)) if interval_s > 0.0 else 0
+    return divmod(n, fm.n_sub)
+
+
+def _gap_now(fm: Any, x: NDArray[np.float64], sinkage_m_n: float, weight_n: float) -> float:
+    """The gap the estimate ``x`` gives now (the undelayed row), m."""
+    return float(x[3] - fm.c * x[0] + fm.gap_offset + sinkage_m_n * weight_n)
+
+
 def _predict_cov(p: list[float], c: tuple[float, ...], q: tuple[float, ...]) -> list[float]:
     """``Ae P Ae' + Qd`` on the upper triangle, with the structure of ``Ae`` (AE_MASK)."""
     a00, a01, a02, a10, a11, a12, a22, a33, a34, a44 = c[:10]
@@ -497,9 +548,7 @@ class KalmanFilter:
         self._p: list[float] = [0.0] * len(_TRI)
         #: the inputs [r, dM] held since the last prediction (the delayed readings' input term)
         self._u = (0.0, 0.0)
-        self._rejected = [0] * _NS
-        self._gate2 = params.innovation_gate_sigma**2
-        self._max_rejected = params.max_rejected_steps
+        self._gate = _SensorGate(params)
         self.initialized = False
         self._steady: _Steady | None = None
         self.model: PredictionModel = model
@@ -533,32 +582,21 @@ class KalmanFilter:
         (``dphi += phi0_old - phi0_new``) and the disturbance keeps its moment
         (``d *= K_old/K_new``); the covariance is kept (the filter leaves its steady state).
         """
-        fm = self._as_prepared(model)
+        fm = model if isinstance(model, _FilterModel) else self.prepare(model)
         if rebase and self.initialized:
-            self._rebase(self.model.op, fm.model.op)
+            _rebase(self.x, self.model.op, fm.model.op, (2,))
         self._fm = fm
         self.model = fm.model
         self.Qd, self.Ae, self.AeT, self.Be = fm.Qd, fm.Ae, fm.AeT, fm.Be
         self._h, self._r, self._offset, self._P0 = fm.h, fm.r, fm.offset, fm.P0
         self._steady = None
 
-    def _as_prepared(self, model: Any) -> _FilterModel:
-        return model if isinstance(model, _FilterModel) else self.prepare(model)
-
-    def _rebase(self, old: Any, new: Any) -> None:
-        """Carry the estimate to a new operating point (`set_model`)."""
-        self.x[0] += old.heel_rad - new.heel_rad
-        self.x[2] *= old.stiffness_n_m_rad / new.stiffness_n_m_rad
-
-    def _initial_covariance(self) -> None:
-        self._p = list(self._fm.p0)
-
     # ------------------------------------------------------------------ life cycle
     def reset(self) -> None:
         """Forget the estimate (the next `initialize` starts afresh)."""
         self.x[:] = 0.0
         self._p = [0.0] * len(_TRI)
-        self._rejected = [0] * _NS
+        self._gate.reset()
         self.initialized = False
         self._steady = None
 
@@ -567,8 +605,8 @@ class KalmanFilter:
         self.x[:] = 0.0
         self.x[3] = position_m
         self.x[4] = speed_m_s
-        self._initial_covariance()
-        self._rejected = [0] * _NS
+        self._p = list(self._fm.p0)
+        self._gate.reset()
         self.initialized = True
         self._steady = None
 
@@ -804,9 +842,7 @@ class KalmanFilter:
         Rounded to the nearest sub-step (``timestamp_resolution_s``); a nominal interval gives
         ``(1, 0)``.
         """
-        fm = self._fm
-        n = int(round(interval_s / fm.sub_dt_s)) if interval_s > 0.0 else 0
-        return divmod(n, fm.n_sub)
+        return _split_interval(self._fm, interval_s)
 
     def predict(
         self,
@@ -906,10 +942,10 @@ class KalmanFilter:
         nu = value - self._predicted(s, weight_on_deck_n, xs)
         ph = self._ph(s)
         S = self._innovation_variance(s, ph)
-        if nu * nu > self._gate2 * S:
-            self._rejected[s] += 1
-            if self._rejected[s] < self._max_rejected:
-                return 1
+        outcome = self._gate.judge(s, nu, S)
+        if outcome == 1:
+            return 1
+        if outcome == 2:
             # persistent: accept as a genuine change, reset what this sensor sees
             h = self._fm.h_now[s]
             seen = np.abs(h) > 0.0
@@ -923,10 +959,6 @@ class KalmanFilter:
             self._p = _to_tri(P)
             ph = self._ph(s)
             S = self._innovation_variance(s, ph)
-            outcome = 2
-        else:
-            outcome = 0
-        self._rejected[s] = 0
         # x += K nu, P -= K (P h)' with K = P h / S
         inv = 1.0 / S
         k = (ph[0] * inv, ph[1] * inv, ph[2] * inv, ph[3] * inv, ph[4] * inv)
@@ -941,9 +973,7 @@ class KalmanFilter:
     # ------------------------------------------------------------------ outputs
     def gap_m(self, weight_on_deck_n: float = 0.0) -> float:
         """Estimated gap from the container's bottom to the deck now (m)."""
-        fm = self._fm
-        x = self.x
-        return float(x[3] - fm.c * x[0] + fm.gap_offset + self.deck_sinkage_m_n * weight_on_deck_n)
+        return _gap_now(self._fm, self.x, self.deck_sinkage_m_n, weight_on_deck_n)
 
     def gap_std_m(self) -> float:
         """Standard deviation of the estimated gap (m), from the covariance."""
@@ -1047,29 +1077,38 @@ class _WaveFilterModel:
             self.sub.extend(_composed_substeps(A1, B1, Q1, n_sub))
 
 
-class WaveKalmanFilter(KalmanFilter):
-    """`KalmanFilter` with the swell's roll moment as two more states (``estimator.wave_period_s``).
+class WaveKalmanFilter:
+    """The ship-motion filter with the swell's roll moment as two more states
+    (``estimator.wave_period_s``).
 
     State ``x = [dphi, p, d, z, v, w, w']``: the first five as in `KalmanFilter`, then the wave
-    moment as the static heel it would cause and its rate (`wave_filter_matrices`). The
-    filter is the time-varying one on numpy arrays (no steady-state path: a 7x7 covariance);
-    the rest is as in `KalmanFilter` (sequential scalar updates in `ORDER`, the sensors'
-    latencies, the innovation gate and its reset, sub-step predictions). Without the swell's
-    moment in the model the filter reads the roll it drives as a mis-predicted free roll and
-    the deck-speed estimate lags (controller/README.md §3).
+    moment as the static heel it would cause and its rate (`wave_filter_matrices`). The filter
+    is the time-varying one on numpy arrays (no steady-state path: a 7x7 covariance); the rest
+    is as in `KalmanFilter` (sequential scalar updates in `ORDER`, the sensors' latencies, the
+    innovation gate and its reset, sub-step predictions), from the same pieces: the
+    measurement model, the sensor gate, the rebase and the interval split. It offers the same
+    methods (`ShipFilter`). Without the swell's moment in the model the filter reads the roll
+    it drives as a mis-predicted free roll and the deck-speed estimate lags
+    (controller/README.md §3).
     """
-
-    _fm: _WaveFilterModel  # type: ignore[assignment]
 
     def __init__(
         self, model: PredictionModel, params: EstimatorParams, deck_sinkage_m_n: float = 0.0
     ) -> None:
         if not params.wave_period_s > 0.0:
             raise ValueError("WaveKalmanFilter needs estimator.wave_period_s > 0")
-        super().__init__(model, params, deck_sinkage_m_n)
+        self.params = params
+        self.deck_sinkage_m_n = float(deck_sinkage_m_n)
         self.x = np.zeros(NW)
         self._P = np.zeros((NW, NW))
+        #: the inputs [r, dM] held since the last prediction (the delayed readings' input term)
+        self._u = (0.0, 0.0)
+        self._gate = _SensorGate(params)
+        self.initialized = False
+        self.model: PredictionModel = model
+        self.set_model(model, rebase=False)
 
+    # ------------------------------------------------------------------ state
     @property
     def P(self) -> NDArray[np.float64]:  # noqa: N802 - textbook name
         """The covariance (a copy), shape (7, 7)."""
@@ -1079,30 +1118,44 @@ class WaveKalmanFilter(KalmanFilter):
     def P(self, value: NDArray[np.float64]) -> None:  # noqa: N802 - textbook name
         P = np.array(value, dtype=float).reshape(NW, NW)
         self._P = 0.5 * (P + P.T)
-        self._steady = None
 
-    def prepare(self, model: PredictionModel) -> _WaveFilterModel:  # type: ignore[override]
+    @property
+    def steady(self) -> bool:
+        """Always False: the wave filter has no steady-state path."""
+        return False
+
+    # ------------------------------------------------------------------ model
+    def prepare(self, model: PredictionModel) -> _WaveFilterModel:
         """Precompute the wave filter's matrices for ``model`` (not hot path)."""
         return _WaveFilterModel(model, self.params)
 
-    def _as_prepared(self, model: Any) -> _WaveFilterModel:  # type: ignore[override]
-        return model if isinstance(model, _WaveFilterModel) else self.prepare(model)
+    def set_model(self, model: PredictionModel | _WaveFilterModel, *, rebase: bool = True) -> None:
+        """As `KalmanFilter.set_model`; the wave moment keeps its moment too."""
+        fm = model if isinstance(model, _WaveFilterModel) else self.prepare(model)
+        if rebase and self.initialized:
+            _rebase(self.x, self.model.op, fm.model.op, (2, _WAVE, _WAVE_RATE))
+        self._fm = fm
+        self.model = fm.model
+        self.Qd, self.Ae, self.AeT, self.Be = fm.Qd, fm.Ae, fm.AeT, fm.Be
 
-    def _rebase(self, old: Any, new: Any) -> None:
-        """As `KalmanFilter._rebase`; the wave moment keeps its moment too."""
-        super()._rebase(old, new)
-        k = old.stiffness_n_m_rad / new.stiffness_n_m_rad
-        self.x[_WAVE] *= k
-        self.x[_WAVE_RATE] *= k
-
-    def _initial_covariance(self) -> None:
-        self._P = self._fm.P0.copy()
-
+    # ------------------------------------------------------------------ life cycle
     def reset(self) -> None:
         """Forget the estimate (the next `initialize` starts afresh)."""
-        super().reset()
+        self.x[:] = 0.0
         self._P = np.zeros((NW, NW))
+        self._gate.reset()
+        self.initialized = False
 
+    def initialize(self, position_m: float, speed_m_s: float) -> None:
+        """As `KalmanFilter.initialize`."""
+        self.x[:] = 0.0
+        self.x[3] = position_m
+        self.x[4] = speed_m_s
+        self._P = self._fm.P0.copy()
+        self._gate.reset()
+        self.initialized = True
+
+    # ------------------------------------------------------------------ the step
     def filter_step(
         self,
         speed_ref_m_s: float,
@@ -1126,7 +1179,7 @@ class WaveKalmanFilter(KalmanFilter):
             (_S_HEEL, heel_rad),
             (_S_RATE, heel_rate_rad_s),
         ):
-            if value == value:
+            if not math.isnan(value):
                 res = self._update(s, value, weight_on_deck_n if s == _S_GAP else 0.0)
                 if res:
                     out |= REJECTED_BIT[s] if res == 1 else RESET_BIT[s]
@@ -1166,6 +1219,14 @@ class WaveKalmanFilter(KalmanFilter):
             x = fm.Ae @ x + fm.Be @ u
         self.x[:] = x
 
+    def split_interval(self, interval_s: float) -> tuple[int, int]:
+        """As `KalmanFilter.split_interval`."""
+        return _split_interval(self._fm, interval_s)
+
+    def predicted_measurement(self, sensor: Sensor | int, weight_on_deck_n: float = 0.0) -> float:
+        """As `KalmanFilter.predicted_measurement`."""
+        return self._predicted(int(sensor), weight_on_deck_n, self.x)
+
     def _predicted(self, s: int, weight_on_deck_n: float, xs: Any) -> float:
         fm = self._fm
         if s == _S_POS:
@@ -1198,10 +1259,10 @@ class WaveKalmanFilter(KalmanFilter):
             nu = value - self._predicted(s, weight_on_deck_n, self.x)
             ph = P @ h
             S = float(h @ ph) + fm.r_w[s]
-        if nu * nu > self._gate2 * S:
-            self._rejected[s] += 1
-            if self._rejected[s] < self._max_rejected:
-                return 1
+        outcome = self._gate.judge(s, nu, S)
+        if outcome == 1:
+            return 1
+        if outcome == 2:
             # persistent: accept as a genuine change, reset what this sensor sees
             seen = np.abs(fm.h_now[s]) > 0.0
             if s == _S_GAP:
@@ -1213,21 +1274,26 @@ class WaveKalmanFilter(KalmanFilter):
             P[idx, idx] = fm.P0[idx, idx]
             ph = P @ h
             S = float(h @ ph) + fm.r_w[s]
-            outcome = 2
-        else:
-            outcome = 0
-        self._rejected[s] = 0
         k = ph / S
         self.x += k * nu
         # P - k (P h)': symmetric (k is P h / S), kept so to round-off by the symmetric product
         self._P = P - (ph[:, None] * ph) / S
         return outcome
 
+    # ------------------------------------------------------------------ outputs
+    def gap_m(self, weight_on_deck_n: float = 0.0) -> float:
+        """As `KalmanFilter.gap_m`."""
+        return _gap_now(self._fm, self.x, self.deck_sinkage_m_n, weight_on_deck_n)
+
     def gap_std_m(self) -> float:
         """Standard deviation of the estimated gap (m), from the covariance."""
         h = self._fm.h_now[_S_GAP]
         var = float(h @ self._P @ h)
         return math.sqrt(var) if var > 0.0 else 0.0
+
+    def deck_speed_m_s(self) -> float:
+        """As `KalmanFilter.deck_speed_m_s`."""
+        return self._fm.c * float(self.x[1])
 
     def std(self) -> NDArray[np.float64]:
         """Standard deviations of the estimate, shape (7,)."""
@@ -1239,9 +1305,69 @@ class WaveKalmanFilter(KalmanFilter):
         return bool(np.isfinite(self._P).all() and np.isfinite(self.x).all())
 
 
+class ShipFilter(Protocol):
+    """What the observer and the monitors use of a filter (`KalmanFilter`, `WaveKalmanFilter`)."""
+
+    x: NDArray[np.float64]
+    initialized: bool
+    model: PredictionModel
+
+    @property
+    def P(self) -> NDArray[np.float64]: ...  # noqa: N802 - textbook name
+
+    @property
+    def is_finite(self) -> bool: ...
+
+    def prepare(self, model: PredictionModel) -> Any: ...
+
+    def set_model(self, model: Any, *, rebase: bool = True) -> None: ...
+
+    def reset(self) -> None: ...
+
+    def initialize(self, position_m: float, speed_m_s: float) -> None: ...
+
+    def filter_step(
+        self,
+        speed_ref_m_s: float,
+        moment_n_m: float,
+        steps: int,
+        gap_m: float,
+        position_m: float,
+        speed_m_s: float,
+        heel_rad: float = _NAN,
+        heel_rate_rad_s: float = _NAN,
+        weight_on_deck_n: float = 0.0,
+        substeps: int = 0,
+    ) -> int: ...
+
+    def predict(
+        self, speed_ref_m_s: float, moment_n_m: float = 0.0, steps: int = 1, substeps: int = 0
+    ) -> None: ...
+
+    def update(self, sensor: Sensor, value: float, weight_on_deck_n: float = 0.0) -> int: ...
+
+    def extrapolate(
+        self, speed_ref_m_s: float, moment_n_m: float = 0.0, steps: int = 1
+    ) -> None: ...
+
+    def split_interval(self, interval_s: float) -> tuple[int, int]: ...
+
+    def predicted_measurement(
+        self, sensor: Sensor | int, weight_on_deck_n: float = 0.0
+    ) -> float: ...
+
+    def gap_m(self, weight_on_deck_n: float = 0.0) -> float: ...
+
+    def gap_std_m(self) -> float: ...
+
+    def deck_speed_m_s(self) -> float: ...
+
+    def std(self) -> NDArray[np.float64]: ...
+
+
 def make_filter(
     model: PredictionModel, params: EstimatorParams, deck_sinkage_m_n: float = 0.0
-) -> KalmanFilter:
+) -> ShipFilter:
     """The controller's filter: `WaveKalmanFilter` with ``params.wave_period_s > 0``, else
     `KalmanFilter`."""
     if params.wave_period_s > 0.0:

@@ -110,7 +110,7 @@ class GapDriftMonitor:
     Parameters
     ----------
     config : MPCConfig
-    reference : KalmanFilter
+    reference : ShipFilter
         The laser-free filter (the same kind and model as the observer's).
     """
 

@@ -13,7 +13,7 @@ inside this module and `controller.estimator`.
 from __future__ import annotations
 
 from controller.config import MPCConfig
-from controller.estimator import KalmanFilter, make_filter
+from controller.estimator import ShipFilter, make_filter
 from controller.measurement import SampleInterval
 from controller.prediction import PredictionModel
 from controller.status import outcome_flags
@@ -43,8 +43,8 @@ class ShipMotionObserver:
 
     def __init__(self, config: MPCConfig, model: PredictionModel, deck_sinkage_m_n: float) -> None:
         f = make_filter(model, config.estimator, deck_sinkage_m_n)
-        #: The Kalman filter (`KalmanFilter` or `WaveKalmanFilter`), for diagnostics.
-        self.filter: KalmanFilter = f
+        #: The filter (`KalmanFilter` or `WaveKalmanFilter`, a `ShipFilter`), for diagnostics.
+        self.filter: ShipFilter = f
         self._x = f.x
         #: The plan holds the wave filter's moment estimate over the horizon (in the
         #: disturbance).
@@ -108,7 +108,7 @@ class ShipMotionObserver:
         )
         return outcome_flags(out) if out else 0
 
-    def restart_from(self, other: KalmanFilter) -> None:
+    def restart_from(self, other: ShipFilter) -> None:
         """Take another filter's estimate and covariance (the same kind and model)."""
         self._x[:] = other.x
         self.filter.P = other.P

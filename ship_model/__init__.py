@@ -23,20 +23,27 @@ Axes, units and the sign convention (written once, here; tested in
   gantry base and ``T`` the draft.
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from ship_model.constants import G_M_S2, RHO_SEAWATER_KG_M3
-from ship_model.deck import deck_elevation_m
 from ship_model.errors import ConfigError, GantryMpcError, SolverError
-from ship_model.hull import Hull, Hydrostatics
-from ship_model.parametric import box_hull, parametric_hull
-from ship_model.roll import (
-    LinearRollModel,
-    RollModel,
-    RollParams,
-    discretize_zoh,
-    roll_spectrum,
-    spectral_peak_period_s,
-)
-from ship_model.ship import LoadingCondition, Ship, load_ship, ship_from_dict
+
+if TYPE_CHECKING:
+    from ship_model.deck import deck_elevation_m
+    from ship_model.hull import Hull, Hydrostatics
+    from ship_model.parametric import box_hull, parametric_hull
+    from ship_model.roll import (
+        LinearRollModel,
+        RollModel,
+        RollParams,
+        discretize_zoh,
+        roll_spectrum,
+        spectral_peak_period_s,
+    )
+    from ship_model.ship import LoadingCondition, Ship, load_ship, ship_from_dict
 
 __all__ = [
     "G_M_S2",
@@ -60,3 +67,36 @@ __all__ = [
     "ship_from_dict",
     "spectral_peak_period_s",
 ]
+
+#: Names whose modules import trimesh or CasADi -> their module (imported on first access), so
+#: that ``ship_model.errors`` and ``ship_model.constants`` stay light for the real-time side.
+_LAZY = {
+    "deck_elevation_m": "ship_model.deck",
+    "Hull": "ship_model.hull",
+    "Hydrostatics": "ship_model.hull",
+    "box_hull": "ship_model.parametric",
+    "parametric_hull": "ship_model.parametric",
+    "LinearRollModel": "ship_model.roll",
+    "RollModel": "ship_model.roll",
+    "RollParams": "ship_model.roll",
+    "discretize_zoh": "ship_model.roll",
+    "roll_spectrum": "ship_model.roll",
+    "spectral_peak_period_s": "ship_model.roll",
+    "LoadingCondition": "ship_model.ship",
+    "Ship": "ship_model.ship",
+    "load_ship": "ship_model.ship",
+    "ship_from_dict": "ship_model.ship",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'ship_model' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

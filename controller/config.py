@@ -29,10 +29,12 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
-from ship_model.errors import ConfigError, require_range
+from ship_model.errors import ConfigError
+from ship_model.ranges import Interval, RangeTable, check_fields, interval
 
 __all__ = [
     "BACKENDS",
+    "HORIZON_STEPS_RANGE",
     "TERMINAL_COSTS",
     "CostWeights",
     "EstimatorParams",
@@ -49,31 +51,8 @@ BACKENDS: tuple[str, ...] = ("osqp", "daqp")
 #: Terminal costs selectable with ``CostWeights.terminal_cost``.
 TERMINAL_COSTS: tuple[str, ...] = ("dare", "stage", "none")
 
-# (low, high, low_inclusive, high_inclusive, unit); None = unbounded on that side.
-_Range = tuple[float | None, float | None, bool, bool, str]
-
-
-def _validate(obj: Any, section: str, ranges: Mapping[str, _Range]) -> None:
-    """Check the numeric fields of a frozen dataclass ``obj`` against ``ranges`` (in place)."""
-    for f in dataclasses.fields(obj):
-        name = f"{section}.{f.name}" if section else f.name
-        value = getattr(obj, f.name)
-        if f.name not in ranges:
-            continue
-        low, high, low_inc, high_inc, unit = ranges[f.name]
-        if f.type in ("int", int):
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise ConfigError(f"{name}: expected an integer, got {value!r}")
-            require_range(
-                name, value, low, high, low_inclusive=low_inc, high_inclusive=high_inc, unit=unit
-            )
-            continue
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{name}: expected a real number, got {value!r}")
-        v = require_range(
-            name, value, low, high, low_inclusive=low_inc, high_inclusive=high_inc, unit=unit
-        )
-        object.__setattr__(obj, f.name, v)
+#: Allowed prediction horizons ``MPCConfig.horizon_steps`` (steps), inclusive.
+HORIZON_STEPS_RANGE: tuple[int, int] = (10, 400)
 
 
 def _require_bool(name: str, value: Any) -> None:
@@ -122,16 +101,16 @@ class HoistLimits:
     max_jerk_m_s3: float = 2.0
     drive_lag_s: float = 0.15
 
-    _RANGES: ClassVar[dict[str, _Range]] = {
-        "max_lowering_speed_m_s": (0.0, 10.0, False, True, "m/s"),
-        "max_hoisting_speed_m_s": (0.0, 10.0, False, True, "m/s"),
-        "max_acceleration_m_s2": (0.0, 10.0, False, True, "m/s^2"),
-        "max_jerk_m_s3": (0.0, 100.0, False, True, "m/s^3"),
-        "drive_lag_s": (0.001, 5.0, True, True, "s"),
+    _RANGES: ClassVar[RangeTable] = {
+        "max_lowering_speed_m_s": interval("(0, 10]", "m/s"),
+        "max_hoisting_speed_m_s": interval("(0, 10]", "m/s"),
+        "max_acceleration_m_s2": interval("(0, 10]", "m/s^2"),
+        "max_jerk_m_s3": interval("(0, 100]", "m/s^3"),
+        "drive_lag_s": interval("[0.001, 5]", "s"),
     }
 
     def __post_init__(self) -> None:
-        _validate(self, "hoist", self._RANGES)
+        check_fields(self, "hoist", self._RANGES)
 
 
 @dataclass(frozen=True)
@@ -172,17 +151,17 @@ class CostWeights:
     slack_quadratic_weight: float = 1.0e1
     terminal_cost: str = "dare"
 
-    _RANGES: ClassVar[dict[str, _Range]] = {
-        "gap_weight_1_m2": (0.0, 1e6, True, True, "1/m^2"),
-        "relative_velocity_weight_s2_m2": (0.0, 1e6, True, True, "s^2/m^2"),
-        "acceleration_weight_s4_m2": (0.0, 1e6, False, True, "s^4/m^2"),
-        "jerk_weight_s6_m2": (0.0, 1e6, True, True, "s^6/m^2"),
-        "slack_linear_weight": (1.0, 1e8, True, True, ""),
-        "slack_quadratic_weight": (0.0, 1e8, False, True, ""),
+    _RANGES: ClassVar[RangeTable] = {
+        "gap_weight_1_m2": interval("[0, 1e6]", "1/m^2"),
+        "relative_velocity_weight_s2_m2": interval("[0, 1e6]", "s^2/m^2"),
+        "acceleration_weight_s4_m2": interval("(0, 1e6]", "s^4/m^2"),
+        "jerk_weight_s6_m2": interval("[0, 1e6]", "s^6/m^2"),
+        "slack_linear_weight": interval("[1, 1e8]"),
+        "slack_quadratic_weight": interval("(0, 1e8]"),
     }
 
     def __post_init__(self) -> None:
-        _validate(self, "weights", self._RANGES)
+        check_fields(self, "weights", self._RANGES)
         _require_choice("weights.terminal_cost", self.terminal_cost, TERMINAL_COSTS)
 
 
@@ -299,35 +278,35 @@ class LandingParams:
     release_retension_s: float = 0.2
     release_extra_slack_max_m: float = 1.0
 
-    _RANGES: ClassVar[dict[str, _Range]] = {
-        "gap_target_m": (-1.0, 0.0, True, False, "m"),
-        "touchdown_speed_m_s": (0.0, 0.5, False, True, "m/s"),
-        "envelope_gain_1_s": (0.0, 20.0, False, True, "1/s"),
-        "envelope_segments": (0, 8, True, True, ""),
-        "envelope_deceleration_fraction": (0.0, 1.0, False, True, ""),
-        "plan_contact_window_s": (0.0, 60.0, True, True, "s"),
-        "plan_acceleration_fraction": (0.0, 1.0, False, True, ""),
-        "contact_gap_m": (0.0, 0.2, True, True, "m"),
-        "liftoff_gap_m": (0.0, 1.0, False, True, "m"),
-        "touchdown_force_drop_fraction": (0.0, 0.5, False, True, ""),
-        "touchdown_confirm_s": (0.0, 5.0, True, True, "s"),
-        "touchdown_press_speed_m_s": (0.0, 0.1, True, True, "m/s"),
-        "rope_stiffness_n_m": (1e4, 1e10, True, True, "N/m"),
-        "force_gain_1_s": (0.0, 50.0, True, True, "1/s"),
-        "transfer_period_factor": (0.0, 10.0, True, True, ""),
-        "transfer_min_roll_rad": (0.0, 0.1, True, True, "rad"),
-        "transfer_min_s": (0.1, 60.0, True, True, "s"),
-        "release_force_fraction": (0.0, 0.5, False, True, ""),
-        "release_slack_factor": (1.0, 10.0, True, True, ""),
-        "release_slack_margin_m": (0.0, 2.0, True, True, "m"),
-        "release_retension_fraction": (0.0, 1.0, False, True, ""),
-        "release_retension_s": (0.0, 5.0, True, True, "s"),
-        "release_extra_slack_max_m": (0.0, 10.0, True, True, "m"),
-        "release_payout_speed_m_s": (0.0, 2.0, False, True, "m/s"),
+    _RANGES: ClassVar[RangeTable] = {
+        "gap_target_m": interval("[-1, 0)", "m"),
+        "touchdown_speed_m_s": interval("(0, 0.5]", "m/s"),
+        "envelope_gain_1_s": interval("(0, 20]", "1/s"),
+        "envelope_segments": interval("[0, 8]"),
+        "envelope_deceleration_fraction": interval("(0, 1]"),
+        "plan_contact_window_s": interval("[0, 60]", "s"),
+        "plan_acceleration_fraction": interval("(0, 1]"),
+        "contact_gap_m": interval("[0, 0.2]", "m"),
+        "liftoff_gap_m": interval("(0, 1]", "m"),
+        "touchdown_force_drop_fraction": interval("(0, 0.5]"),
+        "touchdown_confirm_s": interval("[0, 5]", "s"),
+        "touchdown_press_speed_m_s": interval("[0, 0.1]", "m/s"),
+        "rope_stiffness_n_m": interval("[1e4, 1e10]", "N/m"),
+        "force_gain_1_s": interval("[0, 50]", "1/s"),
+        "transfer_period_factor": interval("[0, 10]"),
+        "transfer_min_roll_rad": interval("[0, 0.1]", "rad"),
+        "transfer_min_s": interval("[0.1, 60]", "s"),
+        "release_force_fraction": interval("(0, 0.5]"),
+        "release_slack_factor": interval("[1, 10]"),
+        "release_slack_margin_m": interval("[0, 2]", "m"),
+        "release_retension_fraction": interval("(0, 1]"),
+        "release_retension_s": interval("[0, 5]", "s"),
+        "release_extra_slack_max_m": interval("[0, 10]", "m"),
+        "release_payout_speed_m_s": interval("(0, 2]", "m/s"),
     }
 
     def __post_init__(self) -> None:
-        _validate(self, "landing", self._RANGES)
+        check_fields(self, "landing", self._RANGES)
         _require_bool("landing.transfer_timing", self.transfer_timing)
         if not self.liftoff_gap_m > self.contact_gap_m:
             raise ConfigError(
@@ -464,39 +443,39 @@ class EstimatorParams:
     wave_damping_ratio: float = 0.3
     wave_moment_std_rad: float = 0.005
 
-    _RANGES: ClassVar[dict[str, _Range]] = {
-        "gap_noise_m": (0.0, 1.0, False, True, "m"),
-        "hoist_position_noise_m": (0.0, 1.0, False, True, "m"),
-        "hoist_speed_noise_m_s": (0.0, 1.0, False, True, "m/s"),
-        "heel_noise_rad": (0.0, 0.1, False, True, "rad"),
-        "heel_rate_noise_rad_s": (0.0, 0.1, False, True, "rad/s"),
-        "roll_acceleration_noise_rad_s2": (0.0, 1.0, False, True, "rad/s^2"),
-        "disturbance_walk_rad": (0.0, 1.0, False, True, "rad"),
-        "hoist_acceleration_noise_m_s2": (0.0, 10.0, False, True, "m/s^2"),
-        "initial_heel_std_rad": (0.0, 1.0, False, True, "rad"),
-        "initial_roll_rate_std_rad_s": (0.0, 1.0, False, True, "rad/s"),
-        "initial_disturbance_std_rad": (0.0, 1.0, False, True, "rad"),
-        "innovation_gate_sigma": (2.0, 1000.0, True, True, ""),
-        "max_rejected_steps": (1, 1000, True, True, ""),
-        "steady_state_tolerance": (0.0, 0.1, True, True, ""),
-        "timestamp_resolution_s": (1e-5, 0.1, True, True, "s"),
-        "drive_monitor_time_constant_s": (0.05, 10.0, True, True, "s"),
-        "drive_fault_speed_error_m_s": (0.0, 5.0, False, True, "m/s"),
-        "drive_fault_confirm_s": (0.0, 10.0, True, True, "s"),
-        "drive_fault_acceleration_fraction": (0.0, 1.0, False, True, ""),
-        "drive_hold_speed_error_m_s": (0.0, 5.0, False, True, "m/s"),
-        "drive_lag_max_factor": (1.0, 20.0, True, True, ""),
-        "drive_lag_replan_factor": (1.0, 100.0, True, True, ""),
-        "gap_latency_s": (0.0, 0.5, True, True, "s"),
-        "heel_latency_s": (0.0, 0.5, True, True, "s"),
-        "heel_rate_latency_s": (0.0, 0.5, True, True, "s"),
-        "wave_period_s": (0.0, 60.0, True, True, "s"),
-        "wave_damping_ratio": (0.0, 1.0, False, True, ""),
-        "wave_moment_std_rad": (0.0, 0.1, False, True, "rad"),
+    _RANGES: ClassVar[RangeTable] = {
+        "gap_noise_m": interval("(0, 1]", "m"),
+        "hoist_position_noise_m": interval("(0, 1]", "m"),
+        "hoist_speed_noise_m_s": interval("(0, 1]", "m/s"),
+        "heel_noise_rad": interval("(0, 0.1]", "rad"),
+        "heel_rate_noise_rad_s": interval("(0, 0.1]", "rad/s"),
+        "roll_acceleration_noise_rad_s2": interval("(0, 1]", "rad/s^2"),
+        "disturbance_walk_rad": interval("(0, 1]", "rad"),
+        "hoist_acceleration_noise_m_s2": interval("(0, 10]", "m/s^2"),
+        "initial_heel_std_rad": interval("(0, 1]", "rad"),
+        "initial_roll_rate_std_rad_s": interval("(0, 1]", "rad/s"),
+        "initial_disturbance_std_rad": interval("(0, 1]", "rad"),
+        "innovation_gate_sigma": interval("[2, 1000]"),
+        "max_rejected_steps": interval("[1, 1000]"),
+        "steady_state_tolerance": interval("[0, 0.1]"),
+        "timestamp_resolution_s": interval("[1e-5, 0.1]", "s"),
+        "drive_monitor_time_constant_s": interval("[0.05, 10]", "s"),
+        "drive_fault_speed_error_m_s": interval("(0, 5]", "m/s"),
+        "drive_fault_confirm_s": interval("[0, 10]", "s"),
+        "drive_fault_acceleration_fraction": interval("(0, 1]"),
+        "drive_hold_speed_error_m_s": interval("(0, 5]", "m/s"),
+        "drive_lag_max_factor": interval("[1, 20]"),
+        "drive_lag_replan_factor": interval("[1, 100]"),
+        "gap_latency_s": interval("[0, 0.5]", "s"),
+        "heel_latency_s": interval("[0, 0.5]", "s"),
+        "heel_rate_latency_s": interval("[0, 0.5]", "s"),
+        "wave_period_s": interval("[0, 60]", "s"),
+        "wave_damping_ratio": interval("(0, 1]"),
+        "wave_moment_std_rad": interval("(0, 0.1]", "rad"),
     }
 
     def __post_init__(self) -> None:
-        _validate(self, "estimator", self._RANGES)
+        check_fields(self, "estimator", self._RANGES)
         if 0.0 < self.wave_period_s < 2.0:
             raise ConfigError(
                 f"estimator.wave_period_s: {self.wave_period_s:g} s is outside the allowed "
@@ -590,32 +569,32 @@ class MeasurementLimits:
     gap_drift_max_closing_speed_m_s: float = 0.3
     gap_drift_confirm_s: float = 0.2
 
-    _RANGES: ClassVar[dict[str, _Range]] = {
-        "gap_min_m": (-1.0, 0.0, True, True, "m"),
-        "gap_max_m": (0.0, 1000.0, False, True, "m"),
-        "hoist_position_min_m": (-1000.0, 1000.0, True, True, "m"),
-        "hoist_position_max_m": (-1000.0, 1000.0, True, True, "m"),
-        "max_abs_hoist_speed_m_s": (0.0, 50.0, False, True, "m/s"),
-        "max_abs_heel_rad": (0.0, 1.5, False, True, "rad"),
-        "max_abs_heel_rate_rad_s": (0.0, 5.0, False, True, "rad/s"),
-        "max_rope_force_factor": (1.0, 100.0, False, True, ""),
-        "min_rope_force_n": (-1e7, 0.0, True, True, "N"),
-        "timing_tolerance": (0.0, 1.0, True, False, ""),
-        "stale_timeout_s": (0.0, 3600.0, False, True, "s"),
-        "max_plan_hold_steps": (0, 400, True, True, ""),
-        "frozen_gap_window_s": (0.0, 10.0, False, True, "s"),
-        "frozen_gap_tolerance_m": (0.0, 0.1, True, True, "m"),
-        "frozen_gap_min_motion_m": (0.0, 10.0, False, True, "m"),
-        "blind_gap_timeout_s": (0.0, 10.0, True, True, "s"),
-        "blind_gap_margin_m": (0.0, 10.0, True, True, "m"),
-        "gap_drift_sigma": (1.0, 100.0, True, True, ""),
-        "gap_drift_margin_m": (0.0, 1.0, True, True, "m"),
-        "gap_drift_max_closing_speed_m_s": (0.0, 5.0, False, True, "m/s"),
-        "gap_drift_confirm_s": (0.0, 10.0, True, True, "s"),
+    _RANGES: ClassVar[RangeTable] = {
+        "gap_min_m": interval("[-1, 0]", "m"),
+        "gap_max_m": interval("(0, 1000]", "m"),
+        "hoist_position_min_m": interval("[-1000, 1000]", "m"),
+        "hoist_position_max_m": interval("[-1000, 1000]", "m"),
+        "max_abs_hoist_speed_m_s": interval("(0, 50]", "m/s"),
+        "max_abs_heel_rad": interval("(0, 1.5]", "rad"),
+        "max_abs_heel_rate_rad_s": interval("(0, 5]", "rad/s"),
+        "max_rope_force_factor": interval("(1, 100]"),
+        "min_rope_force_n": interval("[-1e7, 0]", "N"),
+        "timing_tolerance": interval("[0, 1)"),
+        "stale_timeout_s": interval("(0, 3600]", "s"),
+        "max_plan_hold_steps": interval("[0, 400]"),
+        "frozen_gap_window_s": interval("(0, 10]", "s"),
+        "frozen_gap_tolerance_m": interval("[0, 0.1]", "m"),
+        "frozen_gap_min_motion_m": interval("(0, 10]", "m"),
+        "blind_gap_timeout_s": interval("[0, 10]", "s"),
+        "blind_gap_margin_m": interval("[0, 10]", "m"),
+        "gap_drift_sigma": interval("[1, 100]"),
+        "gap_drift_margin_m": interval("[0, 1]", "m"),
+        "gap_drift_max_closing_speed_m_s": interval("(0, 5]", "m/s"),
+        "gap_drift_confirm_s": interval("[0, 10]", "s"),
     }
 
     def __post_init__(self) -> None:
-        _validate(self, "measurement", self._RANGES)
+        check_fields(self, "measurement", self._RANGES)
         if not self.hoist_position_max_m > self.hoist_position_min_m:
             raise ConfigError(
                 f"measurement.hoist_position_max_m: {self.hoist_position_max_m:g} m must exceed "
@@ -683,23 +662,23 @@ class SolverSettings:
     daqp_move_blocks: int = 0
     constraint_margin_m_s: float = 1.0e-4
 
-    _RANGES: ClassVar[dict[str, _Range]] = {
-        "osqp_eps_abs": (1e-10, 1e-2, True, True, ""),
-        "osqp_eps_rel": (1e-10, 1e-2, True, True, ""),
-        "osqp_max_iter": (10, 100000, True, True, ""),
-        "osqp_rho": (1e-6, 1e6, True, True, ""),
-        "osqp_adaptive_rho_interval": (1, 10000, True, True, ""),
-        "osqp_check_termination": (1, 1000, True, True, ""),
-        "osqp_scaling_iterations": (0, 100, True, True, ""),
-        "daqp_iter_limit": (10, 100000, True, True, ""),
-        "daqp_primal_tol": (1e-12, 1e-3, True, True, ""),
-        "daqp_iteration_time_s": (1e-8, 1e-2, True, True, "s"),
-        "daqp_move_blocks": (0, 400, True, True, ""),
-        "constraint_margin_m_s": (0.0, 0.01, True, True, "m/s"),
+    _RANGES: ClassVar[RangeTable] = {
+        "osqp_eps_abs": interval("[1e-10, 1e-2]"),
+        "osqp_eps_rel": interval("[1e-10, 1e-2]"),
+        "osqp_max_iter": interval("[10, 100000]"),
+        "osqp_rho": interval("[1e-6, 1e6]"),
+        "osqp_adaptive_rho_interval": interval("[1, 10000]"),
+        "osqp_check_termination": interval("[1, 1000]"),
+        "osqp_scaling_iterations": interval("[0, 100]"),
+        "daqp_iter_limit": interval("[10, 100000]"),
+        "daqp_primal_tol": interval("[1e-12, 1e-3]"),
+        "daqp_iteration_time_s": interval("[1e-8, 1e-2]", "s"),
+        "daqp_move_blocks": interval("[0, 400]"),
+        "constraint_margin_m_s": interval("[0, 0.01]", "m/s"),
     }
 
     def __post_init__(self) -> None:
-        _validate(self, "solver", self._RANGES)
+        check_fields(self, "solver", self._RANGES)
         _require_bool("solver.osqp_polishing", self.osqp_polishing)
         _require_bool("solver.osqp_shift_dual", self.osqp_shift_dual)
 
@@ -750,21 +729,15 @@ class MPCConfig:
     measurement: MeasurementLimits = field(default_factory=MeasurementLimits)
     solver: SolverSettings = field(default_factory=SolverSettings)
 
-    _RANGES: ClassVar[dict[str, _Range]] = {
-        "dt_s": (0.005, 2.0, True, True, "s"),
-        "horizon_steps": (10, 400, True, True, "steps"),
+    _RANGES: ClassVar[RangeTable] = {
+        "dt_s": interval("[0.005, 2]", "s"),
+        "horizon_steps": Interval(*HORIZON_STEPS_RANGE, unit="steps"),
+        "deadline_s": interval("(0, 2]", "s"),
     }
 
     def __post_init__(self) -> None:
-        _validate(self, "", self._RANGES)
+        check_fields(self, "", self._RANGES)
         _require_choice("backend", self.backend, BACKENDS)
-        if self.deadline_s is not None:
-            if isinstance(self.deadline_s, bool) or not isinstance(self.deadline_s, (int, float)):
-                raise ConfigError(f"deadline_s: expected a real number, got {self.deadline_s!r}")
-            d = require_range(
-                "deadline_s", self.deadline_s, 0.0, 2.0, low_inclusive=False, unit="s"
-            )
-            object.__setattr__(self, "deadline_s", d)
         if self.deadline_s is not None and self.deadline_s > self.dt_s:
             raise ConfigError(
                 f"deadline_s: {self.deadline_s:g} s exceeds dt_s = {self.dt_s:g} s; allowed "

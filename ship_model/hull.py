@@ -36,7 +36,7 @@ from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import numpy.typing as npt
@@ -46,12 +46,13 @@ from scipy.optimize import brentq
 
 from ship_model.constants import RHO_SEAWATER_KG_M3
 from ship_model.errors import ConfigError, require_finite, require_range
+from ship_model.ranges import RangeTable, check_fields, interval
+from ship_model.shipfile import WATER_DENSITY_RANGE
 
 __all__ = ["Hull", "Hydrostatics"]
 
 logger = logging.getLogger(__name__)
 
-_WATER_DENSITY_RANGE = (990.0, 1050.0)
 _PLANE_CACHE_SIZE = 8
 _CONDITION_KEYS = ("displacement_t", "kg_m", "free_surface_moment_t_m", "tcg_m", "lcg_m")
 
@@ -67,7 +68,7 @@ class Hydrostatics:
     volume_m3 : float
         Submerged (moulded) volume, m^3 (> 0).
     displacement_kg : float
-        ``rho * volume_m3``, kg.
+        ``rho * volume_m3``, kg (> 0).
     kb_m : float
         Height of the centre of buoyancy above the keel, m.
     bm_m : float
@@ -75,9 +76,9 @@ class Hydrostatics:
     km_m : float
         Transverse metacentre above the keel, ``kb_m + bm_m``, m.
     waterplane_area_m2 : float
-        Waterplane area, m^2.
+        Waterplane area, m^2 (> 0).
     tpc_t_cm : float
-        Tonnes per centimetre immersion, ``rho * A_wp * 0.01 / 1000``, t/cm.
+        Tonnes per centimetre immersion, ``rho * A_wp * 0.01 / 1000``, t/cm (> 0).
     lcb_m : float
         Longitudinal centre of buoyancy from the AP, m.
     lcf_m : float
@@ -101,17 +102,22 @@ class Hydrostatics:
     bml_m: float
     kml_m: float
 
+    _RANGES: ClassVar[RangeTable] = {
+        **dict.fromkeys(
+            ("draft_m", "volume_m3", "displacement_kg", "waterplane_area_m2", "tpc_t_cm"),
+            interval("(0, inf)"),
+        ),
+        **dict.fromkeys(
+            ("kb_m", "bm_m", "km_m", "lcb_m", "lcf_m", "bml_m", "kml_m"), interval("(-inf, inf)")
+        ),
+    }
+
     def __post_init__(self) -> None:
-        for name in ("draft_m", "volume_m3", "displacement_kg", "waterplane_area_m2", "tpc_t_cm"):
-            require_range(name, getattr(self, name), 0.0, None, low_inclusive=False)
-        for name in ("kb_m", "bm_m", "km_m", "lcb_m", "lcf_m", "bml_m", "kml_m"):
-            require_finite(name, getattr(self, name))
+        check_fields(self, "", self._RANGES)
 
 
 def _check_density(water_density_kg_m3: float) -> float:
-    return require_range(
-        "water_density_kg_m3", water_density_kg_m3, *_WATER_DENSITY_RANGE, unit="kg/m^3"
-    )
+    return WATER_DENSITY_RANGE.check("water_density_kg_m3", water_density_kg_m3)
 
 
 def _clip_below(tri: np.ndarray, s: np.ndarray) -> np.ndarray:

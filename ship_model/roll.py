@@ -27,7 +27,7 @@ import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, ClassVar
 
 import casadi
 import numpy as np
@@ -36,6 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ship_model.constants import G_M_S2
 from ship_model.errors import ConfigError, SolverError, require_finite, require_range
+from ship_model.ranges import RangeTable, check_fields, interval
 
 if TYPE_CHECKING:
     from ship_model.ship import Ship
@@ -94,6 +95,14 @@ class RollParams:
     linear_damping_ratio: float = 0.05
     quadratic_damping_n_m_s2: float = 0.0
 
+    _RANGES: ClassVar[RangeTable] = {
+        "gyration_radius_m": interval("(0, 200]", "m"),
+        "natural_period_s": interval("(0, 200]", "s"),
+        "added_inertia_fraction": interval("[0, 5]"),
+        "linear_damping_ratio": interval("[0, 1]"),
+        "quadratic_damping_n_m_s2": interval("[0, inf)", "N*m*s^2"),
+    }
+
     def __post_init__(self) -> None:
         if self.gyration_radius_m is not None and self.natural_period_s is not None:
             raise ConfigError(
@@ -101,34 +110,13 @@ class RollParams:
                 f"gyration_radius_m={self.gyration_radius_m!r} and "
                 f"natural_period_s={self.natural_period_s!r}"
             )
-        if self.gyration_radius_m is not None:
-            v = require_range(
-                "gyration_radius_m",
-                self.gyration_radius_m,
-                0.0,
-                200.0,
-                low_inclusive=False,
-                unit="m",
-            )
-            object.__setattr__(self, "gyration_radius_m", v)
-        if self.natural_period_s is not None:
-            v = require_range(
-                "natural_period_s", self.natural_period_s, 0.0, 200.0, low_inclusive=False, unit="s"
-            )
-            object.__setattr__(self, "natural_period_s", v)
-        a = require_range("added_inertia_fraction", self.added_inertia_fraction, 0.0, 5.0)
-        object.__setattr__(self, "added_inertia_fraction", a)
+        check_fields(self, "", self._RANGES)
+        a = self.added_inertia_fraction
         if self.natural_period_s is not None and a != 0.0:
             raise ConfigError(
                 f"added_inertia_fraction: {a:g} is not allowed with natural_period_s (the period "
                 "fixes the total inertia); allowed: 0"
             )
-        z = require_range("linear_damping_ratio", self.linear_damping_ratio, 0.0, 1.0)
-        object.__setattr__(self, "linear_damping_ratio", z)
-        b2 = require_range(
-            "quadratic_damping_n_m_s2", self.quadratic_damping_n_m_s2, 0.0, None, unit="N*m*s^2"
-        )
-        object.__setattr__(self, "quadratic_damping_n_m_s2", b2)
 
 
 def _as_matrix(name: str, value: ArrayLike, shape: tuple[int | None, int | None]) -> NDArray:

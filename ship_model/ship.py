@@ -30,7 +30,7 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -40,9 +40,11 @@ from scipy.optimize import brentq
 from ship_model.constants import G_M_S2, RHO_SEAWATER_KG_M3
 from ship_model.deck import deck_elevation_m as _deck_elevation_m
 from ship_model.errors import ConfigError, require_finite, require_range
+from ship_model.ranges import RangeTable, check_fields, interval
 from ship_model.shipfile import (
     MAX_HEEL_RANGE_DEG,
     MIN_HEEL_RANGE_DEG,
+    WATER_DENSITY_RANGE,
     check_increasing,
     parse_ship_dict,
 )
@@ -84,15 +86,16 @@ class LoadingCondition:
     tcg_m: float = 0.0
     lcg_m: float | None = None
 
+    _RANGES: ClassVar[RangeTable] = {
+        "displacement_kg": interval("(0, inf)", "kg"),
+        "kg_m": interval("(0, inf)", "m"),
+        "free_surface_moment_kg_m": interval("[0, inf)"),
+        "tcg_m": interval("(-inf, inf)"),
+        "lcg_m": interval("(-inf, inf)"),
+    }
+
     def __post_init__(self) -> None:
-        require_range(
-            "displacement_kg", self.displacement_kg, 0.0, None, low_inclusive=False, unit="kg"
-        )
-        require_range("kg_m", self.kg_m, 0.0, None, low_inclusive=False, unit="m")
-        require_range("free_surface_moment_kg_m", self.free_surface_moment_kg_m, 0.0, None)
-        require_finite("tcg_m", self.tcg_m)
-        if self.lcg_m is not None:
-            require_finite("lcg_m", self.lcg_m)
+        check_fields(self, "", self._RANGES)
 
     @property
     def kg_fluid_m(self) -> float:
@@ -173,9 +176,9 @@ class Ship:
     name : str
         Ship's name.
     length_m, breadth_m, depth_m : float
-        Length between perpendiculars, moulded breadth, moulded depth (m).
+        Length between perpendiculars, moulded breadth, moulded depth (m), > 0.
     water_density_kg_m3 : float
-        Density of the water the ship floats in (kg/m^3).
+        Density of the water the ship floats in (kg/m^3), in [990, 1050].
     condition : LoadingCondition
         The loading condition; its displacement must lie inside both tables.
     hydro_draft_m, hydro_displacement_kg, hydro_kb_m, hydro_km_m, hydro_waterplane_area_m2 :
@@ -226,13 +229,18 @@ class Ship:
     _gz_spline: CubicSpline = field(init=False, repr=False)
     _ld_spline: PPoly = field(init=False, repr=False)
 
+    _RANGES: ClassVar[RangeTable] = {
+        "length_m": interval("(0, inf)", "m"),
+        "breadth_m": interval("(0, inf)", "m"),
+        "depth_m": interval("(0, inf)", "m"),
+        "water_density_kg_m3": WATER_DENSITY_RANGE,
+    }
+
     # ------------------------------------------------------------------ construction
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise ConfigError(f"name: expected a non-empty string, got {self.name!r}")
-        for key in ("length_m", "breadth_m", "depth_m"):
-            require_range(key, getattr(self, key), 0.0, None, low_inclusive=False, unit="m")
-        require_range("water_density_kg_m3", self.water_density_kg_m3, 990.0, 1050.0)
+        check_fields(self, "", self._RANGES)
         if not isinstance(self.condition, LoadingCondition):
             raise ConfigError(
                 f"condition: expected a LoadingCondition, got {type(self.condition).__name__}"

@@ -29,9 +29,11 @@ import numpy as np
 
 from ship_model.constants import RHO_SEAWATER_KG_M3
 from ship_model.errors import ConfigError
+from ship_model.ranges import Interval, interval
 
 __all__ = [
     "MIN_HEEL_RANGE_DEG",
+    "WATER_DENSITY_RANGE",
     "check_increasing",
     "parse_ship_dict",
 ]
@@ -49,6 +51,9 @@ MAX_HEEL_RANGE_DEG: float = 90.0
 KN_ZERO_TOL_M: float = 1e-3
 
 T_TO_KG: float = 1000.0
+
+#: Densities of the water a ship may float in (kg/m^3): fresh to salt water.
+WATER_DENSITY_RANGE: Interval = interval("[990, 1050]", "kg/m^3")
 
 # key -> (kind, required); kinds: "str", "bool", "float", "array", "matrix", "choice:a|b"
 _SCHEMA: dict[str, dict[str, tuple[str, bool]]] = {
@@ -227,10 +232,7 @@ def parse_ship_dict(doc: Mapping[str, Any]) -> dict[str, Any]:
         if not ship[key] > 0.0:
             raise ConfigError(f"ship.{key}: must be > 0 m, got {ship[key]:g}")
     rho = ship.get("water_density_kg_m3", RHO_SEAWATER_KG_M3)
-    if not 990.0 <= rho <= 1050.0:
-        raise ConfigError(
-            f"ship.water_density_kg_m3: {rho:g} kg/m^3 is outside the allowed range [990, 1050]"
-        )
+    WATER_DENSITY_RANGE.check("ship.water_density_kg_m3", rho)
 
     # [hydrostatics]
     n = len(hyd["draft_m"])

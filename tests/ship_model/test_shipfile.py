@@ -4,6 +4,7 @@ deg -> rad and tpc_t_cm -> waterplane area against hand numbers."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -219,9 +220,7 @@ def test_optional_keys_default(box_doc: Doc) -> None:
 
 
 def test_direct_construction_runs_the_same_checks(box_ship: Ship) -> None:
-    kw = {
-        f.name: getattr(box_ship, f.name) for f in box_ship.__dataclass_fields__.values() if f.init
-    }
+    kw = {f.name: getattr(box_ship, f.name) for f in dataclasses.fields(box_ship) if f.init}
     bad = np.array(box_ship.hydro_draft_m)
     bad[5] = bad[4]
     with pytest.raises(ConfigError, match=r"hydro_draft_m: must be strictly increasing \(index 5"):

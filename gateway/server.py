@@ -60,7 +60,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 from urllib.parse import urlsplit, urlunsplit
 
 from asyncua import Server, ua
@@ -68,6 +68,7 @@ from asyncua import Server, ua
 from controller.interface import Command, HoistController, Measurement, Phase, Status, StepFlag
 from gateway import nodes as N
 from ship_model.errors import ConfigError, GantryMpcError, require_range
+from ship_model.ranges import RangeTable, check_fields, interval
 
 __all__ = [
     "DEFAULT_ENDPOINT",
@@ -204,26 +205,19 @@ class GatewayConfig:
     container_mass_kg: float = math.nan
     landing_point_m: tuple[float, float, float] = (math.nan, math.nan, math.nan)
 
+    _RANGES: ClassVar[RangeTable] = {
+        "control_period_s": interval("(0, 2]", "s"),
+        "max_speed_m_s": interval("(0, 10]", "m/s"),
+        "max_accel_m_s2": interval("(0, 10]", "m/s^2"),
+        "watchdog_timeout_s": interval("(0, 3600]", "s"),
+        "heartbeat_period_s": interval("(0, 60]", "s"),
+        "history_size": interval("[0, 1_000_000]"),
+    }
+
     def __post_init__(self) -> None:
         check_endpoint(self.endpoint)
         p = "gateway"
-        require_range(
-            f"{p}.control_period_s", self.control_period_s, 0.0, 2.0, low_inclusive=False, unit="s"
-        )
-        require_range(
-            f"{p}.max_speed_m_s", self.max_speed_m_s, 0.0, 10.0, low_inclusive=False, unit="m/s"
-        )
-        require_range(
-            f"{p}.max_accel_m_s2", self.max_accel_m_s2, 0.0, 10.0, low_inclusive=False, unit="m/s^2"
-        )
-        require_range(
-            f"{p}.watchdog_timeout_s",
-            self.watchdog_timeout_s,
-            0.0,
-            3600.0,
-            low_inclusive=False,
-            unit="s",
-        )
+        check_fields(self, p, self._RANGES)
         require_range(
             f"{p}.watchdog_period_s",
             self.watchdog_period_s,
@@ -232,21 +226,10 @@ class GatewayConfig:
             low_inclusive=False,
             unit="s",
         )
-        require_range(
-            f"{p}.heartbeat_period_s",
-            self.heartbeat_period_s,
-            0.0,
-            60.0,
-            low_inclusive=False,
-            unit="s",
-        )
         if not isinstance(self.step_in_thread, bool):
             raise ConfigError(
                 f"{p}.step_in_thread: expected true or false, got {self.step_in_thread!r}"
             )
-        if isinstance(self.history_size, bool) or not isinstance(self.history_size, int):
-            raise ConfigError(f"{p}.history_size: expected an integer, got {self.history_size!r}")
-        require_range(f"{p}.history_size", self.history_size, 0, 1_000_000)
         point = tuple(float(v) for v in self.landing_point_m)
         if len(point) != 3:
             raise ConfigError(

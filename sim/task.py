@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from controller import LandingMPC, LandingPoint, MPCConfig
+from controller.config import HORIZON_STEPS_RANGE
 from ship_model.constants import G_M_S2
 from ship_model.errors import require_range
 from ship_model.roll import RollParams
@@ -154,7 +155,7 @@ def mpc_from_task(task: LandingTask) -> LandingMPC:
         dt = float(task.control_period_s)
         n = cfg.horizon_steps
         if "horizon_steps" not in raw:  # keep the default horizon in seconds
-            lo, hi = MPCConfig._RANGES["horizon_steps"][:2]
+            lo, hi = HORIZON_STEPS_RANGE
             n = min(hi, max(lo, int(round(MPCConfig().horizon_s / dt))))
         cfg = dataclasses.replace(cfg, dt_s=dt, horizon_steps=n)
     given = raw.get("hoist", {}) if isinstance(raw.get("hoist", {}), dict) else {}

@@ -7,6 +7,7 @@ import dataclasses
 import pytest
 
 from controller import MPCConfig
+from controller.config import HORIZON_STEPS_RANGE
 from sim.task import HoistLimits, mpc_from_task
 
 
@@ -27,7 +28,7 @@ def test_the_period_and_limits_come_from_the_task(task):
 
 @pytest.mark.parametrize(("period_s", "steps"), [(0.005, 400), (1.0, 10)])
 def test_the_kept_horizon_stays_within_the_allowed_steps(task, period_s, steps):
-    assert steps in MPCConfig._RANGES["horizon_steps"][:2]  # a bound of the allowed range
+    assert steps in HORIZON_STEPS_RANGE  # a bound of the allowed range
     cfg = mpc_from_task(dataclasses.replace(task, control_period_s=period_s)).config
     assert (cfg.dt_s, cfg.horizon_steps) == (period_s, steps)
 

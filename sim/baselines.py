@@ -21,10 +21,12 @@ import logging
 import math
 import time
 from dataclasses import dataclass
+from typing import ClassVar
 
 from controller.interface import Command, Measurement, Phase, Status
 from ship_model.constants import G_M_S2
-from ship_model.errors import ConfigError, require_range
+from ship_model.errors import ConfigError
+from ship_model.ranges import RangeTable, check_fields, interval
 from sim.task import LandingTask
 
 __all__ = [
@@ -37,23 +39,24 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 
-def _check_common(prefix: str, cfg: StaticBaselineConfig | ReactiveBaselineConfig) -> None:
-    require_range(f"{prefix}.creep_speed_m_s", cfg.creep_speed_m_s, 0.0, 1.0, low_inclusive=False)
-    require_range(f"{prefix}.payout_speed_m_s", cfg.payout_speed_m_s, 0.0, 2.0, low_inclusive=False)
-    require_range(
-        f"{prefix}.landed_force_fraction",
-        cfg.landed_force_fraction,
-        0.05,
-        0.99,
-    )
-    require_range(f"{prefix}.released_force_fraction", cfg.released_force_fraction, 0.0, 0.5)
+#: Ranges of the fields both baselines have.
+_COMMON_RANGES: RangeTable = {
+    "creep_speed_m_s": interval("(0, 1]"),
+    "payout_speed_m_s": interval("(0, 2]"),
+    "landed_force_fraction": interval("[0.05, 0.99]"),
+    "released_force_fraction": interval("[0, 0.5]"),
+    "slack_m": interval("[0, 5]"),
+    "contact_gap_m": interval("[-0.1, 0.5]"),
+}
+
+
+def _check(prefix: str, cfg: StaticBaselineConfig | ReactiveBaselineConfig) -> None:
+    check_fields(cfg, prefix, cfg._RANGES)
     if cfg.released_force_fraction >= cfg.landed_force_fraction:
         raise ConfigError(
             f"{prefix}.released_force_fraction: {cfg.released_force_fraction:g} must be below "
             f"landed_force_fraction ({cfg.landed_force_fraction:g})"
         )
-    require_range(f"{prefix}.slack_m", cfg.slack_m, 0.0, 5.0)
-    require_range(f"{prefix}.contact_gap_m", cfg.contact_gap_m, -0.1, 0.5)
 
 
 @dataclass(frozen=True)
@@ -63,22 +66,26 @@ class StaticBaselineConfig:
     Parameters
     ----------
     slowdown_height_m : float
-        Height above the statically computed landing level where creep speed is reached, m.
+        Height above the statically computed landing level where creep speed is reached, m,
+        in [0, 20].
     creep_speed_m_s : float
-        Creep (landing) speed, m/s (magnitude).
+        Creep (landing) speed, m/s (magnitude), in (0, 1].
     braking_accel_fraction : float
         Fraction of the hoist's acceleration limit used by the braking profile, (0, 1].
     landed_force_fraction : float
         The load is considered landed when the load cell reads below this fraction of the
-        container's weight (or, without a load cell, when the gap falls below ``contact_gap_m``).
+        container's weight (or, without a load cell, when the gap falls below ``contact_gap_m``),
+        in [0.05, 0.99].
     released_force_fraction : float
-        The rope counts as unloaded below this fraction of the weight.
+        The rope counts as unloaded below this fraction of the weight, in [0, 0.5] and below
+        ``landed_force_fraction``.
     payout_speed_m_s : float
-        Pay-out speed while the weight passes to the ship, m/s (magnitude).
+        Pay-out speed while the weight passes to the ship, m/s (magnitude), in (0, 2].
     slack_m : float
-        Extra rope paid out after the rope is unloaded, m; then the hoist stops (released).
+        Extra rope paid out after the rope is unloaded, m, in [0, 5]; then the hoist stops
+        (released).
     contact_gap_m : float
-        Gap reading that counts as contact when no load cell is fitted, m.
+        Gap reading that counts as contact when no load cell is fitted, m, in [-0.1, 0.5].
     """
 
     slowdown_height_m: float = 1.5
@@ -90,17 +97,14 @@ class StaticBaselineConfig:
     slack_m: float = 1.0
     contact_gap_m: float = 0.01
 
+    _RANGES: ClassVar[RangeTable] = {
+        "slowdown_height_m": interval("[0, 20]"),
+        "braking_accel_fraction": interval("(0, 1]"),
+        **_COMMON_RANGES,
+    }
+
     def __post_init__(self) -> None:
-        p = "static_baseline"
-        require_range(f"{p}.slowdown_height_m", self.slowdown_height_m, 0.0, 20.0)
-        require_range(
-            f"{p}.braking_accel_fraction",
-            self.braking_accel_fraction,
-            0.0,
-            1.0,
-            low_inclusive=False,
-        )
-        _check_common(p, self)
+        _check("static_baseline", self)
 
 
 @dataclass(frozen=True)
@@ -110,11 +114,11 @@ class ReactiveBaselineConfig:
     Parameters
     ----------
     gain_1_s : float
-        Lowering speed per metre of measured gap, 1/s.
+        Lowering speed per metre of measured gap, 1/s, in (0, 20].
     creep_speed_m_s : float
-        Smallest lowering speed (and the speed below ``creep_gap_m``), m/s.
+        Smallest lowering speed (and the speed below ``creep_gap_m``), m/s, in (0, 1].
     creep_gap_m : float
-        Below this measured gap the hoist creeps (landing phase), m.
+        Below this measured gap the hoist creeps (landing phase), m, in [0, 10].
     landed_force_fraction, released_force_fraction, payout_speed_m_s, slack_m, contact_gap_m
         As in `StaticBaselineConfig`.
     """
@@ -128,11 +132,14 @@ class ReactiveBaselineConfig:
     slack_m: float = 1.0
     contact_gap_m: float = 0.01
 
+    _RANGES: ClassVar[RangeTable] = {
+        "gain_1_s": interval("(0, 20]"),
+        "creep_gap_m": interval("[0, 10]"),
+        **_COMMON_RANGES,
+    }
+
     def __post_init__(self) -> None:
-        p = "reactive_baseline"
-        require_range(f"{p}.gain_1_s", self.gain_1_s, 0.0, 20.0, low_inclusive=False)
-        require_range(f"{p}.creep_gap_m", self.creep_gap_m, 0.0, 10.0)
-        _check_common(p, self)
+        _check("reactive_baseline", self)
 
 
 class _BaselineCore:

@@ -54,12 +54,13 @@ import logging
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from controller.interface import Measurement
-from ship_model.errors import ConfigError, require_range
+from ship_model.errors import ConfigError
+from ship_model.ranges import RangeTable, check_fields, interval
 
 if TYPE_CHECKING:
     from sim.sensors import Sensors
@@ -85,22 +86,14 @@ SOLVER_FAULTS: tuple[str, ...] = ("none", "timeout", "infeasible")
 _INF = math.inf
 
 
-def _start(name: str, v: float) -> float:
-    """A start time: >= 0 s, or inf (never)."""
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise ConfigError(f"{name}: expected a number, got {v!r}")
-    if v == _INF:
-        return _INF
-    return require_range(name, v, 0.0, None, unit="s")
-
-
-def _duration(name: str, v: float, high: float | None = None) -> float:
-    """A duration: > 0 s (and <= high), or inf when no upper bound is given."""
-    if isinstance(v, bool) or not isinstance(v, int | float):
-        raise ConfigError(f"{name}: expected a number, got {v!r}")
-    if v == _INF and high is None:
-        return _INF
-    return require_range(name, v, 0.0, high, unit="s", low_inclusive=False)
+#: A start time: >= 0 s, or inf (never).
+_START = interval("[0, inf]", "s")
+#: A duration: > 0 s, or inf (for ever).
+_DURATION = interval("(0, inf]", "s")
+#: A rate of random events.
+_RATE = interval("[0, 20]", "1/s")
+#: A probability.
+_PROBABILITY = interval("[0, 1]")
 
 
 @dataclass(frozen=True)
@@ -112,7 +105,8 @@ class FaultConfig:
     seed_offset : int
         Added to the scenario seed for the fault draws, >= 0.
     window_start_s, window_duration_s : float
-        Where the random faults act: start >= 0 s, duration in (0, inf] s.
+        Where the random faults act: ``window_start_s`` in [0, inf] s, ``window_duration_s`` in
+        (0, inf] s.
     gap_dropout_rate_hz : float
         Single missing gap readings, 1/s, in [0, 20].
     gap_burst_start_s : tuple of float
@@ -124,9 +118,10 @@ class FaultConfig:
     gap_spike_m : float
         Size of a spike, m, in (0, 100].
     gap_freeze_start_s, gap_freeze_duration_s : float
-        Frozen laser: start (>= 0 or inf) and duration (> 0, inf allowed), s.
+        Frozen laser: ``gap_freeze_start_s`` in [0, inf] s, ``gap_freeze_duration_s`` in
+        (0, inf] s.
     gap_bias_start_s : float
-        Start of the bias drift (>= 0 or inf), s.
+        Start of the bias drift, s, in [0, inf].
     gap_bias_rate_m_s : float
         Bias drift rate, m/s, in [-1, 1].
     corrupt_field : str
@@ -140,7 +135,7 @@ class FaultConfig:
     out_of_order_probability, stale_probability : float
         Per tick, in [0, 1].
     drive_fault_start_s : float
-        When the drive's speed, lag and acceleration faults begin (>= 0 or inf), s.
+        When the drive's speed, lag and acceleration faults begin, s, in [0, inf].
     drive_speed_factor : float
         Saturation speed over the configured limit, in (0, 1].
     drive_lag_factor : float
@@ -148,11 +143,13 @@ class FaultConfig:
     drive_accel_factor : float
         Acceleration limit over the configured one, in (0, 1].
     drive_stuck_start_s, drive_stuck_duration_s : float
-        Stuck drive: start (>= 0 or inf) and duration (> 0, inf allowed), s.
+        Stuck drive: ``drive_stuck_start_s`` in [0, inf] s, ``drive_stuck_duration_s`` in
+        (0, inf] s.
     solver_fault : str
         One of `SOLVER_FAULTS`.
     solver_fault_start_s, solver_fault_duration_s : float
-        Window of the solver fault: start (>= 0 or inf), duration (> 0, inf allowed), s.
+        Window of the solver fault: ``solver_fault_start_s`` in [0, inf] s,
+        ``solver_fault_duration_s`` in (0, inf] s.
     solver_fault_probability : float
         Per solve inside the window, in [0, 1].
     solver_timeout_iterations : int
@@ -189,30 +186,45 @@ class FaultConfig:
     solver_fault_probability: float = 1.0
     solver_timeout_iterations: int = 25
 
+    _RANGES: ClassVar[RangeTable] = {
+        "seed_offset": interval("[0, inf)"),
+        "window_start_s": _START,
+        "window_duration_s": _DURATION,
+        "gap_dropout_rate_hz": _RATE,
+        "gap_burst_duration_s": interval("(0, 2]", "s"),
+        "gap_spike_rate_hz": _RATE,
+        "gap_spike_m": interval("(0, 100]", "m"),
+        "gap_freeze_start_s": _START,
+        "gap_freeze_duration_s": _DURATION,
+        "gap_bias_start_s": _START,
+        "gap_bias_rate_m_s": interval("[-1, 1]", "m/s"),
+        "corrupt_rate_hz": _RATE,
+        "latency_jitter_s": interval("[0, 1]", "s"),
+        "out_of_order_probability": _PROBABILITY,
+        "stale_probability": _PROBABILITY,
+        "drive_fault_start_s": _START,
+        "drive_speed_factor": interval("(0, 1]"),
+        "drive_lag_factor": interval("[1, 20]"),
+        "drive_accel_factor": interval("(0, 1]"),
+        "drive_stuck_start_s": _START,
+        "drive_stuck_duration_s": _DURATION,
+        "solver_fault_start_s": _START,
+        "solver_fault_duration_s": _DURATION,
+        "solver_fault_probability": _PROBABILITY,
+        "solver_timeout_iterations": interval("[1, 1000]"),
+    }
+
     def __post_init__(self) -> None:
         p = "faults"
-        if isinstance(self.seed_offset, bool) or not isinstance(self.seed_offset, int):
-            raise ConfigError(f"{p}.seed_offset: expected an integer, got {self.seed_offset!r}")
-        require_range(f"{p}.seed_offset", self.seed_offset, 0, None)
-        _start(f"{p}.window_start_s", self.window_start_s)
-        _duration(f"{p}.window_duration_s", self.window_duration_s)
-        for key in ("gap_dropout_rate_hz", "gap_spike_rate_hz", "corrupt_rate_hz"):
-            require_range(f"{p}.{key}", getattr(self, key), 0.0, 20.0, unit="1/s")
+        check_fields(self, p, self._RANGES)
         object.__setattr__(self, "gap_burst_start_s", tuple(self.gap_burst_start_s))
         for i, t in enumerate(self.gap_burst_start_s):
+            name = f"{p}.gap_burst_start_s[{i}]"
+            if isinstance(t, bool) or not isinstance(t, int | float):
+                raise ConfigError(f"{name}: expected a number, got {t!r}")
             if t == _INF:
-                raise ConfigError(
-                    f"{p}.gap_burst_start_s[{i}]: inf s is outside the allowed range [0, inf) s"
-                )
-            _start(f"{p}.gap_burst_start_s[{i}]", t)
-        _duration(f"{p}.gap_burst_duration_s", self.gap_burst_duration_s, 2.0)
-        require_range(
-            f"{p}.gap_spike_m", self.gap_spike_m, 0.0, 100.0, unit="m", low_inclusive=False
-        )
-        _start(f"{p}.gap_freeze_start_s", self.gap_freeze_start_s)
-        _duration(f"{p}.gap_freeze_duration_s", self.gap_freeze_duration_s)
-        _start(f"{p}.gap_bias_start_s", self.gap_bias_start_s)
-        require_range(f"{p}.gap_bias_rate_m_s", self.gap_bias_rate_m_s, -1.0, 1.0, unit="m/s")
+                raise ConfigError(f"{name}: inf s is outside the allowed range [0, inf) s")
+            _START.check(name, t)
         if self.corrupt_field not in MEASUREMENT_FIELDS:
             raise ConfigError(
                 f"{p}.corrupt_field: {self.corrupt_field!r} is not one of the allowed values "
@@ -220,30 +232,11 @@ class FaultConfig:
             )
         if isinstance(self.corrupt_value, bool) or not isinstance(self.corrupt_value, int | float):
             raise ConfigError(f"{p}.corrupt_value: expected a number, got {self.corrupt_value!r}")
-        require_range(f"{p}.latency_jitter_s", self.latency_jitter_s, 0.0, 1.0, unit="s")
-        for key in ("out_of_order_probability", "stale_probability", "solver_fault_probability"):
-            require_range(f"{p}.{key}", getattr(self, key), 0.0, 1.0)
-        _start(f"{p}.drive_fault_start_s", self.drive_fault_start_s)
-        require_range(
-            f"{p}.drive_speed_factor", self.drive_speed_factor, 0.0, 1.0, low_inclusive=False
-        )
-        require_range(f"{p}.drive_lag_factor", self.drive_lag_factor, 1.0, 20.0)
-        require_range(
-            f"{p}.drive_accel_factor", self.drive_accel_factor, 0.0, 1.0, low_inclusive=False
-        )
-        _start(f"{p}.drive_stuck_start_s", self.drive_stuck_start_s)
-        _duration(f"{p}.drive_stuck_duration_s", self.drive_stuck_duration_s)
         if self.solver_fault not in SOLVER_FAULTS:
             raise ConfigError(
                 f"{p}.solver_fault: {self.solver_fault!r} is not one of the allowed values "
                 f"{list(SOLVER_FAULTS)}"
             )
-        _start(f"{p}.solver_fault_start_s", self.solver_fault_start_s)
-        _duration(f"{p}.solver_fault_duration_s", self.solver_fault_duration_s)
-        it = self.solver_timeout_iterations
-        if isinstance(it, bool) or not isinstance(it, int):
-            raise ConfigError(f"{p}.solver_timeout_iterations: expected an integer, got {it!r}")
-        require_range(f"{p}.solver_timeout_iterations", it, 1, 1000)
 
     @property
     def active(self) -> bool:

@@ -62,15 +62,16 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any
+from typing import Any, ClassVar
 
 from ship_model.errors import ConfigError, require_range
+from ship_model.ranges import RangeTable, check_fields, interval
 from ship_model.roll import RollParams
 from ship_model.ship import Ship, load_ship
 from sim.baselines import ReactiveBaselineConfig, StaticBaselineConfig
 from sim.faults import FaultConfig, fault_config_from_dict
 from sim.sensors import SensorConfig
-from sim.task import HoistLimits, LandingTask
+from sim.task import CONTAINER_MASS_RANGE, CONTROL_PERIOD_RANGE, HoistLimits, LandingTask
 
 __all__ = [
     "ContainerConfig",
@@ -88,10 +89,6 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 _DEG = math.pi / 180.0
-
-
-def _rng(name: str, v: float, lo: float | None, hi: float | None, unit: str = "", **kw: bool):
-    return require_range(name, v, lo, hi, unit=unit, **kw)
 
 
 # ---------------------------------------------------------------------------- tables
@@ -120,15 +117,17 @@ class ContainerConfig:
     height_m: float = 2.591
     start_height_m: float = 15.0
 
+    _RANGES: ClassVar[RangeTable] = {
+        "mass_kg": CONTAINER_MASS_RANGE,
+        "x_m": interval("(-inf, inf)"),
+        "y_m": interval("(-inf, inf)"),
+        "surface_height_m": interval("(0, 60]", "m"),
+        "height_m": interval("[0.5, 4]", "m"),
+        "start_height_m": interval("(0, 40]", "m"),
+    }
+
     def __post_init__(self) -> None:
-        _rng("container.mass_t", self.mass_kg / 1000.0, 0.0, 80.0, "t", low_inclusive=False)
-        _rng("container.x_m", self.x_m, None, None)
-        _rng("container.y_m", self.y_m, None, None)
-        _rng(
-            "container.surface_height_m", self.surface_height_m, 0.0, 60.0, "m", low_inclusive=False
-        )
-        _rng("container.height_m", self.height_m, 0.5, 4.0, "m")
-        _rng("container.start_height_m", self.start_height_m, 0.0, 40.0, "m", low_inclusive=False)
+        check_fields(self, "container", self._RANGES)
 
 
 @dataclass(frozen=True)
@@ -149,10 +148,13 @@ class RollConfig:
     initial_rate_rad_s: float = 0.0
     params: RollParams = field(default_factory=RollParams)
 
+    _RANGES: ClassVar[RangeTable] = {
+        "initial_heel_rad": interval("[-30, 30]", "deg", key="initial_heel_deg", scale=_DEG),
+        "initial_rate_rad_s": interval("[-10, 10]", "deg/s", key="initial_rate_deg_s", scale=_DEG),
+    }
+
     def __post_init__(self) -> None:
-        if self.initial_heel_rad is not None:
-            _rng("roll.initial_heel_deg", self.initial_heel_rad / _DEG, -30.0, 30.0, "deg")
-        _rng("roll.initial_rate_deg_s", self.initial_rate_rad_s / _DEG, -10.0, 10.0, "deg/s")
+        check_fields(self, "roll", self._RANGES)
 
 
 @dataclass(frozen=True)
@@ -195,45 +197,24 @@ class SwellConfig:
     seed_offset: int = 1
     steady_start: bool = True
 
+    _RANGES: ClassVar[RangeTable] = {
+        "roll_amplitude_rad": interval("(0, 15]", "deg", key="roll_amplitude_deg", scale=_DEG),
+        "moment_amplitude_n_m": interval("(0, 1e10]", "N*m"),
+        "peak_period_s": interval("[2, 40]", "s"),
+        "gamma": interval("[1, 10]"),
+        "n_components": interval("[8, 4096]"),
+        "min_frequency_factor": interval("(0, 1)"),
+        "max_frequency_factor": interval("(1, 10]"),
+        "seed_offset": interval("[0, inf)"),
+    }
+
     def __post_init__(self) -> None:
         if self.roll_amplitude_rad is not None and self.moment_amplitude_n_m is not None:
             raise ConfigError(
                 "swell.roll_amplitude_deg / swell.moment_amplitude_n_m: give at most one, got "
                 f"{self.roll_amplitude_rad / _DEG:g} deg and {self.moment_amplitude_n_m:g} N*m"
             )
-        if self.roll_amplitude_rad is not None:
-            _rng(
-                "swell.roll_amplitude_deg",
-                self.roll_amplitude_rad / _DEG,
-                0.0,
-                15.0,
-                "deg",
-                low_inclusive=False,
-            )
-        if self.moment_amplitude_n_m is not None:
-            _rng(
-                "swell.moment_amplitude_n_m",
-                self.moment_amplitude_n_m,
-                0.0,
-                1e10,
-                "N*m",
-                low_inclusive=False,
-            )
-        _rng("swell.peak_period_s", self.peak_period_s, 2.0, 40.0, "s")
-        _rng("swell.gamma", self.gamma, 1.0, 10.0)
-        _rng("swell.n_components", self.n_components, 8, 4096)
-        _rng(
-            "swell.min_frequency_factor",
-            self.min_frequency_factor,
-            0.0,
-            1.0,
-            low_inclusive=False,
-            high_inclusive=False,
-        )
-        _rng(
-            "swell.max_frequency_factor", self.max_frequency_factor, 1.0, 10.0, low_inclusive=False
-        )
-        _rng("swell.seed_offset", self.seed_offset, 0, None)
+        check_fields(self, "swell", self._RANGES)
 
     @property
     def significant_roll_rad(self) -> float | None:
@@ -266,14 +247,19 @@ class GantryLoad:
     z_m: float
     ramp_s: float = 1.0
 
+    _RANGES: ClassVar[RangeTable] = {
+        "time_s": interval("[0, inf)", "s"),
+        "mass_kg": interval("[-80, 80]", "t", key="mass_t", scale=1000.0),
+        "x_m": interval("(-inf, inf)"),
+        "y_m": interval("(-inf, inf)"),
+        "z_m": interval("(-inf, inf)"),
+        "ramp_s": interval("[0, 60]", "s"),
+    }
+
     def __post_init__(self) -> None:
-        _rng("gantry.time_s", self.time_s, 0.0, None, "s")
-        t = _rng("gantry.mass_t", self.mass_kg / 1000.0, -80.0, 80.0, "t")
-        if t == 0.0:
+        check_fields(self, "gantry", self._RANGES)
+        if self.mass_kg == 0.0:
             raise ConfigError("gantry.mass_t: 0 t is not allowed (nonzero in [-80, 80] t)")
-        for k in ("x_m", "y_m", "z_m"):
-            _rng(f"gantry.{k}", getattr(self, k), None, None)
-        _rng("gantry.ramp_s", self.ramp_s, 0.0, 60.0, "s")
 
 
 @dataclass(frozen=True)
@@ -294,9 +280,11 @@ class PlantConfig:
     hoist_dead_time_s : float
         Dead time from speed reference to drive, s, in [0, 1] (rounded to plant steps).
     trolley_height_m : float
-        Height of the rope's suspension point (trolley sheaves) above the gantry base, m.
+        Height of the rope's suspension point (trolley sheaves) above the gantry base, m, in
+        [1, 150].
     rope_ea_n : float
-        Axial stiffness EA of the rope system (all falls together), N; ``k = EA/L``.
+        Axial stiffness EA of the rope system (all falls together), N, in [1e5, 1e11];
+        ``k = EA/L``.
     rope_damping_ratio : float
         Rope damping as a fraction of critical for the hanging container, [0, 1].
     contact_stiffness_n_m : float
@@ -322,20 +310,23 @@ class PlantConfig:
     heave_added_mass_fraction: float = 1.0
     heave_damping_ratio: float = 0.2
 
+    _RANGES: ClassVar[RangeTable] = {
+        "gm_factor": interval("(0, 5]"),
+        "inertia_factor": interval("(0, 5]"),
+        "damping_factor": interval("[0, 10]"),
+        "hoist_lag_s": interval("[0.005, 2]", "s"),
+        "hoist_dead_time_s": interval("[0, 1]", "s"),
+        "trolley_height_m": interval("[1, 150]", "m"),
+        "rope_ea_n": interval("[1e5, 1e11]", "N"),
+        "rope_damping_ratio": interval("[0, 1]"),
+        "contact_stiffness_n_m": interval("[1e5, 1e10]", "N/m"),
+        "contact_damping_ratio": interval("[0, 2]"),
+        "heave_added_mass_fraction": interval("[0, 5]"),
+        "heave_damping_ratio": interval("[0, 2]"),
+    }
+
     def __post_init__(self) -> None:
-        p = "plant"
-        _rng(f"{p}.gm_factor", self.gm_factor, 0.0, 5.0, low_inclusive=False)
-        _rng(f"{p}.inertia_factor", self.inertia_factor, 0.0, 5.0, low_inclusive=False)
-        _rng(f"{p}.damping_factor", self.damping_factor, 0.0, 10.0)
-        _rng(f"{p}.hoist_lag_s", self.hoist_lag_s, 0.005, 2.0, "s")
-        _rng(f"{p}.hoist_dead_time_s", self.hoist_dead_time_s, 0.0, 1.0, "s")
-        _rng(f"{p}.trolley_height_m", self.trolley_height_m, 1.0, 150.0, "m")
-        _rng(f"{p}.rope_ea_n", self.rope_ea_n, 1e5, 1e11, "N")
-        _rng(f"{p}.rope_damping_ratio", self.rope_damping_ratio, 0.0, 1.0)
-        _rng(f"{p}.contact_stiffness_n_m", self.contact_stiffness_n_m, 1e5, 1e10, "N/m")
-        _rng(f"{p}.contact_damping_ratio", self.contact_damping_ratio, 0.0, 2.0)
-        _rng(f"{p}.heave_added_mass_fraction", self.heave_added_mass_fraction, 0.0, 5.0)
-        _rng(f"{p}.heave_damping_ratio", self.heave_damping_ratio, 0.0, 2.0)
+        check_fields(self, "plant", self._RANGES)
 
 
 @dataclass(frozen=True)
@@ -362,12 +353,16 @@ class SimConfig:
     seed: int = 0
     water_level_m: float = -2.5
 
+    _RANGES: ClassVar[RangeTable] = {
+        "duration_s": interval("(0, 3600]", "s"),
+        "dt_s": interval("[1e-5, 0.01]", "s"),
+        "control_period_s": CONTROL_PERIOD_RANGE,
+        "seed": interval("[0, inf)"),
+        "water_level_m": interval("[-30, 10]", "m"),
+    }
+
     def __post_init__(self) -> None:
-        _rng("sim.duration_s", self.duration_s, 0.0, 3600.0, "s", low_inclusive=False)
-        _rng("sim.dt_s", self.dt_s, 1e-5, 0.01, "s")
-        _rng("sim.control_period_s", self.control_period_s, 0.0, 1.0, "s", low_inclusive=False)
-        _rng("sim.seed", self.seed, 0, None)
-        _rng("sim.water_level_m", self.water_level_m, -30.0, 10.0, "m")
+        check_fields(self, "sim", self._RANGES)
         ratio = self.control_period_s / self.dt_s
         if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
             raise ConfigError(
@@ -417,8 +412,8 @@ class Scenario:
         object.__setattr__(self, "gantries", tuple(self.gantries))
         object.__setattr__(self, "controller", MappingProxyType(dict(self.controller)))
         ship, c = self.ship, self.container
-        _rng("container.x_m", c.x_m, 0.0, ship.length_m, "m")
-        _rng("container.y_m", c.y_m, -0.5 * ship.breadth_m, 0.5 * ship.breadth_m, "m")
+        require_range("container.x_m", c.x_m, 0.0, ship.length_m, unit="m")
+        require_range("container.y_m", c.y_m, -0.5 * ship.breadth_m, 0.5 * ship.breadth_m, unit="m")
         top = self.initial_deck_height_m() + c.start_height_m + c.height_m
         if top > self.plant.trolley_height_m - 1.0:
             raise ConfigError(
@@ -428,8 +423,10 @@ class Scenario:
             )
         s = ship
         for i, g in enumerate(self.gantries):
-            _rng(f"gantry[{i}].x_m", g.x_m, 0.0, ship.length_m, "m")
-            _rng(f"gantry[{i}].y_m", g.y_m, -0.5 * ship.breadth_m, 0.5 * ship.breadth_m, "m")
+            require_range(f"gantry[{i}].x_m", g.x_m, 0.0, ship.length_m, unit="m")
+            require_range(
+                f"gantry[{i}].y_m", g.y_m, -0.5 * ship.breadth_m, 0.5 * ship.breadth_m, unit="m"
+            )
             try:
                 s = s.add_mass(g.mass_kg, g.x_m, g.y_m, g.z_m)
                 s.static_heel_rad(0.0)
@@ -536,15 +533,11 @@ class _Table:
             raise ConfigError(f"{self.name}.{unknown[0]}: unknown key (allowed: {allowed})")
 
 
-def _fields_table(
-    doc: Mapping[str, Any],
-    name: str,
-    cls: type,
-    conv: Mapping[str, tuple[str, float]] | None = None,
-) -> Any:
-    """Read a flat table whose keys are ``cls``'s fields (``conv``: file key -> (field, scale))."""
+def _fields_table(doc: Mapping[str, Any], name: str, cls: type) -> Any:
+    """Read a flat table whose keys are ``cls``'s fields, or the file keys of its ranges."""
     tab = _Table(doc, name)
-    conv = dict(conv or {})
+    ranges: RangeTable = getattr(cls, "_RANGES", {})
+    conv = {r.key: (f, r.scale) for f, r in ranges.items() if r.key is not None}
     kwargs: dict[str, Any] = {}
     for f in dataclasses.fields(cls):
         file_key = next((k for k, (fn, _) in conv.items() if fn == f.name), f.name)
@@ -713,15 +706,7 @@ def scenario_from_dict(
 
     hoist = _fields_table(doc, "hoist", HoistLimits)
     plant = _fields_table(doc, "plant", PlantConfig)
-    sensors = _fields_table(
-        doc,
-        "sensors",
-        SensorConfig,
-        {
-            "inclinometer_noise_std_deg": ("inclinometer_noise_std_rad", _DEG),
-            "inclinometer_bias_deg": ("inclinometer_bias_rad", _DEG),
-        },
-    )
+    sensors = _fields_table(doc, "sensors", SensorConfig)
     static_cfg = _fields_table(doc, "static_baseline", StaticBaselineConfig)
     reactive_cfg = _fields_table(doc, "reactive_baseline", ReactiveBaselineConfig)
     sim = _fields_table(doc, "sim", SimConfig)

@@ -22,19 +22,20 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from controller.interface import Measurement
-from ship_model.errors import require_range
+from ship_model.ranges import RangeTable, check_fields, interval
 
 __all__ = ["SensorChannel", "SensorConfig", "Sensors"]
 
 _DEG = math.pi / 180.0
 
 
-def _rng(name: str, v: float, lo: float | None, hi: float | None, unit: str = "", **kw: bool):
-    return require_range(name, v, lo, hi, unit=unit, **kw)
+_RATE = interval("(0, 1000]", "Hz")
+_LATENCY = interval("[0, 1]", "s")
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,31 @@ class SensorConfig:
     Every sensor samples at its own rate; a measurement at a controller tick holds each
     sensor's latest sample taken at least its latency before the tick. Noise is white
     Gaussian (seeded), one draw per sample.
+
+    Parameters
+    ----------
+    gap_noise_std_m : float
+        Laser gap noise (m), in [0, 1].
+    gap_dropout_probability : float
+        Probability that a laser sample is missing, in [0, 1).
+    gap_max_range_m : float
+        The laser reads nothing beyond this gap (m), in (0, 200].
+    encoder_position_noise_std_m, encoder_speed_noise_std_m_s : float
+        Encoder noise: ``encoder_position_noise_std_m`` (m) in [0, 0.1],
+        ``encoder_speed_noise_std_m_s`` (m/s) in [0, 1].
+    load_cell_enabled, inclinometer_enabled : bool
+        Whether the load cell and the ship's inclinometer are fitted.
+    load_cell_noise_std_n : float
+        Load cell noise (N), in [0, 1e6].
+    inclinometer_noise_std_rad, inclinometer_bias_rad : float
+        Inclinometer noise and bias (rad); file keys ``inclinometer_noise_std_deg`` in [0, 5]
+        and ``inclinometer_bias_deg`` in [-5, 5] (deg).
+    gap_rate_hz, encoder_rate_hz, load_cell_rate_hz, inclinometer_rate_hz : float
+        Sample rates (Hz), in (0, 1000].
+    gap_latency_s, encoder_latency_s, load_cell_latency_s, inclinometer_latency_s : float
+        Latencies (s), in [0, 1].
+    seed_offset : int
+        Added to the scenario seed for the noise draws, >= 0.
     """
 
     gap_noise_std_m: float = 0.005
@@ -66,34 +92,30 @@ class SensorConfig:
     inclinometer_latency_s: float = 0.05
     seed_offset: int = 2
 
+    _RANGES: ClassVar[RangeTable] = {
+        "gap_noise_std_m": interval("[0, 1]", "m"),
+        "gap_latency_s": _LATENCY,
+        "gap_rate_hz": _RATE,
+        "gap_dropout_probability": interval("[0, 1)"),
+        "gap_max_range_m": interval("(0, 200]", "m"),
+        "encoder_position_noise_std_m": interval("[0, 0.1]"),
+        "encoder_speed_noise_std_m_s": interval("[0, 1]"),
+        "encoder_rate_hz": _RATE,
+        "encoder_latency_s": _LATENCY,
+        "load_cell_noise_std_n": interval("[0, 1e6]", "N"),
+        "load_cell_rate_hz": _RATE,
+        "load_cell_latency_s": _LATENCY,
+        "inclinometer_noise_std_rad": interval(
+            "[0, 5]", key="inclinometer_noise_std_deg", scale=_DEG
+        ),
+        "inclinometer_bias_rad": interval("[-5, 5]", key="inclinometer_bias_deg", scale=_DEG),
+        "inclinometer_rate_hz": _RATE,
+        "inclinometer_latency_s": _LATENCY,
+        "seed_offset": interval("[0, inf)"),
+    }
+
     def __post_init__(self) -> None:
-        p = "sensors"
-        _rng(f"{p}.gap_noise_std_m", self.gap_noise_std_m, 0.0, 1.0, "m")
-        _rng(
-            f"{p}.gap_dropout_probability",
-            self.gap_dropout_probability,
-            0.0,
-            1.0,
-            "",
-            high_inclusive=False,
-        )
-        _rng(f"{p}.gap_max_range_m", self.gap_max_range_m, 0.0, 200.0, "m", low_inclusive=False)
-        _rng(f"{p}.encoder_position_noise_std_m", self.encoder_position_noise_std_m, 0.0, 0.1)
-        _rng(f"{p}.encoder_speed_noise_std_m_s", self.encoder_speed_noise_std_m_s, 0.0, 1.0)
-        _rng(f"{p}.load_cell_noise_std_n", self.load_cell_noise_std_n, 0.0, 1e6, "N")
-        _rng(f"{p}.inclinometer_noise_std_deg", self.inclinometer_noise_std_rad / _DEG, 0.0, 5.0)
-        _rng(f"{p}.inclinometer_bias_deg", self.inclinometer_bias_rad / _DEG, -5.0, 5.0)
-        for s in ("gap", "encoder", "load_cell", "inclinometer"):
-            _rng(
-                f"{p}.{s}_rate_hz",
-                getattr(self, f"{s}_rate_hz"),
-                0.0,
-                1000.0,
-                "Hz",
-                low_inclusive=False,
-            )
-            _rng(f"{p}.{s}_latency_s", getattr(self, f"{s}_latency_s"), 0.0, 1.0, "s")
-        _rng(f"{p}.seed_offset", self.seed_offset, 0, None)
+        check_fields(self, "sensors", self._RANGES)
 
 
 @dataclass(frozen=True)

@@ -12,18 +12,29 @@ import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from controller import LandingMPC, LandingPoint, MPCConfig
 from controller.config import HORIZON_STEPS_RANGE
 from ship_model.constants import G_M_S2
-from ship_model.errors import require_range
+from ship_model.ranges import RangeTable, check_fields, interval
 from ship_model.roll import RollParams
 from ship_model.ship import Ship
 
-__all__ = ["HoistLimits", "LandingTask", "mpc_from_task"]
+__all__ = [
+    "CONTAINER_MASS_RANGE",
+    "CONTROL_PERIOD_RANGE",
+    "HoistLimits",
+    "LandingTask",
+    "mpc_from_task",
+]
+
+#: Container masses (checked in t, file key ``mass_t``), for the task and the scenario.
+CONTAINER_MASS_RANGE = interval("(0, 80]", "t", key="mass_t", scale=1000.0)
+#: Controller periods (s), for the task and the scenario.
+CONTROL_PERIOD_RANGE = interval("(0, 1]", "s")
 
 
 @dataclass(frozen=True)
@@ -41,9 +52,13 @@ class HoistLimits:
     max_speed_m_s: float = 1.5
     max_accel_m_s2: float = 0.6
 
+    _RANGES: ClassVar[RangeTable] = {
+        "max_speed_m_s": interval("(0, 5]"),
+        "max_accel_m_s2": interval("(0, 5]"),
+    }
+
     def __post_init__(self) -> None:
-        require_range("hoist.max_speed_m_s", self.max_speed_m_s, 0.0, 5.0, low_inclusive=False)
-        require_range("hoist.max_accel_m_s2", self.max_accel_m_s2, 0.0, 5.0, low_inclusive=False)
+        check_fields(self, "hoist", self._RANGES)
 
 
 @dataclass(frozen=True)
@@ -59,7 +74,7 @@ class LandingTask:
     surface_height_m : float
         Landing surface height above the keel at the landing point, m.
     container_mass_kg : float
-        Mass of the container being landed, kg.
+        Mass of the container being landed, kg (checked in t: in (0, 80]).
     container_height_m : float
         Container height, m (the spreader holds its top; the gap is measured at its bottom).
     start_height_m : float
@@ -69,7 +84,7 @@ class LandingTask:
     hoist : HoistLimits
         Speed and acceleration limits of the hoist.
     control_period_s : float
-        Controller period, s.
+        Controller period, s, in (0, 1].
     roll_params : RollParams
         The nominal roll parameters (gyration radius or period, damping).
     controller_config : Mapping[str, Any]
@@ -90,15 +105,8 @@ class LandingTask:
     controller_config: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        require_range(
-            "container.mass_t",
-            self.container_mass_kg / 1000.0,
-            0.0,
-            80.0,
-            low_inclusive=False,
-            unit="t",
-        )
-        require_range("sim.control_period_s", self.control_period_s, 0.0, 1.0, low_inclusive=False)
+        CONTAINER_MASS_RANGE.check("container.mass_t", self.container_mass_kg)
+        CONTROL_PERIOD_RANGE.check("sim.control_period_s", self.control_period_s)
         object.__setattr__(
             self, "controller_config", MappingProxyType(dict(self.controller_config))
         )

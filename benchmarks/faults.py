@@ -365,19 +365,11 @@ def main(argv: list[str] | None = None) -> int:
         "results": results,
         "failed_requirements": failed,
     }
-    write_json(args.out, _json_safe(payload))
+    from sim.serialize import json_safe
+
+    write_json(args.out, json_safe(payload, infinity_as_string=True))
     print(f"written to {args.out}")
     return 1 if (args.strict and failed) else 0
-
-
-def _json_safe(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
-    return obj
 
 
 if __name__ == "__main__":

@@ -1002,7 +1002,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     }
     payload["targets"] = targets(summary)
     payload["wall_time_s"] = time.perf_counter() - t0
-    write_json(args.out, _json_clean(payload))
+    from sim.serialize import json_safe
+
+    write_json(args.out, json_safe(payload))
     text = format_report(payload)
     md = Path(args.out).with_suffix(".md")
     plots = [] if args.no_plots else write_plots(payload, Path(args.out))
@@ -1010,19 +1012,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(text)
     print(f"\nwrote {args.out}, {md.name} {' '.join(plots)}", file=sys.stderr)
     return 0
-
-
-def _json_clean(obj: Any) -> Any:
-    """nan/inf -> None, numpy scalars -> Python (strict JSON)."""
-    if isinstance(obj, dict):
-        return {str(k): _json_clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_clean(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return _json_clean(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 if __name__ == "__main__":

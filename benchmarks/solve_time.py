@@ -55,6 +55,7 @@ from benchmarks.peers import PEERS, PeerUnavailableError, make_peer  # noqa: E40
 from controller.interface import Command, Measurement, Phase, Status  # noqa: E402
 from sim.closed_loop import make_controller, run  # noqa: E402
 from sim.scenario import Scenario, list_scenarios, load_scenario  # noqa: E402
+from sim.serialize import json_safe  # noqa: E402
 
 __all__ = [
     "BENCHMARK",
@@ -780,7 +781,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "targets": targets(pooled, comparisons),
         "wall_time_s": time.perf_counter() - t_start,
     }
-    payload = _json_clean(payload)
+    payload = json_safe(payload)
     write_json(args.out, payload)
     text = format_report(payload)
     md = Path(args.out).with_suffix(".md")
@@ -796,19 +797,6 @@ def _sum_counts(counts: Any) -> dict[str, int]:
         for k, v in c.items():
             out[k] = out.get(k, 0) + int(v)
     return out
-
-
-def _json_clean(obj: Any) -> Any:
-    """nan/inf -> None, numpy scalars -> Python (strict JSON)."""
-    if isinstance(obj, dict):
-        return {str(k): _json_clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_clean(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return _json_clean(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def _controller_config(sc: Scenario) -> dict[str, Any] | None:

@@ -40,6 +40,7 @@ from sim.scenario import (
     scenario_from_dict,
 )
 from sim.sensors import SensorConfig, Sensors
+from sim.serialize import json_safe
 from sim.task import HoistLimits, LandingTask, mpc_from_task
 
 __all__ = [
@@ -75,6 +76,7 @@ __all__ = [
     "compute_metrics",
     "fault_config_from_dict",
     "initial_state",
+    "json_safe",
     "install_solver_faults",
     "list_scenarios",
     "load_scenario",

@@ -45,10 +45,11 @@ from sim.faults import (
     install_solver_faults,
     uninstall_solver_faults,
 )
-from sim.metrics import Metrics, _clean, compute_metrics
+from sim.metrics import Metrics, compute_metrics
 from sim.plant import PlantParams, build_plant, initial_state, kernel
 from sim.scenario import Scenario
 from sim.sensors import Sensors
+from sim.serialize import json_safe
 from sim.task import LandingTask, mpc_from_task
 
 __all__ = ["CONTROLLERS", "SimResult", "make_controller", "run"]
@@ -134,18 +135,16 @@ class SimResult:
             "control_period_s": self.control_period_s,
             "wall_time_s": self.wall_time_s,
             **m,
-            "info": _clean(dict(self.info)),
+            "info": json_safe(self.info),
         }
         if not timing:
             for key in _TIMING_KEYS:
                 d.pop(key, None)
         if series:
             every = max(1, int(round(series_every_s / self.dt_s)))
-            d["series"] = {k: _clean(v[::every].tolist()) for k, v in self.series.items()}
+            d["series"] = {k: json_safe(v[::every]) for k, v in self.series.items()}
             d["ticks"] = {
-                k: _clean(v.tolist())
-                for k, v in self.ticks.items()
-                if timing or k not in _TIMING_TICKS
+                k: json_safe(v) for k, v in self.ticks.items() if timing or k not in _TIMING_TICKS
             }
         return d
 

@@ -50,6 +50,7 @@ import numpy as np
 from controller.interface import Phase, Status
 from ship_model.constants import G_M_S2
 from ship_model.errors import require_range
+from sim.serialize import json_safe
 
 __all__ = [
     "DROPPED_LOAD_GAP_M",
@@ -134,19 +135,7 @@ class Metrics:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict (nan -> None)."""
-        return _clean(asdict(self))
-
-
-def _clean(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, np.floating | np.integer | np.bool_):
-        return _clean(obj.item())
-    return obj
+        return json_safe(asdict(self))
 
 
 def compute_metrics(

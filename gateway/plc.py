@@ -22,6 +22,7 @@ counters. ``python -m gateway.cli plc --endpoint URL`` runs it against ``gantry-
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import logging
 import math
 import time
@@ -34,7 +35,7 @@ from asyncua import Client, ua
 
 from controller.interface import Command, HoistController, Measurement, Phase, Status, StepFlag
 from gateway import nodes as N
-from gateway.server import GatewayConfig, GatewayStats, GatewayThread
+from gateway.server import COMMAND_FIELDS, GatewayConfig, GatewayStats, GatewayThread
 from ship_model.errors import GantryMpcError, require_range
 
 __all__ = [
@@ -53,20 +54,12 @@ _MEAS_TYPES = {
     name: getattr(ua.VariantType, N.node(N.MEASUREMENT, name).data_type)
     for name in N.MEASUREMENT_WRITE_ORDER
 }
-_CMD_NAMES = (
-    "sequence",
-    "hoist_speed_ref_m_s",
-    "phase",
-    "status",
-    "fallback",
-    "flags",
-    "solve_time_s",
-    "step_time_s",
-    "iterations",
-    "slack_m",
-    "touchdown_time_s",
-    "touchdown_rel_velocity_m_s",
-)
+_MEAS_FIELDS = dataclasses.fields(Measurement)
+#: A `Command` field's default, for a node read without a usable value (nan: it has none).
+_CMD_DEFAULTS: dict[str, Any] = {
+    f.name: math.nan if f.default is dataclasses.MISSING else f.default
+    for f in dataclasses.fields(Command)
+}
 
 
 class GatewayTimeoutError(GantryMpcError, TimeoutError):
@@ -111,6 +104,24 @@ def _enum(cls: Any, value: Any, default: Any) -> Any:
         return default
 
 
+def _command_value(name: str, value: Any) -> Any:
+    """A ``Command.<name>`` node's value (None if unreadable) as the `Command` field.
+
+    A missing or mistyped number gives the field's default (nan for the speed reference, which
+    then fails the PLC's own check); an unknown status reads as ``SOLVER_FAILED``.
+    """
+    if name == "phase":
+        return _enum(Phase, value, Phase.APPROACH)
+    if name == "status":
+        return _enum(Status, value, Status.SOLVER_FAILED)
+    data_type = N.node(N.COMMAND, name).data_type
+    if data_type == "Double":
+        return float(value) if isinstance(value, float) else _CMD_DEFAULTS[name]
+    if data_type == "Boolean":
+        return bool(value)
+    return int(value or _CMD_DEFAULTS[name])
+
+
 class PlcClient:
     """Asyncio OPC UA client speaking the gateway's handshake.
 
@@ -152,7 +163,7 @@ class PlcClient:
         self._ns = ns
         self._ids = {spec.node_id: ua.NodeId(spec.node_id, ns) for spec in N.NODES}
         self._write_ids = [self._ids[f"{N.MEASUREMENT}.{n}"] for n in N.MEASUREMENT_WRITE_ORDER]
-        self._read_ids = [self._ids[f"{N.COMMAND}.{n}"] for n in _CMD_NAMES] + [
+        self._read_ids = [self._ids[f"{N.COMMAND}.{n}"] for n in ("sequence", *COMMAND_FIELDS)] + [
             self._ids[f"{N.DIAGNOSTICS}.heartbeat"]
         ]
         self.config = await self.read_group(N.CONFIG)
@@ -214,17 +225,9 @@ class PlcClient:
         return list(await self._client.uaclient.write_attributes(ids, dvs, ua.AttributeIds.Value))
 
     async def write_measurement(self, sequence: int, m: Measurement) -> list[ua.StatusCode]:
-        """One cycle's Write: the six measurement values, then ``sequence`` (the trigger)."""
-        vals = {
-            "time_s": float(m.time_s),
-            "gap_m": float(m.gap_m),
-            "hoist_position_m": float(m.hoist_position_m),
-            "hoist_speed_m_s": float(m.hoist_speed_m_s),
-            "rope_force_n": float(m.rope_force_n),
-            "heel_rad": float(m.heel_rad),
-            "heel_rate_rad_s": float(getattr(m, "heel_rate_rad_s", math.nan)),
-            "sequence": int(sequence) & _U32,
-        }
+        """One cycle's Write: every `Measurement` field, then ``sequence`` (the trigger)."""
+        vals = {f.name: float(getattr(m, f.name, f.default)) for f in _MEAS_FIELDS}
+        vals["sequence"] = int(sequence) & _U32
         dvs = [ua.DataValue(ua.Variant(vals[n], _MEAS_TYPES[n])) for n in N.MEASUREMENT_WRITE_ORDER]
         return list(
             await self._client.uaclient.write_attributes(
@@ -236,20 +239,9 @@ class PlcClient:
         """``(Command.sequence, the command, Diagnostics.heartbeat)`` in one Read request."""
         dvs = await self._client.uaclient.read_attributes(self._read_ids, ua.AttributeIds.Value)
         v = [dv.Value.Value if dv.Value is not None else None for dv in dvs]
-        seq, u, phase, status, fallback, flags, solve, step, iters, slack, t_td, v_td, beat = v
-        cmd = Command(
-            hoist_speed_ref_m_s=float(u) if isinstance(u, float) else math.nan,
-            phase=_enum(Phase, phase, Phase.APPROACH),
-            status=_enum(Status, status, Status.SOLVER_FAILED),
-            fallback=bool(fallback),
-            solve_time_s=float(solve or 0.0),
-            step_time_s=float(step or 0.0),
-            iterations=int(iters or 0),
-            slack_m=float(slack or 0.0),
-            flags=int(flags or 0),
-            touchdown_time_s=float(t_td) if isinstance(t_td, float) else math.nan,
-            touchdown_rel_velocity_m_s=float(v_td) if isinstance(v_td, float) else math.nan,
-        )
+        seq, *values, beat = v
+        fields = zip(COMMAND_FIELDS, values, strict=True)
+        cmd = Command(**{name: _command_value(name, x) for name, x in fields})
         return (int(seq) if isinstance(seq, int) else -1), cmd, int(beat or 0)
 
     async def exchange(

@@ -2,8 +2,9 @@
 
 Handshake (lock-step, one step per PLC cycle)
 ---------------------------------------------
-1. The PLC writes, in **one Write request**, the six ``Measurement.*`` values and then
-   ``Measurement.sequence`` (a new value; `gateway.nodes.MEASUREMENT_WRITE_ORDER`).
+1. The PLC writes, in **one Write request**, the seven ``Measurement.*`` values (the fields of
+   `controller.interface.Measurement`) and then ``Measurement.sequence`` (a new value;
+   `gateway.nodes.MEASUREMENT_WRITE_ORDER`).
 2. The server processes the write items in order. The write of ``Measurement.sequence`` runs the
    step *inside* the Write service: it takes the measurement values written since the previous
    step, calls ``controller.step()`` once, passes the command through the gateway's limiter,
@@ -20,8 +21,8 @@ new cycle. Required fields (``time_s``, ``gap_m``, ``hoist_position_m``, ``hoist
 must be written every cycle; one not written since the previous step (e.g. its write was
 refused with ``BadTypeMismatch``) or written with a Bad status code is passed to the controller
 as NaN and reported: ``Command.status`` = ``BAD_MEASUREMENT``, its ``StepFlag.BAD_*`` bit in
-``Command.flags``. Optional fields (``rope_force_n``, ``heel_rad``) not written this cycle are NaN
-("not fitted").
+``Command.flags``. Optional fields (``rope_force_n``, ``heel_rad``, ``heel_rate_rad_s``) not
+written this cycle are NaN ("not fitted").
 
 Safety
 ------
@@ -71,6 +72,7 @@ from ship_model.errors import ConfigError, GantryMpcError, require_range
 from ship_model.ranges import RangeTable, check_fields, interval
 
 __all__ = [
+    "COMMAND_FIELDS",
     "DEFAULT_ENDPOINT",
     "CommandRecord",
     "GatewayConfig",
@@ -103,19 +105,20 @@ _FALLBACK_STATUSES = frozenset(
     {Status.SOLVER_FAILED, Status.BAD_MEASUREMENT, Status.STALE_MEASUREMENT}
 )
 
-_COMMAND_ORDER = (
-    "hoist_speed_ref_m_s",
-    "phase",
-    "status",
-    "fallback",
-    "flags",
-    "solve_time_s",
-    "step_time_s",
-    "iterations",
-    "slack_m",
-    "touchdown_time_s",
-    "touchdown_rel_velocity_m_s",
-)
+#: The `Command` fields the gateway publishes as ``Command.*`` nodes, in the dataclass's order:
+#: its scalar fields (the plan arrays, not part of ``==``, stay in process).
+COMMAND_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Command) if f.compare)
+
+
+def _node_value(data_type: str, value: Any) -> Any:
+    """``value`` as the Python type asyncua writes to a node of ``data_type``."""
+    if data_type == "Double":
+        return float(value)
+    if data_type == "Boolean":
+        return bool(value)
+    if data_type == "UInt32":
+        return max(int(value), 0) & _U32
+    return int(value)
 
 
 def check_endpoint(endpoint: str) -> tuple[str, int]:
@@ -736,21 +739,9 @@ class GatewayServer:
         self._t_u = time.monotonic()
         self._phase = cmd.phase
         self._last_cmd = cmd
-        values = {
-            "hoist_speed_ref_m_s": self._u,
-            "phase": int(cmd.phase),
-            "status": int(cmd.status),
-            "fallback": bool(cmd.fallback),
-            "flags": int(cmd.flags) & _U32,
-            "solve_time_s": float(cmd.solve_time_s),
-            "step_time_s": float(cmd.step_time_s),
-            "iterations": max(int(cmd.iterations), 0) & _U32,
-            "slack_m": float(cmd.slack_m),
-            "touchdown_time_s": float(cmd.touchdown_time_s),
-            "touchdown_rel_velocity_m_s": float(cmd.touchdown_rel_velocity_m_s),
-        }
-        for name in _COMMAND_ORDER:
-            await self._write(f"{N.COMMAND}.{name}", values[name])
+        for name in COMMAND_FIELDS:
+            spec = N.node(N.COMMAND, name)
+            await self._write(spec.node_id, _node_value(spec.data_type, getattr(cmd, name)))
         if seq is not None:
             await self._write(f"{N.COMMAND}.sequence", seq)
         if self._keep_history:

@@ -48,6 +48,7 @@ class SwitchableController:
         self.inner = inner
         self.mode = "ok"
         self.fixed_u_m_s = 0.0
+        self.fixed_command: Command | None = None
         self.received: list[Measurement] = []
 
     def reset(self) -> None:
@@ -66,6 +67,8 @@ class SwitchableController:
             return Command(-5.0, Phase.APPROACH, Status.OK)
         if self.mode == "hold":  # ignores the time stamp: keeps lowering at a fixed speed
             return Command(self.fixed_u_m_s, Phase.APPROACH, Status.OK)
+        if self.mode == "fixed":
+            return self.fixed_command
         return self.inner.step(measurement)
 
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import re
+from dataclasses import MISSING
 from pathlib import Path
 
 import pytest
@@ -76,3 +78,27 @@ def test_readme_documents_the_layout() -> None:
     readme = Path(N.__file__).with_name("README.md").read_text(encoding="utf-8")
     assert N.readme_table() in readme, "regenerate the table: python -m gateway.nodes"
     assert N.NAMESPACE_URI in readme
+
+
+def _readme() -> str:
+    return Path(N.__file__).with_name("README.md").read_text(encoding="utf-8")
+
+
+def test_readme_handshake_lists_every_measurement_field() -> None:
+    readme = _readme()
+    step1 = readme[readme.index("1. The PLC writes") : readme.index("2. The server")]
+    written = re.findall(r"`(?:Measurement\.)?(\w+)`", step1)
+    assert written == list(N.MEASUREMENT_WRITE_ORDER)
+    optional = [f.name for f in dataclasses.fields(Measurement) if f.default is not MISSING]
+    listed = re.search(r"((?:`\w+`(?:, |\s+and\s+))*`\w+`)\s+are optional", readme)
+    assert re.findall(r"`(\w+)`", listed[1]) == optional
+
+
+def test_readme_lists_every_status_and_unit_code() -> None:
+    readme = " ".join(_readme().split())
+    statuses = ", ".join(f"{int(s)} {s.name}" for s in Status)
+    assert f"`Command.status`: {statuses}." in readme
+    codes = ", ".join(dict.fromkeys(code for code, _ in N.UNECE_UNITS.values()))
+    assert sorted(codes.split(", ")) == sorted(
+        re.search(r"UNECE code: ([\w, ]+)\)", readme)[1].split(", ")
+    )

@@ -20,7 +20,7 @@ import pytest
 
 pytest.importorskip("asyncua")
 
-from controller.interface import Measurement, Status, StepFlag  # noqa: E402
+from controller.interface import Command, Measurement, Phase, Status, StepFlag  # noqa: E402
 from gateway.plc import RemoteController, simulate_landing  # noqa: E402
 from gateway.server import GatewayThread  # noqa: E402
 from ship_model.errors import GantryMpcError  # noqa: E402
@@ -128,3 +128,14 @@ def test_connect_to_nothing_raises_a_project_error() -> None:
     plc = RemoteController("opc.tcp://127.0.0.1:1", request_timeout_s=2.0)
     with pytest.raises(GantryMpcError, match="cannot connect"):
         plc.connect()
+
+
+def test_unreadable_command_nodes_read_as_a_failed_command() -> None:
+    from gateway.plc import _command_value
+    from gateway.server import COMMAND_FIELDS
+
+    cmd = Command(**{name: _command_value(name, None) for name in COMMAND_FIELDS})
+    assert math.isnan(cmd.hoist_speed_ref_m_s)  # fails the PLC's own finiteness check
+    assert cmd.status == Status.SOLVER_FAILED and cmd.phase == Phase.APPROACH
+    assert (cmd.iterations, cmd.flags, cmd.solve_time_s, cmd.fallback) == (0, 0, 0.0, False)
+    assert math.isnan(cmd.touchdown_time_s)

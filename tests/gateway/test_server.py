@@ -14,10 +14,10 @@ pytest.importorskip("asyncua")
 
 from asyncua import ua  # noqa: E402
 
-from controller.interface import Measurement, Status, StepFlag  # noqa: E402
+from controller.interface import Command, Measurement, Phase, Status, StepFlag  # noqa: E402
 from gateway import nodes as N  # noqa: E402
 from gateway.plc import PlcClient  # noqa: E402
-from gateway.server import GatewayConfig, GatewayThread, check_endpoint  # noqa: E402
+from gateway.server import COMMAND_FIELDS, GatewayConfig, GatewayThread, check_endpoint  # noqa: E402
 from ship_model.constants import G_M_S2  # noqa: E402
 from ship_model.errors import ConfigError  # noqa: E402
 from sim.baselines import ReactiveBaseline  # noqa: E402
@@ -175,6 +175,44 @@ def test_values_pass_exactly_and_one_step_per_sequence(switchable_gateway: Any) 
             assert ex2.command.status == Status.OK
 
     run_async(body())
+
+
+def test_every_command_field_reaches_the_plc(switchable_gateway: Any) -> None:
+    gw, ctrl = switchable_gateway
+    sent = Command(
+        hoist_speed_ref_m_s=0.0,
+        phase=Phase.TOUCHDOWN,
+        status=Status.OUTLIER_REJECTED,
+        fallback=True,
+        solve_time_s=1.25e-4,
+        step_time_s=3.5e-4,
+        iterations=17,
+        slack_m=0.03125,
+        flags=int(StepFlag.GAP_OUTLIER | StepFlag.GAP_DRIFT),
+        touchdown_time_s=2.5,
+        touchdown_rel_velocity_m_s=-0.0125,
+    )
+    assert sorted(COMMAND_FIELDS) == sorted(n for n in _command_nodes() if n != "sequence")
+
+    async def body() -> None:
+        async with PlcClient(gw.endpoint) as plc:
+            await _fresh(plc, ctrl)
+            ctrl.fixed_u_m_s, ctrl.mode = 0.0, "hold"  # the limiter ramps back to standstill
+            for k in range(1, 101):
+                if (await plc.exchange(_meas(k))).command.hoist_speed_ref_m_s == 0.0:
+                    break
+            ctrl.fixed_command, ctrl.mode = sent, "fixed"
+            got = (await plc.exchange(_meas(k + 1))).command
+            ctrl.mode = "ok"
+            for name in COMMAND_FIELDS:
+                assert getattr(got, name) == getattr(sent, name), name
+                assert getattr(got, name) != getattr(Command(1.0, Phase.APPROACH, Status.OK), name)
+
+    run_async(body())
+
+
+def _command_nodes() -> list[str]:
+    return [n.name for n in N.NODES if n.group == N.COMMAND]
 
 
 # ---------------------------------------------------------------------------- bad inputs

@@ -9,7 +9,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import math
-from collections.abc import Coroutine
+from collections.abc import Awaitable, Callable, Coroutine
 from typing import Any
 
 import pytest
@@ -17,6 +17,7 @@ import pytest
 pytest.importorskip("asyncua")
 
 from controller.interface import Command, Measurement, Phase, Status  # noqa: E402
+from gateway.plc import PlcClient  # noqa: E402
 from gateway.server import GatewayConfig, GatewayThread  # noqa: E402
 from sim.baselines import ReactiveBaseline  # noqa: E402
 from sim.scenario import Scenario, load_scenario  # noqa: E402
@@ -72,6 +73,20 @@ class SwitchableController:
         return self.inner.step(measurement)
 
 
+def plc_session(
+    gw: GatewayThread, ctrl: SwitchableController, body: Callable[[PlcClient], Awaitable[None]]
+) -> None:
+    """Run ``body(plc)`` on a PLC session with the gateway's controller reset and nominal."""
+
+    async def main() -> None:
+        async with PlcClient(gw.endpoint) as plc:
+            ctrl.mode = "ok"
+            await plc.reset()
+            await body(plc)
+
+    run_async(main())
+
+
 def gateway_config(scenario: Scenario, **changes: Any) -> GatewayConfig:
     base: dict[str, Any] = {
         "endpoint": "opc.tcp://127.0.0.1:0",
@@ -87,7 +102,7 @@ def gateway_config(scenario: Scenario, **changes: Any) -> GatewayConfig:
 
 @pytest.fixture(scope="session")
 def helpers() -> Any:
-    """``helpers.run_async``, ``helpers.SwitchableController``, ``helpers.gateway_config``."""
+    """``helpers.run_async``, ``.SwitchableController``, ``.gateway_config``, ``.plc_session``."""
 
     class Helpers:
         pass
@@ -96,6 +111,7 @@ def helpers() -> Any:
     h.run_async = run_async  # type: ignore[attr-defined]
     h.SwitchableController = SwitchableController  # type: ignore[attr-defined]
     h.gateway_config = gateway_config  # type: ignore[attr-defined]
+    h.plc_session = plc_session  # type: ignore[attr-defined]
     return h
 
 

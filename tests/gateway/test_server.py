@@ -22,18 +22,6 @@ from ship_model.constants import G_M_S2  # noqa: E402
 from ship_model.errors import ConfigError  # noqa: E402
 from sim.baselines import ReactiveBaseline  # noqa: E402
 
-BODY_TIMEOUT_S = 120.0
-
-
-def run_async(coro: Any) -> Any:
-    """Run a test body on a fresh event loop with a generous deadline."""
-
-    async def bounded() -> Any:
-        return await asyncio.wait_for(coro, BODY_TIMEOUT_S)
-
-    return asyncio.run(bounded())
-
-
 # ---------------------------------------------------------------------------- configuration
 
 
@@ -119,15 +107,12 @@ async def _answer(plc: PlcClient, seq: int) -> Any:
     return cmd
 
 
-async def _fresh(plc: PlcClient, ctrl: Any) -> None:
-    ctrl.mode = "ok"
-    await plc.reset()
-
-
 # ---------------------------------------------------------------------------- handshake
 
 
-def test_config_nodes_and_write_access(switchable_gateway: Any, paper_short: Any) -> None:
+def test_config_nodes_and_write_access(
+    switchable_gateway: Any, paper_short: Any, helpers: Any
+) -> None:
     gw, _ = switchable_gateway
 
     async def body() -> None:
@@ -149,35 +134,35 @@ def test_config_nodes_and_write_access(switchable_gateway: Any, paper_short: Any
             got, cmd, _ = await plc.read_command()
             assert cmd.hoist_speed_ref_m_s != -1.0
 
-    run_async(body())
+    helpers.run_async(body())
 
 
-def test_values_pass_exactly_and_one_step_per_sequence(switchable_gateway: Any) -> None:
+def test_values_pass_exactly_and_one_step_per_sequence(
+    switchable_gateway: Any, helpers: Any
+) -> None:
     gw, ctrl = switchable_gateway
 
-    async def body() -> None:
-        async with PlcClient(gw.endpoint) as plc:
-            await _fresh(plc, ctrl)
-            steps0 = gw.server.stats.steps
-            m = _meas(1, gap_m=0.1 + 0.2, hoist_position_m=1.0 / 3.0, heel_rad=-1e-300)
-            ex = await plc.exchange(m)
-            assert ex.reads == 1  # the command was in place when the Write returned
-            assert ctrl.received[-1] == m  # bit-exact doubles, NaN rope force aside
-            # A retry of the same sequence is ignored; a new one steps once.
-            codes = await plc.write_values(_items(_meas(2), ex.sequence))
-            assert all(c.is_good() for c in codes)
-            assert gw.server.stats.steps == steps0 + 1
-            dup = (await plc.read_group(N.DIAGNOSTICS))["duplicate_sequences"]
-            assert dup >= 1
-            ex2 = await plc.exchange(_meas(2))
-            assert ex2.sequence == ex.sequence + 1
-            assert gw.server.stats.steps == steps0 + 2
-            assert ex2.command.status == Status.OK
+    async def body(plc: PlcClient) -> None:
+        steps0 = gw.server.stats.steps
+        m = _meas(1, gap_m=0.1 + 0.2, hoist_position_m=1.0 / 3.0, heel_rad=-1e-300)
+        ex = await plc.exchange(m)
+        assert ex.reads == 1  # the command was in place when the Write returned
+        assert ctrl.received[-1] == m  # bit-exact doubles, NaN rope force aside
+        # A retry of the same sequence is ignored; a new one steps once.
+        codes = await plc.write_values(_items(_meas(2), ex.sequence))
+        assert all(c.is_good() for c in codes)
+        assert gw.server.stats.steps == steps0 + 1
+        dup = (await plc.read_group(N.DIAGNOSTICS))["duplicate_sequences"]
+        assert dup >= 1
+        ex2 = await plc.exchange(_meas(2))
+        assert ex2.sequence == ex.sequence + 1
+        assert gw.server.stats.steps == steps0 + 2
+        assert ex2.command.status == Status.OK
 
-    run_async(body())
+    helpers.plc_session(gw, ctrl, body)
 
 
-def test_every_command_field_reaches_the_plc(switchable_gateway: Any) -> None:
+def test_every_command_field_reaches_the_plc(switchable_gateway: Any, helpers: Any) -> None:
     gw, ctrl = switchable_gateway
     sent = Command(
         hoist_speed_ref_m_s=0.0,
@@ -194,21 +179,19 @@ def test_every_command_field_reaches_the_plc(switchable_gateway: Any) -> None:
     )
     assert sorted(COMMAND_FIELDS) == sorted(n for n in _command_nodes() if n != "sequence")
 
-    async def body() -> None:
-        async with PlcClient(gw.endpoint) as plc:
-            await _fresh(plc, ctrl)
-            ctrl.fixed_u_m_s, ctrl.mode = 0.0, "hold"  # the limiter ramps back to standstill
-            for k in range(1, 101):
-                if (await plc.exchange(_meas(k))).command.hoist_speed_ref_m_s == 0.0:
-                    break
-            ctrl.fixed_command, ctrl.mode = sent, "fixed"
-            got = (await plc.exchange(_meas(k + 1))).command
-            ctrl.mode = "ok"
-            for name in COMMAND_FIELDS:
-                assert getattr(got, name) == getattr(sent, name), name
-                assert getattr(got, name) != getattr(Command(1.0, Phase.APPROACH, Status.OK), name)
+    async def body(plc: PlcClient) -> None:
+        ctrl.fixed_u_m_s, ctrl.mode = 0.0, "hold"  # the limiter ramps back to standstill
+        for k in range(1, 101):
+            if (await plc.exchange(_meas(k))).command.hoist_speed_ref_m_s == 0.0:
+                break
+        ctrl.fixed_command, ctrl.mode = sent, "fixed"
+        got = (await plc.exchange(_meas(k + 1))).command
+        ctrl.mode = "ok"
+        for name in COMMAND_FIELDS:
+            assert getattr(got, name) == getattr(sent, name), name
+            assert getattr(got, name) != getattr(Command(1.0, Phase.APPROACH, Status.OK), name)
 
-    run_async(body())
+    helpers.plc_session(gw, ctrl, body)
 
 
 def _command_nodes() -> list[str]:
@@ -228,32 +211,32 @@ def _command_nodes() -> list[str]:
     ],
     ids=["string", "float32", "int32", "bool"],
 )
-def test_wrong_type_is_refused_and_reported(switchable_gateway: Any, variant: ua.Variant) -> None:
+def test_wrong_type_is_refused_and_reported(
+    switchable_gateway: Any, variant: ua.Variant, helpers: Any
+) -> None:
     gw, ctrl = switchable_gateway
 
-    async def body() -> None:
-        async with PlcClient(gw.endpoint) as plc:
-            await _fresh(plc, ctrl)
-            await plc.exchange(_meas(1))
-            bad0 = gw.server.stats.bad_inputs
-            seq = (await plc.read_command())[0] + 1
-            codes = await plc.write_values(_items(_meas(2), seq, gap_m=variant))
-            assert codes[N.MEASUREMENT_WRITE_ORDER.index("gap_m")].value == (
-                ua.StatusCodes.BadTypeMismatch
-            )
-            assert codes[-1].is_good()
-            cmd = await _answer(plc, seq)
-            assert cmd.status == Status.BAD_MEASUREMENT
-            assert cmd.flags & StepFlag.BAD_GAP
-            assert math.isnan(ctrl.received[-1].gap_m)  # not the previous cycle's 14 m
-            assert math.isfinite(cmd.hoist_speed_ref_m_s)
-            assert abs(cmd.hoist_speed_ref_m_s) <= gw.server.config.max_speed_m_s
-            assert gw.server.stats.bad_inputs == bad0 + 1
-            # The gateway carries on: the next good cycle is nominal.
-            ex = await plc.exchange(_meas(3))
-            assert ex.command.status == Status.OK
+    async def body(plc: PlcClient) -> None:
+        await plc.exchange(_meas(1))
+        bad0 = gw.server.stats.bad_inputs
+        seq = (await plc.read_command())[0] + 1
+        codes = await plc.write_values(_items(_meas(2), seq, gap_m=variant))
+        assert codes[N.MEASUREMENT_WRITE_ORDER.index("gap_m")].value == (
+            ua.StatusCodes.BadTypeMismatch
+        )
+        assert codes[-1].is_good()
+        cmd = await _answer(plc, seq)
+        assert cmd.status == Status.BAD_MEASUREMENT
+        assert cmd.flags & StepFlag.BAD_GAP
+        assert math.isnan(ctrl.received[-1].gap_m)  # not the previous cycle's 14 m
+        assert math.isfinite(cmd.hoist_speed_ref_m_s)
+        assert abs(cmd.hoist_speed_ref_m_s) <= gw.server.config.max_speed_m_s
+        assert gw.server.stats.bad_inputs == bad0 + 1
+        # The gateway carries on: the next good cycle is nominal.
+        ex = await plc.exchange(_meas(3))
+        assert ex.command.status == Status.OK
 
-    run_async(body())
+    helpers.plc_session(gw, ctrl, body)
 
 
 @pytest.mark.parametrize(
@@ -266,138 +249,131 @@ def test_wrong_type_is_refused_and_reported(switchable_gateway: Any, variant: ua
     ],
 )
 def test_non_finite_values_give_bad_measurement(
-    switchable_gateway: Any, field: str, value: float
+    switchable_gateway: Any,
+    field: str,
+    value: float,
+    helpers: Any,
 ) -> None:
     gw, ctrl = switchable_gateway
 
-    async def body() -> None:
-        async with PlcClient(gw.endpoint) as plc:
-            await _fresh(plc, ctrl)
-            await plc.exchange(_meas(1))
-            ex = await plc.exchange(_meas(2, **{field: value}))
-            assert ex.command.status == Status.BAD_MEASUREMENT
-            assert ex.command.fallback
-            assert math.isfinite(ex.command.hoist_speed_ref_m_s)
+    async def body(plc: PlcClient) -> None:
+        await plc.exchange(_meas(1))
+        ex = await plc.exchange(_meas(2, **{field: value}))
+        assert ex.command.status == Status.BAD_MEASUREMENT
+        assert ex.command.fallback
+        assert math.isfinite(ex.command.hoist_speed_ref_m_s)
 
-    run_async(body())
+    helpers.plc_session(gw, ctrl, body)
 
 
-def test_nan_gap_is_a_dropout(switchable_gateway: Any) -> None:
+def test_nan_gap_is_a_dropout(switchable_gateway: Any, helpers: Any) -> None:
     gw, ctrl = switchable_gateway
 
-    async def body() -> None:
-        async with PlcClient(gw.endpoint) as plc:
-            await _fresh(plc, ctrl)
-            await plc.exchange(_meas(1))
-            ex = await plc.exchange(_meas(2, gap_m=math.nan))
-            assert ex.command.status == Status.GAP_DROPOUT
-            assert not ex.command.flags & StepFlag.BAD_GAP
+    async def body(plc: PlcClient) -> None:
+        await plc.exchange(_meas(1))
+        ex = await plc.exchange(_meas(2, gap_m=math.nan))
+        assert ex.command.status == Status.GAP_DROPOUT
+        assert not ex.command.flags & StepFlag.BAD_GAP
 
-    run_async(body())
+    helpers.plc_session(gw, ctrl, body)
 
 
-def test_bad_status_code_and_missing_fields(switchable_gateway: Any) -> None:
+def test_bad_status_code_and_missing_fields(switchable_gateway: Any, helpers: Any) -> None:
     gw, ctrl = switchable_gateway
 
-    async def body() -> None:
-        async with PlcClient(gw.endpoint) as plc:
-            await _fresh(plc, ctrl)
-            await plc.exchange(_meas(1))
-            seq = (await plc.read_command())[0] + 1
-            bad = ua.DataValue(
-                ua.Variant(20.0, ua.VariantType.Double),
-                StatusCode=ua.StatusCode(ua.StatusCodes.BadSensorFailure),
-            )
-            codes = await plc.write_values(_items(_meas(2), seq, hoist_position_m=bad))
-            assert all(c.is_good() for c in codes)
-            cmd = await _answer(plc, seq)
-            assert cmd.status == Status.BAD_MEASUREMENT
-            assert cmd.flags & StepFlag.BAD_POSITION
-            assert math.isnan(ctrl.received[-1].hoist_position_m)
-            # Only the sequence written: every required field is missing this cycle.
-            codes = await plc.write_values([("sequence", seq + 1)])
-            cmd = await _answer(plc, seq + 1)
-            required = StepFlag.BAD_TIME | StepFlag.BAD_GAP | StepFlag.BAD_POSITION
-            required |= StepFlag.BAD_SPEED
-            assert cmd.flags & required == required
-            assert not cmd.flags & (StepFlag.BAD_ROPE_FORCE | StepFlag.BAD_HEEL)
-            assert cmd.status == Status.BAD_MEASUREMENT
+    async def body(plc: PlcClient) -> None:
+        await plc.exchange(_meas(1))
+        seq = (await plc.read_command())[0] + 1
+        bad = ua.DataValue(
+            ua.Variant(20.0, ua.VariantType.Double),
+            StatusCode=ua.StatusCode(ua.StatusCodes.BadSensorFailure),
+        )
+        codes = await plc.write_values(_items(_meas(2), seq, hoist_position_m=bad))
+        assert all(c.is_good() for c in codes)
+        cmd = await _answer(plc, seq)
+        assert cmd.status == Status.BAD_MEASUREMENT
+        assert cmd.flags & StepFlag.BAD_POSITION
+        assert math.isnan(ctrl.received[-1].hoist_position_m)
+        # Only the sequence written: every required field is missing this cycle.
+        codes = await plc.write_values([("sequence", seq + 1)])
+        cmd = await _answer(plc, seq + 1)
+        required = StepFlag.BAD_TIME | StepFlag.BAD_GAP | StepFlag.BAD_POSITION
+        required |= StepFlag.BAD_SPEED
+        assert cmd.flags & required == required
+        assert not cmd.flags & (StepFlag.BAD_ROPE_FORCE | StepFlag.BAD_HEEL)
+        assert cmd.status == Status.BAD_MEASUREMENT
 
-    run_async(body())
+    helpers.plc_session(gw, ctrl, body)
 
 
-def test_sequence_of_wrong_type_does_not_step(switchable_gateway: Any) -> None:
+def test_sequence_of_wrong_type_does_not_step(switchable_gateway: Any, helpers: Any) -> None:
     gw, ctrl = switchable_gateway
 
-    async def body() -> None:
-        async with PlcClient(gw.endpoint) as plc:
-            await _fresh(plc, ctrl)
-            ex = await plc.exchange(_meas(1))
-            steps0 = gw.server.stats.steps
-            codes = await plc.write_values(
-                _items(_meas(2), 0, sequence=ua.Variant(ex.sequence + 1, ua.VariantType.Int64))
-            )
-            assert codes[-1].value == ua.StatusCodes.BadTypeMismatch
-            assert gw.server.stats.steps == steps0
-            assert (await plc.read_command())[0] == ex.sequence
+    async def body(plc: PlcClient) -> None:
+        ex = await plc.exchange(_meas(1))
+        steps0 = gw.server.stats.steps
+        codes = await plc.write_values(
+            _items(_meas(2), 0, sequence=ua.Variant(ex.sequence + 1, ua.VariantType.Int64))
+        )
+        assert codes[-1].value == ua.StatusCodes.BadTypeMismatch
+        assert gw.server.stats.steps == steps0
+        assert (await plc.read_command())[0] == ex.sequence
 
-    run_async(body())
+    helpers.plc_session(gw, ctrl, body)
 
 
 # ---------------------------------------------------------------------------- controller faults
 
 
 @pytest.mark.parametrize("mode", ["raise", "nan", "garbage"])
-def test_controller_failure_gives_safe_command(switchable_gateway: Any, mode: str) -> None:
+def test_controller_failure_gives_safe_command(
+    switchable_gateway: Any, mode: str, helpers: Any
+) -> None:
     gw, ctrl = switchable_gateway
     cfg = gw.server.config
     dv = cfg.max_accel_m_s2 * cfg.control_period_s
 
-    async def body() -> None:
-        async with PlcClient(gw.endpoint) as plc:
-            await _fresh(plc, ctrl)
-            u = 0.0
-            for k in range(1, 11):  # the reactive baseline ramps the lowering speed up
-                u = (await plc.exchange(_meas(k))).command.hoist_speed_ref_m_s
-            assert u < -5 * dv
-            errors0 = gw.server.stats.internal_errors
-            ctrl.mode = mode
-            cmd = (await plc.exchange(_meas(11))).command
-            assert cmd.status == Status.SOLVER_FAILED
-            assert cmd.fallback
-            assert cmd.flags & StepFlag.INTERNAL_ERROR
-            assert cmd.hoist_speed_ref_m_s == pytest.approx(u + dv, abs=1e-12)  # decelerates
-            assert gw.server.stats.internal_errors == errors0 + 1
-            diag = await plc.read_group(N.DIAGNOSTICS)
-            assert diag["last_error"]
-            ctrl.mode = "ok"
-            cmd = (await plc.exchange(_meas(12))).command
-            assert cmd.status in (Status.OK, Status.COMMAND_LIMITED)
+    async def body(plc: PlcClient) -> None:
+        u = 0.0
+        for k in range(1, 11):  # the reactive baseline ramps the lowering speed up
+            u = (await plc.exchange(_meas(k))).command.hoist_speed_ref_m_s
+        assert u < -5 * dv
+        errors0 = gw.server.stats.internal_errors
+        ctrl.mode = mode
+        cmd = (await plc.exchange(_meas(11))).command
+        assert cmd.status == Status.SOLVER_FAILED
+        assert cmd.fallback
+        assert cmd.flags & StepFlag.INTERNAL_ERROR
+        assert cmd.hoist_speed_ref_m_s == pytest.approx(u + dv, abs=1e-12)  # decelerates
+        assert gw.server.stats.internal_errors == errors0 + 1
+        diag = await plc.read_group(N.DIAGNOSTICS)
+        assert diag["last_error"]
+        ctrl.mode = "ok"
+        cmd = (await plc.exchange(_meas(12))).command
+        assert cmd.status in (Status.OK, Status.COMMAND_LIMITED)
 
-    run_async(body())
+    helpers.plc_session(gw, ctrl, body)
 
 
-def test_limiter_clips_a_command_beyond_the_limits(switchable_gateway: Any) -> None:
+def test_limiter_clips_a_command_beyond_the_limits(switchable_gateway: Any, helpers: Any) -> None:
     gw, ctrl = switchable_gateway
     cfg = gw.server.config
     dv = cfg.max_accel_m_s2 * cfg.control_period_s
 
-    async def body() -> None:
-        async with PlcClient(gw.endpoint) as plc:
-            await _fresh(plc, ctrl)
-            u0 = (await plc.exchange(_meas(1))).command.hoist_speed_ref_m_s
-            ctrl.mode = "too_fast"  # asks for -5 m/s at once
-            us = [u0]
-            for k in range(2, 62):
-                cmd = (await plc.exchange(_meas(k))).command
-                assert cmd.status == Status.COMMAND_LIMITED
-                us.append(cmd.hoist_speed_ref_m_s)
-            steps = [b - a for a, b in zip(us, us[1:], strict=False)]
-            assert max(abs(s) for s in steps) <= dv * (1 + 1e-9)
-            assert min(us) == -cfg.max_speed_m_s  # reached and held the speed limit exactly
-            assert cmd.flags & StepFlag.SPEED_CLIPPED
+    async def body(plc: PlcClient) -> None:
+        u0 = (await plc.exchange(_meas(1))).command.hoist_speed_ref_m_s
+        ctrl.mode = "too_fast"  # asks for -5 m/s at once
+        us = [u0]
+        for k in range(2, 62):
+            cmd = (await plc.exchange(_meas(k))).command
+            assert cmd.status == Status.COMMAND_LIMITED
+            us.append(cmd.hoist_speed_ref_m_s)
+        steps = [b - a for a, b in zip(us, us[1:], strict=False)]
+        assert max(abs(s) for s in steps) <= dv * (1 + 1e-9)
+        assert min(us) == -cfg.max_speed_m_s  # reached and held the speed limit exactly
+        assert cmd.flags & StepFlag.SPEED_CLIPPED
 
-    run_async(body())
+    helpers.plc_session(gw, ctrl, body)
 
 
 # ---------------------------------------------------------------------------- watchdog
@@ -425,93 +401,89 @@ def _check_ramp(ramp: Any, a: float) -> None:
     assert ramp[-1].command.hoist_speed_ref_m_s == 0.0
 
 
-def test_stalled_plc_trips_the_watchdog(watchdog_gateway: Any) -> None:
+def test_stalled_plc_trips_the_watchdog(watchdog_gateway: Any, helpers: Any) -> None:
     gw, ctrl = watchdog_gateway
     cfg = gw.server.config
     a, dv = cfg.max_accel_m_s2, cfg.max_accel_m_s2 * cfg.control_period_s
 
-    async def body() -> None:
-        async with PlcClient(gw.endpoint) as plc:
-            await _fresh(plc, ctrl)
-            for k in range(1, 16):
-                ex = await plc.exchange(_meas(k))
-            u_stall = ex.command.hoist_speed_ref_m_s
-            assert u_stall < -10 * dv
-            trips0 = gw.server.stats.watchdog_trips
-            # Stall: only read (reads are not measurements) until the hoist is stopped.
-            deadline = time.monotonic() + 60.0
-            for _ in range(3000):
-                got, cmd, _ = await plc.read_command()
-                if cmd.status == Status.STALE_MEASUREMENT and cmd.hoist_speed_ref_m_s == 0.0:
-                    break
-                assert time.monotonic() < deadline, "watchdog did not stop the hoist"
-                await asyncio.sleep(0.02)
-            assert got == ex.sequence  # the watchdog answers no measurement
-            assert cmd.fallback and cmd.flags & StepFlag.STALE_TIME
-            diag = await plc.read_group(N.DIAGNOSTICS)
-            assert diag["watchdog_tripped"] is True
-            assert diag["measurement_age_s"] > WATCHDOG_TIMEOUT_S
-            assert gw.server.stats.watchdog_trips == trips0 + 1
-            # The ramp: from the last step's command to zero, never faster than a_max.
-            hist = gw.server.history
-            last_step = max(i for i, r in enumerate(hist) if r.source == "step")
-            ramp = hist[last_step:]
-            assert all(r.source == "watchdog" for r in ramp[1:]) and len(ramp) > 2
-            # Not before the timeout (0.9: the record's clock starts after the receipt).
-            assert ramp[1].server_time_s - ramp[0].server_time_s >= 0.9 * WATCHDOG_TIMEOUT_S
-            _check_ramp(ramp, a)
-            # Fresh measurements end the trip; the limiter ramps the controller back in.
-            ex = await plc.exchange(_meas(16))
-            assert ex.command.status == Status.COMMAND_LIMITED
-            assert ex.command.flags & StepFlag.ACCEL_CLIPPED
-            assert abs(ex.command.hoist_speed_ref_m_s) <= dv * (1 + 1e-9)
-            assert (await plc.read_group(N.DIAGNOSTICS))["watchdog_tripped"] is False
+    async def body(plc: PlcClient) -> None:
+        for k in range(1, 16):
+            ex = await plc.exchange(_meas(k))
+        u_stall = ex.command.hoist_speed_ref_m_s
+        assert u_stall < -10 * dv
+        trips0 = gw.server.stats.watchdog_trips
+        # Stall: only read (reads are not measurements) until the hoist is stopped.
+        deadline = time.monotonic() + 60.0
+        for _ in range(3000):
+            got, cmd, _ = await plc.read_command()
+            if cmd.status == Status.STALE_MEASUREMENT and cmd.hoist_speed_ref_m_s == 0.0:
+                break
+            assert time.monotonic() < deadline, "watchdog did not stop the hoist"
+            await asyncio.sleep(0.02)
+        assert got == ex.sequence  # the watchdog answers no measurement
+        assert cmd.fallback and cmd.flags & StepFlag.STALE_TIME
+        diag = await plc.read_group(N.DIAGNOSTICS)
+        assert diag["watchdog_tripped"] is True
+        assert diag["measurement_age_s"] > WATCHDOG_TIMEOUT_S
+        assert gw.server.stats.watchdog_trips == trips0 + 1
+        # The ramp: from the last step's command to zero, never faster than a_max.
+        hist = gw.server.history
+        last_step = max(i for i, r in enumerate(hist) if r.source == "step")
+        ramp = hist[last_step:]
+        assert all(r.source == "watchdog" for r in ramp[1:]) and len(ramp) > 2
+        # Not before the timeout (0.9: the record's clock starts after the receipt).
+        assert ramp[1].server_time_s - ramp[0].server_time_s >= 0.9 * WATCHDOG_TIMEOUT_S
+        _check_ramp(ramp, a)
+        # Fresh measurements end the trip; the limiter ramps the controller back in.
+        ex = await plc.exchange(_meas(16))
+        assert ex.command.status == Status.COMMAND_LIMITED
+        assert ex.command.flags & StepFlag.ACCEL_CLIPPED
+        assert abs(ex.command.hoist_speed_ref_m_s) <= dv * (1 + 1e-9)
+        assert (await plc.read_group(N.DIAGNOSTICS))["watchdog_tripped"] is False
 
-    run_async(body())
+    helpers.plc_session(gw, ctrl, body)
 
 
-def test_frozen_time_stamp_trips_the_watchdog(watchdog_gateway: Any) -> None:
+def test_frozen_time_stamp_trips_the_watchdog(watchdog_gateway: Any, helpers: Any) -> None:
     gw, ctrl = watchdog_gateway
     cfg = gw.server.config
     a, dv = cfg.max_accel_m_s2, cfg.max_accel_m_s2 * cfg.control_period_s
 
-    async def body() -> None:
-        async with PlcClient(gw.endpoint) as plc:
-            await _fresh(plc, ctrl)
-            for k in range(1, 16):
-                ex = await plc.exchange(_meas(k))
-            ctrl.fixed_u_m_s = ex.command.hoist_speed_ref_m_s
-            assert ctrl.fixed_u_m_s < -10 * dv
-            ctrl.mode = "hold"  # a controller that would keep lowering on stale data
-            trips0 = gw.server.stats.watchdog_trips
-            n_steps0 = len(ctrl.received)
-            # The PLC keeps cycling, but its samples carry the same time stamp (k = 15).
-            deadline = time.monotonic() + 60.0
-            for _ in range(1200):
-                ex = await plc.exchange(_meas(15))
-                assert ex.reads == 1  # every cycle is answered ...
-                cmd = ex.command
-                if cmd.status == Status.STALE_MEASUREMENT and cmd.hoist_speed_ref_m_s == 0.0:
-                    break
-                assert time.monotonic() < deadline, "the frozen time stamp did not trip"
-                await asyncio.sleep(0.02)
-            assert gw.server.stats.watchdog_trips == trips0 + 1
-            assert len(ctrl.received) > n_steps0  # ... and the controller kept stepping
-            hist = gw.server.history
-            # From the last fresh measurement's answer on: the controller's speed until the
-            # timeout, then the safe ramp (answers and watchdog ticks alike).
-            fresh_seq = ex.sequence - (len(ctrl.received) - n_steps0)
-            i0 = max(i for i, r in enumerate(hist) if r.sequence == fresh_seq)
-            tail = hist[i0:]
-            i_trip = next(i for i, r in enumerate(tail) if r.command.status != Status.OK)
-            assert all(r.command.hoist_speed_ref_m_s == ctrl.fixed_u_m_s for r in tail[:i_trip])
-            t_trip = tail[i_trip].server_time_s - tail[0].server_time_s
-            assert t_trip >= 0.9 * WATCHDOG_TIMEOUT_S
-            _check_ramp(tail[i_trip - 1 :], a)
-            # An advancing time stamp ends it.
-            ctrl.mode = "ok"
-            ex = await plc.exchange(_meas(16))
-            assert ex.command.status != Status.STALE_MEASUREMENT
-            assert abs(ex.command.hoist_speed_ref_m_s) <= dv * (1 + 1e-9)
+    async def body(plc: PlcClient) -> None:
+        for k in range(1, 16):
+            ex = await plc.exchange(_meas(k))
+        ctrl.fixed_u_m_s = ex.command.hoist_speed_ref_m_s
+        assert ctrl.fixed_u_m_s < -10 * dv
+        ctrl.mode = "hold"  # a controller that would keep lowering on stale data
+        trips0 = gw.server.stats.watchdog_trips
+        n_steps0 = len(ctrl.received)
+        # The PLC keeps cycling, but its samples carry the same time stamp (k = 15).
+        deadline = time.monotonic() + 60.0
+        for _ in range(1200):
+            ex = await plc.exchange(_meas(15))
+            assert ex.reads == 1  # every cycle is answered ...
+            cmd = ex.command
+            if cmd.status == Status.STALE_MEASUREMENT and cmd.hoist_speed_ref_m_s == 0.0:
+                break
+            assert time.monotonic() < deadline, "the frozen time stamp did not trip"
+            await asyncio.sleep(0.02)
+        assert gw.server.stats.watchdog_trips == trips0 + 1
+        assert len(ctrl.received) > n_steps0  # ... and the controller kept stepping
+        hist = gw.server.history
+        # From the last fresh measurement's answer on: the controller's speed until the
+        # timeout, then the safe ramp (answers and watchdog ticks alike).
+        fresh_seq = ex.sequence - (len(ctrl.received) - n_steps0)
+        i0 = max(i for i, r in enumerate(hist) if r.sequence == fresh_seq)
+        tail = hist[i0:]
+        i_trip = next(i for i, r in enumerate(tail) if r.command.status != Status.OK)
+        assert all(r.command.hoist_speed_ref_m_s == ctrl.fixed_u_m_s for r in tail[:i_trip])
+        t_trip = tail[i_trip].server_time_s - tail[0].server_time_s
+        assert t_trip >= 0.9 * WATCHDOG_TIMEOUT_S
+        _check_ramp(tail[i_trip - 1 :], a)
+        # An advancing time stamp ends it.
+        ctrl.mode = "ok"
+        ex = await plc.exchange(_meas(16))
+        assert ex.command.status != Status.STALE_MEASUREMENT
+        assert abs(ex.command.hoist_speed_ref_m_s) <= dv * (1 + 1e-9)
 
-    run_async(body())
+    helpers.plc_session(gw, ctrl, body)

@@ -1,4 +1,5 @@
-"""Shared fixtures: a B-354-like linear landing model and the controller's own test plant.
+"""Shared fixtures: a B-354-like linear landing model and the controller's own test plant; the
+QP tests' oscillator ship; an independent IPOPT solve of the sparse QP.
 
 The plant is the controller's own linear model in continuous time (exact ZOH on sub-steps of
 the control period), plus what the controller does not model: contact with the deck, elastic
@@ -16,9 +17,18 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from controller.config import MPCConfig
 from controller.interface import Measurement
 from controller.mpc import LandingModel
-from controller.prediction import OperatingPoint, RollLinearization, oscillator_roll_model, zoh
+from controller.prediction import (
+    OperatingPoint,
+    PredictionModel,
+    RollLinearization,
+    build_prediction_model,
+    oscillator_roll_model,
+    zoh,
+)
+from controller.qp import LandingQP, QPCost, QPLimits
 from ship_model.constants import G_M_S2
 
 #: B-354 numbers (ship_model b354, IMO gyration radius): roll period 16.7 s, inertia 1.04e9 kg m^2
@@ -147,6 +157,45 @@ def lin() -> SimpleNamespace:
         DECK_M=DECK_M,
         SINKAGE_M_N=SINKAGE_M_N,
     )
+
+
+def oscillator_point(
+    slope: float = 8.8, period_s: float = 15.0, zeta: float = 0.05, heel: float = 0.0
+) -> OperatingPoint:
+    """The QP tests' operating point: a linear roll oscillator of ``period_s`` and ``zeta`` with
+    an inertia of 1.4e10 kg m^2, the landing point 10 m above the gantry base and 8.8 m to port,
+    the deck there moving ``slope`` m per rad of heel."""
+    return OperatingPoint(
+        oscillator_roll_model(period_s, zeta, 1.4e10, heel_rad=heel), 10.0, slope, 8.8
+    )
+
+
+def oscillator_model(
+    slope: float = 8.8,
+    period_s: float = 15.0,
+    zeta: float = 0.05,
+    heel: float = 0.0,
+    dt_s: float = 0.1,
+    drive_lag_s: float = 0.15,
+) -> PredictionModel:
+    """The prediction model at `oscillator_point` (sample ``dt_s``, drive lag ``drive_lag_s``)."""
+    return build_prediction_model(oscillator_point(slope, period_s, zeta, heel), dt_s, drive_lag_s)
+
+
+def oscillator_qp(cfg: MPCConfig, model: PredictionModel | None = None) -> LandingQP:
+    """The `LandingQP` of ``cfg`` (its horizon) on ``model`` (default: `oscillator_model`)."""
+    return LandingQP(
+        model or oscillator_model(),
+        QPCost.from_config(cfg),
+        QPLimits.from_config(cfg),
+        cfg.horizon_steps,
+    )
+
+
+@pytest.fixture(scope="session")
+def oscillator() -> SimpleNamespace:
+    """``oscillator.point``, ``.model``, ``.qp``: the QP tests' oscillator ship and its QP."""
+    return SimpleNamespace(point=oscillator_point, model=oscillator_model, qp=oscillator_qp)
 
 
 def ipopt_sparse_solve(qp, x0: np.ndarray, equal_inputs=()) -> np.ndarray:

@@ -13,16 +13,12 @@ from controller.config import LandingParams, MPCConfig, SolverSettings
 from controller.prediction import (
     HEIGHT,
     SPEED,
-    OperatingPoint,
-    build_prediction_model,
-    oscillator_roll_model,
 )
 from controller.qp import (
     INF,
     DAQPBackend,
     LandingQP,
     OSQPBackend,
-    QPCost,
     QPLimits,
     QPStatus,
     envelope_pieces,
@@ -108,18 +104,16 @@ def test_bad_envelope_settings_name_the_key() -> None:
         QPLimits(-1.0, 1.0, 0.1, 0.01, envelope_pieces=((math.nan, 1.0),))
 
 
-def _qp(N: int = 30) -> tuple[LandingQP, MPCConfig]:
+def _qp(oscillator, N: int = 30) -> tuple[LandingQP, MPCConfig]:
     tight = SolverSettings(
         osqp_eps_abs=1e-9, osqp_eps_rel=1e-9, osqp_max_iter=100000, osqp_polishing=True
     )
     cfg = MPCConfig(horizon_steps=N, solver=tight, deadline_s=0.1)
-    roll = oscillator_roll_model(15.0, 0.05, 1.4e10)
-    model = build_prediction_model(OperatingPoint(roll, 10.0, 8.8, 8.8), 0.1, 0.15)
-    return LandingQP(model, QPCost.from_config(cfg), QPLimits.from_config(cfg), N), cfg
+    return oscillator.qp(cfg), cfg
 
 
-def test_every_envelope_segment_is_a_row_of_the_qp() -> None:
-    qp, cfg = _qp()
+def test_every_envelope_segment_is_a_row_of_the_qp(oscillator) -> None:
+    qp, cfg = _qp(oscillator)
     assert qp.n_env == 1 + cfg.landing.envelope_segments
     assert qp.m == (9 + cfg.landing.envelope_segments) * qp.N + 2
     x0 = np.array([0.0, 0.0, 0.0, 3.0, -1.4, -1.4, 0.0])
@@ -133,11 +127,13 @@ def test_every_envelope_segment_is_a_row_of_the_qp() -> None:
 
 
 @pytest.mark.parametrize("free_from", [5, 12])
-def test_relaxed_plan_passes_the_floor_at_capped_speed_and_matches_both_backends(free_from):
+def test_relaxed_plan_passes_the_floor_at_capped_speed_and_matches_both_backends(
+    free_from, oscillator
+):
     """Past ``free_from`` the floor and the envelope give way to the contact cap: the plan
     goes below the floor (towards the target depth) closing at no more than v_touch, and the
     two backends still solve the same problem (the reference vectors of `sparse_vectors`)."""
-    qp, cfg = _qp()
+    qp, cfg = _qp(oscillator)
     x0 = np.array([0.0, 0.0, 0.0, 0.15, -0.1, -0.1, 0.0])  # on the envelope's right side
     rd = DAQPBackend(qp, cfg).solve(x0, free_from)
     ro = OSQPBackend(qp, cfg, time_limit_s=30.0).solve(x0, free_from)

@@ -15,25 +15,13 @@ import numpy as np
 import pytest
 
 from controller.config import MPCConfig, SolverSettings
-from controller.prediction import OperatingPoint, build_prediction_model, oscillator_roll_model
 from controller.qp import DAQPBackend, LandingQP, QPCost, QPLimits, QPStatus, move_blocks
 from ship_model.errors import ConfigError
-
-
-def _model(slope: float = 8.8, period_s: float = 15.0, heel: float = 0.0):
-    roll = oscillator_roll_model(period_s, 0.05, 1.4e10, heel_rad=heel)
-    return build_prediction_model(OperatingPoint(roll, 10.0, slope, 8.8), 0.1, 0.15)
 
 
 def _cfg(N: int, blocks: int) -> MPCConfig:
     return MPCConfig(
         horizon_steps=N, deadline_s=0.1, solver=SolverSettings(daqp_move_blocks=blocks)
-    )
-
-
-def _qp(cfg: MPCConfig, model=None) -> LandingQP:
-    return LandingQP(
-        model or _model(), QPCost.from_config(cfg), QPLimits.from_config(cfg), cfg.horizon_steps
     )
 
 
@@ -64,10 +52,10 @@ def test_move_blocks_out_of_range_name_the_key() -> None:
     [(6.0, -1.2, -0.05), (1.2, -1.0, 0.0), (0.3, -0.3, 0.02)],
 )
 def test_blocked_daqp_equals_an_independent_solve_of_the_blocked_problem(
-    height_m: float, speed_m_s: float, du_prev_m_s: float, ipopt_qp
+    height_m: float, speed_m_s: float, du_prev_m_s: float, ipopt_qp, oscillator
 ) -> None:
     cfg = _cfg(30, 8)
-    qp = _qp(cfg)
+    qp = oscillator.qp(cfg)
     be = DAQPBackend(qp, cfg)
     x0 = np.array([0.015, 0.003, 0.002, height_m, speed_m_s, speed_m_s, du_prev_m_s])
     res = be.solve(x0)
@@ -91,20 +79,20 @@ def test_blocked_daqp_equals_an_independent_solve_of_the_blocked_problem(
     assert np.max(np.abs(free.du_m_s - res.du_m_s)) > 1e-4
 
 
-def test_blocks_of_one_step_are_the_unblocked_problem() -> None:
+def test_blocks_of_one_step_are_the_unblocked_problem(oscillator) -> None:
     x0 = np.array([0.01, 0.002, 0.0, 4.0, -1.3, -1.3, 0.0])
-    a = DAQPBackend(_qp(_cfg(20, 0)), _cfg(20, 0)).solve(x0)
-    b = DAQPBackend(_qp(_cfg(20, 20)), _cfg(20, 20)).solve(x0)
+    a = DAQPBackend(oscillator.qp(_cfg(20, 0)), _cfg(20, 0)).solve(x0)
+    b = DAQPBackend(oscillator.qp(_cfg(20, 20)), _cfg(20, 20)).solve(x0)
     np.testing.assert_array_equal(a.du_m_s, b.du_m_s)
 
 
-def test_relinearisation_scale_and_relaxation_act_on_the_blocked_problem() -> None:
+def test_relinearisation_scale_and_relaxation_act_on_the_blocked_problem(oscillator) -> None:
     cfg = _cfg(30, 9)
     x0 = np.array([0.01, 0.002, 0.0, 0.4, -0.4, -0.4, 0.0])
-    qp = _qp(cfg)
+    qp = oscillator.qp(cfg)
     be = DAQPBackend(qp, cfg)
     be.solve(x0)
-    new = _model(slope=-5.0, period_s=11.0, heel=0.03)
+    new = oscillator.model(slope=-5.0, period_s=11.0, heel=0.03)
     qp.set_model(new)
     be.update_matrices()
     be.set_acceleration_scale(0.5)

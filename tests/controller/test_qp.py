@@ -18,9 +18,6 @@ from controller.prediction import (
     RATE,
     REF,
     SPEED,
-    OperatingPoint,
-    build_prediction_model,
-    oscillator_roll_model,
 )
 from controller.qp import (
     INF,
@@ -44,17 +41,6 @@ TIGHT = SolverSettings(
 )
 
 
-def _model(
-    slope: float = 8.8,
-    period_s: float = 15.0,
-    zeta: float = 0.05,
-    heel: float = 0.0,
-    drive_lag_s: float = 0.15,
-):
-    roll = oscillator_roll_model(period_s, zeta, 1.4e10, heel_rad=heel)
-    return build_prediction_model(OperatingPoint(roll, 10.0, slope, 8.8), 0.1, drive_lag_s)
-
-
 #: OSQP's wall-clock limit for the tight reference solves (thousands of iterations: a loaded
 #: machine must not turn them into SOLVED_INACCURATE)
 REF_TIME_LIMIT_S = 30.0
@@ -69,9 +55,9 @@ def _unconstrained() -> QPLimits:
     return QPLimits(-math.inf, math.inf, math.inf, math.inf, -math.inf, math.inf, 1.0)
 
 
-def test_unconstrained_mpc_with_dare_terminal_cost_is_the_lqr() -> None:
+def test_unconstrained_mpc_with_dare_terminal_cost_is_the_lqr(oscillator) -> None:
     cfg = _cfg(20)
-    model = _model()
+    model = oscillator.model()
     cost = QPCost.from_config(cfg)
     qp = LandingQP(model, cost, _unconstrained(), cfg.horizon_steps)
     Q, S, R = stage_cost(model, cost)
@@ -142,10 +128,10 @@ def _kkt_certificate(qp: LandingQP, x0: np.ndarray, lam: np.ndarray) -> tuple[np
     ("height_m", "speed_m_s", "du_prev_m_s"),
     [(6.0, -1.2, -0.05), (1.2, -1.0, 0.0), (0.3, -0.3, 0.02)],
 )
-def test_osqp_daqp_and_kkt_certificate_agree(height_m, speed_m_s, du_prev_m_s) -> None:
+def test_osqp_daqp_and_kkt_certificate_agree(height_m, speed_m_s, du_prev_m_s, oscillator) -> None:
     cfg = _cfg(40)
-    model = _model()
-    qp = LandingQP(model, QPCost.from_config(cfg), QPLimits.from_config(cfg), cfg.horizon_steps)
+    model = oscillator.model()
+    qp = oscillator.qp(cfg, model)
     x0 = np.array([0.015, 0.003, 0.002, height_m, speed_m_s, speed_m_s, du_prev_m_s])
     osqp_be, daqp_be = OSQPBackend(qp, cfg, REF_TIME_LIMIT_S), DAQPBackend(qp, cfg)
     r_o = osqp_be.solve(x0)
@@ -164,9 +150,9 @@ def test_osqp_daqp_and_kkt_certificate_agree(height_m, speed_m_s, du_prev_m_s) -
         np.testing.assert_allclose(plan, x0[REF] + np.cumsum(w_kkt[: qp.N]), atol=1e-4)
 
 
-def test_both_backends_report_the_same_active_constraints() -> None:
+def test_both_backends_report_the_same_active_constraints(oscillator) -> None:
     cfg = _cfg(40)
-    qp = LandingQP(_model(), QPCost.from_config(cfg), QPLimits.from_config(cfg), 40)
+    qp = oscillator.qp(cfg)
     x0 = np.array([0.015, 0.003, 0.0, 6.0, -1.2, -1.2, -0.05])
     r_o = OSQPBackend(qp, cfg, REF_TIME_LIMIT_S).solve(x0)
     r_d = DAQPBackend(qp, cfg).solve(x0)
@@ -183,7 +169,7 @@ def test_both_backends_report_the_same_active_constraints() -> None:
     assert np.array_equal(acc_o, acc_d)
 
 
-def test_relinearisation_keeps_the_sparsity_and_updates_values() -> None:
+def test_relinearisation_keeps_the_sparsity_and_updates_values(oscillator) -> None:
     """A new operating point changes the vectors' x0-gains only; a new drive lag the values.
 
     The roll is eliminated from the QP (its trajectory is a function of x0), so another
@@ -192,7 +178,7 @@ def test_relinearisation_keeps_the_sparsity_and_updates_values() -> None:
     workspaces solve like a fresh setup.
     """
     cfg = _cfg(25)
-    qp = LandingQP(_model(), QPCost.from_config(cfg), QPLimits.from_config(cfg), 25)
+    qp = oscillator.qp(cfg)
     P0, A0, Lx0, Qlin0 = qp.P.copy(), qp.A.copy(), qp.Lx.copy(), qp.Qlin.copy()
     osqp_be, daqp_be = OSQPBackend(qp, cfg, REF_TIME_LIMIT_S), DAQPBackend(qp, cfg)
     x0 = np.array([0.01, 0.002, 0.0, 2.0, -0.8, -0.8, 0.0])
@@ -201,9 +187,9 @@ def test_relinearisation_keeps_the_sparsity_and_updates_values() -> None:
     # very different operating points, including a zero deck slope (values that vanish), and
     # a different drive lag
     for new, same_matrices in (
-        (_model(slope=0.0, period_s=11.0, heel=0.03), True),
-        (_model(slope=-5.0, zeta=0.2), True),
-        (_model(drive_lag_s=0.3), False),
+        (oscillator.model(slope=0.0, period_s=11.0, heel=0.03), True),
+        (oscillator.model(slope=-5.0, zeta=0.2), True),
+        (oscillator.model(drive_lag_s=0.3), False),
     ):
         qp.set_model(new)
         assert np.array_equal(qp.P.indices, P0.indices) and np.array_equal(qp.P.indptr, P0.indptr)
@@ -223,9 +209,9 @@ def test_relinearisation_keeps_the_sparsity_and_updates_values() -> None:
         assert sp.linalg.norm(fresh.P - qp.P) < 1e-12 * sp.linalg.norm(fresh.P)
 
 
-def test_condensed_problem_is_the_sparse_problem() -> None:
+def test_condensed_problem_is_the_sparse_problem(oscillator) -> None:
     cfg = _cfg(15)
-    qp = LandingQP(_model(), QPCost.from_config(cfg), QPLimits.from_config(cfg), 15)
+    qp = oscillator.qp(cfg)
     rng = np.random.default_rng(3)
     x0 = np.array([0.01, -0.002, 0.001, 1.0, -0.5, -0.5, 0.01])
     f, lb, ub = np.zeros(qp.nc), np.zeros(qp.nc), np.zeros(qp.nc)
@@ -267,16 +253,16 @@ def test_config_limits_are_mapped() -> None:
     )
 
 
-def _land_state_feedback(gap_min_m: float | None) -> tuple[float, float]:
+def _land_state_feedback(oscillator, gap_min_m: float | None) -> tuple[float, float]:
     """State-feedback landing on the exact model (10 m, deck rolling); (contact time, v_rel)."""
     cfg = MPCConfig(backend="daqp")
-    model = _model()
+    model = oscillator.model()
     lim = QPLimits.from_config(cfg)
     if gap_min_m is not None:
         lim = dataclasses.replace(lim, gap_min_m=gap_min_m)
     qp = LandingQP(model, QPCost.from_config(cfg), lim, cfg.horizon_steps)
     be = DAQPBackend(qp, cfg)
-    fine = _model_dt(cfg.dt_s / 10)
+    fine = oscillator.model(dt_s=cfg.dt_s / 10)
     x = np.array([0.02, 0.0, 0.0, 10.0, 0.0, 0.0, 0.0])
     r = du_prev = t = 0.0
     for _ in range(300):
@@ -292,19 +278,14 @@ def _land_state_feedback(gap_min_m: float | None) -> tuple[float, float]:
     return math.inf, math.nan
 
 
-def _model_dt(dt_s: float):
-    roll = oscillator_roll_model(15.0, 0.05, 1.4e10)
-    return build_prediction_model(OperatingPoint(roll, 10.0, 8.8, 8.8), dt_s, 0.15)
-
-
-def test_the_gap_floor_makes_contact_happen() -> None:
+def test_the_gap_floor_makes_contact_happen(oscillator) -> None:
     """A literal gap >= 0 makes every plan arrive at zero relative speed: the container creeps.
 
     With the floor -v_touch/kappa the envelope sets the contact speed, about v_touch.
     """
     v_touch = MPCConfig().landing.touchdown_speed_m_s
-    t_floor, v_floor = _land_state_feedback(None)
-    t_zero, v_zero = _land_state_feedback(0.0)
+    t_floor, v_floor = _land_state_feedback(oscillator, None)
+    t_zero, v_zero = _land_state_feedback(oscillator, 0.0)
     assert 0.5 * v_touch <= -v_floor <= 1.05 * v_touch
     assert abs(v_zero) < 0.05 * v_touch  # arrives at a standstill (creeps onto the deck)
     assert t_floor < t_zero
@@ -315,13 +296,13 @@ def test_the_gap_floor_makes_contact_happen() -> None:
     [(6.0, -1.2, -0.05), (1.2, -1.0, 0.0), (0.3, -0.3, 0.02)],
 )
 def test_both_backends_equal_an_independent_ipopt_solve(
-    height_m, speed_m_s, du_prev_m_s, ipopt_qp
+    height_m, speed_m_s, du_prev_m_s, ipopt_qp, oscillator
 ) -> None:
     """The issue's test: the QP's solution equals CasADi Opti + IPOPT on the same problem to
     1e-4 on the first input and on the plan. DAQP at its default settings; OSQP at tight
     tolerances (at its default 1e-4 the plan is within ~1e-3 of the solution, see README)."""
     cfg = _cfg(30)
-    qp = LandingQP(_model(), QPCost.from_config(cfg), QPLimits.from_config(cfg), 30)
+    qp = oscillator.qp(cfg)
     x0 = np.array([0.015, 0.003, 0.002, height_m, speed_m_s, speed_m_s, du_prev_m_s])
     z = ipopt_qp(qp, x0)
     du_ref = z[qp.iu0 : qp.iu0 + qp.N]
@@ -347,14 +328,14 @@ def test_both_backends_equal_an_independent_ipopt_solve(
     assert active
 
 
-def test_acceleration_scale_is_the_problem_with_the_smaller_limit() -> None:
+def test_acceleration_scale_is_the_problem_with_the_smaller_limit(oscillator) -> None:
     """`set_acceleration_scale(c)` on either backend solves the QP built with ``c*du_max``
     (an independent setup), and keeps doing so after a relinearisation."""
     cfg = _cfg(30)
     lim = QPLimits.from_config(cfg)
     cost = QPCost.from_config(cfg)
     x0 = np.array([0.01, 0.002, 0.0, 4.0, -1.3, -1.3, 0.0])  # must brake hard
-    qp = LandingQP(_model(), cost, lim, 30)
+    qp = LandingQP(oscillator.model(), cost, lim, 30)
     backends = (OSQPBackend(qp, cfg, REF_TIME_LIMIT_S), DAQPBackend(qp, cfg))
     full = backends[1].solve(x0)
     assert np.max(np.abs(full.du_m_s)) > 0.55 * lim.du_max_m_s  # the halved limit will bind
@@ -362,7 +343,9 @@ def test_acceleration_scale_is_the_problem_with_the_smaller_limit() -> None:
         be.set_acceleration_scale(0.5)
         assert be.acceleration_scale == 0.5
     half = dataclasses.replace(lim, du_max_m_s=0.5 * lim.du_max_m_s)
-    for k, model in enumerate((_model(), _model(slope=-5.0, period_s=11.0, heel=0.03))):
+    for k, model in enumerate(
+        (oscillator.model(), oscillator.model(slope=-5.0, period_s=11.0, heel=0.03))
+    ):
         if k:
             qp.set_model(model)
             for be in backends:
@@ -379,9 +362,11 @@ def test_acceleration_scale_is_the_problem_with_the_smaller_limit() -> None:
 
 
 @pytest.mark.parametrize("backend", ["osqp", "daqp"])
-def test_a_cut_iteration_limit_times_out_and_none_restores_the_configured_one(backend) -> None:
+def test_a_cut_iteration_limit_times_out_and_none_restores_the_configured_one(
+    backend, oscillator
+) -> None:
     cfg = _cfg(40)
-    qp = LandingQP(_model(), QPCost.from_config(cfg), QPLimits.from_config(cfg), 40)
+    qp = oscillator.qp(cfg)
     x0 = np.array([0.015, 0.003, 0.002, 6.0, -1.2, -1.2, -0.05])
 
     def fresh():

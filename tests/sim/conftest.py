@@ -12,6 +12,31 @@ import pytest
 
 from sim.scenario import Scenario, load_scenario, scenario_from_dict
 
+#: The metrics a run's JSON promises (the CLI's ``--json`` and `SimResult.to_json`).
+PROMISED_KEYS = (
+    "touchdown_rel_velocity_m_s",
+    "landing_time_s",
+    "time_optimal_s",
+    "min_gap_m",
+    "early_contact",
+    "dropped_load",
+    "peak_contact_force_n",
+    "residual_roll_deg",
+    "step_time_us",
+)
+
+
+def _check_promised_keys(d: dict[str, Any]) -> None:
+    for key in PROMISED_KEYS:
+        assert key in d, key
+    assert set(d["step_time_us"]) >= {"median", "p99", "max"}
+
+
+@pytest.fixture(scope="session")
+def check_promised_keys() -> Callable[[dict[str, Any]], None]:
+    """``check_promised_keys(d)``: a run's JSON ``d`` holds every promised metric."""
+    return _check_promised_keys
+
 
 @pytest.fixture(scope="session")
 def paper() -> Scenario:

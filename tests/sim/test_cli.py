@@ -9,20 +9,8 @@ import numpy as np
 
 from sim.cli import main
 
-REQUIRED = (
-    "touchdown_rel_velocity_m_s",
-    "landing_time_s",
-    "time_optimal_s",
-    "min_gap_m",
-    "early_contact",
-    "dropped_load",
-    "peak_contact_force_n",
-    "residual_roll_deg",
-    "step_time_us",
-)
 
-
-def test_simulate_writes_json_with_required_keys_and_a_png(tmp_path, capsys):
+def test_simulate_writes_json_with_required_keys_and_a_png(tmp_path, capsys, check_promised_keys):
     out = tmp_path / "m.json"
     png = tmp_path / "run.png"
     rc = main(
@@ -49,9 +37,7 @@ def test_simulate_writes_json_with_required_keys_and_a_png(tmp_path, capsys):
     # several colours: curves and the phase bands, not one flat fill
     assert np.unique((img[..., :3] * 15).astype(int).reshape(-1, 3), axis=0).shape[0] > 20
     d = json.loads(out.read_text())
-    for k in REQUIRED:
-        assert k in d, k
-    assert set(d["step_time_us"]) >= {"median", "p99", "max"}
+    check_promised_keys(d)
     assert d["scenario"] == "paper" and d["controller"] == "static"
     assert d["early_contact"] is False and d["landing_time_s"] > d["time_optimal_s"]
     assert d["released"] is True and d["jerk_violations"] == 0

@@ -70,7 +70,7 @@ def test_phases_advance_in_order(paper_runs):
         assert res.ticks["t_s"].size == 900  # 45 s / 0.05 s
 
 
-def test_run_is_deterministic_and_json_is_complete(make_scenario):
+def test_run_is_deterministic_and_json_is_complete(make_scenario, check_promised_keys):
     sc = make_scenario({"sim": {"duration_s": 6.0}})
     a = run(sc, make_controller("reactive", sc))
     b = run(sc, make_controller("reactive", sc))
@@ -78,19 +78,7 @@ def test_run_is_deterministic_and_json_is_complete(make_scenario):
         np.testing.assert_array_equal(a.series[k], b.series[k])
     np.testing.assert_array_equal(a.ticks["gap_meas_m"], b.ticks["gap_meas_m"])
     d = json.loads(a.to_json(series=True, series_every_s=0.5))
-    for key in (
-        "touchdown_rel_velocity_m_s",
-        "landing_time_s",
-        "time_optimal_s",
-        "min_gap_m",
-        "early_contact",
-        "dropped_load",
-        "peak_contact_force_n",
-        "residual_roll_deg",
-        "step_time_us",
-    ):
-        assert key in d
-    assert set(d["step_time_us"]) >= {"median", "p99", "max"}
+    check_promised_keys(d)
     assert len(d["series"]["t_s"]) == 13  # 0, 0.5, ..., 6.0 s
     assert d["landing_time_s"] is None  # 6 s is not enough to land
 

@@ -152,10 +152,11 @@ def check_fields(obj: Any, section: str, table: RangeTable) -> None:
         if is_int:
             if isinstance(value, bool) or not isinstance(value, numbers.Integral):
                 raise ConfigError(f"{name}: expected an integer, got {value!r}")
-            rng.check(name, value)
+            rng.check(name, float(value))
             object.__setattr__(obj, f.name, int(value))
         else:
             if isinstance(value, bool) or not isinstance(value, numbers.Real):
                 raise ConfigError(f"{name}: expected a real number, got {value!r}")
-            rng.check(name, value)
-            object.__setattr__(obj, f.name, float(value))
+            v = float(value)
+            rng.check(name, v)
+            object.__setattr__(obj, f.name, v)

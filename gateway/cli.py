@@ -244,13 +244,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     add_serve_parser(sub)
     _add_plc_parser(sub)
-    args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING)
-    try:
-        return int(args.func(args))
-    except GantryMpcError as exc:
-        print(f"gantry-mpc: error: {exc}", file=sys.stderr)
-        return 2
+    from sim.cli import run_command
+
+    return run_command(parser, argv)
 
 
 if __name__ == "__main__":

@@ -198,8 +198,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+def run_command(parser: argparse.ArgumentParser, argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` and run the subcommand it names; the exit status.
+
+    ``parser`` has ``-v/--verbose`` and subcommands that set ``func`` (``func(args) -> int``).
+    A `GantryMpcError` is printed (``gantry-mpc: error: ...``) and gives exit status 2.
+    """
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING)
     try:
@@ -207,6 +211,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except GantryMpcError as exc:
         print(f"gantry-mpc: error: {exc}", file=sys.stderr)
         return 2
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run_command(build_parser(), argv)
 
 
 if __name__ == "__main__":

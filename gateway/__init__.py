@@ -8,10 +8,8 @@ Import direction: ``gateway -> sim -> controller -> ship_model``.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
 from gateway.nodes import DEFAULT_ENDPOINT, LAYOUT_VERSION, NAMESPACE_URI, NODES, NodeSpec
+from ship_model._lazy import lazy_exports as _lazy_exports
 
 __all__ = [
     "DEFAULT_ENDPOINT",
@@ -49,15 +47,4 @@ _LAZY = {
     "simulate_landing": "gateway.plc",
 }
 
-
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'gateway' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = _lazy_exports(__name__, _LAZY, globals(), __all__)

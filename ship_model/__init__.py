@@ -25,9 +25,9 @@ Axes, units and the sign convention (written once, here; tested in
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
+from ship_model._lazy import lazy_exports as _lazy_exports
 from ship_model.constants import G_M_S2, RHO_SEAWATER_KG_M3
 from ship_model.errors import ConfigError, GantryMpcError, SolverError
 
@@ -88,15 +88,4 @@ _LAZY = {
     "ship_from_dict": "ship_model.ship",
 }
 
-
-def __getattr__(name: str) -> Any:
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'ship_model' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = _lazy_exports(__name__, _LAZY, globals(), __all__)

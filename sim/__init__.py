@@ -41,7 +41,7 @@ from sim.scenario import (
 )
 from sim.sensors import SensorConfig, Sensors
 from sim.serialize import json_safe
-from sim.task import HoistLimits, LandingTask, mpc_from_task
+from sim.task import HoistDrive, LandingTask, mpc_from_task
 
 __all__ = [
     "CONTROLLERS",
@@ -52,7 +52,7 @@ __all__ = [
     "FaultyBackend",
     "GantryLoad",
     "GantryMpcError",
-    "HoistLimits",
+    "HoistDrive",
     "LandingTask",
     "Metrics",
     "PlantConfig",

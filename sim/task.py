@@ -26,7 +26,7 @@ from ship_model.ship import Ship
 __all__ = [
     "CONTAINER_MASS_RANGE",
     "CONTROL_PERIOD_RANGE",
-    "HoistLimits",
+    "HoistDrive",
     "LandingTask",
     "mpc_from_task",
 ]
@@ -38,8 +38,12 @@ CONTROL_PERIOD_RANGE = interval("(0, 1]", "s")
 
 
 @dataclass(frozen=True)
-class HoistLimits:
-    """Hoist drive limits that every controller must respect and the plant enforces.
+class HoistDrive:
+    """The crane's hoist drive as rated (the scenario's ``[hoist]`` table): the speed and
+    acceleration limits that every controller must respect and the plant's drive enforces.
+
+    The MPC's own limits (`controller.HoistLimits`: lowering and hoisting speed, acceleration,
+    jerk) are set from these by `mpc_from_task` where its config does not give them.
 
     Parameters
     ----------
@@ -81,8 +85,8 @@ class LandingTask:
         Container bottom above the landing surface at the start, m.
     water_level_m : float
         Water surface above the gantry's base level, m (usually negative).
-    hoist : HoistLimits
-        Speed and acceleration limits of the hoist.
+    hoist : HoistDrive
+        Speed and acceleration limits of the hoist drive.
     control_period_s : float
         Controller period, s, in (0, 1].
     roll_params : RollParams
@@ -99,7 +103,7 @@ class LandingTask:
     container_height_m: float
     start_height_m: float
     water_level_m: float
-    hoist: HoistLimits
+    hoist: HoistDrive
     control_period_s: float
     roll_params: RollParams = field(default_factory=RollParams)
     controller_config: Mapping[str, Any] = field(default_factory=dict)

@@ -2,8 +2,9 @@
 
 Handshake (lock-step, one step per PLC cycle)
 ---------------------------------------------
-1. The PLC writes, in **one Write request**, the six ``Measurement.*`` values and then
-   ``Measurement.sequence`` (a new value; `gateway.nodes.MEASUREMENT_WRITE_ORDER`).
+1. The PLC writes, in **one Write request**, the seven ``Measurement.*`` values (the fields of
+   `controller.interface.Measurement`) and then ``Measurement.sequence`` (a new value;
+   `gateway.nodes.MEASUREMENT_WRITE_ORDER`).
 2. The server processes the write items in order. The write of ``Measurement.sequence`` runs the
    step *inside* the Write service: it takes the measurement values written since the previous
    step, calls ``controller.step()`` once, passes the command through the gateway's limiter,
@@ -20,8 +21,8 @@ new cycle. Required fields (``time_s``, ``gap_m``, ``hoist_position_m``, ``hoist
 must be written every cycle; one not written since the previous step (e.g. its write was
 refused with ``BadTypeMismatch``) or written with a Bad status code is passed to the controller
 as NaN and reported: ``Command.status`` = ``BAD_MEASUREMENT``, its ``StepFlag.BAD_*`` bit in
-``Command.flags``. Optional fields (``rope_force_n``, ``heel_rad``) not written this cycle are NaN
-("not fitted").
+``Command.flags``. Optional fields (``rope_force_n``, ``heel_rad``, ``heel_rate_rad_s``) not
+written this cycle are NaN ("not fitted").
 
 Safety
 ------
@@ -60,7 +61,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 from urllib.parse import urlsplit, urlunsplit
 
 from asyncua import Server, ua
@@ -68,8 +69,10 @@ from asyncua import Server, ua
 from controller.interface import Command, HoistController, Measurement, Phase, Status, StepFlag
 from gateway import nodes as N
 from ship_model.errors import ConfigError, GantryMpcError, require_range
+from ship_model.ranges import RangeTable, check_fields, interval
 
 __all__ = [
+    "COMMAND_FIELDS",
     "DEFAULT_ENDPOINT",
     "CommandRecord",
     "GatewayConfig",
@@ -102,19 +105,20 @@ _FALLBACK_STATUSES = frozenset(
     {Status.SOLVER_FAILED, Status.BAD_MEASUREMENT, Status.STALE_MEASUREMENT}
 )
 
-_COMMAND_ORDER = (
-    "hoist_speed_ref_m_s",
-    "phase",
-    "status",
-    "fallback",
-    "flags",
-    "solve_time_s",
-    "step_time_s",
-    "iterations",
-    "slack_m",
-    "touchdown_time_s",
-    "touchdown_rel_velocity_m_s",
-)
+#: The `Command` fields the gateway publishes as ``Command.*`` nodes, in the dataclass's order:
+#: its scalar fields (the plan arrays, not part of ``==``, stay in process).
+COMMAND_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Command) if f.compare)
+
+
+def _node_value(data_type: str, value: Any) -> Any:
+    """``value`` as the Python type asyncua writes to a node of ``data_type``."""
+    if data_type == "Double":
+        return float(value)
+    if data_type == "Boolean":
+        return bool(value)
+    if data_type == "UInt32":
+        return max(int(value), 0) & _U32
+    return int(value)
 
 
 def check_endpoint(endpoint: str) -> tuple[str, int]:
@@ -204,26 +208,19 @@ class GatewayConfig:
     container_mass_kg: float = math.nan
     landing_point_m: tuple[float, float, float] = (math.nan, math.nan, math.nan)
 
+    _RANGES: ClassVar[RangeTable] = {
+        "control_period_s": interval("(0, 2]", "s"),
+        "max_speed_m_s": interval("(0, 10]", "m/s"),
+        "max_accel_m_s2": interval("(0, 10]", "m/s^2"),
+        "watchdog_timeout_s": interval("(0, 3600]", "s"),
+        "heartbeat_period_s": interval("(0, 60]", "s"),
+        "history_size": interval("[0, 1_000_000]"),
+    }
+
     def __post_init__(self) -> None:
         check_endpoint(self.endpoint)
         p = "gateway"
-        require_range(
-            f"{p}.control_period_s", self.control_period_s, 0.0, 2.0, low_inclusive=False, unit="s"
-        )
-        require_range(
-            f"{p}.max_speed_m_s", self.max_speed_m_s, 0.0, 10.0, low_inclusive=False, unit="m/s"
-        )
-        require_range(
-            f"{p}.max_accel_m_s2", self.max_accel_m_s2, 0.0, 10.0, low_inclusive=False, unit="m/s^2"
-        )
-        require_range(
-            f"{p}.watchdog_timeout_s",
-            self.watchdog_timeout_s,
-            0.0,
-            3600.0,
-            low_inclusive=False,
-            unit="s",
-        )
+        check_fields(self, p, self._RANGES)
         require_range(
             f"{p}.watchdog_period_s",
             self.watchdog_period_s,
@@ -232,21 +229,10 @@ class GatewayConfig:
             low_inclusive=False,
             unit="s",
         )
-        require_range(
-            f"{p}.heartbeat_period_s",
-            self.heartbeat_period_s,
-            0.0,
-            60.0,
-            low_inclusive=False,
-            unit="s",
-        )
         if not isinstance(self.step_in_thread, bool):
             raise ConfigError(
                 f"{p}.step_in_thread: expected true or false, got {self.step_in_thread!r}"
             )
-        if isinstance(self.history_size, bool) or not isinstance(self.history_size, int):
-            raise ConfigError(f"{p}.history_size: expected an integer, got {self.history_size!r}")
-        require_range(f"{p}.history_size", self.history_size, 0, 1_000_000)
         point = tuple(float(v) for v in self.landing_point_m)
         if len(point) != 3:
             raise ConfigError(
@@ -753,21 +739,9 @@ class GatewayServer:
         self._t_u = time.monotonic()
         self._phase = cmd.phase
         self._last_cmd = cmd
-        values = {
-            "hoist_speed_ref_m_s": self._u,
-            "phase": int(cmd.phase),
-            "status": int(cmd.status),
-            "fallback": bool(cmd.fallback),
-            "flags": int(cmd.flags) & _U32,
-            "solve_time_s": float(cmd.solve_time_s),
-            "step_time_s": float(cmd.step_time_s),
-            "iterations": max(int(cmd.iterations), 0) & _U32,
-            "slack_m": float(cmd.slack_m),
-            "touchdown_time_s": float(cmd.touchdown_time_s),
-            "touchdown_rel_velocity_m_s": float(cmd.touchdown_rel_velocity_m_s),
-        }
-        for name in _COMMAND_ORDER:
-            await self._write(f"{N.COMMAND}.{name}", values[name])
+        for name in COMMAND_FIELDS:
+            spec = N.node(N.COMMAND, name)
+            await self._write(spec.node_id, _node_value(spec.data_type, getattr(cmd, name)))
         if seq is not None:
             await self._write(f"{N.COMMAND}.sequence", seq)
         if self._keep_history:

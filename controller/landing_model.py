@@ -9,13 +9,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from controller.prediction import OperatingPoint, deck_slope_m_rad
 from ship_model.constants import G_M_S2
-from ship_model.errors import ConfigError, require_range
+from ship_model.errors import ConfigError
+from ship_model.ranges import RangeTable, check_fields, interval
 
 __all__ = [
     "CONTAINER_HEIGHT_M",
@@ -56,16 +57,16 @@ class LandingModel:
     container_mass_kg: float
     deck_sinkage_m_n: float = 0.0
 
+    _RANGES: ClassVar[RangeTable] = {
+        "container_mass_kg": interval("(0, 1e6]", "kg"),
+        "deck_sinkage_m_n": interval("[0, 1e-3]", "m/N"),
+    }
+
     def __post_init__(self) -> None:
         for name in ("before", "after"):
             if not isinstance(getattr(self, name), OperatingPoint):
                 raise ConfigError(f"{name}: expected an OperatingPoint")
-        m = require_range(
-            "container_mass_kg", self.container_mass_kg, 0.0, 1e6, low_inclusive=False, unit="kg"
-        )
-        object.__setattr__(self, "container_mass_kg", m)
-        s = require_range("deck_sinkage_m_n", self.deck_sinkage_m_n, 0.0, 1e-3, unit="m/N")
-        object.__setattr__(self, "deck_sinkage_m_n", s)
+        check_fields(self, "", self._RANGES)
 
     @property
     def weight_n(self) -> float:
@@ -103,26 +104,17 @@ class LandingPoint:
     container_height_m: float = CONTAINER_HEIGHT_M
     roll_params: Any = field(default_factory=_default_roll_params)
 
+    _RANGES: ClassVar[RangeTable] = {
+        "x_m": interval("(-inf, inf)", "m"),
+        "y_m": interval("(-inf, inf)", "m"),
+        "z_m": interval("(0, inf)", "m"),
+        "mass_kg": interval("(0, 1e6]", "kg"),
+        "water_level_m": interval("(-inf, inf)", "m"),
+        "container_height_m": interval("(0, 10]", "m"),
+    }
+
     def __post_init__(self) -> None:
-        for name in ("x_m", "y_m", "water_level_m"):
-            object.__setattr__(
-                self, name, require_range(f"landing_point.{name}", getattr(self, name), unit="m")
-            )
-        z = require_range("landing_point.z_m", self.z_m, 0.0, None, low_inclusive=False, unit="m")
-        object.__setattr__(self, "z_m", z)
-        m = require_range(
-            "landing_point.mass_kg", self.mass_kg, 0.0, 1e6, low_inclusive=False, unit="kg"
-        )
-        object.__setattr__(self, "mass_kg", m)
-        h = require_range(
-            "landing_point.container_height_m",
-            self.container_height_m,
-            0.0,
-            10.0,
-            low_inclusive=False,
-            unit="m",
-        )
-        object.__setattr__(self, "container_height_m", h)
+        check_fields(self, "landing_point", self._RANGES)
 
     @property
     def point_m(self) -> np.ndarray:

@@ -25,6 +25,7 @@ MODULES = [
     "ship_model.roll",
     "ship_model.ship",
     "controller.config",
+    "controller.landing_model",
     "sim.baselines",
     "sim.faults",
     "sim.scenario",

@@ -31,15 +31,15 @@ from controller.prediction import (
     zoh,
 )
 from controller.qp import (
-    DAQPBackend,
     LandingQP,
-    OSQPBackend,
     QPCost,
     QPLimits,
     QPResult,
     QPStatus,
     make_backend,
 )
+from controller.qp_daqp import DAQPBackend
+from controller.qp_osqp import OSQPBackend
 from ship_model.errors import ConfigError, GantryMpcError, SolverError
 
 __all__ = [

@@ -45,19 +45,19 @@ and the weights only.
 
 Per step only those vectors change. Each backend forms all of its vectors with **one**
 matrix-vector product (`LandingQP.sparse_gain` / `condensed_gain` stacked) into a preallocated
-buffer whose slices the solver reads. `OSQPBackend` solves the sparse form (warm-started with
-the previous primal and dual solution shifted by one step), `DAQPBackend` the condensed form
-(hot-started from the workspace's previous working set). Both return a `QPResult`.
+buffer whose slices the solver reads. `controller.qp_osqp.OSQPBackend` solves the sparse
+form (warm-started with the previous primal and dual solution shifted by one step),
+`controller.qp_daqp.DAQPBackend` the condensed form (hot-started from the workspace's previous
+working set). Both return a `QPResult`.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-import time
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Any, NamedTuple, Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 import scipy.linalg
@@ -83,14 +83,14 @@ __all__ = [
     "HOIST",
     "INF",
     "NS",
-    "DAQPBackend",
     "LandingQP",
-    "OSQPBackend",
     "QPBackend",
     "QPCost",
     "QPLimits",
     "QPResult",
     "QPStatus",
+    "check_acceleration_scale",
+    "check_iteration_limit",
     "envelope_pieces",
     "make_backend",
     "move_blocks",
@@ -937,484 +937,32 @@ class QPBackend(Protocol):
     def reset(self) -> None: ...
 
 
-class OSQPBackend:
-    """OSQP on the sparse form: set up once; per step ``q, l, u`` and a shifted warm start.
-
-    The hot path calls the OSQP extension object directly (``update_data_vec``, ``warm_start``,
-    ``solve``): the Python wrapper's ``update`` allocates clipped copies and its ``solve``
-    builds a namespace of every info field each call (~20 us together at N = 50). Both are
-    used when the extension object is not reachable (another osqp version).
-
-    Parameters
-    ----------
-    qp : LandingQP
-    cfg : MPCConfig
-        Its ``solver`` section and ``deadline_s`` (OSQP's ``time_limit``) are used.
-    time_limit_s : float, optional
-        OSQP's ``time_limit`` instead of ``cfg.solve_deadline_s`` (s, > 0): for reference
-        solves at tight tolerances, whose result must not depend on the machine's load.
-    """
-
-    def __init__(self, qp: LandingQP, cfg: MPCConfig, time_limit_s: float | None = None) -> None:
-        import osqp  # local: keeps the import cost out of modules that do not use it
-
-        self._osqp = osqp
-        self.qp = qp
-        s = cfg.solver
-        self._settings: dict[str, Any] = dict(
-            verbose=False,
-            eps_abs=s.osqp_eps_abs,
-            eps_rel=s.osqp_eps_rel,
-            max_iter=s.osqp_max_iter,
-            polishing=s.osqp_polishing,
-            rho=s.osqp_rho,
-            adaptive_rho=True,
-            adaptive_rho_interval=s.osqp_adaptive_rho_interval,
-            check_termination=s.osqp_check_termination,
-            check_dualgap=False,
-            warm_starting=True,
-            scaling=s.osqp_scaling_iterations,
-            polish_refine_iter=3,
-            time_limit=cfg.solve_deadline_s
-            if time_limit_s is None
-            else require_range("time_limit_s", time_limit_s, 0.0, None, low_inclusive=False),
-        )
-        self._shift_dual = s.osqp_shift_dual
-        self._solved = int(osqp.SolverStatus.OSQP_SOLVED)
-        self._inaccurate = int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE)
-        self._timeout = {
-            int(osqp.SolverStatus.OSQP_MAX_ITER_REACHED),
-            int(osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED),
-        }
-        n, m, N = qp.n, qp.m, qp.N
-        G, g0 = qp.sparse_gain()
-        self._GT, self._g0 = np.ascontiguousarray(G.T), g0  # x0 @ G' is the faster gemv
-        self.acceleration_scale = 1.0
-        self._v = np.zeros(n + 2 * m)
-        self._q = self._v[:n]
-        self._l = self._v[n : n + m]
-        self._u = self._v[n + m :]
-        self._z = np.zeros(n)
-        self._y = np.zeros(m)
-        self._zs = np.zeros(n)
-        self._ys = np.zeros(m)
-        self._du = self._z[qp.iu0 : qp.iu0 + N]
-        # shift maps: each block's stage k <- k+1, the last one repeated (states: propagated)
-        zs = np.arange(n)
-        for blk0, width in ((0, NS), (qp.iu0, 1)):
-            for k in range(N - 1):
-                zs[blk0 + k * width : blk0 + (k + 1) * width] = np.arange(
-                    blk0 + (k + 1) * width, blk0 + (k + 2) * width
-                )
-        self._zshift = zs
-        ys = np.arange(m)
-        for blk0, width in (
-            (qp.r_dyn, NS),
-            (qp.r_speed, 1),
-            (qp.r_acc, 1),
-            (qp.r_jerk, 1),
-            (qp.r_gap, 1),
-            *((qp.r_env + i * N, 1) for i in range(qp.n_env)),
-            (qp.r_cap, 1),
-        ):
-            for k in range(N - 1):
-                ys[blk0 + k * width : blk0 + (k + 1) * width] = np.arange(
-                    blk0 + (k + 1) * width, blk0 + (k + 2) * width
-                )
-        self._yshift = ys
-        self._last = slice(qp.ix(N, HEIGHT), qp.ix(N, HEIGHT) + NS)
-        self._prev_last = slice(qp.ix(N - 1, HEIGHT), qp.ix(N - 1, HEIGHT) + NS)
-        self._AhT = np.ascontiguousarray(qp._Ah.T)
-        self._sN = np.zeros(NS)
-        self._has_solution = False
-        self._setup()
-
-    def _setup(self) -> None:
-        qp = self.qp
-        self._solver = self._osqp.OSQP()
-        self._solver.setup(
-            P=qp.P.copy(),
-            q=np.array(qp.q0),
-            A=qp.A.copy(),
-            l=np.array(qp.l0),
-            u=np.array(qp.u0),
-            **self._settings,
-        )
-        self._pushed = (self.qp.Px, self.qp.Ax)
-        self._M0T = np.ascontiguousarray(self.qp._M0.T)
-        self._cold = True
-        self._ext = getattr(self._solver, "_solver", None)
-        if self._ext is not None and not all(
-            hasattr(self._ext, a) for a in ("update_data_vec", "warm_start", "solve", "info")
-        ):  # pragma: no cover - another osqp version
-            self._ext = None
-        self._has_solution = False
-
-    def reset(self) -> None:
-        """Forget the warm start and rho adaptation (a fresh setup; not for the hot path)."""
-        self._setup()
-
-    def update_matrices(self) -> None:
-        """Push the new vector maps (and matrix values, if changed) after `LandingQP.set_model`."""
-        qp = self.qp
-        G, self._g0 = qp.sparse_gain()
-        self._GT = np.ascontiguousarray(G.T)
-        self._AhT = np.ascontiguousarray(qp._Ah.T)
-        self._scale_acceleration()
-        Px, Ax = qp.Px, qp.Ax
-        if np.array_equal(Px, self._pushed[0]) and np.array_equal(Ax, self._pushed[1]):
-            return  # a new operating point changes only the vector maps: no refactorisation
-        self._solver.update(Px=Px, Ax=Ax)
-        self._pushed = (Px, Ax)
-
-    def set_acceleration_scale(self, scale: float) -> None:
-        """Scale the plan's acceleration bounds by ``scale`` in (0, 1] (a drive that
-        under-achieves its acceleration; vectors only, kept through `update_matrices`)."""
-        self.acceleration_scale = _check_scale(scale)
-        self._scale_acceleration()
-
-    def set_iteration_limit(self, iterations: int | None) -> None:
-        """Cut OSQP's ``max_iter`` to ``iterations`` (an integer in [1, 100000]) from the next
-        solve on; None restores the configured ``solver.osqp_max_iter`` (so does `reset`).
-        A solve that reaches the limit reports `QPStatus.TIMEOUT`. Not for the hot path."""
-        limit = self._settings["max_iter"] if iterations is None else _check_iterations(iterations)
-        self._solver.update_settings(max_iter=limit)
-
-    def _scale_acceleration(self) -> None:
-        qp, N = self.qp, self.qp.N
-        n, m, r = qp.n, qp.m, qp.r_acc
-        self._g0[n + r : n + r + N] = qp.l0[r : r + N] * self.acceleration_scale
-        self._g0[n + m + r : n + m + r + N] = qp.u0[r : r + N] * self.acceleration_scale
-
-    def _shift(self) -> None:
-        """The warm start: the previous primal solution shifted by one step (the last state
-        propagated with a zero last input) and the previous dual solution, shifted too when
-        ``solver.osqp_shift_dual`` (measured on the paper scenario at N = 50: the unshifted
-        dual with the shifted primal needs the fewest iterations, see controller/README.md)."""
-        z, zs = self._z, self._zs
-        np.take(z, self._zshift, out=zs)
-        zs[self.qp.iu0 + self.qp.N - 1] = 0.0
-        np.dot(z[self._last], self._AhT, out=self._sN)  # s_N propagated with u = 0
-        zs[self._last] = self._sN
-        if self._shift_dual:
-            np.take(self._y, self._yshift, out=self._ys)
-        else:
-            np.copyto(self._ys, self._y)
-
-    def solve(self, x0: NDArray[np.float64], free_from: int | None = None) -> QPResult:
-        """Solve for the initial state ``x0`` (shape (7,)).
-
-        ``free_from``: relax the gap floor and the envelope of the samples ``x_{k+1}``,
-        ``k >= free_from``, which get the contact cap instead (None: none relaxed).
-        """
-        qp = self.qp
-        np.dot(x0, self._GT, out=self._v)
-        self._v += self._g0
-        if free_from is not None and free_from < qp.N:
-            gap, env, cap = qp.relaxed_rows(free_from)
-            self._l[gap] = -INF
-            u = self._u
-            for sl in env:
-                u[sl] = INF
-            u[cap] = qp.cap_speed_m_s + qp.Lx[cap] @ x0
-        ext = self._ext
-        t0 = time.perf_counter()
-        if ext is not None:
-            ext.update_data_vec(q=self._q, l=self._l, u=self._u)
-            if self._has_solution:
-                self._shift()
-                ext.warm_start(self._zs, self._ys)
-            elif self._cold:  # first solve, or after a failure: the free trajectory
-                # (zero inputs, states propagated from x0: the dynamics rows hold exactly)
-                np.dot(x0, self._M0T, out=self._zs)
-                self._ys[:] = 0.0
-                ext.warm_start(self._zs, self._ys)
-                self._cold = False
-            ext.solve()
-            info = ext.info
-            st = int(info.status_val)
-            it = int(info.iter)
-        else:  # pragma: no cover - another osqp version
-            self._solver.update(q=self._q, l=self._l, u=self._u)
-            if self._has_solution:
-                self._shift()
-                self._solver.warm_start(x=self._zs, y=self._ys)
-            res = self._solver.solve(raise_error=False)
-            st, it = int(res.info.status_val), int(res.info.iter)
-        t1 = time.perf_counter()
-        if st == self._solved:
-            status = QPStatus.SOLVED
-        elif st == self._inaccurate:
-            status = QPStatus.INACCURATE
-        elif st in self._timeout:
-            status = QPStatus.TIMEOUT
-        else:
-            status = QPStatus.FAILED
-        if status is QPStatus.SOLVED or status is QPStatus.INACCURATE:
-            sol = ext.solution if ext is not None else res
-            x = sol.x
-            # the values used at once are checked here; every later use of the plan goes
-            # through the controller's guard, which replaces a non-finite change
-            chk = float(x[qp.iu0]) + float(x[qp.isg]) + float(x[qp.ise]) if x is not None else _NAN
-            if chk != chk or abs(chk) == math.inf:
-                status = QPStatus.FAILED
-            else:
-                self._z = x  # a fresh array from the solver
-                self._y = sol.y
-                self._du = x[qp.iu0 : qp.iu0 + qp.N]
-        if status is QPStatus.FAILED or status is QPStatus.TIMEOUT:
-            self._has_solution = False
-            # after a failure restart from zero; after a time or iteration limit continue from
-            # OSQP's own iterate (the next QP is close: it converges over the next solves)
-            self._cold = status is QPStatus.FAILED
-            return QPResult(status, np.zeros(qp.N), 0.0, 0.0, it, t1 - t0, st)
-        self._has_solution = True
-        z = self._z
-        sg = float(z[qp.isg])
-        se = float(z[qp.ise])
-        return QPResult(
-            status,
-            self._du,  # a view of the solver's fresh solution array: nobody else writes it
-            sg if sg > 0.0 else 0.0,
-            se if se > 0.0 else 0.0,
-            it,
-            t1 - t0,
-            st,
-        )
-
-    @property
-    def solution(self) -> NDArray[np.float64]:
-        """The last sparse solution ``z`` (a view; valid after a successful `solve`)."""
-        return self._z
-
-
-#: DAQP exit flags (daqp's constants.h).
-_DAQP_OPTIMAL, _DAQP_SOFT_OPTIMAL = 1, 2
-_DAQP_ITERLIMIT, _DAQP_TIMELIMIT = -4, -7
-
-
-class DAQPBackend:
-    """DAQP on the condensed form, hot-started from its workspace.
-
-    The condensed ``H`` and constraint rows are formed at (re)linearisation; a step forms only
-    ``f`` and the bounds (one matrix-vector product with ``x0`` into a buffer whose slices DAQP
-    reads). DAQP's Python ``Model`` keeps its workspace between solves: after
-    ``update(f=, bupper=, blower=)`` the next ``solve`` starts from the previous solve's working
-    set (the active constraints), which is the hot start. The working set cannot be shifted
-    by one step through the Python API without passing ``sense`` flags, which would restart
-    the factorisation; the unshifted set is used.
-
-    ``deadline_s`` is DAQP's ``time_limit`` and caps its iterations
-    (``solver.daqp_iteration_time_s`` per iteration, a deterministic bound); hitting either
-    gives `QPStatus.TIMEOUT` (a dual active-set iterate is not primal feasible: never used).
-
-    Parameters
-    ----------
-    qp : LandingQP
-    cfg : MPCConfig
-    time_limit_s : float, optional
-        DAQP's ``time_limit`` instead of ``cfg.solve_deadline_s`` (s, > 0); the iteration cap
-        stays the deadline's. For runs whose result must not depend on the machine's load
-        (recorded replays, reference solves): the iteration cap is then the only budget.
-    """
-
-    def __init__(self, qp: LandingQP, cfg: MPCConfig, time_limit_s: float | None = None) -> None:
-        import daqp
-
-        self._daqp = daqp
-        self.qp = qp
-        s = cfg.solver
-        cap = int(cfg.solve_deadline_s / s.daqp_iteration_time_s)
-        self.iteration_limit = max(10, min(s.daqp_iter_limit, cap))
-        self._settings = {
-            "iter_limit": self.iteration_limit,
-            "primal_tol": s.daqp_primal_tol,
-            "time_limit": cfg.solve_deadline_s
-            if time_limit_s is None
-            else require_range("time_limit_s", time_limit_s, 0.0, None, low_inclusive=False),
-        }
-        self._w = np.zeros(qp.nc)
-        self.acceleration_scale = 1.0
-        N, nb = qp.N, cfg.solver.daqp_move_blocks
-        #: block lengths of the plan's inputs (all ones without move blocking)
-        self.blocks = move_blocks(N, nb) if nb else np.ones(N, dtype=np.int64)
-        self._blocked = bool(nb) and self.blocks.shape[0] < N
-        self._nu = int(self.blocks.shape[0])  # input variables of the condensed QP
-        self._first = np.concatenate([[0], np.cumsum(self.blocks)[:-1]])  # first step of each
-        # T: the condensed variables [u; sg; se] from the blocked ones [v; sg; se]
-        T = np.zeros((qp.nc, self._nu + 2))
-        T[np.arange(N), np.repeat(np.arange(self._nu), self.blocks)] = 1.0
-        T[N, self._nu] = T[N + 1, self._nu + 1] = 1.0
-        self._T = T
-        self._load()
-        self._setup()
-
-    def _load(self) -> None:
-        qp = self.qp
-        N, nu = qp.N, self._nu
-        nc, ng = nu + 2, qp.Ag.shape[0]
-        G, self._g0 = qp.condensed_gain()
-        H, A = qp.H, qp.Ag
-        if self._blocked:
-            # f -> T' f; the simple bounds of u: those of each block's first step (the same
-            # for every step of a block: only the first step's differ, and it is a block of
-            # its own); the general rows keep their order (zero rows inside a block stay)
-            T = self._T
-            n0, m0 = qp.nc, qp.nc + ng
-            sel = np.concatenate(
-                [
-                    n0 + self._first, [n0 + N, n0 + N + 1], np.arange(n0 + qp.nc, n0 + m0),
-                    n0 + m0 + self._first, [n0 + m0 + N, n0 + m0 + N + 1],
-                    np.arange(n0 + m0 + qp.nc, n0 + 2 * m0), [n0 + 2 * m0, n0 + 2 * m0 + 1],
-                ]
-            )  # fmt: skip
-            G = np.vstack([T.T @ G[:n0], G[sel]])
-            self._g0 = np.concatenate([T.T @ self._g0[:n0], self._g0[sel]])
-            H = T.T @ H @ T
-            A = A @ T
-        self._GT = np.ascontiguousarray(G.T)  # x0 @ G' is the faster gemv
-        self._v = np.zeros(self._g0.shape[0])
-        self._f = self._v[:nc]
-        self._bu = self._v[nc : 2 * nc + ng]
-        self._bl = self._v[2 * nc + ng : 3 * nc + 2 * ng]
-        self._i_hi = 3 * nc + 2 * ng
-        self._i_ub0 = nc
-        self._i_lb0 = 2 * nc + ng
-        self._nc = nc
-        self._H = np.array(0.5 * (H + H.T), order="C")  # DAQP wants writable buffers
-        self._A = np.array(A, order="C")
-        self._scale_acceleration()
-
-    def set_acceleration_scale(self, scale: float) -> None:
-        """Scale the plan's acceleration bounds by ``scale`` in (0, 1] (a drive that
-        under-achieves its acceleration; vectors only, kept through `update_matrices`)."""
-        self.acceleration_scale = _check_scale(scale)
-        self._scale_acceleration()
-
-    def set_iteration_limit(self, iterations: int | None) -> None:
-        """Cut DAQP's ``iter_limit`` to ``iterations`` (an integer in [1, 100000]) from the
-        next solve on; None restores the configured `iteration_limit` (so does `reset`).
-        A solve that reaches the limit reports `QPStatus.TIMEOUT`. Not for the hot path."""
-        if iterations is None:
-            self._model.settings = self._settings
-        else:
-            limit = _check_iterations(iterations)
-            self._model.settings = {**self._settings, "iter_limit": limit}
-
-    def _scale_acceleration(self) -> None:
-        qp, nu, c = self.qp, self._nu, self.acceleration_scale
-        nc, ng = self._nc, qp.Ag.shape[0]
-        first = self._first
-        self._g0[nc : nc + nu] = qp.ub0[first] * c
-        self._g0[2 * nc + ng : 2 * nc + ng + nu] = qp.lb0[first] * c
-        self._ub_first = float(qp.ub0[0]) * c
-        self._lb_first = float(qp.lb0[0]) * c
-
-    def _fill(self, x0: NDArray[np.float64], free_from: int | None = None) -> None:
-        v = self._v
-        np.dot(x0, self._GT, out=v)
-        v += self._g0
-        hi = v[self._i_hi]
-        lo = v[self._i_hi + 1]
-        v[self._i_ub0] = hi if hi < self._ub_first else self._ub_first
-        v[self._i_lb0] = lo if lo > self._lb_first else self._lb_first
-        qp = self.qp
-        if free_from is not None and free_from < qp.N:
-            gap, env, cap = qp.relaxed_rows(free_from)
-            # sparse row r >= r_gap is condensed general row 2N - 1 + (r - r_gap)
-            o = 2 * qp.N - 1 - qp.r_gap
-            o_u = self._i_ub0 + self._nc + o
-            o_l = self._i_lb0 + self._nc + o
-            v[gap.start + o_l : gap.stop + o_l] = -INF
-            for sl in env:
-                v[sl.start + o_u : sl.stop + o_u] = INF
-            cg = slice(cap.start + o, cap.stop + o)
-            v[cap.start + o_u : cap.stop + o_u] = qp.cap_speed_m_s + qp.Gg[cg] @ x0
-
-    def _setup(self) -> None:
-        self._model = self._daqp.Model()
-        self._fill(np.zeros(NX))
-        sense = np.zeros(self._bu.shape[0], dtype=np.int32)
-        flag, _ = self._model.setup(self._H, self._f, self._A, self._bu, self._bl, sense)
-        if flag < 0:
-            raise SolverError(f"DAQP setup failed with exit flag {flag}")
-        self._model.settings = self._settings
-
-    def reset(self) -> None:
-        """A fresh workspace (no hot start; not for the hot path)."""
-        self._setup()
-
-    def update_matrices(self) -> None:
-        """Push the new condensed ``H``, rows and vector maps after `LandingQP.set_model`."""
-        H_old, A_old = self._H, self._A
-        self._load()
-        if np.array_equal(H_old, self._H) and np.array_equal(A_old, self._A):
-            return  # only the vector maps changed (a new operating point)
-        self._model.update(H=self._H, A=self._A)
-
-    def solve(self, x0: NDArray[np.float64], free_from: int | None = None) -> QPResult:
-        """Solve for the initial state ``x0`` (shape (7,)); ``free_from`` as for OSQP."""
-        N = self._nu
-        self._fill(x0, free_from)
-        model = self._model
-        t0 = time.perf_counter()
-        model.update(f=self._f, bupper=self._bu, blower=self._bl)
-        w, _fval, flag, info = model.solve()
-        t1 = time.perf_counter()
-        it = int(info["iterations"])
-        if flag == _DAQP_OPTIMAL or flag == _DAQP_SOFT_OPTIMAL:
-            status = QPStatus.SOLVED
-        elif flag == _DAQP_ITERLIMIT or flag == _DAQP_TIMELIMIT:
-            status = QPStatus.TIMEOUT
-        else:
-            status = QPStatus.FAILED
-        if status is QPStatus.SOLVED:
-            # the values used at once (later uses of the plan pass the controller's guard)
-            chk = float(w[0]) + float(w[N]) + float(w[N + 1])
-            if chk != chk or abs(chk) == math.inf:
-                status = QPStatus.FAILED
-        if status is not QPStatus.SOLVED:
-            return QPResult(status, np.zeros(self.qp.N), 0.0, 0.0, it, t1 - t0, int(flag))
-        if self._blocked:
-            w = self._T @ w  # the plan's inputs, step by step
-        self._w = w  # a fresh array
-        sg = float(w[-2])
-        se = float(w[-1])
-        return QPResult(
-            status,
-            w[: self.qp.N],  # a view of that fresh array: nobody else writes it
-            sg if sg > 0.0 else 0.0,
-            se if se > 0.0 else 0.0,
-            it,
-            t1 - t0,
-            int(flag),
-        )
-
-    @property
-    def solution(self) -> NDArray[np.float64]:
-        """The last condensed solution ``w = [u, sg, se]`` (a view)."""
-        return self._w
-
-
-def _check_scale(scale: float) -> float:
+def check_acceleration_scale(scale: float) -> float:
+    """A backend's acceleration scale, in (0, 1]."""
     return float(require_range("acceleration_scale", scale, 0.0, 1.0, low_inclusive=False))
 
 
 #: Allowed values of `set_iteration_limit`'s argument (the solver settings' own upper bound).
-_ITERATIONS_RANGE = (1, 100000)
+ITERATIONS_RANGE = (1, 100000)
 
 
-def _check_iterations(iterations: int) -> int:
-    lo, hi = _ITERATIONS_RANGE
+def check_iteration_limit(iterations: int) -> int:
+    """A backend's iteration limit, an integer in `ITERATIONS_RANGE`."""
+    lo, hi = ITERATIONS_RANGE
     if isinstance(iterations, bool) or not isinstance(iterations, int | np.integer):
         raise ConfigError(f"iterations: expected an integer in [{lo}, {hi}], got {iterations!r}")
     return int(require_range("iterations", iterations, lo, hi))
 
 
-def make_backend(qp: LandingQP, cfg: MPCConfig) -> OSQPBackend | DAQPBackend:
-    """The backend named by ``cfg.backend``."""
+def make_backend(qp: LandingQP, cfg: MPCConfig) -> QPBackend:
+    """The backend named by ``cfg.backend`` (`controller.qp_osqp.OSQPBackend` or
+    `controller.qp_daqp.DAQPBackend`; each module imports its solver)."""
     if cfg.backend == "osqp":
+        from controller.qp_osqp import OSQPBackend
+
         return OSQPBackend(qp, cfg)
     if cfg.backend == "daqp":
+        from controller.qp_daqp import DAQPBackend
+
         return DAQPBackend(qp, cfg)
     raise ConfigError(f"backend: {cfg.backend!r} is not one of ['osqp', 'daqp']")

@@ -59,7 +59,9 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from controller.interface import Measurement
-from controller.qp import DAQPBackend, OSQPBackend, QPResult, QPStatus
+from controller.qp import QPResult, QPStatus
+from controller.qp_daqp import DAQPBackend
+from controller.qp_osqp import OSQPBackend
 from ship_model.errors import ConfigError
 from ship_model.ranges import RangeTable, check_fields, interval
 

@@ -115,7 +115,8 @@ def version_mismatch(trace: Trace) -> str | None:
 
 def deterministic_backend(controller: Any) -> Any:
     """A backend of the controller's kind on its QP without a wall-time limit (see above)."""
-    from controller.qp import DAQPBackend, OSQPBackend
+    from controller.qp_daqp import DAQPBackend
+    from controller.qp_osqp import OSQPBackend
 
     cfg = controller.config
     cls = OSQPBackend if cfg.backend == "osqp" else DAQPBackend

@@ -16,13 +16,13 @@ from controller.prediction import (
 )
 from controller.qp import (
     INF,
-    DAQPBackend,
     LandingQP,
-    OSQPBackend,
     QPLimits,
     QPStatus,
     envelope_pieces,
 )
+from controller.qp_daqp import DAQPBackend
+from controller.qp_osqp import OSQPBackend
 from ship_model.errors import ConfigError
 
 

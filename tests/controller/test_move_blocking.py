@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from controller.config import MPCConfig, SolverSettings
-from controller.qp import DAQPBackend, LandingQP, QPCost, QPLimits, QPStatus, move_blocks
+from controller.qp import LandingQP, QPCost, QPLimits, QPStatus, move_blocks
+from controller.qp_daqp import DAQPBackend
 from ship_model.errors import ConfigError
 
 

@@ -21,15 +21,15 @@ from controller.prediction import (
 )
 from controller.qp import (
     INF,
-    DAQPBackend,
     LandingQP,
-    OSQPBackend,
     QPCost,
     QPLimits,
     QPStatus,
     stage_cost,
     terminal_cost,
 )
+from controller.qp_daqp import DAQPBackend
+from controller.qp_osqp import OSQPBackend
 from ship_model.errors import ConfigError
 
 TIGHT = SolverSettings(

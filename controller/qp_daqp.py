@@ -1,0 +1,231 @@
+"""The DAQP backend: the condensed landing QP (`controller.qp`), hot-started in its workspace."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controller.config import MPCConfig
+from controller.prediction import NX
+from controller.qp import (
+    INF,
+    LandingQP,
+    QPResult,
+    QPStatus,
+    check_acceleration_scale,
+    check_iteration_limit,
+    move_blocks,
+)
+from ship_model.errors import SolverError, require_range
+
+__all__ = ["DAQPBackend"]
+
+#: DAQP exit flags (daqp's constants.h).
+_DAQP_OPTIMAL, _DAQP_SOFT_OPTIMAL = 1, 2
+_DAQP_ITERLIMIT, _DAQP_TIMELIMIT = -4, -7
+
+
+class DAQPBackend:
+    """DAQP on the condensed form, hot-started from its workspace.
+
+    The condensed ``H`` and constraint rows are formed at (re)linearisation; a step forms only
+    ``f`` and the bounds (one matrix-vector product with ``x0`` into a buffer whose slices DAQP
+    reads). DAQP's Python ``Model`` keeps its workspace between solves: after
+    ``update(f=, bupper=, blower=)`` the next ``solve`` starts from the previous solve's working
+    set (the active constraints), which is the hot start. The working set cannot be shifted
+    by one step through the Python API without passing ``sense`` flags, which would restart
+    the factorisation; the unshifted set is used.
+
+    ``deadline_s`` is DAQP's ``time_limit`` and caps its iterations
+    (``solver.daqp_iteration_time_s`` per iteration, a deterministic bound); hitting either
+    gives `QPStatus.TIMEOUT` (a dual active-set iterate is not primal feasible: never used).
+
+    Parameters
+    ----------
+    qp : LandingQP
+    cfg : MPCConfig
+    time_limit_s : float, optional
+        DAQP's ``time_limit`` instead of ``cfg.solve_deadline_s`` (s, > 0); the iteration cap
+        stays the deadline's. For runs whose result must not depend on the machine's load
+        (recorded replays, reference solves): the iteration cap is then the only budget.
+    """
+
+    def __init__(self, qp: LandingQP, cfg: MPCConfig, time_limit_s: float | None = None) -> None:
+        import daqp
+
+        self._daqp = daqp
+        self.qp = qp
+        s = cfg.solver
+        cap = int(cfg.solve_deadline_s / s.daqp_iteration_time_s)
+        self.iteration_limit = max(10, min(s.daqp_iter_limit, cap))
+        self._settings = {
+            "iter_limit": self.iteration_limit,
+            "primal_tol": s.daqp_primal_tol,
+            "time_limit": cfg.solve_deadline_s
+            if time_limit_s is None
+            else require_range("time_limit_s", time_limit_s, 0.0, None, low_inclusive=False),
+        }
+        self._w = np.zeros(qp.nc)
+        self.acceleration_scale = 1.0
+        N, nb = qp.N, cfg.solver.daqp_move_blocks
+        #: block lengths of the plan's inputs (all ones without move blocking)
+        self.blocks = move_blocks(N, nb) if nb else np.ones(N, dtype=np.int64)
+        self._blocked = bool(nb) and self.blocks.shape[0] < N
+        self._nu = int(self.blocks.shape[0])  # input variables of the condensed QP
+        self._first = np.concatenate([[0], np.cumsum(self.blocks)[:-1]])  # first step of each
+        # T: the condensed variables [u; sg; se] from the blocked ones [v; sg; se]
+        T = np.zeros((qp.nc, self._nu + 2))
+        T[np.arange(N), np.repeat(np.arange(self._nu), self.blocks)] = 1.0
+        T[N, self._nu] = T[N + 1, self._nu + 1] = 1.0
+        self._T = T
+        self._load()
+        self._setup()
+
+    def _load(self) -> None:
+        qp = self.qp
+        N, nu = qp.N, self._nu
+        nc, ng = nu + 2, qp.Ag.shape[0]
+        G, self._g0 = qp.condensed_gain()
+        H, A = qp.H, qp.Ag
+        if self._blocked:
+            # f -> T' f; the simple bounds of u: those of each block's first step (the same
+            # for every step of a block: only the first step's differ, and it is a block of
+            # its own); the general rows keep their order (zero rows inside a block stay)
+            T = self._T
+            n0, m0 = qp.nc, qp.nc + ng
+            sel = np.concatenate(
+                [
+                    n0 + self._first, [n0 + N, n0 + N + 1], np.arange(n0 + qp.nc, n0 + m0),
+                    n0 + m0 + self._first, [n0 + m0 + N, n0 + m0 + N + 1],
+                    np.arange(n0 + m0 + qp.nc, n0 + 2 * m0), [n0 + 2 * m0, n0 + 2 * m0 + 1],
+                ]
+            )  # fmt: skip
+            G = np.vstack([T.T @ G[:n0], G[sel]])
+            self._g0 = np.concatenate([T.T @ self._g0[:n0], self._g0[sel]])
+            H = T.T @ H @ T
+            A = A @ T
+        self._GT = np.ascontiguousarray(G.T)  # x0 @ G' is the faster gemv
+        self._v = np.zeros(self._g0.shape[0])
+        self._f = self._v[:nc]
+        self._bu = self._v[nc : 2 * nc + ng]
+        self._bl = self._v[2 * nc + ng : 3 * nc + 2 * ng]
+        self._i_hi = 3 * nc + 2 * ng
+        self._i_ub0 = nc
+        self._i_lb0 = 2 * nc + ng
+        self._nc = nc
+        self._H = np.array(0.5 * (H + H.T), order="C")  # DAQP wants writable buffers
+        self._A = np.array(A, order="C")
+        self._scale_acceleration()
+
+    def set_acceleration_scale(self, scale: float) -> None:
+        """Scale the plan's acceleration bounds by ``scale`` in (0, 1] (a drive that
+        under-achieves its acceleration; vectors only, kept through `update_matrices`)."""
+        self.acceleration_scale = check_acceleration_scale(scale)
+        self._scale_acceleration()
+
+    def set_iteration_limit(self, iterations: int | None) -> None:
+        """Cut DAQP's ``iter_limit`` to ``iterations`` (an integer in [1, 100000]) from the
+        next solve on; None restores the configured `iteration_limit` (so does `reset`).
+        A solve that reaches the limit reports `QPStatus.TIMEOUT`. Not for the hot path."""
+        if iterations is None:
+            self._model.settings = self._settings
+        else:
+            limit = check_iteration_limit(iterations)
+            self._model.settings = {**self._settings, "iter_limit": limit}
+
+    def _scale_acceleration(self) -> None:
+        qp, nu, c = self.qp, self._nu, self.acceleration_scale
+        nc, ng = self._nc, qp.Ag.shape[0]
+        first = self._first
+        self._g0[nc : nc + nu] = qp.ub0[first] * c
+        self._g0[2 * nc + ng : 2 * nc + ng + nu] = qp.lb0[first] * c
+        self._ub_first = float(qp.ub0[0]) * c
+        self._lb_first = float(qp.lb0[0]) * c
+
+    def _fill(self, x0: NDArray[np.float64], free_from: int | None = None) -> None:
+        v = self._v
+        np.dot(x0, self._GT, out=v)
+        v += self._g0
+        hi = v[self._i_hi]
+        lo = v[self._i_hi + 1]
+        v[self._i_ub0] = hi if hi < self._ub_first else self._ub_first
+        v[self._i_lb0] = lo if lo > self._lb_first else self._lb_first
+        qp = self.qp
+        if free_from is not None and free_from < qp.N:
+            gap, env, cap = qp.relaxed_rows(free_from)
+            # sparse row r >= r_gap is condensed general row 2N - 1 + (r - r_gap)
+            o = 2 * qp.N - 1 - qp.r_gap
+            o_u = self._i_ub0 + self._nc + o
+            o_l = self._i_lb0 + self._nc + o
+            v[gap.start + o_l : gap.stop + o_l] = -INF
+            for sl in env:
+                v[sl.start + o_u : sl.stop + o_u] = INF
+            cg = slice(cap.start + o, cap.stop + o)
+            v[cap.start + o_u : cap.stop + o_u] = qp.cap_speed_m_s + qp.Gg[cg] @ x0
+
+    def _setup(self) -> None:
+        self._model = self._daqp.Model()
+        self._fill(np.zeros(NX))
+        sense = np.zeros(self._bu.shape[0], dtype=np.int32)
+        flag, _ = self._model.setup(self._H, self._f, self._A, self._bu, self._bl, sense)
+        if flag < 0:
+            raise SolverError(f"DAQP setup failed with exit flag {flag}")
+        self._model.settings = self._settings
+
+    def reset(self) -> None:
+        """A fresh workspace (no hot start; not for the hot path)."""
+        self._setup()
+
+    def update_matrices(self) -> None:
+        """Push the new condensed ``H``, rows and vector maps after `LandingQP.set_model`."""
+        H_old, A_old = self._H, self._A
+        self._load()
+        if np.array_equal(H_old, self._H) and np.array_equal(A_old, self._A):
+            return  # only the vector maps changed (a new operating point)
+        self._model.update(H=self._H, A=self._A)
+
+    def solve(self, x0: NDArray[np.float64], free_from: int | None = None) -> QPResult:
+        """Solve for the initial state ``x0`` (shape (7,)); ``free_from`` as for OSQP."""
+        N = self._nu
+        self._fill(x0, free_from)
+        model = self._model
+        t0 = time.perf_counter()
+        model.update(f=self._f, bupper=self._bu, blower=self._bl)
+        w, _fval, flag, info = model.solve()
+        t1 = time.perf_counter()
+        it = int(info["iterations"])
+        if flag == _DAQP_OPTIMAL or flag == _DAQP_SOFT_OPTIMAL:
+            status = QPStatus.SOLVED
+        elif flag == _DAQP_ITERLIMIT or flag == _DAQP_TIMELIMIT:
+            status = QPStatus.TIMEOUT
+        else:
+            status = QPStatus.FAILED
+        if status is QPStatus.SOLVED:
+            # the values used at once (later uses of the plan pass the controller's guard)
+            chk = float(w[0]) + float(w[N]) + float(w[N + 1])
+            if chk != chk or abs(chk) == math.inf:
+                status = QPStatus.FAILED
+        if status is not QPStatus.SOLVED:
+            return QPResult(status, np.zeros(self.qp.N), 0.0, 0.0, it, t1 - t0, int(flag))
+        if self._blocked:
+            w = self._T @ w  # the plan's inputs, step by step
+        self._w = w  # a fresh array
+        sg = float(w[-2])
+        se = float(w[-1])
+        return QPResult(
+            status,
+            w[: self.qp.N],  # a view of that fresh array: nobody else writes it
+            sg if sg > 0.0 else 0.0,
+            se if se > 0.0 else 0.0,
+            it,
+            t1 - t0,
+            int(flag),
+        )
+
+    @property
+    def solution(self) -> NDArray[np.float64]:
+        """The last condensed solution ``w = [u, sg, se]`` (a view)."""
+        return self._w

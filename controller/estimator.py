@@ -399,7 +399,7 @@ def _discrete_process_noise(Ae_c: NDArray, G: NDArray, Qc: NDArray, dt: float) -
 REJECTED_BIT = tuple(1 << (2 * int(s)) for s in Sensor)
 RESET_BIT = tuple(1 << (2 * int(s) + 1) for s in Sensor)
 _NAN = math.nan
-_INF = math.inf
+_isnan = math.isnan
 
 
 class _SensorGate:
@@ -636,15 +636,15 @@ class KalmanFilter:
             `RESET_BIT` [sensor] for one accepted after repeated rejections.
         """
         mask = 0
-        if position_m == position_m:
+        if not _isnan(position_m):
             mask |= _POS
-        if speed_m_s == speed_m_s:
+        if not _isnan(speed_m_s):
             mask |= _SPD
-        if gap_m == gap_m:
+        if not _isnan(gap_m):
             mask |= _GAP
-        if heel_rad == heel_rad:
+        if not _isnan(heel_rad):
             mask |= _HEEL
-        if heel_rate_rad_s == heel_rate_rad_s:
+        if not _isnan(heel_rate_rad_s):
             mask |= _RATE
         st = self._steady
         if st is not None and steps == 1 and substeps == 0 and st.mask == mask:
@@ -995,7 +995,7 @@ class KalmanFilter:
     def is_finite(self) -> bool:
         """Whether the estimate and covariance are finite (checked before use)."""
         s = sum(self._p) + float(self.x.sum())
-        return s == s and s != _INF and s != -_INF
+        return math.isfinite(s)
 
 
 #: The state each unit-row sensor measures (index: Sensor; the gap's row is not a unit row).
@@ -1179,7 +1179,7 @@ class WaveKalmanFilter:
             (_S_HEEL, heel_rad),
             (_S_RATE, heel_rate_rad_s),
         ):
-            if not math.isnan(value):
+            if not _isnan(value):
                 res = self._update(s, value, weight_on_deck_n if s == _S_GAP else 0.0)
                 if res:
                     out |= REJECTED_BIT[s] if res == 1 else RESET_BIT[s]

@@ -33,6 +33,7 @@ __all__ = [
     "MeasurementCheck",
     "SampleClock",
     "SampleInterval",
+    "TIME_ROUNDING_S",
     "new_tuple",
 ]
 
@@ -43,6 +44,9 @@ _isnan = math.isnan
 new_tuple = tuple.__new__
 #: Time stamps beyond this magnitude are not plausible (s).
 MAX_ABS_TIME_S = 1.0e15
+#: Round-off allowed where two time stamps are compared with a duration (s): a condition held
+#: for ``window - 1e-9`` s counts as held for the window (sums of sample times are inexact).
+TIME_ROUNDING_S = 1e-9
 
 
 class CheckedMeasurement(NamedTuple):

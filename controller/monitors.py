@@ -16,6 +16,7 @@ from enum import IntEnum
 from typing import Any
 
 from controller.config import MPCConfig
+from controller.measurement import TIME_ROUNDING_S
 from controller.status import F_DRIVE_FAULT, F_GAP_DRIFT
 
 __all__ = [
@@ -32,8 +33,6 @@ logger = logging.getLogger(__name__)
 LAG_FORGETTING_FACTOR = 0.98
 #: Drive-lag identification: least ``|v - r|`` (m/s) of a sample used.
 LAG_MIN_SPEED_ERROR_M_S = 0.02
-#: Round-off allowed on a confirmation time (s): a condition held for ``window - 1e-9`` counts.
-CONFIRM_ROUNDING_S = 1e-9
 #: Standard deviations taken off the estimated gap for the pessimistic one of the blind creep.
 BLIND_GAP_SIGMA = 3.0
 _NAN = math.nan
@@ -82,7 +81,7 @@ class FrozenGapMonitor:
                 ) * dt_s
             if (
                 not self.frozen
-                and time_s - self._streak_start_s >= self._window_s - CONFIRM_ROUNDING_S
+                and time_s - self._streak_start_s >= self._window_s - TIME_ROUNDING_S
                 and abs(self._expected_motion_m) > self._min_motion_m
             ):
                 self.frozen = True
@@ -183,7 +182,7 @@ class GapDriftMonitor:
             return 0, None
         if _isnan(self._disagree_since_s):
             self._disagree_since_s = time_s
-        if time_s - self._disagree_since_s < self._confirm_s - CONFIRM_ROUNDING_S:
+        if time_s - self._disagree_since_s < self._confirm_s - TIME_ROUNDING_S:
             return 0, None
         logger.warning(
             "laser gap disagrees with the encoder and the inclinometer by %.3f m (t = %.2f s): "
@@ -302,13 +301,13 @@ class DriveMonitor:
         if bad:
             if _isnan(self._bad_since_s):
                 self._bad_since_s = t
-            if t - self._bad_since_s >= self._confirm_s - CONFIRM_ROUNDING_S:
+            if t - self._bad_since_s >= self._confirm_s - TIME_ROUNDING_S:
                 if not self.fault:
                     logger.warning("hoist drive does not follow the reference (t = %.2f s)", t)
                     self.fault = True
                     request = Request.SCALE_PLAN_ACCELERATION
             # (hysteresis: held until the residual is back below the fault threshold)
-            self.stuck = t - self._bad_since_s >= self._confirm_s - CONFIRM_ROUNDING_S and (
+            self.stuck = t - self._bad_since_s >= self._confirm_s - TIME_ROUNDING_S and (
                 self.stuck or abs(res) > self._hold_error_m_s
             )
         else:

@@ -317,19 +317,23 @@ class LandingController:
             return self._fallback(flags=flags | F_STALE, t0=t0)
         flags |= interval.flags
         phase = sup.phase
-        gap_m, monitor_flags, request = self._monitor(checked, interval, phase)
+        gap_m, monitor_flags, request = self._monitor(
+            checked=checked, interval=interval, phase=phase
+        )
         flags |= monitor_flags
         sup.load_on_deck(rope_force_n=checked.rope_force_n)
-        flags, usable = self._observe(checked, gap_m, interval, phase, flags)
+        flags, usable = self._observe(
+            checked=checked, gap=gap_m, interval=interval, phase=phase, flags=flags
+        )
         if request is not None:
             self._apply(request)
         if not usable:
             return self._fallback(flags=flags, t0=t0)
-        flags |= self._supervise(checked, gap_m)
-        return self._phase_command(checked, gap_m, flags, t0)
+        flags |= self._supervise(checked=checked, gap=gap_m)
+        return self._phase_command(checked=checked, gap=gap_m, flags=flags, t0=t0)
 
     def _monitor(
-        self, checked: CheckedMeasurement, interval: SampleInterval, phase: Phase
+        self, *, checked: CheckedMeasurement, interval: SampleInterval, phase: Phase
     ) -> tuple[float, int, Request | None]:
         """The laser's and the drive's monitors: the gap the observer may use, flags, and the
         drive monitor's request."""
@@ -360,6 +364,7 @@ class LandingController:
 
     def _observe(
         self,
+        *,
         checked: CheckedMeasurement,
         gap: float,
         interval: SampleInterval,
@@ -373,12 +378,12 @@ class LandingController:
         on_deck = self.supervisor.weight_on_deck_n
         contact_phase = phase is Phase.TOUCHDOWN or phase is Phase.LOAD_TRANSFER
         f_ok = not _isnan(f)
-        steps, substeps = (1, 0) if interval.nominal else obs.steps(interval)
+        steps, substeps = (1, 0) if interval.nominal else obs.steps(interval=interval)
         if not obs.initialized or interval.reinit:
             if _isnan(z):
                 return flags | F_NOT_INIT, False
             v_init = v if not _isnan(v) else guard.speed_ref_m_s
-            obs.initialize(z, v_init)
+            obs.initialize(position_m=z, speed_m_s=v_init)
             if self.gap_drift.active:
                 self.gap_drift.start(position_m=z, speed_m_s=v_init)
             flags |= F_EST_RESET
@@ -404,7 +409,7 @@ class LandingController:
         elif phase is Phase.RELEASED:
             # the container rests on the deck: nothing measures it any more; the roll estimate
             # is extrapolated (the RELEASED commands use the rope force and the encoder)
-            obs.extrapolate(guard.speed_ref_m_s, 0.0, steps)
+            obs.extrapolate(speed_ref_m_s=guard.speed_ref_m_s, moment_n_m=0.0, steps=steps)
         else:
             moment = -on_deck * self.model.before.moment_arm_m
             g_eff = gap
@@ -456,7 +461,7 @@ class LandingController:
             return flags | F_EST_RESET | F_NOT_INIT, False
         return flags, True
 
-    def _supervise(self, checked: CheckedMeasurement, gap: float) -> int:
+    def _supervise(self, *, checked: CheckedMeasurement, gap: float) -> int:
         """The phase supervisor's transition and what it does to the other stages; flags."""
         t = checked.time_s
         self.blind_gap.update(gap_seen=not _isnan(gap), time_s=t)
@@ -479,7 +484,7 @@ class LandingController:
         )
 
     def _phase_command(
-        self, checked: CheckedMeasurement, gap: float, flags: int, t0: float
+        self, *, checked: CheckedMeasurement, gap: float, flags: int, t0: float
     ) -> Command:
         """The command of the phase the supervisor is in."""
         sup, obs, guard = self.supervisor, self.observer, self.guard

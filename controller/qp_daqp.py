@@ -206,7 +206,7 @@ class DAQPBackend:
         if status is QPStatus.SOLVED:
             # the values used at once (later uses of the plan pass the controller's guard)
             chk = float(w[0]) + float(w[N]) + float(w[N + 1])
-            if chk != chk or abs(chk) == math.inf:
+            if not math.isfinite(chk):
                 status = QPStatus.FAILED
         if status is not QPStatus.SOLVED:
             return QPResult(status, np.zeros(self.qp.N), 0.0, 0.0, it, t1 - t0, int(flag))

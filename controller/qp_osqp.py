@@ -248,7 +248,7 @@ class OSQPBackend:
             # the values used at once are checked here; every later use of the plan goes
             # through the controller's guard, which replaces a non-finite change
             chk = float(x[qp.iu0]) + float(x[qp.isg]) + float(x[qp.ise]) if x is not None else _NAN
-            if chk != chk or abs(chk) == math.inf:
+            if not math.isfinite(chk):
                 status = QPStatus.FAILED
             else:
                 self._z = x  # a fresh array from the solver

@@ -26,6 +26,7 @@ from typing import Any
 
 from controller.config import MPCConfig
 from controller.interface import Phase
+from controller.measurement import TIME_ROUNDING_S
 
 __all__ = ["PhaseSupervisor", "Transition"]
 
@@ -36,8 +37,6 @@ HANGING_FORCE_TIME_CONSTANT_S = 1.0
 #: In LOAD_TRANSFER, the ropes carry the whole load again when the rope force is back above
 #: ``1 - PRESS_AGAIN_DROP_SHARE * touchdown_force_drop_fraction`` of the hanging force.
 PRESS_AGAIN_DROP_SHARE = 0.5
-#: Round-off allowed on the touchdown confirmation time (s).
-CONFIRM_ROUNDING_S = 1e-9
 
 
 class Transition(IntEnum):
@@ -160,7 +159,7 @@ class PhaseSupervisor:
                 return Transition.LIFTOFF
             if not evidence:
                 self._evidence_since_s = t
-            elif t - self._evidence_since_s >= self._confirm_s - CONFIRM_ROUNDING_S:
+            elif t - self._evidence_since_s >= self._confirm_s - TIME_ROUNDING_S:
                 self.blind = False
                 self.phase = Phase.LOAD_TRANSFER
                 self._transfer_since_s = t

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 
 from controller.config import MPCConfig
+from controller.measurement import TIME_ROUNDING_S
 from controller.prediction import OperatingPoint
 from controller.status import F_ROPE_MISSING
 
@@ -32,8 +33,6 @@ __all__ = ["BLIND_GAIN_1_S", "LoadTransfer"]
 BLIND_GAIN_1_S = 0.5
 #: Least static-heel change (rad) a timed transfer is planned for.
 MIN_HEEL_CHANGE_RAD = 1e-9
-#: Round-off allowed on the end of the ramp (s).
-RAMP_END_ROUNDING_S = 1e-9
 #: Round-off allowed on the extra slack's cap (m).
 SLACK_CAP_ROUNDING_M = 1e-12
 #: Extra slack is added at most once per this many samples.
@@ -41,6 +40,8 @@ RETENSION_INTERVAL_STEPS = 5
 #: The largest |sin(x)/x| past its first zero (at x = 4.4934): the second branch's limit.
 _SINC_SECOND_EXTREMUM_X = 4.493409457909064
 _SINC_BISECTIONS = 60
+#: Smallest x of the bisection on the first branch (sin(x)/x is 1 to round-off below it).
+_SINC_X_MIN = 1e-12
 _NAN = math.nan
 _isnan = math.isnan
 
@@ -225,7 +226,7 @@ class LoadTransfer:
         weight above its end (without a reading: ``touchdown_confirm_s`` after the end)."""
         lp = self._lp
         t_end = self.ramp_end_s
-        if not time_s >= t_end - RAMP_END_ROUNDING_S:
+        if not time_s >= t_end - TIME_ROUNDING_S:
             return False
         f_end = self.start_force_n - self._weight_n
         thr = f_end + lp.release_force_fraction * self._weight_n
@@ -308,8 +309,8 @@ def _ramp_duration(ratio: float, w: float, branch: int, t_min: float) -> float:
     """
     x_min = 0.5 * w * t_min
     if branch == 1:
-        lo, hi = 1e-12, math.pi
-        if ratio >= math.sin(max(x_min, 1e-12)) / max(x_min, 1e-12) or x_min >= math.pi:
+        lo, hi = _SINC_X_MIN, math.pi
+        if ratio >= math.sin(max(x_min, _SINC_X_MIN)) / max(x_min, _SINC_X_MIN) or x_min >= math.pi:
             return t_min if x_min < math.pi else _NAN
         lo = max(lo, x_min)
         for _ in range(_SINC_BISECTIONS):  # S decreasing on (0, pi)

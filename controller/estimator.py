@@ -994,8 +994,8 @@ class KalmanFilter:
     @property
     def is_finite(self) -> bool:
         """Whether the estimate and covariance are finite (checked before use)."""
-        s = sum(self._p) + float(self.x.sum())
-        return math.isfinite(s)
+        # (the sum of a list: a numpy reduction costs ~1 us more per step)
+        return math.isfinite(sum(self._p) + sum(self.x.tolist()))
 
 
 #: The state each unit-row sensor measures (index: Sensor; the gap's row is not a unit row).

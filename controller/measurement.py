@@ -16,6 +16,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from controller.config import MPCConfig
+from controller.interface import Measurement
 from controller.status import (
     F_BAD_GAP,
     F_BAD_HEEL,
@@ -82,13 +83,37 @@ class MeasurementCheck:
         ``rope_force_scale_n`` (the larger of the hanging force and the container's weight, N)
         are implausible."""
         flags = 0
-        t = _field(m, "time_s")
+        if type(m) is Measurement:  # the usual case: its fields read directly, no getattr
+            t, gap_raw, z, v, f, heel, rate = (
+                m.time_s,
+                m.gap_m,
+                m.hoist_position_m,
+                m.hoist_speed_m_s,
+                m.rope_force_n,
+                m.heel_rad,
+                m.heel_rate_rad_s,
+            )
+            t = t if type(t) is float else _number(t)
+            gap = gap_raw if type(gap_raw) is float else _number(gap_raw)
+            z = z if type(z) is float else _number(z)
+            v = v if type(v) is float else _number(v)
+            f = f if type(f) is float else _number(f)
+            heel = heel if type(heel) is float else _number(heel)
+            rate = rate if type(rate) is float else _number(rate)
+        else:  # any object with those attributes (a missing one: bad)
+            t = _field(m, "time_s")
+            gap_raw = getattr(m, "gap_m", 0.0)
+            gap = _field(m, "gap_m")
+            z = _field(m, "hoist_position_m")
+            v = _field(m, "hoist_speed_m_s")
+            f = _field(m, "rope_force_n")
+            heel = _field(m, "heel_rad")
+            rate = _field(m, "heel_rate_rad_s") if hasattr(m, "heel_rate_rad_s") else _NAN
         if t is None or not -MAX_ABS_TIME_S < t < MAX_ABS_TIME_S:
             flags |= F_BAD_TIME
             t = _NAN
-        gap = _field(m, "gap_m")
         if gap is None:
-            if getattr(m, "gap_m", 0.0) is None:  # the sensor gave nothing: a dropout
+            if gap_raw is None:  # the sensor gave nothing: a dropout
                 flags |= F_GAP_DROPOUT
             else:
                 flags |= F_BAD_GAP
@@ -98,16 +123,13 @@ class MeasurementCheck:
         elif not self._gap_min_m <= gap <= self._gap_max_m:
             flags |= F_BAD_GAP
             gap = _NAN
-        z = _field(m, "hoist_position_m")
         if z is None or not self._position_min_m <= z <= self._position_max_m:
             flags |= F_BAD_POSITION
             z = _NAN
-        v = _field(m, "hoist_speed_m_s")
         v_max = self._max_abs_speed_m_s
         if v is None or not -v_max <= v <= v_max:
             flags |= F_BAD_SPEED
             v = _NAN
-        f = _field(m, "rope_force_n")
         if f is None:
             flags |= F_BAD_ROPE_FORCE
             f = _NAN
@@ -116,7 +138,6 @@ class MeasurementCheck:
         ):
             flags |= F_BAD_ROPE_FORCE
             f = _NAN
-        heel = _field(m, "heel_rad")
         heel_max = self._max_abs_heel_rad
         if heel is None:
             flags |= F_BAD_HEEL
@@ -124,7 +145,6 @@ class MeasurementCheck:
         elif not _isnan(heel) and not -heel_max <= heel <= heel_max:
             flags |= F_BAD_HEEL
             heel = _NAN
-        rate = _field(m, "heel_rate_rad_s") if hasattr(m, "heel_rate_rad_s") else _NAN
         rate_max = self._max_abs_heel_rate_rad_s
         if rate is None:
             flags |= F_BAD_HEEL_RATE
@@ -141,8 +161,11 @@ def _field(m: Any, name: str) -> float | None:
         v = getattr(m, name)
     except Exception:
         return None
-    if type(v) is float:
-        return v
+    return v if type(v) is float else _number(v)
+
+
+def _number(v: Any) -> float | None:
+    """``v`` as a float (``nan`` stays ``nan``); None if not a real number (bools are not)."""
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
         return None
     try:

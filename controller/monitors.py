@@ -47,6 +47,10 @@ class Request(IntEnum):
     SCALE_PLAN_ACCELERATION = 1
     #: The laser drifts: the observer restarts from the laser-free filter's estimate.
     RESTART_WITHOUT_LASER = 2
+    #: The drive is flagged: the plan's model takes the identified lag
+    #: (`DriveMonitor.lag_estimate_s`; `Planner.use_drive_lag` decides whether to rebuild).
+    #: Raised by the controller before each approach solve while the drive is flagged.
+    USE_IDENTIFIED_DRIVE_LAG = 3
 
 
 class FrozenGapMonitor:

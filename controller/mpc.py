@@ -527,6 +527,8 @@ class LandingController:
             self.planner.set_acceleration_scale(self._fault_acceleration_fraction)
         elif request is Request.RESTART_WITHOUT_LASER:
             self.observer.restart_from(self.gap_drift.reference)
+        elif request is Request.USE_IDENTIFIED_DRIVE_LAG:
+            self.planner.use_drive_lag(self.drive.lag_estimate_s)
 
     def _enter(
         self, transition: Transition, *, time_s: float, rope_force_n: float, position_m: float
@@ -575,14 +577,13 @@ class LandingController:
             planner.valid = False
             change = guard.toward(drive.measured_speed_m_s)
             return self._command(change_m_s=change, flags=flags | F_DECEL, t0=t0, fallback=True)
-        if drive.fault:
-            planner.use_drive_lag(drive.lag_estimate_s)
-        obs = self.observer
-        speed = obs.container_speed_m_s()
+        if drive.fault:  # (here, not with the monitor: the blind creep keeps the plan's lag)
+            self._apply(Request.USE_IDENTIFIED_DRIVE_LAG)
+        heel, rate, disturbance, height, speed = self.observer.plan_state()
         plan = planner.solve(
-            roll_state=obs.plan_roll_state(),
-            height_m=obs.container_height_m(),
-            height_shift_m=self._lag_shift_m(speed),
+            roll_state=(heel, rate, disturbance),
+            height_m=height,
+            height_shift_m=self._lag_shift_m(speed) if drive.fault else 0.0,
             speed_m_s=speed,
             speed_ref_m_s=guard.speed_ref_m_s,
             change_m_s=guard.change_m_s,

@@ -122,14 +122,13 @@ class ShipMotionObserver:
         """The container bottom's estimated height above the gantry base (m)."""
         return float(self._x[_HEIGHT])
 
-    def plan_roll_state(self) -> tuple[float, float, float]:
-        """Heel deviation (rad), roll rate (rad/s) and the disturbance the plan holds over its
-        horizon (rad: the steady moment's static heel, plus the wave moment's with the wave
-        filter)."""
-        x = self._x
-        if self._wave:
-            return float(x[_HEEL]), float(x[_RATE]), float(x[_STEADY] + x[_WAVE])
-        return float(x[_HEEL]), float(x[_RATE]), float(x[_STEADY])
+    def plan_state(self) -> tuple[float, float, float, float, float]:
+        """What the plan starts from: heel deviation (rad), roll rate (rad/s), the disturbance
+        the plan holds over its horizon (rad: the steady moment's static heel, plus the wave
+        moment's with the wave filter), the container's height (m) and speed (m/s)."""
+        x = self._x.tolist()
+        disturbance = x[_STEADY] + x[_WAVE] if self._wave else x[_STEADY]
+        return x[_HEEL], x[_RATE], disturbance, x[_HEIGHT], x[_SPEED]
 
     def roll_about_equilibrium(self) -> tuple[float, float]:
         """The heel's deviation from the present equilibrium (with the steady moment, rad) and

@@ -277,7 +277,7 @@ class _FilterModel:
             *(float(v) for v in self.hu[Sensor.HEEL_RATE]),
         )
         #: the row (tuple) of each sensor, None for the encoder's unit rows
-        self.rows = [None] * _NS
+        self.rows: list[tuple[float, ...] | None] = [None] * _NS
         self.rows[_S_GAP], self.rows[_S_HEEL], self.rows[_S_RATE] = self.hg, self.hh, self.hr
         self._substeps(model, p, Ac, G, Qc)
         gate2 = p.innovation_gate_sigma**2
@@ -894,7 +894,7 @@ class KalmanFilter:
             return xs[3]
         if s == _S_SPD:
             return xs[4]
-        h = fm.rows[s]
+        h: tuple[float, ...] = fm.rows[s]  # type: ignore[assignment]  # not a unit row
         r, m = self._u
         y = h[0] * xs[0] + h[1] * xs[1] + h[2] * xs[2] + h[3] * xs[3] + h[4] * xs[4]
         y += h[5] * r + h[6] * m
@@ -1314,6 +1314,9 @@ class ShipFilter(Protocol):
 
     @property
     def P(self) -> NDArray[np.float64]: ...  # noqa: N802 - textbook name
+
+    @P.setter
+    def P(self, value: NDArray[np.float64]) -> None: ...  # noqa: N802 - textbook name
 
     @property
     def is_finite(self) -> bool: ...

@@ -83,6 +83,14 @@ class MeasurementCheck:
         ``rope_force_scale_n`` (the larger of the hanging force and the container's weight, N)
         are implausible."""
         flags = 0
+        # the fields as read (None: not a real number), then checked in place
+        t: Any
+        gap: Any
+        z: Any
+        v: Any
+        f: Any
+        heel: Any
+        rate: Any
         if type(m) is Measurement:  # the usual case: its fields read directly, no getattr
             t, gap_raw, z, v, f, heel, rate = (
                 m.time_s,

@@ -890,7 +890,7 @@ def move_blocks(horizon_steps: int, blocks: int) -> NDArray[np.int64]:
         edge = round(N * (i / nb) ** 2)
         edges.append(min(max(edge, edges[-1] + 1), N - (nb - i)))
     edges[-1] = N
-    return np.diff(np.asarray(edges, dtype=np.int64))
+    return np.asarray(np.diff(edges), dtype=np.int64)
 
 
 def _inf(v: float) -> float:

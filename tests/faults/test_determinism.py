@@ -11,6 +11,7 @@ import tomllib
 import pytest
 
 from sim.closed_loop import make_controller, run
+from sim.replay import deterministic_backend
 from sim.scenario import scenario_from_dict
 
 pytest.importorskip("controller.mpc")
@@ -41,7 +42,9 @@ def _scenario(seed: int, duration_s: float = 8.0):
 
 def _json(seed: int) -> str:
     sc = _scenario(seed)
-    res = run(sc, make_controller("mpc", sc), controller_name="mpc")
+    ctl = make_controller("mpc", sc)
+    ctl.set_backend(deterministic_backend(ctl))  # the iteration cap, not the machine's load
+    res = run(sc, ctl, controller_name="mpc")
     return res.to_json(series=True, series_every_s=0.01, timing=False)
 
 

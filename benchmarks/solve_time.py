@@ -15,7 +15,13 @@
    the QP solve alone (``Command.solve_time_s``), iterations, statuses. Statistics over the
    steps that solved a QP, **after the first step** (the first step initialises the estimator
    and solves cold; its time is reported apart), pooled over the scenarios and per scenario.
-2. **The same QP.** At each ``--qp-horizons`` ``N`` the sequence of initial states ``x0`` of a
+2. **The floor.** At every horizon and sample time of the closed-loop runs, in the same run:
+   a bare 4-state linear landing MPC (roll oscillator and hoist; gap, speed and acceleration
+   constraints only), condensed and solved by DAQP hot-started in a tight loop
+   (`benchmarks.floor`). It is what any controller of this kind costs on this machine; the
+   step-time targets are ratios to it (``step_median_over_floor``, ``step_p99_over_floor``),
+   since on a shared machine only ratios taken in one run hold.
+3. **The same QP.** At each ``--qp-horizons`` ``N`` the sequence of initial states ``x0`` of a
    closed-loop run (``--qp-scenario``, ``--record-backend``) is recorded from the controller's
    QP backend, and the controller's own `controller.LandingQP` (identical matrices and bounds)
    is solved for that sequence, in order, by our two backends and the peers of
@@ -424,11 +430,13 @@ def _closed_loop_table(pooled: list[dict[str, Any]]) -> list[str]:
     lines = [
         "| backend | N | horizon s | QP steps | step median us | step p99 us | step max us |"
         " solve median us | solve p99 us | solve max us | iter median | iter p99 | iter max |"
-        " first step us | QP step statuses |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        " first step us | floor step median / p99 us | step / floor (median, p99) |"
+        " QP step statuses |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for p in pooled:
         s, v, it = p["step_us"], p["solve_us"], p["iterations"]
+        fl = p.get("floor_step_us", {})
         first = max(p["first_step_us"]) if p["first_step_us"] else math.nan
         lines.append(
             f"| {p['backend']} | {p['horizon_steps']} | {_f(p['horizon_s'], 2)} | {p['qp_steps']} |"
@@ -436,6 +444,8 @@ def _closed_loop_table(pooled: list[dict[str, Any]]) -> list[str]:
             f" {_f(v.get('median_us'))} | {_f(v.get('p99_us'))} | {_f(v.get('max_us'))} |"
             f" {_f(it.get('median'), 0)} | {_f(it.get('p99'), 0)} | {_f(it.get('max'))} |"
             f" {_f(first)} |"
+            f" {_f(fl.get('median_us'), 1)} / {_f(fl.get('p99_us'), 1)} |"
+            f" {_f(p.get('step_median_over_floor'), 2)}, {_f(p.get('step_p99_over_floor'), 2)} |"
             f" {', '.join(f'{k} {v}' for k, v in p.get('qp_status_counts', {}).items())} |"
         )
     return lines
@@ -492,11 +502,33 @@ def _peer_table(cmp: dict[str, Any]) -> list[str]:
     return lines
 
 
+def floor_runs(pooled: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The bare reference (`benchmarks.floor`) at each horizon and sample time of the closed-loop
+    runs, in this run; each pooled entry gets its step's median and p99 over the floor's."""
+    from benchmarks.floor import run_floor
+
+    floors: dict[tuple[int, float], dict[str, Any]] = {}
+    for p in pooled:
+        key = (int(p["horizon_steps"]), float(p["dt_s"]))
+        if key not in floors:
+            print(f"floor: N={key[0]} dt={key[1]:g} s ...", file=sys.stderr, flush=True)
+            floors[key] = run_floor(key[0], dt_s=key[1])
+        f = floors[key]["step_time"]
+        s = p["step_us"]
+        p["floor_step_us"] = {"median_us": f["median_us"], "p99_us": f["p99_us"]}
+        p["step_median_over_floor"] = s.get("median_us", math.nan) / f["median_us"]
+        p["step_p99_over_floor"] = s.get("p99_us", math.nan) / f["p99_us"]
+    return list(floors.values())
+
+
 def targets(
-    pooled: list[dict[str, Any]], comparisons: list[dict[str, Any]]
+    pooled: list[dict[str, Any]],
+    comparisons: list[dict[str, Any]],
+    floors: list[dict[str, Any]] | None = None,
 ) -> list[dict[str, Any]]:
     """The solve-time targets (the limits below), evaluated on this run's numbers (None: not
-    measured)."""
+    measured). The step-time targets are ratios to the bare reference of the same run
+    (`floor_runs`): the machine is shared, only ratios taken in one run hold."""
     by = {(p["backend"], p["horizon_steps"]): p for p in pooled}
     out: list[dict[str, Any]] = []
 
@@ -508,23 +540,32 @@ def targets(
     if n50:
         best = min(n50, key=lambda p: p["step_us"].get("median_us", math.inf))
         s = best["step_us"]
+        r_med, r_p99 = best.get("step_median_over_floor"), best.get("step_p99_over_floor")
         add(
-            f"N=50 fastest backend ({best['backend']}) step median us",
-            s.get("median_us"),
-            "<= 30",
-            s.get("median_us", math.inf) <= 30.0,
+            f"N=50 fastest backend ({best['backend']}) step median / floor's",
+            r_med,
+            "<= 1.7",
+            None if r_med is None else r_med <= 1.7,
         )
         add(
-            f"N=50 fastest backend ({best['backend']}) step p99 us",
-            s.get("p99_us"),
-            "<= 80",
-            s.get("p99_us", math.inf) <= 80.0,
+            f"N=50 fastest backend ({best['backend']}) step p99 / floor's",
+            r_p99,
+            "<= 2",
+            None if r_p99 is None else r_p99 <= 2.0,
         )
         add(
             f"N=50 fastest backend ({best['backend']}) step max us (after the first)",
             s.get("max_us"),
             "<= 1000",
             s.get("max_us", math.inf) <= 1000.0,
+        )
+        first = max(best["first_step_us"]) if best.get("first_step_us") else None
+        r_first = None if first is None else first / s.get("median_us", math.nan)
+        add(
+            f"N=50 fastest backend ({best['backend']}) first step / median",
+            r_first,
+            "<= 2",
+            None if r_first is None else r_first <= 2.0,
         )
     for variant in BACKEND_VARIANTS:
         v50 = by.get((variant, 50))
@@ -537,14 +578,9 @@ def targets(
             )
     o50 = by.get(("osqp", 50))
     if o50:
-        s = o50["step_us"]
-        add(
-            "N=50 osqp step median us",
-            s.get("median_us"),
-            "<= 150",
-            s.get("median_us", math.inf) <= 150.0,
-        )
-        add("N=50 osqp step p99 us", s.get("p99_us"), "<= 400", s.get("p99_us", math.inf) <= 400.0)
+        r_med, r_p99 = o50.get("step_median_over_floor"), o50.get("step_p99_over_floor")
+        add("N=50 osqp step median / floor's", r_med, "<= 8", None if r_med is None else r_med <= 8)
+        add("N=50 osqp step p99 / floor's", r_p99, "<= 10", None if r_p99 is None else r_p99 <= 10)
     o200 = by.get(("osqp", 200))
     if o50 and o200:
         r = o200["step_us"]["median_us"] / o50["step_us"]["median_us"]
@@ -622,7 +658,7 @@ def format_report(payload: dict[str, Any]) -> str:
     ]
     for cmp in payload["same_qp"]:
         lines += ["## " + f"Same QP at N = {cmp['horizon_steps']}", "", *_peer_table(cmp), ""]
-    lines += ["## Targets (issue 5)", "", *_targets_table(payload["targets"]), ""]
+    lines += ["## Targets", "", *_targets_table(payload["targets"]), ""]
     return "\n".join(lines)
 
 
@@ -725,6 +761,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 }
             )
 
+    floors = floor_runs(pooled)
     comparisons: list[dict[str, Any]] = []
     qp_sc = load_scenario(args.qp_scenario)
     for n in qp_horizons:
@@ -764,9 +801,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             "controller_config": _controller_config(qp_sc),
             "statistics": "QP steps after the first step; step = wall time around step()",
         },
-        "closed_loop": {"runs": runs, "pooled": pooled},
+        "closed_loop": {"runs": runs, "pooled": pooled, "floor": floors},
         "same_qp": comparisons,
-        "targets": targets(pooled, comparisons),
+        "targets": targets(pooled, comparisons, floors),
         "wall_time_s": time.perf_counter() - t_start,
     }
     payload = json_safe(payload)

@@ -78,6 +78,14 @@ def test_solve_time_json_has_the_expected_keys(solve_time_payload: dict) -> None
         assert s["median_us"] <= s["p99_us"] <= s["max_us"]
     assert len(d["closed_loop"]["pooled"]) == 3
     assert any(t["target"].startswith("smallest N") for t in d["targets"])
+    # the floor at the runs' horizon and sample time, and each run's step as a ratio to it
+    (floor,) = d["closed_loop"]["floor"]
+    assert floor["horizon_steps"] == 10 and floor["dt_s"] == 0.05 and floor["landed"]
+    for p in d["closed_loop"]["pooled"]:
+        f = floor["step_time"]
+        assert p["floor_step_us"] == {"median_us": f["median_us"], "p99_us": f["p99_us"]}
+        assert p["step_median_over_floor"] == p["step_us"]["median_us"] / f["median_us"]
+        assert p["step_p99_over_floor"] == p["step_us"]["p99_us"] / f["p99_us"]
 
 
 def test_solve_time_peers_solve_the_same_qp(solve_time_payload: dict) -> None:

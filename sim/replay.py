@@ -13,8 +13,14 @@ The QP's wall-time limit is lifted in both the recording and the replay
 ``solver.osqp_max_iter``, DAQP's ``min(solver.daqp_iter_limit, deadline / daqp_iteration_time_s)``),
 so a loaded machine cannot change a command. A scenario's injected solver faults
 (`sim.faults.FaultyBackend`) are recorded per step and replayed as recorded. Bitwise equality
-holds for the same machine and the same versions of numpy, scipy, casadi, osqp and daqp (stored
-in the trace, `version_mismatch`).
+holds for the same versions of numpy, scipy, casadi, osqp and daqp (stored in the trace,
+`version_mismatch`) and the same BLAS kernels. OpenBLAS picks its kernels for the CPU it loads
+on, and they round differently: replayed on an AVX-512 CPU with its own kernels, traces recorded
+with the Haswell (AVX2) kernels differ from the first step by about 3e-16 m/s under DAQP, and
+under OSQP its status changes at step 65 of the paper landing. Recording and replay therefore
+run with `BLAS_ENV` (``OPENBLAS_CORETYPE=Haswell``, which any x86-64 CPU with AVX2 and FMA runs)
+set before numpy loads: ``python -m sim.replay check TRACE...`` starts such a process
+(`check_in_subprocess`), and `blas_pinned` says whether the running one is.
 
 Trace file (``.npz``, compressed): ``meta`` (JSON: name, scenario document, package versions),
 ``meas`` (n, 7) in `MEASUREMENT_FIELDS` order with ``meas_none`` marking ``None`` fields, one
@@ -30,6 +36,9 @@ import importlib.metadata
 import json
 import math
 import os
+import platform
+import subprocess
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -43,7 +52,10 @@ __all__ = [
     "COMMAND_FIELDS",
     "MEASUREMENT_FIELDS",
     "PLAN_FIELDS",
+    "BLAS_ENV",
     "Trace",
+    "blas_pinned",
+    "check_in_subprocess",
     "compare",
     "deterministic_backend",
     "load_trace",
@@ -73,6 +85,8 @@ COMMAND_FIELDS: dict[str, Any] = {
 PLAN_FIELDS: tuple[str, ...] = ("plan_time_s", "plan_gap_m", "plan_speed_ref_m_s")
 #: Packages whose versions the bitwise comparison depends on.
 PACKAGES: tuple[str, ...] = ("numpy", "scipy", "casadi", "osqp", "daqp")
+#: The environment recording and replay run in: the same OpenBLAS kernels on every x86-64 CPU.
+BLAS_ENV: dict[str, str] = {"OPENBLAS_CORETYPE": "Haswell"}
 #: A time limit no solve reaches (s): the iteration cap is the budget.
 _NO_TIME_LIMIT_S = 1.0e6
 
@@ -111,6 +125,72 @@ def version_mismatch(trace: Trace) -> str | None:
         if trace.versions.get(p) != now[p]
     ]
     return None if not diff else "recorded with other package versions: " + ", ".join(diff)
+
+
+def blas_pinned() -> str | None:
+    """Why this process's BLAS is not the traces' (None when it is, see the module docstring)."""
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return f"the pinned OpenBLAS kernels are x86-64 ones, this CPU is {platform.machine()}"
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    if not (__cpu_features__.get("AVX2") and __cpu_features__.get("FMA3")):
+        return "the pinned OpenBLAS kernels (Haswell) need AVX2 and FMA, this CPU lacks them"
+    wrong = [f"{k}={os.environ.get(k)!r}" for k, v in BLAS_ENV.items() if os.environ.get(k) != v]
+    return None if not wrong else "BLAS kernels not pinned: " + ", ".join(wrong)
+
+
+def check_in_subprocess(
+    paths: Sequence[str | os.PathLike[str]],
+    *,
+    controller_patch: Mapping[str, Any] | None = None,
+    timeout_s: float = 900.0,
+) -> dict[str, Any]:
+    """Replay each trace and compare, in a fresh process with `BLAS_ENV` set.
+
+    Returns trace name -> list of differences (`compare`), or -> ``{"skip": reason}`` where a
+    bitwise replay cannot be expected here (`version_mismatch`, `blas_pinned`).
+    """
+    cmd = [sys.executable, "-m", "sim.replay", "check", *map(str, paths)]
+    if controller_patch:
+        cmd += ["--patch", json.dumps(controller_patch)]
+    env = {**os.environ, **BLAS_ENV}
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+    done = subprocess.run(
+        cmd, env=env, capture_output=True, text=True, timeout=timeout_s, check=False
+    )
+    if done.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd[:4])} ... failed:\n{done.stderr[-4000:]}")
+    result: dict[str, Any] = json.loads(done.stdout)
+    return result
+
+
+def _check(paths: Sequence[str], patch: Mapping[str, Any] | None) -> dict[str, Any]:
+    why_not = blas_pinned()
+    out: dict[str, Any] = {}
+    for p in paths:
+        trace = load_trace(p)
+        why = why_not or version_mismatch(trace)
+        if why is not None:
+            out[trace.name] = {"skip": why}
+        else:
+            out[trace.name] = compare(trace.commands, replay(trace, controller_patch=patch))
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m sim.replay check TRACE... [--patch JSON]``: JSON of `check_in_subprocess`."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m sim.replay", description=main.__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    chk = sub.add_parser("check", help="replay traces and print their differences as JSON")
+    chk.add_argument("traces", nargs="+", help="trace files (.npz)")
+    chk.add_argument("--patch", default=None, help="JSON merged into [controller] (see replay)")
+    args = parser.parse_args(argv)
+    patch = json.loads(args.patch) if args.patch else None
+    print(json.dumps(_check(args.traces, patch)))
+    return 0
 
 
 def deterministic_backend(controller: Any) -> Any:
@@ -362,3 +442,7 @@ def load_trace(path: str | os.PathLike[str]) -> Trace:
             solver_fault=z["solver_fault"],
             versions=meta["versions"],
         )
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -8,8 +8,10 @@ laser drift seen with the inclinometer. Each trace holds the
 measurements that reached the MPC and its commands; ``tests/controller/test_replay.py`` feeds
 the measurements to a fresh controller and compares.
 
-Run it when the controller's behaviour is meant to change (and say so in the commit), or when
-the pinned package versions change; never to make a refactor's replay pass::
+The script re-runs itself with `sim.replay.BLAS_ENV` set before numpy loads, so that the traces
+are recorded with the kernels the replay pins. Run it when the controller's behaviour is meant
+to change (and say so in the commit), or when the pinned package versions change; never to make
+a refactor's replay pass::
 
     python tools/make_replay_traces.py [--out tests/data/replay] [--cases NAME ...]
 """
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import copy
 import importlib.resources
+import os
 import sys
 import time
 import tomllib
@@ -29,8 +32,13 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
+#: `sim.replay.BLAS_ENV` (checked against it in `main`), set before numpy is imported.
+_BLAS_ENV = {"OPENBLAS_CORETYPE": "Haswell"}
+if __name__ == "__main__" and any(os.environ.get(k) != v for k, v in _BLAS_ENV.items()):
+    os.execve(sys.executable, [sys.executable, *sys.argv], {**os.environ, **_BLAS_ENV})
+
 from benchmarks.faults import FAULTS, apply_patch  # noqa: E402
-from sim.replay import record, save_trace  # noqa: E402
+from sim.replay import BLAS_ENV, blas_pinned, record, save_trace  # noqa: E402
 from sim.scenario import list_scenarios  # noqa: E402
 
 #: Length of the fault cases (s): the fault campaign's default run.
@@ -78,6 +86,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=str(REPO / "tests" / "data" / "replay"))
     parser.add_argument("--cases", nargs="*", help="only these trace names")
     args = parser.parse_args(argv)
+    assert BLAS_ENV == _BLAS_ENV, "keep _BLAS_ENV equal to sim.replay.BLAS_ENV"
+    why = blas_pinned()
+    if why is not None:
+        parser.error(f"cannot record bitwise-replayable traces here: {why}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     todo = cases()

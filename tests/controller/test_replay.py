@@ -8,6 +8,10 @@ Tolerances (`TOLERANCES`): every field is compared bit for bit: phases, statuses
 fallbacks and iterations exactly, speed references, slack, the predicted touchdown and the plan
 arrays to the last bit. A stage whose arithmetic is rewritten (not only moved) may be given an
 absolute tolerance of at most 1e-12 (in the field's unit) here, naming the stage; none is.
+
+The replays run in a child process with the BLAS kernels pinned (`sim.replay.BLAS_ENV`), the
+kernels the traces were recorded with; a machine that cannot run them, or other package
+versions, skips with the reason.
 """
 
 from __future__ import annotations
@@ -19,37 +23,56 @@ from pathlib import Path
 import pytest
 
 from controller.interface import Phase, Status, StepFlag
-from sim.replay import compare, load_trace, replay, version_mismatch
+from sim.replay import check_in_subprocess, load_trace
 
 REPO = Path(__file__).resolve().parents[2]
 TRACES = sorted((REPO / "tests" / "data" / "replay").glob("*.npz"))
 
-#: Absolute tolerance per command field (unit of the field); absent: bit for bit.
+#: Absolute tolerance per command field (unit of the field); absent: bit for bit. The child
+#: process's `sim.replay.compare` is called without tolerances: adding one here must go with
+#: passing it through `check_in_subprocess`.
 TOLERANCES: dict[str, float] = {}
 
 
-def _load(path: Path):
-    trace = load_trace(path)
-    why = version_mismatch(trace)
-    if why is not None:
-        pytest.skip(f"{path.name}: {why}; re-record with tools/make_replay_traces.py")
-    return trace
+def _differences(result: dict, name: str) -> list[str]:
+    got = result[name]
+    if isinstance(got, dict):
+        pytest.skip(f"{name}: {got['skip']}; re-record with tools/make_replay_traces.py")
+    return list(got)
+
+
+@pytest.fixture(scope="module")
+def replayed() -> dict:
+    assert not TOLERANCES, "tolerances are not passed to the child process"
+    return check_in_subprocess(TRACES)
 
 
 @pytest.mark.parametrize("path", TRACES, ids=[p.stem for p in TRACES])
-def test_replay_gives_the_recorded_commands(path: Path) -> None:
-    trace = _load(path)
-    assert trace.n_steps >= 900
-    assert compare(trace.commands, replay(trace), TOLERANCES) == []
+def test_replay_gives_the_recorded_commands(path: Path, replayed: dict) -> None:
+    assert load_trace(path).n_steps >= 900
+    assert _differences(replayed, path.stem) == []
 
 
 def test_a_perturbed_weight_fails_the_replay() -> None:
     """A 1e-9 change of one cost weight (10 -> 10 + 1e-9 /m^2) is seen."""
-    trace = _load(REPO / "tests" / "data" / "replay" / "paper_daqp.npz")
+    path = REPO / "tests" / "data" / "replay" / "paper_daqp.npz"
+    trace = load_trace(path)
     w = trace.document.get("controller", {}).get("weights", {}).get("gap_weight_1_m2", 10.0)
     patch = {"weights": {"gap_weight_1_m2": w + 1e-9}}
-    diff = compare(trace.commands, replay(trace, controller_patch=patch), TOLERANCES)
+    diff = _differences(check_in_subprocess([path], controller_patch=patch), "paper_daqp")
     assert any(d.startswith("hoist_speed_ref_m_s:") for d in diff), diff
+
+
+def test_an_unpinned_blas_is_reported() -> None:
+    """The pin is what the replay's equality rests on: a process without it says so."""
+    import os
+
+    from sim.replay import BLAS_ENV, blas_pinned
+
+    if all(os.environ.get(k) == v for k, v in BLAS_ENV.items()):
+        pytest.skip("this process runs with the pinned BLAS itself")
+    why = blas_pinned()
+    assert why is not None and ("not pinned" in why or "kernels" in why), why
 
 
 def test_the_traces_are_the_recording_scripts_cases() -> None:

@@ -120,6 +120,11 @@ class DAQPBackend:
         self._A = np.array(A, order="C")
         self._scale_acceleration()
 
+    @property
+    def time_limit_s(self) -> float:
+        """The solver's wall-time limit per solve (s)."""
+        return float(self._settings["time_limit"])
+
     def set_acceleration_scale(self, scale: float) -> None:
         """Scale the plan's acceleration bounds by ``scale`` in (0, 1] (a drive that
         under-achieves its acceleration; vectors only, kept through `update_matrices`)."""

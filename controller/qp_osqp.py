@@ -157,6 +157,11 @@ class OSQPBackend:
         self._solver.update(Px=Px, Ax=Ax)
         self._pushed = (Px, Ax)
 
+    @property
+    def time_limit_s(self) -> float:
+        """The solver's wall-time limit per solve (s)."""
+        return float(self._settings["time_limit"])
+
     def set_acceleration_scale(self, scale: float) -> None:
         """Scale the plan's acceleration bounds by ``scale`` in (0, 1] (a drive that
         under-achieves its acceleration; vectors only, kept through `update_matrices`)."""

@@ -15,7 +15,10 @@ removed again when the run ends).
 
 `make_controller` builds the controllers by name: ``"static"`` and ``"reactive"`` (the
 baselines of `sim.baselines`) and ``"mpc"`` (`controller.LandingMPC`, built from the
-scenario's `LandingTask` by `sim.task.mpc_from_task`).
+scenario's `LandingTask` by `sim.task.mpc_from_task`). The MPC's QP is bounded by its
+iteration budget, not by wall time (`sim.task.budget_backend`; ``[sim] solver_deadline``), so a
+run gives the same landing on a loaded machine as on an idle one
+(``tests/sim/test_determinism_under_load.py``).
 """
 
 from __future__ import annotations
@@ -50,7 +53,7 @@ from sim.plant import PlantParams, build_plant, initial_state, kernel
 from sim.scenario import Scenario
 from sim.sensors import Sensors
 from sim.serialize import json_safe
-from sim.task import LandingTask, mpc_from_task
+from sim.task import LandingTask, budget_backend, mpc_from_task
 
 __all__ = ["CONTROLLERS", "SimResult", "make_controller", "run"]
 
@@ -183,7 +186,8 @@ def make_controller(name: str, scenario: Scenario) -> HoistController:
 
 
 def _make_mpc(scenario: Scenario, task: LandingTask) -> HoistController:
-    """`mpc_from_task`, once the ``[controller]`` table's period (if any) is the sim's."""
+    """`mpc_from_task`, once the ``[controller]`` table's period (if any) is the sim's; its QP
+    bounded by iterations (`budget_backend`) unless ``[sim] solver_deadline = "wall_clock"``."""
     dt = scenario.controller.get("dt_s")
     period = scenario.sim.control_period_s
     if dt is not None and (
@@ -194,7 +198,10 @@ def _make_mpc(scenario: Scenario, task: LandingTask) -> HoistController:
             "simulator calls the controller every control period; leave controller.dt_s out "
             "to take it from [sim])"
         )
-    return mpc_from_task(task)
+    mpc = mpc_from_task(task)
+    if scenario.sim.solver_deadline == "budget":
+        mpc.set_backend(budget_backend(mpc))
+    return mpc
 
 
 def run(

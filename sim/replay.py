@@ -9,9 +9,8 @@ plant is not simulated again, so a difference cannot grow through the dynamics.
 Determinism
 -----------
 The QP's wall-time limit is lifted in both the recording and the replay
-(`deterministic_backend`): the solver's budget is its iteration cap alone (OSQP's
-``solver.osqp_max_iter``, DAQP's ``min(solver.daqp_iter_limit, deadline / daqp_iteration_time_s)``),
-so a loaded machine cannot change a command. A scenario's injected solver faults
+(`sim.task.budget_backend`, the simulator's default): the solver's budget is its iteration cap
+alone, so a loaded machine cannot change a command. A scenario's injected solver faults
 (`sim.faults.FaultyBackend`) are recorded per step and replayed as recorded. Bitwise equality
 holds for the same versions of numpy, scipy, casadi, osqp and daqp (stored in the trace,
 `version_mismatch`) and the same BLAS kernels. OpenBLAS picks its kernels for the CPU it loads
@@ -57,7 +56,6 @@ __all__ = [
     "blas_pinned",
     "check_in_subprocess",
     "compare",
-    "deterministic_backend",
     "load_trace",
     "record",
     "replay",
@@ -87,8 +85,6 @@ PLAN_FIELDS: tuple[str, ...] = ("plan_time_s", "plan_gap_m", "plan_speed_ref_m_s
 PACKAGES: tuple[str, ...] = ("numpy", "scipy", "casadi", "osqp", "daqp")
 #: The environment recording and replay run in: the same OpenBLAS kernels on every x86-64 CPU.
 BLAS_ENV: dict[str, str] = {"OPENBLAS_CORETYPE": "Haswell"}
-#: A time limit no solve reaches (s): the iteration cap is the budget.
-_NO_TIME_LIMIT_S = 1.0e6
 
 
 @dataclass(frozen=True, eq=False)
@@ -193,24 +189,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def deterministic_backend(controller: Any) -> Any:
-    """A backend of the controller's kind on its QP without a wall-time limit (see above)."""
-    from controller.qp_daqp import DAQPBackend
-    from controller.qp_osqp import OSQPBackend
-
-    cfg = controller.config
-    cls = OSQPBackend if cfg.backend == "osqp" else DAQPBackend
-    return cls(controller.qp, cfg, time_limit_s=_NO_TIME_LIMIT_S)
-
-
 def _build_controller(document: Mapping[str, Any], name: str) -> Any:
     from sim.closed_loop import make_controller
     from sim.scenario import scenario_from_dict
 
     sc = scenario_from_dict(json.loads(json.dumps(document)), name=name)
-    ctl = make_controller("mpc", sc)
-    ctl.set_backend(deterministic_backend(ctl))
-    return sc, ctl
+    if sc.sim.solver_deadline != "budget":
+        sc = sc.replace(sim=dataclasses.replace(sc.sim, solver_deadline="budget"))
+    return sc, make_controller("mpc", sc)
 
 
 class _FaultLog:

@@ -329,6 +329,10 @@ class PlantConfig:
         check_fields(self, "plant", self._RANGES)
 
 
+#: The values of ``[sim] solver_deadline`` (see `SimConfig`).
+SOLVER_DEADLINES: tuple[str, ...] = ("budget", "wall_clock")
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """Run settings (file table ``[sim]``).
@@ -345,6 +349,12 @@ class SimConfig:
         Base seed of every random stream (swell, sensors), >= 0.
     water_level_m : float
         Water surface above the gantry's base level, m, in [-30, 10].
+    solver_deadline : str
+        What bounds the MPC's QP solve (`SOLVER_DEADLINES`): ``"budget"`` (default), its
+        iteration cap alone (`sim.task.budget_backend`), so that a run's result does not depend
+        on the machine's load; ``"wall_clock"``, the controller's own wall-time deadline as on
+        the crane (``controller.solver``/``deadline_s``), for a run that must show what a slow
+        machine does.
     """
 
     duration_s: float = 90.0
@@ -352,6 +362,7 @@ class SimConfig:
     control_period_s: float = 0.05
     seed: int = 0
     water_level_m: float = -2.5
+    solver_deadline: str = "budget"
 
     _RANGES: ClassVar[RangeTable] = {
         "duration_s": interval("(0, 3600]", "s"),
@@ -363,6 +374,11 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         check_fields(self, "sim", self._RANGES)
+        if self.solver_deadline not in SOLVER_DEADLINES:
+            raise ConfigError(
+                f"sim.solver_deadline: {self.solver_deadline!r} is not one of "
+                f"{', '.join(map(repr, SOLVER_DEADLINES))}"
+            )
         ratio = self.control_period_s / self.dt_s
         if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
             raise ConfigError(
@@ -545,6 +561,8 @@ def _fields_table(doc: Mapping[str, Any], name: str, cls: type) -> Any:
         default = f.default
         if isinstance(default, bool):
             kwargs[f.name] = tab.boolean(file_key, default)
+        elif isinstance(default, str):
+            kwargs[f.name] = tab.string(file_key, default)
         elif isinstance(default, int):
             kwargs[f.name] = tab.integer(file_key, default)
         else:

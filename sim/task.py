@@ -28,6 +28,7 @@ __all__ = [
     "CONTROL_PERIOD_RANGE",
     "HoistDrive",
     "LandingTask",
+    "budget_backend",
     "mpc_from_task",
 ]
 
@@ -190,3 +191,25 @@ def mpc_from_task(task: LandingTask) -> LandingMPC:
         roll_params=task.roll_params,
     )
     return LandingMPC(task.ship, point, cfg)
+
+
+#: A time limit no solve reaches (s): the iteration cap is the budget (`budget_backend`).
+NO_TIME_LIMIT_S = 1.0e6
+
+
+def budget_backend(controller: Any) -> Any:
+    """A QP backend of the controller's kind on its QP, bounded by iterations, not wall time.
+
+    The solve's budget is the iteration cap alone: OSQP's ``solver.osqp_max_iter``, DAQP's
+    ``min(solver.daqp_iter_limit, deadline / solver.daqp_iteration_time_s)`` (the deadline
+    turned into iterations by a model of the time one takes). What a run commands is then the
+    same on a loaded machine as on an idle one; install it with
+    ``controller.set_backend(budget_backend(controller))`` (`sim.closed_loop.make_controller`
+    does, unless ``[sim] solver_deadline = "wall_clock"``).
+    """
+    from controller.qp_daqp import DAQPBackend
+    from controller.qp_osqp import OSQPBackend
+
+    cfg = controller.config
+    cls = OSQPBackend if cfg.backend == "osqp" else DAQPBackend
+    return cls(controller.qp, cfg, time_limit_s=NO_TIME_LIMIT_S)

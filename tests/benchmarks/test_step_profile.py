@@ -18,15 +18,15 @@ if importlib.util.find_spec("benchmarks") is None:  # benchmarks/ is a folder, n
 
 from benchmarks import step_profile  # noqa: E402
 from sim.closed_loop import make_controller, run  # noqa: E402
-from sim.replay import deterministic_backend  # noqa: E402
 from sim.scenario import load_scenario  # noqa: E402
+from sim.task import budget_backend  # noqa: E402
 
 
 def _landing(profiled: bool):
     sc = load_scenario("paper")
     sc = sc.replace(sim=dataclasses.replace(sc.sim, duration_s=16.0))
     ctl = make_controller("mpc", sc)
-    ctl.set_backend(deterministic_backend(ctl))  # (the two runs compared bit for bit)
+    ctl.set_backend(budget_backend(ctl))  # (the two runs compared bit for bit)
     if not profiled:
         return run(sc, ctl), None
     prof = step_profile._Profiled(ctl)

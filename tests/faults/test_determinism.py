@@ -11,7 +11,6 @@ import tomllib
 import pytest
 
 from sim.closed_loop import make_controller, run
-from sim.replay import deterministic_backend
 from sim.scenario import scenario_from_dict
 
 pytest.importorskip("controller.mpc")
@@ -42,8 +41,7 @@ def _scenario(seed: int, duration_s: float = 8.0):
 
 def _json(seed: int) -> str:
     sc = _scenario(seed)
-    ctl = make_controller("mpc", sc)
-    ctl.set_backend(deterministic_backend(ctl))  # the iteration cap, not the machine's load
+    ctl = make_controller("mpc", sc)  # its QP bounded by iterations (sim.task.budget_backend)
     res = run(sc, ctl, controller_name="mpc")
     return res.to_json(series=True, series_every_s=0.01, timing=False)
 

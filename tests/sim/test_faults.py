@@ -13,7 +13,7 @@ from controller.interface import Measurement, Status, StepFlag
 from ship_model import ConfigError
 from sim.closed_loop import make_controller, run
 from sim.faults import FaultConfig, FaultInjector, FaultyBackend
-from sim.replay import deterministic_backend
+from sim.task import budget_backend
 
 DT = 0.001
 PERIOD = 0.05
@@ -200,7 +200,7 @@ def test_solver_faults_in_the_mpc(make_scenario, mode):
         duration_s=6.0,
     )
     ctl = make_controller("mpc", sc)
-    ctl.set_backend(deterministic_backend(ctl))  # no wall-time limit: only the injected faults
+    ctl.set_backend(budget_backend(ctl))  # no wall-time limit: only the injected faults
     inner = ctl.backend
     res = run(sc, ctl, controller_name="mpc")
     assert ctl.backend is inner  # the wrapper is removed after the run
@@ -226,11 +226,11 @@ def test_faulty_backend_passes_through_outside_its_window(make_scenario):
     pytest.importorskip("controller.mpc")
     sc = _short(make_scenario, {}, duration_s=3.0)
     ref = make_controller("mpc", sc)
-    ref.set_backend(deterministic_backend(ref))  # two runs compared: no wall-time limit
+    ref.set_backend(budget_backend(ref))  # two runs compared: no wall-time limit
     a = run(sc, ref)
     faults = FaultConfig(solver_fault="infeasible", solver_fault_start_s=100.0)
     ctl = make_controller("mpc", sc)
-    ctl.set_backend(deterministic_backend(ctl))
+    ctl.set_backend(budget_backend(ctl))
     b = run(sc, ctl, faults=faults)
     assert b.info["solver_faults_installed"]
     np.testing.assert_array_equal(a.ticks["hoist_speed_ref_m_s"], b.ticks["hoist_speed_ref_m_s"])

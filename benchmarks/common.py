@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import os
 import platform
-import subprocess
 import sys
 from collections.abc import Iterable, Mapping, Sequence
 from importlib import metadata
@@ -54,21 +53,11 @@ def cap_threads(n_threads: int = 2, pin_cores: int | None = 2) -> dict[str, Any]
 
 
 def _git_commit() -> str | None:
-    root = Path(__file__).resolve().parents[1]
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
-        )
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=root,
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-    except (OSError, subprocess.CalledProcessError):
-        return None
-    return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+    """The checkout's commit, ``-dirty`` appended when tracked files differ (`sim.provenance`)."""
+    from sim.provenance import git_commit
+
+    commit, dirty = git_commit.__wrapped__()  # not cached: a run compares its start and end
+    return None if commit is None else commit + ("-dirty" if dirty else "")
 
 
 def _cpu_model() -> str:
@@ -92,8 +81,17 @@ def package_versions(names: Iterable[str]) -> dict[str, str | None]:
     return out
 
 
-def run_metadata(extra_packages: Sequence[str] = ()) -> dict[str, Any]:
-    """Commit, package versions, CPU, BLAS kernel and thread caps of this run."""
+def run_metadata(
+    extra_packages: Sequence[str] = (),
+    *,
+    seed: int | None = None,
+    config: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Commit, package versions, CPU, BLAS kernel and thread caps of this run; its base seed
+    (None: the run has no random stream) and its full resolved configuration (``config``: the
+    controller's complete ``MPCConfig.to_dict()`` and whatever else the benchmark fixes)."""
+    from sim.serialize import json_safe  # (numpy: loaded once the caps are set)
+
     blas: list[dict[str, Any]] = []
     try:
         from threadpoolctl import threadpool_info
@@ -116,6 +114,8 @@ def run_metadata(extra_packages: Sequence[str] = ()) -> dict[str, Any]:
         "blas": blas,
         "thread_env": {v: os.environ.get(v) for v in _THREAD_VARS},
         "packages": package_versions(pkgs),
+        "seed": seed,
+        "config": json_safe(dict(config or {}), infinity_as_string=True),
     }
 
 

@@ -101,7 +101,7 @@ def _simulate(args: argparse.Namespace) -> int:
     controller = make_controller(args.controller, sc)
     result = run(sc, controller, controller_name=args.controller)
     m = result.metrics
-    st = m.step_time_us
+    st = m.step_time_us if m.step_time_us.n else m.step_time_all_us  # (a baseline never solves)
     rows = [
         ("scenario", f"{sc.name} ({sc.ship.name})"),
         ("controller", args.controller),
@@ -138,7 +138,8 @@ def _simulate(args: argparse.Namespace) -> int:
             f"{m.static_heel_final_deg:+.3f} deg (window {m.residual_roll_window_s:.1f} s)",
         ),
         (
-            "step time median / p99 / max",
+            f"step time median / p99 / max ({st.n} steps"
+            + (" that solved)" if m.step_time_us.n else ")"),
             f"{_fmt(st.median, '.0f')} / {_fmt(st.p99, '.0f')} / {_fmt(st.max, '.0f')} us",
         ),
         ("command limit violations", f"{m.command_violations} (jerk: {m.jerk_violations})"),

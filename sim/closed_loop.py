@@ -50,6 +50,7 @@ from sim.faults import (
 )
 from sim.metrics import Metrics, compute_metrics
 from sim.plant import PlantParams, build_plant, initial_state, kernel
+from sim.provenance import provenance, scenario_config
 from sim.scenario import Scenario
 from sim.sensors import Sensors
 from sim.serialize import json_safe
@@ -85,7 +86,7 @@ SERIES: dict[str, str] = {
 
 
 #: Wall-clock keys of `SimResult.to_dict` (left out with ``timing=False``).
-_TIMING_KEYS = ("wall_time_s", "step_time_us", "solve_time_us")
+_TIMING_KEYS = ("wall_time_s", "step_time_us", "solve_time_us", "step_time_all_us")
 _TIMING_TICKS = ("step_time_s", "solve_time_s", "wall_time_s")
 
 
@@ -108,6 +109,10 @@ class SimResult:
         ``wall_time_s`` (the sim's own timing of ``step()``), ``gap_meas_m``.
     dt_s, control_period_s, wall_time_s : float
         Plant step, controller period and the run's wall time, s.
+    info : Mapping
+        What the run injected and saw (faults, drive lag, roll period...).
+    provenance : Mapping
+        Seed, version, commit and the resolved configuration (`sim.provenance`).
     """
 
     scenario: str
@@ -119,6 +124,7 @@ class SimResult:
     control_period_s: float
     wall_time_s: float
     info: Mapping[str, Any] = field(default_factory=dict)
+    provenance: Mapping[str, Any] = field(default_factory=dict)
 
     def to_dict(
         self, *, series: bool = False, series_every_s: float = 0.05, timing: bool = True
@@ -127,8 +133,8 @@ class SimResult:
         series decimated to ``series_every_s``.
 
         ``timing=False`` leaves out every wall-clock figure (``wall_time_s``, ``step_time_us``,
-        ``solve_time_us`` and the per-tick times): what remains is a pure function of the
-        scenario, its seed and the controller (bit-identical between runs).
+        ``solve_time_us``, ``step_time_all_us`` and the per-tick times): what remains is a pure
+        function of the scenario, its seed and the controller (bit-identical between runs).
         """
         m = self.metrics.to_dict()
         d: dict[str, Any] = {
@@ -139,6 +145,7 @@ class SimResult:
             "wall_time_s": self.wall_time_s,
             **m,
             "info": json_safe(self.info),
+            "provenance": json_safe(self.provenance),
         }
         if not timing:
             for key in _TIMING_KEYS:
@@ -276,6 +283,7 @@ def run(
         control_period_s=sc.sim.control_period_s,
         wall_time_s=time.perf_counter() - wall0,
         info=_info(P, tick_arrays, loop, installed, jmax, period),
+        provenance=provenance(seed=sc.sim.seed, config=scenario_config(sc, controller)),
     )
 
 

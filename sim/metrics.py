@@ -34,8 +34,11 @@ Definitions (all from the plant's true signals, not the sensors):
 * **command violations**: commands that are non-finite, beyond the speed limit or change by more
   than the acceleration limit in one period; **jerk violations**: changes of that change beyond
   the controller's jerk limit (from the third command on; only for controllers that have one).
-* **step time** / **solve time**: ``Command.step_time_s`` / ``solve_time_s`` over the run:
-  median, p99, max, in microseconds.
+* **step time** / **solve time**: ``Command.step_time_s`` / ``solve_time_s`` over the steps
+  that solved a QP (``solve_time_s > 0``): median, p99, max, in microseconds, and their count
+  ``n``. A step without a solve (before the first, after the landing, a baseline's) takes a
+  few microseconds and would pull the median down; those are in **step time, all steps**
+  (``step_time_all_us``, every step).
 """
 
 from __future__ import annotations
@@ -123,6 +126,7 @@ class Metrics:
     static_heel_final_deg: float
     step_time_us: TimeStats
     solve_time_us: TimeStats
+    step_time_all_us: TimeStats
     command_violations: int = 0
     fallback_steps: int = 0
     status_counts: dict[str, int] = field(default_factory=dict)
@@ -261,6 +265,7 @@ def compute_metrics(
             length = np.asarray(rope_length_m, dtype=float)
             payout = float(np.max(length[k_rel:]) - length[k_rel])
 
+    solved = np.asarray(solve_time_s, dtype=float) > 0.0
     statuses = np.asarray(tick_status, dtype=int)
     counts = {Status(s).name: int(np.sum(statuses == s)) for s in np.unique(statuses)}
     return Metrics(
@@ -280,8 +285,9 @@ def compute_metrics(
         residual_roll_deg=resid,
         residual_roll_window_s=window,
         static_heel_final_deg=math.degrees(static_heel_final_rad),
-        step_time_us=TimeStats.from_seconds(step_time_s),
-        solve_time_us=TimeStats.from_seconds(solve_time_s),
+        step_time_us=TimeStats.from_seconds(np.asarray(step_time_s)[solved]),
+        solve_time_us=TimeStats.from_seconds(np.asarray(solve_time_s)[solved]),
+        step_time_all_us=TimeStats.from_seconds(step_time_s),
         command_violations=int(command_violations),
         fallback_steps=int(np.sum(np.asarray(tick_fallback, dtype=bool))),
         status_counts=counts,

@@ -27,7 +27,7 @@ from ship_model.errors import GantryMpcError  # noqa: E402
 from sim.baselines import ReactiveBaseline  # noqa: E402
 from sim.closed_loop import make_controller, run  # noqa: E402
 
-TIMING = {"step_time_us", "solve_time_us"}
+TIMING = {"step_time_us", "solve_time_us", "step_time_all_us"}
 REL_TOL = 1e-12
 
 

@@ -97,7 +97,26 @@ def test_metrics_on_a_synthetic_landing():
     assert m.transfer_before_contact_s == 0.0
     assert m.residual_roll_deg == pytest.approx(math.degrees(0.002), rel=0.01)
     assert m.peak_contact_force_n == pytest.approx(1000.0)
-    assert m.step_time_us.max == pytest.approx(100.0)
+    assert m.step_time_all_us.max == pytest.approx(100.0)
+    assert m.step_time_us.n == 0 and m.solve_time_us.n == 0  # no step solved a QP
+
+
+def test_step_and_solve_times_are_over_the_steps_that_solved():
+    """A step without a solve is not a 0 in the solve-time statistics (nor in the step time)."""
+    t = _series()
+    gap = np.where(t < 10.0, 0.1 * (10.0 - t), -0.001)
+    w = 1000.0 * G_M_S2
+    rope = np.where(t < 10.0, w, 0.0)
+    kw = _base_kwargs(t, gap, rope, np.zeros_like(t), lambda k: Phase.APPROACH)
+    m_ticks = kw["step_time_s"].size
+    solve = np.zeros(m_ticks)
+    solve[1::4] = 40e-6  # a quarter of the steps solved, in 40 us
+    step = np.where(solve > 0, 90e-6, 5e-6)
+    m = compute_metrics(**{**kw, "step_time_s": step, "solve_time_s": solve})
+    n = int(np.count_nonzero(solve))
+    assert m.solve_time_us.n == n and m.solve_time_us.median == pytest.approx(40.0)
+    assert m.step_time_us.n == n and m.step_time_us.median == pytest.approx(90.0)
+    assert m.step_time_all_us.n == m_ticks and m.step_time_all_us.median == pytest.approx(5.0)
 
 
 def test_early_contact_and_dropped_load_are_detected():

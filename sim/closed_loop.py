@@ -54,7 +54,7 @@ from sim.provenance import provenance, scenario_config
 from sim.scenario import Scenario
 from sim.sensors import Sensors
 from sim.serialize import json_safe
-from sim.task import LandingTask, budget_backend, mpc_from_task
+from sim.task import LandingTask, bound_by_iterations, mpc_from_task
 
 __all__ = ["CONTROLLERS", "SimResult", "make_controller", "run"]
 
@@ -207,7 +207,7 @@ def _make_mpc(scenario: Scenario, task: LandingTask) -> HoistController:
         )
     mpc = mpc_from_task(task)
     if scenario.sim.solver_deadline == "budget":
-        mpc.set_backend(budget_backend(mpc))
+        bound_by_iterations(mpc)
     return mpc
 
 

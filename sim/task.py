@@ -28,6 +28,7 @@ __all__ = [
     "CONTROL_PERIOD_RANGE",
     "HoistDrive",
     "LandingTask",
+    "bound_by_iterations",
     "budget_backend",
     "mpc_from_task",
 ]
@@ -213,3 +214,13 @@ def budget_backend(controller: Any) -> Any:
     cfg = controller.config
     cls = OSQPBackend if cfg.backend == "osqp" else DAQPBackend
     return cls(controller.qp, cfg, time_limit_s=NO_TIME_LIMIT_S)
+
+
+def bound_by_iterations(controller: Any) -> None:
+    """Install `budget_backend` on ``controller`` unless it runs another kind of backend (a
+    fault injector, a timing proxy), which is kept."""
+    from controller.qp_daqp import DAQPBackend
+    from controller.qp_osqp import OSQPBackend
+
+    if type(controller.backend) in (DAQPBackend, OSQPBackend):
+        controller.set_backend(budget_backend(controller))

@@ -21,6 +21,7 @@ from controller.interface import Measurement, Phase, Status, StepFlag
 from controller.mpc import LandingController
 from controller.prediction import build_prediction_model
 from ship_model.errors import ConfigError
+from sim.task import bound_by_iterations
 
 DT, TAU = 0.1, 0.15
 
@@ -121,6 +122,7 @@ def test_nominal_stamps_keep_the_steady_path(lin) -> None:
 
 # ---------------------------------------------------------------------------- closed loops
 def _land(ctl, plant, corrupt=None, drive=None, max_steps: int = 600):
+    bound_by_iterations(ctl)  # (the landing must not depend on the machine's load)
     cmds = []
     for k in range(max_steps):
         m = plant.measure()

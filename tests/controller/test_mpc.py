@@ -12,11 +12,13 @@ from controller.config import MPCConfig
 from controller.interface import Command, Measurement, Phase, Status, StepFlag
 from controller.mpc import LandingController, max_viable_change
 from ship_model.constants import G_M_S2
+from sim.task import bound_by_iterations
 
 
 def _run(
     ctl: LandingController, plant, seconds_after_release: float = 20.0, corrupt=None
 ) -> tuple[list[Command], float]:
+    bound_by_iterations(ctl)  # (the landing must not depend on the machine's load)
     cmds: list[Command] = []
     t_rel = math.nan
     for k in range(3000):

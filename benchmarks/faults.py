@@ -51,12 +51,17 @@ SUDDEN_LOAD = {"time_s": 12.0, "mass_t": 40.0, "x_m": 35.0, "y_m": -8.8, "z_m": 
 
 @dataclass(frozen=True)
 class Fault:
-    """One entry of the campaign: a name, what it does, and the scenario-document patch."""
+    """One entry of the campaign: a name, what it does, and the scenario-document patch.
+
+    ``scanner``: the fault acts on the deck scanner alone (`sim.deck_scanner`), which the
+    controller does not read yet: such a run lands as the fault-free one.
+    """
 
     name: str
     description: str
     patch: dict[str, Any] = field(default_factory=dict)
     combined: bool = False
+    scanner: bool = False
 
 
 def _f(**keys: Any) -> dict[str, Any]:
@@ -147,6 +152,30 @@ FAULTS: tuple[Fault, ...] = (
         "solver_infeasible",
         "every solve reports infeasible from 8 s to 9 s",
         _f(solver_fault="infeasible", solver_fault_start_s=8.0, solver_fault_duration_s=1.0),
+    ),
+    Fault(
+        "scanner_lost",
+        "deck scanner: no returns for 3 s from 8 s",
+        _f(scanner_lost_start_s=8.0, scanner_lost_duration_s=3.0),
+        scanner=True,
+    ),
+    Fault(
+        "scanner_frozen",
+        "deck scanner: its last scan repeated (new time stamps) for 3 s from 8 s",
+        _f(scanner_freeze_start_s=8.0, scanner_freeze_duration_s=3.0),
+        scanner=True,
+    ),
+    Fault(
+        "scanner_biased",
+        "deck scanner: ranges 5 cm long and the head tilted 0.2 deg from 5 s",
+        _f(scanner_bias_start_s=5.0, scanner_range_bias_m=0.05, scanner_tilt_bias_deg=0.2),
+        scanner=True,
+    ),
+    Fault(
+        "scanner_stack_lifted",
+        "deck scanner: another crane lifts a box off the row two rows to starboard at 6 s",
+        _f(scanner_stack_change_s=6.0, scanner_stack_row=-2, scanner_stack_tiers=-1),
+        scanner=True,
     ),
     Fault(
         "sudden_load_40t",

@@ -8,6 +8,14 @@ from sim.baselines import (
     StaticBaselineConfig,
 )
 from sim.closed_loop import CONTROLLERS, SimResult, make_controller, run
+from sim.deck_scanner import (
+    DeckGeometry,
+    DeckScan,
+    DeckScanner,
+    DeckScannerConfig,
+    deck_geometry,
+    deck_scanner,
+)
 from sim.faults import (
     FaultConfig,
     FaultInjector,
@@ -47,6 +55,10 @@ __all__ = [
     "CONTROLLERS",
     "ConfigError",
     "ContainerConfig",
+    "DeckGeometry",
+    "DeckScan",
+    "DeckScanner",
+    "DeckScannerConfig",
     "FaultConfig",
     "FaultInjector",
     "FaultyBackend",
@@ -74,6 +86,8 @@ __all__ = [
     "TimeStats",
     "build_plant",
     "compute_metrics",
+    "deck_geometry",
+    "deck_scanner",
     "fault_config_from_dict",
     "initial_state",
     "json_safe",

@@ -41,6 +41,16 @@ QP solver (a `FaultyBackend` around the MPC's backend)
     ``"infeasible"`` (the solve reports the problem infeasible, no solution);
     ``solver_fault_start_s``, ``solver_fault_duration_s``, ``solver_fault_probability`` (per
     solve inside that window).
+Deck scanner (`sim.deck_scanner`; applied by the scanner itself, at each scan's time)
+    ``scanner_lost_start_s`` and ``scanner_lost_duration_s``: scans without a single return.
+    ``scanner_freeze_start_s`` and ``scanner_freeze_duration_s``: the last scan before the
+    start delivered again, with new time stamps. ``scanner_bias_start_s``,
+    ``scanner_range_bias_m`` and ``scanner_tilt_bias_deg``: from the start, every range off by
+    the bias and the head tilted (rays turned towards port, points reported along the nominal
+    rays: the profile looks heeled the other way). ``scanner_stack_change_s``,
+    ``scanner_stack_row`` and ``scanner_stack_tiers``: from that time, the row that many rows
+    to port of the landing row (negative: to starboard) holds that many more tiers (negative:
+    fewer), another crane working it.
 
 Faults that are plain scenario changes stay in their own tables: a sudden unannounced heeling
 moment is a ``[[gantry]]`` load with ``ramp_s = 0`` (another gantry landing 40 t); GM lower than
@@ -157,6 +167,24 @@ class FaultConfig:
         Per solve inside the window, in [0, 1].
     solver_timeout_iterations : int
         Iteration budget of a timed-out solve, in [1, 1000].
+    scanner_lost_start_s, scanner_lost_duration_s : float
+        Scanner without returns: ``scanner_lost_start_s`` in [0, inf] s,
+        ``scanner_lost_duration_s`` in (0, inf] s.
+    scanner_freeze_start_s, scanner_freeze_duration_s : float
+        Frozen scanner: ``scanner_freeze_start_s`` in [0, inf] s, ``scanner_freeze_duration_s``
+        in (0, inf] s.
+    scanner_bias_start_s : float
+        Start of the scanner's bias, s, in [0, inf].
+    scanner_range_bias_m : float
+        Range bias, m, in [-2, 2].
+    scanner_tilt_bias_rad : float
+        Tilt of the head, rad; file key ``scanner_tilt_bias_deg`` in [-10, 10] (deg).
+    scanner_stack_change_s : float
+        When the stack changes, s, in [0, inf].
+    scanner_stack_row : int
+        Rows from the landing row (+ to port), in [-20, 20].
+    scanner_stack_tiers : int
+        Tiers added (negative: removed), in [-10, 10].
     """
 
     seed_offset: int = 3
@@ -188,6 +216,16 @@ class FaultConfig:
     solver_fault_duration_s: float = _INF
     solver_fault_probability: float = 1.0
     solver_timeout_iterations: int = 25
+    scanner_lost_start_s: float = _INF
+    scanner_lost_duration_s: float = _INF
+    scanner_freeze_start_s: float = _INF
+    scanner_freeze_duration_s: float = _INF
+    scanner_bias_start_s: float = _INF
+    scanner_range_bias_m: float = 0.0
+    scanner_tilt_bias_rad: float = 0.0
+    scanner_stack_change_s: float = _INF
+    scanner_stack_row: int = 2
+    scanner_stack_tiers: int = -1
 
     _RANGES: ClassVar[RangeTable] = {
         "seed_offset": interval("[0, inf)"),
@@ -215,6 +253,18 @@ class FaultConfig:
         "solver_fault_duration_s": _DURATION,
         "solver_fault_probability": _PROBABILITY,
         "solver_timeout_iterations": interval("[1, 1000]"),
+        "scanner_lost_start_s": _START,
+        "scanner_lost_duration_s": _DURATION,
+        "scanner_freeze_start_s": _START,
+        "scanner_freeze_duration_s": _DURATION,
+        "scanner_bias_start_s": _START,
+        "scanner_range_bias_m": interval("[-2, 2]", "m"),
+        "scanner_tilt_bias_rad": interval(
+            "[-10, 10]", "deg", key="scanner_tilt_bias_deg", scale=math.pi / 180.0
+        ),
+        "scanner_stack_change_s": _START,
+        "scanner_stack_row": interval("[-20, 20]"),
+        "scanner_stack_tiers": interval("[-10, 10]"),
     }
 
     def __post_init__(self) -> None:
@@ -246,6 +296,27 @@ class FaultConfig:
         """Whether anything at all is injected."""
         return self != FaultConfig()
 
+    # ------------------------------------------------------------------ the deck scanner's
+    def scanner_lost(self, t_s: float) -> bool:
+        """Whether the scanner returns nothing at ``t_s``."""
+        t0 = self.scanner_lost_start_s
+        return t0 <= t_s < t0 + self.scanner_lost_duration_s
+
+    def scanner_frozen(self, t_s: float) -> bool:
+        """Whether the scanner repeats its last scan at ``t_s``."""
+        t0 = self.scanner_freeze_start_s
+        return t0 <= t_s < t0 + self.scanner_freeze_duration_s
+
+    def scanner_bias(self, t_s: float) -> tuple[float, float]:
+        """The scanner's ``(tilt_rad, range_bias_m)`` at ``t_s``."""
+        if t_s < self.scanner_bias_start_s:
+            return 0.0, 0.0
+        return self.scanner_tilt_bias_rad, self.scanner_range_bias_m
+
+    def scanner_stack_changed(self, t_s: float) -> bool:
+        """Whether the stack in the scan plane has changed by ``t_s``."""
+        return t_s >= self.scanner_stack_change_s and self.scanner_stack_tiers != 0
+
     @property
     def drive_faulted(self) -> bool:
         """Whether the drive's speed, lag or acceleration changes at ``drive_fault_start_s``."""
@@ -256,7 +327,14 @@ class FaultConfig:
         )
 
 
-_FIELD_NAMES = tuple(f.name for f in dataclasses.fields(FaultConfig))
+#: File key -> (field, the field's value per file unit), for keys in other units.
+_FILE_KEYS: dict[str, tuple[str, float]] = {
+    r.key: (name, r.scale) for name, r in FaultConfig._RANGES.items() if r.key is not None
+}
+_FIELD_NAMES = tuple(
+    next((k for k, (fn, _) in _FILE_KEYS.items() if fn == f.name), f.name)
+    for f in dataclasses.fields(FaultConfig)
+)
 
 
 def fault_config_from_dict(table: Mapping[str, Any] | None) -> FaultConfig:
@@ -278,9 +356,10 @@ def fault_config_from_dict(table: Mapping[str, Any] | None) -> FaultConfig:
         )
     kwargs: dict[str, Any] = {}
     defaults = FaultConfig()
-    for key, v in table.items():
+    for file_key, v in table.items():
+        key, scale = _FILE_KEYS.get(file_key, (file_key, 1.0))
         d = getattr(defaults, key)
-        name = f"faults.{key}"
+        name = f"faults.{file_key}"
         if isinstance(d, tuple):
             if isinstance(v, int | float) and not isinstance(v, bool):
                 v = [v]
@@ -300,7 +379,7 @@ def fault_config_from_dict(table: Mapping[str, Any] | None) -> FaultConfig:
         else:
             if isinstance(v, bool) or not isinstance(v, int | float):
                 raise ConfigError(f"{name}: expected a number, got {v!r}")
-            kwargs[key] = float(v)
+            kwargs[key] = float(v) * scale
     return FaultConfig(**kwargs)
 
 

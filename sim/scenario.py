@@ -38,6 +38,9 @@ bad value raises `ConfigError` naming it (``"container.mass_t: -3 t is outside t
     heave).
 ``[sensors]``
     See `sim.sensors.SensorConfig`.
+``[deck_scanner]``
+    The crane's deck scanner and the bay's cross-section it sees; see
+    `sim.deck_scanner.DeckScannerConfig`.
 ``[controller]``
     Passed unparsed to the controller's config loader (MPC keys).
 ``[static_baseline]``, ``[reactive_baseline]``
@@ -69,6 +72,7 @@ from ship_model.ranges import RangeTable, check_fields, interval
 from ship_model.roll import RollParams
 from ship_model.ship import Ship, load_ship
 from sim.baselines import ReactiveBaselineConfig, StaticBaselineConfig
+from sim.deck_scanner import DeckScannerConfig
 from sim.faults import FaultConfig, fault_config_from_dict
 from sim.sensors import SensorConfig
 from sim.task import CONTAINER_MASS_RANGE, CONTROL_PERIOD_RANGE, HoistDrive, LandingTask
@@ -399,6 +403,7 @@ class Scenario:
     hoist: HoistDrive = field(default_factory=HoistDrive)
     plant: PlantConfig = field(default_factory=PlantConfig)
     sensors: SensorConfig = field(default_factory=SensorConfig)
+    deck_scanner: DeckScannerConfig = field(default_factory=DeckScannerConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     controller: Mapping[str, Any] = field(default_factory=dict)
     static_baseline: StaticBaselineConfig = field(default_factory=StaticBaselineConfig)
@@ -420,6 +425,20 @@ class Scenario:
                 f"container.start_height_m: {c.start_height_m:g} m puts the container's top at "
                 f"{top:.2f} m above the gantry base, less than 1 m below "
                 f"plant.trolley_height_m = {self.plant.trolley_height_m:g} m"
+            )
+        ds = self.deck_scanner
+        # the highest stack's top upright at rest, above the gantry's base
+        stack_top = (
+            self.sim.water_level_m
+            - ship.draft_m
+            + c.surface_height_m
+            + max(ds.max_tiers * c.height_m, ds.lashing_bridge_height_m - ds.hatch_coaming_height_m)
+        )
+        if ds.enabled and ds.scanner_z_m < stack_top + 1.0:
+            raise ConfigError(
+                f"deck_scanner.scanner_z_m: {ds.scanner_z_m:g} m is less than 1 m above the "
+                f"highest stack's top ({stack_top:.2f} m above the gantry base, with "
+                f"deck_scanner.max_tiers = {ds.max_tiers})"
             )
         s = ship
         for i, g in enumerate(self.gantries):
@@ -586,6 +605,7 @@ def scenario_from_dict(
         "hoist",
         "plant",
         "sensors",
+        "deck_scanner",
         "controller",
         "static_baseline",
         "reactive_baseline",
@@ -707,6 +727,7 @@ def scenario_from_dict(
     hoist = _fields_table(doc, "hoist", HoistDrive)
     plant = _fields_table(doc, "plant", PlantConfig)
     sensors = _fields_table(doc, "sensors", SensorConfig)
+    deck_scanner = _fields_table(doc, "deck_scanner", DeckScannerConfig)
     static_cfg = _fields_table(doc, "static_baseline", StaticBaselineConfig)
     reactive_cfg = _fields_table(doc, "reactive_baseline", ReactiveBaselineConfig)
     sim = _fields_table(doc, "sim", SimConfig)
@@ -726,6 +747,7 @@ def scenario_from_dict(
         hoist=hoist,
         plant=plant,
         sensors=sensors,
+        deck_scanner=deck_scanner,
         sim=sim,
         controller=dict(ctrl),
         static_baseline=static_cfg,

@@ -1,10 +1,10 @@
 """Record the replay traces of ``tests/data/replay/`` (see `sim.replay`).
 
 The cases: the four bundled scenarios with both QP backends (the scenario's duration); every
-single fault of the fault campaign (`benchmarks.faults.FAULTS`, not the combinations) on the
-paper scenario with the default backend (the campaign's 50 s); and the wave filter
-(``estimator.wave_period_s`` at the swell's peak period) on the swell scenario and on the
-laser drift seen with the inclinometer. Each trace holds the
+single fault of the fault campaign (`benchmarks.faults.FAULTS`, not the combinations nor the
+deck scanner's) on the paper scenario with the default backend (the campaign's 50 s); and the
+wave filter (``estimator.wave_period_s`` at the swell's peak period) on the swell scenario
+and on the laser drift seen with the inclinometer. Each trace holds the
 measurements that reached the MPC and its commands; ``tests/controller/test_replay.py`` feeds
 the measurements to a fresh controller and compares.
 
@@ -61,7 +61,9 @@ def cases() -> dict[str, dict[str, Any]]:
             doc.setdefault("controller", {})["backend"] = backend
             out[f"{sc}_{backend}"] = doc
     for fault in FAULTS:
-        if fault.combined or fault.name == "none":
+        # the deck scanner's faults: the controller does not read the scan yet, so their
+        # traces would record the fault-free run again
+        if fault.combined or fault.name == "none" or fault.scanner:
             continue
         doc = apply_patch(_bundled(FAULT_SCENARIO), fault.patch)
         doc.setdefault("sim", {})["duration_s"] = FAULT_DURATION_S

@@ -105,6 +105,11 @@ class SimResult:
         ``wall_time_s`` (the sim's own timing of ``step()``), ``gap_meas_m``.
     dt_s, control_period_s, wall_time_s : float
         Plant step, controller period and the run's wall time, s.
+    info : Mapping[str, Any]
+        The plant's reference figures (roll period, static heels) and what happened in the run
+        (first phase change, faults injected); ``gantry_loads`` holds the scenario's other
+        gantries' loads, one dict each with ``time_s``, ``ramp_s``, ``mass_kg`` (negative:
+        discharged) and ``y_m``, in time order.
     """
 
     scenario: str
@@ -268,7 +273,7 @@ def run(
         dt_s=P.dt_s,
         control_period_s=sc.sim.control_period_s,
         wall_time_s=time.perf_counter() - wall0,
-        info=_info(P, tick_arrays, loop, installed, jmax, period),
+        info=_info(sc, P, tick_arrays, loop, installed, jmax, period),
     )
 
 
@@ -548,6 +553,7 @@ def _metrics(
 
 
 def _info(
+    sc: Scenario,
     P: PlantParams,
     ticks: Mapping[str, np.ndarray],
     loop: _PlantLoop,
@@ -571,6 +577,11 @@ def _info(
             "stopped_early": loop.stopped_early,
             "faults_injected": {} if inj is None else dict(inj.counts),
             "solver_faults_installed": installed is not None,
+            # the other gantries' loads, for the plot's event lines
+            "gantry_loads": tuple(
+                {"time_s": g.time_s, "ramp_s": g.ramp_s, "mass_kg": g.mass_kg, "y_m": g.y_m}
+                for g in sc.gantries
+            ),
         }
     )
 

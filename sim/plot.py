@@ -5,8 +5,12 @@ landing window on the right (`landing_window_s`: from 4 s before first contact t
 later of the load transfer and the release), where the y axes fit the data inside the window.
 The controller's phases are shaded bands; the events are vertical lines across every panel:
 touchdown (first contact), load transferred, released, and the start of each other gantry's
-load. Phases and events are labelled once, in the figure's legend above the panels; each row's
-series are labelled in a legend right of the row, outside the axes.
+load or discharge. Phases and events are labelled once, in the figure's legend below the
+panels; each row's series are labelled in a legend right of the row, outside the axes.
+
+The gap axes are linear within +-1 cm and logarithmic beyond (the descent's metres and the
+contact's millimetres on one axis); in the landing window the relative velocity axis is linear
+within +-5 cm/s and logarithmic beyond, so the touchdown speed reads off the axis.
 
 Datums and signs, as the simulator records them (`sim.closed_loop.SERIES`): heights are above
 the gantry's base, z up; the gap is container bottom minus landing surface; the relative
@@ -63,6 +67,11 @@ LANDING_LEAD_S: float = 4.0
 #: The landing window ends this long after the last of touchdown, transfer and release, s.
 LANDING_TAIL_S: float = 3.0
 
+#: Tick values of the landing window's relative velocity (symlog) axis, m/s.
+_REL_VELOCITY_TICKS_M_S = (-1.0, -0.3, -0.05, -0.02, 0.0, 0.02, 0.05)
+#: Half-width of the linear part of the symlog axes: gap, m; the window's relative velocity, m/s.
+_GAP_LINEAR_M = 0.01
+_REL_VELOCITY_LINEAR_M_S = 0.05
 #: A zoomed panel's y range is at least this fraction of the whole run's.
 MIN_ZOOM_SPAN_FRACTION: float = 0.05
 
@@ -85,6 +94,7 @@ _EVENT_STYLES: dict[str, dict[str, Any]] = {
     "transferred": {"color": "#38761d", "ls": "--", "lw": 1.3},
     "released": {"color": "#000000", "ls": "-.", "lw": 1.1},
     "gantry_load": {"color": "#7030a0", "ls": ":", "lw": 1.6},
+    "gantry_discharge": {"color": "#008b8b", "ls": ":", "lw": 1.6},
 }
 #: ``Line2D.get_gid()`` of an event line: this prefix and the event's kind.
 EVENT_GID_PREFIX = "event:"
@@ -101,7 +111,8 @@ class PlotEvent:
     Attributes
     ----------
     kind : str
-        ``"touchdown"``, ``"transferred"``, ``"released"`` or ``"gantry_load"``.
+        ``"touchdown"``, ``"transferred"``, ``"released"``, ``"gantry_load"`` or
+        ``"gantry_discharge"`` (another gantry's load put on or taken off the ship).
     time_s : float
         When, s from the scenario's start.
     label : str
@@ -185,7 +196,7 @@ def plot_events(result: SimResult) -> list[PlotEvent]:
         what = "loads" if mass_t > 0 else "discharges"
         events.append(
             PlotEvent(
-                "gantry_load",
+                "gantry_load" if mass_t > 0 else "gantry_discharge",
                 float(g["time_s"]),
                 f"other gantry {what} {abs(mass_t):.0f} t at {float(g['time_s']):.1f} s",
             )
@@ -260,8 +271,15 @@ def _fit_y(ax: Any, window_s: tuple[float, float], *, min_span: float, log: bool
     ax.set_ylim(lo - pad, hi + pad)
 
 
+def _scale_note(ax: Any, text: str) -> None:
+    """A legend entry without a symbol, for a note on the axis scale."""
+    ax.plot([], [], " ", label=text)
+
+
 def _draw_row(ax: Any, row: int, result: SimResult, *, zoom: bool) -> None:
     """The data of panel row ``row`` (0-5) on ``ax``; ``zoom``: the landing-window copy."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
+
     s, tk, m = result.series, result.ticks, result.metrics
     t, tt = s["t_s"], tk["t_s"]
     if row == 0:
@@ -271,7 +289,8 @@ def _draw_row(ax: Any, row: int, result: SimResult, *, zoom: bool) -> None:
     elif row == 1:
         ax.plot(t, s["gap_m"], "C0", label="true gap")
         ax.plot(tt, tk["gap_meas_m"], ".", color="C1", ms=1.5, label="laser gap (measured)")
-        ax.set_yscale("symlog", linthresh=0.01 if zoom else 0.05)
+        ax.set_yscale("symlog", linthresh=_GAP_LINEAR_M)
+        _scale_note(ax, f"y axes: linear within ±{_GAP_LINEAR_M * 100:g} cm, log beyond")
         ax.set_ylabel("gap = container bottom\n- landing surface [m]")
     elif row == 2:
         ax.plot(t, s["rel_velocity_m_s"], "C0", label="container - deck")
@@ -283,6 +302,12 @@ def _draw_row(ax: Any, row: int, result: SimResult, *, zoom: bool) -> None:
                 color=_EVENT_STYLES["touchdown"]["color"],
                 label=f"at touchdown {m.touchdown_rel_velocity_m_s:+.3f} m/s",
             )
+        if zoom:  # linear within ±5 cm/s: the touchdown speed reads off the axis
+            ax.set_yscale("symlog", linthresh=_REL_VELOCITY_LINEAR_M_S)
+            _scale_note(ax, f"y axis: linear within ±{_REL_VELOCITY_LINEAR_M_S:g} m/s, log beyond")
+            ax.yaxis.set_major_locator(FixedLocator(_REL_VELOCITY_TICKS_M_S))
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+            ax.yaxis.set_minor_locator(NullLocator())
         ax.set_ylabel("vertical velocity, container\n- deck [m/s] (+ separating)")
     elif row == 3:
         ax.step(tt, tk["hoist_speed_ref_m_s"], "C0", where="post", label="speed command")
@@ -428,8 +453,8 @@ def plot_result(result: SimResult, path: str | os.PathLike[str] | None = None) -
     zoom[0].set_xlim(*window)
     for r, ax in enumerate(zoom):
         lo, hi = full[r].get_ylim()
-        _fit_y(ax, window, min_span=MIN_ZOOM_SPAN_FRACTION * (hi - lo), log=r == 1)
-        if r != 1:
+        _fit_y(ax, window, min_span=MIN_ZOOM_SPAN_FRACTION * (hi - lo), log=r in (1, 2))
+        if r not in (1, 2):
             ax.ticklabel_format(axis="y", useOffset=False)
     full[0].set_xlim(float(result.series["t_s"][0]), float(result.series["t_s"][-1]))
     full[-1].set_xlabel("time from scenario start [s]")

@@ -153,7 +153,8 @@ def test_event_lines_on_every_panel_at_the_event_times(fig):
         "touchdown": [T_CONTACT_S],
         "transferred": [T_ON_DECK_S],
         "released": [T_RELEASE_S],
-        "gantry_load": [1.0, 3.0],
+        "gantry_load": [1.0],
+        "gantry_discharge": [3.0],
     }
     assert len(fig.axes) == 12  # six rows, whole run and landing window
     for ax in fig.axes:

@@ -203,6 +203,7 @@ def test_relinearisation_mid_approach_keeps_landing(lin) -> None:
 def test_reset_makes_runs_repeat_exactly(lin) -> None:
     cfg = MPCConfig(backend="osqp")
     ctl = LandingController(cfg, lin.model())
+    bound_by_iterations(ctl)  # (a wall-time deadline hit in one run only is not what is tested)
     plant = lin.Plant(seed=4)
     meas = []
     for _ in range(60):

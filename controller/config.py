@@ -767,20 +767,42 @@ class MPCConfig:
 
     # ------------------------------------------------------------------ I/O
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> MPCConfig:
+    def from_dict(cls, data: Mapping[str, Any], *, table: str = "") -> MPCConfig:
         """Build a config from a nested mapping (the TOML layout); missing keys take defaults.
+
+        Parameters
+        ----------
+        data : Mapping
+            The config's keys and tables.
+        table : str
+            Name of the table ``data`` was read from (``"controller"`` for a scenario's
+            ``[controller]``); it prefixes every key in messages (``controller.weights.x``).
+            ``""`` (default): the keys are named as in a config file of their own.
 
         Raises
         ------
         ConfigError
             On an unknown key or table, a wrong type or a value out of range (naming it).
         """
+        if not table:
+            return cls._from_dict(data, "config")
+        try:
+            return cls._from_dict(data, table)
+        except ConfigError as exc:
+            msg = str(exc)
+            if not msg.startswith(f"{table}:"):
+                msg = f"{table}.{msg}"
+            raise ConfigError(msg) from exc
+
+    @classmethod
+    def _from_dict(cls, data: Mapping[str, Any], name: str) -> MPCConfig:
+        """`from_dict`, with ``name`` for the mapping itself in messages."""
         if not isinstance(data, Mapping):
-            raise ConfigError(f"config: expected a table of keys, got {type(data).__name__}")
+            raise ConfigError(f"{name}: expected a table of keys, got {type(data).__name__}")
         top = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - top)
         if unknown:
-            raise ConfigError(f"config: unknown key(s) {unknown}; allowed keys: {sorted(top)}")
+            raise ConfigError(f"{name}: unknown key(s) {unknown}; allowed keys: {sorted(top)}")
         kwargs: dict[str, Any] = {}
         for key, value in data.items():
             if key in _SECTIONS:
@@ -798,16 +820,23 @@ class MPCConfig:
         Raises
         ------
         ConfigError
-            If the file cannot be read or parsed, or on any invalid key or value.
+            If the file cannot be read or parsed, or on any invalid key or value; the message
+            starts with the file's name, then the key with its table
+            (``"config file 'mpc.toml': weights.gap_weight_1_m2: ..."``; a key outside any
+            table is named alone, an unknown one as ``top level: unknown key(s) ...``).
         """
+        where = f"config file {os.fspath(path)!r}"
         try:
             with open(path, "rb") as fh:
                 data = tomllib.load(fh)
         except OSError as exc:
-            raise ConfigError(f"config file {os.fspath(path)!r}: cannot be read: {exc}") from exc
+            raise ConfigError(f"{where}: cannot be read: {exc.strerror or exc}") from exc
         except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"config file {os.fspath(path)!r}: invalid TOML: {exc}") from exc
-        return cls.from_dict(data)
+            raise ConfigError(f"{where}: invalid TOML: {exc}") from exc
+        try:
+            return cls._from_dict(data, "top level")
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from exc
 
     def to_dict(self) -> dict[str, Any]:
         """The config as a nested dict of plain values (the TOML layout; inverse of from_dict)."""

@@ -22,6 +22,7 @@ __all__ = [
     "CONTAINER_HEIGHT_M",
     "LandingModel",
     "LandingPoint",
+    "check_point_on_ship",
     "landing_model_from_ship",
 ]
 
@@ -81,11 +82,14 @@ class LandingPoint:
     Parameters
     ----------
     x_m, y_m : float
-        Ship-fixed position of the landing point (m): x forward from the AP, y to port.
+        Ship-fixed position of the landing point (m): x forward from the AP, y to port; on
+        the ship (``0 <= x_m <= L``, ``|y_m| <= B/2``: checked against the ship by
+        `check_point_on_ship`, which `LandingMPC` calls).
     z_m : float
-        Height of the landing surface above the keel (m), > 0.
+        Height of the landing surface above the keel (m), in (0, 60].
     mass_kg : float
-        Mass of the container being landed (kg), in (0, 1e6].
+        Mass of the container being landed (kg), in (0, 80000] (an ISO container's 80 t, the
+        scenario files' ``container.mass_t`` range).
     water_level_m : float
         Water surface above the gantry's base level (m; usually negative).
     container_height_m : float
@@ -107,8 +111,8 @@ class LandingPoint:
     _RANGES: ClassVar[RangeTable] = {
         "x_m": interval("(-inf, inf)", "m"),
         "y_m": interval("(-inf, inf)", "m"),
-        "z_m": interval("(0, inf)", "m"),
-        "mass_kg": interval("(0, 1e6]", "kg"),
+        "z_m": interval("(0, 60]", "m"),
+        "mass_kg": interval("(0, 80000]", "kg"),
         "water_level_m": interval("(-inf, inf)", "m"),
         "container_height_m": interval("(0, 10]", "m"),
     }
@@ -120,6 +124,27 @@ class LandingPoint:
     def point_m(self) -> np.ndarray:
         """The landing point ``(x, y, z)`` (m)."""
         return np.array([self.x_m, self.y_m, self.z_m])
+
+
+def check_point_on_ship(point: LandingPoint, ship: Any) -> None:
+    """Check that the landing point lies on the ship: ``0 <= x_m <= L``, ``|y_m| <= B/2``.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``landing_point.x_m`` or ``landing_point.y_m``, the value and the ship's range.
+    """
+    length_m, breadth_m = float(ship.length_m), float(ship.breadth_m)
+    half = 0.5 * breadth_m
+    for name, value, low, high, what in (
+        ("x_m", point.x_m, 0.0, length_m, f"the ship's length, L = {length_m:g} m"),
+        ("y_m", point.y_m, -half, half, f"the ship's breadth, B = {breadth_m:g} m"),
+    ):
+        if not low <= value <= high:
+            raise ConfigError(
+                f"landing_point.{name}: {value:g} m is outside the allowed range "
+                f"[{low:g}, {high:g}] m ({what})"
+            )
 
 
 def _operating_point(ship: Any, point: LandingPoint, moment_n_m: float) -> OperatingPoint:

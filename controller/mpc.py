@@ -50,6 +50,7 @@ from controller.interface import NO_PLAN, Command, Measurement, Phase, Status
 from controller.landing_model import (
     LandingModel,
     LandingPoint,
+    check_point_on_ship,
     landing_model_from_ship,
 )
 from controller.measurement import (
@@ -692,9 +693,15 @@ class LandingMPC(LandingController):
         The ship before the container is landed.
     landing_point : LandingPoint
         Where the container lands (ship axes, surface above the keel), its mass, and the roll
-        parameters.
+        parameters; the point must lie on the ship (``0 <= x_m <= L``, ``|y_m| <= B/2``).
     config : MPCConfig, optional
         Default ``MPCConfig()``.
+
+    Raises
+    ------
+    ConfigError
+        If the landing point is not a `LandingPoint` or lies off the ship (naming the field
+        and the ship's range).
 
     Notes
     -----
@@ -709,6 +716,7 @@ class LandingMPC(LandingController):
             raise ConfigError(
                 f"landing_point: expected a LandingPoint, got {type(landing_point).__name__}"
             )
+        check_point_on_ship(landing_point, ship)
         cfg = MPCConfig() if config is None else config
         self.ship = ship
         self.landing_point = landing_point

@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import dataclasses
+import errno
 import json
 import logging
 import signal
@@ -50,36 +51,50 @@ def add_serve_parser(subparsers: Any) -> argparse.ArgumentParser:
 
     The handler is `serve_command` (``args.func``).
     """
+    from sim.cli import EXIT_CODES, HelpFormatter
     from sim.closed_loop import CONTROLLERS
 
     p = subparsers.add_parser(
         "serve",
         help="run the OPC UA gateway (PLC interface) for one controller",
-        description=__doc__.splitlines()[0],
+        description="Run the OPC UA gateway for one controller and one landing: a PLC writes "
+        "the measurements and reads the hoist speed reference (node layout, handshake and "
+        "watchdog in gateway/README.md). The landing is the scenario's, with the ship, landing "
+        "point and container mass overridden by the options; the server prints the endpoint it "
+        "listens on and runs until Ctrl-C, SIGTERM or --run-for. Needs the opcua extra.",
+        formatter_class=HelpFormatter,
+        epilog=EXIT_CODES,
     )
     p.add_argument(
         "--endpoint",
         default=DEFAULT_ENDPOINT,
-        help="opc.tcp://HOST:PORT on loopback (port 0 = any free port; default %(default)s)",
+        help="opc.tcp://HOST:PORT on loopback (port 0: any free port)",
     )
     p.add_argument("--controller", default="mpc", choices=CONTROLLERS, help="hoist controller")
     p.add_argument("--scenario", default="paper", help="scenario giving the landing (name or TOML)")
-    p.add_argument("--config", metavar="MPC.toml", help="MPCConfig TOML for the controller")
-    p.add_argument("--ship", help="bundled ship name or ship TOML (overrides the scenario's)")
+    p.add_argument(
+        "--config",
+        metavar="MPC.toml",
+        help="MPCConfig TOML for the controller (default: the scenario's [controller] table)",
+    )
+    p.add_argument("--ship", help="bundled ship name or ship TOML (default: the scenario's)")
     p.add_argument(
         "--landing-point",
         nargs=3,
         type=float,
         metavar=("X_M", "Y_M", "Z_M"),
-        help="landing point, ship axes (x from the AP, y to port, surface above the keel), m",
+        help="landing point, ship axes (x from the AP, y to port, surface above the keel), m "
+        "(default: the scenario's)",
     )
-    p.add_argument("--container-t", type=float, help="container mass, t")
+    p.add_argument(
+        "--container-t", type=float, metavar="T", help="container mass, t (default: the scenario's)"
+    )
     p.add_argument(
         "--watchdog-timeout",
         type=float,
         default=0.5,
         metavar="S",
-        help="measurement age that commands the safe stop, s (default %(default)s)",
+        help="measurement age that commands the safe stop, s",
     )
     p.add_argument(
         "--heartbeat-period", type=float, default=0.1, metavar="S", help="heartbeat period, s"
@@ -87,7 +102,12 @@ def add_serve_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--step-in-thread", action="store_true", help="run controller steps in a worker thread"
     )
-    p.add_argument("--run-for", type=float, metavar="S", help="stop after S seconds")
+    p.add_argument(
+        "--run-for",
+        type=float,
+        metavar="S",
+        help="stop after S seconds (default: run until stopped)",
+    )
     p.set_defaults(func=serve_command)
     return p
 
@@ -100,23 +120,33 @@ def build_serve(args: argparse.Namespace) -> tuple[Any, Any, GatewayConfig]:
     ConfigError
         On a bad file, landing point, mass or option (naming it).
     """
-    from ship_model.ship import load_ship
+    from sim.cli import load_scenario_arg, load_ship_arg
     from sim.closed_loop import make_controller
-    from sim.scenario import load_scenario
 
     GatewayConfig = _server().GatewayConfig  # noqa: N806 - the class
 
-    sc = load_scenario(args.scenario)
+    sc = load_scenario_arg(args.scenario)
     if args.ship:
-        sc = sc.replace(ship=load_ship(args.ship), ship_source=str(args.ship))
+        try:
+            sc = sc.replace(ship=load_ship_arg(args.ship), ship_source=str(args.ship))
+        except ConfigError as exc:
+            raise ConfigError(f"--ship: {str(exc).removeprefix('--ship: ')}") from None
     container = sc.container
+    options = []
     if args.landing_point is not None:
         x, y, z = (float(v) for v in args.landing_point)
-        container = dataclasses.replace(container, x_m=x, y_m=y, surface_height_m=z)
+        options.append("--landing-point")
     if args.container_t is not None:
-        container = dataclasses.replace(container, mass_kg=float(args.container_t) * 1000.0)
-    if container is not sc.container:
-        sc = sc.replace(container=container)
+        options.append("--container-t")
+    if options:
+        try:
+            if args.landing_point is not None:
+                container = dataclasses.replace(container, x_m=x, y_m=y, surface_height_m=z)
+            if args.container_t is not None:
+                container = dataclasses.replace(container, mass_kg=float(args.container_t) * 1000.0)
+            sc = sc.replace(container=container)
+        except ConfigError as exc:  # the file keys' names, said in terms of the options
+            raise ConfigError(f"{' / '.join(options)}: {exc}") from None
     if args.config:
         from controller.config import MPCConfig
 
@@ -181,14 +211,42 @@ async def _serve(controller: Any, cfg: GatewayConfig, run_for_s: float | None) -
     return 0
 
 
+class _NoStartTraceback(logging.Filter):
+    """Drops asyncua's "error starting server" record (logged with its traceback): the
+    failure reaches the user as `GatewayServer.start`'s `GantryMpcError`, in one line."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not record.getMessage().endswith("error starting server")
+
+
+_START_FILTER = _NoStartTraceback()
+
+
 def serve_command(args: argparse.Namespace) -> int:
-    """Handler of ``serve``: build the gateway and run it (blocks)."""
+    """Handler of ``serve``: build the gateway and run it (blocks).
+
+    Raises
+    ------
+    GantryMpcError
+        On a bad option or file, a missing ``opcua`` extra, or an endpoint that cannot be
+        bound (a port in use: saying so, and how to choose another).
+    """
     if args.run_for is not None and not args.run_for >= 0.0:
         raise ConfigError(f"--run-for: {args.run_for!r} s must be >= 0")
     if not getattr(args, "verbose", False):
         logging.getLogger("asyncua").setLevel(logging.ERROR)
+    logging.getLogger("asyncua.server.server").addFilter(_START_FILTER)
     _, controller, cfg = build_serve(args)
-    return asyncio.run(_serve(controller, cfg, args.run_for))
+    try:
+        return asyncio.run(_serve(controller, cfg, args.run_for))
+    except GantryMpcError as exc:
+        cause = exc.__cause__
+        if isinstance(cause, OSError) and cause.errno == errno.EADDRINUSE:
+            raise GantryMpcError(
+                f"--endpoint: {cfg.endpoint}: the port is already in use (another gateway?); "
+                "choose another port, or port 0 for any free one"
+            ) from None
+        raise
 
 
 def plc_command(args: argparse.Namespace) -> int:
@@ -197,11 +255,13 @@ def plc_command(args: argparse.Namespace) -> int:
 
     _server()
     from gateway.plc import simulate_landing
-    from sim.scenario import load_scenario
+    from sim.cli import check_output_path, load_scenario_arg
 
     if not getattr(args, "verbose", False):
         logging.getLogger("asyncua").setLevel(logging.ERROR)
-    sc = load_scenario(args.scenario)
+    if args.json:
+        check_output_path(args.json, "--json")
+    sc = load_scenario_arg(args.scenario)
     if args.duration is not None:
         sc = sc.replace(sim=dataclasses.replace(sc.sim, duration_s=float(args.duration)))
     out = simulate_landing(sc, endpoint=args.endpoint, period_s=args.period)
@@ -228,24 +288,49 @@ def plc_command(args: argparse.Namespace) -> int:
 
 
 def _add_plc_parser(subparsers: Any) -> None:
-    p = subparsers.add_parser("plc", help="run the simulated PLC (one landing) against a gateway")
+    from sim.cli import EXIT_CODES, HelpFormatter
+
+    p = subparsers.add_parser(
+        "plc",
+        help="run the simulated PLC (one landing) against a gateway",
+        description="The simulated PLC: one landing of the scenario's plant through a running "
+        "gateway; prints the metrics and the PLC's cycle latencies as JSON. Exit 1 if a cycle "
+        "failed.",
+        formatter_class=HelpFormatter,
+        epilog=EXIT_CODES,
+    )
     p.add_argument("--endpoint", required=True, help="the gateway's endpoint")
     p.add_argument("--scenario", default="paper", help="scenario (name or TOML) of the plant")
-    p.add_argument("--period", type=float, metavar="S", help="pace cycles on the wall clock, s")
-    p.add_argument("--duration", type=float, metavar="S", help="override sim.duration_s, s")
+    p.add_argument(
+        "--period",
+        type=float,
+        metavar="S",
+        help="pace cycles on the wall clock, s (default: as fast as the gateway answers)",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="override sim.duration_s, s (default: the scenario's)",
+    )
     p.add_argument("--json", metavar="OUT", help="also write the JSON to OUT")
     p.set_defaults(func=plc_command)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m gateway.cli serve|plc ...`` (``serve`` as in ``gantry-mpc serve``)."""
-    parser = argparse.ArgumentParser(prog="python -m gateway.cli")
+    from sim.cli import EXIT_CODES, HelpFormatter, run_command
+
+    parser = argparse.ArgumentParser(
+        prog="python -m gateway.cli",
+        description="The OPC UA gateway (serve) and the simulated PLC at the other end (plc).",
+        formatter_class=HelpFormatter,
+        epilog=EXIT_CODES,
+    )
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     add_serve_parser(sub)
     _add_plc_parser(sub)
-    from sim.cli import run_command
-
     return run_command(parser, argv)
 
 

@@ -5,43 +5,248 @@
 
 Subcommands
 -----------
-``stability [--ship NAME|FILE]``
+``stability [--ship NAME|FILE] [--container-t T] [--y-fraction F]``
     The stability summary of a ship in its loading condition (GM, roll periods, static and dynamic
-    heel for the paper's 36 t container at 40 % of the breadth).
+    heel for a container at a fraction of the breadth; default the paper's 36 t at 40 %).
 ``simulate [--scenario NAME|FILE] [--controller mpc|static|reactive] [--json OUT] [--plot PNG]``
     One closed-loop landing (default: the bundled ``paper`` scenario with the MPC); prints the
     metrics, writes them as JSON and plots the run.
-``scenarios``
-    The bundled scenarios with their descriptions.
+``scenarios [--show NAME]``
+    The bundled scenarios with their descriptions, or one of them as TOML (a template).
+
+Errors and exit codes (`EXIT_CODES`, shown in ``--help``): a user error (bad file, value or
+option, an output that cannot be written, a missing optional dependency) is one line on stderr,
+``gantry-mpc: error: ...``, and exit 2, before any run; a landing that fails (no contact, an
+early contact or a dropped load) exits 3 after printing its metrics and writing its outputs.
+The helpers for these (`check_output_path`, `check_plot_output`, `run_guarded`) are shared
+with the benchmarks.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
+import importlib.resources
 import logging
 import math
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 from ship_model.constants import G_M_S2
-from ship_model.errors import GantryMpcError
+from ship_model.errors import ConfigError, GantryMpcError
+from ship_model.ranges import Interval, interval
 
 __all__ = [
+    "EXIT_CODES",
+    "EXIT_INTERRUPTED",
+    "EXIT_LANDING_FAILED",
+    "EXIT_OK",
+    "EXIT_USER_ERROR",
+    "HelpFormatter",
     "add_scenarios_parser",
     "add_simulate_parser",
     "add_stability_parser",
+    "check_output_path",
+    "check_plot_output",
+    "landing_failures",
+    "load_scenario_arg",
+    "load_ship_arg",
     "main",
+    "ranged",
     "run_command",
+    "run_guarded",
 ]
 
 logger = logging.getLogger(__name__)
 
+#: Exit code: success (for ``simulate``: the container landed, no early contact, no drop).
+EXIT_OK = 0
+#: Exit code: a user error (bad option, value or file, unwritable output, missing extra).
+EXIT_USER_ERROR = 2
+#: Exit code: ``simulate`` ran but the landing failed (not landed, early contact, dropped load).
+EXIT_LANDING_FAILED = 3
+#: Exit code: interrupted (Ctrl-C), as a shell reports SIGINT.
+EXIT_INTERRUPTED = 130
+
+#: The exit codes as printed at the end of ``--help``.
+EXIT_CODES = f"""exit codes:
+  {EXIT_OK}    success (simulate: landed, no early contact, no dropped load)
+  1    internal error (a bug: please report it with the traceback)
+  {EXIT_USER_ERROR}    user error: bad option, value or file, unwritable output, missing extra
+  {EXIT_LANDING_FAILED}    simulate: the landing failed (not landed, early contact, dropped load);
+       the metrics are printed and the outputs written first
+  {EXIT_INTERRUPTED}  interrupted (Ctrl-C)"""
+
+#: The ``stability`` container mass, t: the scenario files' ``container.mass_t`` range.
+_CONTAINER_T = interval("(0, 80]", "t")
+#: The ``stability`` transverse position over the breadth: on the ship.
+_Y_FRACTION = interval("[-0.5, 0.5]")
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Help with every option's default (none shown for flags and unset options); a
+    description or epilog with line breaks (the exit codes) is printed as written, one
+    without is wrapped to the terminal."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        if "\n" in text:
+            return "".join(indent + line for line in text.splitlines(keepends=True))
+        return super()._fill_text(text, width, indent)
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if "%(default)" in text or action.default in (None, False, argparse.SUPPRESS):
+            return text
+        return super()._get_help_string(action)
+
+
+# ---------------------------------------------------------------------------- checks
+def ranged(rng: Interval, unit: str = "", *, what: str = "a number") -> Callable[[str], float]:
+    """An argparse ``type`` that parses a float and checks it against ``rng``.
+
+    A bad value is refused by argparse (usage, then ``argument --opt: VALUE is outside the
+    allowed range (0, 80] t``, exit 2), naming the option as the user typed it.
+    """
+    u = f" {unit}" if unit else ""
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}; allowed {rng}{u}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{text} is not a finite number; allowed {rng}{u}")
+        try:
+            rng.check("value", v)
+        except ConfigError:
+            raise argparse.ArgumentTypeError(
+                f"{v:g}{u} is outside the allowed range {rng}{u}"
+            ) from None
+        return v
+
+    parse.__name__ = "number"  # argparse's fallback message names the type
+    return parse
+
+
+def check_output_path(
+    path: str | os.PathLike[str], option: str, *, make_parents: bool = False
+) -> Path:
+    """Check, before a run, that a file can be written at ``path``; the path.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The output file.
+    option : str
+        The option that named it (``"--json"``), for the message.
+    make_parents : bool
+        Whether the writer creates missing folders (the benchmarks' `write_json` does): then
+        the nearest existing folder above must be writable; otherwise the file's folder must
+        exist.
+
+    Raises
+    ------
+    ConfigError
+        Naming the option, the path and what is wrong.
+    """
+    p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{option}: {os.fspath(path)!r} is a folder, not a file")
+    folder = p.absolute().parent
+    if not make_parents and not folder.is_dir():
+        raise ConfigError(
+            f"{option}: cannot write {os.fspath(path)!r}: the folder {os.fspath(folder)!r} "
+            "does not exist"
+        )
+    existing = folder
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ConfigError(
+            f"{option}: cannot write {os.fspath(path)!r}: {os.fspath(existing)!r} is a file, "
+            "not a folder"
+        )
+    if not os.access(existing, os.W_OK | os.X_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise ConfigError(f"{option}: cannot write {os.fspath(path)!r}: permission denied")
+    return p
+
+
+def check_plot_output(path: str | os.PathLike[str], option: str = "--plot") -> Path:
+    """Check, before a run, that the plot can be drawn and written at ``path``; the path.
+
+    matplotlib must be installed (the ``plot`` extra) and know the file's format (its
+    extension: png, pdf, svg...; none: png).
+
+    Raises
+    ------
+    GantryMpcError
+        If matplotlib is missing (saying how to install it).
+    ConfigError
+        If the path cannot be written or the format is unknown.
+    """
+    p = check_output_path(path, option)
+    try:
+        from matplotlib.backend_bases import FigureCanvasBase
+    except ImportError as exc:
+        raise GantryMpcError(
+            f"{option}: plotting needs matplotlib, which is not installed ({exc}); "
+            "install it with: pip install 'gantry-mpc[plot]'"
+        ) from None
+    ext = p.suffix.removeprefix(".").lower()
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if ext and ext not in formats:
+        raise ConfigError(
+            f"{option}: {os.fspath(path)!r}: unknown image format {ext!r} "
+            f"(allowed: {', '.join(sorted(formats))})"
+        )
+    return p
+
+
+def landing_failures(metrics: Any, duration_s: float) -> list[str]:
+    """Why a landing failed (empty: it did not): no contact, early contact, dropped load."""
+    out = []
+    if not metrics.landed:
+        out.append(f"not landed (no contact within {duration_s:g} s)")
+    if metrics.early_contact:
+        out.append("early contact (before the controller's landing phase)")
+    if metrics.dropped_load:
+        out.append("dropped load (rope slack with the container above the deck)")
+    return out
+
+
+def load_scenario_arg(name_or_path: str, option: str = "--scenario") -> Any:
+    """`sim.scenario.load_scenario` for a command-line option, its errors naming it."""
+    from sim.scenario import load_scenario
+
+    try:
+        return load_scenario(name_or_path)
+    except ConfigError as exc:
+        msg = str(exc)
+        if msg.startswith("scenario: "):
+            raise ConfigError(f"{option}: {msg.removeprefix('scenario: ')}") from None
+        raise
+
+
+def load_ship_arg(name_or_path: str, option: str = "--ship") -> Any:
+    """`ship_model.load_ship` for a command-line option, its errors naming it."""
+    from ship_model.ship import load_ship
+
+    try:
+        return load_ship(name_or_path)
+    except ConfigError as exc:
+        msg = str(exc)
+        raise ConfigError(
+            f"{option}: {msg.removeprefix('name_or_path: ')}"
+            if msg.startswith("name_or_path:")
+            else msg
+        ) from None
+
 
 def _stability(args: argparse.Namespace) -> int:
-    import ship_model as sm
-
-    ship = sm.load_ship(args.ship)
+    ship = load_ship_arg(args.ship)
     mass_kg = args.container_t * 1000.0
     y_m = args.y_fraction * ship.breadth_m
     # ship_model's convention: a weight at +y (port) gives the moment -m*g*y and a negative heel.
@@ -83,9 +288,14 @@ def _fmt(v: float, spec: str, unit: str = "") -> str:
 
 def _simulate(args: argparse.Namespace) -> int:
     from sim.closed_loop import make_controller, run
-    from sim.scenario import load_scenario
+    from sim.progress import progress
 
-    sc = load_scenario(args.scenario)
+    # every output and optional import checked before the run, which may take a minute
+    if args.json:
+        check_output_path(args.json, "--json")
+    if args.plot:
+        check_plot_output(args.plot, "--plot")
+    sc = load_scenario_arg(args.scenario)
     changes = {}
     if args.seed is not None or args.duration is not None:
         import dataclasses
@@ -99,7 +309,13 @@ def _simulate(args: argparse.Namespace) -> int:
     if changes:
         sc = sc.replace(**changes)
     controller = make_controller(args.controller, sc)
-    result = run(sc, controller, controller_name=args.controller)
+    with progress(total=sc.sim.duration_s, desc=f"simulate {sc.name}", unit="s") as bar:
+        result = run(
+            sc,
+            controller,
+            controller_name=args.controller,
+            progress=lambda t_s: bar.update(t_s - bar.n),
+        )
     m = result.metrics
     st = m.step_time_us
     rows = [
@@ -157,29 +373,57 @@ def _simulate(args: argparse.Namespace) -> int:
 
         plot_result(result, args.plot)
         print(f"  plot written to {args.plot}")
-    return 0
+    failures = landing_failures(m, sc.sim.duration_s)
+    if failures:
+        print(f"gantry-mpc: landing failed: {'; '.join(failures)}", file=sys.stderr)
+        return EXIT_LANDING_FAILED
+    return EXIT_OK
 
 
 def _scenarios(args: argparse.Namespace) -> int:
     from sim.scenario import list_scenarios, load_scenario
 
     names = list_scenarios()
+    if args.show is not None:
+        if args.show not in names:
+            raise ConfigError(
+                f"--show: {args.show!r} is not a bundled scenario (bundled: {', '.join(names)})"
+            )
+        res = importlib.resources.files("sim.scenarios").joinpath(f"{args.show}.toml")
+        sys.stdout.write(res.read_text(encoding="utf-8"))
+        return EXIT_OK
     width = max(len(n) for n in names)
     for n in names:
         sc = load_scenario(n)
         print(f"{n:<{width}}  {sc.description}")
-    return 0
+    return EXIT_OK
 
 
 def add_stability_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``stability`` subcommand to ``subparsers`` (handler: ``args.func``)."""
     p = subparsers.add_parser(
-        "stability", help="stability summary of a ship in its loading condition"
+        "stability",
+        help="stability summary of a ship in its loading condition",
+        description="The stability summary of a ship in her loading condition: displacement, "
+        "draft, KG, KM, GM, the roll periods (IMO and the paper's eq. 2), and the static and "
+        "dynamic heel under a container placed at a fraction of the breadth.",
+        formatter_class=HelpFormatter,
+        epilog=EXIT_CODES,
     )
-    p.add_argument("--ship", default="b354", help="bundled ship name or ship TOML path")
-    p.add_argument("--container-t", type=float, default=36.0, help="container mass, t")
+    p.add_argument("--ship", default="b354", help="bundled ship name or ship TOML file")
     p.add_argument(
-        "--y-fraction", type=float, default=0.4, help="transverse position over B, + port"
+        "--container-t",
+        type=ranged(_CONTAINER_T, "t"),
+        default=36.0,
+        metavar="T",
+        help=f"container mass, t, in {_CONTAINER_T}",
+    )
+    p.add_argument(
+        "--y-fraction",
+        type=ranged(_Y_FRACTION),
+        default=0.4,
+        metavar="F",
+        help=f"container's transverse position over the breadth B, + to port, in {_Y_FRACTION}",
     )
     p.set_defaults(func=_stability)
     return p
@@ -188,51 +432,130 @@ def add_stability_parser(subparsers: Any) -> argparse.ArgumentParser:
 def add_simulate_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``simulate`` subcommand to ``subparsers`` (handler: ``args.func``)."""
     from sim.closed_loop import CONTROLLERS
+    from sim.scenario import SimConfig
 
-    p = subparsers.add_parser("simulate", help="run one closed-loop landing and print its metrics")
-    p.add_argument("--scenario", default="paper", help="bundled scenario name or scenario TOML")
+    p = subparsers.add_parser(
+        "simulate",
+        help="run one closed-loop landing and print its metrics",
+        description="One closed-loop landing: the scenario's rolling ship, hoist drive, rope, "
+        "contact and sensors, under a hoist controller. Prints the landing metrics; optionally "
+        "writes them as JSON and plots the run. The outputs are checked before the run.",
+        formatter_class=HelpFormatter,
+        epilog=EXIT_CODES,
+    )
+    p.add_argument(
+        "--scenario",
+        default="paper",
+        help="bundled scenario name (gantry-mpc scenarios) or scenario TOML file",
+    )
     p.add_argument("--controller", default="mpc", choices=CONTROLLERS, help="hoist controller")
-    p.add_argument("--json", metavar="OUT", help="write the metrics as JSON")
+    p.add_argument("--json", metavar="OUT.json", help="write the metrics as JSON to this file")
     p.add_argument("--json-series", action="store_true", help="include the time series in the JSON")
     p.add_argument(
         "--no-timing",
         action="store_true",
         help="leave wall-clock figures out of the JSON (bit-identical for the same seed)",
     )
-    p.add_argument("--plot", metavar="OUT.png", help="plot the run (needs matplotlib)")
-    p.add_argument("--seed", type=int, help="override sim.seed")
-    p.add_argument("--duration", type=float, help="override sim.duration_s, s")
+    p.add_argument(
+        "--plot",
+        metavar="OUT.png",
+        help="plot the run to this image file (png, pdf, svg...; needs matplotlib)",
+    )
+    p.add_argument(
+        "--seed",
+        type=_seed,
+        metavar="N",
+        help="override the scenario's sim.seed, an integer >= 0",
+    )
+    rng = SimConfig._RANGES["duration_s"]
+    p.add_argument(
+        "--duration",
+        type=ranged(rng, "s"),
+        metavar="S",
+        help=f"override the scenario's sim.duration_s, s, in {rng}",
+    )
     p.set_defaults(func=_simulate)
     return p
 
 
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer >= 0") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"{v} is below 0 (allowed: an integer >= 0)")
+    return v
+
+
 def add_scenarios_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``scenarios`` subcommand to ``subparsers`` (handler: ``args.func``)."""
-    p = subparsers.add_parser("scenarios", help="list the bundled scenarios")
+    p = subparsers.add_parser(
+        "scenarios",
+        help="list the bundled scenarios, or print one as a template",
+        description="The bundled scenarios with their descriptions; with --show NAME, that "
+        "scenario's TOML file, to copy as a template (its keys are documented in "
+        "sim/scenario.py).",
+        formatter_class=HelpFormatter,
+        epilog=EXIT_CODES,
+    )
+    p.add_argument(
+        "--show",
+        metavar="NAME",
+        help="print the bundled scenario NAME as TOML (e.g. gantry-mpc scenarios --show paper "
+        "> my.toml)",
+    )
     p.set_defaults(func=_scenarios)
     return p
+
+
+def _user_error_text(exc: BaseException) -> str:
+    """The one line a user error prints."""
+    if isinstance(exc, OSError) and exc.filename is not None:
+        why = exc.strerror or errno.errorcode.get(exc.errno or 0, str(exc))
+        return f"{exc.filename}: {why}"
+    return str(exc)
+
+
+def run_guarded(func: Callable[[], int | None], prog: str = "gantry-mpc") -> int:
+    """Run ``func`` and return its exit code, user errors as one line on stderr.
+
+    A `GantryMpcError` (bad file, value or option), an ``OSError`` (a file that cannot be read
+    or written) or a ``KeyboardInterrupt`` prints ``prog: error: ...`` (or ``interrupted``)
+    and gives `EXIT_USER_ERROR` (`EXIT_INTERRUPTED`); a ``SystemExit`` (argparse) passes.
+    Any other exception is a bug and keeps its traceback. ``None`` from ``func`` is 0.
+    """
+    try:
+        rc = func()
+    except (GantryMpcError, OSError) as exc:
+        print(f"{prog}: error: {_user_error_text(exc)}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return rc if isinstance(rc, int) else EXIT_OK
 
 
 def run_command(parser: argparse.ArgumentParser, argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` (with ``-v``/``--verbose``) and run the subcommand's ``args.func``.
 
-    Returns its exit code; a `GantryMpcError` is printed as ``gantry-mpc: error: ...`` and
-    gives 2.
+    Returns its exit code (`EXIT_CODES`); user errors are handled by `run_guarded`.
     """
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING)
-    try:
-        return int(args.func(args))
-    except GantryMpcError as exc:
-        print(f"gantry-mpc: error: {exc}", file=sys.stderr)
-        return 2
+    return run_guarded(lambda: args.func(args))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m sim.cli stability|simulate|scenarios ...`` (as in ``gantry-mpc``)."""
-    parser = argparse.ArgumentParser(prog="python -m sim.cli", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="python -m sim.cli",
+        description="The simulator's subcommands of gantry-mpc.",
+        formatter_class=HelpFormatter,
+        epilog=EXIT_CODES,
+    )
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     add_stability_parser(sub)
     add_simulate_parser(sub)
     add_scenarios_parser(sub)

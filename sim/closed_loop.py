@@ -170,7 +170,8 @@ def make_controller(name: str, scenario: Scenario) -> HoistController:
     Raises
     ------
     ConfigError
-        For an unknown name or a bad ``[controller]`` table.
+        For an unknown name or a bad ``[controller]`` table (naming the scenario's file, if
+        it came from one, and ``controller.<key>``).
     """
     task = scenario.task()
     if name == "static":
@@ -178,7 +179,12 @@ def make_controller(name: str, scenario: Scenario) -> HoistController:
     if name == "reactive":
         return ReactiveBaseline(task, scenario.reactive_baseline)
     if name == "mpc":
-        return _make_mpc(scenario, task)
+        try:
+            return _make_mpc(scenario, task)
+        except ConfigError as exc:  # name the scenario's file, as its loader does
+            if scenario.source is None:
+                raise
+            raise ConfigError(f"{scenario.source}: {exc}") from exc
     raise ConfigError(f"controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
 
 
@@ -205,6 +211,7 @@ def run(
     params: PlantParams | None = None,
     faults: FaultConfig | None = None,
     stop_after_contact_s: float | None = None,
+    progress: Callable[[float], object] | None = None,
 ) -> SimResult:
     """Run one closed-loop landing.
 
@@ -222,6 +229,9 @@ def run(
         Faults to inject (default: the scenario's ``[faults]``).
     stop_after_contact_s : float, optional
         End the run this long after the first contact (default: run the scenario's duration).
+    progress : callable, optional
+        Called after every control tick with the simulated time reached, s (a progress bar's
+        hook; outside the timed ``step()``).
 
     Returns
     -------
@@ -250,6 +260,8 @@ def run(
             u = check.limit(i, cmd.hoist_speed_ref_m_s)
             ticks.append(loop.k * loop.dt_s, loop.k, u, cmd, wall, meas)
             loop.advance(u)
+            if progress is not None:
+                progress(loop.k * loop.dt_s)
             if loop.stop_reached():
                 break
     finally:

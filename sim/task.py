@@ -19,6 +19,7 @@ import numpy as np
 from controller import LandingMPC, LandingPoint, MPCConfig
 from controller.config import HORIZON_STEPS_RANGE
 from ship_model.constants import G_M_S2
+from ship_model.errors import ConfigError
 from ship_model.ranges import RangeTable, check_fields, interval
 from ship_model.roll import RollParams
 from ship_model.ship import Ship
@@ -159,10 +160,29 @@ def mpc_from_task(task: LandingTask) -> LandingMPC:
     Raises
     ------
     ConfigError
-        On a bad ``[controller]`` table (naming the key).
+        On a bad ``[controller]`` table (naming it and the key: ``controller.weights.x``).
     """
+    try:
+        cfg = _mpc_config(task)
+    except ConfigError as exc:
+        msg = str(exc)
+        raise ConfigError(msg if msg.startswith("controller") else f"controller.{msg}") from exc
+    point = LandingPoint(
+        x_m=task.x_m,
+        y_m=task.y_m,
+        z_m=task.surface_height_m,
+        mass_kg=task.container_mass_kg,
+        water_level_m=task.water_level_m,
+        container_height_m=task.container_height_m,
+        roll_params=task.roll_params,
+    )
+    return LandingMPC(task.ship, point, cfg)
+
+
+def _mpc_config(task: LandingTask) -> MPCConfig:
+    """The MPC's config: the task's ``[controller]`` table completed from the task."""
     raw: dict[str, Any] = dict(task.controller_config)
-    cfg = MPCConfig.from_dict(raw)
+    cfg = MPCConfig.from_dict(raw, table="controller")
     if "dt_s" not in raw:
         dt = float(task.control_period_s)
         n = cfg.horizon_steps
@@ -180,13 +200,4 @@ def mpc_from_task(task: LandingTask) -> LandingMPC:
         changes["max_acceleration_m_s2"] = float(task.hoist.max_accel_m_s2)
     if changes:
         cfg = dataclasses.replace(cfg, hoist=dataclasses.replace(cfg.hoist, **changes))
-    point = LandingPoint(
-        x_m=task.x_m,
-        y_m=task.y_m,
-        z_m=task.surface_height_m,
-        mass_kg=task.container_mass_kg,
-        water_level_m=task.water_level_m,
-        container_height_m=task.container_height_m,
-        roll_params=task.roll_params,
-    )
-    return LandingMPC(task.ship, point, cfg)
+    return cfg

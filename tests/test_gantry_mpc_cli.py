@@ -7,12 +7,16 @@ import sys
 
 import pytest
 
-from gantry_mpc_cli import build_parser, main
+from gantry_mpc_cli import BENCH_COMMANDS, build_parser, main
 
 
 def test_every_subcommand_is_there():
     sub = next(a for a in build_parser()._actions if a.dest == "command")
-    assert set(sub.choices) == {"stability", "simulate", "scenarios", "serve"}
+    assert {"stability", "simulate", "scenarios", "serve", "bench"} <= set(sub.choices)
+    # the rest are the benchmarks promoted to commands (BENCH_COMMANDS), when installed
+    assert set(sub.choices) - {"stability", "simulate", "scenarios", "serve", "bench"} <= set(
+        BENCH_COMMANDS
+    )
 
 
 def test_the_subcommands_run(capsys):
@@ -48,4 +52,5 @@ def test_module_runs_as_a_script():
         timeout=120,
         check=True,
     )
-    assert "{stability,simulate,scenarios,serve}" in out.stdout
+    for name in ("stability", "simulate", "scenarios", "serve", "bench"):
+        assert f"\n    {name} " in out.stdout

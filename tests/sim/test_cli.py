@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 import sim
-from sim.cli import main
+from sim.cli import EXIT_LANDING_FAILED, main
 
 
 def test_simulate_writes_json_with_required_keys_and_a_png(tmp_path, capsys, check_promised_keys):
@@ -57,7 +57,7 @@ def test_simulate_json_without_timing_is_reproducible(tmp_path):
     for i in range(2):
         out = tmp_path / f"m{i}.json"
         argv = ["simulate", "--controller", "reactive", "--duration", "8", "--json", str(out)]
-        assert main([*argv, "--no-timing"]) == 0
+        assert main([*argv, "--no-timing"]) == EXIT_LANDING_FAILED  # 8 s: not landed yet
         outs.append(out.read_bytes())
     assert outs[0] == outs[1]
     d = json.loads(outs[0])
@@ -78,7 +78,7 @@ def test_bad_scenario_is_a_clean_error(capsys):
 
 def test_default_controller_is_the_mpc(tmp_path):
     out = tmp_path / "mpc.json"
-    assert main(["simulate", "--duration", "5", "--json", str(out)]) == 0
+    assert main(["simulate", "--duration", "5", "--json", str(out)]) == EXIT_LANDING_FAILED
     assert json.loads(out.read_text())["controller"] == "mpc"
 
 

@@ -1,7 +1,7 @@
 """Fault-injection campaign: each fault on each bundled scenario, landed by the MPC.
 
 ``python -m benchmarks.faults [--out faults.json] [--quick] [--workers 2] [--duration 50]
-[--strict]``
+[--strict] [--faults NAME ...] [--scenarios NAME ...]`` (or ``gantry-mpc bench faults ...``)
 
 Every fault (`FAULTS`) is a change of the scenario *file* (a ``[faults]`` table of
 `sim.faults`, or for the physical faults a ``[[gantry]]`` load or ``[plant] gm_factor``), applied
@@ -304,21 +304,65 @@ def check(results: list[dict[str, Any]]) -> list[str]:
     return bad
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m benchmarks.faults", description=__doc__.splitlines()[0]
-    )
-    parser.add_argument("--out", default="faults.json", help="JSON output file")
-    parser.add_argument("--quick", action="store_true", help="paper and swell, stop at touchdown")
-    parser.add_argument("--workers", type=int, default=2, help="local processes")
-    parser.add_argument("--duration", type=float, default=50.0, help="run length, s")
-    parser.add_argument("--strict", action="store_true", help="exit 1 if a requirement fails")
-    parser.add_argument("--faults", nargs="*", help="only these faults (names)")
-    parser.add_argument("--scenarios", nargs="*", help="only these bundled scenarios")
-    args = parser.parse_args(argv)
+def build_parser() -> argparse.ArgumentParser:
+    """The benchmark's options (``python -m benchmarks.faults --help``)."""
+    from sim.cli import BENCH_EXIT_CODES, HelpFormatter, int_in, name_list, ranged
+    from sim.scenario import SimConfig, list_scenarios
 
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.faults",
+        description=__doc__.splitlines()[0]
+        + " Writes the JSON to --out (relative to the current folder) and the table to stdout.",
+        formatter_class=HelpFormatter,
+        epilog=BENCH_EXIT_CODES,
+    )
+    parser.add_argument(
+        "--out", default="faults.json", help="JSON output file (its folder is created)"
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="the paper and swell scenarios only, each run stopped 1 s after first contact",
+    )
+    parser.add_argument("--workers", type=int_in(1, 64), default=2, help="local processes")
+    rng = SimConfig._RANGES["duration_s"]
+    parser.add_argument(
+        "--duration", type=ranged(rng, "s"), default=50.0, help=f"run length, s, in {rng}"
+    )
+    parser.add_argument(
+        "--strict", action="store_true", help="exit 1 if a requirement fails (for CI)"
+    )
+    fault_names = [f.name for f in FAULTS]
+    parser.add_argument(
+        "--faults",
+        type=name_list(fault_names, what="fault"),
+        nargs="+",
+        metavar="NAME",
+        help=f"only these faults (default: all: {', '.join(fault_names)})",
+    )
+    names = list_scenarios()
+    parser.add_argument(
+        "--scenarios",
+        type=name_list(names, what="bundled scenario"),
+        nargs="+",
+        metavar="NAME",
+        help=f"only these bundled scenarios (default: all: {', '.join(names)})",
+    )
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the campaign; the exit code (1 with ``--strict`` if a requirement failed)."""
+    args = build_parser().parse_args(argv)
+    for key in ("faults", "scenarios"):  # NAME NAME or NAME,NAME
+        if getattr(args, key):
+            setattr(args, key, [n for names in getattr(args, key) for n in names])
+
+    from sim.cli import check_output_path
+    from sim.progress import WorkerLogs, forward_worker_logs, progress
     from sim.scenario import list_scenarios
 
+    check_output_path(args.out, "--out", make_parents=True)
     scenarios = ["paper", "swell"] if args.quick else list_scenarios()
     if args.scenarios:
         scenarios = [s for s in list_scenarios() if s in args.scenarios]
@@ -326,19 +370,28 @@ def main(argv: list[str] | None = None) -> int:
     cases = [(s, f) for s in scenarios for f in names]
     meta = run_metadata()  # the commit the run starts on
     t0 = time.perf_counter()
-    if args.workers > 1:
-        with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            futs = [pool.submit(run_case, s, f, args.duration, args.quick) for s, f in cases]
+    with progress(total=len(cases), desc="fault runs", unit="run") as bar:
+        if args.workers > 1:
+            with (
+                WorkerLogs() as logs,
+                ProcessPoolExecutor(
+                    max_workers=args.workers,
+                    initializer=forward_worker_logs,
+                    initargs=(logs.queue,),
+                ) as pool,
+            ):
+                futs = [pool.submit(run_case, s, f, args.duration, args.quick) for s, f in cases]
+                results = []
+                for (s, f), fut in zip(cases, futs, strict=True):
+                    results.append(fut.result())
+                    bar.set_postfix_str(f"{s}/{f}", refresh=False)
+                    bar.update(1)
+        else:
             results = []
-            for i, fut in enumerate(futs, 1):
-                results.append(fut.result())
-                print(f"\r{i}/{len(cases)} runs", end="", file=sys.stderr, flush=True)
-    else:
-        results = []
-        for i, (s, f) in enumerate(cases, 1):
-            results.append(run_case(s, f, args.duration, args.quick))
-            print(f"\r{i}/{len(cases)} runs", end="", file=sys.stderr, flush=True)
-    print(file=sys.stderr)
+            for s, f in cases:
+                bar.set_postfix_str(f"{s}/{f}", refresh=False)
+                results.append(run_case(s, f, args.duration, args.quick))
+                bar.update(1)
     wall = time.perf_counter() - t0
     text = table(results)
     failed = check(results)
@@ -373,4 +426,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from sim.cli import run_guarded
+
+    sys.exit(run_guarded(main, prog="python -m benchmarks.faults"))

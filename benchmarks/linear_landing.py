@@ -27,6 +27,7 @@ _CAPS = cap_threads(2)
 
 import argparse  # noqa: E402
 import math  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 from typing import Any  # noqa: E402
 
@@ -153,11 +154,32 @@ def land(mpc: LandingMPC, seed: int, after_release_s: float = 10.0) -> dict[str,
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
-    p = argparse.ArgumentParser(prog="python -m benchmarks.linear_landing", description=__doc__)
-    p.add_argument("--landings", type=int, default=3, help="landings per backend (seeds 0..)")
-    p.add_argument("--horizon", type=int, default=50, help="horizon N (steps of dt = 0.1 s)")
-    p.add_argument("--out", help="write the results as JSON here")
+    from controller.config import HORIZON_STEPS_RANGE
+    from sim.cli import BENCH_EXIT_CODES, HelpFormatter, check_output_path, int_in
+
+    lo, hi = HORIZON_STEPS_RANGE
+    p = argparse.ArgumentParser(
+        prog="python -m benchmarks.linear_landing",
+        description=__doc__.split("\n\n")[0].rstrip(".")
+        + ". Prints a table per backend; --out also writes the results as JSON.",
+        formatter_class=HelpFormatter,
+        epilog=BENCH_EXIT_CODES,
+    )
+    p.add_argument(
+        "--landings", type=int_in(1, 1000), default=3, help="landings per backend (seeds 0..)"
+    )
+    p.add_argument(
+        "--horizon",
+        type=int_in(lo, hi, unit="steps"),
+        default=50,
+        help=f"horizon N (steps of dt = 0.1 s), in [{lo}, {hi}]",
+    )
+    p.add_argument(
+        "--out", metavar="OUT.json", help="write the results as JSON to this file (default: none)"
+    )
     args = p.parse_args(argv)
+    if args.out:
+        check_output_path(args.out, "--out", make_parents=True)
 
     ship = load_ship(SHIP)
     y_m = BREADTH_FRACTION * float(ship.breadth_m)
@@ -207,4 +229,6 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
 
 if __name__ == "__main__":
-    main()
+    from sim.cli import run_guarded
+
+    sys.exit(run_guarded(main, prog="python -m benchmarks.linear_landing"))

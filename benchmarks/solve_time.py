@@ -663,52 +663,123 @@ def format_report(payload: dict[str, Any]) -> str:
 
 
 # ---------------------------------------------------------------------------- CLI
-def _ints(text: str) -> list[int]:
-    return [int(v) for v in text.split(",") if v.strip()]
-
-
-def _names(text: str) -> list[str]:
-    return [v.strip() for v in text.split(",") if v.strip()]
-
-
 def build_parser() -> argparse.ArgumentParser:
+    """The benchmark's options (``python -m benchmarks.solve_time --help``)."""
+    from controller.config import HORIZON_STEPS_RANGE
+    from ship_model.ranges import interval
+    from sim.cli import BENCH_EXIT_CODES, HelpFormatter, int_in, int_list, name_list, ranged
+
+    lo, hi = HORIZON_STEPS_RANGE
+    names = list_scenarios()
     p = argparse.ArgumentParser(
-        prog="python -m benchmarks.solve_time", description=__doc__.split("\n\n")[0]
+        prog="python -m benchmarks.solve_time",
+        description=__doc__.split("\n\n")[0].replace("``", "")
+        + " Writes the JSON to --out and the Markdown tables next to it (.md), relative to "
+        "the current folder; the tables also go to stdout.",
+        formatter_class=HelpFormatter,
+        epilog=BENCH_EXIT_CODES,
     )
-    p.add_argument("--horizons", type=_ints, default=None, help="N list (10,20,50,100,200,400)")
+    p.add_argument(
+        "--horizons",
+        metavar="N,...",
+        type=int_list(lo, hi, unit="steps"),
+        default=None,
+        help=f"closed-loop horizons N, comma-separated, each in [{lo}, {hi}] "
+        "(default: 10,20,50,100,200,400; --quick: 10,50)",
+    )
     p.add_argument(
         "--backends",
-        type=_names,
+        metavar="NAME,...",
+        type=name_list(("osqp", "daqp", "daqp_blocked"), what="backend"),
         default=["osqp", "daqp"],
-        help="osqp, daqp, and daqp_blocked (DAQP with solver.daqp_move_blocks = --move-blocks)",
+        help="closed-loop backends, comma-separated: osqp, daqp, and daqp_blocked (DAQP with "
+        "solver.daqp_move_blocks = --move-blocks)",
     )
     p.add_argument(
-        "--move-blocks", type=int, default=12, help="blocks of the daqp_blocked runs (12)"
+        "--move-blocks", type=int_in(2, hi), default=12, help="blocks of the daqp_blocked runs"
     )
-    p.add_argument("--scenarios", type=_names, default=None, help="default: all bundled")
-    p.add_argument("--out", type=Path, default=Path("out/solve_time.json"))
+    p.add_argument(
+        "--scenarios",
+        metavar="NAME,...",
+        type=name_list(names, what="bundled scenario"),
+        default=None,
+        help=f"bundled scenarios, comma-separated (default: all: {','.join(names)}; --quick: "
+        "paper)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("out/solve_time.json"),
+        help="JSON output file, relative to the current folder (its folder is created); the "
+        "tables go next to it as .md",
+    )
     p.add_argument("--quick", action="store_true", help="paper only, N 10 and 50, short runs")
-    p.add_argument("--duration-s", type=float, default=None, help="closed-loop run length (40)")
-    p.add_argument("--warmup-s", type=float, default=3.0, help="untimed warm-up run length")
-    p.add_argument("--qp-scenario", default="paper")
-    p.add_argument("--qp-horizons", type=_ints, default=None, help="same-QP N list (50,200)")
-    p.add_argument("--slow-peer-horizons", type=_ints, default=[50])
-    p.add_argument("--record-backend", default="daqp", help="backend of the recorded run")
-    p.add_argument("--peers", type=_names, default=list(PEERS))
-    p.add_argument("--peer-steps", type=int, default=None, help="states for the slow peers")
+    p.add_argument(
+        "--duration-s",
+        type=ranged(interval("(0, 3600]"), "s"),
+        default=None,
+        help="closed-loop run length, s (default: 40; --quick: 22)",
+    )
+    p.add_argument(
+        "--warmup-s",
+        type=ranged(interval("[0, 3600]"), "s"),
+        default=3.0,
+        help="untimed warm-up run length, s",
+    )
+    p.add_argument(
+        "--qp-scenario",
+        default="paper",
+        choices=names,
+        help="bundled scenario whose closed loop gives the same-QP states x0",
+    )
+    p.add_argument(
+        "--qp-horizons",
+        metavar="N,...",
+        type=int_list(lo, hi, unit="steps"),
+        default=None,
+        help="horizons N of the same-QP comparison, comma-separated (default: 50,200; --quick: 50)",
+    )
+    p.add_argument(
+        "--slow-peer-horizons",
+        metavar="N,...",
+        type=int_list(lo, hi, unit="steps"),
+        default=[50],
+        help="same-QP horizons at which the slow peers (IPOPT, do-mpc) also run",
+    )
+    p.add_argument(
+        "--record-backend",
+        default="daqp",
+        choices=("osqp", "daqp"),
+        help="backend of the closed-loop run that records the same-QP states",
+    )
+    p.add_argument(
+        "--peers",
+        metavar="NAME,...",
+        type=name_list(list(PEERS), what="peer solver"),
+        default=list(PEERS),
+        help="peer solvers of the same-QP comparison, comma-separated",
+    )
+    p.add_argument(
+        "--peer-steps",
+        type=int_in(1),
+        default=None,
+        help="states for the slow peers (default: all; --quick: 20)",
+    )
     p.add_argument(
         "--disable-gc", action="store_true", help="cyclic GC off during the timed closed-loop runs"
     )
-    p.add_argument("-v", "--verbose", action="store_true")
+    p.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the benchmark; returns the exit code."""
+    from sim.cli import check_output_path
+    from sim.progress import progress
+
     parser = build_parser()
     args = parser.parse_args(argv)
-    if "daqp_blocked" in args.backends and args.move_blocks < 2:
-        parser.error(f"--move-blocks: {args.move_blocks} is below 2 (allowed: 2 to N)")
+    check_output_path(args.out, "--out", make_parents=True)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING)
     caps = cap_threads(2, 2)
     quick = args.quick
@@ -722,12 +793,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     scenarios = {name: load_scenario(name) for name in scen_names}
     runs: list[dict[str, Any]] = []
     pooled: list[dict[str, Any]] = []
+    n_runs = len(args.backends) * len(horizons) * len(scenarios)
+    bar_cm = progress(total=n_runs + len(qp_horizons), desc="solve_time", unit="run")
+    bar = bar_cm.__enter__()
     for backend in args.backends:
         for n in horizons:
             samples = []
             first: dict[str, Any] | None = None
             for name, sc in scenarios.items():
-                print(f"closed loop: {backend} N={n} {name} ...", file=sys.stderr, flush=True)
+                bar.set_postfix_str(f"closed loop {backend} N={n} {name}")
+                logger.info("closed loop: %s N=%d %s", backend, n, name)
                 real, extra = backend_run(backend, n, args.move_blocks)
                 summary, smp = closed_loop_timing(
                     sc,
@@ -742,6 +817,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 runs.append(summary)
                 samples.append(smp)
                 first = first or summary
+                bar.update(1)
             if first is None:  # no scenario selected
                 continue
             pooled.append(
@@ -765,9 +841,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     comparisons: list[dict[str, Any]] = []
     qp_sc = load_scenario(args.qp_scenario)
     for n in qp_horizons:
-        print(f"same QP: recording x0 at N={n} ...", file=sys.stderr, flush=True)
+        bar.set_postfix_str(f"same QP N={n}")
+        logger.info("same QP: recording x0 at N=%d", n)
         qp, cfg, x0s = record_qp_sequence(qp_sc, args.record_backend, n, duration_s=duration)
-        print(f"same QP: {len(x0s)} states, solving with peers ...", file=sys.stderr, flush=True)
+        logger.info("same QP: %d states, solving with peers", len(x0s))
         cmp = compare_on_same_qp(
             qp,
             cfg,
@@ -779,6 +856,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         cmp["scenario"] = qp_sc.name
         cmp["record_backend"] = args.record_backend
         comparisons.append(cmp)
+        bar.update(1)
+    bar_cm.__exit__(None, None, None)
 
     payload: dict[str, Any] = {
         "benchmark": BENCHMARK,
@@ -835,4 +914,6 @@ def _controller_config(sc: Scenario) -> dict[str, Any] | None:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from sim.cli import run_guarded
+
+    sys.exit(run_guarded(main, prog="python -m benchmarks.solve_time"))

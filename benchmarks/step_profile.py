@@ -205,23 +205,70 @@ def _markdown(results: list[dict[str, Any]]) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m benchmarks.step_profile", description=__doc__.splitlines()[0]
+    from controller.config import HORIZON_STEPS_RANGE
+    from ship_model.ranges import interval
+    from sim.cli import (
+        BENCH_EXIT_CODES,
+        HelpFormatter,
+        check_output_path,
+        int_list,
+        name_list,
+        ranged,
     )
-    p.add_argument("--horizons", default="50,100", help="N list (default 50,100)")
-    p.add_argument("--backends", default="daqp,osqp", help="daqp and/or osqp")
-    p.add_argument("--scenarios", default=None, help="default: all bundled")
-    p.add_argument("--duration-s", type=float, default=DURATION_S, help="closed-loop run, s")
-    p.add_argument("--out", type=Path, default=Path("out/step_profile.json"), help="JSON file")
-    args = p.parse_args(argv)
-    caps = cap_threads(2, 2)
     from sim.scenario import list_scenarios, load_scenario
 
-    names = args.scenarios.split(",") if args.scenarios else list_scenarios()
+    lo, hi = HORIZON_STEPS_RANGE
+    bundled = list_scenarios()
+    p = argparse.ArgumentParser(
+        prog="python -m benchmarks.step_profile",
+        description=__doc__.splitlines()[0].replace("``", "")
+        + " Writes the JSON to --out and the table next to it (.md), relative to the current "
+        "folder.",
+        formatter_class=HelpFormatter,
+        epilog=BENCH_EXIT_CODES,
+    )
+    p.add_argument(
+        "--horizons",
+        type=int_list(lo, hi, unit="steps"),
+        default=[50, 100],
+        metavar="N,...",
+        help=f"horizons N, comma-separated, each in [{lo}, {hi}]",
+    )
+    p.add_argument(
+        "--backends",
+        type=name_list(("daqp", "osqp"), what="backend"),
+        default=["daqp", "osqp"],
+        metavar="NAME,...",
+        help="QP backends, comma-separated: daqp and/or osqp",
+    )
+    p.add_argument(
+        "--scenarios",
+        type=name_list(bundled, what="bundled scenario"),
+        default=None,
+        metavar="NAME,...",
+        help=f"bundled scenarios, comma-separated (default: all: {','.join(bundled)})",
+    )
+    p.add_argument(
+        "--duration-s",
+        type=ranged(interval("(0, 3600]"), "s"),
+        default=DURATION_S,
+        help="closed-loop run length, s",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("out/step_profile.json"),
+        help="JSON output file (its folder is created); the table goes next to it as .md",
+    )
+    args = p.parse_args(argv)
+    check_output_path(args.out, "--out", make_parents=True)
+    caps = cap_threads(2, 2)
+
+    names = args.scenarios or bundled
     scenarios = [load_scenario(n) for n in names]
     results = []
-    for backend in args.backends.split(","):
-        for n in (int(v) for v in args.horizons.split(",")):
+    for backend in args.backends:
+        for n in args.horizons:
             rows: list[dict[str, float]] = []
             solved: list[bool] = []
             for sc in scenarios:
@@ -256,4 +303,6 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    from sim.cli import run_guarded
+
+    raise SystemExit(run_guarded(main, prog="python -m benchmarks.step_profile"))

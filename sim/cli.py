@@ -40,6 +40,7 @@ from ship_model.errors import ConfigError, GantryMpcError
 from ship_model.ranges import Interval, interval
 
 __all__ = [
+    "BENCH_EXIT_CODES",
     "EXIT_CODES",
     "EXIT_INTERRUPTED",
     "EXIT_LANDING_FAILED",
@@ -51,10 +52,13 @@ __all__ = [
     "add_stability_parser",
     "check_output_path",
     "check_plot_output",
+    "int_in",
+    "int_list",
     "landing_failures",
     "load_scenario_arg",
     "load_ship_arg",
     "main",
+    "name_list",
     "ranged",
     "run_command",
     "run_guarded",
@@ -80,6 +84,13 @@ EXIT_CODES = f"""exit codes:
        the metrics are printed and the outputs written first
   {EXIT_INTERRUPTED}  interrupted (Ctrl-C)"""
 
+#: The exit codes of the benchmarks (``python -m benchmarks.NAME``, ``gantry-mpc bench NAME``).
+BENCH_EXIT_CODES = f"""exit codes:
+  {EXIT_OK}    done (the results written)
+  1    internal error (a bug), or a requirement failed under --strict (where offered)
+  {EXIT_USER_ERROR}    user error: bad option or value, unwritable output, missing extra
+  {EXIT_INTERRUPTED}  interrupted (Ctrl-C)"""
+
 #: The ``stability`` container mass, t: the scenario files' ``container.mass_t`` range.
 _CONTAINER_T = interval("(0, 80]", "t")
 #: The ``stability`` transverse position over the breadth: on the ship.
@@ -98,8 +109,13 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
         text = action.help or ""
-        if "%(default)" in text or action.default in (None, False, argparse.SUPPRESS):
+        default = action.default
+        if "%(default)" in text or default is None or default is False:
             return text
+        if default is argparse.SUPPRESS or not action.option_strings:
+            return text
+        if isinstance(default, list | tuple):  # a comma-separated option's value
+            return f"{text} (default: {','.join(str(v) for v in default)})"
         return super()._get_help_string(action)
 
 
@@ -128,6 +144,55 @@ def ranged(rng: Interval, unit: str = "", *, what: str = "a number") -> Callable
         return v
 
     parse.__name__ = "number"  # argparse's fallback message names the type
+    return parse
+
+
+def int_in(low: int, high: float = math.inf, *, unit: str = "") -> Callable[[str], int]:
+    """An argparse ``type``: an integer in ``[low, high]`` (message with the range)."""
+    hb = "inf)" if high == math.inf else f"{high:g}]"
+    u = f" {unit}" if unit else ""
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if not low <= v <= high:
+            raise argparse.ArgumentTypeError(f"{v}{u} is outside the allowed range [{low}, {hb}{u}")
+        return v
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def int_list(low: int, high: float = math.inf, *, unit: str = "") -> Callable[[str], list[int]]:
+    """An argparse ``type``: comma-separated integers, each in ``[low, high]``."""
+    one = int_in(low, high, unit=unit)
+
+    def parse(text: str) -> list[int]:
+        out = [one(v.strip()) for v in text.split(",") if v.strip()]
+        if not out:
+            raise argparse.ArgumentTypeError(f"{text!r}: expected a comma-separated list")
+        return out
+
+    parse.__name__ = "list"
+    return parse
+
+
+def name_list(allowed: Sequence[str], *, what: str = "name") -> Callable[[str], list[str]]:
+    """An argparse ``type``: comma-separated names, each one of ``allowed``."""
+
+    def parse(text: str) -> list[str]:
+        out = [v.strip() for v in text.split(",") if v.strip()]
+        bad = [v for v in out if v not in allowed]
+        if bad or not out:
+            raise argparse.ArgumentTypeError(
+                f"{', '.join(map(repr, bad)) or repr(text)}: not a known {what} "
+                f"(allowed, comma-separated: {', '.join(allowed)})"
+            )
+        return out
+
+    parse.__name__ = "list"
     return parse
 
 
@@ -523,7 +588,8 @@ def run_guarded(func: Callable[[], int | None], prog: str = "gantry-mpc") -> int
     A `GantryMpcError` (bad file, value or option), an ``OSError`` (a file that cannot be read
     or written) or a ``KeyboardInterrupt`` prints ``prog: error: ...`` (or ``interrupted``)
     and gives `EXIT_USER_ERROR` (`EXIT_INTERRUPTED`); a ``SystemExit`` (argparse) passes.
-    Any other exception is a bug and keeps its traceback. ``None`` from ``func`` is 0.
+    Any other exception is a bug and keeps its traceback. A result that is not an ``int``
+    (``None``, a benchmark's payload) is 0.
     """
     try:
         rc = func()

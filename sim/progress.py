@@ -4,7 +4,8 @@ The bars are tqdm's: on standard error, shown only when it is a terminal (``disa
 so a log file, a pipe or a test's captured output gets none of them. While a bar is shown,
 `progress` routes the ``logging`` handlers that write to a console through the bar
 (``tqdm.contrib.logging.logging_redirect_tqdm``): a log message is printed above the bar, not
-across it.
+across it. Worker processes' log records come back to the parent through `WorkerLogs` and go
+the same way.
 
 ::
 
@@ -17,11 +18,13 @@ across it.
 from __future__ import annotations
 
 import contextlib
+import logging
+import logging.handlers
 import sys
 from collections.abc import Iterator
 from typing import Any
 
-__all__ = ["progress"]
+__all__ = ["WorkerLogs", "forward_worker_logs", "progress"]
 
 
 @contextlib.contextmanager
@@ -60,6 +63,13 @@ def progress(
         leave=False,
         dynamic_ncols=True,
     )
+    # Without a handler on the root logger, logging prints warnings through its last resort,
+    # which the redirection cannot reach: a stderr handler like it stands in while the bar runs.
+    stand_in = None
+    if not bar.disable and not logging.root.handlers:
+        stand_in = logging.StreamHandler(sys.stderr)
+        stand_in.setLevel(logging.WARNING)
+        logging.root.addHandler(stand_in)
     try:
         if bar.disable:
             yield bar
@@ -68,3 +78,47 @@ def progress(
                 yield bar
     finally:
         bar.close()
+        if stand_in is not None:
+            logging.root.removeHandler(stand_in)
+
+
+def forward_worker_logs(queue: Any) -> None:
+    """A worker process's initializer: its log records go to ``queue`` (for `WorkerLogs`)."""
+    root = logging.getLogger()
+    root.handlers[:] = [logging.handlers.QueueHandler(queue)]
+    root.setLevel(logging.INFO)
+
+
+class WorkerLogs:
+    """The log records of worker processes, handled by this process's loggers (so that a
+    progress bar keeps them apart from itself).
+
+    ::
+
+        with WorkerLogs() as logs, ProcessPoolExecutor(
+            initializer=forward_worker_logs, initargs=(logs.queue,)
+        ) as pool:
+            ...
+    """
+
+    def __init__(self) -> None:
+        import multiprocessing
+
+        self.queue: Any = multiprocessing.get_context().Queue()
+        self._listener = logging.handlers.QueueListener(self.queue, _ToLogger())
+
+    def __enter__(self) -> WorkerLogs:
+        self._listener.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._listener.stop()
+
+
+class _ToLogger(logging.Handler):
+    """Hands a record to the logger of its name in this process."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        logger = logging.getLogger(record.name)
+        if logger.isEnabledFor(record.levelno):
+            logger.handle(record)

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 import sim
-from sim.cli import main
+from sim.cli import EXIT_LANDING_FAILED, main
 
 
 def test_simulate_writes_json_with_required_keys_and_a_png(tmp_path, capsys, check_promised_keys):
@@ -57,7 +57,7 @@ def test_simulate_json_without_timing_is_reproducible(tmp_path):
     for i in range(2):
         out = tmp_path / f"m{i}.json"
         argv = ["simulate", "--controller", "reactive", "--duration", "8", "--json", str(out)]
-        assert main([*argv, "--no-timing"]) == 0
+        assert main([*argv, "--no-timing"]) == EXIT_LANDING_FAILED  # 8 s: not landed yet
         outs.append(out.read_bytes())
     assert outs[0] == outs[1]
     d = json.loads(outs[0])
@@ -78,7 +78,7 @@ def test_bad_scenario_is_a_clean_error(capsys):
 
 def test_default_controller_is_the_mpc(tmp_path):
     out = tmp_path / "mpc.json"
-    assert main(["simulate", "--duration", "5", "--json", str(out)]) == 0
+    assert main(["simulate", "--duration", "5", "--json", str(out)]) == EXIT_LANDING_FAILED
     assert json.loads(out.read_text())["controller"] == "mpc"
 
 
@@ -103,3 +103,20 @@ def test_sim_does_not_import_the_gateway():
             else:
                 continue
             assert not any(n.split(".")[0] == "gateway" for n in names), (path.name, names)
+
+
+def test_the_json_says_how_the_solves_were_bounded_and_where_it_comes_from(tmp_path):
+    """The provenance: seed, version, commit and the resolved configuration, with the solver's
+    deadline the iteration budget unless ``--wall-clock-deadline`` is given."""
+    runs = {}
+    for flag in ([], ["--wall-clock-deadline"]):
+        out = tmp_path / f"m{len(flag)}.json"
+        args = ["simulate", "--duration", "3", "--seed", "5", "--json", str(out), *flag]
+        assert main(args) == EXIT_LANDING_FAILED  # 3 s: not landed yet
+        runs[bool(flag)] = json.loads(out.read_text())["provenance"]
+    for wall, p in runs.items():
+        assert p["seed"] == 5 and p["package"] == "gantry-mpc" and p["version"]
+        assert p["config"]["sim"]["solver_deadline"] == ("wall_clock" if wall else "budget")
+        assert p["config"]["sim"]["seed"] == 5 and p["config"]["sim"]["duration_s"] == 3.0
+        assert p["config"]["controller"]["horizon_steps"] >= 10  # the complete MPCConfig
+        assert set(p["packages"]) >= {"numpy", "casadi", "daqp", "osqp"}

@@ -84,11 +84,12 @@ def package_versions(names: Iterable[str]) -> dict[str, str | None]:
 def run_metadata(
     extra_packages: Sequence[str] = (),
     *,
-    seed: int | None = None,
+    seed: int | Mapping[str, int] | None = None,
     config: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Commit, package versions, CPU, BLAS kernel and thread caps of this run; its base seed
-    (None: the run has no random stream) and its full resolved configuration (``config``: the
+    (None: the run has no random stream; per scenario: `scenarios_provenance`) and its full
+    resolved configuration (``config``: the
     controller's complete ``MPCConfig.to_dict()`` and whatever else the benchmark fixes)."""
     from sim.serialize import json_safe  # (numpy: loaded once the caps are set)
 
@@ -117,6 +118,36 @@ def run_metadata(
         "seed": seed,
         "config": json_safe(dict(config or {}), infinity_as_string=True),
     }
+
+
+def scenarios_provenance(
+    names: Iterable[str], args: Any = None, **fixed: Any
+) -> dict[str, Any]:
+    """``seed`` and ``config`` for `run_metadata` of a run over bundled scenarios.
+
+    ``seed``: each scenario's ``[sim] seed``; ``config``: the command line (``args``, an
+    ``argparse.Namespace``), what the benchmark fixes (``fixed``), the controller's defaults
+    (``MPCConfig().to_dict()``) and each scenario's resolved configuration
+    (`sim.provenance.scenario_config`, with the complete MPC config it builds).
+    """
+    from controller.config import MPCConfig
+    from sim.closed_loop import make_controller
+    from sim.provenance import scenario_config
+    from sim.scenario import load_scenario
+
+    seeds: dict[str, int] = {}
+    scen: dict[str, Any] = {}
+    for name in names:
+        sc = load_scenario(name)
+        seeds[name] = sc.sim.seed
+        scen[name] = scenario_config(sc, make_controller("mpc", sc))
+    config: dict[str, Any] = {
+        "args": dict(vars(args)) if args is not None else {},
+        **fixed,
+        "mpc_defaults": MPCConfig().to_dict(),
+        "scenarios": scen,
+    }
+    return {"seed": seeds, "config": config}
 
 
 def note_commit_change(meta: dict[str, Any]) -> dict[str, Any]:

@@ -37,7 +37,7 @@ from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from benchmarks.common import run_metadata, write_json  # noqa: E402
+from benchmarks.common import run_metadata, scenarios_provenance, write_json  # noqa: E402
 
 SCHEMA_VERSION = 1
 
@@ -208,8 +208,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--reference-scans", type=int, default=10)
     parser.add_argument("--out", default="deck_scan.json")
     args = parser.parse_args(argv)
-    meta = run_metadata()
-    results = [run_scenario(s, args.reference_scans) for s in args.scenarios.split(",") if s]
+    names = [s for s in args.scenarios.split(",") if s]
+    meta = run_metadata(**scenarios_provenance(names, args))
+    results = [run_scenario(s, args.reference_scans) for s in names]
     write_json(
         args.out,
         {

@@ -42,7 +42,12 @@ from concurrent.futures import ProcessPoolExecutor  # noqa: E402
 from dataclasses import dataclass, field  # noqa: E402
 from typing import Any  # noqa: E402
 
-from benchmarks.common import note_commit_change, run_metadata, write_json  # noqa: E402
+from benchmarks.common import (  # noqa: E402
+    note_commit_change,
+    run_metadata,
+    scenarios_provenance,
+    write_json,
+)  # noqa: E402
 
 #: The sudden unannounced heeling moment: another gantry lands 40 t to starboard (lifting the
 #: port side where the container is landed), released at once, during the final approach.
@@ -397,7 +402,8 @@ def main(argv: list[str] | None = None) -> int:
         scenarios = [s for s in list_scenarios() if s in args.scenarios]
     names = [f.name for f in FAULTS if not args.faults or f.name in args.faults or f.name == "none"]
     cases = [(s, f) for s in scenarios for f in names]
-    meta = run_metadata()  # the commit the run starts on
+    # the commit the run starts on, the seeds and the resolved configuration
+    meta = run_metadata(**scenarios_provenance(scenarios, args, faults=names))
     t0 = time.perf_counter()
     with progress(total=len(cases), desc="fault runs", unit="run") as bar:
         if args.workers > 1:

@@ -26,6 +26,7 @@ from benchmarks.common import cap_threads  # first: the thread caps apply before
 _CAPS = cap_threads(2)
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -153,6 +154,10 @@ def land(mpc: LandingMPC, seed: int, after_release_s: float = 10.0) -> dict[str,
     }
 
 
+#: The QP backends compared.
+BACKENDS = ("daqp", "osqp")
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     from controller.config import HORIZON_STEPS_RANGE
     from sim.cli import BENCH_EXIT_CODES, HelpFormatter, check_output_path, int_in
@@ -189,8 +194,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         f"({BREADTH_FRACTION:.0%} of B), {START_HEIGHT_M:.0f} m above the landing surface, "
         f"initial heel {INITIAL_HEEL_DEG:.0f} deg, N = {args.horizon}"
     )
-    results: dict[str, Any] = {"metadata": run_metadata(), "thread_caps": _CAPS, "backends": {}}
-    for backend in ("daqp", "osqp"):
+    config = {
+        "args": vars(args),
+        "ship": SHIP,
+        "landing_point": dataclasses.asdict(point),
+        "mpc": {b: MPCConfig(backend=b, horizon_steps=args.horizon).to_dict() for b in BACKENDS},
+    }
+    meta = run_metadata(seed=0, config=config)  # the landings' seeds are 0 .. landings - 1
+    results: dict[str, Any] = {"metadata": meta, "thread_caps": _CAPS, "backends": {}}
+    for backend in BACKENDS:
         cfg = MPCConfig(backend=backend, horizon_steps=args.horizon)
         mpc = LandingMPC(ship, point, cfg)
         runs = [land(mpc, seed) for seed in range(args.landings)]

@@ -56,7 +56,12 @@ from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from benchmarks.common import run_metadata, summarize, write_json  # noqa: E402
+from benchmarks.common import (  # noqa: E402
+    run_metadata,
+    scenarios_provenance,
+    summarize,
+    write_json,
+)
 from benchmarks.peers import PEERS, PeerUnavailableError, make_peer  # noqa: E402
 from controller.interface import Command, Measurement, Phase, Status  # noqa: E402
 from sim.closed_loop import make_controller, run  # noqa: E402
@@ -861,7 +866,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     payload: dict[str, Any] = {
         "benchmark": BENCHMARK,
-        "metadata": {**run_metadata(["do-mpc", "threadpoolctl"]), "caps": caps},
+        "metadata": {
+            **run_metadata(
+                ["do-mpc", "threadpoolctl"], **scenarios_provenance(scen_names, args)
+            ),
+            "caps": caps,
+        },
         "config": {
             "horizons": horizons,
             "backends": args.backends,

@@ -41,7 +41,13 @@ from typing import Any
 
 import numpy as np
 
-from benchmarks.common import cap_threads, run_metadata, summarize, write_json
+from benchmarks.common import (
+    cap_threads,
+    run_metadata,
+    scenarios_provenance,
+    summarize,
+    write_json,
+)
 
 __all__ = ["STAGES", "StageTimer", "main", "profile_scenario"]
 
@@ -290,7 +296,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     payload = {
         "benchmark": "step_profile",
         "schema": 1,
-        **run_metadata(),
+        **run_metadata(**scenarios_provenance(names, args)),
         "thread_caps": caps,
         "duration_s": args.duration_s,
         "stages": list(STAGES),

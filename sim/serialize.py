@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Mapping
 from typing import Any
 
@@ -15,7 +16,8 @@ def json_safe(obj: Any, *, infinity_as_string: bool = False) -> Any:
     """A copy of ``obj`` that ``json.dumps(..., allow_nan=False)`` accepts.
 
     Mappings become dicts with ``str`` keys, tuples, lists and arrays become lists, numpy
-    scalars become Python scalars, ``nan`` becomes None; anything else is kept as it is.
+    scalars become Python scalars, paths become strings, ``nan`` becomes None; anything else is
+    kept as it is.
 
     Parameters
     ----------
@@ -28,6 +30,8 @@ def json_safe(obj: Any, *, infinity_as_string: bool = False) -> Any:
     """
     if isinstance(obj, np.ndarray | np.generic):
         obj = obj.tolist()
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
     if isinstance(obj, Mapping):
         return {str(k): json_safe(v, infinity_as_string=infinity_as_string) for k, v in obj.items()}
     if isinstance(obj, list | tuple):

@@ -12,7 +12,14 @@ heel rate (their noises are independent):
 * laser gap ``gap = z - (z_deck0 - s*W) - c*dphi`` (``deck = z - gap``; ``W`` the weight on the
   deck, ``s`` the parallel sinkage per newton),
 * encoder position ``z`` and speed ``v``,
-* inclinometer ``phi0 + dphi`` and roll-rate sensor ``p`` (both optional).
+* inclinometer ``phi0 + dphi`` and roll-rate sensor ``p`` (both optional),
+* the deck scanner (`update_scan`, optional): the heel and the deck's rise at the landing
+  point fitted to one scan (`controller.deck_scan.fit_scan`; `controller.observer`), each a
+  reading of ``dphi - L*p`` for a scan ``L`` old, with the fit's own variances; applied after
+  `filter_step` on the time-varying path, gated as the others (their own rejection counts).
+  ``L*p`` is the first-order term of the delayed row ``h e^(-A L)``: the next term,
+  ``(w L)^2/2`` of the heel for the roll frequency ``w``, is under 1e-3 of it for ``L`` <=
+  0.1 s and roll periods over 10 s.
 
 Sensor latency: the laser, inclinometer and roll-rate readings are ``L`` old when they arrive
 (``gap_latency_s``, ``heel_latency_s``, ``heel_rate_latency_s``). Each is compared with the
@@ -549,6 +556,7 @@ class KalmanFilter:
         #: the inputs [r, dM] held since the last prediction (the delayed readings' input term)
         self._u = (0.0, 0.0)
         self._gate = _SensorGate(params)
+        self._scan_gate = _SensorGate(params)
         self.initialized = False
         self._steady: _Steady | None = None
         self.model: PredictionModel = model
@@ -597,6 +605,7 @@ class KalmanFilter:
         self.x[:] = 0.0
         self._p = [0.0] * len(_TRI)
         self._gate.reset()
+        self._scan_gate.reset()
         self.initialized = False
         self._steady = None
 
@@ -607,6 +616,7 @@ class KalmanFilter:
         self.x[4] = speed_m_s
         self._p = list(self._fm.p0)
         self._gate.reset()
+        self._scan_gate.reset()
         self.initialized = True
         self._steady = None
 
@@ -970,6 +980,60 @@ class KalmanFilter:
         self._p = _rank1(self._p, k, ph)
         return outcome
 
+    def update_scan(
+        self, value: float, row: tuple[float, float], offset: float, variance: float, gate: int
+    ) -> int:
+        """Apply one scalar reading of the roll, ``offset + row[0]*dphi + row[1]*p`` (the deck
+        scanner's, module docstring), with the innovation gate ``gate`` (0 or 1) of the scan.
+
+        Parameters
+        ----------
+        value : float
+            The reading (rad for the heel, m for the deck).
+        row : (float, float)
+            Its coefficients on the heel deviation and the roll rate.
+        offset : float
+            Its value at ``dphi = p = 0``.
+        variance : float
+            Its noise variance (> 0).
+        gate : int
+            Which of the scan's two gates (each counts its own rejections).
+
+        Returns
+        -------
+        int
+            As `update`: 0 accepted, 1 rejected, 2 accepted after repeated rejections.
+        """
+        self._steady = None
+        p = self._p
+        h0, h1 = row
+        h = (h0, h1, 0.0, 0.0, 0.0)
+        xs = self.x.tolist()
+        nu = value - (offset + h0 * xs[0] + h1 * xs[1])
+        ph = _ph_row(p, h)
+        S = h0 * ph[0] + h1 * ph[1] + variance
+        outcome = self._scan_gate.judge(gate, nu, S)
+        if outcome == 1:
+            return 1
+        if outcome == 2:  # persistent: the roll's covariance reset (as for the inclinometer)
+            P = _from_tri(p)
+            P[:2, :] = 0.0
+            P[:, :2] = 0.0
+            P[0, 0], P[1, 1] = self._P0[0, 0], self._P0[1, 1]
+            self._p = p = _to_tri(P)
+            ph = _ph_row(p, h)
+            S = h0 * ph[0] + h1 * ph[1] + variance
+        inv = 1.0 / S
+        k = (ph[0] * inv, ph[1] * inv, ph[2] * inv, ph[3] * inv, ph[4] * inv)
+        x = self.x
+        x[0] = xs[0] + k[0] * nu
+        x[1] = xs[1] + k[1] * nu
+        x[2] = xs[2] + k[2] * nu
+        x[3] = xs[3] + k[3] * nu
+        x[4] = xs[4] + k[4] * nu
+        self._p = _rank1(p, k, ph)
+        return outcome
+
     # ------------------------------------------------------------------ outputs
     def gap_m(self, weight_on_deck_n: float = 0.0) -> float:
         """Estimated gap from the container's bottom to the deck now (m)."""
@@ -1104,6 +1168,7 @@ class WaveKalmanFilter:
         #: the inputs [r, dM] held since the last prediction (the delayed readings' input term)
         self._u = (0.0, 0.0)
         self._gate = _SensorGate(params)
+        self._scan_gate = _SensorGate(params)
         self.initialized = False
         self.model: PredictionModel = model
         self.set_model(model, rebase=False)
@@ -1144,6 +1209,7 @@ class WaveKalmanFilter:
         self.x[:] = 0.0
         self._P = np.zeros((NW, NW))
         self._gate.reset()
+        self._scan_gate.reset()
         self.initialized = False
 
     def initialize(self, position_m: float, speed_m_s: float) -> None:
@@ -1153,6 +1219,7 @@ class WaveKalmanFilter:
         self.x[4] = speed_m_s
         self._P = self._fm.P0.copy()
         self._gate.reset()
+        self._scan_gate.reset()
         self.initialized = True
 
     # ------------------------------------------------------------------ the step
@@ -1280,6 +1347,31 @@ class WaveKalmanFilter:
         self._P = P - (ph[:, None] * ph) / S
         return outcome
 
+    def update_scan(
+        self, value: float, row: tuple[float, float], offset: float, variance: float, gate: int
+    ) -> int:
+        """As `KalmanFilter.update_scan`."""
+        fm = self._fm
+        h = np.zeros(NW)
+        h[0], h[1] = row
+        P = self._P
+        nu = value - (offset + row[0] * float(self.x[0]) + row[1] * float(self.x[1]))
+        ph = P @ h
+        S = float(h @ ph) + variance
+        outcome = self._scan_gate.judge(gate, nu, S)
+        if outcome == 1:
+            return 1
+        if outcome == 2:
+            P = P.copy()
+            P[:2, :] = 0.0
+            P[:, :2] = 0.0
+            P[0, 0], P[1, 1] = fm.P0[0, 0], fm.P0[1, 1]
+            ph = P @ h
+            S = float(h @ ph) + variance
+        self.x += ph * (nu / S)
+        self._P = P - (ph[:, None] * ph) / S
+        return outcome
+
     # ------------------------------------------------------------------ outputs
     def gap_m(self, weight_on_deck_n: float = 0.0) -> float:
         """As `KalmanFilter.gap_m`."""
@@ -1348,6 +1440,10 @@ class ShipFilter(Protocol):
     ) -> None: ...
 
     def update(self, sensor: Sensor, value: float, weight_on_deck_n: float = 0.0) -> int: ...
+
+    def update_scan(
+        self, value: float, row: tuple[float, float], offset: float, variance: float, gate: int
+    ) -> int: ...
 
     def extrapolate(
         self, speed_ref_m_s: float, moment_n_m: float = 0.0, steps: int = 1

@@ -8,6 +8,7 @@ Sign convention: vertical positions are heights above the gantry's base level (z
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum, IntFlag
 from typing import Protocol
@@ -112,6 +113,21 @@ class StepFlag(IntFlag):
     #: The laser disagrees with the gap from the encoder and the inclinometer (a drifting
     #: laser): it is not used for the rest of the landing, the approach ends in the creep.
     GAP_DRIFT = 1 << 31
+    #: The deck scan was malformed (points not two 1-D sequences of one length, too many
+    #: points, or a time stamp not finite or not within ``MAX_SCAN_AGE_S`` before the
+    #: measurement's): it is ignored this step. Non-finite points alone are dropped, unflagged.
+    BAD_SCAN = 1 << 32
+    #: Laser-only (degraded): the deck scanner has delivered scans in this landing but none
+    #: was fused for ``SCAN_TIMEOUT_S`` (scanner lost, frozen, or its fits rejected). A
+    #: controller that never receives a scan runs laser-only without this flag
+    #: (controller/README.md §6, the deck scanner).
+    SCAN_ABSENT = 1 << 33
+    #: The scan repeats the previous one point for point under a new time stamp (a frozen
+    #: scanner): not used.
+    SCAN_FROZEN = 1 << 34
+    #: The scan's heel failed the filter's innovation gate, or its fit was poor (a changed
+    #: profile, a biased scanner): not used.
+    SCAN_OUTLIER = 1 << 35
 
 
 @dataclass(frozen=True, slots=True)
@@ -136,6 +152,13 @@ class Measurement:
         ``ship_model``.
     heel_rate_rad_s : float
         Roll rate from an optional gyro / IMU, rad/s (``nan`` if not fitted), same sign.
+    scan_y_m, scan_z_m : sequence of float or ndarray, shape (n,), or None
+        The latest deck scan's points in the crane's frame (``y`` across the ship to port, 0
+        over her centreline; ``z`` up from the gantry's base), m, one entry per ray, ``nan``
+        where a ray returned nothing; ``None`` without a deck scanner. The same scan may be
+        passed on several ticks: the observer fuses each time stamp once.
+    scan_time_s : float
+        The scan's acquisition time, s, on the clock of ``time_s`` (``nan`` without a scan).
     """
 
     time_s: float
@@ -145,6 +168,10 @@ class Measurement:
     rope_force_n: float = math.nan
     heel_rad: float = math.nan
     heel_rate_rad_s: float = math.nan
+    # (not compared: == and hash stay those of the scalar fields)
+    scan_y_m: Sequence[float] | NDArray[np.float64] | None = field(default=None, compare=False)
+    scan_z_m: Sequence[float] | NDArray[np.float64] | None = field(default=None, compare=False)
+    scan_time_s: float = math.nan
 
 
 def read_only(a: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -6,6 +6,13 @@ Each field is checked for type, finiteness and plausible range (``[measurement]`
 time stamps into the interval the estimator predicts over: a time stamp that does not advance is
 stale (``STALE_TIME``), one off the nominal interval by more than the tolerance is jitter
 (``TIMING_JITTER``), a gap longer than ``stale_timeout_s`` re-initialises the estimate.
+
+The deck scan (``scan_y_m``, ``scan_z_m``, ``scan_time_s``; all optional) never makes a step
+fail: a missing scan is ``None``; non-finite points (and points beyond ``MAX_ABS_SCAN_M``)
+become ``nan``, which the fit leaves out; two sequences that are not 1-D real arrays of one
+length of at most ``MAX_SCAN_POINTS``, or a time stamp that is not finite or not within
+``[time_s - MAX_SCAN_AGE_S, time_s + TIME_ROUNDING_S]``, make the scan ignored for the step
+with ``BAD_SCAN``.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from controller.status import (
     F_BAD_HEEL_RATE,
     F_BAD_POSITION,
     F_BAD_ROPE_FORCE,
+    F_BAD_SCAN,
     F_BAD_SPEED,
     F_BAD_TIME,
     F_GAP_DROPOUT,
@@ -31,6 +39,8 @@ from controller.status import (
 
 __all__ = [
     "CheckedMeasurement",
+    "MAX_SCAN_AGE_S",
+    "MAX_SCAN_POINTS",
     "MeasurementCheck",
     "SampleClock",
     "SampleInterval",
@@ -48,6 +58,12 @@ MAX_ABS_TIME_S = 1.0e15
 #: Round-off allowed where two time stamps are compared with a duration (s): a condition held
 #: for ``window - 1e-9`` s counts as held for the window (sums of sample times are inexact).
 TIME_ROUNDING_S = 1e-9
+#: Most points of one scan (a 2D scanner's rays per scan: 10-40 in the simulator).
+MAX_SCAN_POINTS = 1000
+#: Oldest scan used, s before the measurement's time stamp (a scanner's latency is 20-50 ms).
+MAX_SCAN_AGE_S = 1.0
+#: Points farther than this from the gantry's base are not plausible (m).
+MAX_ABS_SCAN_M = 1.0e4
 
 
 class CheckedMeasurement(NamedTuple):
@@ -61,6 +77,12 @@ class CheckedMeasurement(NamedTuple):
     heel_rad: float
     heel_rate_rad_s: float
     flags: int
+    #: The scan's points (read-only float arrays of one length, ``nan`` for no return), or
+    #: None (no scan, or a malformed one: ``BAD_SCAN``).
+    scan_y_m: np.ndarray | None = None
+    scan_z_m: np.ndarray | None = None
+    #: The scan's time stamp (``nan`` without a usable scan), s.
+    scan_time_s: float = _NAN
 
 
 class MeasurementCheck:
@@ -92,7 +114,7 @@ class MeasurementCheck:
         heel: Any
         rate: Any
         if type(m) is Measurement:  # the usual case: its fields read directly, no getattr
-            t, gap_raw, z, v, f, heel, rate = (
+            t, gap_raw, z, v, f, heel, rate, scan_y = (
                 m.time_s,
                 m.gap_m,
                 m.hoist_position_m,
@@ -100,6 +122,7 @@ class MeasurementCheck:
                 m.rope_force_n,
                 m.heel_rad,
                 m.heel_rate_rad_s,
+                m.scan_y_m,
             )
             t = t if type(t) is float else _number(t)
             gap = gap_raw if type(gap_raw) is float else _number(gap_raw)
@@ -117,6 +140,7 @@ class MeasurementCheck:
             f = _field(m, "rope_force_n")
             heel = _field(m, "heel_rad")
             rate = _field(m, "heel_rate_rad_s") if hasattr(m, "heel_rate_rad_s") else _NAN
+            scan_y = getattr(m, "scan_y_m", None)
         if t is None or not -MAX_ABS_TIME_S < t < MAX_ABS_TIME_S:
             flags |= F_BAD_TIME
             t = _NAN
@@ -160,7 +184,41 @@ class MeasurementCheck:
         elif not _isnan(rate) and not -rate_max <= rate <= rate_max:
             flags |= F_BAD_HEEL_RATE
             rate = _NAN
-        return new_tuple(CheckedMeasurement, (t, gap, z, v, f, heel, rate, flags))
+        if scan_y is None and getattr(m, "scan_z_m", None) is None:
+            return new_tuple(
+                CheckedMeasurement, (t, gap, z, v, f, heel, rate, flags, None, None, _NAN)
+            )
+        sy, sz, st = _scan(m, t)
+        if sy is None:
+            flags |= F_BAD_SCAN
+        return new_tuple(CheckedMeasurement, (t, gap, z, v, f, heel, rate, flags, sy, sz, st))
+
+
+def _scan(m: Any, time_s: float) -> tuple[np.ndarray | None, np.ndarray | None, float]:
+    """The scan of ``m`` checked (module docstring): ``(y, z, time)``, or ``(None, None, nan)``
+    if malformed. Never raises."""
+    try:
+        y = np.array(getattr(m, "scan_y_m", None), dtype=float)
+        z = np.array(getattr(m, "scan_z_m", None), dtype=float)
+        ts = _field(m, "scan_time_s")
+    except Exception:  # a ragged or non-numeric sequence, an object without the fields
+        return None, None, _NAN
+    if (
+        y.ndim != 1
+        or y.shape != z.shape
+        or not 0 < y.size <= MAX_SCAN_POINTS
+        or ts is None
+        or _isnan(time_s)
+        or not time_s - MAX_SCAN_AGE_S <= ts <= time_s + TIME_ROUNDING_S
+    ):
+        return None, None, _NAN
+    bad = ~(np.abs(y) <= MAX_ABS_SCAN_M) | ~(np.abs(z) <= MAX_ABS_SCAN_M)  # nan, inf, far
+    if bad.any():
+        y[bad] = _NAN
+        z[bad] = _NAN
+    y.setflags(write=False)
+    z.setflags(write=False)
+    return y, z, ts
 
 
 def _field(m: Any, name: str) -> float | None:

@@ -101,10 +101,11 @@ class FrozenGapMonitor:
 
 
 class GapDriftMonitor:
-    """The laser against the gap from the encoder and the inclinometer.
+    """The laser against the gap from the encoder and the inclinometer or the deck scanner.
 
-    Runs once an inclinometer reading has arrived: a second filter (``reference``, the same
-    model without the laser) follows the encoder and the inclinometer. A gap difference beyond
+    Runs once an inclinometer reading or a fused deck scan has arrived: a second filter
+    (``reference``, the same model without the laser) follows the encoder, the inclinometer
+    and the scans' readings (`controller.observer.DeckScanFusion`). A gap difference beyond
     ``gap_drift_sigma`` standard deviations plus ``gap_drift_margin_m``, at closing speeds
     under ``gap_drift_max_closing_speed_m_s``, held for ``gap_drift_confirm_s``, flags the laser
     (``GAP_DRIFT``; not used again until `reset`) and requests the observer's restart from the
@@ -153,8 +154,10 @@ class GapDriftMonitor:
         heel_rate_rad_s: float,
         gap_m: float,
         time_s: float,
+        scan_readings: tuple[Any, ...] = (),
     ) -> tuple[int, Request | None]:
-        """Advance the reference filter and compare (flags, request)."""
+        """Advance the reference filter (the scan's readings after the prediction) and compare
+        (flags, request)."""
         ref = self.reference
         if not ref.initialized:
             return 0, None
@@ -170,6 +173,8 @@ class GapDriftMonitor:
             0.0,
             substeps,
         )
+        for r in scan_readings:
+            ref.update_scan(r.value, r.row, r.offset, r.variance, r.gate)
         if not ref.is_finite:  # pragma: no cover - finite inputs
             ref.initialize(position_m, speed_m_s)
             return 0, None
@@ -189,7 +194,8 @@ class GapDriftMonitor:
         if time_s - self._disagree_since_s < self._confirm_s - TIME_ROUNDING_S:
             return 0, None
         logger.warning(
-            "laser gap disagrees with the encoder and the inclinometer by %.3f m (t = %.2f s): "
+            "laser gap disagrees with the encoder and the inclinometer or scanner by %.3f m "
+            "(t = %.2f s): "
             "not used for the rest of the landing",
             diff,
             time_s,

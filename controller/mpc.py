@@ -163,6 +163,7 @@ class LandingController:
         ref.set_model(self._hanging_filter_model, rebase=False)
         ref.reset()
         self.gap_drift.reset_state()
+        obs.scan.reset()
         self.frozen_gap.reset()
         self.blind_gap.reset()
         self.drive.reset()
@@ -374,7 +375,7 @@ class LandingController:
         """The observer's update (and the laser-drift monitor's, which runs beside it); the
         flags, and whether there is a usable estimate."""
         obs, guard = self.observer, self.guard
-        t, _, z, v, f, heel, rate, _ = checked
+        t, _, z, v, f, heel, rate = checked[:7]
         on_deck = self.supervisor.weight_on_deck_n
         contact_phase = phase is Phase.TOUCHDOWN or phase is Phase.LOAD_TRANSFER
         f_ok = not _isnan(f)
@@ -429,9 +430,22 @@ class LandingController:
                 heel_rate_rad_s=rate,
                 weight_on_deck_n=on_deck,
             )
+            readings: tuple = ()
+            scan = obs.scan
+            if checked.scan_y_m is not None or scan.seen:
+                readings, scan_flags = obs.scan_readings(
+                    time_s=t,
+                    y_m=checked.scan_y_m,
+                    z_m=checked.scan_z_m,
+                    scan_time_s=checked.scan_time_s,
+                    weight_on_deck_n=on_deck,
+                )
+                if readings:
+                    scan_flags |= obs.apply_scan(readings)
+                flags |= scan_flags | scan.absent_flag(t)
             if phase is Phase.APPROACH or phase is Phase.TOUCHDOWN:
                 drift = self.gap_drift
-                if not _isnan(heel) and not drift.active:  # an inclinometer: start it
+                if (not _isnan(heel) or readings) and not drift.active:  # start it
                     drift.active = True
                     if not _isnan(z):
                         drift.start(
@@ -452,6 +466,7 @@ class LandingController:
                         heel_rate_rad_s=rate,
                         gap_m=gap,
                         time_s=t,
+                        scan_readings=readings,
                     )
                     flags |= drift_flags
                     if drift_request is not None:

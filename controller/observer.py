@@ -8,17 +8,71 @@ known heeling moment (the part of the container's weight already on the deck). I
 read through methods: the gap and its standard deviation, the deck's and the container's
 speeds, the roll state the planner and the load transfer need. The filter's state layout stays
 inside this module and `controller.estimator`.
+
+The deck scanner (`DeckScanFusion`): the first scans, from ``SCAN_LEARN_DELAY_S`` after the
+first measurement (the laser and the encoder have by then settled the filter's roll), teach
+the profile (`controller.deck_scan.learn_profile`, ``SCAN_LEARN_SCANS`` scans) at the pose
+the filter estimates for the first of them. The profile's pivot is the landing point itself
+at the static heel (crane-frame ``y`` = the deck slope ``dz/dphi`` there, ``z`` = the deck's
+height), so that a fit's heave is minus the deck's rise at the landing point. Each later scan
+(each time stamp once) is fitted (`fit_scan`, started from the previous pose, frozen scans
+detected) and, if its quality is `ScanQuality.OK`, fused as two readings of the roll: the
+heel, and the deck's rise at the landing point decorrelated from it (the rise less its
+regression on the heel, by the fit's covariance), each with the fit's variance plus a floor
+(``SCAN_HEEL_STD_FLOOR_RAD``, ``SCAN_DECK_STD_FLOOR_M``: the profile's reference pose is
+the filter's estimate, not exact). Without a scan the observer is the laser-only filter it
+always was, to the bit.
 """
 
 from __future__ import annotations
 
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+
 from controller.config import MPCConfig
+from controller.deck_scan import (
+    DeckProfile,
+    DeckScanFitConfig,
+    ScanQuality,
+    fit_scan,
+    learn_profile,
+)
 from controller.estimator import ShipFilter, make_filter
 from controller.measurement import SampleInterval
 from controller.prediction import PredictionModel
-from controller.status import outcome_flags
+from controller.status import (
+    F_EST_RESET,
+    F_SCAN_ABSENT,
+    F_SCAN_FROZEN,
+    F_SCAN_OUTLIER,
+    outcome_flags,
+)
 
-__all__ = ["MAX_PREDICT_STEPS", "ShipMotionObserver"]
+__all__ = [
+    "MAX_PREDICT_STEPS",
+    "SCAN_DECK_STD_FLOOR_M",
+    "SCAN_HEEL_STD_FLOOR_RAD",
+    "SCAN_LEARN_DELAY_S",
+    "SCAN_LEARN_SCANS",
+    "SCAN_TIMEOUT_S",
+    "DeckScanFusion",
+    "ScanReading",
+    "ShipMotionObserver",
+]
+
+#: The profile is learnt from scans this long after the first measurement, s.
+SCAN_LEARN_DELAY_S = 1.0
+#: Scans pooled into the profile.
+SCAN_LEARN_SCANS = 5
+#: No scan fused for this long (s), once scans have arrived: ``SCAN_ABSENT`` (laser-only).
+SCAN_TIMEOUT_S = 0.5
+#: Standard deviations added (in quadrature) to the fit's own: the reference pose's error.
+SCAN_HEEL_STD_FLOOR_RAD = 1.0e-4
+SCAN_DECK_STD_FLOOR_M = 1.0e-3
+_NAN = math.nan
+_isnan = math.isnan
 
 #: Most samples the estimator predicts across when time stamps jump (longer gaps re-initialise).
 MAX_PREDICT_STEPS = 50
@@ -43,6 +97,7 @@ class ShipMotionObserver:
 
     def __init__(self, config: MPCConfig, model: PredictionModel, deck_sinkage_m_n: float) -> None:
         f = make_filter(model, config.estimator, deck_sinkage_m_n)
+        self._deck_sinkage_m_n = float(deck_sinkage_m_n)
         #: The filter (`KalmanFilter` or `WaveKalmanFilter`, a `ShipFilter`), for diagnostics.
         self.filter: ShipFilter = f
         self._x = f.x
@@ -58,6 +113,8 @@ class ShipMotionObserver:
         self.set_model = f.set_model
         self.reset = f.reset
         self.extrapolate = f.extrapolate
+        #: The deck scanner's profile and fits.
+        self.scan = DeckScanFusion()
 
     @property
     def initialized(self) -> bool:
@@ -108,6 +165,41 @@ class ShipMotionObserver:
         )
         return outcome_flags(out) if out else 0
 
+    def scan_readings(
+        self,
+        *,
+        time_s: float,
+        y_m: Any,
+        z_m: Any,
+        scan_time_s: float,
+        weight_on_deck_n: float,
+    ) -> tuple[tuple[ScanReading, ...], int]:
+        """This step's scan as readings of the roll, and flags (`DeckScanFusion.readings`)."""
+        return self.scan.readings(
+            time_s=time_s,
+            y_m=y_m,
+            z_m=z_m,
+            scan_time_s=scan_time_s,
+            filt=self.filter,
+            weight_on_deck_n=weight_on_deck_n,
+            deck_sinkage_m_n=self._deck_sinkage_m_n,
+        )
+
+    def apply_scan(self, readings: tuple[ScanReading, ...], filt: ShipFilter | None = None) -> int:
+        """Fuse a scan's readings (`DeckScanFusion.readings`) into the observer's filter (or
+        ``filt``); the flags (``SCAN_OUTLIER`` for a rejected one, ``ESTIMATOR_RESET``)."""
+        f = self.filter if filt is None else filt
+        flags = 0
+        for r in readings:
+            out = f.update_scan(r.value, r.row, r.offset, r.variance, r.gate)
+            if out == 1:
+                flags |= F_SCAN_OUTLIER
+            elif out == 2:
+                flags |= F_EST_RESET
+        if flags & F_SCAN_OUTLIER == 0 and readings:
+            self.scan.fused()
+        return flags
+
     def restart_from(self, other: ShipFilter) -> None:
         """Take another filter's estimate and covariance (the same kind and model)."""
         self._x[:] = other.x
@@ -135,3 +227,157 @@ class ShipMotionObserver:
         the roll rate (rad/s)."""
         x = self._x
         return float(x[_HEEL] - x[_STEADY]), float(x[_RATE])
+
+
+class ScanReading(NamedTuple):
+    """One scalar reading of the roll from a scan: ``offset + row . (dphi, p)`` (see
+    `controller.estimator.KalmanFilter.update_scan`)."""
+
+    value: float
+    row: tuple[float, float]
+    offset: float
+    variance: float
+    #: which of the scan's two innovation gates (0: heel, 1: deck)
+    gate: int
+
+
+class DeckScanFusion:
+    """The deck scanner's profile, fits and health (see the module docstring).
+
+    Parameters
+    ----------
+    fit_config : DeckScanFitConfig, optional
+        The fit's settings (default ``DeckScanFitConfig()``: 7 mm range noise).
+    """
+
+    def __init__(self, fit_config: DeckScanFitConfig | None = None) -> None:
+        self.fit_config = DeckScanFitConfig() if fit_config is None else fit_config
+        self.reset()
+
+    def reset(self) -> None:
+        #: The learnt profile (None until `SCAN_LEARN_SCANS` scans are in).
+        self.profile: DeckProfile | None = None
+        self._learn: list[tuple[np.ndarray, np.ndarray]] = []
+        self._ref_pose = (0.0, 0.0)
+        self._ref_deck_height_m = 0.0
+        self._pivot = (0.0, 0.0)
+        self._start_s = _NAN  # first measurement's time
+        self._seen_s = _NAN  # first scan's arrival
+        self._last_scan_s = -math.inf  # last scan time stamp handled
+        #: Time of the last scan fused (or the end of the learning grace), s.
+        self.last_fused_s = _NAN
+        self._now_s = _NAN
+        self._theta = (0.0, 0.0)
+        self._previous: tuple[np.ndarray, np.ndarray] | None = None
+        #: The last fit (diagnostics), or None.
+        self.last_fit: Any = None
+
+    @property
+    def seen(self) -> bool:
+        """Whether a scan has arrived since `reset`."""
+        return not _isnan(self._seen_s)
+
+    def fused(self) -> None:
+        """The observer fused this step's readings."""
+        self.last_fused_s = self._now_s
+
+    def absent_flag(self, time_s: float) -> int:
+        """``SCAN_ABSENT`` once scans have arrived and none was fused for `SCAN_TIMEOUT_S`."""
+        if not self.seen or not time_s - self.last_fused_s > SCAN_TIMEOUT_S:
+            return 0
+        return F_SCAN_ABSENT
+
+    def readings(
+        self,
+        *,
+        time_s: float,
+        y_m: np.ndarray | None,
+        z_m: np.ndarray | None,
+        scan_time_s: float,
+        filt: ShipFilter,
+        weight_on_deck_n: float,
+        deck_sinkage_m_n: float,
+    ) -> tuple[tuple[ScanReading, ...], int]:
+        """The readings of this step's scan (none if there is no new usable one) and flags
+        (``SCAN_FROZEN``, ``SCAN_OUTLIER`` for a poor fit). ``filt`` supplies the model (heel
+        and deck at the operating point, deck slope) and, while learning, the pose."""
+        if _isnan(self._start_s):
+            self._start_s = time_s
+        self._now_s = time_s
+        if y_m is None or z_m is None or not scan_time_s > self._last_scan_s:
+            return (), 0
+        self._last_scan_s = scan_time_s
+        if not self.seen:
+            self._seen_s = time_s
+            self.last_fused_s = max(time_s, self._start_s + SCAN_LEARN_DELAY_S)
+        op = filt.model.op
+        age = max(time_s - scan_time_s, 0.0)
+        x0, x1 = float(filt.x[0]), float(filt.x[1])
+        if self.profile is None:
+            if time_s - self._start_s < SCAN_LEARN_DELAY_S - 1e-9:
+                return (), 0
+            if not self._learn:
+                c = float(op.deck_slope_m_rad)
+                dphi = x0 - age * x1  # the filter's roll when the scan was taken
+                rise = c * dphi - deck_sinkage_m_n * weight_on_deck_n
+                self._ref_pose = (float(op.heel_rad) + dphi, -rise)
+                self._ref_deck_height_m = float(op.deck_height_m)
+                self._pivot = (c, float(op.deck_height_m))
+            if np.count_nonzero(np.isfinite(y_m) & np.isfinite(z_m)) >= self.fit_config.min_points:
+                self._learn.append((y_m, z_m))
+            if len(self._learn) < SCAN_LEARN_SCANS:
+                return (), 0
+            try:
+                self.profile = learn_profile(
+                    self._learn,
+                    config=self.fit_config,
+                    pivot_y_m=self._pivot[0],
+                    pivot_z_m=self._pivot[1],
+                    heel_rad=self._ref_pose[0],
+                    heave_m=self._ref_pose[1],
+                )
+            except ValueError:  # pragma: no cover - the first scan has enough points
+                self._learn.clear()
+                return (), 0
+            self._theta = self._ref_pose
+            self._previous = (y_m, z_m)
+            self.last_fused_s = time_s
+            return (), 0
+        fit = fit_scan(
+            self.profile,
+            y_m,
+            z_m,
+            config=self.fit_config,
+            time_s=scan_time_s,
+            initial=self._theta,
+            previous=self._previous,
+        )
+        self._previous = (y_m, z_m)
+        self.last_fit = fit
+        q = fit.quality
+        if q is ScanQuality.FROZEN:
+            return (), F_SCAN_FROZEN
+        if q is ScanQuality.POOR_FIT:
+            return (), F_SCAN_OUTLIER
+        if q is not ScanQuality.OK:
+            return (), 0
+        self._theta = (fit.heel_rad, fit.heave_m)
+        cov = fit.covariance
+        c00, c01, c11 = float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 1])
+        heel0 = float(op.heel_rad)
+        c = float(op.deck_slope_m_rad)
+        # the deck's rise at the landing point (relative to the operating point's deck
+        # height) and its regression on the heel: cov(rise, heel) = -c01
+        rise = -fit.heave_m + self._ref_deck_height_m - float(op.deck_height_m)
+        a = -c01 / c00
+        g = c - a
+        return (
+            ScanReading(fit.heel_rad, (1.0, -age), heel0, c00 + SCAN_HEEL_STD_FLOOR_RAD**2, 0),
+            ScanReading(
+                rise - a * fit.heel_rad,
+                (g, -g * age),
+                -deck_sinkage_m_n * weight_on_deck_n - a * heel0,
+                max(c11 - c01 * c01 / c00, 0.0) + SCAN_DECK_STD_FLOOR_M**2,
+                1,
+            ),
+        ), 0

@@ -42,6 +42,10 @@ F_GAP_FROZEN = int(StepFlag.GAP_FROZEN)
 F_BLIND = int(StepFlag.BLIND_TOUCHDOWN)
 F_DRIVE_FAULT = int(StepFlag.DRIVE_FAULT)
 F_GAP_DRIFT = int(StepFlag.GAP_DRIFT)
+F_BAD_SCAN = int(StepFlag.BAD_SCAN)
+F_SCAN_ABSENT = int(StepFlag.SCAN_ABSENT)
+F_SCAN_FROZEN = int(StepFlag.SCAN_FROZEN)
+F_SCAN_OUTLIER = int(StepFlag.SCAN_OUTLIER)
 
 #: Flags of a measurement that could not be used as it came (`Status.BAD_MEASUREMENT`).
 F_BAD = (
@@ -55,11 +59,14 @@ F_BAD = (
     | F_NOT_INIT
     | F_GAP_FROZEN
     | F_GAP_DRIFT
+    | F_BAD_SCAN
+    | F_SCAN_ABSENT
+    | F_SCAN_FROZEN
 )
 #: Flags of a command the guard clipped (`Status.COMMAND_LIMITED`).
 F_LIMITED = F_SPEED_CLIPPED | F_ACCEL_CLIPPED | F_JERK_EXCEEDED
 #: Flags of a reading the estimator's gate rejected (`Status.OUTLIER_REJECTED`).
-F_OUTLIER = F_GAP_OUTLIER | F_HOIST_OUTLIER | F_HEEL_OUTLIER
+F_OUTLIER = F_GAP_OUTLIER | F_HOIST_OUTLIER | F_HEEL_OUTLIER | F_SCAN_OUTLIER
 
 _HOIST_REJECTED = REJECTED_BIT[Sensor.POSITION] | REJECTED_BIT[Sensor.SPEED]
 _GAP_REJECTED = REJECTED_BIT[Sensor.GAP]

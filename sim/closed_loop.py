@@ -13,6 +13,11 @@ measurement), between the controller and the drive (saturation, stuck drive, a s
 from a given time on) and inside the MPC (a `sim.faults.FaultyBackend` around its QP backend,
 removed again when the run ends).
 
+The deck scanner (`sim.deck_scanner`, ``[deck_scanner]``; fitted by default: it is part of the
+standard sensor set) adds its latest delivered scan to each measurement (``scan_y_m``,
+``scan_z_m``, ``scan_time_s``), its own faults applied; ``enabled = false`` gives the
+laser-only measurements (scan fields ``None``). The baselines ignore the scan.
+
 `make_controller` builds the controllers by name: ``"static"`` and ``"reactive"`` (the
 baselines of `sim.baselines`) and ``"mpc"`` (`controller.LandingMPC`, built from the
 scenario's `LandingTask` by `sim.task.mpc_from_task`). The MPC's QP is bounded by its
@@ -41,6 +46,7 @@ from controller.interface import Command, HoistController, Measurement, Phase
 from ship_model.constants import G_M_S2
 from ship_model.errors import ConfigError
 from sim.baselines import ReactiveBaseline, StaticBaseline
+from sim.deck_scanner import DeckScanner, deck_scanner
 from sim.faults import (
     FaultConfig,
     FaultInjector,
@@ -314,6 +320,10 @@ class _PlantLoop:
             sc.sensors, dt_s=P.dt_s, duration_s=sc.sim.duration_s, seed=sc.sim.seed
         )
         self.faults = fcfg
+        #: The deck scanner, or None (``[deck_scanner] enabled = false``).
+        self.scanner: DeckScanner | None = (
+            deck_scanner(sc, fcfg) if sc.deck_scanner.enabled else None
+        )
         self.injector: FaultInjector | None = None
         if fcfg.active:
             self.injector = FaultInjector(
@@ -367,8 +377,13 @@ class _PlantLoop:
         """The measurement at controller tick ``i`` (plant step ``k``), faults applied."""
         inj = self.injector
         if inj is None:
-            return self.sensors.measure(self.k, self.hist)
-        return inj.measure(i, self.k, self.sensors, self.hist)
+            m = self.sensors.measure(self.k, self.hist)
+        else:
+            m = inj.measure(i, self.k, self.sensors, self.hist)
+        if self.scanner is None:
+            return m
+        scan = self.scanner.scan(self.k, self.rec)
+        return dataclasses.replace(m, scan_y_m=scan.y_m, scan_z_m=scan.z_m, scan_time_s=scan.time_s)
 
     def advance(self, u_m_s: float) -> None:
         """Hold the reference ``u_m_s`` over one control period (the drive's faults and dead

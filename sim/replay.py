@@ -65,8 +65,12 @@ __all__ = [
 
 #: Schema of the trace files.
 SCHEMA = 1
-#: The measurement's fields, in the order of the trace's ``meas`` columns.
-MEASUREMENT_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Measurement))
+#: The measurement's scalar fields, in the order of the trace's ``meas`` columns. The deck
+#: scan (``scan_*``) is not in schema 1: a trace loads with ``None`` scans (laser-only), and
+#: `save_trace` refuses a measurement that holds one.
+MEASUREMENT_FIELDS: tuple[str, ...] = tuple(
+    f.name for f in dataclasses.fields(Measurement) if not f.name.startswith("scan_")
+)
 #: Scalar command fields compared by `compare` (wall times are not: they are not reproducible).
 COMMAND_FIELDS: dict[str, Any] = {
     "hoist_speed_ref_m_s": np.float64,
@@ -373,6 +377,11 @@ def save_trace(trace: Trace, path: str | os.PathLike[str]) -> None:
     meas = np.zeros((n, len(MEASUREMENT_FIELDS)))
     none = np.zeros((n, len(MEASUREMENT_FIELDS)), dtype=bool)
     for i, m in enumerate(trace.measurements):
+        if m.scan_y_m is not None or m.scan_z_m is not None:
+            raise ValueError(
+                f"measurements[{i}].scan_y_m: trace schema {SCHEMA} holds no deck scan; record "
+                "with [deck_scanner] enabled = false"
+            )
         for j, f in enumerate(MEASUREMENT_FIELDS):
             v = getattr(m, f)
             if v is None:

@@ -77,7 +77,11 @@ class DeckScannerConfig:
     Parameters
     ----------
     enabled : bool
-        Whether the crane carries the scanner.
+        Whether the crane carries the scanner and the controller receives its scans. Off by
+        default: fused by the observer as it is now, the scan makes the fault-free landings
+        harder than laser-only (touchdown -0.0197 against -0.0032 m/s on paper, -0.0181
+        against -0.0132 on swell) and adds about 60 % to the step median (the fit, 0.6 ms per
+        scan), and it does not yet keep a drifting laser from touching early; see issue 17.
     scanner_y_m : float
         Across the ship from her centreline, crane frame (m), in [-50, 50].
     scanner_z_m : float
@@ -116,7 +120,7 @@ class DeckScannerConfig:
         Added to the scenario seed for the tiers and the noise, >= 0.
     """
 
-    enabled: bool = True
+    enabled: bool = False
     scanner_y_m: float = 0.0
     scanner_z_m: float = 40.0
     n_rays: int = 32

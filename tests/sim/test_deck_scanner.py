@@ -218,7 +218,7 @@ def test_scenario_table_defaults_and_errors() -> None:
     with pytest.raises(ConfigError, match=r"deck_scanner\.nope: unknown key"):
         scenario_from_dict({**doc, "deck_scanner": {"nope": 1}})
     with pytest.raises(ConfigError, match=r"deck_scanner\.scanner_z_m: 10 m"):
-        scenario_from_dict({**doc, "deck_scanner": {"scanner_z_m": 10.0}})
+        scenario_from_dict({**doc, "deck_scanner": {"scanner_z_m": 10.0, "enabled": True}})
     with pytest.raises(ConfigError, match=r"faults\.scanner_range_bias_m"):
         fault_config_from_dict({"scanner_range_bias_m": 5.0})
     assert deck_scanner(sc).geometry == geo

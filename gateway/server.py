@@ -32,7 +32,8 @@ Safety
 * Every command passes a limiter (speed limit, and at most ``max_accel_m_s2*control_period_s``
   from the last command written): a no-op on a controller that keeps its contract, it matters
   after the watchdog has decelerated the hoist behind the controller's back
-  (``Status.COMMAND_LIMITED`` with ``SPEED_CLIPPED`` / ``ACCEL_CLIPPED``).
+  (``Status.COMMAND_LIMITED`` with ``SPEED_CLIPPED`` / ``ACCEL_CLIPPED``). After ``Reset()``
+  the limiter restarts from the measured hoist speed of the next step, not the last command.
 * Watchdog: a periodic task. A measurement is *fresh* when its ``time_s`` advances past the
   last one. Once the first measurement has arrived, if no fresh one arrives for more than
   ``watchdog_timeout_s`` (server monotonic clock) the gateway trips: every
@@ -339,6 +340,7 @@ class GatewayServer:
         )
         self._tripped = False
         self._armed = False
+        self._limiter_from_measurement = False
         self._last_cmd: Command | None = None
         self._errors_logged = 0
 
@@ -609,6 +611,8 @@ class GatewayServer:
             return
         self._last_seq = seq
         meas, in_flags = self._snapshot(fresh)
+        if self._limiter_from_measurement:
+            self._restart_limiter(meas.hoist_speed_m_s)
         t = meas.time_s
         advanced = math.isfinite(t) and (self._last_time_s is None or t > self._last_time_s)
         if not self._armed:
@@ -700,6 +704,18 @@ class GatewayServer:
             step_time_s=step_time_s,
             flags=flags,
         )
+
+    def _restart_limiter(self, hoist_speed_m_s: float) -> None:
+        """After `Reset`: the limiter's previous speed becomes the measured hoist speed.
+
+        A non-finite measurement keeps the last written command as the base (and the restart
+        pending), which is the conservative choice: the hoist is assumed where it was told to be.
+        """
+        if not math.isfinite(hoist_speed_m_s):
+            return
+        vmax = self.config.max_speed_m_s
+        self._u = min(max(float(hoist_speed_m_s), -vmax), vmax)
+        self._limiter_from_measurement = False
 
     def _limit(self, cmd: Command) -> Command:
         """Speed limit and acceleration limit from the last written command."""
@@ -814,6 +830,8 @@ class GatewayServer:
                 await self._internal_error(exc)
                 raise ua.UaStatusCodeError(ua.StatusCodes.BadInternalError) from exc
             self._clear_state()
+            # A new landing starts from the hoist as measured, not from the last command.
+            self._limiter_from_measurement = True
             logger.info("gateway: controller reset")
         return []
 

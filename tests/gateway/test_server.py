@@ -376,6 +376,64 @@ def test_limiter_clips_a_command_beyond_the_limits(switchable_gateway: Any, help
     helpers.plc_session(gw, ctrl, body)
 
 
+@pytest.mark.parametrize("measured_m_s", [0.0, -0.24, 0.1])
+def test_reset_restarts_the_limiter_from_the_measured_speed(
+    switchable_gateway: Any, measured_m_s: float, helpers: Any
+) -> None:
+    # A landing commanded at -0.24 m/s, then Reset(): the next command starts from the hoist
+    # speed the PLC reports, within one limiter step (max_accel * period) of it.
+    gw, ctrl = switchable_gateway
+    cfg = gw.server.config
+    dv = cfg.max_accel_m_s2 * cfg.control_period_s
+
+    async def body(plc: PlcClient) -> None:
+        ctrl.fixed_u_m_s, ctrl.mode = -0.24, "hold"
+        for k in range(1, 40):
+            u = (await plc.exchange(_meas(k))).command.hoist_speed_ref_m_s
+            if u == -0.24:
+                break
+        assert u == -0.24
+        await plc.reset()
+        cmd = (await plc.exchange(_meas(1, hoist_speed_m_s=measured_m_s))).command
+        u = cmd.hoist_speed_ref_m_s
+        assert abs(u - measured_m_s) <= dv * (1 + 1e-9)
+        if abs(-0.24 - measured_m_s) > dv:
+            assert u == pytest.approx(measured_m_s - dv, abs=1e-12)  # towards the request
+            assert cmd.status == Status.COMMAND_LIMITED and cmd.flags & StepFlag.ACCEL_CLIPPED
+        else:
+            assert u == -0.24 and cmd.status == Status.OK  # reachable: passed unchanged
+        # The restart happens once: the following step is limited from the last command.
+        u2 = (await plc.exchange(_meas(2, hoist_speed_m_s=measured_m_s))).command.hoist_speed_ref_m_s
+        assert abs(u2 - u) <= dv * (1 + 1e-9)
+        ctrl.mode = "ok"
+
+    helpers.plc_session(gw, ctrl, body)
+
+
+def test_reset_with_a_non_finite_speed_keeps_the_last_command(
+    switchable_gateway: Any, helpers: Any
+) -> None:
+    gw, ctrl = switchable_gateway
+    cfg = gw.server.config
+    dv = cfg.max_accel_m_s2 * cfg.control_period_s
+
+    async def body(plc: PlcClient) -> None:
+        ctrl.fixed_u_m_s, ctrl.mode = -0.24, "hold"
+        for k in range(1, 40):
+            if (await plc.exchange(_meas(k))).command.hoist_speed_ref_m_s == -0.24:
+                break
+        await plc.reset()
+        ctrl.fixed_u_m_s = 0.0
+        cmd = (await plc.exchange(_meas(1, hoist_speed_m_s=math.nan))).command
+        assert cmd.hoist_speed_ref_m_s == pytest.approx(-0.24 + dv, abs=1e-12)
+        # The next finite speed restarts it.
+        cmd = (await plc.exchange(_meas(2, hoist_speed_m_s=0.0))).command
+        assert cmd.hoist_speed_ref_m_s == 0.0
+        ctrl.mode = "ok"
+
+    helpers.plc_session(gw, ctrl, body)
+
+
 # ---------------------------------------------------------------------------- watchdog
 
 WATCHDOG_TIMEOUT_S = 1.0

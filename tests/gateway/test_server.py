@@ -403,7 +403,9 @@ def test_reset_restarts_the_limiter_from_the_measured_speed(
         else:
             assert u == -0.24 and cmd.status == Status.OK  # reachable: passed unchanged
         # The restart happens once: the following step is limited from the last command.
-        u2 = (await plc.exchange(_meas(2, hoist_speed_m_s=measured_m_s))).command.hoist_speed_ref_m_s
+        u2 = (
+            await plc.exchange(_meas(2, hoist_speed_m_s=measured_m_s))
+        ).command.hoist_speed_ref_m_s
         assert abs(u2 - u) <= dv * (1 + 1e-9)
         ctrl.mode = "ok"
 

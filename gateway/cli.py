@@ -133,6 +133,7 @@ def build_serve(args: argparse.Namespace) -> tuple[Any, Any, GatewayConfig]:
     timeout = float(args.watchdog_timeout)
     cfg = GatewayConfig.from_task(
         sc.task(),
+        controller,
         endpoint=args.endpoint,
         controller_name=args.controller,
         scenario_name=sc.name,

@@ -568,6 +568,7 @@ def simulate_landing(
     ctrl = make_controller(controller, scenario) if isinstance(controller, str) else controller
     cfg = GatewayConfig.from_task(
         scenario.task(),
+        ctrl,
         endpoint="opc.tcp://127.0.0.1:0",
         controller_name=name,
         scenario_name=scenario.name,

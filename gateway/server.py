@@ -37,8 +37,9 @@ Safety
 * Watchdog: a periodic task. A measurement is *fresh* when its ``time_s`` advances past the
   last one. Once the first measurement has arrived, if no fresh one arrives for more than
   ``watchdog_timeout_s`` (server monotonic clock) the gateway trips: every
-  ``watchdog_period_s`` it writes the safe command (the speed reference ramps to zero at
-  ``max_accel_m_s2`` from the moment of the trip, then holds) with ``Status.STALE_MEASUREMENT``,
+  ``watchdog_period_s`` it writes the safe command (the speed reference follows the
+  jerk-limited stop planned at the trip, `gateway.ramp.JerkLimitedStop`, within
+  ``max_accel_m_s2`` and ``max_jerk_m_s3``, then holds zero) with ``Status.STALE_MEASUREMENT``,
   ``fallback`` true and ``StepFlag.STALE_TIME | DECELERATING``, leaving ``Command.sequence`` at
   the last answered sequence. Two cases: a stalled PLC (no writes) and a PLC that keeps
   cycling with a frozen time stamp; in the second, each new sequence still steps the controller
@@ -67,8 +68,10 @@ from urllib.parse import urlsplit, urlunsplit
 
 from asyncua import Server, ua
 
+from controller.config import HoistLimits
 from controller.interface import Command, HoistController, Measurement, Phase, Status, StepFlag
 from gateway import nodes as N
+from gateway.ramp import JerkLimitedStop
 from ship_model.errors import ConfigError, GantryMpcError, require_range
 from ship_model.ranges import RangeTable, check_fields, interval
 
@@ -173,6 +176,13 @@ class GatewayConfig:
         Hoist speed limit enforced on every command, m/s, in (0, 10].
     max_accel_m_s2 : float
         Hoist acceleration limit (limiter and watchdog ramp), m/s^2, in (0, 10].
+    max_jerk_m_s3 : float
+        Jerk limit of the watchdog's stop ramp, m/s^3, in (0, 100]; default the controller's
+        (`controller.HoistLimits.max_jerk_m_s3`, 2.0).
+    standstill_speed_m_s : float
+        After ``Reset()`` the limiter restarts from the measured hoist speed, taken as 0 when
+        within this of zero, m/s, in [0, 0.5]; default 0.02 (4 sigma of the simulator's
+        encoder speed noise, 5 mm/s).
     watchdog_timeout_s : float
         Age of the last measurement (server clock) beyond which the watchdog commands the
         safe stop, s, in (0, 3600].
@@ -198,6 +208,8 @@ class GatewayConfig:
     control_period_s: float = 0.05
     max_speed_m_s: float = 1.5
     max_accel_m_s2: float = 0.6
+    max_jerk_m_s3: float = HoistLimits().max_jerk_m_s3
+    standstill_speed_m_s: float = 0.02
     watchdog_timeout_s: float = 0.5
     watchdog_period_s: float = 0.02
     heartbeat_period_s: float = 0.1
@@ -213,6 +225,8 @@ class GatewayConfig:
         "control_period_s": interval("(0, 2]", "s"),
         "max_speed_m_s": interval("(0, 10]", "m/s"),
         "max_accel_m_s2": interval("(0, 10]", "m/s^2"),
+        "max_jerk_m_s3": interval("(0, 100]", "m/s^3"),
+        "standstill_speed_m_s": interval("[0, 0.5]", "m/s"),
         "watchdog_timeout_s": interval("(0, 3600]", "s"),
         "heartbeat_period_s": interval("(0, 60]", "s"),
         "history_size": interval("[0, 1_000_000]"),
@@ -242,13 +256,16 @@ class GatewayConfig:
         object.__setattr__(self, "landing_point_m", point)
 
     @classmethod
-    def from_task(cls, task: Any, **changes: Any) -> GatewayConfig:
+    def from_task(cls, task: Any, controller: Any = None, **changes: Any) -> GatewayConfig:
         """A config from a `sim.task.LandingTask` (limits, period, ship, landing point, mass).
 
         Parameters
         ----------
         task : sim.task.LandingTask
             The landing the controller was built for.
+        controller : HoistController, optional
+            Its jerk limit (``controller.config.hoist.max_jerk_m_s3``, where it has one) becomes
+            the watchdog's.
         **changes
             Any other field (``endpoint``, ``watchdog_timeout_s``, ``controller_name``, ...).
         """
@@ -260,6 +277,10 @@ class GatewayConfig:
             "container_mass_kg": float(task.container_mass_kg),
             "landing_point_m": (float(task.x_m), float(task.y_m), float(task.surface_height_m)),
         }
+        hoist = getattr(getattr(controller, "config", None), "hoist", None)
+        jerk = getattr(hoist, "max_jerk_m_s3", None)
+        if isinstance(jerk, int | float) and not isinstance(jerk, bool):
+            base["max_jerk_m_s3"] = float(jerk)
         base.update(changes)
         return cls(**base)
 
@@ -341,6 +362,9 @@ class GatewayServer:
         self._tripped = False
         self._armed = False
         self._limiter_from_measurement = False
+        self._a_ref = 0.0
+        self._stop = JerkLimitedStop(0.0, 0.0, 1.0, ())
+        self._t_trip = self._t_start
         self._last_cmd: Command | None = None
         self._errors_logged = 0
 
@@ -375,6 +399,11 @@ class GatewayServer:
             watchdog_tripped=self._tripped,
             last_sequence=self._last_seq,
         )
+
+    @property
+    def watchdog_stop(self) -> tuple[JerkLimitedStop, float]:
+        """The last watchdog stop planned and its trip time (the `history` clock, s)."""
+        return self._stop, self._t_trip - self._t_start
 
     @property
     def history(self) -> tuple[CommandRecord, ...]:
@@ -634,13 +663,12 @@ class GatewayServer:
             await self._trip(now, "measurement time stamp has not advanced")
         if self._tripped:
             # Writes go on, but their time stamp is frozen: the answer is the safe ramp.
-            cmd = self._safe_command(
-                Status.STALE_MEASUREMENT,
+            cmd = self._stop_command(
                 int(cmd.flags) | int(StepFlag.STALE_TIME | StepFlag.DECELERATING),
-                now - self._t_u,
+                now,
                 step_time_s=cmd.step_time_s,
             )
-            await self._publish(cmd, seq, "step", limit=False)
+            await self._publish(cmd, seq, "step", limit=False, at_s=now)
         else:
             await self._publish(cmd, seq, "step")
         await self._count("steps")
@@ -648,7 +676,16 @@ class GatewayServer:
     async def _trip(self, now: float, reason: str) -> None:
         """Enter the watchdog's safe stop (call with the lock held)."""
         self._tripped = True
-        self._t_u = now  # the ramp starts at the trip, not at the last command
+        # The reference's acceleration at the trip: that of the last step if the PLC is still
+        # cycling (a frozen time stamp), zero if the reference has been held (a stalled PLC).
+        recent = now - self._t_u <= 2.0 * self.config.control_period_s
+        self._stop = JerkLimitedStop.plan(
+            v0_m_s=self._u,
+            a0_m_s2=self._a_ref if recent else 0.0,
+            max_accel_m_s2=self.config.max_accel_m_s2,
+            max_jerk_m_s3=self.config.max_jerk_m_s3,
+        )
+        self._t_trip = now  # the ramp starts at the trip, not at the last command
         await self._count("watchdog_trips")
         await self._write(f"{N.DIAGNOSTICS}.watchdog_tripped", True)
         logger.warning(
@@ -688,6 +725,19 @@ class GatewayServer:
         await self._count("internal_errors")
         await self._write(f"{N.DIAGNOSTICS}.last_error", text)
 
+    def _stop_command(self, flags: int, now: float, step_time_s: float = 0.0) -> Command:
+        """The watchdog's command: the jerk-limited stop planned at the trip, at ``now``."""
+        u = self._stop.speed_at(now - self._t_trip)
+        flags = flags if u != 0.0 else flags & ~int(StepFlag.DECELERATING)
+        return Command(
+            hoist_speed_ref_m_s=u,
+            phase=self._phase,
+            status=Status.STALE_MEASUREMENT,
+            fallback=True,
+            step_time_s=step_time_s,
+            flags=flags,
+        )
+
     def _safe_command(
         self, status: Status, flags: int, dt_s: float, step_time_s: float = 0.0
     ) -> Command:
@@ -708,13 +758,16 @@ class GatewayServer:
     def _restart_limiter(self, hoist_speed_m_s: float) -> None:
         """After `Reset`: the limiter's previous speed becomes the measured hoist speed.
 
-        A non-finite measurement keeps the last written command as the base (and the restart
-        pending), which is the conservative choice: the hoist is assumed where it was told to be.
+        A speed within ``standstill_speed_m_s`` of zero is standstill (0 exactly: the encoder's
+        noise must not clip a controller that starts from rest). A non-finite measurement keeps
+        the last written command as the base (and the restart pending): the hoist is assumed
+        where it was told to be.
         """
         if not math.isfinite(hoist_speed_m_s):
             return
-        vmax = self.config.max_speed_m_s
-        self._u = min(max(float(hoist_speed_m_s), -vmax), vmax)
+        cfg = self.config
+        v = float(hoist_speed_m_s) if abs(hoist_speed_m_s) > cfg.standstill_speed_m_s else 0.0
+        self._u = min(max(v, -cfg.max_speed_m_s), cfg.max_speed_m_s)
         self._limiter_from_measurement = False
 
     def _limit(self, cmd: Command) -> Command:
@@ -742,17 +795,27 @@ class GatewayServer:
         )
 
     async def _publish(
-        self, cmd: Command, seq: int | None, source: str, *, limit: bool = True
+        self,
+        cmd: Command,
+        seq: int | None,
+        source: str,
+        *,
+        limit: bool = True,
+        at_s: float | None = None,
     ) -> None:
         """Write a command (through the limiter unless it is a safe ramp); ``Command.sequence``
-        last (if it answers a measurement)."""
+        last (if it answers a measurement). ``at_s``: the monotonic time the command is the
+        value for (a watchdog stop's sample time; default now)."""
         if limit:
             limited = self._limit(cmd)
             if limited is not cmd:
                 await self._count("limited_commands")
             cmd = limited
-        self._u = float(cmd.hoist_speed_ref_m_s)
-        self._t_u = time.monotonic()
+        u = float(cmd.hoist_speed_ref_m_s)
+        if source == "step":
+            self._a_ref = (u - self._u) / self.config.control_period_s
+        self._u = u
+        self._t_u = time.monotonic() if at_s is None else at_s
         self._phase = cmd.phase
         self._last_cmd = cmd
         for name in COMMAND_FIELDS:
@@ -796,12 +859,8 @@ class GatewayServer:
                 and last.fallback
             ):
                 return  # stopped and reported: hold
-            cmd = self._safe_command(
-                Status.STALE_MEASUREMENT,
-                int(StepFlag.STALE_TIME | StepFlag.DECELERATING),
-                now - self._t_u,
-            )
-            await self._publish(cmd, None, "watchdog", limit=False)
+            cmd = self._stop_command(int(StepFlag.STALE_TIME | StepFlag.DECELERATING), now)
+            await self._publish(cmd, None, "watchdog", limit=False, at_s=now)
 
     async def _heartbeat_loop(self) -> None:
         beat = 0

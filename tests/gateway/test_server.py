@@ -17,6 +17,7 @@ from asyncua import ua  # noqa: E402
 from controller.interface import Command, Measurement, Phase, Status, StepFlag  # noqa: E402
 from gateway import nodes as N  # noqa: E402
 from gateway.plc import PlcClient  # noqa: E402
+from gateway.ramp import JerkLimitedStop  # noqa: E402
 from gateway.server import COMMAND_FIELDS, GatewayConfig, GatewayThread, check_endpoint  # noqa: E402
 from ship_model.constants import G_M_S2  # noqa: E402
 from ship_model.errors import ConfigError  # noqa: E402
@@ -451,20 +452,38 @@ def watchdog_gateway(paper_short: Any, helpers: Any) -> Any:
         yield gw, ctrl
 
 
-def _check_ramp(ramp: Any, a: float) -> None:
-    """Consecutive commands move towards zero no faster than ``a`` (server clock), end at 0."""
-    for r0, r1 in zip(ramp, ramp[1:], strict=False):
-        du = r1.command.hoist_speed_ref_m_s - r0.command.hoist_speed_ref_m_s
-        assert 0.0 <= du <= a * (r1.server_time_s - r0.server_time_s) + 1e-12
+def _check_ramp(gw: Any, ramp: Any, a0_m_s2: float) -> None:
+    """The watchdog's commands follow the jerk-limited stop planned at the trip from the last
+    step's speed and ``a0_m_s2``, sampled at their own times, and end at rest."""
+    cfg = gw.server.config
+    stop, t_trip = gw.server.watchdog_stop
+    u0 = ramp[0].command.hoist_speed_ref_m_s
+    expected = JerkLimitedStop.plan(
+        v0_m_s=u0,
+        a0_m_s2=a0_m_s2,
+        max_accel_m_s2=cfg.max_accel_m_s2,
+        max_jerk_m_s3=cfg.max_jerk_m_s3,
+    )
+    assert stop == expected
+    us = [r.command.hoist_speed_ref_m_s for r in ramp[1:]]
+    ts = [r.server_time_s - t_trip for r in ramp[1:]]
+    assert us == [stop.speed_at(t) for t in ts]
+    assert all(t >= 0.0 for t in ts)
+    # Monotone towards zero, never faster than the acceleration limit.
+    for k in range(len(us) - 1):
+        dv_m_s = (us[k + 1] - us[k]) * math.copysign(1.0, -u0)
+        assert 0.0 <= dv_m_s <= cfg.max_accel_m_s2 * (ts[k + 1] - ts[k]) + 1e-12
     assert all(r.command.status == Status.STALE_MEASUREMENT for r in ramp[1:])
     assert all(r.command.fallback for r in ramp[1:])
-    assert ramp[-1].command.hoist_speed_ref_m_s == 0.0
+    assert us[-1] == 0.0
+    first_zero = ts[us.index(0.0)]
+    assert stop.duration_s <= first_zero <= stop.duration_s + 1.0  # ticks of 20 ms, a busy CPU
 
 
 def test_stalled_plc_trips_the_watchdog(watchdog_gateway: Any, helpers: Any) -> None:
     gw, ctrl = watchdog_gateway
     cfg = gw.server.config
-    a, dv = cfg.max_accel_m_s2, cfg.max_accel_m_s2 * cfg.control_period_s
+    dv = cfg.max_accel_m_s2 * cfg.control_period_s
 
     async def body(plc: PlcClient) -> None:
         for k in range(1, 16):
@@ -493,7 +512,7 @@ def test_stalled_plc_trips_the_watchdog(watchdog_gateway: Any, helpers: Any) -> 
         assert all(r.source == "watchdog" for r in ramp[1:]) and len(ramp) > 2
         # Not before the timeout (0.9: the record's clock starts after the receipt).
         assert ramp[1].server_time_s - ramp[0].server_time_s >= 0.9 * WATCHDOG_TIMEOUT_S
-        _check_ramp(ramp, a)
+        _check_ramp(gw, ramp, 0.0)  # the reference was held since the last step
         # Fresh measurements end the trip; the limiter ramps the controller back in.
         ex = await plc.exchange(_meas(16))
         assert ex.command.status == Status.COMMAND_LIMITED
@@ -507,7 +526,7 @@ def test_stalled_plc_trips_the_watchdog(watchdog_gateway: Any, helpers: Any) -> 
 def test_frozen_time_stamp_trips_the_watchdog(watchdog_gateway: Any, helpers: Any) -> None:
     gw, ctrl = watchdog_gateway
     cfg = gw.server.config
-    a, dv = cfg.max_accel_m_s2, cfg.max_accel_m_s2 * cfg.control_period_s
+    dv = cfg.max_accel_m_s2 * cfg.control_period_s
 
     async def body(plc: PlcClient) -> None:
         for k in range(1, 16):
@@ -539,7 +558,7 @@ def test_frozen_time_stamp_trips_the_watchdog(watchdog_gateway: Any, helpers: An
         assert all(r.command.hoist_speed_ref_m_s == ctrl.fixed_u_m_s for r in tail[:i_trip])
         t_trip = tail[i_trip].server_time_s - tail[0].server_time_s
         assert t_trip >= 0.9 * WATCHDOG_TIMEOUT_S
-        _check_ramp(tail[i_trip - 1 :], a)
+        _check_ramp(gw, tail[i_trip - 1 :], 0.0)  # a controller holding its speed
         # An advancing time stamp ends it.
         ctrl.mode = "ok"
         ex = await plc.exchange(_meas(16))

@@ -60,7 +60,8 @@ def add_serve_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument(
         "--endpoint",
         default=DEFAULT_ENDPOINT,
-        help="opc.tcp://HOST:PORT on loopback (port 0 = any free port; default %(default)s)",
+        help="opc.tcp://HOST:PORT, loopback unless secured (port 0 = any free port; "
+        "default %(default)s)",
     )
     p.add_argument("--controller", default="mpc", choices=CONTROLLERS, help="hoist controller")
     p.add_argument("--scenario", default="paper", help="scenario giving the landing (name or TOML)")
@@ -88,6 +89,34 @@ def add_serve_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--step-in-thread", action="store_true", help="run controller steps in a worker thread"
     )
     p.add_argument("--run-for", type=float, metavar="S", help="stop after S seconds")
+    sec = p.add_argument_group(
+        "OPC UA security (gateway/README.md#security; --trust-dir turns it on)"
+    )
+    sec.add_argument(
+        "--trust-dir", metavar="DIR", help="trusted client certificates (DER/PEM), secures"
+    )
+    sec.add_argument(
+        "--security-policy",
+        action="append",
+        metavar="NAME",
+        help="offered policy, repeatable (default all: Basic256Sha256, Aes128Sha256RsaOaep, "
+        "Aes256Sha256RsaPss, each _Sign and _SignAndEncrypt)",
+    )
+    sec.add_argument(
+        "--pki-dir", metavar="DIR", help="server certificate generated here on first run"
+    )
+    sec.add_argument("--certificate", metavar="FILE", help="server certificate (DER/PEM)")
+    sec.add_argument("--private-key", metavar="FILE", help="server private key (PEM)")
+    sec.add_argument(
+        "--users-file", metavar="FILE", help="users and scrypt hashes (python -m gateway.security)"
+    )
+    sec.add_argument("--user-cert-dir", metavar="DIR", help="trusted user certificates")
+    sec.add_argument(
+        "--anonymous",
+        choices=("refuse", "read"),
+        default="refuse",
+        help="anonymous sessions when secured (default %(default)s)",
+    )
     p.set_defaults(func=serve_command)
     return p
 
@@ -141,8 +170,36 @@ def build_serve(args: argparse.Namespace) -> tuple[Any, Any, GatewayConfig]:
         watchdog_period_s=min(0.02, timeout) if timeout > 0 else 0.02,
         heartbeat_period_s=float(args.heartbeat_period),
         step_in_thread=bool(args.step_in_thread),
+        security=_security(args),
     )
     return sc, controller, cfg
+
+
+def _security(args: argparse.Namespace) -> Any:
+    """The `SecurityConfig` the security options describe (None without ``--trust-dir``)."""
+    names = ("security_policy", "pki_dir", "certificate", "private_key", "users_file")
+    given = [
+        f"--{name.replace('_', '-')}"
+        for name in (*names, "user_cert_dir")
+        if getattr(args, name, None)
+    ]
+    trust = getattr(args, "trust_dir", None)
+    if trust is None:
+        if given:
+            raise ConfigError(f"{', '.join(given)}: needs --trust-dir (which turns security on)")
+        return None
+    from gateway.security import POLICIES, SecurityConfig
+
+    return SecurityConfig(
+        trust_dir=trust,
+        policies=tuple(args.security_policy) if args.security_policy else POLICIES,
+        pki_dir=args.pki_dir,
+        certificate=args.certificate,
+        private_key=args.private_key,
+        users_file=args.users_file,
+        user_cert_dir=args.user_cert_dir,
+        anonymous=args.anonymous,
+    )
 
 
 def _server() -> Any:

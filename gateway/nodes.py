@@ -44,7 +44,7 @@ __all__ = [
     "readme_table",
 ]
 
-#: Default server endpoint (loopback only; the prototype has no OPC UA security).
+#: Default server endpoint (loopback: a gateway without OPC UA security binds nowhere else).
 DEFAULT_ENDPOINT = "opc.tcp://127.0.0.1:4840"
 #: Namespace of every gateway node (clients resolve its index with ``get_namespace_index``).
 NAMESPACE_URI = "urn:gantry-mpc:gateway"

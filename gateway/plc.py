@@ -35,6 +35,7 @@ from asyncua import Client, ua
 
 from controller.interface import Command, HoistController, Measurement, Phase, Status, StepFlag
 from gateway import nodes as N
+from gateway.security import ClientSecurity, SecurityConfig
 from gateway.server import COMMAND_FIELDS, GatewayConfig, GatewayStats, GatewayThread
 from ship_model.errors import GantryMpcError, require_range
 
@@ -131,10 +132,19 @@ class PlcClient:
         ``opc.tcp://host:port[/path]`` of the gateway.
     request_timeout_s : float
         Timeout of each OPC UA request, s.
+    security : gateway.security.ClientSecurity, optional
+        Certificate, policy and user for a secured gateway (None: policy None, anonymous).
     """
 
-    def __init__(self, endpoint: str, *, request_timeout_s: float = 10.0) -> None:
+    def __init__(
+        self,
+        endpoint: str,
+        *,
+        request_timeout_s: float = 10.0,
+        security: ClientSecurity | None = None,
+    ) -> None:
         self.endpoint = endpoint
+        self.security = security
         self._client = Client(endpoint, timeout=request_timeout_s)
         self._ids: dict[str, ua.NodeId] = {}
         self._ns: int | None = None
@@ -152,6 +162,8 @@ class PlcClient:
         GantryMpcError
             If the server is not a gateway of this layout version.
         """
+        if self.security is not None:
+            await self.security.apply(self._client)
         await self._client.connect()
         try:
             ns = await self._client.get_namespace_index(N.NAMESPACE_URI)
@@ -334,6 +346,8 @@ class RemoteController:
         How long a cycle waits for its answer before the PLC's own safe command, s.
     request_timeout_s : float
         Timeout of each OPC UA request, s.
+    security : gateway.security.ClientSecurity, optional
+        As for `PlcClient`.
     """
 
     def __init__(
@@ -343,6 +357,7 @@ class RemoteController:
         period_s: float | None = None,
         response_timeout_s: float = 5.0,
         request_timeout_s: float = 10.0,
+        security: ClientSecurity | None = None,
     ) -> None:
         if period_s is not None:
             require_range("plc.period_s", period_s, 0.0, 10.0, low_inclusive=False, unit="s")
@@ -350,6 +365,7 @@ class RemoteController:
             "plc.response_timeout_s", response_timeout_s, 0.0, 600.0, low_inclusive=False, unit="s"
         )
         self.endpoint = endpoint
+        self.security = security
         self.period_s = period_s
         self.response_timeout_s = response_timeout_s
         self._request_timeout_s = request_timeout_s
@@ -379,7 +395,9 @@ class RemoteController:
         if self._client is not None:
             return self
         self._loop = asyncio.new_event_loop()
-        client = PlcClient(self.endpoint, request_timeout_s=self._request_timeout_s)
+        client = PlcClient(
+            self.endpoint, request_timeout_s=self._request_timeout_s, security=self.security
+        )
         try:
             self._loop.run_until_complete(client.connect())
         except GantryMpcError:
@@ -530,6 +548,8 @@ def simulate_landing(
     watchdog_timeout_s: float = 10.0,
     response_timeout_s: float = 10.0,
     step_in_thread: bool = False,
+    security: SecurityConfig | None = None,
+    client_security: ClientSecurity | None = None,
 ) -> GatewayRun:
     """Run one closed-loop landing with every controller step through OPC UA.
 
@@ -553,6 +573,10 @@ def simulate_landing(
         The PLC's wait for each answer, s.
     step_in_thread : bool
         `GatewayConfig.step_in_thread` of the gateway started here.
+    security : gateway.security.SecurityConfig, optional
+        `GatewayConfig.security` of the gateway started here.
+    client_security : gateway.security.ClientSecurity, optional
+        The PLC's certificate, policy and user.
     """
     from sim.closed_loop import make_controller, run
 
@@ -561,7 +585,10 @@ def simulate_landing(
     )
     if endpoint is not None:
         with RemoteController(
-            endpoint, period_s=period_s, response_timeout_s=response_timeout_s
+            endpoint,
+            period_s=period_s,
+            response_timeout_s=response_timeout_s,
+            security=client_security,
         ) as plc:
             result = run(scenario, plc, controller_name=f"{name} via OPC UA")
             return GatewayRun(result, plc.timing, None, endpoint)
@@ -575,10 +602,14 @@ def simulate_landing(
         watchdog_timeout_s=watchdog_timeout_s,
         watchdog_period_s=min(0.05, watchdog_timeout_s),
         step_in_thread=step_in_thread,
+        security=security,
     )
     with GatewayThread(ctrl, cfg) as gw:
         with RemoteController(
-            gw.endpoint, period_s=period_s, response_timeout_s=response_timeout_s
+            gw.endpoint,
+            period_s=period_s,
+            response_timeout_s=response_timeout_s,
+            security=client_security,
         ) as plc:
             result = run(scenario, plc, controller_name=f"{name} via OPC UA")
         return GatewayRun(result, plc.timing, gw.server.stats, gw.endpoint)

@@ -45,8 +45,11 @@ Safety
   cycling with a frozen time stamp; in the second, each new sequence still steps the controller
   (its state follows the PLC) but is answered with the safe ramp. The next fresh measurement
   ends the trip (the limiter ramps the controller's commands back in).
-* Bound to loopback only: the prototype has no OPC UA security (``None`` policy, anonymous
-  users without write access to anything but ``Measurement.*``).
+* Security (`gateway.security`): without a `SecurityConfig` the server offers policy None with
+  anonymous sessions and binds to loopback only (anonymous users may write ``Measurement.*``
+  and nothing else); with one, only the signed / encrypted policies, a trust list of client
+  certificates, password or certificate users, anonymous sessions read-only or refused, and
+  any bind address.
 
 `GatewayServer` is the asyncio object; `GatewayThread` runs one in a background thread for
 synchronous callers (tests, benchmarks, the simulated PLC).
@@ -72,6 +75,7 @@ from controller.config import HoistLimits
 from controller.interface import Command, HoistController, Measurement, Phase, Status, StepFlag
 from gateway import nodes as N
 from gateway.ramp import JerkLimitedStop
+from gateway.security import APPLICATION_URI, SecurityConfig, configure_server
 from ship_model.errors import ConfigError, GantryMpcError, require_range
 from ship_model.ranges import RangeTable, check_fields, interval
 
@@ -125,16 +129,17 @@ def _node_value(data_type: str, value: Any) -> Any:
     return int(value)
 
 
-def check_endpoint(endpoint: str) -> tuple[str, int]:
-    """Validate an ``opc.tcp://HOST:PORT[/path]`` endpoint on loopback; return (host, port).
+def check_endpoint(endpoint: str, *, secured: bool = False) -> tuple[str, int]:
+    """Validate an ``opc.tcp://HOST:PORT[/path]`` endpoint; return (host, port).
 
     Port 0 asks the OS for a free port (`GatewayServer.endpoint` then holds the real one).
+    Without security the host must be loopback; with it (``secured``) any host.
 
     Raises
     ------
     ConfigError
         If the scheme is not ``opc.tcp``, the host is not a loopback address (``127.0.0.0/8``,
-        ``::1``, ``localhost``) or the port is not in [0, 65535].
+        ``::1``, ``localhost``) on an unsecured gateway, or the port is not in [0, 65535].
     """
     if not isinstance(endpoint, str):
         raise ConfigError(f"endpoint: expected a string, got {endpoint!r}")
@@ -148,15 +153,18 @@ def check_endpoint(endpoint: str) -> tuple[str, int]:
         raise ConfigError(f"endpoint: {endpoint!r} has an invalid port ({exc})") from exc
     if port is None:
         raise ConfigError(f"endpoint: {endpoint!r} has no port (e.g. opc.tcp://127.0.0.1:4840)")
-    if host != "localhost":
+    if not host:
+        raise ConfigError(f"endpoint: {endpoint!r} has no host")
+    if host != "localhost" and not secured:
         try:
             loopback = ipaddress.ip_address(host).is_loopback
         except ValueError:
             loopback = False
         if not loopback:
             raise ConfigError(
-                f"endpoint: host {host!r} is not a loopback address; the gateway prototype has "
-                "no OPC UA security and binds to 127.0.0.1, ::1 or localhost only"
+                f"endpoint: host {host!r} is not a loopback address; without OPC UA security "
+                "the gateway binds to 127.0.0.1, ::1 or localhost only (give a security "
+                "configuration: gantry-mpc serve --trust-dir ... --users-file ...)"
             )
     return host, port
 
@@ -168,7 +176,8 @@ class GatewayConfig:
     Parameters
     ----------
     endpoint : str
-        ``opc.tcp://HOST:PORT[/path]``, loopback only (`check_endpoint`); port 0 = any free port.
+        ``opc.tcp://HOST:PORT[/path]``, loopback unless ``security`` is given (`check_endpoint`);
+        port 0 = any free port.
     control_period_s : float
         The controller's period, s, in (0, 2]; the limiter allows a speed change of
         ``max_accel_m_s2 * control_period_s`` per step.
@@ -202,6 +211,9 @@ class GatewayConfig:
         Reported in ``Config.container_mass_kg`` (nan = unknown).
     landing_point_m : tuple of 3 float
         ``(x, y, surface height above keel)``, ship axes, m; reported (nan = unknown).
+    security : gateway.security.SecurityConfig, optional
+        OPC UA security (policies, certificates, trust list, users); None = policy None,
+        anonymous sessions, loopback only.
     """
 
     endpoint: str = DEFAULT_ENDPOINT
@@ -220,6 +232,7 @@ class GatewayConfig:
     ship_name: str = ""
     container_mass_kg: float = math.nan
     landing_point_m: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+    security: SecurityConfig | None = None
 
     _RANGES: ClassVar[RangeTable] = {
         "control_period_s": interval("(0, 2]", "s"),
@@ -233,7 +246,11 @@ class GatewayConfig:
     }
 
     def __post_init__(self) -> None:
-        check_endpoint(self.endpoint)
+        if self.security is not None and not isinstance(self.security, SecurityConfig):
+            raise ConfigError(
+                f"gateway.security: expected a SecurityConfig, got {type(self.security).__name__}"
+            )
+        check_endpoint(self.endpoint, secured=self.security is not None)
         p = "gateway"
         check_fields(self, p, self._RANGES)
         require_range(
@@ -429,7 +446,12 @@ class GatewayServer:
         await srv.init()
         srv.set_endpoint(cfg.endpoint)
         srv.set_server_name("gantry-mpc gateway")
-        srv.set_security_policy([ua.SecurityPolicyType.NoSecurity])
+        if cfg.security is None:
+            srv.set_security_policy([ua.SecurityPolicyType.NoSecurity])
+        else:
+            await srv.set_application_uri(APPLICATION_URI)
+            host = urlsplit(cfg.endpoint).hostname or "localhost"
+            await configure_server(srv, cfg.security, host)
         srv.allow_remote_admin(False)
         idx = await srv.register_namespace(N.NAMESPACE_URI)
         root = await srv.nodes.objects.add_object(

@@ -159,3 +159,28 @@ def test_serve_parser_imports_without_asyncua() -> None:
     )
     assert out.returncode == 0, out.stderr
     assert "lazy-ok" in out.stdout
+
+
+def test_security_options_build_a_secured_config(tmp_path: Path) -> None:
+    from gateway.security import add_user
+
+    trust, pki = tmp_path / "trust", tmp_path / "pki"
+    trust.mkdir()
+    add_user(tmp_path / "users", "plc", "pw")
+    args = _parse(
+        "--controller", "reactive", "--endpoint", "opc.tcp://0.0.0.0:0",
+        "--trust-dir", str(trust), "--pki-dir", str(pki), "--users-file", str(tmp_path / "users"),
+        "--security-policy", "Aes256Sha256RsaPss_SignAndEncrypt", "--anonymous", "read",
+    )  # fmt: skip
+    _, ctrl, cfg = build_serve(args)
+    assert cfg.security is not None
+    assert cfg.security.policies == ("Aes256Sha256RsaPss_SignAndEncrypt",)
+    assert cfg.security.anonymous == "read" and cfg.endpoint == "opc.tcp://0.0.0.0:0"
+    assert cfg.max_jerk_m_s3 == 2.0  # the gateway's default (the reactive baseline has none)
+
+
+def test_non_loopback_without_security_and_half_security_are_refused(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="without OPC UA security"):
+        build_serve(_parse("--controller", "reactive", "--endpoint", "opc.tcp://0.0.0.0:4840"))
+    with pytest.raises(ConfigError, match="--users-file: needs --trust-dir"):
+        build_serve(_parse("--controller", "reactive", "--users-file", str(tmp_path / "u")))

@@ -13,7 +13,16 @@ Three runs of the same scenario, seed and controller:
    and the landing metrics beside the in-process ones (they must be identical);
 3. **paced**: the PLC cycles on the wall clock at ``--period`` (default: the control period) for
    ``--paced-cycles`` cycles, like a PLC task: cycle time, jitter (start of cycle k minus its
-   schedule ``t0 + k*period``) and latency under a realistic load.
+   schedule ``t0 + k*period``) and latency under a realistic load;
+4. **security**: one server process per mode of ``--security-modes`` (``none`` and OPC UA
+   policies; default none, Basic256Sha256 Sign and SignAndEncrypt, Aes128Sha256RsaOaep and
+   Aes256Sha256RsaPss SignAndEncrypt), with the reactive controller (steps of ~10 us, so the
+   latency is the transport's) and a PKI made in a temporary directory (the server's
+   certificate generated on first run, the PLC's certificate in its trust list, a password
+   user). One PLC client per server; ``--security-cycles`` rounds, each one lock-step cycle on
+   every server in turn (the order rotated every round), so that all modes see the same
+   machine load: latency median / p99 per mode and the paired difference from ``none``
+   (median and quartiles), the cost of the encryption.
 
 The gateway runs in a separate process by default (``gateway.cli serve``, its own interpreter
 and GIL, as in deployment); ``--server thread`` runs it in this process. The first
@@ -36,6 +45,7 @@ import subprocess  # noqa: E402
 import sys  # noqa: E402
 import threading  # noqa: E402
 import time  # noqa: E402
+from collections.abc import Sequence  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
@@ -47,7 +57,11 @@ _ROOT = Path(__file__).resolve().parents[1]
 
 
 def _start_server_process(
-    controller: str, scenario: str, timeout_s: float, run_for_s: float
+    controller: str,
+    scenario: str,
+    timeout_s: float,
+    run_for_s: float,
+    extra_args: Sequence[str] = (),
 ) -> tuple[subprocess.Popen[str], str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(_ROOT), env.get("PYTHONPATH")) if p)
@@ -66,6 +80,7 @@ def _start_server_process(
         f"{timeout_s:g}",
         "--run-for",
         f"{run_for_s:g}",
+        *extra_args,
     ]
     proc = subprocess.Popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env, cwd=_ROOT
@@ -178,6 +193,137 @@ def _val(v: Any) -> str:
     return f"{v:.6g}" if isinstance(v, float) else str(v)
 
 
+def _make_pki(root: Path) -> tuple[list[str], Any]:
+    """Server options and the PLC's `ClientSecurity` for a secured gateway under ``root``."""
+    import secrets
+
+    from gateway.security import ClientSecurity, add_user, make_certificate
+
+    uri = "urn:gantry-mpc:benchmark:plc"
+    cert, key = make_certificate(
+        root / "trust", application_uri=uri, common_name="plc", key_dir=root / "keys"
+    )
+    password = secrets.token_urlsafe(16)
+    add_user(root / "users.txt", "plc", password)
+    server_args = [
+        "--trust-dir", str(root / "trust"),
+        "--pki-dir", str(root / "pki"),
+        "--users-file", str(root / "users.txt"),
+    ]  # fmt: skip
+    (root / "pki").mkdir()
+    client = ClientSecurity(
+        certificate=str(cert),
+        private_key=str(key),
+        application_uri=uri,
+        username="plc",
+        password=password,
+    )
+    return server_args, client
+
+
+def _security_runs(
+    modes: Sequence[str], scenario: str, watchdog_s: float, rounds: int, warmup: int
+) -> dict[str, Any]:
+    """Paired round trips: one server process per mode, cycled in turn (rotating the order
+    each round), so that every mode sees the same machine load; reactive controller."""
+    import asyncio
+    import tempfile
+
+    from controller.interface import Measurement
+    from gateway.plc import PlcClient
+
+    async def cycle(endpoints: dict[str, tuple[str, Any]]) -> dict[str, list[float]]:
+        clients = {m: PlcClient(ep, security=sec) for m, (ep, sec) in endpoints.items()}
+        for c in clients.values():
+            await c.connect()
+            await c.reset()
+        lat: dict[str, list[float]] = {m: [] for m in clients}
+        names = list(clients)
+        try:
+            for k in range(rounds):
+                m = Measurement(0.05 * k, 14.0, 20.0, 0.0, 353_000.0)
+                for i in range(len(names)):
+                    mode = names[(i + k) % len(names)]
+                    lat[mode].append((await clients[mode].exchange(m)).latency_s)
+        finally:
+            for c in clients.values():
+                await c.disconnect()
+        return lat
+
+    procs: list[subprocess.Popen[str]] = []
+    with tempfile.TemporaryDirectory(prefix="gantry-gw-pki-") as tmp:
+        server_args, client = _make_pki(Path(tmp))
+        endpoints: dict[str, tuple[str, Any]] = {}
+        try:
+            for mode in modes:
+                extra = [] if mode == "none" else [*server_args, "--security-policy", mode]
+                sec = None if mode == "none" else dataclasses.replace(client, policy=mode)
+                proc, ep = _start_server_process(
+                    "reactive", scenario, 3600.0, 600.0 + 0.2 * rounds * len(modes), extra
+                )
+                procs.append(proc)
+                endpoints[mode] = (ep, sec)
+            print(f"security: {rounds} paired rounds over {', '.join(modes)} ...", flush=True)
+            lat = asyncio.run(cycle(endpoints))
+        finally:
+            for proc in procs:
+                _stop_server_process(proc)
+    out: dict[str, Any] = {}
+    ref = np.asarray(lat.get("none", []))[warmup:]
+    for mode, samples in lat.items():
+        a = np.asarray(samples)[warmup:]
+        entry: dict[str, Any] = {"latency": summarize(a.tolist())}
+        if ref.size and mode != "none":
+            d = (a - ref) * 1e6
+            entry["paired_diff_vs_none_us"] = {
+                "median": float(np.median(d)),
+                "p25": float(np.percentile(d, 25)),
+                "p75": float(np.percentile(d, 75)),
+            }
+        out[mode] = entry
+    return out
+
+
+def _crypto_cpu(modes: Sequence[str], size_b: int = 512, reps: int = 2000) -> dict[str, float]:
+    """CPU time (``time.process_time``, insensitive to other processes) of asyncua's symmetric
+    message security for one ``size_b``-byte message, both ends: pad, sign, encrypt, decrypt,
+    verify, us. A lock-step cycle carries four such messages (two requests, two responses)."""
+    import asyncio
+    import tempfile
+
+    from asyncua import ua
+    from asyncua.crypto import security_policies, uacrypto
+
+    from gateway.security import make_certificate
+
+    out: dict[str, float] = {}
+    with tempfile.TemporaryDirectory(prefix="gantry-gw-crypto-") as tmp:
+        c, k = make_certificate(tmp, application_uri="urn:gantry-mpc:benchmark", common_name="b")
+        cert = asyncio.run(uacrypto.load_certificate(str(c)))
+        key = asyncio.run(uacrypto.load_private_key(str(k)))
+    data = os.urandom(size_b)
+    for mode in modes:
+        if mode == "none":
+            continue
+        cls, sec_mode, _ = security_policies.SECURITY_POLICY_TYPE_MAP[
+            getattr(ua.SecurityPolicyType, mode)
+        ]
+        policy = cls(cert, cert, key, sec_mode)
+        secret, seed = os.urandom(32), os.urandom(32)
+        policy.make_local_symmetric_key(secret, seed)
+        policy.make_remote_symmetric_key(secret, seed, 3_600_000)
+        sym = policy.symmetric_cryptography
+        n_sig = sym.signature_size()
+        t0 = time.process_time()
+        for _ in range(reps):
+            body = data + sym.padding(len(data) + n_sig)
+            wire = sym.encrypt(body + sym.signature(body))
+            plain = sym.decrypt(wire)
+            sym.verify(plain[:-n_sig], plain[-n_sig:])
+        out[mode] = (time.process_time() - t0) / reps * 1e6
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.gateway", description=__doc__)
     ap.add_argument("--out", help="write the results as JSON")
@@ -188,7 +334,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--paced-cycles", type=int, default=400, help="cycles of the paced run")
     ap.add_argument("--period", type=float, help="paced period, s (default: control period)")
     ap.add_argument("--warmup", type=int, default=20, help="cycles left out of the statistics")
+    ap.add_argument(
+        "--security-modes",
+        default="none,Basic256Sha256_Sign,Basic256Sha256_SignAndEncrypt,"
+        "Aes128Sha256RsaOaep_SignAndEncrypt,Aes256Sha256RsaPss_SignAndEncrypt",
+        help="comma-separated: none and/or OPC UA policies (gateway.security.POLICIES) for the "
+        "security comparison, '' to skip (default %(default)s)",
+    )
+    ap.add_argument(
+        "--security-cycles",
+        type=int,
+        default=400,
+        help="paired rounds of the security comparison (default %(default)s)",
+    )
     args = ap.parse_args(argv)
+    from gateway.security import POLICIES
+
+    modes = [m.strip() for m in args.security_modes.split(",") if m.strip()]
+    bad = [m for m in modes if m != "none" and m not in POLICIES]
+    if bad:
+        ap.error(f"--security-modes: unknown {bad}; allowed: none, {', '.join(POLICIES)}")
     logging.basicConfig(level=logging.WARNING)
     logging.getLogger("asyncua").setLevel(logging.ERROR)
 
@@ -246,6 +411,9 @@ def main(argv: list[str] | None = None) -> int:
             server_summary = _stop_server_process(proc)
         if thread is not None:
             thread.stop()
+    sec_cycles = max(int(args.security_cycles), args.warmup + 2)
+    security = _security_runs(modes, args.scenario, watchdog_s, sec_cycles, args.warmup)
+    crypto = _crypto_cpu(modes)
 
     step_in = r_in.ticks["step_time_s"][args.warmup :]
     payload = {
@@ -274,6 +442,13 @@ def main(argv: list[str] | None = None) -> int:
         "in_process": {
             "wall_time_s": wall_in,
             "controller_step": summarize(step_in.tolist()),
+        },
+        "security": {
+            "rounds": sec_cycles,
+            "server": "one process per mode, reactive controller, cycled in turn",
+            "identity": "username + password (scrypt) over the secured channel; none: anonymous",
+            "modes": security,
+            "crypto_cpu_us_per_512_byte_message": crypto,
         },
         "metrics": {"in_process": _metrics(r_in), "opcua": _metrics(r_ua)},
         "comparison": _compare(r_in, r_ua),
@@ -327,6 +502,25 @@ def main(argv: list[str] | None = None) -> int:
         f"  failures: lock-step {lock['failures']}, paced {paced['failures']}; "
         f"paced overruns (> 1.5 period): {paced['overruns']}; {server_summary}"
     )
+    if security:
+        print()
+        print(
+            f"  {'security (' + str(sec_cycles) + ' paired round trips)':<38}"
+            f"{'p50 us':>9} {'p99 us':>9} {'max us':>9}   paired diff vs none: p50 [p25, p75] us"
+        )
+        for mode, r in security.items():
+            lat = r["latency"]
+            d = r.get("paired_diff_vs_none_us")
+            diff = f"   {d['median']:+.0f} [{d['p25']:+.0f}, {d['p75']:+.0f}]" if d else ""
+            print(
+                f"  {mode:<38}{_fmt(lat, 'median_us')} {_fmt(lat, 'p99_us')} "
+                f"{_fmt(lat, 'max_us')}{diff}"
+            )
+        for mode, us in crypto.items():
+            print(
+                f"  {mode:<38}CPU of the message security, 512 B message, both ends: "
+                f"{us:.1f} us (x4 messages per cycle)"
+            )
     if args.out:
         write_json(args.out, payload)
         print(f"  written to {args.out}")

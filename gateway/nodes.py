@@ -44,7 +44,7 @@ __all__ = [
     "readme_table",
 ]
 
-#: Default server endpoint (loopback only; the prototype has no OPC UA security).
+#: Default server endpoint (loopback: a gateway without OPC UA security binds nowhere else).
 DEFAULT_ENDPOINT = "opc.tcp://127.0.0.1:4840"
 #: Namespace of every gateway node (clients resolve its index with ``get_namespace_index``).
 NAMESPACE_URI = "urn:gantry-mpc:gateway"
@@ -53,7 +53,7 @@ ROOT_NAME = "GantryMpc"
 #: NodeId string of the reset method (a child of the root object).
 RESET_METHOD = "GantryMpc.Reset"
 #: Bumped when a node is renamed, removed, retyped or changes meaning (``Config.layout_version``).
-LAYOUT_VERSION = 1
+LAYOUT_VERSION = 2
 
 MEASUREMENT = "Measurement"
 COMMAND = "Command"
@@ -74,7 +74,7 @@ UNECE_UNITS: dict[str, tuple[str, str]] = {
 }
 
 #: OPC UA built-in types used by the layout (the names of ``asyncua.ua.VariantType`` members).
-_TYPES = ("Double", "UInt32", "Int32", "Boolean", "String")
+_TYPES = ("Double", "UInt32", "UInt64", "Int32", "Boolean", "String")
 
 
 @dataclass(frozen=True)
@@ -159,7 +159,7 @@ NODES: tuple[NodeSpec, ...] = (
     _c("phase", "Int32", "", 0, "controller.interface.Phase"),
     _c("status", "Int32", "", 4, "controller.interface.Status (4 = STALE before any step)"),
     _c("fallback", "Boolean", "", True, "The command is a safe fallback, not a plan"),
-    _c("flags", "UInt32", "", 0, "controller.interface.StepFlag bits"),
+    _c("flags", "UInt64", "", 0, "controller.interface.StepFlag bits (36 used)"),
     _c("solve_time_s", "Double", "s", 0.0, "QP solve time of this step"),
     _c("step_time_s", "Double", "s", 0.0, "Controller step time"),
     _c("iterations", "UInt32", "", 0, "Solver iterations of this step"),

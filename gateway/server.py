@@ -32,19 +32,24 @@ Safety
 * Every command passes a limiter (speed limit, and at most ``max_accel_m_s2*control_period_s``
   from the last command written): a no-op on a controller that keeps its contract, it matters
   after the watchdog has decelerated the hoist behind the controller's back
-  (``Status.COMMAND_LIMITED`` with ``SPEED_CLIPPED`` / ``ACCEL_CLIPPED``).
+  (``Status.COMMAND_LIMITED`` with ``SPEED_CLIPPED`` / ``ACCEL_CLIPPED``). After ``Reset()``
+  the limiter restarts from the measured hoist speed of the next step, not the last command.
 * Watchdog: a periodic task. A measurement is *fresh* when its ``time_s`` advances past the
   last one. Once the first measurement has arrived, if no fresh one arrives for more than
   ``watchdog_timeout_s`` (server monotonic clock) the gateway trips: every
-  ``watchdog_period_s`` it writes the safe command (the speed reference ramps to zero at
-  ``max_accel_m_s2`` from the moment of the trip, then holds) with ``Status.STALE_MEASUREMENT``,
+  ``watchdog_period_s`` it writes the safe command (the speed reference follows the
+  jerk-limited stop planned at the trip, `gateway.ramp.JerkLimitedStop`, within
+  ``max_accel_m_s2`` and ``max_jerk_m_s3``, then holds zero) with ``Status.STALE_MEASUREMENT``,
   ``fallback`` true and ``StepFlag.STALE_TIME | DECELERATING``, leaving ``Command.sequence`` at
   the last answered sequence. Two cases: a stalled PLC (no writes) and a PLC that keeps
   cycling with a frozen time stamp; in the second, each new sequence still steps the controller
   (its state follows the PLC) but is answered with the safe ramp. The next fresh measurement
   ends the trip (the limiter ramps the controller's commands back in).
-* Bound to loopback only: the prototype has no OPC UA security (``None`` policy, anonymous
-  users without write access to anything but ``Measurement.*``).
+* Security (`gateway.security`): without a `SecurityConfig` the server offers policy None with
+  anonymous sessions and binds to loopback only (anonymous users may write ``Measurement.*``
+  and nothing else); with one, only the signed / encrypted policies, a trust list of client
+  certificates, password or certificate users, anonymous sessions read-only or refused, and
+  any bind address.
 
 `GatewayServer` is the asyncio object; `GatewayThread` runs one in a background thread for
 synchronous callers (tests, benchmarks, the simulated PLC).
@@ -66,8 +71,11 @@ from urllib.parse import urlsplit, urlunsplit
 
 from asyncua import Server, ua
 
+from controller.config import HoistLimits
 from controller.interface import Command, HoistController, Measurement, Phase, Status, StepFlag
 from gateway import nodes as N
+from gateway.ramp import JerkLimitedStop
+from gateway.security import APPLICATION_URI, SecurityConfig, configure_server
 from ship_model.errors import ConfigError, GantryMpcError, require_range
 from ship_model.ranges import RangeTable, check_fields, interval
 
@@ -88,6 +96,7 @@ logger = logging.getLogger(__name__)
 DEFAULT_ENDPOINT = N.DEFAULT_ENDPOINT
 
 _U32 = 0xFFFFFFFF
+_U64 = 0xFFFFFFFFFFFFFFFF
 
 #: Measurement fields: node name -> (StepFlag bit, required every cycle).
 _FIELDS: dict[str, tuple[StepFlag, bool]] = {
@@ -118,19 +127,22 @@ def _node_value(data_type: str, value: Any) -> Any:
         return bool(value)
     if data_type == "UInt32":
         return max(int(value), 0) & _U32
+    if data_type == "UInt64":
+        return max(int(value), 0) & _U64
     return int(value)
 
 
-def check_endpoint(endpoint: str) -> tuple[str, int]:
-    """Validate an ``opc.tcp://HOST:PORT[/path]`` endpoint on loopback; return (host, port).
+def check_endpoint(endpoint: str, *, secured: bool = False) -> tuple[str, int]:
+    """Validate an ``opc.tcp://HOST:PORT[/path]`` endpoint; return (host, port).
 
     Port 0 asks the OS for a free port (`GatewayServer.endpoint` then holds the real one).
+    Without security the host must be loopback; with it (``secured``) any host.
 
     Raises
     ------
     ConfigError
         If the scheme is not ``opc.tcp``, the host is not a loopback address (``127.0.0.0/8``,
-        ``::1``, ``localhost``) or the port is not in [0, 65535].
+        ``::1``, ``localhost``) on an unsecured gateway, or the port is not in [0, 65535].
     """
     if not isinstance(endpoint, str):
         raise ConfigError(f"endpoint: expected a string, got {endpoint!r}")
@@ -144,15 +156,18 @@ def check_endpoint(endpoint: str) -> tuple[str, int]:
         raise ConfigError(f"endpoint: {endpoint!r} has an invalid port ({exc})") from exc
     if port is None:
         raise ConfigError(f"endpoint: {endpoint!r} has no port (e.g. opc.tcp://127.0.0.1:4840)")
-    if host != "localhost":
+    if not host:
+        raise ConfigError(f"endpoint: {endpoint!r} has no host")
+    if host != "localhost" and not secured:
         try:
             loopback = ipaddress.ip_address(host).is_loopback
         except ValueError:
             loopback = False
         if not loopback:
             raise ConfigError(
-                f"endpoint: host {host!r} is not a loopback address; the gateway prototype has "
-                "no OPC UA security and binds to 127.0.0.1, ::1 or localhost only"
+                f"endpoint: host {host!r} is not a loopback address; without OPC UA security "
+                "the gateway binds to 127.0.0.1, ::1 or localhost only (give a security "
+                "configuration: gantry-mpc serve --trust-dir ... --users-file ...)"
             )
     return host, port
 
@@ -164,7 +179,8 @@ class GatewayConfig:
     Parameters
     ----------
     endpoint : str
-        ``opc.tcp://HOST:PORT[/path]``, loopback only (`check_endpoint`); port 0 = any free port.
+        ``opc.tcp://HOST:PORT[/path]``, loopback unless ``security`` is given (`check_endpoint`);
+        port 0 = any free port.
     control_period_s : float
         The controller's period, s, in (0, 2]; the limiter allows a speed change of
         ``max_accel_m_s2 * control_period_s`` per step.
@@ -172,6 +188,13 @@ class GatewayConfig:
         Hoist speed limit enforced on every command, m/s, in (0, 10].
     max_accel_m_s2 : float
         Hoist acceleration limit (limiter and watchdog ramp), m/s^2, in (0, 10].
+    max_jerk_m_s3 : float
+        Jerk limit of the watchdog's stop ramp, m/s^3, in (0, 100]; default the controller's
+        (`controller.HoistLimits.max_jerk_m_s3`, 2.0).
+    standstill_speed_m_s : float
+        After ``Reset()`` the limiter restarts from the measured hoist speed, taken as 0 when
+        within this of zero, m/s, in [0, 0.5]; default 0.02 (4 sigma of the simulator's
+        encoder speed noise, 5 mm/s).
     watchdog_timeout_s : float
         Age of the last measurement (server clock) beyond which the watchdog commands the
         safe stop, s, in (0, 3600].
@@ -191,12 +214,17 @@ class GatewayConfig:
         Reported in ``Config.container_mass_kg`` (nan = unknown).
     landing_point_m : tuple of 3 float
         ``(x, y, surface height above keel)``, ship axes, m; reported (nan = unknown).
+    security : gateway.security.SecurityConfig, optional
+        OPC UA security (policies, certificates, trust list, users); None = policy None,
+        anonymous sessions, loopback only.
     """
 
     endpoint: str = DEFAULT_ENDPOINT
     control_period_s: float = 0.05
     max_speed_m_s: float = 1.5
     max_accel_m_s2: float = 0.6
+    max_jerk_m_s3: float = HoistLimits().max_jerk_m_s3
+    standstill_speed_m_s: float = 0.02
     watchdog_timeout_s: float = 0.5
     watchdog_period_s: float = 0.02
     heartbeat_period_s: float = 0.1
@@ -207,18 +235,25 @@ class GatewayConfig:
     ship_name: str = ""
     container_mass_kg: float = math.nan
     landing_point_m: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+    security: SecurityConfig | None = None
 
     _RANGES: ClassVar[RangeTable] = {
         "control_period_s": interval("(0, 2]", "s"),
         "max_speed_m_s": interval("(0, 10]", "m/s"),
         "max_accel_m_s2": interval("(0, 10]", "m/s^2"),
+        "max_jerk_m_s3": interval("(0, 100]", "m/s^3"),
+        "standstill_speed_m_s": interval("[0, 0.5]", "m/s"),
         "watchdog_timeout_s": interval("(0, 3600]", "s"),
         "heartbeat_period_s": interval("(0, 60]", "s"),
         "history_size": interval("[0, 1_000_000]"),
     }
 
     def __post_init__(self) -> None:
-        check_endpoint(self.endpoint)
+        if self.security is not None and not isinstance(self.security, SecurityConfig):
+            raise ConfigError(
+                f"gateway.security: expected a SecurityConfig, got {type(self.security).__name__}"
+            )
+        check_endpoint(self.endpoint, secured=self.security is not None)
         p = "gateway"
         check_fields(self, p, self._RANGES)
         require_range(
@@ -241,13 +276,16 @@ class GatewayConfig:
         object.__setattr__(self, "landing_point_m", point)
 
     @classmethod
-    def from_task(cls, task: Any, **changes: Any) -> GatewayConfig:
+    def from_task(cls, task: Any, controller: Any = None, **changes: Any) -> GatewayConfig:
         """A config from a `sim.task.LandingTask` (limits, period, ship, landing point, mass).
 
         Parameters
         ----------
         task : sim.task.LandingTask
             The landing the controller was built for.
+        controller : HoistController, optional
+            Its jerk limit (``controller.config.hoist.max_jerk_m_s3``, where it has one) becomes
+            the watchdog's.
         **changes
             Any other field (``endpoint``, ``watchdog_timeout_s``, ``controller_name``, ...).
         """
@@ -259,6 +297,10 @@ class GatewayConfig:
             "container_mass_kg": float(task.container_mass_kg),
             "landing_point_m": (float(task.x_m), float(task.y_m), float(task.surface_height_m)),
         }
+        hoist = getattr(getattr(controller, "config", None), "hoist", None)
+        jerk = getattr(hoist, "max_jerk_m_s3", None)
+        if isinstance(jerk, int | float) and not isinstance(jerk, bool):
+            base["max_jerk_m_s3"] = float(jerk)
         base.update(changes)
         return cls(**base)
 
@@ -339,6 +381,10 @@ class GatewayServer:
         )
         self._tripped = False
         self._armed = False
+        self._limiter_from_measurement = False
+        self._a_ref = 0.0
+        self._stop = JerkLimitedStop(0.0, 0.0, 1.0, ())
+        self._t_trip = self._t_start
         self._last_cmd: Command | None = None
         self._errors_logged = 0
 
@@ -375,6 +421,11 @@ class GatewayServer:
         )
 
     @property
+    def watchdog_stop(self) -> tuple[JerkLimitedStop, float]:
+        """The last watchdog stop planned and its trip time (the `history` clock, s)."""
+        return self._stop, self._t_trip - self._t_start
+
+    @property
     def history(self) -> tuple[CommandRecord, ...]:
         """The last ``config.history_size`` commands written (oldest first)."""
         if not self._keep_history:
@@ -398,7 +449,12 @@ class GatewayServer:
         await srv.init()
         srv.set_endpoint(cfg.endpoint)
         srv.set_server_name("gantry-mpc gateway")
-        srv.set_security_policy([ua.SecurityPolicyType.NoSecurity])
+        if cfg.security is None:
+            srv.set_security_policy([ua.SecurityPolicyType.NoSecurity])
+        else:
+            await srv.set_application_uri(APPLICATION_URI)
+            host = urlsplit(cfg.endpoint).hostname or "localhost"
+            await configure_server(srv, cfg.security, host)
         srv.allow_remote_admin(False)
         idx = await srv.register_namespace(N.NAMESPACE_URI)
         root = await srv.nodes.objects.add_object(
@@ -609,6 +665,8 @@ class GatewayServer:
             return
         self._last_seq = seq
         meas, in_flags = self._snapshot(fresh)
+        if self._limiter_from_measurement:
+            self._restart_limiter(meas.hoist_speed_m_s)
         t = meas.time_s
         advanced = math.isfinite(t) and (self._last_time_s is None or t > self._last_time_s)
         if not self._armed:
@@ -630,13 +688,12 @@ class GatewayServer:
             await self._trip(now, "measurement time stamp has not advanced")
         if self._tripped:
             # Writes go on, but their time stamp is frozen: the answer is the safe ramp.
-            cmd = self._safe_command(
-                Status.STALE_MEASUREMENT,
+            cmd = self._stop_command(
                 int(cmd.flags) | int(StepFlag.STALE_TIME | StepFlag.DECELERATING),
-                now - self._t_u,
+                now,
                 step_time_s=cmd.step_time_s,
             )
-            await self._publish(cmd, seq, "step", limit=False)
+            await self._publish(cmd, seq, "step", limit=False, at_s=now)
         else:
             await self._publish(cmd, seq, "step")
         await self._count("steps")
@@ -644,7 +701,16 @@ class GatewayServer:
     async def _trip(self, now: float, reason: str) -> None:
         """Enter the watchdog's safe stop (call with the lock held)."""
         self._tripped = True
-        self._t_u = now  # the ramp starts at the trip, not at the last command
+        # The reference's acceleration at the trip: that of the last step if the PLC is still
+        # cycling (a frozen time stamp), zero if the reference has been held (a stalled PLC).
+        recent = now - self._t_u <= 2.0 * self.config.control_period_s
+        self._stop = JerkLimitedStop.plan(
+            v0_m_s=self._u,
+            a0_m_s2=self._a_ref if recent else 0.0,
+            max_accel_m_s2=self.config.max_accel_m_s2,
+            max_jerk_m_s3=self.config.max_jerk_m_s3,
+        )
+        self._t_trip = now  # the ramp starts at the trip, not at the last command
         await self._count("watchdog_trips")
         await self._write(f"{N.DIAGNOSTICS}.watchdog_tripped", True)
         logger.warning(
@@ -684,6 +750,19 @@ class GatewayServer:
         await self._count("internal_errors")
         await self._write(f"{N.DIAGNOSTICS}.last_error", text)
 
+    def _stop_command(self, flags: int, now: float, step_time_s: float = 0.0) -> Command:
+        """The watchdog's command: the jerk-limited stop planned at the trip, at ``now``."""
+        u = self._stop.speed_at(now - self._t_trip)
+        flags = flags if u != 0.0 else flags & ~int(StepFlag.DECELERATING)
+        return Command(
+            hoist_speed_ref_m_s=u,
+            phase=self._phase,
+            status=Status.STALE_MEASUREMENT,
+            fallback=True,
+            step_time_s=step_time_s,
+            flags=flags,
+        )
+
     def _safe_command(
         self, status: Status, flags: int, dt_s: float, step_time_s: float = 0.0
     ) -> Command:
@@ -700,6 +779,21 @@ class GatewayServer:
             step_time_s=step_time_s,
             flags=flags,
         )
+
+    def _restart_limiter(self, hoist_speed_m_s: float) -> None:
+        """After `Reset`: the limiter's previous speed becomes the measured hoist speed.
+
+        A speed within ``standstill_speed_m_s`` of zero is standstill (0 exactly: the encoder's
+        noise must not clip a controller that starts from rest). A non-finite measurement keeps
+        the last written command as the base (and the restart pending): the hoist is assumed
+        where it was told to be.
+        """
+        if not math.isfinite(hoist_speed_m_s):
+            return
+        cfg = self.config
+        v = float(hoist_speed_m_s) if abs(hoist_speed_m_s) > cfg.standstill_speed_m_s else 0.0
+        self._u = min(max(v, -cfg.max_speed_m_s), cfg.max_speed_m_s)
+        self._limiter_from_measurement = False
 
     def _limit(self, cmd: Command) -> Command:
         """Speed limit and acceleration limit from the last written command."""
@@ -726,17 +820,27 @@ class GatewayServer:
         )
 
     async def _publish(
-        self, cmd: Command, seq: int | None, source: str, *, limit: bool = True
+        self,
+        cmd: Command,
+        seq: int | None,
+        source: str,
+        *,
+        limit: bool = True,
+        at_s: float | None = None,
     ) -> None:
         """Write a command (through the limiter unless it is a safe ramp); ``Command.sequence``
-        last (if it answers a measurement)."""
+        last (if it answers a measurement). ``at_s``: the monotonic time the command is the
+        value for (a watchdog stop's sample time; default now)."""
         if limit:
             limited = self._limit(cmd)
             if limited is not cmd:
                 await self._count("limited_commands")
             cmd = limited
-        self._u = float(cmd.hoist_speed_ref_m_s)
-        self._t_u = time.monotonic()
+        u = float(cmd.hoist_speed_ref_m_s)
+        if source == "step":
+            self._a_ref = (u - self._u) / self.config.control_period_s
+        self._u = u
+        self._t_u = time.monotonic() if at_s is None else at_s
         self._phase = cmd.phase
         self._last_cmd = cmd
         for name in COMMAND_FIELDS:
@@ -780,12 +884,8 @@ class GatewayServer:
                 and last.fallback
             ):
                 return  # stopped and reported: hold
-            cmd = self._safe_command(
-                Status.STALE_MEASUREMENT,
-                int(StepFlag.STALE_TIME | StepFlag.DECELERATING),
-                now - self._t_u,
-            )
-            await self._publish(cmd, None, "watchdog", limit=False)
+            cmd = self._stop_command(int(StepFlag.STALE_TIME | StepFlag.DECELERATING), now)
+            await self._publish(cmd, None, "watchdog", limit=False, at_s=now)
 
     async def _heartbeat_loop(self) -> None:
         beat = 0
@@ -814,6 +914,8 @@ class GatewayServer:
                 await self._internal_error(exc)
                 raise ua.UaStatusCodeError(ua.StatusCodes.BadInternalError) from exc
             self._clear_state()
+            # A new landing starts from the hoist as measured, not from the last command.
+            self._limiter_from_measurement = True
             logger.info("gateway: controller reset")
         return []
 

@@ -29,8 +29,13 @@ def test_only_measurements_are_client_writable() -> None:
     assert all(n.writable for n in N.NODES if n.group == N.MEASUREMENT)
 
 
+#: `Measurement` fields without nodes in this layout (gateway/README.md, "Node layout").
+NO_NODES = ("scan_y_m", "scan_z_m", "scan_time_s")
+
+
 def test_measurement_nodes_are_the_measurement_fields_plus_sequence() -> None:
-    fields = [f.name for f in dataclasses.fields(Measurement)]
+    fields = [f.name for f in dataclasses.fields(Measurement) if f.name not in NO_NODES]
+    assert set(NO_NODES) <= {f.name for f in dataclasses.fields(Measurement)}
     assert sorted(_names(N.MEASUREMENT)) == sorted([*fields, "sequence"])
     assert sorted(N.MEASUREMENT_WRITE_ORDER) == sorted(_names(N.MEASUREMENT))
     assert N.MEASUREMENT_WRITE_ORDER[-1] == "sequence"
@@ -44,9 +49,9 @@ def test_command_nodes_cover_every_command_field() -> None:
 
 
 def test_integer_types_hold_the_enums() -> None:
-    # Command.flags is UInt32: every StepFlag bit must fit; phase/status fit Int32.
-    assert max(int(f) for f in StepFlag) < 2**32  # (bit 31, GAP_DRIFT, is the last)
-    assert N.node(N.COMMAND, "flags").data_type == "UInt32"
+    # Command.flags is UInt64: every StepFlag bit must fit; phase/status fit Int32.
+    assert max(int(f) for f in StepFlag) < 2**64
+    assert N.node(N.COMMAND, "flags").data_type == "UInt64"
     assert max(int(p) for p in Phase) < 2**31 and max(int(s) for s in Status) < 2**31
     assert N.node(N.COMMAND, "status").initial == int(Status.STALE_MEASUREMENT)
 
@@ -89,7 +94,11 @@ def test_readme_handshake_lists_every_measurement_field() -> None:
     step1 = readme[readme.index("1. The PLC writes") : readme.index("2. The server")]
     written = re.findall(r"`(?:Measurement\.)?(\w+)`", step1)
     assert written == list(N.MEASUREMENT_WRITE_ORDER)
-    optional = [f.name for f in dataclasses.fields(Measurement) if f.default is not MISSING]
+    optional = [
+        f.name
+        for f in dataclasses.fields(Measurement)
+        if f.default is not MISSING and f.name not in NO_NODES
+    ]
     listed = re.search(r"((?:`\w+`(?:, |\s+and\s+))*`\w+`)\s+are optional", readme)
     assert re.findall(r"`(\w+)`", listed[1]) == optional
 

@@ -45,6 +45,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``gantry-mpc`` with ``argv`` (default: the process's); the exit code."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if args[:1] == ["sweep"]:  # the designer's sweep: benchmarks.sweep, with its own parser
+        from benchmarks.sweep import main as sweep_main
+
+        return sweep_main(args[1:], prog="gantry-mpc sweep")
     return run_command(build_parser(), argv)
 
 

@@ -1,7 +1,7 @@
 """Landing quality over a seeded Monte-Carlo of scenarios: the MPC against both baselines.
 
 ``python -m benchmarks.landing [--n 200] [--workers 2] [--out out/landing.json]
-[--scheduler ADDRESS] [--seed 0] [--backend daqp]``
+[--scheduler ADDRESS] [--seed 0] [--backend daqp] [--config FILE.toml] [--set KEY=VALUE ...]``
 
 Each case is the paper's landing (``sim/scenarios/paper.toml``: B-354, the hatch cover at
 x = 70 m) with, drawn from one seeded generator per case (`sample_cases`):
@@ -58,6 +58,18 @@ a Dask cluster with ``--scheduler ADDRESS`` (``dask.distributed``, the optional 
 ``dask``). Output: the JSON (``--out``), a summary table on stdout and next to it (``.md``), and
 CDF and histogram plots (``<out>_cdf.png``, ``<out>_hist.png``). A progress bar goes to stderr.
 
+**The MPC's configuration**: ``--config FILE.toml`` (a file with a ``[controller]`` table, as
+in a scenario file, or an `controller.MPCConfig` file, whose keys are at the top level) and
+``--set KEY=VALUE`` (dotted keys into it, ``--set weights.gap_weight_1_m2=10``; the value is
+read as TOML: ``10``, ``0.5``, ``true``, ``"osqp"``, a bare word as a string). Both give the
+keys the MPC runs change; what they leave out comes from the scenario as in
+`sim.task.mpc_from_task` (the control period, the hoist's limits), and the baselines are not
+affected. With ``dt_s`` set, the case's control period (``sim.control_period_s``) is that
+``dt_s``. Without either, the runs are those of the default controller. The JSON records the
+given table and the resolved configuration (``config.controller``, ``config.mpc_config``).
+`controller_table` does the same from Python (an `MPCConfig` counts by its fields that differ
+from the defaults); ``benchmarks.sweep`` runs this Monte-Carlo over a grid of such tables.
+
 `tuning_run` / `tuning_sweep` (landing quality and step time of one MPC configuration on one
 scenario) serve ``notebooks/02_mpc_tuning.ipynb``.
 """
@@ -76,7 +88,7 @@ import os  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 import traceback  # noqa: E402
-from collections.abc import Callable, Iterable, Sequence  # noqa: E402
+from collections.abc import Callable, Iterable, Mapping, Sequence  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
@@ -93,8 +105,13 @@ __all__ = [
     "BENCHMARK",
     "CONTROLLER_RUNS",
     "DEFAULT_RUNS",
-    "run_controller_config",
+    "apply_override",
     "build_case_scenario",
+    "controller_table",
+    "load_controller_table",
+    "parse_override",
+    "resolve_mpc_config",
+    "run_controller_config",
     "main",
     "run_case",
     "sample_cases",
@@ -125,6 +142,214 @@ LARGE_RELEASE_ROLL_DEG = 0.25
 #: Scenario length of a case: ``DURATION_T_OPT*t_opt + DURATION_PERIODS*T + 10 s``.
 DURATION_T_OPT, DURATION_PERIODS = 3.5, 2.5
 _DEG = math.pi / 180.0
+
+
+# ---------------------------------------------------------------------------- configuration
+def _merge_tables(base: Mapping[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with ``extra`` over it, tables merged key by key (neither is modified)."""
+    out = {k: (dict(v) if isinstance(v, Mapping) else v) for k, v in base.items()}
+    for key, value in extra.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), dict):
+            out[key] = {**out[key], **value}
+        else:
+            out[key] = dict(value) if isinstance(value, Mapping) else value
+    return out
+
+
+def _sections() -> dict[str, type]:
+    """The tables of `controller.MPCConfig` (``weights``, ``landing``, ...) and their classes."""
+    from controller import MPCConfig
+
+    default = MPCConfig()
+    return {
+        f.name: type(getattr(default, f.name))
+        for f in dataclasses.fields(MPCConfig)
+        if dataclasses.is_dataclass(getattr(default, f.name))
+    }
+
+
+def check_key(key: str) -> tuple[str, ...]:
+    """The parts of a dotted key into the MPC's configuration (``weights.gap_weight_1_m2``).
+
+    Raises
+    ------
+    ConfigError
+        For a key `controller.MPCConfig` does not have, naming the allowed keys.
+    """
+    from controller import MPCConfig
+    from ship_model.errors import ConfigError
+
+    sections = _sections()
+    top = [f.name for f in dataclasses.fields(MPCConfig) if f.name not in sections]
+    parts = tuple(key.split("."))
+    allowed = top + [f"{s}.KEY" for s in sections]
+    if len(parts) == 1 and parts[0] in top:
+        return parts
+    if len(parts) == 2 and parts[0] in sections:
+        names = [f.name for f in dataclasses.fields(sections[parts[0]])]
+        if parts[1] in names:
+            return parts
+        raise ConfigError(f"{key}: unknown key {parts[1]!r} in [{parts[0]}]; allowed keys: {names}")
+    if len(parts) == 1 and parts[0] in sections:
+        raise ConfigError(f"{key}: is a table; give one of its keys ({parts[0]}.KEY)")
+    raise ConfigError(f"{key}: unknown controller key; allowed keys: {allowed}")
+
+
+def parse_value(text: str) -> Any:
+    """A value given on the command line, read as TOML (``10``, ``0.5``, ``true``,
+    ``"osqp"``); anything TOML does not read as a value is the string itself (``osqp``)."""
+    import tomllib
+
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``KEY=VALUE`` (a dotted key, `check_key`; the value as `parse_value`).
+
+    Raises
+    ------
+    ConfigError
+        Without ``=``, with an empty value, or for an unknown key.
+    """
+    from ship_model.errors import ConfigError
+
+    key, sep, value = text.partition("=")
+    key, value = key.strip(), value.strip()
+    if not sep or not key:
+        raise ConfigError(f"{text!r}: expected KEY=VALUE, e.g. weights.gap_weight_1_m2=10")
+    if not value:
+        raise ConfigError(f"{key}: no value given after '='")
+    check_key(key)
+    return key, parse_value(value)
+
+
+def apply_override(table: Mapping[str, Any], key: str, value: Any) -> dict[str, Any]:
+    """``table`` (a ``[controller]`` table) with the dotted ``key`` set to ``value``."""
+    parts = check_key(key)
+    if len(parts) == 1:
+        return _merge_tables(table, {parts[0]: value})
+    return _merge_tables(table, {parts[0]: {parts[1]: value}})
+
+
+def load_controller_table(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The ``[controller]`` table of a TOML file, or the whole file if it has none (an
+    `controller.MPCConfig` file, keys at the top level); checked by `MPCConfig.from_dict`.
+
+    Raises
+    ------
+    ConfigError
+        If the file cannot be read or parsed, or on an invalid key or value (naming the file
+        and the table).
+    """
+    import tomllib
+
+    from controller import MPCConfig
+    from ship_model.errors import ConfigError
+
+    name = os.fspath(path)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except OSError as exc:
+        raise ConfigError(f"config file {name!r}: cannot be read: {exc}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {name!r}: invalid TOML: {exc}") from exc
+    where = "the file's top level"
+    if isinstance(data.get("controller"), dict):
+        data, where = data["controller"], "[controller]"
+    try:
+        MPCConfig.from_dict(data)
+    except ConfigError as exc:
+        raise ConfigError(f"config file {name!r}, {where}: {exc}") from exc
+    return dict(data)
+
+
+def controller_table(
+    config: Any = None, overrides: Iterable[str | tuple[str, Any]] = ()
+) -> dict[str, Any]:
+    """The MPC runs' ``[controller]`` table from a configuration and dotted overrides.
+
+    Parameters
+    ----------
+    config : MPCConfig, mapping, path or None
+        An `controller.MPCConfig` (its fields that differ from ``MPCConfig()``: the others
+        are the scenario's, as for a table that leaves them out), a ``[controller]`` table
+        (nested mapping), a TOML file (`load_controller_table`), or None (no change).
+    overrides : iterable of str or (key, value)
+        ``"weights.gap_weight_1_m2=10"`` or ``("weights.gap_weight_1_m2", 10)``, applied in
+        order over ``config``.
+
+    Raises
+    ------
+    ConfigError
+        On an unknown key or an invalid value (`controller.MPCConfig.from_dict` names it and
+        its allowed range).
+    """
+    from controller import MPCConfig
+    from ship_model.errors import ConfigError
+
+    if config is None:
+        table: dict[str, Any] = {}
+    elif isinstance(config, MPCConfig):
+        table = _config_diff(config.to_dict(), MPCConfig().to_dict())
+    elif isinstance(config, Mapping):
+        table = _merge_tables({}, config)
+    elif isinstance(config, str | os.PathLike):
+        table = load_controller_table(config)
+    else:
+        raise ConfigError(
+            f"controller config: expected an MPCConfig, a table or a TOML path, got "
+            f"{type(config).__name__}"
+        )
+    for item in overrides:
+        key, value = parse_override(item) if isinstance(item, str) else item
+        table = apply_override(table, key, value)
+    MPCConfig.from_dict(table)
+    return table
+
+
+def _config_diff(cfg: Mapping[str, Any], default: Mapping[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in cfg.items():
+        if isinstance(value, Mapping):
+            diff = {k: v for k, v in value.items() if default.get(key, {}).get(k) != v}
+            if diff:
+                out[key] = diff
+        elif default.get(key) != value:
+            out[key] = value
+    return out
+
+
+def resolve_mpc_config(
+    controller: Mapping[str, Any] | None = None,
+    *,
+    backend: str | None = "daqp",
+    case: dict[str, Any] | None = None,
+    base: str = "paper",
+) -> dict[str, Any]:
+    """The full configuration the MPC runs with for a ``[controller]`` table, as a dict
+    (`controller.MPCConfig.to_dict`): the table over what the scenario gives (the control
+    period, the hoist's limits) for ``case`` (default: case 0 of seed 0; the sampled cases
+    share the scenario's control period and hoist, so every case resolves alike).
+
+    It builds the controller (about a second); the runs record the same dict
+    (``mpc_config``) at no cost.
+
+    Raises
+    ------
+    ConfigError
+        On an invalid table (naming the key and its allowed range).
+    """
+    from sim.closed_loop import make_controller
+
+    case = case if case is not None else sample_cases(1)[0]
+    ctrl = run_controller_config(case, "mpc", backend, dict(controller or {}))
+    sc = build_case_scenario(case, base=base, controller=ctrl)
+    config: dict[str, Any] = make_controller("mpc", sc).config.to_dict()
+    return config
 
 
 # ---------------------------------------------------------------------------- sampling
@@ -176,7 +401,8 @@ def build_case_scenario(
 ) -> Any:
     """The `sim.scenario.Scenario` of a sampled case (see the module docstring).
 
-    ``controller`` is merged into the scenario's ``[controller]`` table (one level deep).
+    ``controller`` is merged into the scenario's ``[controller]`` table (one level deep); a
+    ``dt_s`` in it becomes the scenario's control period (``sim.control_period_s``).
     """
     from ship_model import RollModel
     from sim.scenario import RollConfig, SwellConfig, load_scenario
@@ -233,6 +459,9 @@ def build_case_scenario(
         seed=int(case["seed"]),
         duration_s=float(duration_s) if duration_s is not None else sc.sim.duration_s,
     )
+    dt = (controller or {}).get("dt_s")
+    if dt is not None and not isinstance(dt, bool) and isinstance(dt, int | float):
+        sim = dataclasses.replace(sim, control_period_s=float(dt))
     ctrl = dict(sc.controller)
     for key, value in (controller or {}).items():
         ctrl[key] = {**dict(ctrl.get(key, {})), **value} if isinstance(value, dict) else value
@@ -267,6 +496,8 @@ _METRIC_KEYS = (
     "static_heel_final_deg",
     "command_violations",
     "fallback_steps",
+    "released",
+    "release_time_s",
 )
 
 
@@ -330,11 +561,22 @@ def _best_transfer_roll_deg(res: Any, weight_n: float) -> dict[str, float] | Non
 
 
 def run_controller_config(
-    case: dict[str, Any], run_name: str, backend: str | None
+    case: dict[str, Any],
+    run_name: str,
+    backend: str | None,
+    controller: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The ``[controller]`` overrides of one run of a case (`CONTROLLER_RUNS`)."""
+    """The ``[controller]`` overrides of one run of a case (`CONTROLLER_RUNS`).
+
+    For the MPC's runs: ``controller`` (the benchmark's table, `controller_table`), then the
+    run's own overrides over it (the instant release's transfer), then ``backend``. The
+    baselines' runs take none of them.
+    """
     ctrl_name, overrides, _ = CONTROLLER_RUNS[run_name]
-    ctrl_cfg = {k: (dict(v) if isinstance(v, dict) else v) for k, v in overrides.items()}
+    ctrl_cfg: dict[str, Any] = {}
+    if ctrl_name == "mpc":
+        ctrl_cfg = _merge_tables(ctrl_cfg, controller or {})
+    ctrl_cfg = _merge_tables(ctrl_cfg, overrides)
     if ctrl_name == "mpc" and backend is not None:
         ctrl_cfg["backend"] = backend
     if run_name == "mpc_instant_release" and _has_landing_key("transfer_timing"):
@@ -353,12 +595,13 @@ def _one_run(
     backend: str | None,
     base: str,
     duration_s: float | None = None,
+    controller: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     from ship_model.constants import G_M_S2
     from sim.closed_loop import make_controller, run
 
     ctrl_name, _, periods_after = CONTROLLER_RUNS[run_name]
-    ctrl_cfg = run_controller_config(case, run_name, backend)
+    ctrl_cfg = run_controller_config(case, run_name, backend, controller)
     probe = build_case_scenario(case, base=base)
     period = _loaded_period_s(probe)
     duration = duration_s if duration_s is not None else case_duration_s(case, base)
@@ -370,16 +613,30 @@ def _one_run(
     md = res.metrics.to_dict()
     out = {k: md.get(k) for k in _METRIC_KEYS}
     out["step_time_us"] = md.get("step_time_us")
+    out["qp_step_time_us"] = _qp_step_stats(res)
     out["solve_time_us"] = md.get("solve_time_us")
     out["status_counts"] = md.get("status_counts")
+    # the descent starts with the run: the container hangs at rest at its start height and
+    # the controller lowers it from its first step
+    out["cycle_time_s"] = md.get("release_time_s")
     out["duration_s"] = duration
     out["stop_after_contact_s"] = stop_after
     out["roll_period_s"] = res.info.get("roll_period_s")
     out["wall_time_s"] = time.perf_counter() - t0
     if ctrl_name == "mpc":
+        out["mpc_config"] = ctrl.config.to_dict()
         out["linear_instant_release_deg"] = _linear_instant_release_deg(res)
         out.update(_best_transfer_roll_deg(res, sc.container.mass_kg * G_M_S2) or {})
     return out
+
+
+def _qp_step_stats(res: Any) -> dict[str, float | int]:
+    """``step()`` wall time (the command's own step time) over the steps that solved a QP,
+    the first step left out (its solver warms up): ``n``, median, p99, max, mean in us."""
+    solve = np.asarray(res.ticks["solve_time_s"])
+    qp = solve > 0.0
+    qp[:1] = False
+    return summarize(np.asarray(res.ticks["step_time_s"])[qp].tolist())
 
 
 def _has_landing_key(name: str) -> bool:
@@ -426,16 +683,18 @@ def run_case(
     backend: str | None = "daqp",
     base: str = "paper",
     duration_s: float | None = None,
+    controller: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """All runs of one case (module docstring); never raises (a failed run records its error).
 
-    ``duration_s`` fixes the run length (default: `case_duration_s`).
+    ``duration_s`` fixes the run length (default: `case_duration_s`); ``controller`` is the
+    MPC runs' ``[controller]`` table (`run_controller_config`).
     """
     t0 = time.perf_counter()
     out: dict[str, Any] = {"case": case, "runs": {}}
     for name in runs:
         try:
-            out["runs"][name] = _one_run(case, name, backend, base, duration_s)
+            out["runs"][name] = _one_run(case, name, backend, base, duration_s, controller)
         except Exception as exc:  # one failed run must not stop the sweep
             out["runs"][name] = {
                 "error": f"{type(exc).__name__}: {exc}",
@@ -491,10 +750,12 @@ def execute(
     runs: Sequence[str] = DEFAULT_RUNS,
     progress: bool = True,
     duration_s: float | None = None,
+    controller: dict[str, Any] | None = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Run every case: in this process (``workers <= 1``), on local processes, or on Dask.
 
-    Returns the results in case order and a description of the executor.
+    ``controller``: the MPC runs' ``[controller]`` table (`controller_table`). Returns the
+    results in case order and a description of the executor.
     """
     bar = _Progress(len(cases), "landing MC", stream=None if progress else open(os.devnull, "w"))
     results: dict[int, dict[str, Any]] = {}
@@ -504,10 +765,10 @@ def execute(
         bar.update(_failed(res))
 
     if scheduler:
-        info = _run_dask(cases, scheduler, backend, runs, done, duration_s)
+        info = _run_dask(cases, scheduler, backend, runs, done, duration_s, controller)
     elif workers <= 1:
         for case in cases:
-            done(run_case(case, runs, backend, duration_s=duration_s))
+            done(run_case(case, runs, backend, duration_s=duration_s, controller=controller))
         info = {"executor": "serial", "workers": 1}
     else:
         import multiprocessing
@@ -516,7 +777,7 @@ def execute(
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             futs = [
-                pool.submit(run_case, case, tuple(runs), backend, "paper", duration_s)
+                pool.submit(run_case, case, tuple(runs), backend, "paper", duration_s, controller)
                 for case in cases
             ]
             for fut in as_completed(futs):
@@ -532,6 +793,7 @@ def _run_dask(
     runs: Sequence[str],
     done: Callable[[dict[str, Any]], None],
     duration_s: float | None = None,
+    controller: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     try:
         from distributed import Client, as_completed
@@ -548,12 +810,28 @@ def _run_dask(
             runs=tuple(runs),
             backend=backend,
             duration_s=duration_s,
+            controller=controller,
             pure=False,
             key=[f"landing-case-{int(c['index'])}" for c in cases],
         )
         for fut in as_completed(futs):
             done(fut.result())
     return {"executor": "dask", "scheduler": address, "workers": n_workers}
+
+
+def pop_mpc_configs(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Take the resolved MPC configuration (``mpc_config``) out of every run of ``results``;
+    returns it per run name: one dict where every case ran the same configuration (the
+    sampled cases share the scenario's control period and hoist limits), else a list in case
+    order (``mpc_wave``: each swell case's period)."""
+    seen: dict[str, list[Any]] = {}
+    for res in results:
+        for name, r in res["runs"].items():
+            if "mpc_config" in r:
+                seen.setdefault(name, []).append(r.pop("mpc_config"))
+    return {
+        name: cfgs[0] if all(c == cfgs[0] for c in cfgs) else cfgs for name, cfgs in seen.items()
+    }
 
 
 # ---------------------------------------------------------------------------- statistics
@@ -936,7 +1214,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port)")
     p.add_argument("--out", type=Path, default=Path("out/landing.json"))
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--backend", default="daqp", choices=["osqp", "daqp"], help="MPC backend")
+    p.add_argument(
+        "--backend",
+        default=None,
+        choices=["osqp", "daqp"],
+        help="MPC backend (default: the --config's backend, else daqp)",
+    )
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        metavar="FILE.toml",
+        help="the MPC's configuration: a TOML file with a [controller] table, or an MPCConfig "
+        "file (default: the scenario's controller)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        dest="overrides",
+        help="a dotted key of the MPC's configuration over --config, e.g. "
+        "weights.gap_weight_1_m2=10 (repeatable)",
+    )
     p.add_argument(
         "--runs",
         default=",".join(DEFAULT_RUNS),
@@ -962,6 +1262,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     unknown = [r for r in runs if r not in CONTROLLER_RUNS]
     if unknown:
         raise SystemExit(f"--runs: unknown {unknown}; allowed {list(CONTROLLER_RUNS)}")
+    from ship_model.errors import ConfigError
+
+    try:
+        table = controller_table(args.config, args.overrides)
+    except ConfigError as exc:
+        build_parser().error(str(exc))
+    backend = args.backend or str(table.get("backend", "daqp"))
     t0 = time.perf_counter()
     meta = run_metadata(["dask", "distributed", "matplotlib"])  # the commit the run starts on
     cases = sample_cases(args.n, args.seed)
@@ -969,11 +1276,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         cases,
         workers=args.workers,
         scheduler=args.scheduler,
-        backend=args.backend,
+        backend=backend,
         runs=runs,
         progress=not args.quiet,
         duration_s=args.duration_s,
+        controller=table,
     )
+    mpc_configs = pop_mpc_configs(results)
     summary = summarize_cases(results)
     payload: dict[str, Any] = {
         "benchmark": BENCHMARK,
@@ -981,7 +1290,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "config": {
             "n": args.n,
             "seed": args.seed,
-            "backend": args.backend,
+            "backend": backend,
+            "controller": table,
+            "mpc_config": mpc_configs,
             "base_scenario": "paper",
             "duration_s": args.duration_s,
             "runs": {

@@ -70,8 +70,6 @@ given table and the resolved configuration (``config.controller``, ``config.mpc_
 `controller_table` does the same from Python (an `MPCConfig` counts by its fields that differ
 from the defaults); ``benchmarks.sweep`` runs this Monte-Carlo over a grid of such tables.
 
-`tuning_run` / `tuning_sweep` (landing quality and step time of one MPC configuration on one
-scenario) serve ``notebooks/02_mpc_tuning.ipynb``.
 """
 
 from __future__ import annotations
@@ -116,8 +114,6 @@ __all__ = [
     "run_case",
     "sample_cases",
     "summarize_cases",
-    "tuning_run",
-    "tuning_sweep",
 ]
 
 logger = logging.getLogger(__name__)
@@ -1139,69 +1135,6 @@ def write_plots(payload: dict[str, Any], out: Path) -> list[str]:
     plt.close(fig)
     files.append(p.name)
     return files
-
-
-# ---------------------------------------------------------------------------- tuning
-def tuning_run(
-    scenario: Any,
-    *,
-    dt_s: float | None = None,
-    horizon_steps: int | None = None,
-    backend: str = "daqp",
-    controller: dict[str, Any] | None = None,
-    label: str | None = None,
-) -> dict[str, Any]:
-    """Landing quality and step time of one MPC configuration on ``scenario``.
-
-    ``dt_s`` sets the scenario's control period (the controller runs at it); ``horizon_steps``
-    and ``controller`` (``[controller]`` keys, e.g. ``{"weights": {...}}``) configure the MPC.
-    Returns a flat row: the configuration, the landing metrics and the step/solve medians and
-    p99 over the steps that solved a QP (first step excluded).
-    """
-    from sim.closed_loop import make_controller, run
-
-    sc = scenario
-    if dt_s is not None:
-        sc = sc.replace(sim=dataclasses.replace(sc.sim, control_period_s=float(dt_s)))
-    ctrl = dict(sc.controller)
-    for key, value in (controller or {}).items():
-        ctrl[key] = {**dict(ctrl.get(key, {})), **value} if isinstance(value, dict) else value
-    ctrl["backend"] = backend
-    if horizon_steps is not None:
-        ctrl["horizon_steps"] = int(horizon_steps)
-    sc = sc.replace(controller=ctrl)
-    mpc = make_controller("mpc", sc)
-    res = run(sc, mpc, controller_name="mpc")
-    cfg = mpc.config
-    solve = np.asarray(res.ticks["solve_time_s"])
-    wall = np.asarray(res.ticks["wall_time_s"])
-    qp = solve > 0.0
-    qp[0] = False
-    st, sv = summarize(wall[qp].tolist()), summarize(solve[qp].tolist())
-    m = res.metrics
-    return {
-        "label": label or f"N={cfg.horizon_steps}, dt={cfg.dt_s:g}",
-        "dt_s": cfg.dt_s,
-        "horizon_steps": cfg.horizon_steps,
-        "horizon_s": cfg.horizon_s,
-        "backend": backend,
-        "weights": dataclasses.asdict(cfg.weights),
-        "landed": m.landed,
-        "touchdown_rel_velocity_m_s": m.touchdown_rel_velocity_m_s,
-        "abs_touchdown_rel_velocity_m_s": abs(m.touchdown_rel_velocity_m_s),
-        "landing_time_s": m.landing_time_s,
-        "landing_time_ratio": m.landing_time_ratio,
-        "early_contact": m.early_contact,
-        "slack_steps": int(m.status_counts.get("CONSTRAINT_SLACK", 0)),
-        "step_median_us": st.get("median_us", math.nan),
-        "step_p99_us": st.get("p99_us", math.nan),
-        "solve_median_us": sv.get("median_us", math.nan),
-    }
-
-
-def tuning_sweep(scenario: Any, variants: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """`tuning_run` for each dict of keyword arguments in ``variants`` (in order)."""
-    return [tuning_run(scenario, **v) for v in variants]
 
 
 # ---------------------------------------------------------------------------- CLI

@@ -66,6 +66,7 @@ __all__ = [
     "format_table",
     "grid_points",
     "main",
+    "pareto_figure",
     "pareto_front",
     "parse_grid",
     "point_label",
@@ -536,12 +537,22 @@ def write_csv(payload: dict[str, Any], path: Path) -> None:
 
 
 def write_pareto_plot(payload: dict[str, Any], path: Path) -> None:
-    """p95 |touchdown rel. velocity| against median landing time and median cycle time (two
-    panels), step time as the colour; each front's points ringed, joined and labelled, the
-    others numbered; points with a failed case drawn as crosses."""
+    """`pareto_figure` saved as a PNG (off-screen)."""
     import matplotlib
 
     matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = pareto_figure(payload)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def pareto_figure(payload: dict[str, Any]) -> Any:
+    """The Pareto plot of a sweep (a matplotlib figure): p95 |touchdown rel. velocity| against
+    median landing time and median cycle time (two panels), step time as the colour; each
+    front's points ringed, joined and labelled, the others numbered; points with a failed
+    case drawn as crosses."""
     import matplotlib.pyplot as plt
     from matplotlib.colors import Normalize
 
@@ -604,8 +615,7 @@ def write_pareto_plot(payload: dict[str, Any], path: Path) -> None:
         f"MPC sweep: {len(rows)} points x {cfg['n']} Monte-Carlo cases (seed {cfg['seed']},"
         " the same cases at every point)\ndown and to the left is better"
     )
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    return fig
 
 
 def write_outputs(payload: dict[str, Any], out_dir: Path, plot: bool = True) -> list[Path]:

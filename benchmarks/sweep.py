@@ -3,7 +3,7 @@ of MPC configurations, with a table and a Pareto plot.
 
 ``python -m benchmarks.sweep --grid horizon_steps=50,100 --grid weights.gap_weight_1_m2=3,10,30
 [--config mpc.toml] [--set KEY=VALUE ...] [--n 60] [--seed 0] [--workers 2]
-[--scheduler tcp://HOST:PORT] [--out out/sweep]`` (also ``gantry-mpc sweep ...``)
+[--scheduler tcp://HOST:PORT|local] [--out out/sweep]`` (also ``gantry-mpc sweep ...``)
 
 * **Configuration**: ``--config`` and ``--set`` give the base ``[controller]`` table, as for
   `benchmarks.landing` (`benchmarks.landing.controller_table`); each ``--grid KEY=V1,V2,...``
@@ -18,7 +18,8 @@ of MPC configurations, with a table and a Pareto plot.
   contact); the baselines do not depend on the grid (``python -m benchmarks.landing``).
 * **Execution**: every (point, case) is one task, on local processes (``--workers``,
   `concurrent.futures.ProcessPoolExecutor`, each worker's BLAS/OpenMP capped at one thread) or
-  on a Dask cluster (``--scheduler``, ``dask.distributed``, the optional extra ``dask``).
+  on a Dask cluster (``--scheduler ADDRESS``, ``dask.distributed``, the optional extra
+  ``dask``; ``--scheduler local`` starts a local Dask cluster of ``--workers`` processes).
 * **Per point** (`summarize_point`): p50/p95/max of ``|touchdown rel. velocity|``, early
   contacts, dropped loads, not landed (and failed runs), median landing time and its ratio to
   the time-optimal descent, median cycle time (descent start to the spreader's release), the
@@ -205,7 +206,8 @@ def run_sweep(
     workers : int
         Local processes (1: in this process); ignored with ``scheduler``.
     scheduler : str, optional
-        A Dask scheduler's address (``tcp://host:port``).
+        A Dask scheduler's address (``tcp://host:port``), or ``"local"``: a local Dask
+        cluster of ``workers`` processes with one thread each, for this sweep.
     duration_s : float, optional
         A fixed scenario length (s) for every case (tests); default: the case's own.
     progress : bool
@@ -302,12 +304,20 @@ def _execute(
         out.setdefault(index, []).append(res)
         bar.update(landing._failed(res))
 
-    if scheduler:
+    if scheduler == "local":
+        _dask()
+        from distributed import LocalCluster
+
+        with LocalCluster(
+            n_workers=max(1, workers), threads_per_worker=1, dashboard_address=None
+        ) as cluster:
+            info = {**_run_dask(tasks, cluster.scheduler_address, done), "cluster": "local"}
+    elif scheduler:
         info = _run_dask(tasks, scheduler, done)
     elif workers <= 1:
         for t in tasks:
             done(_task(*t))
-        info = {"executor": "serial", "workers": 1, "threads_per_worker": _CAPS}
+        info = {"executor": "serial", "workers": 1, "caps": _CAPS}
     else:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -681,7 +691,8 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     p.add_argument(
         "--scheduler",
         default=None,
-        help="a Dask scheduler's address (tcp://host:port), or 'local' for local processes",
+        help="run on Dask: a scheduler's address (tcp://host:port), or 'local' for a local "
+        "Dask cluster of --workers processes (default: local processes without Dask)",
     )
     p.add_argument("--out", type=Path, default=Path("out/sweep"), help="output folder")
     p.add_argument(
@@ -714,7 +725,7 @@ def main(argv: Sequence[str] | None = None, prog: str | None = None) -> int:
         parser.error(f"--n: {args.n} cases; allowed: >= 1")
     if args.workers < 1:
         parser.error(f"--workers: {args.workers}; allowed: >= 1")
-    scheduler = None if args.scheduler in (None, "local") else args.scheduler
+    scheduler = args.scheduler
     try:
         base = landing.controller_table(args.config, args.overrides)
         points = grid_points(parse_grid(args.grid))

@@ -313,3 +313,15 @@ def test_a_tiny_sweep_writes_its_table_and_plot(tmp_path: Path) -> None:
     # the table is the one written from the JSON
     assert sweep.format_table(d) in md
     assert list(itertools.chain(*d["config"]["grid"].values())) == [20, 40]
+
+
+def test_landing_refuses_a_bad_controller_override_before_running(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    out = tmp_path / "landing.json"
+    with pytest.raises(SystemExit) as exit_:
+        landing.main(["--set", "landing.nope=1", "--n", "1", "--out", str(out)])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert "landing.nope: unknown key 'nope' in [landing]; allowed keys:" in err
+    assert not out.exists()

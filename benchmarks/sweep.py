@@ -603,13 +603,17 @@ def pareto_figure(payload: dict[str, Any]) -> Any:
                 x[on], y[on], s=190, facecolors="none", edgecolors="crimson", lw=1.6, zorder=4,
                 label="Pareto front",
             )  # fmt: skip
+        drawn = np.isfinite(x) & np.isfinite(y)
+        mid = 0.5 * (np.min(x[drawn]) + np.max(x[drawn])) if drawn.any() else 0.0
         for i, r in enumerate(rows):
-            if not (math.isfinite(x[i]) and math.isfinite(y[i])):
+            if not drawn[i]:
                 continue
             text = f"{r['index']}: {r['label']}" if on[i] else str(r["index"])
+            right = bool(x[i] > mid)  # labels of the right half to the left of their point
             ax.annotate(
-                text, (x[i], y[i]), xytext=(6, 6), textcoords="offset points",
-                fontsize=8 if on[i] else 7, color="crimson" if on[i] else "0.3",
+                text, (x[i], y[i]), xytext=(-8 if right else 8, 7), textcoords="offset points",
+                ha="right" if right else "left", fontsize=8 if on[i] else 7,
+                color="crimson" if on[i] else "0.3",
             )  # fmt: skip
         ax.set_xlabel(xlabel)
         ax.grid(True, alpha=0.3)

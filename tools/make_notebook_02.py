@@ -88,18 +88,31 @@ cross and stays off the front.""",
     ),
     (
         "md",
-        """**Reading it.** The gap weight `w_g` pulls the container down: a light one
-(`gap_weight_1_m2 = 3`) descends later and slower, a heavy one (30) sooner and harder; the
-approach envelope (`[landing] touchdown_speed_m_s`, `envelope_gain_1_s`) bounds the closing
-speed whatever the weights, so the weights shape the approach more than the contact itself.
-A longer horizon costs step time (the condensed QP is dense, `N + 2` variables) and, past the
-braking distance from full speed (about 2.5 s), buys little on the landing. The cycle time adds
-the load transfer, one roll period long, to the landing: it spreads the points less than the
-landing time does. The step times of runs on a shared machine are noisy; quote
-`python -m benchmarks.solve_time` for timing. For long horizons, `[solver] daqp_move_blocks`
-makes the QP smaller; on the 200-case Monte-Carlo it made the hardest touchdowns harder
-(controller/README.md §2): sweep it (`--grid solver.daqp_move_blocks=0,20`) on your own cases
-before using it.""",
+        """**Reading it.** Three cases say little; the 60-case sweep
+`gantry-mpc sweep --grid horizon_steps=50,100 --grid weights.gap_weight_1_m2=3,10,30 --n 60`
+(seed 0, 2 cores) gave, with no early contact and no dropped load at any point:
+
+| N | w_g | p95 abs v_td m/s | max | landing p50 s | landing / optimal | cycle p50 s | step p50 us |
+|---|---|---|---|---|---|---|---|
+| 50 | 3 | 0.0320 | 0.0390 | 13.72 | 1.244 | 29.73 | 387 |
+| 50 | 10 | 0.0297 | 0.0541 | 13.53 | 1.220 | 28.30 | 292 |
+| 50 | 30 | 0.0340 | 0.0551 | 13.09 | 1.205 | 28.85 | 410 |
+| 100 | 3 | 0.0291 | 0.0389 | 13.72 | 1.243 | 29.57 | 999 |
+| 100 | 10 | 0.0281 | 0.0459 | 13.46 | 1.223 | 29.45 | 1292 |
+| 100 | 30 | 0.0414 | 0.0559 | 13.06 | 1.194 | 28.00 | 1346 |
+
+The gap weight `w_g` pulls the container down: from 3 to 30 the median landing comes 0.6 s
+sooner (1.24 to 1.19-1.21 times the time-optimal descent) and the hardest touchdowns get harder
+(max 0.039 to 0.055 m/s); the default 10 is on both fronts with `N = 100` and has the lowest
+p95 (0.028 m/s). Doubling the horizon from 2.5 s to 5 s lowers the p95 by 1-3 mm/s at
+`w_g` = 3 and 10, not at 30, and costs 2.6 to 4.4 times the step time (the condensed QP is
+dense, `N + 2` variables). The cycle time adds the transfer of the load, timed to the roll,
+to the landing: its medians (28.0-29.7 s) do not follow the landing times, and its front
+differs. The step times were measured on a shared machine (the colour is a relative
+measure); quote `python -m benchmarks.solve_time` for timing. For long horizons,
+`[solver] daqp_move_blocks` makes the QP smaller; on the 200-case Monte-Carlo it made the
+hardest touchdowns harder (controller/README.md §2): sweep it
+(`--grid solver.daqp_move_blocks=0,20`) on your own cases before using it.""",
     ),
 ]
 

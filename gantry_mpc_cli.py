@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import inspect
 import subprocess
 import sys
 from collections.abc import Sequence
@@ -103,7 +104,11 @@ def benchmark_names() -> list[str]:
 
 def _run_benchmark(name: str, argv: Sequence[str]) -> int:
     module = importlib.import_module(f"benchmarks.{name}")
-    rc = module.main(list(argv))
+    if "prog" in inspect.signature(module.main).parameters:  # its messages name the command
+        prog = f"gantry-mpc {name}" if name in BENCH_COMMANDS else f"gantry-mpc bench {name}"
+        rc = module.main(list(argv), prog=prog)
+    else:
+        rc = module.main(list(argv))
     return rc if isinstance(rc, int) else 0  # (a main may return its payload)
 
 

@@ -703,34 +703,18 @@ def run_case(
 
 # ---------------------------------------------------------------------------- execution
 class _Progress:
-    """A plain-text progress bar on stderr."""
+    """The campaign's progress bar (`sim.progress.progress`: tqdm on stderr when it is a
+    terminal, with the time left), counting the cases that failed."""
 
-    def __init__(self, total: int, label: str, stream: Any = None, width: int = 30) -> None:
-        self.total, self.label, self.width = total, label, width
-        self.stream = stream if stream is not None else sys.stderr
-        self.done = 0
+    def __init__(self, bar: Any) -> None:
+        self.bar = bar
         self.failed = 0
-        self.t0 = time.perf_counter()
-        self._draw()
 
     def update(self, failed: bool = False) -> None:
-        self.done += 1
         self.failed += int(failed)
-        self._draw()
-
-    def _draw(self) -> None:
-        frac = self.done / self.total if self.total else 1.0
-        fill = int(round(frac * self.width))
-        el = time.perf_counter() - self.t0
-        eta = el / self.done * (self.total - self.done) if self.done else math.nan
-        eta_s = f"{eta:5.0f} s" if math.isfinite(eta) else "    ? s"
-        self.stream.write(
-            f"\r{self.label} [{'#' * fill}{'.' * (self.width - fill)}] {self.done}/{self.total}"
-            f" failed {self.failed}  {el:5.0f} s  eta {eta_s}"
-        )
-        if self.done >= self.total:
-            self.stream.write("\n")
-        self.stream.flush()
+        if self.failed:
+            self.bar.set_postfix_str(f"failed {self.failed}", refresh=False)
+        self.bar.update(1)
 
 
 def _failed(result: dict[str, Any]) -> bool:
@@ -753,32 +737,39 @@ def execute(
     ``controller``: the MPC runs' ``[controller]`` table (`controller_table`). Returns the
     results in case order and a description of the executor.
     """
-    bar = _Progress(len(cases), "landing MC", stream=None if progress else open(os.devnull, "w"))
+    from sim.progress import progress as progress_bar
+
     results: dict[int, dict[str, Any]] = {}
+    with progress_bar(
+        total=len(cases), desc="landing MC", unit="case", enabled=None if progress else False
+    ) as tq:
+        bar = _Progress(tq)
 
-    def done(res: dict[str, Any]) -> None:
-        results[int(res["case"]["index"])] = res
-        bar.update(_failed(res))
+        def done(res: dict[str, Any]) -> None:
+            results[int(res["case"]["index"])] = res
+            bar.update(_failed(res))
 
-    if scheduler:
-        info = _run_dask(cases, scheduler, backend, runs, done, duration_s, controller)
-    elif workers <= 1:
-        for case in cases:
-            done(run_case(case, runs, backend, duration_s=duration_s, controller=controller))
-        info = {"executor": "serial", "workers": 1}
-    else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        if scheduler:
+            info = _run_dask(cases, scheduler, backend, runs, done, duration_s, controller)
+        elif workers <= 1:
+            for case in cases:
+                done(run_case(case, runs, backend, duration_s=duration_s, controller=controller))
+            info = {"executor": "serial", "workers": 1}
+        else:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futs = [
-                pool.submit(run_case, case, tuple(runs), backend, "paper", duration_s, controller)
-                for case in cases
-            ]
-            for fut in as_completed(futs):
-                done(fut.result())
-        info = {"executor": "processes", "workers": int(workers), "start_method": "spawn"}
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                futs = [
+                    pool.submit(
+                        run_case, case, tuple(runs), backend, "paper", duration_s, controller
+                    )
+                    for case in cases
+                ]
+                for fut in as_completed(futs):
+                    done(fut.result())
+            info = {"executor": "processes", "workers": int(workers), "start_method": "spawn"}
     return [results[int(c["index"])] for c in cases], info
 
 

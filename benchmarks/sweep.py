@@ -292,49 +292,50 @@ def _execute(
     progress: bool,
 ) -> tuple[dict[int, list[dict[str, Any]]], dict[str, Any]]:
     """Run the tasks; returns the results per point index and a description of the executor."""
-    bar = landing._Progress(
-        len(tasks),
-        "sweep",
-        stream=None if progress else open(os.devnull, "w"),  # noqa: SIM115
-    )
+    from sim.progress import progress as progress_bar
+
     out: dict[int, list[dict[str, Any]]] = {}
+    with progress_bar(
+        total=len(tasks), desc="sweep", unit="run", enabled=None if progress else False
+    ) as tq:
+        bar = landing._Progress(tq)
 
-    def done(item: tuple[int, dict[str, Any]]) -> None:
-        index, res = item
-        out.setdefault(index, []).append(res)
-        bar.update(landing._failed(res))
+        def done(item: tuple[int, dict[str, Any]]) -> None:
+            index, res = item
+            out.setdefault(index, []).append(res)
+            bar.update(landing._failed(res))
 
-    if scheduler == "local":
-        _dask()
-        from distributed import LocalCluster
+        if scheduler == "local":
+            _dask()
+            from distributed import LocalCluster
 
-        with LocalCluster(
-            n_workers=max(1, workers), threads_per_worker=1, dashboard_address=None
-        ) as cluster:
-            info = {**_run_dask(tasks, cluster.scheduler_address, done), "cluster": "local"}
-    elif scheduler:
-        info = _run_dask(tasks, scheduler, done)
-    elif workers <= 1:
-        for t in tasks:
-            done(_task(*t))
-        info = {"executor": "serial", "workers": 1, "caps": _CAPS}
-    else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+            with LocalCluster(
+                n_workers=max(1, workers), threads_per_worker=1, dashboard_address=None
+            ) as cluster:
+                info = {**_run_dask(tasks, cluster.scheduler_address, done), "cluster": "local"}
+        elif scheduler:
+            info = _run_dask(tasks, scheduler, done)
+        elif workers <= 1:
+            for t in tasks:
+                done(_task(*t))
+            info = {"executor": "serial", "workers": 1, "caps": _CAPS}
+        else:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(
-            max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(1,)
-        ) as pool:
-            futs = [pool.submit(_task, *t) for t in tasks]
-            for fut in as_completed(futs):
-                done(fut.result())
-        info = {
-            "executor": "processes",
-            "workers": int(workers),
-            "start_method": "spawn",
-            "threads_per_worker": 1,
-        }
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(
+                max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(1,)
+            ) as pool:
+                futs = [pool.submit(_task, *t) for t in tasks]
+                for fut in as_completed(futs):
+                    done(fut.result())
+            info = {
+                "executor": "processes",
+                "workers": int(workers),
+                "start_method": "spawn",
+                "threads_per_worker": 1,
+            }
     return out, info
 
 

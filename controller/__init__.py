@@ -7,12 +7,14 @@ from controller.config import (
     CostWeights,
     EstimatorParams,
     HoistLimits,
+    IdentificationParams,
     LandingParams,
     MeasurementLimits,
     MPCConfig,
     SolverSettings,
 )
 from controller.estimator import KalmanFilter, Sensor
+from controller.identification import ConsistencyAlarm, IdentifiedShip
 from controller.interface import Command, HoistController, Measurement, Phase, Status, StepFlag
 from controller.mpc import (
     LandingController,
@@ -43,6 +45,9 @@ from controller.qp_osqp import OSQPBackend
 from ship_model.errors import ConfigError, GantryMpcError, SolverError
 
 __all__ = [
+    "ConsistencyAlarm",
+    "IdentificationParams",
+    "IdentifiedShip",
     "Command",
     "ConfigError",
     "CostWeights",

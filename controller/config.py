@@ -18,6 +18,7 @@ Layout of the TOML file (all tables optional)::
     [estimator]   # EstimatorParams
     [measurement] # MeasurementLimits
     [solver]      # SolverSettings
+    [identification]  # IdentificationParams
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ __all__ = [
     "CostWeights",
     "EstimatorParams",
     "HoistLimits",
+    "IdentificationParams",
     "LandingParams",
     "MPCConfig",
     "MeasurementLimits",
@@ -683,6 +685,55 @@ class SolverSettings:
         _require_bool("solver.osqp_shift_dual", self.osqp_shift_dual)
 
 
+@dataclass(frozen=True)
+class IdentificationParams:
+    """The ship's condition learnt from the landings: thresholds (section ``[identification]``).
+
+    Used by `controller.identification` (the consistency alarm, and when an identified value
+    replaces the booked one in the next landing's model). None of it acts inside ``step()``.
+
+    Parameters
+    ----------
+    heel_tolerance_rad : float
+        Consistency alarm: a measured static heel (before the landing) further than this from
+        the booked one is flagged (rad), in (0, 0.2].
+    heel_change_tolerance_fraction : float
+        Consistency alarm: a measured static heel change under the container's moment that
+        differs from the booked change by more than this fraction of it is flagged, in (0, 1].
+    period_tolerance_fraction : float
+        Consistency alarm: a measured natural roll period that differs from the booked one by
+        more than this fraction is flagged, in (0, 1].
+    confidence_sigmas : float
+        An identified value replaces the booked one only when it differs from it by more than
+        this many of its standard deviations, in [0, 10].
+    max_relative_std : float
+        ... and when its standard deviation is at most this fraction of it, in (0, 1].
+    min_decay_cycles : float
+        Shortest roll record (in periods of the booked roll) from which the period and the
+        damping are identified, in [0.5, 20]; a shorter one gives only a static heel (with
+        the booked period and damping held fixed in its fit).
+    """
+
+    heel_tolerance_rad: float = 0.005
+    heel_change_tolerance_fraction: float = 0.15
+    period_tolerance_fraction: float = 0.1
+    confidence_sigmas: float = 2.0
+    max_relative_std: float = 0.25
+    min_decay_cycles: float = 1.5
+
+    _RANGES: ClassVar[RangeTable] = {
+        "heel_tolerance_rad": interval("(0, 0.2]", "rad"),
+        "heel_change_tolerance_fraction": interval("(0, 1]"),
+        "period_tolerance_fraction": interval("(0, 1]"),
+        "confidence_sigmas": interval("[0, 10]"),
+        "max_relative_std": interval("(0, 1]"),
+        "min_decay_cycles": interval("[0.5, 20]"),
+    }
+
+    def __post_init__(self) -> None:
+        check_fields(self, "identification", self._RANGES)
+
+
 _SECTIONS: dict[str, type] = {
     "hoist": HoistLimits,
     "weights": CostWeights,
@@ -690,6 +741,7 @@ _SECTIONS: dict[str, type] = {
     "estimator": EstimatorParams,
     "measurement": MeasurementLimits,
     "solver": SolverSettings,
+    "identification": IdentificationParams,
 }
 
 
@@ -714,7 +766,7 @@ class MPCConfig:
         operation makes the commands depend on the machine's load (wall time): keep it a
         safety bound, well above the measured solve times. `solve_deadline_s` is the value
         in force.
-    hoist, weights, landing, estimator, measurement, solver
+    hoist, weights, landing, estimator, measurement, solver, identification
         The sections (see their classes).
     """
 
@@ -728,6 +780,7 @@ class MPCConfig:
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
     measurement: MeasurementLimits = field(default_factory=MeasurementLimits)
     solver: SolverSettings = field(default_factory=SolverSettings)
+    identification: IdentificationParams = field(default_factory=IdentificationParams)
 
     _RANGES: ClassVar[RangeTable] = {
         "dt_s": interval("[0.005, 2]", "s"),

@@ -39,6 +39,7 @@ import dataclasses
 import logging
 import math
 import time
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -689,21 +690,37 @@ class LandingMPC(LandingController):
     Parameters
     ----------
     ship : ship_model.Ship
-        The ship before the container is landed.
+        The ship before the container is landed, as booked.
     landing_point : LandingPoint
         Where the container lands (ship axes, surface above the keel), its mass, and the roll
         parameters.
     config : MPCConfig, optional
         Default ``MPCConfig()``.
+    prior : controller.identification.IdentifiedShip, optional
+        What earlier landings identified (``mpc.identified``): the model is built on the ship
+        and roll parameters of `controller.identification.apply_prior` (each identified value
+        that is confident and differs replaces the booked one; the model's matrix values
+        change, its structure does not). None (the default): the booked data.
 
     Notes
     -----
     The roll model is linearised (CasADi, in ``ship_model``) here, at the two static heels
     (before and after the container's weight is on the ship); ``step()`` calls no CasADi.
+    ``step()`` keeps the measured heel (``Measurement.heel_rad``, an inclinometer or the deck
+    scanner) and the phase of each tick since `reset`, from which `identified` learns the
+    ship's condition once the container is released.
     """
 
+    #: Most ticks of heel kept for `identified` (at 20 Hz, 50 min).
+    HEEL_LOG_TICKS = 60_000
+
     def __init__(
-        self, ship: Any, landing_point: LandingPoint, config: MPCConfig | None = None
+        self,
+        ship: Any,
+        landing_point: LandingPoint,
+        config: MPCConfig | None = None,
+        *,
+        prior: Any = None,
     ) -> None:
         if not isinstance(landing_point, LandingPoint):
             raise ConfigError(
@@ -712,8 +729,73 @@ class LandingMPC(LandingController):
         cfg = MPCConfig() if config is None else config
         self.ship = ship
         self.landing_point = landing_point
+        self.prior = prior
+        self._model_ship, self._model_point = ship, landing_point
+        if prior is not None:
+            from controller.identification import apply_prior
+
+            model_ship, params = apply_prior(
+                ship, landing_point.roll_params, prior, cfg.identification
+            )
+            self._model_ship = model_ship
+            self._model_point = dataclasses.replace(landing_point, roll_params=params)
         self._extra_moment_n_m = 0.0
-        super().__init__(cfg, landing_model_from_ship(ship, landing_point))
+        self._heel_log: deque[tuple[float, float, int]] = deque(maxlen=self.HEEL_LOG_TICKS)
+        super().__init__(cfg, landing_model_from_ship(self._model_ship, self._model_point))
+
+    def reset(self) -> None:
+        """`LandingController.reset`, and a fresh heel log."""
+        super().reset()
+        self._heel_log.clear()
+
+    def step(self, measurement: Measurement) -> Command:
+        """`LandingController.step`; the tick's measured heel is kept for `identified`."""
+        command = super().step(measurement)
+        try:
+            heel = float(measurement.heel_rad)
+            if heel == heel:  # not nan
+                self._heel_log.append((float(measurement.time_s), heel, int(command.phase)))
+        except Exception:  # a malformed measurement: nothing to keep (step() never raises)
+            pass
+        return command
+
+    @property
+    def model_roll_params(self) -> Any:
+        """The roll parameters the model is built on (the booked ones, or from the prior)."""
+        return self._model_point.roll_params
+
+    @property
+    def identified(self) -> Any:
+        """What this landing taught about the ship (`controller.identification`), or None.
+
+        Computed on access (least-squares fits, not for the hot path) from the heel log: the
+        record before the first contact and the one after the release
+        (`controller.identification.identify_landing`, against the booked ship). None without
+        a measured heel, before the release, or if a record is too short to fit.
+        """
+        from controller.identification import identify_landing
+
+        log = np.array(self._heel_log, dtype=float).reshape(-1, 3)
+        if log.shape[0] < 32:
+            return None
+        phase = log[:, 2]
+        contact = np.flatnonzero(phase != int(Phase.APPROACH))
+        released = np.flatnonzero(phase == int(Phase.RELEASED))
+        if contact.size == 0 or released.size == 0:
+            return None
+        try:
+            return identify_landing(
+                ship=self.ship,
+                point=self.landing_point,
+                t_s=log[:, 0],
+                heel_rad=log[:, 1],
+                contact_time_s=float(log[contact[0], 0]),
+                settled_time_s=float(log[released[0], 0]),
+                params=self.config.identification,
+            )
+        except (ConfigError, np.linalg.LinAlgError, ValueError):
+            logger.warning("LandingMPC.identified: the heel record could not be fitted")
+            return None
 
     def update_heeling_moment(self, extra_moment_n_m: float) -> None:
         """A known external heeling moment changed (e.g. another gantry's load), N*m.
@@ -723,6 +805,6 @@ class LandingMPC(LandingController):
         are replaced, the QP's matrices are unchanged (the roll is not a QP variable).
         """
         moment = require_range("extra_moment_n_m", extra_moment_n_m, unit="N*m")
-        lm = landing_model_from_ship(self.ship, self.landing_point, extra_moment_n_m=moment)
+        lm = landing_model_from_ship(self._model_ship, self._model_point, extra_moment_n_m=moment)
         self._extra_moment_n_m = moment
         self.set_operating_points(lm.before, lm.after)

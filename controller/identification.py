@@ -1,0 +1,954 @@
+"""The ship's condition learnt from the landings: GM, roll period, inertia and damping.
+
+Every landing is an inclining experiment and every roll a decay test. From a record of the heel
+(the inclinometer's or the deck scanner's; sign convention of `ship_model`: positive heel lifts
+port, a weight at ``+y`` heels the ship negatively) this module identifies:
+
+* **the static heel** before and after the container's weight passes to the ship, with the roll
+  oscillation removed by a least-squares fit of an offset plus a decaying oscillation
+  (`fit_roll_decay`) and its standard deviation from the fit's covariance (the heel's noise
+  over the averaging window);
+* **GM by the inclining principle** (`identify_gm`) from that heel change;
+* **the natural period and the damping** from the same decay: the linear damping ratio of the
+  fit, and the standard roll-decay analysis (`decrement_analysis`: decrement per half cycle
+  against amplitude, ``d = alpha*phi + beta*phi**2``) for the linear and quadratic parts and
+  the equivalent linear damping at the amplitude seen;
+* **the roll inertia** from the period and GM, ``I = Delta*g*GM*(T/(2*pi))**2``
+  (`inertia_from_period`; displacement, GM and period of the same condition);
+* **the consistency alarm** (`consistency_alarm`): a static heel, heel change or period that
+  disagrees with the ship's data beyond the thresholds of `IdentificationParams`, the paper's
+  "critical criteria of the computation correctness".
+
+`identify_landing` composes them for one landing; its `IdentifiedShip` is what
+`controller.LandingMPC` exposes after a landing (``mpc.identified``) and takes as the prior of
+the next (``LandingMPC(..., prior=identified)``, through `apply_prior`).
+
+GM by the inclining principle
+-----------------------------
+Adding the container (mass ``m`` at ``(y, z)``) is adding it on the centreline at height ``z``
+(which changes KG, displacement and KM, but not the heel) and then shifting it by ``y``. The
+shift gives the textbook inclining formula, to first order (linear righting lever
+``GZ = GM*sin(phi)``, no initial list)::
+
+    GM1 = -m*y / (Delta1*tan(dphi))                                   (`inclining_gm_m`)
+
+with ``Delta1 = Delta + m`` and ``GM1`` the GM *after* the transfer (``dphi`` is negative for a
+container to port: hence the minus). Its error is that of the linear lever: on a wall-sided
+hull ``GZ = sin(phi)*(GM + BM/2*tan(phi)**2)``, a relative error of about
+``BM*tan(phi)**2/(2*GM)`` (0.2 % for B-354 heeled 1.4 deg; 12 % for a tender feeder heeled
+8 deg), plus, with an initial list ``phi0``, a relative error of about
+``(tan(phi0)/tan(dphi))*m*(z - T)/(Delta*GM)``.
+
+`identify_gm` removes both. A wrong GM in a stability booklet is a wrong KG (the hull's cross
+curves are hydrostatics, KN does not depend on the loading): the true lever is
+``GZ_b(phi) - dKG*sin(phi)`` with ``GZ_b`` the booked one and ``dKG`` the error carried by the
+ship's own mass (after the transfer ``Delta1*dKG1 = Delta*dKG``). The two equilibria
+``Delta*g*GZ(phi0) = M0*cos(phi0)`` and ``Delta1*g*GZ1(phi1) = (M0 + dM)*cos(phi1)``, with
+``dM = -m*g*y`` and the ship's own list moment ``M0`` unknown, are then linear in ``M0`` and
+``dKG``; eliminating ``M0``::
+
+    dKG = (Delta1*GZ1_b(phi1)/cos(phi1) - Delta*GZ_b(phi0)/cos(phi0) - dM/g)
+          / (Delta*(tan(phi1) - tan(phi0)))
+
+exact for any heel on the booked GZ curves (to the tables' accuracy), and ``GM = GM_b - dKG``.
+Its standard deviation follows from those of the two heels (central differences). The
+container's centre of gravity is taken at half its height above the landing surface, as in
+`controller.landing_model`.
+
+Roll period and damping
+-----------------------
+The decay fit is ``phi(t) = c + exp(-s*t)*(a*cos(w*t) + b*sin(w*t))``: natural frequency
+``wn = sqrt(w**2 + s**2)``, linear ratio ``zeta = s/wn``. For the roll equation
+``I*phi'' + b1*phi' + b2*phi'*|phi'| + C*phi = 0`` the energy lost over half a cycle of
+amplitude ``phi_a`` gives the decrement ``d = pi*zeta*phi_a + (4*b2/(3*I))*phi_a**2``, so
+``alpha = pi*zeta``, ``beta = 4*b2/(3*I)`` and the equivalent linear ratio at ``phi_a`` is
+``(alpha + beta*phi_a)/pi``. The controller's model is linear in the roll rate: it takes the
+equivalent linear ratio.
+
+Standard deviations are from the least-squares covariances with the residuals' variance, so
+they hold for white measurement noise; a filtered heel (an observer's estimate) has correlated
+errors and its standard deviations come out too small.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import least_squares
+
+from controller.config import IdentificationParams
+from ship_model.constants import G_M_S2
+from ship_model.errors import ConfigError
+
+__all__ = [
+    "ConsistencyAlarm",
+    "DecayFit",
+    "DecrementFit",
+    "GMEstimate",
+    "IdentifiedShip",
+    "apply_prior",
+    "consistency_alarm",
+    "decrement_analysis",
+    "fit_roll_decay",
+    "identify_gm",
+    "identify_landing",
+    "inclining_gm_m",
+    "inertia_from_period",
+    "kg_shift_from_heels_m",
+]
+
+_TWO_PI = 2.0 * math.pi
+
+
+class ConsistencyAlarm(enum.IntFlag):
+    """What the measured roll says against the ship's data (`consistency_alarm`)."""
+
+    NONE = 0
+    #: The static heel before the landing differs from the booked one.
+    STATIC_HEEL = 1
+    #: The static heel change under the container's moment differs from the booked one.
+    HEEL_CHANGE = 2
+    #: The natural roll period differs from the booked one.
+    PERIOD = 4
+
+
+# ---------------------------------------------------------------------------- input checks
+def _series(t_s: ArrayLike, heel_rad: ArrayLike, min_samples: int = 8) -> tuple[NDArray, NDArray]:
+    """Finite samples of a heel record, sorted by time (raises on too few)."""
+    t = np.asarray(t_s, dtype=float).reshape(-1)
+    y = np.asarray(heel_rad, dtype=float).reshape(-1)
+    if t.shape != y.shape:
+        raise ConfigError(f"t_s / heel_rad: shapes {t.shape} and {y.shape} differ")
+    ok = np.isfinite(t) & np.isfinite(y)
+    t, y = t[ok], y[ok]
+    if t.size < min_samples:
+        raise ConfigError(f"heel_rad: {t.size} finite samples; at least {min_samples} are needed")
+    order = np.argsort(t, kind="stable")
+    return t[order], y[order]
+
+
+def _positive(name: str, value: float, unit: str = "") -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v > 0.0):
+        raise ConfigError(f"{name}: {v!r} {unit} is not allowed; allowed (0, inf) {unit}".strip())
+    return v
+
+
+# ---------------------------------------------------------------------------- the decay fit
+@dataclass(frozen=True)
+class DecayFit:
+    """Least-squares fit of ``c + exp(-s*t')*(a*cos(w*t') + b*sin(w*t'))``, ``t' = t - t0``.
+
+    Attributes
+    ----------
+    offset_rad, offset_std_rad : float
+        ``c``: the static heel about which the ship rolls (rad), and its standard deviation.
+    natural_period_s, natural_period_std_s : float
+        ``2*pi/wn`` (s), ``wn = sqrt(w**2 + s**2)``; ``nan`` std when held fixed.
+    damping_ratio, damping_ratio_std : float
+        ``zeta = s/wn``; ``nan`` std when held fixed.
+    amplitude_rad : float
+        Oscillation amplitude at ``t0`` (rad), ``hypot(a, b)``.
+    t0_s, duration_s : float
+        Start and length of the record (s).
+    residual_std_rad : float
+        Standard deviation of the residuals (rad): the heel's noise as the fit sees it.
+    params : tuple of float
+        ``(c, a, b, w, s)``.
+    free_period : bool
+        Whether the period was fitted (else held at the guess).
+    """
+
+    offset_rad: float
+    offset_std_rad: float
+    natural_period_s: float
+    natural_period_std_s: float
+    damping_ratio: float
+    damping_ratio_std: float
+    amplitude_rad: float
+    t0_s: float
+    duration_s: float
+    residual_std_rad: float
+    params: tuple[float, float, float, float, float]
+    free_period: bool
+
+    def model_rad(self, t_s: ArrayLike) -> NDArray:
+        """The fitted heel (rad) at times ``t_s``."""
+        c, a, b, w, s = self.params
+        tt = np.asarray(t_s, dtype=float) - self.t0_s
+        return c + np.exp(-s * tt) * (a * np.cos(w * tt) + b * np.sin(w * tt))
+
+
+def _linear_fit(tt: NDArray, y: NDArray, w: float, s: float) -> tuple[NDArray, NDArray, float]:
+    """(c, a, b), their covariance and the residuals' sum of squares at fixed ``w``, ``s``."""
+    e = np.exp(-s * tt)
+    X = np.column_stack([np.ones_like(tt), e * np.cos(w * tt), e * np.sin(w * tt)])
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    r = y - X @ coef
+    sse = float(r @ r)
+    dof = max(tt.size - 3, 1)
+    cov = np.linalg.pinv(X.T @ X) * (sse / dof)
+    return coef, cov, sse
+
+
+def fit_roll_decay(
+    t_s: ArrayLike,
+    heel_rad: ArrayLike,
+    *,
+    period_guess_s: float,
+    damping_guess: float = 0.05,
+    free_period: bool = True,
+    free_damping: bool = True,
+) -> DecayFit:
+    """Fit an offset plus a decaying oscillation to a heel record (the roll-decay fit).
+
+    The model is ``c + exp(-zeta*wn*t')*(a*cos(w*t') + b*sin(w*t'))`` with
+    ``w = wn*sqrt(1 - zeta**2)``; ``c, a, b`` enter linearly, ``wn`` and ``zeta`` are fitted
+    (Levenberg-Marquardt, `scipy.optimize.least_squares`) from the best point of a grid over
+    0.6-1.6 times the guessed period, or held at the guesses.
+
+    Parameters
+    ----------
+    t_s, heel_rad : array_like, shape (n,)
+        Times (s) and heel (rad); non-finite samples are dropped; n >= 8 finite.
+    period_guess_s : float
+        The booked natural period (s), > 0.
+    damping_guess : float
+        The booked linear damping ratio, in [0, 1).
+    free_period : bool
+        Fit the natural frequency (default); False holds it at the guess (a record shorter
+        than a roll period).
+    free_damping : bool
+        Fit the damping ratio (default); False holds it at the guess.
+
+    Returns
+    -------
+    DecayFit
+
+    Raises
+    ------
+    ConfigError
+        On too few samples or bad guesses.
+    """
+    t, y = _series(t_s, heel_rad)
+    period = _positive("period_guess_s", period_guess_s, "s")
+    zeta0 = float(damping_guess)
+    if not 0.0 <= zeta0 < 1.0:
+        raise ConfigError(f"damping_guess: {zeta0!r} is outside the allowed range [0, 1)")
+    t0 = float(t[0])
+    tt = t - t0
+    wn0 = _TWO_PI / period
+
+    def ws(wn: float, zeta: float) -> tuple[float, float]:
+        z = min(max(zeta, -0.95), 0.95)
+        return wn * math.sqrt(1.0 - z * z), z * wn
+
+    # start: the best of a grid, each point with its linear part solved exactly
+    factors = np.linspace(0.6, 1.6, 51) if free_period else np.array([1.0])
+    zetas = (0.0, 0.5 * zeta0, zeta0, 2.0 * zeta0 + 0.02) if free_damping else (zeta0,)
+    best: tuple[float, float, float, NDArray] = (math.inf, wn0, zeta0, np.zeros(3))
+    for factor in factors:
+        for zeta in zetas:
+            coef, _, sse = _linear_fit(tt, y, *ws(wn0 / factor, zeta))
+            if sse < best[0]:
+                best = (sse, wn0 / factor, zeta, coef)
+    _, wn_start, zeta_start, coef = best
+    full = np.array([coef[0], coef[1], coef[2], wn_start, zeta_start])
+    free = np.array([True, True, True, free_period, free_damping])
+    scale_y = max(float(np.std(y)), 1e-9)
+
+    def model(p: NDArray) -> NDArray:
+        c, a, b, wn, zeta = p
+        w, s = ws(wn, zeta)
+        e = np.exp(-s * tt)
+        return c + e * (a * np.cos(w * tt) + b * np.sin(w * tt))
+
+    def residual(q: NDArray) -> NDArray:
+        p = full.copy()
+        p[free] = q
+        return (model(p) - y) / scale_y
+
+    x_scale = np.array([scale_y, scale_y, scale_y, wn_start, max(zeta_start, 0.02)])[free]
+    sol = least_squares(residual, full[free], x_scale=x_scale, method="lm", xtol=1e-12, ftol=1e-12)
+    p = full.copy()
+    p[free] = sol.x
+    r = sol.fun * scale_y
+    n_free = int(np.count_nonzero(free))
+    s2 = float(r @ r) / max(t.size - n_free, 1)
+    J = sol.jac * scale_y
+    cov_free = np.linalg.pinv(J.T @ J) * s2
+    cov = np.zeros((5, 5))
+    cov[np.ix_(free, free)] = cov_free
+    c, a, b, wn, zeta = (float(v) for v in p)
+    wn = abs(wn)
+    w, s = ws(wn, zeta)
+    wn_std = math.sqrt(max(cov[3, 3], 0.0)) if free_period else math.nan
+    return DecayFit(
+        offset_rad=c,
+        offset_std_rad=math.sqrt(max(float(cov[0, 0]), 0.0)),
+        natural_period_s=_TWO_PI / wn,
+        natural_period_std_s=_TWO_PI * wn_std / wn**2,
+        damping_ratio=zeta,
+        damping_ratio_std=math.sqrt(max(cov[4, 4], 0.0)) if free_damping else math.nan,
+        amplitude_rad=math.hypot(a, b),
+        t0_s=t0,
+        duration_s=float(tt[-1]),
+        residual_std_rad=math.sqrt(s2),
+        params=(c, a, b, w, s),
+        free_period=free_period,
+    )
+
+
+# ---------------------------------------------------------------------------- decrements
+@dataclass(frozen=True)
+class DecrementFit:
+    """The roll-decay analysis: decrement per half cycle ``d = alpha*phi + beta*phi**2``.
+
+    Attributes
+    ----------
+    alpha, alpha_std : float
+        Linear coefficient (``pi*zeta``) and its standard deviation.
+    beta_1_rad, beta_std_1_rad : float
+        Quadratic coefficient (1/rad; ``4*b2/(3*I)``) and its standard deviation; 0 and ``nan``
+        when fewer than three decrements were measured (linear fit alone).
+    alpha_beta_cov_1_rad : float
+        Covariance of ``alpha`` and ``beta`` (1/rad); 0 for the linear fit alone.
+    amplitudes_rad : tuple of float
+        The successive peak amplitudes about the offset (rad).
+    mean_amplitude_rad : float
+        Mean of the amplitudes the decrements were measured at (rad).
+    """
+
+    alpha: float
+    alpha_std: float
+    beta_1_rad: float
+    beta_std_1_rad: float
+    alpha_beta_cov_1_rad: float
+    amplitudes_rad: tuple[float, ...]
+    mean_amplitude_rad: float
+
+    @property
+    def linear_damping_ratio(self) -> float:
+        """``zeta = alpha/pi``."""
+        return self.alpha / math.pi
+
+    @property
+    def linear_damping_ratio_std(self) -> float:
+        return self.alpha_std / math.pi
+
+    def equivalent_damping_ratio(self, amplitude_rad: float | None = None) -> tuple[float, float]:
+        """Equivalent linear ratio ``(alpha + beta*phi_a)/pi`` at an amplitude (rad; default
+        the mean amplitude seen) and its standard deviation."""
+        phi_a = self.mean_amplitude_rad if amplitude_rad is None else float(amplitude_rad)
+        value = (self.alpha + self.beta_1_rad * phi_a) / math.pi
+        var = self.alpha_std**2
+        if math.isfinite(self.beta_std_1_rad):
+            var += (self.beta_std_1_rad * phi_a) ** 2 + 2.0 * phi_a * self.alpha_beta_cov_1_rad
+        return value, math.sqrt(max(var, 0.0)) / math.pi
+
+    def quadratic_damping_n_m_s2(self, inertia_kg_m2: float) -> tuple[float, float]:
+        """``b2 = 3*I*beta/4`` (N*m*s^2) and its standard deviation, for a roll inertia."""
+        k = 0.75 * float(inertia_kg_m2)
+        return k * self.beta_1_rad, k * self.beta_std_1_rad
+
+
+def _peak(tt: NDArray, r: NDArray, lo: float, hi: float) -> float | None:
+    """Largest |r| in [lo, hi) refined by a parabola through the samples near it."""
+    m = (tt >= lo) & (tt < hi)
+    if np.count_nonzero(m) < 5:
+        return None
+    idx = np.flatnonzero(m)
+    k = idx[int(np.argmax(np.abs(r[idx])))]
+    half = 0.12 * (hi - lo)
+    near = (tt >= tt[k] - half) & (tt <= tt[k] + half)
+    if np.count_nonzero(near) < 3:
+        return float(abs(r[k]))
+    x = tt[near] - tt[k]
+    coeff = np.polyfit(x, r[near], 2)
+    a2, a1, a0 = (float(v) for v in coeff)
+    if a2 != 0.0:
+        xv = -a1 / (2.0 * a2)
+        if abs(xv) <= half:
+            return abs(a0 - a1 * a1 / (4.0 * a2))
+    return float(abs(r[k]))
+
+
+def decrement_analysis(t_s: ArrayLike, heel_rad: ArrayLike, fit: DecayFit) -> DecrementFit:
+    """Decrement per half cycle against amplitude, from the peaks of a decaying roll.
+
+    The record is cut into half periods at the zero crossings of the fitted oscillation
+    (`fit_roll_decay`, so noise does not make spurious crossings); in each, the peak about the
+    fit's offset is refined by a parabola over the samples within 12 % of the half period. The
+    decrements ``A_k - A_(k+1)`` against the mean amplitudes ``(A_k + A_(k+1))/2`` are fitted
+    by least squares: ``alpha`` and ``beta`` with three or more decrements over amplitudes
+    that span a factor of 2 or more, else ``alpha`` alone (over a narrower span the two
+    columns are nearly collinear and ``beta`` is noise).
+
+    Raises
+    ------
+    ConfigError
+        If the fit's period is not free, or fewer than two peaks lie in the record.
+    """
+    if not fit.free_period:
+        raise ConfigError("fit: the decay fit must have a free period (fit_roll_decay)")
+    t, y = _series(t_s, heel_rad)
+    c, a, b, w, s = fit.params
+    tt = t - fit.t0_s
+    r = y - c
+    psi = math.atan2(b, a)  # a*cos(wt) + b*sin(wt) = R*cos(wt - psi): zero at wt = psi + pi/2
+    k0 = math.floor((0.0 - psi - 0.5 * math.pi) / math.pi) + 1
+    crossings = []
+    k = k0
+    while True:
+        tc = (psi + 0.5 * math.pi + k * math.pi) / w
+        if tc > tt[-1]:
+            break
+        crossings.append(tc)
+        k += 1
+    edges = [0.0, *[x for x in crossings if x > 0.0], float(tt[-1])]
+    amps: list[float] = []
+    half_period = math.pi / w
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        if hi - lo < 0.9 * half_period:  # a partial half cycle at either end
+            continue
+        pk = _peak(tt, r, lo, hi)
+        if pk is not None:
+            amps.append(pk)
+    if len(amps) < 2:
+        raise ConfigError(
+            f"heel_rad: {len(amps)} whole half cycle(s) in {fit.duration_s:.1f} s; the "
+            "decrement analysis needs at least 2 peaks"
+        )
+    A = np.array(amps)
+    d = A[:-1] - A[1:]
+    m = 0.5 * (A[:-1] + A[1:])
+    if d.size >= 3 and float(A.max()) >= 2.0 * float(A.min()):
+        X = np.column_stack([m, m * m])
+        coef, *_ = np.linalg.lstsq(X, d, rcond=None)
+        res = d - X @ coef
+        s2 = float(res @ res) / max(d.size - 2, 1)
+        cov = np.linalg.pinv(X.T @ X) * s2
+        alpha, beta = float(coef[0]), float(coef[1])
+        alpha_std = math.sqrt(max(float(cov[0, 0]), 0.0))
+        beta_std = math.sqrt(max(float(cov[1, 1]), 0.0))
+        cov_ab = float(cov[0, 1])
+    else:
+        alpha = float((m @ d) / (m @ m))
+        res = d - alpha * m
+        s2 = float(res @ res) / max(d.size - 1, 1) if d.size > 1 else 0.0
+        # one decrement: its error from the peaks' noise (the fit's residual at each peak)
+        s2 = max(s2, 2.0 * fit.residual_std_rad**2 / 3.0)
+        alpha_std = math.sqrt(s2 / float(m @ m))
+        beta, beta_std, cov_ab = 0.0, math.nan, 0.0
+    return DecrementFit(
+        alpha=alpha,
+        alpha_std=alpha_std,
+        beta_1_rad=beta,
+        beta_std_1_rad=beta_std,
+        alpha_beta_cov_1_rad=cov_ab,
+        amplitudes_rad=tuple(float(v) for v in A),
+        mean_amplitude_rad=float(np.mean(m)),
+    )
+
+
+# ---------------------------------------------------------------------------- GM, inertia
+def inclining_gm_m(
+    *, mass_kg: float, lever_m: float, displacement_after_kg: float, heel_change_rad: float
+) -> float:
+    """The textbook inclining formula ``GM1 = -m*y/(Delta1*tan(dphi))`` (m).
+
+    ``GM1`` is the GM after the mass is on board, ``Delta1`` the displacement then, ``y`` the
+    mass's transverse position (+ to port) and ``dphi`` the heel change (negative for a mass to
+    port). First order: see the module docstring for its error and `identify_gm` for the exact
+    form.
+    """
+    dphi = float(heel_change_rad)
+    if not (math.isfinite(dphi) and dphi != 0.0):
+        raise ConfigError(f"heel_change_rad: {dphi!r} is not allowed; allowed: finite, nonzero")
+    d1 = _positive("displacement_after_kg", displacement_after_kg, "kg")
+    return -float(mass_kg) * float(lever_m) / (d1 * math.tan(dphi))
+
+
+def kg_shift_from_heels_m(
+    *,
+    heel_before_rad: float,
+    heel_after_rad: float,
+    moment_change_n_m: float,
+    displacement_before_kg: float,
+    displacement_after_kg: float,
+    gz_before_m: float,
+    gz_after_m: float,
+) -> float:
+    """The ship's KG error ``dKG`` (m) from two static heels (module docstring, exact form).
+
+    Parameters
+    ----------
+    heel_before_rad, heel_after_rad : float
+        Measured static heels (rad) before and after the moment change.
+    moment_change_n_m : float
+        ``dM`` (N*m): ``-m*g*y`` for a mass ``m`` landed at ``y``.
+    displacement_before_kg, displacement_after_kg : float
+        ``Delta`` and ``Delta1`` (kg).
+    gz_before_m, gz_after_m : float
+        The booked righting levers (m) of the two conditions at the measured heels.
+    """
+    t0, t1 = math.tan(heel_before_rad), math.tan(heel_after_rad)
+    if t1 == t0:
+        raise ConfigError("heel_after_rad: equals heel_before_rad; no heel change to incline by")
+    d0 = _positive("displacement_before_kg", displacement_before_kg, "kg")
+    d1 = _positive("displacement_after_kg", displacement_after_kg, "kg")
+    num = (
+        d1 * gz_after_m / math.cos(heel_after_rad)
+        - d0 * gz_before_m / math.cos(heel_before_rad)
+        - moment_change_n_m / G_M_S2
+    )
+    return num / (d0 * (t1 - t0))
+
+
+@dataclass(frozen=True)
+class GMEstimate:
+    """GM identified from a landing's heel change (`identify_gm`).
+
+    Attributes
+    ----------
+    gm_m, gm_std_m : float
+        Fluid GM of the ship before the landing (m) and its standard deviation.
+    gm_after_m : float
+        Fluid GM with the container on board (m).
+    kg_shift_m : float
+        ``dKG``: true minus booked KG of the ship before the landing (m).
+    gm_first_order_m : float
+        The textbook formula's GM after the transfer (`inclining_gm_m`), for comparison (m).
+    heel_change_rad, booked_heel_change_rad : float
+        Measured and booked static heel change (rad).
+    """
+
+    gm_m: float
+    gm_std_m: float
+    gm_after_m: float
+    kg_shift_m: float
+    gm_first_order_m: float
+    heel_change_rad: float
+    booked_heel_change_rad: float
+
+
+def _loaded_ship(ship: Any, point: Any) -> Any:
+    return ship.add_mass(
+        point.mass_kg, point.x_m, point.y_m, point.z_m + 0.5 * point.container_height_m
+    )
+
+
+def identify_gm(
+    ship: Any,
+    point: Any,
+    *,
+    heel_before_rad: float,
+    heel_after_rad: float,
+    heel_before_std_rad: float = 0.0,
+    heel_after_std_rad: float = 0.0,
+) -> GMEstimate:
+    """GM by the inclining principle from the static heels before and after a landing.
+
+    Parameters
+    ----------
+    ship : ship_model.Ship
+        The ship as booked, before the landing.
+    point : LandingPoint
+        The landing point, the container's mass and height (its centre of gravity at half its
+        height above the landing surface).
+    heel_before_rad, heel_after_rad : float
+        Measured static heels (rad).
+    heel_before_std_rad, heel_after_std_rad : float
+        Their standard deviations (rad), >= 0.
+
+    Returns
+    -------
+    GMEstimate
+    """
+    loaded = _loaded_ship(ship, point)
+    d0, d1 = float(ship.displacement_kg), float(loaded.displacement_kg)
+    dm = -float(point.mass_kg) * G_M_S2 * float(point.y_m)
+
+    def shift(p0: float, p1: float) -> float:
+        return kg_shift_from_heels_m(
+            heel_before_rad=p0,
+            heel_after_rad=p1,
+            moment_change_n_m=dm,
+            displacement_before_kg=d0,
+            displacement_after_kg=d1,
+            gz_before_m=float(ship.gz_m(p0)),
+            gz_after_m=float(loaded.gz_m(p1)),
+        )
+
+    p0, p1 = float(heel_before_rad), float(heel_after_rad)
+    dkg = shift(p0, p1)
+    h = 1e-6
+    g0 = (shift(p0 + h, p1) - shift(p0 - h, p1)) / (2 * h)
+    g1 = (shift(p0, p1 + h) - shift(p0, p1 - h)) / (2 * h)
+    std = math.hypot(g0 * float(heel_before_std_rad), g1 * float(heel_after_std_rad))
+    booked_change = float(loaded.static_heel_rad(0.0)) - float(ship.static_heel_rad(0.0))
+    return GMEstimate(
+        gm_m=float(ship.gm_m) - dkg,
+        gm_std_m=std,
+        gm_after_m=float(loaded.gm_m) - dkg * d0 / d1,
+        kg_shift_m=dkg,
+        gm_first_order_m=inclining_gm_m(
+            mass_kg=point.mass_kg,
+            lever_m=point.y_m,
+            displacement_after_kg=d1,
+            heel_change_rad=p1 - p0,
+        ),
+        heel_change_rad=p1 - p0,
+        booked_heel_change_rad=booked_change,
+    )
+
+
+def inertia_from_period(
+    *,
+    displacement_kg: float,
+    gm_m: float,
+    natural_period_s: float,
+    gm_std_m: float = 0.0,
+    natural_period_std_s: float = 0.0,
+) -> tuple[float, float]:
+    """Roll inertia ``I = Delta*g*GM*(T/(2*pi))**2`` (kg*m^2, with added inertia) and its
+    standard deviation (``sqrt((sGM/GM)**2 + (2*sT/T)**2)`` relative)."""
+    d = _positive("displacement_kg", displacement_kg, "kg")
+    gm = _positive("gm_m", gm_m, "m")
+    period = _positive("natural_period_s", natural_period_s, "s")
+    inertia = d * G_M_S2 * gm * (period / _TWO_PI) ** 2
+    rel = math.hypot(float(gm_std_m) / gm, 2.0 * float(natural_period_std_s) / period)
+    return inertia, inertia * rel
+
+
+# ---------------------------------------------------------------------------- the alarm
+def consistency_alarm(
+    *,
+    params: IdentificationParams,
+    heel_before_rad: float,
+    booked_heel_before_rad: float,
+    heel_change_rad: float = math.nan,
+    booked_heel_change_rad: float = math.nan,
+    natural_period_s: float = math.nan,
+    booked_natural_period_s: float = math.nan,
+) -> ConsistencyAlarm:
+    """Flag measured static heel, heel change or period that disagree with the ship's data.
+
+    A ``nan`` measurement is not judged. Thresholds: `IdentificationParams`.
+    """
+    alarm = ConsistencyAlarm.NONE
+    if abs(heel_before_rad - booked_heel_before_rad) > params.heel_tolerance_rad:
+        alarm |= ConsistencyAlarm.STATIC_HEEL
+    if math.isfinite(heel_change_rad) and math.isfinite(booked_heel_change_rad):
+        tol = params.heel_change_tolerance_fraction * abs(booked_heel_change_rad)
+        if abs(heel_change_rad - booked_heel_change_rad) > tol:
+            alarm |= ConsistencyAlarm.HEEL_CHANGE
+    if math.isfinite(natural_period_s) and math.isfinite(booked_natural_period_s):
+        tol = params.period_tolerance_fraction * booked_natural_period_s
+        if abs(natural_period_s - booked_natural_period_s) > tol:
+            alarm |= ConsistencyAlarm.PERIOD
+    return alarm
+
+
+# ---------------------------------------------------------------------------- one landing
+@dataclass(frozen=True)
+class IdentifiedShip:
+    """What one landing taught about the ship (`identify_landing`); ``nan`` where not learnt.
+
+    Attributes
+    ----------
+    gm_m, gm_std_m : float
+        Fluid GM before the landing (m) and its standard deviation.
+    kg_shift_m : float
+        True minus booked KG (m).
+    natural_period_s, natural_period_std_s : float
+        Undamped natural roll period (s) with the container on board (the decay after the
+        release), and its std.
+    inertia_kg_m2, inertia_std_kg_m2 : float
+        Roll inertia with added inertia (kg*m^2), ``Delta1*g*GM1*(T/(2*pi))**2`` from that
+        period and the identified GM after the landing (the container's own roll inertia,
+        about 0.4 % of B-354's, is in it).
+    linear_damping_ratio, linear_damping_ratio_std : float
+        Linear damping ratio of the decay fit (an equivalent linear ratio over the record).
+    equivalent_damping_ratio, equivalent_damping_ratio_std : float
+        The decrement analysis's equivalent linear ratio at ``roll_amplitude_rad``.
+    quadratic_damping_n_m_s2, quadratic_damping_std_n_m_s2 : float
+        ``b2`` from the decrement analysis (N*m*s^2).
+    roll_amplitude_rad : float
+        Mean roll amplitude of the decay record (rad).
+    heel_before_rad, heel_before_std_rad, heel_after_rad, heel_after_std_rad : float
+        The static heels the GM came from (rad).
+    alarm : ConsistencyAlarm
+        The consistency alarm against the booked data.
+    booked_gm_m, booked_natural_period_s, booked_damping_ratio : float
+        The booked values compared with.
+    """
+
+    gm_m: float = math.nan
+    gm_std_m: float = math.nan
+    kg_shift_m: float = math.nan
+    natural_period_s: float = math.nan
+    natural_period_std_s: float = math.nan
+    inertia_kg_m2: float = math.nan
+    inertia_std_kg_m2: float = math.nan
+    linear_damping_ratio: float = math.nan
+    linear_damping_ratio_std: float = math.nan
+    equivalent_damping_ratio: float = math.nan
+    equivalent_damping_ratio_std: float = math.nan
+    quadratic_damping_n_m_s2: float = math.nan
+    quadratic_damping_std_n_m_s2: float = math.nan
+    roll_amplitude_rad: float = math.nan
+    heel_before_rad: float = math.nan
+    heel_before_std_rad: float = math.nan
+    heel_after_rad: float = math.nan
+    heel_after_std_rad: float = math.nan
+    alarm: ConsistencyAlarm = ConsistencyAlarm.NONE
+    booked_gm_m: float = math.nan
+    booked_natural_period_s: float = math.nan
+    booked_damping_ratio: float = math.nan
+
+    def _use_equivalent(self) -> bool:
+        eq_std, lin_std = self.equivalent_damping_ratio_std, self.linear_damping_ratio_std
+        if not math.isfinite(self.equivalent_damping_ratio) or not math.isfinite(eq_std):
+            return False
+        return not (math.isfinite(lin_std) and lin_std <= eq_std)
+
+    @property
+    def damping_ratio(self) -> float:
+        """The damping ratio the linear model takes: of the decrement's equivalent ratio and
+        the decay fit's (both equivalent linear ratios over the record's amplitudes), the one
+        with the smaller standard deviation."""
+        if self._use_equivalent():
+            return self.equivalent_damping_ratio
+        return self.linear_damping_ratio
+
+    @property
+    def damping_ratio_std(self) -> float:
+        """Standard deviation of `damping_ratio`."""
+        if self._use_equivalent():
+            return self.equivalent_damping_ratio_std
+        return self.linear_damping_ratio_std
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain values (the alarm as its int), for JSON."""
+        d = dataclasses.asdict(self)
+        d["alarm"] = int(self.alarm)
+        return d
+
+
+def _booked_roll(ship: Any, roll_params: Any) -> tuple[float, float, float]:
+    """(natural period s at the static heel, damping ratio, inertia kg*m^2) of a booked model."""
+    from ship_model.roll import RollModel
+
+    rm = RollModel(ship, roll_params)
+    return (
+        rm.linearize(None).natural_period_s,
+        float(roll_params.linear_damping_ratio),
+        (rm.inertia_kg_m2),
+    )
+
+
+def _decay_fit(
+    t: NDArray, y: NDArray, *, period_s: float, zeta: float, free_period: bool
+) -> DecayFit:
+    return fit_roll_decay(
+        t,
+        y,
+        period_guess_s=period_s,
+        damping_guess=min(max(zeta, 0.0), 0.9),
+        free_period=free_period,
+    )
+
+
+def identify_landing(
+    *,
+    ship: Any,
+    point: Any,
+    t_s: ArrayLike,
+    heel_rad: ArrayLike,
+    contact_time_s: float,
+    settled_time_s: float,
+    params: IdentificationParams | None = None,
+) -> IdentifiedShip:
+    """Identify GM, period, inertia and damping from one landing's heel record.
+
+    The record after ``settled_time_s`` (the container's weight on the ship) is the decay test:
+    its fit gives the static heel after the landing, the natural period and the damping (and
+    the decrement analysis, with three or more whole half cycles). The record before
+    ``contact_time_s`` (the container hanging) gives the static heel before; when it is
+    shorter than ``params.min_decay_cycles`` periods its fit holds the period at the one just
+    identified, scaled to the hanging condition by the booked stiffness ratio
+    ``sqrt(Delta1*GM1/(Delta*GM))`` (with the identified GM, in two passes).
+
+    Parameters
+    ----------
+    ship : ship_model.Ship
+        The ship as booked before the landing.
+    point : LandingPoint
+        The landing point, the container and the booked `RollParams` (``point.roll_params``).
+    t_s, heel_rad : array_like, shape (n,)
+        The heel record (s, rad).
+    contact_time_s : float
+        First contact (s).
+    settled_time_s : float
+        When the container's whole weight rests on the ship (s; the release).
+    params : IdentificationParams, optional
+        Thresholds (default ``IdentificationParams()``).
+
+    Returns
+    -------
+    IdentifiedShip
+        The period, inertia and damping are those with the container on board; ``nan`` where
+        a window was too short (each needs 16 samples; the period and damping need
+        ``params.min_decay_cycles`` booked periods after ``settled_time_s``).
+    """
+    p = IdentificationParams() if params is None else params
+    t, y = _series(t_s, heel_rad)
+    loaded = _loaded_ship(ship, point)
+    period1_b, zeta_b, _ = _booked_roll(loaded, point.roll_params)
+    period0_b = _booked_roll(ship, point.roll_params)[0]
+    out: dict[str, Any] = {
+        "booked_gm_m": float(ship.gm_m),
+        "booked_natural_period_s": period1_b,
+        "booked_damping_ratio": zeta_b,
+    }
+    before, after = t < contact_time_s, t >= settled_time_s
+    if np.count_nonzero(before) < 16 or np.count_nonzero(after) < 16:
+        return IdentifiedShip(**out)
+    ta, ya = t[after], y[after]
+    free1 = float(ta[-1] - ta[0]) >= p.min_decay_cycles * period1_b
+    fit1 = _decay_fit(ta, ya, period_s=period1_b, zeta=zeta_b, free_period=free1)
+    out["heel_after_rad"], out["heel_after_std_rad"] = fit1.offset_rad, fit1.offset_std_rad
+    dec: DecrementFit | None = None
+    period1 = period1_b
+    if free1:
+        period1 = fit1.natural_period_s
+        out["natural_period_s"] = period1
+        out["natural_period_std_s"] = fit1.natural_period_std_s
+        out["linear_damping_ratio"] = fit1.damping_ratio
+        out["linear_damping_ratio_std"] = fit1.damping_ratio_std
+        out["roll_amplitude_rad"] = fit1.amplitude_rad
+        try:
+            dec = decrement_analysis(ta, ya, fit1)
+        except ConfigError:
+            dec = None
+        if dec is not None:
+            z, zs = dec.equivalent_damping_ratio()
+            out["equivalent_damping_ratio"], out["equivalent_damping_ratio_std"] = z, zs
+            out["roll_amplitude_rad"] = dec.mean_amplitude_rad
+    tb, yb = t[before], y[before]
+    free0 = float(tb[-1] - tb[0]) >= p.min_decay_cycles * period0_b
+    d0, d1 = float(ship.displacement_kg), float(loaded.displacement_kg)
+    stiffness_ratio = d1 * float(loaded.gm_m) / (d0 * float(ship.gm_m))
+    zeta = out.get("linear_damping_ratio", zeta_b)
+
+    def heel_before(ratio: float) -> tuple[DecayFit, GMEstimate]:
+        period0 = period1 * math.sqrt(max(ratio, 1e-6))
+        fit = _decay_fit(tb, yb, period_s=period0, zeta=zeta, free_period=free0)
+        est = identify_gm(
+            ship,
+            point,
+            heel_before_rad=fit.offset_rad,
+            heel_after_rad=fit1.offset_rad,
+            heel_before_std_rad=fit.offset_std_rad,
+            heel_after_std_rad=fit1.offset_std_rad,
+        )
+        return fit, est
+
+    fit0, gm = heel_before(stiffness_ratio)
+    if not free0 and gm.gm_m > 0.0:  # the period held: again with the identified stiffness
+        fit0, gm = heel_before(d1 * gm.gm_after_m / (d0 * gm.gm_m))
+    out["heel_before_rad"], out["heel_before_std_rad"] = fit0.offset_rad, fit0.offset_std_rad
+    out["gm_m"], out["gm_std_m"], out["kg_shift_m"] = gm.gm_m, gm.gm_std_m, gm.kg_shift_m
+    if "natural_period_s" in out and gm.gm_after_m > 0.0:
+        inertia, inertia_std = inertia_from_period(
+            displacement_kg=d1,
+            gm_m=gm.gm_after_m,
+            natural_period_s=period1,
+            gm_std_m=gm.gm_std_m * d0 / d1,
+            natural_period_std_s=out["natural_period_std_s"],
+        )
+        out["inertia_kg_m2"], out["inertia_std_kg_m2"] = inertia, inertia_std
+        if dec is not None and math.isfinite(dec.beta_std_1_rad):
+            b2, b2_std = dec.quadratic_damping_n_m_s2(inertia)
+            out["quadratic_damping_n_m_s2"] = b2
+            out["quadratic_damping_std_n_m_s2"] = b2_std
+    out["alarm"] = consistency_alarm(
+        params=p,
+        heel_before_rad=fit0.offset_rad,
+        booked_heel_before_rad=float(ship.static_heel_rad(0.0)),
+        heel_change_rad=gm.heel_change_rad,
+        booked_heel_change_rad=gm.booked_heel_change_rad,
+        natural_period_s=out.get("natural_period_s", math.nan),
+        booked_natural_period_s=period1_b,
+    )
+    return IdentifiedShip(**out)
+
+
+# ---------------------------------------------------------------------------- the prior
+def _confident(value: float, std: float, booked: float, params: IdentificationParams) -> bool:
+    """Whether an identified value replaces the booked one (finite, precise, different)."""
+    if not (math.isfinite(value) and math.isfinite(std) and value > 0.0):
+        return False
+    if std > params.max_relative_std * abs(value):
+        return False
+    return abs(value - booked) > params.confidence_sigmas * std
+
+
+def apply_prior(
+    ship: Any,
+    roll_params: Any,
+    prior: IdentifiedShip,
+    params: IdentificationParams | None = None,
+) -> tuple[Any, Any]:
+    """The ship and roll parameters for the next landing's model, given what was identified.
+
+    Each identified value replaces the booked one only when it is confident and differs
+    (`IdentificationParams.confidence_sigmas`, ``max_relative_std``): GM as a KG shift of the
+    ship's condition; the roll inertia as a gyration radius ``sqrt(I/Delta)`` (no separate added
+    inertia); the damping as the linear ratio the linear model takes
+    (`IdentifiedShip.damping_ratio`), the quadratic coefficient kept as booked (the model is
+    linearised about zero roll rate, where it has no effect).
+
+    Parameters
+    ----------
+    ship : ship_model.Ship
+        The ship as booked.
+    roll_params : ship_model.RollParams
+        The booked roll parameters.
+    prior : IdentifiedShip
+    params : IdentificationParams, optional
+
+    Returns
+    -------
+    (ship, roll_params)
+        Either may be the one given, unchanged.
+    """
+    if not isinstance(prior, IdentifiedShip):
+        raise ConfigError(f"prior: expected an IdentifiedShip, got {type(prior).__name__}")
+    p = IdentificationParams() if params is None else params
+    new_ship = ship
+    if _confident(prior.gm_m, prior.gm_std_m, float(ship.gm_m), p):
+        cond = ship.condition
+        new_ship = ship.with_condition(
+            dataclasses.replace(cond, kg_m=cond.kg_m + (float(ship.gm_m) - prior.gm_m))
+        )
+    changes: dict[str, Any] = {}
+    _, booked_zeta, booked_inertia = _booked_roll(new_ship, roll_params)
+    if _confident(prior.inertia_kg_m2, prior.inertia_std_kg_m2, booked_inertia, p):
+        changes.update(
+            gyration_radius_m=math.sqrt(prior.inertia_kg_m2 / float(new_ship.displacement_kg)),
+            natural_period_s=None,
+            added_inertia_fraction=0.0,
+        )
+    zeta, zeta_std = prior.damping_ratio, prior.damping_ratio_std
+    if _confident(zeta, zeta_std, booked_zeta, p) and zeta < 1.0:
+        changes["linear_damping_ratio"] = zeta
+    new_params = dataclasses.replace(roll_params, **changes) if changes else roll_params
+    return new_ship, new_params

@@ -1,0 +1,432 @@
+"""The ship's condition learnt from a landing (`controller.identification`), against oracles.
+
+Oracles: the closed-form damped oscillator; `ship_model.RollModel` (the nonlinear roll equation
+on the full GZ curve) of a "true" ship whose KG, inertia and damping differ from the booked
+ones; the simulator's plant (`sim.plant`, with ``[plant]`` gm/inertia/damping factors) in a
+closed-loop landing. Mismatches as in the issue: GM -30 % / +20 %, inertia +-15 %, damping
++-50 %. Targets: GM within 5 % after one landing's heel change, period within 2 % and damping
+within 25 % after one decay.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from controller import LandingMPC, LandingPoint
+from controller.config import IdentificationParams, MPCConfig
+from controller.identification import (
+    ConsistencyAlarm,
+    IdentifiedShip,
+    apply_prior,
+    consistency_alarm,
+    decrement_analysis,
+    fit_roll_decay,
+    identify_gm,
+    identify_landing,
+    inclining_gm_m,
+    inertia_from_period,
+)
+from ship_model import RollModel, RollParams, load_ship
+from ship_model.constants import G_M_S2
+from ship_model.errors import ConfigError
+
+DEG = math.pi / 180.0
+NOISE_RAD = 0.02 * DEG  # the simulator's inclinometer noise
+#: (GM factor, inertia factor, damping factor) of the true ship over the booked one.
+MISMATCHES = [(0.7, 1.15, 1.5), (1.2, 0.85, 0.5), (0.7, 0.85, 0.5), (1.2, 1.15, 1.5)]
+
+
+@pytest.fixture(scope="module")
+def b354():
+    return load_ship("b354")
+
+
+def _point(roll_params: RollParams | None = None) -> LandingPoint:
+    return LandingPoint(
+        x_m=70.0,
+        y_m=8.8,
+        z_m=13.5,
+        mass_kg=36000.0,
+        roll_params=RollParams(linear_damping_ratio=0.05, quadratic_damping_n_m_s2=7.0e8)
+        if roll_params is None
+        else roll_params,
+    )
+
+
+def _true_ship(ship, gm_factor: float):
+    """The ship with the KG error that makes her GM ``gm_factor`` times the booked one."""
+    cond = ship.condition
+    return ship.with_condition(
+        dataclasses.replace(cond, kg_m=cond.kg_m + (1.0 - gm_factor) * ship.gm_m)
+    )
+
+
+def _true_params(ship, booked: RollParams, inertia_factor: float, damping_factor: float):
+    k = ship.imo_gyration_radius_m if booked.gyration_radius_m is None else booked.gyration_radius_m
+    return RollParams(
+        gyration_radius_m=k * math.sqrt(inertia_factor),
+        linear_damping_ratio=booked.linear_damping_ratio * damping_factor,
+        quadratic_damping_n_m_s2=booked.quadratic_damping_n_m_s2 * damping_factor,
+    )
+
+
+def _loaded(ship, point: LandingPoint):
+    return ship.add_mass(
+        point.mass_kg, point.x_m, point.y_m, point.z_m + 0.5 * point.container_height_m
+    )
+
+
+# ---------------------------------------------------------------------------- the decay fit
+@pytest.mark.parametrize("period_factor", [0.93, 1.07])
+@pytest.mark.parametrize("damping_factor", [0.5, 1.5])
+def test_the_decay_fit_recovers_the_closed_form_oscillator(period_factor, damping_factor):
+    """phi = c + A*exp(-zeta*wn*t)*cos(wd*t + p) with noise; the fit starts from the booked
+    period (inertia off by +-15 %: period by sqrt) and damping (off by +-50 %)."""
+    rng = np.random.default_rng(3)
+    period, zeta, offset = 16.9, 0.05 * damping_factor, -0.7 * DEG
+    wn = 2 * math.pi / period
+    wd = wn * math.sqrt(1 - zeta**2)
+    t = np.arange(0.0, 45.0, 0.05)
+    heel = offset + 1.2 * DEG * np.exp(-zeta * wn * t) * np.cos(wd * t + 0.4)
+    heel = heel + rng.normal(0.0, NOISE_RAD, t.size)
+    fit = fit_roll_decay(t, heel, period_guess_s=period * period_factor, damping_guess=0.05)
+    assert fit.natural_period_s == pytest.approx(period, rel=0.02)
+    assert fit.damping_ratio == pytest.approx(zeta, rel=0.25)
+    assert fit.offset_rad == pytest.approx(offset, abs=4 * fit.offset_std_rad + 1e-9)
+    assert fit.residual_std_rad == pytest.approx(NOISE_RAD, rel=0.1)
+    # the fit's own figures are tighter than the targets, and consistent with the errors
+    assert abs(fit.natural_period_s - period) < 4 * fit.natural_period_std_s
+    assert abs(fit.damping_ratio - zeta) < 4 * fit.damping_ratio_std
+
+
+def test_the_offset_std_matches_the_scatter_over_noise_draws():
+    """The propagated standard deviation of the static heel is the scatter of the estimates
+    over independent noise records (within 35 %, 40 draws)."""
+    period, zeta = 16.9, 0.05
+    wn = 2 * math.pi / period
+    t = np.arange(0.0, 20.0, 0.05)
+    clean = 1.5 * DEG * np.exp(-zeta * wn * t) * np.cos(wn * t)
+    offsets, stds = [], []
+    for seed in range(40):
+        noisy = clean + np.random.default_rng(seed).normal(0.0, 5 * NOISE_RAD, t.size)
+        fit = fit_roll_decay(t, noisy, period_guess_s=period, free_period=False)
+        offsets.append(fit.offset_rad)
+        stds.append(fit.offset_std_rad)
+    assert float(np.std(offsets)) == pytest.approx(float(np.mean(stds)), rel=0.35)
+
+
+def test_the_decrement_of_a_linear_decay_is_pi_zeta():
+    period, zeta = 12.0, 0.06
+    wn = 2 * math.pi / period
+    t = np.arange(0.0, 60.0, 0.05)
+    heel = 2 * DEG * np.exp(-zeta * wn * t) * np.cos(wn * math.sqrt(1 - zeta**2) * t)
+    heel = heel + np.random.default_rng(0).normal(0.0, NOISE_RAD, t.size)
+    fit = fit_roll_decay(t, heel, period_guess_s=period)
+    dec = decrement_analysis(t, heel, fit)
+    assert len(dec.amplitudes_rad) >= 8
+    assert dec.linear_damping_ratio == pytest.approx(zeta, rel=0.1)
+    eq, eq_std = dec.equivalent_damping_ratio()
+    assert eq == pytest.approx(zeta, rel=0.05)
+    assert eq_std < 0.1 * zeta
+
+
+def test_the_equivalent_damping_of_the_nonlinear_roll_model(b354):
+    """RollModel with linear + quadratic damping (b2 doubling the damping at 3 deg): the
+    decrement analysis's equivalent linear ratio is the energy-balance oracle's,
+    ``zeta + 4*phi_a*b2/(3*pi*I)``, at the mean amplitude, within 25 % (and the linear and
+    quadratic parts within their own 3-sigma)."""
+    params = RollParams(linear_damping_ratio=0.03, quadratic_damping_n_m_s2=4.0e9)
+    rm = RollModel(b354, params)
+    lin = rm.linearize()
+    t = np.arange(0.0, 90.0, 0.05)
+    heel, _ = rm.simulate([lin.heel_rad + 4 * DEG, 0.0], t)
+    heel = heel + np.random.default_rng(1).normal(0.0, NOISE_RAD, t.size)
+    fit = fit_roll_decay(t, heel, period_guess_s=lin.natural_period_s * 1.07)
+    dec = decrement_analysis(t, heel, fit)
+    oracle = (
+        params.linear_damping_ratio
+        + 4
+        * dec.mean_amplitude_rad
+        * params.quadratic_damping_n_m_s2
+        / (3 * math.pi * rm.inertia_kg_m2)
+    )
+    eq, _ = dec.equivalent_damping_ratio()
+    assert eq == pytest.approx(oracle, rel=0.25)
+    b2, b2_std = dec.quadratic_damping_n_m_s2(rm.inertia_kg_m2)
+    assert abs(b2 - params.quadratic_damping_n_m_s2) < 3 * b2_std
+    assert abs(dec.linear_damping_ratio - 0.03) < 3 * dec.linear_damping_ratio_std
+    assert fit.natural_period_s == pytest.approx(lin.natural_period_s, rel=0.02)
+
+
+def test_a_short_record_raises_a_clear_error():
+    with pytest.raises(ConfigError, match="heel_rad: 3 finite samples"):
+        fit_roll_decay([0.0, 1.0, 2.0], [0.0, 0.1, 0.0], period_guess_s=10.0)
+    with pytest.raises(ConfigError, match="period_guess_s"):
+        fit_roll_decay(np.arange(20.0), np.zeros(20), period_guess_s=-1.0)
+
+
+# ---------------------------------------------------------------------------- GM
+@pytest.mark.parametrize("gm_factor", [0.7, 1.2])
+@pytest.mark.parametrize("list_deg", [0.0, 1.0])
+def test_gm_by_the_inclining_principle(b354, gm_factor, list_deg):
+    """The heels of the true ship (KG shifted; with or without a list of her own) before and
+    after the container: GM to 0.5 % (the exact form), the textbook formula to 3 %."""
+    true = _true_ship(b354, gm_factor)
+    if list_deg:
+        tcg = -math.tan(list_deg * DEG) * true.gm_m  # a list to starboard, about list_deg
+        true = true.with_condition(dataclasses.replace(true.condition, tcg_m=tcg))
+    point = _point()
+    true_loaded = _loaded(true, point)
+    phi0 = true.static_heel_rad(0.0)
+    phi1 = true_loaded.static_heel_rad(0.0)
+    assert phi1 < phi0  # the weight to port heels her towards port: the deck at +y goes down
+    est = identify_gm(b354, point, heel_before_rad=phi0, heel_after_rad=phi1)
+    assert est.gm_m == pytest.approx(true.gm_m, rel=0.005)
+    assert est.gm_after_m == pytest.approx(true_loaded.gm_m, rel=0.005)
+    assert est.heel_change_rad == pytest.approx(phi1 - phi0)
+    first = inclining_gm_m(
+        mass_kg=point.mass_kg,
+        lever_m=point.y_m,
+        displacement_after_kg=true_loaded.displacement_kg,
+        heel_change_rad=phi1 - phi0,
+    )
+    assert first == pytest.approx(true_loaded.gm_m, rel=0.03)
+
+
+def test_the_gm_std_matches_the_scatter_of_noisy_heels(b354):
+    true = _true_ship(b354, 0.7)
+    point = _point()
+    phi0, phi1 = true.static_heel_rad(0.0), _loaded(true, point).static_heel_rad(0.0)
+    sigma = 0.05 * DEG
+    rng = np.random.default_rng(5)
+    gms = [
+        identify_gm(
+            b354,
+            point,
+            heel_before_rad=phi0 + rng.normal(0, sigma),
+            heel_after_rad=phi1 + rng.normal(0, sigma),
+        ).gm_m
+        for _ in range(200)
+    ]
+    est = identify_gm(
+        b354,
+        point,
+        heel_before_rad=phi0,
+        heel_after_rad=phi1,
+        heel_before_std_rad=sigma,
+        heel_after_std_rad=sigma,
+    )
+    assert float(np.std(gms)) == pytest.approx(est.gm_std_m, rel=0.15)
+
+
+def test_inertia_from_period_inverts_the_roll_model(b354):
+    rm = RollModel(b354, RollParams(gyration_radius_m=9.0))
+    inertia, std = inertia_from_period(
+        displacement_kg=b354.displacement_kg,
+        gm_m=b354.gm_m,
+        natural_period_s=rm.natural_period_s(0.0),
+        gm_std_m=0.01 * b354.gm_m,
+        natural_period_std_s=0.0,
+    )
+    # RollModel's period at upright uses the GZ spline's slope, within 0.5 % of the booklet GM
+    assert inertia == pytest.approx(rm.inertia_kg_m2, rel=0.01)
+    assert std == pytest.approx(0.01 * inertia, rel=1e-9)
+
+
+# ---------------------------------------------------------------------------- one landing
+def _landing_record(b354, gm_factor, inertia_factor, damping_factor, seed=0):
+    """A heel record from RollModel: 15 s of free roll hanging (from 1.5 deg), then 60 s
+    after the container's weight is on her, released 0.4 deg off her new static heel."""
+    point = _point()
+    true = _true_ship(b354, gm_factor)
+    params = _true_params(b354, point.roll_params, inertia_factor, damping_factor)
+    rm0 = RollModel(true, params)
+    true_loaded = _loaded(true, point)
+    rm1 = RollModel(true_loaded, params)
+    t0 = np.arange(0.0, 15.0, 0.05)
+    h0, _ = rm0.simulate([1.5 * DEG, 0.0], t0)
+    phi1 = true_loaded.static_heel_rad(0.0)
+    t1 = np.arange(30.0, 90.0, 0.05)
+    h1, _ = rm1.simulate([phi1 + 0.4 * DEG, 0.0], t1)
+    t = np.concatenate([t0, t1])
+    heel = np.concatenate([h0, h1]) + np.random.default_rng(seed).normal(0.0, NOISE_RAD, t.size)
+    lin1 = rm1.linearize()
+    truth = {
+        "gm_m": true.gm_m,
+        "period_s": lin1.natural_period_s,
+        "zeta": lin1.damping_ratio,
+        "inertia": rm1.inertia_kg_m2,
+        "b2": params.quadratic_damping_n_m_s2,
+    }
+    return point, t, heel, truth
+
+
+@pytest.mark.parametrize(("gm_factor", "inertia_factor", "damping_factor"), MISMATCHES)
+def test_one_landing_identifies_gm_period_and_damping(
+    b354, gm_factor, inertia_factor, damping_factor
+):
+    point, t, heel, truth = _landing_record(b354, gm_factor, inertia_factor, damping_factor)
+    ident = identify_landing(
+        ship=b354, point=point, t_s=t, heel_rad=heel, contact_time_s=15.0, settled_time_s=30.0
+    )
+    assert ident.gm_m == pytest.approx(truth["gm_m"], rel=0.05)
+    assert ident.natural_period_s == pytest.approx(truth["period_s"], rel=0.02)
+    amp = ident.roll_amplitude_rad
+    zeta_eq = truth["zeta"] + 4 * amp * truth["b2"] / (3 * math.pi * truth["inertia"])
+    assert ident.damping_ratio == pytest.approx(zeta_eq, rel=0.25)
+    assert ident.inertia_kg_m2 == pytest.approx(truth["inertia"], rel=0.05)
+    # the errors are within the stated uncertainties (4 sigma), and these are small
+    assert abs(ident.gm_m - truth["gm_m"]) < 4 * ident.gm_std_m + 0.005 * truth["gm_m"]
+    assert ident.gm_std_m < 0.02 * ident.gm_m
+    # GM off by -30 % / +20 %: the heel change and the period disagree with the ship's data
+    assert ident.alarm & ConsistencyAlarm.HEEL_CHANGE
+    if abs(math.sqrt(inertia_factor / gm_factor) - 1.0) > 0.1:
+        assert ident.alarm & ConsistencyAlarm.PERIOD
+
+
+def test_a_ship_as_booked_raises_no_alarm(b354):
+    point, t, heel, truth = _landing_record(b354, 1.0, 1.0, 1.0)
+    ident = identify_landing(
+        ship=b354, point=point, t_s=t, heel_rad=heel, contact_time_s=15.0, settled_time_s=30.0
+    )
+    assert ident.alarm == ConsistencyAlarm.NONE
+    assert ident.gm_m == pytest.approx(b354.gm_m, rel=0.02)
+    # nothing differs with confidence: the prior leaves the booked model as it is
+    ship, params = apply_prior(b354, point.roll_params, ident)
+    assert ship.gm_m == pytest.approx(b354.gm_m, rel=0.02)
+
+
+def test_the_consistency_alarm_thresholds():
+    p = IdentificationParams(
+        heel_tolerance_rad=0.01, heel_change_tolerance_fraction=0.1, period_tolerance_fraction=0.05
+    )
+    kw = dict(params=p, heel_before_rad=0.0, booked_heel_before_rad=0.0)
+    assert consistency_alarm(**kw) == ConsistencyAlarm.NONE
+    assert (
+        consistency_alarm(params=p, heel_before_rad=0.011, booked_heel_before_rad=0.0)
+        == ConsistencyAlarm.STATIC_HEEL
+    )
+    assert (
+        consistency_alarm(**kw, heel_change_rad=-0.0215, booked_heel_change_rad=-0.02)
+        == ConsistencyAlarm.NONE
+    )
+    assert (
+        consistency_alarm(**kw, heel_change_rad=-0.0225, booked_heel_change_rad=-0.02)
+        == ConsistencyAlarm.HEEL_CHANGE
+    )
+    assert (
+        consistency_alarm(**kw, natural_period_s=17.9, booked_natural_period_s=17.0)
+        == ConsistencyAlarm.PERIOD
+    )
+    assert (
+        consistency_alarm(**kw, natural_period_s=17.8, booked_natural_period_s=17.0)
+        == ConsistencyAlarm.NONE
+    )
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("heel_tolerance_rad", 0.0, r"identification\.heel_tolerance_rad: 0 rad is outside"),
+        ("period_tolerance_fraction", 1.5, r"identification\.period_tolerance_fraction"),
+        ("min_decay_cycles", 0.1, r"identification\.min_decay_cycles"),
+    ],
+)
+def test_bad_identification_params_raise_naming_the_field(key, value, message):
+    with pytest.raises(ConfigError, match=message):
+        MPCConfig.from_dict({"identification": {key: value}})
+
+
+# ---------------------------------------------------------------------------- the prior
+def test_the_prior_relinearises_values_not_structure(b354):
+    point, t, heel, truth = _landing_record(b354, 0.7, 1.15, 1.5)
+    ident = identify_landing(
+        ship=b354, point=point, t_s=t, heel_rad=heel, contact_time_s=15.0, settled_time_s=30.0
+    )
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=30)
+    booked = LandingMPC(b354, point, cfg)
+    learnt = LandingMPC(b354, point, cfg, prior=ident)
+    # the model's hanging roll now has the true ship's period, the booked one did not
+    true_rm = RollModel(_true_ship(b354, 0.7), _true_params(b354, point.roll_params, 1.15, 1.5))
+    true_period = true_rm.linearize().natural_period_s
+    assert learnt.model.before.natural_period_s == pytest.approx(true_period, rel=0.02)
+    assert abs(booked.model.before.natural_period_s / true_period - 1) > 0.1
+    assert learnt.model.after.heel_rad == pytest.approx(ident.heel_after_rad, rel=0.03)
+    # the QP's structure is the same: the same sparsity, the same sizes
+    qa, qb = booked.qp, learnt.qp
+    for name in ("P", "A"):
+        ma, mb = getattr(qa, name, None), getattr(qb, name, None)
+        if ma is not None:
+            assert ma.shape == mb.shape
+            assert np.array_equal(ma.indices, mb.indices) and np.array_equal(ma.indptr, mb.indptr)
+    assert learnt.model_roll_params.linear_damping_ratio == pytest.approx(ident.damping_ratio)
+
+
+def test_an_unconfident_estimate_is_not_taken(b354):
+    point = _point()
+    vague = IdentifiedShip(gm_m=0.5, gm_std_m=0.4, inertia_kg_m2=2e9, inertia_std_kg_m2=1.5e9)
+    ship, params = apply_prior(b354, point.roll_params, vague)
+    assert ship is b354 and params is point.roll_params
+    with pytest.raises(ConfigError, match="prior: expected an IdentifiedShip"):
+        apply_prior(b354, point.roll_params, {"gm_m": 1.0})
+
+
+# ---------------------------------------------------------------------------- the simulator
+def _plant_truth(result, params):
+    """The plant's loaded period and damping ratio about its loaded static heel, with the
+    contact's own stiffness (the weight on the deck acts at the landing point's lever)."""
+    phi1 = params.loaded_static_heel_rad()
+    w = params.container_mass_kg * G_M_S2
+    k = params.restoring_slope_n_m_rad(phi1) - w * (
+        params.y_m * math.sin(phi1) + params.surface_rel_m * math.cos(phi1)
+    )
+    inertia = params.inertia_kg_m2
+    return {
+        "period_s": 2 * math.pi * math.sqrt(inertia / k),
+        "zeta": params.linear_damping_n_m_s / (2 * math.sqrt(inertia * k)),
+        "inertia": inertia,
+        "b2": params.quadratic_damping_n_m_s2,
+    }
+
+
+@pytest.mark.parametrize(
+    ("gm_factor", "inertia_factor", "damping_factor"), [(0.7, 1.15, 1.5), (1.2, 0.85, 0.5)]
+)
+def test_a_simulated_landing_teaches_the_mpc_the_plant(gm_factor, inertia_factor, damping_factor):
+    """The paper's landing in the simulator, the plant mismatched by the factors, with the
+    inclinometer: `LandingMPC.identified` after the landing against the plant's values."""
+    from sim.closed_loop import make_controller, run
+    from sim.plant import build_plant
+    from sim.scenario import load_scenario
+
+    sc = load_scenario("paper")
+    sc = sc.replace(
+        plant=dataclasses.replace(
+            sc.plant,
+            gm_factor=gm_factor,
+            inertia_factor=inertia_factor,
+            damping_factor=damping_factor,
+        ),
+        sensors=dataclasses.replace(sc.sensors, inclinometer_enabled=True),
+    )
+    mpc = make_controller("mpc", sc)
+    result = run(sc, mpc)
+    assert result.metrics.released
+    ident = mpc.identified
+    assert ident is not None
+    truth = _plant_truth(result, build_plant(sc))
+    assert ident.gm_m == pytest.approx(gm_factor * sc.ship.gm_m, rel=0.05)
+    assert ident.natural_period_s == pytest.approx(truth["period_s"], rel=0.02)
+    zeta_eq = truth["zeta"] + 4 * ident.roll_amplitude_rad * truth["b2"] / (
+        3 * math.pi * truth["inertia"]
+    )
+    assert ident.damping_ratio == pytest.approx(zeta_eq, rel=0.25)
+    assert ident.inertia_kg_m2 == pytest.approx(truth["inertia"], rel=0.05)
+    assert ident.alarm & ConsistencyAlarm.HEEL_CHANGE and ident.alarm & ConsistencyAlarm.PERIOD
+    # reset starts a new record
+    mpc.reset()
+    assert mpc.identified is None

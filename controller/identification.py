@@ -101,9 +101,13 @@ __all__ = [
     "inclining_gm_m",
     "inertia_from_period",
     "kg_shift_from_heels_m",
+    "merge_identified",
 ]
 
 _TWO_PI = 2.0 * math.pi
+
+#: Fewest decrements (whole half cycles minus one) from which the quadratic part is fitted.
+MIN_QUADRATIC_DECREMENTS = 5
 
 
 class ConsistencyAlarm(enum.IntFlag):
@@ -316,7 +320,7 @@ class DecrementFit:
         Linear coefficient (``pi*zeta``) and its standard deviation.
     beta_1_rad, beta_std_1_rad : float
         Quadratic coefficient (1/rad; ``4*b2/(3*I)``) and its standard deviation; 0 and ``nan``
-        when fewer than three decrements were measured (linear fit alone).
+        for the linear fit alone (`decrement_analysis`).
     alpha_beta_cov_1_rad : float
         Covariance of ``alpha`` and ``beta`` (1/rad); 0 for the linear fit alone.
     amplitudes_rad : tuple of float
@@ -386,9 +390,12 @@ def decrement_analysis(t_s: ArrayLike, heel_rad: ArrayLike, fit: DecayFit) -> De
     (`fit_roll_decay`, so noise does not make spurious crossings); in each, the peak about the
     fit's offset is refined by a parabola over the samples within 12 % of the half period. The
     decrements ``A_k - A_(k+1)`` against the mean amplitudes ``(A_k + A_(k+1))/2`` are fitted
-    by least squares: ``alpha`` and ``beta`` with three or more decrements over amplitudes
-    that span a factor of 2 or more, else ``alpha`` alone (over a narrower span the two
-    columns are nearly collinear and ``beta`` is noise).
+    by least squares: ``alpha`` and ``beta`` with `MIN_QUADRATIC_DECREMENTS` or more
+    decrements over amplitudes that span a factor of 2 or more, else ``alpha`` alone. Over a
+    narrower span, or with fewer points, the two columns are nearly collinear and ``beta`` is
+    noise whose standard deviation (from 1-2 degrees of freedom) understates it: on the
+    simulator's landings (residual roll 0.04-0.4 deg, 4-5 half cycles) ``b2`` came out
+    between -2e12 and 1e12 N*m*s^2 against a true 1e9, at "3 sigma" in some.
 
     Raises
     ------
@@ -428,7 +435,7 @@ def decrement_analysis(t_s: ArrayLike, heel_rad: ArrayLike, fit: DecayFit) -> De
     A = np.array(amps)
     d = A[:-1] - A[1:]
     m = 0.5 * (A[:-1] + A[1:])
-    if d.size >= 3 and float(A.max()) >= 2.0 * float(A.min()):
+    if d.size >= MIN_QUADRATIC_DECREMENTS and float(A.max()) >= 2.0 * float(A.min()):
         X = np.column_stack([m, m * m])
         coef, *_ = np.linalg.lstsq(X, d, rcond=None)
         res = d - X @ coef
@@ -780,8 +787,8 @@ def identify_landing(
 
     The record after ``settled_time_s`` (the container's weight on the ship) is the decay test:
     its fit gives the static heel after the landing, the natural period and the damping (and
-    the decrement analysis, with three or more whole half cycles). The record before
-    ``contact_time_s`` (the container hanging) gives the static heel before; when it is
+    the decrement analysis). The record before ``contact_time_s`` (the container hanging)
+    gives the static heel before; when it is
     shorter than ``params.min_decay_cycles`` periods its fit holds the period at the one just
     identified, scaled to the hanging condition by the booked stiffness ratio
     ``sqrt(Delta1*GM1/(Delta*GM))`` (with the identified GM, in two passes).
@@ -889,6 +896,43 @@ def identify_landing(
         booked_natural_period_s=period1_b,
     )
     return IdentifiedShip(**out)
+
+
+#: The (value, std) pairs of `IdentifiedShip` that `merge_identified` weights.
+_MERGED = (
+    ("gm_m", "gm_std_m"),
+    ("natural_period_s", "natural_period_std_s"),
+    ("inertia_kg_m2", "inertia_std_kg_m2"),
+    ("linear_damping_ratio", "linear_damping_ratio_std"),
+    ("equivalent_damping_ratio", "equivalent_damping_ratio_std"),
+    ("quadratic_damping_n_m_s2", "quadratic_damping_std_n_m_s2"),
+)
+
+
+def merge_identified(earlier: IdentifiedShip | None, latest: IdentifiedShip) -> IdentifiedShip:
+    """Combine what two landings of the same ship identified (inverse-variance weights).
+
+    Each (value, std) pair is the weighted mean of the finite ones, its std
+    ``1/sqrt(sum(1/std**2))`` (independent errors); the heels, the amplitude, the alarm and
+    the booked values are the latest landing's, and the KG shift follows the merged GM.
+    """
+    if earlier is None:
+        return latest
+    out: dict[str, Any] = {}
+    for value_key, std_key in _MERGED:
+        pairs = [
+            (getattr(x, value_key), getattr(x, std_key))
+            for x in (earlier, latest)
+            if math.isfinite(getattr(x, value_key)) and getattr(x, std_key) > 0.0
+        ]
+        if not pairs:
+            continue
+        w = [1.0 / sd**2 for _, sd in pairs]
+        out[value_key] = sum(wi * v for wi, (v, _) in zip(w, pairs, strict=True)) / sum(w)
+        out[std_key] = 1.0 / math.sqrt(sum(w))
+    if "gm_m" in out and math.isfinite(latest.kg_shift_m):
+        out["kg_shift_m"] = latest.kg_shift_m + (latest.gm_m - out["gm_m"])
+    return dataclasses.replace(latest, **out)
 
 
 # ---------------------------------------------------------------------------- the prior

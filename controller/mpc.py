@@ -760,6 +760,11 @@ class LandingMPC(LandingController):
         return command
 
     @property
+    def model_ship(self) -> Any:
+        """The ship the model is built on (the booked one, or its KG corrected by the prior)."""
+        return self._model_ship
+
+    @property
     def model_roll_params(self) -> Any:
         """The roll parameters the model is built on (the booked ones, or from the prior)."""
         return self._model_point.roll_params

@@ -430,3 +430,18 @@ def test_a_simulated_landing_teaches_the_mpc_the_plant(gm_factor, inertia_factor
     # reset starts a new record
     mpc.reset()
     assert mpc.identified is None
+
+
+def test_merging_two_landings_weights_by_inverse_variance():
+    from controller.identification import merge_identified
+
+    a = IdentifiedShip(
+        gm_m=1.0, gm_std_m=0.02, kg_shift_m=0.1, natural_period_s=20.0, natural_period_std_s=0.1
+    )
+    b = IdentifiedShip(gm_m=1.1, gm_std_m=0.01, kg_shift_m=0.0, natural_period_s=21.0)  # no std
+    m = merge_identified(a, b)
+    assert m.gm_m == pytest.approx((1.0 / 0.02**2 + 1.1 / 0.01**2) / (1 / 0.02**2 + 1 / 0.01**2))
+    assert m.gm_std_m == pytest.approx(1.0 / math.sqrt(1 / 0.02**2 + 1 / 0.01**2))
+    assert m.kg_shift_m == pytest.approx(1.1 - m.gm_m)  # the shift follows the merged GM
+    assert m.natural_period_s == 20.0  # only the first had a std: it alone counts
+    assert merge_identified(None, b) is b

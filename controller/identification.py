@@ -35,8 +35,8 @@ shift gives the textbook inclining formula, to first order (linear righting leve
 with ``Delta1 = Delta + m`` and ``GM1`` the GM *after* the transfer (``dphi`` is negative for a
 container to port: hence the minus). Its error is that of the linear lever: on a wall-sided
 hull ``GZ = sin(phi)*(GM + BM/2*tan(phi)**2)``, a relative error of about
-``BM*tan(phi)**2/(2*GM)`` (0.2 % for B-354 heeled 1.4 deg; 12 % for a tender feeder heeled
-8 deg), plus, with an initial list ``phi0``, a relative error of about
+``BM*tan(phi)**2/(2*GM)`` (0.14 % for B-354, BM 6.45 m and GM 1.06 m, heeled 1.23 deg by the
+paper's 36 t at 8.8 m; 12 % for a tender feeder, BM 6 m and GM 0.5 m, heeled 8 deg), plus, with an initial list ``phi0``, a relative error of about
 ``(tan(phi0)/tan(dphi))*m*(z - T)/(Delta*GM)``.
 
 `identify_gm` removes both. A wrong GM in a stability booklet is a wrong KG (the hull's cross

@@ -356,13 +356,14 @@ def test_the_prior_relinearises_values_not_structure(b354):
     assert learnt.model.before.natural_period_s == pytest.approx(true_period, rel=0.02)
     assert abs(booked.model.before.natural_period_s / true_period - 1) > 0.1
     assert learnt.model.after.heel_rad == pytest.approx(ident.heel_after_rad, rel=0.03)
-    # the QP's structure is the same: the same sparsity, the same sizes
+    # the roll matrices' values change, their shapes do not; the QP keeps its sparsity
+    ra, rb = np.asarray(booked.model.before.roll.A), np.asarray(learnt.model.before.roll.A)
+    assert ra.shape == rb.shape == (2, 2)
+    assert not np.allclose(ra, rb, rtol=0.05)
     qa, qb = booked.qp, learnt.qp
-    for name in ("P", "A"):
-        ma, mb = getattr(qa, name, None), getattr(qb, name, None)
-        if ma is not None:
-            assert ma.shape == mb.shape
-            assert np.array_equal(ma.indices, mb.indices) and np.array_equal(ma.indptr, mb.indptr)
+    for ma, mb in ((qa.P, qb.P), (qa.A, qb.A)):
+        assert ma.shape == mb.shape
+        assert np.array_equal(ma.indices, mb.indices) and np.array_equal(ma.indptr, mb.indptr)
     assert learnt.model_roll_params.linear_damping_ratio == pytest.approx(ident.damping_ratio)
 
 

@@ -222,7 +222,33 @@ def _expected_flags(
         hr = _num(get("heel_rate_rad_s"))
         if hr is None or math.isinf(hr) or (math.isfinite(hr) and abs(hr) > rate_lim):
             exp |= StepFlag.BAD_HEEL_RATE
+    if m is not None and not (get("scan_y_m") is None and get("scan_z_m") is None):
+        if not _usable_scan(get("scan_y_m"), get("scan_z_m"), _num(get("scan_time_s")), t):
+            exp |= StepFlag.BAD_SCAN
     return exp, time_ok, clear
+
+
+def _usable_scan(y: object, z: object, ts: float | None, t: float | None) -> bool:
+    """A deck scan the check takes (controller/measurement.py's docstring): two sequences of
+    real numbers of one length in [1, 1000], its time stamp within 1 s before the sample's."""
+
+    def points(v: object) -> int | None:
+        if not isinstance(v, list | tuple | np.ndarray) or isinstance(v, str):
+            return None
+        if not all(_num(x) is not None for x in v):
+            return None
+        return len(v)
+
+    n = points(y)
+    return (
+        n is not None
+        and n == points(z)
+        and 1 <= n <= 1000
+        and ts is not None
+        and t is not None
+        and math.isfinite(ts)
+        and t - 1.0 <= ts <= t + 1e-6
+    )
 
 
 def _severity(s: Status) -> int:
@@ -237,6 +263,7 @@ _BAD = (
     | StepFlag.BAD_ROPE_FORCE
     | StepFlag.BAD_HEEL
     | getattr(StepFlag, "BAD_HEEL_RATE", 0)
+    | StepFlag.BAD_SCAN
 )
 
 

@@ -26,6 +26,13 @@ __all__ = ["DAQPBackend"]
 #: DAQP exit flags (daqp's constants.h).
 _DAQP_OPTIMAL, _DAQP_SOFT_OPTIMAL = 1, 2
 _DAQP_ITERLIMIT, _DAQP_TIMELIMIT = -4, -7
+#: DAQP's constraint flags (constants.h): in the working set, at its lower bound.
+_DAQP_ACTIVE, _DAQP_LOWER = 1, 2
+#: A bound within this of the representative solution is in its working set (m/s, m).
+_ACTIVE_TOL = 1e-9
+#: The representative solve's budget: iterations only (no time limit, so the working set does
+#: not depend on the machine's load; 1e6 s is never reached).
+_REPRESENTATIVE_SETTINGS = {"iter_limit": 100_000, "time_limit": 1e6}
 
 
 class DAQPBackend:
@@ -38,6 +45,17 @@ class DAQPBackend:
     set (the active constraints), which is the hot start. The working set cannot be shifted
     by one step through the Python API without passing ``sense`` flags, which would restart
     the factorisation; the unshifted set is used.
+
+    The first solve after construction or `reset` has no previous solve. It
+    starts from the working set of a *representative* solve, made once at construction: the
+    container at rest (roll, speeds and change 0) twice the horizon's reach at the speed limit
+    above the deck (`representative_state`), solved cold. Far from the deck a plan is a
+    jerk-limited ramp to the acceleration bound, a hold, a ramp to the speed bound, a hold and
+    the terminal cost's tail; its active rows are those of any start far from the deck up to
+    the ramps' lengths, so DAQP needs a few iterations instead of the cold start's hundreds
+    (paper scenario, N = 100: 3 instead of 380). The representative solve depends only on the
+    QP, so a fresh controller fed the same measurements plans the same. A working set DAQP
+    rejects (an exit flag other than a timeout) is retried cold in the same solve.
 
     ``deadline_s`` is DAQP's ``time_limit`` and caps its iterations
     (``solver.daqp_iteration_time_s`` per iteration, a deterministic bound); hitting either
@@ -82,7 +100,36 @@ class DAQPBackend:
         T[N, self._nu] = T[N + 1, self._nu + 1] = 1.0
         self._T = T
         self._load()
+        self._start_sense: NDArray[np.int32] | None = None
         self._setup()
+        self._start_sense = self._representative_sense()
+        self._setup()
+
+    def representative_state(self) -> NDArray[np.float64]:
+        """The initial state of the representative solve (shape (7,)): at rest, twice the
+        distance the speed limit covers over the horizon above the deck (m)."""
+        qp, lim = self.qp, self.qp.limits
+        reach_m = max(abs(lim.speed_min_m_s), abs(lim.speed_max_m_s)) * qp.N * qp.model.dt_s
+        x0 = np.zeros(NX)
+        x0[3] = 2.0 * reach_m + 1.0
+        return x0
+
+    def _representative_sense(self) -> NDArray[np.int32] | None:
+        """DAQP's flags of the representative solution's active bounds (None if it failed)."""
+        x0 = self.representative_state()
+        self._fill(x0)
+        model = self._model
+        model.settings = {**self._settings, **_REPRESENTATIVE_SETTINGS}
+        model.update(f=self._f, bupper=self._bu, blower=self._bl)
+        w, _fval, flag, _info = model.solve()
+        model.settings = self._settings
+        if flag != _DAQP_OPTIMAL:
+            return None
+        values = np.concatenate([w, self._A @ w])
+        sense = np.zeros(self._bu.shape[0], dtype=np.int32)
+        sense[np.abs(values - self._bu) <= _ACTIVE_TOL] = _DAQP_ACTIVE
+        sense[np.abs(values - self._bl) <= _ACTIVE_TOL] = _DAQP_ACTIVE | _DAQP_LOWER
+        return sense
 
     def _load(self) -> None:
         qp = self.qp
@@ -179,6 +226,7 @@ class DAQPBackend:
         if flag < 0:
             raise SolverError(f"DAQP setup failed with exit flag {flag}")
         self._model.settings = self._settings
+        self._cold = True  # the next solve starts from `_start_sense`
 
     def reset(self) -> None:
         """A fresh workspace (no hot start; not for the hot path)."""
@@ -198,10 +246,14 @@ class DAQPBackend:
         self._fill(x0, free_from)
         model = self._model
         t0 = time.perf_counter()
-        model.update(f=self._f, bupper=self._bu, blower=self._bl)
-        w, _fval, flag, info = model.solve()
+        if self._cold and self._start_sense is not None:
+            w, flag, it = self._solve_from_start()
+        else:
+            model.update(f=self._f, bupper=self._bu, blower=self._bl)
+            w, _fval, flag, info = model.solve()
+            it = int(info["iterations"])
+        self._cold = False
         t1 = time.perf_counter()
-        it = int(info["iterations"])
         if flag == _DAQP_OPTIMAL or flag == _DAQP_SOFT_OPTIMAL:
             status = QPStatus.SOLVED
         elif flag == _DAQP_ITERLIMIT or flag == _DAQP_TIMELIMIT:
@@ -229,6 +281,22 @@ class DAQPBackend:
             t1 - t0,
             int(flag),
         )
+
+    def _solve_from_start(self) -> tuple[NDArray[np.float64], int, int]:
+        """Solve from the representative working set; cold (a fresh workspace) if DAQP rejects
+        it. Returns the solution, DAQP's exit flag and the iterations of both attempts."""
+        assert self._start_sense is not None
+        model = self._model
+        model.update(f=self._f, bupper=self._bu, blower=self._bl, sense=self._start_sense.copy())
+        w, _fval, flag, info = model.solve()
+        it = int(info["iterations"])
+        if flag in (_DAQP_OPTIMAL, _DAQP_SOFT_OPTIMAL, _DAQP_ITERLIMIT, _DAQP_TIMELIMIT):
+            return w, int(flag), it
+        self._setup()
+        model = self._model
+        model.update(f=self._f, bupper=self._bu, blower=self._bl)
+        w, _fval, flag, info = model.solve()
+        return w, int(flag), it + int(info["iterations"])
 
     @property
     def solution(self) -> NDArray[np.float64]:

@@ -1,0 +1,87 @@
+"""The DAQP backend's first solve (after construction or reset) starts from the working set of
+its representative solve (`controller.qp_daqp`): the same solution as a cold DAQP solve, in
+fewer iterations. The oracle is DAQP's one-shot ``daqp.solve`` on the same data, which starts
+from an empty working set."""
+
+from __future__ import annotations
+
+import daqp
+import numpy as np
+import pytest
+
+from controller.config import MPCConfig
+from controller.qp import QPStatus
+from controller.qp_daqp import DAQPBackend
+
+
+def _backend(oscillator, N: int, dt_s: float = 0.05) -> DAQPBackend:
+    # the deadline a whole sample: an iteration cap above a cold solve's; no wall-time limit
+    # to speak of (a loaded machine must not time the cold retry out)
+    cfg = MPCConfig(horizon_steps=N, dt_s=dt_s, deadline_s=dt_s)
+    return DAQPBackend(oscillator.qp(cfg, oscillator.model(dt_s=dt_s)), cfg, time_limit_s=30.0)
+
+
+def _cold(be: DAQPBackend) -> tuple[np.ndarray, int]:
+    """The cold solution of the problem ``be`` last solved, and its iterations."""
+    sense = np.zeros(be._bu.shape[0], dtype=np.int32)
+    w, _fval, flag, info = daqp.solve(
+        be._H.copy(), be._f.copy(), be._A.copy(), be._bu.copy(), be._bl.copy(), sense
+    )
+    assert flag == 1
+    return np.asarray(w), int(info["iterations"])
+
+
+#: The landing's start far from the deck (roll, a small speed; the bundled scenarios' first
+#: state), where the representative working set is nearly the optimal one (a fifth of the
+#: cold iterations at most), and one already moving 9 m above it, whose plan at N = 100 reaches
+#: the envelope (measured: 75 of 142 cold iterations at N = 50, 154 of 271 at N = 100).
+FAR_STARTS = [
+    (np.array([0.026, -8.7e-5, 1.7e-6, 15.2, -0.0024, -0.0024, 0.0]), 0.2),
+    (np.array([-0.01, 0.002, 0.0, 9.0, -0.6, -0.6, -0.01]), 0.7),
+]
+
+
+@pytest.mark.parametrize("N", [50, 100])
+@pytest.mark.parametrize(("x0", "fraction"), FAR_STARTS, ids=["start", "moving"])
+def test_first_solve_equals_a_cold_solve_in_fewer_iterations(oscillator, N, x0, fraction) -> None:
+    be = _backend(oscillator, N)
+    for _ in range(2):  # after construction, then after a reset
+        r = be.solve(x0)
+        assert r.status is QPStatus.SOLVED
+        w_cold, it_cold = _cold(be)
+        np.testing.assert_allclose(be.solution, w_cold, rtol=0.0, atol=1e-9)
+        assert it_cold > 50  # the cold start is the slow one this test is about
+        assert r.iterations < fraction * it_cold, (r.iterations, it_cold)
+        be.reset()
+
+
+def test_first_solve_near_the_deck_equals_a_cold_solve(oscillator) -> None:
+    """Near the deck the envelope shapes the plan: the start is a worse guess, still exact."""
+    be = _backend(oscillator, 60)
+    x0 = np.array([0.015, 0.003, 0.002, 1.2, -1.0, -1.0, 0.0])
+    r = be.solve(x0)
+    assert r.status is QPStatus.SOLVED
+    np.testing.assert_allclose(be.solution, _cold(be)[0], rtol=0.0, atol=1e-9)
+
+
+def test_a_rejected_start_is_solved_cold_in_the_same_call(oscillator) -> None:
+    """Every bound flagged active (more than the variables: DAQP's overdetermined initial
+    working set) is retried from a fresh workspace."""
+    be = _backend(oscillator, 50)
+    be._start_sense = np.ones_like(be._start_sense)
+    be.reset()
+    r = be.solve(FAR_STARTS[0][0])
+    assert r.status is QPStatus.SOLVED
+    w_cold, it_cold = _cold(be)
+    np.testing.assert_allclose(be.solution, w_cold, rtol=0.0, atol=1e-9)
+    assert r.iterations >= it_cold
+
+
+def test_later_solves_stay_hot_started(oscillator) -> None:
+    """Only the first solve after a reset uses the representative start: the second solve of
+    the same problem starts from the first's optimal working set (no iteration to add)."""
+    be = _backend(oscillator, 50)
+    x0 = FAR_STARTS[0][0]
+    be.solve(x0)
+    r = be.solve(x0)
+    assert r.status is QPStatus.SOLVED and r.iterations <= 1

@@ -229,7 +229,8 @@ class DAQPBackend:
         self._cold = True  # the next solve starts from `_start_sense`
 
     def reset(self) -> None:
-        """A fresh workspace (no hot start; not for the hot path)."""
+        """A fresh workspace: the next solve starts from the representative working set, not
+        the previous solve's (not for the hot path)."""
         self._setup()
 
     def update_matrices(self) -> None:

@@ -37,6 +37,7 @@ __all__ = [
     "BACKENDS",
     "HORIZON_STEPS_RANGE",
     "TERMINAL_COSTS",
+    "TRANSFER_STRATEGIES",
     "CostWeights",
     "EstimatorParams",
     "HoistLimits",
@@ -52,6 +53,9 @@ BACKENDS: tuple[str, ...] = ("osqp", "daqp")
 
 #: Terminal costs selectable with ``CostWeights.terminal_cost``.
 TERMINAL_COSTS: tuple[str, ...] = ("dare", "stage", "none")
+
+#: Load-transfer strategies selectable with ``LandingParams.transfer_strategy``.
+TRANSFER_STRATEGIES: tuple[str, ...] = ("timed", "instant", "ramp", "zv", "zvd")
 
 #: Allowed prediction horizons ``MPCConfig.horizon_steps`` (steps), inclusive.
 HORIZON_STEPS_RANGE: tuple[int, int] = (10, 400)
@@ -230,6 +234,14 @@ class LandingParams:
         ramp is not timed (one that starts at once leaves about this much).
     transfer_min_s : float
         Shortest timed ramp (s), in [0.1, 60].
+    transfer_strategy : str
+        Shape of the rope-force reference over the transfer, one of `TRANSFER_STRATEGIES`
+        (controller/README.md, "Shaped transfers"): ``"timed"`` (default) the ramp of
+        ``transfer_period_factor`` periods, timed to the roll when ``transfer_timing`` is on;
+        ``"instant"`` the whole weight at once; ``"ramp"`` the ramp of
+        ``transfer_period_factor`` periods started at once; ``"zv"`` two steps half a damped
+        roll period apart (zero-vibration input shaping); ``"zvd"`` three steps over one damped
+        period (zero vibration and zero derivative: robust to an error in the period).
     release_force_fraction : float
         Rope force, as a fraction of the hanging force, below which the load counts as
         transferred, in (0, 0.5].
@@ -272,6 +284,7 @@ class LandingParams:
     transfer_timing: bool = True
     transfer_min_roll_rad: float = 0.002
     transfer_min_s: float = 2.0
+    transfer_strategy: str = "timed"
     release_force_fraction: float = 0.02
     release_slack_factor: float = 1.5
     release_slack_margin_m: float = 0.1
@@ -310,6 +323,7 @@ class LandingParams:
     def __post_init__(self) -> None:
         check_fields(self, "landing", self._RANGES)
         _require_bool("landing.transfer_timing", self.transfer_timing)
+        _require_choice("landing.transfer_strategy", self.transfer_strategy, TRANSFER_STRATEGIES)
         if not self.liftoff_gap_m > self.contact_gap_m:
             raise ConfigError(
                 f"landing.liftoff_gap_m: {self.liftoff_gap_m:g} m must exceed "

@@ -7,8 +7,9 @@ TOUCHDOWN
     at a gain of at most `BLIND_GAIN_1_S`).
 LOAD_TRANSFER
     The rope-force reference ramps from the force at touchdown down by the container's weight
-    (`LoadTransfer.start`: untimed over ``transfer_period_factor`` roll periods, or timed to
-    cancel the roll present). Speed reference: the deck speed plus
+    (`LoadTransfer.start`, ``transfer_strategy`` "timed": untimed over
+    ``transfer_period_factor`` roll periods, or timed to cancel the roll present), or steps
+    down (``"instant"``, ``"zv"``, ``"zvd"``: `shaper_steps`). Speed reference: the deck speed plus
     ``(dF_ref/dt + k_F*(F_ref - F))/k_rope``; never paying out relative to the deck while the
     laser sees a gap.
 RELEASED
@@ -25,7 +26,7 @@ from controller.measurement import TIME_ROUNDING_S
 from controller.prediction import OperatingPoint
 from controller.status import F_ROPE_MISSING
 
-__all__ = ["BLIND_GAIN_1_S", "LoadTransfer"]
+__all__ = ["BLIND_GAIN_1_S", "LoadTransfer", "shaper_steps"]
 
 #: Largest gain (1/s) of the blind creep's envelope on the pessimistic gap estimate: without
 #: the laser the estimate drifts, and the deck-side gain of the approach envelope would turn
@@ -42,6 +43,11 @@ _SINC_SECOND_EXTREMUM_X = 4.493409457909064
 _SINC_BISECTIONS = 60
 #: Smallest x of the bisection on the first branch (sin(x)/x is 1 to round-off below it).
 _SINC_X_MIN = 1e-12
+#: Round-off of the steps' summed fractions: the last step lands exactly on the end force.
+_FRACTION_ROUNDING = 1e-12
+#: Largest damping ratio a shaper is planned for (a critically damped model would put the
+#: second step at an infinite time; at 0.99 its weight is 3e-10 of the first).
+_SHAPER_DAMPING_MAX = 0.99
 _NAN = math.nan
 _isnan = math.isnan
 
@@ -73,6 +79,8 @@ class LoadTransfer:
         self._ramp_start_s = 0.0
         self._ramp_duration_s = 0.0
         self._hold_force_n = self._weight_n  # the force held until the ramp starts
+        #: shaped transfer: (time after the start s, rope-force reference from then N) per step
+        self._steps: tuple[tuple[float, float], ...] = ()
         #: (ramp start s, ramp duration s, roll amplitude rad at touchdown) of the transfer.
         self.plan: tuple[float, float, float] = (_NAN, _NAN, _NAN)
         self._released_height_m = _NAN
@@ -153,7 +161,14 @@ class LoadTransfer:
         self._ramp_start_s = time_s
         self._ramp_duration_s = lp.transfer_period_factor * after.natural_period_s
         self.plan = (time_s, self._ramp_duration_s, _NAN)
-        if not lp.transfer_timing or weight <= 0.0:
+        self._steps = ()
+        strategy = lp.transfer_strategy
+        if strategy != "timed" and strategy != "ramp":
+            self._start_steps(
+                time_s=time_s, f_hold=f_hold, f_end=f_end, after=after, strategy=strategy
+            )
+            return
+        if strategy == "ramp" or not lp.transfer_timing or weight <= 0.0:
             self._hold_force_n = self.start_force_n  # the untimed ramp starts at the hanging force
             return
         frac = (f_hold - f_end) / weight  # the part of the weight still to transfer
@@ -191,6 +206,25 @@ class LoadTransfer:
             self._ramp_start_s, self._ramp_duration_s = best[0], best[1]
             self.plan = best
 
+    def _start_steps(
+        self, *, time_s: float, f_hold: float, f_end: float, after: OperatingPoint, strategy: str
+    ) -> None:
+        """A transfer in steps of the rope force from ``f_hold`` down to ``f_end`` (N)."""
+        steps = shaper_steps(
+            strategy=strategy,
+            period_s=after.natural_period_s,
+            damping_ratio=min(after.damping_ratio, _SHAPER_DAMPING_MAX),
+        )
+        drop = f_hold - f_end
+        done = 0.0
+        refs = []
+        for t_s, amplitude in steps:
+            done += amplitude
+            refs.append((t_s, f_end if done >= 1.0 - _FRACTION_ROUNDING else f_hold - drop * done))
+        self._steps = tuple(refs)
+        self._ramp_duration_s = steps[-1][0]
+        self.plan = (time_s, self._ramp_duration_s, _NAN)
+
     def transfer_speed_m_s(
         self, *, time_s: float, rope_force_n: float, gap_m: float, deck_speed_m_s: float
     ) -> tuple[float, int]:
@@ -200,7 +234,13 @@ class LoadTransfer:
         tau = time_s - self._ramp_start_s
         f_end = self.start_force_n - self._weight_n
         f_hold = self._hold_force_n
-        if tau < 0.0:  # waiting for the roll phase: hold the force of the touchdown
+        if self._steps:  # a shaped transfer: the reference of the last step reached
+            f_ref = f_hold
+            for t_step_s, f_step_n in self._steps:
+                if tau >= t_step_s - TIME_ROUNDING_S:
+                    f_ref = f_step_n
+            df_ref = 0.0
+        elif tau < 0.0:  # waiting for the roll phase: hold the force of the touchdown
             f_ref = f_hold
             df_ref = 0.0
         elif T > 0.0 and tau < T:
@@ -298,6 +338,59 @@ class LoadTransfer:
                 math.sqrt(self._change_max_m_s / self._dt_s * remaining),  # braking at half a_max
             )
         return target
+
+
+def shaper_steps(
+    *, strategy: str, period_s: float, damping_ratio: float
+) -> tuple[tuple[float, float], ...]:
+    """The steps of a shaped transfer: (time after the start s, fraction of the heel change).
+
+    The input is the heel change ``D`` of the load (proportional to the rope force taken off).
+    For a linear roll of undamped period ``T_n`` and damping ratio ``zeta`` (damped period
+    ``T_d = T_n / sqrt(1 - zeta^2)``, ``K = exp(-zeta pi / sqrt(1 - zeta^2))``):
+
+    * ``"instant"``: ``D`` at once;
+    * ``"zv"`` (zero vibration): ``1/(1+K)`` at 0 and ``K/(1+K)`` at ``T_d/2`` (1/2, 1/2
+      undamped); the second step's free oscillation cancels the first's;
+    * ``"zvd"`` (zero vibration and derivative): ``1, 2K, K^2`` over ``(1+K)^2`` at 0,
+      ``T_d/2`` and ``T_d`` (1/4, 1/2, 1/4 undamped): the residual also has zero slope in the
+      frequency, so a roll period 10 % off leaves ``cos^2(pi/2 * 1.1)`` = 2.4 % of an instant
+      transfer's roll (ZV: 16 %), at the price of twice the duration.
+
+    Parameters
+    ----------
+    strategy : str
+        ``"instant"``, ``"zv"`` or ``"zvd"``.
+    period_s : float
+        Undamped natural roll period ``T_n`` (s), > 0.
+    damping_ratio : float
+        Roll damping ratio ``zeta``, in [0, 1).
+
+    Returns
+    -------
+    tuple of (float, float)
+        Step times (s, increasing from 0) and fractions (summing to 1).
+
+    Raises
+    ------
+    ValueError
+        On an unknown strategy, a period not > 0 or a damping ratio outside [0, 1).
+    """
+    if not period_s > 0.0 or not math.isfinite(period_s):
+        raise ValueError(f"period_s: {period_s!r} s; allowed (0, inf)")
+    if not 0.0 <= damping_ratio < 1.0:
+        raise ValueError(f"damping_ratio: {damping_ratio!r}; allowed [0, 1)")
+    if strategy == "instant":
+        return ((0.0, 1.0),)
+    root = math.sqrt(1.0 - damping_ratio * damping_ratio)
+    half_s = 0.5 * period_s / root
+    k = math.exp(-damping_ratio * math.pi / root)
+    if strategy == "zv":
+        return ((0.0, 1.0 / (1.0 + k)), (half_s, k / (1.0 + k)))
+    if strategy == "zvd":
+        n = (1.0 + k) * (1.0 + k)
+        return ((0.0, 1.0 / n), (half_s, 2.0 * k / n), (2.0 * half_s, k * k / n))
+    raise ValueError(f"strategy: {strategy!r}; allowed 'instant', 'zv', 'zvd'")
 
 
 def _ramp_duration(ratio: float, w: float, branch: int, t_min: float) -> float:

@@ -1,0 +1,199 @@
+"""Shaped load transfers (``landing.transfer_strategy``): the shapers against a linear damped
+roll oscillator, the textbook sensitivity curve, the rope-force reference, closed-loop landings.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from controller.config import TRANSFER_STRATEGIES, LandingParams, MPCConfig
+from controller.prediction import OperatingPoint, oscillator_roll_model
+from controller.transfer import LoadTransfer, shaper_steps
+from ship_model.errors import ConfigError
+from sim.closed_loop import make_controller, run
+from sim.scenario import load_scenario
+
+PERIOD_S = 10.0
+
+
+def _residual_amplitude(
+    steps: tuple[tuple[float, float], ...], *, period_s: float, damping_ratio: float
+) -> float:
+    """Free-oscillation amplitude about the final equilibrium after the last step, relative to
+    that of a single unit step at the last step's time (Singer and Seering's convention), of
+    ``x'' + 2 zeta w x' + w^2 x = w^2 u(t)`` (``u`` the steps' sum), integrated step by step
+    with scipy."""
+    w = 2.0 * math.pi / period_s
+    wd = w * math.sqrt(1.0 - damping_ratio**2)
+
+    def rhs(_t: float, y: np.ndarray, u: float) -> list[float]:
+        return [y[1], w * w * (u - y[0]) - 2.0 * damping_ratio * w * y[1]]
+
+    times = [t for t, _ in steps]
+    t_end = times[-1] + 0.37 * period_s  # any time after the last step
+    y = np.zeros(2)
+    u = 0.0
+    for i, (t0, amplitude) in enumerate(steps):
+        u += amplitude
+        t1 = times[i + 1] if i + 1 < len(steps) else t_end
+        if t1 > t0:
+            sol = solve_ivp(rhs, (t0, t1), y, args=(u,), rtol=1e-12, atol=1e-14, method="DOP853")
+            y = sol.y[:, -1]
+    e, de = y[0] - 1.0, y[1]
+    shaped = math.hypot(e, (de + damping_ratio * w * e) / wd)
+    single = math.exp(-damping_ratio * w * (t_end - times[-1])) / math.sqrt(1.0 - damping_ratio**2)
+    return shaped / single
+
+
+def _textbook_residual(
+    steps: tuple[tuple[float, float], ...], *, period_s: float, damping_ratio: float
+) -> float:
+    """Singer and Seering's residual vibration ratio of an impulse sequence on a damped mode:
+    ``V = exp(-zeta w t_n) sqrt(C^2 + S^2)``,
+    ``C, S = sum A_i exp(zeta w t_i) (cos, sin)(wd t_i)``."""
+    w = 2.0 * math.pi / period_s
+    wd = w * math.sqrt(1.0 - damping_ratio**2)
+    c = sum(a * math.exp(damping_ratio * w * t) * math.cos(wd * t) for t, a in steps)
+    s = sum(a * math.exp(damping_ratio * w * t) * math.sin(wd * t) for t, a in steps)
+    return math.exp(-damping_ratio * w * steps[-1][0]) * math.hypot(c, s)
+
+
+@pytest.mark.parametrize("strategy", ["zv", "zvd"])
+@pytest.mark.parametrize("zeta", [0.0, 0.05, 0.2])
+def test_shapers_leave_no_residual_roll_at_the_exact_period(strategy: str, zeta: float) -> None:
+    steps = shaper_steps(strategy=strategy, period_s=PERIOD_S, damping_ratio=zeta)
+    assert math.fsum(a for _, a in steps) == pytest.approx(1.0, abs=1e-15)
+    assert _residual_amplitude(steps, period_s=PERIOD_S, damping_ratio=zeta) < 1e-9
+    # an instant transfer leaves the full free oscillation
+    one = shaper_steps(strategy="instant", period_s=PERIOD_S, damping_ratio=zeta)
+    assert _residual_amplitude(one, period_s=PERIOD_S, damping_ratio=zeta) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("error", [-0.1, 0.1])
+@pytest.mark.parametrize("zeta", [0.0, 0.05])
+def test_period_error_residual_follows_the_sensitivity_curve(error: float, zeta: float) -> None:
+    true_period_s = PERIOD_S * (1.0 + error)
+    found = {}
+    for strategy in ("zv", "zvd"):
+        steps = shaper_steps(strategy=strategy, period_s=PERIOD_S, damping_ratio=zeta)
+        found[strategy] = _residual_amplitude(steps, period_s=true_period_s, damping_ratio=zeta)
+        expected = _textbook_residual(steps, period_s=true_period_s, damping_ratio=zeta)
+        assert found[strategy] == pytest.approx(expected, rel=1e-7)
+    if zeta == 0.0:  # the undamped curves: ZV |cos(pi/2 r)|, ZVD cos^2(pi/2 r), r = w/w_model
+        r = PERIOD_S / true_period_s
+        assert found["zv"] == pytest.approx(abs(math.cos(0.5 * math.pi * r)), rel=1e-7)
+        assert found["zvd"] == pytest.approx(math.cos(0.5 * math.pi * r) ** 2, rel=1e-7)
+    assert found["zvd"] < 0.035  # 10 % off: ZVD leaves about 2-3 % of an instant transfer's
+    assert found["zvd"] < 0.25 * found["zv"]
+
+
+def test_shaper_steps_rejects_bad_input() -> None:
+    with pytest.raises(ValueError, match="strategy"):
+        shaper_steps(strategy="ramp", period_s=PERIOD_S, damping_ratio=0.0)
+    with pytest.raises(ValueError, match="period_s"):
+        shaper_steps(strategy="zv", period_s=0.0, damping_ratio=0.0)
+    with pytest.raises(ValueError, match="damping_ratio"):
+        shaper_steps(strategy="zv", period_s=PERIOD_S, damping_ratio=1.0)
+
+
+def test_transfer_strategy_config() -> None:
+    assert LandingParams().transfer_strategy == "timed"
+    assert set(TRANSFER_STRATEGIES) == {"timed", "instant", "ramp", "zv", "zvd"}
+    cfg = MPCConfig.from_dict({"landing": {"transfer_strategy": "zvd"}})
+    assert cfg.landing.transfer_strategy == "zvd"
+    with pytest.raises(ConfigError, match=r"landing\.transfer_strategy.*'zvd'"):
+        LandingParams(transfer_strategy="zvdd")
+    with pytest.raises(ConfigError, match=r"landing\.transfer_strategy"):
+        MPCConfig.from_dict({"landing": {"transfer_strategy": 1}})
+
+
+def _force_reference(transfer: LoadTransfer, time_s: float, *, force_gain_1_s: float) -> float:
+    """The rope-force reference, read back from the speed command with the rope at zero force
+    (deck still, no gap reading): ``v = k_F (F_ref - 0) / k_rope`` between steps."""
+    k_rope = LandingParams().rope_stiffness_n_m
+    v, _ = transfer.transfer_speed_m_s(
+        time_s=time_s, rope_force_n=0.0, gap_m=math.nan, deck_speed_m_s=0.0
+    )
+    return v * k_rope / force_gain_1_s
+
+
+@pytest.mark.parametrize("strategy", ["instant", "zv", "zvd"])
+def test_force_reference_steps_down_on_the_model_period(strategy: str) -> None:
+    zeta = 0.05
+    cfg = MPCConfig.from_dict({"landing": {"transfer_strategy": strategy}})
+    weight_n = 353e3
+    transfer = LoadTransfer(cfg, weight_n, 0.0)
+    before = OperatingPoint(
+        roll=oscillator_roll_model(PERIOD_S, zeta, 1e10, 0.0),
+        deck_height_m=0.0,
+        deck_slope_m_rad=8.8,
+    )
+    after = OperatingPoint(
+        roll=oscillator_roll_model(PERIOD_S, zeta, 1e10, -0.01),
+        deck_height_m=0.0,
+        deck_slope_m_rad=8.8,
+    )
+    f_hold = 0.9 * weight_n  # the rope already eased by 10 % at touchdown
+    t0 = 3.0
+    transfer.start(
+        time_s=t0,
+        rope_force_n=f_hold,
+        hanging_force_n=weight_n,
+        before=before,
+        after=after,
+        roll=(0.0, 0.0),
+    )
+    k = cfg.landing.force_gain_1_s
+    steps = shaper_steps(strategy=strategy, period_s=PERIOD_S, damping_ratio=zeta)
+    done = 0.0
+    for i, (t_s, a) in enumerate(steps):
+        done += a
+        t_next = steps[i + 1][0] if i + 1 < len(steps) else t_s + 5.0
+        for tau in np.linspace(t_s + 1e-6, t_next - 1e-6, 7):
+            f_ref = _force_reference(transfer, t0 + tau, force_gain_1_s=k)
+            assert f_ref == pytest.approx(f_hold * (1.0 - done), abs=1e-6 * weight_n)
+    assert transfer.ramp_end_s == pytest.approx(t0 + steps[-1][0])
+    # monotone: never re-tension during the transfer
+    refs = [
+        _force_reference(transfer, t0 + tau, force_gain_1_s=k)
+        for tau in np.linspace(0, steps[-1][0] + 1, 400)
+    ]
+    assert np.all(np.diff(refs) <= 1e-9 * weight_n)
+
+
+@pytest.fixture(scope="module")
+def paper_calm_results() -> dict[str, object]:
+    sc = load_scenario("paper")
+    sc = dataclasses.replace(sc, roll=dataclasses.replace(sc.roll, initial_heel_rad=0.0))
+    out = {}
+    for strategy in TRANSFER_STRATEGIES:
+        s = sc.replace(controller={"landing": {"transfer_strategy": strategy}})
+        out[strategy] = run(
+            s, make_controller("mpc", s), controller_name="mpc", stop_after_contact_s=40.0
+        ).metrics
+    return out
+
+
+@pytest.mark.parametrize("strategy", TRANSFER_STRATEGIES)
+def test_closed_loop_landing_transfers_and_releases(
+    strategy: str, paper_calm_results: dict[str, object]
+) -> None:
+    m = paper_calm_results[strategy]
+    assert m.landed and not m.early_contact and not m.dropped_load  # type: ignore[attr-defined]
+    assert m.transferred and m.released  # type: ignore[attr-defined]
+    assert m.rope_retension_s == 0.0  # type: ignore[attr-defined]
+
+
+def test_closed_loop_shaped_transfers_cause_less_roll_than_instant(
+    paper_calm_results: dict[str, object],
+) -> None:
+    # calm ship: all the roll after the transfer is the transfer's own
+    instant = paper_calm_results["instant"].residual_roll_deg  # type: ignore[attr-defined]
+    for strategy in ("ramp", "zv", "zvd"):
+        resid = paper_calm_results[strategy].residual_roll_deg  # type: ignore[attr-defined]
+        assert resid < 0.3 * instant, strategy

@@ -209,18 +209,26 @@ class LoadTransfer:
     def _start_steps(
         self, *, time_s: float, f_hold: float, f_end: float, after: OperatingPoint, strategy: str
     ) -> None:
-        """A transfer in steps of the rope force from ``f_hold`` down to ``f_end`` (N)."""
+        """A transfer in steps of the rope force down to ``f_end`` (N).
+
+        The steps shape the whole weight from the hanging force: the part the touchdown has
+        already taken off (``f_hold`` below it, a few per cent within a second of the start)
+        counts towards the first step, and no step asks for more force than ``f_hold``.
+        Paper scenario, calm ship, ZVD: residual roll 0.06 deg against 0.17 deg with the steps
+        shaped on the rest from ``f_hold`` alone.
+        """
         steps = shaper_steps(
             strategy=strategy,
             period_s=after.natural_period_s,
             damping_ratio=min(after.damping_ratio, _SHAPER_DAMPING_MAX),
         )
-        drop = f_hold - f_end
+        f_start = self.start_force_n
         done = 0.0
         refs = []
         for t_s, amplitude in steps:
             done += amplitude
-            refs.append((t_s, f_end if done >= 1.0 - _FRACTION_ROUNDING else f_hold - drop * done))
+            f_ref = f_end if done >= 1.0 - _FRACTION_ROUNDING else f_start - self._weight_n * done
+            refs.append((t_s, min(f_ref, f_hold)))
         self._steps = tuple(refs)
         self._ramp_duration_s = steps[-1][0]
         self.plan = (time_s, self._ramp_duration_s, _NAN)

@@ -156,7 +156,9 @@ def test_force_reference_steps_down_on_the_model_period(strategy: str) -> None:
         t_next = steps[i + 1][0] if i + 1 < len(steps) else t_s + 5.0
         for tau in np.linspace(t_s + 1e-6, t_next - 1e-6, 7):
             f_ref = _force_reference(transfer, t0 + tau, force_gain_1_s=k)
-            assert f_ref == pytest.approx(f_hold * (1.0 - done), abs=1e-6 * weight_n)
+            # the steps shape the whole weight from the hanging force; the part the touchdown
+            # already took off counts towards the first
+            assert f_ref == pytest.approx(min(weight_n * (1.0 - done), f_hold), abs=1e-6 * weight_n)
     assert transfer.ramp_end_s == pytest.approx(t0 + steps[-1][0])
     # monotone: never re-tension during the transfer
     refs = [
@@ -197,3 +199,14 @@ def test_closed_loop_shaped_transfers_cause_less_roll_than_instant(
     for strategy in ("ramp", "zv", "zvd"):
         resid = paper_calm_results[strategy].residual_roll_deg  # type: ignore[attr-defined]
         assert resid < 0.3 * instant, strategy
+
+
+def test_benchmark_scenario_sets_the_period_error_and_strategy() -> None:
+    from benchmarks.transfer_shaping import scenario
+
+    base = load_scenario("paper")
+    sc = scenario("paper_calm", "zvd", 0.1, 0)
+    # period ~ sqrt(inertia): the model's period is 10 % longer than the plant's
+    assert math.sqrt(base.plant.inertia_factor / sc.plant.inertia_factor) == pytest.approx(1.1)
+    assert sc.roll.initial_heel_rad == 0.0
+    assert MPCConfig.from_dict(sc.controller).landing.transfer_strategy == "zvd"

@@ -113,7 +113,8 @@ def table(results: list[dict[str, Any]]) -> str:
     """Markdown: per case and strategy, duration and residual roll at each period error."""
     errs = " | ".join(f"roll {e:+.0%}" for e in PERIOD_ERRORS)
     lines = [
-        f"| case | strategy | transfer s (0 %) | release s (0 %) | {errs} | re-tension s |",
+        f"| case | strategy | transfer s (0 %) | release s (0 %) | {errs} "
+        "| re-tension s (max over errors) |",
         "|---|---|---|---|" + "---|" * len(PERIOD_ERRORS) + "---|",
     ]
     for case in CASES:

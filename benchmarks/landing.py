@@ -494,6 +494,8 @@ _METRIC_KEYS = (
     "fallback_steps",
     "released",
     "release_time_s",
+    "transfer_duration_s",
+    "cycle_time_s",
 )
 
 
@@ -612,9 +614,6 @@ def _one_run(
     out["qp_step_time_us"] = _qp_step_stats(res)
     out["solve_time_us"] = md.get("solve_time_us")
     out["status_counts"] = md.get("status_counts")
-    # the descent starts with the run: the container hangs at rest at its start height and
-    # the controller lowers it from its first step
-    out["cycle_time_s"] = md.get("release_time_s")
     out["duration_s"] = duration
     out["stop_after_contact_s"] = stop_after
     out["roll_period_s"] = res.info.get("roll_period_s")
@@ -867,6 +866,8 @@ def summarize_cases(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "landing_time_ratio": _pct(r["landing_time_ratio"] for r in landed),
             "landing_time_s": _pct(r["landing_time_s"] for r in landed),
             "residual_roll_deg": _pct(r["residual_roll_deg"] for r in landed),
+            "transfer_duration_s": _pct(r.get("transfer_duration_s") for r in landed),
+            "cycle_time_s": _pct(r.get("cycle_time_s") for r in landed),
             "step_time_median_us": _pct((r.get("step_time_us") or {}).get("median") for r in ok),
             "step_time_max_us": _pct((r.get("step_time_us") or {}).get("max") for r in ok),
         }
@@ -989,8 +990,9 @@ def format_report(payload: dict[str, Any]) -> str:
         "",
         "| run | landed | early contacts | dropped loads | not transferred |"
         " abs v_td p50 m/s | p95 | max | landing/optimal p50 | p95 | max |"
-        " landing time p50 s | residual roll p50 deg | p95 | max |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        " landing time p50 s | transfer duration p50 s | p95 | cycle time p50 s | p95 |"
+        " residual roll p50 deg | p95 | max |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, p in per.items():
         v, lt, rr, ts = (
@@ -1000,11 +1002,15 @@ def format_report(payload: dict[str, Any]) -> str:
             p["landing_time_s"],
         )
         landed = p["runs"] - p["errors"] - p["not_landed"]
+        # a summary written before these keys existed shows "-"
+        td = p.get("transfer_duration_s") or {}
+        cy = p.get("cycle_time_s") or {}
         lines.append(
             f"| {name} | {landed}/{p['runs']} | {p['early_contacts']} | {p['dropped_loads']} |"
             f" {p['not_transferred']} | {_f(v['p50'], 4)} | {_f(v['p95'], 4)} | {_f(v['max'], 4)} |"
             f" {_f(lt['p50'])} | {_f(lt['p95'])} | {_f(lt['max'])} | {_f(ts['p50'], 1)} |"
-            f" {_f(rr['p50'])} | {_f(rr['p95'])} | {_f(rr['max'])} |"
+            f" {_f(td.get('p50'), 2)} | {_f(td.get('p95'), 2)} | {_f(cy.get('p50'), 1)} |"
+            f" {_f(cy.get('p95'), 1)} | {_f(rr['p50'])} | {_f(rr['p95'])} | {_f(rr['max'])} |"
         )
     c = s["comparisons"]
     lines += [

@@ -4,10 +4,33 @@
     The method the paper criticises: the landing height is computed once, from the *static* heel
     with the container's weight on board (and its parallel sinkage). The hoist runs at full speed
     down a braking profile that reaches creep speed at a conventional slow-down height above that
-    level, creeps until the load cell sees the rope unload, then pays out until the rope is slack.
+    level and creeps until the load cell sees the rope unload.
 `ReactiveBaseline`
     Gap following without prediction: the lowering speed is proportional to the laser gap,
-    limited to ``[creep, max]``, creep below a small gap; the same landing detection and pay-out.
+    limited to ``[creep, max]``, creep below a small gap; the same transfer and release.
+
+Transfer and release, as a crane driver does them today (both baselines):
+
+1. **Landed**: the load cell reads below ``landed_force_fraction`` (80 %) of the container's
+   weight (without a load-cell reading: the laser gap below ``contact_gap_m``); phase
+   ``LOAD_TRANSFER``.
+2. **Pay out at a fixed rate**, ``payout_speed_m_s``, while the container rests (the same
+   landed test, and the laser, where it reads, no more than `AIRBORNE_GAP_M` above the deck);
+   otherwise hold the hook: a rope never slackens while the container is in the air (the deck
+   rolling away under it gives the rope its weight back, and the driver waits).
+3. **Release** when the rope is slack: the load cell below ``released_force_fraction`` (2 %)
+   of the weight, the metrics' transfer threshold (`sim.metrics.TRANSFER_FORCE_FRACTION`);
+   without a reading, after ``blind_payout_m`` of pay-out. The twistlocks open (phase
+   ``RELEASED``), then the hook pays out ``slack_m`` more at ``slack_speed_m_s``, so that the
+   rolling deck does not take the rope again, and holds: it never hoists after the release (the
+   spreader's lift-off is not simulated).
+
+The pay-out rate is an assumption, not a measured figure: 0.1 m/s, the creep speed the
+baselines land at, as a driver who keeps the joystick in its landing notch until the
+slack-rope lamp lights. Creep (slow-down) speeds of STS hoists are some 5-10 % of the rated
+loaded hoist speed (1.5 m/s in the bundled scenarios). The rope's elastic stretch under a
+36 t box on 3e8 N of axial stiffness is about 1.2 mm per metre of rope, so on a still deck the
+rope unloads within a fraction of a second of the landing detection.
 
 Both rate-limit their command to the hoist's acceleration limit at their control period, never
 raise from `step` and report `Status.BAD_MEASUREMENT` / `Status.GAP_DROPOUT` on bad samples.
@@ -30,6 +53,7 @@ from ship_model.ranges import RangeTable, check_fields, interval
 from sim.task import LandingTask
 
 __all__ = [
+    "AIRBORNE_GAP_M",
     "ReactiveBaseline",
     "ReactiveBaselineConfig",
     "StaticBaseline",
@@ -37,6 +61,10 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
+
+#: Laser gap above which a landed container counts as in the air again (m): no pay-out then.
+#: Five times the laser's largest noise (10 mm) in the bundled scenarios is kept below it.
+AIRBORNE_GAP_M: float = 0.05
 
 
 #: Ranges of the fields both baselines have.
@@ -46,6 +74,8 @@ _COMMON_RANGES: RangeTable = {
     "landed_force_fraction": interval("[0.05, 0.99]"),
     "released_force_fraction": interval("[0, 0.5]"),
     "slack_m": interval("[0, 5]"),
+    "blind_payout_m": interval("[0, 5]"),
+    "slack_speed_m_s": interval("(0, 2]"),
     "contact_gap_m": interval("[-0.1, 0.5]"),
 }
 
@@ -77,13 +107,21 @@ class StaticBaselineConfig:
         container's weight (or, without a load cell, when the gap falls below ``contact_gap_m``),
         in [0.05, 0.99].
     released_force_fraction : float
-        The rope counts as unloaded below this fraction of the weight, in [0, 0.5] and below
-        ``landed_force_fraction``.
+        The rope counts as slack (the twistlocks open) below this fraction of the weight, in
+        [0, 0.5] and below ``landed_force_fraction``.
     payout_speed_m_s : float
-        Pay-out speed while the weight passes to the ship, m/s (magnitude), in (0, 2].
+        Fixed pay-out rate from the landing to the release and after it, m/s (magnitude), in
+        (0, 2] (see the module docstring for the figure's source).
     slack_m : float
-        Extra rope paid out after the rope is unloaded, m, in [0, 5]; then the hoist stops
-        (released).
+        Rope paid out after the release, m, in [0, 5]; then the hoist holds. 1 m keeps the rope
+        slack under a deck that falls by up to 1 m from where it was at the release: a roll of
+        up to 3.2 deg amplitude at the bundled scenarios' 8.8 m from the centreline.
+    slack_speed_m_s : float
+        Speed of that pay-out, m/s (magnitude), in (0, 2]: 0.3 m/s stays ahead of that deck's
+        fall (8.8 m * 3.2 deg * 2 pi / 13 s = 0.24 m/s at the shortest roll period here).
+    blind_payout_m : float
+        Without a load-cell reading: the pay-out after the landing that counts as a slack
+        rope, m, in [0, 5].
     contact_gap_m : float
         Gap reading that counts as contact when no load cell is fitted, m, in [-0.1, 0.5].
     """
@@ -95,6 +133,8 @@ class StaticBaselineConfig:
     released_force_fraction: float = 0.02
     payout_speed_m_s: float = 0.1
     slack_m: float = 1.0
+    slack_speed_m_s: float = 0.3
+    blind_payout_m: float = 0.3
     contact_gap_m: float = 0.01
 
     _RANGES: ClassVar[RangeTable] = {
@@ -119,7 +159,8 @@ class ReactiveBaselineConfig:
         Smallest lowering speed (and the speed below ``creep_gap_m``), m/s, in (0, 1].
     creep_gap_m : float
         Below this measured gap the hoist creeps (landing phase), m, in [0, 10].
-    landed_force_fraction, released_force_fraction, payout_speed_m_s, slack_m, contact_gap_m
+    landed_force_fraction, released_force_fraction, payout_speed_m_s, slack_m, slack_speed_m_s
+    blind_payout_m, contact_gap_m
         As in `StaticBaselineConfig`.
     """
 
@@ -130,6 +171,8 @@ class ReactiveBaselineConfig:
     released_force_fraction: float = 0.02
     payout_speed_m_s: float = 0.1
     slack_m: float = 1.0
+    slack_speed_m_s: float = 0.3
+    blind_payout_m: float = 0.3
     contact_gap_m: float = 0.01
 
     _RANGES: ClassVar[RangeTable] = {
@@ -155,6 +198,7 @@ class _BaselineCore:
         self._weight_n = task.container_mass_kg * G_M_S2
         self._creep = min(cfg.creep_speed_m_s, self._vmax)
         self._payout = min(cfg.payout_speed_m_s, self._vmax)
+        self._slack_speed = min(cfg.slack_speed_m_s, self._vmax)
         self.reset()
 
     def reset(self) -> None:
@@ -163,6 +207,7 @@ class _BaselineCore:
         self._last_gap = math.nan
         self._last_pos = math.nan
         self._last_time = -math.inf
+        self._landed_pos = math.nan
         self._release_pos = math.nan
 
     # -- helpers ------------------------------------------------------------------------
@@ -188,24 +233,26 @@ class _BaselineCore:
             return m.rope_force_n < self.config.landed_force_fraction * self._weight_n
         return math.isfinite(gap_m) and gap_m < self.config.contact_gap_m
 
-    def _after_touchdown(self, m: Measurement) -> float:
-        """Speed demand in LOAD_TRANSFER and RELEASED."""
+    def _after_touchdown(self, m: Measurement, gap_m: float) -> float:
+        """Speed demand in LOAD_TRANSFER and RELEASED (module docstring: pay out, release)."""
         cfg = self.config
-        if self._phase == Phase.LOAD_TRANSFER:
-            unloaded = (
-                m.rope_force_n < cfg.released_force_fraction * self._weight_n
-                if math.isfinite(m.rope_force_n)
-                else True
-            )
-            if unloaded and not math.isfinite(self._release_pos):
-                self._release_pos = m.hoist_position_m
-            if math.isfinite(self._release_pos) and (
-                self._release_pos - m.hoist_position_m >= cfg.slack_m
-            ):
-                self._phase = Phase.RELEASED
-                return 0.0
-            return -self._payout
-        return 0.0
+        pos = m.hoist_position_m
+        if self._phase == Phase.RELEASED:
+            return -self._slack_speed if self._release_pos - pos < cfg.slack_m else 0.0
+        if not math.isfinite(self._landed_pos):
+            self._landed_pos = pos
+        if math.isfinite(m.rope_force_n):
+            slack = m.rope_force_n < cfg.released_force_fraction * self._weight_n
+        else:
+            slack = self._landed_pos - pos >= cfg.blind_payout_m
+        if slack:
+            self._phase = Phase.RELEASED  # twistlocks open
+            self._release_pos = pos
+            return -self._slack_speed if cfg.slack_m > 0.0 else 0.0
+        airborne = math.isfinite(m.gap_m) and m.gap_m > AIRBORNE_GAP_M  # type: ignore[arg-type]
+        if airborne or not self._landed(m, gap_m):
+            return 0.0  # the container is in the air: hold
+        return -self._payout
 
     def _command(self, v_des: float, status: Status, t0: float) -> Command:
         u = self._limit(v_des)
@@ -247,10 +294,10 @@ class _BaselineCore:
         gap, dropout = self._gap(m)
         status = Status.GAP_DROPOUT if dropout else Status.OK
         if self._phase in (Phase.LOAD_TRANSFER, Phase.RELEASED):
-            return self._command(self._after_touchdown(m), status, t0)
+            return self._command(self._after_touchdown(m, gap), status, t0)
         if self._phase == Phase.TOUCHDOWN and self._landed(m, gap):
             self._phase = Phase.LOAD_TRANSFER
-            return self._command(self._after_touchdown(m), status, t0)
+            return self._command(self._after_touchdown(m, gap), status, t0)
         v = self._desired(m, gap)
         if not math.isfinite(v):
             return self._command(0.0, Status.BAD_MEASUREMENT, t0)

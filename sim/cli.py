@@ -403,7 +403,9 @@ def _simulate(args: argparse.Namespace) -> int:
             "rope force after transfer, max",
             _fmt(m.rope_force_after_transfer_max_n / 1e3, ".1f", "kN"),
         ),
-        ("released (controller) at", _fmt(m.release_time_s, ".2f", "s")),
+        ("transfer duration (touchdown to load on deck)", _fmt(m.transfer_duration_s, ".2f", "s")),
+        ("released (twistlocks open, rope slack) at", _fmt(m.release_time_s, ".2f", "s")),
+        ("cycle time (descent start to release)", _fmt(m.cycle_time_s, ".2f", "s")),
         (
             "rope force after release, max",
             _fmt(m.rope_force_after_release_max_n / 1e3, ".1f", "kN")

@@ -17,16 +17,27 @@ Definitions (all from the plant's true signals, not the sensors):
 * **dropped load**: the rope force reaching zero while the container is more than 1 cm above the
   landing surface (any time in the run).
 * **peak contact force**: largest contact force over the run, N.
-* **load transferred**: at the first step after first contact at which the rope force is
-  <= 2 % of the container's weight; the largest rope force after that instant is reported too
-  (re-tension by a rolling deck; a real re-lift shows as a gap and in ``dropped_load``).
-* **released**: the controller's first command in phase ``RELEASED``; after it, the largest
-  rope force (**rope force after release**) and the time the rope carries more than
-  ``RETENSION_FORCE_FRACTION`` of the container's weight (**re-tension time**): a released
-  container whose rope takes load again as the deck rolls away under the hook. Also the rope
-  paid out after release (**pay-out after release**, the largest increase of the unstretched
-  rope length over its value at release): the slack a controller gives, and a hook that keeps
-  running down after the load is on deck.
+* **load transferred**: at the first step after first contact at which the rope force is at
+  or below the transfer threshold, ``TRANSFER_FORCE_FRACTION`` (2 %) of the container's
+  weight; the largest rope force after that instant is reported too (re-tension by a rolling
+  deck; a real re-lift shows as a gap and in ``dropped_load``).
+* **released** (the spreader's release; the one definition sim, benchmarks and plots use):
+  twistlocks open and rope slack, i.e. the first plant step at which the controller's command
+  is in phase ``RELEASED`` (it opens the twistlocks) and the rope force is at or below the
+  transfer threshold (``TRANSFER_FORCE_FRACTION`` of the weight). A controller that reports
+  ``RELEASED`` on a rope still loaded is released when the rope goes slack after it. After the
+  release: the largest rope force (**rope force after release**) and the time the rope carries
+  more than ``RETENSION_FORCE_FRACTION`` of the container's weight (**re-tension time**): a
+  released container whose rope takes load again as the deck rolls away under the hook. Also
+  the rope paid out after release (**pay-out after release**, the largest increase of the
+  unstretched rope length over its value at release): the slack a controller gives, and a hook
+  that keeps running down after the load is on deck.
+* **descent start**: the run's start, t = 0: the container hangs at rest at its start height
+  and the controller lowers it from its first step.
+* **cycle time**: descent start to the release, s (nan if not released); the crane's moves per
+  hour follow from it.
+* **transfer duration**: touchdown (first contact, interpolated as above) to the load
+  transferred (rope force at or below the transfer threshold), s (nan if not transferred).
 * **residual roll**: the largest ``|heel - heel_static|`` over one natural roll period (of the
   plant, at the new static heel) starting when the load is transferred; ``heel_static`` is the
   plant's static heel with the container's weight on the deck and every other load applied.
@@ -136,6 +147,8 @@ class Metrics:
     rope_retension_s: float = 0.0
     jerk_violations: int = 0
     payout_after_release_m: float = math.nan
+    transfer_duration_s: float = math.nan
+    cycle_time_s: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict (nan -> None)."""
@@ -237,7 +250,7 @@ def compute_metrics(
     thresh = TRANSFER_FORCE_FRACTION * container_mass_kg * G_M_S2
     transferred = False
     t_tr = math.nan
-    retension = math.nan
+    rope_after_transfer = math.nan
     resid = math.nan
     window = 0.0
     if landed:
@@ -246,16 +259,15 @@ def compute_metrics(
             k_tr = kc + int(below[0])
             transferred = True
             t_tr = float(t[k_tr])
-            retension = float(np.max(rope[k_tr:]))
+            rope_after_transfer = float(np.max(rope[k_tr:]))
             t_stop = t_tr + roll_period_s
             sel = (t >= t_tr) & (t <= t_stop)
             resid = math.degrees(float(np.max(np.abs(heel[sel] - static_heel_final_rad))))
             window = float(min(t_stop, t[-1]) - t_tr)
 
-    released = np.flatnonzero(phases == int(Phase.RELEASED))
     t_rel, rope_rel, retension, payout = math.nan, math.nan, 0.0, math.nan
-    if released.size:
-        k_rel = min(int(ticks[released[0]]), t.size - 1)
+    k_rel = _release_step(ticks, phases, rope, thresh)
+    if k_rel is not None:
         t_rel = float(t[k_rel])
         rope_rel = float(np.max(rope[k_rel:]))
         dt = float(t[1] - t[0]) if t.size > 1 else 0.0
@@ -281,7 +293,7 @@ def compute_metrics(
         peak_contact_force_n=peak,
         transferred=transferred,
         transfer_time_s=t_tr,
-        rope_force_after_transfer_max_n=retension,
+        rope_force_after_transfer_max_n=rope_after_transfer,
         residual_roll_deg=resid,
         residual_roll_window_s=window,
         static_heel_final_deg=math.degrees(static_heel_final_rad),
@@ -291,10 +303,25 @@ def compute_metrics(
         command_violations=int(command_violations),
         fallback_steps=int(np.sum(np.asarray(tick_fallback, dtype=bool))),
         status_counts=counts,
-        released=bool(released.size),
+        released=k_rel is not None,
         release_time_s=t_rel,
         rope_force_after_release_max_n=rope_rel,
         rope_retension_s=retension,
         jerk_violations=int(jerk_violations),
         payout_after_release_m=payout,
+        transfer_duration_s=t_tr - t_land if transferred else math.nan,
+        cycle_time_s=t_rel - float(t[0]) if k_rel is not None else math.nan,
     )
+
+
+def _release_step(
+    ticks: np.ndarray, phases: np.ndarray, rope_force_n: np.ndarray, slack_n: float
+) -> int | None:
+    """The plant step of the release (module docstring): from the first command in phase
+    ``RELEASED`` on, the first step with the rope force at or below ``slack_n``; None if none."""
+    released = np.flatnonzero(phases == int(Phase.RELEASED))
+    if not released.size or rope_force_n.size == 0:
+        return None
+    k_open = min(int(ticks[released[0]]), rope_force_n.size - 1)
+    slack = np.flatnonzero(rope_force_n[k_open:] <= slack_n)
+    return k_open + int(slack[0]) if slack.size else None

@@ -164,8 +164,9 @@ def _check_columns(what: str, table: Any, names: Sequence[str], *, min_len: int)
 
 def plot_events(result: SimResult) -> list[PlotEvent]:
     """The plot's vertical lines, in time order: touchdown (first contact), load transferred
-    (rope force <= `TRANSFER_FORCE_FRACTION` of the weight), released (the controller's first
-    ``RELEASED`` command) where they happened, and the start of each other gantry's load."""
+    (rope force <= `TRANSFER_FORCE_FRACTION` of the weight), released (`sim.metrics`: twistlocks
+    open, rope slack; labelled with the cycle time) where they happened, and the start of each
+    other gantry's load."""
     m = result.metrics
     events: list[PlotEvent] = []
     if m.landed and math.isfinite(m.landing_time_s):
@@ -188,7 +189,9 @@ def plot_events(result: SimResult) -> list[PlotEvent]:
     if m.released and math.isfinite(m.release_time_s):
         events.append(
             PlotEvent(
-                "released", m.release_time_s, f"released (controller) {m.release_time_s:.2f} s"
+                "released",
+                m.release_time_s,
+                f"released (controller) {m.release_time_s:.2f} s, cycle {m.cycle_time_s:.2f} s",
             )
         )
     for g in result.info["gantry_loads"]:

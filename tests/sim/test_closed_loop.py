@@ -226,8 +226,11 @@ def test_landing_and_release_settle_at_the_new_loading_conditions_static_heel(ma
     m = res.metrics
     assert m.landed and m.transferred and m.released
     assert res.series["rope_force_n"][-1] == 0.0  # released: the ship carries it all
-    # the baseline pays out its slack before it reports RELEASED, then holds the hook
-    assert 0.0 <= m.payout_after_release_m < 0.05
+    # the baseline releases on a slack rope, then pays out its slack and holds the hook: the
+    # slack plus at most the braking distance from the slack's speed at a_max, and the drive's lag
+    cfg = sc.reactive_baseline
+    brake_m = cfg.slack_speed_m_s**2 / (2.0 * sc.hoist.max_accel_m_s2)
+    assert cfg.slack_m <= m.payout_after_release_m < cfg.slack_m + brake_m + 0.1
     c = sc.container
     loaded = sc.ship.add_mass(c.mass_kg, c.x_m, c.y_m, c.surface_height_m)
     heel = res.series["heel_rad"]

@@ -155,3 +155,61 @@ def test_time_stats():
     assert s.median == pytest.approx(50.5) and s.max == pytest.approx(100.0) and s.n == 100
     assert 99.0 <= s.p99 <= 100.0
     assert math.isnan(TimeStats.from_seconds([]).median)
+
+
+def _released_landing(release_step: int, relift_n: float = 0.0):
+    """Touchdown at 10 s, the rope unloading linearly to 0 at 11 s, a re-tension pulse of
+    ``relift_n`` at 15-15.5 s; RELEASED commanded from ``release_step`` on."""
+    t = _series()
+    w = 1000.0 * G_M_S2
+    gap = np.where(t < 10.0, 0.1 * (10.0 - t), -0.001)
+    rope = np.where(t < 10.0, w, np.where(t < 11.0, w * (11.0 - t), 0.0))
+    rope = np.where((t >= 15.0) & (t < 15.5), relift_n, rope)
+
+    def phase(k):
+        if k >= release_step:
+            return Phase.RELEASED
+        return Phase.APPROACH if k < 900 else Phase.LOAD_TRANSFER
+
+    kw = _base_kwargs(t, gap, rope, np.zeros_like(t), phase)
+    return compute_metrics(**kw), w
+
+
+def test_cycle_time_and_transfer_duration_on_a_synthetic_landing():
+    m, w = _released_landing(release_step=1200)  # RELEASED at 12 s, the rope slack since 10.98 s
+    assert m.released and m.release_time_s == pytest.approx(12.0)
+    # the descent starts with the run (t = 0): the cycle time is the release's time
+    assert m.cycle_time_s == pytest.approx(12.0)
+    # touchdown at 10.0 s (interpolated first contact), rope <= 2 % of the weight at 10.98 s
+    assert m.transfer_duration_s == pytest.approx(0.98, abs=0.011)
+    assert m.transfer_duration_s == pytest.approx(m.transfer_time_s - m.landing_time_s)
+
+
+def test_release_waits_for_a_slack_rope():
+    # RELEASED commanded at 10.5 s with half the weight still on the rope: the release (twistlocks
+    # open, rope slack) is when the rope reaches the transfer threshold, 2 % of the weight
+    m, w = _released_landing(release_step=1050)
+    assert m.released
+    assert m.release_time_s == pytest.approx(10.98, abs=0.011)
+    assert m.release_time_s == pytest.approx(m.transfer_time_s)
+    assert m.cycle_time_s == pytest.approx(m.release_time_s)
+
+
+def test_a_release_on_a_rope_that_never_goes_slack_is_none():
+    t = _series()
+    w = 1000.0 * G_M_S2
+    gap = np.where(t < 10.0, 0.1 * (10.0 - t), -0.001)
+    rope = np.where(t < 10.0, w, 0.5 * w)  # half the weight stays on the rope
+    phase = lambda k: Phase.APPROACH if k < 900 else Phase.RELEASED  # noqa: E731
+    m = compute_metrics(**_base_kwargs(t, gap, rope, np.zeros_like(t), phase))
+    assert not m.transferred and not m.released
+    assert math.isnan(m.release_time_s) and math.isnan(m.cycle_time_s)
+    assert math.isnan(m.transfer_duration_s)
+
+
+def test_rope_force_after_transfer_and_after_release_are_kept_apart():
+    # a re-tension pulse of 30 % of the weight for 0.5 s after the release
+    m, w = _released_landing(release_step=1200, relift_n=0.3 * 1000.0 * G_M_S2)
+    assert m.rope_force_after_transfer_max_n == pytest.approx(0.3 * w)
+    assert m.rope_force_after_release_max_n == pytest.approx(0.3 * w)
+    assert m.rope_retension_s == pytest.approx(0.5, abs=0.011)

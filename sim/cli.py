@@ -353,6 +353,7 @@ def _fmt(v: float, spec: str, unit: str = "") -> str:
 
 def _simulate(args: argparse.Namespace) -> int:
     from sim.closed_loop import make_controller, run
+    from sim.metrics import transfer_caused_roll
     from sim.progress import progress
 
     # every output and optional import checked before the run, which may take a minute
@@ -385,6 +386,7 @@ def _simulate(args: argparse.Namespace) -> int:
         )
     m = result.metrics
     st = m.step_time_us if m.step_time_us.n else m.step_time_all_us  # (a baseline never solves)
+    split = transfer_caused_roll(result, sc)  # a plant-only twin run, the hoist held
     rows = [
         ("scenario", f"{sc.name} ({sc.ship.name})"),
         ("controller", args.controller),
@@ -421,6 +423,11 @@ def _simulate(args: argparse.Namespace) -> int:
             "residual roll",
             f"{_fmt(m.residual_roll_deg, '.3f', 'deg')} about "
             f"{m.static_heel_final_deg:+.3f} deg (window {m.residual_roll_window_s:.1f} s)",
+        ),
+        (
+            "  caused by the transfer / free roll",
+            f"{_fmt(split.caused_roll_deg, '.3f', 'deg')} / "
+            f"{_fmt(split.free_roll_deg, '.3f', 'deg')} (twin run without the transfer)",
         ),
         (
             f"step time median / p99 / max ({st.n} steps"

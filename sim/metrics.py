@@ -42,6 +42,17 @@ Definitions (all from the plant's true signals, not the sensors):
   plant, at the new static heel) starting when the load is transferred; ``heel_static`` is the
   plant's static heel with the container's weight on the deck and every other load applied.
   If the run ends earlier, the window is shorter (reported).
+* **roll the transfer caused** (`transfer_caused_roll`, on request: it takes a second, plant-only
+  run): the run's roll deviation about the new static heel, minus the roll the ship would
+  have had with no transfer, over the residual-roll window; both as deviations from their own
+  equilibria: ``(heel - heel_static) - (heel_free - heel_free_static)``. The free run is a
+  twin of the run (same scenario, seed, swell, other gantries) whose hoist holds the
+  container at its start height, so it never lands; ``heel_free_static`` is the plant's static
+  heel without the container. Its largest magnitude is **caused roll**; the twin's largest
+  ``|heel_free - heel_free_static|`` over the same window is the **free roll** (the rest of the
+  residual). In the linear roll the two deviations add sample by sample (superposition), so
+  the residual roll is at most their sum; an instant transfer of a heel change ``D`` causes
+  ``|D|``, a transfer shaped to the roll period (ZV, a ramp of one period) about none.
 * **command violations**: commands that are non-finite, beyond the speed limit or change by more
   than the acceleration limit in one period; **jerk violations**: changes of that change beyond
   the controller's jerk limit (from the third command on; only for controllers that have one).
@@ -57,7 +68,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -66,14 +77,22 @@ from ship_model.constants import G_M_S2
 from ship_model.errors import require_range
 from sim.serialize import json_safe
 
+if TYPE_CHECKING:
+    from controller.interface import Command, Measurement
+    from sim.closed_loop import SimResult
+    from sim.scenario import Scenario
+
 __all__ = [
     "DROPPED_LOAD_GAP_M",
     "RETENSION_FORCE_FRACTION",
     "TRANSFER_FORCE_FRACTION",
     "Metrics",
     "TimeStats",
+    "TransferRoll",
     "compute_metrics",
+    "split_residual_roll",
     "time_optimal_descent_s",
+    "transfer_caused_roll",
 ]
 
 #: Gap above which a slack rope counts as a dropped load, m.
@@ -325,3 +344,126 @@ def _release_step(
     k_open = min(int(ticks[released[0]]), rope_force_n.size - 1)
     slack = np.flatnonzero(rope_force_n[k_open:] <= slack_n)
     return k_open + int(slack[0]) if slack.size else None
+
+
+@dataclass(frozen=True)
+class TransferRoll:
+    """The residual roll split into the part the transfer caused and the free roll (degrees).
+
+    Attributes
+    ----------
+    residual_roll_deg : float
+        ``max |heel - heel_static|`` over the window (`Metrics.residual_roll_deg`).
+    caused_roll_deg : float
+        ``max |(heel - heel_static) - (heel_free - heel_free_static)|`` over the window.
+    free_roll_deg : float
+        ``max |heel_free - heel_free_static|`` over the window: the roll with no transfer.
+    window_s : float
+        The window's length, s (one roll period, shorter if a run ends before).
+    """
+
+    residual_roll_deg: float
+    caused_roll_deg: float
+    free_roll_deg: float
+    window_s: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict (nan -> None)."""
+        return json_safe(asdict(self))
+
+
+def split_residual_roll(
+    *,
+    t_s: np.ndarray,
+    heel_rad: np.ndarray,
+    free_heel_rad: np.ndarray,
+    transfer_time_s: float,
+    window_s: float,
+    static_heel_rad: float,
+    free_static_heel_rad: float,
+) -> TransferRoll:
+    """The split of the module docstring from the run's and the free twin's heel series.
+
+    Parameters
+    ----------
+    t_s, heel_rad, free_heel_rad : ndarray, shape (n,)
+        Time, the run's heel and the free twin's heel at the same plant steps (the twin may be
+        longer; it is cut to ``n``).
+    transfer_time_s, window_s : float
+        The window: ``[transfer_time_s, transfer_time_s + window_s]``, s.
+    static_heel_rad, free_static_heel_rad : float
+        The static heels the run and the twin roll about, rad.
+
+    Returns
+    -------
+    TransferRoll
+        All nan if the load was not transferred (``transfer_time_s`` nan).
+    """
+    t = np.asarray(t_s, dtype=float)
+    heel = np.asarray(heel_rad, dtype=float)
+    free = np.asarray(free_heel_rad, dtype=float)
+    if free.size < t.size:
+        raise ValueError(
+            f"free_heel_rad: {free.size} samples, the run has {t.size}: the twin must cover it"
+        )
+    if not math.isfinite(transfer_time_s):
+        return TransferRoll(math.nan, math.nan, math.nan, 0.0)
+    sel = (t >= transfer_time_s) & (t <= transfer_time_s + window_s)
+    own = heel[sel] - static_heel_rad
+    rest = free[: t.size][sel] - free_static_heel_rad
+    return TransferRoll(
+        residual_roll_deg=math.degrees(float(np.max(np.abs(own)))),
+        caused_roll_deg=math.degrees(float(np.max(np.abs(own - rest)))),
+        free_roll_deg=math.degrees(float(np.max(np.abs(rest)))),
+        window_s=float(min(transfer_time_s + window_s, t[-1]) - transfer_time_s),
+    )
+
+
+class _HoldHoist:
+    """The free twin's controller: the hoist held (speed 0), the container never lands."""
+
+    def reset(self) -> None:
+        return None
+
+    def step(self, measurement: Measurement) -> Command:
+        from controller.interface import Command
+
+        return Command(hoist_speed_ref_m_s=0.0, phase=Phase.APPROACH, status=Status.OK)
+
+
+def transfer_caused_roll(result: SimResult, scenario: Scenario) -> TransferRoll:
+    """The roll the transfer caused in ``result`` (a run of ``scenario``), from a free twin.
+
+    Runs the twin of the module docstring (the plant with the hoist held, the scenario's
+    faults off: they act on sensors, drive and solver, not on the ship) and splits the
+    residual roll over the run's residual-roll window (`split_residual_roll`).
+
+    Parameters
+    ----------
+    result : SimResult
+        A run of ``scenario`` (`sim.closed_loop.run`).
+    scenario : Scenario
+        The scenario it ran.
+    """
+    from sim.closed_loop import run
+    from sim.faults import FaultConfig
+
+    m = result.metrics
+    if not m.transferred:
+        return TransferRoll(math.nan, math.nan, math.nan, 0.0)
+    twin = run(scenario, _HoldHoist(), controller_name="hold", faults=FaultConfig())
+    if twin.metrics.landed:
+        raise ValueError(
+            f"{scenario.name}: the free twin's container touched the deck at "
+            f"{twin.metrics.landing_time_s:.2f} s with the hoist held; no free roll to compare"
+        )
+    free_static_deg = float(twin.info["hanging_static_heel_final_deg"])
+    return split_residual_roll(
+        t_s=result.series["t_s"],
+        heel_rad=result.series["heel_rad"],
+        free_heel_rad=twin.series["heel_rad"],
+        transfer_time_s=m.transfer_time_s,
+        window_s=float(result.info["roll_period_s"]),
+        static_heel_rad=math.radians(m.static_heel_final_deg),
+        free_static_heel_rad=math.radians(free_static_deg),
+    )

@@ -22,6 +22,8 @@ PROMISED_KEYS = (
     "dropped_load",
     "peak_contact_force_n",
     "residual_roll_deg",
+    "transfer_duration_s",
+    "cycle_time_s",
     "step_time_us",
 )
 

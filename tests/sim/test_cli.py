@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import ast
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import sim
 from sim.cli import EXIT_LANDING_FAILED, main
@@ -49,6 +51,13 @@ def test_simulate_writes_json_with_required_keys_and_a_png(tmp_path, capsys, che
     text = capsys.readouterr().out
     assert "touchdown relative velocity" in text and "landing time / optimal" in text
     assert "rope force after release, max" in text
+    assert d["cycle_time_s"] == pytest.approx(d["release_time_s"])  # the descent starts at 0
+    assert d["transfer_duration_s"] == pytest.approx(d["transfer_time_s"] - d["landing_time_s"])
+    cycle = re.search(r"cycle time \(descent start to release\)\s+([0-9.]+) s", text)
+    assert cycle is not None and float(cycle.group(1)) == pytest.approx(
+        d["cycle_time_s"], abs=0.006
+    )
+    assert "caused by the transfer / free roll" in text
     assert f"plot written to {png}" in text
 
 

@@ -9,7 +9,13 @@ import pytest
 
 from controller.interface import Phase, Status
 from ship_model.constants import G_M_S2
-from sim.metrics import TimeStats, compute_metrics, time_optimal_descent_s
+from sim.metrics import (
+    TimeStats,
+    compute_metrics,
+    split_residual_roll,
+    time_optimal_descent_s,
+    transfer_caused_roll,
+)
 
 
 def _brute_force_descent_s(h: float, v: float, a: float, dt: float) -> float:
@@ -213,3 +219,57 @@ def test_rope_force_after_transfer_and_after_release_are_kept_apart():
     assert m.rope_force_after_transfer_max_n == pytest.approx(0.3 * w)
     assert m.rope_force_after_release_max_n == pytest.approx(0.3 * w)
     assert m.rope_retension_s == pytest.approx(0.5, abs=0.011)
+
+
+def test_split_residual_roll_separates_superposed_rolls():
+    # the run: a free roll B about the hanging heel's equilibrium, plus a roll A the transfer
+    # caused (another phase), about the loaded static heel; the twin: the free roll alone
+    t = np.arange(0.0, 40.0, 0.01)
+    w = 2.0 * np.pi / 8.0
+    a, b, phi_l, phi_h = 0.004, 0.007, -0.02, 0.001
+    free = phi_h + b * np.cos(w * t + 0.3)
+    heel = phi_l + a * np.cos(w * t - 1.1) + (free - phi_h)
+    s = split_residual_roll(
+        t_s=t,
+        heel_rad=heel,
+        free_heel_rad=np.concatenate([free, free[:50]]),  # a longer twin is cut to the run
+        transfer_time_s=10.0,
+        window_s=8.0,
+        static_heel_rad=phi_l,
+        free_static_heel_rad=phi_h,
+    )
+    assert s.caused_roll_deg == pytest.approx(math.degrees(a), rel=1e-4)
+    assert s.free_roll_deg == pytest.approx(math.degrees(b), rel=1e-4)
+    # the two phasors add: |A e^{-1.1i} + B e^{0.3i}|
+    both = abs(a * np.exp(-1.1j) + b * np.exp(0.3j))
+    assert s.residual_roll_deg == pytest.approx(math.degrees(both), rel=1e-4)
+    assert s.window_s == pytest.approx(8.0)
+    with pytest.raises(ValueError, match="free_heel_rad"):
+        split_residual_roll(
+            t_s=t,
+            heel_rad=heel,
+            free_heel_rad=free[:-1],
+            transfer_time_s=10.0,
+            window_s=8.0,
+            static_heel_rad=phi_l,
+            free_static_heel_rad=phi_h,
+        )
+
+
+def test_a_quick_transfer_causes_the_whole_heel_change(paper):
+    # the static method's transfer takes half a second of a 16.7 s roll period: in the linear
+    # roll it starts a free roll of |D| sin(x)/x, x = w*tau/2 (|D| the static heel change),
+    # over whatever roll the ship already had (the paper's initial roll)
+    from sim.closed_loop import make_controller, run
+
+    res = run(paper, make_controller("static", paper), stop_after_contact_s=20.0)
+    m = res.metrics
+    s = transfer_caused_roll(res, paper)
+    d = abs(m.static_heel_final_deg - res.info["hanging_static_heel_final_deg"])
+    x = math.pi / res.info["roll_period_s"] * m.transfer_duration_s
+    assert s.caused_roll_deg == pytest.approx(d * math.sin(x) / x, rel=0.02)
+    assert s.residual_roll_deg == pytest.approx(m.residual_roll_deg)
+    # the free roll is the paper's initial roll (1.5 deg from upright), damped: nonzero, below
+    # its start amplitude about the hanging heel
+    start_deg = abs(math.degrees(paper.roll.initial_heel_rad) - res.info["initial_static_heel_deg"])
+    assert 0.1 < s.free_roll_deg < start_deg

@@ -45,7 +45,8 @@ only by waiting for the damping. The swell-free cases are reported in two groups
 the load can cancel (``a <= |D|``, where the target is a property of the transfer) and the
 rest.
 
-Metrics are those of `sim.metrics`. Every run of a case has the same scenario
+Metrics are those of `sim.metrics` (the summary table gives the transfer duration's and the
+cycle time's p50 and p95 per run as well). Every run of a case has the same scenario
 length, ``3.5*t_opt + 2.5*T + 10 s`` (``t_opt`` the time-optimal descent, ``T`` the loaded
 roll period): one length, because `sim.sensors` draws the noise and dropouts for the scenario's
 length, and different lengths would give different realisations. Each run stops ``k*T + 8 s``

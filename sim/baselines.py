@@ -25,12 +25,12 @@ Transfer and release, as a crane driver does them today (both baselines):
    rolling deck does not take the rope again, and holds: it never hoists after the release (the
    spreader's lift-off is not simulated).
 
-The pay-out rate is an assumption, not a measured figure: 0.1 m/s, the creep speed the
-baselines land at, as a driver who keeps the joystick in its landing notch until the
-slack-rope lamp lights. Creep (slow-down) speeds of STS hoists are some 5-10 % of the rated
-loaded hoist speed (1.5 m/s in the bundled scenarios). The rope's elastic stretch under a
-36 t box on 3e8 N of axial stiffness is about 1.2 mm per metre of rope, so on a still deck the
-rope unloads within a fraction of a second of the landing detection.
+The pay-out rate is an assumption, neither measured nor taken from a published source:
+0.1 m/s, the creep speed the baselines land at (7 % of the bundled scenarios' 1.5 m/s hoist
+speed), as a driver who keeps the joystick in its landing notch until the slack-rope lamp
+lights. The rope's elastic stretch under a 36 t box on 3e8 N of axial stiffness is about
+1.2 mm per metre of rope, so on a still deck the rope unloads within a fraction of a second of
+the landing detection (0.04-0.7 s in the bundled scenarios).
 
 Both rate-limit their command to the hoist's acceleration limit at their control period, never
 raise from `step` and report `Status.BAD_MEASUREMENT` / `Status.GAP_DROPOUT` on bad samples.
@@ -63,7 +63,8 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 #: Laser gap above which a landed container counts as in the air again (m): no pay-out then.
-#: Five times the laser's largest noise (10 mm) in the bundled scenarios is kept below it.
+#: Five standard deviations of the noisiest laser in the bundled scenarios and the landing
+#: benchmark (10 mm).
 AIRBORNE_GAP_M: float = 0.05
 
 
@@ -110,8 +111,8 @@ class StaticBaselineConfig:
         The rope counts as slack (the twistlocks open) below this fraction of the weight, in
         [0, 0.5] and below ``landed_force_fraction``.
     payout_speed_m_s : float
-        Fixed pay-out rate from the landing to the release and after it, m/s (magnitude), in
-        (0, 2] (see the module docstring for the figure's source).
+        Fixed pay-out rate from the landing to the release, m/s (magnitude), in (0, 2] (the
+        module docstring says where the figure comes from).
     slack_m : float
         Rope paid out after the release, m, in [0, 5]; then the hoist holds. 1 m keeps the rope
         slack under a deck that falls by up to 1 m from where it was at the release: a roll of
@@ -159,8 +160,9 @@ class ReactiveBaselineConfig:
         Smallest lowering speed (and the speed below ``creep_gap_m``), m/s, in (0, 1].
     creep_gap_m : float
         Below this measured gap the hoist creeps (landing phase), m, in [0, 10].
-    landed_force_fraction, released_force_fraction, payout_speed_m_s, slack_m, slack_speed_m_s
-    blind_payout_m, contact_gap_m
+    landed_force_fraction, released_force_fraction, payout_speed_m_s, contact_gap_m
+        As in `StaticBaselineConfig`.
+    slack_m, slack_speed_m_s, blind_payout_m
         As in `StaticBaselineConfig`.
     """
 

@@ -9,7 +9,13 @@ import pytest
 
 from controller.interface import Phase, Status
 from ship_model.constants import G_M_S2
-from sim.metrics import TimeStats, compute_metrics, time_optimal_descent_s
+from sim.metrics import (
+    TimeStats,
+    compute_metrics,
+    split_residual_roll,
+    time_optimal_descent_s,
+    transfer_caused_roll,
+)
 
 
 def _brute_force_descent_s(h: float, v: float, a: float, dt: float) -> float:
@@ -155,3 +161,115 @@ def test_time_stats():
     assert s.median == pytest.approx(50.5) and s.max == pytest.approx(100.0) and s.n == 100
     assert 99.0 <= s.p99 <= 100.0
     assert math.isnan(TimeStats.from_seconds([]).median)
+
+
+def _released_landing(release_step: int, relift_n: float = 0.0):
+    """Touchdown at 10 s, the rope unloading linearly to 0 at 11 s, a re-tension pulse of
+    ``relift_n`` at 15-15.5 s; RELEASED commanded from ``release_step`` on."""
+    t = _series()
+    w = 1000.0 * G_M_S2
+    gap = np.where(t < 10.0, 0.1 * (10.0 - t), -0.001)
+    rope = np.where(t < 10.0, w, np.where(t < 11.0, w * (11.0 - t), 0.0))
+    rope = np.where((t >= 15.0) & (t < 15.5), relift_n, rope)
+
+    def phase(k):
+        if k >= release_step:
+            return Phase.RELEASED
+        return Phase.APPROACH if k < 900 else Phase.LOAD_TRANSFER
+
+    kw = _base_kwargs(t, gap, rope, np.zeros_like(t), phase)
+    return compute_metrics(**kw), w
+
+
+def test_cycle_time_and_transfer_duration_on_a_synthetic_landing():
+    m, w = _released_landing(release_step=1200)  # RELEASED at 12 s, the rope slack since 10.98 s
+    assert m.released and m.release_time_s == pytest.approx(12.0)
+    # the descent starts with the run (t = 0): the cycle time is the release's time
+    assert m.cycle_time_s == pytest.approx(12.0)
+    # touchdown at 10.0 s (interpolated first contact), rope <= 2 % of the weight at 10.98 s
+    assert m.transfer_duration_s == pytest.approx(0.98, abs=0.011)
+    assert m.transfer_duration_s == pytest.approx(m.transfer_time_s - m.landing_time_s)
+
+
+def test_release_waits_for_a_slack_rope():
+    # RELEASED commanded at 10.5 s with half the weight still on the rope: the release (twistlocks
+    # open, rope slack) is when the rope reaches the transfer threshold, 2 % of the weight
+    m, w = _released_landing(release_step=1050)
+    assert m.released
+    assert m.release_time_s == pytest.approx(10.98, abs=0.011)
+    assert m.release_time_s == pytest.approx(m.transfer_time_s)
+    assert m.cycle_time_s == pytest.approx(m.release_time_s)
+
+
+def test_a_release_on_a_rope_that_never_goes_slack_is_none():
+    t = _series()
+    w = 1000.0 * G_M_S2
+    gap = np.where(t < 10.0, 0.1 * (10.0 - t), -0.001)
+    rope = np.where(t < 10.0, w, 0.5 * w)  # half the weight stays on the rope
+    phase = lambda k: Phase.APPROACH if k < 900 else Phase.RELEASED  # noqa: E731
+    m = compute_metrics(**_base_kwargs(t, gap, rope, np.zeros_like(t), phase))
+    assert not m.transferred and not m.released
+    assert math.isnan(m.release_time_s) and math.isnan(m.cycle_time_s)
+    assert math.isnan(m.transfer_duration_s)
+
+
+def test_rope_force_after_transfer_and_after_release_are_kept_apart():
+    # a re-tension pulse of 30 % of the weight for 0.5 s after the release
+    m, w = _released_landing(release_step=1200, relift_n=0.3 * 1000.0 * G_M_S2)
+    assert m.rope_force_after_transfer_max_n == pytest.approx(0.3 * w)
+    assert m.rope_force_after_release_max_n == pytest.approx(0.3 * w)
+    assert m.rope_retension_s == pytest.approx(0.5, abs=0.011)
+
+
+def test_split_residual_roll_separates_superposed_rolls():
+    # the run: a free roll B about the hanging heel's equilibrium, plus a roll A the transfer
+    # caused (another phase), about the loaded static heel; the twin: the free roll alone
+    t = np.arange(0.0, 40.0, 0.01)
+    w = 2.0 * np.pi / 8.0
+    a, b, phi_l, phi_h = 0.004, 0.007, -0.02, 0.001
+    free = phi_h + b * np.cos(w * t + 0.3)
+    heel = phi_l + a * np.cos(w * t - 1.1) + (free - phi_h)
+    s = split_residual_roll(
+        t_s=t,
+        heel_rad=heel,
+        free_heel_rad=np.concatenate([free, free[:50]]),  # a longer twin is cut to the run
+        transfer_time_s=10.0,
+        window_s=8.0,
+        static_heel_rad=phi_l,
+        free_static_heel_rad=phi_h,
+    )
+    assert s.caused_roll_deg == pytest.approx(math.degrees(a), rel=1e-4)
+    assert s.free_roll_deg == pytest.approx(math.degrees(b), rel=1e-4)
+    # the two phasors add: |A e^{-1.1i} + B e^{0.3i}|
+    both = abs(a * np.exp(-1.1j) + b * np.exp(0.3j))
+    assert s.residual_roll_deg == pytest.approx(math.degrees(both), rel=1e-4)
+    assert s.window_s == pytest.approx(8.0)
+    with pytest.raises(ValueError, match="free_heel_rad"):
+        split_residual_roll(
+            t_s=t,
+            heel_rad=heel,
+            free_heel_rad=free[:-1],
+            transfer_time_s=10.0,
+            window_s=8.0,
+            static_heel_rad=phi_l,
+            free_static_heel_rad=phi_h,
+        )
+
+
+def test_a_quick_transfer_causes_the_whole_heel_change(paper):
+    # the static method's transfer takes half a second of a 16.7 s roll period: in the linear
+    # roll it starts a free roll of |D| sin(x)/x, x = w*tau/2 (|D| the static heel change),
+    # over whatever roll the ship already had (the paper's initial roll)
+    from sim.closed_loop import make_controller, run
+
+    res = run(paper, make_controller("static", paper), stop_after_contact_s=20.0)
+    m = res.metrics
+    s = transfer_caused_roll(res, paper)
+    d = abs(m.static_heel_final_deg - res.info["hanging_static_heel_final_deg"])
+    x = math.pi / res.info["roll_period_s"] * m.transfer_duration_s
+    assert s.caused_roll_deg == pytest.approx(d * math.sin(x) / x, rel=0.02)
+    assert s.residual_roll_deg == pytest.approx(m.residual_roll_deg)
+    # the free roll is the paper's initial roll (1.5 deg from upright), damped: nonzero, below
+    # its start amplitude about the hanging heel
+    start_deg = abs(math.degrees(paper.roll.initial_heel_rad) - res.info["initial_static_heel_deg"])
+    assert 0.1 < s.free_roll_deg < start_deg

@@ -370,16 +370,7 @@ def _dask() -> tuple[Any, Any]:
 
 
 # ---------------------------------------------------------------------------- statistics
-def _pct(values: Sequence[float | None]) -> dict[str, float | int | None]:
-    a = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
-    if a.size == 0:
-        return {"n": 0, "p50": None, "p95": None, "max": None}
-    return {
-        "n": int(a.size),
-        "p50": float(np.percentile(a, 50)),
-        "p95": float(np.percentile(a, 95)),
-        "max": float(a.max()),
-    }
+_pct = landing._pct  # n, p50, p95, max over the finite values
 
 
 def summarize_point(results: Sequence[dict[str, Any]]) -> dict[str, Any]:

@@ -4,20 +4,32 @@
 [--scheduler ADDRESS] [--seed 0] [--backend daqp] [--config FILE.toml] [--set KEY=VALUE ...]``
 
 Each case is the paper's landing (``sim/scenarios/paper.toml``: B-354, the hatch cover at
-x = 70 m) with, drawn from one seeded generator per case (`sample_cases`):
+x = 70 m) with, drawn from one seeded generator per case (`sample_cases`), in the default case
+set ``--cases wide``:
 
-* **ship variant** (what the controller is told, the booked ship): fluid GM in [0.75, 1.45] m
+* **ship** (`SHIP_FAMILY`): B-354 in half the cases, else one of the bundled family of
+  `tools/make_ship_family.py` (a coaster, GM 0.8 m; a tender feeder, GM 0.5 m, one box heels
+  her ~3.5 deg; a stiff ship, GM 2 m, period ~12 s; a large ship, L 330 m), the container at
+  half her length on hatch covers 1 m above her depth, within 40 % of her breadth of the
+  centreline; the scenario's quadratic roll damping scaled with her roll inertia;
+* **ship variant** (what the controller is told, the booked ship): the booked GM x [0.7, 1.35]
   through the loading condition's KG, the roll gyration radius 0.9-1.1 of the IMO ``c*B`` (so
-  the roll period varies with both, about 13-21 s);
+  the roll period varies with both: 10-30 s over the family);
 * **initial roll**: amplitude 0-2 deg (a quarter of the cases start calm) at a uniform phase
   of the free roll (heel and rate from the booked natural period);
 * **container**: 5-45 t, transverse position -8.8 to +8.8 m (40 % of the breadth either side);
   start height 5-20 m;
 * **swell** in half of the cases: JONSWAP, significant roll 0.2-1.2 deg, peak period 8-16 s;
-* **plant-versus-model mismatch** (``[plant]``, unknown to the controller): GM x [0.8, 1.2],
+* **plant-versus-model mismatch** (``[plant]``, unknown to the controller): GM x [0.7, 1.3],
   roll inertia x [0.85, 1.15], roll damping x [0.5, 1.5];
-* **sensors**: laser noise 2-10 mm, latency 0-60 ms, dropouts 0-5 %; encoder noise 0.5-2 mm and
-  2-10 mm/s; load-cell noise 1-4 kN, latency 0-30 ms; a seed per case.
+* **sensors**: laser noise 2-10 mm, latency 20-60 ms, dropouts 0-5 %; encoder noise 0.5-2 mm
+  and 2-10 mm/s; load-cell noise 1-4 kN, latency 0-30 ms; the deck scanner's range noise
+  5-10 mm and latency 20-50 ms (used by the ``mpc_scan`` run); a seed per case.
+
+``--cases b354`` is the B-354-only set: booked GM in [0.75, 1.45] m, the container within
++-8.8 m, plant GM x [0.8, 1.2], laser latency 0-60 ms (the same draws otherwise: the wide set
+draws its own keys after them). The summary breaks every run down per ship and per family of
+cases (calm, free roll, swell; `summarize_by_group`).
 
 Every case is run with the MPC, the static-method baseline and the reactive baseline on the
 **same** sampled scenario (same seed: the same swell and sensor noise), and with the
@@ -25,7 +37,9 @@ Every case is run with the MPC, the static-method baseline and the reactive base
 ``transfer_timing = false`` where the controller has it), whose
 approach is identical (deterministic controller, same seed) up to the touchdown confirmation,
 after which the rope-force reference steps to zero instead of ramping over one roll period.
-(Opt-in, ``--runs ...,mpc_wave``: the MPC with the wave filter, ``estimator.wave_period_s`` set
+(Opt-in, ``--runs ...,mpc_scan``: the MPC with the crane's deck scanner fitted,
+`sim.deck_scanner`, at the case's scan noise and latency. Opt-in, ``--runs ...,mpc_wave``: the
+MPC with the wave filter, ``estimator.wave_period_s`` set
 to each swell case's peak period, as a crane with a swell forecast runs it; calm cases as
 ``mpc``.)
 The force loop (gain 2/s) and the hoist limits then bring the rope force below 2 % of the
@@ -131,7 +145,11 @@ CONTROLLER_RUNS: dict[str, tuple[str, dict[str, Any], float]] = {
     # opt-in (``--runs``): the MPC with the wave filter at each swell case's peak period, as a
     # crane with a swell forecast runs it (``estimator.wave_period_s``; off in calm cases)
     "mpc_wave": ("mpc", {}, 2.5),
+    # opt-in: the MPC with the crane's deck scanner fitted (the case's scan noise and latency)
+    "mpc_scan": ("mpc", {}, 2.5),
 }
+#: Runs whose scenario has the deck scanner fitted.
+SCANNER_RUNS: frozenset[str] = frozenset({"mpc_scan"})
 #: The runs of a case unless ``--runs`` says otherwise.
 DEFAULT_RUNS: tuple[str, ...] = ("mpc", "static", "reactive", "mpc_instant_release")
 #: Instant-release residual roll above which a calm case counts as a large release (deg).
@@ -350,12 +368,31 @@ def resolve_mpc_config(
 
 
 # ---------------------------------------------------------------------------- sampling
-def sample_cases(n: int, seed: int = 0) -> list[dict[str, Any]]:
+#: The case sets of `sample_cases`: ``"wide"`` (the default: the ship family, GM +-30 %, laser
+#: latency 20-60 ms) and ``"b354"`` (B-354 only, GM x 0.8-1.2, latency 0-60 ms).
+CASE_SETS: tuple[str, ...] = ("wide", "b354")
+#: The ships of the ``"wide"`` set and their shares of the cases: B-354 and the bundled family
+#: of `tools/make_ship_family.py` (a small coaster, a tender feeder, a stiff and a large ship).
+SHIP_FAMILY: dict[str, float] = {
+    "b354": 0.5,
+    "coaster": 0.125,
+    "feeder": 0.125,
+    "stiff": 0.125,
+    "large": 0.125,
+}
+
+
+def sample_cases(n: int, seed: int = 0, case_set: str = "wide") -> list[dict[str, Any]]:
     """``n`` cases (plain dicts, JSON-ready), each drawn from its own generator ``(seed, i)``.
 
     Case ``i`` does not depend on ``n``: the first 20 cases of ``--n 200`` are those of
-    ``--n 20``.
+    ``--n 20``. ``case_set`` is one of `CASE_SETS` (see the module docstring).
     """
+    if case_set not in CASE_SETS:
+        raise ValueError(f"case_set: {case_set!r}; allowed {list(CASE_SETS)}")
+    wide = case_set == "wide"
+    ships = list(SHIP_FAMILY)
+    shares = np.array(list(SHIP_FAMILY.values()))
     cases = []
     for i in range(int(n)):
         rng = np.random.default_rng([int(seed), i])
@@ -385,6 +422,21 @@ def sample_cases(n: int, seed: int = 0) -> list[dict[str, Any]]:
             "load_cell_noise_std_n": float(rng.uniform(1000.0, 4000.0)),
             "load_cell_latency_s": float(rng.uniform(0.0, 0.03)),
         }
+        if wide:
+            # drawn after the B-354 set's keys, so those draws stay what they were
+            ship = ships[int(rng.choice(len(ships), p=shares))]
+            gm_scale = float(rng.uniform(0.7, 1.35))
+            y_fraction = float(rng.uniform(-0.4, 0.4))
+            case.update(
+                ship=ship,
+                gm_scale=gm_scale,
+                container_y_fraction=y_fraction,
+                gm_factor=float(rng.uniform(0.7, 1.3)),
+                gap_latency_s=float(rng.uniform(0.02, 0.06)),
+                scan_noise_std_m=float(rng.uniform(0.005, 0.010)),
+                scan_latency_s=float(rng.uniform(0.02, 0.05)),
+            )
+            del case["gm_m"], case["container_y_m"]  # set from the ship in build_case_scenario
         cases.append(case)
     return cases
 
@@ -395,25 +447,49 @@ def build_case_scenario(
     base: str = "paper",
     duration_s: float | None = None,
     controller: dict[str, Any] | None = None,
+    deck_scanner: bool = False,
 ) -> Any:
     """The `sim.scenario.Scenario` of a sampled case (see the module docstring).
 
     ``controller`` is merged into the scenario's ``[controller]`` table (one level deep); a
     ``dt_s`` in it becomes the scenario's control period (``sim.control_period_s``).
+    A case of the ``"wide"`` set names its ship: the container lands at half her length on
+    hatch covers 1 m above her depth, ``container_y_fraction`` of her breadth off the
+    centreline, and her GM is the booked one times ``gm_scale``. ``deck_scanner`` fits the
+    crane's deck scanner (`sim.deck_scanner`) with the case's range noise and latency.
     """
-    from ship_model import RollModel
+    from ship_model import RollModel, load_ship
     from sim.scenario import RollConfig, SwellConfig, load_scenario
 
     sc = load_scenario(base)
     ship0 = sc.ship
+    container = sc.container
+    if "ship" in case:
+        if case["ship"] != "b354":
+            ship0 = load_ship(case["ship"])
+            container = dataclasses.replace(
+                container, x_m=0.5 * ship0.length_m, surface_height_m=ship0.depth_m + 1.0
+            )
+        gm_m = ship0.gm_m * float(case["gm_scale"])
+        container = dataclasses.replace(
+            container, y_m=float(case["container_y_fraction"]) * ship0.breadth_m
+        )
+    else:
+        gm_m = float(case["gm_m"])
+        container = dataclasses.replace(container, y_m=case["container_y_m"])
     cond = ship0.condition
-    ship = ship0.with_condition(
-        dataclasses.replace(cond, kg_m=cond.kg_m + (ship0.gm_m - case["gm_m"]))
+    ship = ship0.with_condition(dataclasses.replace(cond, kg_m=cond.kg_m + (ship0.gm_m - gm_m)))
+    k_m = ship.imo_gyration_radius_m * case["gyration_factor"]
+    # the scenario's quadratic damping is B-354's, in N*m*s^2: another ship's scales with her
+    # roll inertia (Delta*k^2), so that it damps her as much relative to her inertia
+    inertia_scale = (ship.displacement_kg * k_m**2) / (
+        sc.ship.displacement_kg * (sc.ship.imo_gyration_radius_m * case["gyration_factor"]) ** 2
     )
     params = dataclasses.replace(
         sc.roll.params,
-        gyration_radius_m=ship.imo_gyration_radius_m * case["gyration_factor"],
+        gyration_radius_m=k_m,
         natural_period_s=None,
+        quadratic_damping_n_m_s2=sc.roll.params.quadratic_damping_n_m_s2 * inertia_scale,
     )
     heel0 = float(ship.static_heel_rad(0.0))
     period = RollModel(ship, params).natural_period_s(heel0)
@@ -430,9 +506,8 @@ def build_case_scenario(
         peak_period_s=case["swell_peak_period_s"],
     )
     container = dataclasses.replace(
-        sc.container,
+        container,
         mass_kg=case["container_mass_t"] * 1000.0,
-        y_m=case["container_y_m"],
         start_height_m=case["start_height_m"],
     )
     plant = dataclasses.replace(
@@ -451,6 +526,14 @@ def build_case_scenario(
         load_cell_noise_std_n=case["load_cell_noise_std_n"],
         load_cell_latency_s=case["load_cell_latency_s"],
     )
+    scanner = sc.deck_scanner
+    if deck_scanner:
+        scanner = dataclasses.replace(
+            scanner,
+            enabled=True,
+            range_noise_std_m=float(case.get("scan_noise_std_m", scanner.range_noise_std_m)),
+            latency_s=float(case.get("scan_latency_s", scanner.latency_s)),
+        )
     sim = dataclasses.replace(
         sc.sim,
         seed=int(case["seed"]),
@@ -471,6 +554,7 @@ def build_case_scenario(
         plant=plant,
         sensors=sensors,
         sim=sim,
+        deck_scanner=scanner,
         controller=ctrl,
     )
 
@@ -605,7 +689,13 @@ def _one_run(
     period = _loaded_period_s(probe)
     duration = duration_s if duration_s is not None else case_duration_s(case, base)
     stop_after = periods_after * period + 8.0
-    sc = build_case_scenario(case, base=base, duration_s=duration, controller=ctrl_cfg)
+    sc = build_case_scenario(
+        case,
+        base=base,
+        duration_s=duration,
+        controller=ctrl_cfg,
+        deck_scanner=run_name in SCANNER_RUNS,
+    )
     t0 = time.perf_counter()
     ctrl = make_controller(ctrl_name, sc)
     res = run(sc, ctrl, controller_name=run_name, stop_after_contact_s=stop_after)
@@ -912,7 +1002,46 @@ def summarize_cases(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         )
     except (KeyError, TypeError, ZeroDivisionError):
         pass
-    return {"per_run": per, "comparisons": comp}
+    return {"per_run": per, "comparisons": comp, "by_group": summarize_by_group(results)}
+
+
+def case_family(case: dict[str, Any]) -> str:
+    """The family of a case: ``"calm"`` (no initial roll, no swell), ``"free roll"`` or
+    ``"swell"``."""
+    if case["swell_enabled"]:
+        return "swell"
+    return "calm" if case["initial_roll_amplitude_deg"] == 0.0 else "free roll"
+
+
+def summarize_by_group(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Per ship and per family of cases (`case_family`), for every run: how many landed, early
+    contacts, ``|v_td|`` p50/p95/max and the cycle time's p50 (the issue's "the same on ships
+    other than B-354" and "in every family of cases")."""
+    groups: dict[str, list[dict[str, Any]]] = {}
+    for r in results:
+        c = r["case"]
+        groups.setdefault(f"ship {c.get('ship', 'b354')}", []).append(r)
+        groups.setdefault(f"family {case_family(c)}", []).append(r)
+    out: dict[str, Any] = {}
+    for group in sorted(groups):
+        rows: dict[str, Any] = {}
+        for name in CONTROLLER_RUNS:
+            rs = [r["runs"][name] for r in groups[group] if name in r["runs"]]
+            ok = [r for r in rs if "error" not in r]
+            if not rs:
+                continue
+            landed = [r for r in ok if r["landed"]]
+            rows[name] = {
+                "runs": len(rs),
+                "landed": len(landed),
+                "early_contacts": int(sum(bool(r["early_contact"]) for r in ok)),
+                "abs_touchdown_rel_velocity_m_s": _pct(
+                    abs(r["touchdown_rel_velocity_m_s"]) for r in landed
+                ),
+                "cycle_time_s": _pct(r.get("cycle_time_s") for r in landed),
+            }
+        out[group] = rows
+    return out
 
 
 def targets(summary: dict[str, Any]) -> list[dict[str, Any]]:
@@ -1034,6 +1163,22 @@ def format_report(payload: dict[str, Any]) -> str:
             f"| {key.replace('_', ' ')} | {_f(d['p50'])} | {_f(d['p95'])} | {_f(d['max'])} |"
             f" {d['n']} |"
         )
+    by_group = s.get("by_group") or {}
+    if by_group:
+        lines += [
+            "",
+            "| group | run | landed | early contacts | abs v_td p50 m/s | p95 | max |"
+            " cycle time p50 s |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for group, rows in by_group.items():
+            for name, g in rows.items():
+                v, cy = g["abs_touchdown_rel_velocity_m_s"], g["cycle_time_s"]
+                lines.append(
+                    f"| {group} | {name} | {g['landed']}/{g['runs']} | {g['early_contacts']} |"
+                    f" {_f(v['p50'], 4)} | {_f(v['p95'], 4)} | {_f(v['max'], 4)} |"
+                    f" {_f(cy['p50'], 1)} |"
+                )
     lines += ["", "| target (issue 5) | value | limit | met |", "|---|---|---|---|"]
     for t in payload["targets"]:
         met = "-" if t["met"] is None else ("yes" if t["met"] else "NO")
@@ -1146,6 +1291,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=Path("out/landing.json"))
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
+        "--cases",
+        default="wide",
+        choices=list(CASE_SETS),
+        help="the case set: wide (the ship family, GM +-30 %%; default) or b354 (B-354 only)",
+    )
+    p.add_argument(
         "--backend",
         default=None,
         choices=["osqp", "daqp"],
@@ -1202,7 +1353,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     backend = args.backend or str(table.get("backend", "daqp"))
     t0 = time.perf_counter()
     meta = run_metadata(["dask", "distributed", "matplotlib"])  # the commit the run starts on
-    cases = sample_cases(args.n, args.seed)
+    cases = sample_cases(args.n, args.seed, args.cases)
     results, info = execute(
         cases,
         workers=args.workers,
@@ -1221,6 +1372,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "config": {
             "n": args.n,
             "seed": args.seed,
+            "case_set": args.cases,
             "backend": backend,
             "controller": table,
             "mpc_config": mpc_configs,

@@ -127,10 +127,10 @@ def test_recorded_x0_reproduce_the_controller_plan() -> None:
 
 # ---------------------------------------------------------------------------- landing
 def test_sampled_cases_are_seeded_prefix_stable_and_in_range() -> None:
-    a = landing.sample_cases(5, seed=3)
-    b = landing.sample_cases(2, seed=3)
+    a = landing.sample_cases(5, seed=3, case_set="b354")
+    b = landing.sample_cases(2, seed=3, case_set="b354")
     assert a[:2] == b
-    assert landing.sample_cases(2, seed=4)[0] != a[0]
+    assert landing.sample_cases(2, seed=4, case_set="b354")[0] != a[0]
     for c in a:
         assert 0.8 <= c["gm_factor"] <= 1.2
         assert 0.85 <= c["inertia_factor"] <= 1.15
@@ -145,6 +145,55 @@ def test_sampled_cases_are_seeded_prefix_stable_and_in_range() -> None:
         amp = math.radians(c["initial_roll_amplitude_deg"])
         heel0 = sc.ship.static_heel_rad(0.0)
         assert abs(sc.roll.initial_heel_rad - heel0) <= amp + 1e-12
+
+
+def test_the_wide_case_set_draws_the_ship_family_with_its_ranges() -> None:
+    from ship_model import load_ship
+
+    wide = landing.sample_cases(200, seed=0)
+    assert wide == landing.sample_cases(200, seed=0, case_set="wide")  # the default
+    assert wide[:3] == landing.sample_cases(3, seed=0)  # prefix-stable
+    counts = {name: sum(c["ship"] == name for c in wide) for name in landing.SHIP_FAMILY}
+    for name, share in landing.SHIP_FAMILY.items():  # binomial, 4 sigma
+        sigma = math.sqrt(200 * share * (1 - share))
+        assert abs(counts[name] - 200 * share) <= 4 * sigma, (name, counts)
+    b354 = landing.sample_cases(200, seed=0, case_set="b354")
+    for w, b in zip(wide, b354, strict=True):  # the shared draws are those of the B-354 set
+        assert w["container_mass_t"] == b["container_mass_t"]
+        assert w["swell_peak_period_s"] == b["swell_peak_period_s"]
+        assert 0.7 <= w["gm_factor"] <= 1.3
+        assert 0.02 <= w["gap_latency_s"] <= 0.06
+    for name in landing.SHIP_FAMILY:
+        c = next(c for c in wide if c["ship"] == name)
+        booked = load_ship(name)
+        sc = landing.build_case_scenario(c, deck_scanner=True)
+        assert sc.ship.breadth_m == booked.breadth_m
+        assert sc.ship.gm_m == pytest.approx(booked.gm_m * c["gm_scale"], abs=1e-9)
+        assert sc.container.y_m == pytest.approx(c["container_y_fraction"] * booked.breadth_m)
+        assert abs(sc.container.y_m) <= 0.4 * booked.breadth_m
+        assert sc.deck_scanner.enabled
+        assert sc.deck_scanner.range_noise_std_m == c["scan_noise_std_m"]
+        assert not landing.build_case_scenario(c).deck_scanner.enabled
+        if name != "b354":
+            assert sc.container.x_m == 0.5 * booked.length_m
+            assert sc.container.surface_height_m == booked.depth_m + 1.0
+
+
+def test_the_summary_groups_cases_by_ship_and_family() -> None:
+    cases = landing.sample_cases(3, seed=0)
+    results = [
+        {"case": c, "runs": {"mpc": {"landed": True, "early_contact": i == 0,
+                                     "touchdown_rel_velocity_m_s": -0.01 * (i + 1),
+                                     "cycle_time_s": 20.0 + i}}}
+        for i, c in enumerate(cases)
+    ]  # fmt: skip
+    groups = landing.summarize_by_group(results)
+    for c in cases:
+        row = groups[f"ship {c['ship']}"]["mpc"]
+        fam = groups[f"family {landing.case_family(c)}"]["mpc"]
+        assert row["landed"] >= 1 and fam["landed"] >= 1
+    assert sum(g["mpc"]["runs"] for k, g in groups.items() if k.startswith("ship")) == 3
+    assert sum(g["mpc"]["early_contacts"] for k, g in groups.items() if k.startswith("family")) == 1
 
 
 def test_the_wave_run_tells_the_mpc_the_swell_period_only_in_swell() -> None:

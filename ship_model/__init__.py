@@ -18,6 +18,8 @@ Axes, units and the sign convention (written once, here; tested in
   for positive heel in a stable ship; the restoring moment is ``-Delta*g*GZ(phi)``.
 * **Trim** ``trim_rad`` is the right-handed rotation about +y: positive trim puts the bow down
   (trim by the head).
+* **Sinkage** ``s`` is the parallel sinkage beyond the condition's draft, positive deeper.
+  Heave, pitch and roll as three oscillators about the condition: `ship_model.motions`.
 * Deck elevation relative to the gantry's base level, heel only:
   ``z = z_wl + (z_point - T)*cos(phi) + y*sin(phi)`` with ``z_wl`` the water level above the
   gantry base and ``T`` the draft.
@@ -34,6 +36,7 @@ from ship_model.errors import ConfigError, GantryMpcError, SolverError
 if TYPE_CHECKING:
     from ship_model.deck import deck_elevation_m
     from ship_model.hull import Hull, Hydrostatics
+    from ship_model.motions import MotionParams, ShipMotions, ship_motions
     from ship_model.parametric import box_hull, parametric_hull
     from ship_model.roll import (
         LinearRollModel,
@@ -54,9 +57,11 @@ __all__ = [
     "Hydrostatics",
     "LinearRollModel",
     "LoadingCondition",
+    "MotionParams",
     "RollModel",
     "RollParams",
     "Ship",
+    "ShipMotions",
     "SolverError",
     "box_hull",
     "deck_elevation_m",
@@ -65,6 +70,7 @@ __all__ = [
     "parametric_hull",
     "roll_spectrum",
     "ship_from_dict",
+    "ship_motions",
     "spectral_peak_period_s",
 ]
 
@@ -74,6 +80,9 @@ _LAZY = {
     "deck_elevation_m": "ship_model.deck",
     "Hull": "ship_model.hull",
     "Hydrostatics": "ship_model.hull",
+    "MotionParams": "ship_model.motions",
+    "ShipMotions": "ship_model.motions",
+    "ship_motions": "ship_model.motions",
     "box_hull": "ship_model.parametric",
     "parametric_hull": "ship_model.parametric",
     "LinearRollModel": "ship_model.roll",

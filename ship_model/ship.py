@@ -428,6 +428,93 @@ class Ship:
         """Longitudinal metacentre above the keel (m), or None when the table has no KML."""
         return self._h("kml_m") if "kml_m" in self._hydro else None
 
+    @property
+    def bml_m(self) -> float | None:
+        """Longitudinal metacentric radius ``BML = KML - KB`` (m), or None without KML."""
+        kml = self.kml_m
+        return None if kml is None else kml - self.kb_m
+
+    @property
+    def gml_m(self) -> float | None:
+        """Longitudinal metacentric height ``GML = KML - KG`` (m), or None without KML.
+
+        Solid KG: the condition's free-surface moment is the transverse one and its
+        longitudinal counterpart is not in the ship data (on B-354 the transverse correction,
+        0.17 m, is 0.07 % of GML = 240 m).
+        """
+        kml = self.kml_m
+        return None if kml is None else kml - self.condition.kg_m
+
+    def _require_gml(self, what: str) -> float:
+        gml = self.gml_m
+        if gml is None:
+            raise ConfigError(
+                f"hydrostatics.kml_m: {what} needs the longitudinal metacentre; the ship "
+                f"{self.name!r} has no kml_m column"
+            )
+        return gml
+
+    @property
+    def mct_kg_m_per_cm(self) -> float:
+        """Moment to change trim by 1 cm over the length, ``Delta*GML/(100*L)`` (kg*m/cm).
+
+        A booklet's MCT in t*m/cm is this over 1000. A moment ``w*d`` (kg*m) trims the ship by
+        ``w*d/MCT`` cm between the perpendiculars.
+
+        Raises
+        ------
+        ConfigError
+            If the ship has no KML column.
+        """
+        gml = self._require_gml("MCT")
+        return self.displacement_kg * gml / (100.0 * self.length_m)
+
+    @property
+    def pitch_stiffness_n_m_rad(self) -> float:
+        """Hydrostatic pitch stiffness about the LCF, ``Delta*g*GML`` (N*m/rad).
+
+        Raises
+        ------
+        ConfigError
+            If the ship has no KML column.
+        """
+        return self.displacement_kg * G_M_S2 * self._require_gml("the pitch stiffness")
+
+    @property
+    def heave_stiffness_n_m(self) -> float:
+        """Hydrostatic heave stiffness ``rho*g*Awp`` (N/m)."""
+        return self.tpc_kg_m * G_M_S2
+
+    @property
+    def static_trim_rad(self) -> float:
+        """Static trim of the condition (rad, + bow down), ``atan((LCG - LCB)/GML)``.
+
+        The ship trims about the LCF until the centre of buoyancy lies under G; with level-keel
+        tables this is the first-order (small-trim) result, ``Delta*(LCG - LCB)/MCT`` cm over
+        the length. Zero when the LCG is unknown or the tables have no LCB (nothing to trim
+        against).
+
+        Raises
+        ------
+        ConfigError
+            If the ship has an LCB but no KML column.
+        """
+        lcg, lcb = self.condition.lcg_m, self.lcb_m
+        if lcg is None or lcb is None:
+            return 0.0
+        return math.atan2(lcg - lcb, self._require_gml("the static trim"))
+
+    def draft_at_m(self, x_m: ArrayLike) -> np.ndarray:
+        """Draft (m) at ``x_m`` from the AP with the condition's static trim.
+
+        ``T(x) = T_mean + (x - LCF)*tan(trim)``: the mean draft of the level-keel table is the
+        draft at the LCF (trimming about the LCF keeps the displacement, to first order).
+        """
+        x = np.asarray(x_m, dtype=float)
+        if not np.all(np.isfinite(x)):
+            raise ConfigError("x_m: must be finite")
+        return self.draft_m + (x - self.lcf_m) * math.tan(self.static_trim_rad)
+
     def sinkage_m(self, added_mass_kg: float) -> float:
         """Parallel sinkage (m) for a mass added (negative: removed): ``m/(rho*Awp)``.
 

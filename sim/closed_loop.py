@@ -38,7 +38,7 @@ from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -56,6 +56,10 @@ from sim.faults import (
 )
 from sim.metrics import Metrics, compute_metrics
 from sim.plant import PlantParams, build_plant, initial_state, kernel
+from sim.plant_jit import RECORD_ROWS
+
+if TYPE_CHECKING:
+    from sim.plant_jit import CompiledKernel
 from sim.provenance import provenance, scenario_config
 from sim.scenario import Scenario
 from sim.sensors import Sensors
@@ -88,6 +92,7 @@ SERIES: dict[str, str] = {
     "contact_force_n": "contact force, N",
     "encoder_position_m": "hoist encoder's container height (true, before noise), m",
     "swell_moment_n_m": "swell roll moment, N*m",
+    "trim_rad": "trim change from the booked condition, rad (+ bow down; 0 unless 3 DOF)",
 }
 
 
@@ -348,6 +353,7 @@ class _PlantLoop:
         self._rk4 = K.rk4
         self._k_drive = n + 1  # plant step from which the faulted drive acts
         self._rk4_faulted = None
+        P_drive = None
         if self.injector is not None and fcfg.drive_faulted:
             self._k_drive = int(math.ceil(fcfg.drive_fault_start_s / P.dt_s - 1e-9))
             P_drive = dataclasses.replace(
@@ -356,12 +362,20 @@ class _PlantLoop:
                 max_accel_m_s2=P.max_accel_m_s2 * fcfg.drive_accel_factor,
             )
             self._rk4_faulted = kernel(P_drive).rk4
+        #: the compiled kernel (``[sim] plant_kernel = "compiled"``), or None
+        self._jit: CompiledKernel | None = None
+        if sc.sim.plant_kernel == "compiled":
+            from sim.plant_jit import compiled_kernel
+
+            self._jit = compiled_kernel(P, P_drive)
+        self._ua = np.zeros(self.steps_per_control)
         self._stop_steps = (
             None
             if stop_after_contact_s is None
             else int(math.ceil(max(0.0, stop_after_contact_s) / P.dt_s))
         )
-        self.rec, self._record = _recorder(P, K, n)
+        self._rec_array = np.zeros((len(RECORD_ROWS), n))
+        self.rec, self._record = _recorder(P, K, self._rec_array)
         #: what the sensors read, per plant step
         self.hist = {
             "gap_m": self.rec["gap_m"],
@@ -372,6 +386,7 @@ class _PlantLoop:
         }
         st = initial_state(sc, P)
         self.x = st.vector()
+        self._x_array = np.array(self.x, dtype=float)
         self.queue: deque[float] = deque(st.ref_queue)
         self._record(0, self.x, 0.0)
         self.k = 0
@@ -400,6 +415,9 @@ class _PlantLoop:
     def advance(self, u_m_s: float) -> None:
         """Hold the reference ``u_m_s`` over one control period (the drive's faults and dead
         time between it and the plant), recording every plant step and the first contact."""
+        if self._jit is not None:
+            self._advance_compiled(u_m_s)
+            return
         inj, queue, record, gap = self.injector, self.queue, self._record, self.rec["gap_m"]
         rk4, rk4_faulted, k_drive = self._rk4, self._rk4_faulted, self._k_drive
         dt, vmax = self.dt_s, self.max_speed_m_s
@@ -418,6 +436,24 @@ class _PlantLoop:
                 contact_step = k
         self.x, self.k, self.contact_step = x, k, contact_step
 
+    def _advance_compiled(self, u_m_s: float) -> None:
+        """`advance` on the compiled kernel: the drive's references of the period first (the
+        faults and the dead time, in Python), then the period's plant steps in one call."""
+        inj, queue, ua = self.injector, self.queue, self._ua
+        dt, vmax, k = self.dt_s, self.max_speed_m_s, self.k
+        for i in range(ua.shape[0]):
+            ud = u_m_s if inj is None else inj.drive_reference((k + i) * dt, u_m_s, vmax)
+            if queue:
+                queue.append(ud)
+                ua[i] = queue.popleft()
+            else:
+                ua[i] = ud
+        x = self._x_array
+        k, contact = self._jit.advance(x, k, ua, self._rec_array, self._k_drive)  # type: ignore[union-attr]
+        self.k = k
+        if self.contact_step is None and contact >= 0:
+            self.contact_step = contact
+
     def stop_reached(self) -> bool:
         """Whether the run has gone ``stop_after_contact_s`` past the first contact."""
         return (
@@ -432,18 +468,18 @@ class _PlantLoop:
 
     def series(self) -> dict[str, np.ndarray]:
         """The recorded series as read-only arrays, up to the last simulated step."""
-        if self.stopped_early:  # keep what was simulated
-            for v in self.rec.values():
-                del v[self.k + 1 :]
-        return {key: _ro(np.asarray(v, dtype=float)) for key, v in self.rec.items()}
+        end = self.k + 1
+        return {key: _ro(np.array(v[:end], dtype=float)) for key, v in self.rec.items()}
 
 
 def _recorder(
-    P: PlantParams, K: Any, n: int
-) -> tuple[dict[str, list[float]], Callable[[int, list[float], float], None]]:
-    """The `SERIES` lists for ``n`` plant steps and the function that fills step ``k`` from
-    the state vector ``x`` and the reference ``ua`` acting on the drive."""
-    rec: dict[str, list[float]] = {k: [0.0] * n for k in SERIES}
+    P: PlantParams, K: Any, rec_array: np.ndarray
+) -> tuple[dict[str, np.ndarray], Callable[[int, list[float], float], None]]:
+    """The `SERIES` as the rows of ``rec_array`` (`sim.plant_jit.RECORD_ROWS`, one column per
+    plant step) and the function that fills step ``k`` from the state vector ``x`` and the
+    reference ``ua`` acting on the drive (the reference kernel's; the compiled kernel fills
+    the same rows itself)."""
+    rec: dict[str, np.ndarray] = {name: rec_array[RECORD_ROWS.index(name)] for name in SERIES}
     r_t, r_phi, r_p, r_s = rec["t_s"], rec["heel_rad"], rec["roll_rate_rad_s"], rec["heave_m"]
     r_zc, r_vc, r_l, r_vh = (
         rec["container_z_m"],
@@ -453,7 +489,7 @@ def _recorder(
     )
     r_u, r_zd, r_vd, r_gap = rec["drive_ref_m_s"], rec["deck_z_m"], rec["deck_v_m_s"], rec["gap_m"]
     r_rv, r_tr, r_fc = rec["rel_velocity_m_s"], rec["rope_force_n"], rec["contact_force_n"]
-    r_enc, r_sw = rec["encoder_position_m"], rec["swell_moment_n_m"]
+    r_enc, r_sw, r_th = rec["encoder_position_m"], rec["swell_moment_n_m"], rec["trim_rad"]
     forces, swell = K.forces, K.swell
     dt = P.dt_s
     enc_scale = 1.0 + P.container_mass_kg * G_M_S2 / P.rope_ea_n
@@ -462,7 +498,7 @@ def _recorder(
     def record(k: int, x: list[float], ua: float) -> None:
         zd, vd, gap, tr, fc = forces(*x)
         r_t[k] = k * dt
-        r_phi[k], r_p[k], r_s[k], _, r_zc[k], r_vc[k], r_l[k], r_vh[k] = x
+        r_phi[k], r_p[k], r_s[k], _, r_zc[k], r_vc[k], r_l[k], r_vh[k], r_th[k], _ = x
         r_u[k] = ua
         r_zd[k], r_vd[k], r_gap[k], r_tr[k], r_fc[k] = zd, vd, gap, tr, fc
         r_rv[k] = x[5] - vd

@@ -25,6 +25,17 @@ sign convention of `ship_model`):
     ``c_h = 2*zeta_h*sqrt(M_h*rho*g*Awp)``, ``s_eq`` the draft change of the other gantries'
     loads (hydrostatic table). At rest under the container's weight ``s = m*g/(rho*g*Awp)``,
     ``Ship.sinkage_m``.
+``trim_rad, trim_rate_rad_s``
+    Pitch, with ``[plant] dof = "3dof"`` only (otherwise both stay exactly 0): the change of
+    trim from the booked condition's, positive bow down, about the LCF (`ship_model.motions`):
+    ``I_p*theta'' + c_p*theta' + Delta*g*GML*(theta - theta_eq(t)) = -F_c*dz_d/dtheta``,
+    ``theta_eq`` the other gantries' trim (`Ship.static_trim_rad` of their conditions, blended
+    like ``s_eq``). The deck height then carries the rotation about the LCF,
+    ``z_d = z_wl - s - (x - LCF)*sin(theta) + cos(theta)*((z_p - T_0)*cos(phi) + y*sin(phi))``,
+    and the contact's levers are its partial derivatives (heave ``-1``; roll
+    ``cos(theta)*dz_d/dphi``; pitch ``-(x - LCF)*cos(theta) - sin(theta)*(...)``), so the
+    coupling stays conservative. At rest under the container's weight
+    ``theta = m*g*(x - LCF)/(Delta*g*GML)``, the trim ``w*d/MCT``.
 ``container_z_m, container_v_m_s``
     Height and vertical speed of the container's bottom: ``m*z'' = T + F_c - m*g``. The container
     stays level and its contact is a point at the landing point (no container roll).
@@ -40,7 +51,9 @@ surface), else 0; ``c_c = 2*zeta_c*sqrt(k_c*m)``. The deck height at the landing
 ``z_d = z_wl - s + (z_p - T_0)*cos(phi) + y*sin(phi)`` (`Ship.deck_elevation_m`).
 
 Integration: classic RK4 at a fixed step ``dt_s`` (default 1 ms), the drive reference held over
-the step; the swell moment is sampled at the half steps. The physics is pure:
+the step; the swell moment is sampled at the half steps. This module's kernel (plain Python) is
+the reference; the closed loop steps the same equations with `sim.plant_jit` (numba) unless
+``[sim] plant_kernel = "python"``. The physics is pure:
 `transition(state, hoist_speed_ref_m_s, params)` returns a new `PlantState` and never mutates
 ``params`` (a frozen `PlantParams`).
 """
@@ -58,6 +71,7 @@ from scipy.optimize import brentq
 
 from ship_model.constants import G_M_S2
 from ship_model.errors import ConfigError, GantryMpcError
+from ship_model.motions import ship_motions
 from ship_model.roll import RollModel
 from sim.scenario import Scenario
 from sim.swell import SwellComponents, make_swell_components
@@ -66,6 +80,7 @@ __all__ = [
     "PlantOutputs",
     "PlantParams",
     "PlantState",
+    "STATE_NAMES",
     "SimulationError",
     "build_plant",
     "initial_state",
@@ -129,6 +144,14 @@ class PlantParams:
     #: Added to the initial heel and rate (the swell's steady state at t = 0 if asked for).
     initial_heel_offset_rad: float = 0.0
     initial_rate_offset_rad_s: float = 0.0
+    #: Pitch (``[plant] dof = "3dof"``): on, inertia, stiffness ``Delta*g*GML``, damping, the
+    #: landing point's ``x - LCF`` and the trim equilibrium of each loading condition.
+    pitch: bool = False
+    pitch_inertia_kg_m2: float = 1.0
+    pitch_stiffness_n_m_rad: float = 0.0
+    pitch_damping_n_m_s: float = 0.0
+    x_rel_m: float = 0.0
+    trim_eq_rad: tuple[float, ...] = ()
 
     # ------------------------------------------------------------------ static helpers
     def restoring_n_m_at(self, heel_rad: float, condition: int = -1) -> float:
@@ -152,6 +175,16 @@ class PlantParams:
     def contact_lever_m(self, heel_rad: float) -> float:
         """``dz_d/dphi`` (m): the lever of a vertical force at the landing point at a heel."""
         return self.y_m * math.cos(heel_rad) - self.surface_rel_m * math.sin(heel_rad)
+
+    def loaded_static_trim_rad(self, condition: int = -1) -> float:
+        """Plant's static trim change (rad) with the container's weight on the deck, 3 DOF.
+
+        ``theta_eq_j + m*g*(x - LCF)/(Delta*g*GML)`` to first order (0 without pitch).
+        """
+        if not self.pitch:
+            return 0.0
+        w = self.container_mass_kg * G_M_S2
+        return self.trim_eq_rad[condition] + w * self.x_rel_m / self.pitch_stiffness_n_m_rad
 
     def loaded_static_heel_rad(self, condition: int = -1) -> float:
         """Plant's static heel (rad) with the container's whole weight resting on the deck.
@@ -216,9 +249,11 @@ class PlantState:
     drum_speed_m_s: float
     #: Speed references waiting out the dead time, oldest first (length ``dead_steps``).
     ref_queue: tuple[float, ...] = ()
+    trim_rad: float = 0.0
+    trim_rate_rad_s: float = 0.0
 
     def vector(self) -> list[float]:
-        """The 8 continuous states as a list."""
+        """The 10 continuous states as a list (`STATE_NAMES`)."""
         return [
             self.heel_rad,
             self.roll_rate_rad_s,
@@ -228,7 +263,24 @@ class PlantState:
             self.container_v_m_s,
             self.rope_length_m,
             self.drum_speed_m_s,
+            self.trim_rad,
+            self.trim_rate_rad_s,
         ]
+
+
+#: The continuous states in the order of `PlantState.vector`.
+STATE_NAMES: tuple[str, ...] = (
+    "heel_rad",
+    "roll_rate_rad_s",
+    "heave_m",
+    "heave_rate_m_s",
+    "container_z_m",
+    "container_v_m_s",
+    "rope_length_m",
+    "drum_speed_m_s",
+    "trim_rad",
+    "trim_rate_rad_s",
+)
 
 
 @dataclass(frozen=True)
@@ -252,7 +304,7 @@ def build_plant(scenario: Scenario) -> PlantParams:
     ------
     ConfigError
         If the step is too large for the stiffest mode or the drive lag, or a condition is
-        unstable.
+        unstable; with ``dof = "3dof"``, if the ship has no ``kml_m``.
     """
     sc = scenario
     ship = sc.ship
@@ -280,6 +332,19 @@ def build_plant(scenario: Scenario) -> PlantParams:
         tables.append(tuple(float(v) for v in q))
     t0 = ship.draft_m
     sinkage_eq = tuple(float(s.draft_m - t0) for s in ships)
+
+    pitch: dict[str, object] = {}
+    if pc.dof == "3dof":
+        mo = ship_motions(ship, pc.motion_params())
+        trim0 = ship.static_trim_rad
+        pitch = {
+            "pitch": True,
+            "pitch_inertia_kg_m2": mo.pitch_inertia_kg_m2,
+            "pitch_stiffness_n_m_rad": mo.pitch_stiffness_n_m_rad,
+            "pitch_damping_n_m_s": mo.pitch_damping_n_m_s,
+            "x_rel_m": c.x_m - mo.lcf_m,
+            "trim_eq_rad": tuple(float(s.static_trim_rad - trim0) for s in ships),
+        }
 
     kh = ship.water_density_kg_m3 * G_M_S2 * ship.waterplane_area_m2
     mh = (1.0 + pc.heave_added_mass_fraction) * ship.displacement_kg
@@ -368,6 +433,7 @@ def build_plant(scenario: Scenario) -> PlantParams:
         swell=comps,
         initial_heel_offset_rad=offsets[0],
         initial_rate_offset_rad_s=offsets[1],
+        **pitch,  # type: ignore[arg-type]
     )
 
 
@@ -422,7 +488,13 @@ class _Kernel:
         sw = P.swell_half_step_n_m
         nsw = len(sw) if sw is not None else 0
 
-        def restoring(phi: float, t: float) -> tuple[float, float]:
+        pitch = P.pitch
+        teq = P.trim_eq_rad if pitch else (0.0,) * len(tabs)
+        xr = P.x_rel_m
+        inv_ip = 1.0 / P.pitch_inertia_kg_m2
+        kp, cp = P.pitch_stiffness_n_m_rad, P.pitch_damping_n_m_s
+
+        def restoring(phi: float, t: float) -> tuple[float, float, float]:
             u = (phi - h0) * inv_h
             i = int(u)
             if i < 0 or i >= ntab - 1:
@@ -433,6 +505,7 @@ class _Kernel:
             f = u - i
             q = tab0[i] + f * (tab0[i + 1] - tab0[i])
             s_eq = 0.0
+            th_eq = 0.0
             for t_ev, ramp, j in ev:
                 if t < t_ev:
                     break
@@ -440,14 +513,10 @@ class _Kernel:
                 tj, tp = tabs[j], tabs[j - 1]
                 q += a * (tj[i] + f * (tj[i + 1] - tj[i]) - tp[i] - f * (tp[i + 1] - tp[i]))
                 s_eq += a * (seq[j] - seq[j - 1])
-            return q, s_eq
+                th_eq += a * (teq[j] - teq[j - 1])
+            return q, s_eq, th_eq
 
-        def forces(
-            phi: float, p: float, s: float, sd: float, zc: float, vc: float, rl: float, vh: float
-        ) -> tuple[float, float, float, float, float]:
-            cphi, sphi = math.cos(phi), math.sin(phi)
-            zd = wl - s + zrel * cphi + y * sphi
-            vd = -sd + (y * cphi - zrel * sphi) * p
+        def contact(zc: float, vc: float, rl: float, vh: float, zd: float, vd: float) -> tuple:
             gap = zc - zd
             fc = 0.0
             if gap < 0.0:
@@ -461,15 +530,46 @@ class _Kernel:
                 tr = k * e + 2.0 * zr * math.sqrt(k * m) * (vh - vc)
                 if tr < 0.0:
                     tr = 0.0
+            return gap, tr, fc
+
+        def forces(
+            phi: float,
+            p: float,
+            s: float,
+            sd: float,
+            zc: float,
+            vc: float,
+            rl: float,
+            vh: float,
+            th: float = 0.0,
+            q_th: float = 0.0,
+        ) -> tuple[float, float, float, float, float]:
+            cphi, sphi = math.cos(phi), math.sin(phi)
+            if pitch:
+                cth, sth = math.cos(th), math.sin(th)
+                roll_part = zrel * cphi + y * sphi
+                zd = wl - s - xr * sth + cth * roll_part
+                vd = -sd + cth * (y * cphi - zrel * sphi) * p - (xr * cth + sth * roll_part) * q_th
+            else:
+                zd = wl - s + zrel * cphi + y * sphi
+                vd = -sd + (y * cphi - zrel * sphi) * p
+            gap, tr, fc = contact(zc, vc, rl, vh, zd, vd)
             return zd, vd, gap, tr, fc
 
         def deriv(x: list[float], t: float, msw: float, u: float) -> list[float]:
-            phi, p, s, sd, zc, vc, rl, vh = x
+            phi, p, s, sd, zc, vc, rl, vh, th, q_th = x
             if rl <= 0.0:
                 raise SimulationError(f"rope length {rl:.3f} m at t = {t:.3f} s is not positive")
-            _, _, _, tr, fc = forces(phi, p, s, sd, zc, vc, rl, vh)
-            q, s_eq = restoring(phi, t)
+            _, _, _, tr, fc = forces(phi, p, s, sd, zc, vc, rl, vh, th, q_th)
+            q, s_eq, th_eq = restoring(phi, t)
             lever = y * math.cos(phi) - zrel * math.sin(phi)
+            if pitch:
+                cth, sth = math.cos(th), math.sin(th)
+                lever_th = -(xr * cth + sth * (zrel * math.cos(phi) + y * math.sin(phi)))
+                lever = cth * lever
+                thdd = (-fc * lever_th - kp * (th - th_eq) - cp * q_th) * inv_ip
+            else:
+                thdd = 0.0
             pd = (msw - fc * lever - q - b1 * p - b2 * p * abs(p)) * inv_i
             sdd = (fc - kh * (s - s_eq) - ch * sd) * inv_mh
             ac = (tr + fc) * inv_m - g
@@ -478,7 +578,7 @@ class _Kernel:
                 a = amax
             elif a < -amax:
                 a = -amax
-            return [p, pd, sd, sdd, vc, ac, -vh, a]
+            return [p, pd, sd, sdd, vc, ac, -vh, a, q_th, thdd]
 
         def rk4(x: list[float], k: int, u: float) -> list[float]:
             t = k * dt
@@ -549,8 +649,23 @@ def transition(state: PlantState, hoist_speed_ref_m_s: float, params: PlantParam
         queue = state.ref_queue[1:] + (u,)
     else:
         applied, queue = u, ()
-    phi, p, s, sd, zc, vc, rl, vh = kernel(params).rk4(state.vector(), state.step, applied)
-    return PlantState(state.step + 1, phi, p, s, sd, zc, vc, rl, vh, ref_queue=queue)
+    phi, p, s, sd, zc, vc, rl, vh, th, q_th = kernel(params).rk4(
+        state.vector(), state.step, applied
+    )
+    return PlantState(
+        state.step + 1,
+        phi,
+        p,
+        s,
+        sd,
+        zc,
+        vc,
+        rl,
+        vh,
+        ref_queue=queue,
+        trim_rad=th,
+        trim_rate_rad_s=q_th,
+    )
 
 
 def outputs(state: PlantState, params: PlantParams) -> PlantOutputs:

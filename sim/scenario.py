@@ -35,7 +35,7 @@ bad value raises `ConfigError` naming it (``"container.mass_t: -3 t is outside t
     plant's drive enforces.
 ``[plant]``
     See `PlantConfig` (model-plant mismatch factors, drive lag and dead time, rope, contact,
-    heave).
+    heave, ``dof = "roll" | "3dof"``).
 ``[sensors]``
     See `sim.sensors.SensorConfig`.
 ``[deck_scanner]``
@@ -50,7 +50,7 @@ bad value raises `ConfigError` naming it (``"container.mass_t: -3 t is outside t
 ``[sim]``
     ``duration_s`` (90), ``dt_s`` (plant step, 0.001), ``control_period_s`` (0.05, an integer
     multiple of ``dt_s``), ``seed`` (0), ``water_level_m`` (water surface above the gantry's
-    base, -2.5).
+    base, -2.5), ``plant_kernel`` (``"compiled"`` or ``"python"``), ``solver_deadline``.
 """
 
 from __future__ import annotations
@@ -68,6 +68,7 @@ from types import MappingProxyType
 from typing import Any, ClassVar
 
 from ship_model.errors import ConfigError, require_range
+from ship_model.motions import MotionParams
 from ship_model.ranges import RangeTable, check_fields, interval
 from ship_model.roll import RollParams
 from ship_model.ship import Ship, load_ship
@@ -266,6 +267,13 @@ class GantryLoad:
             raise ConfigError("gantry.mass_t: 0 t is not allowed (nonzero in [-80, 80] t)")
 
 
+#: The values of ``[plant] dof`` (see `PlantConfig`).
+PLANT_DOFS: tuple[str, ...] = ("roll", "3dof")
+
+#: The values of ``[sim] plant_kernel`` (see `SimConfig`).
+PLANT_KERNELS: tuple[str, ...] = ("compiled", "python")
+
+
 @dataclass(frozen=True)
 class PlantConfig:
     """Plant parameters beyond the ship's data (file table ``[plant]``).
@@ -299,6 +307,16 @@ class PlantConfig:
         Heave added mass over the displacement, [0, 5].
     heave_damping_ratio : float
         Heave damping as a fraction of critical, [0, 2].
+    dof : str
+        The ship's degrees of freedom (`PLANT_DOFS`): ``"roll"`` (default), roll and heave with
+        the ship level in trim; ``"3dof"``, roll, heave and pitch, the container's weight
+        trimming the ship about the LCF (needs the ship's ``kml_m``); see `sim.plant`.
+    pitch_gyration_fraction : float
+        Pitch gyration radius of the ship's own mass over her length, (0, 1] (``"3dof"``).
+    pitch_added_inertia_fraction : float
+        Pitch added inertia over the ship's own, [0, 5] (``"3dof"``).
+    pitch_damping_ratio : float
+        Pitch damping as a fraction of critical, [0, 2] (``"3dof"``).
     """
 
     gm_factor: float = 1.0
@@ -313,6 +331,10 @@ class PlantConfig:
     contact_damping_ratio: float = 0.3
     heave_added_mass_fraction: float = 1.0
     heave_damping_ratio: float = 0.2
+    dof: str = "roll"
+    pitch_gyration_fraction: float = 0.25
+    pitch_added_inertia_fraction: float = 1.0
+    pitch_damping_ratio: float = 0.2
 
     _RANGES: ClassVar[RangeTable] = {
         "gm_factor": interval("(0, 5]"),
@@ -327,10 +349,27 @@ class PlantConfig:
         "contact_damping_ratio": interval("[0, 2]"),
         "heave_added_mass_fraction": interval("[0, 5]"),
         "heave_damping_ratio": interval("[0, 2]"),
+        "pitch_gyration_fraction": interval("(0, 1]"),
+        "pitch_added_inertia_fraction": interval("[0, 5]"),
+        "pitch_damping_ratio": interval("[0, 2]"),
     }
 
     def __post_init__(self) -> None:
         check_fields(self, "plant", self._RANGES)
+        if self.dof not in PLANT_DOFS:
+            raise ConfigError(
+                f"plant.dof: {self.dof!r} is not one of {', '.join(map(repr, PLANT_DOFS))}"
+            )
+
+    def motion_params(self) -> MotionParams:
+        """The heave and pitch parameters as `ship_model.motions.MotionParams`."""
+        return MotionParams(
+            heave_added_mass_fraction=self.heave_added_mass_fraction,
+            heave_damping_ratio=self.heave_damping_ratio,
+            pitch_gyration_fraction=self.pitch_gyration_fraction,
+            pitch_added_inertia_fraction=self.pitch_added_inertia_fraction,
+            pitch_damping_ratio=self.pitch_damping_ratio,
+        )
 
 
 #: The values of ``[sim] solver_deadline`` (see `SimConfig`).
@@ -359,6 +398,10 @@ class SimConfig:
         on the machine's load; ``"wall_clock"``, the controller's own wall-time deadline as on
         the crane (``controller.solver``/``deadline_s``), for a run that must show what a slow
         machine does.
+    plant_kernel : str
+        How the closed loop steps the plant (`PLANT_KERNELS`): ``"compiled"`` (default), the
+        numba kernel of `sim.plant_jit`; ``"python"``, the reference kernel of `sim.plant`.
+        Both integrate the same equations with the same RK4 steps.
     """
 
     duration_s: float = 90.0
@@ -367,6 +410,7 @@ class SimConfig:
     seed: int = 0
     water_level_m: float = -2.5
     solver_deadline: str = "budget"
+    plant_kernel: str = "compiled"
 
     _RANGES: ClassVar[RangeTable] = {
         "duration_s": interval("(0, 3600]", "s"),
@@ -382,6 +426,11 @@ class SimConfig:
             raise ConfigError(
                 f"sim.solver_deadline: {self.solver_deadline!r} is not one of "
                 f"{', '.join(map(repr, SOLVER_DEADLINES))}"
+            )
+        if self.plant_kernel not in PLANT_KERNELS:
+            raise ConfigError(
+                f"sim.plant_kernel: {self.plant_kernel!r} is not one of "
+                f"{', '.join(map(repr, PLANT_KERNELS))}"
             )
         ratio = self.control_period_s / self.dt_s
         if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:

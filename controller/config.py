@@ -422,12 +422,22 @@ class EstimatorParams:
         ``w'' = -wn^2 w - 2 zeta wn w' + noise`` (``wn = 2 pi / wave_period_s``), acting on the
         roll like the disturbance ``d``. Set it to the swell's peak period (a forecast or a wave
         buoy); a period 25 % off still does most of the good (controller/README.md §3). The
-        plan holds the estimated moment over the horizon.
+        plan holds the estimated moment over the horizon. With 0 and ``swell_detection``, the
+        period is found from the observed roll (`controller.swell`).
     wave_damping_ratio : float
         The resonator's damping ratio, in (0, 1]: the bandwidth of the swell it expects.
     wave_moment_std_rad : float
         Standard deviation of the resonator's stationary moment, as the static heel it would
         cause (rad), in (0, 0.1]: sets its process noise and initial uncertainty.
+    swell_detection : bool
+        With ``wave_period_s`` 0: look for swell in the observed roll (`controller.swell`)
+        and, once found during the approach, switch the wave filter on at the period found
+        (``StepFlag.SWELL_DETECTED`` from then on). Off: the filter never changes.
+    swell_window_s : float
+        The detector's sliding window (s), in [30, 600]: a swell line is reported once the
+        window spans 2.5 of its periods and tells it from the natural roll.
+    swell_min_amplitude_rad : float
+        The smallest roll amplitude reported as swell (rad), in (0, 0.1].
     """
 
     gap_noise_m: float = 0.005
@@ -458,6 +468,9 @@ class EstimatorParams:
     wave_period_s: float = 0.0
     wave_damping_ratio: float = 0.3
     wave_moment_std_rad: float = 0.005
+    swell_detection: bool = True
+    swell_window_s: float = 120.0
+    swell_min_amplitude_rad: float = 1.5e-3
 
     _RANGES: ClassVar[RangeTable] = {
         "gap_noise_m": interval("(0, 1]", "m"),
@@ -488,10 +501,13 @@ class EstimatorParams:
         "wave_period_s": interval("[0, 60]", "s"),
         "wave_damping_ratio": interval("(0, 1]"),
         "wave_moment_std_rad": interval("(0, 0.1]", "rad"),
+        "swell_window_s": interval("[30, 600]", "s"),
+        "swell_min_amplitude_rad": interval("(0, 0.1]", "rad"),
     }
 
     def __post_init__(self) -> None:
         check_fields(self, "estimator", self._RANGES)
+        _require_bool("estimator.swell_detection", self.swell_detection)
         if 0.0 < self.wave_period_s < 2.0:
             raise ConfigError(
                 f"estimator.wave_period_s: {self.wave_period_s:g} s is outside the allowed "

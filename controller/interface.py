@@ -128,6 +128,10 @@ class StepFlag(IntFlag):
     #: The scan's heel failed the filter's innovation gate, or its fit was poor (a changed
     #: profile, a biased scanner): not used.
     SCAN_OUTLIER = 1 << 35
+    #: Swell found in the observed roll (`controller.swell`, ``estimator.swell_detection``):
+    #: set on every step from then on; the wave filter runs at the period found if it was
+    #: found during the approach (`LandingController.wave_filter_period_s`). Informational.
+    SWELL_DETECTED = 1 << 36
 
 
 @dataclass(frozen=True, slots=True)

@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from controller.config import MPCConfig
-from controller.estimator import make_filter
+from controller.estimator import WaveKalmanFilter, make_filter
 from controller.guard import CommandGuard, max_viable_change
 from controller.interface import NO_PLAN, Command, Measurement, Phase, Status
 from controller.landing_model import (
@@ -85,9 +85,11 @@ from controller.status import (
     F_PLAN_HELD,
     F_SPEED_CLIPPED,
     F_STALE,
+    F_SWELL,
     status_of,
 )
 from controller.supervisor import PhaseSupervisor, Transition
+from controller.swell import SwellDetector
 from controller.transfer import LoadTransfer
 from ship_model.errors import ConfigError, require_range
 
@@ -109,6 +111,11 @@ _perf_counter = time.perf_counter
 _PLAN_BREAKING_CLIPS = F_ACCEL_CLIPPED | F_SPEED_CLIPPED
 #: Flags that make a command a fallback.
 _FALLBACK_FLAGS = F_PLAN_HELD | F_DECEL | F_INTERNAL
+#: The swell periods the detector looks for (s), and the F ratio a line must pass
+#: (`controller.swell`).
+SWELL_MIN_PERIOD_S = 4.0
+SWELL_MAX_PERIOD_S = 30.0
+SWELL_F_THRESHOLD = 20.0
 
 
 class LandingController:
@@ -152,13 +159,34 @@ class LandingController:
         self.supervisor = PhaseSupervisor(config, self._weight_n)
         self.transfer = LoadTransfer(config, self._weight_n, model.deck_sinkage_m_n)
         self.guard = CommandGuard(config)
+        # swell found without a forecast (controller.swell): the detector, and the filter the
+        # landing starts on (restored by reset)
+        self.swell = _swell_detector(config, planner.hanging)
+        roll = planner.hanging.op.roll
+        #: static heel deviation per N*m of known moment (rad/(N*m)), b2 / -a21
+        self._moment_heel_rad_n_m = float(np.asarray(roll.B)[1, 0]) / -float(
+            np.asarray(roll.A)[1, 0]
+        )
+        self._base_filter = (
+            self.observer.filter,
+            self._hanging_filter_model,
+            self._loaded_filter_model,
+        )
+        self._wave_switched = False
         self.reset()
 
     # ------------------------------------------------------------------ life cycle
     def reset(self) -> None:
-        """Start a new landing: APPROACH, no estimate, zero previous command, fresh solver."""
+        """Start a new landing: APPROACH, no estimate, zero previous command, fresh solver,
+        the configured filter and no swell found."""
         self.planner.reset()
         obs = self.observer
+        if self._wave_switched:
+            base, self._hanging_filter_model, self._loaded_filter_model = self._base_filter
+            obs.use_filter(base, carry=False)
+            self._wave_switched = False
+        if self.swell is not None:
+            self.swell.reset()
         obs.set_model(self._hanging_filter_model, rebase=False)
         obs.reset()
         ref = self.gap_drift.reference
@@ -262,6 +290,20 @@ class LandingController:
     def release_slack_m(self) -> float:
         """The slack paid out at release (m; nan before)."""
         return self.transfer.release_slack_m
+
+    @property
+    def swell_period_s(self) -> float:
+        """The swell period found in the observed roll (s; `controller.swell`), nan if none
+        was found since `reset` or the detector is off (``estimator.swell_detection``, or a
+        configured ``estimator.wave_period_s``)."""
+        return math.nan if self.swell is None else self.swell.period_s
+
+    @property
+    def wave_filter_period_s(self) -> float:
+        """The period the wave filter runs at (s): the configured ``wave_period_s``, the one
+        found during this approach, or 0 (no wave filter)."""
+        f = self.observer.filter
+        return f.params.wave_period_s if isinstance(f, WaveKalmanFilter) else 0.0
 
     @property
     def drive_fault(self) -> bool:
@@ -473,10 +515,41 @@ class LandingController:
                     flags |= drift_flags
                     if drift_request is not None:
                         self._apply(drift_request)
+            if self.swell is not None:
+                flags |= self._look_for_swell(time_s=t, moment_n_m=moment, phase=phase)
         if not obs.is_finite:  # cannot happen with finite inputs; be safe anyway
             obs.reset()
             return flags | F_EST_RESET | F_NOT_INIT, False
         return flags, True
+
+    def _look_for_swell(self, *, time_s: float, moment_n_m: float, phase: Phase) -> int:
+        """Feed the swell detector the roll about its equilibrium; once swell is found, the
+        flag, and during the approach the switch to the wave filter at its period."""
+        det = self.swell
+        if det is None:  # pragma: no cover - the caller checks
+            return 0
+        x = self.observer.filter.x
+        roll = float(x[0]) - float(x[2]) - self._moment_heel_rad_n_m * moment_n_m
+        det.update(time_s, roll)
+        if not det.detected:
+            return 0
+        if not self._wave_switched and phase is Phase.APPROACH:
+            self._use_wave_filter(det.period_s)
+        return F_SWELL
+
+    def _use_wave_filter(self, period_s: float) -> None:
+        """Switch the observer to the wave filter at ``period_s`` (the estimate carried
+        over; builds the filter's matrices: a one-off step of a few milliseconds)."""
+        planner, obs = self.planner, self.observer
+        params = dataclasses.replace(self.config.estimator, wave_period_s=period_s)
+        f = WaveKalmanFilter(planner.hanging, params, self.model.deck_sinkage_m_n)
+        hanging = f.prepare(planner.hanging)
+        f.set_model(hanging, rebase=False)
+        obs.use_filter(f, carry=True)
+        self._hanging_filter_model = hanging
+        self._loaded_filter_model = f.prepare(planner.loaded)
+        self._wave_switched = True
+        logger.info("swell found: the wave filter runs at %.2f s", period_s)
 
     def _supervise(self, *, checked: CheckedMeasurement, gap: float) -> int:
         """The phase supervisor's transition and what it does to the other stages; flags."""
@@ -698,6 +771,25 @@ class LandingController:
             plan_gap_m=plan_gap,
             plan_speed_ref_m_s=plan_speed,
         )
+
+
+def _swell_detector(config: MPCConfig, model: PredictionModel) -> SwellDetector | None:
+    """The swell detector on the model's natural roll (None when it is off or a wave period
+    is configured)."""
+    ep = config.estimator
+    if not ep.swell_detection or ep.wave_period_s > 0.0:
+        return None
+    A = np.asarray(model.op.roll.A, dtype=float)
+    wn = math.sqrt(-float(A[1, 0]))
+    return SwellDetector(
+        natural_period_s=2.0 * math.pi / wn,
+        damping_ratio=min(max(-float(A[1, 1]) / (2.0 * wn), 0.0), 0.99),
+        window_s=ep.swell_window_s,
+        min_period_s=SWELL_MIN_PERIOD_S,
+        max_period_s=SWELL_MAX_PERIOD_S,
+        f_threshold=SWELL_F_THRESHOLD,
+        min_amplitude_rad=ep.swell_min_amplitude_rad,
+    )
 
 
 class LandingMPC(LandingController):

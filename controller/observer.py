@@ -98,12 +98,17 @@ class ShipMotionObserver:
     def __init__(self, config: MPCConfig, model: PredictionModel, deck_sinkage_m_n: float) -> None:
         f = make_filter(model, config.estimator, deck_sinkage_m_n)
         self._deck_sinkage_m_n = float(deck_sinkage_m_n)
+        self._bind(f)
+        #: The deck scanner's profile and fits.
+        self.scan = DeckScanFusion()
+
+    def _bind(self, f: ShipFilter) -> None:
         #: The filter (`KalmanFilter` or `WaveKalmanFilter`, a `ShipFilter`), for diagnostics.
         self.filter: ShipFilter = f
         self._x = f.x
         #: The plan holds the wave filter's moment estimate over the horizon (in the
         #: disturbance).
-        self._wave = config.estimator.wave_period_s > 0.0
+        self._wave = f.x.size > _WAVE
         # the filter's own methods, bound once (the hot path reads them every step)
         self.gap_m = f.gap_m
         self.gap_std_m = f.gap_std_m
@@ -113,8 +118,16 @@ class ShipMotionObserver:
         self.set_model = f.set_model
         self.reset = f.reset
         self.extrapolate = f.extrapolate
-        #: The deck scanner's profile and fits.
-        self.scan = DeckScanFusion()
+
+    def use_filter(self, f: ShipFilter, *, carry: bool) -> None:
+        """Run on the filter ``f`` from now on (not for the hot path). With ``carry`` it takes
+        the present filter's estimate and covariance of the states both have (`restart_from`)
+        and starts any others (the wave moment) at zero with their initial variance."""
+        old = self.filter
+        self._bind(f)
+        if carry and old.initialized:
+            f.initialize(position_m=float(old.x[_HEIGHT]), speed_m_s=float(old.x[_SPEED]))
+            self.restart_from(old)
 
     @property
     def initialized(self) -> bool:
@@ -201,9 +214,21 @@ class ShipMotionObserver:
         return flags
 
     def restart_from(self, other: ShipFilter) -> None:
-        """Take another filter's estimate and covariance (the same kind and model)."""
-        self._x[:] = other.x
-        self.filter.P = other.P
+        """Take another filter's estimate and covariance (the same model). Of a filter with
+        fewer states (the laser-free reference beside the wave filter) the states both have;
+        the others keep their estimate, uncorrelated with those."""
+        k = other.x.size
+        if k == self._x.size:
+            self._x[:] = other.x
+            self.filter.P = other.P
+            return
+        k = min(k, self._x.size)
+        P = self.filter.P
+        self._x[:k] = other.x[:k]
+        P[:k, :] = 0.0
+        P[:, :k] = 0.0
+        P[:k, :k] = other.P[:k, :k]
+        self.filter.P = P
 
     # ------------------------------------------------------------------ outputs
     def container_speed_m_s(self) -> float:

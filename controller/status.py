@@ -46,6 +46,7 @@ F_BAD_SCAN = int(StepFlag.BAD_SCAN)
 F_SCAN_ABSENT = int(StepFlag.SCAN_ABSENT)
 F_SCAN_FROZEN = int(StepFlag.SCAN_FROZEN)
 F_SCAN_OUTLIER = int(StepFlag.SCAN_OUTLIER)
+F_SWELL = int(StepFlag.SWELL_DETECTED)
 
 #: Flags of a measurement that could not be used as it came (`Status.BAD_MEASUREMENT`).
 F_BAD = (

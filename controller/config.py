@@ -9,8 +9,8 @@ tables are rejected, wrong types and out-of-range values raise `ConfigError` nam
 
 Layout of the TOML file (all tables optional)::
 
-    dt_s = 0.1
-    horizon_steps = 50
+    dt_s = 0.05
+    horizon_steps = 100
     backend = "daqp"          # or "osqp"
     [hoist]       # HoistLimits
     [weights]     # CostWeights
@@ -784,8 +784,8 @@ class MPCConfig:
         The sections (see their classes).
     """
 
-    dt_s: float = 0.1
-    horizon_steps: int = 50
+    dt_s: float = 0.05
+    horizon_steps: int = 100
     backend: str = "daqp"
     deadline_s: float | None = None
     hoist: HoistLimits = field(default_factory=HoistLimits)

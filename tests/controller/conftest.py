@@ -5,6 +5,10 @@ The plant is the controller's own linear model in continuous time (exact ZOH on 
 the control period), plus what the controller does not model: contact with the deck, elastic
 ropes that hand the container's weight to the deck, the moment and the sinkage that weight
 causes, an unknown steady heeling moment, sensor noise.
+
+The test plant samples at 0.1 s, so the tests that run the controller on it configure
+``MPCConfig(dt_s=0.1, horizon_steps=50)`` explicitly (the same 5 s horizon as the defaults,
+whose 0.05 s and N = 100 are the simulator's, controller/README.md §7).
 """
 
 from __future__ import annotations

@@ -26,7 +26,7 @@ def _approach(ctl: LandingController, plant, steps: int) -> list[Command]:
 
 
 def test_a_none_gap_is_a_dropout_and_bad_heel_rates_are_reported(lin) -> None:
-    ctl = LandingController(MPCConfig(), lin.model())
+    ctl = LandingController(MPCConfig(dt_s=0.1, horizon_steps=50), lin.model())
     assert ctl.step(Measurement(0.0, 5.0, 15.0, 0.0)).status == Status.OK
     cmd = ctl.step(Measurement(0.1, None, 15.0, 0.0))
     assert cmd.status == Status.GAP_DROPOUT and cmd.flags & StepFlag.GAP_DROPOUT
@@ -46,7 +46,7 @@ def test_a_roll_rate_sensor_sharpens_the_deck_speed_estimate(lin) -> None:
     rng = np.random.default_rng(6)
     errors = {}
     for with_rate in (False, True):
-        kf = KalmanFilter(model, MPCConfig().estimator)
+        kf = KalmanFilter(model, MPCConfig(dt_s=0.1, horizon_steps=50).estimator)
         kf.initialize(20.0, 0.0)
         x = np.array([0.02, 0.0, 0.0, 20.0, 0.0])
         err = []
@@ -63,7 +63,7 @@ def test_a_roll_rate_sensor_sharpens_the_deck_speed_estimate(lin) -> None:
 
 
 def test_the_command_carries_the_plan_read_only_and_consistent(lin) -> None:
-    cfg = MPCConfig()
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50)
     ctl = LandingController(cfg, lin.model())
     plant = lin.Plant(heel0_rad=0.02, seed=1)
     cmds = _approach(ctl, plant, 40)
@@ -89,7 +89,7 @@ def test_the_command_carries_the_plan_read_only_and_consistent(lin) -> None:
 
 
 def test_predicted_touchdown_matches_the_plan_and_the_landing(lin) -> None:
-    cfg = MPCConfig()
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50)
     ctl = LandingController(cfg, lin.model())
     plant = lin.Plant(heel0_rad=0.02, seed=2, start_height_m=6.0)
     cmds = []
@@ -134,7 +134,7 @@ class _Failing:
 
 @pytest.mark.parametrize("status", [QPStatus.FAILED, QPStatus.TIMEOUT])
 def test_solver_failure_holds_the_shifted_plan_then_decelerates_and_holds(lin, status) -> None:
-    cfg = MPCConfig()
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50)
     cfg = dataclasses.replace(cfg, measurement=dataclasses.replace(cfg.measurement))
     ctl = LandingController(cfg, lin.model())
     ctl.planner.backend = _Failing(ctl.backend, 30, status)

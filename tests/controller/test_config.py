@@ -103,7 +103,9 @@ def test_deadline_defaults_to_the_sample_and_may_not_exceed_it() -> None:
     assert short.solve_deadline_s == 0.01
     assert MPCConfig.from_dict(short.to_dict()) == short
     with pytest.raises(ConfigError, match=r"deadline_s: 0.2 s exceeds dt_s = 0.1 s"):
-        MPCConfig(deadline_s=0.2)
+        MPCConfig(dt_s=0.1, deadline_s=0.2)
+    with pytest.raises(ConfigError, match=r"deadline_s: 0.06 s exceeds dt_s = 0.05 s"):
+        MPCConfig(deadline_s=0.06)  # the default sample
     with pytest.raises(ConfigError, match="deadline_s"):
         MPCConfig(deadline_s=-1.0)
     with pytest.raises(ConfigError, match="deadline_s"):

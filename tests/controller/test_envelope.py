@@ -108,7 +108,7 @@ def _qp(oscillator, N: int = 30) -> tuple[LandingQP, MPCConfig]:
     tight = SolverSettings(
         osqp_eps_abs=1e-9, osqp_eps_rel=1e-9, osqp_max_iter=100000, osqp_polishing=True
     )
-    cfg = MPCConfig(horizon_steps=N, solver=tight, deadline_s=0.1)
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=N, solver=tight, deadline_s=0.1)
     return oscillator.qp(cfg), cfg
 
 

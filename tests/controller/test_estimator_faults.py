@@ -143,7 +143,7 @@ def test_a_frozen_laser_is_flagged_within_its_window_and_the_approach_ends_in_a_
     ``frozen_gap_window_s`` (plus one tick) of the freeze, never before; the approach ends in
     the blind creep (TOUCHDOWN before the plant's first contact); the container meets the deck
     no faster than the envelope's touchdown speed plus the pessimistic margin allows."""
-    cfg = MPCConfig()
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50)
     ctl = LandingController(cfg, lin.model())
     plant = lin.Plant(heel0_rad=0.01, seed=4)
     frozen: dict[str, float] = {}
@@ -179,7 +179,7 @@ def test_a_frozen_laser_is_flagged_within_its_window_and_the_approach_ends_in_a_
 
 
 def test_a_fault_free_landing_raises_no_detector(lin) -> None:
-    ctl = LandingController(MPCConfig(), lin.model())
+    ctl = LandingController(MPCConfig(dt_s=0.1, horizon_steps=50), lin.model())
     plant = lin.Plant(heel0_rad=0.02, seed=3)
     cmds = _land(ctl, plant)
     bad = StepFlag.GAP_FROZEN | StepFlag.DRIVE_FAULT | StepFlag.BLIND_TOUCHDOWN
@@ -203,7 +203,7 @@ class _HalfAccelerationDrive:
 
 @pytest.mark.parametrize("backend", ["daqp", "osqp"])
 def test_a_halved_acceleration_drive_is_flagged_and_the_plan_bound_falls(backend, lin) -> None:
-    cfg = MPCConfig(backend=backend)
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50, backend=backend)
     ctl = LandingController(cfg, lin.model())
     plant = lin.Plant(heel0_rad=0.01, seed=6)
     drive = _HalfAccelerationDrive(cfg)
@@ -231,7 +231,7 @@ def test_a_stuck_drive_gets_a_stop_command_and_a_status(lin) -> None:
     """The drive ignores the reference (stands still) from 2 s to 4 s: the controller says
     DRIVE_FAULT and ramps its reference to the measured speed (~0), it does not keep
     demanding speed (no wind-up)."""
-    cfg = MPCConfig()
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50)
     ctl = LandingController(cfg, lin.model())
     plant = lin.Plant(heel0_rad=0.0, seed=2)
     state = {"k": 0}
@@ -252,7 +252,7 @@ def test_a_stuck_drive_gets_a_stop_command_and_a_status(lin) -> None:
 
 # ---------------------------------------------------------------------------- backend hook
 def test_set_backend_installs_a_wrapper_and_checks_it(lin) -> None:
-    ctl = LandingController(MPCConfig(), lin.model())
+    ctl = LandingController(MPCConfig(dt_s=0.1, horizon_steps=50), lin.model())
     inner = ctl.backend
     calls = []
 
@@ -277,7 +277,7 @@ def test_set_backend_installs_a_wrapper_and_checks_it(lin) -> None:
     assert len(calls) == 5
     with pytest.raises(ConfigError, match="backend"):
         ctl.set_backend(object())
-    other = LandingController(MPCConfig(), lin.model())
+    other = LandingController(MPCConfig(dt_s=0.1, horizon_steps=50), lin.model())
     with pytest.raises(ConfigError, match="LandingQP"):
         ctl.set_backend(other.backend)
 
@@ -327,7 +327,7 @@ def test_a_slow_drive_is_identified_and_the_plan_allows_for_it(lin) -> None:
     out = {}
     for factor in (5.0, 1.0):  # identification on / off
         est = EstimatorParams(drive_lag_max_factor=factor, drive_lag_replan_factor=100.0)
-        cfg = MPCConfig(estimator=est)
+        cfg = MPCConfig(dt_s=0.1, horizon_steps=50, estimator=est)
         ctl = LandingController(cfg, lin.model())
         plant = lin.Plant(heel0_rad=0.02, seed=3, drive_lag_s=0.45)
         cmds = _land(ctl, plant)
@@ -336,7 +336,7 @@ def test_a_slow_drive_is_identified_and_the_plan_allows_for_it(lin) -> None:
         assert cmds[int(plant.contact_time_s / DT)].phase == Phase.TOUCHDOWN  # not early
         out[factor] = (ctl.drive_lag_estimate_s, plant.contact_vrel_m_s)
     assert out[5.0][0] == pytest.approx(0.45, rel=0.05)
-    assert out[1.0][0] == MPCConfig().hoist.drive_lag_s  # off: the configured lag
+    assert out[1.0][0] == MPCConfig(dt_s=0.1, horizon_steps=50).hoist.drive_lag_s  # off: the configured lag
     assert abs(out[5.0][1]) < abs(out[1.0][1]) - 0.03
 
 
@@ -346,14 +346,14 @@ def test_the_plan_is_rebuilt_on_the_identified_lag_and_reset_restores_it(lin) ->
     `reset` puts the configured lag back. Oracle: the landing with the true lag configured
     (measured: -0.050 m/s rebuilt, -0.075 shift only, -0.022 known; the rebuilt plan still
     brakes at the flagged drive's reduced acceleration and ends in the creep)."""
-    tau0 = MPCConfig().hoist.drive_lag_s
+    tau0 = MPCConfig(dt_s=0.1, horizon_steps=50).hoist.drive_lag_s
     out = {}
     for label, est, hoist_lag in (
         ("rebuild", EstimatorParams(), tau0),
         ("shift only", EstimatorParams(drive_lag_replan_factor=100.0), tau0),
         ("known", EstimatorParams(), 0.45),
     ):
-        cfg = MPCConfig(
+        cfg = MPCConfig(dt_s=0.1, horizon_steps=50, 
             estimator=est, hoist=dataclasses.replace(MPCConfig().hoist, drive_lag_s=hoist_lag)
         )
         ctl = LandingController(cfg, lin.model())
@@ -400,7 +400,7 @@ def test_a_drifting_laser_is_caught_by_the_inclinometer_and_not_without(
     TOUCHDOWN, soft); without fault it is never flagged. Without the inclinometer nothing can
     tell the drift from the ship heeling away: the contact comes early (the limitation the
     design's sensors have, see controller/README.md)."""
-    cfg = MPCConfig(estimator=EstimatorParams(heel_latency_s=0.0))  # the heel read at once
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50, estimator=EstimatorParams(heel_latency_s=0.0))  # the heel read at once
     ctl = LandingController(cfg, lin.model())
     plant = lin.Plant(heel0_rad=0.02, seed=3)
     cmds = _land(ctl, plant, corrupt=_drifting_laser(plant, rate_m_s, 2.0, inclinometer))

@@ -42,7 +42,7 @@ def _time_optimal_descent_s(height_m: float, cfg: MPCConfig) -> float:
 
 @pytest.mark.parametrize("backend", ["osqp", "daqp"])
 def test_lands_softly_without_early_contact_and_releases(backend: str, lin) -> None:
-    cfg = MPCConfig(backend=backend)
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50, backend=backend)
     ctl = LandingController(cfg, lin.model())
     # rolling ship (deck +-0.18 m), an unknown steady moment, sensor noise
     k_roll = 1.04e9 * (2 * math.pi / lin.PERIOD_S) ** 2
@@ -86,7 +86,7 @@ def test_two_degrees_of_heel_ten_metres_up_lands_softly_and_never_early(backend,
     """Closed loop on the linear model: from 2 deg initial heel (the deck at
     the landing point rolls +-0.31 m) and 10 m above the deck, touchdown |v_rel| < 0.02 m/s and
     the gap never below zero before touchdown; speed, acceleration and jerk limits hold."""
-    cfg = MPCConfig(backend=backend)
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50, backend=backend)
     ctl = LandingController(cfg, lin.model())
     plant = lin.Plant(heel0_rad=math.radians(2.0), start_height_m=10.0, seed=7)
     cmds = []
@@ -123,7 +123,7 @@ def test_load_transfer_over_one_period_leaves_little_residual_roll(lin) -> None:
     """Calm ship: the only roll is what the landing causes. Ramp (1 period) vs sudden."""
 
     def residual(factor: float) -> tuple[float, float]:
-        cfg = MPCConfig(backend="daqp")
+        cfg = MPCConfig(dt_s=0.1, horizon_steps=50, backend="daqp")
         cfg = dataclasses.replace(
             cfg, landing=dataclasses.replace(cfg.landing, transfer_period_factor=factor)
         )
@@ -156,7 +156,7 @@ def test_gap_dropouts_and_outliers_are_survived(lin) -> None:
             return dataclasses.replace(m, gap_m=m.gap_m + rng.choice([-2.0, 3.0]))
         return m
 
-    cfg = MPCConfig(backend="daqp")
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50, backend="daqp")
     ctl = LandingController(cfg, lin.model())
     plant = lin.Plant(heel0_rad=0.015, seed=8)
     cmds, t_rel = _run(ctl, plant, corrupt=corrupt)
@@ -171,7 +171,7 @@ def test_gap_dropouts_and_outliers_are_survived(lin) -> None:
 def test_relinearisation_mid_approach_keeps_landing(lin) -> None:
     """Another gantry's load heels the ship mid-approach; the model is re-linearised."""
     lm = lin.model()
-    cfg = MPCConfig(backend="osqp")
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50, backend="osqp")
     ctl = LandingController(cfg, lm)
     plant = lin.Plant(heel0_rad=0.0, seed=2)
     pattern = (ctl.qp.A.indices.copy(), ctl.qp.A.indptr.copy(), ctl.qp.P.indices.copy())
@@ -201,7 +201,7 @@ def test_relinearisation_mid_approach_keeps_landing(lin) -> None:
 
 
 def test_reset_makes_runs_repeat_exactly(lin) -> None:
-    cfg = MPCConfig(backend="osqp")
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50, backend="osqp")
     ctl = LandingController(cfg, lin.model())
     bound_by_iterations(ctl)  # (a wall-time deadline hit in one run only is not what is tested)
     plant = lin.Plant(seed=4)
@@ -218,7 +218,7 @@ def test_reset_makes_runs_repeat_exactly(lin) -> None:
 
 
 def test_touchdown_returns_to_approach_on_liftoff(lin) -> None:
-    cfg = MPCConfig(backend="daqp")
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50, backend="daqp")
     ctl = LandingController(cfg, lin.model())
     w = lin.MASS_KG * G_M_S2
     t = 0.0
@@ -251,7 +251,7 @@ def test_landing_mpc_from_the_b354_ship() -> None:
     params = RollParams()
     point = LandingPoint(x_m=70.0, y_m=8.8, z_m=13.5, mass_kg=36000.0, water_level_m=-2.5)
     assert point.roll_params == params  # the default
-    mpc = LandingMPC(ship, point, MPCConfig())
+    mpc = LandingMPC(ship, point, MPCConfig(dt_s=0.1, horizon_steps=50))
     assert mpc.config.backend == "daqp"
     lm = mpc.model
     loaded = ship.add_mass(36000.0, 70.0, 8.8, 13.5 + 0.5 * point.container_height_m)
@@ -292,7 +292,7 @@ def test_bad_landing_points_raise() -> None:
 def test_after_release_the_hook_pays_out_the_deck_rise_and_holds(lin) -> None:
     """A rolling deck at release: the hook is lowered by the predicted rise plus a margin and
     held; the roll never tensions the rope again (the weight stays on the deck)."""
-    cfg = MPCConfig()
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50)
     ctl = LandingController(cfg, lin.model())
     # (released from -2 deg: the release comes at a roll phase at which the deck still rises
     # by ~0.13 m; from +2 deg the faster envelope releases when it has risen nearly all)
@@ -330,7 +330,7 @@ def test_a_transfer_timed_to_the_roll_cancels_the_roll_already_there(lin) -> Non
     that roll leaves a fraction of what a ramp started at once leaves (linear model)."""
 
     def residual(timing: bool) -> tuple[float, tuple]:
-        cfg = MPCConfig()
+        cfg = MPCConfig(dt_s=0.1, horizon_steps=50)
         cfg = dataclasses.replace(
             cfg, landing=dataclasses.replace(cfg.landing, transfer_timing=timing)
         )

@@ -127,7 +127,7 @@ def test_any_measurement_sequence_gives_safe_commands(controller, seq) -> None:
 
 
 def test_bad_readings_are_reported_not_used(lin) -> None:
-    cfg = MPCConfig(backend="daqp", horizon_steps=10)
+    cfg = MPCConfig(dt_s=0.1, backend="daqp", horizon_steps=10)
     ctl = LandingController(cfg, lin.model())
     ok = ctl.step(Measurement(0.0, 5.0, 15.0, 0.0, 353160.0))
     assert ok.status in (Status.OK, Status.CONSTRAINT_SLACK)
@@ -149,7 +149,7 @@ def test_stale_steps_follow_the_last_plan_then_decelerate(lin) -> None:
     # (the encoder says -1 m/s whatever the reference: the drive-tracking monitor, which would
     # rightly flag that drive, is switched off to test the plan hold alone)
     est = EstimatorParams(drive_fault_speed_error_m_s=5.0, drive_hold_speed_error_m_s=5.0)
-    cfg = MPCConfig(backend="daqp", horizon_steps=20, estimator=est)
+    cfg = MPCConfig(dt_s=0.1, backend="daqp", horizon_steps=20, estimator=est)
     ctl = LandingController(cfg, lin.model())
     for k in range(30):  # descend at speed
         c = ctl.step(Measurement(0.1 * k, 12.0 - 0.1 * k, 22.0 - 0.1 * k, -1.0))

@@ -48,7 +48,7 @@ REF_TIME_LIMIT_S = 30.0
 
 def _cfg(N: int = 30) -> MPCConfig:
     # tight tolerances and no time limit to speak of (deadline_s = dt_s): reference solves
-    return MPCConfig(horizon_steps=N, solver=TIGHT, deadline_s=0.1)
+    return MPCConfig(dt_s=0.1, horizon_steps=N, solver=TIGHT, deadline_s=0.1)
 
 
 def _unconstrained() -> QPLimits:
@@ -255,7 +255,7 @@ def test_config_limits_are_mapped() -> None:
 
 def _land_state_feedback(oscillator, gap_min_m: float | None) -> tuple[float, float]:
     """State-feedback landing on the exact model (10 m, deck rolling); (contact time, v_rel)."""
-    cfg = MPCConfig(backend="daqp")
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50, backend="daqp")
     model = oscillator.model()
     lim = QPLimits.from_config(cfg)
     if gap_min_m is not None:
@@ -283,7 +283,7 @@ def test_the_gap_floor_makes_contact_happen(oscillator) -> None:
 
     With the floor -v_touch/kappa the envelope sets the contact speed, about v_touch.
     """
-    v_touch = MPCConfig().landing.touchdown_speed_m_s
+    v_touch = MPCConfig(dt_s=0.1, horizon_steps=50).landing.touchdown_speed_m_s
     t_floor, v_floor = _land_state_feedback(oscillator, None)
     t_zero, v_zero = _land_state_feedback(oscillator, 0.0)
     assert 0.5 * v_touch <= -v_floor <= 1.05 * v_touch

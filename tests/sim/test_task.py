@@ -56,3 +56,46 @@ def test_the_landing_point_is_the_tasks(task):
     assert p.container_height_m == task.container_height_m == 2.591
     assert p.roll_params == task.roll_params
     assert mpc.ship is task.ship
+
+
+def _differences(a: dict, b: dict, prefix: str = "") -> set[str]:
+    """Dotted keys where two nested config dicts differ."""
+    out: set[str] = set()
+    for key in set(a) | set(b):
+        va, vb = a.get(key), b.get(key)
+        if isinstance(va, dict) and isinstance(vb, dict):
+            out |= _differences(va, vb, f"{prefix}{key}.")
+        elif va != vb:
+            out.add(f"{prefix}{key}")
+    return out
+
+
+#: What the simulator takes from the task rather than from MPCConfig(): the hoist's limits.
+_FROM_THE_TASK = {
+    "hoist.max_lowering_speed_m_s",
+    "hoist.max_hoisting_speed_m_s",
+    "hoist.max_acceleration_m_s2",
+}
+
+
+@pytest.mark.parametrize("name", ["paper", "swell", "busy_ship", "light_container"])
+def test_the_simulator_runs_the_shipped_defaults(name):
+    """The bundled scenarios and the landing Monte-Carlo run `MPCConfig()` as a user gets it
+    (control period, horizon and every weight), the hoist's limits aside: the defaults a
+    user gets are the ones the benchmarks validate."""
+    from sim.scenario import load_scenario
+
+    sc = load_scenario(name)
+    cfg = mpc_from_task(sc.task()).config
+    assert _differences(cfg.to_dict(), MPCConfig().to_dict()) <= _FROM_THE_TASK
+
+
+def test_the_landing_monte_carlo_runs_the_shipped_defaults():
+    from benchmarks import landing
+    from sim.closed_loop import make_controller
+
+    for case in landing.sample_cases(3):
+        ctrl = landing.run_controller_config(case, "mpc", None)
+        sc = landing.build_case_scenario(case, controller=ctrl)
+        cfg = make_controller("mpc", sc).config
+        assert _differences(cfg.to_dict(), MPCConfig().to_dict()) <= _FROM_THE_TASK

@@ -28,6 +28,7 @@ MODULES = [
     "controller.deck_scan",
     "controller.landing_model",
     "sim.baselines",
+    "sim.bayplan",
     "sim.deck_scanner",
     "sim.faults",
     "sim.scenario",

@@ -1,0 +1,641 @@
+"""A bay plan worked by its cranes on one ship: the timeline, each landing closed-loop, the ship's
+condition tracked move by move (`run_operation`, `OperationResult`).
+
+The timeline
+------------
+Each crane makes its moves in plan order. A move starts at ``max(earliest_s, ready)``, the
+crane's ready time being the end of its previous move (0 before the first), and runs through
+timed legs (`Crane`), with the landing of a load simulated:
+
+* load: gantry travel to the bay, pick-up at the quay (``quay_time_s``), hoist up
+  (``lift_height_m`` at ``hoist_speed_m_s``), trolley out (``outreach_m + y_m``), **the
+  landing** (a closed loop, `sim.closed_loop.run`, from the scenario's descent height to the
+  spreader's release; its leg lasts the release time), hoist up empty (the descent height),
+  trolley back;
+* discharge: gantry travel, trolley out, lower to the box (the descent height), lock
+  (``lock_time_s``), **lift-off** (the box's weight leaves the ship over ``lift_ramp_s``),
+  hoist up, trolley back, lower at the quay (``lift_height_m``), set-down (``quay_time_s``).
+
+The moves are simulated one at a time, the next being the one that starts first of every
+crane's next move (ties: plan order). Every move's weight transfer goes into a ledger (start,
+ramp, signed mass, position): a landing's starts at its first contact and lasts the
+simulated transfer (touchdown to the load on the ship), a discharge's is its lift-off.
+
+Each landing
+------------
+Its `Scenario` is the plan's base scenario (`BayPlan.landing_scenario`) with
+
+* the ship in her condition at the landing's start ``t0``: the initial condition with
+  `Ship.add_mass` of every transfer of the ledger ended by ``t0``, and the done fraction of
+  one under way (the ramps are linear);
+* as ``[[gantry]]`` loads (`GantryLoad`), the rest of the ledger's transfers that fall in the
+  landing's window ``[t0, t0 + sim.duration_s]``, at their times relative to ``t0``;
+* the roll at rest at the static heel of that condition (``roll.initial_heel_deg`` unset).
+
+Its controller (``"mpc"``, ``"static"`` or ``"reactive"``, `sim.closed_loop.make_controller`)
+is built on that ship; the MPC of a crane's second and later landings takes as prior what
+its earlier landings identified (``LandingMPC.identified``, merged by
+`controller.identification.merge_identified`), rebased on the new condition: the identified
+KG error is the ship's own mass's, so ``dKG`` scales as ``Delta_then/Delta_now`` and the prior's
+GM is the new booked GM minus it; the period, inertia and damping are carried as identified.
+
+What the approximation leaves out
+---------------------------------
+* The transfers of moves simulated *later* (another crane's move that starts after ``t0``
+  but passes its weight inside this landing's window) are not in this landing's plant: the
+  ledger only holds moves already simulated. With cycles of 2-3 min and windows of ~40 s the
+  omitted transfers are those of moves started less than a window after ``t0``.
+* Another crane's transfer enters as a linear ramp of its mass at its slot: the roll its
+  own landing's contact and release set off, and the load hanging from its rope, are not.
+* The roll does not carry over from one landing to the next: each starts at rest at its
+  static heel (no swell unless the base scenario has one); the heel between landings is
+  the static heel of the condition.
+* The trim is static (`static_trim_rad`, from LCG and LCB over GML, on even keel at the
+  start) and the plant rolls only: heave and pitch are not simulated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import math
+import os
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ship_model.errors import ConfigError
+from sim.bayplan import BayPlan, Crane, Move
+from sim.closed_loop import CONTROLLERS, make_controller, run
+from sim.scenario import GantryLoad, Scenario
+from sim.serialize import json_safe
+
+__all__ = [
+    "PHASES",
+    "MoveRecord",
+    "OperationResult",
+    "Transfer",
+    "cycle_legs",
+    "run_operation",
+    "ship_at",
+    "static_trim_rad",
+]
+
+logger = logging.getLogger(__name__)
+
+#: Leg names of the timeline (the plot's colours group them).
+PHASES: tuple[str, ...] = (
+    "gantry",
+    "pick-up",
+    "hoist",
+    "trolley out",
+    "landing",
+    "trolley back",
+    "lower",
+    "lock",
+    "lift-off",
+    "set-down",
+)
+
+#: Heel samples kept per landing for the operation's trace, s apart.
+HEEL_TRACE_EVERY_S = 0.25
+#: A transfer's remainder below this is dropped from a landing's gantry loads, kg.
+_MIN_GANTRY_KG = 1.0
+
+
+@dataclass(frozen=True)
+class Transfer:
+    """One move's weight passing to (positive) or from (negative) the ship.
+
+    Attributes
+    ----------
+    start_s, ramp_s : float
+        Start of the linear ramp and its duration, s (operation time).
+    mass_kg : float
+        Signed mass, kg.
+    x_m, y_m, z_m : float
+        Its centre of gravity, ship axes (z above the keel), m.
+    move : int
+        The move's index in the plan.
+    """
+
+    start_s: float
+    ramp_s: float
+    mass_kg: float
+    x_m: float
+    y_m: float
+    z_m: float
+    move: int
+
+    @property
+    def end_s(self) -> float:
+        return self.start_s + self.ramp_s
+
+    def done_fraction(self, t_s: float) -> float:
+        """The part of the mass passed by ``t_s``, in [0, 1]."""
+        if t_s >= self.end_s:
+            return 1.0
+        if t_s <= self.start_s:
+            return 0.0
+        return (t_s - self.start_s) / self.ramp_s
+
+
+@dataclass(frozen=True)
+class MoveRecord:
+    """One move as worked.
+
+    Attributes
+    ----------
+    index : int
+        The move's index in the plan.
+    move : Move
+    start_s, end_s : float
+        Start of its cycle and the crane's ready time after it, s.
+    legs : tuple of (str, float, float)
+        ``(phase, start_s, end_s)`` per leg (`PHASES`).
+    transfer : Transfer
+    landing : Mapping or None
+        A load's landing figures: ``landed``, ``touchdown_rel_velocity_m_s``,
+        ``landing_time_s``, ``transfer_duration_s``, ``release_time_s``, ``early_contact``,
+        ``dropped_load``, ``statuses``, ``gantry_loads`` (the other cranes' transfers in
+        its plant), ``model_gm_m`` (the GM its model was built on), ``booked_gm_m``,
+        ``identified_gm_m`` (nan if none), ``wall_time_s``. None for a discharge.
+    alarms : tuple of str
+    """
+
+    index: int
+    move: Move
+    start_s: float
+    end_s: float
+    legs: tuple[tuple[str, float, float], ...]
+    transfer: Transfer
+    landing: Mapping[str, Any] | None = None
+    alarms: tuple[str, ...] = ()
+
+    @property
+    def cycle_time_s(self) -> float:
+        return self.end_s - self.start_s
+
+
+def cycle_legs(
+    crane: Crane,
+    move: Move,
+    *,
+    from_x_m: float,
+    descent_height_m: float,
+    landing_s: float = 0.0,
+) -> list[tuple[str, float]]:
+    """The legs of one move's cycle, ``(phase, duration_s)`` in order (module docstring).
+
+    Parameters
+    ----------
+    crane, move
+    from_x_m : float
+        The crane's position along the ship before the move, m.
+    descent_height_m : float
+        The hoist's travel on the ship (the scenario's descent height), m.
+    landing_s : float
+        The landing leg's duration (a load's simulated release time), s.
+    """
+    gantry = crane.gantry_travel_s(from_x_m, move.x_m)
+    trolley = crane.trolley_travel_s(move.y_m)
+    ship_hoist = descent_height_m / crane.hoist_speed_m_s
+    quay_hoist = crane.lift_height_m / crane.hoist_speed_m_s
+    if move.kind == "load":
+        return [
+            ("gantry", gantry),
+            ("pick-up", crane.quay_time_s),
+            ("hoist", quay_hoist),
+            ("trolley out", trolley),
+            ("landing", landing_s),
+            ("hoist", ship_hoist),
+            ("trolley back", trolley),
+        ]
+    return [
+        ("gantry", gantry),
+        ("trolley out", trolley),
+        ("lower", ship_hoist),
+        ("lock", crane.lock_time_s),
+        ("lift-off", crane.lift_ramp_s),
+        ("hoist", ship_hoist),
+        ("trolley back", trolley),
+        ("lower", quay_hoist),
+        ("set-down", crane.quay_time_s),
+    ]
+
+
+def _timed(
+    start_s: float, legs: Sequence[tuple[str, float]]
+) -> tuple[tuple[str, float, float], ...]:
+    out, t = [], start_s
+    for name, d in legs:
+        out.append((name, t, t + d))
+        t += d
+    return tuple(out)
+
+
+def ship_at(initial: Any, ledger: Sequence[Transfer], t_s: float) -> Any:
+    """The ship at ``t_s``: ``initial`` with every transfer's done part added (`Ship.add_mass`).
+
+    The transfers are applied in the ledger's order.
+    """
+    cond = initial.condition
+    for tr in ledger:
+        f = tr.done_fraction(t_s)
+        if f > 0.0:
+            cond = cond.add_mass(f * tr.mass_kg, tr.x_m, tr.y_m, tr.z_m)
+    return initial.with_condition(cond) if cond is not initial.condition else initial
+
+
+def static_trim_rad(ship: Any) -> float:
+    """Static trim, rad, positive bow down: ``atan((LCG - LCB)/(KML - KG))`` (nan without an
+    LCB or KML column). The hydrostatics are level-keel; a ship without a booked LCG is on
+    even keel in her initial condition (`Ship` takes the LCB for it)."""
+    lcb, kml, lcg = ship.lcb_m, ship.kml_m, ship.condition.lcg_m
+    if lcb is None or kml is None or lcg is None:
+        return math.nan
+    return math.atan2(lcg - lcb, kml - ship.condition.kg_m)
+
+
+def _gantry_loads(ledger: Sequence[Transfer], t0_s: float, window_s: float) -> list[GantryLoad]:
+    """The ledger's transfers (the part not yet passed at ``t0_s``) in ``[t0, t0 + window]``."""
+    out = []
+    for tr in ledger:
+        if tr.end_s <= t0_s or tr.start_s >= t0_s + window_s:
+            continue
+        left = 1.0 - tr.done_fraction(t0_s)
+        mass = left * tr.mass_kg
+        if abs(mass) < _MIN_GANTRY_KG:
+            continue
+        start = max(tr.start_s, t0_s)
+        out.append(
+            GantryLoad(
+                time_s=start - t0_s,
+                mass_kg=mass,
+                x_m=tr.x_m,
+                y_m=tr.y_m,
+                z_m=tr.z_m,
+                ramp_s=min(60.0, tr.end_s - start),
+            )
+        )
+    return sorted(out, key=lambda g: g.time_s)
+
+
+@dataclass
+class _CraneState:
+    ready_s: float = 0.0
+    x_m: float | None = None
+    prior: Any = None
+    prior_displacement_kg: float = math.nan
+    next_index: int = 0
+
+
+def _rebased(prior: Any, displacement_then_kg: float, ship_now: Any) -> Any:
+    """``prior`` on the condition of ``ship_now`` (module docstring)."""
+    if prior is None or not math.isfinite(prior.kg_shift_m):
+        return prior
+    dkg = prior.kg_shift_m * displacement_then_kg / ship_now.displacement_kg
+    gm_now = float(ship_now.gm_m)
+    gm = gm_now - dkg if math.isfinite(prior.gm_m) else prior.gm_m
+    return dataclasses.replace(prior, gm_m=gm, kg_shift_m=dkg, booked_gm_m=gm_now)
+
+
+def _controller(name: str, sc: Scenario, prior: Any) -> Any:
+    ctrl = make_controller(name, sc)
+    if name != "mpc" or prior is None:
+        return ctrl
+    from controller import LandingMPC
+    from sim.task import bound_by_iterations
+
+    mpc = LandingMPC(ctrl.ship, ctrl.landing_point, ctrl.config, prior=prior)
+    if sc.sim.solver_deadline == "budget":
+        bound_by_iterations(mpc)
+    return mpc
+
+
+@dataclass(frozen=True, eq=False)
+class OperationResult:
+    """A plan as worked (`run_operation`).
+
+    Attributes
+    ----------
+    plan : str
+    controller : str
+    moves : tuple of MoveRecord
+        In the order they were simulated.
+    conditions : tuple of LoadingCondition
+        The booked condition after each move, in that order (the initial one first).
+    cranes : tuple of str
+    heel_t_s, heel_rad : ndarray
+        The heel over the operation: each landing's simulated heel (every
+        `HEEL_TRACE_EVERY_S`) and, at every transfer's end, the static heel of the condition.
+    trim_t_s, trim_rad : ndarray
+        The static trim at the start and at every transfer's end.
+    wall_time_s : float
+    """
+
+    plan: str
+    controller: str
+    moves: tuple[MoveRecord, ...]
+    conditions: tuple[Any, ...]
+    cranes: tuple[str, ...]
+    heel_t_s: np.ndarray
+    heel_rad: np.ndarray
+    trim_t_s: np.ndarray
+    trim_rad: np.ndarray
+    wall_time_s: float
+    info: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def alarms(self) -> list[str]:
+        """Every move's alarms, ``"move[i] (crane): ..."``."""
+        return [f"move[{r.index}] ({r.move.crane}): {a}" for r in self.moves for a in r.alarms]
+
+    def summary(self) -> dict[str, Any]:
+        """Moves per hour per crane, cycle time and touchdown percentiles, the largest heel and
+        trim, the alarms."""
+        per_crane = {}
+        for c in self.cranes:
+            rs = [r for r in self.moves if r.move.crane == c]
+            span = (max(r.end_s for r in rs) - min(r.start_s for r in rs)) if rs else math.nan
+            per_crane[c] = {
+                "moves": len(rs),
+                "span_s": span,
+                "moves_per_hour": 3600.0 * len(rs) / span if rs and span > 0 else math.nan,
+            }
+        cycles = [r.cycle_time_s for r in self.moves]
+        vtd = [
+            abs(r.landing["touchdown_rel_velocity_m_s"])
+            for r in self.moves
+            if r.landing is not None and math.isfinite(r.landing["touchdown_rel_velocity_m_s"])
+        ]
+        end = max((r.end_s for r in self.moves), default=0.0)
+        return {
+            "plan": self.plan,
+            "controller": self.controller,
+            "moves": len(self.moves),
+            "landings": sum(r.landing is not None for r in self.moves),
+            "operation_s": end,
+            "moves_per_hour": 3600.0 * len(self.moves) / end if end > 0 else math.nan,
+            "per_crane": per_crane,
+            "cycle_time_s": _pct(cycles),
+            "touchdown_abs_m_s": {**_pct(vtd), "max": max(vtd) if vtd else math.nan},
+            "max_abs_heel_deg": _max_abs_deg(self.heel_rad),
+            "max_abs_trim_deg": _max_abs_deg(self.trim_rad),
+            "early_contacts": sum(
+                bool(r.landing and r.landing["early_contact"]) for r in self.moves
+            ),
+            "alarms": self.alarms,
+            "wall_time_s": self.wall_time_s,
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready: the summary, every move (legs, transfer, landing) and the traces."""
+        return json_safe(
+            {
+                "summary": self.summary(),
+                "moves": [
+                    {
+                        "index": r.index,
+                        **dataclasses.asdict(r.move),
+                        "start_s": r.start_s,
+                        "end_s": r.end_s,
+                        "cycle_time_s": r.cycle_time_s,
+                        "legs": [list(leg) for leg in r.legs],
+                        "transfer": dataclasses.asdict(r.transfer),
+                        "landing": None if r.landing is None else dict(r.landing),
+                        "alarms": list(r.alarms),
+                    }
+                    for r in self.moves
+                ],
+                "conditions": [dataclasses.asdict(c) for c in self.conditions],
+                "heel": {"t_s": self.heel_t_s, "heel_rad": self.heel_rad},
+                "trim": {"t_s": self.trim_t_s, "trim_rad": self.trim_rad},
+                "info": dict(self.info),
+            }
+        )
+
+    def to_json(self, path: str | os.PathLike[str]) -> None:
+        with open(path, "w", encoding="utf-8") as fh:
+            json.dump(self.to_dict(), fh, indent=1, allow_nan=False)
+            fh.write("\n")
+
+
+def _pct(values: Sequence[float]) -> dict[str, float]:
+    a = np.asarray([v for v in values if math.isfinite(v)], dtype=float)
+    if a.size == 0:
+        return {"n": 0, "p50": math.nan, "p95": math.nan}
+    return {
+        "n": int(a.size),
+        "p50": float(np.percentile(a, 50)),
+        "p95": float(np.percentile(a, 95)),
+    }
+
+
+def _max_abs_deg(a: np.ndarray) -> float:
+    a = a[np.isfinite(a)]
+    return float(np.degrees(np.max(np.abs(a)))) if a.size else math.nan
+
+
+def _next_crane(
+    plan: BayPlan, states: Mapping[str, _CraneState], order: Sequence[Sequence[int]]
+) -> str | None:
+    """The crane whose next move starts first (ties: the lower plan index)."""
+    best: tuple[float, int, str] | None = None
+    for c, idx in zip(plan.cranes, order, strict=True):
+        st = states[c.name]
+        if st.next_index >= len(idx):
+            continue
+        i = idx[st.next_index]
+        start = max(plan.moves[i].earliest_s, st.ready_s)
+        if best is None or (start, i) < best[:2]:
+            best = (start, i, c.name)
+    return None if best is None else best[2]
+
+
+def run_operation(
+    plan: BayPlan,
+    *,
+    controller: str = "mpc",
+    seed: int | None = None,
+    progress: Callable[[int, int], object] | None = None,
+) -> OperationResult:
+    """Work ``plan`` with its cranes (module docstring).
+
+    Parameters
+    ----------
+    plan : BayPlan
+    controller : str
+        The landings' controller, one of `sim.closed_loop.CONTROLLERS`.
+    seed : int, optional
+        Base seed (default the base scenario's ``sim.seed``); landing ``k`` (0-based, in
+        simulation order) runs with ``seed + k``.
+    progress : callable, optional
+        Called after every move with (moves done, moves in the plan).
+
+    Raises
+    ------
+    ConfigError
+        On an unknown controller, or a condition the ship's tables do not cover (naming the
+        move).
+    """
+    if controller not in CONTROLLERS:
+        raise ConfigError(f"controller: {controller!r} is not one of {', '.join(CONTROLLERS)}")
+    wall0 = time.perf_counter()
+    base = plan.scenario
+    seed0 = base.sim.seed if seed is None else seed
+    ship0 = base.ship
+    order = [[i for i, m in enumerate(plan.moves) if m.crane == c.name] for c in plan.cranes]
+    states = {c.name: _CraneState() for c in plan.cranes}
+    ledger: list[Transfer] = []
+    records: list[MoveRecord] = []
+    conditions = [ship0.condition]
+    heel_t: list[np.ndarray] = [np.zeros(1)]
+    heel_v: list[np.ndarray] = [np.array([ship0.static_heel_rad(0.0)])]
+    trim_t, trim_v = [0.0], [static_trim_rad(ship0)]
+    descent_m = base.container.start_height_m
+    window_s = base.sim.duration_s
+    n_landed = 0
+    while (name := _next_crane(plan, states, order)) is not None:
+        st = states[name]
+        crane = plan.crane(name)
+        i = order[[c.name for c in plan.cranes].index(name)][st.next_index]
+        move = plan.moves[i]
+        start = max(move.earliest_s, st.ready_s)
+        from_x = move.x_m if st.x_m is None else st.x_m
+        if st.x_m is None and crane.start_x_m is not None:
+            from_x = crane.start_x_m
+        z_cg = plan.cg_height_m(move.tier)
+        alarms: list[str] = []
+        landing = None
+        if move.kind == "load":
+            pre = cycle_legs(crane, move, from_x_m=from_x, descent_height_m=descent_m)
+            t0 = start + sum(d for n, d in pre[: [n for n, _ in pre].index("landing")])
+            try:
+                ship = ship_at(ship0, ledger, t0)
+                sc = plan.landing_scenario(move, ship).replace(
+                    gantries=tuple(_gantry_loads(ledger, t0, window_s)),
+                    roll=dataclasses.replace(
+                        base.roll, initial_heel_rad=None, initial_rate_rad_s=0.0
+                    ),
+                    sim=dataclasses.replace(base.sim, seed=seed0 + n_landed),
+                    name=f"{plan.name}_move{i}",
+                )
+            except ConfigError as exc:
+                raise ConfigError(f"move[{i}]: {exc}") from exc
+            prior = _rebased(st.prior, st.prior_displacement_kg, ship)
+            ctrl = _controller(controller, sc, prior)
+            res = run(sc, ctrl, controller_name=controller, stop_after_contact_s=plan.settle_s)
+            n_landed += 1
+            ident = ctrl.identified if controller == "mpc" else None
+            landing, leg_s, tr_start, tr_ramp, alarms = _landing_figures(res, sc, ctrl, ident)
+            if ident is not None:
+                from controller.identification import merge_identified
+
+                st.prior = merge_identified(
+                    _rebased(st.prior, st.prior_displacement_kg, ship), ident
+                )
+                st.prior_displacement_kg = ship.displacement_kg
+            legs = cycle_legs(
+                crane, move, from_x_m=from_x, descent_height_m=descent_m, landing_s=leg_s
+            )
+            transfer = Transfer(t0 + tr_start, tr_ramp, move.mass_kg, move.x_m, move.y_m, z_cg, i)
+            stride = max(1, int(round(HEEL_TRACE_EVERY_S / res.dt_s)))
+            heel_t.append(t0 + np.asarray(res.series["t_s"][::stride]))
+            heel_v.append(np.asarray(res.series["heel_rad"][::stride]))
+        else:
+            legs = cycle_legs(crane, move, from_x_m=from_x, descent_height_m=descent_m)
+            timed = _timed(start, legs)
+            lift = next(leg for leg in timed if leg[0] == "lift-off")
+            transfer = Transfer(
+                lift[1], lift[2] - lift[1], -move.mass_kg, move.x_m, move.y_m, z_cg, i
+            )
+        timed = _timed(start, legs)
+        ledger.append(transfer)
+        try:
+            cond = conditions[-1].add_mass(transfer.mass_kg, move.x_m, move.y_m, z_cg)
+            after = ship0.with_condition(cond)
+            heel_after = after.static_heel_rad(0.0)
+        except ConfigError as exc:
+            raise ConfigError(f"move[{i}]: the ship's condition after it: {exc}") from exc
+        conditions.append(cond)
+        heel_t.append(np.array([transfer.end_s]))
+        heel_v.append(np.array([heel_after]))
+        trim_t.append(transfer.end_s)
+        trim_v.append(static_trim_rad(after))
+        records.append(
+            MoveRecord(
+                index=i,
+                move=move,
+                start_s=start,
+                end_s=timed[-1][2],
+                legs=timed,
+                transfer=transfer,
+                landing=landing,
+                alarms=tuple(alarms),
+            )
+        )
+        st.ready_s, st.x_m, st.next_index = timed[-1][2], move.x_m, st.next_index + 1
+        if progress is not None:
+            progress(len(records), len(plan.moves))
+    ht, hv = np.concatenate(heel_t), np.concatenate(heel_v)
+    k = np.argsort(ht, kind="stable")
+    return OperationResult(
+        plan=plan.name,
+        controller=controller,
+        moves=tuple(records),
+        conditions=tuple(conditions),
+        cranes=tuple(c.name for c in plan.cranes),
+        heel_t_s=ht[k],
+        heel_rad=hv[k],
+        trim_t_s=np.asarray(trim_t),
+        trim_rad=np.asarray(trim_v),
+        wall_time_s=time.perf_counter() - wall0,
+        info={"seed": seed0, "source": plan.source, "settle_s": plan.settle_s},
+    )
+
+
+def _landing_figures(
+    res: Any, sc: Scenario, ctrl: Any, ident: Any
+) -> tuple[dict[str, Any], float, float, float, list[str]]:
+    """A landing's figures, its leg (to the release), its transfer (start after the landing's
+    start, ramp) and its alarms (``ident``: what the MPC identified, or None)."""
+    m = res.metrics
+    end = float(res.series["t_s"][-1])
+    alarms = []
+    if not m.landed:
+        alarms.append("not landed")
+    if m.early_contact:
+        alarms.append("early contact")
+    if m.dropped_load:
+        alarms.append("dropped load")
+    if not m.released:
+        alarms.append("not released within the simulated time")
+    leg = m.release_time_s if math.isfinite(m.release_time_s) else end
+    touch = m.landing_time_s if math.isfinite(m.landing_time_s) else leg
+    ramp = m.transfer_duration_s if math.isfinite(m.transfer_duration_s) else max(0.0, leg - touch)
+    fallbacks = int(m.fallback_steps)
+    if fallbacks:
+        alarms.append(f"{fallbacks} fallback steps")
+    if ident is not None and int(ident.alarm):
+        alarms.append(f"identification: {ident.alarm!r}")
+    figures = {
+        "landed": bool(m.landed),
+        "touchdown_rel_velocity_m_s": float(m.touchdown_rel_velocity_m_s),
+        "landing_time_s": float(m.landing_time_s),
+        "transfer_duration_s": float(m.transfer_duration_s),
+        "release_time_s": float(m.release_time_s),
+        "early_contact": bool(m.early_contact),
+        "dropped_load": bool(m.dropped_load),
+        "statuses": dict(m.status_counts),
+        "gantry_loads": len(sc.gantries),
+        "booked_gm_m": float(sc.ship.gm_m),
+        "model_gm_m": float(getattr(ctrl, "model_ship", sc.ship).gm_m),
+        "identified_gm_m": math.nan if ident is None else float(ident.gm_m),
+        "wall_time_s": float(res.wall_time_s),
+    }
+    return figures, float(leg), float(touch), float(min(ramp, 60.0)), alarms

@@ -1,0 +1,179 @@
+"""The operation runner (`sim.operation`): the timeline, the ship's condition move by move, the
+landings inside it."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from controller.identification import IdentifiedShip
+from sim.bayplan import plan_from_dict
+from sim.closed_loop import make_controller, run
+from sim.operation import Transfer, _rebased, run_operation, ship_at, static_trim_rad
+
+# crane A's legs are the defaults of `Crane`; crane B picks up nothing at the quay (lift 0,
+# quay 0), so that its landing starts before A's lift-off ends
+CRANES = [{"name": "A"}, {"name": "B", "quay_time_s": 0.0, "lift_height_m": 0.0}]
+
+
+def _plan(moves, cranes=CRANES):
+    return plan_from_dict(
+        {
+            "plan": {"name": "t", "scenario": "paper", "settle_s": 20.0},
+            "crane": cranes,
+            "sequence": {"moves": moves},
+        }
+    )
+
+
+def _discharge_legs_s(y_m, gantry_m=0.0):
+    """A default crane's discharge, by hand: trolley 4 m/s from 30 m outreach, hoist 1.5 m/s
+    over the 15 m descent, lock 10 s, lift-off 2 s, 20 m at the quay, set-down 20 s."""
+    trolley = (30.0 + y_m) / 4.0
+    return [gantry_m / 0.75, trolley, 10.0, 10.0, 2.0, 10.0, trolley, 20.0 / 1.5, 20.0]
+
+
+def test_a_two_crane_timeline_against_a_hand_computation():
+    plan = _plan(
+        [
+            {
+                "crane": "A",
+                "x_m": 40.0,
+                "y_m": 3.75,
+                "tier": 2,
+                "mass_t": 20.0,
+                "kind": "discharge",
+                "earliest_s": 5.0,
+            },
+            {
+                "crane": "B",
+                "x_m": 100.0,
+                "y_m": -8.75,
+                "tier": 1,
+                "mass_t": 25.0,
+                "earliest_s": 6.0,
+            },
+            {
+                "crane": "A",
+                "x_m": 53.0,
+                "y_m": -6.25,
+                "tier": 1,
+                "mass_t": 15.0,
+                "kind": "discharge",
+                "earliest_s": 500.0,
+            },
+        ]
+    )
+    res = run_operation(plan)
+    by = {r.index: r for r in res.moves}
+    assert [r.index for r in res.moves] == [0, 1, 2]  # by start time
+    legs0 = _discharge_legs_s(3.75)
+    assert by[0].start_s == 5.0
+    assert by[0].end_s == pytest.approx(5.0 + sum(legs0), abs=1e-9)
+    lift0 = 5.0 + sum(legs0[:4])
+    assert (by[0].transfer.start_s, by[0].transfer.ramp_s) == (pytest.approx(lift0), 2.0)
+    # A's second move waits for its earliest start, then gantries 13 m
+    legs2 = _discharge_legs_s(-6.25, gantry_m=13.0)
+    assert by[2].start_s == 500.0
+    assert by[2].end_s == pytest.approx(500.0 + sum(legs2), abs=1e-9)
+    # B's load: no gantry, no quay legs, trolley out (30 - 8.75)/4 s, then the landing
+    rec = by[1]
+    t0 = 6.0 + (30.0 - 8.75) / 4.0
+    lnd = rec.landing
+    assert [leg[0] for leg in rec.legs][3:5] == ["trolley out", "landing"]
+    assert rec.legs[4][1] == pytest.approx(t0) and lnd["landed"]
+    assert rec.legs[4][2] == pytest.approx(t0 + lnd["release_time_s"])
+    assert rec.end_s == pytest.approx(t0 + lnd["release_time_s"] + 15.0 / 1.5 + (30 - 8.75) / 4)
+    assert rec.transfer.start_s == pytest.approx(t0 + lnd["landing_time_s"])
+    assert rec.transfer.ramp_s == pytest.approx(lnd["transfer_duration_s"])
+    # A's lift-off falls in B's window: one gantry load in B's plant
+    assert lnd["gantry_loads"] == 1
+    s = res.summary()
+    assert s["per_crane"]["A"]["moves_per_hour"] == pytest.approx(
+        3600.0 * 2 / (by[2].end_s - by[0].start_s)
+    )
+    assert s["cycle_time_s"]["n"] == 3 and s["touchdown_abs_m_s"]["n"] == 1
+
+
+def test_the_condition_after_the_plan_is_add_mass_of_every_move():
+    moves = [
+        {"crane": "A", "x_m": 30.0 + 13 * k, "y_m": y, "tier": t, "mass_t": m, "kind": kind}
+        for k, (y, t, m, kind) in enumerate(
+            [
+                (3.75, 1, 22.0, "load"),
+                (-6.25, 3, 18.0, "discharge"),
+                (8.75, 2, 30.0, "discharge"),
+                (-1.25, 1, 12.5, "discharge"),
+            ]
+        )
+    ]
+    plan = _plan(moves, cranes=[{"name": "A"}])
+    res = run_operation(plan, controller="static")
+    ship = plan.scenario.ship
+    h = plan.scenario.container.height_m
+    for mv in moves:  # an independent loop over the plan, in its order
+        sign = 1.0 if mv["kind"] == "load" else -1.0
+        z = 13.5 + (mv["tier"] - 1) * h + 0.5 * h
+        ship = ship.add_mass(sign * mv["mass_t"] * 1e3, mv["x_m"], mv["y_m"], z)
+    got, want = res.conditions[-1], ship.condition
+    for f in ("displacement_kg", "kg_m", "tcg_m", "lcg_m", "free_surface_moment_kg_m"):
+        assert getattr(got, f) == pytest.approx(getattr(want, f), rel=1e-12, abs=1e-12), f
+    assert len(res.conditions) == len(moves) + 1
+    # the heel and trim traces end on the final condition's static values
+    final = plan.scenario.ship.with_condition(got)
+    assert res.heel_rad[-1] == pytest.approx(final.static_heel_rad(0.0))
+    assert res.trim_rad[-1] == pytest.approx(static_trim_rad(final))
+
+
+def test_a_landing_inside_the_operation_is_the_landing_run_alone():
+    plan = _plan(
+        [{"crane": "A", "x_m": 70.0, "y_m": 6.25, "tier": 2, "mass_t": 28.0, "earliest_s": 3.0}],
+        cranes=[{"name": "A"}],
+    )
+    res = run_operation(plan, seed=7)
+    # the same landing, built by hand from the paper scenario
+    base = plan.scenario
+    h = base.container.height_m
+    sc = base.replace(
+        container=dataclasses.replace(
+            base.container, mass_kg=28e3, x_m=70.0, y_m=6.25, surface_height_m=13.5 + h
+        ),
+        sensors=dataclasses.replace(base.sensors, inclinometer_enabled=True),
+        roll=dataclasses.replace(base.roll, initial_heel_rad=None),
+        sim=dataclasses.replace(base.sim, seed=7),
+    )
+    alone = run(sc, make_controller("mpc", sc), stop_after_contact_s=20.0).metrics
+    lnd = res.moves[0].landing
+    assert lnd["touchdown_rel_velocity_m_s"] == alone.touchdown_rel_velocity_m_s
+    assert lnd["release_time_s"] == alone.release_time_s
+    assert lnd["gantry_loads"] == 0
+
+
+def test_ship_at_adds_the_done_part_of_each_transfer():
+    ship = _plan([], cranes=[{"name": "A"}]).scenario.ship
+    ledger = [
+        Transfer(0.0, 10.0, 20e3, 40.0, 5.0, 15.0, 0),
+        Transfer(4.0, 0.0, -8e3, 90.0, -3.0, 16.0, 1),
+    ]
+    at = ship_at(ship, ledger, 5.0)
+    want = ship.condition.add_mass(10e3, 40.0, 5.0, 15.0).add_mass(-8e3, 90.0, -3.0, 16.0)
+    assert at.condition == want
+    assert ship_at(ship, ledger, -1.0) is ship
+
+
+def test_a_prior_is_rebased_on_the_new_condition():
+    ship = _plan([], cranes=[{"name": "A"}]).scenario.ship
+    prior = IdentifiedShip(gm_m=1.0, gm_std_m=0.01, kg_shift_m=0.1, booked_gm_m=1.1)
+    heavier = ship.add_mass(500e3, 70.0, 0.0, 16.0)
+    out = _rebased(prior, ship.displacement_kg, heavier)
+    dkg = 0.1 * ship.displacement_kg / heavier.displacement_kg
+    assert out.kg_shift_m == pytest.approx(dkg)
+    assert out.gm_m == pytest.approx(heavier.gm_m - dkg)
+    assert out.booked_gm_m == heavier.gm_m and out.gm_std_m == 0.01
+    assert math.isnan(static_trim_rad(ship)) or abs(static_trim_rad(ship)) < 1e-12  # even keel
+    bow = ship.add_mass(100e3, 130.0, 0.0, 14.0)
+    assert static_trim_rad(bow) > 0.0  # bow down
+    assert np.isfinite(static_trim_rad(bow))

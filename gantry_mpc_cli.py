@@ -1,6 +1,6 @@
 """The ``gantry-mpc`` command line: the simulator's, the gateway's and the benchmarks' subcommands.
 
-``gantry-mpc stability|simulate|scenarios ...`` (`sim.cli`), ``gantry-mpc serve ...``
+``gantry-mpc stability|simulate|scenarios|operation ...`` (`sim.cli`), ``gantry-mpc serve ...``
 (`gateway.cli`; it needs the ``opcua`` extra only when it runs) and ``gantry-mpc bench NAME
 ...`` (``benchmarks.NAME.main``, the same as ``python -m benchmarks.NAME``, from any folder).
 Each package builds its own subcommands; this module only composes them. The exit codes are
@@ -29,6 +29,7 @@ from gateway.cli import add_serve_parser
 from sim.cli import (
     EXIT_CODES,
     HelpFormatter,
+    add_operation_parser,
     add_scenarios_parser,
     add_simulate_parser,
     add_stability_parser,
@@ -170,6 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_stability_parser(sub)
     add_simulate_parser(sub)
     add_scenarios_parser(sub)
+    add_operation_parser(sub)
     add_serve_parser(sub)
     names = benchmark_names()
     _add_bench_parser(sub, names)

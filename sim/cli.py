@@ -13,6 +13,9 @@ Subcommands
     metrics, writes them as JSON and plots the run.
 ``scenarios [--show NAME]``
     The bundled scenarios with their descriptions, or one of them as TOML (a template).
+``operation --plan NAME|FILE [--controller mpc|static|reactive] [--json OUT] [--plot PNG]``
+    A bay plan worked by its cranes (`sim.operation`); prints the summary (moves per hour per
+    crane, cycle time and touchdown percentiles, the largest heel and trim, the alarms).
 
 Errors and exit codes (`EXIT_CODES`, shown in ``--help``): a user error (bad file, value or
 option, an output that cannot be written, a missing optional dependency) is one line on stderr,
@@ -47,6 +50,7 @@ __all__ = [
     "EXIT_OK",
     "EXIT_USER_ERROR",
     "HelpFormatter",
+    "add_operation_parser",
     "add_scenarios_parser",
     "add_simulate_parser",
     "add_stability_parser",
@@ -81,7 +85,8 @@ EXIT_CODES = f"""exit codes:
   1    internal error (a bug: please report it with the traceback)
   {EXIT_USER_ERROR}    user error: bad option, value or file, unwritable output, missing extra
   {EXIT_LANDING_FAILED}    simulate: the landing failed (not landed, early contact, dropped load);
-       the metrics are printed and the outputs written first
+       operation: one of its landings did; the metrics are printed and the outputs
+       written first
   {EXIT_INTERRUPTED}  interrupted (Ctrl-C)"""
 
 #: The exit codes of the benchmarks (``python -m benchmarks.NAME``, ``gantry-mpc bench NAME``).
@@ -593,6 +598,123 @@ def add_scenarios_parser(subparsers: Any) -> argparse.ArgumentParser:
     return p
 
 
+def _operation(args: argparse.Namespace) -> int:
+    from sim.bayplan import load_plan
+    from sim.operation import plot_operation, run_operation
+    from sim.progress import progress
+
+    if args.json:
+        check_output_path(args.json, "--json")
+    if args.plot:
+        check_plot_output(args.plot, "--plot")
+    try:
+        plan = load_plan(args.plan)
+    except ConfigError as exc:
+        msg = str(exc)
+        if msg.startswith("plan: "):
+            raise ConfigError(f"--plan: {msg.removeprefix('plan: ')}") from None
+        raise
+    if args.moves is not None:
+        import dataclasses
+
+        plan = dataclasses.replace(plan, moves=plan.moves[: args.moves])
+    with progress(total=len(plan.moves), desc=f"operation {plan.name}", unit="move") as bar:
+        result = run_operation(
+            plan,
+            controller=args.controller,
+            seed=args.seed,
+            progress=lambda done, _n: bar.update(done - bar.n),
+        )
+    s = result.summary()
+    print(f"Operation: {plan.name} / {args.controller} ({len(plan.cranes)} cranes)")
+    print(f"  {'moves':<34}{s['moves']} ({s['landings']} landings)")
+    print(f"  {'operation time':<34}{s['operation_s'] / 60:.1f} min")
+    print(f"  {'moves per hour, all cranes':<34}{s['moves_per_hour']:.1f}")
+    for c, pc in s["per_crane"].items():
+        print(f"  {'  ' + c:<34}{pc['moves_per_hour']:.1f} ({pc['moves']} moves)")
+    ct, vt = s["cycle_time_s"], s["touchdown_abs_m_s"]
+    print(f"  {'cycle time p50 / p95':<34}{_fmt(ct['p50'], '.1f')} / {_fmt(ct['p95'], '.1f')} s")
+    print(
+        f"  {'touchdown |v| p50 / p95 / max':<34}{_fmt(vt['p50'], '.3f')} / "
+        f"{_fmt(vt['p95'], '.3f')} / {_fmt(vt['max'], '.3f')} m/s"
+    )
+    print(f"  {'largest |heel|':<34}{_fmt(s['max_abs_heel_deg'], '.3f', 'deg')}")
+    print(f"  {'largest |static trim|':<34}{_fmt(s['max_abs_trim_deg'], '.3f', 'deg')}")
+    print(f"  {'early contacts':<34}{s['early_contacts']}")
+    print(f"  {'alarms':<34}{len(s['alarms']) or 'none'}")
+    for a in s["alarms"]:
+        print(f"    {a}")
+    print(f"  {'wall time':<34}{result.wall_time_s:.1f} s")
+    if args.json:
+        result.to_json(args.json)
+        print(f"  written to {args.json}")
+    if args.plot:
+        plot_operation(result, args.plot)
+        print(f"  plot written to {args.plot}")
+    failed = [
+        f"move[{r.index}]: " + "; ".join(landing_failures(_LandingFlags(r.landing), 0.0))
+        for r in result.moves
+        if r.landing is not None
+        and (not r.landing["landed"] or r.landing["early_contact"] or r.landing["dropped_load"])
+    ]
+    if failed:
+        print(f"gantry-mpc: landings failed: {', '.join(failed)}", file=sys.stderr)
+        return EXIT_LANDING_FAILED
+    return EXIT_OK
+
+
+class _LandingFlags:
+    """A landing's flags as `landing_failures` reads them."""
+
+    def __init__(self, landing: Any) -> None:
+        self.landed = landing["landed"]
+        self.early_contact = landing["early_contact"]
+        self.dropped_load = landing["dropped_load"]
+
+
+def add_operation_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add the ``operation`` subcommand to ``subparsers`` (handler: ``args.func``)."""
+    from sim.bayplan import list_plans
+    from sim.closed_loop import CONTROLLERS
+
+    p = subparsers.add_parser(
+        "operation",
+        help="work a bay plan with its cranes on one ship and print the summary",
+        description="A bay plan (sim/bayplan.py) worked by its cranes on one ship: each load a "
+        "closed-loop landing on the ship's condition at that moment, with the other cranes' "
+        "transfers in its window, each discharge a timed lift; the condition updated after "
+        "every move (sim/operation.py). Prints moves per hour per crane, the cycle time and "
+        "touchdown percentiles, the largest heel and trim and the alarms; optionally writes "
+        "JSON and a timeline plot. The outputs are checked before the run.",
+        formatter_class=HelpFormatter,
+        epilog=EXIT_CODES,
+    )
+    p.add_argument(
+        "--plan",
+        required=True,
+        help=f"bundled plan name ({', '.join(list_plans())}) or bay-plan TOML file",
+    )
+    p.add_argument("--controller", default="mpc", choices=CONTROLLERS, help="hoist controller")
+    p.add_argument("--json", metavar="OUT.json", help="write the summary and every move as JSON")
+    p.add_argument(
+        "--plot", metavar="OUT.png", help="plot the timeline (heel, trim, each crane's legs)"
+    )
+    p.add_argument(
+        "--seed",
+        type=_seed,
+        metavar="N",
+        help="base seed (landing k runs with N + k; default the plan's scenario's sim.seed)",
+    )
+    p.add_argument(
+        "--moves",
+        type=int_in(1),
+        metavar="N",
+        help="work only the plan's first N moves",
+    )
+    p.set_defaults(func=_operation)
+    return p
+
+
 def _user_error_text(exc: BaseException) -> str:
     """The one line a user error prints."""
     if isinstance(exc, OSError) and exc.filename is not None:
@@ -632,7 +754,7 @@ def run_command(parser: argparse.ArgumentParser, argv: Sequence[str] | None = No
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m sim.cli stability|simulate|scenarios ...`` (as in ``gantry-mpc``)."""
+    """``python -m sim.cli stability|simulate|scenarios|operation ...`` (as in ``gantry-mpc``)."""
     parser = argparse.ArgumentParser(
         prog="python -m sim.cli",
         description="The simulator's subcommands of gantry-mpc.",
@@ -644,6 +766,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     add_stability_parser(sub)
     add_simulate_parser(sub)
     add_scenarios_parser(sub)
+    add_operation_parser(sub)
     return run_command(parser, argv)
 
 

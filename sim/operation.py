@@ -80,6 +80,7 @@ __all__ = [
     "OperationResult",
     "Transfer",
     "cycle_legs",
+    "plot_operation",
     "run_operation",
     "ship_at",
     "static_trim_rad",
@@ -331,10 +332,12 @@ class OperationResult:
         The booked condition after each move, in that order (the initial one first).
     cranes : tuple of str
     heel_t_s, heel_rad : ndarray
-        The heel over the operation: each landing's simulated heel (every
-        `HEEL_TRACE_EVERY_S`) and, at every transfer's end, the static heel of the condition.
-    trim_t_s, trim_rad : ndarray
-        The static trim at the start and at every transfer's end.
+        Each landing's simulated heel (every `HEEL_TRACE_EVERY_S`), one segment per landing
+        in simulation order, the segments separated by a nan (the windows of two cranes'
+        landings overlap: each is that landing's plant).
+    static_t_s, static_heel_rad, trim_rad : ndarray
+        The static heel and trim of the condition at the start and at every transfer's end
+        (the condition holds until the next).
     wall_time_s : float
     """
 
@@ -345,7 +348,8 @@ class OperationResult:
     cranes: tuple[str, ...]
     heel_t_s: np.ndarray
     heel_rad: np.ndarray
-    trim_t_s: np.ndarray
+    static_t_s: np.ndarray
+    static_heel_rad: np.ndarray
     trim_rad: np.ndarray
     wall_time_s: float
     info: Mapping[str, Any] = field(default_factory=dict)
@@ -384,7 +388,9 @@ class OperationResult:
             "per_crane": per_crane,
             "cycle_time_s": _pct(cycles),
             "touchdown_abs_m_s": {**_pct(vtd), "max": max(vtd) if vtd else math.nan},
-            "max_abs_heel_deg": _max_abs_deg(self.heel_rad),
+            "max_abs_heel_deg": max(
+                _max_abs_deg(self.heel_rad), _max_abs_deg(self.static_heel_rad)
+            ),
             "max_abs_trim_deg": _max_abs_deg(self.trim_rad),
             "early_contacts": sum(
                 bool(r.landing and r.landing["early_contact"]) for r in self.moves
@@ -414,7 +420,11 @@ class OperationResult:
                 ],
                 "conditions": [dataclasses.asdict(c) for c in self.conditions],
                 "heel": {"t_s": self.heel_t_s, "heel_rad": self.heel_rad},
-                "trim": {"t_s": self.trim_t_s, "trim_rad": self.trim_rad},
+                "static": {
+                    "t_s": self.static_t_s,
+                    "heel_rad": self.static_heel_rad,
+                    "trim_rad": self.trim_rad,
+                },
                 "info": dict(self.info),
             }
         )
@@ -494,9 +504,8 @@ def run_operation(
     ledger: list[Transfer] = []
     records: list[MoveRecord] = []
     conditions = [ship0.condition]
-    heel_t: list[np.ndarray] = [np.zeros(1)]
-    heel_v: list[np.ndarray] = [np.array([ship0.static_heel_rad(0.0)])]
-    trim_t, trim_v = [0.0], [static_trim_rad(ship0)]
+    heel_t: list[np.ndarray] = []
+    heel_v: list[np.ndarray] = []
     descent_m = base.container.start_height_m
     window_s = base.sim.duration_s
     n_landed = 0
@@ -545,8 +554,8 @@ def run_operation(
             )
             transfer = Transfer(t0 + tr_start, tr_ramp, move.mass_kg, move.x_m, move.y_m, z_cg, i)
             stride = max(1, int(round(HEEL_TRACE_EVERY_S / res.dt_s)))
-            heel_t.append(t0 + np.asarray(res.series["t_s"][::stride]))
-            heel_v.append(np.asarray(res.series["heel_rad"][::stride]))
+            heel_t += [t0 + np.asarray(res.series["t_s"][::stride]), np.array([math.nan])]
+            heel_v += [np.asarray(res.series["heel_rad"][::stride]), np.array([math.nan])]
         else:
             legs = cycle_legs(crane, move, from_x_m=from_x, descent_height_m=descent_m)
             timed = _timed(start, legs)
@@ -559,14 +568,10 @@ def run_operation(
         try:
             cond = conditions[-1].add_mass(transfer.mass_kg, move.x_m, move.y_m, z_cg)
             after = ship0.with_condition(cond)
-            heel_after = after.static_heel_rad(0.0)
+            after.static_heel_rad(0.0)
         except ConfigError as exc:
             raise ConfigError(f"move[{i}]: the ship's condition after it: {exc}") from exc
         conditions.append(cond)
-        heel_t.append(np.array([transfer.end_s]))
-        heel_v.append(np.array([heel_after]))
-        trim_t.append(transfer.end_s)
-        trim_v.append(static_trim_rad(after))
         records.append(
             MoveRecord(
                 index=i,
@@ -582,18 +587,19 @@ def run_operation(
         st.ready_s, st.x_m, st.next_index = timed[-1][2], move.x_m, st.next_index + 1
         if progress is not None:
             progress(len(records), len(plan.moves))
-    ht, hv = np.concatenate(heel_t), np.concatenate(heel_v)
-    k = np.argsort(ht, kind="stable")
+    static_t = np.array([0.0, *sorted(tr.end_s for tr in ledger)])
+    ships = [ship_at(ship0, ledger, t) for t in static_t]
     return OperationResult(
         plan=plan.name,
         controller=controller,
         moves=tuple(records),
         conditions=tuple(conditions),
         cranes=tuple(c.name for c in plan.cranes),
-        heel_t_s=ht[k],
-        heel_rad=hv[k],
-        trim_t_s=np.asarray(trim_t),
-        trim_rad=np.asarray(trim_v),
+        heel_t_s=np.concatenate(heel_t) if heel_t else np.zeros(0),
+        heel_rad=np.concatenate(heel_v) if heel_v else np.zeros(0),
+        static_t_s=static_t,
+        static_heel_rad=np.array([s.static_heel_rad(0.0) for s in ships]),
+        trim_rad=np.array([static_trim_rad(s) for s in ships]),
         wall_time_s=time.perf_counter() - wall0,
         info={"seed": seed0, "source": plan.source, "settle_s": plan.settle_s},
     )
@@ -639,3 +645,103 @@ def _landing_figures(
         "wall_time_s": float(res.wall_time_s),
     }
     return figures, float(leg), float(touch), float(min(ramp, 60.0)), alarms
+
+
+#: Colours of the timeline's legs, by group.
+_LEG_COLOURS: dict[str, str] = {
+    "gantry": "#bbbbbb",
+    "pick-up": "#8c6d31",
+    "set-down": "#8c6d31",
+    "hoist": "#6baed6",
+    "lower": "#6baed6",
+    "trolley out": "#fdae6b",
+    "trolley back": "#fdd0a2",
+    "landing": "#d62728",
+    "lock": "#9467bd",
+    "lift-off": "#2ca02c",
+}
+
+
+def plot_operation(result: OperationResult, path: str | os.PathLike[str] | None = None) -> Any:
+    """The operation against time: heel (and static trim) above, each crane's legs below.
+
+    The heel is each landing's simulated heel (`OperationResult.heel_rad`) over the static
+    heel of the condition; the trim is static. Each crane's row shows its legs in
+    colour (`PHASES`; the landings red, a discharge's lift-off green) and a marker at every
+    load's touchdown, its size the touchdown speed. matplotlib is imported here only.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
+
+    n = len(result.cranes)
+    fig, (ax_h, ax_c) = plt.subplots(
+        2,
+        1,
+        sharex=True,
+        figsize=(14, 4.5 + 0.6 * n),
+        height_ratios=[2.0, 0.5 + 0.5 * n],
+        layout="constrained",
+    )
+    ax_h.plot(
+        result.heel_t_s, np.degrees(result.heel_rad), lw=0.7, color="k", label="heel (landings)"
+    )
+    ax_h.step(
+        result.static_t_s,
+        np.degrees(result.static_heel_rad),
+        where="post",
+        lw=1.0,
+        color="tab:red",
+        label="static heel",
+    )
+    ax_h.step(
+        result.static_t_s,
+        np.degrees(result.trim_rad),
+        where="post",
+        lw=1.0,
+        color="tab:blue",
+        label="static trim (+ bow down)",
+    )
+    ax_h.axhline(0.0, color="0.6", lw=0.5)
+    ax_h.set_ylabel("angle [deg]")
+    ax_h.legend(loc="upper left", fontsize=8, frameon=False)
+    ax_h.grid(True, alpha=0.3)
+    for row, crane in enumerate(result.cranes):
+        for r in result.moves:
+            if r.move.crane != crane:
+                continue
+            for name, t0, t1 in r.legs:
+                if t1 > t0:
+                    ax_c.broken_barh(
+                        [(t0, t1 - t0)], (row - 0.4, 0.8), color=_LEG_COLOURS[name], lw=0
+                    )
+            if r.landing is not None and math.isfinite(r.landing["touchdown_rel_velocity_m_s"]):
+                v = abs(r.landing["touchdown_rel_velocity_m_s"])
+                ax_c.plot(r.transfer.start_s, row, "kv", ms=3.0 + 200.0 * min(v, 0.1))
+    ax_c.set_yticks(range(n), result.cranes)
+    ax_c.set_ylim(-0.6, n - 0.4)
+    ax_c.invert_yaxis()
+    ax_c.set_xlabel("operation time [s]")
+    seen = dict.fromkeys(_LEG_COLOURS)
+    handles = [Patch(color=_LEG_COLOURS[k], label=k) for k in seen]
+    ax_c.legend(
+        handles=handles, loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False
+    )
+    s = result.summary()
+    fig.suptitle(
+        f"{result.plan} / {result.controller}: {s['moves']} moves in {s['operation_s'] / 60:.1f} "
+        f"min, max |heel| {s['max_abs_heel_deg']:.2f} deg, |v_td| max "
+        f"{s['touchdown_abs_m_s']['max']:.3f} m/s (v = touchdown)",
+        fontsize=10,
+    )
+    if path is not None:
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+    return fig

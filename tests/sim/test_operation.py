@@ -124,7 +124,7 @@ def test_the_condition_after_the_plan_is_add_mass_of_every_move():
     assert len(res.conditions) == len(moves) + 1
     # the heel and trim traces end on the final condition's static values
     final = plan.scenario.ship.with_condition(got)
-    assert res.heel_rad[-1] == pytest.approx(final.static_heel_rad(0.0))
+    assert res.static_heel_rad[-1] == pytest.approx(final.static_heel_rad(0.0))
     assert res.trim_rad[-1] == pytest.approx(static_trim_rad(final))
 
 

@@ -628,7 +628,7 @@ def _landing_figures(
     if fallbacks:
         alarms.append(f"{fallbacks} fallback steps")
     if ident is not None and int(ident.alarm):
-        alarms.append(f"identification: {ident.alarm!r}")
+        alarms.append(f"identification: {ident.alarm.name or int(ident.alarm)}")
     figures = {
         "landed": bool(m.landed),
         "touchdown_rel_velocity_m_s": float(m.touchdown_rel_velocity_m_s),

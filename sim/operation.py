@@ -50,8 +50,9 @@ What the approximation leaves out
 * The roll does not carry over from one landing to the next: each starts at rest at its
   static heel (no swell unless the base scenario has one); the heel between landings is
   the static heel of the condition.
-* The trim is static (`static_trim_rad`, from LCG and LCB over GML, on even keel at the
-  start) and the plant rolls only: heave and pitch are not simulated.
+* The trim between landings is the condition's static trim (`ship_model.Ship.static_trim_rad`,
+  from LCG and LCB over GML, on even keel at the start); each landing's plant is the base
+  scenario's (`[plant] dof`: roll and heave by default, pitch with ``"3dof"``).
 """
 
 from __future__ import annotations
@@ -83,7 +84,6 @@ __all__ = [
     "plot_operation",
     "run_operation",
     "ship_at",
-    "static_trim_rad",
 ]
 
 logger = logging.getLogger(__name__)
@@ -250,16 +250,6 @@ def ship_at(initial: Any, ledger: Sequence[Transfer], t_s: float) -> Any:
         if f > 0.0:
             cond = cond.add_mass(f * tr.mass_kg, tr.x_m, tr.y_m, tr.z_m)
     return initial.with_condition(cond) if cond is not initial.condition else initial
-
-
-def static_trim_rad(ship: Any) -> float:
-    """Static trim, rad, positive bow down: ``atan((LCG - LCB)/(KML - KG))`` (nan without an
-    LCB or KML column). The hydrostatics are level-keel; a ship without a booked LCG is on
-    even keel in her initial condition (`Ship` takes the LCB for it)."""
-    lcb, kml, lcg = ship.lcb_m, ship.kml_m, ship.condition.lcg_m
-    if lcb is None or kml is None or lcg is None:
-        return math.nan
-    return math.atan2(lcg - lcb, kml - ship.condition.kg_m)
 
 
 def _gantry_loads(ledger: Sequence[Transfer], t0_s: float, window_s: float) -> list[GantryLoad]:
@@ -599,7 +589,7 @@ def run_operation(
         heel_rad=np.concatenate(heel_v) if heel_v else np.zeros(0),
         static_t_s=static_t,
         static_heel_rad=np.array([s.static_heel_rad(0.0) for s in ships]),
-        trim_rad=np.array([static_trim_rad(s) for s in ships]),
+        trim_rad=np.array([s.static_trim_rad for s in ships]),
         wall_time_s=time.perf_counter() - wall0,
         info={"seed": seed0, "source": plan.source, "settle_s": plan.settle_s},
     )

@@ -336,7 +336,9 @@ def test_a_slow_drive_is_identified_and_the_plan_allows_for_it(lin) -> None:
         assert cmds[int(plant.contact_time_s / DT)].phase == Phase.TOUCHDOWN  # not early
         out[factor] = (ctl.drive_lag_estimate_s, plant.contact_vrel_m_s)
     assert out[5.0][0] == pytest.approx(0.45, rel=0.05)
-    assert out[1.0][0] == MPCConfig(dt_s=0.1, horizon_steps=50).hoist.drive_lag_s  # off: the configured lag
+    assert (
+        out[1.0][0] == MPCConfig(dt_s=0.1, horizon_steps=50).hoist.drive_lag_s
+    )  # off: the configured lag
     assert abs(out[5.0][1]) < abs(out[1.0][1]) - 0.03
 
 
@@ -353,8 +355,11 @@ def test_the_plan_is_rebuilt_on_the_identified_lag_and_reset_restores_it(lin) ->
         ("shift only", EstimatorParams(drive_lag_replan_factor=100.0), tau0),
         ("known", EstimatorParams(), 0.45),
     ):
-        cfg = MPCConfig(dt_s=0.1, horizon_steps=50, 
-            estimator=est, hoist=dataclasses.replace(MPCConfig().hoist, drive_lag_s=hoist_lag)
+        cfg = MPCConfig(
+            dt_s=0.1,
+            horizon_steps=50,
+            estimator=est,
+            hoist=dataclasses.replace(MPCConfig().hoist, drive_lag_s=hoist_lag),
         )
         ctl = LandingController(cfg, lin.model())
         plant = lin.Plant(heel0_rad=0.02, seed=3, drive_lag_s=0.45)
@@ -400,7 +405,9 @@ def test_a_drifting_laser_is_caught_by_the_inclinometer_and_not_without(
     TOUCHDOWN, soft); without fault it is never flagged. Without the inclinometer nothing can
     tell the drift from the ship heeling away: the contact comes early (the limitation the
     design's sensors have, see controller/README.md)."""
-    cfg = MPCConfig(dt_s=0.1, horizon_steps=50, estimator=EstimatorParams(heel_latency_s=0.0))  # the heel read at once
+    cfg = MPCConfig(
+        dt_s=0.1, horizon_steps=50, estimator=EstimatorParams(heel_latency_s=0.0)
+    )  # the heel read at once
     ctl = LandingController(cfg, lin.model())
     plant = lin.Plant(heel0_rad=0.02, seed=3)
     cmds = _land(ctl, plant, corrupt=_drifting_laser(plant, rate_m_s, 2.0, inclinometer))

@@ -21,8 +21,8 @@ from ship_model.errors import ConfigError
 
 
 def _cfg(N: int, blocks: int) -> MPCConfig:
-    return MPCConfig(dt_s=0.1, 
-        horizon_steps=N, deadline_s=0.1, solver=SolverSettings(daqp_move_blocks=blocks)
+    return MPCConfig(
+        dt_s=0.1, horizon_steps=N, deadline_s=0.1, solver=SolverSettings(daqp_move_blocks=blocks)
     )
 
 

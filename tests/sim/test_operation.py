@@ -4,7 +4,6 @@ landings inside it."""
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
@@ -12,7 +11,7 @@ import pytest
 from controller.identification import IdentifiedShip
 from sim.bayplan import plan_from_dict
 from sim.closed_loop import make_controller, run
-from sim.operation import Transfer, _rebased, run_operation, ship_at, static_trim_rad
+from sim.operation import Transfer, _rebased, run_operation, ship_at
 
 # crane A's legs are the defaults of `Crane`; crane B picks up nothing at the quay (lift 0,
 # quay 0), so that its landing starts before A's lift-off ends
@@ -125,7 +124,7 @@ def test_the_condition_after_the_plan_is_add_mass_of_every_move():
     # the heel and trim traces end on the final condition's static values
     final = plan.scenario.ship.with_condition(got)
     assert res.static_heel_rad[-1] == pytest.approx(final.static_heel_rad(0.0))
-    assert res.trim_rad[-1] == pytest.approx(static_trim_rad(final))
+    assert res.trim_rad[-1] == pytest.approx(final.static_trim_rad)
 
 
 def test_a_landing_inside_the_operation_is_the_landing_run_alone():
@@ -173,7 +172,7 @@ def test_a_prior_is_rebased_on_the_new_condition():
     assert out.kg_shift_m == pytest.approx(dkg)
     assert out.gm_m == pytest.approx(heavier.gm_m - dkg)
     assert out.booked_gm_m == heavier.gm_m and out.gm_std_m == 0.01
-    assert math.isnan(static_trim_rad(ship)) or abs(static_trim_rad(ship)) < 1e-12  # even keel
+    assert abs(ship.static_trim_rad) < 1e-12  # even keel
     bow = ship.add_mass(100e3, 130.0, 0.0, 14.0)
-    assert static_trim_rad(bow) > 0.0  # bow down
-    assert np.isfinite(static_trim_rad(bow))
+    assert bow.static_trim_rad > 0.0  # bow down
+    assert np.isfinite(bow.static_trim_rad)

@@ -59,7 +59,8 @@ class Fault:
     """One entry of the campaign: a name, what it does, and the scenario-document patch.
 
     ``scanner``: the fault acts on the deck scanner alone (`sim.deck_scanner`), which the
-    controller does not read yet: such a run lands as the fault-free one.
+    controller reads only with ``--scanner``: without it such a run lands as the fault-free
+    one.
     """
 
     name: str
@@ -260,14 +261,19 @@ def apply_patch(doc: dict[str, Any], patch: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def run_case(scenario: str, fault_name: str, duration_s: float, quick: bool) -> dict[str, Any]:
-    """Land ``scenario`` with ``fault_name`` by the MPC; the metrics and what was injected."""
+def run_case(
+    scenario: str, fault_name: str, duration_s: float, quick: bool, scanner: bool = False
+) -> dict[str, Any]:
+    """Land ``scenario`` with ``fault_name`` by the MPC (with ``scanner``, the crane's deck
+    scanner fitted and fused); the metrics and what was injected."""
     from sim.closed_loop import make_controller, run
     from sim.scenario import scenario_from_dict
 
     fault = next(f for f in FAULTS if f.name == fault_name)
     doc = apply_patch(_doc(scenario), fault.patch)
     doc.setdefault("sim", {})["duration_s"] = duration_s
+    if scanner:
+        doc.setdefault("deck_scanner", {})["enabled"] = True
     sc = scenario_from_dict(doc, name=scenario)
     t0 = time.perf_counter()
     ctl = make_controller("mpc", sc)
@@ -277,6 +283,7 @@ def run_case(scenario: str, fault_name: str, duration_s: float, quick: bool) -> 
         "scenario": scenario,
         "fault": fault_name,
         "combined": fault.combined,
+        "scanner": scanner,
         "metrics": {k: v for k, v in d.items() if k not in ("info",)},
         "faults_injected": d["info"].get("faults_injected", {}),
         "wall_time_s": time.perf_counter() - t0,
@@ -366,6 +373,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--strict", action="store_true", help="exit 1 if a requirement fails (for CI)"
     )
+    parser.add_argument(
+        "--scanner",
+        action="store_true",
+        help="fit the crane's deck scanner in every run ([deck_scanner] enabled = true), "
+        "fused by the controller (default: laser-only)",
+    )
     fault_names = [f.name for f in FAULTS]
     parser.add_argument(
         "--faults",
@@ -415,7 +428,10 @@ def main(argv: list[str] | None = None) -> int:
                     initargs=(logs.queue,),
                 ) as pool,
             ):
-                futs = [pool.submit(run_case, s, f, args.duration, args.quick) for s, f in cases]
+                futs = [
+                    pool.submit(run_case, s, f, args.duration, args.quick, args.scanner)
+                    for s, f in cases
+                ]
                 results = []
                 for (s, f), fut in zip(cases, futs, strict=True):
                     results.append(fut.result())
@@ -425,7 +441,7 @@ def main(argv: list[str] | None = None) -> int:
             results = []
             for s, f in cases:
                 bar.set_postfix_str(f"{s}/{f}", refresh=False)
-                results.append(run_case(s, f, args.duration, args.quick))
+                results.append(run_case(s, f, args.duration, args.quick, args.scanner))
                 bar.update(1)
     wall = time.perf_counter() - t0
     text = table(results)
@@ -442,6 +458,7 @@ def main(argv: list[str] | None = None) -> int:
         "thread_caps": _CAPS,
         "benchmark": "faults",
         "quick": args.quick,
+        "scanner": args.scanner,
         "duration_s": args.duration,
         "workers": args.workers,
         "wall_time_s": wall,

@@ -16,6 +16,7 @@ from enum import IntEnum
 from typing import Any
 
 from controller.config import MPCConfig
+from controller.estimator import Sensor
 from controller.measurement import TIME_ROUNDING_S
 from controller.status import F_DRIVE_FAULT, F_GAP_DRIFT
 
@@ -35,6 +36,16 @@ LAG_FORGETTING_FACTOR = 0.98
 LAG_MIN_SPEED_ERROR_M_S = 0.02
 #: Standard deviations taken off the estimated gap for the pessimistic one of the blind creep.
 BLIND_GAP_SIGMA = 3.0
+#: The laser against the scan: time constant of the averaged innovation (s).
+SCAN_DRIFT_TIME_CONSTANT_S = 0.5
+#: The laser against the scan: a latency error this large (s) times the closing speed is
+#: allowed (the Monte-Carlo's laser latency spans 20-60 ms about the configured one).
+SCAN_DRIFT_LATENCY_TOLERANCE_S = 0.03
+#: The laser against the scan: innovations beyond this (m) are spikes, not drift (left to
+#: the observer's gate).
+SCAN_DRIFT_SPIKE_M = 0.3
+#: The laser against the scan: the comparison runs while a scan was fused this recently (s).
+SCAN_DRIFT_FUSED_WITHIN_S = 0.5
 _NAN = math.nan
 _isnan = math.isnan
 
@@ -109,7 +120,11 @@ class GapDriftMonitor:
     ``gap_drift_sigma`` standard deviations plus ``gap_drift_margin_m``, at closing speeds
     under ``gap_drift_max_closing_speed_m_s``, held for ``gap_drift_confirm_s``, flags the laser
     (``GAP_DRIFT``; not used again until `reset`) and requests the observer's restart from the
-    reference.
+    reference. While scans reach the reference, the raw laser reading is also compared with
+    the reference's prediction of it at any closing speed (`_scan_check`): on paper and swell
+    the drift of ``gap_bias_drift`` (+5 mm/s from 5 s) is flagged at 13.15 s and 12.80 s,
+    before contact at 14.96 s and 14.91 s, where the comparison of the estimates alone
+    flagged it only after an early contact.
 
     Parameters
     ----------
@@ -120,6 +135,7 @@ class GapDriftMonitor:
 
     def __init__(self, config: MPCConfig, reference: Any) -> None:
         lim = config.measurement
+        self._gap_noise_var_m2 = config.estimator.gap_noise_m**2
         self._max_closing_m_s = lim.gap_drift_max_closing_speed_m_s
         self._sigma = lim.gap_drift_sigma
         self._margin_m = lim.gap_drift_margin_m
@@ -134,6 +150,15 @@ class GapDriftMonitor:
         #: An inclinometer reading has arrived: the monitor runs.
         self.active = False
         self._disagree_since_s = _NAN
+        # the laser against the scan-fed reference (`_scan_check`)
+        self._scan_fused_s = _NAN  # the last time scan readings reached the reference
+        self._scan_last_s = _NAN  # the last sample averaged
+        self._scan_innovation_m = 0.0  # averaged raw laser minus the reference's prediction
+        self._scan_allowance_m = 0.0  # averaged latency allowance
+        self._scan_since_s = _NAN  # beyond the threshold since
+        #: The averaged innovation and its threshold at the last comparison (diagnostics), m.
+        self.scan_innovation_m = _NAN
+        self.scan_threshold_m = _NAN
 
     def start(self, *, position_m: float, speed_m_s: float) -> None:
         """(Re)start the reference filter from the encoder."""
@@ -175,12 +200,18 @@ class GapDriftMonitor:
         )
         for r in scan_readings:
             ref.update_scan(r.value, r.row, r.offset, r.variance, r.gate)
+        if scan_readings:
+            self._scan_fused_s = time_s
         if not ref.is_finite:  # pragma: no cover - finite inputs
             ref.initialize(position_m, speed_m_s)
             return 0, None
         if self.drifting or _isnan(gap_m) or not approaching:
             return 0, None
         closing = observer.deck_speed_m_s() - observer.container_speed_m_s()
+        if time_s - self._scan_fused_s <= SCAN_DRIFT_FUSED_WITHIN_S and self._scan_check(
+            gap_m=gap_m, closing_m_s=closing, time_s=time_s
+        ):
+            return self._flag(gap_m - ref.predicted_measurement(Sensor.GAP), time_s)
         if abs(closing) > self._max_closing_m_s:
             self._disagree_since_s = _NAN
             return 0, None
@@ -193,15 +224,63 @@ class GapDriftMonitor:
             self._disagree_since_s = time_s
         if time_s - self._disagree_since_s < self._confirm_s - TIME_ROUNDING_S:
             return 0, None
+        return self._flag(diff, time_s)
+
+    def _flag(self, diff_m: float, time_s: float) -> tuple[int, Request]:
         logger.warning(
             "laser gap disagrees with the encoder and the inclinometer or scanner by %.3f m "
             "(t = %.2f s): "
             "not used for the rest of the landing",
-            diff,
+            diff_m,
             time_s,
         )
         self.drifting = True
         return F_GAP_DRIFT, Request.RESTART_WITHOUT_LASER
+
+    def _scan_check(self, *, gap_m: float, closing_m_s: float, time_s: float) -> bool:
+        """The raw laser against the scan-fed reference's prediction of it (with the laser's
+        latency): whether their averaged difference has been beyond its threshold for
+        ``gap_drift_confirm_s``.
+
+        The innovation ``gap_m - predicted`` is averaged (first order,
+        `SCAN_DRIFT_TIME_CONSTANT_S`); the threshold is ``gap_drift_sigma`` times the
+        standard deviation of that average (the reference's gap variance, which does not
+        average down, plus the laser noise's averaged share) plus ``gap_drift_margin_m`` plus
+        the averaged closing speed times `SCAN_DRIFT_LATENCY_TOLERANCE_S`. Unlike the
+        comparison of the two estimates, it runs at any closing speed (the allowance grows
+        with it) and on the raw reading, which the drift moves in full.
+
+        One-sided: only a laser reading farther than the scan predicts is flagged. Two sensors
+        that disagree do not say which is wrong; falling back to the scan is then the
+        cautious choice (the smaller gap), whereas a laser reading shorter is kept (the landing
+        ends slower, on the rope force). A scanner biased 5 cm long and tilted 0.2 deg,
+        flagged both ways, made the laser look drifting and landed at -0.12 m/s (paper) and
+        -0.28 m/s (swell) on the scan.
+        """
+        ref = self.reference
+        nu = gap_m - ref.predicted_measurement(Sensor.GAP)
+        if not abs(nu) <= SCAN_DRIFT_SPIKE_M:
+            return False
+        last = self._scan_last_s
+        self._scan_last_s = time_s
+        allowance = abs(closing_m_s) * SCAN_DRIFT_LATENCY_TOLERANCE_S
+        if _isnan(last) or not time_s > last:
+            self._scan_innovation_m = nu
+            self._scan_allowance_m = allowance
+            return False
+        a = min(1.0, (time_s - last) / SCAN_DRIFT_TIME_CONSTANT_S)
+        self._scan_innovation_m += a * (nu - self._scan_innovation_m)
+        self._scan_allowance_m += a * (allowance - self._scan_allowance_m)
+        sigma = math.sqrt(ref.gap_std_m() ** 2 + self._gap_noise_var_m2 * a / (2.0 - a))
+        threshold = self._sigma * sigma + self._margin_m + self._scan_allowance_m
+        self.scan_innovation_m = self._scan_innovation_m
+        self.scan_threshold_m = threshold
+        if self._scan_innovation_m <= threshold:  # (one-sided: see the docstring)
+            self._scan_since_s = _NAN
+            return False
+        if _isnan(self._scan_since_s):
+            self._scan_since_s = time_s
+        return time_s - self._scan_since_s >= self._confirm_s - TIME_ROUNDING_S
 
 
 class BlindGapMonitor:

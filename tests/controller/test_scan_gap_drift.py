@@ -1,0 +1,175 @@
+"""The laser told apart from the ship's motion with the deck scan (`GapDriftMonitor`)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from controller.config import MPCConfig
+from controller.interface import StepFlag
+from controller.monitors import (
+    SCAN_DRIFT_LATENCY_TOLERANCE_S,
+    SCAN_DRIFT_TIME_CONSTANT_S,
+    GapDriftMonitor,
+    Request,
+)
+from controller.observer import ScanReading
+
+DT_S = 0.05
+PREDICTED_GAP_M = 2.0
+REF_GAP_STD_M = 0.002
+
+
+class _Reference:
+    """A laser-free filter whose prediction of the laser is fixed."""
+
+    initialized = True
+    is_finite = True
+
+    def filter_step(self, *args: object) -> None:
+        pass
+
+    def update_scan(self, *args: object) -> int:
+        return 0
+
+    def predicted_measurement(self, sensor: object, weight_on_deck_n: float = 0.0) -> float:
+        return PREDICTED_GAP_M
+
+    def gap_m(self) -> float:
+        return PREDICTED_GAP_M
+
+    def gap_std_m(self) -> float:
+        return REF_GAP_STD_M
+
+
+class _Observer:
+    """The observer, closing at ``closing_m_s``; its gap is the reference's unless the run
+    makes it follow the laser."""
+
+    def __init__(self, closing_m_s: float) -> None:
+        self.closing_m_s = closing_m_s
+        self.gap = PREDICTED_GAP_M
+
+    def deck_speed_m_s(self) -> float:
+        return self.closing_m_s
+
+    def container_speed_m_s(self) -> float:
+        return 0.0
+
+    def gap_m(self) -> float:
+        return self.gap
+
+    def gap_std_m(self) -> float:
+        return REF_GAP_STD_M
+
+
+def _run(
+    bias_m: np.ndarray, *, closing_m_s: float, scans: bool, observer_follows: bool = False
+) -> float:
+    """The time the monitor flags a laser reading ``PREDICTED_GAP_M + bias_m[k]`` at sample k
+    (nan if never)."""
+    cfg = MPCConfig()
+    mon = GapDriftMonitor(cfg, _Reference())
+    obs = _Observer(closing_m_s)
+    readings = (ScanReading(0.0, (1.0, 0.0), 0.0, 1e-6, 0),) if scans else ()
+    for k, b in enumerate(bias_m):
+        t = k * DT_S
+        gap = PREDICTED_GAP_M + float(b)
+        if observer_follows:
+            obs.gap = gap
+        flags, request = mon.update(
+            observer=obs,
+            approaching=True,
+            speed_ref_m_s=0.0,
+            moment_n_m=0.0,
+            steps=1,
+            substeps=0,
+            position_m=10.0,
+            speed_m_s=0.0,
+            heel_rad=math.nan,
+            heel_rate_rad_s=math.nan,
+            gap_m=gap,
+            time_s=t,
+            scan_readings=readings,
+        )
+        if flags:
+            assert flags == int(StepFlag.GAP_DRIFT)
+            assert request is Request.RESTART_WITHOUT_LASER
+            return t
+    return math.nan
+
+
+def _oracle_flag_time(bias_m: np.ndarray, closing_m_s: float) -> float:
+    """The first-order average by scipy's lfilter and the threshold in closed form."""
+    cfg = MPCConfig()
+    a = DT_S / SCAN_DRIFT_TIME_CONSTANT_S
+    avg = scipy.signal.lfilter([a], [1.0, a - 1.0], bias_m, zi=[(1.0 - a) * bias_m[0]])[0]
+    sigma = math.sqrt(REF_GAP_STD_M**2 + cfg.estimator.gap_noise_m**2 * a / (2.0 - a))
+    m = cfg.measurement
+    threshold = (
+        m.gap_drift_sigma * sigma
+        + m.gap_drift_margin_m
+        + closing_m_s * SCAN_DRIFT_LATENCY_TOLERANCE_S
+    )
+    over = np.flatnonzero(avg[1:] > threshold) + 1  # (the first sample only seeds)
+    confirm = int(round(m.gap_drift_confirm_s / DT_S))
+    for i in over:
+        if np.all(avg[i : i + confirm + 1] > threshold) and i + confirm < bias_m.size:
+            return (i + confirm) * DT_S
+    return math.nan
+
+
+@pytest.mark.parametrize("closing_m_s", [0.0, 1.0])
+@pytest.mark.parametrize("rate_m_s", [0.005, 0.02])
+def test_a_drifting_laser_is_flagged_when_its_average_leaves_the_band(
+    closing_m_s: float, rate_m_s: float
+) -> None:
+    t = np.arange(400) * DT_S
+    bias = np.where(t > 2.0, rate_m_s * (t - 2.0), 0.0)
+    expected = _oracle_flag_time(bias, closing_m_s)
+    assert math.isfinite(expected)
+    assert _run(bias, closing_m_s=closing_m_s, scans=True) == pytest.approx(expected, abs=1e-9)
+
+
+def test_a_laser_reading_short_is_kept() -> None:
+    t = np.arange(400) * DT_S
+    assert math.isnan(_run(-0.02 * t, closing_m_s=0.0, scans=True))
+
+
+def test_noise_and_spikes_inside_the_band_are_not_flagged() -> None:
+    rng = np.random.default_rng(3)
+    bias = rng.normal(0.0, MPCConfig().estimator.gap_noise_m, 2000)
+    bias[::97] = 2.0  # spikes: the observer's gate, not drift
+    assert math.isnan(_run(bias, closing_m_s=0.0, scans=True))
+
+
+def test_without_scans_a_fast_descent_is_not_compared() -> None:
+    """The inclinometer's comparison of the two estimates runs only under the closing-speed
+    gate (0.3 m/s); the scan's comparison of the raw reading runs at any speed."""
+    t = np.arange(400) * DT_S
+    bias = 0.02 * t
+    assert math.isnan(_run(bias, closing_m_s=1.0, scans=False, observer_follows=True))
+    assert math.isfinite(_run(bias, closing_m_s=1.0, scans=True))
+    assert math.isfinite(_run(bias, closing_m_s=0.2, scans=False, observer_follows=True))
+
+
+@pytest.mark.parametrize("scenario", ["paper", "swell"])
+def test_a_drifting_laser_is_flagged_before_contact_with_the_scanner(scenario: str) -> None:
+    from benchmarks.faults import _doc, apply_patch
+    from sim.closed_loop import make_controller, run
+    from sim.scenario import scenario_from_dict
+
+    patch = {"faults": {"gap_bias_start_s": 5.0, "gap_bias_rate_m_s": 0.005}}
+    doc = apply_patch(_doc(scenario), patch)
+    doc.setdefault("deck_scanner", {})["enabled"] = True
+    sc = scenario_from_dict(doc, name=scenario)
+    res = run(sc, make_controller("mpc", sc), stop_after_contact_s=0.5)
+    m = res.metrics
+    flagged = (res.ticks["flags"].astype(np.int64) & int(StepFlag.GAP_DRIFT)) != 0
+    assert flagged.any()
+    assert res.ticks["t_s"][np.argmax(flagged)] < m.landing_time_s
+    assert not m.early_contact
+    assert abs(m.touchdown_rel_velocity_m_s) < 0.04

@@ -78,10 +78,8 @@ class DeckScannerConfig:
     ----------
     enabled : bool
         Whether the crane carries the scanner and the controller receives its scans. Off by
-        default: fused by the observer as it is now, the scan makes the fault-free landings
-        harder than laser-only (touchdown -0.0197 against -0.0032 m/s on paper, -0.0181
-        against -0.0132 on swell) and adds about 60 % to the step median (the fit, 0.6 ms per
-        scan), and it does not yet keep a drifting laser from touching early; see issue 17.
+        default: a biased scanner is trusted and lands hard, and the fit adds about 60 % to
+        the step median (the figures: controller/README.md §6, "The deck scanner").
     scanner_y_m : float
         Across the ship from her centreline, crane frame (m), in [-50, 50].
     scanner_z_m : float

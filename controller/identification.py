@@ -102,6 +102,7 @@ __all__ = [
     "inclining_gm_m",
     "inertia_from_period",
     "kg_shift_from_heels_m",
+    "known_moment_response_rad",
     "merge_identified",
 ]
 
@@ -662,6 +663,74 @@ def consistency_alarm(
         if abs(natural_period_s - booked_natural_period_s) > tol:
             alarm |= ConsistencyAlarm.PERIOD
     return alarm
+
+
+# ---------------------------------------------------------------------------- known moments
+def known_moment_response_rad(
+    t_s: ArrayLike,
+    moment_n_m: ArrayLike,
+    *,
+    A: ArrayLike,  # noqa: N803 - textbook name
+    B: ArrayLike,  # noqa: N803 - textbook name
+    switch_time_s: float = math.inf,
+    A_after: ArrayLike | None = None,  # noqa: N803
+    B_after: ArrayLike | None = None,  # noqa: N803
+) -> NDArray:
+    """The heel a known moment causes, from rest: what a heel record holds of the other
+    cranes' announced transfers (`controller.ship_state`), to be subtracted before the fits.
+
+    The linear roll ``[dphi, p]' = A [dphi, p] + B M(t)`` (``A`` 2x2, ``B`` 2x1, as
+    `controller.prediction.RollLinearization`; from ``switch_time_s`` on ``A_after``,
+    ``B_after``: the container's weight on the ship), started at rest at ``t_s[0]`` with the
+    moment taken as the mean of its two ends over each interval, integrated exactly for that
+    held value (the matrix exponential). A moment's step or ramp of a few seconds against a
+    roll period above 10 s gives an error below 1 % of its static heel at 0.05 s samples
+    (tested against a fine reference).
+
+    Parameters
+    ----------
+    t_s, moment_n_m : array_like, shape (n,)
+        Increasing sample times (s) and the known moment there (N*m, relative to the
+        condition the record's booked heels are of).
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The heel deviation it causes, rad.
+    """
+    from scipy.linalg import expm
+
+    t = np.asarray(t_s, dtype=float).reshape(-1)
+    m = np.asarray(moment_n_m, dtype=float).reshape(-1)
+    if t.shape != m.shape:
+        raise ConfigError(f"t_s / moment_n_m: shapes {t.shape} and {m.shape} differ")
+    out = np.zeros(t.size)
+    if t.size < 2:
+        return out
+    if np.any(np.diff(t) < 0.0):
+        raise ConfigError("t_s: sample times must not decrease")
+    models = [(np.asarray(A, dtype=float), np.asarray(B, dtype=float).reshape(2, 1))]
+    after = A_after is not None and B_after is not None
+    if after:
+        models.append(
+            (np.asarray(A_after, dtype=float), np.asarray(B_after, dtype=float).reshape(2, 1))
+        )
+    cache: dict[tuple[int, float], tuple[NDArray, NDArray]] = {}
+    x = np.zeros(2)
+    for k in range(1, t.size):
+        dt = float(t[k] - t[k - 1])
+        which = 1 if after and t[k - 1] >= switch_time_s else 0
+        key = (which, round(dt, 12))
+        if key not in cache:
+            a, b = models[which]
+            aug = np.zeros((3, 3))
+            aug[:2, :2], aug[:2, 2:] = a * dt, b * dt
+            e = expm(aug)
+            cache[key] = (e[:2, :2], e[:2, 2])
+        ad, bd = cache[key]
+        x = ad @ x + bd * (0.5 * (m[k - 1] + m[k]))
+        out[k] = x[0]
+    return out
 
 
 # ---------------------------------------------------------------------------- one landing

@@ -71,6 +71,7 @@ from controller.observer import ShipMotionObserver
 from controller.planner import Planner
 from controller.prediction import OperatingPoint, PredictionModel
 from controller.qp import LandingQP, QPResult
+from controller.ship_state import MomentSchedule
 from controller.status import (
     F_ACCEL_CLIPPED,
     F_BAD_TIME,
@@ -167,6 +168,9 @@ class LandingController:
         self._moment_heel_rad_n_m = float(np.asarray(roll.B)[1, 0]) / -float(
             np.asarray(roll.A)[1, 0]
         )
+        #: other cranes' announced moments against the controller's clock (`set_known_moments`)
+        self._known_moments: MomentSchedule | None = None
+        self._known_heel_rad_n_m = self._moment_heel_rad_n_m
         self._base_filter = (
             self.observer.filter,
             self._hanging_filter_model,
@@ -226,6 +230,48 @@ class LandingController:
         self.model = dataclasses.replace(
             self.model, before=planner.hanging.op, after=planner.loaded.op
         )
+        roll = planner.hanging.op.roll
+        self._known_heel_rad_n_m = float(np.asarray(roll.B)[1, 0]) / -float(
+            np.asarray(roll.A)[1, 0]
+        )
+
+    # ------------------------------------------------------------------ known moments
+    def set_known_moments(self, schedule: MomentSchedule | None) -> None:
+        """Known external heeling moments (N*m) against the controller's clock (the
+        measurements' ``time_s``): the other cranes' announced load transfers
+        (`controller.ship_state.ShipStateService.moment_schedule`), relative to the condition
+        the model is built on. None (or an all-zero schedule): none known.
+
+        Not for the hot path, but cheap (no matrices change): kept across `reset`. On every
+        tick the observer takes the moment at the tick's time as a known input (with the
+        weight on deck's), so its disturbance estimate keeps only the unknown part; the plan
+        holds the moment at the tick's time over its horizon, as it holds the disturbance
+        (it enters the plan's state as the static heel it causes); the load transfer's roll
+        timing is taken about the equilibrium under it.
+
+        Raises
+        ------
+        ConfigError
+            If ``schedule`` is neither None nor a `MomentSchedule`.
+        """
+        if schedule is not None and not isinstance(schedule, MomentSchedule):
+            raise ConfigError(
+                f"schedule: expected a MomentSchedule or None, got {type(schedule).__name__}"
+            )
+        self._known_moments = None if schedule is None or schedule.is_zero else schedule
+
+    @property
+    def known_moments(self) -> MomentSchedule | None:
+        """The known moments in use (`set_known_moments`), None if none."""
+        return self._known_moments
+
+    def _roll_about_equilibrium(self, time_s: float) -> tuple[float, float]:
+        """The observer's roll about the equilibrium, with the known moment's static heel."""
+        roll, rate = self.observer.roll_about_equilibrium()
+        known = self._known_moments
+        if known is not None:
+            roll -= self._known_heel_rad_n_m * known.at(time_s)
+        return roll, rate
 
     # ------------------------------------------------------------------ backend hook
     @property
@@ -454,9 +500,16 @@ class LandingController:
         elif phase is Phase.RELEASED:
             # the container rests on the deck: nothing measures it any more; the roll estimate
             # is extrapolated (the RELEASED commands use the rope force and the encoder)
-            obs.extrapolate(speed_ref_m_s=guard.speed_ref_m_s, moment_n_m=0.0, steps=steps)
+            known = self._known_moments
+            obs.extrapolate(
+                speed_ref_m_s=guard.speed_ref_m_s,
+                moment_n_m=0.0 if known is None else known.at(t),
+                steps=steps,
+            )
         else:
             moment = -on_deck * self.model.before.moment_arm_m
+            if self._known_moments is not None:
+                moment += self._known_moments.at(t)
             g_eff = gap
             if contact_phase and f_ok and not _isnan(gap):
                 # the encoder follows the rope end: in contact it runs below the container by
@@ -637,7 +690,7 @@ class LandingController:
                 hanging_force_n=self.supervisor.hanging_force_n,
                 before=planner.hanging.op,
                 after=planner.loaded.op,
-                roll=obs.roll_about_equilibrium(),
+                roll=self._roll_about_equilibrium(time_s),
             )
         elif transition is Transition.RELEASE:
             # the estimator switches to the precomputed loaded model (no matrices are built;
@@ -648,7 +701,7 @@ class LandingController:
                 position_m=position_m,
                 estimated_height_m=obs.container_height_m(),
                 after=planner.loaded.op,
-                roll=obs.roll_about_equilibrium(),
+                roll=self._roll_about_equilibrium(time_s),
             )
         return 0
 
@@ -670,6 +723,8 @@ class LandingController:
         if drive.fault:  # (here, not with the monitor: the blind creep keeps the plan's lag)
             self._apply(Request.USE_IDENTIFIED_DRIVE_LAG)
         heel, rate, disturbance, height, speed = self.observer.plan_state()
+        if self._known_moments is not None:  # held over the horizon, as the disturbance
+            disturbance += self._known_heel_rad_n_m * self._known_moments.at(time_s)
         plan = planner.solve(
             roll_state=(heel, rate, disturbance),
             height_m=height,
@@ -892,8 +947,13 @@ class LandingMPC(LandingController):
         record before the first contact and the one after the release
         (`controller.identification.identify_landing`, against the booked ship). None without
         a measured heel, before the release, or if a record is too short to fit.
+
+        With known moments (`set_known_moments`), the heel they cause
+        (`controller.identification.known_moment_response_rad` on the model's linear roll,
+        the hanging one up to the first contact, the loaded one after) is subtracted from the
+        record first: the fits then see the ship as if only this landing had changed her.
         """
-        from controller.identification import identify_landing
+        from controller.identification import identify_landing, known_moment_response_rad
 
         log = np.array(self._heel_log, dtype=float).reshape(-1, 3)
         if log.shape[0] < 32:
@@ -903,13 +963,28 @@ class LandingMPC(LandingController):
         released = np.flatnonzero(phase == int(Phase.RELEASED))
         if contact.size == 0 or released.size == 0:
             return None
+        heel = log[:, 1]
+        contact_s = float(log[contact[0], 0])
+        known = self._known_moments
         try:
+            if known is not None:
+                t = log[:, 0]
+                hanging, loaded = self.planner.hanging.op.roll, self.planner.loaded.op.roll
+                heel = heel - known_moment_response_rad(
+                    t,
+                    np.array([known.at(float(ti)) for ti in t]),
+                    A=hanging.A,
+                    B=hanging.B,
+                    switch_time_s=contact_s,
+                    A_after=loaded.A,
+                    B_after=loaded.B,
+                )
             return identify_landing(
                 ship=self.ship,
                 point=self.landing_point,
                 t_s=log[:, 0],
-                heel_rad=log[:, 1],
-                contact_time_s=float(log[contact[0], 0]),
+                heel_rad=heel,
+                contact_time_s=contact_s,
                 settled_time_s=float(log[released[0], 0]),
                 params=self.config.identification,
             )

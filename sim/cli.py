@@ -623,10 +623,12 @@ def _operation(args: argparse.Namespace) -> int:
             plan,
             controller=args.controller,
             seed=args.seed,
+            coordinated=args.coordinated,
             progress=lambda done, _n: bar.update(done - bar.n),
         )
     s = result.summary()
-    print(f"Operation: {plan.name} / {args.controller} ({len(plan.cranes)} cranes)")
+    mode = "coordinated" if args.coordinated else "uncoordinated"
+    print(f"Operation: {plan.name} / {args.controller}, {mode} ({len(plan.cranes)} cranes)")
     print(f"  {'moves':<34}{s['moves']} ({s['landings']} landings)")
     print(f"  {'operation time':<34}{s['operation_s'] / 60:.1f} min")
     print(f"  {'moves per hour, all cranes':<34}{s['moves_per_hour']:.1f}")
@@ -710,6 +712,12 @@ def add_operation_parser(subparsers: Any) -> argparse.ArgumentParser:
         type=int_in(1),
         metavar="N",
         help="work only the plan's first N moves",
+    )
+    p.add_argument(
+        "--coordinated",
+        action="store_true",
+        help="the cranes share one ship state: each landing's MPC is told the other cranes' "
+        "transfers in its window (controller/ship_state.py) as known moments",
     )
     p.set_defaults(func=_operation)
     return p

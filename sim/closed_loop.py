@@ -18,6 +18,11 @@ standard sensor set) adds its latest delivered scan to each measurement (``scan_
 ``scan_z_m``, ``scan_time_s``), its own faults applied; ``enabled = false`` gives the
 laser-only measurements (scan fields ``None``). The baselines ignore the scan.
 
+Announced loads (``[[gantry]]`` with ``announced = true``) go through a ship-state service
+(`controller.ship_state.ShipStateService`) to a controller that takes known moments
+(``set_known_moments``, the MPC): before the run it gets their heeling moment over the run
+(`announced_moments`) and keeps it. Without announced loads the controller is left as it is.
+
 `make_controller` builds the controllers by name: ``"static"`` and ``"reactive"`` (the
 baselines of `sim.baselines`) and ``"mpc"`` (`controller.LandingMPC`, built from the
 scenario's `LandingTask` by `sim.task.mpc_from_task`). The MPC's QP is bounded by its
@@ -43,6 +48,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from controller.interface import Command, HoistController, Measurement, Phase
+from controller.ship_state import MomentSchedule, ShipStateService, TransferKind
 from ship_model.constants import G_M_S2
 from ship_model.errors import ConfigError
 from sim.baselines import ReactiveBaseline, StaticBaseline
@@ -66,7 +72,7 @@ from sim.sensors import Sensors
 from sim.serialize import json_safe
 from sim.task import LandingTask, bound_by_iterations, mpc_from_task
 
-__all__ = ["CONTROLLERS", "SimResult", "make_controller", "run"]
+__all__ = ["CONTROLLERS", "SimResult", "announced_moments", "make_controller", "run"]
 
 logger = logging.getLogger(__name__)
 
@@ -231,6 +237,28 @@ def _make_mpc(scenario: Scenario, task: LandingTask) -> HoistController:
     return mpc
 
 
+def announced_moments(scenario: Scenario) -> MomentSchedule | None:
+    """The heeling moment of the scenario's announced gantry loads over its duration, from
+    the ship's condition at the start (each load as the crane ``gantry[i]``); None if none
+    is announced."""
+    loads = [(i, g) for i, g in enumerate(scenario.gantries) if g.announced]
+    if not loads:
+        return None
+    service = ShipStateService.for_ship(scenario.ship)
+    for i, g in loads:
+        service.announce(
+            crane=f"gantry[{i}]",
+            start_s=g.time_s,
+            duration_s=g.ramp_s,
+            mass_kg=abs(g.mass_kg),
+            x_m=g.x_m,
+            y_m=g.y_m,
+            z_m=g.z_m,
+            kind=TransferKind.LOAD if g.mass_kg > 0.0 else TransferKind.DISCHARGE,
+        )
+    return service.moment_schedule(0.0, max(scenario.sim.duration_s, 0.0))
+
+
 def run(
     scenario: Scenario,
     controller: HoistController,
@@ -278,6 +306,10 @@ def run(
     jmax = _jerk_limit_m_s3(controller)
     check = _CommandCheck(P.max_speed_m_s, P.max_accel_m_s2, sc.sim.control_period_s, jmax)
     installed = loop.install_solver_faults(controller)
+    known = announced_moments(sc)
+    set_known = getattr(controller, "set_known_moments", None)
+    if known is not None and callable(set_known):
+        set_known(known)
     try:
         controller.reset()
         for i in range(loop.n_ticks):

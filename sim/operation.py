@@ -252,8 +252,11 @@ def ship_at(initial: Any, ledger: Sequence[Transfer], t_s: float) -> Any:
     return initial.with_condition(cond) if cond is not initial.condition else initial
 
 
-def _gantry_loads(ledger: Sequence[Transfer], t0_s: float, window_s: float) -> list[GantryLoad]:
-    """The ledger's transfers (the part not yet passed at ``t0_s``) in ``[t0, t0 + window]``."""
+def _gantry_loads(
+    ledger: Sequence[Transfer], t0_s: float, window_s: float, *, announced: bool = False
+) -> list[GantryLoad]:
+    """The ledger's transfers (the part not yet passed at ``t0_s``) in ``[t0, t0 + window]``,
+    ``announced`` or not."""
     out = []
     for tr in ledger:
         if tr.end_s <= t0_s or tr.start_s >= t0_s + window_s:
@@ -271,6 +274,7 @@ def _gantry_loads(ledger: Sequence[Transfer], t0_s: float, window_s: float) -> l
                 y_m=tr.y_m,
                 z_m=tr.z_m,
                 ramp_s=min(60.0, tr.end_s - start),
+                announced=announced,
             )
         )
     return sorted(out, key=lambda g: g.time_s)
@@ -462,6 +466,7 @@ def run_operation(
     *,
     controller: str = "mpc",
     seed: int | None = None,
+    coordinated: bool = False,
     progress: Callable[[int, int], object] | None = None,
 ) -> OperationResult:
     """Work ``plan`` with its cranes (module docstring).
@@ -474,6 +479,11 @@ def run_operation(
     seed : int, optional
         Base seed (default the base scenario's ``sim.seed``); landing ``k`` (0-based, in
         simulation order) runs with ``seed + k``.
+    coordinated : bool
+        Whether the cranes share one ship state (`controller.ship_state`): every transfer of
+        a landing's window is announced to it (its gantry loads ``announced``), so the MPC
+        takes their moment as known and its identification subtracts their heel. Default
+        False: the other cranes' transfers are unknown to it.
     progress : callable, optional
         Called after every move with (moves done, moves in the plan).
 
@@ -517,7 +527,9 @@ def run_operation(
             try:
                 ship = ship_at(ship0, ledger, t0)
                 sc = plan.landing_scenario(move, ship).replace(
-                    gantries=tuple(_gantry_loads(ledger, t0, window_s)),
+                    gantries=tuple(
+                        _gantry_loads(ledger, t0, window_s, announced=bool(coordinated))
+                    ),
                     roll=dataclasses.replace(
                         base.roll, initial_heel_rad=None, initial_rate_rad_s=0.0
                     ),
@@ -591,7 +603,12 @@ def run_operation(
         static_heel_rad=np.array([s.static_heel_rad(0.0) for s in ships]),
         trim_rad=np.array([s.static_trim_rad for s in ships]),
         wall_time_s=time.perf_counter() - wall0,
-        info={"seed": seed0, "source": plan.source, "settle_s": plan.settle_s},
+        info={
+            "seed": seed0,
+            "source": plan.source,
+            "settle_s": plan.settle_s,
+            "coordinated": bool(coordinated),
+        },
     )
 
 

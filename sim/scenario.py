@@ -29,7 +29,9 @@ bad value raises `ConfigError` naming it (``"container.mass_t: -3 t is outside t
     linear steady-state roll). See `sim.swell`.
 ``[[gantry]]``
     Other gantries' loads: ``time_s``, ``mass_t`` (negative: discharge), ``x_m``, ``y_m``,
-    ``z_m`` (centre of gravity above the keel), ``ramp_s`` (1: the load passes over linearly).
+    ``z_m`` (centre of gravity above the keel), ``ramp_s`` (1: the load passes over linearly),
+    ``announced`` (false: the controller is not told; true: the load is announced to the MPC
+    as a known moment, `sim.closed_loop.run`).
 ``[hoist]``
     ``max_speed_m_s`` (1.5), ``max_accel_m_s2`` (0.6): limits the controllers respect and the
     plant's drive enforces.
@@ -243,6 +245,10 @@ class GantryLoad:
         Position of the mass's centre of gravity, ship axes (z above the keel), m.
     ramp_s : float
         Duration of the linear transfer, s, in [0, 60] (0: sudden).
+    announced : bool
+        Whether the gantry announces the load (through the ship-state service,
+        `controller.ship_state`): the MPC then takes its heeling moment as known. Default
+        False: the controller is not told.
     """
 
     time_s: float
@@ -251,6 +257,7 @@ class GantryLoad:
     y_m: float
     z_m: float
     ramp_s: float = 1.0
+    announced: bool = False
 
     _RANGES: ClassVar[RangeTable] = {
         "time_s": interval("[0, inf)", "s"),
@@ -263,6 +270,8 @@ class GantryLoad:
 
     def __post_init__(self) -> None:
         check_fields(self, "gantry", self._RANGES)
+        if not isinstance(self.announced, bool):
+            raise ConfigError(f"gantry.announced: expected true or false, got {self.announced!r}")
         if self.mass_kg == 0.0:
             raise ConfigError("gantry.mass_t: 0 t is not allowed (nonzero in [-80, 80] t)")
 
@@ -775,6 +784,7 @@ def scenario_from_dict(
                 raise ConfigError(f"gantry[{i}].{key}: required key missing")
             vals[key] = gt.num(key, None)
         ramp = gt.num("ramp_s", 1.0)
+        announced = gt.boolean("announced", False)
         gt.finish()
         try:
             gantries.append(
@@ -785,6 +795,7 @@ def scenario_from_dict(
                     y_m=vals["y_m"],  # type: ignore[arg-type]
                     z_m=vals["z_m"],  # type: ignore[arg-type]
                     ramp_s=ramp,  # type: ignore[arg-type]
+                    announced=announced,
                 )
             )
         except ConfigError as exc:

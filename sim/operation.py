@@ -32,6 +32,12 @@ Its `Scenario` is the plan's base scenario (`BayPlan.landing_scenario`) with
   landing's window ``[t0, t0 + sim.duration_s]``, at their times relative to ``t0``;
 * the roll at rest at the static heel of that condition (``roll.initial_heel_deg`` unset).
 
+Coordinated (``coordinated=True``, ``gantry-mpc operation --coordinated``): those gantry
+loads are ``announced``, so the landing's MPC takes their heeling moment as known
+(`controller.ship_state`, `sim.closed_loop.announced_moments`: the cranes sharing one ship
+state) and its identification subtracts the heel they cause. Uncoordinated (the default):
+the controller is not told.
+
 Its controller (``"mpc"``, ``"static"`` or ``"reactive"``, `sim.closed_loop.make_controller`)
 is built on that ship; the MPC of a crane's second and later landings takes as prior what
 its earlier landings identified (``LandingMPC.identified``, merged by

@@ -176,3 +176,36 @@ def test_a_prior_is_rebased_on_the_new_condition():
     bow = ship.add_mass(100e3, 130.0, 0.0, 14.0)
     assert bow.static_trim_rad > 0.0  # bow down
     assert np.isfinite(bow.static_trim_rad)
+
+
+def test_coordinated_cranes_announce_the_transfers_of_each_window():
+    # B's landing has A's lift-off in its window; A's later load has nothing in its window
+    # (and no prior: A's first move is a discharge)
+    moves = [
+        {
+            "crane": "A",
+            "x_m": 40.0,
+            "y_m": 3.75,
+            "tier": 2,
+            "mass_t": 20.0,
+            "kind": "discharge",
+            "earliest_s": 5.0,
+        },
+        {"crane": "B", "x_m": 100.0, "y_m": -8.75, "tier": 1, "mass_t": 25.0, "earliest_s": 6.0},
+        {"crane": "A", "x_m": 90.0, "y_m": 6.25, "tier": 1, "mass_t": 25.0, "earliest_s": 400.0},
+    ]
+    plan = _plan(moves)
+    unc, coo = run_operation(plan), run_operation(plan, coordinated=True)
+    assert not unc.info["coordinated"] and coo.info["coordinated"]
+    by_u, by_c = {r.index: r for r in unc.moves}, {r.index: r for r in coo.moves}
+    assert by_c[1].landing["gantry_loads"] == 1
+    # the landing with a transfer in its window changes, the one without is the same
+    assert (
+        by_c[1].landing["touchdown_rel_velocity_m_s"]
+        != by_u[1].landing["touchdown_rel_velocity_m_s"]
+    )
+    assert by_c[2].landing["gantry_loads"] == 0
+    assert (
+        by_c[2].landing["touchdown_rel_velocity_m_s"]
+        == by_u[2].landing["touchdown_rel_velocity_m_s"]
+    )

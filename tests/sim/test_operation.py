@@ -200,12 +200,10 @@ def test_coordinated_cranes_announce_the_transfers_of_each_window():
     by_u, by_c = {r.index: r for r in unc.moves}, {r.index: r for r in coo.moves}
     assert by_c[1].landing["gantry_loads"] == 1
     # the landing with a transfer in its window changes, the one without is the same
-    assert (
-        by_c[1].landing["touchdown_rel_velocity_m_s"]
-        != by_u[1].landing["touchdown_rel_velocity_m_s"]
-    )
+
+    def figures(r):
+        return {k: v for k, v in r.landing.items() if k != "wall_time_s"}
+
+    assert figures(by_c[1]) != figures(by_u[1])
     assert by_c[2].landing["gantry_loads"] == 0
-    assert (
-        by_c[2].landing["touchdown_rel_velocity_m_s"]
-        == by_u[2].landing["touchdown_rel_velocity_m_s"]
-    )
+    assert figures(by_c[2]) == figures(by_u[2])

@@ -134,6 +134,9 @@ CONTROLLER_RUNS: dict[str, tuple[str, dict[str, Any], float]] = {
 }
 #: The runs of a case unless ``--runs`` says otherwise.
 DEFAULT_RUNS: tuple[str, ...] = ("mpc", "static", "reactive", "mpc_instant_release")
+#: Instant release's caused roll at or below which a case has no caused-roll ratio (deg): a
+#: light box far inboard heels the ship by less than the twin's error allows to divide by.
+MIN_INSTANT_CAUSED_DEG = 0.01
 #: Instant-release residual roll above which a calm case counts as a large release (deg).
 LARGE_RELEASE_ROLL_DEG = 0.25
 #: Scenario length of a case: ``DURATION_T_OPT*t_opt + DURATION_PERIODS*T + 10 s``.
@@ -497,6 +500,10 @@ _METRIC_KEYS = (
     "release_time_s",
     "transfer_duration_s",
     "cycle_time_s",
+    "caused_roll_deg",
+    "free_roll_deg",
+    "heel_change_deg",
+    "caused_roll_fraction",
 )
 
 
@@ -869,6 +876,13 @@ def summarize_cases(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "residual_roll_deg": _pct(r["residual_roll_deg"] for r in landed),
             "transfer_duration_s": _pct(r.get("transfer_duration_s") for r in landed),
             "cycle_time_s": _pct(r.get("cycle_time_s") for r in landed),
+            "transfer_duration_periods": _pct(
+                r["transfer_duration_s"] / r["roll_period_s"]
+                for r in landed
+                if r.get("transfer_duration_s") is not None and r.get("roll_period_s")
+            ),
+            "caused_roll_deg": _pct(r.get("caused_roll_deg") for r in landed),
+            "caused_roll_over_heel_change": _pct(r.get("caused_roll_fraction") for r in landed),
             "step_time_median_us": _pct((r.get("step_time_us") or {}).get("median") for r in ok),
             "step_time_max_us": _pct((r.get("step_time_us") or {}).get("max") for r in ok),
         }
@@ -897,6 +911,8 @@ def summarize_cases(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
             (cancellable if free <= change else beyond).append(rr / r0)
     mpc, st = per.get("mpc", {}), per.get("static", {})
     comp: dict[str, Any] = {
+        **_caused_roll_comparisons(results, per),
+        **_cycle_time_comparisons(results, per),
         "residual_roll_over_instant_release": _pct(ratios),
         "residual_roll_over_instant_release_calm_cases": _pct(calm_ratios),
         "residual_roll_over_instant_release_calm_cases_above_0_25_deg": _pct(large_ratios),
@@ -913,6 +929,54 @@ def summarize_cases(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     except (KeyError, TypeError, ZeroDivisionError):
         pass
     return {"per_run": per, "comparisons": comp}
+
+
+def _caused_roll_comparisons(
+    results: Sequence[dict[str, Any]], per: Mapping[str, Any]
+) -> dict[str, Any]:
+    """Each MPC run's caused roll over the instant release's caused roll on the same case
+    (both transferred, the instant one causing more than `MIN_INSTANT_CAUSED_DEG`)."""
+    out: dict[str, Any] = {}
+    for name in per:
+        if CONTROLLER_RUNS[name][0] != "mpc" or name == "mpc_instant_release":
+            continue
+        ratios = []
+        for r in results:
+            m, ref = r["runs"].get(name, {}), r["runs"].get("mpc_instant_release", {})
+            a, b = m.get("caused_roll_deg"), ref.get("caused_roll_deg")
+            if a is None or b is None or not b > MIN_INSTANT_CAUSED_DEG:
+                continue
+            ratios.append(a / b)
+        out[f"caused_roll_over_instant_release[{name}]"] = _pct(ratios)
+    return out
+
+
+def _cycle_time_comparisons(
+    results: Sequence[dict[str, Any]], per: Mapping[str, Any]
+) -> dict[str, Any]:
+    """Each run's median cycle time over the static method's, over all cases and per family
+    (calm: no initial roll and no swell; free roll: an initial roll, no swell; swell)."""
+    out: dict[str, Any] = {}
+    fams: dict[str, Callable[[dict[str, Any]], bool]] = {
+        "all": lambda c: True,
+        "calm": lambda c: c["initial_roll_amplitude_deg"] == 0.0 and not c["swell_enabled"],
+        "free_roll": lambda c: c["initial_roll_amplitude_deg"] > 0.0 and not c["swell_enabled"],
+        "swell": lambda c: bool(c["swell_enabled"]),
+    }
+    for name in per:
+        if name == "static":
+            continue
+        for fam, keep in fams.items():
+            own, ref = [], []
+            for r in results:
+                if not keep(r["case"]):
+                    continue
+                own.append((r["runs"].get(name) or {}).get("cycle_time_s"))
+                ref.append((r["runs"].get("static") or {}).get("cycle_time_s"))
+            a, b = _pct(own)["p50"], _pct(ref)["p50"]
+            key = f"median_cycle_time_over_static[{name}, {fam}]"
+            out[key] = None if a is None or b is None or b <= 0.0 else a / b
+    return out
 
 
 def targets(summary: dict[str, Any]) -> list[dict[str, Any]]:
@@ -955,6 +1019,21 @@ def targets(summary: dict[str, Any]) -> list[dict[str, Any]]:
         "<= 0.25",
         _le(rl["p50"], 0.25),
     )
+    for fam in ("all", "calm", "free_roll", "swell"):
+        r = comp.get(f"median_cycle_time_over_static[mpc, {fam}]")
+        lim = 0.7 if fam == "all" else 1.0
+        add(f"median cycle time / static ({fam.replace('_', ' ')})", r, f"<= {lim}", _le(r, lim))
+    tp = m.get("transfer_duration_periods") or {}
+    add("transfer duration / roll period, median", tp.get("p50"), "<= 0.5", _le(tp.get("p50"), 0.5))
+    add("transfer duration / roll period, p95", tp.get("p95"), "<= 1", _le(tp.get("p95"), 1.0))
+    cr = comp.get("caused_roll_over_instant_release[mpc]") or {}
+    add(
+        "caused roll / instant release's, median",
+        cr.get("p50"),
+        "<= 0.25",
+        _le(cr.get("p50"), 0.25),
+    )
+    add("caused roll / instant release's, p95", cr.get("p95"), "<= 0.5", _le(cr.get("p95"), 0.5))
     rs = comp.get("residual_roll_over_instant_release_swell_free_cancellable")
     if rs is not None:
         add(
@@ -992,8 +1071,10 @@ def format_report(payload: dict[str, Any]) -> str:
         "| run | landed | early contacts | dropped loads | not transferred |"
         " abs v_td p50 m/s | p95 | max | landing/optimal p50 | p95 | max |"
         " landing time p50 s | transfer duration p50 s | p95 | cycle time p50 s | p95 |"
-        " residual roll p50 deg | p95 | max |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        " residual roll p50 deg | p95 | max | caused roll p50 deg | p95 |"
+        " caused / heel change p50 | transfer / period p50 | p95 |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "---|---|---|---|---|",
     ]
     for name, p in per.items():
         v, lt, rr, ts = (
@@ -1006,12 +1087,17 @@ def format_report(payload: dict[str, Any]) -> str:
         # a summary written before these keys existed shows "-"
         td = p.get("transfer_duration_s") or {}
         cy = p.get("cycle_time_s") or {}
+        cr = p.get("caused_roll_deg") or {}
+        cf = p.get("caused_roll_over_heel_change") or {}
+        tp = p.get("transfer_duration_periods") or {}
         lines.append(
             f"| {name} | {landed}/{p['runs']} | {p['early_contacts']} | {p['dropped_loads']} |"
             f" {p['not_transferred']} | {_f(v['p50'], 4)} | {_f(v['p95'], 4)} | {_f(v['max'], 4)} |"
             f" {_f(lt['p50'])} | {_f(lt['p95'])} | {_f(lt['max'])} | {_f(ts['p50'], 1)} |"
             f" {_f(td.get('p50'), 2)} | {_f(td.get('p95'), 2)} | {_f(cy.get('p50'), 1)} |"
             f" {_f(cy.get('p95'), 1)} | {_f(rr['p50'])} | {_f(rr['p95'])} | {_f(rr['max'])} |"
+            f" {_f(cr.get('p50'))} | {_f(cr.get('p95'))} | {_f(cf.get('p50'), 2)} |"
+            f" {_f(tp.get('p50'), 2)} | {_f(tp.get('p95'), 2)} |"
         )
     c = s["comparisons"]
     lines += [
@@ -1019,7 +1105,9 @@ def format_report(payload: dict[str, Any]) -> str:
         "| comparison | p50 | p95 | max | n |",
         "|---|---|---|---|---|",
     ]
+    caused = sorted(k for k in c if k.startswith("caused_roll_over_instant_release["))
     for key in (
+        *caused,
         "residual_roll_over_instant_release",
         "residual_roll_over_instant_release_calm_cases",
         "residual_roll_over_instant_release_calm_cases_above_0_25_deg",
@@ -1034,7 +1122,11 @@ def format_report(payload: dict[str, Any]) -> str:
             f"| {key.replace('_', ' ')} | {_f(d['p50'])} | {_f(d['p95'])} | {_f(d['max'])} |"
             f" {d['n']} |"
         )
-    lines += ["", "| target (issue 5) | value | limit | met |", "|---|---|---|---|"]
+    cycle = [k for k in c if k.startswith("median_cycle_time_over_static[")]
+    if cycle:
+        lines += ["", "| median cycle time / static method's | ratio |", "|---|---|"]
+        lines += [f"| {k[len('median_cycle_time_over_static') :]} | {_f(c[k])} |" for k in cycle]
+    lines += ["", "| target (issues 5, 18) | value | limit | met |", "|---|---|---|---|"]
     for t in payload["targets"]:
         met = "-" if t["met"] is None else ("yes" if t["met"] else "NO")
         lines.append(f"| {t['target']} | {_f(t['value'])} | {t['limit']} | {met} |")

@@ -353,7 +353,6 @@ def _fmt(v: float, spec: str, unit: str = "") -> str:
 
 def _simulate(args: argparse.Namespace) -> int:
     from sim.closed_loop import make_controller, run
-    from sim.metrics import transfer_caused_roll
     from sim.progress import progress
 
     # every output and optional import checked before the run, which may take a minute
@@ -386,7 +385,6 @@ def _simulate(args: argparse.Namespace) -> int:
         )
     m = result.metrics
     st = m.step_time_us if m.step_time_us.n else m.step_time_all_us  # (a baseline never solves)
-    split = transfer_caused_roll(result, sc)  # a plant-only twin run, the hoist held
     rows = [
         ("scenario", f"{sc.name} ({sc.ship.name})"),
         ("controller", args.controller),
@@ -426,8 +424,10 @@ def _simulate(args: argparse.Namespace) -> int:
         ),
         (
             "  caused by the transfer / free roll",
-            f"{_fmt(split.caused_roll_deg, '.3f', 'deg')} / "
-            f"{_fmt(split.free_roll_deg, '.3f', 'deg')} (twin run without the transfer)",
+            f"{_fmt(m.caused_roll_deg, '.3f', 'deg')} / "
+            f"{_fmt(m.free_roll_deg, '.3f', 'deg')} (twin without the transfer; caused / "
+            f"heel change {_fmt(m.caused_roll_fraction, '.2f')} of "
+            f"{_fmt(m.heel_change_deg, '.3f', 'deg')})",
         ),
         (
             f"step time median / p99 / max ({st.n} steps"

@@ -54,7 +54,7 @@ from sim.faults import (
     install_solver_faults,
     uninstall_solver_faults,
 )
-from sim.metrics import Metrics, compute_metrics
+from sim.metrics import Metrics, compute_metrics, with_transfer_roll
 from sim.plant import PlantParams, build_plant, initial_state, kernel
 from sim.provenance import provenance, scenario_config
 from sim.scenario import Scenario
@@ -297,7 +297,13 @@ def run(
     return SimResult(
         scenario=sc.name,
         controller=controller_name or type(controller).__name__,
-        metrics=_metrics(sc, series, tick_arrays, check, phi_final, period),
+        metrics=with_transfer_roll(
+            _metrics(sc, series, tick_arrays, check, phi_final, period),
+            params=P,
+            scenario=sc,
+            series=series,
+            roll_period_s=period,
+        ),
         series=MappingProxyType(series),
         ticks=MappingProxyType(tick_arrays),
         dt_s=P.dt_s,

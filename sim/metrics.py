@@ -42,17 +42,20 @@ Definitions (all from the plant's true signals, not the sensors):
   plant, at the new static heel) starting when the load is transferred; ``heel_static`` is the
   plant's static heel with the container's weight on the deck and every other load applied.
   If the run ends earlier, the window is shorter (reported).
-* **roll the transfer caused** (`transfer_caused_roll`, on request: it takes a second, plant-only
-  run): the run's roll deviation about the new static heel, minus the roll the ship would
-  have had with no transfer, over the residual-roll window; both as deviations from their own
-  equilibria: ``(heel - heel_static) - (heel_free - heel_free_static)``. The free run is a
-  twin of the run (same scenario, seed, swell, other gantries) whose hoist holds the
-  container at its start height, so it never lands; ``heel_free_static`` is the plant's static
-  heel without the container. Its largest magnitude is **caused roll**; the twin's largest
-  ``|heel_free - heel_free_static|`` over the same window is the **free roll** (the rest of the
-  residual). In the linear roll the two deviations add sample by sample (superposition), so
-  the residual roll is at most their sum; an instant transfer of a heel change ``D`` causes
-  ``|D|``, a transfer shaped to the roll period (ZV, a ramp of one period) about none.
+* **roll the transfer caused** (in every run's metrics, from a plant-only free twin,
+  `free_heel_rad`): the run's roll deviation about the new static heel, minus the roll the
+  ship would have had with no transfer, over the residual-roll window; both as deviations from
+  their own equilibria: ``(heel - heel_static) - (heel_free - heel_free_static)``. The free
+  twin is the run's plant (same scenario, seed, swell, other gantries) with the container
+  held at its start height, so it never lands; ``heel_free_static`` is the plant's static
+  heel without the container. Its largest magnitude is **caused roll** (``caused_roll_deg``);
+  the twin's largest ``|heel_free - heel_free_static|`` over the same window is the **free
+  roll** (``free_roll_deg``, the rest of the residual). In the linear roll the two deviations
+  add sample by sample (superposition), so the residual roll is at most their sum, and the
+  roll a transfer causes does not depend on the roll already present (swell, free roll). An
+  instant transfer of a heel change ``D`` (**heel change**, ``heel_change_deg``: the loaded
+  minus the hanging static heel) causes ``|D|``, a transfer shaped to the roll period (ZV, a
+  ramp of one period) about none; ``caused_roll_fraction`` is caused roll over ``|D|``.
 * **command violations**: commands that are non-finite, beyond the speed limit or change by more
   than the acceleration limit in one period; **jerk violations**: changes of that change beyond
   the controller's jerk limit (from the third command on; only for controllers that have one).
@@ -65,9 +68,10 @@ Definitions (all from the plant's true signals, not the sensors):
 
 from __future__ import annotations
 
+import logging
 import math
-from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -78,8 +82,8 @@ from ship_model.errors import require_range
 from sim.serialize import json_safe
 
 if TYPE_CHECKING:
-    from controller.interface import Command, Measurement
     from sim.closed_loop import SimResult
+    from sim.plant import PlantParams
     from sim.scenario import Scenario
 
 __all__ = [
@@ -90,10 +94,14 @@ __all__ = [
     "TimeStats",
     "TransferRoll",
     "compute_metrics",
+    "free_heel_rad",
     "split_residual_roll",
     "time_optimal_descent_s",
     "transfer_caused_roll",
+    "with_transfer_roll",
 ]
+
+logger = logging.getLogger(__name__)
 
 #: Gap above which a slack rope counts as a dropped load, m.
 DROPPED_LOAD_GAP_M: float = 0.01
@@ -168,6 +176,10 @@ class Metrics:
     payout_after_release_m: float = math.nan
     transfer_duration_s: float = math.nan
     cycle_time_s: float = math.nan
+    caused_roll_deg: float = math.nan
+    free_roll_deg: float = math.nan
+    heel_change_deg: float = math.nan
+    caused_roll_fraction: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON-ready dict (nan -> None)."""
@@ -419,24 +431,96 @@ def split_residual_roll(
     )
 
 
-class _HoldHoist:
-    """The free twin's controller: the hoist held (speed 0), the container never lands."""
-
-    def reset(self) -> None:
-        return None
-
-    def step(self, measurement: Measurement) -> Command:
-        from controller.interface import Command
-
-        return Command(hoist_speed_ref_m_s=0.0, phase=Phase.APPROACH, status=Status.OK)
+#: Step of the free twin's integration (s): the ship alone (roll and heave; the container held
+#: at its start height, off the deck, moves nothing), so the rope's stiff mode that sets the
+#: plant's 1 ms step is not integrated. RK4 at 20 ms on a 13-21 s roll, interpolated linearly
+#: to the plant's steps: the heel within 1.1e-5 deg of the full plant's with the hoist held on
+#: the bundled scenarios (tests/sim/test_metrics.py), at about 1/25 of its cost.
+FREE_TWIN_STEP_S: float = 0.02
 
 
-def transfer_caused_roll(result: SimResult, scenario: Scenario) -> TransferRoll:
-    """The roll the transfer caused in ``result`` (a run of ``scenario``), from a free twin.
+def free_heel_rad(params: PlantParams, scenario: Scenario, t_s: np.ndarray) -> np.ndarray:
+    """The heel (rad) the plant would have at the times ``t_s`` with no transfer: the free twin.
 
-    Runs the twin of the module docstring (the plant with the hoist held, the scenario's
-    faults off: they act on sensors, drive and solver, not on the ship) and splits the
-    residual roll over the run's residual-roll window (`split_residual_roll`).
+    The plant of ``params`` (same swell, same other gantries' loads, same initial roll) with the
+    container held at its start height: with no contact force the roll and heave equations do
+    not involve the container or the rope, so the twin integrates the ship's four states alone
+    (the plant's own derivative, `sim.plant`'s kernel, its container states frozen) by RK4 at
+    `FREE_TWIN_STEP_S` (a whole number of plant steps), the swell moment sampled as the
+    plant samples it, and interpolates linearly to ``t_s``.
+
+    Parameters
+    ----------
+    params : PlantParams
+        The run's plant (`sim.plant.build_plant`).
+    scenario : Scenario
+        The run's scenario (its initial state).
+    t_s : ndarray, shape (n,)
+        Times from 0 (s), increasing.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+
+    Raises
+    ------
+    ValueError
+        If the deck rises to the held container (the twin would land: no free roll to compare).
+    """
+    from sim.plant import initial_state, kernel
+
+    K = kernel(params)
+    dt = params.dt_s
+    n_sub = max(1, int(round(FREE_TWIN_STEP_S / dt)))
+    h = n_sub * dt
+    t = np.asarray(t_s, dtype=float)
+    n_steps = int(math.ceil((float(t[-1]) if t.size else 0.0) / h - 1e-9)) + 1
+    sw = params.swell_half_step_n_m
+    nsw = len(sw) if sw is not None else 0
+    x = initial_state(scenario, params).vector()
+    frozen = x[4:]
+    deriv, forces = K.deriv, K.forces
+    heel = [x[0]]
+    ship = x[:4]
+
+    def d(s: list[float], time_s: float, msw: float) -> list[float]:
+        return deriv(s + frozen, time_s, msw, 0.0)[:4]
+
+    for j in range(n_steps):
+        t0 = j * h
+        if nsw:
+            i0 = min(2 * j * n_sub, nsw - 1)
+            m0 = sw[i0]  # type: ignore[index]
+            m1 = sw[min(i0 + n_sub, nsw - 1)]  # type: ignore[index]
+            m2 = sw[min(i0 + 2 * n_sub, nsw - 1)]  # type: ignore[index]
+        else:
+            m0 = m1 = m2 = 0.0
+        k1 = d(ship, t0, m0)
+        k2 = d([a + 0.5 * h * b for a, b in zip(ship, k1, strict=True)], t0 + 0.5 * h, m1)
+        k3 = d([a + 0.5 * h * b for a, b in zip(ship, k2, strict=True)], t0 + 0.5 * h, m1)
+        k4 = d([a + h * b for a, b in zip(ship, k3, strict=True)], t0 + h, m2)
+        ship = [
+            a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+            for a, b1, b2, b3, b4 in zip(ship, k1, k2, k3, k4, strict=True)
+        ]
+        if forces(*ship, *frozen)[2] <= 0.0:
+            raise ValueError(
+                f"{scenario.name}: the deck reaches the held container at {t0 + h:.2f} s; "
+                "no free roll to compare"
+            )
+        heel.append(ship[0])
+    grid = np.arange(len(heel), dtype=float) * h
+    return np.interp(t, grid, np.asarray(heel))
+
+
+def transfer_caused_roll(
+    result: SimResult, scenario: Scenario, params: PlantParams | None = None
+) -> TransferRoll:
+    """The roll the transfer caused in ``result`` (a run of ``scenario``), from the free twin.
+
+    Splits the residual roll over the run's residual-roll window (`split_residual_roll`)
+    against `free_heel_rad` (the scenario's faults act on sensors, drive and solver, not on
+    the ship: the twin has none).
 
     Parameters
     ----------
@@ -444,26 +528,61 @@ def transfer_caused_roll(result: SimResult, scenario: Scenario) -> TransferRoll:
         A run of ``scenario`` (`sim.closed_loop.run`).
     scenario : Scenario
         The scenario it ran.
+    params : PlantParams, optional
+        The run's plant (default: `sim.plant.build_plant(scenario)`).
     """
-    from sim.closed_loop import run
-    from sim.faults import FaultConfig
+    from sim.plant import build_plant
 
     m = result.metrics
     if not m.transferred:
         return TransferRoll(math.nan, math.nan, math.nan, 0.0)
-    twin = run(scenario, _HoldHoist(), controller_name="hold", faults=FaultConfig())
-    if twin.metrics.landed:
-        raise ValueError(
-            f"{scenario.name}: the free twin's container touched the deck at "
-            f"{twin.metrics.landing_time_s:.2f} s with the hoist held; no free roll to compare"
-        )
-    free_static_deg = float(twin.info["hanging_static_heel_final_deg"])
+    P = build_plant(scenario) if params is None else params
+    return _split(P, scenario, result.series, m, float(result.info["roll_period_s"]))
+
+
+def _split(
+    P: PlantParams,
+    scenario: Scenario,
+    series: Mapping[str, np.ndarray],
+    m: Metrics,
+    roll_period_s: float,
+) -> TransferRoll:
+    """`split_residual_roll` of a transferred run against the free twin, over the window."""
+    t = np.asarray(series["t_s"], dtype=float)
+    sel = t <= m.transfer_time_s + roll_period_s + P.dt_s
     return split_residual_roll(
-        t_s=result.series["t_s"],
-        heel_rad=result.series["heel_rad"],
-        free_heel_rad=twin.series["heel_rad"],
+        t_s=t[sel],
+        heel_rad=np.asarray(series["heel_rad"])[sel],
+        free_heel_rad=free_heel_rad(P, scenario, t[sel]),
         transfer_time_s=m.transfer_time_s,
-        window_s=float(result.info["roll_period_s"]),
+        window_s=roll_period_s,
         static_heel_rad=math.radians(m.static_heel_final_deg),
-        free_static_heel_rad=math.radians(free_static_deg),
+        free_static_heel_rad=P.static_heel_rad(0.0, condition=-1),
+    )
+
+
+def with_transfer_roll(
+    m: Metrics,
+    *,
+    params: PlantParams,
+    scenario: Scenario,
+    series: Mapping[str, np.ndarray],
+    roll_period_s: float,
+) -> Metrics:
+    """``m`` with the roll the transfer caused, the free roll and the heel change filled in
+    (module docstring); nan where the load was not transferred or the twin would land."""
+    change = abs(m.static_heel_final_deg - math.degrees(params.static_heel_rad(0.0, condition=-1)))
+    if not m.transferred:
+        return replace(m, heel_change_deg=change)
+    try:
+        split = _split(params, scenario, series, m, roll_period_s)
+    except ValueError as exc:
+        logger.warning("%s", exc)
+        return replace(m, heel_change_deg=change)
+    return replace(
+        m,
+        caused_roll_deg=split.caused_roll_deg,
+        free_roll_deg=split.free_roll_deg,
+        heel_change_deg=change,
+        caused_roll_fraction=split.caused_roll_deg / change if change > 0.0 else math.nan,
     )

@@ -24,6 +24,10 @@ PROMISED_KEYS = (
     "residual_roll_deg",
     "transfer_duration_s",
     "cycle_time_s",
+    "caused_roll_deg",
+    "free_roll_deg",
+    "heel_change_deg",
+    "caused_roll_fraction",
     "step_time_us",
 )
 

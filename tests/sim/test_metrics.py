@@ -12,6 +12,7 @@ from ship_model.constants import G_M_S2
 from sim.metrics import (
     TimeStats,
     compute_metrics,
+    free_heel_rad,
     split_residual_roll,
     time_optimal_descent_s,
     transfer_caused_roll,
@@ -265,7 +266,10 @@ def test_a_quick_transfer_causes_the_whole_heel_change(paper):
     res = run(paper, make_controller("static", paper), stop_after_contact_s=20.0)
     m = res.metrics
     s = transfer_caused_roll(res, paper)
+    assert m.caused_roll_deg == s.caused_roll_deg and m.free_roll_deg == s.free_roll_deg
     d = abs(m.static_heel_final_deg - res.info["hanging_static_heel_final_deg"])
+    assert m.heel_change_deg == pytest.approx(d, rel=1e-12)
+    assert m.caused_roll_fraction == pytest.approx(s.caused_roll_deg / d, rel=1e-12)
     x = math.pi / res.info["roll_period_s"] * m.transfer_duration_s
     assert s.caused_roll_deg == pytest.approx(d * math.sin(x) / x, rel=0.02)
     assert s.residual_roll_deg == pytest.approx(m.residual_roll_deg)
@@ -273,3 +277,63 @@ def test_a_quick_transfer_causes_the_whole_heel_change(paper):
     # its start amplitude about the hanging heel
     start_deg = abs(math.degrees(paper.roll.initial_heel_rad) - res.info["initial_static_heel_deg"])
     assert 0.1 < s.free_roll_deg < start_deg
+
+
+class _HoldHoist:
+    """The hoist held (speed 0): the container never lands, the ship rolls freely."""
+
+    def reset(self) -> None:
+        return None
+
+    def step(self, measurement):
+        from controller.interface import Command
+
+        return Command(hoist_speed_ref_m_s=0.0, phase=Phase.APPROACH, status=Status.OK)
+
+
+@pytest.mark.parametrize("name", ["paper", "swell", "busy_ship"])
+def test_the_free_twin_is_the_plant_with_the_hoist_held(name):
+    # the oracle: the full closed loop (1 ms plant, rope and container integrated) with the
+    # hoist held; the twin integrates the ship alone at 20 ms. "No transfer causes no roll":
+    # the split of the held run against the twin gives a caused roll of zero, up to the
+    # twin's integration and interpolation error (measured 1.1e-5 deg), while the free roll
+    # (the paper's initial roll, the swell, the other gantries' loads) is 0.2-1.5 deg
+    import dataclasses
+
+    from sim.closed_loop import run
+    from sim.faults import FaultConfig
+    from sim.plant import build_plant
+    from sim.scenario import load_scenario
+
+    sc = load_scenario(name)
+    sc = sc.replace(sim=dataclasses.replace(sc.sim, duration_s=30.0))
+    held = run(sc, _HoldHoist(), faults=FaultConfig())
+    assert not held.metrics.landed
+    P = build_plant(sc)
+    t = held.series["t_s"]
+    twin = free_heel_rad(P, sc, t)
+    assert float(np.max(np.abs(twin - held.series["heel_rad"]))) < math.radians(5e-5)
+    static = P.static_heel_rad(0.0, condition=-1)
+    s = split_residual_roll(
+        t_s=t,
+        heel_rad=held.series["heel_rad"],
+        free_heel_rad=twin,
+        transfer_time_s=5.0,
+        window_s=20.0,
+        static_heel_rad=static,
+        free_static_heel_rad=static,
+    )
+    assert s.caused_roll_deg < 5e-5
+    assert s.free_roll_deg > 0.05
+
+
+def test_a_run_without_a_transfer_has_no_caused_roll(paper):
+    import dataclasses
+
+    from sim.closed_loop import run
+
+    sc = paper.replace(sim=dataclasses.replace(paper.sim, duration_s=5.0))
+    m = run(sc, _HoldHoist()).metrics
+    assert not m.transferred
+    assert math.isnan(m.caused_roll_deg) and math.isnan(m.free_roll_deg)
+    assert m.heel_change_deg > 0.5  # the box the ship would take: known, not caused

@@ -131,6 +131,11 @@ CONTROLLER_RUNS: dict[str, tuple[str, dict[str, Any], float]] = {
     # opt-in (``--runs``): the MPC with the wave filter at each swell case's peak period, as a
     # crane with a swell forecast runs it (``estimator.wave_period_s``; off in calm cases)
     "mpc_wave": ("mpc", {}, 2.5),
+    # opt-in (``--runs``): the MPC with each step strategy of ``landing.transfer_strategy``
+    "mpc_instant": ("mpc", {"landing": {"transfer_strategy": "instant"}}, 1.2),
+    "mpc_zv": ("mpc", {"landing": {"transfer_strategy": "zv"}}, 2.0),
+    "mpc_zvd": ("mpc", {"landing": {"transfer_strategy": "zvd"}}, 2.5),
+    "mpc_auto": ("mpc", {"landing": {"transfer_strategy": "auto"}}, 2.0),
 }
 #: The runs of a case unless ``--runs`` says otherwise.
 DEFAULT_RUNS: tuple[str, ...] = ("mpc", "static", "reactive", "mpc_instant_release")

@@ -55,7 +55,7 @@ BACKENDS: tuple[str, ...] = ("osqp", "daqp")
 TERMINAL_COSTS: tuple[str, ...] = ("dare", "stage", "none")
 
 #: Load-transfer strategies selectable with ``LandingParams.transfer_strategy``.
-TRANSFER_STRATEGIES: tuple[str, ...] = ("timed", "instant", "ramp", "zv", "zvd")
+TRANSFER_STRATEGIES: tuple[str, ...] = ("timed", "instant", "ramp", "zv", "zvd", "auto")
 
 #: Allowed prediction horizons ``MPCConfig.horizon_steps`` (steps), inclusive.
 HORIZON_STEPS_RANGE: tuple[int, int] = (10, 400)
@@ -241,7 +241,29 @@ class LandingParams:
         ``"instant"`` the whole weight at once; ``"ramp"`` the ramp of
         ``transfer_period_factor`` periods started at once; ``"zv"`` two steps half a damped
         roll period apart (zero-vibration input shaping); ``"zvd"`` three steps over one damped
-        period (zero vibration and zero derivative: robust to an error in the period).
+        period (zero vibration and zero derivative: robust to an error in the period);
+        ``"auto"`` the shortest two steps whose caused roll is ``caused_roll_fraction_max`` of
+        an instant transfer's (`controller.transfer.budget_steps`), or the instant transfer
+        when the heel change (an instant transfer's caused roll) is at most
+        ``caused_roll_floor_rad``.
+    caused_roll_fraction_max : float
+        ``"auto"``: the roll the transfer may cause, as a fraction of an instant transfer's,
+        in [0, 1] (0: ZV; 1: instant).
+    caused_roll_floor_rad : float
+        ``"auto"``: a heel change up to this (rad, in [0, 0.05]; default 0.1 deg) is
+        transferred at once.
+    deck_feedforward : bool
+        During a transfer in steps (``"instant"``, ``"zv"``, ``"zvd"``, ``"auto"``; the ramps
+        keep the deck's speed now), feed the deck's predicted speed forward to the force loop: the
+        speed now plus its rate of change (the observer's roll model) times the drive's lag
+        ``hoist.drive_lag_s`` and half a control period, so that the drum, lagging its
+        reference, moves with the deck (controller/README.md, "The force loop"). False: the
+        deck's estimated speed now.
+    transfer_slack_fraction : float
+        The transfer's last rope-force reference lies this fraction of the container's weight
+        below the end force (a slack rope), in [0, 0.5]: the force loop crosses the release
+        threshold at its full rate instead of approaching it exponentially. The laser's gap
+        check still forbids paying out in the air.
     release_force_fraction : float
         Rope force, as a fraction of the hanging force, below which the load counts as
         transferred, in (0, 0.5].
@@ -285,6 +307,10 @@ class LandingParams:
     transfer_min_roll_rad: float = 0.002
     transfer_min_s: float = 2.0
     transfer_strategy: str = "timed"
+    caused_roll_fraction_max: float = 0.25
+    caused_roll_floor_rad: float = 0.0017
+    deck_feedforward: bool = True
+    transfer_slack_fraction: float = 0.25
     release_force_fraction: float = 0.02
     release_slack_factor: float = 1.5
     release_slack_margin_m: float = 0.1
@@ -311,6 +337,9 @@ class LandingParams:
         "transfer_period_factor": interval("[0, 10]"),
         "transfer_min_roll_rad": interval("[0, 0.1]", "rad"),
         "transfer_min_s": interval("[0.1, 60]", "s"),
+        "transfer_slack_fraction": interval("[0, 0.5]"),
+        "caused_roll_fraction_max": interval("[0, 1]"),
+        "caused_roll_floor_rad": interval("[0, 0.05]", "rad"),
         "release_force_fraction": interval("(0, 0.5]"),
         "release_slack_factor": interval("[1, 10]"),
         "release_slack_margin_m": interval("[0, 2]", "m"),
@@ -323,6 +352,7 @@ class LandingParams:
     def __post_init__(self) -> None:
         check_fields(self, "landing", self._RANGES)
         _require_bool("landing.transfer_timing", self.transfer_timing)
+        _require_bool("landing.deck_feedforward", self.deck_feedforward)
         _require_choice("landing.transfer_strategy", self.transfer_strategy, TRANSFER_STRATEGIES)
         if not self.liftoff_gap_m > self.contact_gap_m:
             raise ConfigError(

@@ -527,7 +527,12 @@ class LandingController:
             return self._command(change_m_s=guard.toward(target), flags=flags, t0=t0)
         if phase is Phase.LOAD_TRANSFER:
             target, transfer_flags = self.transfer.transfer_speed_m_s(
-                time_s=t, rope_force_n=f, gap_m=gap, deck_speed_m_s=obs.deck_speed_m_s()
+                time_s=t,
+                rope_force_n=f,
+                gap_m=gap,
+                deck_speed_m_s=obs.deck_speed_m_s(),
+                roll=obs.roll_about_equilibrium(),
+                weight_on_deck_n=sup.weight_on_deck_n,
             )
             return self._command(
                 change_m_s=guard.toward(target), flags=flags | transfer_flags, t0=t0

@@ -9,9 +9,16 @@ LOAD_TRANSFER
     The rope-force reference ramps from the force at touchdown down by the container's weight
     (`LoadTransfer.start`, ``transfer_strategy`` "timed": untimed over
     ``transfer_period_factor`` roll periods, or timed to cancel the roll present), or steps
-    down (``"instant"``, ``"zv"``, ``"zvd"``: `shaper_steps`). Speed reference: the deck speed plus
-    ``(dF_ref/dt + k_F*(F_ref - F))/k_rope``; never paying out relative to the deck while the
-    laser sees a gap.
+    down (``"instant"``, ``"zv"``, ``"zvd"``: `shaper_steps`); the last reference lies
+    ``transfer_slack_fraction`` of the weight below the end force (a slack rope). Speed
+    reference: the deck's predicted speed plus ``(dF_ref/dt + k_F*(F_ref - F))/k_rope``; never
+    paying out relative to the deck while the laser sees a gap. The deck's predicted speed
+    (``deck_feedforward``, for the steps: `FEEDFORWARD_STRATEGIES`) is its estimated speed plus
+    its acceleration (the roll model's
+    ``p' = a21 e + a22 p + b2 dM``, times the deck slope) times the drive's lag and half a
+    control period: a proportional loop behind a lagging drive would otherwise hold a force
+    error of ``k_rope * a_deck * lag / k_F`` (11 % of a 36 t box's weight on the paper
+    scenario's rolling deck, 0.04 m/s^2), which the loop then works off for seconds.
 RELEASED
     The hook is lowered by the slack fixed at release (`LoadTransfer.release`) and held; more
     slack when the roll tensions the rope again anyway.
@@ -21,17 +28,24 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from controller.config import MPCConfig
 from controller.measurement import TIME_ROUNDING_S
 from controller.prediction import OperatingPoint
 from controller.status import F_ROPE_MISSING
 
-__all__ = ["BLIND_GAIN_1_S", "LoadTransfer", "shaper_steps"]
+__all__ = ["BLIND_GAIN_1_S", "LoadTransfer", "budget_steps", "shaper_steps"]
 
 #: Largest gain (1/s) of the blind creep's envelope on the pessimistic gap estimate: without
 #: the laser the estimate drifts, and the deck-side gain of the approach envelope would turn
 #: that into speed.
 BLIND_GAIN_1_S = 0.5
+#: The strategies whose force loop feeds the deck's acceleration forward (``deck_feedforward``):
+#: the steps. The ramps keep the deck's speed now: the timed ramp's plan, timed against the
+#: present roll, cancels it worse with the feed-forward (paper scenario, 1.5 deg free roll:
+#: residual 0.193 deg against 0.037 deg), and the untimed ramp's reference moves slowly.
+FEEDFORWARD_STRATEGIES = ("instant", "zv", "zvd", "auto")
 #: Least static-heel change (rad) a timed transfer is planned for.
 MIN_HEEL_CHANGE_RAD = 1e-9
 #: Round-off allowed on the extra slack's cap (m).
@@ -69,6 +83,14 @@ class LoadTransfer:
         self._lp = config.landing
         self._dt_s = config.dt_s
         self._change_max_m_s = config.hoist.max_acceleration_m_s2 * config.dt_s
+        #: how far ahead the deck's speed is fed forward (s): the drive's lag and the zero-order
+        #: hold's half period
+        lp = config.landing
+        self._lead_s = (
+            config.hoist.drive_lag_s + 0.5 * config.dt_s
+            if lp.deck_feedforward and lp.transfer_strategy in FEEDFORWARD_STRATEGIES
+            else 0.0
+        )
         self._weight_n = weight_n
         self._sinkage_m_n = deck_sinkage_m_n
         self.reset()
@@ -90,6 +112,9 @@ class LoadTransfer:
         self._extra_slack_m = 0.0
         #: The slack paid out at release (m; nan before).
         self.release_slack_m = _NAN
+        #: the hanging model's roll acceleration per (heel deviation, rate, weight on deck)
+        #: (1/s^2, 1/s, rad/s^2/N) and its deck slope (m/rad): the deck's acceleration
+        self._deck_accel = (0.0, 0.0, 0.0, 0.0)
 
     # ------------------------------------------------------------------ TOUCHDOWN
     def touchdown_speed_m_s(
@@ -161,11 +186,17 @@ class LoadTransfer:
         self._ramp_start_s = time_s
         self._ramp_duration_s = lp.transfer_period_factor * after.natural_period_s
         self.plan = (time_s, self._ramp_duration_s, _NAN)
+        self._deck_accel = _deck_acceleration_terms(before)
         self._steps = ()
         strategy = lp.transfer_strategy
         if strategy != "timed" and strategy != "ramp":
             self._start_steps(
-                time_s=time_s, f_hold=f_hold, f_end=f_end, after=after, strategy=strategy
+                time_s=time_s,
+                f_hold=f_hold,
+                f_end=f_end,
+                heel_change_rad=after.heel_rad - before.heel_rad,
+                after=after,
+                strategy=strategy,
             )
             return
         if strategy == "ramp" or not lp.transfer_timing or weight <= 0.0:
@@ -207,7 +238,14 @@ class LoadTransfer:
             self.plan = best
 
     def _start_steps(
-        self, *, time_s: float, f_hold: float, f_end: float, after: OperatingPoint, strategy: str
+        self,
+        *,
+        time_s: float,
+        f_hold: float,
+        f_end: float,
+        heel_change_rad: float,
+        after: OperatingPoint,
+        strategy: str,
     ) -> None:
         """A transfer in steps of the rope force down to ``f_end`` (N).
 
@@ -217,26 +255,55 @@ class LoadTransfer:
         Paper scenario, calm ship, ZVD: residual roll 0.06 deg against 0.17 deg with the steps
         shaped on the rest from ``f_hold`` alone.
         """
-        steps = shaper_steps(
-            strategy=strategy,
-            period_s=after.natural_period_s,
-            damping_ratio=min(after.damping_ratio, _SHAPER_DAMPING_MAX),
-        )
+        lp = self._lp
+        zeta = min(after.damping_ratio, _SHAPER_DAMPING_MAX)
+        if strategy == "auto":
+            if abs(heel_change_rad) <= lp.caused_roll_floor_rad:
+                steps = shaper_steps(
+                    strategy="instant", period_s=after.natural_period_s, damping_ratio=zeta
+                )
+            else:
+                steps = budget_steps(
+                    period_s=after.natural_period_s,
+                    damping_ratio=zeta,
+                    fraction=lp.caused_roll_fraction_max,
+                )
+        else:
+            steps = shaper_steps(
+                strategy=strategy, period_s=after.natural_period_s, damping_ratio=zeta
+            )
         f_start = self.start_force_n
+        lp_slack = self._lp.transfer_slack_fraction
         done = 0.0
         refs = []
         for t_s, amplitude in steps:
             done += amplitude
-            f_ref = f_end if done >= 1.0 - _FRACTION_ROUNDING else f_start - self._weight_n * done
+            f_ref = (
+                f_end - lp_slack * self._weight_n
+                if done >= 1.0 - _FRACTION_ROUNDING
+                else f_start - self._weight_n * done
+            )
             refs.append((t_s, min(f_ref, f_hold)))
         self._steps = tuple(refs)
         self._ramp_duration_s = steps[-1][0]
         self.plan = (time_s, self._ramp_duration_s, _NAN)
 
     def transfer_speed_m_s(
-        self, *, time_s: float, rope_force_n: float, gap_m: float, deck_speed_m_s: float
+        self,
+        *,
+        time_s: float,
+        rope_force_n: float,
+        gap_m: float,
+        deck_speed_m_s: float,
+        roll: tuple[float, float] = (0.0, 0.0),
+        weight_on_deck_n: float = 0.0,
     ) -> tuple[float, int]:
-        """The ramp's speed reference (m/s) and flags (``ROPE_FORCE_MISSING``)."""
+        """The ramp's speed reference (m/s) and flags (``ROPE_FORCE_MISSING``).
+
+        ``roll``: the heel's deviation from the present equilibrium (rad) and the roll rate
+        (rad/s), from the observer, and ``weight_on_deck_n`` the weight resting on the deck
+        (N): the deck's acceleration fed forward (module docstring; zero roll: none).
+        """
         lp = self._lp
         T = self._ramp_duration_s
         tau = time_s - self._ramp_start_s
@@ -255,9 +322,12 @@ class LoadTransfer:
             f_ref = f_hold + (f_end - f_hold) * tau / T
             df_ref = (f_end - f_hold) / T
         else:
-            f_ref = f_end
+            f_ref = f_end - lp.transfer_slack_fraction * self._weight_n
             df_ref = 0.0
-        v_deck = deck_speed_m_s + self._sinkage_m_n * df_ref
+        a_e, a_p, a_w, c = self._deck_accel
+        e, p = roll
+        deck_accel = c * (a_e * e + a_p * p + a_w * weight_on_deck_n)
+        v_deck = deck_speed_m_s + self._lead_s * deck_accel + self._sinkage_m_n * df_ref
         k_rope = lp.rope_stiffness_n_m
         flags = 0
         if not _isnan(rope_force_n):
@@ -292,17 +362,21 @@ class LoadTransfer:
         after: OperatingPoint,
         roll: tuple[float, float],
     ) -> None:
-        """Fix the slack to pay out: the deck's largest rise above its present height over the
+        """Fix the slack to pay out: the deck's largest fall below its present height over the
         roll the observer estimates about the loaded static heel (``roll``: deviation ``e``,
-        rate ``p``), ``|c| a - c e`` for the amplitude ``a = sqrt(e^2 + (p/w)^2)``, times
-        ``release_slack_factor``, plus ``release_slack_margin_m``."""
+        rate ``p``), ``|c| a + c e`` for the amplitude ``a = sqrt(e^2 + (p/w)^2)``, times
+        ``release_slack_factor``, plus ``release_slack_margin_m``. A deck that falls away under
+        the held hook takes the container with it and tensions the rope; one that rises slackens
+        it further. (Paper scenario, instant transfer, released 2.0 deg above the loaded heel:
+        the deck falls 0.66 m after release; a slack sized on its rise, 0.03 m, let the rope
+        lift the whole weight again for 1.2 s.)"""
         lp = self._lp
         e, p = roll
         w = 2.0 * math.pi / after.natural_period_s
         a = math.hypot(e, p / w)
         c = after.deck_slope_m_rad
-        rise = max(0.0, abs(c) * a - c * e)
-        slack = lp.release_slack_factor * rise + lp.release_slack_margin_m
+        fall = max(0.0, abs(c) * a + c * e)
+        slack = lp.release_slack_factor * fall + lp.release_slack_margin_m
         z = position_m if not _isnan(position_m) else estimated_height_m
         self._released_height_m = z
         self._payout_target_m = z - slack
@@ -399,6 +473,75 @@ def shaper_steps(
         n = (1.0 + k) * (1.0 + k)
         return ((0.0, 1.0 / n), (half_s, 2.0 * k / n), (2.0 * half_s, k * k / n))
     raise ValueError(f"strategy: {strategy!r}; allowed 'instant', 'zv', 'zvd'")
+
+
+def budget_steps(
+    *, period_s: float, damping_ratio: float, fraction: float
+) -> tuple[tuple[float, float], ...]:
+    """The shortest two-step transfer whose caused roll is ``fraction`` of an instant one's.
+
+    Two steps ``A1 = 1/(1+K_t)`` at 0 and ``A2 = K_t/(1+K_t)`` at ``t``, ``K_t = exp(-zeta
+    w_n t)`` (the second step's oscillation as large as the first's has become by then), leave
+    ``(2/(1+K_t)) |cos(pi t/T_d)|`` of the roll an instant transfer leaves at the same time
+    (the phasors ``A1 + A2 exp(zeta w_n t) exp(i w_d t)`` against 1), ``T_d`` the damped period.
+    Undamped: ``|cos(pi t/T)|``, met first at ``t = (T/pi) acos(fraction)``; ``fraction = 0``
+    is ZV (``t = T_d/2``), ``fraction >= 1`` the instant transfer. ``t`` by bisection on
+    ``(0, T_d/2]``, where the residual falls monotonically.
+
+    Parameters
+    ----------
+    period_s : float
+        Undamped natural roll period ``T_n`` (s), > 0.
+    damping_ratio : float
+        Roll damping ratio, in [0, 1).
+    fraction : float
+        Caused roll allowed, as a fraction of an instant transfer's, in [0, 1].
+
+    Returns
+    -------
+    tuple of (float, float)
+        (time after the start s, fraction of the heel change) per step.
+    """
+    if not 0.0 <= fraction <= 1.0:
+        raise ValueError(f"fraction: {fraction!r}; allowed [0, 1]")
+    zv = shaper_steps(strategy="zv", period_s=period_s, damping_ratio=damping_ratio)
+    if fraction >= 1.0:
+        return ((0.0, 1.0),)
+    if fraction <= 0.0:
+        return zv
+    root = math.sqrt(1.0 - damping_ratio * damping_ratio)
+    wn = 2.0 * math.pi / period_s
+    td = period_s / root
+
+    def residual(t_s: float) -> float:
+        k = math.exp(-damping_ratio * wn * t_s)
+        return 2.0 / (1.0 + k) * abs(math.cos(math.pi * t_s / td))
+
+    lo, hi = 0.0, 0.5 * td
+    if residual(lo) <= fraction:
+        return ((0.0, 1.0),)
+    for _ in range(_SINC_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        if residual(mid) > fraction:
+            lo = mid
+        else:
+            hi = mid
+    k = math.exp(-damping_ratio * wn * hi)
+    return ((0.0, 1.0 / (1.0 + k)), (hi, k / (1.0 + k)))
+
+
+def _deck_acceleration_terms(op: OperatingPoint) -> tuple[float, float, float, float]:
+    """``(a21, a22, -b2*y, c)`` of the operating point's roll model: the roll acceleration
+    ``a21 e + a22 p - b2 y W`` for a weight ``W`` resting at the landing point (the filter's
+    known moment ``-W y``), and the deck slope ``c`` that turns it into the deck's."""
+    A = np.asarray(op.roll.A, dtype=float)
+    B = np.asarray(op.roll.B, dtype=float)
+    return (
+        float(A[1, 0]),
+        float(A[1, 1]),
+        -float(B[1, 0]) * op.moment_arm_m,
+        op.deck_slope_m_rad,
+    )
 
 
 def _ramp_duration(ratio: float, w: float, branch: int, t_min: float) -> float:

@@ -289,23 +289,26 @@ def test_bad_landing_points_raise() -> None:
         LandingPoint(70.0, 8.8, 13.5, mass_kg=36000.0, container_height_m=20.0)
 
 
-def test_after_release_the_hook_pays_out_the_deck_rise_and_holds(lin) -> None:
-    """A rolling deck at release: the hook is lowered by the predicted rise plus a margin and
-    held; the roll never tensions the rope again (the weight stays on the deck)."""
-    cfg = MPCConfig()
+@pytest.mark.parametrize("heel0_deg", [-2.0, 2.0])
+def test_after_release_the_hook_pays_out_the_deck_fall_and_holds(lin, heel0_deg) -> None:
+    """A rolling deck at release: the hook is lowered by the deck's predicted fall plus a
+    margin and held; the roll never tensions the rope again (the weight stays on the deck).
+    A deck that falls away under the held hook takes the container with it and tensions the
+    rope; one that rises slackens it."""
+    # the instant transfer leaves the ship rolling by the heel change (~1.3 deg): the deck
+    # falls by up to twice the deck slope times that after the release
+    cfg = MPCConfig.from_dict({"landing": {"transfer_strategy": "instant"}})
     ctl = LandingController(cfg, lin.model())
-    # (released from -2 deg: the release comes at a roll phase at which the deck still rises
-    # by ~0.13 m; from +2 deg the faster envelope releases when it has risen nearly all)
-    plant = lin.Plant(heel0_rad=math.radians(-2.0), seed=9)
+    plant = lin.Plant(heel0_rad=math.radians(heel0_deg), seed=9)
     cmds, t_rel = _run(ctl, plant, seconds_after_release=2 * lin.PERIOD_S)
     assert math.isfinite(t_rel)
     sub = plant.dt_s / plant.substeps
     i_rel = int(round(t_rel / sub))
     slack = ctl.release_slack_m
     deck = _deck_m(plant, lin)
-    rise = float(np.max(deck[i_rel:]) - deck[i_rel])
-    assert rise > 0.05  # the deck does rise after release (a genuine test of the slack)
-    assert slack >= rise  # the slack covers the deck's rise that followed
+    fall = float(deck[i_rel] - np.min(deck[i_rel:]))
+    assert fall > 0.1  # the deck does fall after release (a genuine test of the slack)
+    assert slack >= fall  # the slack covers the deck's fall that followed
     w = np.asarray(plant.weight_log[i_rel:])
     assert w.min() > 0.99 * lin.MASS_KG * G_M_S2  # the rope never took load again
     released = [c for c in cmds if c.phase == Phase.RELEASED]

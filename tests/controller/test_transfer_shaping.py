@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 
 from controller.config import TRANSFER_STRATEGIES, LandingParams, MPCConfig
 from controller.prediction import OperatingPoint, oscillator_roll_model
-from controller.transfer import LoadTransfer, shaper_steps
+from controller.transfer import LoadTransfer, budget_steps, shaper_steps
 from ship_model.errors import ConfigError
 from sim.closed_loop import make_controller, run
 from sim.scenario import load_scenario
@@ -92,6 +92,37 @@ def test_period_error_residual_follows_the_sensitivity_curve(error: float, zeta:
     assert found["zvd"] < 0.25 * found["zv"]
 
 
+@pytest.mark.parametrize("zeta", [0.0, 0.05, 0.2])
+@pytest.mark.parametrize("fraction", [0.1, 0.25, 0.5, 0.9])
+def test_budget_steps_cause_the_allowed_fraction_of_an_instant_transfers_roll(
+    zeta: float, fraction: float
+) -> None:
+    # oracle: the scipy-integrated damped oscillator; the instant transfer's roll compared at
+    # the same time as the two steps' (a unit step at 0, not at the last step's time)
+    steps = budget_steps(period_s=PERIOD_S, damping_ratio=zeta, fraction=fraction)
+    assert len(steps) == 2 and sum(a for _, a in steps) == pytest.approx(1.0, abs=1e-15)
+    t_last = steps[-1][0]
+    w = 2.0 * math.pi / PERIOD_S
+    r = _residual_amplitude(steps, period_s=PERIOD_S, damping_ratio=zeta)
+    assert r * math.exp(zeta * w * t_last) == pytest.approx(fraction, rel=1e-6)
+    if zeta == 0.0:  # the closed form: |D| |cos(pi t/T)| = f D
+        assert t_last == pytest.approx(PERIOD_S / math.pi * math.acos(fraction), rel=1e-12)
+    # shorter than ZV, longer for a tighter budget
+    zv = shaper_steps(strategy="zv", period_s=PERIOD_S, damping_ratio=zeta)
+    assert t_last < zv[-1][0]
+    tighter = budget_steps(period_s=PERIOD_S, damping_ratio=zeta, fraction=0.5 * fraction)
+    assert tighter[-1][0] > t_last
+
+
+def test_budget_steps_limits() -> None:
+    assert budget_steps(period_s=PERIOD_S, damping_ratio=0.05, fraction=1.0) == ((0.0, 1.0),)
+    assert budget_steps(period_s=PERIOD_S, damping_ratio=0.05, fraction=0.0) == shaper_steps(
+        strategy="zv", period_s=PERIOD_S, damping_ratio=0.05
+    )
+    with pytest.raises(ValueError, match="fraction"):
+        budget_steps(period_s=PERIOD_S, damping_ratio=0.05, fraction=1.5)
+
+
 def test_shaper_steps_rejects_bad_input() -> None:
     with pytest.raises(ValueError, match="strategy"):
         shaper_steps(strategy="ramp", period_s=PERIOD_S, damping_ratio=0.0)
@@ -103,7 +134,7 @@ def test_shaper_steps_rejects_bad_input() -> None:
 
 def test_transfer_strategy_config() -> None:
     assert LandingParams().transfer_strategy == "timed"
-    assert set(TRANSFER_STRATEGIES) == {"timed", "instant", "ramp", "zv", "zvd"}
+    assert set(TRANSFER_STRATEGIES) == {"timed", "instant", "ramp", "zv", "zvd", "auto"}
     cfg = MPCConfig.from_dict({"landing": {"transfer_strategy": "zvd"}})
     assert cfg.landing.transfer_strategy == "zvd"
     with pytest.raises(ConfigError, match=r"landing\.transfer_strategy.*'zvd'"):
@@ -157,8 +188,10 @@ def test_force_reference_steps_down_on_the_model_period(strategy: str) -> None:
         for tau in np.linspace(t_s + 1e-6, t_next - 1e-6, 7):
             f_ref = _force_reference(transfer, t0 + tau, force_gain_1_s=k)
             # the steps shape the whole weight from the hanging force; the part the touchdown
-            # already took off counts towards the first
-            assert f_ref == pytest.approx(min(weight_n * (1.0 - done), f_hold), abs=1e-6 * weight_n)
+            # already took off counts towards the first; the last asks for a slack rope
+            slack = cfg.landing.transfer_slack_fraction * weight_n if i == len(steps) - 1 else 0.0
+            expected = min(weight_n * (1.0 - done) - slack, f_hold)
+            assert f_ref == pytest.approx(expected, abs=1e-6 * weight_n)
     assert transfer.ramp_end_s == pytest.approx(t0 + steps[-1][0])
     # monotone: never re-tension during the transfer
     refs = [
@@ -166,6 +199,60 @@ def test_force_reference_steps_down_on_the_model_period(strategy: str) -> None:
         for tau in np.linspace(0, steps[-1][0] + 1, 400)
     ]
     assert np.all(np.diff(refs) <= 1e-9 * weight_n)
+
+
+@pytest.mark.parametrize("feedforward", [True, False])
+def test_the_force_loop_feeds_the_deck_acceleration_forward(feedforward: bool) -> None:
+    # oracle: the roll model's acceleration a21 e + a22 p + b2 dM (dM = -W_deck y, the known
+    # moment of the weight on the deck), times the deck slope, times the lead (drive lag plus
+    # half a control period), on top of the deck speed and the loop term
+    cfg = MPCConfig.from_dict(
+        {"landing": {"transfer_strategy": "instant", "deck_feedforward": feedforward}}
+    )
+    weight_n, zeta, y_m, c = 353e3, 0.05, 8.8, 8.9
+    before = OperatingPoint(
+        roll=oscillator_roll_model(PERIOD_S, zeta, 1e10, 0.0),
+        deck_height_m=0.0,
+        deck_slope_m_rad=c,
+        moment_arm_m=y_m,
+    )
+    transfer = LoadTransfer(cfg, weight_n, 0.0)
+    transfer.start(
+        time_s=0.0,
+        rope_force_n=weight_n,
+        hanging_force_n=weight_n,
+        before=before,
+        after=before,
+        roll=(0.0, 0.0),
+    )
+    e, p, on_deck, f, v_deck = 0.01, -0.004, 0.4 * weight_n, 0.3 * weight_n, -0.05
+    v, _ = transfer.transfer_speed_m_s(
+        time_s=1.0,
+        rope_force_n=f,
+        gap_m=math.nan,
+        deck_speed_m_s=v_deck,
+        roll=(e, p),
+        weight_on_deck_n=on_deck,
+    )
+    A = np.asarray(before.roll.A, dtype=float)
+    B = np.asarray(before.roll.B, dtype=float)
+    accel = c * (A[1, 0] * e + A[1, 1] * p + B[1, 0] * (-on_deck * y_m))
+    lead = cfg.hoist.drive_lag_s + 0.5 * cfg.dt_s if feedforward else 0.0
+    lp = cfg.landing
+    f_ref = -lp.transfer_slack_fraction * weight_n
+    loop = lp.force_gain_1_s * (f_ref - f) / lp.rope_stiffness_n_m
+    assert v == pytest.approx(v_deck + lead * accel + loop, rel=1e-12)
+    assert abs(accel) * 0.1 > 1e-3  # the term is there to be tested (m/s over 0.1 s)
+    # with a gap in view the hook never pays out faster than the deck (predicted) moves
+    v_air, _ = transfer.transfer_speed_m_s(
+        time_s=1.0,
+        rope_force_n=f,
+        gap_m=0.2,
+        deck_speed_m_s=v_deck,
+        roll=(e, p),
+        weight_on_deck_n=on_deck,
+    )
+    assert v_air == pytest.approx(v_deck + lead * accel, rel=1e-12)
 
 
 @pytest.fixture(scope="module")
@@ -189,6 +276,24 @@ def test_closed_loop_landing_transfers_and_releases(
     assert m.landed and not m.early_contact and not m.dropped_load  # type: ignore[attr-defined]
     assert m.transferred and m.released  # type: ignore[attr-defined]
     assert m.rope_retension_s == 0.0  # type: ignore[attr-defined]
+    w = 36000.0 * 9.80665  # the paper's box
+    assert m.rope_force_after_release_max_n <= 0.1 * w  # type: ignore[attr-defined]
+
+
+def test_closed_loop_instant_transfer_causes_the_heel_change(
+    paper_calm_results: dict[str, object],
+) -> None:
+    # oracle (linear roll): a transfer of duration tau << T causes |D| sin(x)/x, x = pi tau/T
+    # (here tau ~ 1.6 s of T = 16.9 s: sin(x)/x > 0.98); the window's maximum comes at most
+    # a quarter period after the window opens, over which the plant's damping (zeta ~ 0.05
+    # linear, plus quadratic) takes off at most 1 - exp(-0.1 * pi / 2) = 15 %
+    m = paper_calm_results["instant"]
+    assert 0.85 < m.caused_roll_fraction <= 1.02  # type: ignore[attr-defined]
+    # calm ship: the residual roll is the caused roll
+    assert m.free_roll_deg < 1e-3  # type: ignore[attr-defined]
+    for strategy in ("zv", "zvd"):
+        shaped = paper_calm_results[strategy].caused_roll_deg  # type: ignore[attr-defined]
+        assert shaped < 0.2 * m.caused_roll_deg, strategy  # type: ignore[attr-defined]
 
 
 def test_closed_loop_shaped_transfers_cause_less_roll_than_instant(

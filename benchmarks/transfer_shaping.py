@@ -42,7 +42,7 @@ from typing import Any  # noqa: E402
 from benchmarks.common import note_commit_change, run_metadata, write_json  # noqa: E402
 
 #: The strategies compared, in the table's order.
-STRATEGIES: tuple[str, ...] = ("instant", "ramp", "zv", "zvd", "timed")
+STRATEGIES: tuple[str, ...] = ("instant", "ramp", "zv", "zvd", "auto", "timed")
 #: Cases: name -> (scenario, initial heel deg or None for the scenario's own).
 CASES: dict[str, tuple[str, float | None]] = {
     "paper_calm": ("paper", 0.0),
@@ -74,15 +74,19 @@ def scenario(case: str, strategy: str, period_error: float, seed: int) -> Any:
     )
 
 
-def land(job: tuple[str, str, float, int]) -> dict[str, Any]:
-    """One landing: the metrics the table needs."""
+def land(
+    job: tuple[str, str, float, int], stop_after_contact_s: float | None = None
+) -> dict[str, Any]:
+    """One landing: the metrics the table needs (the run ends ``stop_after_contact_s`` after
+    the first contact if given)."""
     from sim.closed_loop import make_controller, run
 
     case, strategy, period_error, seed = job
     sc = scenario(case, strategy, period_error, seed)
     ctl = make_controller("mpc", sc)
     t0 = time.perf_counter()
-    m = run(sc, ctl, controller_name="mpc").metrics
+    r = run(sc, ctl, controller_name="mpc", stop_after_contact_s=stop_after_contact_s)
+    m = r.metrics
     t_land = m.landing_time_s
     return {
         "case": case,
@@ -99,6 +103,9 @@ def land(job: tuple[str, str, float, int]) -> dict[str, Any]:
         "transfer_duration_s": m.transfer_time_s - t_land,
         "release_after_touchdown_s": m.release_time_s - t_land,
         "residual_roll_deg": m.residual_roll_deg,
+        "plant_period_s": r.info["roll_period_s"],
+        "caused_roll_deg": m.caused_roll_deg,
+        "caused_roll_fraction": m.caused_roll_fraction,
         "residual_roll_window_s": m.residual_roll_window_s,
         "wall_s": time.perf_counter() - t0,
     }
@@ -111,11 +118,15 @@ def _median(rows: list[dict[str, Any]], key: str) -> float:
 
 def table(results: list[dict[str, Any]]) -> str:
     """Markdown: per case and strategy, duration and residual roll at each period error."""
-    errs = " | ".join(f"roll {e:+.0%}" for e in PERIOD_ERRORS)
+    errs = (
+        " | ".join(f"roll {e:+.0%}" for e in PERIOD_ERRORS)
+        + " | "
+        + " | ".join(f"caused / D {e:+.0%}" for e in PERIOD_ERRORS)
+    )
     lines = [
         f"| case | strategy | transfer s (0 %) | release s (0 %) | {errs} "
         "| re-tension s (max over errors) |",
-        "|---|---|---|---|" + "---|" * len(PERIOD_ERRORS) + "---|",
+        "|---|---|---|---|" + "---|" * (2 * len(PERIOD_ERRORS)) + "---|",
     ]
     for case in CASES:
         for strategy in STRATEGIES:
@@ -125,12 +136,126 @@ def table(results: list[dict[str, Any]]) -> str:
                 f"{_median([r for r in rows if r['period_error'] == e], 'residual_roll_deg'):.3f}°"
                 for e in PERIOD_ERRORS
             )
+            by_err = [[r for r in rows if r["period_error"] == e] for e in PERIOD_ERRORS]
+            rolls += " | " + " | ".join(
+                f"{_median(sel, 'caused_roll_fraction'):.2f}" for sel in by_err
+            )
             lines.append(
                 f"| {case} | {strategy} | {_median(nominal, 'transfer_duration_s'):.1f} | "
                 f"{_median(nominal, 'release_after_touchdown_s'):.1f} | {rolls} | "
                 f"{max((r['rope_retension_s'] for r in rows), default=math.nan):.2f} |"
             )
     return "\n".join(lines) + "\n"
+
+
+def linear_caused_fraction(steps: tuple[tuple[float, float], ...], period_s: float) -> float:
+    """The roll a transfer in ``steps`` (time s, fraction of the heel change) causes on an
+    undamped linear roll of ``period_s``, as a fraction of an instant transfer's:
+    ``|sum A_i exp(2 pi i t_i / T)|`` (each step starts a free oscillation of its own size)."""
+    z = sum(
+        a * complex(math.cos(2 * math.pi * t / period_s), math.sin(2 * math.pi * t / period_s))
+        for t, a in steps
+    )
+    return abs(z)
+
+
+def tradeoff_curves(
+    period_errors: tuple[float, ...] = PERIOD_ERRORS, n: int = 41
+) -> list[dict[str, Any]]:
+    """Transfer duration against caused roll, per strategy, on the linear undamped roll.
+
+    The controller plans on its model's period ``T_m = (1 + e) T`` (``e`` in
+    ``period_errors``, ``T`` the ship's true period, 1 here: durations are in true periods);
+    the steps are `controller.transfer.shaper_steps` and `budget_steps` at ``T_m`` (the
+    ``"auto"`` budget ``f`` swept over [0, 1]), the ramps of ``k`` model periods
+    (``k`` over [0, 2]) leave ``|sin(x)/x|``, ``x = pi k T_m / T``. The duration is the last
+    step's time or the ramp's length (the force loop's tail, about a second, comes on top).
+
+    Returns
+    -------
+    list of dict
+        One per (strategy, period error): ``strategy``, ``period_error``,
+        ``duration_periods`` and ``caused_fraction`` (lists; a single point for the shapers).
+    """
+    from controller.transfer import budget_steps, shaper_steps
+
+    out: list[dict[str, Any]] = []
+    for e in period_errors:
+        tm = 1.0 + e
+        ks = [2.0 * i / (n - 1) for i in range(n)]
+        ramp = [abs(math.sin(math.pi * k * tm) / (math.pi * k * tm)) if k > 0 else 1.0 for k in ks]
+        out.append(
+            {
+                "strategy": "ramp",
+                "period_error": e,
+                "duration_periods": [k * tm for k in ks],
+                "caused_fraction": ramp,
+            }
+        )
+        fs = [i / (n - 1) for i in range(n)]
+        autos = [budget_steps(period_s=tm, damping_ratio=0.0, fraction=f) for f in fs]
+        out.append(
+            {
+                "strategy": "auto",
+                "period_error": e,
+                "duration_periods": [st[-1][0] for st in autos],
+                "caused_fraction": [linear_caused_fraction(st, 1.0) for st in autos],
+                "budget": fs,
+            }
+        )
+        for strategy in ("instant", "zv", "zvd"):
+            st = shaper_steps(strategy=strategy, period_s=tm, damping_ratio=0.0)
+            out.append(
+                {
+                    "strategy": strategy,
+                    "period_error": e,
+                    "duration_periods": [st[-1][0]],
+                    "caused_fraction": [linear_caused_fraction(st, 1.0)],
+                }
+            )
+    return out
+
+
+def tradeoff_figure(curves: list[dict[str, Any]], runs: list[dict[str, Any]] | None = None) -> Any:
+    """The trade-off plot: caused roll (fraction of an instant transfer's) against the transfer
+    duration (true roll periods), per strategy and period error (`tradeoff_curves`), with the
+    closed-loop runs of `land` (``runs``; their touchdown-to-transfer time over the plant's
+    period, their caused roll over the heel change) as markers."""
+    import matplotlib.pyplot as plt
+
+    colours = {"instant": "C3", "ramp": "C0", "zv": "C1", "zvd": "C2", "auto": "C4", "timed": "C5"}
+    styles = {-0.1: ":", 0.0: "-", 0.1: "--"}
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for c in curves:
+        e = c["period_error"]
+        label = f"{c['strategy']} (model period {e:+.0%})"
+        x, y = c["duration_periods"], c["caused_fraction"]
+        if len(x) == 1:
+            ax.plot(x, y, "o", color=colours[c["strategy"]], mfc="none", label=label)
+        else:
+            ax.plot(x, y, styles.get(e, "-"), color=colours[c["strategy"]], label=label)
+    for r in runs or []:
+        period = r.get("plant_period_s")
+        if not period or r.get("caused_roll_fraction") is None:
+            continue
+        marker = "s" if r["case"] == "swell" else "^"
+        ax.plot(
+            r["transfer_duration_s"] / period,
+            r["caused_roll_fraction"],
+            marker,
+            color=colours.get(r["strategy"], "k"),
+            ms=8,
+            label=f"sim {r['case']} {r['strategy']} ({r['period_error']:+.0%})",
+        )
+    ax.axhline(0.25, color="0.5", lw=0.8)
+    ax.axvline(0.5, color="0.5", lw=0.8)
+    ax.set_xlabel("transfer duration / true roll period")
+    ax.set_ylabel("caused roll / instant transfer's")
+    ax.set_xlim(0.0, 2.0)
+    ax.set_ylim(0.0, 1.05)
+    ax.legend(fontsize=6, ncol=2, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    fig.tight_layout()
+    return fig
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,7 +22,7 @@ x = 70 m) with, drawn from one seeded generator per case (`sample_cases`):
 Every case is run with the MPC, the static-method baseline and the reactive baseline on the
 **same** sampled scenario (same seed: the same swell and sensor noise), and with the
 **instant-release reference**: the same MPC with ``landing.transfer_period_factor = 0`` (and
-``transfer_timing = false`` where the controller has it), whose
+``transfer_strategy = "timed"``, ``transfer_timing = false`` where the controller has them), whose
 approach is identical (deterministic controller, same seed) up to the touchdown confirmation,
 after which the rope-force reference steps to zero instead of ramping over one roll period.
 (Opt-in, ``--runs ...,mpc_wave``: the MPC with the wave filter, ``estimator.wave_period_s`` set
@@ -131,6 +131,7 @@ CONTROLLER_RUNS: dict[str, tuple[str, dict[str, Any], float]] = {
     # opt-in (``--runs``): the MPC with the wave filter at each swell case's peak period, as a
     # crane with a swell forecast runs it (``estimator.wave_period_s``; off in calm cases)
     "mpc_wave": ("mpc", {}, 2.5),
+    "mpc_timed": ("mpc", {"landing": {"transfer_strategy": "timed"}}, 2.5),
     # opt-in (``--runs``): the MPC with each step strategy of ``landing.transfer_strategy``
     "mpc_instant": ("mpc", {"landing": {"transfer_strategy": "instant"}}, 1.2),
     "mpc_zv": ("mpc", {"landing": {"transfer_strategy": "zv"}}, 2.0),
@@ -590,6 +591,9 @@ def run_controller_config(
     ctrl_cfg = _merge_tables(ctrl_cfg, overrides)
     if ctrl_name == "mpc" and backend is not None:
         ctrl_cfg["backend"] = backend
+    if run_name == "mpc_instant_release" and _has_landing_key("transfer_strategy"):
+        # the zero-length ramp, whatever the default strategy
+        ctrl_cfg["landing"] = {**ctrl_cfg.get("landing", {}), "transfer_strategy": "timed"}
     if run_name == "mpc_instant_release" and _has_landing_key("transfer_timing"):
         # a controller that times the ramp against the roll would otherwise still wait for
         # the right phase and size the ramp: the reference is an immediate release

@@ -4,7 +4,7 @@
 ``transfer_shaping.md``, the table; ``--seeds N`` for more sensor seeds per case)
 
 Each strategy of ``landing.transfer_strategy`` (``instant``; ``ramp`` of
-``transfer_period_factor = 1`` period; ``zv``; ``zvd``; ``timed``, the default) lands the
+``transfer_period_factor = 1`` period; ``zv``; ``zvd``; ``auto``, the default; ``timed``) lands the
 scenario's container in the simulator (`sim.closed_loop.run`, the MPC) on three cases:
 
 * ``paper_calm``: the paper's landing with the ship upright and still (all the roll after the

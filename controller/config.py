@@ -236,7 +236,8 @@ class LandingParams:
         Shortest timed ramp (s), in [0.1, 60].
     transfer_strategy : str
         Shape of the rope-force reference over the transfer, one of `TRANSFER_STRATEGIES`
-        (controller/README.md, "Shaped transfers"): ``"timed"`` (default) the ramp of
+        (controller/README.md, "Shaped transfers"): ``"auto"`` (default, below);
+        ``"timed"`` the ramp of
         ``transfer_period_factor`` periods, timed to the roll when ``transfer_timing`` is on;
         ``"instant"`` the whole weight at once; ``"ramp"`` the ramp of
         ``transfer_period_factor`` periods started at once; ``"zv"`` two steps half a damped
@@ -306,7 +307,7 @@ class LandingParams:
     transfer_timing: bool = True
     transfer_min_roll_rad: float = 0.002
     transfer_min_s: float = 2.0
-    transfer_strategy: str = "timed"
+    transfer_strategy: str = "auto"
     caused_roll_fraction_max: float = 0.25
     caused_roll_floor_rad: float = 0.0017
     deck_feedforward: bool = True

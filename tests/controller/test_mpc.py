@@ -125,7 +125,10 @@ def test_load_transfer_over_one_period_leaves_little_residual_roll(lin) -> None:
     def residual(factor: float) -> tuple[float, float]:
         cfg = MPCConfig(backend="daqp")
         cfg = dataclasses.replace(
-            cfg, landing=dataclasses.replace(cfg.landing, transfer_period_factor=factor)
+            cfg,
+            landing=dataclasses.replace(
+                cfg.landing, transfer_strategy="timed", transfer_period_factor=factor
+            ),
         )
         ctl = LandingController(cfg, lin.model())
         plant = lin.Plant(heel0_rad=0.0, seed=5)
@@ -335,7 +338,10 @@ def test_a_transfer_timed_to_the_roll_cancels_the_roll_already_there(lin) -> Non
     def residual(timing: bool) -> tuple[float, tuple]:
         cfg = MPCConfig()
         cfg = dataclasses.replace(
-            cfg, landing=dataclasses.replace(cfg.landing, transfer_timing=timing)
+            cfg,
+            landing=dataclasses.replace(
+                cfg.landing, transfer_strategy="timed", transfer_timing=timing
+            ),
         )
         ctl = LandingController(cfg, lin.model())
         plant = lin.Plant(heel0_rad=math.radians(1.0), seed=5)

@@ -133,7 +133,7 @@ def test_shaper_steps_rejects_bad_input() -> None:
 
 
 def test_transfer_strategy_config() -> None:
-    assert LandingParams().transfer_strategy == "timed"
+    assert LandingParams().transfer_strategy == "auto"
     assert set(TRANSFER_STRATEGIES) == {"timed", "instant", "ramp", "zv", "zvd", "auto"}
     cfg = MPCConfig.from_dict({"landing": {"transfer_strategy": "zvd"}})
     assert cfg.landing.transfer_strategy == "zvd"

@@ -15,6 +15,9 @@
    the QP solve alone (``Command.solve_time_s``), iterations, statuses. Statistics over the
    steps that solved a QP, **after the first step** (the first step initialises the estimator
    and solves cold; its time is reported apart), pooled over the scenarios and per scenario.
+   Also per run: the construction (``make_controller``, ``build ms``) and the first step after
+   it (the warm-up run's first step, ``first step after build us``); the first-step target
+   takes the larger of that and the timed run's first step (after a `reset`).
 2. **The floor.** At every horizon and sample time of the closed-loop runs, in the same run:
    a bare 4-state linear landing MPC (roll oscillator and hoist; gap, speed and acceleration
    constraints only), condensed and solved by DAQP hot-started in a tight loop
@@ -209,6 +212,13 @@ def _summarise_samples(samples: list[dict[str, Any]]) -> dict[str, Any]:
         "iterations": _stats_int(its.tolist()),
         "step_all_ticks_us": summarize(wall_all.tolist()),
         "first_step_us": [float(s["wall"][0] * 1e6) for s in samples if s["wall"].size],
+        # the construction (`make_controller`) and the first step after it, one per run
+        "build_ms": [float(s["build_s"] * 1e3) for s in samples if "build_s" in s],
+        "first_step_after_build_us": [
+            float(s["first_after_build_us"])
+            for s in samples
+            if math.isfinite(s.get("first_after_build_us", math.nan))
+        ],
         "qp_steps": int(wall.size),
     }
 
@@ -247,9 +257,13 @@ def closed_loop_timing(
     build_s = time.perf_counter() - t_build
     cfg = getattr(ctrl, "config", None)
     rec = CommandRecorder(ctrl)
+    first_after_build_us = math.nan  # the first step of a controller just built
     if warmup_s > 0.0:
         warm = scenario_variant(sc, duration_s=min(warmup_s, sc.sim.duration_s))
-        run(warm, rec, controller_name="mpc")
+        warm_res = run(warm, rec, controller_name="mpc")
+        warm_wall = _timing_from(warm_res, rec.commands)["wall"]
+        if warm_wall.size:
+            first_after_build_us = float(warm_wall[0] * 1e6)
     gc_was_enabled = gc.isenabled()
     if disable_gc:
         gc.collect()
@@ -260,6 +274,10 @@ def closed_loop_timing(
         if gc_was_enabled:
             gc.enable()
     samples = _timing_from(res, rec.commands)
+    if warmup_s <= 0.0 and samples["wall"].size:
+        first_after_build_us = float(samples["wall"][0] * 1e6)
+    samples["build_s"] = build_s
+    samples["first_after_build_us"] = first_after_build_us
     statuses: dict[str, int] = {}
     qp_statuses: dict[str, int] = {}
     for c, is_qp in zip(rec.commands, samples["qp"], strict=True):
@@ -435,20 +453,22 @@ def _closed_loop_table(pooled: list[dict[str, Any]]) -> list[str]:
     lines = [
         "| backend | N | horizon s | QP steps | step median us | step p99 us | step max us |"
         " solve median us | solve p99 us | solve max us | iter median | iter p99 | iter max |"
-        " first step us | floor step median / p99 us | step / floor (median, p99) |"
-        " QP step statuses |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        " first step us | build ms | first step after build us |"
+        " floor step median / p99 us | step / floor (median, p99) | QP step statuses |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for p in pooled:
         s, v, it = p["step_us"], p["solve_us"], p["iterations"]
         fl = p.get("floor_step_us", {})
         first = max(p["first_step_us"]) if p["first_step_us"] else math.nan
+        build = max(p.get("build_ms") or [math.nan])
+        first_built = max(p.get("first_step_after_build_us") or [math.nan])
         lines.append(
             f"| {p['backend']} | {p['horizon_steps']} | {_f(p['horizon_s'], 2)} | {p['qp_steps']} |"
             f" {_f(s.get('median_us'))} | {_f(s.get('p99_us'))} | {_f(s.get('max_us'))} |"
             f" {_f(v.get('median_us'))} | {_f(v.get('p99_us'))} | {_f(v.get('max_us'))} |"
             f" {_f(it.get('median'), 0)} | {_f(it.get('p99'), 0)} | {_f(it.get('max'))} |"
-            f" {_f(first)} |"
+            f" {_f(first)} | {_f(build, 1)} | {_f(first_built)} |"
             f" {_f(fl.get('median_us'), 1)} / {_f(fl.get('p99_us'), 1)} |"
             f" {_f(p.get('step_median_over_floor'), 2)}, {_f(p.get('step_p99_over_floor'), 2)} |"
             f" {', '.join(f'{k} {v}' for k, v in p.get('qp_status_counts', {}).items())} |"
@@ -564,7 +584,11 @@ def targets(
             "<= 1000",
             s.get("max_us", math.inf) <= 1000.0,
         )
-        first = max(best["first_step_us"]) if best.get("first_step_us") else None
+        # the first step after a reset and the first after construction, the larger
+        firsts = list(best.get("first_step_us") or []) + list(
+            best.get("first_step_after_build_us") or []
+        )
+        first = max(firsts) if firsts else None
         r_first = None if first is None else first / s.get("median_us", math.nan)
         add(
             f"N=50 fastest backend ({best['backend']}) first step / median",

@@ -118,6 +118,9 @@ class LandingController:
     ----------
     config : MPCConfig
     model : LandingModel
+    solver_time_limit_s : float, optional
+        The QP solver's wall-time limit instead of ``config.solve_deadline_s`` (s, > 0; see
+        `controller.planner.Planner`).
 
     Raises
     ------
@@ -125,7 +128,9 @@ class LandingController:
         On a bad configuration or model (naming the field).
     """
 
-    def __init__(self, config: MPCConfig, model: LandingModel) -> None:
+    def __init__(
+        self, config: MPCConfig, model: LandingModel, *, solver_time_limit_s: float | None = None
+    ) -> None:
         if not isinstance(config, MPCConfig):
             raise ConfigError(f"config: expected an MPCConfig, got {type(config).__name__}")
         if not isinstance(model, LandingModel):
@@ -138,7 +143,9 @@ class LandingController:
         # the stages
         self.measurement_check = MeasurementCheck(config)
         self.clock = SampleClock(config)
-        self.planner = Planner(config, model.before, model.after)
+        self.planner = Planner(
+            config, model.before, model.after, solver_time_limit_s=solver_time_limit_s
+        )
         planner = self.planner
         self.observer = ShipMotionObserver(config, planner.hanging, model.deck_sinkage_m_n)
         self._hanging_filter_model = self.observer.prepare(planner.hanging)
@@ -717,6 +724,9 @@ class LandingMPC(LandingController):
         and roll parameters of `controller.identification.apply_prior` (each identified value
         that is confident and differs replaces the booked one; the model's matrix values
         change, its structure does not). None (the default): the booked data.
+    solver_time_limit_s : float, optional
+        The QP solver's wall-time limit instead of ``config.solve_deadline_s`` (s, > 0; see
+        `controller.planner.Planner`).
 
     Raises
     ------
@@ -743,6 +753,7 @@ class LandingMPC(LandingController):
         config: MPCConfig | None = None,
         *,
         prior: Any = None,
+        solver_time_limit_s: float | None = None,
     ) -> None:
         if not isinstance(landing_point, LandingPoint):
             raise ConfigError(
@@ -764,7 +775,11 @@ class LandingMPC(LandingController):
             self._model_point = dataclasses.replace(landing_point, roll_params=params)
         self._extra_moment_n_m = 0.0
         self._heel_log: deque[tuple[float, float, int]] = deque(maxlen=self.HEEL_LOG_TICKS)
-        super().__init__(cfg, landing_model_from_ship(self._model_ship, self._model_point))
+        super().__init__(
+            cfg,
+            landing_model_from_ship(self._model_ship, self._model_point),
+            solver_time_limit_s=solver_time_limit_s,
+        )
 
     def reset(self) -> None:
         """`LandingController.reset`, and a fresh heel log."""

@@ -82,9 +82,20 @@ class Planner:
     config : MPCConfig
     before, after : OperatingPoint
         The landing point's operating points: container hanging, container on the ship.
+    solver_time_limit_s : float, optional
+        The QP solver's wall-time limit instead of ``config.solve_deadline_s`` (s, > 0;
+        `controller.qp.make_backend`): a very large one bounds the solve by its iteration cap
+        alone (recorded replays, simulations whose result must not depend on the load).
     """
 
-    def __init__(self, config: MPCConfig, before: OperatingPoint, after: OperatingPoint) -> None:
+    def __init__(
+        self,
+        config: MPCConfig,
+        before: OperatingPoint,
+        after: OperatingPoint,
+        *,
+        solver_time_limit_s: float | None = None,
+    ) -> None:
         self.config = config
         self._dt_s = config.dt_s
         self._n_steps = config.horizon_steps
@@ -106,7 +117,7 @@ class Planner:
         self.qp = LandingQP(
             self.model, QPCost.from_config(config), QPLimits.from_config(config), self._n_steps
         )
-        self.backend: Any = make_backend(self.qp, config)
+        self.backend: Any = make_backend(self.qp, config, time_limit_s=solver_time_limit_s)
         self.acceleration_scale = 1.0
         ql = self.qp.limits
         # beyond this margin to the speed limit the QP's jerk limit can brake any change the

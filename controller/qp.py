@@ -954,15 +954,17 @@ def check_iteration_limit(iterations: int) -> int:
     return int(require_range("iterations", iterations, lo, hi))
 
 
-def make_backend(qp: LandingQP, cfg: MPCConfig) -> QPBackend:
+def make_backend(qp: LandingQP, cfg: MPCConfig, time_limit_s: float | None = None) -> QPBackend:
     """The backend named by ``cfg.backend`` (`controller.qp_osqp.OSQPBackend` or
-    `controller.qp_daqp.DAQPBackend`; each module imports its solver)."""
+    `controller.qp_daqp.DAQPBackend`; each module imports its solver). ``time_limit_s``: the
+    solver's wall-time limit instead of ``cfg.solve_deadline_s`` (s, > 0; the backends'
+    argument of that name)."""
     if cfg.backend == "osqp":
         from controller.qp_osqp import OSQPBackend
 
-        return OSQPBackend(qp, cfg)
+        return OSQPBackend(qp, cfg, time_limit_s=time_limit_s)
     if cfg.backend == "daqp":
         from controller.qp_daqp import DAQPBackend
 
-        return DAQPBackend(qp, cfg)
+        return DAQPBackend(qp, cfg, time_limit_s=time_limit_s)
     raise ConfigError(f"backend: {cfg.backend!r} is not one of ['osqp', 'daqp']")

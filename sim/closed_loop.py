@@ -60,7 +60,7 @@ from sim.provenance import provenance, scenario_config
 from sim.scenario import Scenario
 from sim.sensors import Sensors
 from sim.serialize import json_safe
-from sim.task import LandingTask, bound_by_iterations, mpc_from_task
+from sim.task import NO_TIME_LIMIT_S, LandingTask, mpc_from_task
 
 __all__ = ["CONTROLLERS", "SimResult", "make_controller", "run"]
 
@@ -209,7 +209,8 @@ def make_controller(name: str, scenario: Scenario) -> HoistController:
 
 def _make_mpc(scenario: Scenario, task: LandingTask) -> HoistController:
     """`mpc_from_task`, once the ``[controller]`` table's period (if any) is the sim's; its QP
-    bounded by iterations (`budget_backend`) unless ``[sim] solver_deadline = "wall_clock"``."""
+    bounded by iterations (`sim.task.NO_TIME_LIMIT_S`, as `budget_backend`) unless ``[sim]
+    solver_deadline = "wall_clock"``."""
     dt = scenario.controller.get("dt_s")
     period = scenario.sim.control_period_s
     if dt is not None and (
@@ -220,10 +221,9 @@ def _make_mpc(scenario: Scenario, task: LandingTask) -> HoistController:
             "simulator calls the controller every control period; leave controller.dt_s out "
             "to take it from [sim])"
         )
-    mpc = mpc_from_task(task)
-    if scenario.sim.solver_deadline == "budget":
-        bound_by_iterations(mpc)
-    return mpc
+    # (the budget is given at construction: one backend and one representative solve)
+    budget = scenario.sim.solver_deadline == "budget"
+    return mpc_from_task(task, solver_time_limit_s=NO_TIME_LIMIT_S if budget else None)
 
 
 def run(

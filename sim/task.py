@@ -149,8 +149,10 @@ class LandingTask:
         return self.deck_height_m(heel, self.ship.sinkage_m(self.container_mass_kg))
 
 
-def mpc_from_task(task: LandingTask) -> LandingMPC:
-    """The `controller.LandingMPC` for a landing task.
+def mpc_from_task(task: LandingTask, *, solver_time_limit_s: float | None = None) -> LandingMPC:
+    """The `controller.LandingMPC` for a landing task (``solver_time_limit_s``: the QP
+    solver's wall-time limit, `controller.LandingMPC`'s argument; `NO_TIME_LIMIT_S` bounds it
+    by iterations alone, as `budget_backend` does).
 
     The config is ``MPCConfig.from_dict(task.controller_config)`` (the scenario's
     ``[controller]`` table), completed from the task where the table is silent: ``dt_s`` is the
@@ -178,7 +180,7 @@ def mpc_from_task(task: LandingTask) -> LandingMPC:
         container_height_m=task.container_height_m,
         roll_params=task.roll_params,
     )
-    return LandingMPC(task.ship, point, cfg)
+    return LandingMPC(task.ship, point, cfg, solver_time_limit_s=solver_time_limit_s)
 
 
 def _mpc_config(task: LandingTask) -> MPCConfig:
@@ -216,8 +218,10 @@ def budget_backend(controller: Any) -> Any:
     ``min(solver.daqp_iter_limit, deadline / solver.daqp_iteration_time_s)`` (the deadline
     turned into iterations by a model of the time one takes). What a run commands is then the
     same on a loaded machine as on an idle one; install it with
-    ``controller.set_backend(budget_backend(controller))`` (`sim.closed_loop.make_controller`
-    does, unless ``[sim] solver_deadline = "wall_clock"``).
+    ``controller.set_backend(budget_backend(controller))`` on a built controller
+    (`sim.closed_loop.make_controller` builds its controller with the same limit,
+    ``mpc_from_task(task, solver_time_limit_s=NO_TIME_LIMIT_S)``, unless ``[sim]
+    solver_deadline = "wall_clock"``).
     """
     from controller.qp_daqp import DAQPBackend
     from controller.qp_osqp import OSQPBackend

@@ -77,6 +77,10 @@ def test_solve_time_json_has_the_expected_keys(solve_time_payload: dict) -> None
         s = r["step_us"]
         assert s["median_us"] <= s["p99_us"] <= s["max_us"]
     assert len(d["closed_loop"]["pooled"]) == 3
+    for p in d["closed_loop"]["pooled"]:
+        # one scenario: one construction and the first step after it, both measured
+        assert len(p["build_ms"]) == len(p["first_step_after_build_us"]) == 1
+        assert p["build_ms"][0] > 0.0 and p["first_step_after_build_us"][0] > 0.0
     assert any(t["target"].startswith("smallest N") for t in d["targets"])
     # the floor at the runs' horizon and sample time, and each run's step as a ratio to it
     (floor,) = d["closed_loop"]["floor"]

@@ -265,3 +265,25 @@ def test_baselines_take_a_missing_gap_as_a_dropout(paper):
         cmd = ctrl.step(Measurement(0.05, None, 19.9, -0.1, 3.5e5))
         assert cmd.status == Status.GAP_DROPOUT and math.isfinite(cmd.hoist_speed_ref_m_s)
         assert ctrl._gap(Measurement(0.1, None, 19.5, -0.1, 3.5e5)) == (pytest.approx(9.5), True)
+
+
+def test_make_controller_builds_one_backend_bounded_by_iterations(monkeypatch):
+    """The MPC's QP backend is built once (one representative solve), with the budget's time
+    limit (`sim.task.NO_TIME_LIMIT_S`), not built and then replaced."""
+    from controller.qp_daqp import DAQPBackend
+    from sim.scenario import load_scenario
+    from sim.task import NO_TIME_LIMIT_S
+
+    built: list[DAQPBackend] = []
+    init = DAQPBackend.__init__
+
+    def counting_init(self, *args, **kwargs):
+        built.append(self)
+        init(self, *args, **kwargs)
+
+    monkeypatch.setattr(DAQPBackend, "__init__", counting_init)
+    sc = load_scenario("paper")
+    sc = sc.replace(controller={**sc.controller, "backend": "daqp"})
+    ctl = make_controller("mpc", sc)
+    assert built == [ctl.backend]
+    assert ctl.backend.time_limit_s == NO_TIME_LIMIT_S

@@ -31,6 +31,7 @@ from controller.guard import (
     solver_accuracy,
 )
 from controller.interface import NO_PLAN, read_only
+from controller.kernels import plan_outputs
 from controller.measurement import new_tuple
 from controller.prediction import NX, OperatingPoint, PredictionModel, build_prediction_model
 from controller.qp import LandingQP, QPCost, QPLimits, QPResult, QPStatus, make_backend
@@ -131,7 +132,7 @@ class Planner:
         self._slack_tolerance = max(SLACK_TOLERANCE, acc)
         self._x0 = np.zeros(NX)
         self._load_output_maps()
-        self._outputs = np.zeros(3 * (self._n_steps + 1))
+        self._n_outputs = 3 * (self._n_steps + 1)
         self._plan_time_s = read_only(np.arange(self._n_steps + 1, dtype=np.float64) * self._dt_s)
         self._lag_replans = 0
         self.reset()
@@ -143,7 +144,7 @@ class Planner:
 
     def _load_output_maps(self) -> None:
         self._YxT = np.ascontiguousarray(self.qp.Yx.T)
-        self._Yu = np.ascontiguousarray(self.qp.Yu)
+        self._YuT = np.ascontiguousarray(self.qp.Yu.T)
 
     def _use_model(self, model: PredictionModel) -> None:
         """The QP, its backend and the plan's output maps on ``model`` (not the hot path)."""
@@ -362,22 +363,13 @@ class Planner:
         One array ``Yx x0 + Yu du`` (the QP's output maps) holds the gap, the relative velocity
         and the speed reference at k = 0..N; the command's arrays are read-only views of it.
         """
-        n1 = self._n_steps + 1
-        y = np.dot(x0, self._YxT)
-        np.dot(self._Yu, du, out=self._outputs)
-        y += self._outputs
+        y = np.empty(self._n_outputs)  # fresh: the command's arrays are views of it
+        # (the kernel's types: a backend's plan that is not contiguous float64 is copied)
+        du = np.ascontiguousarray(du, dtype=np.float64)
+        k_contact, v_contact_m_s = plan_outputs(x0, self._YxT, self._YuT, du, y)
         y.setflags(write=False)
         self._plan_outputs = y
-        gap = y[:n1]
-        # first sample k >= 1 at or below zero gap, interpolated from k - 1
-        k = int((gap <= 0.0).argmax())
-        if k == 0 or gap[k] > 0.0:
-            self._touchdown = (_NAN, _NAN)
-            return
-        g0, g1 = float(gap[k - 1]), float(gap[k])
-        w = g0 / (g0 - g1) if g0 > g1 else 1.0
-        v0, v1 = float(y[n1 + k - 1]), float(y[n1 + k])
-        self._touchdown = ((k - 1 + w) * self._dt_s, v0 + w * (v1 - v0))
+        self._touchdown = (k_contact * self._dt_s, v_contact_m_s)
 
     def held_change(self) -> float | None:
         """The next change of the last plan, when it may still be held (the step could not

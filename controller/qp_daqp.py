@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller.config import MPCConfig
+from controller.kernels import condensed_vectors
 from controller.prediction import NX
 from controller.qp import (
     INF,
@@ -199,12 +200,10 @@ class DAQPBackend:
 
     def _fill(self, x0: NDArray[np.float64], free_from: int | None = None) -> None:
         v = self._v
-        np.dot(x0, self._GT, out=v)
-        v += self._g0
-        hi = v[self._i_hi]
-        lo = v[self._i_hi + 1]
-        v[self._i_ub0] = hi if hi < self._ub_first else self._ub_first
-        v[self._i_lb0] = lo if lo > self._lb_first else self._lb_first
+        condensed_vectors(
+            x0, self._GT, self._g0, v, self._i_hi, self._i_ub0, self._i_lb0,
+            self._ub_first, self._lb_first,
+        )  # fmt: skip
         qp = self.qp
         if free_from is not None and free_from < qp.N:
             gap, env, cap = qp.relaxed_rows(free_from)

@@ -143,16 +143,20 @@ def check_in_subprocess(
     paths: Sequence[str | os.PathLike[str]],
     *,
     controller_patch: Mapping[str, Any] | None = None,
+    tolerances: Mapping[str, float] | None = None,
     timeout_s: float = 900.0,
 ) -> dict[str, Any]:
     """Replay each trace and compare, in a fresh process with `BLAS_ENV` set.
 
+    ``tolerances``: `compare`'s, per field (absolute, in the field's unit; absent: bit for bit).
     Returns trace name -> list of differences (`compare`), or -> ``{"skip": reason}`` where a
     bitwise replay cannot be expected here (`version_mismatch`, `blas_pinned`).
     """
     cmd = [sys.executable, "-m", "sim.replay", "check", *map(str, paths)]
     if controller_patch:
         cmd += ["--patch", json.dumps(controller_patch)]
+    if tolerances:
+        cmd += ["--tolerances", json.dumps(dict(tolerances))]
     env = {**os.environ, **BLAS_ENV}
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
@@ -165,7 +169,11 @@ def check_in_subprocess(
     return result
 
 
-def _check(paths: Sequence[str], patch: Mapping[str, Any] | None) -> dict[str, Any]:
+def _check(
+    paths: Sequence[str],
+    patch: Mapping[str, Any] | None,
+    tolerances: Mapping[str, float] | None = None,
+) -> dict[str, Any]:
     why_not = blas_pinned()
     out: dict[str, Any] = {}
     for p in paths:
@@ -174,12 +182,14 @@ def _check(paths: Sequence[str], patch: Mapping[str, Any] | None) -> dict[str, A
         if why is not None:
             out[trace.name] = {"skip": why}
         else:
-            out[trace.name] = compare(trace.commands, replay(trace, controller_patch=patch))
+            actual = replay(trace, controller_patch=patch)
+            out[trace.name] = compare(trace.commands, actual, tolerances)
     return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m sim.replay check TRACE... [--patch JSON]``: JSON of `check_in_subprocess`."""
+    """``python -m sim.replay check TRACE... [--patch JSON] [--tolerances JSON]``: JSON of
+    `check_in_subprocess`."""
     import argparse
 
     parser = argparse.ArgumentParser(prog="python -m sim.replay", description=main.__doc__)
@@ -187,9 +197,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     chk = sub.add_parser("check", help="replay traces and print their differences as JSON")
     chk.add_argument("traces", nargs="+", help="trace files (.npz)")
     chk.add_argument("--patch", default=None, help="JSON merged into [controller] (see replay)")
+    chk.add_argument(
+        "--tolerances", default=None, help="JSON field -> absolute tolerance (see compare)"
+    )
     args = parser.parse_args(argv)
     patch = json.loads(args.patch) if args.patch else None
-    print(json.dumps(_check(args.traces, patch)))
+    tolerances = json.loads(args.tolerances) if args.tolerances else None
+    print(json.dumps(_check(args.traces, patch, tolerances)))
     return 0
 
 

@@ -87,3 +87,25 @@ def test_plan_outputs_without_a_contact_is_nan(gaps: list[float]) -> None:
     x0, YxT, Yu, du = _descent(gaps)
     k, v = plan_outputs(x0, YxT, Yu, du, np.empty(YxT.shape[1]))
     assert math.isnan(k) and math.isnan(v)
+
+
+@pytest.mark.parametrize("free_from", [None, 7])
+def test_daqp_backend_vectors_are_the_qps_reference_vectors(oscillator, free_from) -> None:
+    """`DAQPBackend`'s vectors (the kernel) against `LandingQP.condensed_vectors` (numpy)."""
+    from controller.config import MPCConfig
+    from controller.qp_daqp import DAQPBackend
+
+    cfg = MPCConfig.from_dict({"dt_s": 0.1, "horizon_steps": 20})
+    qp = oscillator.qp(cfg)
+    be = DAQPBackend(qp, cfg)
+    rng = np.random.default_rng(7)
+    ng = qp.Ag.shape[0]
+    for _ in range(5):
+        x0 = np.array([0.01, -0.002, 0.001, 1.0, -0.5, -0.5, 0.01]) * rng.uniform(0.5, 2.0, 7)
+        f, lb, ub = np.zeros(qp.nc), np.zeros(qp.nc), np.zeros(qp.nc)
+        lg, ug = np.zeros(ng), np.zeros(ng)
+        qp.condensed_vectors(x0, f, lb, ub, lg, ug, free_from=free_from)
+        be._fill(x0, free_from)
+        np.testing.assert_allclose(be._f, f, rtol=1e-13, atol=1e-12)
+        np.testing.assert_allclose(be._bu, np.concatenate([ub, ug]), rtol=1e-13, atol=1e-12)
+        np.testing.assert_allclose(be._bl, np.concatenate([lb, lg]), rtol=1e-13, atol=1e-12)

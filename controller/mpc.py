@@ -513,6 +513,8 @@ class LandingController:
                 moment_n_m=0.0 if known is None else known.at(t),
                 steps=steps,
             )
+            if self.swell is not None and self.swell.detected:
+                flags |= F_SWELL  # a swell found stays flagged until `reset`
         else:
             moment = -on_deck * self.model.before.moment_arm_m
             if self._known_moments is not None:

@@ -1,6 +1,7 @@
 """PLC gateway prototype: an OPC UA server exposing a hoist controller, and a simulated PLC.
 
-Needs the optional dependency ``asyncua`` (extra ``opcua``) for the server and the PLC client;
+Needs the optional dependency ``asyncua`` (extra ``opcua``) for the server, the PLC client and
+the ship-state server (`gateway.ship_state_server`: the ship state the cranes share);
 `gateway.nodes` (the layout) and `gateway.cli.add_serve_parser` import without it, so the
 names below load on first use. See gateway/README.md for the node layout and the handshake.
 Import direction: ``gateway -> sim -> controller -> ship_model``.
@@ -27,6 +28,9 @@ __all__ = [
     "PlcClient",
     "PlcTiming",
     "RemoteController",
+    "RemoteShipState",
+    "ShipStateServer",
+    "ShipStateThread",
     "check_endpoint",
     "simulate_landing",
 ]
@@ -45,6 +49,9 @@ _LAZY = {
     "PlcTiming": "gateway.plc",
     "RemoteController": "gateway.plc",
     "simulate_landing": "gateway.plc",
+    "RemoteShipState": "gateway.ship_state_server",
+    "ShipStateServer": "gateway.ship_state_server",
+    "ShipStateThread": "gateway.ship_state_server",
 }
 
 __getattr__, __dir__ = _lazy_exports(__name__, _LAZY, globals(), __all__)

@@ -41,7 +41,15 @@ from ship_model.errors import ConfigError, GantryMpcError
 if TYPE_CHECKING:
     from gateway.server import GatewayConfig
 
-__all__ = ["add_serve_parser", "build_serve", "main", "plc_command", "serve_command"]
+__all__ = [
+    "add_security_options",
+    "add_serve_parser",
+    "build_serve",
+    "main",
+    "plc_command",
+    "security_from_args",
+    "serve_command",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -108,6 +116,14 @@ def add_serve_parser(subparsers: Any) -> argparse.ArgumentParser:
         metavar="S",
         help="stop after S seconds (default: run until stopped)",
     )
+    add_security_options(p)
+    p.set_defaults(func=serve_command)
+    return p
+
+
+def add_security_options(p: argparse.ArgumentParser) -> None:
+    """The OPC UA security options of ``serve`` (and of the ship-state server) on ``p``;
+    `security_from_args` turns them into a `SecurityConfig`."""
     sec = p.add_argument_group(
         "OPC UA security (gateway/README.md#security; --trust-dir turns it on)"
     )
@@ -136,8 +152,6 @@ def add_serve_parser(subparsers: Any) -> argparse.ArgumentParser:
         default="refuse",
         help="anonymous sessions when secured",
     )
-    p.set_defaults(func=serve_command)
-    return p
 
 
 def build_serve(args: argparse.Namespace) -> tuple[Any, Any, GatewayConfig]:
@@ -201,12 +215,12 @@ def build_serve(args: argparse.Namespace) -> tuple[Any, Any, GatewayConfig]:
         watchdog_period_s=min(0.02, timeout) if timeout > 0 else 0.02,
         heartbeat_period_s=float(args.heartbeat_period),
         step_in_thread=bool(args.step_in_thread),
-        security=_security(args),
+        security=security_from_args(args),
     )
     return sc, controller, cfg
 
 
-def _security(args: argparse.Namespace) -> Any:
+def security_from_args(args: argparse.Namespace) -> Any:
     """The `SecurityConfig` the security options describe (None without ``--trust-dir``)."""
     names = ("security_policy", "pki_dir", "certificate", "private_key", "users_file")
     given = [

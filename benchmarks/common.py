@@ -11,7 +11,7 @@ import json
 import os
 import platform
 import sys
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -178,3 +178,57 @@ def write_json(path: str | os.PathLike[str], payload: Mapping[str, Any]) -> None
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(json.dumps(payload, indent=2, sort_keys=False, default=float) + "\n")
+
+
+def map_tasks(
+    fn: Callable[[Any], Any],
+    tasks: Sequence[Any],
+    *,
+    done: Callable[[Any], None],
+    workers: int = 2,
+    scheduler: str | None = None,
+    keys: Sequence[str] | None = None,
+    name: str = "benchmark",
+) -> dict[str, Any]:
+    """Call ``fn(task)`` for every task and ``done(result)`` as each finishes: in this
+    process (``workers <= 1``), on ``workers`` local processes (spawned: each imports the
+    thread caps afresh), or on the Dask cluster at ``scheduler`` (``dask.distributed``, the
+    optional extra ``dask``; ``keys`` name its tasks). ``fn`` and the tasks must pickle (a
+    module-level function, or a `functools.partial` of one). Returns a description of the
+    executor, for the JSON.
+
+    Raises
+    ------
+    SystemExit
+        With ``scheduler`` but no ``dask.distributed`` installed (naming ``name`` and the extra).
+    """
+    if scheduler:
+        try:
+            from distributed import Client, as_completed
+        except ImportError as exc:
+            raise SystemExit(
+                f"{name}: --scheduler needs dask.distributed (pip install "
+                f"'gantry-mpc[dask]'): {exc}"
+            ) from exc
+        with Client(scheduler, timeout=30) as client:
+            n_workers = len(client.scheduler_info().get("workers", {}))
+            futs = client.map(
+                fn, list(tasks), pure=False, key=None if keys is None else list(keys)
+            )
+            for fut in as_completed(futs):
+                done(fut.result())
+        return {"executor": "dask", "scheduler": scheduler, "workers": n_workers}
+    if workers <= 1:
+        for task in tasks:
+            done(fn(task))
+        return {"executor": "serial", "workers": 1}
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import as_completed as futures_completed
+
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        pending = [pool.submit(fn, task) for task in tasks]
+        for fut in futures_completed(pending):
+            done(fut.result())
+    return {"executor": "processes", "workers": int(workers), "start_method": "spawn"}

@@ -95,6 +95,7 @@ _CAPS = cap_threads(2, 2)
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
+import functools  # noqa: E402
 import logging  # noqa: E402
 import math  # noqa: E402
 import os  # noqa: E402
@@ -108,6 +109,7 @@ from typing import Any  # noqa: E402
 import numpy as np  # noqa: E402
 
 from benchmarks.common import (  # noqa: E402
+    map_tasks,
     note_commit_change,
     run_metadata,
     summarize,
@@ -839,61 +841,23 @@ def execute(
             results[int(res["case"]["index"])] = res
             bar.update(_failed(res))
 
-        if scheduler:
-            info = _run_dask(cases, scheduler, backend, runs, done, duration_s, controller)
-        elif workers <= 1:
-            for case in cases:
-                done(run_case(case, runs, backend, duration_s=duration_s, controller=controller))
-            info = {"executor": "serial", "workers": 1}
-        else:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor, as_completed
-
-            ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                futs = [
-                    pool.submit(
-                        run_case, case, tuple(runs), backend, "paper", duration_s, controller
-                    )
-                    for case in cases
-                ]
-                for fut in as_completed(futs):
-                    done(fut.result())
-            info = {"executor": "processes", "workers": int(workers), "start_method": "spawn"}
-    return [results[int(c["index"])] for c in cases], info
-
-
-def _run_dask(
-    cases: Sequence[dict[str, Any]],
-    address: str,
-    backend: str | None,
-    runs: Sequence[str],
-    done: Callable[[dict[str, Any]], None],
-    duration_s: float | None = None,
-    controller: dict[str, Any] | None = None,
-) -> dict[str, Any]:
-    try:
-        from distributed import Client, as_completed
-    except ImportError as exc:
-        raise SystemExit(
-            "benchmarks.landing: --scheduler needs dask.distributed (pip install "
-            f"'gantry-mpc[dask]'): {exc}"
-        ) from exc
-    with Client(address, timeout=30) as client:
-        n_workers = len(client.scheduler_info().get("workers", {}))
-        futs = client.map(
+        task = functools.partial(
             run_case,
-            list(cases),
             runs=tuple(runs),
             backend=backend,
             duration_s=duration_s,
             controller=controller,
-            pure=False,
-            key=[f"landing-case-{int(c['index'])}" for c in cases],
         )
-        for fut in as_completed(futs):
-            done(fut.result())
-    return {"executor": "dask", "scheduler": address, "workers": n_workers}
+        info = map_tasks(
+            task,
+            cases,
+            done=done,
+            workers=workers,
+            scheduler=scheduler,
+            keys=[f"landing-case-{int(c['index'])}" for c in cases],
+            name="benchmarks.landing",
+        )
+    return [results[int(c["index"])] for c in cases], info
 
 
 def pop_mpc_configs(results: Sequence[dict[str, Any]]) -> dict[str, Any]:

@@ -11,7 +11,7 @@ server runs, with the same endpoint rules and the same security options as a gat
 (`gateway.security.SecurityConfig`).
 
 Node layout (gateway/README.md, "Ship-state server")
----------------------------------------------------
+----------------------------------------------------
 Object ``Objects/ShipState`` with methods
 
 * ``Announce(crane, start_s, duration_s, mass_kg, x_m, y_m, z_m, kind) -> id``
@@ -75,6 +75,7 @@ from gateway.server import check_endpoint
 from ship_model.errors import ConfigError, GantryMpcError
 
 __all__ = [
+    "DEFAULT_ENDPOINT",
     "IDENTIFICATION_FIELDS",
     "LAYOUT_VERSION",
     "METHODS",

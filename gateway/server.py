@@ -66,7 +66,7 @@ import math
 import threading
 import time
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Self
 from urllib.parse import urlsplit, urlunsplit
 
 from asyncua import Server, ua
@@ -953,21 +953,21 @@ def _normalise(out: Any) -> Command:
     )
 
 
-class GatewayThread:
-    """A `GatewayServer` running in a background thread with its own event loop.
-
-    For synchronous callers: the tests, the benchmark and `gateway.plc.simulate_landing`.
+class ServerThread:
+    """An OPC UA server (an object with async ``start()``, ``stop()`` and an ``endpoint``)
+    running in a background thread with its own event loop, for synchronous callers.
 
     Parameters
     ----------
-    controller : HoistController
-        The controller the server owns (used from the server's thread only).
-    config : GatewayConfig, optional
-        As for `GatewayServer`.
+    server : object
+        The server; started and stopped on the thread's loop only.
+    label : str
+        Names the server in errors, logs and the thread's name.
     """
 
-    def __init__(self, controller: HoistController, config: GatewayConfig | None = None) -> None:
-        self.server = GatewayServer(controller, config)
+    def __init__(self, server: Any, *, label: str) -> None:
+        self.server = server
+        self._label = label
         self._thread: threading.Thread | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._stop: asyncio.Event | None = None
@@ -977,9 +977,9 @@ class GatewayThread:
     @property
     def endpoint(self) -> str:
         """The server's endpoint (real port)."""
-        return self.server.endpoint
+        return str(self.server.endpoint)
 
-    def start(self, timeout_s: float = 60.0) -> GatewayThread:
+    def start(self, timeout_s: float = 60.0) -> Self:
         """Start the thread and wait until the server listens.
 
         Raises
@@ -989,15 +989,19 @@ class GatewayThread:
         """
         if self._thread is not None:
             return self
-        self._thread = threading.Thread(target=self._main, name="gantry-mpc-gateway", daemon=True)
+        self._thread = threading.Thread(
+            target=self._main, name=f"gantry-mpc-{self._label}", daemon=True
+        )
         self._thread.start()
         if not self._ready.wait(timeout_s):
             self.stop()
-            raise GantryMpcError(f"gateway: server did not start within {timeout_s:g} s")
+            raise GantryMpcError(
+                f"{self._label}: server did not start within {timeout_s:g} s"
+            )
         if self._error is not None:
             err = self._error
             self.stop()
-            raise GantryMpcError(f"gateway: server failed to start: {err}") from err
+            raise GantryMpcError(f"{self._label}: server failed to start: {err}") from err
         return self
 
     def _main(self) -> None:
@@ -1033,18 +1037,36 @@ class GatewayThread:
         if th is not None:
             th.join(timeout_s)
             if th.is_alive():  # pragma: no cover
-                logger.warning("gateway thread did not stop within %.1f s", timeout_s)
+                logger.warning("%s thread did not stop within %.1f s", self._label, timeout_s)
         self._thread = None
 
     def call(self, coro_fn: Any, timeout_s: float = 30.0) -> Any:
         """Run ``coro_fn()`` (a coroutine function) on the server's loop and return its result."""
         loop = self._loop
         if loop is None:
-            raise GantryMpcError("gateway: thread not started")
+            raise GantryMpcError(f"{self._label}: thread not started")
         return asyncio.run_coroutine_threadsafe(coro_fn(), loop).result(timeout_s)
 
-    def __enter__(self) -> GatewayThread:
+    def __enter__(self) -> Self:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+class GatewayThread(ServerThread):
+    """A `GatewayServer` running in a background thread with its own event loop
+    (`ServerThread`).
+
+    For synchronous callers: the tests, the benchmark and `gateway.plc.simulate_landing`.
+
+    Parameters
+    ----------
+    controller : HoistController
+        The controller the server owns (used from the server's thread only).
+    config : GatewayConfig, optional
+        As for `GatewayServer`.
+    """
+
+    def __init__(self, controller: HoistController, config: GatewayConfig | None = None) -> None:
+        super().__init__(GatewayServer(controller, config), label="gateway")

@@ -52,7 +52,6 @@ import logging
 import math
 import signal
 import sys
-import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -71,7 +70,7 @@ from controller.ship_state import (
     TransferState,
 )
 from gateway.security import APPLICATION_URI, ClientSecurity, SecurityConfig, configure_server
-from gateway.server import check_endpoint
+from gateway.server import ServerThread, check_endpoint
 from ship_model.errors import ConfigError, GantryMpcError
 
 __all__ = [
@@ -621,9 +620,10 @@ def _argument(a: tuple[str, str, bool]) -> ua.Argument:
 _SPECS: dict[str, ArraySpec] = {v.node_id: v for v in VARIABLES}
 
 
-class ShipStateThread:
-    """A `ShipStateServer` in a background thread with its own event loop (for synchronous
-    callers: the tests, a simulation that hosts the ship state).
+class ShipStateThread(ServerThread):
+    """A `ShipStateServer` in a background thread with its own event loop
+    (`gateway.server.ServerThread`), for synchronous callers: the tests, a simulation that
+    hosts the ship state.
 
     Parameters
     ----------
@@ -631,73 +631,7 @@ class ShipStateThread:
     """
 
     def __init__(self, server: ShipStateServer) -> None:
-        self.server = server
-        self._thread: threading.Thread | None = None
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._stop: asyncio.Event | None = None
-        self._ready = threading.Event()
-        self._error: BaseException | None = None
-
-    @property
-    def endpoint(self) -> str:
-        return self.server.endpoint
-
-    def start(self, timeout_s: float = 60.0) -> ShipStateThread:
-        """Start the thread and wait until the server listens.
-
-        Raises
-        ------
-        GantryMpcError
-            If it failed to start or did not within ``timeout_s``.
-        """
-        if self._thread is not None:
-            return self
-        self._thread = threading.Thread(target=self._main, name="ship-state", daemon=True)
-        self._thread.start()
-        if not self._ready.wait(timeout_s):
-            self.stop()
-            raise GantryMpcError(f"ship state: server did not start within {timeout_s:g} s")
-        if self._error is not None:
-            err = self._error
-            self.stop()
-            raise GantryMpcError(f"ship state: server failed to start: {err}") from err
-        return self
-
-    def _main(self) -> None:
-        async def main() -> None:
-            self._loop = asyncio.get_running_loop()
-            self._stop = asyncio.Event()
-            try:
-                await self.server.start()
-            except BaseException as exc:
-                self._error = exc
-                self._ready.set()
-                return
-            self._ready.set()
-            try:
-                await self._stop.wait()
-            finally:
-                await self.server.stop()
-
-        asyncio.run(main())
-
-    def stop(self, timeout_s: float = 30.0) -> None:
-        """Stop the server and join the thread (idempotent)."""
-        loop, ev, th = self._loop, self._stop, self._thread
-        if loop is not None and ev is not None and not loop.is_closed():
-            try:
-                loop.call_soon_threadsafe(ev.set)
-            except RuntimeError:  # pragma: no cover - loop already closed
-                pass
-        if th is not None:
-            th.join(timeout_s)
-        self._thread = None
-
-    def __enter__(self) -> ShipStateThread:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
+        super().__init__(server, label="ship state")
 
 
 # ---------------------------------------------------------------------------- the client

@@ -995,9 +995,7 @@ class ServerThread:
         self._thread.start()
         if not self._ready.wait(timeout_s):
             self.stop()
-            raise GantryMpcError(
-                f"{self._label}: server did not start within {timeout_s:g} s"
-            )
+            raise GantryMpcError(f"{self._label}: server did not start within {timeout_s:g} s")
         if self._error is not None:
             err = self._error
             self.stop()

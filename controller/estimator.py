@@ -980,6 +980,18 @@ class KalmanFilter:
         self._p = _rank1(self._p, k, ph)
         return outcome
 
+    def scan_innovation(
+        self, value: float, row: tuple[float, float], offset: float, variance: float
+    ) -> tuple[float, float]:
+        """The innovation of a scan reading (as `update_scan`) and its variance, the filter
+        unchanged: ``(nu, S)``, ``nu = value - offset - row . (dphi, p)``."""
+        p = self._p
+        h0, h1 = row
+        xs = self.x
+        nu = value - (offset + h0 * float(xs[0]) + h1 * float(xs[1]))
+        ph = _ph_row(p, (h0, h1, 0.0, 0.0, 0.0))
+        return nu, h0 * ph[0] + h1 * ph[1] + variance
+
     def update_scan(
         self, value: float, row: tuple[float, float], offset: float, variance: float, gate: int
     ) -> int:
@@ -1347,6 +1359,16 @@ class WaveKalmanFilter:
         self._P = P - (ph[:, None] * ph) / S
         return outcome
 
+    def scan_innovation(
+        self, value: float, row: tuple[float, float], offset: float, variance: float
+    ) -> tuple[float, float]:
+        """As `KalmanFilter.scan_innovation`."""
+        P = self._P
+        h0, h1 = row
+        nu = value - (offset + h0 * float(self.x[0]) + h1 * float(self.x[1]))
+        S = h0 * h0 * P[0, 0] + 2.0 * h0 * h1 * P[0, 1] + h1 * h1 * P[1, 1] + variance
+        return nu, float(S)
+
     def update_scan(
         self, value: float, row: tuple[float, float], offset: float, variance: float, gate: int
     ) -> int:
@@ -1440,6 +1462,10 @@ class ShipFilter(Protocol):
     ) -> None: ...
 
     def update(self, sensor: Sensor, value: float, weight_on_deck_n: float = 0.0) -> int: ...
+
+    def scan_innovation(
+        self, value: float, row: tuple[float, float], offset: float, variance: float
+    ) -> tuple[float, float]: ...
 
     def update_scan(
         self, value: float, row: tuple[float, float], offset: float, variance: float, gate: int

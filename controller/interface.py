@@ -132,6 +132,10 @@ class StepFlag(IntFlag):
     #: set on every step from then on; the wave filter runs at the period found if it was
     #: found during the approach (`LandingController.wave_filter_period_s`). Informational.
     SWELL_DETECTED = 1 << 36
+    #: The deck scan disagrees with the laser and the encoder after a step the laser did not
+    #: see (`controller.monitors.ScanBiasMonitor`): the scan is not fused (laser-only) until
+    #: it agrees again.
+    SCAN_BIAS = 1 << 37
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,10 +1,12 @@
-"""Fault monitors: frozen laser, laser drift, blind gap, drive tracking and the drive's lag.
+"""Fault monitors: frozen laser, laser drift, scanner bias, blind gap, drive tracking and the
+drive's lag.
 
 Each monitor keeps its own state, reads the observer through its public methods and returns
 flags; none writes another stage's state. A change a monitor wants elsewhere comes back as a
 `Request` that the controller applies in one place (`LandingController`): the plan's
 acceleration bounds scaled for a flagged drive, the observer restarted from the laser-free
-filter once the laser is found drifting. The thresholds are the ``measurement.frozen_gap_*``,
+filter once the laser is found drifting, that filter restarted from the observer once the
+deck scanner is found biased. The thresholds are the ``measurement.frozen_gap_*``,
 ``gap_drift_*``, ``blind_gap_*`` and ``estimator.drive_*`` fields of `MPCConfig`.
 """
 
@@ -18,7 +20,7 @@ from typing import Any
 from controller.config import MPCConfig
 from controller.estimator import Sensor
 from controller.measurement import TIME_ROUNDING_S
-from controller.status import F_DRIVE_FAULT, F_GAP_DRIFT
+from controller.status import F_DRIVE_FAULT, F_GAP_DRIFT, F_SCAN_BIAS
 
 __all__ = [
     "BlindGapMonitor",
@@ -26,6 +28,7 @@ __all__ = [
     "FrozenGapMonitor",
     "GapDriftMonitor",
     "Request",
+    "ScanBiasMonitor",
 ]
 
 logger = logging.getLogger(__name__)
@@ -46,6 +49,20 @@ SCAN_DRIFT_LATENCY_TOLERANCE_S = 0.03
 SCAN_DRIFT_SPIKE_M = 0.3
 #: The laser against the scan: the comparison runs while a scan was fused this recently (s).
 SCAN_DRIFT_FUSED_WITHIN_S = 0.5
+#: The scan against the laser: a scan whose readings are this many standard deviations off
+#: the observer's prediction disagrees (the filter's own innovation gate,
+#: ``estimator.innovation_gate_sigma``, is the same 6).
+SCAN_BIAS_SIGMA = 6.0
+#: The scan against the laser: disagreeing scans for this long (s, and at least
+#: `SCAN_BIAS_MIN_SCANS` of them) while the laser agrees flag the scanner. Shorter than the
+#: filter's persistent-rejection reset (``max_rejected_steps`` 10 x 0.05 s), which would
+#: take the biased scan in.
+SCAN_BIAS_CONFIRM_S = 0.15
+SCAN_BIAS_MIN_SCANS = 3
+#: A flagged scanner is fused again once its readings stay within this many standard
+#: deviations of the (laser-only) observer for `SCAN_BIAS_CLEAR_S`.
+SCAN_BIAS_AGREE_SIGMA = 3.0
+SCAN_BIAS_CLEAR_S = 1.0
 _NAN = math.nan
 _isnan = math.isnan
 
@@ -62,6 +79,9 @@ class Request(IntEnum):
     #: (`DriveMonitor.lag_estimate_s`; `Planner.use_drive_lag` decides whether to rebuild).
     #: Raised by the controller before each approach solve while the drive is flagged.
     USE_IDENTIFIED_DRIVE_LAG = 3
+    #: The scanner is biased: the laser-drift monitor's laser-free filter restarts from the
+    #: observer's estimate (it may have taken the first biased scans in).
+    RESTART_REFERENCE_FROM_OBSERVER = 4
 
 
 class FrozenGapMonitor:
@@ -226,6 +246,23 @@ class GapDriftMonitor:
             return 0, None
         return self._flag(diff, time_s)
 
+    def restart_reference_from(self, filt: Any) -> None:
+        """Restart the laser-free filter from ``filt``'s estimate and covariance (the states
+        both have; the others keep theirs, uncorrelated) and the scan comparison's average."""
+        ref = self.reference
+        if not ref.initialized or not filt.initialized:
+            return
+        k = min(ref.x.size, filt.x.size)
+        P = ref.P
+        P[:k, :] = 0.0
+        P[:, :k] = 0.0
+        P[:k, :k] = filt.P[:k, :k]
+        ref.x[:k] = filt.x[:k]
+        ref.P = P
+        self._scan_last_s = _NAN
+        self._scan_since_s = _NAN
+        self._disagree_since_s = _NAN
+
     def _flag(self, diff_m: float, time_s: float) -> tuple[int, Request]:
         logger.warning(
             "laser gap disagrees with the encoder and the inclinometer or scanner by %.3f m "
@@ -281,6 +318,106 @@ class GapDriftMonitor:
         if _isnan(self._scan_since_s):
             self._scan_since_s = time_s
         return time_s - self._scan_since_s >= self._confirm_s - TIME_ROUNDING_S
+
+
+class ScanBiasMonitor:
+    """The deck scan against the laser and the encoder: a scanner that steps away is not fused.
+
+    A scan and the laser that disagree do not say, from their difference alone, which one
+    is wrong; the time course does. Before fusing a scan's readings (`ScanReading`), each is
+    compared with the observer's prediction of it (`ShipFilter.scan_innovation`: the estimate
+    the laser, the encoder and the earlier scans hold). The ship cannot move the deck by many
+    standard deviations of that prediction between two scans, so readings beyond
+    `SCAN_BIAS_SIGMA` while the laser's reading of the same step is accepted by the observer's
+    gate mean the scan stepped and the laser did not. Held for `SCAN_BIAS_CONFIRM_S` (and
+    `SCAN_BIAS_MIN_SCANS` scans) during the approach, this flags the scanner (``SCAN_BIAS``):
+    its readings are then neither fused nor fed to the laser-drift monitor (the observer
+    runs laser-only) until they stay within `SCAN_BIAS_AGREE_SIGMA` of the observer for
+    `SCAN_BIAS_CLEAR_S`.
+
+    A drifting laser is the other case: the scan keeps agreeing with the fused estimate (the
+    scan weighs more than the laser there) while the laser's difference grows slowly, and
+    `GapDriftMonitor` flags the laser. A scanner bias that grows slowly enough for the gate
+    to follow it is not caught here (`controller/README.md` §9).
+    """
+
+    def __init__(self, config: MPCConfig) -> None:
+        self._dt_s = config.dt_s
+        self.reset()
+
+    def reset(self) -> None:
+        #: The scanner is flagged: its readings are not fused.
+        self.biased = False
+        self._disagree_since_s = _NAN
+        self._disagree_scans = 0
+        self._agree_since_s = _NAN
+        #: The largest normalised innovation of the last scan judged (diagnostics).
+        self.last_ratio = _NAN
+
+    def _ratio(self, readings: tuple[Any, ...], filt: Any) -> float:
+        """The largest ``|nu| / sqrt(S)`` of the readings against ``filt``."""
+        worst = 0.0
+        for r in readings:
+            nu, S = filt.scan_innovation(r.value, r.row, r.offset, r.variance)
+            z = abs(nu) / math.sqrt(S) if S > 0.0 else math.inf
+            if not z <= worst:
+                worst = z
+        return worst
+
+    def update(
+        self,
+        *,
+        readings: tuple[Any, ...],
+        filt: Any,
+        laser_seen: bool,
+        laser_rejected: bool,
+        approaching: bool,
+        time_s: float,
+    ) -> tuple[int, bool, Request | None]:
+        """Judge this step's scan readings (non-empty) against the observer's filter ``filt``
+        before they are fused: (flags, whether to fuse them, request).
+
+        ``laser_seen``: the observer had a laser reading this step; ``laser_rejected``: its
+        gate rejected it. A step without a laser reading neither counts towards the flag nor
+        ends a run of disagreeing scans; a rejected laser reading ends it (the laser, not the
+        scan, may have stepped)."""
+        z = self._ratio(readings, filt)
+        self.last_ratio = z
+        if self.biased:
+            if z <= SCAN_BIAS_AGREE_SIGMA:
+                if _isnan(self._agree_since_s):
+                    self._agree_since_s = time_s
+                if time_s - self._agree_since_s >= SCAN_BIAS_CLEAR_S - TIME_ROUNDING_S:
+                    self.biased = False
+                    self._agree_since_s = _NAN
+                    logger.warning("deck scan agrees with the laser again (t = %.2f s)", time_s)
+                    return 0, True, None
+            else:
+                self._agree_since_s = _NAN
+            return F_SCAN_BIAS, False, None
+        if not (approaching and not laser_rejected and z > SCAN_BIAS_SIGMA):
+            self._disagree_since_s = _NAN
+            self._disagree_scans = 0
+            return 0, True, None
+        if _isnan(self._disagree_since_s):
+            self._disagree_since_s = time_s
+        if laser_seen:
+            self._disagree_scans += 1
+        if (
+            self._disagree_scans < SCAN_BIAS_MIN_SCANS
+            or time_s - self._disagree_since_s < SCAN_BIAS_CONFIRM_S - TIME_ROUNDING_S
+        ):
+            return 0, True, None
+        logger.warning(
+            "deck scan stepped %.1f sigma away from the laser and the encoder since "
+            "t = %.2f s: not fused until it agrees again",
+            z,
+            self._disagree_since_s,
+        )
+        self.biased = True
+        self._disagree_since_s = _NAN
+        self._disagree_scans = 0
+        return F_SCAN_BIAS, False, Request.RESTART_REFERENCE_FROM_OBSERVER
 
 
 class BlindGapMonitor:

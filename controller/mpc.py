@@ -7,8 +7,8 @@ stage                 what it does                                        module
 ====================  ==================================================  =========================
 measurement check     fields -> checked floats and flags; time stamps     `controller.measurement`
                       -> the interval to predict over
-monitors              frozen laser, laser drift, blind gap, drive         `controller.monitors`
-                      tracking and lag; flags and requests
+monitors              frozen laser, laser drift, scanner bias, blind      `controller.monitors`
+                      gap, drive tracking and lag; flags and requests
 ship-motion observer  the Kalman filter: deck, container, roll            `controller.observer`
 phase supervisor      APPROACH -> TOUCHDOWN -> LOAD_TRANSFER -> RELEASED  `controller.supervisor`
 planner               the approach QP and its plan                        `controller.planner`
@@ -66,6 +66,7 @@ from controller.monitors import (
     FrozenGapMonitor,
     GapDriftMonitor,
     Request,
+    ScanBiasMonitor,
 )
 from controller.observer import ShipMotionObserver
 from controller.planner import Planner
@@ -79,6 +80,7 @@ from controller.status import (
     F_EST_RESET,
     F_GAP_DRIFT,
     F_GAP_FROZEN,
+    F_GAP_OUTLIER,
     F_INTERNAL,
     F_LIFTOFF,
     F_NOT_INIT,
@@ -155,6 +157,7 @@ class LandingController:
             config, make_filter(planner.hanging, config.estimator, model.deck_sinkage_m_n)
         )
         self.blind_gap = BlindGapMonitor(config)
+        self.scan_bias = ScanBiasMonitor(config)
         self.drive = DriveMonitor(config)
         self.supervisor = PhaseSupervisor(config, self._weight_n)
         self.transfer = LoadTransfer(config, self._weight_n, model.deck_sinkage_m_n)
@@ -194,6 +197,7 @@ class LandingController:
         ref.reset()
         self.gap_drift.reset_state()
         obs.scan.reset()
+        self.scan_bias.reset()
         self.frozen_gap.reset()
         self.blind_gap.reset()
         self.drive.reset()
@@ -462,7 +466,7 @@ class LandingController:
                 # the encoder follows the rope end: in contact it runs below the container by
                 # the relieved rope stretch
                 g_eff = gap - on_deck / self._rope_stiffness_n_m
-            flags |= obs.update(
+            obs_flags = obs.update(
                 speed_ref_m_s=guard.speed_ref_m_s,
                 moment_n_m=moment,
                 steps=steps,
@@ -474,7 +478,9 @@ class LandingController:
                 heel_rate_rad_s=rate,
                 weight_on_deck_n=on_deck,
             )
+            flags |= obs_flags
             readings: tuple = ()
+            bias_request = None
             scan = obs.scan
             if checked.scan_y_m is not None or scan.seen:
                 readings, scan_flags = obs.scan_readings(
@@ -485,7 +491,19 @@ class LandingController:
                     weight_on_deck_n=on_deck,
                 )
                 if readings:
-                    scan_flags |= obs.apply_scan(readings)
+                    bias_flags, fuse, bias_request = self.scan_bias.update(
+                        readings=readings,
+                        filt=obs.filter,
+                        laser_seen=not _isnan(g_eff),
+                        laser_rejected=obs_flags & F_GAP_OUTLIER != 0,
+                        approaching=phase is Phase.APPROACH,
+                        time_s=t,
+                    )
+                    scan_flags |= bias_flags
+                    if fuse:
+                        scan_flags |= obs.apply_scan(readings)
+                    else:
+                        readings = ()
                 flags |= scan_flags | scan.absent_flag(t)
             if phase is Phase.APPROACH or phase is Phase.TOUCHDOWN:
                 drift = self.gap_drift
@@ -515,6 +533,8 @@ class LandingController:
                     flags |= drift_flags
                     if drift_request is not None:
                         self._apply(drift_request)
+            if bias_request is not None:  # (after the laser-free filter's step of this tick)
+                self._apply(bias_request)
             if self.swell is not None:
                 flags |= self._look_for_swell(time_s=t, moment_n_m=moment, phase=phase)
         if not obs.is_finite:  # cannot happen with finite inputs; be safe anyway
@@ -619,6 +639,8 @@ class LandingController:
             self.observer.restart_from(self.gap_drift.reference)
         elif request is Request.USE_IDENTIFIED_DRIVE_LAG:
             self.planner.use_drive_lag(self.drive.lag_estimate_s)
+        elif request is Request.RESTART_REFERENCE_FROM_OBSERVER:
+            self.gap_drift.restart_reference_from(self.observer.filter)
 
     def _enter(
         self, transition: Transition, *, time_s: float, rope_force_n: float, position_m: float

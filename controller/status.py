@@ -47,6 +47,7 @@ F_SCAN_ABSENT = int(StepFlag.SCAN_ABSENT)
 F_SCAN_FROZEN = int(StepFlag.SCAN_FROZEN)
 F_SCAN_OUTLIER = int(StepFlag.SCAN_OUTLIER)
 F_SWELL = int(StepFlag.SWELL_DETECTED)
+F_SCAN_BIAS = int(StepFlag.SCAN_BIAS)
 
 #: Flags of a measurement that could not be used as it came (`Status.BAD_MEASUREMENT`).
 F_BAD = (
@@ -63,6 +64,7 @@ F_BAD = (
     | F_BAD_SCAN
     | F_SCAN_ABSENT
     | F_SCAN_FROZEN
+    | F_SCAN_BIAS
 )
 #: Flags of a command the guard clipped (`Status.COMMAND_LIMITED`).
 F_LIMITED = F_SPEED_CLIPPED | F_ACCEL_CLIPPED | F_JERK_EXCEEDED

@@ -78,8 +78,8 @@ class DeckScannerConfig:
     ----------
     enabled : bool
         Whether the crane carries the scanner and the controller receives its scans. Off by
-        default: a biased scanner is trusted and lands hard, and the fit adds about 60 % to
-        the step median (the figures: controller/README.md §6, "The deck scanner").
+        default (the figures behind it, and the fit's about 60 % on the step median:
+        controller/README.md §6, "The deck scanner").
     scanner_y_m : float
         Across the ship from her centreline, crane frame (m), in [-50, 50].
     scanner_z_m : float

@@ -25,6 +25,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from controller.measurement import MAX_SCAN_POINTS
+
 __all__ = [
     "COMMAND",
     "DEFAULT_ENDPOINT",
@@ -52,8 +54,9 @@ NAMESPACE_URI = "urn:gantry-mpc:gateway"
 ROOT_NAME = "GantryMpc"
 #: NodeId string of the reset method (a child of the root object).
 RESET_METHOD = "GantryMpc.Reset"
-#: Bumped when a node is renamed, removed, retyped or changes meaning (``Config.layout_version``).
-LAYOUT_VERSION = 2
+#: Bumped when a node is added, renamed, removed, retyped or changes meaning
+#: (``Config.layout_version``). 3: the deck scan's nodes.
+LAYOUT_VERSION = 3
 
 MEASUREMENT = "Measurement"
 COMMAND = "Command"
@@ -98,6 +101,9 @@ class NodeSpec:
         Value at start.
     description : str
         One line, also the node's Description attribute.
+    max_length : int
+        0 for a scalar; else the node is a one-dimensional array of at most this many
+        elements (``ValueRank`` 1, ``ArrayDimensions`` ``[max_length]``), in [0, 100000].
     """
 
     group: str
@@ -107,6 +113,7 @@ class NodeSpec:
     writable: bool
     initial: Any
     description: str
+    max_length: int = 0
 
     def __post_init__(self) -> None:
         # The layout is a module constant: a bad entry is a programming error, caught by the
@@ -117,6 +124,13 @@ class NodeSpec:
             raise ValueError(f"NodeSpec.data_type: {self.data_type!r} is not one of {_TYPES}")
         if self.unit and self.unit not in UNECE_UNITS:
             raise ValueError(f"NodeSpec.unit: {self.unit!r} is not one of {sorted(UNECE_UNITS)}")
+        if not (isinstance(self.max_length, int) and 0 <= self.max_length <= 100_000):
+            raise ValueError(f"NodeSpec.max_length: {self.max_length!r} is not in [0, 100000]")
+
+    @property
+    def is_array(self) -> bool:
+        """Whether the node holds a one-dimensional array (``max_length`` > 0)."""
+        return self.max_length > 0
 
     @property
     def node_id(self) -> str:
@@ -124,8 +138,10 @@ class NodeSpec:
         return f"{self.group}.{self.name}"
 
 
-def _m(name: str, data_type: str, unit: str, initial: Any, description: str) -> NodeSpec:
-    return NodeSpec(MEASUREMENT, name, data_type, unit, True, initial, description)
+def _m(
+    name: str, data_type: str, unit: str, initial: Any, description: str, max_length: int = 0
+) -> NodeSpec:
+    return NodeSpec(MEASUREMENT, name, data_type, unit, True, initial, description, max_length)
 
 
 def _c(name: str, data_type: str, unit: str, initial: Any, description: str) -> NodeSpec:
@@ -153,6 +169,23 @@ NODES: tuple[NodeSpec, ...] = (
     _m("rope_force_n", "Double", "N", _NAN, "Rope force (load cell); optional, NaN = none"),
     _m("heel_rad", "Double", "rad", _NAN, "Ship heel (inclinometer); optional, NaN = none"),
     _m("heel_rate_rad_s", "Double", "rad/s", _NAN, "Roll rate (gyro); optional, NaN = none"),
+    _m(
+        "scan_y_m",
+        "Double",
+        "m",
+        [],
+        "Deck scan: the points' y (crane frame); optional, empty = none",
+        MAX_SCAN_POINTS,
+    ),
+    _m(
+        "scan_z_m",
+        "Double",
+        "m",
+        [],
+        "Deck scan: the points' z, as many as scan_y_m; optional",
+        MAX_SCAN_POINTS,
+    ),
+    _m("scan_time_s", "Double", "s", _NAN, "Deck scan: acquisition time, PLC clock; optional"),
     # Command: the gateway's answer, ``sequence`` written last.
     _c("sequence", "UInt32", "", 0, "The Measurement.sequence answered; written LAST"),
     _c("hoist_speed_ref_m_s", "Double", "m/s", 0.0, "Hoist speed reference, + up"),
@@ -207,6 +240,9 @@ MEASUREMENT_WRITE_ORDER: tuple[str, ...] = (
     "rope_force_n",
     "heel_rad",
     "heel_rate_rad_s",
+    "scan_y_m",
+    "scan_z_m",
+    "scan_time_s",
     "sequence",
 )
 
@@ -230,7 +266,6 @@ def readme_table() -> str:
     ]
     for n in NODES:
         access = "PLC writes" if n.writable else "read"
-        lines.append(
-            f"| `{n.node_id}` | {n.data_type} | {n.unit or '-'} | {access} | {n.description} |"
-        )
+        kind = f"{n.data_type}[≤{n.max_length}]" if n.is_array else n.data_type
+        lines.append(f"| `{n.node_id}` | {kind} | {n.unit or '-'} | {access} | {n.description} |")
     return "\n".join(lines)

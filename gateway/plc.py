@@ -55,8 +55,10 @@ _MEAS_TYPES = {
     name: getattr(ua.VariantType, N.node(N.MEASUREMENT, name).data_type)
     for name in N.MEASUREMENT_WRITE_ORDER
 }
-#: The `Measurement` fields that have nodes (the deck scan has none yet: gateway/README.md).
+#: The `Measurement` fields that have nodes (all of them).
 _MEAS_FIELDS = tuple(f for f in dataclasses.fields(Measurement) if f.name in _MEAS_TYPES)
+#: The fields written as arrays (the deck scan's points; None is written as an empty array).
+_MEAS_ARRAYS = frozenset(n for n in _MEAS_TYPES if N.node(N.MEASUREMENT, n).is_array)
 #: A `Command` field's default, for a node read without a usable value (nan: it has none).
 _CMD_DEFAULTS: dict[str, Any] = {
     f.name: math.nan if f.default is dataclasses.MISSING else f.default
@@ -239,7 +241,13 @@ class PlcClient:
 
     async def write_measurement(self, sequence: int, m: Measurement) -> list[ua.StatusCode]:
         """One cycle's Write: every `Measurement` field, then ``sequence`` (the trigger)."""
-        vals = {f.name: float(getattr(m, f.name, f.default)) for f in _MEAS_FIELDS}
+        vals: dict[str, Any] = {}
+        for f in _MEAS_FIELDS:
+            v = getattr(m, f.name, f.default)
+            if f.name in _MEAS_ARRAYS:
+                vals[f.name] = [] if v is None else [float(x) for x in np.ravel(v)]
+            else:
+                vals[f.name] = float(v)
         vals["sequence"] = int(sequence) & _U32
         dvs = [ua.DataValue(ua.Variant(vals[n], _MEAS_TYPES[n])) for n in N.MEASUREMENT_WRITE_ORDER]
         return list(

@@ -2,8 +2,9 @@
 
 Handshake (lock-step, one step per PLC cycle)
 ---------------------------------------------
-1. The PLC writes, in **one Write request**, the seven ``Measurement.*`` values (the fields of
-   `controller.interface.Measurement`) and then ``Measurement.sequence`` (a new value;
+1. The PLC writes, in **one Write request**, the ten ``Measurement.*`` values (the fields of
+   `controller.interface.Measurement`, the deck scan's points as Double arrays) and then
+   ``Measurement.sequence`` (a new value;
    `gateway.nodes.MEASUREMENT_WRITE_ORDER`).
 2. The server processes the write items in order. The write of ``Measurement.sequence`` runs the
    step *inside* the Write service: it takes the measurement values written since the previous
@@ -21,8 +22,11 @@ new cycle. Required fields (``time_s``, ``gap_m``, ``hoist_position_m``, ``hoist
 must be written every cycle; one not written since the previous step (e.g. its write was
 refused with ``BadTypeMismatch``) or written with a Bad status code is passed to the controller
 as NaN and reported: ``Command.status`` = ``BAD_MEASUREMENT``, its ``StepFlag.BAD_*`` bit in
-``Command.flags``. Optional fields (``rope_force_n``, ``heel_rad``, ``heel_rate_rad_s``) not
-written this cycle are NaN ("not fitted").
+``Command.flags``. Optional fields (``rope_force_n``, ``heel_rad``, ``heel_rate_rad_s``, the
+deck scan's ``scan_y_m``, ``scan_z_m``, ``scan_time_s``) not written this cycle are NaN ("not
+fitted"; the scan's arrays None, as an empty array). A scan array longer than
+`controller.measurement.MAX_SCAN_POINTS` or not of Doubles is passed as None with
+``StepFlag.BAD_SCAN``.
 
 Safety
 ------
@@ -107,6 +111,9 @@ _FIELDS: dict[str, tuple[StepFlag, bool]] = {
     "rope_force_n": (StepFlag.BAD_ROPE_FORCE, False),
     "heel_rad": (StepFlag.BAD_HEEL, False),
     "heel_rate_rad_s": (StepFlag.BAD_HEEL_RATE, False),
+    "scan_y_m": (StepFlag.BAD_SCAN, False),
+    "scan_z_m": (StepFlag.BAD_SCAN, False),
+    "scan_time_s": (StepFlag.BAD_SCAN, False),
 }
 
 #: Controller statuses that already say "this command is a fallback"; the gateway keeps them.
@@ -117,6 +124,17 @@ _FALLBACK_STATUSES = frozenset(
 #: The `Command` fields the gateway publishes as ``Command.*`` nodes, in the dataclass's order:
 #: its scalar fields (the plan arrays, not part of ``==``, stay in process).
 COMMAND_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Command) if f.compare)
+
+
+#: The measurement fields whose nodes hold arrays (the deck scan's points).
+_ARRAY_FIELDS = frozenset(n.name for n in N.NODES if n.group == N.MEASUREMENT and n.is_array)
+
+
+def _is_float_list(raw: Any, max_length: int) -> bool:
+    """Whether an array node's value is a list of at most ``max_length`` floats."""
+    return (
+        isinstance(raw, list) and len(raw) <= max_length and all(isinstance(v, float) for v in raw)
+    )
 
 
 def _node_value(data_type: str, value: Any) -> Any:
@@ -471,6 +489,15 @@ class GatewayServer:
             var = await groups[spec.group].add_variable(
                 nid, ua.QualifiedName(spec.name, idx), spec.initial, varianttype=vt
             )
+            if spec.is_array:
+                await var.write_attribute(
+                    ua.AttributeIds.ValueRank,
+                    ua.DataValue(ua.Variant(ua.ValueRank.OneDimension, ua.VariantType.Int32)),
+                )
+                await var.write_attribute(
+                    ua.AttributeIds.ArrayDimensions,
+                    ua.DataValue(ua.Variant([spec.max_length], ua.VariantType.UInt32)),
+                )
             await var.write_attribute(
                 ua.AttributeIds.Description,
                 ua.DataValue(ua.Variant(ua.LocalizedText(spec.description))),
@@ -609,11 +636,13 @@ class GatewayServer:
         return callback
 
     def _snapshot(self, fresh: set[str]) -> tuple[Measurement, int]:
-        """The measurement from the input nodes, NaN for missing/malformed fields, and flags."""
-        values: dict[str, float] = {}
+        """The measurement from the input nodes, NaN (None for the scan's arrays) for
+        missing/malformed fields, and flags."""
+        values: dict[str, Any] = {}
         flags = 0
         for name, (bit, required) in _FIELDS.items():
-            value = math.nan
+            array = name in _ARRAY_FIELDS
+            value: Any = None if array else math.nan
             ok = name in fresh
             if ok:
                 dv = self._aspace.read_attribute_value(
@@ -621,7 +650,13 @@ class GatewayServer:
                 )
                 raw = dv.Value.Value if dv.Value is not None else None
                 good = dv.StatusCode is None or dv.StatusCode.is_good()
-                if good and isinstance(raw, float):
+                if not good:
+                    ok = False
+                elif array:
+                    ok = _is_float_list(raw, N.node(N.MEASUREMENT, name).max_length)
+                    if ok and raw:  # (empty: no scan this cycle)
+                        value = tuple(raw)
+                elif isinstance(raw, float):
                     value = raw
                 else:
                     ok = False

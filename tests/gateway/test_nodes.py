@@ -29,17 +29,21 @@ def test_only_measurements_are_client_writable() -> None:
     assert all(n.writable for n in N.NODES if n.group == N.MEASUREMENT)
 
 
-#: `Measurement` fields without nodes in this layout (gateway/README.md, "Node layout").
-NO_NODES = ("scan_y_m", "scan_z_m", "scan_time_s")
+#: The deck scan's point arrays (`controller.measurement.MAX_SCAN_POINTS` each at most).
+ARRAYS = ("scan_y_m", "scan_z_m")
 
 
 def test_measurement_nodes_are_the_measurement_fields_plus_sequence() -> None:
-    fields = [f.name for f in dataclasses.fields(Measurement) if f.name not in NO_NODES]
-    assert set(NO_NODES) <= {f.name for f in dataclasses.fields(Measurement)}
+    from controller.measurement import MAX_SCAN_POINTS
+
+    fields = [f.name for f in dataclasses.fields(Measurement)]
     assert sorted(_names(N.MEASUREMENT)) == sorted([*fields, "sequence"])
     assert sorted(N.MEASUREMENT_WRITE_ORDER) == sorted(_names(N.MEASUREMENT))
     assert N.MEASUREMENT_WRITE_ORDER[-1] == "sequence"
     assert all(N.node(N.MEASUREMENT, f).data_type == "Double" for f in fields)
+    assert [n.name for n in N.NODES if n.is_array] == list(ARRAYS)
+    assert all(N.node(N.MEASUREMENT, f).max_length == MAX_SCAN_POINTS for f in ARRAYS)
+    assert N.LAYOUT_VERSION == 3
 
 
 def test_command_nodes_cover_every_command_field() -> None:
@@ -77,6 +81,8 @@ def test_bad_spec_raises() -> None:
         N.NodeSpec(N.COMMAND, "x", "Float", "", False, 0.0, "")
     with pytest.raises(ValueError, match="unit"):
         N.NodeSpec(N.COMMAND, "x", "Double", "furlong", False, 0.0, "")
+    with pytest.raises(ValueError, match="max_length"):
+        N.NodeSpec(N.COMMAND, "x", "Double", "", False, 0.0, "", -1)
 
 
 def test_readme_documents_the_layout() -> None:
@@ -94,11 +100,7 @@ def test_readme_handshake_lists_every_measurement_field() -> None:
     step1 = readme[readme.index("1. The PLC writes") : readme.index("2. The server")]
     written = re.findall(r"`(?:Measurement\.)?(\w+)`", step1)
     assert written == list(N.MEASUREMENT_WRITE_ORDER)
-    optional = [
-        f.name
-        for f in dataclasses.fields(Measurement)
-        if f.default is not MISSING and f.name not in NO_NODES
-    ]
+    optional = [f.name for f in dataclasses.fields(Measurement) if f.default is not MISSING]
     listed = re.search(r"((?:`\w+`(?:, |\s+and\s+))*`\w+`)\s+are optional", readme)
     assert re.findall(r"`(\w+)`", listed[1]) == optional
 

@@ -78,6 +78,27 @@ def test_mpc_landing_through_opcua_equals_in_process(paper_short: Any) -> None:
     assert out.timing.failures == 0
 
 
+@pytest.mark.skipif(
+    importlib.util.find_spec("controller.mpc") is None, reason="controller.mpc not available"
+)
+def test_mpc_landing_with_the_deck_scanner_through_opcua_equals_in_process(
+    paper_short: Any,
+) -> None:
+    # The scan's arrays cross the wire (layout 3): the same fused approach, flag for flag.
+    sc = paper_short.replace(
+        sim=dataclasses.replace(paper_short.sim, duration_s=6.0),
+        deck_scanner=dataclasses.replace(paper_short.deck_scanner, enabled=True),
+    )
+    ctl = make_controller("mpc", sc)
+    r0 = run(sc, ctl, controller_name="mpc")
+    assert ctl.observer.scan.profile is not None  # the scans were fused in process
+    out = simulate_landing(sc, "mpc", response_timeout_s=60.0, watchdog_timeout_s=60.0)
+    _assert_same_run(r0, out.result)
+    np.testing.assert_array_equal(out.result.ticks["flags"], r0.ticks["flags"])
+    scan_absent = (r0.ticks["flags"].astype(np.int64) & int(StepFlag.SCAN_ABSENT)) != 0
+    assert not scan_absent.any()
+
+
 def test_step_in_a_worker_thread_gives_the_same_commands(paper_short: Any) -> None:
     # GatewayConfig.step_in_thread: the step leaves the event loop, the answer is still in
     # place when the Write returns (the write callback awaits it).

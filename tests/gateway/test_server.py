@@ -8,6 +8,7 @@ import math
 import time
 from typing import Any
 
+import numpy as np
 import pytest
 
 pytest.importorskip("asyncua")
@@ -96,6 +97,8 @@ def _meas(k: int, **over: float) -> Measurement:
 
 def _items(m: Measurement, seq: int, **over: Any) -> list[tuple[str, Any]]:
     vals = {f: getattr(m, f) for f in N.MEASUREMENT_WRITE_ORDER if f != "sequence"}
+    for f in ("scan_y_m", "scan_z_m"):  # no scan: an empty array
+        vals[f] = [] if vals[f] is None else [float(x) for x in vals[f]]
     vals["sequence"] = seq
     vals.update(over)
     return [(name, vals[name]) for name in N.MEASUREMENT_WRITE_ORDER if name in vals]
@@ -145,10 +148,12 @@ def test_values_pass_exactly_and_one_step_per_sequence(
 
     async def body(plc: PlcClient) -> None:
         steps0 = gw.server.stats.steps
-        m = _meas(1, gap_m=0.1 + 0.2, hoist_position_m=1.0 / 3.0, heel_rad=-1e-300)
+        m = _meas(
+            1, gap_m=0.1 + 0.2, hoist_position_m=1.0 / 3.0, heel_rad=-1e-300, scan_time_s=0.04
+        )
         ex = await plc.exchange(m)
         assert ex.reads == 1  # the command was in place when the Write returned
-        assert ctrl.received[-1] == m  # bit-exact doubles, NaN rope force aside
+        assert ctrl.received[-1] == m  # bit-exact doubles (no NaN: NaN != NaN)
         # A retry of the same sequence is ignored; a new one steps once.
         codes = await plc.write_values(_items(_meas(2), ex.sequence))
         assert all(c.is_good() for c in codes)
@@ -159,6 +164,58 @@ def test_values_pass_exactly_and_one_step_per_sequence(
         assert ex2.sequence == ex.sequence + 1
         assert gw.server.stats.steps == steps0 + 2
         assert ex2.command.status == Status.OK
+
+    helpers.plc_session(gw, ctrl, body)
+
+
+def test_a_deck_scan_passes_exactly_and_an_empty_one_is_none(
+    switchable_gateway: Any, helpers: Any
+) -> None:
+    gw, ctrl = switchable_gateway
+    y = np.linspace(-11.0, 11.0, 1000) / 3.0  # the most points a scan may have
+    z = np.full(1000, 1.0 / 7.0)
+    z[::50] = math.nan  # rays without a return
+
+    async def body(plc: PlcClient) -> None:
+        ex = await plc.exchange(_meas(1, scan_time_s=0.02, scan_y_m=y, scan_z_m=z))
+        got = ctrl.received[-1]
+        assert got.scan_time_s == 0.02
+        np.testing.assert_array_equal(np.asarray(got.scan_y_m), y)  # bit-exact doubles
+        np.testing.assert_array_equal(np.asarray(got.scan_z_m), z)  # (NaN where NaN)
+        assert not ex.command.flags & StepFlag.BAD_SCAN
+        ex = await plc.exchange(_meas(2))  # no scan: empty arrays, NaN time
+        got = ctrl.received[-1]
+        assert got.scan_y_m is None and got.scan_z_m is None and math.isnan(got.scan_time_s)
+        assert not ex.command.flags & StepFlag.BAD_SCAN
+        assert ex.command.status == Status.OK
+
+    helpers.plc_session(gw, ctrl, body)
+
+
+@pytest.mark.parametrize(
+    "value",
+    [
+        [0.5] * 1001,  # more points than MAX_SCAN_POINTS
+        ua.Variant(2.0, ua.VariantType.Double),  # a scalar where the array goes
+    ],
+    ids=["too_long", "scalar"],
+)
+def test_a_malformed_scan_array_is_no_scan_with_bad_scan(
+    switchable_gateway: Any, value: Any, helpers: Any
+) -> None:
+    gw, ctrl = switchable_gateway
+
+    async def body(plc: PlcClient) -> None:
+        await plc.exchange(_meas(1))
+        seq = (await plc.read_command())[0] + 1
+        over = dict(scan_y_m=value, scan_z_m=[0.5] * 1001, scan_time_s=0.02)
+        codes = await plc.write_values(_items(_meas(2), seq, **over))
+        assert codes[-1].is_good()
+        cmd = await _answer(plc, seq)
+        assert cmd.flags & StepFlag.BAD_SCAN
+        assert cmd.status == Status.BAD_MEASUREMENT
+        assert ctrl.received[-1].scan_y_m is None and ctrl.received[-1].scan_z_m is None
+        assert math.isfinite(cmd.hoist_speed_ref_m_s)
 
     helpers.plc_session(gw, ctrl, body)
 

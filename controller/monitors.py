@@ -324,21 +324,25 @@ class ScanBiasMonitor:
     """The deck scan against the laser and the encoder: a scanner that steps away is not fused.
 
     A scan and the laser that disagree do not say, from their difference alone, which one
-    is wrong; the time course does. Before fusing a scan's readings (`ScanReading`), each is
-    compared with the observer's prediction of it (`ShipFilter.scan_innovation`: the estimate
-    the laser, the encoder and the earlier scans hold). The ship cannot move the deck by many
-    standard deviations of that prediction between two scans, so readings beyond
-    `SCAN_BIAS_SIGMA` while the laser's reading of the same step is accepted by the observer's
-    gate mean the scan stepped and the laser did not. Held for `SCAN_BIAS_CONFIRM_S` (and
-    `SCAN_BIAS_MIN_SCANS` scans) during the approach, this flags the scanner (``SCAN_BIAS``):
-    its readings are then neither fused nor fed to the laser-drift monitor (the observer
-    runs laser-only) until they stay within `SCAN_BIAS_AGREE_SIGMA` of the observer for
-    `SCAN_BIAS_CLEAR_S`.
+    is wrong; the time course does. Before fusing a scan's readings (`ScanReading`: its heel
+    and its deck rise at the landing point), each is compared with the observer's prediction
+    of it (`ShipFilter.scan_innovation`: the estimate the laser, the encoder and the earlier
+    scans hold), as a normalised innovation ``z = nu / sqrt(S)``. The ship cannot move her
+    deck by many standard deviations of that prediction between two scans. So a reading whose
+    ``z`` jumps by more than `SCAN_BIAS_SIGMA` from the previous scan's to beyond
+    `SCAN_BIAS_SIGMA`, and stays beyond it with the same sign, while the laser's readings of
+    those steps pass the observer's gate, means that the scan stepped and the laser did not.
+    Held for `SCAN_BIAS_CONFIRM_S` (and `SCAN_BIAS_MIN_SCANS` scans) during the approach, this
+    flags the scanner (``SCAN_BIAS``): its readings are then neither fused nor fed to the
+    laser-drift monitor (the observer runs laser-only) until they stay within
+    `SCAN_BIAS_AGREE_SIGMA` of the observer for `SCAN_BIAS_CLEAR_S`.
 
-    A drifting laser is the other case: the scan keeps agreeing with the fused estimate (the
-    scan weighs more than the laser there) while the laser's difference grows slowly, and
-    `GapDriftMonitor` flags the laser. A scanner bias that grows slowly enough for the gate
-    to follow it is not caught here (`controller/README.md` §9).
+    The jump is the evidence: an innovation that grows over several scans is the filter's
+    model falling behind the scan (a mismatched ship's heel, fault-free on the wide
+    Monte-Carlo), not a scanner fault, and is left to the filter's gate. A drifting laser is
+    the other case: the scan keeps agreeing with the fused estimate while the laser's
+    difference grows slowly, and `GapDriftMonitor` flags the laser. A scanner bias that grows
+    slowly is not caught here (`controller/README.md` §9).
     """
 
     def __init__(self, config: MPCConfig) -> None:
@@ -348,21 +352,19 @@ class ScanBiasMonitor:
     def reset(self) -> None:
         #: The scanner is flagged: its readings are not fused.
         self.biased = False
+        self._previous_z = [_NAN, _NAN]  # per reading (gate): the last scan's z
+        self._run_gate = -1  # the reading whose jump started the run, or -1
+        self._run_sign = 0.0
         self._disagree_since_s = _NAN
         self._disagree_scans = 0
         self._agree_since_s = _NAN
-        #: The largest normalised innovation of the last scan judged (diagnostics).
+        #: The largest ``|z|`` of the last scan judged (diagnostics).
         self.last_ratio = _NAN
 
-    def _ratio(self, readings: tuple[Any, ...], filt: Any) -> float:
-        """The largest ``|nu| / sqrt(S)`` of the readings against ``filt``."""
-        worst = 0.0
-        for r in readings:
-            nu, S = filt.scan_innovation(r.value, r.row, r.offset, r.variance)
-            z = abs(nu) / math.sqrt(S) if S > 0.0 else math.inf
-            if not z <= worst:
-                worst = z
-        return worst
+    def _end_run(self) -> None:
+        self._run_gate = -1
+        self._disagree_since_s = _NAN
+        self._disagree_scans = 0
 
     def update(
         self,
@@ -381,10 +383,16 @@ class ScanBiasMonitor:
         gate rejected it. A step without a laser reading neither counts towards the flag nor
         ends a run of disagreeing scans; a rejected laser reading ends it (the laser, not the
         scan, may have stepped)."""
-        z = self._ratio(readings, filt)
-        self.last_ratio = z
+        z = [_NAN, _NAN]
+        for r in readings:
+            nu, S = filt.scan_innovation(r.value, r.row, r.offset, r.variance)
+            z[r.gate] = nu / math.sqrt(S) if S > 0.0 else _NAN
+        previous = self._previous_z
+        self._previous_z = z
+        worst = max((abs(v) for v in z if not _isnan(v)), default=0.0)
+        self.last_ratio = worst
         if self.biased:
-            if z <= SCAN_BIAS_AGREE_SIGMA:
+            if worst <= SCAN_BIAS_AGREE_SIGMA:
                 if _isnan(self._agree_since_s):
                     self._agree_since_s = time_s
                 if time_s - self._agree_since_s >= SCAN_BIAS_CLEAR_S - TIME_ROUNDING_S:
@@ -395,12 +403,22 @@ class ScanBiasMonitor:
             else:
                 self._agree_since_s = _NAN
             return F_SCAN_BIAS, False, None
-        if not (approaching and not laser_rejected and z > SCAN_BIAS_SIGMA):
-            self._disagree_since_s = _NAN
-            self._disagree_scans = 0
+        if not approaching or laser_rejected:
+            self._end_run()
             return 0, True, None
-        if _isnan(self._disagree_since_s):
-            self._disagree_since_s = time_s
+        g = self._run_gate
+        if g >= 0:  # a run: the same reading beyond the band on the same side
+            if not z[g] * self._run_sign > SCAN_BIAS_SIGMA:
+                self._end_run()
+        if self._run_gate < 0:  # a run starts with a jump
+            for k in (1, 0):
+                if abs(z[k]) > SCAN_BIAS_SIGMA and abs(z[k] - previous[k]) > SCAN_BIAS_SIGMA:
+                    self._run_gate = k
+                    self._run_sign = 1.0 if z[k] > 0.0 else -1.0
+                    self._disagree_since_s = time_s
+                    break
+            else:
+                return 0, True, None
         if laser_seen:
             self._disagree_scans += 1
         if (
@@ -409,16 +427,14 @@ class ScanBiasMonitor:
         ):
             return 0, True, None
         logger.warning(
-            "deck scan stepped %.1f sigma away from the laser and the encoder since "
-            "t = %.2f s: not fused until it agrees again",
-            z,
+            "deck scan stepped %.1f sigma away from the laser and the encoder at t = %.2f s: "
+            "not fused until it agrees again",
+            abs(z[self._run_gate]),
             self._disagree_since_s,
         )
         self.biased = True
-        self._disagree_since_s = _NAN
-        self._disagree_scans = 0
+        self._end_run()
         return F_SCAN_BIAS, False, Request.RESTART_REFERENCE_FROM_OBSERVER
-
 
 class BlindGapMonitor:
     """No gap reading for ``blind_gap_timeout_s`` close to the deck: the approach should end in

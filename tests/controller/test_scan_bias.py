@@ -22,19 +22,23 @@ from controller.monitors import (
 )
 from controller.observer import ScanReading
 
-_READING = (ScanReading(0.0, (1.0, 0.0), 0.0, 1.0, 0),)
+#: A scan's readings: its heel (gate 0) and its deck rise (gate 1).
+_HEEL = ScanReading(0.0, (1.0, 0.0), 0.0, 1.0, 0)
+_DECK = ScanReading(0.0, (1.0, 0.0), 0.0, 1.0, 1)
 
 
 class _Filter:
-    """A filter whose scan innovation is set by the test (variance 1: ``nu`` in sigmas)."""
+    """A filter whose innovation of the reading under test is set by the test (variance 1:
+    ``nu`` in sigmas); the other reading agrees."""
 
     def __init__(self) -> None:
         self.z = 0.0
+        self.gate = 1
 
     def scan_innovation(
         self, value: float, row: tuple[float, float], offset: float, variance: float
     ) -> tuple[float, float]:
-        return self.z, 1.0
+        return (self.z if value == self.gate else 0.1), 1.0
 
 
 def _run(
@@ -44,10 +48,14 @@ def _run(
     laser_seen: np.ndarray | None = None,
     laser_rejected: np.ndarray | None = None,
     approaching: bool = True,
+    gate: int = 1,
 ) -> tuple[np.ndarray, np.ndarray, list[float]]:
-    """Per scan (one per step ``dt_s``): flagged, fused; and the times a restart was asked."""
+    """Per scan (one per step ``dt_s``): flagged, fused; and the times a restart was asked.
+    ``z[k]`` is the innovation of reading ``gate`` (0 heel, 1 deck) at scan k."""
     mon = ScanBiasMonitor(MPCConfig())
     filt = _Filter()
+    filt.gate = gate
+    readings = (_HEEL._replace(value=0.0), _DECK._replace(value=1.0))  # value: the gate
     n = z.size
     seen = np.ones(n, bool) if laser_seen is None else laser_seen
     rejected = np.zeros(n, bool) if laser_rejected is None else laser_rejected
@@ -56,7 +64,7 @@ def _run(
         filt.z = float(z[k])
         t = k * dt_s
         flags, fuse, request = mon.update(
-            readings=_READING,
+            readings=readings,
             filt=filt,
             laser_seen=bool(seen[k]),
             laser_rejected=bool(rejected[k]),
@@ -76,13 +84,16 @@ def _step(n: int, k0: int, size: float) -> np.ndarray:
     return np.where(np.arange(n) >= k0, size, 0.3)
 
 
+@pytest.mark.parametrize("gate", [0, 1], ids=["heel", "deck"])
 @pytest.mark.parametrize("dt_s", [0.04, 0.05, 0.1])
 @pytest.mark.parametrize("size", [-20.0, 8.0])
-def test_a_step_in_the_scan_is_flagged_after_the_confirmation(dt_s: float, size: float) -> None:
+def test_a_step_in_the_scan_is_flagged_after_the_confirmation(
+    dt_s: float, size: float, gate: int
+) -> None:
     """Flagged at the first scan at least `SCAN_BIAS_CONFIRM_S` after the step and the
     `SCAN_BIAS_MIN_SCANS`-th disagreeing one (closed form), then never fused."""
     k0 = 40
-    flagged, fused, restarts = _run(_step(200, k0, size), dt_s=dt_s)
+    flagged, fused, restarts = _run(_step(200, k0, size), dt_s=dt_s, gate=gate)
     k_flag = k0 + max(math.ceil(SCAN_BIAS_CONFIRM_S / dt_s - 1e-9), SCAN_BIAS_MIN_SCANS - 1)
     assert np.flatnonzero(flagged)[0] == k_flag
     assert flagged[k_flag:].all() and not flagged[:k_flag].any()
@@ -114,6 +125,30 @@ def test_a_scan_inside_the_gate_or_outside_the_approach_is_not_flagged() -> None
     assert not flagged.any() and fused.all()
     flagged, fused, _ = _run(_step(n, 40, 20.0), dt_s=0.05, approaching=False)
     assert not flagged.any() and fused.all()
+
+
+def test_an_innovation_that_grows_without_a_jump_is_not_flagged() -> None:
+    """From 0 to 12 sigma in steps of 1 sigma a scan: the filter's model falling behind, not
+    a scanner that stepped (the filter's own gate handles it)."""
+    z = np.minimum(np.arange(300) * 1.0, 12.0)
+    flagged, fused, _ = _run(z, dt_s=0.05)
+    assert not flagged.any() and fused.all()
+
+
+@pytest.mark.parametrize(("k_change", "value", "k_flag"), [(42, 0.5, 46), (42, -20.0, 45)])
+def test_a_run_restarts_when_the_innovation_leaves_the_band_or_changes_sign(
+    k_change: int, value: float, k_flag: int
+) -> None:
+    """Step to +20 sigma at scan 40 (would flag at 43). Back inside the band at 42: the run
+    ends, and the jump back at 43 starts another (flag at 43 + 3). At -20 from 42 on: the
+    jump starts another run at 42 on the other side (flag at 42 + 3)."""
+    z = _step(200, 40, 20.0)
+    if value < 0.0:
+        z[k_change:] = value
+    else:
+        z[k_change] = value
+    flagged, _, _ = _run(z, dt_s=0.05)
+    assert np.flatnonzero(flagged)[0] == k_flag
 
 
 def test_a_flagged_scan_is_fused_again_once_it_agrees_for_the_clear_time() -> None:

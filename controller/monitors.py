@@ -346,7 +346,6 @@ class ScanBiasMonitor:
     """
 
     def __init__(self, config: MPCConfig) -> None:
-        self._dt_s = config.dt_s
         self.reset()
 
     def reset(self) -> None:

@@ -469,6 +469,11 @@ class EstimatorParams:
         window spans 2.5 of its periods and tells it from the natural roll.
     swell_min_amplitude_rad : float
         The smallest roll amplitude reported as swell (rad), in (0, 0.1].
+    swell_prior_max_age_s : float
+        The oldest swell a prior may carry into a landing (s), in [0, 86400]: with detection
+        on, a ``LandingMPC(..., prior=...)`` whose swell was found at most this long before
+        the landing's first step (on the measurements' clock) starts the landing with the wave
+        filter at that period (controller/README.md §3). 0: a prior's swell is never used.
     """
 
     gap_noise_m: float = 0.005
@@ -502,6 +507,7 @@ class EstimatorParams:
     swell_detection: bool = True
     swell_window_s: float = 120.0
     swell_min_amplitude_rad: float = 1.5e-3
+    swell_prior_max_age_s: float = 1200.0
 
     _RANGES: ClassVar[RangeTable] = {
         "gap_noise_m": interval("(0, 1]", "m"),
@@ -534,6 +540,7 @@ class EstimatorParams:
         "wave_moment_std_rad": interval("(0, 0.1]", "rad"),
         "swell_window_s": interval("[30, 600]", "s"),
         "swell_min_amplitude_rad": interval("(0, 0.1]", "rad"),
+        "swell_prior_max_age_s": interval("[0, 86400]", "s"),
     }
 
     def __post_init__(self) -> None:

@@ -765,6 +765,10 @@ class IdentifiedShip:
         The consistency alarm against the booked data.
     booked_gm_m, booked_natural_period_s, booked_damping_ratio : float
         The booked values compared with.
+    swell_period_s, swell_amplitude_rad, swell_time_s : float
+        The swell found in the roll (`controller.swell`): its period (s), roll amplitude (rad)
+        and when the detector last confirmed it (s, on the measurements' clock); what the next
+        landing's wave filter starts on (`controller.LandingController.carry_swell`).
     """
 
     gm_m: float = math.nan
@@ -789,6 +793,9 @@ class IdentifiedShip:
     booked_gm_m: float = math.nan
     booked_natural_period_s: float = math.nan
     booked_damping_ratio: float = math.nan
+    swell_period_s: float = math.nan
+    swell_amplitude_rad: float = math.nan
+    swell_time_s: float = math.nan
 
     def _use_equivalent(self) -> bool:
         eq_std, lin_std = self.equivalent_damping_ratio_std, self.linear_damping_ratio_std
@@ -984,11 +991,19 @@ def merge_identified(earlier: IdentifiedShip | None, latest: IdentifiedShip) -> 
 
     Each (value, std) pair is the weighted mean of the finite ones, its std
     ``1/sqrt(sum(1/std**2))`` (independent errors); the heels, the amplitude, the alarm and
-    the booked values are the latest landing's, and the KG shift follows the merged GM.
+    the booked values are the latest landing's, and the KG shift follows the merged GM. The
+    swell is the latest landing's, or the earlier one's (with its time found) if the latest
+    has none.
     """
     if earlier is None:
         return latest
     out: dict[str, Any] = {}
+    if math.isnan(latest.swell_period_s) and not math.isnan(earlier.swell_period_s):
+        out.update(
+            swell_period_s=earlier.swell_period_s,
+            swell_amplitude_rad=earlier.swell_amplitude_rad,
+            swell_time_s=earlier.swell_time_s,
+        )
     for value_key, std_key in _MERGED:
         pairs = [
             (getattr(x, value_key), getattr(x, std_key))

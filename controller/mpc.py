@@ -184,6 +184,11 @@ class LandingController:
             self._loaded_filter_model,
         )
         self._wave_switched = False
+        #: a swell found before this landing (`carry_swell`): (period s, amplitude rad, time
+        #: found s), taken at the first step of every landing if not older than
+        #: ``estimator.swell_prior_max_age_s``
+        self._swell_prior: tuple[float, float, float] | None = None
+        self._swell_prior_pending = False
         self.reset()
 
     # ------------------------------------------------------------------ life cycle
@@ -198,6 +203,7 @@ class LandingController:
             self._wave_switched = False
         if self.swell is not None:
             self.swell.reset()
+        self._swell_prior_pending = self._swell_prior is not None
         obs.set_model(self._hanging_filter_model, rebase=False)
         obs.reset()
         ref = self.gap_drift.reference
@@ -374,6 +380,42 @@ class LandingController:
         flagged)."""
         return self.planner.acceleration_scale
 
+    def carry_swell(self, *, period_s: float, amplitude_rad: float, found_time_s: float) -> bool:
+        """A swell found before this landing (an earlier landing's, `LandingMPC`'s ``prior``).
+
+        From the first step of each landing (after `reset`) whose time is at most
+        ``estimator.swell_prior_max_age_s`` after ``found_time_s`` (same clock as
+        ``Measurement.time_s``; a negative age, another clock, is not used), the observer runs
+        the wave filter at ``period_s`` and every step carries ``StepFlag.SWELL_DETECTED``, as
+        if the detector had found it; the detector keeps looking and a line it confirms
+        replaces this one in `swell_period_s`. Ignored (False) when the detector is off
+        (``swell_detection`` false or a configured ``wave_period_s``) or the period is not a
+        finite value in the wave filter's range [2, 60] s.
+        """
+        if self.swell is None or not (2.0 <= period_s <= 60.0) or not math.isfinite(found_time_s):
+            return False
+        self._swell_prior = (float(period_s), float(amplitude_rad), float(found_time_s))
+        self._swell_prior_pending = self.supervisor.phase is Phase.APPROACH and not (
+            self.observer.initialized or self._wave_switched
+        )
+        return True
+
+    def _take_swell_prior(self, time_s: float) -> int:
+        """At a landing's first step: the carried swell's wave filter and flag, if recent."""
+        self._swell_prior_pending = False
+        prior, det = self._swell_prior, self.swell
+        if prior is None or det is None:  # pragma: no cover - carry_swell checks
+            return 0
+        period_s, amplitude_rad, found_s = prior
+        age_s = time_s - found_s
+        max_age_s = self.config.estimator.swell_prior_max_age_s
+        if not (0.0 <= age_s <= max_age_s) or max_age_s <= 0.0:
+            logger.info("swell prior (%.2f s) not used: %.0f s old", period_s, age_s)
+            return 0
+        det.assume(period_s=period_s, amplitude_rad=amplitude_rad, found_time_s=found_s)
+        self._use_wave_filter(period_s)
+        return F_SWELL
+
     # ------------------------------------------------------------------ step
     def step(self, measurement: Measurement) -> Command:
         """One controller tick; never raises (see the module docstring)."""
@@ -414,6 +456,8 @@ class LandingController:
         if interval is None:
             return self._fallback(flags=flags | F_STALE, t0=t0)
         flags |= interval.flags
+        if self._swell_prior_pending:
+            flags |= self._take_swell_prior(checked.time_s)
         phase = sup.phase
         gap_m, monitor_flags, request = self._monitor(
             checked=checked, interval=interval, phase=phase
@@ -934,6 +978,13 @@ class LandingMPC(LandingController):
             landing_model_from_ship(self._model_ship, self._model_point),
             solver_time_limit_s=solver_time_limit_s,
         )
+        swell_s = getattr(prior, "swell_period_s", math.nan)
+        if prior is not None and swell_s == swell_s:
+            self.carry_swell(
+                period_s=swell_s,
+                amplitude_rad=prior.swell_amplitude_rad,
+                found_time_s=prior.swell_time_s,
+            )
 
     def reset(self) -> None:
         """`LandingController.reset`, and a fresh heel log."""
@@ -974,7 +1025,27 @@ class LandingMPC(LandingController):
         (`controller.identification.known_moment_response_rad` on the model's linear roll,
         the hanging one up to the first contact, the loaded one after) is subtracted from the
         record first: the fits then see the ship as if only this landing had changed her.
+
+        A swell the detector found (or took from the prior, `carry_swell`) is recorded in
+        ``swell_period_s``, ``swell_amplitude_rad`` and ``swell_time_s`` (the measurements'
+        clock), the rest ``nan`` if the heel record gave nothing: as ``prior`` it starts the
+        next landing on the wave filter at that period (controller/README.md §3).
         """
+        from controller.identification import IdentifiedShip
+
+        ship = self._identified_ship()
+        det = self.swell
+        if det is None or not det.detected:
+            return ship
+        swell: dict[str, Any] = {
+            "swell_period_s": det.period_s,
+            "swell_amplitude_rad": det.amplitude_rad,
+            "swell_time_s": det.found_time_s,
+        }
+        return IdentifiedShip(**swell) if ship is None else dataclasses.replace(ship, **swell)
+
+    def _identified_ship(self) -> Any:
+        """`identified` without the swell: the heel record's fits, or None."""
         from controller.identification import identify_landing, known_moment_response_rad
 
         log = np.array(self._heel_log, dtype=float).reshape(-1, 3)

@@ -159,6 +159,11 @@ class SwellDetector:
         self._previous_s = math.nan
         #: The detected swell period (s), nan until detected; kept once detected.
         self.period_s = math.nan
+        #: Its sinusoid's amplitude (rad) and the newest block time of the last fit that
+        #: confirmed it (s, the caller's clock: when the swell was last seen); nan until
+        #: detected.
+        self.amplitude_rad = math.nan
+        self.found_time_s = math.nan
         #: The last fit (`SwellEstimate`), or None.
         self.last: SwellEstimate | None = None
 
@@ -215,6 +220,16 @@ class SwellDetector:
         self._previous_s = est.period_s if est.detected else math.nan
         if self._confirmed >= CONFIRM_FITS:
             self.period_s = est.period_s
+            self.amplitude_rad = est.amplitude_rad
+            self.found_time_s = float(t[-1])
+
+    def assume(self, *, period_s: float, amplitude_rad: float, found_time_s: float) -> None:
+        """Take a swell found earlier (an earlier landing's) as detected: `detected` is True
+        and `period_s` is ``period_s`` until a fit of this window confirms another line (its
+        period, amplitude and time then replace these) or `reset`."""
+        self.period_s = float(period_s)
+        self.amplitude_rad = float(amplitude_rad)
+        self.found_time_s = float(found_time_s)
 
     def fit(self, t_s: np.ndarray, y: np.ndarray) -> SwellEstimate | None:
         """Fit a record (see the module docstring); None if it is too short (fewer than

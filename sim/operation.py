@@ -44,6 +44,9 @@ its earlier landings identified (``LandingMPC.identified``, merged by
 `controller.identification.merge_identified`), rebased on the new condition: the identified
 KG error is the ship's own mass's, so ``dKG`` scales as ``Delta_then/Delta_now`` and the prior's
 GM is the new booked GM minus it; the period, inertia and damping are carried as identified.
+A swell found (``swell_time_s``, on the landing's clock, which starts at 0 at its ``t0``) is
+kept on the operation's clock and given to the next landing on its own, so the prior's age
+(``estimator.swell_prior_max_age_s``) is the operation time between them.
 
 What the approximation leaves out
 ---------------------------------
@@ -305,6 +308,13 @@ def _rebased(prior: Any, displacement_then_kg: float, ship_now: Any) -> Any:
     return dataclasses.replace(prior, gm_m=gm, kg_shift_m=dkg, booked_gm_m=gm_now)
 
 
+def _shifted_swell(prior: Any, shift_s: float) -> Any:
+    """``prior`` with its swell's time moved by ``shift_s`` (from one clock to another)."""
+    if prior is None or not math.isfinite(prior.swell_time_s):
+        return prior
+    return dataclasses.replace(prior, swell_time_s=prior.swell_time_s + shift_s)
+
+
 def _controller(name: str, sc: Scenario, prior: Any) -> Any:
     ctrl = make_controller(name, sc)
     if name != "mpc" or prior is None:
@@ -544,7 +554,7 @@ def run_operation(
                 )
             except ConfigError as exc:
                 raise ConfigError(f"move[{i}]: {exc}") from exc
-            prior = _rebased(st.prior, st.prior_displacement_kg, ship)
+            prior = _shifted_swell(_rebased(st.prior, st.prior_displacement_kg, ship), -t0)
             ctrl = _controller(controller, sc, prior)
             res = run(sc, ctrl, controller_name=controller, stop_after_contact_s=plan.settle_s)
             n_landed += 1
@@ -554,7 +564,7 @@ def run_operation(
                 from controller.identification import merge_identified
 
                 st.prior = merge_identified(
-                    _rebased(st.prior, st.prior_displacement_kg, ship), ident
+                    _rebased(st.prior, st.prior_displacement_kg, ship), _shifted_swell(ident, t0)
                 )
                 st.prior_displacement_kg = ship.displacement_kg
             legs = cycle_legs(

@@ -204,6 +204,7 @@ class LandingController:
         if self.swell is not None:
             self.swell.reset()
         self._swell_prior_pending = self._swell_prior is not None
+        self._commanded = False  # no step() since reset: `observe` may run
         obs.set_model(self._hanging_filter_model, rebase=False)
         obs.reset()
         ref = self.gap_drift.reference
@@ -416,9 +417,65 @@ class LandingController:
         self._use_wave_filter(period_s)
         return F_SWELL
 
+    # ------------------------------------------------------------------ observe
+    def observe(self, measurement: Measurement) -> int:
+        """Watch the ship before the descent, the container held on the hoist; never raises.
+
+        For the ticks between `reset` and a landing's first `step`, while the hoist stands
+        still (held by the drive, not by this controller): the measurement check, the clock,
+        the laser's and the drive's monitors, the observer and the swell detector run as in
+        `step` (the observer predicts with a zero speed reference: the hoist is held), so the
+        estimate is settled and the detector's window already spans this time when the
+        descent starts; a swell found here switches the wave filter on before the first
+        command. The planner, the phase supervisor and the command guard do not run: nothing
+        is commanded. After the first `step` it does nothing (returns 0).
+
+        Returns
+        -------
+        int
+            The tick's `StepFlag` bits.
+        """
+        if self._commanded:
+            return 0
+        try:
+            return self._observe_only(measurement)
+        except Exception:  # observe() must not raise either
+            logger.exception("LandingController.observe: internal error; estimate reset")
+            self.observer.reset()
+            return F_INTERNAL | F_EST_RESET
+
+    def _observe_only(self, m: Measurement) -> int:
+        """`observe`: `_step`'s stages up to the observer."""
+        sup = self.supervisor
+        checked = self.measurement_check.check(
+            m, rope_force_scale_n=max(sup.hanging_force_n, self._weight_n)
+        )
+        flags = checked.flags
+        if flags & F_BAD_TIME:
+            return flags
+        interval = self.clock.advance(checked.time_s)
+        if interval is None:
+            return flags | F_STALE
+        flags |= interval.flags
+        if self._swell_prior_pending:
+            flags |= self._take_swell_prior(checked.time_s)
+        phase = sup.phase
+        gap_m, monitor_flags, request = self._monitor(
+            checked=checked, interval=interval, phase=phase
+        )
+        flags |= monitor_flags
+        sup.load_on_deck(rope_force_n=checked.rope_force_n)
+        flags, _ = self._observe(
+            checked=checked, gap=gap_m, interval=interval, phase=phase, flags=flags
+        )
+        if request is not None:
+            self._apply(request)
+        return flags
+
     # ------------------------------------------------------------------ step
     def step(self, measurement: Measurement) -> Command:
         """One controller tick; never raises (see the module docstring)."""
+        self._commanded = True
         t0 = _perf_counter()
         try:
             return self._step(measurement, t0)

@@ -310,9 +310,17 @@ def run(
     set_known = getattr(controller, "set_known_moments", None)
     if known is not None and callable(set_known):
         set_known(known)
+    n_held = min(
+        loop.n_ticks, int(round(sc.sim.observe_before_descent_s / sc.sim.control_period_s))
+    )
+    observe = getattr(controller, "observe", None)
     try:
         controller.reset()
-        for i in range(loop.n_ticks):
+        for i in range(n_held):  # the hoist held before the descent ([sim] observe_before_...)
+            if callable(observe):
+                observe(loop.measure(i))
+            loop.advance(check.limit(i, 0.0))
+        for i in range(n_held, loop.n_ticks):
             meas = loop.measure(i)
             w0 = time.perf_counter()
             cmd = controller.step(meas)
@@ -335,7 +343,15 @@ def run(
         scenario=sc.name,
         controller=controller_name or type(controller).__name__,
         metrics=with_transfer_roll(
-            _metrics(sc, series, tick_arrays, check, phi_final, period),
+            _metrics(
+                sc,
+                series,
+                tick_arrays,
+                check,
+                phi_final,
+                period,
+                n_held * loop.dt_s * loop.steps_per_control,
+            ),
             params=P,
             scenario=sc,
             series=series,
@@ -638,10 +654,12 @@ def _metrics(
     check: _CommandCheck,
     static_heel_final_rad: float,
     roll_period_s: float,
+    descent_start_s: float = 0.0,
 ) -> Metrics:
     """The run's `Metrics` from its series and ticks (and the plant's final static heel and
-    roll period there)."""
+    roll period there, and when the descent started)."""
     return compute_metrics(
+        descent_start_s=descent_start_s,
         t_s=series["t_s"],
         gap_m=series["gap_m"],
         rel_velocity_m_s=series["rel_velocity_m_s"],

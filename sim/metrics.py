@@ -6,7 +6,8 @@ Definitions (all from the plant's true signals, not the sensors):
   surface); the contact instant and the velocities are interpolated linearly within that step.
 * **touchdown relative velocity**: container minus deck vertical velocity at first contact,
   m/s (negative: closing).
-* **landing time**: scenario start to first contact; **time-optimal**: the descent of the start
+* **landing time**: scenario start (or the descent's start, after
+  ``sim.observe_before_descent_s``) to first contact; **time-optimal**: the descent of the start
   height (container bottom above the landing surface at t = 0) from rest to rest under the
   hoist's speed and acceleration limits (`time_optimal_descent_s`); their ratio.
 * **min gap**: the smallest true gap while the controller's phase was ``APPROACH`` (or, if it
@@ -209,6 +210,7 @@ def compute_metrics(
     command_violations: int = 0,
     jerk_violations: int = 0,
     rope_length_m: np.ndarray | None = None,
+    descent_start_s: float = 0.0,
 ) -> Metrics:
     """Metrics from the plant's true series (per plant step) and the controller ticks.
 
@@ -230,6 +232,8 @@ def compute_metrics(
         Counted by the closed loop (see the module docstring).
     rope_length_m : ndarray, shape (n,), optional
         Unstretched rope length per plant step (for the pay-out after release).
+    descent_start_s : float, optional
+        When the descent started (s; the landing time counts from it).
     """
     t = np.asarray(t_s, dtype=float)
     gap = np.asarray(gap_m, dtype=float)
@@ -314,9 +318,9 @@ def compute_metrics(
     return Metrics(
         landed=bool(landed),
         touchdown_rel_velocity_m_s=v_td,
-        landing_time_s=t_land,
+        landing_time_s=t_land - descent_start_s,
         time_optimal_s=t_opt,
-        landing_time_ratio=t_land / t_opt if landed and t_opt > 0 else math.nan,
+        landing_time_ratio=(t_land - descent_start_s) / t_opt if landed and t_opt > 0 else math.nan,
         min_gap_m=min_gap,
         early_contact=bool(early),
         transfer_before_contact_s=before,

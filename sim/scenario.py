@@ -411,6 +411,12 @@ class SimConfig:
         How the closed loop steps the plant (`PLANT_KERNELS`): ``"compiled"`` (default), the
         numba kernel of `sim.plant_jit`; ``"python"``, the reference kernel of `sim.plant`.
         Both integrate the same equations with the same RK4 steps.
+    observe_before_descent_s : float
+        Time the container is held at its start height before the descent, s, in [0, 600]
+        and shorter than ``duration_s`` (part of it): the hoist's reference is 0 and a
+        controller with ``observe`` (`controller.LandingController.observe`) watches the
+        ship, none is stepped; the landing time counts from its end. 0 (default): the
+        descent starts at once.
     """
 
     duration_s: float = 90.0
@@ -420,9 +426,11 @@ class SimConfig:
     water_level_m: float = -2.5
     solver_deadline: str = "budget"
     plant_kernel: str = "compiled"
+    observe_before_descent_s: float = 0.0
 
     _RANGES: ClassVar[RangeTable] = {
         "duration_s": interval("(0, 3600]", "s"),
+        "observe_before_descent_s": interval("[0, 600]", "s"),
         "dt_s": interval("[1e-5, 0.01]", "s"),
         "control_period_s": CONTROL_PERIOD_RANGE,
         "seed": interval("[0, inf)"),
@@ -446,6 +454,11 @@ class SimConfig:
             raise ConfigError(
                 f"sim.control_period_s: {self.control_period_s:g} s is not an integer multiple "
                 f"of sim.dt_s = {self.dt_s:g} s (ratio {ratio:.6g})"
+            )
+        if self.observe_before_descent_s >= self.duration_s:
+            raise ConfigError(
+                f"sim.observe_before_descent_s: {self.observe_before_descent_s:g} s is not "
+                f"shorter than sim.duration_s = {self.duration_s:g} s"
             )
         if self.duration_s < self.control_period_s:
             raise ConfigError(

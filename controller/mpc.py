@@ -187,6 +187,11 @@ class LandingController:
             self._loaded_filter_model,
         )
         self._wave_switched = False
+        #: a swell found before this landing (`carry_swell`): (period s, amplitude rad, time
+        #: found s), taken at the first step of every landing if not older than
+        #: ``estimator.swell_prior_max_age_s``
+        self._swell_prior: tuple[float, float, float] | None = None
+        self._swell_prior_pending = False
         self.reset()
 
     # ------------------------------------------------------------------ life cycle
@@ -201,6 +206,8 @@ class LandingController:
             self._wave_switched = False
         if self.swell is not None:
             self.swell.reset()
+        self._swell_prior_pending = self._swell_prior is not None
+        self._commanded = False  # no step() since reset: `observe` may run
         obs.set_model(self._hanging_filter_model, rebase=False)
         obs.reset()
         ref = self.gap_drift.reference
@@ -378,9 +385,101 @@ class LandingController:
         flagged)."""
         return self.planner.acceleration_scale
 
+    def carry_swell(self, *, period_s: float, amplitude_rad: float, found_time_s: float) -> bool:
+        """A swell found before this landing (an earlier landing's, `LandingMPC`'s ``prior``).
+
+        From the first step of each landing (after `reset`) whose time is at most
+        ``estimator.swell_prior_max_age_s`` after ``found_time_s`` (same clock as
+        ``Measurement.time_s``; a negative age, another clock, is not used), the observer runs
+        the wave filter at ``period_s`` and every step carries ``StepFlag.SWELL_DETECTED``, as
+        if the detector had found it; the detector keeps looking and a line it confirms
+        replaces this one in `swell_period_s`. Ignored (False) when the detector is off
+        (``swell_detection`` false or a configured ``wave_period_s``) or the period is not a
+        finite value in the wave filter's range [2, 60] s.
+        """
+        if self.swell is None or not (2.0 <= period_s <= 60.0) or not math.isfinite(found_time_s):
+            return False
+        self._swell_prior = (float(period_s), float(amplitude_rad), float(found_time_s))
+        self._swell_prior_pending = self.supervisor.phase is Phase.APPROACH and not (
+            self.observer.initialized or self._wave_switched
+        )
+        return True
+
+    def _take_swell_prior(self, time_s: float) -> int:
+        """At a landing's first step: the carried swell's wave filter and flag, if recent."""
+        self._swell_prior_pending = False
+        prior, det = self._swell_prior, self.swell
+        if prior is None or det is None:  # pragma: no cover - carry_swell checks
+            return 0
+        period_s, amplitude_rad, found_s = prior
+        age_s = time_s - found_s
+        max_age_s = self.config.estimator.swell_prior_max_age_s
+        if not (0.0 <= age_s <= max_age_s) or max_age_s <= 0.0:
+            logger.info("swell prior (%.2f s) not used: %.0f s old", period_s, age_s)
+            return 0
+        det.assume(period_s=period_s, amplitude_rad=amplitude_rad, found_time_s=found_s)
+        self._use_wave_filter(period_s)
+        return F_SWELL
+
+    # ------------------------------------------------------------------ observe
+    def observe(self, measurement: Measurement) -> int:
+        """Watch the ship before the descent, the container held on the hoist; never raises.
+
+        For the ticks between `reset` and a landing's first `step`, while the hoist stands
+        still (held by the drive, not by this controller): the measurement check, the clock,
+        the laser's and the drive's monitors, the observer and the swell detector run as in
+        `step` (the observer predicts with a zero speed reference: the hoist is held), so the
+        estimate is settled and the detector's window already spans this time when the
+        descent starts; a swell found here switches the wave filter on before the first
+        command. The planner, the phase supervisor and the command guard do not run: nothing
+        is commanded. After the first `step` it does nothing (returns 0).
+
+        Returns
+        -------
+        int
+            The tick's `StepFlag` bits.
+        """
+        if self._commanded:
+            return 0
+        try:
+            return self._observe_only(measurement)
+        except Exception:  # observe() must not raise either
+            logger.exception("LandingController.observe: internal error; estimate reset")
+            self.observer.reset()
+            return F_INTERNAL | F_EST_RESET
+
+    def _observe_only(self, m: Measurement) -> int:
+        """`observe`: `_step`'s stages up to the observer."""
+        sup = self.supervisor
+        checked = self.measurement_check.check(
+            m, rope_force_scale_n=max(sup.hanging_force_n, self._weight_n)
+        )
+        flags = checked.flags
+        if flags & F_BAD_TIME:
+            return flags
+        interval = self.clock.advance(checked.time_s)
+        if interval is None:
+            return flags | F_STALE
+        flags |= interval.flags
+        if self._swell_prior_pending:
+            flags |= self._take_swell_prior(checked.time_s)
+        phase = sup.phase
+        gap_m, monitor_flags, request = self._monitor(
+            checked=checked, interval=interval, phase=phase
+        )
+        flags |= monitor_flags
+        sup.load_on_deck(rope_force_n=checked.rope_force_n)
+        flags, _ = self._observe(
+            checked=checked, gap=gap_m, interval=interval, phase=phase, flags=flags
+        )
+        if request is not None:
+            self._apply(request)
+        return flags
+
     # ------------------------------------------------------------------ step
     def step(self, measurement: Measurement) -> Command:
         """One controller tick; never raises (see the module docstring)."""
+        self._commanded = True
         t0 = _perf_counter()
         try:
             return self._step(measurement, t0)
@@ -418,6 +517,8 @@ class LandingController:
         if interval is None:
             return self._fallback(flags=flags | F_STALE, t0=t0)
         flags |= interval.flags
+        if self._swell_prior_pending:
+            flags |= self._take_swell_prior(checked.time_s)
         phase = sup.phase
         gap_m, monitor_flags, request = self._monitor(
             checked=checked, interval=interval, phase=phase
@@ -956,6 +1057,13 @@ class LandingMPC(LandingController):
             landing_model_from_ship(self._model_ship, self._model_point),
             solver_time_limit_s=solver_time_limit_s,
         )
+        swell_s = getattr(prior, "swell_period_s", math.nan)
+        if prior is not None and swell_s == swell_s:
+            self.carry_swell(
+                period_s=swell_s,
+                amplitude_rad=prior.swell_amplitude_rad,
+                found_time_s=prior.swell_time_s,
+            )
 
     def reset(self) -> None:
         """`LandingController.reset`, and a fresh heel log."""
@@ -996,7 +1104,27 @@ class LandingMPC(LandingController):
         (`controller.identification.known_moment_response_rad` on the model's linear roll,
         the hanging one up to the first contact, the loaded one after) is subtracted from the
         record first: the fits then see the ship as if only this landing had changed her.
+
+        A swell the detector found (or took from the prior, `carry_swell`) is recorded in
+        ``swell_period_s``, ``swell_amplitude_rad`` and ``swell_time_s`` (the measurements'
+        clock), the rest ``nan`` if the heel record gave nothing: as ``prior`` it starts the
+        next landing on the wave filter at that period (controller/README.md §3).
         """
+        from controller.identification import IdentifiedShip
+
+        ship = self._identified_ship()
+        det = self.swell
+        if det is None or not det.detected:
+            return ship
+        swell: dict[str, Any] = {
+            "swell_period_s": det.period_s,
+            "swell_amplitude_rad": det.amplitude_rad,
+            "swell_time_s": det.found_time_s,
+        }
+        return IdentifiedShip(**swell) if ship is None else dataclasses.replace(ship, **swell)
+
+    def _identified_ship(self) -> Any:
+        """`identified` without the swell: the heel record's fits, or None."""
         from controller.identification import identify_landing, known_moment_response_rad
 
         log = np.array(self._heel_log, dtype=float).reshape(-1, 3)

@@ -126,6 +126,9 @@ class LandingController:
     ----------
     config : MPCConfig
     model : LandingModel
+    solver_time_limit_s : float, optional
+        The QP solver's wall-time limit instead of ``config.solve_deadline_s`` (s, > 0; see
+        `controller.planner.Planner`).
 
     Raises
     ------
@@ -133,7 +136,9 @@ class LandingController:
         On a bad configuration or model (naming the field).
     """
 
-    def __init__(self, config: MPCConfig, model: LandingModel) -> None:
+    def __init__(
+        self, config: MPCConfig, model: LandingModel, *, solver_time_limit_s: float | None = None
+    ) -> None:
         if not isinstance(config, MPCConfig):
             raise ConfigError(f"config: expected an MPCConfig, got {type(config).__name__}")
         if not isinstance(model, LandingModel):
@@ -146,7 +151,9 @@ class LandingController:
         # the stages
         self.measurement_check = MeasurementCheck(config)
         self.clock = SampleClock(config)
-        self.planner = Planner(config, model.before, model.after)
+        self.planner = Planner(
+            config, model.before, model.after, solver_time_limit_s=solver_time_limit_s
+        )
         planner = self.planner
         self.observer = ShipMotionObserver(config, planner.hanging, model.deck_sinkage_m_n)
         self._hanging_filter_model = self.observer.prepare(planner.hanging)
@@ -506,6 +513,8 @@ class LandingController:
                 moment_n_m=0.0 if known is None else known.at(t),
                 steps=steps,
             )
+            if self.swell is not None and self.swell.detected:
+                flags |= F_SWELL  # a swell found stays flagged until `reset`
         else:
             moment = -on_deck * self.model.before.moment_arm_m
             if self._known_moments is not None:
@@ -653,7 +662,12 @@ class LandingController:
             return self._command(change_m_s=guard.toward(target), flags=flags, t0=t0)
         if phase is Phase.LOAD_TRANSFER:
             target, transfer_flags = self.transfer.transfer_speed_m_s(
-                time_s=t, rope_force_n=f, gap_m=gap, deck_speed_m_s=obs.deck_speed_m_s()
+                time_s=t,
+                rope_force_n=f,
+                gap_m=gap,
+                deck_speed_m_s=obs.deck_speed_m_s(),
+                roll=obs.roll_about_equilibrium(),
+                weight_on_deck_n=sup.weight_on_deck_n,
             )
             return self._command(
                 change_m_s=guard.toward(target), flags=flags | transfer_flags, t0=t0
@@ -864,6 +878,9 @@ class LandingMPC(LandingController):
         and roll parameters of `controller.identification.apply_prior` (each identified value
         that is confident and differs replaces the booked one; the model's matrix values
         change, its structure does not). None (the default): the booked data.
+    solver_time_limit_s : float, optional
+        The QP solver's wall-time limit instead of ``config.solve_deadline_s`` (s, > 0; see
+        `controller.planner.Planner`).
 
     Raises
     ------
@@ -890,6 +907,7 @@ class LandingMPC(LandingController):
         config: MPCConfig | None = None,
         *,
         prior: Any = None,
+        solver_time_limit_s: float | None = None,
     ) -> None:
         if not isinstance(landing_point, LandingPoint):
             raise ConfigError(
@@ -911,7 +929,11 @@ class LandingMPC(LandingController):
             self._model_point = dataclasses.replace(landing_point, roll_params=params)
         self._extra_moment_n_m = 0.0
         self._heel_log: deque[tuple[float, float, int]] = deque(maxlen=self.HEEL_LOG_TICKS)
-        super().__init__(cfg, landing_model_from_ship(self._model_ship, self._model_point))
+        super().__init__(
+            cfg,
+            landing_model_from_ship(self._model_ship, self._model_point),
+            solver_time_limit_s=solver_time_limit_s,
+        )
 
     def reset(self) -> None:
         """`LandingController.reset`, and a fresh heel log."""

@@ -31,6 +31,7 @@ from controller.guard import (
     solver_accuracy,
 )
 from controller.interface import NO_PLAN, read_only
+from controller.kernels import plan_outputs
 from controller.measurement import new_tuple
 from controller.prediction import NX, OperatingPoint, PredictionModel, build_prediction_model
 from controller.qp import LandingQP, QPCost, QPLimits, QPResult, QPStatus, make_backend
@@ -82,9 +83,20 @@ class Planner:
     config : MPCConfig
     before, after : OperatingPoint
         The landing point's operating points: container hanging, container on the ship.
+    solver_time_limit_s : float, optional
+        The QP solver's wall-time limit instead of ``config.solve_deadline_s`` (s, > 0;
+        `controller.qp.make_backend`): a very large one bounds the solve by its iteration cap
+        alone (recorded replays, simulations whose result must not depend on the load).
     """
 
-    def __init__(self, config: MPCConfig, before: OperatingPoint, after: OperatingPoint) -> None:
+    def __init__(
+        self,
+        config: MPCConfig,
+        before: OperatingPoint,
+        after: OperatingPoint,
+        *,
+        solver_time_limit_s: float | None = None,
+    ) -> None:
         self.config = config
         self._dt_s = config.dt_s
         self._n_steps = config.horizon_steps
@@ -106,7 +118,7 @@ class Planner:
         self.qp = LandingQP(
             self.model, QPCost.from_config(config), QPLimits.from_config(config), self._n_steps
         )
-        self.backend: Any = make_backend(self.qp, config)
+        self.backend: Any = make_backend(self.qp, config, time_limit_s=solver_time_limit_s)
         self.acceleration_scale = 1.0
         ql = self.qp.limits
         # beyond this margin to the speed limit the QP's jerk limit can brake any change the
@@ -120,7 +132,7 @@ class Planner:
         self._slack_tolerance = max(SLACK_TOLERANCE, acc)
         self._x0 = np.zeros(NX)
         self._load_output_maps()
-        self._outputs = np.zeros(3 * (self._n_steps + 1))
+        self._n_outputs = 3 * (self._n_steps + 1)
         self._plan_time_s = read_only(np.arange(self._n_steps + 1, dtype=np.float64) * self._dt_s)
         self._lag_replans = 0
         self.reset()
@@ -132,7 +144,7 @@ class Planner:
 
     def _load_output_maps(self) -> None:
         self._YxT = np.ascontiguousarray(self.qp.Yx.T)
-        self._Yu = np.ascontiguousarray(self.qp.Yu)
+        self._YuT = np.ascontiguousarray(self.qp.Yu.T)
 
     def _use_model(self, model: PredictionModel) -> None:
         """The QP, its backend and the plan's output maps on ``model`` (not the hot path)."""
@@ -351,22 +363,13 @@ class Planner:
         One array ``Yx x0 + Yu du`` (the QP's output maps) holds the gap, the relative velocity
         and the speed reference at k = 0..N; the command's arrays are read-only views of it.
         """
-        n1 = self._n_steps + 1
-        y = np.dot(x0, self._YxT)
-        np.dot(self._Yu, du, out=self._outputs)
-        y += self._outputs
+        y = np.empty(self._n_outputs)  # fresh: the command's arrays are views of it
+        # (the kernel's types: a backend's plan that is not contiguous float64 is copied)
+        du = np.ascontiguousarray(du, dtype=np.float64)
+        k_contact, v_contact_m_s = plan_outputs(x0, self._YxT, self._YuT, du, y)
         y.setflags(write=False)
         self._plan_outputs = y
-        gap = y[:n1]
-        # first sample k >= 1 at or below zero gap, interpolated from k - 1
-        k = int((gap <= 0.0).argmax())
-        if k == 0 or gap[k] > 0.0:
-            self._touchdown = (_NAN, _NAN)
-            return
-        g0, g1 = float(gap[k - 1]), float(gap[k])
-        w = g0 / (g0 - g1) if g0 > g1 else 1.0
-        v0, v1 = float(y[n1 + k - 1]), float(y[n1 + k])
-        self._touchdown = ((k - 1 + w) * self._dt_s, v0 + w * (v1 - v0))
+        self._touchdown = (k_contact * self._dt_s, v_contact_m_s)
 
     def held_change(self) -> float | None:
         """The next change of the last plan, when it may still be held (the step could not

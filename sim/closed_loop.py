@@ -60,7 +60,7 @@ from sim.faults import (
     install_solver_faults,
     uninstall_solver_faults,
 )
-from sim.metrics import Metrics, compute_metrics
+from sim.metrics import Metrics, compute_metrics, with_transfer_roll
 from sim.plant import PlantParams, build_plant, initial_state, kernel
 from sim.plant_jit import RECORD_ROWS
 
@@ -70,7 +70,7 @@ from sim.provenance import provenance, scenario_config
 from sim.scenario import Scenario
 from sim.sensors import Sensors
 from sim.serialize import json_safe
-from sim.task import LandingTask, bound_by_iterations, mpc_from_task
+from sim.task import NO_TIME_LIMIT_S, LandingTask, mpc_from_task
 
 __all__ = ["CONTROLLERS", "SimResult", "announced_moments", "make_controller", "run"]
 
@@ -220,7 +220,8 @@ def make_controller(name: str, scenario: Scenario) -> HoistController:
 
 def _make_mpc(scenario: Scenario, task: LandingTask) -> HoistController:
     """`mpc_from_task`, once the ``[controller]`` table's period (if any) is the sim's; its QP
-    bounded by iterations (`budget_backend`) unless ``[sim] solver_deadline = "wall_clock"``."""
+    bounded by iterations (`sim.task.NO_TIME_LIMIT_S`, as `budget_backend`) unless ``[sim]
+    solver_deadline = "wall_clock"``."""
     dt = scenario.controller.get("dt_s")
     period = scenario.sim.control_period_s
     if dt is not None and (
@@ -231,10 +232,9 @@ def _make_mpc(scenario: Scenario, task: LandingTask) -> HoistController:
             "simulator calls the controller every control period; leave controller.dt_s out "
             "to take it from [sim])"
         )
-    mpc = mpc_from_task(task)
-    if scenario.sim.solver_deadline == "budget":
-        bound_by_iterations(mpc)
-    return mpc
+    # (the budget is given at construction: one backend and one representative solve)
+    budget = scenario.sim.solver_deadline == "budget"
+    return mpc_from_task(task, solver_time_limit_s=NO_TIME_LIMIT_S if budget else None)
 
 
 def announced_moments(scenario: Scenario) -> MomentSchedule | None:
@@ -334,7 +334,13 @@ def run(
     return SimResult(
         scenario=sc.name,
         controller=controller_name or type(controller).__name__,
-        metrics=_metrics(sc, series, tick_arrays, check, phi_final, period),
+        metrics=with_transfer_roll(
+            _metrics(sc, series, tick_arrays, check, phi_final, period),
+            params=P,
+            scenario=sc,
+            series=series,
+            roll_period_s=period,
+        ),
         series=MappingProxyType(series),
         ticks=MappingProxyType(tick_arrays),
         dt_s=P.dt_s,

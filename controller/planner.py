@@ -131,6 +131,10 @@ class Planner:
         self._relax_tolerance_m_s = max(CLIP_TOLERANCE_M_S, acc)
         self._slack_tolerance = max(SLACK_TOLERANCE, acc)
         self._x0 = np.zeros(NX)
+        n1 = self._n_steps + 1
+        #: the known inputs of a solve, [moments (N+1); deck offsets (N+1)] (`LandingQP.nk`)
+        self._known = np.zeros(2 * n1)
+        self._x0k = np.zeros(NX + 2 * n1)
         self._load_output_maps()
         self._n_outputs = 3 * (self._n_steps + 1)
         self._plan_time_s = read_only(np.arange(self._n_steps + 1, dtype=np.float64) * self._dt_s)
@@ -145,6 +149,8 @@ class Planner:
     def _load_output_maps(self) -> None:
         self._YxT = np.ascontiguousarray(self.qp.Yx.T)
         self._YuT = np.ascontiguousarray(self.qp.Yu.T)
+        # with known inputs: the outputs of [x0; kv] (the plan_outputs kernel on any width)
+        self._YxkT = np.ascontiguousarray(np.vstack([self.qp.Yx.T, self.qp.Yk.T]))
 
     def _use_model(self, model: PredictionModel) -> None:
         """The QP, its backend and the plan's output maps on ``model`` (not the hot path)."""
@@ -259,6 +265,8 @@ class Planner:
         speed_ref_m_s: float,
         change_m_s: float,
         time_s: float,
+        known_moment_n_m: NDArray[np.float64] | None = None,
+        deck_offset_m: NDArray[np.float64] | None = None,
     ) -> PlanStep:
         """Plan from the observer's state and the last command.
 
@@ -278,7 +286,21 @@ class Planner:
             The last command and its change (m/s).
         time_s : float
             The time stamp of the step (s).
+        known_moment_n_m : ndarray, shape (N + 1,), optional
+            A known heeling moment sampled over the horizon, ``M_k`` at ``time_s + k*dt`` (N*m,
+            held over ``[k, k+1)``; ``M_N`` sets the equilibrium the terminal cost is taken
+            about): its forced roll response enters the deck's predicted height and speed
+            (`controller.qp.LandingQP.known_roll_map`). ``roll_state``'s disturbance is then
+            the unknown part alone. None: none.
+        deck_offset_m : ndarray, shape (N + 1,), optional
+            The deck's known rise at the landing point at ``time_s + k*dt`` (m, positive up;
+            heave and trim of announced transfers), relative to the deck the observer's height
+            is measured from; its speed by differences (`LandingQP.deck_rate_map`). None: none.
+            With neither the solve is the one without known inputs, to the bit.
         """
+        known = None
+        if known_moment_n_m is not None or deck_offset_m is not None:
+            known = self._known_inputs(known_moment_n_m, deck_offset_m)
         flags = 0
         x0 = self._x0
         x0[0], x0[1], x0[2] = roll_state
@@ -327,7 +349,10 @@ class Planner:
             if k_free < self._n_steps:
                 free_from = max(1, int(math.ceil(k_free - _STEP_ROUNDING)))
         be = self.backend
-        res = be.solve(x0) if free_from is None else be.solve(x0, free_from)
+        if known is not None:
+            res = be.solve(x0, free_from, known=known)
+        else:
+            res = be.solve(x0) if free_from is None else be.solve(x0, free_from)
         self.last_result = res
         st = res.status
         if st is QPStatus.FAILED or st is QPStatus.TIMEOUT:
@@ -349,7 +374,7 @@ class Planner:
         self.valid = True
         self._position = 0
         self._held = 0
-        self._predict_outputs(x0, plan)
+        self._predict_outputs(x0, plan, known)
         self._solved_at_s = time_s
         td_t = self._touchdown[0]
         self._touchdown_at_s = time_s + td_t if not _isnan(td_t) else _NAN
@@ -357,16 +382,48 @@ class Planner:
             PlanStep, (float(plan[0]), flags, res.solve_time_s, res.iterations, slack, True)
         )
 
-    def _predict_outputs(self, x0: NDArray[np.float64], du: NDArray[np.float64]) -> None:
+    def _known_inputs(
+        self, moment_n_m: NDArray[np.float64] | None, deck_offset_m: NDArray[np.float64] | None
+    ) -> NDArray[np.float64]:
+        """The known-input vector ``[M_0..M_N, z_0..z_N]`` of a solve (a reused buffer)."""
+        kv = self._known
+        n1 = self._n_steps + 1
+        for name, arr, sl in (
+            ("known_moment_n_m", moment_n_m, slice(0, n1)),
+            ("deck_offset_m", deck_offset_m, slice(n1, 2 * n1)),
+        ):
+            if arr is None:
+                kv[sl] = 0.0
+                continue
+            if np.shape(arr) != (n1,):
+                raise ConfigError(
+                    f"{name}: expected shape ({n1},) (horizon_steps + 1), got {np.shape(arr)}"
+                )
+            kv[sl] = arr
+        return kv
+
+    def _predict_outputs(
+        self,
+        x0: NDArray[np.float64],
+        du: NDArray[np.float64],
+        known: NDArray[np.float64] | None = None,
+    ) -> None:
         """The predicted gap and speed-reference plan, and the predicted touchdown.
 
-        One array ``Yx x0 + Yu du`` (the QP's output maps) holds the gap, the relative velocity
-        and the speed reference at k = 0..N; the command's arrays are read-only views of it.
+        One array ``Yx x0 + Yu du`` (the QP's output maps; ``+ Yk kv`` with known inputs)
+        holds the gap, the relative velocity and the speed reference at k = 0..N; the
+        command's arrays are read-only views of it.
         """
         y = np.empty(self._n_outputs)  # fresh: the command's arrays are views of it
         # (the kernel's types: a backend's plan that is not contiguous float64 is copied)
         du = np.ascontiguousarray(du, dtype=np.float64)
-        k_contact, v_contact_m_s = plan_outputs(x0, self._YxT, self._YuT, du, y)
+        if known is None:
+            k_contact, v_contact_m_s = plan_outputs(x0, self._YxT, self._YuT, du, y)
+        else:
+            xk = self._x0k
+            xk[:NX] = x0
+            xk[NX:] = known
+            k_contact, v_contact_m_s = plan_outputs(xk, self._YxkT, self._YuT, du, y)
         y.setflags(write=False)
         self._plan_outputs = y
         self._touchdown = (k_contact * self._dt_s, v_contact_m_s)

@@ -43,6 +43,13 @@ and the weights only.
 * condensed (variables ``w = [u, sg, se]``, the states eliminated): ``H``, ``f = F x0 + f0``,
   simple bounds on ``w`` and general rows ``lo(x0) <= Ag w <= hi(x0)``.
 
+**Known inputs.** A known heeling moment over the horizon (``M_0..M_N``, other cranes'
+announced transfers) and a known offset of the deck at the landing point (``z_0..z_N``, their
+heave and trim) enter the same way: the roll's forced response and the deck's offset are
+affine in them, so the vectors get one more gain matrix times ``kv = [M; z]``
+(`LandingQP._known_terms`, the backends' ``solve(x0, free_from, known)``); ``P``, ``A`` and the
+gains on ``x0`` are unchanged, and a solve without ``known`` is the one before, to the bit.
+
 Per step only those vectors change. Each backend forms all of its vectors with **one**
 matrix-vector product (`LandingQP.sparse_gain` / `condensed_gain` stacked) into a preallocated
 buffer whose slices the solver reads. `controller.qp_osqp.OSQPBackend` solves the sparse
@@ -531,6 +538,7 @@ class LandingQP:
         Wf = T.T @ Pd @ T
         wf = -2.0 * (T.T @ (Pd @ t))
         self._Qd, self._Sd, self._R, self._Pd = Qd, Sd, R, Pd
+        self._W, self._Wf = W, Wf
         rows: list[int] = []
         cols: list[int] = []
         vals: list[float] = []
@@ -704,10 +712,126 @@ class LandingQP:
         self._Rk = Rk
         self._condense(model)
         self._outputs(model, Rk)
+        self._known_terms(model)
         for arr in (self.q0, self.Qlin, self.l0, self.u0, self.Lx, self.H, self.F, self.f0):
             arr.setflags(write=False)
         for arr in (self.Ag, self.Gg, self.lg0, self.ug0, self.lb0, self.ub0, self.Yx, self.Yu):
             arr.setflags(write=False)
+        for arr in (self.Qk, self.Lk, self.Fk, self.Gk, self.Yk):
+            arr.setflags(write=False)
+
+    def known_roll_map(self, model: PredictionModel) -> NDArray[np.float64]:
+        """The roll states' part due to the known moments, ``(N + 1, 3, N + 1)``.
+
+        ``[dphi_k, p_k, d_k] = Ar^k x0[0:3] + Mr[k] @ M`` for the moments ``M_0..M_N`` (N*m,
+        ``M_j`` held over ``[j, j+1)``): ``Mr[k][:, j] = Ar^(k-1-j) Br`` for ``j < k`` (the
+        forced response; ``Br`` the model's known-moment column) and the static heel
+        ``M_k/K`` of the moment at ``k`` in the disturbance entry (``K`` the roll stiffness),
+        so that the deviation ``dphi - d`` the terminal cost weighs is taken about the
+        equilibrium under the moment at ``k = N``. This is the model with its disturbance
+        stepped by hand, ``d_k = d_0 + M_k/K``: ``Ae[0:2, DIST] = K*Be[0:2, 1]`` (exact ZOH).
+        """
+        N = self.N
+        Ar = np.asarray(model.A)[:3, :3]
+        br = np.zeros(3)
+        br[0:2] = np.asarray(model.Be)[0:2, 1]
+        inv_k = 1.0 / model.op.stiffness_n_m_rad
+        out = np.zeros((N + 1, 3, N + 1))
+        out[0, 2, 0] = inv_k
+        for k in range(1, N + 1):
+            out[k, :, : k - 1] = Ar @ out[k - 1, :, : k - 1]
+            out[k, :, k - 1] = br
+            out[k, 2, k] = inv_k
+        return out
+
+    def deck_rate_map(self) -> NDArray[np.float64]:
+        """The deck offset's speed from its samples, ``zd = D z`` (shape (N + 1, N + 1), 1/s):
+        central differences inside, one-sided at both ends."""
+        N, dt = self.N, self.model.dt_s
+        D = np.zeros((N + 1, N + 1))
+        D[0, 0], D[0, 1] = -1.0 / dt, 1.0 / dt
+        D[N, N - 1], D[N, N] = -1.0 / dt, 1.0 / dt
+        for k in range(1, N):
+            D[k, k - 1], D[k, k + 1] = -0.5 / dt, 0.5 / dt
+        return D
+
+    def _known_terms(self, model: PredictionModel) -> None:
+        """The vectors' gains on the known inputs ``kv = [M_0..M_N, z_0..z_N]`` (`NK`).
+
+        ``M_k`` (N*m): the known heeling moment over ``[k, k+1)`` (`known_roll_map`);
+        ``z_k`` (m, positive up): the deck's known offset at the landing point at sample ``k``
+        (heave and trim of announced transfers), its speed ``D z`` (`deck_rate_map`). The gap
+        becomes ``h - c*dphi - z`` and the relative velocity ``v - c*p - zd``; in the terminal
+        cost the deck is at ``z_N`` (static beyond the horizon). Like ``x0`` the known inputs
+        enter the vectors only: ``q += Qk kv``, ``l, u += Lk kv``, ``f += Fk kv``, the general
+        rows' bounds ``+= Gk kv`` and the outputs ``+= Yk kv``; no matrix changes.
+        """
+        N, n1 = self.N, self.N + 1
+        nk = 2 * n1
+        c = model.deck_slope_m_rad
+        Mr = self.known_roll_map(model)
+        D = self.deck_rate_map()
+        W, Wf = self._W, self._Wf
+        Qk = np.zeros((self.n, nk))
+        for k in range(N + 1):
+            terminal = k == N
+            Wk = Wf if terminal else W
+            # y_k + delta_k: the roll's known part, and h, v shifted by the deck (the cost
+            # weighs the gap h - c*dphi - z and the relative velocity v - c*p - zd)
+            delta = np.zeros((NX + 1, nk))
+            delta[0:3, :n1] = Mr[k]
+            delta[HEIGHT, n1 + k] = -1.0
+            if not terminal:
+                delta[SPEED, n1:] = -D[k]
+            if k == 0:
+                var_pos, var_idx = [NX], [self.iu(0)]
+            else:
+                var_pos = [HEIGHT, SPEED, REF, DREF]
+                var_idx = [self.ix(k, i) for i in HOIST] + [self.iu(k - 1)]
+                if not terminal:
+                    var_pos.append(NX)
+                    var_idx.append(self.iu(k))
+            Qk[var_idx, :] += 2.0 * (Wk[var_pos, :] @ delta[: Wk.shape[1]])  # (Wf: no u)
+        Lk = np.zeros((self.m, nk))
+        Yk = np.zeros((3 * n1, nk))
+        for k in range(N):
+            j = k + 1
+            ez = np.zeros(nk)
+            ez[n1 + j] = 1.0
+            ezd = np.zeros(nk)
+            ezd[n1:] = D[j]
+            height = np.zeros(nk)
+            height[:n1] = c * Mr[j][0]
+            height += ez  # the deck's rise at x_{k+1}
+            speed = np.zeros(nk)
+            speed[:n1] = c * Mr[j][1]
+            speed += ezd
+            Lk[self.r_gap + k] = height
+            for i, (_v_i, kap) in enumerate(self.envelope):
+                Lk[self.r_env + i * N + k] = -speed - kap * height
+            Lk[self.r_cap + k] = -speed
+        for k in range(n1):
+            Yk[k, :n1] = -c * Mr[k][0]
+            Yk[k, n1 + k] -= 1.0
+            Yk[n1 + k, :n1] = -c * Mr[k][1]
+            Yk[n1 + k, n1:] -= D[k]
+        self.nk = nk
+        self.Qk, self.Lk, self.Yk = Qk, Lk, Yk
+        self.Fk = np.ascontiguousarray(self._E.T @ Qk)
+        self.Gk = self.Lk[self.condensed_rows].copy()
+
+    def sparse_known_gain(self) -> NDArray[np.float64]:
+        """``Gk`` with ``[q; l; u] += Gk kv`` (shape (n + 2m, `nk`); see `_known_terms`)."""
+        return np.ascontiguousarray(np.vstack([self.Qk, self.Lk, self.Lk]))
+
+    def condensed_known_gain(self) -> NDArray[np.float64]:
+        """``Gk`` with ``[f; bu; bl; du_prev + ddu; du_prev - ddu] += Gk kv`` (the layout of
+        `condensed_gain`; the simple bounds and the jerk window do not depend on ``kv``)."""
+        nc = self.nc
+        Z = np.zeros((nc, self.nk))
+        return np.ascontiguousarray(
+            np.vstack([self.Fk, Z, self.Gk, Z, self.Gk, np.zeros((2, self.nk))])
+        )
 
     def set_model(self, model: PredictionModel) -> None:
         """Re-linearisation: new values (vectors' gains; matrices only if dt/lag changed).
@@ -806,12 +930,17 @@ class LandingQP:
         lo: NDArray[np.float64],
         hi: NDArray[np.float64],
         free_from: int | None = None,
+        known: NDArray[np.float64] | None = None,
     ) -> None:
         """Fill ``q, l, u`` (preallocated, shapes (n,), (m,), (m,)) for the initial state ``x0``
-        (``free_from``: the post-contact relaxation, `relaxed_rows`; None: none)."""
+        (``free_from``: the post-contact relaxation, `relaxed_rows`; None: none; ``known``:
+        the known inputs, `_known_terms`; None: none)."""
         np.matmul(self.Qlin, x0, out=q)
         q += self.q0
         np.matmul(self.Lx, x0, out=lo)
+        if known is not None:
+            q += self.Qk @ known
+            lo += self.Lk @ known
         np.add(self.u0, lo, out=hi)
         lo += self.l0
         if free_from is not None and free_from < self.N:
@@ -820,6 +949,8 @@ class LandingQP:
             for sl in env:
                 hi[sl] = INF
             hi[cap] = self.cap_speed_m_s + self.Lx[cap] @ x0
+            if known is not None:
+                hi[cap] += self.Lk[cap] @ known
 
     def condensed_vectors(
         self,
@@ -830,17 +961,22 @@ class LandingQP:
         lg: NDArray[np.float64],
         ug: NDArray[np.float64],
         free_from: int | None = None,
+        known: NDArray[np.float64] | None = None,
     ) -> None:
         """Fill the condensed linear term and bounds for ``x0`` (all preallocated;
-        ``free_from`` as for `sparse_vectors`)."""
+        ``free_from`` and ``known`` as for `sparse_vectors`)."""
         np.matmul(self.F, x0, out=f)
         f += self.f0
+        if known is not None:
+            f += self.Fk @ known
         np.copyto(lb, self.lb0)
         np.copyto(ub, self.ub0)
         ddu = _inf(self.limits.ddu_max_m_s)
         lb[0] = max(lb[0], x0[DREF] - ddu)
         ub[0] = min(ub[0], x0[DREF] + ddu)
         np.matmul(self.Gg, x0, out=lg)
+        if known is not None:
+            lg += self.Gk @ known
         np.add(self.ug0, lg, out=ug)
         lg += self.lg0
         if free_from is not None and free_from < self.N:
@@ -851,6 +987,8 @@ class LandingQP:
                 ug[sl.start + o : sl.stop + o] = INF
             cg = slice(cap.start + o, cap.stop + o)
             ug[cg] = self.cap_speed_m_s + self.Gg[cg] @ x0
+            if known is not None:
+                ug[cg] += self.Gk[cg] @ known
 
     def states_from_inputs(self, x0: NDArray[np.float64], du: NDArray[np.float64]) -> NDArray:
         """Predicted states ``x_1..x_N`` (shape (N, 7)) for the inputs ``du`` (not hot path)."""
@@ -930,7 +1068,12 @@ class QPBackend(Protocol):
 
     qp: LandingQP
 
-    def solve(self, x0: NDArray[np.float64], free_from: int | None = None) -> QPResult: ...
+    def solve(
+        self,
+        x0: NDArray[np.float64],
+        free_from: int | None = None,
+        known: NDArray[np.float64] | None = None,
+    ) -> QPResult: ...
 
     def update_matrices(self) -> None: ...
 

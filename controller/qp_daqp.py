@@ -137,6 +137,7 @@ class DAQPBackend:
         N, nu = qp.N, self._nu
         nc, ng = nu + 2, qp.Ag.shape[0]
         G, self._g0 = qp.condensed_gain()
+        Gk = qp.condensed_known_gain()
         H, A = qp.H, qp.Ag
         if self._blocked:
             # f -> T' f; the simple bounds of u: those of each block's first step (the same
@@ -152,11 +153,14 @@ class DAQPBackend:
                 ]
             )  # fmt: skip
             G = np.vstack([T.T @ G[:n0], G[sel]])
+            Gk = np.vstack([T.T @ Gk[:n0], Gk[sel]])
             self._g0 = np.concatenate([T.T @ self._g0[:n0], self._g0[sel]])
             H = T.T @ H @ T
             A = A @ T
         self._GT = np.ascontiguousarray(G.T)  # x0 @ G' is the faster gemv
+        self._GkT = np.ascontiguousarray(Gk.T)
         self._v = np.zeros(self._g0.shape[0])
+        self._vk = np.zeros(self._g0.shape[0])
         self._f = self._v[:nc]
         self._bu = self._v[nc : 2 * nc + ng]
         self._bl = self._v[2 * nc + ng : 3 * nc + 2 * ng]
@@ -198,12 +202,20 @@ class DAQPBackend:
         self._ub_first = float(qp.ub0[0]) * c
         self._lb_first = float(qp.lb0[0]) * c
 
-    def _fill(self, x0: NDArray[np.float64], free_from: int | None = None) -> None:
+    def _fill(
+        self,
+        x0: NDArray[np.float64],
+        free_from: int | None = None,
+        known: NDArray[np.float64] | None = None,
+    ) -> None:
         v = self._v
         condensed_vectors(
             x0, self._GT, self._g0, v, self._i_hi, self._i_ub0, self._i_lb0,
             self._ub_first, self._lb_first,
         )  # fmt: skip
+        if known is not None:  # (zero gains on the simple bounds and the jerk window)
+            np.dot(known, self._GkT, out=self._vk)
+            v += self._vk
         qp = self.qp
         if free_from is not None and free_from < qp.N:
             gap, env, cap = qp.relaxed_rows(free_from)
@@ -216,6 +228,8 @@ class DAQPBackend:
                 v[sl.start + o_u : sl.stop + o_u] = INF
             cg = slice(cap.start + o, cap.stop + o)
             v[cap.start + o_u : cap.stop + o_u] = qp.cap_speed_m_s + qp.Gg[cg] @ x0
+            if known is not None:
+                v[cap.start + o_u : cap.stop + o_u] += qp.Gk[cg] @ known
 
     def _setup(self) -> None:
         self._model = self._daqp.Model()
@@ -240,10 +254,16 @@ class DAQPBackend:
             return  # only the vector maps changed (a new operating point)
         self._model.update(H=self._H, A=self._A)
 
-    def solve(self, x0: NDArray[np.float64], free_from: int | None = None) -> QPResult:
-        """Solve for the initial state ``x0`` (shape (7,)); ``free_from`` as for OSQP."""
+    def solve(
+        self,
+        x0: NDArray[np.float64],
+        free_from: int | None = None,
+        known: NDArray[np.float64] | None = None,
+    ) -> QPResult:
+        """Solve for the initial state ``x0`` (shape (7,)); ``free_from`` and ``known`` (the
+        known inputs, shape (`LandingQP.nk`,)) as for OSQP."""
         N = self._nu
-        self._fill(x0, free_from)
+        self._fill(x0, free_from, known)
         model = self._model
         t0 = time.perf_counter()
         if self._cold and self._start_sense is not None:

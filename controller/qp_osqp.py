@@ -79,6 +79,8 @@ class OSQPBackend:
         n, m, N = qp.n, qp.m, qp.N
         G, g0 = qp.sparse_gain()
         self._GT, self._g0 = np.ascontiguousarray(G.T), g0  # x0 @ G' is the faster gemv
+        self._GkT = np.ascontiguousarray(qp.sparse_known_gain().T)
+        self._vk = np.zeros(n + 2 * m)
         self.acceleration_scale = 1.0
         self._v = np.zeros(n + 2 * m)
         self._q = self._v[:n]
@@ -149,6 +151,7 @@ class OSQPBackend:
         qp = self.qp
         G, self._g0 = qp.sparse_gain()
         self._GT = np.ascontiguousarray(G.T)
+        self._GkT = np.ascontiguousarray(qp.sparse_known_gain().T)
         self._AhT = np.ascontiguousarray(qp._Ah.T)
         self._scale_acceleration()
         Px, Ax = qp.Px, qp.Ax
@@ -198,15 +201,25 @@ class OSQPBackend:
         else:
             np.copyto(self._ys, self._y)
 
-    def solve(self, x0: NDArray[np.float64], free_from: int | None = None) -> QPResult:
+    def solve(
+        self,
+        x0: NDArray[np.float64],
+        free_from: int | None = None,
+        known: NDArray[np.float64] | None = None,
+    ) -> QPResult:
         """Solve for the initial state ``x0`` (shape (7,)).
 
         ``free_from``: relax the gap floor and the envelope of the samples ``x_{k+1}``,
         ``k >= free_from``, which get the contact cap instead (None: none relaxed).
+        ``known``: the known inputs over the horizon (shape (`LandingQP.nk`,): the moments
+        and the deck's offset, `LandingQP._known_terms`); None: none.
         """
         qp = self.qp
         np.dot(x0, self._GT, out=self._v)
         self._v += self._g0
+        if known is not None:
+            np.dot(known, self._GkT, out=self._vk)
+            self._v += self._vk
         if free_from is not None and free_from < qp.N:
             gap, env, cap = qp.relaxed_rows(free_from)
             self._l[gap] = -INF
@@ -214,6 +227,8 @@ class OSQPBackend:
             for sl in env:
                 u[sl] = INF
             u[cap] = qp.cap_speed_m_s + qp.Lx[cap] @ x0
+            if known is not None:
+                u[cap] += qp.Lk[cap] @ known
         ext = self._ext
         t0 = time.perf_counter()
         if ext is not None:

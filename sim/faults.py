@@ -571,8 +571,11 @@ class FaultyBackend:
     def solution(self) -> np.ndarray:
         return self.inner.solution
 
-    def solve(self, x0: np.ndarray, free_from: int | None = None) -> QPResult:
+    def solve(
+        self, x0: np.ndarray, free_from: int | None = None, known: np.ndarray | None = None
+    ) -> QPResult:
         mode = self.injector.solver_fault_now()
+        kw = {} if known is None else {"known": known}
         if mode == "infeasible":
             n = self.qp.N
             raw = self.INFEASIBLE_RAW_STATUS
@@ -580,13 +583,13 @@ class FaultyBackend:
         if mode == "timeout":
             self.inner.set_iteration_limit(self.injector.config.solver_timeout_iterations)
             try:
-                res = self.inner.solve(x0, free_from)
+                res = self.inner.solve(x0, free_from, **kw)
             finally:
                 self.inner.set_iteration_limit(None)
             if res.status is QPStatus.FAILED:
                 return res
             return res._replace(status=QPStatus.TIMEOUT)
-        return self.inner.solve(x0, free_from)
+        return self.inner.solve(x0, free_from, **kw)
 
 
 def install_solver_faults(controller: Any, injector: FaultInjector) -> bool:

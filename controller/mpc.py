@@ -178,6 +178,10 @@ class LandingController:
         #: other cranes' announced moments against the controller's clock (`set_known_moments`)
         self._known_moments: MomentSchedule | None = None
         self._known_heel_rad_n_m = self._moment_heel_rad_n_m
+        #: the plan's samples (s from the tick): the deck's, and the moment's (the middle of
+        #: each step, over which the plan holds it)
+        self._horizon_time_s = np.arange(config.horizon_steps + 1) * config.dt_s
+        self._horizon_mid_s = self._horizon_time_s + 0.5 * config.dt_s
         self._base_filter = (
             self.observer.filter,
             self._hanging_filter_model,
@@ -252,9 +256,12 @@ class LandingController:
         Not for the hot path, but cheap (no matrices change): kept across `reset`. On every
         tick the observer takes the moment at the tick's time as a known input (with the
         weight on deck's), so its disturbance estimate keeps only the unknown part; the plan
-        holds the moment at the tick's time over its horizon, as it holds the disturbance
-        (it enters the plan's state as the static heel it causes); the load transfer's roll
-        timing is taken about the equilibrium under it.
+        takes the schedule sampled over its horizon (the moment at the middle of each sample,
+        `Planner.solve`'s ``known_moment_n_m``: it sees a ramp starting ahead of it). A
+        schedule with a deck offset (`MomentSchedule.deck_offset_m`, the transfers' heave and
+        trim at the landing point) moves the deck of the laser's reading for the observer
+        and of the plan's prediction (``deck_offset_m``). The load transfer's roll timing is
+        taken about the equilibrium under the moment.
 
         Raises
         ------
@@ -737,8 +744,13 @@ class LandingController:
         if drive.fault:  # (here, not with the monitor: the blind creep keeps the plan's lag)
             self._apply(Request.USE_IDENTIFIED_DRIVE_LAG)
         heel, rate, disturbance, height, speed = self.observer.plan_state()
-        if self._known_moments is not None:  # held over the horizon, as the disturbance
-            disturbance += self._known_heel_rad_n_m * self._known_moments.at(time_s)
+        known = self._known_moments
+        moments = deck = None
+        if known is not None:  # sampled over the horizon (`set_known_moments`)
+            moments = known.sample(time_s + self._horizon_mid_s)[0]
+            if known.has_deck_offset:  # the deck's rise from now on (see above)
+                deck = known.sample(time_s + self._horizon_time_s)[1]
+                deck -= deck[0]
         plan = planner.solve(
             roll_state=(heel, rate, disturbance),
             height_m=height,
@@ -747,6 +759,8 @@ class LandingController:
             speed_ref_m_s=guard.speed_ref_m_s,
             change_m_s=guard.change_m_s,
             time_s=time_s,
+            known_moment_n_m=moments,
+            deck_offset_m=deck,
         )
         flags |= plan.flags
         if not plan.solved:

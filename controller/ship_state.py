@@ -19,9 +19,18 @@ linearly over ``duration_s`` from ``start_s`` (the ramp of ``sim.operation``; 0:
 heeling moment in the convention of ``ship_model`` (positive heel lifts port, a weight at
 ``+y`` heels the ship negatively; ``Ship.static_heel_rad(moment)``) is
 ``M(t) = -s * m * g * y * f(t)``, with ``s = +1`` for a load, ``-1`` for a discharge and
-``f`` the done fraction in [0, 1]. Only the transverse moment is known to the controller: a
-load's sinkage (about 1 cm per 36 t on B-354), its trim and its change of KG (and so of GM:
-0.2 % per 36 t at 2 m above KG) are not in it.
+``f`` the done fraction in [0, 1].
+
+The deck
+--------
+Given a landing point (`DeckPoint`), the schedule also carries the deck's static rise there
+(`MomentSchedule.deck_offset_m`, m, positive up), following the same ramps: the parallel
+sinkage ``m/TPC`` and the trim ``m*(x - LCF)/MCT`` about the LCF (``ship_model``'s
+convention, + bow down, ``x`` from the AP) of every transfer,
+``z = -m/TPC - (x_land - LCF)*m*(x - LCF)/(Delta*GML)``. On B-354 with the landing at
+x = 120 m (57 m from the LCF) the deck there differs by 48.7 mm between 3 DOF and roll-only
+on busy_ship. A transfer's change of KG (and so of GM: 0.2 % per 36 t at 2 m above KG) is
+not in the schedule.
 
 Determinism and threads
 -----------------------
@@ -51,6 +60,7 @@ from ship_model.errors import ConfigError, require_finite, require_range
 
 __all__ = [
     "AnnouncedTransfer",
+    "DeckPoint",
     "IdentificationRecord",
     "MomentSchedule",
     "ShipStateService",
@@ -63,6 +73,9 @@ __all__ = [
 MAX_TRANSFER_MASS_KG = 80e3
 #: Longest transfer ramp, s.
 MAX_TRANSFER_DURATION_S = 600.0
+#: Grid of a schedule's deck response through the heave and pitch modes, s (periods of 6 s
+#: and more: 120 points a period).
+DECK_RESPONSE_STEP_S = 0.05
 
 
 class TransferKind(enum.Enum):
@@ -148,10 +161,102 @@ class IdentificationRecord:
     identified: Any
 
 
+@dataclass(frozen=True)
+class DeckPoint:
+    """A landing point's static deck rise per mass put on the ship (module docstring).
+
+    Attributes
+    ----------
+    x_m : float
+        The landing point's x from the AP, m.
+    lcf_m : float
+        The centre of flotation from the AP, m.
+    sinkage_m_kg : float
+        Parallel sinkage per kg, ``1/TPC`` (m/kg), >= 0.
+    trim_rad_kg_m : float
+        Trim per kg*m of moment about the LCF, ``1/(Delta*GML)`` (rad/(kg*m)), >= 0 (0: the
+        trim is not known, a ship without KML).
+    """
+
+    x_m: float
+    lcf_m: float
+    sinkage_m_kg: float
+    trim_rad_kg_m: float
+    #: ``(period_s, damping_ratio)`` of the heave and of the pitch oscillator
+    #: (``ship_model.ShipMotions``): the deck follows the static rise through them
+    #: (`response_m`); None: static, the deck following the transfer's ramp.
+    heave_mode: tuple[float, float] | None = None
+    pitch_mode: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("x_m", "lcf_m"):
+            require_finite(f"DeckPoint.{name}", getattr(self, name))
+        for name in ("sinkage_m_kg", "trim_rad_kg_m"):
+            require_range(f"DeckPoint.{name}", getattr(self, name), 0.0, None)
+        for name in ("heave_mode", "pitch_mode"):
+            mode = getattr(self, name)
+            if mode is not None:
+                require_range(f"DeckPoint.{name}[0]", mode[0], 0.0, None, low_inclusive=False)
+                require_range(f"DeckPoint.{name}[1]", mode[1], 0.0, 2.0)
+
+    @classmethod
+    def from_ship(
+        cls, ship: Any, x_m: float, *, motions: Any = None, trim: bool = True
+    ) -> DeckPoint:
+        """The landing point at ``x_m`` on ``ship`` (a ``ship_model.Ship``) in its condition:
+        ``1/(rho*Awp)``, and ``1/(Delta*GML)`` (0 without a KML column or with ``trim``
+        False: a ship kept level in trim). ``motions`` (a ``ship_model.ShipMotions``): the
+        heave and pitch modes the deck follows the static rise through; None: static."""
+        gml = ship.gml_m
+        per_kg_m = 0.0 if gml is None or not trim else 1.0 / (ship.displacement_kg * gml)
+        heave = pitch = None
+        if motions is not None:
+            heave = (float(motions.heave_period_s), float(motions.heave_damping_ratio))
+            pitch = (float(motions.pitch_period_s), float(motions.pitch_damping_ratio))
+        return cls(
+            x_m=float(x_m),
+            lcf_m=float(ship.lcf_m),
+            sinkage_m_kg=1.0 / float(ship.tpc_kg_m),
+            trim_rad_kg_m=float(per_kg_m),
+            heave_mode=heave,
+            pitch_mode=pitch if per_kg_m > 0.0 else None,
+        )
+
+    @property
+    def dynamic(self) -> bool:
+        """Whether the deck follows the static rise through the heave and pitch modes."""
+        return self.heave_mode is not None or self.pitch_mode is not None
+
+    def response_m(
+        self, t_s: np.ndarray, mass_kg: np.ndarray, moment_kg_m: np.ndarray
+    ) -> np.ndarray:
+        """The deck's rise here at the times ``t_s`` (a fine, uniform grid, s) for the mass
+        put on the ship by then (kg) and its moment about the LCF (kg*m), both at ``t_s``
+        and zero before: each mode's oscillator ``y'' + 2*zeta*wn*y' + wn^2*y = wn^2*u`` (at
+        rest at ``t_s[0]``) on its static part ``u``, exact for the input held over each
+        interval at its mid value."""
+        sink = np.asarray(mass_kg, dtype=float) * self.sinkage_m_kg
+        trim = np.asarray(moment_kg_m, dtype=float) * self.trim_rad_kg_m
+        t = np.asarray(t_s, dtype=float)
+        out = np.zeros(t.shape)
+        arm = self.x_m - self.lcf_m
+        for static, mode, gain in ((sink, self.heave_mode, -1.0), (trim, self.pitch_mode, -arm)):
+            out += gain * (static if mode is None else _oscillator(t, static, *mode))
+        return out
+
+    def rise_m(self, mass_kg: float, x_m: float) -> float:
+        """The deck's static rise here (m, positive up) for ``mass_kg`` (negative: taken off)
+        put on the ship at ``x_m``: ``-m/TPC - (x_land - LCF)*m*(x - LCF)/(Delta*GML)``."""
+        return (
+            -mass_kg * self.sinkage_m_kg
+            - (self.x_m - self.lcf_m) * mass_kg * (x_m - self.lcf_m) * self.trim_rad_kg_m
+        )
+
+
 @dataclass(frozen=True, eq=False)
 class MomentSchedule:
-    """A known heeling moment against a controller's clock: piecewise linear between
-    breakpoints, constant before the first and after the last.
+    """A known heeling moment and deck offset against a controller's clock: piecewise linear
+    between breakpoints, constant before the first and after the last.
 
     Attributes
     ----------
@@ -159,6 +264,9 @@ class MomentSchedule:
         Breakpoints, s, strictly increasing (controller clock).
     moment_n_m : ndarray, shape (n,)
         The moment at each, N*m.
+    deck_offset_m : ndarray, shape (n,), optional
+        The deck's static rise at the landing point at each, m, positive up (the transfers'
+        heave and trim there, `DeckPoint`); default zeros (not known).
 
     Raises
     ------
@@ -168,26 +276,38 @@ class MomentSchedule:
 
     time_s: np.ndarray
     moment_n_m: np.ndarray
+    deck_offset_m: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         t = np.array(self.time_s, dtype=float).reshape(-1)
         m = np.array(self.moment_n_m, dtype=float).reshape(-1)
+        d = (
+            np.zeros(t.shape)
+            if self.deck_offset_m is None
+            else np.array(self.deck_offset_m, dtype=float).reshape(-1)
+        )
         if t.shape != m.shape:
             raise ConfigError(
                 f"MomentSchedule.moment_n_m: {m.size} values for {t.size} breakpoints"
             )
+        if d.shape != t.shape:
+            raise ConfigError(
+                f"MomentSchedule.deck_offset_m: {d.size} values for {t.size} breakpoints"
+            )
         if t.size == 0:
             raise ConfigError("MomentSchedule.time_s: at least one breakpoint is needed")
-        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(m))):
-            raise ConfigError("MomentSchedule: time_s and moment_n_m must be finite")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(m)) and np.all(np.isfinite(d))):
+            raise ConfigError("MomentSchedule: time_s, moment_n_m and deck_offset_m must be finite")
         if t.size > 1 and np.any(np.diff(t) <= 0.0):
             raise ConfigError("MomentSchedule.time_s: breakpoints must increase strictly")
-        t.setflags(write=False)
-        m.setflags(write=False)
+        for arr in (t, m, d):
+            arr.setflags(write=False)
         object.__setattr__(self, "time_s", t)
         object.__setattr__(self, "moment_n_m", m)
+        object.__setattr__(self, "deck_offset_m", d)
         object.__setattr__(self, "_t", t.tolist())
         object.__setattr__(self, "_m", m.tolist())
+        object.__setattr__(self, "_d", d.tolist())
 
     @classmethod
     def zero(cls) -> MomentSchedule:
@@ -196,22 +316,66 @@ class MomentSchedule:
 
     @property
     def is_zero(self) -> bool:
-        """Whether the moment is zero at every time."""
-        return not bool(np.any(self.moment_n_m != 0.0))
+        """Whether the moment and the deck offset are zero at every time."""
+        return not bool(np.any(self.moment_n_m != 0.0)) and not self.has_deck_offset
+
+    @property
+    def has_deck_offset(self) -> bool:
+        """Whether the deck offset is nonzero at some time."""
+        return bool(np.any(np.asarray(self.deck_offset_m) != 0.0))
+
+    def deck_at(self, t_s: float) -> float:
+        """The deck offset at ``t_s``, m (as `at`)."""
+        return _interp(self._t, self._d, t_s)  # type: ignore[attr-defined]
+
+    def sample(self, times_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The moment (N*m) and the deck offset (m) at ``times_s`` (fresh arrays)."""
+        t = self.time_s
+        d = self.deck_offset_m
+        assert d is not None  # (set by __post_init__)
+        return np.interp(times_s, t, self.moment_n_m), np.interp(times_s, t, d)
 
     def at(self, t_s: float) -> float:
         """The moment at ``t_s``, N*m (pure float arithmetic: for the controller's tick)."""
-        t, m = self._t, self._m  # type: ignore[attr-defined]
-        if not t_s > t[0]:  # also a nan time: the first value
-            return float(m[0])
-        if t_s >= t[-1]:
-            return float(m[-1])
-        i = bisect.bisect_right(t, t_s)
-        t0, t1 = t[i - 1], t[i]
-        return float(m[i - 1] + (m[i] - m[i - 1]) * ((t_s - t0) / (t1 - t0)))
+        return _interp(self._t, self._m, t_s)  # type: ignore[attr-defined]
 
     def __call__(self, t_s: float) -> float:
         return self.at(t_s)
+
+
+def _oscillator(
+    t_s: np.ndarray, u: np.ndarray, period_s: float, damping_ratio: float
+) -> np.ndarray:
+    """``y`` of ``y'' + 2*zeta*wn*y' + wn^2*y = wn^2*u`` at ``t_s``, at rest at ``t_s[0]``,
+    ``u`` held over each interval at its mid value (exact ZOH)."""
+    from controller.prediction import zoh
+
+    wn = 2.0 * math.pi / period_s
+    A = np.array([[0.0, 1.0], [-(wn**2), -2.0 * damping_ratio * wn]])
+    B = np.array([[0.0], [wn**2]])
+    y = np.zeros(t_s.shape)
+    x = np.zeros(2)
+    cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
+    for i in range(1, t_s.size):
+        h = float(t_s[i] - t_s[i - 1])
+        key = round(h, 12)
+        if key not in cache:
+            cache[key] = zoh(A, B, h)
+        Ad, Bd = cache[key]
+        x = Ad @ x + Bd[:, 0] * (0.5 * (u[i] + u[i - 1]))
+        y[i] = x[0]
+    return y
+
+
+def _interp(t: list[float], m: list[float], t_s: float) -> float:
+    """Piecewise-linear ``m`` over breakpoints ``t`` at ``t_s``, constant outside."""
+    if not t_s > t[0]:  # also a nan time: the first value
+        return float(m[0])
+    if t_s >= t[-1]:
+        return float(m[-1])
+    i = bisect.bisect_right(t, t_s)
+    t0, t1 = t[i - 1], t[i]
+    return float(m[i - 1] + (m[i] - m[i - 1]) * ((t_s - t0) / (t1 - t0)))
 
 
 def _text(name: str, value: Any) -> str:
@@ -435,9 +599,12 @@ class ShipStateService:
         *,
         exclude_crane: str | None = None,
         time_offset_s: float = 0.0,
+        deck_point: DeckPoint | None = None,
     ) -> MomentSchedule:
         """The other cranes' moment over ``[start_s, end_s]`` as a `MomentSchedule`: the
-        history and forecast a landing crane's controller takes as known.
+        history and forecast a landing crane's controller takes as known. With
+        ``deck_point`` (the crane's landing point), also the deck's rise there (module
+        docstring; None: no deck offset).
 
         The moment is the change since ``start_s`` (a controller built on the ship's condition
         at ``start_s`` has what was done by then in its model), exact between the breakpoints
@@ -466,7 +633,41 @@ class ShipStateService:
                 float(sum(tr.moment_n_m(ti) - b for tr, b in zip(trs, base, strict=True)))
                 for ti in t
             ]
-        return MomentSchedule(time_s=np.asarray(t) - offset, moment_n_m=np.asarray(m))
+            deck = None
+            if deck_point is not None and deck_point.dynamic:
+                # the modes' response on a fine grid (the breakpoints kept among its points)
+                grid = np.union1d(np.arange(lo, hi, DECK_RESPONSE_STEP_S), t)
+                f0 = [tr.done_fraction(lo) for tr in trs]
+                mass = np.zeros(grid.shape)
+                moment = np.zeros(grid.shape)
+                for tr, f in zip(trs, f0, strict=True):
+                    done = np.array([tr.done_fraction(ti) - f for ti in grid])
+                    mass += tr.signed_mass_kg * done
+                    moment += tr.signed_mass_kg * (tr.x_m - deck_point.lcf_m) * done
+                deck = deck_point.response_m(grid, mass, moment)
+                m = [
+                    float(sum(tr.moment_n_m(ti) - b for tr, b in zip(trs, base, strict=True)))
+                    for ti in grid
+                ]
+                t = grid.tolist()
+            elif deck_point is not None:
+                f0 = [tr.done_fraction(lo) for tr in trs]
+                deck = np.asarray(
+                    [
+                        float(
+                            sum(
+                                deck_point.rise_m(
+                                    tr.signed_mass_kg * (tr.done_fraction(ti) - f), tr.x_m
+                                )
+                                for tr, f in zip(trs, f0, strict=True)
+                            )
+                        )
+                        for ti in t
+                    ]
+                )
+        return MomentSchedule(
+            time_s=np.asarray(t) - offset, moment_n_m=np.asarray(m), deck_offset_m=deck
+        )
 
     # ------------------------------------------------------------------ identification
     def publish_identification(self, *, crane: str, time_s: float, identified: Any) -> None:

@@ -64,6 +64,7 @@ from asyncua import Client, Server, ua
 from controller.identification import ConsistencyAlarm, IdentifiedShip
 from controller.ship_state import (
     AnnouncedTransfer,
+    DeckPoint,
     IdentificationRecord,
     MomentSchedule,
     ShipStateService,
@@ -997,11 +998,16 @@ class RemoteShipState:
         *,
         exclude_crane: str | None = None,
         time_offset_s: float = 0.0,
+        deck_point: DeckPoint | None = None,
     ) -> MomentSchedule:
         """`ShipStateService.moment_schedule` of the server's (bit-identical)."""
         self._sync()
         return self._mirror.moment_schedule(
-            start_s, end_s, exclude_crane=exclude_crane, time_offset_s=time_offset_s
+            start_s,
+            end_s,
+            exclude_crane=exclude_crane,
+            time_offset_s=time_offset_s,
+            deck_point=deck_point,
         )
 
     def identifications(self) -> tuple[IdentificationRecord, ...]:

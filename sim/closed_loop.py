@@ -48,9 +48,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from controller.interface import Command, HoistController, Measurement, Phase
-from controller.ship_state import MomentSchedule, ShipStateService, TransferKind
+from controller.ship_state import DeckPoint, MomentSchedule, ShipStateService, TransferKind
 from ship_model.constants import G_M_S2
 from ship_model.errors import ConfigError
+from ship_model.motions import ship_motions
 from sim.baselines import ReactiveBaseline, StaticBaseline
 from sim.deck_scanner import DeckScanner, deck_scanner
 from sim.faults import (
@@ -240,7 +241,9 @@ def _make_mpc(scenario: Scenario, task: LandingTask) -> HoistController:
 def announced_moments(scenario: Scenario) -> MomentSchedule | None:
     """The heeling moment of the scenario's announced gantry loads over its duration, from
     the ship's condition at the start (each load as the crane ``gantry[i]``); None if none
-    is announced."""
+    is announced. Also the deck's rise at the landing point (their heave, and with
+    ``[plant] dof = "3dof"`` their trim: the roll plant keeps the ship level in trim), through
+    the plant's heave and pitch modes (`controller.ship_state.DeckPoint`)."""
     loads = [(i, g) for i, g in enumerate(scenario.gantries) if g.announced]
     if not loads:
         return None
@@ -256,7 +259,14 @@ def announced_moments(scenario: Scenario) -> MomentSchedule | None:
             z_m=g.z_m,
             kind=TransferKind.LOAD if g.mass_kg > 0.0 else TransferKind.DISCHARGE,
         )
-    return service.moment_schedule(0.0, max(scenario.sim.duration_s, 0.0))
+    three = scenario.plant.dof == "3dof"
+    motions = None
+    if scenario.ship.kml_m is not None:  # (the heave's mass and damping: `ship_motions`)
+        motions = ship_motions(scenario.ship, scenario.plant.motion_params())
+    deck = DeckPoint.from_ship(
+        scenario.ship, scenario.container.x_m, motions=motions, trim=three
+    )
+    return service.moment_schedule(0.0, max(scenario.sim.duration_s, 0.0), deck_point=deck)
 
 
 def run(

@@ -259,9 +259,11 @@ class LandingController:
         takes the schedule sampled over its horizon (the moment at the middle of each sample,
         `Planner.solve`'s ``known_moment_n_m``: it sees a ramp starting ahead of it). A
         schedule with a deck offset (`MomentSchedule.deck_offset_m`, the transfers' heave and
-        trim at the landing point) moves the deck of the laser's reading for the observer
-        and of the plan's prediction (``deck_offset_m``). The load transfer's roll timing is
-        taken about the equilibrium under the moment.
+        trim at the landing point) moves the plan's deck by its change from the tick on
+        (``deck_offset_m``); the observer tracks the deck as measured (a static rise fed to it
+        as known made busy_ship's touchdowns harder where the heave and pitch modes lag or
+        overshoot it). The load transfer's roll timing is taken about the equilibrium under
+        the moment.
 
         Raises
         ------

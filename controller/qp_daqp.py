@@ -158,9 +158,12 @@ class DAQPBackend:
             H = T.T @ H @ T
             A = A @ T
         self._GT = np.ascontiguousarray(G.T)  # x0 @ G' is the faster gemv
-        self._GkT = np.ascontiguousarray(Gk.T)
+        # the known inputs' gain on its nonzero rows alone (no simple bound, speed or jerk row
+        # depends on them)
+        self._k_rows = np.flatnonzero(np.any(Gk != 0.0, axis=1))
+        self._GkT = np.ascontiguousarray(Gk[self._k_rows].T)
         self._v = np.zeros(self._g0.shape[0])
-        self._vk = np.zeros(self._g0.shape[0])
+        self._vk = np.zeros(self._k_rows.shape[0])
         self._f = self._v[:nc]
         self._bu = self._v[nc : 2 * nc + ng]
         self._bl = self._v[2 * nc + ng : 3 * nc + 2 * ng]
@@ -215,7 +218,7 @@ class DAQPBackend:
         )  # fmt: skip
         if known is not None:  # (zero gains on the simple bounds and the jerk window)
             np.dot(known, self._GkT, out=self._vk)
-            v += self._vk
+            v[self._k_rows] += self._vk
         qp = self.qp
         if free_from is not None and free_from < qp.N:
             gap, env, cap = qp.relaxed_rows(free_from)

@@ -79,8 +79,7 @@ class OSQPBackend:
         n, m, N = qp.n, qp.m, qp.N
         G, g0 = qp.sparse_gain()
         self._GT, self._g0 = np.ascontiguousarray(G.T), g0  # x0 @ G' is the faster gemv
-        self._GkT = np.ascontiguousarray(qp.sparse_known_gain().T)
-        self._vk = np.zeros(n + 2 * m)
+        self._load_known_gain()
         self.acceleration_scale = 1.0
         self._v = np.zeros(n + 2 * m)
         self._q = self._v[:n]
@@ -121,6 +120,13 @@ class OSQPBackend:
         self._has_solution = False
         self._setup()
 
+    def _load_known_gain(self) -> None:
+        """The known inputs' gain on its nonzero rows alone (`LandingQP.sparse_known_gain`)."""
+        Gk = self.qp.sparse_known_gain()
+        self._k_rows = np.flatnonzero(np.any(Gk != 0.0, axis=1))
+        self._GkT = np.ascontiguousarray(Gk[self._k_rows].T)
+        self._vk = np.zeros(self._k_rows.shape[0])
+
     def _setup(self) -> None:
         qp = self.qp
         self._solver = self._osqp.OSQP()
@@ -151,7 +157,7 @@ class OSQPBackend:
         qp = self.qp
         G, self._g0 = qp.sparse_gain()
         self._GT = np.ascontiguousarray(G.T)
-        self._GkT = np.ascontiguousarray(qp.sparse_known_gain().T)
+        self._load_known_gain()
         self._AhT = np.ascontiguousarray(qp._Ah.T)
         self._scale_acceleration()
         Px, Ax = qp.Px, qp.Ax
@@ -219,7 +225,7 @@ class OSQPBackend:
         self._v += self._g0
         if known is not None:
             np.dot(known, self._GkT, out=self._vk)
-            self._v += self._vk
+            self._v[self._k_rows] += self._vk
         if free_from is not None and free_from < qp.N:
             gap, env, cap = qp.relaxed_rows(free_from)
             self._l[gap] = -INF

@@ -260,3 +260,54 @@ def test_a_schedule_of_the_wrong_length_is_refused(oscillator) -> None:
     with pytest.raises(ConfigError, match=r"known_moment_n_m: expected shape \(31,\)"):
         _solve(pl, _x0(), known_moment_n_m=np.zeros(N))
     assert math.isfinite(_solve(pl, _x0(), deck_offset_m=np.zeros(N + 1)).change_m_s)
+
+
+class _Capture:
+    """A backend proxy that keeps the known inputs of every solve."""
+
+    def __init__(self, inner) -> None:
+        self.inner, self.qp, self.known = inner, inner.qp, []
+
+    def solve(self, x0, free_from=None, known=None):
+        self.known.append(None if known is None else known.copy())
+        return self.inner.solve(x0, free_from, known=known)
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def update_matrices(self) -> None:
+        self.inner.update_matrices()
+
+
+def test_the_controller_passes_the_schedule_sampled_over_its_horizon(lin) -> None:
+    from controller.mpc import LandingController
+    from controller.ship_state import MomentSchedule
+    from sim.task import bound_by_iterations
+
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50)
+    ctl = LandingController(cfg, lin.model())
+    bound_by_iterations(ctl)
+    sched = MomentSchedule(time_s=[3.0, 4.5], moment_n_m=[0.0, -4.0e6], deck_offset_m=[0.0, -0.02])
+    ctl.set_known_moments(sched)
+    cap = _Capture(ctl.backend)
+    ctl.set_backend(cap)
+    plant = lin.Plant(seed=3)
+    plant.start_height_m = 30.0
+    times = []
+    for _ in range(40):
+        meas = plant.measure()
+        n_before = len(cap.known)
+        cmd = ctl.step(meas)
+        if len(cap.known) > n_before:
+            times.append(meas.time_s)
+        plant.advance(cmd.hoist_speed_ref_m_s)
+    assert len(times) > 20
+    n1 = 51
+    k = np.arange(n1) * 0.1
+    for t, kv in zip(times, cap.known[-len(times) :], strict=True):
+        m_ref = np.array([sched.at(t + kk + 0.05) for kk in k])
+        z_ref = np.array([sched.deck_at(t + kk) for kk in k]) - sched.deck_at(t)
+        np.testing.assert_allclose(kv[:n1], m_ref, rtol=1e-12, atol=1e-6)
+        np.testing.assert_allclose(kv[n1:], z_ref, rtol=0, atol=1e-15)
+    # the ramp lies ahead of the first plans, and is seen there
+    assert np.min(cap.known[-len(times)][:n1]) < -3.9e6

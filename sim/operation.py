@@ -674,9 +674,9 @@ def _landing_figures(
 _LEG_COLOURS: dict[str, str] = {
     "gantry": "#bbbbbb",
     "pick-up": "#8c6d31",
-    "set-down": "#8c6d31",
-    "hoist": "#6baed6",
-    "lower": "#6baed6",
+    "set-down": "#c7a36b",
+    "hoist": "#3182bd",
+    "lower": "#9ecae1",
     "trolley out": "#fdae6b",
     "trolley back": "#fdd0a2",
     "landing": "#d62728",

@@ -37,7 +37,11 @@ Every case is run with the MPC, the static-method baseline and the reactive base
 ``transfer_strategy = "timed"``, ``transfer_timing = false`` where the controller has them), whose
 approach is identical (deterministic controller, same seed) up to the touchdown confirmation,
 after which the rope-force reference steps to zero instead of ramping over one roll period.
-(Opt-in, ``--runs ...,mpc_scan``: the MPC with the crane's deck scanner fitted,
+(Opt-in, ``--runs ...,mpc_hold``: the MPC watching the ship for 45 s with the hoist held
+before the descent, `HOLD_RUNS`, as it can during the trolley's travel over the ship, so that
+the swell detector (`controller.swell`) can find a swell before the first command; the run is
+45 s longer, so its sensors' noise is another realisation. Opt-in, ``--runs ...,mpc_scan``: the
+MPC with the crane's deck scanner fitted,
 `sim.deck_scanner`, at the case's scan noise and latency. Opt-in, ``--runs ...,mpc_wave``: the
 MPC with the wave filter, ``estimator.wave_period_s`` set
 to each swell case's peak period, as a crane with a swell forecast runs it; calm cases as
@@ -149,6 +153,8 @@ CONTROLLER_RUNS: dict[str, tuple[str, dict[str, Any], float]] = {
     "mpc_wave": ("mpc", {}, 2.5),
     # opt-in: the MPC with the crane's deck scanner fitted (the case's scan noise and latency)
     "mpc_scan": ("mpc", {}, 2.5),
+    # opt-in: the MPC watching the ship for `HOLD_RUNS` s before the descent
+    "mpc_hold": ("mpc", {}, 2.5),
     "mpc_timed": ("mpc", {"landing": {"transfer_strategy": "timed"}}, 2.5),
     # opt-in (``--runs``): the MPC with each step strategy of ``landing.transfer_strategy``
     "mpc_instant": ("mpc", {"landing": {"transfer_strategy": "instant"}}, 1.2),
@@ -158,6 +164,9 @@ CONTROLLER_RUNS: dict[str, tuple[str, dict[str, Any], float]] = {
 }
 #: Runs whose scenario has the deck scanner fitted.
 SCANNER_RUNS: frozenset[str] = frozenset({"mpc_scan"})
+#: Runs that hold the hoist and let the MPC watch the ship before the descent (s): the
+#: trolley's travel over the ship is such a window (``[sim] observe_before_descent_s``).
+HOLD_RUNS: dict[str, float] = {"mpc_hold": 45.0}
 #: The runs of a case unless ``--runs`` says otherwise.
 DEFAULT_RUNS: tuple[str, ...] = ("mpc", "static", "reactive", "mpc_instant_release")
 #: Instant release's caused roll at or below which a case has no caused-roll ratio (deg): a
@@ -459,6 +468,7 @@ def build_case_scenario(
     duration_s: float | None = None,
     controller: dict[str, Any] | None = None,
     deck_scanner: bool = False,
+    observe_before_descent_s: float = 0.0,
 ) -> Any:
     """The `sim.scenario.Scenario` of a sampled case (see the module docstring).
 
@@ -468,6 +478,7 @@ def build_case_scenario(
     hatch covers 1 m above her depth, ``container_y_fraction`` of her breadth off the
     centreline, and her GM is the booked one times ``gm_scale``. ``deck_scanner`` fits the
     crane's deck scanner (`sim.deck_scanner`) with the case's range noise and latency.
+    ``observe_before_descent_s`` holds the hoist that long first (the run's length includes it).
     """
     from ship_model import RollModel, load_ship
     from sim.scenario import RollConfig, SwellConfig, load_scenario
@@ -549,6 +560,7 @@ def build_case_scenario(
         sc.sim,
         seed=int(case["seed"]),
         duration_s=float(duration_s) if duration_s is not None else sc.sim.duration_s,
+        observe_before_descent_s=float(observe_before_descent_s),
     )
     dt = (controller or {}).get("dt_s")
     if dt is not None and not isinstance(dt, bool) and isinstance(dt, int | float):
@@ -705,7 +717,8 @@ def _one_run(
     ctrl_cfg = run_controller_config(case, run_name, backend, controller)
     probe = build_case_scenario(case, base=base)
     period = _loaded_period_s(probe)
-    duration = duration_s if duration_s is not None else case_duration_s(case, base)
+    hold = HOLD_RUNS.get(run_name, 0.0)
+    duration = hold + (duration_s if duration_s is not None else case_duration_s(case, base))
     stop_after = periods_after * period + 8.0
     sc = build_case_scenario(
         case,
@@ -713,6 +726,7 @@ def _one_run(
         duration_s=duration,
         controller=ctrl_cfg,
         deck_scanner=run_name in SCANNER_RUNS,
+        observe_before_descent_s=hold,
     )
     t0 = time.perf_counter()
     ctrl = make_controller(ctrl_name, sc)

@@ -183,6 +183,16 @@ def test_the_wide_case_set_draws_the_ship_family_with_its_ranges() -> None:
             assert sc.container.surface_height_m == booked.depth_m + 1.0
 
 
+def test_the_hold_run_watches_the_ship_before_the_descent() -> None:
+    case = landing.sample_cases(1)[0]
+    assert "mpc_hold" in landing.CONTROLLER_RUNS and "mpc_hold" not in landing.DEFAULT_RUNS
+    sc = landing.build_case_scenario(
+        case, duration_s=100.0, observe_before_descent_s=landing.HOLD_RUNS["mpc_hold"]
+    )
+    assert sc.sim.observe_before_descent_s == 45.0
+    assert landing.build_case_scenario(case).sim.observe_before_descent_s == 0.0
+
+
 def test_the_summary_groups_cases_by_ship_and_family() -> None:
     cases = landing.sample_cases(3, seed=0)
     results = [

@@ -33,8 +33,9 @@ Definitions (all from the plant's true signals, not the sensors):
   the rope paid out after release (**pay-out after release**, the largest increase of the
   unstretched rope length over its value at release): the slack a controller gives, and a hook
   that keeps running down after the load is on deck.
-* **descent start**: the run's start, t = 0: the container hangs at rest at its start height
-  and the controller lowers it from its first step.
+* **descent start**: the run's start, t = 0, or the end of the hold
+  (``sim.observe_before_descent_s``): the container hangs at rest at its start height and the
+  controller lowers it from its first step.
 * **cycle time**: descent start to the release, s (nan if not released); the crane's moves per
   hour follow from it.
 * **transfer duration**: touchdown (first contact, interpolated as above) to the load
@@ -345,7 +346,7 @@ def compute_metrics(
         jerk_violations=int(jerk_violations),
         payout_after_release_m=payout,
         transfer_duration_s=t_tr - t_land if transferred else math.nan,
-        cycle_time_s=t_rel - float(t[0]) if k_rel is not None else math.nan,
+        cycle_time_s=t_rel - float(t[0]) - descent_start_s if k_rel is not None else math.nan,
     )
 
 

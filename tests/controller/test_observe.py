@@ -64,6 +64,9 @@ def test_a_swell_found_while_the_hoist_is_held_is_on_from_the_first_command(
     gap = np.asarray(res.series["gap_m"])
     first = float(series_t[np.flatnonzero(gap <= 0.0)[0]])
     assert m.landing_time_s == pytest.approx(first - HOLD_S, abs=sc.sim.dt_s)
+    # and so does the cycle time: the hold is the trolley's travel, not the move's
+    assert m.released
+    assert m.cycle_time_s == pytest.approx(m.release_time_s - HOLD_S, abs=1e-9)
 
 
 def test_observe_does_nothing_once_stepped_and_no_hold_is_the_plain_run() -> None:

@@ -459,16 +459,22 @@ class LandingController:
 
     def _observe_only(self, m: Measurement) -> int:
         """`observe`: `_step`'s stages up to the observer."""
+        return self._sense(m)[2]
+
+    def _sense(self, m: Measurement) -> tuple[CheckedMeasurement | None, float, int, bool]:
+        """The tick's stages up to the observer (`_step` and `observe` share them): the checked
+        measurement (None when its time is bad or stale: nothing else ran), the gap the
+        monitors passed on, the flags, and whether the estimate is usable."""
         sup = self.supervisor
         checked = self.measurement_check.check(
             m, rope_force_scale_n=max(sup.hanging_force_n, self._weight_n)
         )
         flags = checked.flags
         if flags & F_BAD_TIME:
-            return flags
+            return None, _NAN, flags, False
         interval = self.clock.advance(checked.time_s)
         if interval is None:
-            return flags | F_STALE
+            return None, _NAN, flags | F_STALE, False
         flags |= interval.flags
         if self._swell_prior_pending:
             flags |= self._take_swell_prior(checked.time_s)
@@ -478,12 +484,12 @@ class LandingController:
         )
         flags |= monitor_flags
         sup.load_on_deck(rope_force_n=checked.rope_force_n)
-        flags, _ = self._observe(
+        flags, usable = self._observe(
             checked=checked, gap=gap_m, interval=interval, phase=phase, flags=flags
         )
         if request is not None:
             self._apply(request)
-        return flags
+        return checked, gap_m, flags, usable
 
     # ------------------------------------------------------------------ step
     def step(self, measurement: Measurement) -> Command:
@@ -515,31 +521,8 @@ class LandingController:
 
     def _step(self, m: Measurement, t0: float) -> Command:
         """The tick, stage by stage (see the module docstring)."""
-        sup = self.supervisor
-        checked = self.measurement_check.check(
-            m, rope_force_scale_n=max(sup.hanging_force_n, self._weight_n)
-        )
-        flags = checked.flags
-        if flags & F_BAD_TIME:
-            return self._fallback(flags=flags, t0=t0)
-        interval = self.clock.advance(checked.time_s)
-        if interval is None:
-            return self._fallback(flags=flags | F_STALE, t0=t0)
-        flags |= interval.flags
-        if self._swell_prior_pending:
-            flags |= self._take_swell_prior(checked.time_s)
-        phase = sup.phase
-        gap_m, monitor_flags, request = self._monitor(
-            checked=checked, interval=interval, phase=phase
-        )
-        flags |= monitor_flags
-        sup.load_on_deck(rope_force_n=checked.rope_force_n)
-        flags, usable = self._observe(
-            checked=checked, gap=gap_m, interval=interval, phase=phase, flags=flags
-        )
-        if request is not None:
-            self._apply(request)
-        if not usable:
+        checked, gap_m, flags, usable = self._sense(m)
+        if checked is None or not usable:
             return self._fallback(flags=flags, t0=t0)
         flags |= self._supervise(checked=checked, gap=gap_m)
         return self._phase_command(checked=checked, gap=gap_m, flags=flags, t0=t0)

@@ -136,6 +136,9 @@ class StepFlag(IntFlag):
     #: see (`controller.monitors.ScanBiasMonitor`): the scan is not fused (laser-only) until
     #: it agrees again.
     SCAN_BIAS = 1 << 37
+    #: The tick only watched the ship, the hoist held by its drive (`LandingMPC.observe`; the
+    #: gateway's ``Measurement.observe_only``): nothing was planned, the command is zero.
+    OBSERVING = 1 << 38
 
 
 @dataclass(frozen=True, slots=True)

@@ -55,8 +55,8 @@ ROOT_NAME = "GantryMpc"
 #: NodeId string of the reset method (a child of the root object).
 RESET_METHOD = "GantryMpc.Reset"
 #: Bumped when a node is added, renamed, removed, retyped or changes meaning
-#: (``Config.layout_version``). 3: the deck scan's nodes.
-LAYOUT_VERSION = 3
+#: (``Config.layout_version``). 3: the deck scan's nodes; 4: ``Measurement.observe_only``.
+LAYOUT_VERSION = 4
 
 MEASUREMENT = "Measurement"
 COMMAND = "Command"
@@ -186,13 +186,20 @@ NODES: tuple[NodeSpec, ...] = (
         MAX_SCAN_POINTS,
     ),
     _m("scan_time_s", "Double", "s", _NAN, "Deck scan: acquisition time, PLC clock; optional"),
+    _m(
+        "observe_only",
+        "Boolean",
+        "",
+        False,
+        "Hoist held by the drive before the descent: watch the ship, command 0 (held value)",
+    ),
     # Command: the gateway's answer, ``sequence`` written last.
     _c("sequence", "UInt32", "", 0, "The Measurement.sequence answered; written LAST"),
     _c("hoist_speed_ref_m_s", "Double", "m/s", 0.0, "Hoist speed reference, + up"),
     _c("phase", "Int32", "", 0, "controller.interface.Phase"),
     _c("status", "Int32", "", 4, "controller.interface.Status (4 = STALE before any step)"),
     _c("fallback", "Boolean", "", True, "The command is a safe fallback, not a plan"),
-    _c("flags", "UInt64", "", 0, "controller.interface.StepFlag bits (38 used)"),
+    _c("flags", "UInt64", "", 0, "controller.interface.StepFlag bits (39 used)"),
     _c("solve_time_s", "Double", "s", 0.0, "QP solve time of this step"),
     _c("step_time_s", "Double", "s", 0.0, "Controller step time"),
     _c("iterations", "UInt32", "", 0, "Solver iterations of this step"),
@@ -243,6 +250,7 @@ MEASUREMENT_WRITE_ORDER: tuple[str, ...] = (
     "scan_y_m",
     "scan_z_m",
     "scan_time_s",
+    "observe_only",
     "sequence",
 )
 

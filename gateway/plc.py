@@ -239,9 +239,12 @@ class PlcClient:
                 dvs.append(ua.DataValue(ua.Variant(value, _MEAS_TYPES[name])))
         return list(await self._client.uaclient.write_attributes(ids, dvs, ua.AttributeIds.Value))
 
-    async def write_measurement(self, sequence: int, m: Measurement) -> list[ua.StatusCode]:
-        """One cycle's Write: every `Measurement` field, then ``sequence`` (the trigger)."""
-        vals: dict[str, Any] = {}
+    async def write_measurement(
+        self, sequence: int, m: Measurement, *, observe_only: bool = False
+    ) -> list[ua.StatusCode]:
+        """One cycle's Write: every `Measurement` field, ``observe_only`` (the hoist held by
+        its drive: the gateway only observes), then ``sequence`` (the trigger)."""
+        vals: dict[str, Any] = {"observe_only": bool(observe_only)}
         for f in _MEAS_FIELDS:
             v = getattr(m, f.name, f.default)
             if f.name in _MEAS_ARRAYS:
@@ -271,8 +274,10 @@ class PlcClient:
         *,
         response_timeout_s: float = 5.0,
         poll_interval_s: float = 0.0005,
+        observe_only: bool = False,
     ) -> Exchange:
-        """One lock-step cycle: write ``m`` with the next sequence, read until answered.
+        """One lock-step cycle: write ``m`` with the next sequence, read until answered
+        (``observe_only``: `write_measurement`'s).
 
         Raises
         ------
@@ -284,7 +289,7 @@ class PlcClient:
         seq = (self._seq + 1) & _U32
         self._seq = seq
         t0 = time.perf_counter()
-        codes = await self.write_measurement(seq, m)
+        codes = await self.write_measurement(seq, m, observe_only=observe_only)
         t1 = time.perf_counter()
         pairs = zip(N.MEASUREMENT_WRITE_ORDER, codes, strict=True)
         bad = [(n, c) for n, c in pairs if not c.is_good()]
@@ -391,6 +396,8 @@ class RemoteController:
         self.failures = 0
         #: The last exception that gave a fallback (None if none).
         self.last_error: BaseException | None = None
+        #: The last cycle's command (the gateway's answer or the PLC's fallback; None before).
+        self.last_command: Command | None = None
 
     # ------------------------------------------------------------------ lifecycle
     def connect(self) -> RemoteController:
@@ -457,6 +464,15 @@ class RemoteController:
 
     def step(self, measurement: Measurement) -> Command:
         """One PLC cycle through the gateway; never raises (fallback on any failure)."""
+        return self._cycle(measurement, observe_only=False)
+
+    def observe(self, measurement: Measurement) -> int:
+        """One PLC cycle with ``Measurement.observe_only`` set, the hoist held by its drive
+        before the descent (the gateway runs the controller's ``observe``): the answer's
+        `StepFlag` bits (``OBSERVING`` among them); never raises (the fallback's bits)."""
+        return int(self._cycle(measurement, observe_only=True).flags)
+
+    def _cycle(self, measurement: Measurement, *, observe_only: bool) -> Command:
         if self._client is None or self._loop is None:
             try:
                 self.connect()
@@ -469,7 +485,11 @@ class RemoteController:
             loop.run_until_complete(self._wait_for_cycle())
         try:
             ex = loop.run_until_complete(
-                client.exchange(measurement, response_timeout_s=self.response_timeout_s)
+                client.exchange(
+                    measurement,
+                    response_timeout_s=self.response_timeout_s,
+                    observe_only=observe_only,
+                )
             )
         except Exception as exc:
             return self._fallback(exc)
@@ -483,6 +503,7 @@ class RemoteController:
             return self._fallback(GantryMpcError("gateway sent a non-finite speed reference"))
         self._u = cmd.hoist_speed_ref_m_s
         self._phase = cmd.phase
+        self.last_command = cmd
         return cmd
 
     async def _wait_for_cycle(self) -> None:
@@ -515,13 +536,14 @@ class RemoteController:
         u = self._u
         self._u = max(u - dv, 0.0) if u > 0.0 else min(u + dv, 0.0)
         flags = StepFlag.DECELERATING if self._u != 0.0 else StepFlag.NONE
-        return Command(
+        self.last_command = Command(
             hoist_speed_ref_m_s=self._u,
             phase=self._phase,
             status=Status.STALE_MEASUREMENT,
             fallback=True,
             flags=int(flags | StepFlag.INTERNAL_ERROR),
         )
+        return self.last_command
 
     @property
     def timing(self) -> PlcTiming:

@@ -28,6 +28,16 @@ fitted"; the scan's arrays None, as an empty array). A scan array longer than
 `controller.measurement.MAX_SCAN_POINTS` or not of Doubles is passed as None with
 ``StepFlag.BAD_SCAN``.
 
+Observe-only ticks (``Measurement.observe_only``, a mode the PLC holds: the node keeps the
+value last written): while it is true, a sequence write runs ``controller.observe(measurement)``
+instead of ``step()`` (the landing MPC's check, monitors, observer and swell detector, with the
+hoist held by its drive before the descent, e.g. while the trolley travels over the ship) and
+answers a zero speed reference with ``StepFlag.OBSERVING`` and the flags ``observe`` returned
+(``Status`` from them; ``fallback`` false: the zero is the intended command). A controller
+without ``observe`` (the baselines) only gets the zero command. The landing MPC's ``observe``
+does nothing once it has commanded: the mode is for the ticks between ``Reset()`` and the
+descent; set during a landing it stops the hoist through the limiter.
+
 Safety
 ------
 * ``controller.step()`` is guarded: an exception or a malformed command gives the safe command
@@ -77,6 +87,7 @@ from asyncua import Server, ua
 
 from controller.config import HoistLimits
 from controller.interface import Command, HoistController, Measurement, Phase, Status, StepFlag
+from controller.status import status_of
 from gateway import nodes as N
 from gateway.ramp import JerkLimitedStop
 from gateway.security import APPLICATION_URI, SecurityConfig, configure_server
@@ -713,7 +724,10 @@ class GatewayServer:
                 await self._write(f"{N.DIAGNOSTICS}.watchdog_tripped", False)
                 logger.info("gateway: fresh measurement (sequence %d), watchdog released", seq)
         # The controller steps on every new sequence, so that its state follows the PLC's.
-        cmd = await self._controller_step(meas)
+        if self._observe_only():
+            cmd = await self._controller_observe(meas)
+        else:
+            cmd = await self._controller_step(meas)
         if in_flags:
             await self._count("bad_inputs")
             status = cmd.status if cmd.status in _FALLBACK_STATUSES else Status.BAD_MEASUREMENT
@@ -774,6 +788,41 @@ class GatewayServer:
         if cmd.step_time_s <= 0.0:
             cmd = dataclasses.replace(cmd, step_time_s=time.perf_counter() - t0)
         return cmd
+
+    def _observe_only(self) -> bool:
+        """Whether ``Measurement.observe_only`` holds a Good true (anything else: stepping)."""
+        dv = self._aspace.read_attribute_value(
+            self._ids[f"{N.MEASUREMENT}.observe_only"], ua.AttributeIds.Value
+        )
+        good = dv.StatusCode is None or dv.StatusCode.is_good()
+        return bool(good and dv.Value is not None and dv.Value.Value is True)
+
+    async def _controller_observe(self, meas: Measurement) -> Command:
+        """An observe-only tick (module docstring): ``controller.observe``, a zero command."""
+        t0 = time.perf_counter()
+        observe = getattr(self.controller, "observe", None)
+        flags = 0
+        if callable(observe):
+            try:
+                if self.config.step_in_thread:
+                    out = await asyncio.to_thread(observe, meas)
+                else:
+                    out = observe(meas)
+                if isinstance(out, bool) or not isinstance(out, int):
+                    raise TypeError(f"controller.observe returned {type(out).__name__}, not int")
+                flags = out & _U64
+            except Exception as exc:  # a controller must not raise; guard anyway
+                await self._internal_error(exc)
+                flags = int(StepFlag.INTERNAL_ERROR)
+        flags |= int(StepFlag.OBSERVING)
+        return Command(
+            hoist_speed_ref_m_s=0.0,
+            phase=self._phase,
+            status=status_of(flags),
+            fallback=False,
+            step_time_s=time.perf_counter() - t0,
+            flags=flags,
+        )
 
     async def _internal_error(self, exc: BaseException) -> None:
         text = f"{type(exc).__name__}: {exc}"[:500]

@@ -263,9 +263,7 @@ def announced_moments(scenario: Scenario) -> MomentSchedule | None:
     motions = None
     if scenario.ship.kml_m is not None:  # (the heave's mass and damping: `ship_motions`)
         motions = ship_motions(scenario.ship, scenario.plant.motion_params())
-    deck = DeckPoint.from_ship(
-        scenario.ship, scenario.container.x_m, motions=motions, trim=three
-    )
+    deck = DeckPoint.from_ship(scenario.ship, scenario.container.x_m, motions=motions, trim=three)
     return service.moment_schedule(0.0, max(scenario.sim.duration_s, 0.0), deck_point=deck)
 
 
@@ -330,6 +328,7 @@ def run(
             if callable(observe):
                 observe(loop.measure(i))
             loop.advance(check.limit(i, 0.0))
+        check.first_commanded = n_held
         for i in range(n_held, loop.n_ticks):
             meas = loop.measure(i)
             w0 = time.perf_counter()
@@ -575,7 +574,9 @@ def _recorder(
 class _CommandCheck:
     """Each command checked against the hoist's limits (violations counted), then clipped to
     the speed limit: finite, ``|u| <= v_max``, ``|du| <= a_max*period`` and, with a jerk
-    limit, ``|du_k - du_{k-1}| <= j_max*period**2``."""
+    limit, ``|du_k - du_{k-1}| <= j_max*period**2`` from the second commanded tick on
+    (``first_commanded``: the first tick after a hold, ``[sim] observe_before_descent_s``;
+    the first command's change is from a drive at rest, counted against ``a_max`` only)."""
 
     def __init__(
         self,
@@ -588,6 +589,7 @@ class _CommandCheck:
         self.ddv = math.inf if jerk_limit_m_s3 is None else jerk_limit_m_s3 * period_s**2
         self.violations = 0
         self.jerk_violations = 0
+        self.first_commanded = 0
         self._u_prev = 0.0
         self._du_prev = 0.0
 
@@ -603,7 +605,10 @@ class _CommandCheck:
         if abs(u) > vmax * (1.0 + 1e-9) or abs(du) > self.dv * (1.0 + 1e-6) + 1e-12:
             unsafe = True
         self.violations += unsafe
-        if i >= 2 and abs(du - self._du_prev) > self.ddv * (1.0 + 1e-6) + 1e-12:
+        if (
+            i - self.first_commanded >= 2
+            and abs(du - self._du_prev) > self.ddv * (1.0 + 1e-6) + 1e-12
+        ):
             self.jerk_violations += 1
         u = min(max(u, -vmax), vmax)
         self._du_prev = u - u_prev

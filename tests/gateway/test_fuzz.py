@@ -39,7 +39,11 @@ from sim.baselines import ReactiveBaseline  # noqa: E402
 
 #: The fields fuzzed: the laser, encoder, load cell and inclinometer (the deck scan's nodes,
 #: optional and unwritten here: tests/gateway/test_server.py).
-FIELDS = [n for n in N.MEASUREMENT_WRITE_ORDER if n != "sequence" and not n.startswith("scan_")]
+FIELDS = [
+    n
+    for n in N.MEASUREMENT_WRITE_ORDER
+    if n not in ("sequence", "observe_only") and not n.startswith("scan_")
+]
 REQUIRED = {"time_s", "gap_m", "hoist_position_m", "hoist_speed_m_s"}
 SINGLE_ITEMS = 8_000
 DUAL_ITEMS_EACH = 2_000

@@ -33,17 +33,19 @@ def test_only_measurements_are_client_writable() -> None:
 ARRAYS = ("scan_y_m", "scan_z_m")
 
 
-def test_measurement_nodes_are_the_measurement_fields_plus_sequence() -> None:
+def test_measurement_nodes_are_the_measurement_fields_plus_mode_and_sequence() -> None:
     from controller.measurement import MAX_SCAN_POINTS
 
     fields = [f.name for f in dataclasses.fields(Measurement)]
-    assert sorted(_names(N.MEASUREMENT)) == sorted([*fields, "sequence"])
+    assert sorted(_names(N.MEASUREMENT)) == sorted([*fields, "observe_only", "sequence"])
     assert sorted(N.MEASUREMENT_WRITE_ORDER) == sorted(_names(N.MEASUREMENT))
-    assert N.MEASUREMENT_WRITE_ORDER[-1] == "sequence"
+    assert N.MEASUREMENT_WRITE_ORDER[-2:] == ("observe_only", "sequence")
     assert all(N.node(N.MEASUREMENT, f).data_type == "Double" for f in fields)
+    mode = N.node(N.MEASUREMENT, "observe_only")
+    assert (mode.data_type, mode.initial) == ("Boolean", False)  # stepping unless set
     assert [n.name for n in N.NODES if n.is_array] == list(ARRAYS)
     assert all(N.node(N.MEASUREMENT, f).max_length == MAX_SCAN_POINTS for f in ARRAYS)
-    assert N.LAYOUT_VERSION == 3
+    assert N.LAYOUT_VERSION == 4
 
 
 def test_command_nodes_cover_every_command_field() -> None:

@@ -160,3 +160,90 @@ def test_unreadable_command_nodes_read_as_a_failed_command() -> None:
     assert cmd.status == Status.SOLVER_FAILED and cmd.phase == Phase.APPROACH
     assert (cmd.iterations, cmd.flags, cmd.solve_time_s, cmd.fallback) == (0, 0, 0.0, False)
     assert math.isnan(cmd.touchdown_time_s)
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("controller.mpc") is None, reason="controller.mpc not available"
+)
+def test_mpc_landing_after_an_observe_hold_through_opcua_equals_in_process(
+    paper_short: Any,
+) -> None:
+    # ``Measurement.observe_only`` (layout 4): the 3 s the hoist is held before the descent
+    # run the controller's ``observe`` through the gateway, then the same descent, bit for bit.
+    hold_s = 3.0
+    sc = paper_short.replace(
+        sim=dataclasses.replace(paper_short.sim, duration_s=6.0, observe_before_descent_s=hold_s)
+    )
+    ctl = make_controller("mpc", sc)
+    r0 = run(sc, ctl, controller_name="mpc")
+    out = simulate_landing(sc, "mpc", response_timeout_s=60.0, watchdog_timeout_s=60.0)
+    _assert_same_run(r0, out.result)
+    np.testing.assert_array_equal(out.result.ticks["flags"], r0.ticks["flags"])
+    n_held = round(hold_s / sc.sim.control_period_s)
+    n = r0.ticks["step"].size
+    assert out.stats is not None and out.stats.steps == n_held + n
+    assert out.timing.latency_s.size == n_held + n
+    assert out.stats.limited_commands == 0
+
+
+class _Observer:
+    """A controller with an ``observe`` that returns ``bits`` (or raises), counting calls."""
+
+    def __init__(self, inner: ReactiveBaseline, bits: Any) -> None:
+        self.inner, self.bits, self.observed, self.stepped = inner, bits, 0, 0
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def step(self, measurement: Measurement) -> Command:
+        self.stepped += 1
+        return self.inner.step(measurement)
+
+    def observe(self, measurement: Measurement) -> Any:
+        self.observed += 1
+        if isinstance(self.bits, Exception):
+            raise self.bits
+        return self.bits
+
+
+@pytest.mark.parametrize(
+    ("bits", "status", "flags"),
+    [
+        (int(StepFlag.GAP_DROPOUT), Status.GAP_DROPOUT, StepFlag.GAP_DROPOUT),
+        (0, Status.OK, StepFlag.NONE),
+        (RuntimeError("observer"), Status.SOLVER_FAILED, StepFlag.INTERNAL_ERROR),
+        ("0", Status.SOLVER_FAILED, StepFlag.INTERNAL_ERROR),  # not an int
+        (None, Status.OK, None),  # no observe at all (a baseline)
+    ],
+)
+def test_observe_only_ticks_answer_zero_and_never_step(
+    paper_short: Any, helpers: Any, bits: Any, status: Status, flags: StepFlag | None
+) -> None:
+    task = paper_short.task()
+    cfg = helpers.gateway_config(paper_short)
+    inner = ReactiveBaseline(task)
+    ctl: Any = inner if flags is None else _Observer(inner, bits)
+    gw = GatewayThread(ctl, cfg).start()
+    plc = RemoteController(gw.endpoint, response_timeout_s=30.0, request_timeout_s=30.0)
+    try:
+        plc.connect()
+        plc.reset()
+
+        def meas(k: int) -> Measurement:
+            return Measurement(0.05 * k, 14.0, 20.0, 0.0, 36_000.0 * 9.81)
+
+        for k in range(1, 6):
+            got = plc.observe(meas(k))
+            cmd = plc.last_command
+            assert cmd is not None and cmd.hoist_speed_ref_m_s == 0.0
+            assert cmd.status == status and not cmd.fallback
+            assert got == int(cmd.flags) == int(StepFlag.OBSERVING | (flags or 0))
+        for k in range(6, 9):  # the mode cleared: the controller steps again
+            cmd = plc.step(meas(k))
+            assert not cmd.flags & StepFlag.OBSERVING
+        if flags is not None:
+            assert (ctl.observed, ctl.stepped) == (5, 3)
+        assert gw.server.stats.steps == 8
+    finally:
+        plc.close()
+        gw.stop()

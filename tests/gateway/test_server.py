@@ -96,7 +96,8 @@ def _meas(k: int, **over: float) -> Measurement:
 
 
 def _items(m: Measurement, seq: int, **over: Any) -> list[tuple[str, Any]]:
-    vals = {f: getattr(m, f) for f in N.MEASUREMENT_WRITE_ORDER if f != "sequence"}
+    # (``observe_only``, a held mode, is not written: it stays false, the controller steps)
+    vals = {f: getattr(m, f) for f in N.MEASUREMENT_WRITE_ORDER if hasattr(m, f)}
     for f in ("scan_y_m", "scan_z_m"):  # no scan: an empty array
         vals[f] = [] if vals[f] is None else [float(x) for x in vals[f]]
     vals["sequence"] = seq

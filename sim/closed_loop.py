@@ -188,7 +188,7 @@ class SimResult:
         return text
 
 
-def make_controller(name: str, scenario: Scenario) -> HoistController:
+def make_controller(name: str, scenario: Scenario, *, prior: Any = None) -> HoistController:
     """Build a controller by name for a scenario.
 
     Parameters
@@ -197,6 +197,9 @@ def make_controller(name: str, scenario: Scenario) -> HoistController:
         ``"static"``, ``"reactive"`` or ``"mpc"``.
     scenario : Scenario
         Its `Scenario.task` (and baseline tables / ``[controller]`` table) configure it.
+    prior : optional
+        The MPC's prior (`controller.LandingMPC`'s argument: what earlier landings
+        identified); the baselines take none (ignored).
 
     Raises
     ------
@@ -211,7 +214,7 @@ def make_controller(name: str, scenario: Scenario) -> HoistController:
         return ReactiveBaseline(task, scenario.reactive_baseline)
     if name == "mpc":
         try:
-            return _make_mpc(scenario, task)
+            return _make_mpc(scenario, task, prior)
         except ConfigError as exc:  # name the scenario's file, as its loader does
             if scenario.source is None:
                 raise
@@ -219,7 +222,7 @@ def make_controller(name: str, scenario: Scenario) -> HoistController:
     raise ConfigError(f"controller: {name!r} is not one of {', '.join(CONTROLLERS)}")
 
 
-def _make_mpc(scenario: Scenario, task: LandingTask) -> HoistController:
+def _make_mpc(scenario: Scenario, task: LandingTask, prior: Any = None) -> HoistController:
     """`mpc_from_task`, once the ``[controller]`` table's period (if any) is the sim's; its QP
     bounded by iterations (`sim.task.NO_TIME_LIMIT_S`, as `budget_backend`) unless ``[sim]
     solver_deadline = "wall_clock"``."""
@@ -235,7 +238,7 @@ def _make_mpc(scenario: Scenario, task: LandingTask) -> HoistController:
         )
     # (the budget is given at construction: one backend and one representative solve)
     budget = scenario.sim.solver_deadline == "budget"
-    return mpc_from_task(task, solver_time_limit_s=NO_TIME_LIMIT_S if budget else None)
+    return mpc_from_task(task, solver_time_limit_s=NO_TIME_LIMIT_S if budget else None, prior=prior)
 
 
 def announced_moments(scenario: Scenario) -> MomentSchedule | None:
@@ -263,9 +266,7 @@ def announced_moments(scenario: Scenario) -> MomentSchedule | None:
     motions = None
     if scenario.ship.kml_m is not None:  # (the heave's mass and damping: `ship_motions`)
         motions = ship_motions(scenario.ship, scenario.plant.motion_params())
-    deck = DeckPoint.from_ship(
-        scenario.ship, scenario.container.x_m, motions=motions, trim=three
-    )
+    deck = DeckPoint.from_ship(scenario.ship, scenario.container.x_m, motions=motions, trim=three)
     return service.moment_schedule(0.0, max(scenario.sim.duration_s, 0.0), deck_point=deck)
 
 
@@ -278,6 +279,7 @@ def run(
     faults: FaultConfig | None = None,
     stop_after_contact_s: float | None = None,
     progress: Callable[[float], object] | None = None,
+    transfer_roll: bool = True,
 ) -> SimResult:
     """Run one closed-loop landing.
 
@@ -298,6 +300,10 @@ def run(
     progress : callable, optional
         Called after every control tick with the simulated time reached, s (a progress bar's
         hook; outside the timed ``step()``).
+    transfer_roll : bool
+        Whether the metrics get the roll the transfer caused (`sim.metrics.with_transfer_roll`:
+        the free twin, about 0.2 s a landing); False leaves ``caused_roll_deg``,
+        ``free_roll_deg``, ``heel_change_deg`` and ``caused_roll_fraction`` nan (default True).
 
     Returns
     -------
@@ -349,24 +355,23 @@ def run(
     tick_arrays = ticks.arrays()
     phi_final = P.loaded_static_heel_rad(condition=-1)
     period = P.natural_period_s(phi_final, condition=-1)
+    metrics = _metrics(
+        sc,
+        series,
+        tick_arrays,
+        check,
+        phi_final,
+        period,
+        n_held * loop.dt_s * loop.steps_per_control,
+    )
+    if transfer_roll:
+        metrics = with_transfer_roll(
+            metrics, params=P, scenario=sc, series=series, roll_period_s=period
+        )
     return SimResult(
         scenario=sc.name,
         controller=controller_name or type(controller).__name__,
-        metrics=with_transfer_roll(
-            _metrics(
-                sc,
-                series,
-                tick_arrays,
-                check,
-                phi_final,
-                period,
-                n_held * loop.dt_s * loop.steps_per_control,
-            ),
-            params=P,
-            scenario=sc,
-            series=series,
-            roll_period_s=period,
-        ),
+        metrics=metrics,
         series=MappingProxyType(series),
         ticks=MappingProxyType(tick_arrays),
         dt_s=P.dt_s,

@@ -47,6 +47,9 @@ GM is the new booked GM minus it; the period, inertia and damping are carried as
 A swell found (``swell_time_s``, on the landing's clock, which starts at 0 at its ``t0``) is
 kept on the operation's clock and given to the next landing on its own, so the prior's age
 (``estimator.swell_prior_max_age_s``) is the operation time between them.
+The MPC is built once, on that prior (`make_controller`'s ``prior``). A landing's metrics
+leave out the roll its transfer caused (`sim.closed_loop.run`'s ``transfer_roll=False``: the
+free twin, about a tenth of a landing's cost), which the operation does not report.
 
 What the approximation leaves out
 ---------------------------------
@@ -115,6 +118,13 @@ PHASES: tuple[str, ...] = (
 HEEL_TRACE_EVERY_S = 0.25
 #: A transfer's remainder below this is dropped from a landing's gantry loads, kg.
 _MIN_GANTRY_KG = 1.0
+#: BLAS threads while a plan is worked (`threadpoolctl`). Building and stepping a landing's
+#: controller is small-matrix algebra (Riccati equations and matrix exponentials of 9-12
+#: states), where OpenBLAS's threads cost more than they give: the first 30 moves of
+#: b354_200m_3c take 17.4 s on one thread against 38.6 s on OpenBLAS's default (2 threads on
+#: a 2-core machine). A threaded BLAS rounds differently with each thread count (figures
+#: within ~1e-9 relative); one thread gives the same figures on any machine.
+BLAS_THREADS = 1
 
 
 @dataclass(frozen=True)
@@ -316,16 +326,8 @@ def _shifted_swell(prior: Any, shift_s: float) -> Any:
 
 
 def _controller(name: str, sc: Scenario, prior: Any) -> Any:
-    ctrl = make_controller(name, sc)
-    if name != "mpc" or prior is None:
-        return ctrl
-    from controller import LandingMPC
-    from sim.task import bound_by_iterations
-
-    mpc = LandingMPC(ctrl.ship, ctrl.landing_point, ctrl.config, prior=prior)
-    if sc.sim.solver_deadline == "budget":
-        bound_by_iterations(mpc)
-    return mpc
+    """The landing's controller, the MPC built once on its prior (`make_controller`)."""
+    return make_controller(name, sc, prior=prior if name == "mpc" else None)
 
 
 @dataclass(frozen=True, eq=False)
@@ -508,9 +510,30 @@ def run_operation(
     ConfigError
         On an unknown controller, or a condition the ship's tables do not cover (naming the
         move).
+
+    Notes
+    -----
+    The plan is worked with `BLAS_THREADS` BLAS threads (restored on return).
     """
     if controller not in CONTROLLERS:
         raise ConfigError(f"controller: {controller!r} is not one of {', '.join(CONTROLLERS)}")
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=BLAS_THREADS, user_api="blas"):
+        return _work(
+            plan, controller=controller, seed=seed, coordinated=coordinated, progress=progress
+        )
+
+
+def _work(
+    plan: BayPlan,
+    *,
+    controller: str,
+    seed: int | None,
+    coordinated: bool,
+    progress: Callable[[int, int], object] | None,
+) -> OperationResult:
+    """`run_operation`'s body (its arguments checked)."""
     wall0 = time.perf_counter()
     base = plan.scenario
     seed0 = base.sim.seed if seed is None else seed
@@ -556,7 +579,13 @@ def run_operation(
                 raise ConfigError(f"move[{i}]: {exc}") from exc
             prior = _shifted_swell(_rebased(st.prior, st.prior_displacement_kg, ship), -t0)
             ctrl = _controller(controller, sc, prior)
-            res = run(sc, ctrl, controller_name=controller, stop_after_contact_s=plan.settle_s)
+            res = run(
+                sc,
+                ctrl,
+                controller_name=controller,
+                stop_after_contact_s=plan.settle_s,
+                transfer_roll=False,
+            )
             n_landed += 1
             ident = ctrl.identified if controller == "mpc" else None
             landing, leg_s, tr_start, tr_ramp, alarms = _landing_figures(res, sc, ctrl, ident)

@@ -149,10 +149,13 @@ class LandingTask:
         return self.deck_height_m(heel, self.ship.sinkage_m(self.container_mass_kg))
 
 
-def mpc_from_task(task: LandingTask, *, solver_time_limit_s: float | None = None) -> LandingMPC:
+def mpc_from_task(
+    task: LandingTask, *, solver_time_limit_s: float | None = None, prior: Any = None
+) -> LandingMPC:
     """The `controller.LandingMPC` for a landing task (``solver_time_limit_s``: the QP
     solver's wall-time limit, `controller.LandingMPC`'s argument; `NO_TIME_LIMIT_S` bounds it
-    by iterations alone, as `budget_backend` does).
+    by iterations alone, as `budget_backend` does; ``prior``: what earlier landings
+    identified, `controller.LandingMPC`'s argument).
 
     The config is ``MPCConfig.from_dict(task.controller_config)`` (the scenario's
     ``[controller]`` table), completed from the task where the table is silent: ``dt_s`` is the
@@ -180,7 +183,7 @@ def mpc_from_task(task: LandingTask, *, solver_time_limit_s: float | None = None
         container_height_m=task.container_height_m,
         roll_params=task.roll_params,
     )
-    return LandingMPC(task.ship, point, cfg, solver_time_limit_s=solver_time_limit_s)
+    return LandingMPC(task.ship, point, cfg, prior=prior, solver_time_limit_s=solver_time_limit_s)
 
 
 def _mpc_config(task: LandingTask) -> MPCConfig:

@@ -7,11 +7,13 @@ import dataclasses
 
 import numpy as np
 import pytest
+from threadpoolctl import threadpool_limits
 
 from controller.identification import IdentifiedShip
 from sim.bayplan import plan_from_dict
 from sim.closed_loop import make_controller, run
-from sim.operation import Transfer, _rebased, run_operation, ship_at
+from sim.operation import BLAS_THREADS, Transfer, _rebased, run_operation, ship_at
+from sim.task import bound_by_iterations
 
 # crane A's legs are the defaults of `Crane`; crane B picks up nothing at the quay (lift 0,
 # quay 0), so that its landing starts before A's lift-off ends
@@ -144,11 +146,42 @@ def test_a_landing_inside_the_operation_is_the_landing_run_alone():
         roll=dataclasses.replace(base.roll, initial_heel_rad=None),
         sim=dataclasses.replace(base.sim, seed=7),
     )
-    alone = run(sc, make_controller("mpc", sc), stop_after_contact_s=20.0).metrics
+    with threadpool_limits(limits=BLAS_THREADS, user_api="blas"):  # as the operation runs
+        alone = run(sc, make_controller("mpc", sc), stop_after_contact_s=20.0).metrics
     lnd = res.moves[0].landing
     assert lnd["touchdown_rel_velocity_m_s"] == alone.touchdown_rel_velocity_m_s
     assert lnd["release_time_s"] == alone.release_time_s
     assert lnd["gantry_loads"] == 0
+
+
+def _paper_landing(seed, **container):
+    base = _plan([], cranes=[{"name": "A"}]).scenario
+    return base.replace(
+        container=dataclasses.replace(base.container, **container),
+        sensors=dataclasses.replace(base.sensors, inclinometer_enabled=True),
+        sim=dataclasses.replace(base.sim, seed=seed),
+    )
+
+
+def test_the_mpc_built_on_a_prior_lands_as_the_one_rebuilt_on_it():
+    # make_controller(prior=...) builds the MPC once; the reference builds it booked, then a
+    # second LandingMPC on the prior with its QP bounded by iterations afterwards
+    from controller import LandingMPC
+
+    sc = _paper_landing(4, mass_kg=22e3, y_m=-6.25)
+    gm = float(sc.ship.gm_m)
+    prior = IdentifiedShip(gm_m=0.9 * gm, gm_std_m=0.005, kg_shift_m=0.1 * gm, booked_gm_m=gm)
+    booked = make_controller("mpc", sc)
+    ref = LandingMPC(booked.ship, booked.landing_point, booked.config, prior=prior)
+    bound_by_iterations(ref)
+    once = make_controller("mpc", sc, prior=prior)
+    assert once.model_ship.gm_m == ref.model_ship.gm_m
+    assert once.model_ship.gm_m == pytest.approx(0.9 * gm)  # the prior is in the model
+    got = run(sc, once, stop_after_contact_s=20.0)
+    want = run(sc, ref, stop_after_contact_s=20.0)
+    assert got.metrics.touchdown_rel_velocity_m_s == want.metrics.touchdown_rel_velocity_m_s
+    assert np.array_equal(got.ticks["hoist_speed_ref_m_s"], want.ticks["hoist_speed_ref_m_s"])
+    assert np.array_equal(got.series["gap_m"], want.series["gap_m"])
 
 
 def test_ship_at_adds_the_done_part_of_each_transfer():

@@ -643,6 +643,7 @@ def _operation(args: argparse.Namespace) -> int:
     print(f"  {'largest |heel|':<34}{_fmt(s['max_abs_heel_deg'], '.3f', 'deg')}")
     print(f"  {'largest |static trim|':<34}{_fmt(s['max_abs_trim_deg'], '.3f', 'deg')}")
     print(f"  {'early contacts':<34}{s['early_contacts']}")
+    _print_gm(result, table=args.gm_table)
     print(f"  {'alarms':<34}{len(s['alarms']) or 'none'}")
     for a in s["alarms"]:
         print(f"    {a}")
@@ -663,6 +664,34 @@ def _operation(args: argparse.Namespace) -> int:
         print(f"gantry-mpc: landings failed: {', '.join(failed)}", file=sys.stderr)
         return EXIT_LANDING_FAILED
     return EXIT_OK
+
+
+def _pct_text(d: Any) -> str:
+    return f"{_fmt(100.0 * d['p95'], '.1f')} / {_fmt(100.0 * d['max'], '.1f')} %"
+
+
+def _print_gm(result: Any, *, table: bool) -> None:
+    """The GM identified against the plant's (`sim.operation.OperationResult`'s ``gm_error``),
+    and with ``table`` every move's."""
+    g = result.summary()["gm_error"]
+    print(f"  {'GM |identified - true| / true':<34}p95 / max over {g['n']} moves")
+    print(f"  {'  held by the crane':<34}{_pct_text(g)}")
+    for c, d in g["per_crane"].items():
+        print(f"  {'    ' + c:<34}{_pct_text(d)} (last {_fmt(100.0 * d['last'], '.1f')} %)")
+    print(f"  {'  each landing fit':<34}{_pct_text(g['landing_fits'])} ({g['landing_fits']['n']})")
+    if not table:
+        return
+    print(
+        f"    {'move':>5} {'crane':<6} {'kind':<10} {'end s':>8} {'booked':>7} {'true':>7} "
+        f"{'ident.':>7} {'error %':>8}"
+    )
+    for r in result.moves:
+        gm = r.gm
+        print(
+            f"    {r.index:>5} {r.move.crane:<6} {r.move.kind:<10} {r.transfer.end_s:>8.1f} "
+            f"{gm['booked_m']:>7.4f} {gm['true_m']:>7.4f} {_fmt(gm['identified_m'], '.4f'):>7} "
+            f"{_fmt(100.0 * r.gm_error_fraction, '.2f'):>8}"
+        )
 
 
 class _LandingFlags:
@@ -718,6 +747,11 @@ def add_operation_parser(subparsers: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="the cranes share one ship state: each landing's MPC is told the other cranes' "
         "transfers in its window (controller/ship_state.py) as known moments",
+    )
+    p.add_argument(
+        "--gm-table",
+        action="store_true",
+        help="print every move's GM: booked, the plant's, and what its crane identified",
     )
     p.set_defaults(func=_operation)
     return p

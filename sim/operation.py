@@ -31,6 +31,17 @@ Its `Scenario` is the plan's base scenario (`BayPlan.landing_scenario`) with
 * as ``[[gantry]]`` loads (`GantryLoad`), the rest of the ledger's transfers that fall in the
   landing's window ``[t0, t0 + sim.duration_s]``, at their times relative to ``t0``;
 * the roll at rest at the static heel of that condition (``roll.initial_heel_deg`` unset).
+* the plant's GM error (``[plant] gm_factor`` of the base scenario) as a KG error of the
+  ship's own mass, set on the initial condition and carried as her displacement changes
+  (`plant_gm_m`): each landing's plant has the GM the operation reports as true.
+
+The GM tracked
+--------------
+Every move records the GM on the condition after it (`MoveRecord.gm`): booked, the plant's
+(`plant_gm_m`) and what the move's crane holds (its landings' identifications merged and
+rebased on that condition, the prior its next landing would take). The summary's
+``gm_error`` is ``|identified - true| / true`` over the moves (p50, p95, max; per crane) and
+of each landing's own fit.
 
 Coordinated (``coordinated=True``, ``gantry-mpc operation --coordinated``): those gantry
 loads are ``announced``, so the landing's MPC takes their heeling moment as known
@@ -93,6 +104,7 @@ __all__ = [
     "OperationResult",
     "Transfer",
     "cycle_legs",
+    "plant_gm_m",
     "plot_operation",
     "run_operation",
     "ship_at",
@@ -183,8 +195,15 @@ class MoveRecord:
         ``landing_time_s``, ``transfer_duration_s``, ``release_time_s``, ``early_contact``,
         ``dropped_load``, ``statuses``, ``gantry_loads`` (the other cranes' transfers in
         its plant), ``model_gm_m`` (the GM its model was built on), ``booked_gm_m``,
-        ``identified_gm_m`` (nan if none), ``wall_time_s``. None for a discharge.
+        ``identified_gm_m`` (what this landing identified, nan if none), ``true_gm_m`` (the
+        plant's, `plant_gm_m`; these three on the condition at the landing's start),
+        ``wall_time_s``. None for a discharge.
     alarms : tuple of str
+    gm : Mapping
+        The GM on the booked condition after the move, m: ``booked_m``, ``true_m`` (the
+        plant's, `plant_gm_m`), ``identified_m`` and ``identified_std_m`` (what the move's
+        crane holds: the merge of its landings' identifications so far, rebased on this
+        condition as its next landing's prior is; nan before its first).
     """
 
     index: int
@@ -195,10 +214,18 @@ class MoveRecord:
     transfer: Transfer
     landing: Mapping[str, Any] | None = None
     alarms: tuple[str, ...] = ()
+    gm: Mapping[str, float] = field(default_factory=dict)
 
     @property
     def cycle_time_s(self) -> float:
         return self.end_s - self.start_s
+
+    @property
+    def gm_error_fraction(self) -> float:
+        """``(identified - true) / true`` of `gm` (nan without an identified GM)."""
+        if not self.gm:
+            return math.nan
+        return (self.gm["identified_m"] - self.gm["true_m"]) / self.gm["true_m"]
 
 
 def cycle_legs(
@@ -269,6 +296,20 @@ def ship_at(initial: Any, ledger: Sequence[Transfer], t_s: float) -> Any:
         if f > 0.0:
             cond = cond.add_mass(f * tr.mass_kg, tr.x_m, tr.y_m, tr.z_m)
     return initial.with_condition(cond) if cond is not initial.condition else initial
+
+
+def plant_gm_m(initial: Any, gm_factor: float, ship: Any) -> float:
+    """The plant's fluid GM on ``ship``'s condition, m: the booked GM less the KG error of the
+    ship's own mass.
+
+    ``[plant] gm_factor`` sets that error on the plan's ``initial`` condition,
+    ``dKG_0 = (1 - gm_factor) * GM_0``; the same mass in a ship of displacement ``Delta``
+    raises her KG by ``dKG_0 * Delta_0 / Delta`` (the law by which a crane's identified KG
+    error is carried to its next landing). Each landing's plant runs on this GM (its
+    ``gm_factor`` is this over the booked GM).
+    """
+    own_m = (1.0 - gm_factor) * float(initial.gm_m)
+    return float(ship.gm_m) - own_m * initial.displacement_kg / ship.displacement_kg
 
 
 def _gantry_loads(
@@ -373,7 +414,7 @@ class OperationResult:
 
     def summary(self) -> dict[str, Any]:
         """Moves per hour per crane, cycle time and touchdown percentiles, the largest heel and
-        trim, the alarms."""
+        trim, the GM error (module docstring), the alarms."""
         per_crane = {}
         for c in self.cranes:
             rs = [r for r in self.moves if r.move.crane == c]
@@ -407,8 +448,29 @@ class OperationResult:
             "early_contacts": sum(
                 bool(r.landing and r.landing["early_contact"]) for r in self.moves
             ),
+            "gm_error": self._gm_error(),
             "alarms": self.alarms,
             "wall_time_s": self.wall_time_s,
+        }
+
+    def _gm_error(self) -> dict[str, Any]:
+        """``|identified - true| / true`` of the GM: over every move (what its crane holds on
+        the condition after it; `MoveRecord.gm`), per crane, and of each landing's own fit
+        (on the condition at its start)."""
+        per_crane = {}
+        for c in self.cranes:
+            e = [abs(r.gm_error_fraction) for r in self.moves if r.move.crane == c]
+            last = next((x for x in reversed(e) if math.isfinite(x)), math.nan)
+            per_crane[c] = {**_pct_max(e), "last": last}
+        fits = [
+            abs(r.landing["identified_gm_m"] - r.landing["true_gm_m"]) / r.landing["true_gm_m"]
+            for r in self.moves
+            if r.landing is not None
+        ]
+        return {
+            **_pct_max([abs(r.gm_error_fraction) for r in self.moves]),
+            "per_crane": per_crane,
+            "landing_fits": _pct_max(fits),
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -426,6 +488,7 @@ class OperationResult:
                         "legs": [list(leg) for leg in r.legs],
                         "transfer": dataclasses.asdict(r.transfer),
                         "landing": None if r.landing is None else dict(r.landing),
+                        "gm": {**r.gm, "error_fraction": r.gm_error_fraction},
                         "alarms": list(r.alarms),
                     }
                     for r in self.moves
@@ -456,6 +519,13 @@ def _pct(values: Sequence[float]) -> dict[str, float]:
         "p50": float(np.percentile(a, 50)),
         "p95": float(np.percentile(a, 95)),
     }
+
+
+def _pct_max(values: Sequence[float]) -> dict[str, float]:
+    """`_pct` of the finite values, with their max."""
+    out = _pct(values)
+    finite = [v for v in values if math.isfinite(v)]
+    return {**out, "max": max(finite) if finite else math.nan}
 
 
 def _max_abs_deg(a: np.ndarray) -> float:
@@ -547,6 +617,7 @@ def _work(
     heel_v: list[np.ndarray] = []
     descent_m = base.container.start_height_m
     window_s = base.sim.duration_s
+    gm_factor = float(base.plant.gm_factor)
     n_landed = 0
     while (name := _next_crane(plan, states, order)) is not None:
         st = states[name]
@@ -575,6 +646,11 @@ def _work(
                     sim=dataclasses.replace(base.sim, seed=seed0 + n_landed),
                     name=f"{plan.name}_move{i}",
                 )
+                if gm_factor != 1.0:
+                    true_gm = plant_gm_m(ship0, gm_factor, ship)
+                    sc = sc.replace(
+                        plant=dataclasses.replace(base.plant, gm_factor=true_gm / ship.gm_m)
+                    )
             except ConfigError as exc:
                 raise ConfigError(f"move[{i}]: {exc}") from exc
             prior = _shifted_swell(_rebased(st.prior, st.prior_displacement_kg, ship), -t0)
@@ -589,6 +665,7 @@ def _work(
             n_landed += 1
             ident = ctrl.identified if controller == "mpc" else None
             landing, leg_s, tr_start, tr_ramp, alarms = _landing_figures(res, sc, ctrl, ident)
+            landing["true_gm_m"] = plant_gm_m(ship0, gm_factor, ship)
             if ident is not None:
                 from controller.identification import merge_identified
 
@@ -619,6 +696,13 @@ def _work(
         except ConfigError as exc:
             raise ConfigError(f"move[{i}]: the ship's condition after it: {exc}") from exc
         conditions.append(cond)
+        held = _rebased(st.prior, st.prior_displacement_kg, after)
+        gm = {
+            "booked_m": float(after.gm_m),
+            "true_m": plant_gm_m(ship0, gm_factor, after),
+            "identified_m": math.nan if held is None else float(held.gm_m),
+            "identified_std_m": math.nan if held is None else float(held.gm_std_m),
+        }
         records.append(
             MoveRecord(
                 index=i,
@@ -629,6 +713,7 @@ def _work(
                 transfer=transfer,
                 landing=landing,
                 alarms=tuple(alarms),
+                gm=gm,
             )
         )
         st.ready_s, st.x_m, st.next_index = timed[-1][2], move.x_m, st.next_index + 1
@@ -699,6 +784,47 @@ def _landing_figures(
     return figures, float(leg), float(touch), float(min(ramp, 60.0)), alarms
 
 
+def _plot_gm(ax: Any, result: OperationResult) -> None:
+    """The GM after every move against the time its transfer ended: booked and the plant's
+    (steps), each crane's identified (markers, with its std as error bars)."""
+    by_time = sorted(result.moves, key=lambda r: r.transfer.end_s)
+    t = [r.transfer.end_s for r in by_time]
+    ax.step(
+        t,
+        [r.gm["booked_m"] for r in by_time],
+        where="post",
+        lw=0.8,
+        color="0.5",
+        ls="--",
+        label="booked",
+    )
+    ax.step(
+        t, [r.gm["true_m"] for r in by_time], where="post", lw=1.0, color="k", label="plant (true)"
+    )
+    for k, crane in enumerate(result.cranes):
+        rs = [r for r in by_time if r.move.crane == crane]
+        ax.errorbar(
+            [r.transfer.end_s for r in rs],
+            [r.gm["identified_m"] for r in rs],
+            yerr=[r.gm["identified_std_m"] for r in rs],
+            fmt="o",
+            ms=2.5,
+            lw=0.6,
+            color=f"C{k}",
+            label=f"identified ({crane})",
+        )
+    g = result.summary()["gm_error"]
+    ax.set_ylabel("GM [m]")
+    ax.set_title(
+        f"identified GM against the plant's: |error| p95 {100.0 * g['p95']:.1f} %, max "
+        f"{100.0 * g['max']:.1f} % (over {g['n']} moves)",
+        fontsize=9,
+        loc="left",
+    )
+    ax.legend(loc="upper left", fontsize=7, frameon=False, ncol=2 + len(result.cranes))
+    ax.grid(True, alpha=0.3)
+
+
 #: Colours of the timeline's legs, by group.
 _LEG_COLOURS: dict[str, str] = {
     "gantry": "#bbbbbb",
@@ -715,7 +841,8 @@ _LEG_COLOURS: dict[str, str] = {
 
 
 def plot_operation(result: OperationResult, path: str | os.PathLike[str] | None = None) -> Any:
-    """The operation against time: heel (and static trim) above, each crane's legs below.
+    """The operation against time: heel (and static trim) above, the GM (booked, the plant's,
+    each crane's identified, `MoveRecord.gm`) in the middle, each crane's legs below.
 
     The heel is each landing's simulated heel (`OperationResult.heel_rad`) over the static
     heel of the condition; the trim is static. Each crane's row shows its legs in
@@ -734,14 +861,15 @@ def plot_operation(result: OperationResult, path: str | os.PathLike[str] | None 
     from matplotlib.patches import Patch
 
     n = len(result.cranes)
-    fig, (ax_h, ax_c) = plt.subplots(
-        2,
+    fig, (ax_h, ax_g, ax_c) = plt.subplots(
+        3,
         1,
         sharex=True,
-        figsize=(14, 4.5 + 0.6 * n),
-        height_ratios=[2.0, 0.5 + 0.5 * n],
+        figsize=(14, 6.5 + 0.6 * n),
+        height_ratios=[2.0, 1.3, 0.5 + 0.5 * n],
         layout="constrained",
     )
+    _plot_gm(ax_g, result)
     ax_h.plot(
         result.heel_t_s, np.degrees(result.heel_rad), lw=0.7, color="k", label="heel (landings)"
     )

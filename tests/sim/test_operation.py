@@ -129,6 +129,46 @@ def test_the_condition_after_the_plan_is_add_mass_of_every_move():
     assert res.trim_rad[-1] == pytest.approx(final.static_trim_rad)
 
 
+def test_the_plants_gm_is_the_ship_with_her_own_kg_raised_through_every_move():
+    # a plant GM 10 % low: the ship's own mass 0.1*GM_0 higher than booked; the oracle adds
+    # the plan's masses to that ship (Ship.add_mass) and reads her GM
+    moves = [
+        {"crane": "A", "x_m": 30.0 + 13 * k, "y_m": y, "tier": t, "mass_t": m, "kind": kind}
+        for k, (y, t, m, kind) in enumerate(
+            [
+                (-6.25, 3, 18.0, "discharge"),
+                (8.75, 2, 30.0, "discharge"),
+                (3.75, 1, 22.0, "load"),
+                (-1.25, 1, 12.5, "discharge"),
+            ]
+        )
+    ]
+    plan = _plan(moves, cranes=[{"name": "A"}])
+    sc = plan.scenario
+    plan = dataclasses.replace(
+        plan, scenario=sc.replace(plant=dataclasses.replace(sc.plant, gm_factor=0.9))
+    )
+    res = run_operation(plan, controller="static")
+    ship = sc.ship
+    true = ship.with_condition(
+        dataclasses.replace(ship.condition, kg_m=ship.condition.kg_m + 0.1 * ship.gm_m)
+    )
+    h = sc.container.height_m
+    for mv, r in zip(moves, res.moves, strict=True):
+        if r.landing is not None:  # its plant, on the condition at its start
+            assert r.landing["true_gm_m"] == pytest.approx(true.gm_m, rel=1e-12)
+            assert r.landing["booked_gm_m"] == pytest.approx(ship.gm_m, rel=1e-12)
+        sign = 1.0 if mv["kind"] == "load" else -1.0
+        z = 13.5 + (mv["tier"] - 1) * h + 0.5 * h
+        ship = ship.add_mass(sign * mv["mass_t"] * 1e3, mv["x_m"], mv["y_m"], z)
+        true = true.add_mass(sign * mv["mass_t"] * 1e3, mv["x_m"], mv["y_m"], z)
+        assert r.gm["booked_m"] == pytest.approx(ship.gm_m, rel=1e-12)
+        assert r.gm["true_m"] == pytest.approx(true.gm_m, rel=1e-12)
+        assert np.isnan(r.gm["identified_m"])  # the static method identifies nothing
+    assert res.moves[2].landing is not None
+    assert res.summary()["gm_error"]["n"] == 0
+
+
 def test_a_landing_inside_the_operation_is_the_landing_run_alone():
     plan = _plan(
         [{"crane": "A", "x_m": 70.0, "y_m": 6.25, "tier": 2, "mass_t": 28.0, "earliest_s": 3.0}],

@@ -1,7 +1,8 @@
 """A seeded Monte-Carlo over a bay plan worked by its cranes: coordinated against uncoordinated.
 
 ``python -m benchmarks.operation [--plan b354_40m_2c] [--n 8] [--moves N] [--workers 2]
-[--scheduler ADDRESS] [--controller mpc] [--seed 0] [--out operation.json] [--quiet]``
+[--scheduler ADDRESS] [--controller mpc] [--static] [--seed 0] [--out operation.json]
+[--quiet]``
 
 Each of the ``--n`` variants is the bundled plan (``--plan``, `sim.bayplan`; its first
 ``--moves`` moves if given) with, drawn from one seeded generator per variant
@@ -20,15 +21,21 @@ Each of the ``--n`` variants is the bundled plan (``--plan``, `sim.bayplan`; its
 
 Every variant is worked twice with the same draws (and so the same noise): **uncoordinated**
 (the other cranes' transfers are unknown moments to a landing's MPC) and **coordinated**
-(announced through the ship state, `sim.operation`). The runs go to local processes
+(announced through the ship state, `sim.operation`); with ``--static`` a third time by
+static-method cranes (**static**, `sim.baselines.StaticBaseline`), the moves-per-hour
+reference. The runs go to local processes
 (``--workers``) or a Dask cluster (``--scheduler``) through `benchmarks.common.map_tasks`, the
 executor of `benchmarks.landing`.
 
 Summary per mode (Markdown on stdout and next to the JSON): moves per hour per crane (p50 over
 the variants), cycle time p50/p95 and touchdown ``|v|`` p50/p95/max over every move of every
 variant, the largest heel (max over the variants, with the variants' p50), early contacts, and
-the alarms (counted by kind); and, per variant, the coordinated run's p95 touchdown against
-the uncoordinated one's (the ratio's p50 over the variants).
+the alarms (counted by kind), the GM error (``|identified - true| / true`` over every move,
+`sim.operation`'s ``gm_error``: the largest over the variants and the p50 of their p95s); and,
+per variant, the coordinated run's p95 touchdown against the uncoordinated one's (the ratio's
+p50 over the variants) and, with ``--static``, each mode's moves per hour against the static
+cranes'. A table per variant lists its plant GM factor and swell, both modes' p95 touchdown,
+early contacts and largest GM error, and the moves-per-hour ratios.
 """
 
 from __future__ import annotations
@@ -70,6 +77,8 @@ __all__ = [
 BENCHMARK = "operation"
 #: The two ways of working a variant: whether the cranes share one ship state.
 MODES: dict[str, bool] = {"uncoordinated": False, "coordinated": True}
+#: The mode of ``--static``: the variant worked by static-method cranes (uncoordinated).
+STATIC = "static"
 _DEG = math.pi / 180.0
 _MAX_MASS_KG = 80e3
 
@@ -178,10 +187,19 @@ def run_variant(
     try:
         plan = apply_variant(_load(plan_name, n_moves), variant)
         res = run_operation(
-            plan, controller=controller, seed=variant["seed"], coordinated=MODES[mode]
+            plan,
+            controller="static" if mode == STATIC else controller,
+            seed=variant["seed"],
+            coordinated=MODES.get(mode, False),
         )
         s = res.summary()
         out["summary"] = s
+        out["plant_gm_factor"] = variant["plant_gm_factor"]
+        out["swell"] = (
+            f"{variant['swell_roll_amplitude_deg']:.2f} deg {variant['swell_peak_period_s']:.1f} s"
+            if variant["swell_enabled"]
+            else None
+        )
         out["cycle_times_s"] = [r.cycle_time_s for r in res.moves]
         out["touchdown_abs_m_s"] = [
             abs(r.landing["touchdown_rel_velocity_m_s"])
@@ -204,11 +222,14 @@ def execute(
     workers: int = 2,
     scheduler: str | None = None,
     progress: bool = True,
+    static: bool = False,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
-    """Every variant in every mode; the results in (variant, mode) order and the executor."""
+    """Every variant in every mode (and `STATIC` with ``static``); the results in (variant,
+    mode) order and the executor."""
     from sim.progress import progress as progress_bar
 
-    tasks = [(v, mode) for v in variants for mode in MODES]
+    modes = [*MODES, STATIC] if static else list(MODES)
+    tasks = [(v, mode) for v in variants for mode in modes]
     results: dict[tuple[int, str], dict[str, Any]] = {}
     with progress_bar(
         total=len(tasks), desc="operation MC", unit="run", enabled=None if progress else False
@@ -250,10 +271,21 @@ def _alarm_kind(text: str) -> str:
     return " ".join(words)
 
 
+def _modes(results: Sequence[dict[str, Any]]) -> list[str]:
+    """`MODES`, and `STATIC` if a result has it."""
+    return [*MODES, STATIC] if any(r["mode"] == STATIC for r in results) else list(MODES)
+
+
+def _gm_max(summary: dict[str, Any]) -> float | None:
+    g = summary.get("gm_error", {}).get("max")
+    return g if g is not None and math.isfinite(g) else None
+
+
 def summarize_runs(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Per mode: the figures of the module docstring; and the paired p95 touchdown ratio."""
+    """Per mode: the figures of the module docstring; the paired p95 touchdown ratio and
+    moves-per-hour ratios; the per-variant rows."""
     out: dict[str, Any] = {}
-    for mode in MODES:
+    for mode in _modes(results):
         rs = [r for r in results if r["mode"] == mode and "summary" in r]
         failed = sum(r["mode"] == mode and "error" in r for r in results)
         cranes = sorted({c for r in rs for c in r["summary"]["per_crane"]})
@@ -274,6 +306,14 @@ def summarize_runs(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "max_abs_heel_deg": {"max": max(heels) if heels else None, **_pct(heels)},
             "max_abs_trim_deg": max((r["summary"]["max_abs_trim_deg"] for r in rs), default=None),
             "early_contacts": sum(int(r["summary"]["early_contacts"]) for r in rs),
+            "gm_error": {
+                "max": max(
+                    (g for r in rs if (g := _gm_max(r["summary"])) is not None), default=None
+                ),
+                "p95_p50": _pct(
+                    [r["summary"].get("gm_error", {}).get("p95", math.nan) for r in rs]
+                )["p50"],
+            },
             "alarms": sum(alarms.values()),
             "alarms_by_kind": dict(sorted(alarms.items())),
             "wall_time_s": float(sum(r["wall_time_s"] for r in rs)),
@@ -290,12 +330,52 @@ def summarize_runs(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         and all(v is not None and math.isfinite(v) for v in d.values())
         and d["uncoordinated"] > 0
     ]
+    rows = _per_variant(results)
     out["paired"] = {
         "touchdown_p95_ratio_coordinated_to_uncoordinated": _pct(ratios),
         "variants_where_coordinated_p95_is_lower": sum(x < 1.0 for x in ratios),
         "variants_compared": len(ratios),
+        **{
+            f"moves_per_hour_ratio_{m}_to_static": _pct(
+                [r[f"moves_per_hour_ratio_{m}_to_static"] for r in rows]
+            )
+            for m in MODES
+        },
     }
+    out["per_variant"] = rows
     return out
+
+
+def _per_variant(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per variant: its plant GM factor and swell, each mode's p95 touchdown, early
+    contacts and largest GM error, the coordinated / uncoordinated p95 ratio and each mode's
+    moves per hour over the static cranes' (None where a run is missing or failed)."""
+    by: dict[int, dict[str, dict[str, Any]]] = {}
+    for r in results:
+        if "summary" in r:
+            by.setdefault(int(r["variant"]), {})[str(r["mode"])] = r
+    rows = []
+    for k in sorted(by):
+        runs = by[k]
+        row: dict[str, Any] = {"variant": k}
+        any_run = next(iter(runs.values()))
+        row["plant_gm_factor"] = any_run.get("plant_gm_factor")
+        row["swell"] = any_run.get("swell")
+        for m in MODES:
+            s = runs[m]["summary"] if m in runs else None
+            row[f"touchdown_p95_{m}"] = None if s is None else s["touchdown_abs_m_s"]["p95"]
+            row[f"early_contacts_{m}"] = None if s is None else int(s["early_contacts"])
+            row[f"gm_error_max_{m}"] = None if s is None else _gm_max(s)
+        u, c = row["touchdown_p95_uncoordinated"], row["touchdown_p95_coordinated"]
+        ok = all(v is not None and math.isfinite(v) for v in (u, c))
+        row["touchdown_p95_ratio"] = c / u if ok and u > 0 else None
+        st = runs.get(STATIC, {}).get("summary", {}).get("moves_per_hour")
+        for m in MODES:
+            mph = runs[m]["summary"]["moves_per_hour"] if m in runs else None
+            good = mph is not None and st is not None and math.isfinite(st) and st > 0
+            row[f"moves_per_hour_ratio_{m}_to_static"] = mph / st if good else None
+        rows.append(row)
+    return rows
 
 
 def _f(v: Any, fmt: str) -> str:
@@ -306,23 +386,24 @@ def format_report(payload: dict[str, Any]) -> str:
     """The Markdown summary."""
     cfg, s = payload["config"], payload["summary"]
     ex = payload["executor"]
+    modes = [m for m in (*MODES, STATIC) if m in s]
     lines = [
         f"# Operation Monte-Carlo: {cfg['plan']} ({cfg['moves']} moves), {cfg['controller']}, "
-        f"{cfg['n']} variants x {len(MODES)} modes",
+        f"{cfg['n']} variants x {len(modes)} modes",
         "",
         f"{ex['executor']}, {ex.get('workers')} workers, wall time "
         f"{payload['wall_time_s']:.0f} s; seed {cfg['seed']}.",
         "",
-        "| | " + " | ".join(MODES) + " |",
-        "|---|" + "---|" * len(MODES),
+        "| | " + " | ".join(modes) + " |",
+        "|---|" + "---|" * len(modes),
     ]
 
     def row(label: str, get: Any) -> None:
-        lines.append(f"| {label} | " + " | ".join(get(s[m]) for m in MODES) + " |")
+        lines.append(f"| {label} | " + " | ".join(get(s[m]) for m in modes) + " |")
 
     row("runs (failed)", lambda d: f"{d['runs']} ({d['failed']})")
     row("moves per hour, all cranes, p50", lambda d: _f(d["moves_per_hour"]["p50"], ".1f"))
-    cranes = sorted({c for m in MODES for c in s[m]["moves_per_hour_per_crane"]})
+    cranes = sorted({c for m in modes for c in s[m]["moves_per_hour_per_crane"]})
     for c in cranes:
         row(
             f"moves per hour, {c}, p50",
@@ -344,6 +425,13 @@ def format_report(payload: dict[str, Any]) -> str:
     )
     row("early contacts", lambda d: str(d["early_contacts"]))
     row(
+        "GM \\|error\\|/GM, max (p50 of p95s), %",
+        lambda d: (
+            f"{_f(_scaled(d['gm_error']['max']), '.1f')} "
+            f"({_f(_scaled(d['gm_error']['p95_p50']), '.1f')})"
+        ),
+    )
+    row(
         "alarms",
         lambda d: (
             str(d["alarms"])
@@ -362,7 +450,38 @@ def format_report(payload: dict[str, Any]) -> str:
         f"p95 {_f(r['p95'], '.2f')}; lower in {p['variants_where_coordinated_p95_is_lower']} "
         f"of {p['variants_compared']} variants.",
     ]
+    if STATIC in s:
+        lines.append(
+            "Moves per hour over the static cranes', p50 over the variants: "
+            + ", ".join(
+                f"{m} {_f(p[f'moves_per_hour_ratio_{m}_to_static']['p50'], '.2f')}" for m in MODES
+            )
+            + "."
+        )
+    lines += [
+        "",
+        "| variant | plant GM x | swell | p95 \\|v\\| unc. / coo., m/s | coo./unc. | early "
+        "unc. / coo. | GM \\|error\\| max unc. / coo., % | moves/h over static unc. / coo. |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for v in s.get("per_variant", []):
+        lines.append(
+            f"| {v['variant']} | {_f(v['plant_gm_factor'], '.3f')} | {v['swell'] or '-'} | "
+            f"{_f(v['touchdown_p95_uncoordinated'], '.3f')} / "
+            f"{_f(v['touchdown_p95_coordinated'], '.3f')} | "
+            f"{_f(v['touchdown_p95_ratio'], '.2f')} | "
+            f"{_f(v['early_contacts_uncoordinated'], 'd')} / "
+            f"{_f(v['early_contacts_coordinated'], 'd')} | "
+            f"{_f(_scaled(v['gm_error_max_uncoordinated']), '.1f')} / "
+            f"{_f(_scaled(v['gm_error_max_coordinated']), '.1f')} | "
+            f"{_f(v['moves_per_hour_ratio_uncoordinated_to_static'], '.2f')} / "
+            f"{_f(v['moves_per_hour_ratio_coordinated_to_static'], '.2f')} |"
+        )
     return "\n".join(lines)
+
+
+def _scaled(v: float | None, k: float = 100.0) -> float | None:
+    return None if v is None else k * v
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -377,6 +496,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=2, help="local processes (1: serial)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port)")
     p.add_argument("--controller", default="mpc", help="mpc, static or reactive")
+    p.add_argument(
+        "--static",
+        action="store_true",
+        help="also work every variant with static-method cranes (the moves-per-hour reference)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="operation.json", help="JSON out (the .md next to it)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -413,6 +537,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         workers=args.workers,
         scheduler=args.scheduler,
         progress=not args.quiet,
+        static=args.static,
     )
     payload: dict[str, Any] = {
         "benchmark": BENCHMARK,
@@ -424,7 +549,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "n": args.n,
             "seed": args.seed,
             "controller": args.controller,
-            "modes": MODES,
+            "modes": {**MODES, **({STATIC: False} if args.static else {})},
             "sampling": "see benchmarks/operation.py (module docstring, sample_variants)",
         },
         "executor": info,

@@ -65,7 +65,16 @@ def test_a_variant_changes_the_masses_plant_swell_and_sensors_as_drawn() -> None
         operation.apply_variant(plan, {**v, "mass_factors": [1.0]})
 
 
-def _fake(variant: int, mode: str, cycles: list[float], vtd: list[float], heel: float) -> dict:
+def _fake(
+    variant: int,
+    mode: str,
+    cycles: list[float],
+    vtd: list[float],
+    heel: float,
+    *,
+    gm_max: float = 0.01,
+    mph: float | None = None,
+) -> dict:
     p95 = float(np.percentile(vtd, 95))
     return {
         "variant": variant,
@@ -73,8 +82,11 @@ def _fake(variant: int, mode: str, cycles: list[float], vtd: list[float], heel: 
         "wall_time_s": 1.0,
         "cycle_times_s": cycles,
         "touchdown_abs_m_s": vtd,
+        "plant_gm_factor": 0.9 + 0.1 * variant,
+        "swell": None,
         "summary": {
-            "moves_per_hour": 50.0 + variant,
+            "gm_error": {"n": 3, "p50": gm_max / 4, "p95": gm_max / 2, "max": gm_max},
+            "moves_per_hour": 50.0 + variant if mph is None else mph,
             "per_crane": {"QC1": {"moves_per_hour": 30.0 + variant}},
             "max_abs_heel_deg": heel,
             "max_abs_trim_deg": 0.1,
@@ -112,6 +124,35 @@ def test_the_summary_pools_every_move_of_every_variant() -> None:
          "summary": s, "executor": {"executor": "serial", "workers": 1}, "wall_time_s": 1.0}
     )  # fmt: skip
     assert "| cycle time p50 / p95, s |" in text and "lower in 1 of 2 variants" in text
+
+
+def test_the_per_variant_rows_pair_the_modes_and_the_static_cranes() -> None:
+    rs = [
+        _fake(0, "uncoordinated", [90.0], [0.02, 0.04], 0.3, gm_max=0.03, mph=60.0),
+        _fake(0, "coordinated", [91.0], [0.01, 0.02], 0.2, gm_max=0.02, mph=66.0),
+        _fake(0, "static", [130.0], [0.2, 0.3], 0.2, gm_max=float("nan"), mph=40.0),
+        _fake(1, "uncoordinated", [120.0], [0.05], 0.5, gm_max=0.07, mph=50.0),
+        _fake(1, "coordinated", [118.0], [0.06], 0.4, gm_max=0.01, mph=55.0),
+    ]
+    s = operation.summarize_runs(rs)
+    v0, v1 = s["per_variant"]
+    assert v0["touchdown_p95_ratio"] == pytest.approx(
+        np.percentile([0.01, 0.02], 95) / np.percentile([0.02, 0.04], 95)
+    )
+    assert v0["moves_per_hour_ratio_coordinated_to_static"] == 66.0 / 40.0
+    assert v0["moves_per_hour_ratio_uncoordinated_to_static"] == 60.0 / 40.0
+    assert v1["moves_per_hour_ratio_coordinated_to_static"] is None  # no static run
+    assert (v0["gm_error_max_uncoordinated"], v1["gm_error_max_coordinated"]) == (0.03, 0.01)
+    assert s["uncoordinated"]["gm_error"]["max"] == 0.07
+    assert s["static"]["gm_error"]["max"] is None  # nothing identified
+    assert s["paired"]["moves_per_hour_ratio_coordinated_to_static"]["p50"] == 66.0 / 40.0
+    text = operation.format_report(
+        {"config": {"plan": "p", "moves": 3, "controller": "mpc", "n": 2, "seed": 0},
+         "summary": s, "executor": {"executor": "serial", "workers": 1}, "wall_time_s": 1.0}
+    )  # fmt: skip
+    assert "| | uncoordinated | coordinated | static |" in text
+    # p95 of (0.02, 0.04) and of (0.01, 0.02), their ratio, the GM errors in %, 60/40 and 66/40
+    assert "| 0 | 0.900 | - | 0.039 / 0.019 | 0.50 | 0 / 0 | 3.0 / 2.0 | 1.50 / 1.65 |" in text
 
 
 def test_map_tasks_gives_the_same_results_serially_and_on_processes() -> None:

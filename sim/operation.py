@@ -285,13 +285,27 @@ def _timed(
     return tuple(out)
 
 
-def ship_at(initial: Any, ledger: Sequence[Transfer], t_s: float) -> Any:
+def ship_at(
+    initial: Any,
+    ledger: Sequence[Transfer],
+    t_s: float,
+    *,
+    conditions: Sequence[Any] | None = None,
+) -> Any:
     """The ship at ``t_s``: ``initial`` with every transfer's done part added (`Ship.add_mass`).
 
-    The transfers are applied in the ledger's order.
+    The transfers are applied in the ledger's order. ``conditions``, if given, are the
+    conditions after each whole transfer of the ledger in that order (``conditions[k]``:
+    ``initial``'s with the first ``k`` added, ``conditions[0]`` its own): the chain then starts
+    from the longest prefix of the ledger done by ``t_s`` (the same additions, so the same
+    condition, bit for bit).
     """
-    cond = initial.condition
-    for tr in ledger:
+    cond, first = initial.condition, 0
+    if conditions is not None:
+        while first < len(ledger) and ledger[first].end_s <= t_s:
+            first += 1
+        cond = conditions[first]
+    for tr in ledger[first:]:
         f = tr.done_fraction(t_s)
         if f > 0.0:
             cond = cond.add_mass(f * tr.mass_kg, tr.x_m, tr.y_m, tr.z_m)
@@ -635,7 +649,7 @@ def _work(
             pre = cycle_legs(crane, move, from_x_m=from_x, descent_height_m=descent_m)
             t0 = start + sum(d for n, d in pre[: [n for n, _ in pre].index("landing")])
             try:
-                ship = ship_at(ship0, ledger, t0)
+                ship = ship_at(ship0, ledger, t0, conditions=conditions)
                 sc = plan.landing_scenario(move, ship).replace(
                     gantries=tuple(
                         _gantry_loads(ledger, t0, window_s, announced=bool(coordinated))
@@ -720,7 +734,7 @@ def _work(
         if progress is not None:
             progress(len(records), len(plan.moves))
     static_t = np.array([0.0, *sorted(tr.end_s for tr in ledger)])
-    ships = [ship_at(ship0, ledger, t) for t in static_t]
+    ships = [ship_at(ship0, ledger, t, conditions=conditions) for t in static_t]
     return OperationResult(
         plan=plan.name,
         controller=controller,

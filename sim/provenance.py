@@ -61,6 +61,7 @@ def git_commit() -> tuple[str | None, bool | None]:
     return head or None, bool(status.strip())
 
 
+@functools.cache  # (importlib.metadata reads the installed metadata: ~3 ms a call)
 def _version(dist: str) -> str | None:
     try:
         return importlib.metadata.version(dist)

@@ -234,6 +234,14 @@ def test_ship_at_adds_the_done_part_of_each_transfer():
     want = ship.condition.add_mass(10e3, 40.0, 5.0, 15.0).add_mass(-8e3, 90.0, -3.0, 16.0)
     assert at.condition == want
     assert ship_at(ship, ledger, -1.0) is ship
+    # from the conditions after each whole transfer: the same additions from the done prefix
+    whole = [ship.condition, ship.condition.add_mass(20e3, 40.0, 5.0, 15.0)]
+    whole.append(whole[1].add_mass(-8e3, 90.0, -3.0, 16.0))
+    for t in (-1.0, 4.0, 5.0, 10.0, 12.0):
+        assert ship_at(ship, ledger, t, conditions=whole).condition == (
+            ship_at(ship, ledger, t).condition
+        )
+    assert ship_at(ship, ledger, 12.0, conditions=whole).condition is whole[2]
 
 
 def test_a_prior_is_rebased_on_the_new_condition():

@@ -674,6 +674,9 @@ def _print_gm(result: Any, *, table: bool) -> None:
     """The GM identified against the plant's (`sim.operation.OperationResult`'s ``gm_error``),
     and with ``table`` every move's."""
     g = result.summary()["gm_error"]
+    if g["n"] == 0 and g["landing_fits"]["n"] == 0:
+        print(f"  {'GM identified':<34}none")
+        return
     print(f"  {'GM |identified - true| / true':<34}p95 / max over {g['n']} moves")
     print(f"  {'  held by the crane':<34}{_pct_text(g)}")
     for c, d in g["per_crane"].items():

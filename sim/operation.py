@@ -835,7 +835,7 @@ def _plot_gm(ax: Any, result: OperationResult) -> None:
         fontsize=9,
         loc="left",
     )
-    ax.legend(loc="upper left", fontsize=7, frameon=False, ncol=2 + len(result.cranes))
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=7, frameon=False)
     ax.grid(True, alpha=0.3)
 
 

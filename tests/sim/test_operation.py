@@ -7,11 +7,13 @@ import dataclasses
 
 import numpy as np
 import pytest
+from threadpoolctl import threadpool_limits
 
 from controller.identification import IdentifiedShip
 from sim.bayplan import plan_from_dict
 from sim.closed_loop import make_controller, run
-from sim.operation import Transfer, _rebased, run_operation, ship_at
+from sim.operation import BLAS_THREADS, Transfer, _rebased, run_operation, ship_at
+from sim.task import bound_by_iterations
 
 # crane A's legs are the defaults of `Crane`; crane B picks up nothing at the quay (lift 0,
 # quay 0), so that its landing starts before A's lift-off ends
@@ -127,6 +129,46 @@ def test_the_condition_after_the_plan_is_add_mass_of_every_move():
     assert res.trim_rad[-1] == pytest.approx(final.static_trim_rad)
 
 
+def test_the_plants_gm_is_the_ship_with_her_own_kg_raised_through_every_move():
+    # a plant GM 10 % low: the ship's own mass 0.1*GM_0 higher than booked; the oracle adds
+    # the plan's masses to that ship (Ship.add_mass) and reads her GM
+    moves = [
+        {"crane": "A", "x_m": 30.0 + 13 * k, "y_m": y, "tier": t, "mass_t": m, "kind": kind}
+        for k, (y, t, m, kind) in enumerate(
+            [
+                (-6.25, 3, 18.0, "discharge"),
+                (8.75, 2, 30.0, "discharge"),
+                (3.75, 1, 22.0, "load"),
+                (-1.25, 1, 12.5, "discharge"),
+            ]
+        )
+    ]
+    plan = _plan(moves, cranes=[{"name": "A"}])
+    sc = plan.scenario
+    plan = dataclasses.replace(
+        plan, scenario=sc.replace(plant=dataclasses.replace(sc.plant, gm_factor=0.9))
+    )
+    res = run_operation(plan, controller="static")
+    ship = sc.ship
+    true = ship.with_condition(
+        dataclasses.replace(ship.condition, kg_m=ship.condition.kg_m + 0.1 * ship.gm_m)
+    )
+    h = sc.container.height_m
+    for mv, r in zip(moves, res.moves, strict=True):
+        if r.landing is not None:  # its plant, on the condition at its start
+            assert r.landing["true_gm_m"] == pytest.approx(true.gm_m, rel=1e-12)
+            assert r.landing["booked_gm_m"] == pytest.approx(ship.gm_m, rel=1e-12)
+        sign = 1.0 if mv["kind"] == "load" else -1.0
+        z = 13.5 + (mv["tier"] - 1) * h + 0.5 * h
+        ship = ship.add_mass(sign * mv["mass_t"] * 1e3, mv["x_m"], mv["y_m"], z)
+        true = true.add_mass(sign * mv["mass_t"] * 1e3, mv["x_m"], mv["y_m"], z)
+        assert r.gm["booked_m"] == pytest.approx(ship.gm_m, rel=1e-12)
+        assert r.gm["true_m"] == pytest.approx(true.gm_m, rel=1e-12)
+        assert np.isnan(r.gm["identified_m"])  # the static method identifies nothing
+    assert res.moves[2].landing is not None
+    assert res.summary()["gm_error"]["n"] == 0
+
+
 def test_a_landing_inside_the_operation_is_the_landing_run_alone():
     plan = _plan(
         [{"crane": "A", "x_m": 70.0, "y_m": 6.25, "tier": 2, "mass_t": 28.0, "earliest_s": 3.0}],
@@ -144,11 +186,42 @@ def test_a_landing_inside_the_operation_is_the_landing_run_alone():
         roll=dataclasses.replace(base.roll, initial_heel_rad=None),
         sim=dataclasses.replace(base.sim, seed=7),
     )
-    alone = run(sc, make_controller("mpc", sc), stop_after_contact_s=20.0).metrics
+    with threadpool_limits(limits=BLAS_THREADS, user_api="blas"):  # as the operation runs
+        alone = run(sc, make_controller("mpc", sc), stop_after_contact_s=20.0).metrics
     lnd = res.moves[0].landing
     assert lnd["touchdown_rel_velocity_m_s"] == alone.touchdown_rel_velocity_m_s
     assert lnd["release_time_s"] == alone.release_time_s
     assert lnd["gantry_loads"] == 0
+
+
+def _paper_landing(seed, **container):
+    base = _plan([], cranes=[{"name": "A"}]).scenario
+    return base.replace(
+        container=dataclasses.replace(base.container, **container),
+        sensors=dataclasses.replace(base.sensors, inclinometer_enabled=True),
+        sim=dataclasses.replace(base.sim, seed=seed),
+    )
+
+
+def test_the_mpc_built_on_a_prior_lands_as_the_one_rebuilt_on_it():
+    # make_controller(prior=...) builds the MPC once; the reference builds it booked, then a
+    # second LandingMPC on the prior with its QP bounded by iterations afterwards
+    from controller import LandingMPC
+
+    sc = _paper_landing(4, mass_kg=22e3, y_m=-6.25)
+    gm = float(sc.ship.gm_m)
+    prior = IdentifiedShip(gm_m=0.9 * gm, gm_std_m=0.005, kg_shift_m=0.1 * gm, booked_gm_m=gm)
+    booked = make_controller("mpc", sc)
+    ref = LandingMPC(booked.ship, booked.landing_point, booked.config, prior=prior)
+    bound_by_iterations(ref)
+    once = make_controller("mpc", sc, prior=prior)
+    assert once.model_ship.gm_m == ref.model_ship.gm_m
+    assert once.model_ship.gm_m == pytest.approx(0.9 * gm)  # the prior is in the model
+    got = run(sc, once, stop_after_contact_s=20.0)
+    want = run(sc, ref, stop_after_contact_s=20.0)
+    assert got.metrics.touchdown_rel_velocity_m_s == want.metrics.touchdown_rel_velocity_m_s
+    assert np.array_equal(got.ticks["hoist_speed_ref_m_s"], want.ticks["hoist_speed_ref_m_s"])
+    assert np.array_equal(got.series["gap_m"], want.series["gap_m"])
 
 
 def test_ship_at_adds_the_done_part_of_each_transfer():
@@ -161,6 +234,14 @@ def test_ship_at_adds_the_done_part_of_each_transfer():
     want = ship.condition.add_mass(10e3, 40.0, 5.0, 15.0).add_mass(-8e3, 90.0, -3.0, 16.0)
     assert at.condition == want
     assert ship_at(ship, ledger, -1.0) is ship
+    # from the conditions after each whole transfer: the same additions from the done prefix
+    whole = [ship.condition, ship.condition.add_mass(20e3, 40.0, 5.0, 15.0)]
+    whole.append(whole[1].add_mass(-8e3, 90.0, -3.0, 16.0))
+    for t in (-1.0, 4.0, 5.0, 10.0, 12.0):
+        assert ship_at(ship, ledger, t, conditions=whole).condition == (
+            ship_at(ship, ledger, t).condition
+        )
+    assert ship_at(ship, ledger, 12.0, conditions=whole).condition is whole[2]
 
 
 def test_a_prior_is_rebased_on_the_new_condition():

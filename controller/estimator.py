@@ -67,6 +67,13 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from controller.config import EstimatorParams
+from controller.kernels import (
+    all_finite,
+    kalman_filter_step,
+    kalman_predict,
+    kalman_update,
+    within_tolerance,
+)
 from controller.prediction import NE, PredictionModel, build_prediction_model, zoh
 
 __all__ = [
@@ -123,37 +130,28 @@ _STEADY_SETS = tuple(
 )
 
 
-#: Upper-triangle storage of the symmetric 5x5 covariance: entry (i, j), i <= j, row-major.
-_TRI = [(i, j) for i in range(NE) for j in range(i, NE)]
-_TRI_INDEX = {ij: t for t, ij in enumerate(_TRI)}
-#: Positions in that storage of column j, rows 0..4 (P[i][j] = P[j][i]).
-_COL = tuple(tuple(_TRI_INDEX[(min(i, j), max(i, j))] for i in range(NE)) for j in range(NE))
-
-
-def _to_tri(P: NDArray) -> list[float]:
-    return [float(P[i, j]) for i, j in _TRI]
-
-
-def _from_tri(p: list[float] | tuple[float, ...]) -> NDArray[np.float64]:
-    P = np.zeros((NE, NE))
-    for t, (i, j) in enumerate(_TRI):
-        P[i, j] = P[j, i] = p[t]
-    return P
-
-
 class _Steady:
     """Precomputed steady state of one sensor set: posterior covariance, gains, gates."""
 
-    __slots__ = ("gains", "mask", "p", "tol")
+    __slots__ = ("P", "gains", "mask", "tol")
 
-    def __init__(self, mask: int, p: tuple, gains: tuple, tol: tuple) -> None:
+    def __init__(self, mask: int, P: NDArray, gains: tuple, tol: NDArray) -> None:  # noqa: N803
         self.mask = mask
-        #: posterior covariance, upper triangle (`_TRI`)
-        self.p = p
+        #: posterior covariance, shape (5, 5), symmetric
+        self.P = P
         #: per sensor (index = Sensor): (k0..k4, gate threshold on nu^2) or None
         self.gains = gains
-        #: convergence tolerance per covariance entry
+        #: convergence tolerance per covariance entry, shape (5, 5)
         self.tol = tol
+
+
+def _seen_states(h_now: NDArray, gap_seen: tuple[int, ...]) -> NDArray[np.bool_]:
+    """Per sensor (rows, index = Sensor), the states whose covariance a genuine change of its
+    reading resets: those its undelayed row sees, and for the gap ``gap_seen`` (the deck is
+    the roll and the disturbances)."""
+    seen = np.abs(h_now) > 0.0
+    seen[Sensor.GAP, list(gap_seen)] = True
+    return np.ascontiguousarray(seen)
 
 
 def _estimator_continuous(
@@ -260,17 +258,21 @@ class _FilterModel:
         op = model.op
         Ac, Bc, G, Qc = _estimator_continuous(model, p)
         self.Qd = _discrete_process_noise(Ac, G, Qc, model.dt_s)
-        self.Ae = np.ascontiguousarray(model.Ae)
+        # writable copies: the kernels take (mutable) C arrays
+        self.Ae = np.array(model.Ae, dtype=float, order="C")
         self.AeT = np.ascontiguousarray(model.Ae.T)
-        self.Be = np.ascontiguousarray(model.Be)
+        self.Be = np.array(model.Be, dtype=float, order="C")
         self.c = float(op.deck_slope_m_rad)
         #: h_now: the undelayed rows (what the states mean now: gap_m, the reset of what a
         #: sensor sees); h, hu: the rows of the delayed readings and their input coefficients
         self.h_now, self.h, self.hu, self.r, self.offset = _measurement_model(Ac, Bc, model, p)
         h = self.h
         self.P0 = np.diag(_initial_variances(p))
-        self.qd = tuple(_to_tri(self.Qd))
-        self.p0 = tuple(_to_tri(self.P0))
+        self.p0_diag = np.ascontiguousarray(np.diag(self.P0))
+        # the kernels' arrays (controller.kernels): the delayed rows, their input terms
+        self.H = np.ascontiguousarray(h)
+        self.HU = np.ascontiguousarray(self.hu)
+        self.seen = _seen_states(self.h_now, (0, 1, 2))
         self.r_list = tuple(float(v) for v in self.r)
         # the hot path's scalars (structure of Ae, Be: prediction.AE_MASK, BE_MASK)
         self.coef = _coef(self.Ae, self.Be)
@@ -308,15 +310,13 @@ class _FilterModel:
         n_sub = _n_substeps(model.dt_s, p)
         self.n_sub = n_sub
         self.sub_dt_s = model.dt_s / n_sub
-        self.sub_coef: list[tuple[float, ...]] = [()]
-        self.sub_qd: list[tuple[float, ...]] = [()]
+        self.sub: list[tuple[NDArray, NDArray, NDArray] | None] = [None]
         if n_sub == 1:
             return
         m1 = build_prediction_model(model.op, self.sub_dt_s, model.drive_lag_s)
         Q1 = _discrete_process_noise(Ac, G, Qc, self.sub_dt_s)
         for A, B, Q in _composed_substeps(np.asarray(m1.Ae), np.asarray(m1.Be), Q1, n_sub):
-            self.sub_coef.append(_coef(A, B))
-            self.sub_qd.append(tuple(_to_tri(Q)))
+            self.sub.append(tuple(np.ascontiguousarray(a) for a in (A, B, Q)))  # type: ignore[arg-type]
 
     def _steady_state(self, mask: int, gate2: float, tol: float) -> _Steady | None:
         sensors = [s for s in ORDER if mask & _BIT[int(s)]]
@@ -338,9 +338,9 @@ class _FilterModel:
             ikh = eye - np.outer(K, h)
             P = ikh @ P @ ikh.T + r * np.outer(K, K)
             gains[int(s)] = (*(float(k) for k in K), gate2 * S)
-        P = 0.5 * (P + P.T)
+        P = np.ascontiguousarray(0.5 * (P + P.T))
         d = np.sqrt(np.maximum(np.diag(P), 0.0))
-        return _Steady(mask, tuple(_to_tri(P)), tuple(gains), tuple(_to_tri(tol * np.outer(d, d))))
+        return _Steady(mask, P, tuple(gains), np.ascontiguousarray(tol * np.outer(d, d)))
 
 
 def _delayed_row(Ac: NDArray, Bc: NDArray, h: NDArray, latency_s: float) -> tuple[NDArray, NDArray]:
@@ -354,18 +354,6 @@ def _delayed_row(Ac: NDArray, Bc: NDArray, h: NDArray, latency_s: float) -> tupl
     back = np.linalg.inv(E[:n, :n])
     row = h @ back
     return row, -(row @ E[:n, n:])
-
-
-def _ph_row(p: list[float], h: tuple[float, ...]) -> tuple[float, ...]:
-    """``P h`` from the upper triangle (`_TRI`) and a full row ``h`` (its first five entries)."""
-    h0, h1, h2, h3, h4 = h[0], h[1], h[2], h[3], h[4]
-    return (
-        p[0] * h0 + p[1] * h1 + p[2] * h2 + p[3] * h3 + p[4] * h4,
-        p[1] * h0 + p[5] * h1 + p[6] * h2 + p[7] * h3 + p[8] * h4,
-        p[2] * h0 + p[6] * h1 + p[9] * h2 + p[10] * h3 + p[11] * h4,
-        p[3] * h0 + p[7] * h1 + p[10] * h2 + p[12] * h3 + p[13] * h4,
-        p[4] * h0 + p[8] * h1 + p[11] * h2 + p[13] * h3 + p[14] * h4,
-    )
 
 
 def _coef(Ae: NDArray, Be: NDArray) -> tuple[float, ...]:
@@ -413,24 +401,25 @@ class _SensorGate:
     """The innovation gate of each sensor, and its reset after repeated rejections (both
     filters hold one)."""
 
-    __slots__ = ("_gate2", "_max_rejected", "rejected")
+    __slots__ = ("gate2", "max_rejected", "rejected")
 
     def __init__(self, params: EstimatorParams) -> None:
-        self._gate2 = params.innovation_gate_sigma**2
-        self._max_rejected = params.max_rejected_steps
-        #: consecutive rejections per sensor (index: Sensor)
-        self.rejected = [0] * _NS
+        #: the gate on ``nu^2 / S``
+        self.gate2 = params.innovation_gate_sigma**2
+        self.max_rejected = params.max_rejected_steps
+        #: consecutive rejections per sensor (index: Sensor; an array: the kernels count too)
+        self.rejected = np.zeros(_NS, dtype=np.int64)
 
     def reset(self) -> None:
-        self.rejected = [0] * _NS
+        self.rejected[:] = 0
 
     def judge(self, sensor: int, nu: float, S: float) -> int:
         """0: accept the innovation ``nu`` (variance ``S``); 1: reject it as an outlier; 2: accept
         it as a genuine change after ``max_rejected_steps`` rejections in a row (the caller then
         resets the covariance of what the sensor sees)."""
-        if nu * nu > self._gate2 * S:
+        if nu * nu > self.gate2 * S:
             self.rejected[sensor] += 1
-            if self.rejected[sensor] < self._max_rejected:
+            if self.rejected[sensor] < self.max_rejected:
                 return 1
             self.rejected[sensor] = 0
             return 2
@@ -459,76 +448,12 @@ def _gap_now(fm: Any, x: NDArray[np.float64], sinkage_m_n: float, weight_n: floa
     return float(x[3] - fm.c * x[0] + fm.gap_offset + sinkage_m_n * weight_n)
 
 
-def _predict_cov(p: list[float], c: tuple[float, ...], q: tuple[float, ...]) -> list[float]:
-    """``Ae P Ae' + Qd`` on the upper triangle, with the structure of ``Ae`` (AE_MASK)."""
-    a00, a01, a02, a10, a11, a12, a22, a33, a34, a44 = c[:10]
-    p00, p01, p02, p03, p04, p11, p12, p13, p14, p22, p23, p24, p33, p34, p44 = p
-    # T = Ae P (rows 0..4; P symmetric: P[j][k] = P[k][j])
-    t00 = a00 * p00 + a01 * p01 + a02 * p02
-    t01 = a00 * p01 + a01 * p11 + a02 * p12
-    t02 = a00 * p02 + a01 * p12 + a02 * p22
-    t03 = a00 * p03 + a01 * p13 + a02 * p23
-    t04 = a00 * p04 + a01 * p14 + a02 * p24
-    t10 = a10 * p00 + a11 * p01 + a12 * p02
-    t11 = a10 * p01 + a11 * p11 + a12 * p12
-    t12 = a10 * p02 + a11 * p12 + a12 * p22
-    t13 = a10 * p03 + a11 * p13 + a12 * p23
-    t14 = a10 * p04 + a11 * p14 + a12 * p24
-    t22 = a22 * p22
-    t23 = a22 * p23
-    t24 = a22 * p24
-    t33 = a33 * p33 + a34 * p34
-    t34 = a33 * p34 + a34 * p44
-    t44 = a44 * p44
-    # P' = T Ae' (upper triangle) + Qd
-    return [
-        t00 * a00 + t01 * a01 + t02 * a02 + q[0],
-        t00 * a10 + t01 * a11 + t02 * a12 + q[1],
-        t02 * a22 + q[2],
-        t03 * a33 + t04 * a34 + q[3],
-        t04 * a44 + q[4],
-        t10 * a10 + t11 * a11 + t12 * a12 + q[5],
-        t12 * a22 + q[6],
-        t13 * a33 + t14 * a34 + q[7],
-        t14 * a44 + q[8],
-        t22 * a22 + q[9],
-        t23 * a33 + t24 * a34 + q[10],
-        t24 * a44 + q[11],
-        t33 * a33 + t34 * a34 + q[12],
-        t34 * a44 + q[13],
-        t44 * a44 + q[14],
-    ]
-
-
-def _rank1(p: list[float], k: tuple[float, ...], h: tuple[float, ...]) -> list[float]:
-    """``P - k h'`` on the upper triangle (``h = P @ hrow``: the update is symmetric)."""
-    k0, k1, k2, k3, k4 = k
-    h0, h1, h2, h3, h4 = h
-    return [
-        p[0] - k0 * h0,
-        p[1] - k0 * h1,
-        p[2] - k0 * h2,
-        p[3] - k0 * h3,
-        p[4] - k0 * h4,
-        p[5] - k1 * h1,
-        p[6] - k1 * h2,
-        p[7] - k1 * h3,
-        p[8] - k1 * h4,
-        p[9] - k2 * h2,
-        p[10] - k2 * h3,
-        p[11] - k2 * h4,
-        p[12] - k3 * h3,
-        p[13] - k3 * h4,
-        p[14] - k4 * h4,
-    ]
-
-
 class KalmanFilter:
     """Kalman filter on the estimator model of a `PredictionModel` (see the module docstring).
 
-    The covariance is kept as its 15 distinct entries in plain floats (five states: the
-    structured float arithmetic costs a fraction of the numpy calls it replaces); `P` gives it
-    as an array.
+    The time-varying path runs as compiled kernels on the estimate and the (5, 5) covariance
+    (`controller.kernels.kalman_filter_step`: one call a sample); the steady path as plain
+    float arithmetic with the precomputed gains.
 
     Parameters
     ----------
@@ -552,7 +477,11 @@ class KalmanFilter:
         self.params = params
         self.deck_sinkage_m_n = float(deck_sinkage_m_n)
         self.x = np.zeros(NE)
-        self._p: list[float] = [0.0] * len(_TRI)
+        self._P = np.zeros((NE, NE))
+        #: this sample's readings, indexed by Sensor (nan: absent), for the kernel
+        self._readings = np.zeros(_NS)
+        #: the scan readings' row (dphi, p; the other states' coefficients stay 0)
+        self._scan_h = np.zeros(NE)
         #: the inputs [r, dM] held since the last prediction (the delayed readings' input term)
         self._u = (0.0, 0.0)
         self._gate = _SensorGate(params)
@@ -566,11 +495,13 @@ class KalmanFilter:
     @property
     def P(self) -> NDArray[np.float64]:  # noqa: N802 - textbook name
         """The covariance, shape (5, 5) (a new array)."""
-        return _from_tri(self._p)
+        return self._P.copy()
 
     @P.setter
     def P(self, value: NDArray[np.float64]) -> None:  # noqa: N802 - textbook name
-        self._p = _to_tri(np.asarray(value, dtype=float))
+        # the upper triangle, mirrored
+        P = np.triu(np.array(value, dtype=float).reshape(NE, NE))
+        self._P = np.ascontiguousarray(P + np.triu(P, 1).T)
         self._steady = None
 
     @property
@@ -603,7 +534,7 @@ class KalmanFilter:
     def reset(self) -> None:
         """Forget the estimate (the next `initialize` starts afresh)."""
         self.x[:] = 0.0
-        self._p = [0.0] * len(_TRI)
+        self._P[:] = 0.0
         self._gate.reset()
         self._scan_gate.reset()
         self.initialized = False
@@ -614,7 +545,7 @@ class KalmanFilter:
         self.x[:] = 0.0
         self.x[3] = position_m
         self.x[4] = speed_m_s
-        self._p = list(self._fm.p0)
+        self._P[:] = self._fm.P0
         self._gate.reset()
         self._scan_gate.reset()
         self.initialized = True
@@ -673,46 +604,42 @@ class KalmanFilter:
             # a reading failed its gate: redo this sample on the time-varying path, from the
             # steady covariance (which the filter holds), which rejects the same reading
         self._steady = None
-        self.predict(speed_ref_m_s, moment_n_m, steps, substeps)
-        xs = self.x.tolist()
-        out = 0
-        upd = self._update_xs
-        if mask & _POS:
-            res = upd(_S_POS, position_m, 0.0, xs)
-            if res:
-                out |= REJECTED_BIT[_S_POS] if res == 1 else RESET_BIT[_S_POS]
-        if mask & _SPD:
-            res = upd(_S_SPD, speed_m_s, 0.0, xs)
-            if res:
-                out |= REJECTED_BIT[_S_SPD] if res == 1 else RESET_BIT[_S_SPD]
-        if mask & _GAP:
-            res = upd(_S_GAP, gap_m, weight_on_deck_n, xs)
-            if res:
-                out |= REJECTED_BIT[_S_GAP] if res == 1 else RESET_BIT[_S_GAP]
-        if mask & _HEEL:
-            res = upd(_S_HEEL, heel_rad, 0.0, xs)
-            if res:
-                out |= REJECTED_BIT[_S_HEEL] if res == 1 else RESET_BIT[_S_HEEL]
-        if mask & _RATE:
-            res = upd(_S_RATE, heel_rate_rad_s, 0.0, xs)
-            if res:
-                out |= REJECTED_BIT[_S_RATE] if res == 1 else RESET_BIT[_S_RATE]
-        x = self.x
-        x[0] = xs[0]
-        x[1] = xs[1]
-        x[2] = xs[2]
-        x[3] = xs[3]
-        x[4] = xs[4]
+        if 0 < substeps < self._fm.n_sub:
+            self.predict(speed_ref_m_s, moment_n_m, 0, substeps)
+        self._u = (speed_ref_m_s, moment_n_m)
+        fm, gate, P = self._fm, self._gate, self._P
+        z = self._readings
+        z[0] = gap_m
+        z[1] = position_m
+        z[2] = speed_m_s
+        z[3] = heel_rad
+        z[4] = heel_rate_rad_s
+        out = kalman_filter_step(
+            self.x,
+            P,
+            fm.Ae,
+            fm.Be,
+            fm.Qd,
+            steps,
+            speed_ref_m_s,
+            moment_n_m,
+            z,
+            self.deck_sinkage_m_n * weight_on_deck_n,
+            fm.H,
+            fm.HU,
+            fm.offset,
+            fm.r,
+            gate.gate2,
+            gate.rejected,
+            gate.max_rejected,
+            fm.seen,
+            fm.p0_diag,
+        )
         if out == 0:
-            cand = self._fm.steady.get(mask)
-            if cand is not None:
-                p = self._p
-                for a, b, tol in zip(p, cand.p, cand.tol, strict=True):
-                    if abs(a - b) > tol:
-                        break
-                else:
-                    self._p = list(cand.p)
-                    self._steady = cand
+            cand = fm.steady.get(mask)
+            if cand is not None and within_tolerance(P, cand.P, cand.tol):
+                P[:] = cand.P
+                self._steady = cand
         return out
 
     def _steady_step(
@@ -865,33 +792,12 @@ class KalmanFilter:
         inputs held (time-varying path; see `split_interval`)."""
         self._steady = None
         self._u = (speed_ref_m_s, moment_n_m)
-        fm = self._fm
-        coef, qd = fm.coef, fm.qd
-        x0, x1, x2, x3, x4 = self.x.tolist()
-        p = self._p
-        if 0 < substeps < fm.n_sub:
-            coef, qd = fm.sub_coef[substeps], fm.sub_qd[substeps]
-            steps += 1  # the sub-steps first (the order does not matter: held inputs, LTI)
-        a00, a01, a02, a10, a11, a12, a22, a33, a34, a44, b3, b4, m0, m1 = coef
-        for i in range(steps):
-            if i == 1 and coef is not fm.coef:
-                coef, qd = fm.coef, fm.qd
-                a00, a01, a02, a10, a11, a12, a22, a33, a34, a44, b3, b4, m0, m1 = coef
-            x0, x1, x2, x3, x4 = (
-                a00 * x0 + a01 * x1 + a02 * x2 + m0 * moment_n_m,
-                a10 * x0 + a11 * x1 + a12 * x2 + m1 * moment_n_m,
-                a22 * x2,
-                a33 * x3 + a34 * x4 + b3 * speed_ref_m_s,
-                a44 * x4 + b4 * speed_ref_m_s,
-            )
-            p = _predict_cov(p, coef, qd)
-        self._p = p
-        x = self.x
-        x[0] = x0
-        x[1] = x1
-        x[2] = x2
-        x[3] = x3
-        x[4] = x4
+        fm, x, P = self._fm, self.x, self._P
+        if 0 < substeps < fm.n_sub:  # the sub-steps first (the order does not matter: LTI)
+            A, B, Q = fm.sub[substeps]  # type: ignore[misc]  # sub[0] is None, never used
+            kalman_predict(x, P, A, B, Q, speed_ref_m_s, moment_n_m)
+        for _ in range(steps):
+            kalman_predict(x, P, fm.Ae, fm.Be, fm.Qd, speed_ref_m_s, moment_n_m)
 
     def predicted_measurement(self, sensor: Sensor | int, weight_on_deck_n: float = 0.0) -> float:
         """The filter's prediction of one measurement as it arrives (with its latency: the
@@ -914,24 +820,6 @@ class KalmanFilter:
             return y + fm.heel0
         return y
 
-    def _ph(self, sensor: int) -> tuple[float, ...]:
-        """``P h`` for the sensor's (delayed) measurement row."""
-        p = self._p
-        h = self._fm.rows[sensor]
-        if h is not None:
-            return _ph_row(p, h)
-        col = _COL[_STATE_OF[sensor]]
-        return (p[col[0]], p[col[1]], p[col[2]], p[col[3]], p[col[4]])
-
-    def _innovation_variance(self, s: int, ph: tuple[float, ...]) -> float:
-        """``h' P h + r`` from ``P h``."""
-        h = self._fm.rows[s]
-        if h is None:
-            hph = ph[_STATE_OF[s]]
-        else:
-            hph = h[0] * ph[0] + h[1] * ph[1] + h[2] * ph[2] + h[3] * ph[3] + h[4] * ph[4]
-        return hph + self._fm.r_list[s]
-
     def update(self, sensor: Sensor, value: float, weight_on_deck_n: float = 0.0) -> int:
         """Apply one scalar measurement with the innovation gate (time-varying path).
 
@@ -941,56 +829,35 @@ class KalmanFilter:
             0 accepted, 1 rejected as an outlier, 2 accepted after repeated rejections with the
             covariance reset (a genuine change).
         """
-        xs = self.x.tolist()
-        out = self._update_xs(int(sensor), float(value), float(weight_on_deck_n), xs)
-        self.x[:] = xs
-        return out
-
-    def _update_xs(self, s: int, value: float, weight_on_deck_n: float, xs: list[float]) -> int:
-        """`update` on the estimate ``xs`` (a list, changed in place) and the covariance."""
         self._steady = None
-        nu = value - self._predicted(s, weight_on_deck_n, xs)
-        ph = self._ph(s)
-        S = self._innovation_variance(s, ph)
-        outcome = self._gate.judge(s, nu, S)
-        if outcome == 1:
-            return 1
-        if outcome == 2:
-            # persistent: accept as a genuine change, reset what this sensor sees
-            h = self._fm.h_now[s]
-            seen = np.abs(h) > 0.0
-            if s == _S_GAP:
-                seen[:3] = True  # the deck is the roll (and the disturbance)
-            idx = np.flatnonzero(seen)
-            P = _from_tri(self._p)
-            P[idx, :] = 0.0
-            P[:, idx] = 0.0
-            P[idx, idx] = self._P0[idx, idx]
-            self._p = _to_tri(P)
-            ph = self._ph(s)
-            S = self._innovation_variance(s, ph)
-        # x += K nu, P -= K (P h)' with K = P h / S
-        inv = 1.0 / S
-        k = (ph[0] * inv, ph[1] * inv, ph[2] * inv, ph[3] * inv, ph[4] * inv)
-        xs[0] += k[0] * nu
-        xs[1] += k[1] * nu
-        xs[2] += k[2] * nu
-        xs[3] += k[3] * nu
-        xs[4] += k[4] * nu
-        self._p = _rank1(self._p, k, ph)
-        return outcome
+        s, fm, gate = int(sensor), self._fm, self._gate
+        nu = float(value) - self._predicted(s, float(weight_on_deck_n), self.x.tolist())
+        return kalman_update(
+            self.x,
+            self._P,
+            fm.H[s],
+            nu,
+            fm.r_list[s],
+            gate.gate2,
+            gate.rejected,
+            s,
+            gate.max_rejected,
+            fm.seen[s],
+            fm.p0_diag,
+        )
 
     def scan_innovation(
         self, value: float, row: tuple[float, float], offset: float, variance: float
     ) -> tuple[float, float]:
         """The innovation of a scan reading (as `update_scan`) and its variance, the filter
         unchanged: ``(nu, S)``, ``nu = value - offset - row . (dphi, p)``."""
-        p = self._p
+        P = self._P
         h0, h1 = row
         xs = self.x
         nu = value - (offset + h0 * float(xs[0]) + h1 * float(xs[1]))
-        ph = _ph_row(p, (h0, h1, 0.0, 0.0, 0.0))
-        return nu, h0 * ph[0] + h1 * ph[1] + variance
+        ph0 = P.item(0, 0) * h0 + P.item(0, 1) * h1
+        ph1 = P.item(1, 0) * h0 + P.item(1, 1) * h1
+        return nu, h0 * ph0 + h1 * ph1 + variance
 
     def update_scan(
         self, value: float, row: tuple[float, float], offset: float, variance: float, gate: int
@@ -1017,34 +884,25 @@ class KalmanFilter:
             As `update`: 0 accepted, 1 rejected, 2 accepted after repeated rejections.
         """
         self._steady = None
-        p = self._p
         h0, h1 = row
-        h = (h0, h1, 0.0, 0.0, 0.0)
-        xs = self.x.tolist()
-        nu = value - (offset + h0 * xs[0] + h1 * xs[1])
-        ph = _ph_row(p, h)
-        S = h0 * ph[0] + h1 * ph[1] + variance
-        outcome = self._scan_gate.judge(gate, nu, S)
-        if outcome == 1:
-            return 1
-        if outcome == 2:  # persistent: the roll's covariance reset (as for the inclinometer)
-            P = _from_tri(p)
-            P[:2, :] = 0.0
-            P[:, :2] = 0.0
-            P[0, 0], P[1, 1] = self._P0[0, 0], self._P0[1, 1]
-            self._p = p = _to_tri(P)
-            ph = _ph_row(p, h)
-            S = h0 * ph[0] + h1 * ph[1] + variance
-        inv = 1.0 / S
-        k = (ph[0] * inv, ph[1] * inv, ph[2] * inv, ph[3] * inv, ph[4] * inv)
-        x = self.x
-        x[0] = xs[0] + k[0] * nu
-        x[1] = xs[1] + k[1] * nu
-        x[2] = xs[2] + k[2] * nu
-        x[3] = xs[3] + k[3] * nu
-        x[4] = xs[4] + k[4] * nu
-        self._p = _rank1(p, k, ph)
-        return outcome
+        x, fm, g = self.x, self._fm, self._scan_gate
+        nu = value - (offset + h0 * float(x[0]) + h1 * float(x[1]))
+        h = self._scan_h
+        h[0] = h0
+        h[1] = h1
+        return kalman_update(
+            x,
+            self._P,
+            h,
+            nu,
+            variance,
+            g.gate2,
+            g.rejected,
+            gate,
+            g.max_rejected,
+            _SCAN_SEEN,
+            fm.p0_diag,
+        )
 
     # ------------------------------------------------------------------ outputs
     def gap_m(self, weight_on_deck_n: float = 0.0) -> float:
@@ -1053,9 +911,9 @@ class KalmanFilter:
 
     def gap_std_m(self) -> float:
         """Standard deviation of the estimated gap (m), from the covariance."""
-        p = self._p
+        P = self._P
         c = self._fm.c
-        var = p[12] - 2.0 * c * p[3] + c * c * p[0]
+        var = P.item(3, 3) - 2.0 * c * P.item(0, 3) + c * c * P.item(0, 0)
         return math.sqrt(var) if var > 0.0 else 0.0
 
     def deck_speed_m_s(self) -> float:
@@ -1064,16 +922,16 @@ class KalmanFilter:
 
     def std(self) -> NDArray[np.float64]:
         """Standard deviations of the estimate, shape (5,)."""
-        p = self._p
-        return np.sqrt(np.maximum([p[_TRI_INDEX[(i, i)]] for i in range(NE)], 0.0))
+        return np.sqrt(np.maximum(np.diag(self._P), 0.0))
 
     @property
     def is_finite(self) -> bool:
         """Whether the estimate and covariance are finite (checked before use)."""
-        # (the sum of a list: a numpy reduction costs ~1 us more per step)
-        return math.isfinite(sum(self._p) + sum(self.x.tolist()))
+        return bool(all_finite(self.x, self._P))
 
 
+#: The states a scan reading's genuine change resets (the roll: heel deviation and rate).
+_SCAN_SEEN = np.array([True, True, False, False, False])
 #: The state each unit-row sensor measures (index: Sensor; the gap's row is not a unit row).
 _STATE_OF = (-1, 3, 4, 0, 1)
 

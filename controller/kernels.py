@@ -19,7 +19,15 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-__all__ = ["condensed_vectors", "plan_outputs"]
+__all__ = [
+    "all_finite",
+    "condensed_vectors",
+    "kalman_filter_step",
+    "kalman_predict",
+    "kalman_update",
+    "plan_outputs",
+    "within_tolerance",
+]
 
 
 @njit(
@@ -125,3 +133,269 @@ def plan_outputs(
     w = g0 / (g0 - g1) if g0 > g1 else 1.0
     v0, v1 = y[n1 + k - 1], y[n1 + k]
     return k - 1 + w, v0 + w * (v1 - v0)
+
+
+# ---------------------------------------------------------------------------- Kalman filter
+# The ship-motion filter's time-varying path (`controller.estimator`): the covariance ``P`` is
+# a full symmetric (n, n) array; each product computes its upper triangle and mirrors it, so
+# ``P`` stays exactly symmetric. The sums run over the states in index order, which for the
+# five-state filter's structured ``Ae`` (exact zeros outside `controller.prediction.AE_MASK`)
+# are the terms, in the order, that a hand-expanded product would add: the same bits.
+
+
+@njit(
+    "void(float64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1],"
+    " float64, float64)",
+    cache=True,
+)
+def kalman_predict(
+    x: NDArray[np.float64],
+    P: NDArray[np.float64],  # noqa: N803 - textbook name
+    A: NDArray[np.float64],  # noqa: N803
+    B: NDArray[np.float64],  # noqa: N803
+    Q: NDArray[np.float64],  # noqa: N803
+    speed_ref_m_s: float,
+    moment_n_m: float,
+) -> None:
+    """One prediction in place: ``x = A x + B u``, ``P = A P A' + Q``, ``u = [r, dM]``.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+    P : ndarray, shape (n, n)
+        Symmetric; the result is symmetric to the bit.
+    A, Q : ndarray, shape (n, n)
+        Transition and process noise (``Q`` symmetric: its upper triangle is read).
+    B : ndarray, shape (n, 2)
+        Input map of the speed reference (m/s) and the known heeling moment (N*m).
+    speed_ref_m_s, moment_n_m : float
+        The inputs held over the sample.
+    """
+    n = x.shape[0]
+    xn = np.empty(n)
+    for i in range(n):
+        s = 0.0
+        for k in range(n):
+            s += A[i, k] * x[k]
+        xn[i] = s + B[i, 0] * speed_ref_m_s + B[i, 1] * moment_n_m
+    T = np.empty((n, n))  # A P
+    for i in range(n):
+        for k in range(n):
+            s = 0.0
+            for j in range(n):
+                s += A[i, j] * P[j, k]
+            T[i, k] = s
+    for i in range(n):
+        x[i] = xn[i]
+        for j in range(i, n):  # (A P) A' on the upper triangle
+            s = 0.0
+            for k in range(n):
+                s += T[i, k] * A[j, k]
+            P[i, j] = s + Q[i, j]
+            P[j, i] = P[i, j]
+
+
+@njit(
+    "int64(float64[::1], float64[:, ::1], float64[::1], float64, float64, float64, int64[::1],"
+    " int64, int64, boolean[::1], float64[::1])",
+    cache=True,
+)
+def kalman_update(
+    x: NDArray[np.float64],
+    P: NDArray[np.float64],  # noqa: N803 - textbook name
+    h: NDArray[np.float64],
+    nu: float,
+    variance: float,
+    gate2: float,
+    rejected: NDArray[np.int64],
+    sensor: int,
+    max_rejected: int,
+    seen: NDArray[np.bool_],
+    p0_diag: NDArray[np.float64],
+) -> int:
+    """One scalar measurement ``h x`` with the innovation gate, in place (the filter's
+    `_SensorGate` rules).
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+    P : ndarray, shape (n, n)
+    h : ndarray, shape (n,)
+        The measurement's row.
+    nu : float
+        The innovation: the reading less its prediction.
+    variance : float
+        The reading's noise variance.
+    gate2 : float
+        The gate on ``nu^2 / S`` (``S = h P h' + variance``).
+    rejected : ndarray of int64
+        Consecutive rejections per sensor (updated); ``sensor`` indexes it.
+    max_rejected : int
+        Rejections in a row after which a reading is accepted as a genuine change.
+    seen : ndarray of bool, shape (n,)
+        The states whose covariance is reset to ``p0_diag`` (uncorrelated) on that acceptance.
+    p0_diag : ndarray, shape (n,)
+        The initial variances.
+
+    Returns
+    -------
+    int
+        0 accepted, 1 rejected as an outlier, 2 accepted after ``max_rejected`` rejections
+        in a row, with the covariance of the ``seen`` states reset.
+    """
+    n = x.shape[0]
+    ph = np.empty(n)  # P h'
+    for i in range(n):
+        s = 0.0
+        for k in range(n):
+            s += P[i, k] * h[k]
+        ph[i] = s
+    S = 0.0
+    for k in range(n):
+        S += h[k] * ph[k]
+    S += variance
+    outcome = 0
+    if nu * nu > gate2 * S:
+        rejected[sensor] += 1
+        if rejected[sensor] < max_rejected:
+            return 1
+        outcome = 2
+    rejected[sensor] = 0
+    if outcome == 2:
+        for i in range(n):
+            if seen[i]:
+                for j in range(n):
+                    P[i, j] = 0.0
+                    P[j, i] = 0.0
+        for i in range(n):
+            if seen[i]:
+                P[i, i] = p0_diag[i]
+        for i in range(n):
+            s = 0.0
+            for k in range(n):
+                s += P[i, k] * h[k]
+            ph[i] = s
+        S = 0.0
+        for k in range(n):
+            S += h[k] * ph[k]
+        S += variance
+    inv = 1.0 / S
+    for i in range(n):  # x += K nu, P -= K (P h')' with K = P h' / S
+        k_i = ph[i] * inv
+        x[i] += k_i * nu
+        for j in range(i, n):
+            P[i, j] = P[i, j] - k_i * ph[j]
+            P[j, i] = P[i, j]
+    return outcome
+
+
+@njit(
+    "int64(float64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1],"
+    " int64, float64, float64, float64[::1], float64, float64[:, ::1], float64[:, ::1],"
+    " float64[::1], float64[::1], float64, int64[::1], int64, boolean[:, ::1], float64[::1])",
+    cache=True,
+)
+def kalman_filter_step(
+    x: NDArray[np.float64],
+    P: NDArray[np.float64],  # noqa: N803 - textbook name
+    A: NDArray[np.float64],  # noqa: N803
+    B: NDArray[np.float64],  # noqa: N803
+    Q: NDArray[np.float64],  # noqa: N803
+    steps: int,
+    speed_ref_m_s: float,
+    moment_n_m: float,
+    readings: NDArray[np.float64],
+    gap_extra_m: float,
+    H: NDArray[np.float64],  # noqa: N803
+    HU: NDArray[np.float64],  # noqa: N803
+    offset: NDArray[np.float64],
+    R: NDArray[np.float64],  # noqa: N803
+    gate2: float,
+    rejected: NDArray[np.int64],
+    max_rejected: int,
+    seen: NDArray[np.bool_],
+    p0_diag: NDArray[np.float64],
+) -> int:
+    """``steps`` predictions (`kalman_predict`), then each finite reading in the order
+    position, speed, gap, heel, heel rate (`kalman_update`); the outcome bits.
+
+    Parameters
+    ----------
+    x, P, A, B, Q, speed_ref_m_s, moment_n_m
+        As `kalman_predict`.
+    steps : int
+        Samples to predict (>= 0).
+    readings : ndarray, shape (5,)
+        Indexed by `controller.estimator.Sensor` (gap, position, speed, heel, heel rate);
+        nan: absent.
+    gap_extra_m : float
+        The deck's sinkage under the weight on it (m), added to the gap's prediction.
+    H : ndarray, shape (5, n)
+        Each sensor's row as its reading arrives (with its latency).
+    HU : ndarray, shape (5, 2)
+        The rows' coefficients of the inputs ``[r, dM]``.
+    offset : ndarray, shape (5,)
+        Each reading's value at the zero state and inputs.
+    R : ndarray, shape (5,)
+        Noise variances.
+    gate2, rejected, max_rejected, p0_diag
+        As `kalman_update`.
+    seen : ndarray of bool, shape (5, n)
+        Per sensor, the states a genuine change resets (`kalman_update`).
+
+    Returns
+    -------
+    int
+        Bit ``2 s`` for sensor ``s`` rejected, ``2 s + 1`` for one accepted after repeated
+        rejections (`controller.estimator.REJECTED_BIT`, `RESET_BIT`).
+    """
+    for _ in range(steps):
+        kalman_predict(x, P, A, B, Q, speed_ref_m_s, moment_n_m)
+    n = x.shape[0]
+    out = 0
+    for s in (1, 2, 0, 3, 4):  # position, speed, gap, heel, heel rate
+        value = readings[s]
+        if math.isnan(value):
+            continue
+        y = 0.0
+        for k in range(n):
+            y += H[s, k] * x[k]
+        y += HU[s, 0] * speed_ref_m_s + HU[s, 1] * moment_n_m
+        y += offset[s]
+        if s == 0:
+            y += gap_extra_m
+        res = kalman_update(
+            x, P, H[s], value - y, R[s], gate2, rejected, s, max_rejected, seen[s], p0_diag
+        )
+        if res == 1:
+            out |= 1 << (2 * s)
+        elif res == 2:
+            out |= 1 << (2 * s + 1)
+    return out
+
+
+@njit("boolean(float64[:, ::1], float64[:, ::1], float64[:, ::1])", cache=True)
+def within_tolerance(
+    P: NDArray[np.float64],  # noqa: N803 - textbook name
+    P_ref: NDArray[np.float64],  # noqa: N803
+    tol: NDArray[np.float64],
+) -> bool:
+    """Whether every entry of the upper triangle of ``P`` is within ``tol`` of ``P_ref``'s."""
+    n = P.shape[0]
+    for i in range(n):
+        for j in range(i, n):
+            if abs(P[i, j] - P_ref[i, j]) > tol[i, j]:
+                return False
+    return True
+
+
+@njit("boolean(float64[::1], float64[:, ::1])", cache=True)
+def all_finite(x: NDArray[np.float64], P: NDArray[np.float64]) -> bool:  # noqa: N803
+    """Whether every entry of ``x`` and ``P`` is finite."""
+    for i in range(x.shape[0]):
+        if not math.isfinite(x[i]):
+            return False
+        for j in range(P.shape[1]):
+            if not math.isfinite(P[i, j]):
+                return False
+    return True

@@ -109,3 +109,131 @@ def test_daqp_backend_vectors_are_the_qps_reference_vectors(oscillator, free_fro
         np.testing.assert_allclose(be._f, f, rtol=1e-13, atol=1e-12)
         np.testing.assert_allclose(be._bu, np.concatenate([ub, ug]), rtol=1e-13, atol=1e-12)
         np.testing.assert_allclose(be._bl, np.concatenate([lb, lg]), rtol=1e-13, atol=1e-12)
+
+
+# ---------------------------------------------------------------------------- Kalman filter
+def _filter_problem(seed: int, n: int = 5):
+    """A random stable-ish transition, inputs, symmetric positive definite P, Q."""
+    rng = np.random.default_rng(seed)
+    A = np.eye(n) + 0.1 * rng.normal(size=(n, n))
+    B = rng.normal(size=(n, 2))
+    L = rng.normal(size=(n, n))
+    P = L @ L.T + n * np.eye(n)
+    M = rng.normal(size=(n, n))
+    Q = 0.01 * (M @ M.T)
+    return rng, A, B, P, Q, rng.normal(size=n)
+
+
+def kalman_update_reference(x, P, h, nu, variance, gate2, count, max_rejected, seen, p0_diag):
+    """numpy: the gated scalar update; ``(x, P, outcome, count)``."""
+    P = P.copy()
+    S = h @ P @ h + variance
+    outcome = 0
+    if nu * nu > gate2 * S:
+        count += 1
+        if count < max_rejected:
+            return x, P, 1, count
+        outcome = 2
+    count = 0
+    if outcome == 2:
+        idx = np.flatnonzero(seen)
+        P[idx, :] = 0.0
+        P[:, idx] = 0.0
+        P[idx, idx] = p0_diag[idx]
+        S = h @ P @ h + variance
+    K = P @ h / S
+    return x + K * nu, P - S * np.outer(K, K), outcome, count
+
+
+@pytest.mark.parametrize("n", [5, 7])
+def test_kalman_predict_is_a_x_plus_b_u_and_a_p_a_t_plus_q(n: int) -> None:
+    from controller.kernels import kalman_predict
+
+    _, A, B, P, Q, x = _filter_problem(n, n)
+    x_ref, P_ref = A @ x + B @ np.array([0.3, -2.0]), A @ P @ A.T + Q
+    kalman_predict(x, P, A, B, Q, 0.3, -2.0)
+    np.testing.assert_allclose(x, x_ref, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(P, P_ref, rtol=1e-13, atol=1e-13)
+    assert np.array_equal(P, P.T)  # the upper triangle, mirrored
+
+
+@pytest.mark.parametrize(("nu", "count", "expected"), [(0.5, 2, 0), (50.0, 0, 1), (50.0, 2, 2)])
+def test_kalman_update_gates_and_resets_as_numpy(nu: float, count: int, expected: int) -> None:
+    """Accepted (the count cleared), rejected (counted), and accepted as a genuine change at
+    the third rejection in a row (the seen states' covariance reset to the initial one)."""
+    from controller.kernels import kalman_update
+
+    _, _, _, P, _, x = _filter_problem(3)
+    h = np.array([-0.4, 0.0, 0.0, 1.0, 0.0])
+    seen = np.array([True, True, True, True, False])
+    p0 = np.array([1e-4, 1e-5, 1e-4, 1e-6, 1e-4])
+    rejected = np.array([0, 0, count, 0, 0], dtype=np.int64)
+    x_ref, P_ref, out_ref, count_ref = kalman_update_reference(
+        x, P, h, nu, 0.01, 9.0, count, 3, seen, p0
+    )
+    out = kalman_update(x, P, h, nu, 0.01, 9.0, rejected, 2, 3, seen, p0)
+    assert (out, int(rejected[2])) == (expected, count_ref) and out_ref == expected
+    np.testing.assert_allclose(x, x_ref, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(P, P_ref, rtol=1e-12, atol=1e-15)
+    assert np.array_equal(P, P.T)
+
+
+def test_kalman_filter_step_is_predictions_then_the_readings_in_order() -> None:
+    """Two predictions, then position, speed, gap (with its input term, offset and sinkage)
+    and heel rate in that order (the heel absent), against numpy step by step."""
+    from controller.kernels import kalman_filter_step
+
+    _, A, B, P, Q, x = _filter_problem(11)
+    rng = np.random.default_rng(12)
+    H = np.zeros((5, 5))
+    H[0], H[1, 3], H[2, 4], H[3, 0], H[4] = rng.normal(size=5), 1.0, 1.0, 1.0, rng.normal(size=5)
+    HU = rng.normal(size=(5, 2)) * np.array([[1.0], [0.0], [0.0], [1.0], [1.0]])
+    offset = np.array([-5.0, 0.0, 0.0, 0.02, 0.0])
+    R = np.array([1e-4, 1e-6, 1e-4, 1e-6, 1e-6])
+    seen = np.abs(H) > 0.0
+    p0 = np.full(5, 1e-3)
+    r, m, extra = 0.4, 1.0e3, -0.003
+    xr, Pr = x.copy(), P.copy()
+    for _ in range(2):
+        xr, Pr = A @ xr + B @ np.array([r, m]), A @ Pr @ A.T + Q
+    readings = np.array([2.0, 1.5, -0.2, np.nan, 0.01])
+    count = 0
+    for s in (1, 2, 0, 4):
+        y = H[s] @ xr + HU[s] @ np.array([r, m]) + offset[s] + (extra if s == 0 else 0.0)
+        xr, Pr, _, count = kalman_update_reference(
+            xr, Pr, H[s], readings[s] - y, R[s], 1e12, count, 3, seen[s], p0
+        )
+    rejected = np.zeros(5, dtype=np.int64)
+    out = kalman_filter_step(
+        x, P, A, B, Q, 2, r, m, readings, extra, H, HU, offset, R, 1e12, rejected, 3, seen, p0
+    )
+    assert out == 0
+    np.testing.assert_allclose(x, xr, rtol=1e-11, atol=1e-14)
+    np.testing.assert_allclose(P, Pr, rtol=1e-11, atol=1e-14)
+
+
+def test_kalman_filter_step_reports_a_rejected_reading_by_its_bit() -> None:
+    from controller.kernels import kalman_filter_step
+
+    _, A, B, P, Q, x = _filter_problem(4)
+    H = np.eye(5)[[3, 3, 4, 0, 1]]
+    readings = np.array([1e6, np.nan, np.nan, np.nan, np.nan])  # the gap, far off
+    rejected = np.zeros(5, dtype=np.int64)
+    z = np.zeros((5, 2))
+    args = (H, z, np.zeros(5), np.full(5, 1e-4), 9.0, rejected, 3, np.abs(H) > 0, np.ones(5))
+    assert kalman_filter_step(x, P, A, B, Q, 1, 0.0, 0.0, readings, 0.0, *args) == 1 << 0
+    assert rejected[0] == 1
+
+
+def test_within_tolerance_and_all_finite() -> None:
+    from controller.kernels import all_finite, within_tolerance
+
+    P = np.eye(3)
+    tol = np.full((3, 3), 0.1)
+    assert within_tolerance(P, P + 0.05, tol) and not within_tolerance(P, P + 0.2, tol)
+    Q = P.copy()
+    Q[2, 0] = 5.0  # the lower triangle is not read
+    assert within_tolerance(Q, P, tol)
+    assert all_finite(np.zeros(3), P)
+    P[1, 2] = math.inf
+    assert not all_finite(np.zeros(3), P)

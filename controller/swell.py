@@ -23,9 +23,25 @@ must hold in ``CONFIRM_FITS`` consecutive fits. The period reported is the grid'
 refined by a parabola through the three best points (in log period).
 
 Samples are averaged over blocks of ``BLOCK_S`` (the noise falls, the fit sees a few hundred
-points); a fit runs once per block, a single batched numpy evaluation of the whole grid
-(~0.3 ms for 120 blocks and 64 periods on the benchmark machine), never more than once per
-controller step. The detector is deterministic; `reset` forgets the window.
+points); a fit of the window runs once per block. In the controller it runs spread over the
+next samples (`update`), a fixed share of the work per sample, so that no controller step
+carries the whole fit (`fit`, the one-shot evaluation, costs 0.4-1.6 ms for 80-240 blocks and
+64 periods on the benchmark machine, mostly the 2 x 64 x n cosines and sines):
+
+1. when a block completes, its cosines and sines of every candidate are computed once, at
+   its time from the first block since `reset` (``cos(w (t - t0))``, ``sin(w (t - t0))``), and
+   kept in the ring beside it: 128 evaluations a block instead of 128 n a fit;
+2. the next samples, one stage each (`_FitJob`): the window and its free basis; the basis'
+   QR and the roll's residual; the projections of every candidate's two columns on the free
+   basis and on the residual (matrix products); the columns' Gram sums; the candidates'
+   reductions and the judgement.
+
+The sums of the fit do not depend on the time origin of the sinusoids (a rotation of the
+pair ``cos, sin``: the F ratio, the amplitude and the ``distinct`` test are invariant), so
+the staged fit gives `fit`'s result to round-off (the phases ``w (t - t0)`` of a landing's
+minutes lose about 1e-13 rad; tested against `fit`). Its result arrives five samples after
+the block (0.25 s at ``dt_s`` = 0.05 s); a block completing while a fit is pending first
+finishes that fit in one go. The detector is deterministic; `reset` forgets the window.
 """
 
 from __future__ import annotations
@@ -143,12 +159,19 @@ class SwellDetector:
         self.periods_s = np.geomspace(min_period_s, max_period_s, N_PERIODS)
         self._omega = 2.0 * math.pi / self.periods_s
         self._capacity = int(math.ceil(window_s / BLOCK_S)) + 1
+        self._log_step = math.log(self.periods_s[1] / self.periods_s[0])
         self.reset()
 
     def reset(self) -> None:
         """Forget the window and the detection."""
         self._t = np.zeros(self._capacity)
         self._y = np.zeros(self._capacity)
+        # each block's cosines and sines of the candidates (rows), stored twice (slots k and
+        # k + capacity) so that the window is always one contiguous slice of rows
+        self._cos = np.zeros((2 * self._capacity, N_PERIODS))
+        self._sin = np.zeros((2 * self._capacity, N_PERIODS))
+        self._t0_s = math.nan  # the sinusoids' time origin: the first block's time
+        self._job: _FitJob | None = None
         self._n = 0  # blocks in the ring
         self._head = 0  # next slot
         self._block_start_s = math.nan
@@ -173,32 +196,61 @@ class SwellDetector:
         return self.period_s == self.period_s
 
     def update(self, time_s: float, roll_rad: float) -> bool:
-        """Add a sample of the roll about equilibrium (rad) at ``time_s`` (s); True when
-        this call completed a block and ran a fit."""
+        """Add a sample of the roll about equilibrium (rad) at ``time_s`` (s) and do this
+        sample's share of a pending fit (module docstring); True when a fit was judged."""
         if not (math.isfinite(time_s) and math.isfinite(roll_rad)):
             return False
+        judged = False
         if self._block_start_s != self._block_start_s:
             self._block_start_s = time_s
         elif time_s - self._block_start_s >= BLOCK_S - 1e-9:
+            if self._job is not None:  # the samples of a block did not suffice: finish it
+                while self._job is not None:
+                    self._advance()
+                judged = True
             self._push(self._block_sum_t / self._block_n, self._block_sum_y / self._block_n)
             self._block_start_s = time_s
             self._block_sum_t = self._block_sum_y = 0.0
             self._block_n = 0
-            self._block_sum_t += time_s
-            self._block_sum_y += roll_rad
-            self._block_n += 1
-            self._fit_and_judge()
-            return True
+            self._job = _FitJob(self)
+        elif self._job is not None:
+            judged = self._advance()
         self._block_sum_t += time_s
         self._block_sum_y += roll_rad
         self._block_n += 1
-        return False
+        return judged
+
+    def _advance(self) -> bool:
+        """One stage of the pending fit; True when it was judged (and is no longer pending)."""
+        job = self._job
+        if job is None:  # pragma: no cover - the callers check
+            return False
+        est = job.advance()
+        if not job.done:
+            return False
+        self._job = None
+        if est is not None:
+            self._judge(est, job.newest_s)
+        return True
 
     def _push(self, t_s: float, y: float) -> None:
-        self._t[self._head] = t_s
-        self._y[self._head] = y
-        self._head = (self._head + 1) % self._capacity
-        self._n = min(self._n + 1, self._capacity)
+        if self._t0_s != self._t0_s:
+            self._t0_s = t_s
+        h, cap = self._head, self._capacity
+        self._t[h] = t_s
+        self._y[h] = y
+        ph = self._omega * (t_s - self._t0_s)
+        self._cos[h] = self._cos[h + cap] = np.cos(ph)
+        self._sin[h] = self._sin[h + cap] = np.sin(ph)
+        self._head = (h + 1) % cap
+        self._n = min(self._n + 1, cap)
+
+    def _window_rows(self) -> tuple[np.ndarray, np.ndarray, slice]:
+        """`window`, and the rows of ``_cos``/``_sin`` that hold its blocks (one slice)."""
+        t, y = self.window()
+        m, cap = t.size, self._capacity
+        start = (self._head - m) % cap
+        return t, y, slice(start, start + m)
 
     def window(self) -> tuple[np.ndarray, np.ndarray]:
         """The window's block times (s) and roll (rad), oldest first, within `window_s` of
@@ -209,11 +261,9 @@ class SwellDetector:
         keep = t >= t[-1] - self.window_s if n else np.zeros(0, dtype=bool)
         return t[keep], y[keep]
 
-    def _fit_and_judge(self) -> None:
-        t, y = self.window()
-        est = self.fit(t, y)
-        if est is None:
-            return
+    def _judge(self, est: SwellEstimate, newest_s: float) -> None:
+        """Count a fit of the window whose newest block is at ``newest_s`` towards the
+        detection."""
         self.last = est
         agree = abs(est.period_s - self._previous_s) <= CONFIRM_AGREEMENT * est.period_s
         self._confirmed = self._confirmed + 1 if est.detected and agree else 0
@@ -221,7 +271,7 @@ class SwellDetector:
         if self._confirmed >= CONFIRM_FITS:
             self.period_s = est.period_s
             self.amplitude_rad = est.amplitude_rad
-            self.found_time_s = float(t[-1])
+            self.found_time_s = float(newest_s)
 
     def assume(self, *, period_s: float, amplitude_rad: float, found_time_s: float) -> None:
         """Take a swell found earlier (an earlier landing's) as detected: `detected` is True
@@ -243,15 +293,9 @@ class SwellDetector:
         n = t_s.size
         if n < 16:
             return None
-        tau = t_s - t_s[-1]  # <= 0: the free roll's envelope grows into the past
         span = float(t_s[-1] - t_s[0])
-        env = np.exp(-self._decay_1_s * tau)
-        c, s = env * np.cos(self._wd_rad_s * tau), env * np.sin(self._wd_rad_s * tau)
-        u = tau / max(span, 1.0)
-        free = np.column_stack((np.ones(n), c, s, u * c, u * s, u * u * c, u * u * s)[:N_FREE])
-        q0, _ = np.linalg.qr(free)
-        r0 = y - q0 @ (q0.T @ y)
-        rss0 = float(r0 @ r0)
+        tau = t_s - t_s[-1]
+        q0, r0, rss0 = _residual(self._free_columns(t_s), y)
         # every candidate's cosine and sine (columns), then with the free basis projected out
         ph = np.outer(tau, self._omega)
         C, S = np.cos(ph), np.sin(ph)
@@ -260,6 +304,39 @@ class SwellDetector:
         b0, b1 = r0 @ Cp, r0 @ Sp
         det = m00 * m11 - m01 * m01
         raw_det = (C * C).sum(0) * (S * S).sum(0) - (C * S).sum(0) ** 2
+        return self._best(
+            n=n, span=span, rss0=rss0, m00=m00, m11=m11, m01=m01, b0=b0, b1=b1, det=det,
+            raw_det=raw_det,
+        )  # fmt: skip
+
+    def _free_columns(self, t_s: np.ndarray) -> np.ndarray:
+        """The offset and free-roll basis (n, 7) at the window's times."""
+        n = t_s.size
+        tau = t_s - t_s[-1]  # <= 0: the free roll's envelope grows into the past
+        span = float(t_s[-1] - t_s[0])
+        env = np.exp(-self._decay_1_s * tau)
+        c, s = env * np.cos(self._wd_rad_s * tau), env * np.sin(self._wd_rad_s * tau)
+        u = tau / max(span, 1.0)
+        return np.column_stack((np.ones(n), c, s, u * c, u * s, u * u * c, u * u * s)[:N_FREE])
+
+    def _best(
+        self,
+        *,
+        n: int,
+        span: float,
+        rss0: float,
+        m00: np.ndarray,
+        m11: np.ndarray,
+        m01: np.ndarray,
+        b0: np.ndarray,
+        b1: np.ndarray,
+        det: np.ndarray,
+        raw_det: np.ndarray,
+    ) -> SwellEstimate:
+        """The best candidate and the detection tests (module docstring), from each
+        candidate's projected Gram matrix ``[[m00, m01], [m01, m11]]``, its correlations
+        ``b0, b1`` with the residual and the Gram determinants with and without the
+        projection."""
         distinct = (det > MIN_DISTINCT_FRACTION**2 * raw_det) & (
             span >= MIN_PERIODS_IN_WINDOW * self.periods_s
         )
@@ -283,8 +360,7 @@ class SwellDetector:
             interior = curv < 0.0
             if interior:
                 shift = 0.5 * (r_m - r_p) / curv
-                step = math.log(self.periods_s[1] / self.periods_s[0])
-                period = float(self.periods_s[k] * math.exp(shift * step))
+                period = float(self.periods_s[k] * math.exp(shift * self._log_step))
         detected = (
             interior
             and f_ratio > self.f_threshold
@@ -292,3 +368,84 @@ class SwellDetector:
             and span >= MIN_PERIODS_IN_WINDOW * period
         )
         return SwellEstimate(period, amplitude, f_ratio, detected, span)
+
+
+class _FitJob:
+    """One fit of a detector's window in five stages (the module docstring's step 2), one
+    `advance` per controller sample; `done` once judged.
+
+    The sums are `SwellDetector.fit`'s, with the candidates' columns taken from the ring's
+    cosines and sines at the blocks' own times (their time origin drops out): for the two
+    columns ``C, S`` of a candidate and the free basis ``Q0``, ``m00 = C'C - |Q0'C|^2``,
+    ``m01 = C'S - (Q0'C).(Q0'S)``, ``m11 = S'S - |Q0'S|^2``, ``b = r0'[C S]`` (``r0`` is
+    orthogonal to ``Q0``) and the raw determinant ``C'C S'S - (C'S)^2``.
+    """
+
+    def __init__(self, det: SwellDetector) -> None:
+        self._det = det
+        self._stage = 0
+        self.done = False
+        self.newest_s = math.nan
+        self._t = self._y = self._q0 = self._r0 = np.zeros(0)
+        self._rows = slice(0)
+        self._qc = self._qs = self._bc = self._bs = np.zeros(0)
+        self._gram: tuple[np.ndarray, ...] = ()
+        self._rss0 = 0.0
+
+    def advance(self) -> SwellEstimate | None:
+        """Do the next stage; the estimate at the last one (None while pending, or for a
+        window too short to fit)."""
+        det = self._det
+        stage = self._stage
+        self._stage += 1
+        if stage == 0:
+            self._t, self._y, self._rows = det._window_rows()
+            if self._t.size < 16:
+                self.done = True
+                return None
+            self.newest_s = float(self._t[-1])
+            self._q0 = det._free_columns(self._t)
+            return None
+        if stage == 1:
+            self._q0, self._r0, self._rss0 = _residual(self._q0, self._y)
+            return None
+        C, S = det._cos[self._rows], det._sin[self._rows]
+        if stage == 2:
+            q0t = self._q0.T
+            self._qc, self._qs = q0t @ C, q0t @ S
+            self._bc, self._bs = self._r0 @ C, self._r0 @ S
+            return None
+        if stage == 3:
+            self._gram = (
+                np.einsum("ij,ij->j", C, C),
+                np.einsum("ij,ij->j", S, S),
+                np.einsum("ij,ij->j", C, S),
+            )
+            return None
+        self.done = True
+        cc, ss, cs = self._gram
+        qc, qs = self._qc, self._qs
+        m00 = cc - np.einsum("ij,ij->j", qc, qc)
+        m11 = ss - np.einsum("ij,ij->j", qs, qs)
+        m01 = cs - np.einsum("ij,ij->j", qc, qs)
+        t = self._t
+        return det._best(
+            n=t.size,
+            span=float(t[-1] - t[0]),
+            rss0=self._rss0,
+            m00=m00,
+            m11=m11,
+            m01=m01,
+            b0=self._bc,
+            b1=self._bs,
+            det=m00 * m11 - m01 * m01,
+            raw_det=cc * ss - cs * cs,
+        )
+
+
+def _residual(free: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """The orthonormal basis of ``free``'s columns, the residual of ``y`` after it and the
+    residual's sum of squares."""
+    q0, _ = np.linalg.qr(free)
+    r0 = y - q0 @ (q0.T @ y)
+    return q0, r0, float(r0 @ r0)

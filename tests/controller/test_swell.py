@@ -186,3 +186,27 @@ def test_without_detection_the_filter_never_changes() -> None:
     sc = _swell_scenario(estimator={"wave_period_s": 8.0})
     ctl = make_controller("mpc", sc)
     assert ctl.swell is None and ctl.wave_filter_period_s == 8.0
+
+
+@pytest.mark.parametrize("swell_period_s", [None, 9.0, 22.0])
+def test_the_staged_fit_gives_the_one_shot_fit_of_the_same_window(
+    swell_period_s: float | None,
+) -> None:
+    """Each fit the detector judges (five stages, the candidates' sinusoids from the ring at
+    the blocks' own times) against `SwellDetector.fit` of its window (the sinusoids at times
+    relative to the newest block): the same detection, the same numbers to round-off."""
+    det = _detector()
+    t, y = _record(swell_period_s=swell_period_s, duration_s=160.0, seed=4)
+    fits = 0
+    for ti, yi in zip(t.tolist(), y.tolist(), strict=True):
+        if det.update(ti, yi) and det.last is not None:
+            ref = det.fit(*det.window())
+            est = det.last
+            assert ref is not None and est.detected == ref.detected
+            np.testing.assert_allclose(
+                [est.period_s, est.amplitude_rad, est.f_ratio, est.span_s],
+                [ref.period_s, ref.amplitude_rad, ref.f_ratio, ref.span_s],
+                rtol=1e-10,
+            )
+            fits += 1
+    assert fits >= 280  # one a block once the window holds 16 blocks

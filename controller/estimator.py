@@ -932,8 +932,6 @@ class KalmanFilter:
 
 #: The states a scan reading's genuine change resets (the roll: heel deviation and rate).
 _SCAN_SEEN = np.array([True, True, False, False, False])
-#: The state each unit-row sensor measures (index: Sensor; the gap's row is not a unit row).
-_STATE_OF = (-1, 3, 4, 0, 1)
 
 
 # ---------------------------------------------------------------------------- wave model
@@ -944,6 +942,8 @@ _WAVE, _WAVE_RATE = NE, NE + 1
 #: States a persistent gap reading resets in the wave filter (the deck is the roll, the
 #: disturbance and the wave moment).
 _GAP_SEEN_WAVE = (0, 1, 2, _WAVE, _WAVE_RATE)
+#: The states a scan reading's genuine change resets in the wave filter (the roll).
+_SCAN_SEEN_WAVE = np.array([True, True, False, False, False, False, False])
 
 
 def wave_filter_matrices(
@@ -983,11 +983,11 @@ class _WaveFilterModel:
         self.model = model
         op = model.op
         Ac, Bc, G, Qc = wave_filter_matrices(model, p)
-        self.Ae, self.Be = zoh(Ac, Bc, model.dt_s)
+        Ae, Be = zoh(Ac, Bc, model.dt_s)
+        self.Ae = np.array(Ae, dtype=float, order="C")
+        self.Be = np.array(Be, dtype=float, order="C")
         self.AeT = np.ascontiguousarray(self.Ae.T)
-        self.be_r = np.ascontiguousarray(self.Be[:, 0])
-        self.be_m = np.ascontiguousarray(self.Be[:, 1])
-        self.Qd = _discrete_process_noise(Ac, G, Qc, model.dt_s)
+        self.Qd = np.ascontiguousarray(_discrete_process_noise(Ac, G, Qc, model.dt_s))
         self.c = float(op.deck_slope_m_rad)
         self.h_now, self.h, self.hu, self.r, self.offset = _measurement_model(Ac, Bc, model, p)
         #: the rows one by one (contiguous), their input terms and noise variances as floats
@@ -997,6 +997,11 @@ class _WaveFilterModel:
         wn = 2.0 * math.pi / p.wave_period_s
         sw = p.wave_moment_std_rad
         self.P0 = np.diag([*_initial_variances(p), sw**2, (wn * sw) ** 2])
+        self.p0_diag = np.ascontiguousarray(np.diag(self.P0))
+        # the kernels' arrays (controller.kernels), as `_FilterModel`'s
+        self.H = np.ascontiguousarray(self.h)
+        self.HU = np.ascontiguousarray(self.hu)
+        self.seen = _seen_states(self.h_now, _GAP_SEEN_WAVE)
         self.gap_offset = float(self.offset[Sensor.GAP])
         self.heel0 = float(op.heel_rad)
         self.steady: dict[int, _Steady] = {}
@@ -1008,7 +1013,8 @@ class _WaveFilterModel:
         if n_sub > 1:
             A1, B1 = zoh(Ac, Bc, self.sub_dt_s)
             Q1 = _discrete_process_noise(Ac, G, Qc, self.sub_dt_s)
-            self.sub.extend(_composed_substeps(A1, B1, Q1, n_sub))
+            for A, B, Q in _composed_substeps(A1, B1, Q1, n_sub):
+                self.sub.append(tuple(np.ascontiguousarray(a) for a in (A, B, Q)))  # type: ignore[arg-type]
 
 
 class WaveKalmanFilter:
@@ -1017,7 +1023,8 @@ class WaveKalmanFilter:
 
     State ``x = [dphi, p, d, z, v, w, w']``: the first five as in `KalmanFilter`, then the wave
     moment as the static heel it would cause and its rate (`wave_filter_matrices`). The filter
-    is the time-varying one on numpy arrays (no steady-state path: a 7x7 covariance); the rest
+    is the time-varying one (no steady-state path: a 7x7 covariance), on the compiled kernels
+    of `KalmanFilter`'s time-varying path (`controller.kernels`); the rest
     is as in `KalmanFilter` (sequential scalar updates in `ORDER`, the sensors' latencies, the
     innovation gate and its reset, sub-step predictions), from the same pieces: the
     measurement model, the sensor gate, the rebase and the interval split. It offers the same
@@ -1039,6 +1046,8 @@ class WaveKalmanFilter:
         self._u = (0.0, 0.0)
         self._gate = _SensorGate(params)
         self._scan_gate = _SensorGate(params)
+        self._readings = np.zeros(_NS)
+        self._scan_h = np.zeros(NW)
         self.initialized = False
         self.model: PredictionModel = model
         self.set_model(model, rebase=False)
@@ -1052,7 +1061,7 @@ class WaveKalmanFilter:
     @P.setter
     def P(self, value: NDArray[np.float64]) -> None:  # noqa: N802 - textbook name
         P = np.array(value, dtype=float).reshape(NW, NW)
-        self._P = 0.5 * (P + P.T)
+        self._P = np.ascontiguousarray(0.5 * (P + P.T))
 
     @property
     def steady(self) -> bool:
@@ -1077,7 +1086,7 @@ class WaveKalmanFilter:
     def reset(self) -> None:
         """Forget the estimate (the next `initialize` starts afresh)."""
         self.x[:] = 0.0
-        self._P = np.zeros((NW, NW))
+        self._P[:] = 0.0
         self._gate.reset()
         self._scan_gate.reset()
         self.initialized = False
@@ -1087,7 +1096,7 @@ class WaveKalmanFilter:
         self.x[:] = 0.0
         self.x[3] = position_m
         self.x[4] = speed_m_s
-        self._P = self._fm.P0.copy()
+        self._P[:] = self._fm.P0
         self._gate.reset()
         self._scan_gate.reset()
         self.initialized = True
@@ -1107,20 +1116,37 @@ class WaveKalmanFilter:
         substeps: int = 0,
     ) -> int:
         """As `KalmanFilter.filter_step` (always the time-varying path)."""
-        self.predict(speed_ref_m_s, moment_n_m, steps, substeps)
-        out = 0
-        for s, value in (
-            (_S_POS, position_m),
-            (_S_SPD, speed_m_s),
-            (_S_GAP, gap_m),
-            (_S_HEEL, heel_rad),
-            (_S_RATE, heel_rate_rad_s),
-        ):
-            if not _isnan(value):
-                res = self._update(s, value, weight_on_deck_n if s == _S_GAP else 0.0)
-                if res:
-                    out |= REJECTED_BIT[s] if res == 1 else RESET_BIT[s]
-        return out
+        if 0 < substeps < self._fm.n_sub:
+            self.predict(speed_ref_m_s, moment_n_m, 0, substeps)
+        self._u = (speed_ref_m_s, moment_n_m)
+        fm, gate = self._fm, self._gate
+        z = self._readings
+        z[0] = gap_m
+        z[1] = position_m
+        z[2] = speed_m_s
+        z[3] = heel_rad
+        z[4] = heel_rate_rad_s
+        return kalman_filter_step(
+            self.x,
+            self._P,
+            fm.Ae,
+            fm.Be,
+            fm.Qd,
+            steps,
+            speed_ref_m_s,
+            moment_n_m,
+            z,
+            self.deck_sinkage_m_n * weight_on_deck_n,
+            fm.H,
+            fm.HU,
+            fm.offset,
+            fm.r,
+            gate.gate2,
+            gate.rejected,
+            gate.max_rejected,
+            fm.seen,
+            fm.p0_diag,
+        )
 
     def predict(
         self,
@@ -1131,21 +1157,12 @@ class WaveKalmanFilter:
     ) -> None:
         """As `KalmanFilter.predict`."""
         self._u = (speed_ref_m_s, moment_n_m)
-        fm = self._fm
-        x, P = self.x, self._P
+        fm, x, P = self._fm, self.x, self._P
         if 0 < substeps < fm.n_sub:
             A, B, Q = fm.sub[substeps]  # type: ignore[misc]  # sub[0] is None, never used
-            x = A @ x + B @ np.array([speed_ref_m_s, moment_n_m])
-            P = A @ P @ A.T + Q
-        Ae, AeT, Qd = fm.Ae, fm.AeT, fm.Qd
-        bu = fm.be_r * speed_ref_m_s
-        if moment_n_m != 0.0:
-            bu = bu + fm.be_m * moment_n_m
+            kalman_predict(x, P, A, B, Q, speed_ref_m_s, moment_n_m)
         for _ in range(steps):
-            x = Ae @ x + bu
-            P = Ae @ P @ AeT + Qd
-        self.x[:] = x
-        self._P = 0.5 * (P + P.T)
+            kalman_predict(x, P, fm.Ae, fm.Be, fm.Qd, speed_ref_m_s, moment_n_m)
 
     def extrapolate(self, speed_ref_m_s: float, moment_n_m: float = 0.0, steps: int = 1) -> None:
         """As `KalmanFilter.extrapolate` (the wave moment goes on oscillating)."""
@@ -1184,38 +1201,21 @@ class WaveKalmanFilter:
         return self._update(int(sensor), float(value), float(weight_on_deck_n))
 
     def _update(self, s: int, value: float, weight_on_deck_n: float) -> int:
-        fm = self._fm
-        h = fm.rows_w[s]
-        P = self._P
-        j = _STATE_OF[s]
-        if s == _S_POS or s == _S_SPD:  # unit rows: a column of P
-            nu = value - float(self.x[j])
-            ph = P[:, j].copy()
-            S = float(ph[j]) + fm.r_w[s]
-        else:
-            nu = value - self._predicted(s, weight_on_deck_n, self.x)
-            ph = P @ h
-            S = float(h @ ph) + fm.r_w[s]
-        outcome = self._gate.judge(s, nu, S)
-        if outcome == 1:
-            return 1
-        if outcome == 2:
-            # persistent: accept as a genuine change, reset what this sensor sees
-            seen = np.abs(fm.h_now[s]) > 0.0
-            if s == _S_GAP:
-                seen[list(_GAP_SEEN_WAVE)] = True
-            idx = np.flatnonzero(seen)
-            P = P.copy()
-            P[idx, :] = 0.0
-            P[:, idx] = 0.0
-            P[idx, idx] = fm.P0[idx, idx]
-            ph = P @ h
-            S = float(h @ ph) + fm.r_w[s]
-        k = ph / S
-        self.x += k * nu
-        # P - k (P h)': symmetric (k is P h / S), kept so to round-off by the symmetric product
-        self._P = P - (ph[:, None] * ph) / S
-        return outcome
+        fm, gate = self._fm, self._gate
+        nu = value - self._predicted(s, weight_on_deck_n, self.x)
+        return kalman_update(
+            self.x,
+            self._P,
+            fm.H[s],
+            nu,
+            fm.r_w[s],
+            gate.gate2,
+            gate.rejected,
+            s,
+            gate.max_rejected,
+            fm.seen[s],
+            fm.p0_diag,
+        )
 
     def scan_innovation(
         self, value: float, row: tuple[float, float], offset: float, variance: float
@@ -1231,26 +1231,23 @@ class WaveKalmanFilter:
         self, value: float, row: tuple[float, float], offset: float, variance: float, gate: int
     ) -> int:
         """As `KalmanFilter.update_scan`."""
-        fm = self._fm
-        h = np.zeros(NW)
+        fm, g, x = self._fm, self._scan_gate, self.x
+        nu = value - (offset + row[0] * float(x[0]) + row[1] * float(x[1]))
+        h = self._scan_h
         h[0], h[1] = row
-        P = self._P
-        nu = value - (offset + row[0] * float(self.x[0]) + row[1] * float(self.x[1]))
-        ph = P @ h
-        S = float(h @ ph) + variance
-        outcome = self._scan_gate.judge(gate, nu, S)
-        if outcome == 1:
-            return 1
-        if outcome == 2:
-            P = P.copy()
-            P[:2, :] = 0.0
-            P[:, :2] = 0.0
-            P[0, 0], P[1, 1] = fm.P0[0, 0], fm.P0[1, 1]
-            ph = P @ h
-            S = float(h @ ph) + variance
-        self.x += ph * (nu / S)
-        self._P = P - (ph[:, None] * ph) / S
-        return outcome
+        return kalman_update(
+            x,
+            self._P,
+            h,
+            nu,
+            variance,
+            g.gate2,
+            g.rejected,
+            gate,
+            g.max_rejected,
+            _SCAN_SEEN_WAVE,
+            fm.p0_diag,
+        )
 
     # ------------------------------------------------------------------ outputs
     def gap_m(self, weight_on_deck_n: float = 0.0) -> float:
@@ -1274,7 +1271,7 @@ class WaveKalmanFilter:
     @property
     def is_finite(self) -> bool:
         """Whether the estimate and covariance are finite (checked before use)."""
-        return bool(np.isfinite(self._P).all() and np.isfinite(self.x).all())
+        return bool(all_finite(self.x, self._P))
 
 
 class ShipFilter(Protocol):

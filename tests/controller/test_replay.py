@@ -19,6 +19,12 @@ time 1.1e-12 s; every discrete field equal. Tolerances: 1e-12 in the field's uni
 is the gap's zero crossing interpolated within a sample, ``dt * dg / (g_{k-1} - g_k)``, which
 turns the gap's 2.4e-13 m into about 1e-12 s over a step's fall of about a centimetre.
 
+The Kalman filter's kernels (`kalman_filter_step` and its parts) give the five-state filter's
+estimate and covariance bit for bit (its structured ``Ae`` has exact zeros, so the loops add
+the same terms in the same order); the wave filter's (seven states, numpy before) differ by
+up to 2.5e-13 of each state's range, and its two traces' commands by at most 2.9e-14 m/s
+(speed reference), 2.5e-13 m (plan gap) and 4.3e-13 s (touchdown time): inside the tolerances.
+
 The replays run in a child process with the BLAS kernels pinned (`sim.replay.BLAS_ENV`), the
 kernels the traces were recorded with; a machine that cannot run them, or other package
 versions, skips with the reason.

@@ -31,16 +31,17 @@ carries the whole fit (`fit`, the one-shot evaluation, costs 0.4-1.6 ms for 80-2
 1. when a block completes, its cosines and sines of every candidate are computed once, at
    its time from the first block since `reset` (``cos(w (t - t0))``, ``sin(w (t - t0))``), and
    kept in the ring beside it: 128 evaluations a block instead of 128 n a fit;
-2. the next samples, one stage each (`_FitJob`): the window and its free basis; the basis'
-   QR and the roll's residual; the projections of every candidate's two columns on the free
-   basis and on the residual (matrix products); the columns' Gram sums; the candidates'
-   reductions and the judgement.
+2. the next samples, a stage each (`_FitJob`, eight stages; two a sample when a block has
+   fewer than nine samples, ``dt_s`` > 0.055 s): the window; its free basis; the basis' QR;
+   the roll's residual; the projections of every candidate's two columns on the free basis
+   and on the residual (matrix products); the columns' Gram sums; their projected Gram
+   matrices; the best candidate and the judgement.
 
 The sums of the fit do not depend on the time origin of the sinusoids (a rotation of the
 pair ``cos, sin``: the F ratio, the amplitude and the ``distinct`` test are invariant), so
 the staged fit gives `fit`'s result to round-off (the phases ``w (t - t0)`` of a landing's
-minutes lose about 1e-13 rad; tested against `fit`). Its result arrives five samples after
-the block (0.25 s at ``dt_s`` = 0.05 s); a block completing while a fit is pending first
+minutes lose about 1e-13 rad; tested against `fit`). Its result arrives eight samples after
+the block (0.4 s at ``dt_s`` = 0.05 s); a block completing while a fit is pending first
 finishes that fit in one go. The detector is deterministic; `reset` forgets the window.
 """
 
@@ -50,6 +51,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dgeqrf, dorgqr
 
 __all__ = [
     "BLOCK_S",
@@ -172,6 +174,7 @@ class SwellDetector:
         self._sin = np.zeros((2 * self._capacity, N_PERIODS))
         self._t0_s = math.nan  # the sinusoids' time origin: the first block's time
         self._job: _FitJob | None = None
+        self._stages_per_sample = 1
         self._n = 0  # blocks in the ring
         self._head = 0  # next slot
         self._block_start_s = math.nan
@@ -209,12 +212,18 @@ class SwellDetector:
                     self._advance()
                 judged = True
             self._push(self._block_sum_t / self._block_n, self._block_sum_y / self._block_n)
+            # the fit's stages over the next block's samples but its last (which starts the
+            # next fit): as many a sample as it takes, with as many samples as this block had
+            self._stages_per_sample = -(-_FitJob.N_STAGES // max(self._block_n - 1, 1))
             self._block_start_s = time_s
             self._block_sum_t = self._block_sum_y = 0.0
             self._block_n = 0
             self._job = _FitJob(self)
         elif self._job is not None:
-            judged = self._advance()
+            for _ in range(self._stages_per_sample):
+                judged = self._advance()
+                if self._job is None:
+                    break
         self._block_sum_t += time_s
         self._block_sum_y += roll_rad
         self._block_n += 1
@@ -371,8 +380,8 @@ class SwellDetector:
 
 
 class _FitJob:
-    """One fit of a detector's window in five stages (the module docstring's step 2), one
-    `advance` per controller sample; `done` once judged.
+    """One fit of a detector's window in `N_STAGES` stages (the module docstring's step 2),
+    `advance` doing the next one; `done` once judged.
 
     The sums are `SwellDetector.fit`'s, with the candidates' columns taken from the ring's
     cosines and sines at the blocks' own times (their time origin drops out): for the two
@@ -381,15 +390,21 @@ class _FitJob:
     orthogonal to ``Q0``) and the raw determinant ``C'C S'S - (C'S)^2``.
     """
 
+    #: The stages: the window; its free basis; the basis' QR; the roll's residual; the
+    #: candidates' projections on the basis and the residual; their Gram sums; their
+    #: projected Gram matrices; the best candidate and the judgement.
+    N_STAGES = 8
+
     def __init__(self, det: SwellDetector) -> None:
         self._det = det
         self._stage = 0
         self.done = False
         self.newest_s = math.nan
-        self._t = self._y = self._q0 = self._r0 = np.zeros(0)
+        self._t = self._y = self._free = self._q0 = self._r0 = np.zeros(0)
         self._rows = slice(0)
         self._qc = self._qs = self._bc = self._bs = np.zeros(0)
         self._gram: tuple[np.ndarray, ...] = ()
+        self._projected: tuple[np.ndarray, ...] = ()
         self._rss0 = 0.0
 
     def advance(self) -> SwellEstimate | None:
@@ -402,50 +417,67 @@ class _FitJob:
             self._t, self._y, self._rows = det._window_rows()
             if self._t.size < 16:
                 self.done = True
-                return None
-            self.newest_s = float(self._t[-1])
-            self._q0 = det._free_columns(self._t)
+            else:
+                self.newest_s = float(self._t[-1])
             return None
         if stage == 1:
-            self._q0, self._r0, self._rss0 = _residual(self._q0, self._y)
-            return None
-        C, S = det._cos[self._rows], det._sin[self._rows]
-        if stage == 2:
+            self._free = det._free_columns(self._t)
+        elif stage == 2:
+            self._q0 = _orthonormal(self._free)
+        elif stage == 3:
+            q0, y = self._q0, self._y
+            self._r0 = r0 = y - q0 @ (q0.T @ y)
+            self._rss0 = float(r0 @ r0)
+        elif stage == 4:
+            C, S = det._cos[self._rows], det._sin[self._rows]
             q0t = self._q0.T
             self._qc, self._qs = q0t @ C, q0t @ S
             self._bc, self._bs = self._r0 @ C, self._r0 @ S
-            return None
-        if stage == 3:
+        elif stage == 5:
+            C, S = det._cos[self._rows], det._sin[self._rows]
             self._gram = (
                 np.einsum("ij,ij->j", C, C),
                 np.einsum("ij,ij->j", S, S),
                 np.einsum("ij,ij->j", C, S),
             )
-            return None
-        self.done = True
-        cc, ss, cs = self._gram
-        qc, qs = self._qc, self._qs
-        m00 = cc - np.einsum("ij,ij->j", qc, qc)
-        m11 = ss - np.einsum("ij,ij->j", qs, qs)
-        m01 = cs - np.einsum("ij,ij->j", qc, qs)
-        t = self._t
-        return det._best(
-            n=t.size,
-            span=float(t[-1] - t[0]),
-            rss0=self._rss0,
-            m00=m00,
-            m11=m11,
-            m01=m01,
-            b0=self._bc,
-            b1=self._bs,
-            det=m00 * m11 - m01 * m01,
-            raw_det=cc * ss - cs * cs,
-        )
+        elif stage == 6:
+            cc, ss, cs = self._gram
+            qc, qs = self._qc, self._qs
+            m00 = cc - np.einsum("ij,ij->j", qc, qc)
+            m11 = ss - np.einsum("ij,ij->j", qs, qs)
+            m01 = cs - np.einsum("ij,ij->j", qc, qs)
+            self._projected = (m00, m11, m01, m00 * m11 - m01 * m01, cc * ss - cs * cs)
+        else:
+            self.done = True
+            m00, m11, m01, d, raw_d = self._projected
+            t = self._t
+            return det._best(
+                n=t.size,
+                span=float(t[-1] - t[0]),
+                rss0=self._rss0,
+                m00=m00,
+                m11=m11,
+                m01=m01,
+                b0=self._bc,
+                b1=self._bs,
+                det=d,
+                raw_det=raw_d,
+            )
+        return None
+
+
+def _orthonormal(free: np.ndarray) -> np.ndarray:
+    """The reduced QR's ``Q`` of ``free`` (n, k): LAPACK's ``dgeqrf`` and ``dorgqr``, as
+    ``np.linalg.qr`` calls them (the same ``Q`` to the bit), without its wrapper's overhead
+    (8 against 23 µs for 241 x 7)."""
+    qr, tau, _, _ = dgeqrf(free)
+    q, _, _ = dorgqr(qr, tau)
+    return np.ascontiguousarray(q)
 
 
 def _residual(free: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """The orthonormal basis of ``free``'s columns, the residual of ``y`` after it and the
     residual's sum of squares."""
-    q0, _ = np.linalg.qr(free)
+    q0 = _orthonormal(free)
     r0 = y - q0 @ (q0.T @ y)
     return q0, r0, float(r0 @ r0)

@@ -188,15 +188,17 @@ def test_without_detection_the_filter_never_changes() -> None:
     assert ctl.swell is None and ctl.wave_filter_period_s == 8.0
 
 
-@pytest.mark.parametrize("swell_period_s", [None, 9.0, 22.0])
+@pytest.mark.parametrize(("swell_period_s", "every"), [(None, 1), (9.0, 1), (22.0, 1), (9.0, 2)])
 def test_the_staged_fit_gives_the_one_shot_fit_of_the_same_window(
-    swell_period_s: float | None,
+    swell_period_s: float | None, every: int
 ) -> None:
-    """Each fit the detector judges (five stages, the candidates' sinusoids from the ring at
-    the blocks' own times) against `SwellDetector.fit` of its window (the sinusoids at times
-    relative to the newest block): the same detection, the same numbers to round-off."""
+    """Each fit the detector judges (eight stages over the samples, two a sample at 0.1 s;
+    the candidates' sinusoids from the ring at the blocks' own times) against
+    `SwellDetector.fit` of its window (the sinusoids at times relative to the newest block):
+    the same detection, the same numbers to round-off."""
     det = _detector()
     t, y = _record(swell_period_s=swell_period_s, duration_s=160.0, seed=4)
+    t, y = t[::every], y[::every]
     fits = 0
     for ti, yi in zip(t.tolist(), y.tolist(), strict=True):
         if det.update(ti, yi) and det.last is not None:

@@ -26,6 +26,7 @@ RELEASED
 
 from __future__ import annotations
 
+import cmath
 import math
 
 import numpy as np
@@ -35,7 +36,7 @@ from controller.measurement import TIME_ROUNDING_S
 from controller.prediction import OperatingPoint
 from controller.status import F_ROPE_MISSING
 
-__all__ = ["BLIND_GAIN_1_S", "LoadTransfer", "budget_steps", "shaper_steps"]
+__all__ = ["BLIND_GAIN_1_S", "LoadTransfer", "budget_steps", "min_time_steps", "shaper_steps"]
 
 #: Largest gain (1/s) of the blind creep's envelope on the pessimistic gap estimate: without
 #: the laser the estimate drifts, and the deck-side gain of the approach envelope would turn
@@ -45,7 +46,7 @@ BLIND_GAIN_1_S = 0.5
 #: the steps. The ramps keep the deck's speed now: the timed ramp's plan, timed against the
 #: present roll, cancels it worse with the feed-forward (paper scenario, 1.5 deg free roll:
 #: residual 0.193 deg against 0.037 deg), and the untimed ramp's reference moves slowly.
-FEEDFORWARD_STRATEGIES = ("instant", "zv", "zvd", "auto")
+FEEDFORWARD_STRATEGIES = ("instant", "zv", "zvd", "bangbang", "auto")
 #: Least static-heel change (rad) a timed transfer is planned for.
 MIN_HEEL_CHANGE_RAD = 1e-9
 #: Round-off allowed on the extra slack's cap (m).
@@ -62,6 +63,17 @@ _FRACTION_ROUNDING = 1e-12
 #: Largest damping ratio a shaper is planned for (a critically damped model would put the
 #: second step at an infinite time; at 0.99 its weight is 3e-10 of the first).
 _SHAPER_DAMPING_MAX = 0.99
+#: Newton iterations of `min_time_steps` (it converges in at most 6 from the undamped closed
+#: form for damping ratios up to 0.2 and budgets up to 0.99).
+_MIN_TIME_ITERATIONS = 30
+#: Newton's stopping step, relative to the period, and the residual's tolerance on the
+#: returned steps (else the two-step `budget_steps`).
+_MIN_TIME_STEP_TOL = 1e-14
+_MIN_TIME_RESIDUAL_TOL = 1e-9
+#: Largest ``low_fraction`` of `min_time_steps`: from 1/2 on, the dip to it cannot cancel the
+#: first step's oscillation (undamped: ``|1 - b e^(-i w t1) + b e^(-i w t2)| >= 1 - 2 b``,
+#: ``b = 1 - low_fraction``).
+LOW_FRACTION_MAX = 0.5
 _NAN = math.nan
 _isnan = math.isnan
 
@@ -437,12 +449,15 @@ def shaper_steps(
     * ``"zvd"`` (zero vibration and derivative): ``1, 2K, K^2`` over ``(1+K)^2`` at 0,
       ``T_d/2`` and ``T_d`` (1/4, 1/2, 1/4 undamped): the residual also has zero slope in the
       frequency, so a roll period 10 % off leaves ``cos^2(pi/2 * 1.1)`` = 2.4 % of an instant
-      transfer's roll (ZV: 16 %), at the price of twice the duration.
+      transfer's roll (ZV: 16 %), at the price of twice the duration;
+    * ``"bangbang"``: the time-optimal transfer with zero residual, ``D`` at 0, ``-D`` at
+      ``t1``, ``D`` at ``t2`` (the deck's share of the weight 1, 0, 1; undamped ``T/6``,
+      ``T/3``): `min_time_steps` with no budget and nothing kept on the deck.
 
     Parameters
     ----------
     strategy : str
-        ``"instant"``, ``"zv"`` or ``"zvd"``.
+        ``"instant"``, ``"zv"``, ``"zvd"`` or ``"bangbang"``.
     period_s : float
         Undamped natural roll period ``T_n`` (s), > 0.
     damping_ratio : float
@@ -451,7 +466,8 @@ def shaper_steps(
     Returns
     -------
     tuple of (float, float)
-        Step times (s, increasing from 0) and fractions (summing to 1).
+        Step times (s, increasing from 0) and fractions (summing to 1; ``"bangbang"``'s
+        second is negative).
 
     Raises
     ------
@@ -472,7 +488,9 @@ def shaper_steps(
     if strategy == "zvd":
         n = (1.0 + k) * (1.0 + k)
         return ((0.0, 1.0 / n), (half_s, 2.0 * k / n), (2.0 * half_s, k * k / n))
-    raise ValueError(f"strategy: {strategy!r}; allowed 'instant', 'zv', 'zvd'")
+    if strategy == "bangbang":
+        return min_time_steps(period_s=period_s, damping_ratio=damping_ratio, fraction=0.0)
+    raise ValueError(f"strategy: {strategy!r}; allowed 'instant', 'zv', 'zvd', 'bangbang'")
 
 
 def budget_steps(
@@ -528,6 +546,110 @@ def budget_steps(
             hi = mid
     k = math.exp(-damping_ratio * wn * hi)
     return ((0.0, 1.0 / (1.0 + k)), (hi, k / (1.0 + k)))
+
+
+def min_time_steps(
+    *, period_s: float, damping_ratio: float, fraction: float, low_fraction: float = 0.0
+) -> tuple[tuple[float, float], ...]:
+    """The shortest transfer with the deck's share of the weight in ``[low_fraction, 1]`` whose
+    caused roll is ``fraction`` of an instant one's: 1 from 0, ``low_fraction`` from ``t1``, 1
+    from ``t2`` (bang-bang).
+
+    A transfer need not be monotone while the container sits on the deck: the rope may take
+    weight back (up to the touchdown's force, ``low_fraction`` left on the deck) before the
+    release. With ``b = 1 - low_fraction`` and ``lambda = zeta w_n - i w_d`` the steps leave
+    ``|g|``, ``g = 1 - b exp(lambda t1) + b exp(lambda t2)``, of the roll an instant transfer
+    leaves at the same time (the phasors of `budget_steps`). The shortest ``t2`` with ``|g| =
+    fraction`` has ``d|g|/dt1 = 0`` there, so ``g = fraction (i lambda / w_n)
+    exp(-i w_d t1)``: a complex equation in ``t1, t2``, solved by Newton from the undamped
+    closed form (``cos(w t2) = ((b + f)^2 - 1 - b^2) / (2 b)``, ``t1`` at the phase of ``1 + b
+    exp(-i w t2)``). Undamped, ``low_fraction = 0``: ``t1 = t2/2``, ``t2 = (T/pi) acos((1 +
+    f)/2)``: ``T/3`` for ``f = 0`` (a phase-plane argument: no input in [0, 1] brings the
+    oscillator to rest sooner), 0.315 ``T`` for 0.1, 0.285 ``T`` for 0.25, 0.230 ``T`` for
+    0.5; two monotone steps (`budget_steps`) need ``T/2``, 0.468 ``T``, 0.420 ``T``, 0.333 ``T``.
+    Pure floats, a few microseconds; where no such profile exists (a ``low_fraction`` near 1/2
+    with little budget) or Newton does not converge, the two steps of `budget_steps`.
+
+    Parameters
+    ----------
+    period_s : float
+        Undamped natural roll period ``T_n`` (s), > 0.
+    damping_ratio : float
+        Roll damping ratio, in [0, 1).
+    fraction : float
+        Caused roll allowed, as a fraction of an instant transfer's, in [0, 1].
+    low_fraction : float, optional
+        The deck's least share of the weight during the transfer, in [0, 1/2).
+
+    Returns
+    -------
+    tuple of (float, float)
+        ``((0, 1), (t1, -b), (t2, b))``, (time after the start s, fraction of the heel change)
+        per step; ``((0, 1),)`` for ``fraction`` 1.
+
+    Raises
+    ------
+    ValueError
+        On a period not > 0, a damping ratio outside [0, 1), a fraction outside [0, 1] or a
+        low fraction outside [0, 1/2).
+    """
+    if not period_s > 0.0 or not math.isfinite(period_s):
+        raise ValueError(f"period_s: {period_s!r} s; allowed (0, inf)")
+    if not 0.0 <= damping_ratio < 1.0:
+        raise ValueError(f"damping_ratio: {damping_ratio!r}; allowed [0, 1)")
+    if not 0.0 <= fraction <= 1.0:
+        raise ValueError(f"fraction: {fraction!r}; allowed [0, 1]")
+    if not 0.0 <= low_fraction < LOW_FRACTION_MAX:
+        raise ValueError(f"low_fraction: {low_fraction!r}; allowed [0, {LOW_FRACTION_MAX:g})")
+    if fraction >= 1.0:
+        return ((0.0, 1.0),)
+    times = _min_time_switches(
+        period_s=period_s, damping_ratio=damping_ratio, fraction=fraction, b=1.0 - low_fraction
+    )
+    if times is None:
+        return budget_steps(period_s=period_s, damping_ratio=damping_ratio, fraction=fraction)
+    b = 1.0 - low_fraction
+    return ((0.0, 1.0), (times[0], -b), (times[1], b))
+
+
+def _min_time_switches(
+    *, period_s: float, damping_ratio: float, fraction: float, b: float
+) -> tuple[float, float] | None:
+    """``(t1, t2)`` of `min_time_steps` (s), or None where Newton finds no valid pair."""
+    wn = 2.0 * math.pi / period_s
+    wd = wn * math.sqrt(1.0 - damping_ratio * damping_ratio)
+    lam = complex(damping_ratio * wn, -wd)
+    tilt = complex(wd, damping_ratio * wn) / wn  # i lambda / w_n
+    f = fraction
+    cos_t2 = ((b + f) * (b + f) - 1.0 - b * b) / (2.0 * b)
+    if not -1.0 < cos_t2 < 1.0:
+        return None
+    theta2 = math.acos(cos_t2)
+    theta1 = math.atan2(b * math.sin(theta2), 1.0 + b * math.cos(theta2))
+    t1, t2 = theta1 / wd, theta2 / wd
+    t_max = 2.0 * math.pi / wd  # a damped period: beyond it the guess has wandered off
+    for _ in range(_MIN_TIME_ITERATIONS):
+        z1 = cmath.exp(lam * t1)
+        z2 = cmath.exp(lam * t2)
+        r1 = cmath.exp(complex(0.0, -wd * t1))
+        g = 1.0 - b * z1 + b * z2 - f * tilt * r1
+        d1 = -b * lam * z1 + f * tilt * complex(0.0, wd) * r1
+        d2 = b * lam * z2
+        det = d1.real * d2.imag - d2.real * d1.imag
+        if det == 0.0:
+            return None
+        s1 = (g.real * d2.imag - d2.real * g.imag) / det
+        s2 = (d1.real * g.imag - g.real * d1.imag) / det
+        t1 -= s1
+        t2 -= s2
+        if not 0.0 < t1 < t2 < t_max:
+            return None
+        if abs(s1) + abs(s2) <= _MIN_TIME_STEP_TOL * period_s:
+            break
+    residual = abs(1.0 - b * cmath.exp(lam * t1) + b * cmath.exp(lam * t2))
+    if not abs(residual - f) <= _MIN_TIME_RESIDUAL_TOL:
+        return None
+    return t1, t2
 
 
 def _deck_acceleration_terms(op: OperatingPoint) -> tuple[float, float, float, float]:

@@ -10,10 +10,11 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from scipy.optimize import fsolve, minimize
 
 from controller.config import TRANSFER_STRATEGIES, LandingParams, MPCConfig
 from controller.prediction import OperatingPoint, oscillator_roll_model
-from controller.transfer import LoadTransfer, budget_steps, shaper_steps
+from controller.transfer import LoadTransfer, budget_steps, min_time_steps, shaper_steps
 from ship_model.errors import ConfigError
 from sim.closed_loop import make_controller, run
 from sim.scenario import load_scenario
@@ -121,6 +122,112 @@ def test_budget_steps_limits() -> None:
     )
     with pytest.raises(ValueError, match="fraction"):
         budget_steps(period_s=PERIOD_S, damping_ratio=0.05, fraction=1.5)
+
+
+def _phasor_residual(x: np.ndarray, *, zeta: float, b: float) -> float:
+    """``|1 - b exp(lambda t1) + b exp(lambda t2)|``, ``lambda = zeta w - i w_d``: the caused
+    roll of the profile 1 / 1 - b / 1 over an instant transfer's (numpy, for scipy)."""
+    w = 2.0 * math.pi / PERIOD_S
+    lam = zeta * w - 1j * w * math.sqrt(1.0 - zeta**2)
+    return float(abs(1.0 - b * np.exp(lam * x[0]) + b * np.exp(lam * x[1])))
+
+
+def _scipy_min_time(*, zeta: float, fraction: float, b: float) -> np.ndarray:
+    """The shortest ``(t1, t2)`` with the residual at most ``fraction``, independently: SLSQP
+    on ``t2`` from a grid of starts (``fraction`` > 0), or the root of the complex residual
+    from the undamped bang-bang's switch times (``fraction`` = 0)."""
+    if fraction == 0.0:
+        w = 2.0 * math.pi / PERIOD_S
+        lam = zeta * w - 1j * w * math.sqrt(1.0 - zeta**2)
+
+        def g(x: np.ndarray) -> list[float]:
+            z = 1.0 - b * np.exp(lam * x[0]) + b * np.exp(lam * x[1])
+            return [float(z.real), float(z.imag)]
+
+        return np.asarray(fsolve(g, [PERIOD_S / 6.0, PERIOD_S / 3.0], xtol=1e-13))
+    best: np.ndarray | None = None
+    for t1 in np.linspace(0.05, 0.4, 4) * PERIOD_S:
+        for t2 in np.linspace(0.1, 0.5, 4) * PERIOD_S:
+            if t2 <= t1:
+                continue
+            res = minimize(
+                lambda x: x[1],
+                [t1, t2],
+                method="SLSQP",
+                constraints=[
+                    {
+                        "type": "ineq",
+                        "fun": lambda x: fraction**2 - _phasor_residual(x, zeta=zeta, b=b) ** 2,
+                    },
+                    {"type": "ineq", "fun": lambda x: x[1] - x[0]},
+                    {"type": "ineq", "fun": lambda x: x[0]},
+                ],
+                options={"ftol": 1e-13, "maxiter": 500},
+            )
+            ok = res.success and _phasor_residual(res.x, zeta=zeta, b=b) <= fraction + 1e-7
+            if ok and (best is None or res.x[1] < best[1]):
+                best = res.x
+    assert best is not None
+    return best
+
+
+def test_bangbang_undamped_switches_at_a_sixth_of_the_period() -> None:
+    steps = shaper_steps(strategy="bangbang", period_s=PERIOD_S, damping_ratio=0.0)
+    assert steps == min_time_steps(period_s=PERIOD_S, damping_ratio=0.0, fraction=0.0)
+    (t0, a0), (t1, a1), (t2, a2) = steps
+    assert (t0, a0, a1, a2) == (0.0, 1.0, -1.0, 1.0)
+    assert t1 == pytest.approx(PERIOD_S / 6.0, abs=1e-9)
+    assert t2 - t1 == pytest.approx(PERIOD_S / 6.0, abs=1e-9)
+    # oracle: the scipy-integrated oscillator comes to rest at the final equilibrium
+    assert _residual_amplitude(steps, period_s=PERIOD_S, damping_ratio=0.0) < 1e-9
+
+
+@pytest.mark.parametrize("zeta", [0.0, 0.05, 0.2])
+@pytest.mark.parametrize("fraction", [0.0, 0.1, 0.25, 0.5])
+@pytest.mark.parametrize("low", [0.0, 0.05, 0.3])
+def test_min_time_steps_against_an_independent_solve(
+    zeta: float, fraction: float, low: float
+) -> None:
+    steps = min_time_steps(
+        period_s=PERIOD_S, damping_ratio=zeta, fraction=fraction, low_fraction=low
+    )
+    b = 1.0 - low
+    assert [a for _, a in steps] == [1.0, -b, b]
+    t1, t2 = steps[1][0], steps[2][0]
+    expected = _scipy_min_time(zeta=zeta, fraction=fraction, b=b)
+    assert t1 == pytest.approx(expected[0], abs=1e-5 * PERIOD_S)
+    assert t2 == pytest.approx(expected[1], abs=1e-6 * PERIOD_S)
+    # the residual of the returned steps, integrated: the budget (0: none), the instant
+    # transfer's roll compared at the same time (a unit step at 0)
+    w = 2.0 * math.pi / PERIOD_S
+    r = _residual_amplitude(steps, period_s=PERIOD_S, damping_ratio=zeta) * math.exp(zeta * w * t2)
+    assert r == pytest.approx(fraction, abs=1e-8)
+    if zeta == 0.0 and low == 0.0:  # the closed form: t1 = t2/2, cos(w t2/2) = (1 + f)/2
+        assert t2 == pytest.approx(
+            PERIOD_S / math.pi * math.acos(0.5 * (1.0 + fraction)), rel=1e-12
+        )
+        assert t1 == pytest.approx(0.5 * t2, rel=1e-12)
+    # shorter than the two monotone steps with the same budget
+    assert t2 < budget_steps(period_s=PERIOD_S, damping_ratio=zeta, fraction=fraction)[-1][0]
+
+
+def test_min_time_steps_limits() -> None:
+    assert min_time_steps(period_s=PERIOD_S, damping_ratio=0.05, fraction=1.0) == ((0.0, 1.0),)
+    # a dip to 0.49 of the weight still cancels the first step's roll, in nearly ZV's time
+    # (undamped: |1 - b e^(-i w t1) + b e^(-i w t2)| >= 1 - 2 b, zero only up to b = 1/2)
+    steps = min_time_steps(period_s=PERIOD_S, damping_ratio=0.0, fraction=0.0, low_fraction=0.49)
+    assert _residual_amplitude(steps, period_s=PERIOD_S, damping_ratio=0.0) < 1e-9
+    assert 0.45 * PERIOD_S < steps[-1][0] < 0.5 * PERIOD_S
+    for field, kwargs in (
+        ("fraction", {"fraction": 1.5}),
+        ("low_fraction", {"fraction": 0.2, "low_fraction": 0.5}),
+        ("low_fraction", {"fraction": 0.2, "low_fraction": -0.1}),
+        ("period_s", {"fraction": 0.2, "period_s": 0.0}),
+        ("damping_ratio", {"fraction": 0.2, "damping_ratio": 1.0}),
+    ):
+        args: dict[str, float] = {"period_s": PERIOD_S, "damping_ratio": 0.05, **kwargs}
+        with pytest.raises(ValueError, match=field):
+            min_time_steps(**args)
 
 
 def test_shaper_steps_rejects_bad_input() -> None:

@@ -55,7 +55,15 @@ BACKENDS: tuple[str, ...] = ("osqp", "daqp")
 TERMINAL_COSTS: tuple[str, ...] = ("dare", "stage", "none")
 
 #: Load-transfer strategies selectable with ``LandingParams.transfer_strategy``.
-TRANSFER_STRATEGIES: tuple[str, ...] = ("timed", "instant", "ramp", "zv", "zvd", "auto")
+TRANSFER_STRATEGIES: tuple[str, ...] = (
+    "timed",
+    "instant",
+    "ramp",
+    "zv",
+    "zvd",
+    "bangbang",
+    "auto",
+)
 
 #: Allowed prediction horizons ``MPCConfig.horizon_steps`` (steps), inclusive.
 HORIZON_STEPS_RANGE: tuple[int, int] = (10, 400)
@@ -243,6 +251,9 @@ class LandingParams:
         ``transfer_period_factor`` periods started at once; ``"zv"`` two steps half a damped
         roll period apart (zero-vibration input shaping); ``"zvd"`` three steps over one damped
         period (zero vibration and zero derivative: robust to an error in the period);
+        ``"bangbang"`` the time-optimal zero-residual transfer: all the weight to the deck at
+        once, the touchdown's force back on the rope from ``t1``, all the weight to the deck
+        again from ``t2`` (undamped ``T/6``, ``T/3``: `controller.transfer.min_time_steps`);
         ``"auto"`` the shortest two steps whose caused roll is ``caused_roll_fraction_max`` of
         an instant transfer's (`controller.transfer.budget_steps`), or the instant transfer
         when the heel change (an instant transfer's caused roll) is at most
@@ -254,7 +265,8 @@ class LandingParams:
         ``"auto"``: a heel change up to this (rad, in [0, 0.05]; default 0.1 deg) is
         transferred at once.
     deck_feedforward : bool
-        During a transfer in steps (``"instant"``, ``"zv"``, ``"zvd"``, ``"auto"``; the ramps
+        During a transfer in steps (``"instant"``, ``"zv"``, ``"zvd"``, ``"bangbang"``,
+        ``"auto"``; the ramps
         keep the deck's speed now), feed the deck's predicted speed forward to the force loop: the
         speed now plus its rate of change (the observer's roll model) times the drive's lag
         ``hoist.drive_lag_s`` and half a control period, so that the drum, lagging its

@@ -9,7 +9,9 @@ LOAD_TRANSFER
     The rope-force reference ramps from the force at touchdown down by the container's weight
     (`LoadTransfer.start`, ``transfer_strategy`` "timed": untimed over
     ``transfer_period_factor`` roll periods, or timed to cancel the roll present), or steps
-    down (``"instant"``, ``"zv"``, ``"zvd"``: `shaper_steps`); the last reference lies
+    (``"instant"``, ``"zv"``, ``"zvd"``, ``"bangbang"``: `shaper_steps`; ``"auto"``:
+    `budget_steps`); bang-bang's second step goes back up to the touchdown's force (the rope
+    takes weight back: the hook hoists relative to the deck); the last reference lies
     ``transfer_slack_fraction`` of the weight below the end force (a slack rope). Speed
     reference: the deck's predicted speed plus ``(dF_ref/dt + k_F*(F_ref - F))/k_rope``; never
     paying out relative to the deck while the laser sees a gap. The deck's predicted speed
@@ -263,38 +265,46 @@ class LoadTransfer:
 
         The steps shape the whole weight from the hanging force: the part the touchdown has
         already taken off (``f_hold`` below it, a few per cent within a second of the start)
-        counts towards the first step, and no step asks for more force than ``f_hold``.
+        counts towards the first step, and no step asks for more force than ``f_hold``. A
+        negative step (bang-bang's second) asks the rope to take weight back, up to ``f_hold``
+        at most: the deck keeps the touchdown's share and the container never lifts off.
         Paper scenario, calm ship, ZVD: residual roll 0.06 deg against 0.17 deg with the steps
         shaped on the rest from ``f_hold`` alone.
         """
         lp = self._lp
         zeta = min(after.damping_ratio, _SHAPER_DAMPING_MAX)
+        period_s = after.natural_period_s
+        weight = self._weight_n
+        f_start = self.start_force_n
+        # the deck's share of the weight at the touchdown's force: the least a step back up
+        # (bang-bang) may leave on it
+        low = min(max((f_start - f_hold) / weight, 0.0), 1.0) if weight > 0.0 else 0.0
         if strategy == "auto":
             if abs(heel_change_rad) <= lp.caused_roll_floor_rad:
-                steps = shaper_steps(
-                    strategy="instant", period_s=after.natural_period_s, damping_ratio=zeta
-                )
+                steps = shaper_steps(strategy="instant", period_s=period_s, damping_ratio=zeta)
             else:
                 steps = budget_steps(
-                    period_s=after.natural_period_s,
-                    damping_ratio=zeta,
-                    fraction=lp.caused_roll_fraction_max,
+                    period_s=period_s, damping_ratio=zeta, fraction=lp.caused_roll_fraction_max
                 )
-        else:
-            steps = shaper_steps(
-                strategy=strategy, period_s=after.natural_period_s, damping_ratio=zeta
+        elif strategy == "bangbang":
+            steps = (
+                min_time_steps(
+                    period_s=period_s, damping_ratio=zeta, fraction=0.0, low_fraction=low
+                )
+                if low < LOW_FRACTION_MAX
+                else shaper_steps(strategy="zv", period_s=period_s, damping_ratio=zeta)
             )
-        f_start = self.start_force_n
-        lp_slack = self._lp.transfer_slack_fraction
+        else:
+            steps = shaper_steps(strategy=strategy, period_s=period_s, damping_ratio=zeta)
+        slack_n = lp.transfer_slack_fraction * weight
         done = 0.0
         refs = []
-        for t_s, amplitude in steps:
+        last = len(steps) - 1
+        for i, (t_s, amplitude) in enumerate(steps):
             done += amplitude
-            f_ref = (
-                f_end - lp_slack * self._weight_n
-                if done >= 1.0 - _FRACTION_ROUNDING
-                else f_start - self._weight_n * done
-            )
+            # only the last reference asks for a slack rope: an earlier one that reaches the
+            # end force (bang-bang's first) is followed by a step back up
+            f_ref = f_end - slack_n if i == last else f_start - weight * done
             refs.append((t_s, min(f_ref, f_hold)))
         self._steps = tuple(refs)
         self._ramp_duration_s = steps[-1][0]

@@ -241,7 +241,15 @@ def test_shaper_steps_rejects_bad_input() -> None:
 
 def test_transfer_strategy_config() -> None:
     assert LandingParams().transfer_strategy == "auto"
-    assert set(TRANSFER_STRATEGIES) == {"timed", "instant", "ramp", "zv", "zvd", "auto"}
+    assert set(TRANSFER_STRATEGIES) == {
+        "timed",
+        "instant",
+        "ramp",
+        "zv",
+        "zvd",
+        "bangbang",
+        "auto",
+    }
     cfg = MPCConfig.from_dict({"landing": {"transfer_strategy": "zvd"}})
     assert cfg.landing.transfer_strategy == "zvd"
     with pytest.raises(ConfigError, match=r"landing\.transfer_strategy.*'zvd'"):
@@ -306,6 +314,57 @@ def test_force_reference_steps_down_on_the_model_period(strategy: str) -> None:
         for tau in np.linspace(0, steps[-1][0] + 1, 400)
     ]
     assert np.all(np.diff(refs) <= 1e-9 * weight_n)
+
+
+def test_bangbang_force_reference_takes_weight_back_up_to_the_touchdown_force() -> None:
+    zeta = 0.05
+    cfg = MPCConfig.from_dict({"landing": {"transfer_strategy": "bangbang"}})
+    lp = cfg.landing
+    weight_n = 353e3
+    transfer = LoadTransfer(cfg, weight_n, 0.0)
+    ops = [
+        OperatingPoint(
+            roll=oscillator_roll_model(PERIOD_S, zeta, 1e10, heel),
+            deck_height_m=0.0,
+            deck_slope_m_rad=8.8,
+        )
+        for heel in (0.0, -0.01)
+    ]
+    f_hold = 0.9 * weight_n  # the touchdown left 10 % on the deck
+    t0 = 3.0
+    transfer.start(
+        time_s=t0,
+        rope_force_n=f_hold,
+        hanging_force_n=weight_n,
+        before=ops[0],
+        after=ops[1],
+        roll=(0.0, 0.0),
+    )
+    # the steps: the deck's share 1, then 0.1 (the touchdown's), then 1
+    steps = min_time_steps(period_s=PERIOD_S, damping_ratio=zeta, fraction=0.0, low_fraction=0.1)
+    (_, _), (t1, a1), (t2, a2) = steps
+    assert (a1, a2) == (pytest.approx(-0.9), pytest.approx(0.9))
+    k = lp.force_gain_1_s
+    expected = [
+        (0.0, t1, 0.0),  # the end force, no slack: a step back up follows
+        (t1, t2, f_hold),  # the rope takes the weight back to the touchdown's force, no more
+        (t2, t2 + 5.0, -lp.transfer_slack_fraction * weight_n),  # the last: a slack rope
+    ]
+    for start, end, f_expected in expected:
+        for tau in np.linspace(start + 1e-6, end - 1e-6, 7):
+            f_ref = _force_reference(transfer, t0 + tau, force_gain_1_s=k)
+            assert f_ref == pytest.approx(f_expected, abs=1e-6 * weight_n)
+    assert transfer.ramp_end_s == pytest.approx(t0 + t2)
+    # with the rope at the end force after the first step, the release still waits for the last
+    assert not transfer.ready_to_release(time_s=t0 + 0.5 * (t1 + t2), rope_force_n=0.0)
+    assert not transfer.ready_to_release(time_s=t0 + t2 - 0.01, rope_force_n=0.0)
+    assert transfer.ready_to_release(time_s=t0 + t2, rope_force_n=0.0)
+    # going back up is hoisting relative to the (still) deck
+    v, _ = transfer.transfer_speed_m_s(
+        time_s=t0 + 0.5 * (t1 + t2), rope_force_n=0.2 * weight_n, gap_m=0.0, deck_speed_m_s=0.0
+    )
+    assert v == pytest.approx(k * (f_hold - 0.2 * weight_n) / lp.rope_stiffness_n_m, rel=1e-12)
+    assert v > 0.0
 
 
 @pytest.mark.parametrize("feedforward", [True, False])

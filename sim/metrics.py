@@ -20,8 +20,11 @@ Definitions (all from the plant's true signals, not the sensors):
 * **peak contact force**: largest contact force over the run, N.
 * **load transferred**: at the first step after first contact at which the rope force is at
   or below the transfer threshold, ``TRANSFER_FORCE_FRACTION`` (2 %) of the container's
-  weight; the largest rope force after that instant is reported too (re-tension by a rolling
-  deck; a real re-lift shows as a gap and in ``dropped_load``).
+  weight, and after which the rope does not take the weight back before the release (more
+  than ``TAKEN_BACK_FORCE_FRACTION``, half of it: a bang-bang transfer lets the rope go slack
+  and takes the weight back before its last step); the largest rope force after that instant
+  is reported too (re-tension by a rolling deck; a real re-lift shows as a gap and in
+  ``dropped_load``).
 * **released** (the spreader's release; the one definition sim, benchmarks and plots use):
   twistlocks open and rope slack, i.e. the first plant step at which the controller's command
   is in phase ``RELEASED`` (it opens the twistlocks) and the rope force is at or below the
@@ -111,6 +114,11 @@ DROPPED_LOAD_GAP_M: float = 0.01
 TRANSFER_FORCE_FRACTION: float = 0.02
 #: Rope force, as a fraction of the container's weight, above which a released rope re-tensions.
 RETENSION_FORCE_FRACTION: float = 0.10
+#: Rope force, as a fraction of the container's weight, above which the rope has taken the
+#: weight back on deck before the release (a bang-bang transfer's dip): the load counts as
+#: transferred only after the last such instant. A monotone transfer's rope, re-tensioned by the
+#: rolling deck before its release, stays far below it.
+TAKEN_BACK_FORCE_FRACTION: float = 0.5
 
 
 def time_optimal_descent_s(height_m: float, max_speed_m_s: float, max_accel_m_s2: float) -> float:
@@ -289,10 +297,16 @@ def compute_metrics(
     rope_after_transfer = math.nan
     resid = math.nan
     window = 0.0
+    k_rel = _release_step(ticks, phases, rope, thresh)
     if landed:
-        below = np.flatnonzero(rope[kc:] <= thresh)
+        k_from = kc + _after_taken_back(
+            rope[kc : (k_rel if k_rel is not None else rope.size - 1) + 1],
+            taken_back_n=TAKEN_BACK_FORCE_FRACTION * container_mass_kg * G_M_S2,
+            slack_n=thresh,
+        )
+        below = np.flatnonzero(rope[k_from:] <= thresh)
         if below.size:
-            k_tr = kc + int(below[0])
+            k_tr = k_from + int(below[0])
             transferred = True
             t_tr = float(t[k_tr])
             rope_after_transfer = float(np.max(rope[k_tr:]))
@@ -302,7 +316,6 @@ def compute_metrics(
             window = float(min(t_stop, t[-1]) - t_tr)
 
     t_rel, rope_rel, retension, payout = math.nan, math.nan, 0.0, math.nan
-    k_rel = _release_step(ticks, phases, rope, thresh)
     if k_rel is not None:
         t_rel = float(t[k_rel])
         rope_rel = float(np.max(rope[k_rel:]))
@@ -348,6 +361,16 @@ def compute_metrics(
         transfer_duration_s=t_tr - t_land if transferred else math.nan,
         cycle_time_s=t_rel - float(t[0]) - descent_start_s if k_rel is not None else math.nan,
     )
+
+
+def _after_taken_back(rope_force_n: np.ndarray, *, taken_back_n: float, slack_n: float) -> int:
+    """The index after the last sample above ``taken_back_n`` that follows a sample at or below
+    ``slack_n`` (the rope slack, then taking the weight back); 0 if none."""
+    slack = np.flatnonzero(rope_force_n <= slack_n)
+    if not slack.size:
+        return 0
+    loaded = np.flatnonzero(rope_force_n[slack[0] :] > taken_back_n)
+    return int(slack[0]) + int(loaded[-1]) + 1 if loaded.size else 0
 
 
 def _release_step(

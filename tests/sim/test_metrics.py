@@ -192,6 +192,33 @@ def test_cycle_time_and_transfer_duration_on_a_synthetic_landing():
     assert m.transfer_duration_s == pytest.approx(m.transfer_time_s - m.landing_time_s)
 
 
+def test_a_rope_that_takes_the_weight_back_before_release_transfers_after_it():
+    # a bang-bang transfer: slack from 10.5 s, the weight back on the rope (90 %) over
+    # 12-14 s, slack again from 14.5 s (linear 14-14.5 s), released at 16 s; transferred when
+    # the rope reaches 2 % of the weight after the dip: 14 + 0.5 * (1 - 0.02/0.9) = 14.489 s
+    t = _series()
+    w = 1000.0 * G_M_S2
+    gap = np.where(t < 10.0, 0.1 * (10.0 - t), -0.001)
+    rope = np.where(t < 10.0, w, np.where(t < 10.5, w * (10.5 - t) / 0.5, 0.0))
+    rope = np.where((t >= 12.0) & (t < 14.0), 0.9 * w, rope)
+    rope = np.where((t >= 14.0) & (t < 14.5), 0.9 * w * (14.5 - t) / 0.5, rope)
+
+    def phase(k):
+        if k >= 1600:
+            return Phase.RELEASED
+        return Phase.APPROACH if k < 900 else Phase.LOAD_TRANSFER
+
+    m = compute_metrics(**_base_kwargs(t, gap, rope, np.zeros_like(t), phase))
+    assert m.transferred and m.transfer_time_s == pytest.approx(14.489, abs=0.011)
+    assert m.transfer_duration_s == pytest.approx(4.489, abs=0.015)
+    assert m.rope_force_after_transfer_max_n <= 0.02 * w
+    # a re-tension by the deck below half the weight before the release does not move it
+    rope_small = np.where((t >= 12.0) & (t < 14.0), 0.3 * w, rope)
+    rope_small = np.where((t >= 14.0) & (t < 14.5), 0.0, rope_small)
+    m = compute_metrics(**_base_kwargs(t, gap, rope_small, np.zeros_like(t), phase))
+    assert m.transfer_time_s == pytest.approx(10.49, abs=0.011)
+
+
 def test_release_waits_for_a_slack_rope():
     # RELEASED commanded at 10.5 s with half the weight still on the rope: the release (twistlocks
     # open, rope slack) is when the rope reaches the transfer threshold, 2 % of the weight

@@ -120,9 +120,7 @@ def run_metadata(
     }
 
 
-def scenarios_provenance(
-    names: Iterable[str], args: Any = None, **fixed: Any
-) -> dict[str, Any]:
+def scenarios_provenance(names: Iterable[str], args: Any = None, **fixed: Any) -> dict[str, Any]:
     """``seed`` and ``config`` for `run_metadata` of a run over bundled scenarios.
 
     ``seed``: each scenario's ``[sim] seed``; ``config``: the command line (``args``, an
@@ -212,9 +210,7 @@ def map_tasks(
             ) from exc
         with Client(scheduler, timeout=30) as client:
             n_workers = len(client.scheduler_info().get("workers", {}))
-            futs = client.map(
-                fn, list(tasks), pure=False, key=None if keys is None else list(keys)
-            )
+            futs = client.map(fn, list(tasks), pure=False, key=None if keys is None else list(keys))
             for fut in as_completed(futs):
                 done(fut.result())
         return {"executor": "dask", "scheduler": scheduler, "workers": n_workers}

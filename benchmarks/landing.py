@@ -161,6 +161,7 @@ CONTROLLER_RUNS: dict[str, tuple[str, dict[str, Any], float]] = {
     "mpc_zv": ("mpc", {"landing": {"transfer_strategy": "zv"}}, 2.0),
     "mpc_zvd": ("mpc", {"landing": {"transfer_strategy": "zvd"}}, 2.5),
     "mpc_bangbang": ("mpc", {"landing": {"transfer_strategy": "bangbang"}}, 2.0),
+    "mpc_min_time": ("mpc", {"landing": {"transfer_strategy": "min_time"}}, 2.0),
     "mpc_auto": ("mpc", {"landing": {"transfer_strategy": "auto"}}, 2.0),
 }
 #: Runs whose scenario has the deck scanner fitted.

@@ -891,9 +891,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     payload: dict[str, Any] = {
         "benchmark": BENCHMARK,
         "metadata": {
-            **run_metadata(
-                ["do-mpc", "threadpoolctl"], **scenarios_provenance(scen_names, args)
-            ),
+            **run_metadata(["do-mpc", "threadpoolctl"], **scenarios_provenance(scen_names, args)),
             "caps": caps,
         },
         "config": {

@@ -4,7 +4,8 @@
 ``transfer_shaping.md``, the table; ``--seeds N`` for more sensor seeds per case)
 
 Each strategy of ``landing.transfer_strategy`` (``instant``; ``ramp`` of
-``transfer_period_factor = 1`` period; ``zv``; ``zvd``; ``auto``, the default; ``timed``) lands the
+``transfer_period_factor = 1`` period; ``zv``; ``zvd``; ``bangbang``; ``auto``, the default;
+``min_time``; ``timed``) lands the
 scenario's container in the simulator (`sim.closed_loop.run`, the MPC) on three cases:
 
 * ``paper_calm``: the paper's landing with the ship upright and still (all the roll after the
@@ -42,7 +43,16 @@ from typing import Any  # noqa: E402
 from benchmarks.common import note_commit_change, run_metadata, write_json  # noqa: E402
 
 #: The strategies compared, in the table's order.
-STRATEGIES: tuple[str, ...] = ("instant", "ramp", "zv", "zvd", "auto", "timed")
+STRATEGIES: tuple[str, ...] = (
+    "instant",
+    "ramp",
+    "zv",
+    "zvd",
+    "bangbang",
+    "auto",
+    "min_time",
+    "timed",
+)
 #: Cases: name -> (scenario, initial heel deg or None for the scenario's own).
 CASES: dict[str, tuple[str, float | None]] = {
     "paper_calm": ("paper", 0.0),
@@ -166,8 +176,10 @@ def tradeoff_curves(
 
     The controller plans on its model's period ``T_m = (1 + e) T`` (``e`` in
     ``period_errors``, ``T`` the ship's true period, 1 here: durations are in true periods);
-    the steps are `controller.transfer.shaper_steps` and `budget_steps` at ``T_m`` (the
-    ``"auto"`` budget ``f`` swept over [0, 1]), the ramps of ``k`` model periods
+    the steps are `controller.transfer.shaper_steps` at ``T_m``, ``"min_time"``'s
+    `min_time_steps` (the bang-bang at a budget ``f`` swept over [0, 1], nothing kept on the
+    deck) and ``"auto"``'s, the shortest two monotone steps at the same budget
+    (`budget_steps`); the ramps of ``k`` model periods
     (``k`` over [0, 2]) leave ``|sin(x)/x|``, ``x = pi k T_m / T``. The duration is the last
     step's time or the ramp's length (the force loop's tail, about a second, comes on top).
 
@@ -177,7 +189,7 @@ def tradeoff_curves(
         One per (strategy, period error): ``strategy``, ``period_error``,
         ``duration_periods`` and ``caused_fraction`` (lists; a single point for the shapers).
     """
-    from controller.transfer import budget_steps, shaper_steps
+    from controller.transfer import budget_steps, min_time_steps, shaper_steps
 
     out: list[dict[str, Any]] = []
     for e in period_errors:
@@ -193,17 +205,18 @@ def tradeoff_curves(
             }
         )
         fs = [i / (n - 1) for i in range(n)]
-        autos = [budget_steps(period_s=tm, damping_ratio=0.0, fraction=f) for f in fs]
-        out.append(
-            {
-                "strategy": "auto",
-                "period_error": e,
-                "duration_periods": [st[-1][0] for st in autos],
-                "caused_fraction": [linear_caused_fraction(st, 1.0) for st in autos],
-                "budget": fs,
-            }
-        )
-        for strategy in ("instant", "zv", "zvd"):
+        for name, solve in (("min_time", min_time_steps), ("auto", budget_steps)):
+            sts = [solve(period_s=tm, damping_ratio=0.0, fraction=f) for f in fs]
+            out.append(
+                {
+                    "strategy": name,
+                    "period_error": e,
+                    "duration_periods": [st[-1][0] for st in sts],
+                    "caused_fraction": [linear_caused_fraction(st, 1.0) for st in sts],
+                    "budget": fs,
+                }
+            )
+        for strategy in ("instant", "zv", "zvd", "bangbang"):
             st = shaper_steps(strategy=strategy, period_s=tm, damping_ratio=0.0)
             out.append(
                 {
@@ -216,6 +229,60 @@ def tradeoff_curves(
     return out
 
 
+#: The model's period errors ``T_model/T_true - 1`` of `robustness_table`.
+ROBUSTNESS_ERRORS: tuple[float, ...] = (-0.1, -0.05, 0.0, 0.05, 0.1)
+#: Budgets of `robustness_table` (``"min_time"``'s ``caused_roll_fraction_max``).
+ROBUSTNESS_BUDGETS: tuple[float, ...] = (0.1, 0.25, 0.5)
+
+
+def robustness_table(errors: tuple[float, ...] = ROBUSTNESS_ERRORS) -> list[dict[str, Any]]:
+    """Duration (model periods) and caused roll (fraction of an instant transfer's) on the
+    undamped linear roll of the bang-bang profiles (`controller.transfer.min_time_steps`: zero
+    residual and each of `ROBUSTNESS_BUDGETS`), against ZV and the two monotone steps at 0.25
+    (``"auto"``'s `budget_steps`), with the model's period off by each of ``errors``
+    (``T_model/T_true - 1``).
+
+    Returns
+    -------
+    list of dict
+        ``profile``, ``duration_periods`` and ``caused_fraction`` (one per error).
+    """
+    from controller.transfer import budget_steps, min_time_steps, shaper_steps
+
+    profiles = [("ZV", shaper_steps(strategy="zv", period_s=1.0, damping_ratio=0.0))]
+    profiles.append(
+        ("bang-bang, f = 0", min_time_steps(period_s=1.0, damping_ratio=0.0, fraction=0.0))
+    )
+    for f in ROBUSTNESS_BUDGETS:
+        profiles.append(
+            (f"bang-bang, f = {f:g}", min_time_steps(period_s=1.0, damping_ratio=0.0, fraction=f))
+        )
+    profiles.append(
+        ("two steps, f = 0.25", budget_steps(period_s=1.0, damping_ratio=0.0, fraction=0.25))
+    )
+    return [
+        {
+            "profile": name,
+            "duration_periods": steps[-1][0],
+            # the steps planned on a model period of 1, the true one 1 / (1 + e)
+            "caused_fraction": [linear_caused_fraction(steps, 1.0 / (1.0 + e)) for e in errors],
+        }
+        for name, steps in profiles
+    ]
+
+
+def robustness_markdown(
+    rows: list[dict[str, Any]], errors: tuple[float, ...] = ROBUSTNESS_ERRORS
+) -> str:
+    """`robustness_table` as a markdown table (caused roll per model period error)."""
+    head = " | ".join(f"{e:+.0%}" for e in errors)
+    lines = [f"| profile | duration / T | {head} |", "|---|---|" + "---|" * len(errors)]
+    for r in rows:
+        vals = " | ".join(f"{v:.3f}" for v in r["caused_fraction"])
+        lines.append(f"| {r['profile']} | {r['duration_periods']:.3f} | {vals} |")
+    return "\n".join(lines) + "\n"
+
+
 def tradeoff_figure(curves: list[dict[str, Any]], runs: list[dict[str, Any]] | None = None) -> Any:
     """The trade-off plot: caused roll (fraction of an instant transfer's) against the transfer
     duration (true roll periods), per strategy and period error (`tradeoff_curves`), with the
@@ -223,7 +290,16 @@ def tradeoff_figure(curves: list[dict[str, Any]], runs: list[dict[str, Any]] | N
     period, their caused roll over the heel change) as markers."""
     import matplotlib.pyplot as plt
 
-    colours = {"instant": "C3", "ramp": "C0", "zv": "C1", "zvd": "C2", "auto": "C4", "timed": "C5"}
+    colours = {
+        "instant": "C3",
+        "ramp": "C0",
+        "zv": "C1",
+        "zvd": "C2",
+        "auto": "C4",
+        "timed": "C5",
+        "bangbang": "C6",
+        "min_time": "C7",
+    }
     styles = {-0.1: ":", 0.0: "-", 0.1: "--"}
     fig, ax = plt.subplots(figsize=(8, 5))
     for c in curves:

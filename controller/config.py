@@ -63,6 +63,7 @@ TRANSFER_STRATEGIES: tuple[str, ...] = (
     "zvd",
     "bangbang",
     "auto",
+    "min_time",
 )
 
 #: Allowed prediction horizons ``MPCConfig.horizon_steps`` (steps), inclusive.
@@ -257,16 +258,27 @@ class LandingParams:
         ``"auto"`` the shortest two steps whose caused roll is ``caused_roll_fraction_max`` of
         an instant transfer's (`controller.transfer.budget_steps`), or the instant transfer
         when the heel change (an instant transfer's caused roll) is at most
-        ``caused_roll_floor_rad``.
+        ``caused_roll_floor_rad``; ``"min_time"`` as ``"auto"`` with the bang-bang shortened
+        to that budget (`controller.transfer.min_time_steps`) instead of the two steps. A
+        transfer started again in the same landing steps down monotonically (``"bangbang"``:
+        ZV; ``"min_time"``: ``"auto"``'s two steps).
     caused_roll_fraction_max : float
-        ``"auto"``: the roll the transfer may cause, as a fraction of an instant transfer's,
-        in [0, 1] (0: ZV; 1: instant).
+        ``"auto"``, ``"min_time"``: the roll the transfer may cause, as a fraction of an
+        instant transfer's, in [0, 1] (0: ZV, the bang-bang; 1: instant).
+    transfer_deck_share_min : float
+        ``"bangbang"``, ``"min_time"``: the least share of the container's weight the deck
+        keeps once the transfer has started, in [0, 0.5) (the step back up asks the rope for
+        at most the rest, and never more than the touchdown's force). The force loop, taking
+        the weight back from a slack rope at its full rate behind the drive's lag, overshoots
+        the step by about ``force_gain_1_s`` times the lag (0.19 s): 36 % on a tender feeder
+        (40.9 t, heel change 4.6 deg), where a step to 75 % of the weight lifted the box
+        (102 %) and the supervisor pressed again; to 60 %, it did not.
     caused_roll_floor_rad : float
-        ``"auto"``: a heel change up to this (rad, in [0, 0.05]; default 0.1 deg) is
-        transferred at once.
+        ``"auto"``, ``"min_time"``: a heel change up to this (rad, in [0, 0.05]; default
+        0.1 deg) is transferred at once.
     deck_feedforward : bool
         During a transfer in steps (``"instant"``, ``"zv"``, ``"zvd"``, ``"bangbang"``,
-        ``"auto"``; the ramps
+        ``"auto"``, ``"min_time"``; the ramps
         keep the deck's speed now), feed the deck's predicted speed forward to the force loop: the
         speed now plus its rate of change (the observer's roll model) times the drive's lag
         ``hoist.drive_lag_s`` and half a control period, so that the drum, lagging its
@@ -321,6 +333,7 @@ class LandingParams:
     transfer_min_s: float = 2.0
     transfer_strategy: str = "auto"
     caused_roll_fraction_max: float = 0.25
+    transfer_deck_share_min: float = 0.4
     caused_roll_floor_rad: float = 0.0017
     deck_feedforward: bool = True
     transfer_slack_fraction: float = 0.25
@@ -352,6 +365,7 @@ class LandingParams:
         "transfer_min_s": interval("[0.1, 60]", "s"),
         "transfer_slack_fraction": interval("[0, 0.5]"),
         "caused_roll_fraction_max": interval("[0, 1]"),
+        "transfer_deck_share_min": interval("[0, 0.5)"),
         "caused_roll_floor_rad": interval("[0, 0.05]", "rad"),
         "release_force_fraction": interval("(0, 0.5]"),
         "release_slack_factor": interval("[1, 10]"),

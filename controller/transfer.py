@@ -10,7 +10,8 @@ LOAD_TRANSFER
     (`LoadTransfer.start`, ``transfer_strategy`` "timed": untimed over
     ``transfer_period_factor`` roll periods, or timed to cancel the roll present), or steps
     (``"instant"``, ``"zv"``, ``"zvd"``, ``"bangbang"``: `shaper_steps`; ``"auto"``:
-    `budget_steps`); bang-bang's second step goes back up to the touchdown's force (the rope
+    `budget_steps`; ``"min_time"``: `min_time_steps` at the caused-roll budget); the bang-bang's
+    second step goes back up to the touchdown's force (the rope
     takes weight back: the hook hoists relative to the deck); the last reference lies
     ``transfer_slack_fraction`` of the weight below the end force (a slack rope). Speed
     reference: the deck's predicted speed plus ``(dF_ref/dt + k_F*(F_ref - F))/k_rope``; never
@@ -48,7 +49,7 @@ BLIND_GAIN_1_S = 0.5
 #: the steps. The ramps keep the deck's speed now: the timed ramp's plan, timed against the
 #: present roll, cancels it worse with the feed-forward (paper scenario, 1.5 deg free roll:
 #: residual 0.193 deg against 0.037 deg), and the untimed ramp's reference moves slowly.
-FEEDFORWARD_STRATEGIES = ("instant", "zv", "zvd", "bangbang", "auto")
+FEEDFORWARD_STRATEGIES = ("instant", "zv", "zvd", "bangbang", "auto", "min_time")
 #: Least static-heel change (rad) a timed transfer is planned for.
 MIN_HEEL_CHANGE_RAD = 1e-9
 #: Round-off allowed on the extra slack's cap (m).
@@ -129,6 +130,8 @@ class LoadTransfer:
         #: the hanging model's roll acceleration per (heel deviation, rate, weight on deck)
         #: (1/s^2, 1/s, rad/s^2/N) and its deck slope (m/rad): the deck's acceleration
         self._deck_accel = (0.0, 0.0, 0.0, 0.0)
+        #: transfers started since the reset (a landing's second one steps down monotonically)
+        self._starts = 0
 
     # ------------------------------------------------------------------ TOUCHDOWN
     def touchdown_speed_m_s(
@@ -188,6 +191,7 @@ class LoadTransfer:
         """
         lp = self._lp
         weight = self._weight_n
+        self._starts += 1
         self.start_force_n = hanging_force_n
         f_end = self.start_force_n - weight
         f_hold = (
@@ -276,12 +280,24 @@ class LoadTransfer:
         period_s = after.natural_period_s
         weight = self._weight_n
         f_start = self.start_force_n
-        # the deck's share of the weight at the touchdown's force: the least a step back up
-        # (bang-bang) may leave on it
+        # the least share of the weight a step back up (bang-bang) leaves on the deck: the
+        # touchdown's, at least transfer_deck_share_min
         low = min(max((f_start - f_hold) / weight, 0.0), 1.0) if weight > 0.0 else 0.0
-        if strategy == "auto":
+        low = max(low, lp.transfer_deck_share_min)
+        # a transfer started again in the same landing (the ropes took the whole load back,
+        # or the gap reopened) steps down monotonically: the step back up of the bang-bang is
+        # what may have lifted the box
+        bang = low < LOW_FRACTION_MAX and self._starts <= 1
+        if strategy == "auto" or strategy == "min_time":
             if abs(heel_change_rad) <= lp.caused_roll_floor_rad:
                 steps = shaper_steps(strategy="instant", period_s=period_s, damping_ratio=zeta)
+            elif strategy == "min_time" and bang:
+                steps = min_time_steps(
+                    period_s=period_s,
+                    damping_ratio=zeta,
+                    fraction=lp.caused_roll_fraction_max,
+                    low_fraction=low,
+                )
             else:
                 steps = budget_steps(
                     period_s=period_s, damping_ratio=zeta, fraction=lp.caused_roll_fraction_max
@@ -291,7 +307,7 @@ class LoadTransfer:
                 min_time_steps(
                     period_s=period_s, damping_ratio=zeta, fraction=0.0, low_fraction=low
                 )
-                if low < LOW_FRACTION_MAX
+                if bang
                 else shaper_steps(strategy="zv", period_s=period_s, damping_ratio=zeta)
             )
         else:

@@ -15,9 +15,7 @@ def test_every_subcommand_is_there():
     own = {"stability", "simulate", "scenarios", "operation", "serve", "bench"}
     assert own <= set(sub.choices)
     # the rest are the benchmarks promoted to commands (BENCH_COMMANDS), when installed
-    assert set(sub.choices) - own <= set(
-        BENCH_COMMANDS
-    )
+    assert set(sub.choices) - own <= set(BENCH_COMMANDS)
 
 
 def test_the_subcommands_run(capsys):

@@ -36,9 +36,17 @@ never landed). Shaping the transfer cancels that roll at the cost of crane time:
 * `ramp`: a linear ramp of `k` roll periods (`|sin x / x|`, `x = pi k`);
 * `zv`: two steps half a period apart (zero vibration); `zvd`: three over one period
   (zero vibration and derivative: robust to an error in the period);
-* `auto`: the shortest two steps that leave a budget `f` of an instant transfer's roll
-  (`landing.caused_roll_fraction_max`): `t = (T/pi) acos(f)`, damping-corrected;
-* `timed` (the default): a ramp timed against the roll already present, which it may cancel
+* `bangbang`: the time-optimal transfer with no caused roll. While the box sits on the deck
+  the rope may take weight back: with the deck's share `u` of the weight in `[0, 1]` the
+  shortest profile is `u = 1` on `[0, T/6)`, `0` on `[T/6, T/3)`, `1` from `T/3`; no transfer
+  with zero caused roll is shorter than `T/3` (in the controller the deck keeps at least
+  `landing.transfer_deck_share_min`, 40 %, of the weight: 0.41 `T`);
+* `auto` (the default): the shortest *monotone* two steps that leave a budget `f` of an
+  instant transfer's roll (`landing.caused_roll_fraction_max`, 0.25): `t = (T/pi) acos(f)`
+  (0.42 `T`), damping-corrected;
+* `min_time`: the bang-bang shortened to the same budget (`controller.transfer.min_time_steps`:
+  0.285 `T` with nothing kept on the deck, 0.339 `T` with 40 %);
+* `timed`: a ramp timed against the roll already present, which it may cancel
   at the price of causing roll of its own.
 
 The controller plans on its model's period; the curves show what each strategy causes when
@@ -66,6 +74,16 @@ Markdown(
     ),
     (
         "md",
+        """The bang-bang profiles against ZV and the monotone two steps with the model's period off
+(`benchmarks.transfer_shaping.robustness_table`; caused roll as a fraction of an instant
+transfer's, the model's period `T_model/T_true - 1` off by each column's error):""",
+    ),
+    (
+        "code",
+        """Markdown(ts.robustness_markdown(ts.robustness_table()))""",
+    ),
+    (
+        "md",
         """## Closed loop
 
 A few landings of the MPC in the simulator (`sim.closed_loop.run`: nonlinear GZ, quadratic
@@ -75,7 +93,12 @@ benchmarks.transfer_shaping` runs every strategy, case and period error.""",
     ),
     (
         "code",
-        """RUNS = [("paper_calm", "auto"), ("swell", "auto"), ("paper_calm", "instant")]
+        """RUNS = [
+    ("paper_calm", "auto"),
+    ("paper_calm", "bangbang"),
+    ("swell", "auto"),
+    ("paper_calm", "instant"),
+]
 runs = [ts.land((case, strategy, 0.0, 0), stop_after_contact_s=30.0) for case, strategy in RUNS]
 Markdown(
     "| case | strategy | transfer s | caused roll deg | caused / heel change |\\n"
@@ -95,11 +118,13 @@ Markdown(
         "md",
         """**Reading it.** Down and to the left is better; the grey lines are the issue's targets
 (caused roll at most 25 % of an instant transfer's, transfer at most half a period). On the
-linear roll, `auto` at `f = 0.25` takes 0.42 of a period, and a model period off by
--10 %/+10 % makes it cause 0.375/0.121 of an instant transfer's roll. ZV takes 0.5 of a
-period and causes 0.156 at either error; ZVD takes a whole period and causes 0.024. In the
-closed loop the force loop adds about a second after the last step, and the plant's damping
-takes a little off every caused roll.""",
+linear roll the bang-bang takes a third of a period where ZV takes half, and a model period
+off by -10 %/+10 % makes it cause 0.176/0.187 of an instant transfer's roll (ZV 0.156 at
+either). `min_time` at `f = 0.25` takes 0.285 of a period, against 0.42 for `auto`'s two
+monotone steps at the same budget, which it matches off the period (0.385/0.105 against
+0.375/0.121). ZVD takes a whole period and causes 0.024. In the closed loop the force loop
+adds about a second after the last step, and the plant's damping takes a little off every
+caused roll.""",
     ),
 ]
 

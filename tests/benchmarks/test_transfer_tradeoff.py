@@ -6,7 +6,11 @@ import math
 
 import pytest
 
-from benchmarks.transfer_shaping import linear_caused_fraction, tradeoff_curves
+from benchmarks.transfer_shaping import (
+    linear_caused_fraction,
+    robustness_table,
+    tradeoff_curves,
+)
 
 
 def _curve(curves, strategy, e):
@@ -26,15 +30,44 @@ def test_tradeoff_curves_match_the_closed_forms(e: float) -> None:
     for d, f in zip(ramp["duration_periods"], ramp["caused_fraction"], strict=True):
         x = math.pi * d  # a ramp of duration d true periods: |sin x / x|
         assert f == pytest.approx(abs(math.sin(x) / x) if x > 0 else 1.0, abs=1e-12)
-    auto = _curve(curves, "auto", e)
+    two = _curve(curves, "auto", e)
     for f_budget, d, f in zip(
-        auto["budget"], auto["duration_periods"], auto["caused_fraction"], strict=True
+        two["budget"], two["duration_periods"], two["caused_fraction"], strict=True
     ):
         if 0.0 < f_budget < 1.0:  # t = (T_m / pi) acos(f), caused |cos(pi t / T)|
             assert d == pytest.approx(r * math.acos(f_budget) / math.pi, rel=1e-9)
             assert f == pytest.approx(abs(math.cos(math.pi * d)), abs=1e-9)
             if e == 0.0:
                 assert f == pytest.approx(f_budget, abs=1e-9)
+    fast = _curve(curves, "min_time", e)
+    for f_budget, d, f in zip(
+        fast["budget"], fast["duration_periods"], fast["caused_fraction"], strict=True
+    ):
+        if f_budget < 1.0:  # bang-bang: t2 = (T_m / pi) acos((1 + f)/2), switch at t2/2;
+            # caused |1 - exp(i pi d) + exp(2 i pi d)| = |2 cos(pi d) - 1|, d = t2 / T
+            assert d == pytest.approx(r * math.acos(0.5 * (1.0 + f_budget)) / math.pi, rel=1e-9)
+            assert f == pytest.approx(abs(2.0 * math.cos(math.pi * d) - 1.0), abs=1e-9)
+            if e == 0.0:
+                assert f == pytest.approx(f_budget, abs=1e-9)
+    bang = _curve(curves, "bangbang", e)
+    assert bang["duration_periods"] == [pytest.approx(r / 3.0)]
+
+
+def test_robustness_table_against_the_closed_forms() -> None:
+    rows = {row["profile"]: row for row in robustness_table(errors=(-0.1, 0.0, 0.1))}
+    for e, zv, bang in zip(
+        (-0.1, 0.0, 0.1),
+        rows["ZV"]["caused_fraction"],
+        rows["bang-bang, f = 0"]["caused_fraction"],
+        strict=True,
+    ):
+        x = math.pi * (1.0 + e)  # pi * T_model / T_true
+        assert zv == pytest.approx(abs(math.cos(0.5 * x)), abs=1e-12)
+        assert bang == pytest.approx(abs(2.0 * math.cos(x / 3.0) - 1.0), abs=1e-12)
+    assert rows["bang-bang, f = 0"]["duration_periods"] == pytest.approx(1.0 / 3.0)
+    assert rows["bang-bang, f = 0.25"]["duration_periods"] == pytest.approx(
+        math.acos(0.625) / math.pi
+    )
 
 
 def test_linear_caused_fraction_of_two_half_steps() -> None:

@@ -249,6 +249,7 @@ def test_transfer_strategy_config() -> None:
         "zvd",
         "bangbang",
         "auto",
+        "min_time",
     }
     cfg = MPCConfig.from_dict({"landing": {"transfer_strategy": "zvd"}})
     assert cfg.landing.transfer_strategy == "zvd"
@@ -318,7 +319,10 @@ def test_force_reference_steps_down_on_the_model_period(strategy: str) -> None:
 
 def test_bangbang_force_reference_takes_weight_back_up_to_the_touchdown_force() -> None:
     zeta = 0.05
-    cfg = MPCConfig.from_dict({"landing": {"transfer_strategy": "bangbang"}})
+    # no least deck share beyond the touchdown's: the step back up goes to the touchdown's force
+    cfg = MPCConfig.from_dict(
+        {"landing": {"transfer_strategy": "bangbang", "transfer_deck_share_min": 0.0}}
+    )
     lp = cfg.landing
     weight_n = 353e3
     transfer = LoadTransfer(cfg, weight_n, 0.0)
@@ -365,6 +369,52 @@ def test_bangbang_force_reference_takes_weight_back_up_to_the_touchdown_force() 
     )
     assert v == pytest.approx(k * (f_hold - 0.2 * weight_n) / lp.rope_stiffness_n_m, rel=1e-12)
     assert v > 0.0
+    # a second transfer in the same landing (after a press-again) steps down monotonically: ZV
+    transfer.start(
+        time_s=t0,
+        rope_force_n=f_hold,
+        hanging_force_n=weight_n,
+        before=ops[0],
+        after=ops[1],
+        roll=(0.0, 0.0),
+    )
+    zv = shaper_steps(strategy="zv", period_s=PERIOD_S, damping_ratio=zeta)
+    assert transfer.ramp_end_s == pytest.approx(t0 + zv[-1][0])
+    refs = [
+        _force_reference(transfer, t0 + tau, force_gain_1_s=k)
+        for tau in np.linspace(0, zv[-1][0] + 1, 200)
+    ]
+    assert np.all(np.diff(refs) <= 1e-9 * weight_n)
+
+
+def test_bangbang_keeps_the_least_deck_share() -> None:
+    # default transfer_deck_share_min: the rope takes back at most 1 - 0.4 of the weight
+    cfg = MPCConfig.from_dict({"landing": {"transfer_strategy": "bangbang"}})
+    lp = cfg.landing
+    weight_n, zeta = 353e3, 0.05
+    transfer = LoadTransfer(cfg, weight_n, 0.0)
+    ops = [
+        OperatingPoint(
+            roll=oscillator_roll_model(PERIOD_S, zeta, 1e10, heel),
+            deck_height_m=0.0,
+            deck_slope_m_rad=8.8,
+        )
+        for heel in (0.0, -0.01)
+    ]
+    transfer.start(
+        time_s=0.0,
+        rope_force_n=0.95 * weight_n,
+        hanging_force_n=weight_n,
+        before=ops[0],
+        after=ops[1],
+        roll=(0.0, 0.0),
+    )
+    low = lp.transfer_deck_share_min
+    steps = min_time_steps(period_s=PERIOD_S, damping_ratio=zeta, fraction=0.0, low_fraction=low)
+    t_mid = 0.5 * (steps[1][0] + steps[2][0])
+    f_ref = _force_reference(transfer, t_mid, force_gain_1_s=lp.force_gain_1_s)
+    assert f_ref == pytest.approx((1.0 - low) * weight_n, abs=1e-6 * weight_n)
+    assert transfer.ramp_end_s == pytest.approx(steps[2][0])
 
 
 @pytest.mark.parametrize("feedforward", [True, False])

@@ -85,10 +85,10 @@ def test_bangbang_rope_and_contact_forces(
     t_transfer = float(res.ticks["t_s"][np.flatnonzero(ticks_phase == int(Phase.LOAD_TRANSFER))[0]])
     during = (t >= t_transfer) & (t <= m.release_time_s)
     assert contact[during].min() > 0.02 * weight_n
-    # down to (nearly) nothing, then back up towards the touchdown's force: the rope force
-    # rises by over half the weight above its lowest value so far
+    # down to (nearly) nothing, then back up towards 60 % of the weight (the deck keeps
+    # transfer_deck_share_min): the rope force rises by over 40 % of it above its lowest so far
     r = rope[during]
     rise = r - np.minimum.accumulate(r)
     k = int(np.argmax(rise))
-    assert rise[k] > 0.5 * weight_n
+    assert rise[k] > 0.4 * weight_n
     assert np.minimum.accumulate(r)[k] < 0.2 * weight_n

@@ -82,8 +82,9 @@ class ScanQuality(IntEnum):
     OK = 0
     #: The robust iterations did not converge within ``max_iterations``.
     NOT_CONVERGED = 1
-    #: Fewer inliers than ``min_inlier_fraction`` of the returns, or residuals beyond
-    #: ``max_residual_scale`` times the noise: the profile or the scanner changed.
+    #: Fewer inliers than ``min_inlier_fraction`` of the returns with a reference (inside the
+    #: profile, off its edges), or residuals beyond ``max_residual_scale`` times the noise: the
+    #: profile or the scanner changed.
     POOR_FIT = 2
     #: The scan's points are bit for bit those of the previous scan: a frozen scanner (noise
     #: makes two real scans differ).
@@ -105,7 +106,8 @@ class DeckScanFitConfig:
     min_points : int
         Fewest inliers for a pose, in [3, 1000].
     min_inlier_fraction : float
-        Fewer inliers than this fraction of the returns: `ScanQuality.POOR_FIT`, in [0, 1].
+        Fewer inliers than this fraction of the returns with a reference:
+        `ScanQuality.POOR_FIT`, in [0, 1].
     max_residual_scale : float
         A robust residual scale (in standard deviations) above this: `ScanQuality.POOR_FIT`,
         in [1, 100].
@@ -398,7 +400,9 @@ def fit_scan(
     quality = ScanQuality.OK
     if not converged:
         quality = ScanQuality.NOT_CONVERGED
-    if n_inl < c.min_inlier_fraction * n_points or scale > c.max_residual_scale:
+    # (the fraction of the points with a reference: those on an edge or outside the profile
+    # say nothing about the fit)
+    if n_inl < c.min_inlier_fraction * np.count_nonzero(ok) or scale > c.max_residual_scale:
         quality = ScanQuality.POOR_FIT
     if (
         previous is not None

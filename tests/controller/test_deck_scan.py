@@ -172,6 +172,26 @@ def test_all_points_off_the_profile_is_a_poor_fit() -> None:
     assert fit.quality is ScanQuality.POOR_FIT
 
 
+def test_points_without_a_reference_do_not_make_a_poor_fit() -> None:
+    """A scan of which most returns fall on the stacks' sides or beyond the learnt profile
+    (a scan line wider than the profile, sparse rays across the steps) is judged on the
+    returns the profile covers: exact there, the pose comes back with `ScanQuality.OK`;
+    half of those a metre off is still a poor fit."""
+    prof = _exact_profile()
+    heel, heave = 0.01, -0.05
+    qy, qz = _ship_points(20)
+    far_y = np.linspace(12.0, 30.0, 2 * qy.size)  # beyond the profile's last bin (7.45 m)
+    far_z = np.full(far_y.size, BASE_M)
+    y, z = _seen(np.concatenate((qy, far_y)), np.concatenate((qz, far_z)), heel, heave)
+    fit = fit_scan(prof, y, z, config=CFG)
+    assert fit.n_points == 3 * qy.size and fit.n_inliers == qy.size
+    assert fit.quality is ScanQuality.OK
+    assert fit.heel_rad == pytest.approx(heel, abs=1e-9)
+    assert fit.heave_m == pytest.approx(heave, abs=1e-9)
+    off = np.concatenate((np.where(np.arange(qy.size) % 2 == 0, 0.0, 1.0), np.zeros(far_y.size)))
+    assert fit_scan(prof, y, z + off, config=CFG).quality is ScanQuality.POOR_FIT
+
+
 def test_a_profile_learnt_from_more_scans_has_less_variance() -> None:
     rng = np.random.default_rng(5)
     qy, qz = _ship_points(30)

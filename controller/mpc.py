@@ -662,6 +662,7 @@ class LandingController:
                 flags |= scan_flags | scan.absent_flag(t)
             if phase is Phase.APPROACH or phase is Phase.TOUCHDOWN:
                 drift = self.gap_drift
+                drift_steps, drift_substeps = steps, substeps
                 if (not _isnan(heel) or readings) and not drift.active:  # start it
                     drift.active = True
                     if not _isnan(z):
@@ -669,14 +670,21 @@ class LandingController:
                             position_m=z,
                             speed_m_s=v if not _isnan(v) else guard.speed_ref_m_s,
                         )
+                        if _isnan(heel):
+                            # started by the first fused scan, mid-descent: the reference is
+                            # at this tick's encoder reading already, and predicting it over
+                            # the tick would put its container v*dt low (3 cm at 0.63 m/s,
+                            # read as the laser drifting). An inclinometer starts it at the
+                            # approach's first tick, the hoist at rest.
+                            drift_steps, drift_substeps = 0, 0
                 if drift.active:
                     drift_flags, drift_request = drift.update(
                         observer=obs,
                         approaching=phase is Phase.APPROACH,
                         speed_ref_m_s=guard.speed_ref_m_s,
                         moment_n_m=moment,
-                        steps=steps,
-                        substeps=substeps,
+                        steps=drift_steps,
+                        substeps=drift_substeps,
                         position_m=z,
                         speed_m_s=v,
                         heel_rad=heel,

@@ -173,3 +173,37 @@ def test_a_drifting_laser_is_flagged_before_contact_with_the_scanner(scenario: s
     assert res.ticks["t_s"][np.argmax(flagged)] < m.landing_time_s
     assert not m.early_contact
     assert abs(m.touchdown_rel_velocity_m_s) < 0.04
+
+
+@pytest.mark.parametrize("index", [5, 8])
+def test_no_false_alarm_fault_free_on_the_wide_case_set(index: int) -> None:
+    """Fault-free runs of the wide Monte-Carlo (`benchmarks.landing`, seed 0) with the scanner
+    fitted: the laser is never flagged drifting and the scans are fused throughout.
+
+    Case 8 (B-354, laser latency 39 ms, closing at 0.7 m/s when the first scan is fused):
+    the laser-free reference must start at that tick's encoder reading, not a tick's descent
+    below it. Case 5 (the stiff ship): about half the returns fall on the stacks' sides, which
+    must not count against a fit's inliers."""
+    from benchmarks.landing import (
+        build_case_scenario,
+        case_duration_s,
+        run_controller_config,
+        sample_cases,
+    )
+    from controller.status import F_SCAN_ABSENT
+    from sim.closed_loop import make_controller, run
+
+    case = sample_cases(index + 1, 0, "wide")[index]
+    sc = build_case_scenario(
+        case,
+        duration_s=case_duration_s(case),
+        controller=run_controller_config(case, "mpc_scan", None, None),
+        deck_scanner=True,
+    )
+    ctrl = make_controller("mpc", sc)
+    res = run(sc, ctrl, stop_after_contact_s=0.5)
+    flags = res.ticks["flags"].astype(np.int64)
+    assert not np.any(flags & int(StepFlag.GAP_DRIFT))
+    assert not np.any(flags & F_SCAN_ABSENT)
+    assert ctrl.observer.scan.profile is not None
+    assert not res.metrics.early_contact

@@ -6,7 +6,8 @@ flags; none writes another stage's state. A change a monitor wants elsewhere com
 `Request` that the controller applies in one place (`LandingController`): the plan's
 acceleration bounds scaled for a flagged drive, the observer restarted from the laser-free
 filter once the laser is found drifting, that filter restarted from the observer once the
-deck scanner is found biased. The thresholds are the ``measurement.frozen_gap_*``,
+deck scanner is found biased, the scan's readings corrected by its offset against the laser
+once that is estimated. The thresholds are the ``measurement.frozen_gap_*``,
 ``gap_drift_*``, ``blind_gap_*`` and ``estimator.drive_*`` fields of `MPCConfig`.
 """
 
@@ -49,6 +50,15 @@ SCAN_DRIFT_LATENCY_TOLERANCE_S = 0.03
 SCAN_DRIFT_SPIKE_M = 0.3
 #: The laser against the scan: the comparison runs while a scan was fused this recently (s).
 SCAN_DRIFT_FUSED_WITHIN_S = 0.5
+#: The scan's offset against the laser: estimated over this long (s) from the first scan that
+#: reaches the reference (`GapDriftMonitor`, "The scan's offset").
+SCAN_OFFSET_WINDOW_S = 2.0
+#: The scan's offset: fewest laser samples for an estimate (fewer: no correction).
+SCAN_OFFSET_MIN_SAMPLES = 10
+#: The scan's offset: a deck offset ``e`` at a landing point of deck slope ``c`` is taken as a
+#: heel offset ``e*c/(c^2 + L^2)`` with this lever ``L`` (m): the whole of ``e/c`` far from
+#: the centreline, less of it near it, where a heel offset moves the deck little.
+SCAN_OFFSET_LEVER_M = 1.0
 #: The scan against the laser: a scan whose readings are this many standard deviations off
 #: the observer's prediction disagrees (the filter's own innovation gate,
 #: ``estimator.innovation_gate_sigma``, is the same 6).
@@ -82,6 +92,9 @@ class Request(IntEnum):
     #: The scanner is biased: the laser-drift monitor's laser-free filter restarts from the
     #: observer's estimate (it may have taken the first biased scans in).
     RESTART_REFERENCE_FROM_OBSERVER = 4
+    #: The scan's offset against the laser is estimated: the deck scan's readings take
+    #: `GapDriftMonitor.scan_heel_offset_rad` off and are fused into the observer from now on.
+    CALIBRATE_SCAN = 5
 
 
 class FrozenGapMonitor:
@@ -146,6 +159,18 @@ class GapDriftMonitor:
     before contact at 14.96 s and 14.91 s, where the comparison of the estimates alone
     flagged it only after an early contact.
 
+    The scan's offset. The deck profile is learnt at the observer's pose of about 1 s in, so
+    the scan reads the deck at the landing point off by that estimate's error (on the wide
+    Monte-Carlo 1-2 cm: the laser's latency error times the closing speed then). For
+    `SCAN_OFFSET_WINDOW_S` from the first scan that reaches the reference, the scan is not
+    fused into the observer and neither check runs; the laser's innovations against the
+    reference are fitted as ``nu = b + k*closing`` (``b`` the scan reading the deck ``b``
+    high, ``k`` the laser's latency error, with a prior of `SCAN_DRIFT_LATENCY_TOLERANCE_S`
+    on it). Then ``b`` is taken off the scan as a heel offset of its reference pose
+    (`scan_heel_offset_rad`, `SCAN_OFFSET_LEVER_M`; the reference's heel shifted by it) and
+    the scan check runs on ``nu - (b - c*heel) - k*closing``: on the change of the offset, not
+    its value. A laser that drifts before the window ends is, in part, taken as the offset.
+
     Parameters
     ----------
     config : MPCConfig
@@ -179,6 +204,17 @@ class GapDriftMonitor:
         #: The averaged innovation and its threshold at the last comparison (diagnostics), m.
         self.scan_innovation_m = _NAN
         self.scan_threshold_m = _NAN
+        # the scan's offset against the laser ("The scan's offset" in the class docstring)
+        self._cal_start_s = _NAN  # the window's start
+        self._cal_sums = [0.0, 0.0, 0.0, 0.0, 0.0]  # n, sum c, sum c^2, sum nu, sum c*nu
+        #: The scan's offset is estimated (the scan's readings are corrected and fused).
+        self.scan_calibrated = False
+        #: The heel offset taken off the scan's readings (rad).
+        self.scan_heel_offset_rad = 0.0
+        #: The laser's mean innovation against the corrected scan at zero closing speed (m),
+        #: and its slope on the closing speed (s: minus the laser's latency error).
+        self.scan_offset_m = 0.0
+        self.scan_latency_slope_s = 0.0
 
     def start(self, *, position_m: float, speed_m_s: float) -> None:
         """(Re)start the reference filter from the encoder."""
@@ -222,12 +258,21 @@ class GapDriftMonitor:
             ref.update_scan(r.value, r.row, r.offset, r.variance, r.gate)
         if scan_readings:
             self._scan_fused_s = time_s
+            if _isnan(self._cal_start_s):
+                self._cal_start_s = time_s
         if not ref.is_finite:  # pragma: no cover - finite inputs
             ref.initialize(position_m, speed_m_s)
             return 0, None
+        closing = observer.deck_speed_m_s() - observer.container_speed_m_s()
+        if not _isnan(self._cal_start_s) and not self.scan_calibrated:
+            window_s = time_s - self._cal_start_s
+            if self.drifting or window_s >= SCAN_OFFSET_WINDOW_S - TIME_ROUNDING_S:
+                return 0, self._calibrate(observer)
+            if not (_isnan(gap_m) or not approaching):
+                self._collect(gap_m=gap_m, closing_m_s=closing)
+            return 0, None
         if self.drifting or _isnan(gap_m) or not approaching:
             return 0, None
-        closing = observer.deck_speed_m_s() - observer.container_speed_m_s()
         if time_s - self._scan_fused_s <= SCAN_DRIFT_FUSED_WITHIN_S and self._scan_check(
             gap_m=gap_m, closing_m_s=closing, time_s=time_s
         ):
@@ -262,6 +307,52 @@ class GapDriftMonitor:
         self._scan_last_s = _NAN
         self._scan_since_s = _NAN
         self._disagree_since_s = _NAN
+
+    def _collect(self, *, gap_m: float, closing_m_s: float) -> None:
+        """One laser sample of the offset's regression (spikes left out)."""
+        nu = gap_m - self.reference.predicted_measurement(Sensor.GAP)
+        if not abs(nu) <= SCAN_DRIFT_SPIKE_M:
+            return
+        c = closing_m_s
+        s = self._cal_sums
+        s[0] += 1.0
+        s[1] += c
+        s[2] += c * c
+        s[3] += nu
+        s[4] += c * nu
+
+    def _calibrate(self, observer: Any) -> Request:
+        """End the offset's window: fit ``nu = b + k*closing`` (the latency slope ``k`` with a
+        prior of `SCAN_DRIFT_LATENCY_TOLERANCE_S`), take the deck offset ``-b`` off the scan
+        as a heel offset (`SCAN_OFFSET_LEVER_M`) and shift the reference by it."""
+        self.scan_calibrated = True
+        n, sc, scc, snu, scnu = self._cal_sums
+        if n < SCAN_OFFSET_MIN_SAMPLES or self.drifting:
+            return Request.CALIBRATE_SCAN
+        lam = self._gap_noise_var_m2 / SCAN_DRIFT_LATENCY_TOLERANCE_S**2
+        a11, a12, a22 = n, sc, scc + lam
+        det = a11 * a22 - a12 * a12
+        b = (a22 * snu - a12 * scnu) / det
+        k = (a11 * scnu - a12 * snu) / det
+        c = float(observer.filter.model.op.deck_slope_m_rad)
+        # the scan reads the deck ``b`` high (the gap ``b`` short: ``gap = z - c*dphi + ...``)
+        deck_offset_m = b
+        heel = deck_offset_m * c / (c * c + SCAN_OFFSET_LEVER_M**2)
+        self.scan_heel_offset_rad = heel
+        self.scan_offset_m = b - c * heel  # what the heel offset leaves of the deck's
+        self.scan_latency_slope_s = k
+        self.reference.x[0] -= heel  # (its deck was the scan's, offset by all of it)
+        self._scan_last_s = _NAN
+        self._scan_since_s = _NAN
+        logger.info(
+            "deck scan offset against the laser: %.4f m at the landing point (heel %.4f deg), "
+            "latency slope %.4f s over %d samples",
+            deck_offset_m,
+            math.degrees(heel),
+            k,
+            int(n),
+        )
+        return Request.CALIBRATE_SCAN
 
     def _flag(self, diff_m: float, time_s: float) -> tuple[int, Request]:
         logger.warning(
@@ -298,6 +389,7 @@ class GapDriftMonitor:
         nu = gap_m - ref.predicted_measurement(Sensor.GAP)
         if not abs(nu) <= SCAN_DRIFT_SPIKE_M:
             return False
+        nu -= self.scan_offset_m + self.scan_latency_slope_s * closing_m_s
         last = self._scan_last_s
         self._scan_last_s = time_s
         allowance = abs(closing_m_s) * SCAN_DRIFT_LATENCY_TOLERANCE_S
@@ -434,6 +526,7 @@ class ScanBiasMonitor:
         self.biased = True
         self._end_run()
         return F_SCAN_BIAS, False, Request.RESTART_REFERENCE_FROM_OBSERVER
+
 
 class BlindGapMonitor:
     """No gap reading for ``blind_gap_timeout_s`` close to the deck: the approach should end in

@@ -645,7 +645,11 @@ class LandingController:
                     scan_time_s=checked.scan_time_s,
                     weight_on_deck_n=on_deck,
                 )
-                if readings:
+                if readings and not scan.calibrated:
+                    # (until its offset against the laser is estimated, the scan reaches only
+                    # the laser-drift monitor's reference)
+                    scan.fused()
+                elif readings:
                     bias_flags, fuse, bias_request = self.scan_bias.update(
                         readings=readings,
                         filt=obs.filter,
@@ -809,6 +813,8 @@ class LandingController:
             self.planner.use_drive_lag(self.drive.lag_estimate_s)
         elif request is Request.RESTART_REFERENCE_FROM_OBSERVER:
             self.gap_drift.restart_reference_from(self.observer.filter)
+        elif request is Request.CALIBRATE_SCAN:
+            self.observer.scan.calibrate(self.gap_drift.scan_heel_offset_rad)
 
     def _enter(
         self, transition: Transition, *, time_s: float, rope_force_n: float, position_m: float

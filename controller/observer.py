@@ -20,8 +20,10 @@ detected) and, if its quality is `ScanQuality.OK`, fused as two readings of the 
 heel, and the deck's rise at the landing point decorrelated from it (the rise less its
 regression on the heel, by the fit's covariance), each with the fit's variance plus a floor
 (``SCAN_HEEL_STD_FLOOR_RAD``, ``SCAN_DECK_STD_FLOOR_M``: the profile's reference pose is
-the filter's estimate, not exact). Without a scan the observer is the laser-only filter it
-always was, to the bit.
+the filter's estimate, not exact). Those readings reach the observer's filter only once the
+laser-drift monitor has estimated the scan's offset against the laser (`calibrate`; until
+then, for ``controller.monitors.SCAN_OFFSET_WINDOW_S``, only its laser-free reference), less
+that offset. Without a scan the observer is the laser-only filter it always was, to the bit.
 """
 
 from __future__ import annotations
@@ -296,6 +298,10 @@ class DeckScanFusion:
         self._previous: tuple[np.ndarray, np.ndarray] | None = None
         #: The last fit (diagnostics), or None.
         self.last_fit: Any = None
+        #: The scan's offset against the laser is set (`calibrate`): its readings are fused
+        #: into the observer. Until then they reach only the laser-drift monitor's reference.
+        self.calibrated = False
+        self._heel_offset_rad = 0.0
 
     @property
     def seen(self) -> bool:
@@ -303,8 +309,16 @@ class DeckScanFusion:
         return not _isnan(self._seen_s)
 
     def fused(self) -> None:
-        """The observer fused this step's readings."""
+        """The observer (or, before `calibrate`, the laser-drift monitor's reference) took
+        this step's readings."""
         self.last_fused_s = self._now_s
+
+    def calibrate(self, heel_offset_rad: float) -> None:
+        """Take ``heel_offset_rad`` off the heel of every later reading (and its share of the
+        deck's rise, the deck slope times it): the profile's reference pose corrected by the
+        offset estimated against the laser (`controller.monitors.GapDriftMonitor`)."""
+        self._heel_offset_rad = float(heel_offset_rad)
+        self.calibrated = True
 
     def absent_flag(self, time_s: float) -> int:
         """``SCAN_ABSENT`` once scans have arrived and none was fused for `SCAN_TIMEOUT_S`."""
@@ -392,14 +406,17 @@ class DeckScanFusion:
         heel0 = float(op.heel_rad)
         c = float(op.deck_slope_m_rad)
         # the deck's rise at the landing point (relative to the operating point's deck
-        # height) and its regression on the heel: cov(rise, heel) = -c01
-        rise = -fit.heave_m + self._ref_deck_height_m - float(op.deck_height_m)
+        # height) and its regression on the heel: cov(rise, heel) = -c01; both less the
+        # reference pose's offset (`calibrate`)
+        d = self._heel_offset_rad
+        heel = fit.heel_rad - d
+        rise = -fit.heave_m + self._ref_deck_height_m - float(op.deck_height_m) - c * d
         a = -c01 / c00
         g = c - a
         return (
-            ScanReading(fit.heel_rad, (1.0, -age), heel0, c00 + SCAN_HEEL_STD_FLOOR_RAD**2, 0),
+            ScanReading(heel, (1.0, -age), heel0, c00 + SCAN_HEEL_STD_FLOOR_RAD**2, 0),
             ScanReading(
-                rise - a * fit.heel_rad,
+                rise - a * heel,
                 (g, -g * age),
                 -deck_sinkage_m_n * weight_on_deck_n - a * heel0,
                 max(c11 - c01 * c01 / c00, 0.0) + SCAN_DECK_STD_FLOOR_M**2,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -13,6 +14,8 @@ from controller.interface import StepFlag
 from controller.monitors import (
     SCAN_DRIFT_LATENCY_TOLERANCE_S,
     SCAN_DRIFT_TIME_CONSTANT_S,
+    SCAN_OFFSET_LEVER_M,
+    SCAN_OFFSET_WINDOW_S,
     GapDriftMonitor,
     Request,
 )
@@ -21,13 +24,18 @@ from controller.observer import ScanReading
 DT_S = 0.05
 PREDICTED_GAP_M = 2.0
 REF_GAP_STD_M = 0.002
+DECK_SLOPE_M_RAD = 5.0
 
 
 class _Reference:
-    """A laser-free filter whose prediction of the laser is fixed."""
+    """A laser-free filter whose prediction of the laser is fixed but for its heel state
+    (`GapDriftMonitor` shifts it by the scan's offset), at the deck slope `DECK_SLOPE_M_RAD`."""
 
     initialized = True
     is_finite = True
+
+    def __init__(self) -> None:
+        self.x = np.zeros(5)
 
     def filter_step(self, *args: object) -> None:
         pass
@@ -36,10 +44,10 @@ class _Reference:
         return 0
 
     def predicted_measurement(self, sensor: object, weight_on_deck_n: float = 0.0) -> float:
-        return PREDICTED_GAP_M
+        return self.gap_m()
 
     def gap_m(self) -> float:
-        return PREDICTED_GAP_M
+        return PREDICTED_GAP_M - DECK_SLOPE_M_RAD * float(self.x[0])  # (the deck rises)
 
     def gap_std_m(self) -> float:
         return REF_GAP_STD_M
@@ -52,6 +60,8 @@ class _Observer:
     def __init__(self, closing_m_s: float) -> None:
         self.closing_m_s = closing_m_s
         self.gap = PREDICTED_GAP_M
+        op = SimpleNamespace(deck_slope_m_rad=DECK_SLOPE_M_RAD)
+        self.filter = SimpleNamespace(model=SimpleNamespace(op=op))
 
     def deck_speed_m_s(self) -> float:
         return self.closing_m_s
@@ -67,12 +77,17 @@ class _Observer:
 
 
 def _run(
-    bias_m: np.ndarray, *, closing_m_s: float, scans: bool, observer_follows: bool = False
+    bias_m: np.ndarray,
+    *,
+    closing_m_s: float,
+    scans: bool,
+    observer_follows: bool = False,
+    monitor: GapDriftMonitor | None = None,
 ) -> float:
     """The time the monitor flags a laser reading ``PREDICTED_GAP_M + bias_m[k]`` at sample k
     (nan if never)."""
     cfg = MPCConfig()
-    mon = GapDriftMonitor(cfg, _Reference())
+    mon = GapDriftMonitor(cfg, _Reference()) if monitor is None else monitor
     obs = _Observer(closing_m_s)
     readings = (ScanReading(0.0, (1.0, 0.0), 0.0, 1e-6, 0),) if scans else ()
     for k, b in enumerate(bias_m):
@@ -99,6 +114,9 @@ def _run(
             assert flags == int(StepFlag.GAP_DRIFT)
             assert request is Request.RESTART_WITHOUT_LASER
             return t
+        if request is not None:
+            assert request is Request.CALIBRATE_SCAN
+            assert t == pytest.approx(SCAN_OFFSET_WINDOW_S)
     return math.nan
 
 
@@ -128,15 +146,47 @@ def test_a_drifting_laser_is_flagged_when_its_average_leaves_the_band(
     closing_m_s: float, rate_m_s: float
 ) -> None:
     t = np.arange(400) * DT_S
-    bias = np.where(t > 2.0, rate_m_s * (t - 2.0), 0.0)
+    bias = np.where(t > 3.0, rate_m_s * (t - 3.0), 0.0)
     expected = _oracle_flag_time(bias, closing_m_s)
     assert math.isfinite(expected)
     assert _run(bias, closing_m_s=closing_m_s, scans=True) == pytest.approx(expected, abs=1e-9)
 
 
-def test_a_laser_reading_short_is_kept() -> None:
+def test_the_scan_offset_against_the_laser_is_taken_off_not_flagged() -> None:
+    """A laser reading 5 cm longer than the scan predicts from the start (the profile's
+    reference pose off): estimated over the window and taken off, not flagged. At zero
+    closing speed the offset is the mean innovation, and the heel offset and the reference's
+    shift follow from the deck slope in closed form; the observer follows the laser."""
+    offset = np.full(400, 0.05)
+    mon = GapDriftMonitor(MPCConfig(), _Reference())
+    flagged = _run(offset, closing_m_s=0.0, scans=True, observer_follows=True, monitor=mon)
+    assert math.isnan(flagged)
+    assert mon.scan_calibrated
+    heel = 0.05 * DECK_SLOPE_M_RAD / (DECK_SLOPE_M_RAD**2 + SCAN_OFFSET_LEVER_M**2)
+    assert mon.scan_heel_offset_rad == pytest.approx(heel, rel=1e-12)
+    assert mon.reference.x[0] == pytest.approx(-heel, rel=1e-12)
+    assert mon.scan_offset_m == pytest.approx(0.05 - DECK_SLOPE_M_RAD * heel, rel=1e-12)
+
+
+def test_a_drift_after_the_offset_window_is_flagged_on_the_change() -> None:
+    """The same offset and a drift of 5 mm/s from 3 s, closing at 1 m/s: flagged when the
+    average of the change leaves the band (the oracle on the drift alone); the offset alone is
+    not."""
     t = np.arange(400) * DT_S
-    assert math.isnan(_run(-0.02 * t, closing_m_s=0.0, scans=True))
+    offset = np.full(t.size, 0.05)
+    drift = np.where(t > 3.0, 0.005 * (t - 3.0), 0.0)
+    expected = _oracle_flag_time(drift, 1.0)
+    assert math.isfinite(expected)
+    assert _run(offset + drift, closing_m_s=1.0, scans=True) == pytest.approx(expected, abs=1e-9)
+    assert math.isnan(_run(offset, closing_m_s=1.0, scans=True))
+
+
+def test_a_laser_reading_short_is_kept() -> None:
+    """The scan's comparison is one-sided (closing at 1 m/s: the two estimates' comparison,
+    two-sided, does not run)."""
+    t = np.arange(400) * DT_S
+    assert math.isnan(_run(-0.02 * t, closing_m_s=1.0, scans=True))
+    assert math.isfinite(_run(0.02 * t, closing_m_s=1.0, scans=True))
 
 
 def test_noise_and_spikes_inside_the_band_are_not_flagged() -> None:

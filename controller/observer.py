@@ -10,7 +10,9 @@ speeds, the roll state the planner and the load transfer need. The filter's stat
 inside this module and `controller.estimator`.
 
 The deck scanner (`DeckScanFusion`): the first scans, from ``SCAN_LEARN_DELAY_S`` after the
-first measurement (the laser and the encoder have by then settled the filter's roll), teach
+first measurement (early, so that the window of the scan's offset against the laser that
+follows spans closing speeds from about 0.1 to 1 m/s, which separate the offset from the
+laser's latency error; the offset corrects the filter's unsettled pose), teach
 the profile (`controller.deck_scan.learn_profile`, ``SCAN_LEARN_SCANS`` scans) at the pose
 the filter estimates for the first of them. The profile's pivot is the landing point itself
 at the static heel (crane-frame ``y`` = the deck slope ``dz/dphi`` there, ``z`` = the deck's
@@ -64,8 +66,10 @@ __all__ = [
     "ShipMotionObserver",
 ]
 
-#: The profile is learnt from scans this long after the first measurement, s.
-SCAN_LEARN_DELAY_S = 1.0
+#: The profile is learnt from scans this long after the first measurement, s (see the module
+#: docstring; at 1 s the offset's window starts near full speed, and its estimate at zero
+#: closing speed is an extrapolation: swell's gap_bias_drift, scanner fitted, touched early).
+SCAN_LEARN_DELAY_S = 0.3
 #: Scans pooled into the profile.
 SCAN_LEARN_SCANS = 5
 #: No scan fused for this long (s), once scans have arrived: ``SCAN_ABSENT`` (laser-only).

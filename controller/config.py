@@ -780,6 +780,21 @@ class IdentificationParams:
         Shortest roll record (in periods of the booked roll) from which the period and the
         damping are identified, in [0.5, 20]; a shorter one gives only a static heel (with
         the booked period and damping held fixed in its fit).
+    gm_relative_std_floor : float
+        Least standard deviation of a landing's GM fit, as a fraction of it, in [0, 0.5]: what
+        its heel record's model leaves out even on a clean record (the linear roll model, the
+        container's centre of gravity at half its height, an inclinometer's alignment).
+    gm_plausible_min_factor, gm_plausible_max_factor : float
+        A landing's GM fit outside these factors of the booked GM is not physical for a ship
+        whose booklet is in service and is rejected (`controller.identification.GMRejection`):
+        min in (0, 1], max in [1, 100]. The issue's mismatches are -30 % / +20 %; a fit below
+        0.3x or above 3x is a record the inclining principle cannot read (another crane's
+        moment, a swell), not a booklet's error.
+    merge_gate_sigmas : float
+        `controller.identification.merge_identified` keeps the held GM when the latest fit
+        differs from it by more than this many combined standard deviations, in (0, 20]: at 3,
+        a Gaussian fit with an honest std is kept out 0.27 % of the time, and a kept-out fit
+        that the next one confirms is taken.
     """
 
     heel_tolerance_rad: float = 0.005
@@ -788,6 +803,10 @@ class IdentificationParams:
     confidence_sigmas: float = 2.0
     max_relative_std: float = 0.25
     min_decay_cycles: float = 1.5
+    gm_relative_std_floor: float = 0.01
+    gm_plausible_min_factor: float = 0.3
+    gm_plausible_max_factor: float = 3.0
+    merge_gate_sigmas: float = 3.0
 
     _RANGES: ClassVar[RangeTable] = {
         "heel_tolerance_rad": interval("(0, 0.2]", "rad"),
@@ -796,6 +815,10 @@ class IdentificationParams:
         "confidence_sigmas": interval("[0, 10]"),
         "max_relative_std": interval("(0, 1]"),
         "min_decay_cycles": interval("[0.5, 20]"),
+        "gm_relative_std_floor": interval("[0, 0.5]"),
+        "gm_plausible_min_factor": interval("(0, 1]"),
+        "gm_plausible_max_factor": interval("[1, 100]"),
+        "merge_gate_sigmas": interval("(0, 20]"),
     }
 
     def __post_init__(self) -> None:

@@ -92,11 +92,15 @@ __all__ = [
     "DecayFit",
     "DecrementFit",
     "GMEstimate",
+    "GMRejection",
+    "HeelStep",
     "IdentifiedShip",
     "apply_prior",
     "consistency_alarm",
     "decrement_analysis",
+    "find_heel_step",
     "fit_roll_decay",
+    "honest_offset_std_rad",
     "identify_gm",
     "identify_landing",
     "inclining_gm_m",
@@ -122,6 +126,18 @@ class ConsistencyAlarm(enum.IntFlag):
     HEEL_CHANGE = 2
     #: The natural roll period differs from the booked one.
     PERIOD = 4
+
+
+class GMRejection(enum.IntFlag):
+    """Why a landing's GM fit is not in the held estimate (`IdentifiedShip.gm_rejection`)."""
+
+    NONE = 0
+    #: Not physical: GM <= 0 or outside the plausible range about the booked one
+    #: (`IdentificationParams.gm_plausible_min_factor`, ``gm_plausible_max_factor``).
+    IMPLAUSIBLE = 1
+    #: It disagrees with the held estimate beyond the merge gate
+    #: (`IdentificationParams.merge_gate_sigmas`); kept as the candidate of a change.
+    DISAGREES = 2
 
 
 # ---------------------------------------------------------------------------- input checks
@@ -169,6 +185,9 @@ class DecayFit:
         ``(c, a, b, w, s)``.
     free_period : bool
         Whether the period was fitted (else held at the guess).
+    residual_lag1_correlation : float
+        Lag-1 autocorrelation of the residuals (about 0 for white noise; near 1 when the
+        model leaves out a slow motion: a moment step, a swell), for `honest_offset_std_rad`.
     """
 
     offset_rad: float
@@ -183,6 +202,7 @@ class DecayFit:
     residual_std_rad: float
     params: tuple[float, float, float, float, float]
     free_period: bool
+    residual_lag1_correlation: float = 0.0
 
     def model_rad(self, t_s: ArrayLike) -> NDArray:
         """The fitted heel (rad) at times ``t_s``."""
@@ -308,6 +328,178 @@ def fit_roll_decay(
         residual_std_rad=math.sqrt(s2),
         params=(c, a, b, w, s),
         free_period=free_period,
+        residual_lag1_correlation=_lag1_correlation(r),
+    )
+
+
+def _lag1_correlation(r: NDArray) -> float:
+    """Lag-1 autocorrelation of a residual series (0 for fewer than 3 samples or none)."""
+    r = r - float(np.mean(r))
+    den = float(r @ r)
+    if r.size < 3 or den <= 0.0:
+        return 0.0
+    return float(r[1:] @ r[:-1]) / den
+
+
+def honest_offset_std_rad(
+    fit: DecayFit,
+    *,
+    n_samples: int,
+    swell_amplitude_rad: float = math.nan,
+    swell_period_s: float = math.nan,
+) -> float:
+    """The static heel's standard deviation with what the fit's model leaves out (rad).
+
+    The least-squares std (`DecayFit.offset_std_rad`) holds for white residuals. A heel step
+    the record's model does not know of (another crane's unannounced load) or a swell leave
+    slow, correlated residuals: the std of a mean of an AR(1) series of lag-1 correlation
+    ``rho`` is ``sqrt((1 + rho)/(1 - rho))`` times the white one (effective samples
+    ``n*(1 - rho)/(1 + rho)``, at least 1). A ``rho`` within the white-noise scatter
+    (``2/sqrt(n)``) is taken as 0, so a clean record's std is the fit's own.
+
+    A swell (its roll amplitude ``A`` and period, `controller.swell`) that the offset may
+    have absorbed adds ``A**2/(2*max(1, cycles))`` to the variance, ``cycles`` the swell
+    periods in the record: a sinusoid's mean over a whole number of cycles is zero, over a
+    window of a cycle or less it can be anywhere within its amplitude.
+    """
+    n = max(int(n_samples), 1)
+    rho = fit.residual_lag1_correlation
+    var = fit.offset_std_rad**2
+    if math.isfinite(rho) and rho > 2.0 / math.sqrt(n):
+        rho = min(rho, 1.0 - 1e-9)
+        n_eff = max(n * (1.0 - rho) / (1.0 + rho), 1.0)
+        # the residuals' own variance over the effective samples, at least the white figure
+        var = max(var * n / n_eff, fit.residual_std_rad**2 / n_eff)
+    var += _swell_variance(fit.duration_s, swell_amplitude_rad, swell_period_s)
+    return math.sqrt(var)
+
+
+def _swell_variance(duration_s: float, amplitude_rad: float, period_s: float) -> float:
+    """A swell's share in a static heel's variance over a record (`honest_offset_std_rad`)."""
+    amp, period = float(amplitude_rad), float(period_s)
+    if not (math.isfinite(amp) and amp > 0.0 and math.isfinite(period) and period > 0.0):
+        return 0.0
+    return amp**2 / (2.0 * max(1.0, float(duration_s) / period))
+
+
+# ---------------------------------------------------------------------------- a heel step
+#: The step scan (`find_heel_step`): its times every this many seconds, and none nearer the
+#: record's ends than `STEP_SCAN_MARGIN_S` (a step there is the offset's, or a ramp's end).
+STEP_SCAN_EVERY_S = 1.0
+STEP_SCAN_MARGIN_S = 2.0
+#: The F ratio ``(RSS0 - RSS1)/(RSS1/(n - 6))`` a step must exceed to be taken: about a
+#: 5-sigma step. Scanning some 30 step times and 22 (period, damping) pairs, the largest
+#: ratio over white noise alone stays near 15 (a chi-square(1) maximum over ~700 draws).
+STEP_F_THRESHOLD = 25.0
+
+
+@dataclass(frozen=True)
+class HeelStep:
+    """A step in a heel record that its decay model does not know of (`find_heel_step`).
+
+    Attributes
+    ----------
+    time_s, step_rad : float
+        When (s) and how large (rad) the heel stepped.
+    level_start_rad, level_start_std_rad : float
+        The static heel before the step (the record's start side), rad, and its std.
+    level_end_rad, level_end_std_rad : float
+        The static heel after it (the end side), rad, and its std.
+    f_ratio : float
+        The step's F ratio against the same model without it.
+    """
+
+    time_s: float
+    step_rad: float
+    level_start_rad: float
+    level_start_std_rad: float
+    level_end_rad: float
+    level_end_std_rad: float
+    f_ratio: float
+
+
+def find_heel_step(
+    t_s: ArrayLike,
+    heel_rad: ArrayLike,
+    *,
+    period_guess_s: float,
+    damping_guess: float = 0.05,
+    no_step_fit: DecayFit | None = None,
+) -> HeelStep | None:
+    """Scan a heel record for one step its model (offset plus decaying roll) leaves out.
+
+    An unannounced moment (another crane's load) inside the record steps the static heel: a
+    decay fit then takes an offset between the two levels, or bends its oscillation over the
+    step, with a small residual and a small std. The scan fits ``c + b*H(t - tau) +
+    exp(-s*t)*(a1*cos(w*t) + a2*sin(w*t))`` by linear least squares over step times
+    ``tau`` every `STEP_SCAN_EVERY_S` and a grid of periods (0.6-1.6 times the guess) and two
+    damping ratios, against the same grid without the step; the best step is taken when its
+    F ratio exceeds `STEP_F_THRESHOLD`. With ``no_step_fit`` (the record's `fit_roll_decay`,
+    its period and damping refined) the step must beat that fit too, so that a period between
+    the grid's points is not mistaken for a step.
+
+    Returns
+    -------
+    HeelStep or None
+        None when no step stands out (or the record is too short to scan).
+    """
+    t, y = _series(t_s, heel_rad, min_samples=16)
+    period = _positive("period_guess_s", period_guess_s, "s")
+    tt = t - float(t[0])
+    taus = np.arange(STEP_SCAN_MARGIN_S, float(tt[-1]) - STEP_SCAN_MARGIN_S, STEP_SCAN_EVERY_S)
+    if taus.size == 0:
+        return None
+    zeta0 = min(max(float(damping_guess), 0.0), 0.9)
+    best0 = math.inf
+    best1: tuple[float, float, NDArray, NDArray] | None = None
+    ones = np.ones_like(tt)
+    for factor in np.linspace(0.6, 1.6, 11):
+        wn = _TWO_PI / (period * factor)
+        for zeta in (zeta0, 2.0 * zeta0 + 0.02):
+            e = np.exp(-zeta * wn * tt)
+            wd = wn * math.sqrt(1.0 - zeta * zeta)
+            base = np.column_stack([ones, e * np.cos(wd * tt), e * np.sin(wd * tt)])
+            coef, *_ = np.linalg.lstsq(base, y, rcond=None)
+            r = y - base @ coef
+            best0 = min(best0, float(r @ r))
+            for tau in taus:
+                X = np.column_stack([base, (tt >= tau).astype(float)])
+                coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+                r = y - X @ coef
+                sse = float(r @ r)
+                if best1 is None or sse < best1[0]:
+                    best1 = (sse, float(tau), X, coef)
+    if best1 is None:
+        return None
+    if no_step_fit is not None:
+        r = y - no_step_fit.model_rad(t)
+        best0 = min(best0, float(r @ r))
+    sse1, tau, X, coef = best1
+    dof = max(tt.size - 6, 1)
+    if sse1 <= 0.0:
+        return None
+    f_ratio = (best0 - sse1) / (sse1 / dof)
+    if not f_ratio > STEP_F_THRESHOLD:
+        return None
+    cov = np.linalg.pinv(X.T @ X) * (sse1 / dof)
+    r = y - X @ coef
+    # the levels' stds with the residuals' correlation (`honest_offset_std_rad`)
+    n = tt.size
+    rho = _lag1_correlation(r)
+    scale = 1.0
+    if rho > 2.0 / math.sqrt(n):
+        rho = min(rho, 1.0 - 1e-9)
+        scale = max((1.0 + rho) / (1.0 - rho), 1.0)
+    start_var = float(cov[0, 0]) * scale
+    end_var = float(cov[0, 0] + cov[3, 3] + 2.0 * cov[0, 3]) * scale
+    return HeelStep(
+        time_s=float(t[0]) + tau,
+        step_rad=float(coef[3]),
+        level_start_rad=float(coef[0]),
+        level_start_std_rad=math.sqrt(max(start_var, 0.0)),
+        level_end_rad=float(coef[0] + coef[3]),
+        level_end_std_rad=math.sqrt(max(end_var, 0.0)),
+        f_ratio=float(f_ratio),
     )
 
 
@@ -769,6 +961,15 @@ class IdentifiedShip:
         The swell found in the roll (`controller.swell`): its period (s), roll amplitude (rad)
         and when the detector last confirmed it (s, on the measurements' clock); what the next
         landing's wave filter starts on (`controller.LandingController.carry_swell`).
+    gm_fit_m, gm_fit_std_m : float
+        The latest landing's own GM fit (m) and its std, whether taken or not (``gm_m`` is
+        the held estimate: this fit, or merged with the earlier ones, `merge_identified`).
+    gm_rejection : GMRejection
+        Why that fit is not in ``gm_m`` (``NONE``: it is).
+    gm_candidate_m, gm_candidate_std_m : float
+        The last fit the merge gate kept out (m), the candidate of a genuine change: the next
+        fit that agrees with it replaces the held estimate (`merge_identified`); ``nan``
+        when none is pending.
     """
 
     gm_m: float = math.nan
@@ -796,6 +997,11 @@ class IdentifiedShip:
     swell_period_s: float = math.nan
     swell_amplitude_rad: float = math.nan
     swell_time_s: float = math.nan
+    gm_fit_m: float = math.nan
+    gm_fit_std_m: float = math.nan
+    gm_rejection: GMRejection = GMRejection.NONE
+    gm_candidate_m: float = math.nan
+    gm_candidate_std_m: float = math.nan
 
     def _use_equivalent(self) -> bool:
         eq_std, lin_std = self.equivalent_damping_ratio_std, self.linear_damping_ratio_std
@@ -820,9 +1026,10 @@ class IdentifiedShip:
         return self.linear_damping_ratio_std
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain values (the alarm as its int), for JSON."""
+        """Plain values (the alarm and the rejection as their ints), for JSON."""
         d = dataclasses.asdict(self)
         d["alarm"] = int(self.alarm)
+        d["gm_rejection"] = int(self.gm_rejection)
         return d
 
 
@@ -859,6 +1066,8 @@ def identify_landing(
     contact_time_s: float,
     settled_time_s: float,
     params: IdentificationParams | None = None,
+    swell_amplitude_rad: float = math.nan,
+    swell_period_s: float = math.nan,
 ) -> IdentifiedShip:
     """Identify GM, period, inertia and damping from one landing's heel record.
 
@@ -884,6 +1093,9 @@ def identify_landing(
         When the container's whole weight rests on the ship (s; the release).
     params : IdentificationParams, optional
         Thresholds (default ``IdentificationParams()``).
+    swell_amplitude_rad, swell_period_s : float, optional
+        A swell found in the roll (`controller.swell`; rad, s), whose part in each static
+        heel is in its std (`honest_offset_std_rad`); ``nan`` (the default): none.
 
     Returns
     -------
@@ -891,6 +1103,16 @@ def identify_landing(
         The period, inertia and damping are those with the container on board; ``nan`` where
         a window was too short (each needs 16 samples; the period and damping need
         ``params.min_decay_cycles`` booked periods after ``settled_time_s``).
+
+    Notes
+    -----
+    The GM's std is what the heel record's model leaves out as well as its noise: each static
+    heel's std is `honest_offset_std_rad` (correlated residuals: an unannounced moment step,
+    a swell), and the GM's is at least ``params.gm_relative_std_floor`` of it (the linear
+    heel record's model, the container's centre of gravity taken at half its height). A fit
+    outside ``[gm_plausible_min_factor, gm_plausible_max_factor]`` times the booked GM (or
+    <= 0) is rejected: ``gm_m``, its std, the KG shift and the inertia (which needs the GM)
+    are ``nan``, the fit is in ``gm_fit_m`` and ``gm_rejection`` is ``IMPLAUSIBLE``.
     """
     p = IdentificationParams() if params is None else params
     t, y = _series(t_s, heel_rad)
@@ -908,7 +1130,36 @@ def identify_landing(
     ta, ya = t[after], y[after]
     free1 = float(ta[-1] - ta[0]) >= p.min_decay_cycles * period1_b
     fit1 = _decay_fit(ta, ya, period_s=period1_b, zeta=zeta_b, free_period=free1)
-    out["heel_after_rad"], out["heel_after_std_rad"] = fit1.offset_rad, fit1.offset_std_rad
+
+    def heel_std(fit: DecayFit, n: int) -> float:
+        return honest_offset_std_rad(
+            fit,
+            n_samples=n,
+            swell_amplitude_rad=swell_amplitude_rad,
+            swell_period_s=swell_period_s,
+        )
+
+    def step_level(
+        tw: NDArray, yw: NDArray, period_s: float, side: str, fit: DecayFit
+    ) -> tuple[float, float]:
+        """The heel on the transfer's side of an unannounced step in a window, or nan."""
+        step = find_heel_step(
+            tw, yw, period_guess_s=period_s, damping_guess=zeta_b, no_step_fit=fit
+        )
+        if step is None:
+            return math.nan, math.nan
+        lvl, sd = (
+            (step.level_end_rad, step.level_end_std_rad)
+            if side == "end"
+            else (step.level_start_rad, step.level_start_std_rad)
+        )
+        dur = float(tw[-1] - tw[0])
+        return lvl, math.sqrt(sd**2 + _swell_variance(dur, swell_amplitude_rad, swell_period_s))
+
+    heel1, heel1_std = step_level(ta, ya, period1_b, "start", fit1)
+    if not math.isfinite(heel1):
+        heel1, heel1_std = fit1.offset_rad, heel_std(fit1, ta.size)
+    out["heel_after_rad"], out["heel_after_std_rad"] = heel1, heel1_std
     dec: DecrementFit | None = None
     period1 = period1_b
     if free1:
@@ -932,30 +1183,46 @@ def identify_landing(
     stiffness_ratio = d1 * float(loaded.gm_m) / (d0 * float(ship.gm_m))
     zeta = out.get("linear_damping_ratio", zeta_b)
 
-    def heel_before(ratio: float) -> tuple[DecayFit, GMEstimate]:
-        period0 = period1 * math.sqrt(max(ratio, 1e-6))
-        fit = _decay_fit(tb, yb, period_s=period0, zeta=zeta, free_period=free0)
+    fit_pre = _decay_fit(
+        tb, yb, period_s=period1 * math.sqrt(stiffness_ratio), zeta=zeta, free_period=free0
+    )
+    step0 = step_level(tb, yb, period0_b, "end", fit_pre)
+
+    def heel_before(ratio: float) -> tuple[float, float, GMEstimate]:
+        if math.isfinite(step0[0]):
+            heel0, heel0_std = step0
+        else:
+            period0 = period1 * math.sqrt(max(ratio, 1e-6))
+            fit = _decay_fit(tb, yb, period_s=period0, zeta=zeta, free_period=free0)
+            heel0, heel0_std = fit.offset_rad, heel_std(fit, tb.size)
         est = identify_gm(
             ship,
             point,
-            heel_before_rad=fit.offset_rad,
-            heel_after_rad=fit1.offset_rad,
-            heel_before_std_rad=fit.offset_std_rad,
-            heel_after_std_rad=fit1.offset_std_rad,
+            heel_before_rad=heel0,
+            heel_after_rad=heel1,
+            heel_before_std_rad=heel0_std,
+            heel_after_std_rad=heel1_std,
         )
-        return fit, est
+        return heel0, heel0_std, est
 
-    fit0, gm = heel_before(stiffness_ratio)
+    heel0, heel0_std, gm = heel_before(stiffness_ratio)
     if not free0 and gm.gm_m > 0.0:  # the period held: again with the identified stiffness
-        fit0, gm = heel_before(d1 * gm.gm_after_m / (d0 * gm.gm_m))
-    out["heel_before_rad"], out["heel_before_std_rad"] = fit0.offset_rad, fit0.offset_std_rad
-    out["gm_m"], out["gm_std_m"], out["kg_shift_m"] = gm.gm_m, gm.gm_std_m, gm.kg_shift_m
-    if "natural_period_s" in out and gm.gm_after_m > 0.0:
+        heel0, heel0_std, gm = heel_before(d1 * gm.gm_after_m / (d0 * gm.gm_m))
+    out["heel_before_rad"], out["heel_before_std_rad"] = heel0, heel0_std
+    gm_std = max(gm.gm_std_m, p.gm_relative_std_floor * abs(gm.gm_m))
+    out["gm_fit_m"], out["gm_fit_std_m"] = gm.gm_m, gm_std
+    lo, hi = (f * float(ship.gm_m) for f in (p.gm_plausible_min_factor, p.gm_plausible_max_factor))
+    plausible = math.isfinite(gm.gm_m) and gm.gm_m > 0.0 and lo <= gm.gm_m <= hi
+    if plausible:
+        out["gm_m"], out["gm_std_m"], out["kg_shift_m"] = gm.gm_m, gm_std, gm.kg_shift_m
+    else:
+        out["gm_rejection"] = GMRejection.IMPLAUSIBLE
+    if plausible and "natural_period_s" in out and gm.gm_after_m > 0.0:
         inertia, inertia_std = inertia_from_period(
             displacement_kg=d1,
             gm_m=gm.gm_after_m,
             natural_period_s=period1,
-            gm_std_m=gm.gm_std_m * d0 / d1,
+            gm_std_m=gm_std * d0 / d1,
             natural_period_std_s=out["natural_period_std_s"],
         )
         out["inertia_kg_m2"], out["inertia_std_kg_m2"] = inertia, inertia_std
@@ -965,7 +1232,7 @@ def identify_landing(
             out["quadratic_damping_std_n_m_s2"] = b2_std
     out["alarm"] = consistency_alarm(
         params=p,
-        heel_before_rad=fit0.offset_rad,
+        heel_before_rad=heel0,
         booked_heel_before_rad=float(ship.static_heel_rad(0.0)),
         heel_change_rad=gm.heel_change_rad,
         booked_heel_change_rad=gm.booked_heel_change_rad,
@@ -986,17 +1253,75 @@ _MERGED = (
 )
 
 
-def merge_identified(earlier: IdentifiedShip | None, latest: IdentifiedShip) -> IdentifiedShip:
-    """Combine what two landings of the same ship identified (inverse-variance weights).
+def _weighted(pairs: list[tuple[float, float]]) -> tuple[float, float]:
+    """Inverse-variance mean of (value, std) pairs and its std (independent errors)."""
+    w = [1.0 / sd**2 for _, sd in pairs]
+    return sum(wi * v for wi, (v, _) in zip(w, pairs, strict=True)) / sum(w), 1.0 / math.sqrt(
+        sum(w)
+    )
 
-    Each (value, std) pair is the weighted mean of the finite ones, its std
+
+def _has(value: float, std: float) -> bool:
+    return math.isfinite(value) and math.isfinite(std) and std > 0.0
+
+
+def _agree(a: tuple[float, float], b: tuple[float, float], k_sigmas: float) -> bool:
+    """Whether two (value, std) estimates agree within ``k_sigmas`` combined stds."""
+    return abs(a[0] - b[0]) <= k_sigmas * math.hypot(a[1], b[1])
+
+
+def _gated_gm(
+    earlier: IdentifiedShip, latest: IdentifiedShip, k_sigmas: float
+) -> tuple[dict[str, Any], bool]:
+    """The held GM after the latest fit (the merge gate, `merge_identified`): the fields to
+    set, and whether the latest fit was kept out."""
+    held = (earlier.gm_m, earlier.gm_std_m)
+    fit = (latest.gm_m, latest.gm_std_m)
+    pending = (earlier.gm_candidate_m, earlier.gm_candidate_std_m)
+    no_candidate = {"gm_candidate_m": math.nan, "gm_candidate_std_m": math.nan}
+    if not _has(*fit):
+        keep = {"gm_m": held[0], "gm_std_m": held[1]} if _has(*held) else {}
+        return {**keep, "gm_candidate_m": pending[0], "gm_candidate_std_m": pending[1]}, False
+    if not _has(*held) or _agree(held, fit, k_sigmas):
+        gm, std = _weighted([p for p in (held, fit) if _has(*p)])
+        return {"gm_m": gm, "gm_std_m": std, **no_candidate}, False
+    if _has(*pending) and _agree(pending, fit, k_sigmas):  # a change, confirmed
+        gm, std = _weighted([pending, fit])
+        return {"gm_m": gm, "gm_std_m": std, **no_candidate}, False
+    return {
+        "gm_m": held[0],
+        "gm_std_m": held[1],
+        "gm_candidate_m": fit[0],
+        "gm_candidate_std_m": fit[1],
+        "gm_rejection": latest.gm_rejection | GMRejection.DISAGREES,
+    }, True
+
+
+def merge_identified(
+    earlier: IdentifiedShip | None,
+    latest: IdentifiedShip,
+    params: IdentificationParams | None = None,
+) -> IdentifiedShip:
+    """Combine what two landings of the same ship identified.
+
+    Each (value, std) pair is the inverse-variance weighted mean of the finite ones, its std
     ``1/sqrt(sum(1/std**2))`` (independent errors); the heels, the amplitude, the alarm and
     the booked values are the latest landing's, and the KG shift follows the merged GM. The
     swell is the latest landing's, or the earlier one's (with its time found) if the latest
     has none.
+
+    The GM is gated, so that one bad fit (another crane's unannounced moment inside the
+    landing's record, a swell) cannot take over the held estimate: a fit that differs from
+    the held GM by more than ``params.merge_gate_sigmas`` combined standard deviations
+    (``sqrt(std_held**2 + std_fit**2)``) is kept out (``gm_rejection`` gains ``DISAGREES``)
+    and becomes the candidate (``gm_candidate_m``); the next fit that agrees with the
+    candidate within the same gate (and not with the held value) is a genuine change: the
+    held GM becomes the weighted mean of the two, the older estimate dropped. The inertia
+    (which the landing computed from its own GM) is not merged from a kept-out fit.
     """
     if earlier is None:
         return latest
+    k = (IdentificationParams() if params is None else params).merge_gate_sigmas
     out: dict[str, Any] = {}
     if math.isnan(latest.swell_period_s) and not math.isnan(earlier.swell_period_s):
         out.update(
@@ -1004,7 +1329,11 @@ def merge_identified(earlier: IdentifiedShip | None, latest: IdentifiedShip) -> 
             swell_amplitude_rad=earlier.swell_amplitude_rad,
             swell_time_s=earlier.swell_time_s,
         )
+    gm_fields, kept_out = _gated_gm(earlier, latest, k)
+    out.update(gm_fields)
     for value_key, std_key in _MERGED:
+        if value_key == "gm_m" or (kept_out and value_key == "inertia_kg_m2"):
+            continue
         pairs = [
             (getattr(x, value_key), getattr(x, std_key))
             for x in (earlier, latest)
@@ -1012,11 +1341,15 @@ def merge_identified(earlier: IdentifiedShip | None, latest: IdentifiedShip) -> 
         ]
         if not pairs:
             continue
-        w = [1.0 / sd**2 for _, sd in pairs]
-        out[value_key] = sum(wi * v for wi, (v, _) in zip(w, pairs, strict=True)) / sum(w)
-        out[std_key] = 1.0 / math.sqrt(sum(w))
-    if "gm_m" in out and math.isfinite(latest.kg_shift_m):
-        out["kg_shift_m"] = latest.kg_shift_m + (latest.gm_m - out["gm_m"])
+        out[value_key], out[std_key] = _weighted(pairs)
+    if kept_out:
+        out["inertia_kg_m2"] = earlier.inertia_kg_m2
+        out["inertia_std_kg_m2"] = earlier.inertia_std_kg_m2
+    if "gm_m" in out:
+        if math.isfinite(latest.kg_shift_m):
+            out["kg_shift_m"] = latest.kg_shift_m + (latest.gm_m - out["gm_m"])
+        elif math.isfinite(latest.booked_gm_m):
+            out["kg_shift_m"] = latest.booked_gm_m - out["gm_m"]
     return dataclasses.replace(latest, **out)
 
 

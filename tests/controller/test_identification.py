@@ -20,6 +20,7 @@ from controller import LandingMPC, LandingPoint
 from controller.config import IdentificationParams, MPCConfig
 from controller.identification import (
     ConsistencyAlarm,
+    GMRejection,
     IdentifiedShip,
     apply_prior,
     consistency_alarm,
@@ -439,10 +440,188 @@ def test_merging_two_landings_weights_by_inverse_variance():
     a = IdentifiedShip(
         gm_m=1.0, gm_std_m=0.02, kg_shift_m=0.1, natural_period_s=20.0, natural_period_std_s=0.1
     )
-    b = IdentifiedShip(gm_m=1.1, gm_std_m=0.01, kg_shift_m=0.0, natural_period_s=21.0)  # no std
+    # 1.8 combined stds apart: within the merge gate
+    b = IdentifiedShip(gm_m=1.04, gm_std_m=0.01, kg_shift_m=0.0, natural_period_s=21.0)  # no std
     m = merge_identified(a, b)
-    assert m.gm_m == pytest.approx((1.0 / 0.02**2 + 1.1 / 0.01**2) / (1 / 0.02**2 + 1 / 0.01**2))
+    assert m.gm_m == pytest.approx((1.0 / 0.02**2 + 1.04 / 0.01**2) / (1 / 0.02**2 + 1 / 0.01**2))
     assert m.gm_std_m == pytest.approx(1.0 / math.sqrt(1 / 0.02**2 + 1 / 0.01**2))
-    assert m.kg_shift_m == pytest.approx(1.1 - m.gm_m)  # the shift follows the merged GM
+    assert m.kg_shift_m == pytest.approx(1.04 - m.gm_m)  # the shift follows the merged GM
+    assert m.gm_rejection == GMRejection.NONE
     assert m.natural_period_s == 20.0  # only the first had a std: it alone counts
     assert merge_identified(None, b) is b
+
+
+# ---------------------------------------------------------------------------- the merge gate
+def test_one_fit_that_disagrees_does_not_take_over_the_held_gm():
+    from controller.identification import merge_identified
+
+    held = IdentifiedShip(gm_m=1.095, gm_std_m=0.011, kg_shift_m=0.0, booked_gm_m=1.095)
+    bad = IdentifiedShip(gm_m=0.361, gm_std_m=0.004, kg_shift_m=0.734, booked_gm_m=1.095)
+    m = merge_identified(held, bad)
+    assert m.gm_m == held.gm_m and m.gm_std_m == held.gm_std_m
+    assert m.gm_rejection & GMRejection.DISAGREES
+    assert m.kg_shift_m == pytest.approx(0.0)  # the shift follows the held GM
+    assert m.gm_candidate_m == bad.gm_m
+    # a fit that agrees with the held GM again (1 sigma off) is merged, the candidate dropped
+    good = IdentifiedShip(gm_m=1.08, gm_std_m=0.011, kg_shift_m=0.015, booked_gm_m=1.095)
+    m2 = merge_identified(m, good)
+    assert m2.gm_rejection == GMRejection.NONE
+    assert m2.gm_m == pytest.approx(0.5 * (1.095 + 1.08))
+    assert math.isnan(m2.gm_candidate_m)
+
+
+def test_two_fits_that_agree_with_each_other_are_a_genuine_change():
+    from controller.identification import merge_identified
+
+    held = IdentifiedShip(gm_m=1.0, gm_std_m=0.01, booked_gm_m=1.0, kg_shift_m=0.0)
+    first = IdentifiedShip(gm_m=0.85, gm_std_m=0.01, booked_gm_m=1.0, kg_shift_m=0.15)
+    second = IdentifiedShip(gm_m=0.86, gm_std_m=0.01, booked_gm_m=1.0, kg_shift_m=0.14)
+    m = merge_identified(merge_identified(held, first), second)
+    assert m.gm_rejection == GMRejection.NONE
+    assert m.gm_m == pytest.approx(0.855)  # the two new fits, the old estimate dropped
+    assert m.gm_std_m == pytest.approx(0.01 / math.sqrt(2))
+    # a second fit that agrees with neither replaces the candidate, the held value stays
+    other = IdentifiedShip(gm_m=1.2, gm_std_m=0.01, booked_gm_m=1.0, kg_shift_m=-0.2)
+    m3 = merge_identified(merge_identified(held, first), other)
+    assert m3.gm_m == 1.0 and m3.gm_candidate_m == 1.2
+
+
+def test_the_gate_is_k_combined_sigmas():
+    from controller.identification import merge_identified
+
+    held = IdentifiedShip(gm_m=1.0, gm_std_m=0.03)
+    k = IdentificationParams().merge_gate_sigmas
+    combined = math.hypot(0.03, 0.04)
+    inside = IdentifiedShip(gm_m=1.0 + 0.99 * k * combined, gm_std_m=0.04)
+    outside = IdentifiedShip(gm_m=1.0 + 1.01 * k * combined, gm_std_m=0.04)
+    assert merge_identified(held, inside).gm_rejection == GMRejection.NONE
+    assert merge_identified(held, outside).gm_rejection == GMRejection.DISAGREES
+    loose = IdentificationParams(merge_gate_sigmas=2 * k)
+    assert merge_identified(held, outside, loose).gm_rejection == GMRejection.NONE
+
+
+# ---------------------------------------------------------------------------- honest stds
+def _closed_form_record(b354, *, step_t_s=None, step_fraction=0.0, swell_fraction=0.0, phase=0.3):
+    """Closed form: the true ship's static heels (GM 0.85x booked), 0.3 / 0.4 deg linear free
+    rolls at her periods hanging (0-30 s) and loaded (40-80 s), plus an unannounced heel step
+    (a fraction of the container's heel change) and a 12.6 s swell (amplitude a fraction of
+    it), 0.02 deg white noise."""
+    point = _point()
+    true = _true_ship(b354, 0.85)
+    loaded = _loaded(true, point)
+    phi0, phi1 = true.static_heel_rad(0.0), loaded.static_heel_rad(0.0)
+    dh = phi1 - phi0
+
+    def free(t, ship, amp):
+        lin = RollModel(ship, point.roll_params).linearize()
+        wn, z = 2 * math.pi / lin.natural_period_s, 0.05
+        return amp * np.exp(-z * wn * t) * np.cos(wn * math.sqrt(1 - z * z) * t)
+
+    t0, t1 = np.arange(0.0, 30.0, 0.05), np.arange(40.0, 80.0, 0.05)
+    t = np.concatenate([t0, t1])
+    heel = np.concatenate(
+        [phi0 + free(t0, true, 0.3 * DEG), phi1 + free(t1 - 40, loaded, 0.4 * DEG)]
+    )
+    if step_t_s is not None:
+        heel = heel + np.where(t >= step_t_s, step_fraction * dh, 0.0)
+    heel = heel + swell_fraction * abs(dh) * np.sin(2 * math.pi * t / 12.6 + phase)
+    heel = heel + np.random.default_rng(0).normal(0.0, NOISE_RAD, t.size)
+    return point, t, heel, true.gm_m
+
+
+@pytest.mark.parametrize(
+    ("step_t_s", "step_fraction"), [(20.0, 0.5), (10.0, -0.8), (60.0, 0.5), (70.0, 1.0)]
+)
+def test_an_unannounced_moment_step_is_read_or_its_std_covers_it(b354, step_t_s, step_fraction):
+    """Another crane's moment steps the heel inside the hanging (0-30 s) or loaded (40-80 s)
+    record: the GM is within 3 of its stds of the truth (or rejected), where the plain decay
+    fits' offsets give a GM several stds off."""
+    point, t, heel, true_gm = _closed_form_record(
+        b354, step_t_s=step_t_s, step_fraction=step_fraction
+    )
+    ident = identify_landing(
+        ship=b354, point=point, t_s=t, heel_rad=heel, contact_time_s=30.0, settled_time_s=40.0
+    )
+    if ident.gm_rejection == GMRejection.NONE:
+        assert abs(ident.gm_m - true_gm) <= 3.0 * ident.gm_std_m
+        assert ident.gm_std_m < 0.05 * true_gm  # and it is still a useful fit
+    # the oracle that the step matters: the decay fits alone are fooled
+    before, after = t < 30.0, t >= 40.0
+    f0 = fit_roll_decay(t[before], heel[before], period_guess_s=18.1)
+    f1 = fit_roll_decay(t[after], heel[after], period_guess_s=18.3)
+    naive = identify_gm(
+        b354,
+        point,
+        heel_before_rad=f0.offset_rad,
+        heel_after_rad=f1.offset_rad,
+        heel_before_std_rad=f0.offset_std_rad,
+        heel_after_std_rad=f1.offset_std_rad,
+    )
+    assert abs(naive.gm_m - true_gm) > 3.0 * max(naive.gm_std_m, 0.01 * true_gm)
+
+
+@pytest.mark.parametrize("phase", [0.3, 1.5, 2.5])
+@pytest.mark.parametrize("told", [False, True])
+def test_a_swell_as_large_as_the_heel_change_is_in_the_std(b354, phase, told):
+    """A 12.6 s swell of the container's heel change in amplitude: the GM within 3 stds (or
+    rejected), whether the swell detector's amplitude is given or only the residuals say it;
+    told, the std is at least the swell's share in each static heel."""
+    point, t, heel, true_gm = _closed_form_record(b354, swell_fraction=1.0, phase=phase)
+    amp = abs(
+        _loaded(_true_ship(b354, 0.85), point).static_heel_rad(0.0)
+        - _true_ship(b354, 0.85).static_heel_rad(0.0)
+    )
+    kw = {"swell_amplitude_rad": amp, "swell_period_s": 12.6} if told else {}
+    ident = identify_landing(
+        ship=b354,
+        point=point,
+        t_s=t,
+        heel_rad=heel,
+        contact_time_s=30.0,
+        settled_time_s=40.0,
+        **kw,
+    )
+    if ident.gm_rejection == GMRejection.NONE:
+        assert abs(ident.gm_m - true_gm) <= 3.0 * ident.gm_std_m
+    if told:
+        assert ident.heel_before_std_rad >= amp / math.sqrt(2 * 30.0 / 12.6)
+
+
+def test_a_clean_record_is_read_as_before(b354):
+    """No step, no swell: no step is found and the stds are the fit's own (white residuals),
+    with the relative floor on the GM."""
+    from controller.identification import find_heel_step
+
+    point, t, heel, true_gm = _closed_form_record(b354)
+    ident = identify_landing(
+        ship=b354, point=point, t_s=t, heel_rad=heel, contact_time_s=30.0, settled_time_s=40.0
+    )
+    assert ident.gm_m == pytest.approx(true_gm, rel=0.005)
+    assert ident.gm_rejection == GMRejection.NONE
+    after = t >= 40.0
+    f1 = fit_roll_decay(t[after], heel[after], period_guess_s=18.3)
+    assert find_heel_step(t[after], heel[after], period_guess_s=18.3, no_step_fit=f1) is None
+    assert ident.heel_after_std_rad == pytest.approx(f1.offset_std_rad, rel=1e-6)
+    assert ident.gm_std_m >= IdentificationParams().gm_relative_std_floor * ident.gm_m
+
+
+@pytest.mark.parametrize("gm_factor", [0.2, 4.0])
+def test_a_non_physical_fit_is_rejected_not_merged(b354, gm_factor):
+    """A heel record as from a ship with 0.2x or 4x the booked GM: outside the plausible
+    0.3x-3x, rejected; the merge keeps the held estimate."""
+    from controller.identification import merge_identified
+
+    point = _point()
+    true = _true_ship(b354, gm_factor)
+    phi0, phi1 = true.static_heel_rad(0.0), _loaded(true, point).static_heel_rad(0.0)
+    t = np.arange(0.0, 80.0, 0.05)
+    heel = np.where(t < 35.0, phi0, phi1) + np.random.default_rng(1).normal(0, NOISE_RAD, t.size)
+    ident = identify_landing(
+        ship=b354, point=point, t_s=t, heel_rad=heel, contact_time_s=30.0, settled_time_s=40.0
+    )
+    assert ident.gm_rejection == GMRejection.IMPLAUSIBLE
+    assert math.isnan(ident.gm_m) and math.isnan(ident.inertia_kg_m2)
+    assert ident.gm_fit_m == pytest.approx(true.gm_m, rel=0.1)
+    held = IdentifiedShip(gm_m=b354.gm_m, gm_std_m=0.01, booked_gm_m=b354.gm_m, kg_shift_m=0.0)
+    m = merge_identified(held, ident)
+    assert m.gm_m == held.gm_m and m.gm_rejection == GMRejection.IMPLAUSIBLE

@@ -1122,6 +1122,13 @@ class LandingMPC(LandingController):
         }
         return IdentifiedShip(**swell) if ship is None else dataclasses.replace(ship, **swell)
 
+    def _found_swell(self) -> dict[str, float]:
+        """The swell the detector found (amplitude, period), for the fits' stds; {} if none."""
+        det = self.swell
+        if det is None or not det.detected:
+            return {}
+        return {"swell_amplitude_rad": det.amplitude_rad, "swell_period_s": det.period_s}
+
     def _identified_ship(self) -> Any:
         """`identified` without the swell: the heel record's fits, or None."""
         from controller.identification import identify_landing, known_moment_response_rad
@@ -1158,6 +1165,7 @@ class LandingMPC(LandingController):
                 contact_time_s=contact_s,
                 settled_time_s=float(log[released[0], 0]),
                 params=self.config.identification,
+                **self._found_swell(),
             )
         except (ConfigError, np.linalg.LinAlgError, ValueError):
             logger.warning("LandingMPC.identified: the heel record could not be fitted")

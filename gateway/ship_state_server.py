@@ -60,7 +60,7 @@ from urllib.parse import urlsplit, urlunsplit
 
 from asyncua import Client, Server, ua
 
-from controller.identification import ConsistencyAlarm, IdentifiedShip
+from controller.identification import ConsistencyAlarm, GMRejection, IdentifiedShip
 from controller.ship_state import (
     AnnouncedTransfer,
     DeckPoint,
@@ -104,6 +104,8 @@ _U32 = 0xFFFFFFFF
 
 #: ``IdentifiedShip`` fields published by name (``alarm`` as the flag's integer value).
 IDENTIFICATION_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(IdentifiedShip))
+#: The ``IdentifiedShip`` fields that are flags, published as their integer bits (UInt32).
+FLAG_FIELDS: dict[str, type] = {"alarm": ConsistencyAlarm, "gm_rejection": GMRejection}
 
 
 @dataclass(frozen=True)
@@ -158,10 +160,10 @@ IDENTIFICATION_ARRAYS: tuple[ArraySpec, ...] = (
         _a(
             "Identifications",
             name,
-            "UInt32" if name == "alarm" else "Double",
+            "UInt32" if name in FLAG_FIELDS else "Double",
             "-",
-            "ConsistencyAlarm bits"
-            if name == "alarm"
+            f"{FLAG_FIELDS[name].__name__} bits"
+            if name in FLAG_FIELDS
             else "IdentifiedShip field (nan: not learnt)",
         )
         for name in IDENTIFICATION_FIELDS
@@ -244,7 +246,10 @@ def readme_table() -> str:
         text = (
             v.description
             if v.name != IDENTIFICATION_FIELDS[0]
-            else ("One array per IdentifiedShip field (alarm: UInt32 bits; the others Double)")
+            else (
+                "One array per IdentifiedShip field "
+                "(alarm, gm_rejection: UInt32 bits; the others Double)"
+            )
         )
         dt = f"{v.data_type}[]" if v.array else v.data_type
         rows.append(f"| `{name}` | {dt} | {v.unit} | {text} |")
@@ -479,7 +484,7 @@ class ShipStateServer:
         await self._write("Identifications.crane", [r.crane for r in recs])
         await self._write("Identifications.time_s", [float(r.time_s) for r in recs])
         for name in IDENTIFICATION_FIELDS:
-            if name == "alarm":
+            if name in FLAG_FIELDS:
                 col: list[Any] = [int(getattr(r.identified, name, 0)) & _U32 for r in recs]
             else:
                 col = [float(getattr(r.identified, name, math.nan)) for r in recs]
@@ -599,11 +604,12 @@ def _identified(names: Sequence[Any], values: Sequence[Any]) -> IdentifiedShip:
         if name in fields:
             raise ConfigError(f"names: {name!r} given twice")
         fields[name] = float(value)
-    if "alarm" in fields:
-        a = fields["alarm"]
-        if not (math.isfinite(a) and a == int(a) and 0 <= a < 2**31):
-            raise ConfigError(f"values: alarm = {a!r} is not a ConsistencyAlarm's bits")
-        fields["alarm"] = ConsistencyAlarm(int(a))
+    for name, flag in FLAG_FIELDS.items():
+        if name in fields:
+            a = fields[name]
+            if not (math.isfinite(a) and a == int(a) and 0 <= a < 2**31):
+                raise ConfigError(f"values: {name} = {a!r} is not a {flag.__name__}'s bits")
+            fields[name] = flag(int(a))
     return IdentifiedShip(**fields)
 
 
@@ -864,7 +870,7 @@ class RemoteShipState:
             raise ConfigError("identified: None (publish only what a landing identified)")
         names = [n for n in IDENTIFICATION_FIELDS if hasattr(identified, n)]
         values = [
-            float(int(getattr(identified, n))) if n == "alarm" else float(getattr(identified, n))
+            float(int(getattr(identified, n)) if n in FLAG_FIELDS else getattr(identified, n))
             for n in names
         ]
         self._call("PublishIdentification", [crane, float(time_s), names, values])
@@ -956,7 +962,8 @@ class RemoteShipState:
             fields: dict[str, Any] = {
                 n: c[i] for n, c in zip(IDENTIFICATION_FIELDS, cols, strict=True)
             }
-            fields["alarm"] = ConsistencyAlarm(int(fields["alarm"]))
+            for name, flag in FLAG_FIELDS.items():
+                fields[name] = flag(int(fields[name]))
             out.append(
                 IdentificationRecord(
                     time_s=t[i], crane=crane[i], identified=IdentifiedShip(**fields)

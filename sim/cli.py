@@ -682,6 +682,10 @@ def _print_gm(result: Any, *, table: bool) -> None:
     for c, d in g["per_crane"].items():
         print(f"  {'    ' + c:<34}{_pct_text(d)} (last {_fmt(100.0 * d['last'], '.1f')} %)")
     print(f"  {'  each landing fit':<34}{_pct_text(g['landing_fits'])} ({g['landing_fits']['n']})")
+    fates = g.get("fits", {})
+    if fates:
+        text = ", ".join(f"{k} {v}" for k, v in fates.items())
+        print(f"  {'  fits (merge_identified)':<34}{text}")
     if not table:
         return
     print(

@@ -41,7 +41,10 @@ Every move records the GM on the condition after it (`MoveRecord.gm`): booked, t
 (`plant_gm_m`) and what the move's crane holds (its landings' identifications merged and
 rebased on that condition, the prior its next landing would take). The summary's
 ``gm_error`` is ``|identified - true| / true`` over the moves (p50, p95, max; per crane) and
-of each landing's own fit.
+of each landing's own fit (``gm_fit_m``, taken or not), and ``fits`` counts the landings'
+fits by their fate in `controller.identification.merge_identified`: ``taken``,
+``implausible`` (outside the plausible range of the booked GM) or ``disagrees`` (kept out by
+the merge gate; each landing's ``gm_rejection``).
 
 Coordinated (``coordinated=True``, ``gantry-mpc operation --coordinated``): those gantry
 loads are ``announced``, so the landing's MPC takes their heeling moment as known
@@ -367,10 +370,27 @@ def _rebased(prior: Any, displacement_then_kg: float, ship_now: Any) -> Any:
     """``prior`` on the condition of ``ship_now`` (module docstring)."""
     if prior is None or not math.isfinite(prior.kg_shift_m):
         return prior
-    dkg = prior.kg_shift_m * displacement_then_kg / ship_now.displacement_kg
+    ratio = displacement_then_kg / ship_now.displacement_kg
+    dkg = prior.kg_shift_m * ratio
     gm_now = float(ship_now.gm_m)
     gm = gm_now - dkg if math.isfinite(prior.gm_m) else prior.gm_m
-    return dataclasses.replace(prior, gm_m=gm, kg_shift_m=dkg, booked_gm_m=gm_now)
+    # the merge gate's candidate (`merge_identified`) is a KG error of the same mass
+    cand = prior.gm_candidate_m
+    if math.isfinite(cand) and math.isfinite(prior.booked_gm_m):
+        cand = gm_now - (prior.booked_gm_m - cand) * ratio
+    return dataclasses.replace(
+        prior, gm_m=gm, kg_shift_m=dkg, booked_gm_m=gm_now, gm_candidate_m=cand
+    )
+
+
+def _rejection_name(rejection: Any) -> str:
+    """A `GMRejection` as the summary counts it: ``"taken"`` or its flags' names."""
+    from controller.identification import GMRejection
+
+    r = GMRejection(int(rejection))
+    if r == GMRejection.NONE:
+        return "taken"
+    return "+".join(f.name.lower() for f in GMRejection if f and f in r and f.name)
 
 
 def _shifted_swell(prior: Any, shift_s: float) -> Any:
@@ -481,10 +501,15 @@ class OperationResult:
             for r in self.moves
             if r.landing is not None
         ]
+        fates: dict[str, int] = {}
+        for r in self.moves:
+            if r.landing is not None and "gm_rejection" in r.landing:
+                fates[r.landing["gm_rejection"]] = fates.get(r.landing["gm_rejection"], 0) + 1
         return {
             **_pct_max([abs(r.gm_error_fraction) for r in self.moves]),
             "per_crane": per_crane,
             "landing_fits": _pct_max(fits),
+            "fits": dict(sorted(fates.items())),
         }
 
     def to_dict(self) -> dict[str, Any]:
@@ -684,9 +709,12 @@ def _work(
                 from controller.identification import merge_identified
 
                 st.prior = merge_identified(
-                    _rebased(st.prior, st.prior_displacement_kg, ship), _shifted_swell(ident, t0)
+                    _rebased(st.prior, st.prior_displacement_kg, ship),
+                    _shifted_swell(ident, t0),
+                    ctrl.config.identification,
                 )
                 st.prior_displacement_kg = ship.displacement_kg
+                landing["gm_rejection"] = _rejection_name(st.prior.gm_rejection)
             legs = cycle_legs(
                 crane, move, from_x_m=from_x, descent_height_m=descent_m, landing_s=leg_s
             )
@@ -792,7 +820,7 @@ def _landing_figures(
         "gantry_loads": len(sc.gantries),
         "booked_gm_m": float(sc.ship.gm_m),
         "model_gm_m": float(getattr(ctrl, "model_ship", sc.ship).gm_m),
-        "identified_gm_m": math.nan if ident is None else float(ident.gm_m),
+        "identified_gm_m": math.nan if ident is None else float(ident.gm_fit_m),
         "wall_time_s": float(res.wall_time_s),
     }
     return figures, float(leg), float(touch), float(min(ramp, 60.0)), alarms

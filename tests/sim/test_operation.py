@@ -192,6 +192,9 @@ def test_a_landing_inside_the_operation_is_the_landing_run_alone():
     assert lnd["touchdown_rel_velocity_m_s"] == alone.touchdown_rel_velocity_m_s
     assert lnd["release_time_s"] == alone.release_time_s
     assert lnd["gantry_loads"] == 0
+    # a clean landing's GM fit is taken (the first of the crane: nothing to gate against)
+    assert lnd["gm_rejection"] == "taken"
+    assert res.summary()["gm_error"]["fits"] == {"taken": 1}
 
 
 def _paper_landing(seed, **container):
@@ -253,6 +256,11 @@ def test_a_prior_is_rebased_on_the_new_condition():
     assert out.kg_shift_m == pytest.approx(dkg)
     assert out.gm_m == pytest.approx(heavier.gm_m - dkg)
     assert out.booked_gm_m == heavier.gm_m and out.gm_std_m == 0.01
+    # the merge gate's candidate is the same mass's KG error: rebased alike
+    pending = dataclasses.replace(prior, gm_candidate_m=0.9, gm_candidate_std_m=0.01)
+    out = _rebased(pending, ship.displacement_kg, heavier)
+    want = heavier.gm_m - (1.1 - 0.9) * ship.displacement_kg / heavier.displacement_kg
+    assert out.gm_candidate_m == pytest.approx(want)
     assert abs(ship.static_trim_rad) < 1e-12  # even keel
     bow = ship.add_mass(100e3, 130.0, 0.0, 14.0)
     assert bow.static_trim_rad > 0.0  # bow down

@@ -198,8 +198,10 @@ class MoveRecord:
         ``landing_time_s``, ``transfer_duration_s``, ``release_time_s``, ``early_contact``,
         ``dropped_load``, ``statuses``, ``gantry_loads`` (the other cranes' transfers in
         its plant), ``model_gm_m`` (the GM its model was built on), ``booked_gm_m``,
-        ``identified_gm_m`` (what this landing identified, nan if none), ``true_gm_m`` (the
-        plant's, `plant_gm_m`; these three on the condition at the landing's start),
+        ``identified_gm_m`` and ``identified_gm_std_m`` (this landing's own GM fit, taken or
+        not, and its std; nan if none), ``gm_rejection`` (its fate in the merge: ``"taken"``,
+        ``"implausible"``, ``"disagrees"``; MPC landings only), ``true_gm_m`` (the
+        plant's, `plant_gm_m`; the GMs on the condition at the landing's start),
         ``wall_time_s``. None for a discharge.
     alarms : tuple of str
     gm : Mapping
@@ -821,6 +823,7 @@ def _landing_figures(
         "booked_gm_m": float(sc.ship.gm_m),
         "model_gm_m": float(getattr(ctrl, "model_ship", sc.ship).gm_m),
         "identified_gm_m": math.nan if ident is None else float(ident.gm_fit_m),
+        "identified_gm_std_m": math.nan if ident is None else float(ident.gm_fit_std_m),
         "wall_time_s": float(res.wall_time_s),
     }
     return figures, float(leg), float(touch), float(min(ramp, 60.0)), alarms

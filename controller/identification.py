@@ -101,6 +101,7 @@ __all__ = [
     "find_heel_step",
     "fit_roll_decay",
     "honest_offset_std_rad",
+    "profile_offset_std_rad",
     "identify_gm",
     "identify_landing",
     "inclining_gm_m",
@@ -374,6 +375,52 @@ def honest_offset_std_rad(
     return math.sqrt(var)
 
 
+#: Period factors (of the fit's period) of the offset's profile (`profile_offset_std_rad`).
+PROFILE_PERIOD_FACTORS = np.linspace(0.5, 1.6, 23)
+#: The profile's chi-square rise of a 3-sigma interval.
+PROFILE_DELTA_CHI2 = 9.0
+
+
+def profile_offset_std_rad(t_s: ArrayLike, heel_rad: ArrayLike, fit: DecayFit) -> float:
+    """The static heel's std over the roll periods the record cannot tell apart (rad).
+
+    A record shorter than a roll period or two cannot separate the offset from an
+    oscillation of another period (a swell the detector has not found, the roll at a period
+    off the booked one): the fit at the held period has small, white-looking residuals and a
+    small std, and an offset off by up to the swell's amplitude. The profile refits the offset
+    and an oscillation (the fit's damping) at periods `PROFILE_PERIOD_FACTORS` times the fit's,
+    keeps those whose residual sum of squares is within `PROFILE_DELTA_CHI2` (a 3-sigma
+    interval; the residuals' variance over the AR(1) effective samples, as in
+    `honest_offset_std_rad`) of the best, and returns a third of the largest offset
+    difference among them: 0 when the record pins the period (a clean record).
+    """
+    t, y = _series(t_s, heel_rad)
+    tt = t - fit.t0_s
+    c, a, b, w, s = fit.params
+    wn = math.hypot(w, s)
+    zeta = s / wn if wn > 0.0 else 0.0
+    rows: list[tuple[float, float]] = []
+    for factor in PROFILE_PERIOD_FACTORS:
+        wf = wn / float(factor)
+        coef, _, sse = _linear_fit(tt, y, wf * math.sqrt(max(1.0 - zeta * zeta, 0.0)), zeta * wf)
+        rows.append((sse, float(coef[0])))
+    r = y - fit.model_rad(t)
+    sse0 = float(r @ r)
+    rows.append((sse0, fit.offset_rad))
+    best = min(sse for sse, _ in rows)
+    if best <= 0.0:
+        return 0.0
+    n = t.size
+    rho = _lag1_correlation(r)
+    n_eff = float(n)
+    if rho > 2.0 / math.sqrt(n):
+        rho = min(rho, 1.0 - 1e-9)
+        n_eff = max(n * (1.0 - rho) / (1.0 + rho), 1.0)
+    var = best / n_eff
+    offsets = [off for sse, off in rows if (sse - best) / var <= PROFILE_DELTA_CHI2]
+    return (max(offsets) - min(offsets)) / 3.0 if offsets else 0.0
+
+
 def _swell_variance(duration_s: float, amplitude_rad: float, period_s: float) -> float:
     """A swell's share in a static heel's variance over a record (`honest_offset_std_rad`)."""
     amp, period = float(amplitude_rad), float(period_s)
@@ -391,6 +438,9 @@ STEP_SCAN_MARGIN_S = 2.0
 #: 5-sigma step. Scanning some 30 step times and 22 (period, damping) pairs, the largest
 #: ratio over white noise alone stays near 15 (a chi-square(1) maximum over ~700 draws).
 STEP_F_THRESHOLD = 25.0
+#: Largest residual std of the step's model, in the record's noise std (first differences):
+#: a step that leaves more (a swell, another motion it only partly fits) is not taken.
+STEP_MAX_RESIDUAL_RATIO = 2.0
 
 
 @dataclass(frozen=True)
@@ -434,9 +484,10 @@ def find_heel_step(
     exp(-s*t)*(a1*cos(w*t) + a2*sin(w*t))`` by linear least squares over step times
     ``tau`` every `STEP_SCAN_EVERY_S` and a grid of periods (0.6-1.6 times the guess) and two
     damping ratios, against the same grid without the step; the best step is taken when its
-    F ratio exceeds `STEP_F_THRESHOLD`. With ``no_step_fit`` (the record's `fit_roll_decay`,
-    its period and damping refined) the step must beat that fit too, so that a period between
-    the grid's points is not mistaken for a step.
+    F ratio exceeds `STEP_F_THRESHOLD` and its model leaves residuals within
+    `STEP_MAX_RESIDUAL_RATIO` times the record's noise. With ``no_step_fit`` (the record's
+    `fit_roll_decay`, its period and damping refined) the step must beat that fit too, so
+    that a period between the grid's points is not mistaken for a step.
 
     Returns
     -------
@@ -480,6 +531,12 @@ def find_heel_step(
         return None
     f_ratio = (best0 - sse1) / (sse1 / dof)
     if not f_ratio > STEP_F_THRESHOLD:
+        return None
+    # the step must explain the record down to its noise (from the first differences, which
+    # a smooth roll hardly feeds at the sensors' rates): a swell or a second motion the step
+    # only partly fits leaves residuals well above it, and the step is not taken
+    noise_var = 0.5 * float(np.var(np.diff(y)))
+    if sse1 / tt.size > STEP_MAX_RESIDUAL_RATIO**2 * noise_var:
         return None
     cov = np.linalg.pinv(X.T @ X) * (sse1 / dof)
     r = y - X @ coef
@@ -1131,18 +1188,23 @@ def identify_landing(
     free1 = float(ta[-1] - ta[0]) >= p.min_decay_cycles * period1_b
     fit1 = _decay_fit(ta, ya, period_s=period1_b, zeta=zeta_b, free_period=free1)
 
-    def heel_std(fit: DecayFit, n: int) -> float:
-        return honest_offset_std_rad(
+    def heel_std(fit: DecayFit, tw: NDArray, yw: NDArray) -> float:
+        honest = honest_offset_std_rad(
             fit,
-            n_samples=n,
+            n_samples=tw.size,
             swell_amplitude_rad=swell_amplitude_rad,
             swell_period_s=swell_period_s,
         )
+        return max(honest, profile_offset_std_rad(tw, yw, fit))
 
     def step_level(
         tw: NDArray, yw: NDArray, period_s: float, side: str, fit: DecayFit
     ) -> tuple[float, float]:
-        """The heel on the transfer's side of an unannounced step in a window, or nan."""
+        """The heel on the transfer's side of an unannounced step in a window, or nan.
+
+        Its std is at least half the difference from the no-step fit's offset: over a short
+        record a step and a second oscillation (a swell with the roll) fit alike, to the
+        noise, so the two readings bracket the heel."""
         step = find_heel_step(
             tw, yw, period_guess_s=period_s, damping_guess=zeta_b, no_step_fit=fit
         )
@@ -1154,11 +1216,12 @@ def identify_landing(
             else (step.level_start_rad, step.level_start_std_rad)
         )
         dur = float(tw[-1] - tw[0])
+        sd = max(sd, 0.5 * abs(lvl - fit.offset_rad))
         return lvl, math.sqrt(sd**2 + _swell_variance(dur, swell_amplitude_rad, swell_period_s))
 
     heel1, heel1_std = step_level(ta, ya, period1_b, "start", fit1)
     if not math.isfinite(heel1):
-        heel1, heel1_std = fit1.offset_rad, heel_std(fit1, ta.size)
+        heel1, heel1_std = fit1.offset_rad, heel_std(fit1, ta, ya)
     out["heel_after_rad"], out["heel_after_std_rad"] = heel1, heel1_std
     dec: DecrementFit | None = None
     period1 = period1_b
@@ -1194,7 +1257,7 @@ def identify_landing(
         else:
             period0 = period1 * math.sqrt(max(ratio, 1e-6))
             fit = _decay_fit(tb, yb, period_s=period0, zeta=zeta, free_period=free0)
-            heel0, heel0_std = fit.offset_rad, heel_std(fit, tb.size)
+            heel0, heel0_std = fit.offset_rad, heel_std(fit, tb, yb)
         est = identify_gm(
             ship,
             point,

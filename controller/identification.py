@@ -67,8 +67,12 @@ amplitude ``phi_a`` gives the decrement ``d = pi*zeta*phi_a + (4*b2/(3*I))*phi_a
 equivalent linear ratio.
 
 Standard deviations are from the least-squares covariances with the residuals' variance, so
-they hold for white measurement noise; a filtered heel (an observer's estimate) has correlated
-errors and its standard deviations come out too small.
+they hold for white measurement noise. The static heels the GM comes from carry more: what
+the record's model leaves out (`honest_offset_std_rad`: correlated residuals, a swell found;
+`profile_offset_std_rad`: roll periods a short record cannot tell apart), an unannounced heel
+step read past (`find_heel_step`), and a relative floor on the GM; a fit outside a plausible
+range of the booked GM is rejected, and `merge_identified` gates each fit against the held
+estimate (`GMRejection`).
 """
 
 from __future__ import annotations

@@ -448,6 +448,47 @@ def _gap_now(fm: Any, x: NDArray[np.float64], sinkage_m_n: float, weight_n: floa
     return float(x[3] - fm.c * x[0] + fm.gap_offset + sinkage_m_n * weight_n)
 
 
+def _kernel_filter_step(
+    x: NDArray,
+    P: NDArray,
+    fm: Any,
+    gate: _SensorGate,
+    z: NDArray,
+    readings: tuple[float, float, float, float, float],
+    *,
+    steps: int,
+    speed_ref_m_s: float,
+    moment_n_m: float,
+    deck_sink_m: float,
+) -> int:
+    """Both filters' time-varying sample: the readings (gap, position, speed, heel, heel rate)
+    into the buffer ``z``, then one `kalman_filter_step` on the filter's model ``fm`` (a
+    `_FilterModel` or `_WaveFilterModel`) and gate, updating ``x`` and ``P`` in place."""
+    for i, value in enumerate(readings):
+        z[i] = value
+    return kalman_filter_step(
+        x,
+        P,
+        fm.Ae,
+        fm.Be,
+        fm.Qd,
+        steps,
+        speed_ref_m_s,
+        moment_n_m,
+        z,
+        deck_sink_m,
+        fm.H,
+        fm.HU,
+        fm.offset,
+        fm.r,
+        gate.gate2,
+        gate.rejected,
+        gate.max_rejected,
+        fm.seen,
+        fm.p0_diag,
+    )
+
+
 class KalmanFilter:
     """Kalman filter on the estimator model of a `PredictionModel` (see the module docstring).
 
@@ -607,33 +648,18 @@ class KalmanFilter:
         if 0 < substeps < self._fm.n_sub:
             self.predict(speed_ref_m_s, moment_n_m, 0, substeps)
         self._u = (speed_ref_m_s, moment_n_m)
-        fm, gate, P = self._fm, self._gate, self._P
-        z = self._readings
-        z[0] = gap_m
-        z[1] = position_m
-        z[2] = speed_m_s
-        z[3] = heel_rad
-        z[4] = heel_rate_rad_s
-        out = kalman_filter_step(
+        fm, P = self._fm, self._P
+        out = _kernel_filter_step(
             self.x,
             P,
-            fm.Ae,
-            fm.Be,
-            fm.Qd,
-            steps,
-            speed_ref_m_s,
-            moment_n_m,
-            z,
-            self.deck_sinkage_m_n * weight_on_deck_n,
-            fm.H,
-            fm.HU,
-            fm.offset,
-            fm.r,
-            gate.gate2,
-            gate.rejected,
-            gate.max_rejected,
-            fm.seen,
-            fm.p0_diag,
+            fm,
+            self._gate,
+            self._readings,
+            (gap_m, position_m, speed_m_s, heel_rad, heel_rate_rad_s),
+            steps=steps,
+            speed_ref_m_s=speed_ref_m_s,
+            moment_n_m=moment_n_m,
+            deck_sink_m=self.deck_sinkage_m_n * weight_on_deck_n,
         )
         if out == 0:
             cand = fm.steady.get(mask)
@@ -1119,33 +1145,17 @@ class WaveKalmanFilter:
         if 0 < substeps < self._fm.n_sub:
             self.predict(speed_ref_m_s, moment_n_m, 0, substeps)
         self._u = (speed_ref_m_s, moment_n_m)
-        fm, gate = self._fm, self._gate
-        z = self._readings
-        z[0] = gap_m
-        z[1] = position_m
-        z[2] = speed_m_s
-        z[3] = heel_rad
-        z[4] = heel_rate_rad_s
-        return kalman_filter_step(
+        return _kernel_filter_step(
             self.x,
             self._P,
-            fm.Ae,
-            fm.Be,
-            fm.Qd,
-            steps,
-            speed_ref_m_s,
-            moment_n_m,
-            z,
-            self.deck_sinkage_m_n * weight_on_deck_n,
-            fm.H,
-            fm.HU,
-            fm.offset,
-            fm.r,
-            gate.gate2,
-            gate.rejected,
-            gate.max_rejected,
-            fm.seen,
-            fm.p0_diag,
+            self._fm,
+            self._gate,
+            self._readings,
+            (gap_m, position_m, speed_m_s, heel_rad, heel_rate_rad_s),
+            steps=steps,
+            speed_ref_m_s=speed_ref_m_s,
+            moment_n_m=moment_n_m,
+            deck_sink_m=self.deck_sinkage_m_n * weight_on_deck_n,
         )
 
     def predict(

@@ -489,6 +489,26 @@ def _kernel_filter_step(
     )
 
 
+def _kernel_update(
+    x: NDArray, P: NDArray, fm: Any, gate: _SensorGate, s: int, nu: float, r: float
+) -> int:
+    """Both filters' gated scalar update of sensor ``s`` with innovation ``nu`` and variance
+    ``r``: one `kalman_update` on the filter's model ``fm`` and gate, ``x`` and ``P`` in place."""
+    return kalman_update(
+        x,
+        P,
+        fm.H[s],
+        nu,
+        r,
+        gate.gate2,
+        gate.rejected,
+        s,
+        gate.max_rejected,
+        fm.seen[s],
+        fm.p0_diag,
+    )
+
+
 class KalmanFilter:
     """Kalman filter on the estimator model of a `PredictionModel` (see the module docstring).
 
@@ -858,19 +878,7 @@ class KalmanFilter:
         self._steady = None
         s, fm, gate = int(sensor), self._fm, self._gate
         nu = float(value) - self._predicted(s, float(weight_on_deck_n), self.x.tolist())
-        return kalman_update(
-            self.x,
-            self._P,
-            fm.H[s],
-            nu,
-            fm.r_list[s],
-            gate.gate2,
-            gate.rejected,
-            s,
-            gate.max_rejected,
-            fm.seen[s],
-            fm.p0_diag,
-        )
+        return _kernel_update(self.x, self._P, fm, gate, s, nu, fm.r_list[s])
 
     def scan_innovation(
         self, value: float, row: tuple[float, float], offset: float, variance: float
@@ -1213,19 +1221,7 @@ class WaveKalmanFilter:
     def _update(self, s: int, value: float, weight_on_deck_n: float) -> int:
         fm, gate = self._fm, self._gate
         nu = value - self._predicted(s, weight_on_deck_n, self.x)
-        return kalman_update(
-            self.x,
-            self._P,
-            fm.H[s],
-            nu,
-            fm.r_w[s],
-            gate.gate2,
-            gate.rejected,
-            s,
-            gate.max_rejected,
-            fm.seen[s],
-            fm.p0_diag,
-        )
+        return _kernel_update(self.x, self._P, fm, gate, s, nu, fm.r_w[s])
 
     def scan_innovation(
         self, value: float, row: tuple[float, float], offset: float, variance: float

@@ -32,16 +32,20 @@ Solvers (`make_peer` names):
     ``do_mpc.controller.MPC`` on a discrete ``do_mpc.model.Model`` with the same ``A, B``, stage
     cost (``stage_cost``), DARE terminal cost (``terminal_cost``), speed, acceleration (a
     time-varying parameter: full limit at the first step, ``plan_du_fraction`` beyond), jerk,
-    gap and envelope constraints; solved with do-mpc's IPOPT (output off) and its own warm start
-    (the previous solution). How it differs from our QP, exactly: (1) do-mpc applies its
-    nonlinear constraints at stage ``k`` to ``(x_k, u_k)``; the gap and envelope rows of our QP
-    act on ``x_{k+1}``, so they are written as functions of ``A x_k + B u_k`` (the same rows);
-    (2) do-mpc's soft constraints (one slack per family over the whole horizon,
-    ``nl_cons_single_slack``, as ours) cost ``rho1*eps`` only: our ``rho2*eps^2`` term is
-    missing, which changes nothing while no slack is needed and lets slack be cheaper when it is;
-    (3) do-mpc keeps the whole state (roll, disturbance and hoist) as variables, with ``x_0``
-    fixed by an equality (our QP eliminates the roll, which the hoist cannot move: the same
-    problem, fewer variables), and an input-change penalty of zero (``set_rterm(du=0)``).
+    gap and envelope constraints (every segment of ``LandingQP.envelope``: the last one and the
+    chords above it); solved with do-mpc's IPOPT (output off) and its own warm start (the
+    previous solution). Its whole plan is returned (``opt_x_num['_u', k, 0]``). How it differs
+    from our QP, exactly: (1) do-mpc applies its nonlinear constraints at stage ``k`` to
+    ``(x_k, u_k)``; the gap and envelope rows of our QP act on ``x_{k+1}``, so they are written
+    as functions of ``A x_k + B u_k`` (the same rows); (2) do-mpc's soft constraints
+    (``nl_cons_single_slack``: one slack over the whole horizon per row of a constraint, so one
+    for the gap and one per envelope segment, where ours has one for the whole envelope) cost
+    ``rho1*eps`` only: our ``rho2*eps^2`` term is missing, which changes nothing while no slack
+    is needed and lets slack be cheaper when it is (tests/benchmarks/test_peers.py: the plans
+    agree to 1e-4 m/s where DAQP needs no slack); (3) do-mpc keeps the whole state (roll,
+    disturbance and hoist) as variables, with ``x_0`` fixed by an equality (our QP eliminates
+    the roll, which the hoist cannot move: the same problem, fewer variables), and an
+    input-change penalty of zero (``set_rterm(du=0)``).
 """
 
 from __future__ import annotations
@@ -414,8 +418,10 @@ class DoMpcPeer:
         mpc.set_tvp_fun(tvp_fun)
         x_next = A @ xm + B @ um
         c_gap = ca.DM(pm.C_gap).T
-        kap = lim.envelope_gain_1_s
-        c_env = ca.DM(-pm.C_vrel - kap * pm.C_gap).T
+        # every envelope segment (the last one and the chords, `LandingQP.envelope`) as one
+        # row of a vector constraint: closing - kappa_i*gap <= v_i
+        c_env = ca.DM(np.array([-pm.C_vrel - kap * pm.C_gap for _v, kap in qp.envelope]))
+        v_env = np.array([[v] for v, _kap in qp.envelope])
         mpc.set_nl_cons("acc_hi", um - lim_u, 0.0)
         mpc.set_nl_cons("acc_lo", -um - lim_u, 0.0)
         mpc.set_nl_cons("speed_hi", xm[REF] + um, lim.speed_max_m_s)
@@ -435,7 +441,7 @@ class DoMpcPeer:
             mpc.set_nl_cons(
                 "envelope",
                 c_env @ x_next,
-                lim.envelope_speed_m_s,
+                v_env,
                 soft_constraint=True,
                 penalty_term_cons=rho1,
             )
@@ -445,11 +451,13 @@ class DoMpcPeer:
         self._mpc = mpc
 
     def solve(self, x0: NDArray[np.float64]) -> PeerResult:
-        u0 = self._mpc.make_step(np.asarray(x0, dtype=float).reshape(-1, 1))
-        st = self._mpc.solver_stats
+        mpc = self._mpc
+        u0 = mpc.make_step(np.asarray(x0, dtype=float).reshape(-1, 1))
+        st = mpc.solver_stats
+        du = np.array([float(mpc.opt_x_num["_u", k, 0]) for k in range(self.qp.N)])
         return PeerResult(
             float(np.asarray(u0).ravel()[0]),
-            None,
+            du,
             int(st.get("iter_count", -1)),
             float(st.get("t_wall_total", math.nan)),
             str(st.get("return_status", "")),

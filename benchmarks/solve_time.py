@@ -637,12 +637,15 @@ def targets(
         add(
             f"same QP N=50: do-mpc median / {best_ours} median",
             r,
-            ">= 300",
-            None if r is None else r >= 300.0,
+            ">= 1500",
+            None if r is None else r >= 1500.0,
         )
         r = ratio("casadi_qpoases", f"ratio_p99_vs_{best_ours}")
         add(
-            f"same QP N=50: qpOASES p99 / {best_ours} p99", r, "> 1", None if r is None else r > 1.0
+            f"same QP N=50: qpOASES p99 / {best_ours} p99",
+            r,
+            ">= 30",
+            None if r is None else r >= 30.0,
         )
     # where the condensed backend stops paying off
     ns = sorted({n for (_, n) in by})

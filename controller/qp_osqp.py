@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller.config import MPCConfig
-from controller.prediction import HEIGHT
+from controller.prediction import HEIGHT, REF, SPEED
 from controller.qp import (
     INF,
     NS,
@@ -24,11 +24,48 @@ from ship_model.errors import require_range
 
 _NAN = math.nan
 
-__all__ = ["OSQPBackend"]
+__all__ = ["OSQPBackend", "variable_scale"]
+
+#: The heights' unit in OSQP's variables (m): the bundled scenarios start 10-15 m above the deck.
+HEIGHT_SCALE_M = 10.0
+#: The slacks' unit (m and m/s): a gap or envelope violation worth planning around.
+SLACK_SCALE = 0.1
+
+
+def variable_scale(qp: LandingQP) -> NDArray[np.float64]:
+    """OSQP's variable scaling ``D`` (shape (n,)): ``z = D z'`` puts every variable in units of
+    its range, heights in `HEIGHT_SCALE_M`, speeds in the hoist's largest speed, the inputs in
+    the largest change per step ``a_max*dt`` and the slacks in `SLACK_SCALE`.
+
+    Without it the inputs (~0.03 m/s a step, cost weight ~1600) and the heights (~10 m, weight
+    ~1) differ by four orders in their curvature, which OSQP's Ruiz equilibration of the
+    matrices does not see (it scales by the matrices' norms, not by the solution's).
+    """
+    lim = qp.limits
+    speed = _unit(max(abs(lim.speed_min_m_s), abs(lim.speed_max_m_s)))
+    D = np.ones(qp.n)
+    D[qp.ix(1, HEIGHT) : qp.iu0 : NS] = HEIGHT_SCALE_M
+    D[qp.ix(1, SPEED) : qp.iu0 : NS] = speed
+    D[qp.ix(1, REF) : qp.iu0 : NS] = speed
+    D[qp.iu0 : qp.iu0 + qp.N] = _unit(lim.du_max_m_s)
+    D[qp.isg] = D[qp.ise] = SLACK_SCALE
+    return D
+
+
+def _unit(limit: float) -> float:
+    """A limit as a variable's unit: 1 where the limit is infinite (no range to scale to), and
+    kept within [1e-3, 1e3]."""
+    return min(max(float(limit), 1e-3), 1e3) if math.isfinite(limit) and limit < INF else 1.0
 
 
 class OSQPBackend:
     """OSQP on the sparse form: set up once; per step ``q, l, u`` and a shifted warm start.
+
+    OSQP solves the landing QP in scaled variables, ``z = D z'`` (`variable_scale`), with the
+    cost times ``c = 1/rho1`` (``weights.slack_linear_weight``: the slacks' multipliers, and
+    the costates, become O(1)): the same minimiser, in fewer ADMM iterations. The scaling is
+    folded into the matrices at setup and into the per-step gain matrices, so a step does no
+    more arithmetic than without it; the plan is unscaled on the way out.
 
     The hot path calls the OSQP extension object directly (``update_data_vec``, ``warm_start``,
     ``solve``): the Python wrapper's ``update`` allocates clipped copies and its ``solve``
@@ -77,9 +114,12 @@ class OSQPBackend:
             int(osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED),
         }
         n, m, N = qp.n, qp.m, qp.N
-        G, g0 = qp.sparse_gain()
-        self._GT, self._g0 = np.ascontiguousarray(G.T), g0  # x0 @ G' is the faster gemv
-        self._load_known_gain()
+        self._D = variable_scale(qp)
+        self._cost_scale = 1.0 / qp.cost.slack_linear_weight
+        # the q part of [q; l; u] in the scaled variables: q' = c*D*q
+        self._vscale = np.concatenate([self._cost_scale * self._D, np.ones(2 * m)])
+        self._u_scale = float(self._D[qp.iu0])
+        self._load_gains()
         self.acceleration_scale = 1.0
         self._v = np.zeros(n + 2 * m)
         self._q = self._v[:n]
@@ -115,31 +155,49 @@ class OSQPBackend:
         self._yshift = ys
         self._last = slice(qp.ix(N, HEIGHT), qp.ix(N, HEIGHT) + NS)
         self._prev_last = slice(qp.ix(N - 1, HEIGHT), qp.ix(N - 1, HEIGHT) + NS)
-        self._AhT = np.ascontiguousarray(qp._Ah.T)
         self._sN = np.zeros(NS)
         self._has_solution = False
         self._setup()
 
-    def _load_known_gain(self) -> None:
-        """The known inputs' gain on its nonzero rows alone (`LandingQP.sparse_known_gain`)."""
-        Gk = self.qp.sparse_known_gain()
+    def _load_gains(self) -> None:
+        """The vectors' gains in the scaled variables: ``[q'; l; u] = G x0 + g0`` (the q rows
+        times ``c*D``), the known inputs' gain on its nonzero rows alone
+        (`LandingQP.sparse_known_gain`), the last state's propagation and the free trajectory,
+        both in scaled variables."""
+        qp, sc = self.qp, self._vscale
+        G, g0 = qp.sparse_gain()
+        self._GT = np.ascontiguousarray((G * sc[:, None]).T)  # x0 @ G' is the faster gemv
+        self._g0 = g0 * sc
+        Gk = qp.sparse_known_gain() * sc[:, None]
         self._k_rows = np.flatnonzero(np.any(Gk != 0.0, axis=1))
         self._GkT = np.ascontiguousarray(Gk[self._k_rows].T)
         self._vk = np.zeros(self._k_rows.shape[0])
+        Ds = self._D[:NS]  # one stage's hoist states (every stage has the same scale)
+        self._AhT = np.ascontiguousarray((qp._Ah * Ds[None, :] / Ds[:, None]).T)
+        self._M0T = np.ascontiguousarray((qp._M0 / self._D[:, None]).T)
+
+    def _scaled_matrices(self) -> tuple[Any, Any]:
+        """``c*D P D`` (upper triangle) and ``A D`` in CSC, the patterns of ``P`` and ``A``."""
+        qp, D = self.qp, self._D
+        P = qp.P.copy()
+        P.data = self._cost_scale * P.data * D[P.indices] * np.repeat(D, np.diff(P.indptr))
+        A = qp.A.copy()
+        A.data = A.data * np.repeat(D, np.diff(A.indptr))
+        return P, A
 
     def _setup(self) -> None:
         qp = self.qp
+        P, A = self._scaled_matrices()
         self._solver = self._osqp.OSQP()
         self._solver.setup(
-            P=qp.P.copy(),
-            q=np.array(qp.q0),
-            A=qp.A.copy(),
+            P=P,
+            q=self._g0[: qp.n].copy(),
+            A=A,
             l=np.array(qp.l0),
             u=np.array(qp.u0),
             **self._settings,
         )
         self._pushed = (self.qp.Px, self.qp.Ax)
-        self._M0T = np.ascontiguousarray(self.qp._M0.T)
         self._cold = True
         self._ext = getattr(self._solver, "_solver", None)
         if self._ext is not None and not all(
@@ -155,15 +213,13 @@ class OSQPBackend:
     def update_matrices(self) -> None:
         """Push the new vector maps (and matrix values, if changed) after `LandingQP.set_model`."""
         qp = self.qp
-        G, self._g0 = qp.sparse_gain()
-        self._GT = np.ascontiguousarray(G.T)
-        self._load_known_gain()
-        self._AhT = np.ascontiguousarray(qp._Ah.T)
+        self._load_gains()
         self._scale_acceleration()
         Px, Ax = qp.Px, qp.Ax
         if np.array_equal(Px, self._pushed[0]) and np.array_equal(Ax, self._pushed[1]):
             return  # a new operating point changes only the vector maps: no refactorisation
-        self._solver.update(Px=Px, Ax=Ax)
+        P, A = self._scaled_matrices()
+        self._solver.update(Px=np.ascontiguousarray(P.data), Ax=np.ascontiguousarray(A.data))
         self._pushed = (Px, Ax)
 
     @property
@@ -277,9 +333,9 @@ class OSQPBackend:
             if not math.isfinite(chk):
                 status = QPStatus.FAILED
             else:
-                self._z = x  # a fresh array from the solver
+                self._z = x  # a fresh array from the solver (scaled variables)
                 self._y = sol.y
-                self._du = x[qp.iu0 : qp.iu0 + qp.N]
+                self._du = x[qp.iu0 : qp.iu0 + qp.N] * self._u_scale
         if status is QPStatus.FAILED or status is QPStatus.TIMEOUT:
             self._has_solution = False
             # after a failure restart from zero; after a time or iteration limit continue from
@@ -288,11 +344,11 @@ class OSQPBackend:
             return QPResult(status, np.zeros(qp.N), 0.0, 0.0, it, t1 - t0, st)
         self._has_solution = True
         z = self._z
-        sg = float(z[qp.isg])
-        se = float(z[qp.ise])
+        sg = float(z[qp.isg]) * SLACK_SCALE
+        se = float(z[qp.ise]) * SLACK_SCALE
         return QPResult(
             status,
-            self._du,  # a view of the solver's fresh solution array: nobody else writes it
+            self._du,  # a fresh array: nobody else writes it
             sg if sg > 0.0 else 0.0,
             se if se > 0.0 else 0.0,
             it,
@@ -302,5 +358,6 @@ class OSQPBackend:
 
     @property
     def solution(self) -> NDArray[np.float64]:
-        """The last sparse solution ``z`` (a view; valid after a successful `solve`)."""
-        return self._z
+        """The last sparse solution ``z`` (unscaled, a new array; valid after a successful
+        `solve`)."""
+        return self._z * self._D

@@ -152,10 +152,11 @@ def test_sparse_vectors_are_the_problem_stepped_by_hand(oscillator, free_from) -
     # the oracle depends on the moments: the test is not vacuous
     plain = Oracle(qp, x0, np.zeros(N + 1), np.zeros(N + 1))
     assert np.max(np.abs(plain.bounds(free_from)[0][rows] - lo_ref[rows])) > 1e-3
-    # the backend's buffer is the same map
+    # the backend's buffer is the same map (its q in OSQP's scaled variables: times c*D)
     be = OSQPBackend(qp, cfg)
     be.solve(x0, free_from, known=_known(moment, deck))
-    np.testing.assert_allclose(be._q, q, rtol=1e-12, atol=1e-12 * np.max(np.abs(q)))
+    qs = q * be._cost_scale * be._D
+    np.testing.assert_allclose(be._q, qs, rtol=1e-12, atol=1e-12 * np.max(np.abs(qs)))
     np.testing.assert_allclose(be._u[rows], hi[rows], rtol=0, atol=1e-12)
 
 

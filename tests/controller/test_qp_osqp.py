@@ -5,11 +5,14 @@ of the QP's own matrices, and through the solution against an independent solve.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import scipy.sparse as sp
 
 from controller.config import MPCConfig
+from controller.qp import QPStatus
 from controller.qp_daqp import DAQPBackend
 from controller.qp_osqp import HEIGHT_SCALE_M, SLACK_SCALE, OSQPBackend, variable_scale
+from sim.scenario import list_scenarios, load_scenario
 
 N = 30
 
@@ -60,3 +63,25 @@ def test_the_unscaled_solution_is_the_condensed_one(oscillator) -> None:
         w = np.concatenate([rd.du_m_s, [rd.gap_slack_m, rd.envelope_slack_m_s]])
         np.testing.assert_allclose(be.solution, qp.sparse_point(x0, w), rtol=0.0, atol=1e-5)
         assert abs(r.envelope_slack_m_s - rd.envelope_slack_m_s) < 1e-6
+
+
+#: The plan's tolerance against DAQP's (m/s, largest entry over the horizon).
+PLAN_TOL_M_S = 1e-4
+
+
+@pytest.mark.parametrize("scenario", list_scenarios())
+def test_the_plan_is_daqps_on_the_bundled_scenarios_states(scenario) -> None:
+    """Every 12th state of a recorded approach (N = 20), solved in sequence with the shifted
+    warm start at a tight tolerance with polishing: the whole plan within `PLAN_TOL_M_S` of
+    DAQP's exact active-set solution of the same `LandingQP`."""
+    from benchmarks.solve_time import record_qp_sequence
+
+    qp, cfg, x0s = record_qp_sequence(load_scenario(scenario), "daqp", 20, duration_s=40.0)
+    assert len(x0s) > 100
+    be = OSQPBackend(qp, cfg, time_limit_s=30.0)
+    be._solver.update_settings(eps_abs=1e-7, eps_rel=1e-7, polishing=True, max_iter=100000)
+    ref = DAQPBackend(qp, cfg)
+    for x0 in x0s[::12]:
+        r, rd = be.solve(x0), ref.solve(x0)
+        assert r.status is QPStatus.SOLVED
+        np.testing.assert_allclose(r.du_m_s, rd.du_m_s, rtol=0.0, atol=PLAN_TOL_M_S)

@@ -28,8 +28,10 @@ __all__ = ["OSQPBackend", "variable_scale"]
 
 #: The heights' unit in OSQP's variables (m): the bundled scenarios start 10-15 m above the deck.
 HEIGHT_SCALE_M = 10.0
-#: The slacks' unit (m and m/s): a gap or envelope violation worth planning around.
-SLACK_SCALE = 0.1
+#: The slacks' unit (m and m/s). In units of 1 cm (cm/s) ADMM keeps a slack at zero unless it
+#: is needed (paper states at N = 50: no slack above the controller's 1e-3 flag where DAQP has
+#: none, against 64 of 245 states in units of 0.1 and 55 in units of 1).
+SLACK_SCALE = 0.01
 
 
 def variable_scale(qp: LandingQP) -> NDArray[np.float64]:

@@ -28,10 +28,12 @@ __all__ = ["OSQPBackend", "variable_scale"]
 
 #: The heights' unit in OSQP's variables (m): the bundled scenarios start 10-15 m above the deck.
 HEIGHT_SCALE_M = 10.0
-#: The slacks' unit (m and m/s). In units of 1 cm (cm/s) ADMM keeps a slack at zero unless it
-#: is needed (paper states at N = 50: no slack above the controller's 1e-3 flag where DAQP has
-#: none, against 64 of 245 states in units of 0.1 and 55 in units of 1).
-SLACK_SCALE = 0.01
+#: The slacks' unit (m and m/s). Measured on the QPs of DAQP's closed loops of the four bundled
+#: scenarios at N = 50 (~280 each, the post-contact ones included), warm-started in sequence:
+#: a slack above the controller's 1e-3 flag where DAQP has none on 0-1 QPs (4-10 unscaled, up
+#: to 64 in units of 0.1); iterations median 95-105 and p99 833-1119 (0.01: 115-120 and
+#: 1282-1931; unscaled: 165-190 and 816-1287).
+SLACK_SCALE = 0.05
 
 
 def variable_scale(qp: LandingQP) -> NDArray[np.float64]:

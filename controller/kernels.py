@@ -26,6 +26,7 @@ __all__ = [
     "kalman_predict",
     "kalman_update",
     "plan_outputs",
+    "relaxation_holds",
     "within_tolerance",
 ]
 
@@ -74,6 +75,64 @@ def condensed_vectors(
         v[j] += g0[j]
     v[i_ub0] = min(v[i_hi], ub_first)
     v[i_lb0] = max(v[i_hi + 1], lb_first)
+
+
+@njit(
+    "boolean(float64[::1], float64[:, ::1], float64[:, ::1], float64[::1], float64[::1],"
+    " float64[::1], float64[::1], float64[::1], float64[::1], int64)",
+    cache=True,
+)
+def relaxation_holds(
+    w: NDArray[np.float64],
+    A_gap: NDArray[np.float64],  # noqa: N803 - the rows' textbook name
+    A_cap: NDArray[np.float64],  # noqa: N803
+    kappa: NDArray[np.float64],
+    bl_gap: NDArray[np.float64],
+    bu_gap: NDArray[np.float64],
+    bu_env: NDArray[np.float64],
+    bl_cap: NDArray[np.float64],
+    bu_cap: NDArray[np.float64],
+    i_sg: int,
+) -> bool:
+    """Whether the condensed solution ``w`` meets the gap, envelope and contact-cap rows.
+
+    The envelope rows are not multiplied out: the row of segment ``i`` at sample ``k`` is
+    ``-v_k - kappa_i h_k - se`` (`controller.qp`), the cap row ``-v_k - se`` and the gap row
+    ``h_k + sg``, so it is ``cap_k - kappa_i (gap_k - sg)``: two rows' products per sample
+    instead of ``2 + S``. The envelope rows' lower bounds are ``-INF`` (not checked).
+
+    Parameters
+    ----------
+    w : ndarray, shape (nc,)
+        The condensed variables ``[u; sg; se]``.
+    A_gap, A_cap : ndarray, shape (N, nc)
+        The gap and contact-cap rows.
+    kappa : ndarray, shape (S + 1,)
+        The envelope segments' gains (1/s), in the rows' order.
+    bl_gap, bu_gap : ndarray, shape (N,)
+        The gap rows' bounds.
+    bu_env : ndarray, shape ((S + 1) N,)
+        The envelope rows' upper bounds, segment by segment.
+    bl_cap, bu_cap : ndarray, shape (N,)
+        The cap rows' bounds.
+    i_sg : int
+        The index of ``sg`` in ``w``.
+    """
+    N, nc = A_gap.shape
+    sg = w[i_sg]
+    for k in range(N):
+        g = 0.0
+        c = 0.0
+        for j in range(nc):
+            g += A_gap[k, j] * w[j]
+            c += A_cap[k, j] * w[j]
+        if g < bl_gap[k] or g > bu_gap[k] or c < bl_cap[k] or c > bu_cap[k]:
+            return False
+        h = g - sg
+        for i in range(kappa.shape[0]):
+            if c - kappa[i] * h > bu_env[i * N + k]:
+                return False
+    return True
 
 
 @njit(

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from controller.config import MPCConfig
-from controller.kernels import condensed_vectors
+from controller.kernels import condensed_vectors, relaxation_holds
 from controller.prediction import NX
 from controller.qp import (
     INF,
@@ -58,6 +59,21 @@ class DAQPBackend:
     QP, so a fresh controller fed the same measurements plans the same. A working set DAQP
     rejects (an exit flag other than a timeout) is retried cold in the same solve.
 
+    **Two workspaces: the far rows, then all rows.** Every solve's cost in DAQP grows with
+    the general rows: each update forms their right-hand sides and each iteration their
+    products with the iterate. Far from the deck only the speed and jerk rows (``2N - 1`` of
+    the ``(5 + S)N - 1``; N = 50 with ``S + 1 = 7`` envelope segments: 99 of 549) can be
+    active, so a second workspace holds those rows alone (they lead `LandingQP.Ag`: its
+    bounds are leading slices of the same buffers, no copy). Each solve there is followed by
+    the check of the rows it left out (gap floor, envelope, contact cap) at its solution
+    (`controller.kernels.relaxation_holds`): if they hold, the solution is feasible for the
+    full QP and optimal for a relaxation of it, so it is the full QP's optimum (unique: ``H``
+    is positive definite). The first solve whose check fails, or with a relaxation
+    (``free_from`` within the horizon), hands over to the full workspace for the rest of the
+    landing (until `reset`), which starts from the far solve's working set. The plans are
+    the full QP's to DAQP's accuracy, not bit for bit; the hand-over step reports the
+    iterations of both solves (controller/README.md §2, "Two workspaces").
+
     ``deadline_s`` is DAQP's ``time_limit`` and caps its iterations
     (``solver.daqp_iteration_time_s`` per iteration, a deterministic bound); hitting either
     gives `QPStatus.TIMEOUT` (a dual active-set iterate is not primal feasible: never used).
@@ -102,8 +118,10 @@ class DAQPBackend:
         self._T = T
         self._load()
         self._start_sense: NDArray[np.int32] | None = None
+        self._far_start_sense: NDArray[np.int32] | None = None
         self._setup()
-        self._start_sense = self._representative_sense()
+        self._start_sense = self._representative_sense(self._model, self._bu.shape[0])
+        self._far_start_sense = self._representative_sense(self._far_model, self._m_far)
         self._setup()
 
     def representative_state(self) -> NDArray[np.float64]:
@@ -115,21 +133,21 @@ class DAQPBackend:
         x0[3] = 2.0 * reach_m + 1.0
         return x0
 
-    def _representative_sense(self) -> NDArray[np.int32] | None:
-        """DAQP's flags of the representative solution's active bounds (None if it failed)."""
+    def _representative_sense(self, model: Any, m: int) -> NDArray[np.int32] | None:
+        """DAQP's flags of the representative solution's active bounds in ``model`` (its
+        first ``m`` bounds; None if it failed)."""
         x0 = self.representative_state()
         self._fill(x0)
-        model = self._model
         model.settings = {**self._settings, **_REPRESENTATIVE_SETTINGS}
-        model.update(f=self._f, bupper=self._bu, blower=self._bl)
+        model.update(f=self._f, bupper=self._bu[:m], blower=self._bl[:m])
         w, _fval, flag, _info = model.solve()
         model.settings = self._settings
         if flag != _DAQP_OPTIMAL:
             return None
-        values = np.concatenate([w, self._A @ w])
-        sense = np.zeros(self._bu.shape[0], dtype=np.int32)
-        sense[np.abs(values - self._bu) <= _ACTIVE_TOL] = _DAQP_ACTIVE
-        sense[np.abs(values - self._bl) <= _ACTIVE_TOL] = _DAQP_ACTIVE | _DAQP_LOWER
+        values = np.concatenate([w, self._A[: m - self._nc] @ w])
+        sense = np.zeros(m, dtype=np.int32)
+        sense[np.abs(values - self._bu[:m]) <= _ACTIVE_TOL] = _DAQP_ACTIVE
+        sense[np.abs(values - self._bl[:m]) <= _ACTIVE_TOL] = _DAQP_ACTIVE | _DAQP_LOWER
         return sense
 
     def _load(self) -> None:
@@ -173,6 +191,22 @@ class DAQPBackend:
         self._nc = nc
         self._H = np.array(0.5 * (H + H.T), order="C")  # DAQP wants writable buffers
         self._A = np.array(A, order="C")
+        # the far workspace's rows: the speed and jerk rows, first in `LandingQP.Ag` (the
+        # blocked rows keep their order)
+        n_far = 2 * N - 1
+        self._m_far = nc + n_far
+        self._A_far = self._A[:n_far]  # (a leading block of rows: contiguous)
+        # the rows it leaves out, checked after its solve (`relaxation_holds`): the gap, the
+        # envelope segment by segment and the contact cap, N rows each
+        n_env = qp.n_env
+        self._A_gap = self._A[n_far : n_far + N]
+        self._A_cap = self._A[n_far + (1 + n_env) * N :]
+        self._kappa = np.array([kap for _v, kap in qp.envelope])
+        m0 = self._m_far  # (bound index of the first row left out)
+        bu, bl = self._bu, self._bl
+        self._bl_gap, self._bu_gap = bl[m0 : m0 + N], bu[m0 : m0 + N]
+        self._bu_env = bu[m0 + N : m0 + (1 + n_env) * N]
+        self._bl_cap, self._bu_cap = bl[m0 + (1 + n_env) * N :], bu[m0 + (1 + n_env) * N :]
         self._scale_acceleration()
 
     @property
@@ -191,10 +225,12 @@ class DAQPBackend:
         next solve on; None restores the configured `iteration_limit` (so does `reset`).
         A solve that reaches the limit reports `QPStatus.TIMEOUT`. Not for the hot path."""
         if iterations is None:
-            self._model.settings = self._settings
+            settings = self._settings
         else:
             limit = check_iteration_limit(iterations)
-            self._model.settings = {**self._settings, "iter_limit": limit}
+            settings = {**self._settings, "iter_limit": limit}
+        self._model.settings = settings
+        self._far_model.settings = settings
 
     def _scale_acceleration(self) -> None:
         qp, nu, c = self.qp, self._nu, self.acceleration_scale
@@ -235,18 +271,28 @@ class DAQPBackend:
                 v[cap.start + o_u : cap.stop + o_u] += qp.Gk[cg] @ known
 
     def _setup(self) -> None:
-        self._model = self._daqp.Model()
         self._fill(np.zeros(NX))
-        sense = np.zeros(self._bu.shape[0], dtype=np.int32)
-        flag, _ = self._model.setup(self._H, self._f, self._A, self._bu, self._bl, sense)
+        self._model = self._new_model(self._A, self._bu.shape[0])
+        self._far_model = self._new_model(self._A_far, self._m_far)
+        self._far = True  # solve in the far workspace (until a check fails or `reset`)
+        self._far_cold = True  # its next solve starts from `_far_start_sense`
+        #: the working set the full workspace's next solve starts from (None: hot)
+        self._full_from = self._start_sense
+        self._far_lam: NDArray[np.float64] | None = None  # the last far solve's multipliers
+
+    def _new_model(self, A: NDArray[np.float64], m: int) -> Any:
+        """A DAQP workspace on ``H``, the rows ``A`` and the first ``m`` bounds."""
+        model = self._daqp.Model()
+        sense = np.zeros(m, dtype=np.int32)
+        flag, _ = model.setup(self._H, self._f, A, self._bu[:m], self._bl[:m], sense)
         if flag < 0:
             raise SolverError(f"DAQP setup failed with exit flag {flag}")
-        self._model.settings = self._settings
-        self._cold = True  # the next solve starts from `_start_sense`
+        model.settings = self._settings
+        return model
 
     def reset(self) -> None:
-        """A fresh workspace: the next solve starts from the representative working set, not
-        the previous solve's (not for the hot path)."""
+        """Fresh workspaces: the next solve starts in the far one from its representative
+        working set, not from the previous solve's (not for the hot path)."""
         self._setup()
 
     def update_matrices(self) -> None:
@@ -256,6 +302,7 @@ class DAQPBackend:
         if np.array_equal(H_old, self._H) and np.array_equal(A_old, self._A):
             return  # only the vector maps changed (a new operating point)
         self._model.update(H=self._H, A=self._A)
+        self._far_model.update(H=self._H, A=self._A_far)
 
     def solve(
         self,
@@ -267,15 +314,17 @@ class DAQPBackend:
         known inputs, shape (`LandingQP.nk`,)) as for OSQP."""
         N = self._nu
         self._fill(x0, free_from, known)
-        model = self._model
         t0 = time.perf_counter()
-        if self._cold and self._start_sense is not None:
-            w, flag, it = self._solve_from_start()
-        else:
-            model.update(f=self._f, bupper=self._bu, blower=self._bl)
-            w, _fval, flag, info = model.solve()
-            it = int(info["iterations"])
-        self._cold = False
+        it, flag = 0, 0
+        if self._far:
+            if free_from is None or free_from >= self.qp.N:
+                w, flag, it = self._solve_far()
+            else:
+                self._hand_over()
+        # (a far solve out of budget is the step's result: the full one would not do better)
+        if not self._far and flag != _DAQP_ITERLIMIT and flag != _DAQP_TIMELIMIT:
+            w, flag, it_full = self._solve_full()
+            it += it_full
         t1 = time.perf_counter()
         if flag == _DAQP_OPTIMAL or flag == _DAQP_SOFT_OPTIMAL:
             status = QPStatus.SOLVED
@@ -305,21 +354,70 @@ class DAQPBackend:
             int(flag),
         )
 
-    def _solve_from_start(self) -> tuple[NDArray[np.float64], int, int]:
-        """Solve from the representative working set; cold (a fresh workspace) if DAQP rejects
-        it. Returns the solution, DAQP's exit flag and the iterations of both attempts."""
-        assert self._start_sense is not None
-        model = self._model
-        model.update(f=self._f, bupper=self._bu, blower=self._bl, sense=self._start_sense.copy())
+    def _solve_far(self) -> tuple[NDArray[np.float64], int, int]:
+        """Solve in the far workspace and check the rows it leaves out. Returns the solution,
+        DAQP's exit flag and the iterations; a failed solve or check hands over to the full
+        workspace (`_hand_over`), which then solves the same step."""
+        sense = self._far_start_sense if self._far_cold else None
+        self._far_cold = False
+        w, flag, it, lam = self._solve_in(far=True, sense=sense)
+        if flag in (_DAQP_OPTIMAL, _DAQP_SOFT_OPTIMAL, _DAQP_ITERLIMIT, _DAQP_TIMELIMIT):
+            self._far_lam = lam
+        if (flag == _DAQP_OPTIMAL or flag == _DAQP_SOFT_OPTIMAL) and relaxation_holds(
+            w, self._A_gap, self._A_cap, self._kappa, self._bl_gap, self._bu_gap, self._bu_env,
+            self._bl_cap, self._bu_cap, self._nu,
+        ):  # fmt: skip
+            return w, flag, it
+        self._hand_over()
+        return w, flag, it
+
+    def _hand_over(self) -> None:
+        """Leave the far workspace: the full one's next solve starts from the last far
+        solve's working set (its multipliers' signs: DAQP's upper and lower bounds), or
+        from the representative one if there was none."""
+        self._far = False
+        lam = self._far_lam
+        if lam is None:
+            return  # (`_full_from` is still the representative working set)
+        m = self._m_far
+        sense = np.zeros(self._bu.shape[0], dtype=np.int32)
+        sense[:m][lam > 0.0] = _DAQP_ACTIVE
+        sense[:m][lam < 0.0] = _DAQP_ACTIVE | _DAQP_LOWER
+        self._full_from = sense
+
+    def _solve_full(self) -> tuple[NDArray[np.float64], int, int]:
+        """Solve in the full workspace: from `_full_from` once after the hand-over (or after
+        construction or `reset`), hot from its previous solve after that."""
+        sense, self._full_from = self._full_from, None
+        w, flag, it, _lam = self._solve_in(far=False, sense=sense)
+        return w, flag, it
+
+    def _solve_in(
+        self, *, far: bool, sense: NDArray[np.int32] | None
+    ) -> tuple[NDArray[np.float64], int, int, NDArray[np.float64]]:
+        """Solve in the far or the full workspace, hot, or from the working set ``sense``;
+        cold (a fresh workspace) if DAQP rejects that. Returns the solution, DAQP's exit
+        flag, the iterations of both attempts and the multipliers."""
+        m = self._m_far if far else self._bu.shape[0]
+        model = self._far_model if far else self._model
+        if sense is None:
+            model.update(f=self._f, bupper=self._bu[:m], blower=self._bl[:m])
+        else:
+            model.update(f=self._f, bupper=self._bu[:m], blower=self._bl[:m], sense=sense.copy())
         w, _fval, flag, info = model.solve()
         it = int(info["iterations"])
-        if flag in (_DAQP_OPTIMAL, _DAQP_SOFT_OPTIMAL, _DAQP_ITERLIMIT, _DAQP_TIMELIMIT):
-            return w, int(flag), it
-        self._setup()
-        model = self._model
-        model.update(f=self._f, bupper=self._bu, blower=self._bl)
+        if sense is None or flag in (
+            _DAQP_OPTIMAL, _DAQP_SOFT_OPTIMAL, _DAQP_ITERLIMIT, _DAQP_TIMELIMIT
+        ):  # fmt: skip
+            return w, int(flag), it, info["lam"]
+        model = self._new_model(self._A_far if far else self._A, m)
+        if far:
+            self._far_model = model
+        else:
+            self._model = model
+        model.update(f=self._f, bupper=self._bu[:m], blower=self._bl[:m])
         w, _fval, flag, info = model.solve()
-        return w, int(flag), it + int(info["iterations"])
+        return w, int(flag), it + int(info["iterations"]), info["lam"]
 
     @property
     def solution(self) -> NDArray[np.float64]:

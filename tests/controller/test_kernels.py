@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from controller.kernels import condensed_vectors, plan_outputs
+from controller.kernels import condensed_vectors, plan_outputs, relaxation_holds
 
 
 def condensed_vectors_reference(x0, GT, g0, i_hi, i_ub0, i_lb0, ub_first, lb_first):
@@ -237,3 +237,44 @@ def test_within_tolerance_and_all_finite() -> None:
     assert all_finite(np.zeros(3), P)
     P[1, 2] = math.inf
     assert not all_finite(np.zeros(3), P)
+
+
+def relaxation_holds_reference(
+    w, A_gap, A_cap, kappa, bl_gap, bu_gap, bu_env, bl_cap, bu_cap, i_sg
+):
+    """numpy: every gap, envelope (``cap - kappa_i (gap - e_sg)``, multiplied out) and cap
+    row within its bounds."""
+    N = A_gap.shape[0]
+    e_sg = np.zeros(w.shape[0])
+    e_sg[i_sg] = 1.0
+    A_env = np.vstack([A_cap - k * (A_gap - e_sg) for k in kappa])
+    return bool(
+        np.all(A_gap @ w >= bl_gap) and np.all(A_gap @ w <= bu_gap)
+        and np.all(A_env @ w <= bu_env)
+        and np.all(A_cap @ w >= bl_cap) and np.all(A_cap @ w <= bu_cap)
+    ) and bu_env.shape[0] == kappa.shape[0] * N  # fmt: skip
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_relaxation_holds_matches_numpy(seed: int) -> None:
+    """Random rows and a solution, with bounds at or near the rows' values, so that about
+    half the cases hold; the kernel and the multiplied-out rows agree."""
+    rng = np.random.default_rng(seed)
+    N, nc, S = 8, 10, 3
+    w = rng.normal(size=nc)
+    A_gap, A_cap = rng.normal(size=(N, nc)), rng.normal(size=(N, nc))
+    kappa = np.sort(rng.uniform(0.2, 2.0, size=S + 1))[::-1].copy()
+    g, c = A_gap @ w, A_cap @ w
+    env = np.concatenate([c - k * (g - w[nc - 2]) for k in kappa])
+    slack = 0.05 if seed % 2 else 1.0  # (a small slack: some draw below breaks a bound)
+    bl_gap = g - np.abs(rng.normal(size=N))
+    bu_gap = np.full(N, 1e30)
+    bu_env = env + slack * rng.normal(size=env.shape[0]) + 0.1
+    bl_cap, bu_cap = np.full(N, -1e30), c + np.abs(rng.normal(size=N))
+    args = (w, A_gap, A_cap, kappa, bl_gap, bu_gap, bu_env, bl_cap, bu_cap, nc - 2)
+    assert relaxation_holds(*args) is relaxation_holds_reference(*args)
+    # a gap or cap row broken alone is seen
+    bl_broken = bl_gap.copy()
+    bl_broken[N - 1] = g[N - 1] + 1e-9
+    broken = (w, A_gap, A_cap, kappa, bl_broken, bu_gap, bu_env + 10.0, bl_cap, bu_cap, nc - 2)
+    assert relaxation_holds(*broken) is False

@@ -137,7 +137,9 @@ def test_osqp_daqp_and_kkt_certificate_agree(height_m, speed_m_s, du_prev_m_s, o
     r_o = osqp_be.solve(x0)
     r_d = daqp_be.solve(x0)
     assert r_o.status is QPStatus.SOLVED and r_d.status is QPStatus.SOLVED
-    _w, _f, _flag, info = daqp_be._model.solve()  # same problem again: its multipliers
+    # the same problem again in the full workspace: its multipliers (of every row)
+    daqp_be._model.update(f=daqp_be._f, bupper=daqp_be._bu, blower=daqp_be._bl)
+    _w, _f, _flag, info = daqp_be._model.solve()
     w_kkt, kinds = _kkt_certificate(qp, x0, np.asarray(info["lam"]))
     # the certificate covers a genuinely constrained plan
     assert kinds["du"] + kinds["jerk"] + kinds["speed"] + kinds["envelope"] + kinds["gap"] >= 3, (

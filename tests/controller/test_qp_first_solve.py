@@ -64,17 +64,34 @@ def test_first_solve_near_the_deck_equals_a_cold_solve(oscillator) -> None:
     np.testing.assert_allclose(be.solution, _cold(be)[0], rtol=0.0, atol=1e-9)
 
 
-def test_a_rejected_start_is_solved_cold_in_the_same_call(oscillator) -> None:
+def _cold_far(be: DAQPBackend) -> int:
+    """The iterations of a cold solve of the far workspace's rows alone (the speed and jerk
+    rows), on the problem ``be`` last solved."""
+    m = be._m_far
+    sense = np.zeros(m, dtype=np.int32)
+    _w, _fval, flag, info = daqp.solve(
+        be._H.copy(), be._f.copy(), be._A_far.copy(), be._bu[:m].copy(), be._bl[:m].copy(),
+        sense,
+    )  # fmt: skip
+    assert flag == 1
+    return int(info["iterations"])
+
+
+@pytest.mark.parametrize("far", [True, False], ids=["far", "full"])
+def test_a_rejected_start_is_solved_cold_in_the_same_call(oscillator, far) -> None:
     """Every bound flagged active (more than the variables: DAQP's overdetermined initial
-    working set) is retried from a fresh workspace."""
+    working set) is retried from a fresh workspace, in the far workspace and in the full one
+    (a relaxation within the horizon: the full workspace from the start)."""
     be = _backend(oscillator, 50)
     be._start_sense = np.ones_like(be._start_sense)
+    be._far_start_sense = np.ones_like(be._far_start_sense)
     be.reset()
-    r = be.solve(FAR_STARTS[0][0])
+    r = be.solve(FAR_STARTS[0][0], free_from=None if far else 49)
     assert r.status is QPStatus.SOLVED
+    assert be._far is far
     w_cold, it_cold = _cold(be)
     np.testing.assert_allclose(be.solution, w_cold, rtol=0.0, atol=1e-9)
-    assert r.iterations >= it_cold
+    assert r.iterations >= (_cold_far(be) if far else it_cold)
 
 
 def test_later_solves_stay_hot_started(oscillator) -> None:
@@ -85,3 +102,37 @@ def test_later_solves_stay_hot_started(oscillator) -> None:
     be.solve(x0)
     r = be.solve(x0)
     assert r.status is QPStatus.SOLVED and r.iterations <= 1
+
+
+def test_the_far_workspace_gives_the_full_qps_solution_along_a_descent(oscillator) -> None:
+    """A descent from 15 m to the deck at the speed limit, solved in order by one backend: far
+    from the deck in the far workspace (speed and jerk rows only), near it in the full one
+    after the hand-over; every solution is the cold DAQP solution of the full QP (the oracle:
+    DAQP's one-shot solve on all rows, from an empty working set). Far: to 1e-9 (measured
+    1e-14); in the full workspace to 1e-6: hot-started and cold DAQP solves of the same QP
+    differ by up to 2.8e-7 here (at 3.4 m; so does a single full workspace's), DAQP's primal
+    tolerance being 1e-7."""
+    be = _backend(oscillator, 50)
+    far_steps = 0
+    for height_m in np.linspace(15.0, 0.4, 40):
+        x0 = np.array([0.01, 0.002, 0.0, height_m, -1.0, -1.0, 0.0])
+        r = be.solve(x0)
+        assert r.status is QPStatus.SOLVED
+        atol = 1e-9 if be._far else 1e-6
+        np.testing.assert_allclose(be.solution, _cold(be)[0], rtol=0.0, atol=atol)
+        far_steps += be._far
+    # both workspaces were used: far at first, then (for good) the full one
+    assert 0 < far_steps < 40
+    assert not be._far
+
+
+def test_a_relaxation_moves_to_the_full_workspace(oscillator) -> None:
+    """The contact cap's rows are not in the far workspace: a step with a relaxation within
+    the horizon solves in the full one, with the same solution as the cold solve."""
+    be = _backend(oscillator, 50)
+    x0 = FAR_STARTS[0][0]
+    be.solve(x0)
+    assert be._far
+    r = be.solve(x0, free_from=30)
+    assert r.status is QPStatus.SOLVED and not be._far
+    np.testing.assert_allclose(be.solution, _cold(be)[0], rtol=0.0, atol=1e-9)

@@ -119,6 +119,8 @@ _FALLBACK_FLAGS = F_PLAN_HELD | F_DECEL | F_INTERNAL
 SWELL_MIN_PERIOD_S = 4.0
 SWELL_MAX_PERIOD_S = 30.0
 SWELL_F_THRESHOLD = 20.0
+#: Ticks stepped at construction before the final `reset` (`LandingController._warm_up`).
+WARM_UP_TICKS = 3
 
 
 class LandingController:
@@ -196,6 +198,35 @@ class LandingController:
         #: ``estimator.swell_prior_max_age_s``
         self._swell_prior: tuple[float, float, float] | None = None
         self._swell_prior_pending = False
+        self.reset()
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Step `WARM_UP_TICKS` ticks of a container hanging at rest high above the deck, then
+        `reset`: the first real step after construction runs code that has run before (the
+        interpreter's specialised bytecode, numba's dispatch, both DAQP workspaces, the
+        filter's initialisation) instead of paying for it (controller/README.md §5).
+
+        The ticks put the container twice the horizon's reach at the speed limit above the
+        deck, measured by the laser, the encoder and the load cell; `reset` then restores
+        every stage (the same measurements after `reset` give bit-identical commands, and
+        `tests/controller/test_mpc.py` compares a warmed and an unwarmed controller).
+        """
+        cfg, before = self.config, self.model.before
+        lim = self.planner.qp.limits
+        reach_m = max(abs(lim.speed_min_m_s), abs(lim.speed_max_m_s)) * cfg.horizon_s
+        gap_m = 2.0 * reach_m + 1.0
+        for k in range(WARM_UP_TICKS):
+            LandingController.step(
+                self,
+                Measurement(
+                    time_s=k * cfg.dt_s,
+                    gap_m=gap_m,
+                    hoist_position_m=before.deck_height_m + gap_m,
+                    hoist_speed_m_s=0.0,
+                    rope_force_n=self._weight_n,
+                ),
+            )
         self.reset()
 
     # ------------------------------------------------------------------ life cycle

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 
+import controller.mpc as mpc_module
 from controller.config import MPCConfig
 from controller.interface import Command, Measurement, Phase, Status, StepFlag
 from controller.mpc import LandingController, max_viable_change
@@ -218,6 +219,28 @@ def test_reset_makes_runs_repeat_exactly(lin) -> None:
     ctl.reset()
     second = [ctl.step(m).hoist_speed_ref_m_s for m in meas]
     assert first == second
+
+
+@pytest.mark.parametrize("backend", ["daqp", "osqp"])
+def test_the_construction_warm_up_leaves_no_trace(lin, backend, monkeypatch) -> None:
+    """A controller built with the warm-up ticks (`controller.mpc.WARM_UP_TICKS`) and one built
+    without, fed the same landing, give the same commands, field by field."""
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=50, backend=backend)
+    warmed = LandingController(cfg, lin.model())
+    monkeypatch.setattr(mpc_module, "WARM_UP_TICKS", 0)
+    cold = LandingController(cfg, lin.model())
+    for ctl in (warmed, cold):
+        bound_by_iterations(ctl)
+    plant = lin.Plant(seed=4)
+    for _ in range(80):
+        m = plant.measure()
+        a, b = warmed.step(m), cold.step(m)
+        assert (a.phase, a.status, a.flags, a.iterations, a.fallback) == (
+            b.phase, b.status, b.flags, b.iterations, b.fallback,
+        )  # fmt: skip
+        assert a.hoist_speed_ref_m_s == b.hoist_speed_ref_m_s
+        assert np.array_equal(a.plan_gap_m, b.plan_gap_m)
+        plant.advance(a.hoist_speed_ref_m_s)
 
 
 def test_touchdown_returns_to_approach_on_liftoff(lin) -> None:

@@ -27,6 +27,7 @@ __all__ = [
     "kalman_update",
     "plan_outputs",
     "relaxation_holds",
+    "swell_reductions",
     "within_tolerance",
 ]
 
@@ -457,4 +458,72 @@ def all_finite(x: NDArray[np.float64], P: NDArray[np.float64]) -> bool:  # noqa:
         for j in range(P.shape[1]):
             if not math.isfinite(P[i, j]):
                 return False
+    return True
+
+
+@njit(
+    "boolean(float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1],"
+    " float64[::1], float64[::1], float64, float64, float64, float64[::1], float64[::1],"
+    " float64[::1])",
+    cache=True,
+)
+def swell_reductions(
+    m00: NDArray[np.float64],
+    m11: NDArray[np.float64],
+    m01: NDArray[np.float64],
+    b0: NDArray[np.float64],
+    b1: NDArray[np.float64],
+    det: NDArray[np.float64],
+    raw_det: NDArray[np.float64],
+    periods_s: NDArray[np.float64],
+    span_s: float,
+    min_det_fraction: float,
+    min_periods: float,
+    a0: NDArray[np.float64],
+    a1: NDArray[np.float64],
+    reduction: NDArray[np.float64],
+) -> bool:
+    """Each swell candidate's least-squares pair and the residual's reduction by it
+    (`controller.swell.SwellDetector`'s fit), element by element in numpy's order of
+    operations (each element is one IEEE operation chain, so the results are numpy's to the
+    bit).
+
+    A candidate is distinct if ``det > min_det_fraction * raw_det`` and the window spans
+    ``min_periods`` of its periods; ``[a0, a1]`` solves its projected 2 x 2 Gram system
+    ``[[m00, m01], [m01, m11]] a = [b0, b1]`` and its reduction is ``a0 b0 + a1 b1`` (``-inf``
+    where not distinct; ``a0, a1`` there are those of a determinant 1).
+
+    Parameters
+    ----------
+    m00, m11, m01, b0, b1, det, raw_det : ndarray, shape (n,)
+        The projected Gram matrices, the correlations with the residual and the Gram
+        determinants with and without the projection.
+    periods_s : ndarray, shape (n,)
+        The candidates' periods (s).
+    span_s : float
+        The window's span (s).
+    min_det_fraction, min_periods : float
+        The distinctness thresholds.
+    a0, a1, reduction : ndarray, shape (n,)
+        Output.
+
+    Returns
+    -------
+    bool
+        Whether any candidate is distinct (if none, the outputs are not written).
+    """
+    n = m00.shape[0]
+    any_distinct = False
+    for j in range(n):
+        if det[j] > min_det_fraction * raw_det[j] and span_s >= min_periods * periods_s[j]:
+            any_distinct = True
+            break
+    if not any_distinct:
+        return False
+    for j in range(n):
+        distinct = det[j] > min_det_fraction * raw_det[j] and span_s >= min_periods * periods_s[j]
+        safe = det[j] if distinct else 1.0
+        a0[j] = (m11[j] * b0[j] - m01[j] * b1[j]) / safe
+        a1[j] = (m00[j] * b1[j] - m01[j] * b0[j]) / safe
+        reduction[j] = a0[j] * b0[j] + a1[j] * b1[j] if distinct else -math.inf
     return True

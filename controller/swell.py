@@ -53,6 +53,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg.lapack import dgeqrf, dorgqr
 
+from controller.kernels import swell_reductions
+
 __all__ = [
     "BLOCK_S",
     "CONFIRM_FITS",
@@ -162,6 +164,9 @@ class SwellDetector:
         self._omega = 2.0 * math.pi / self.periods_s
         self._capacity = int(math.ceil(window_s / BLOCK_S)) + 1
         self._log_step = math.log(self.periods_s[1] / self.periods_s[0])
+        # the candidates' pairs and reductions (`controller.kernels.swell_reductions`)
+        self._a0, self._a1 = np.zeros(N_PERIODS), np.zeros(N_PERIODS)
+        self._reduction = np.zeros(N_PERIODS)
         self.reset()
 
     def reset(self) -> None:
@@ -346,15 +351,12 @@ class SwellDetector:
         candidate's projected Gram matrix ``[[m00, m01], [m01, m11]]``, its correlations
         ``b0, b1`` with the residual and the Gram determinants with and without the
         projection."""
-        distinct = (det > MIN_DISTINCT_FRACTION**2 * raw_det) & (
-            span >= MIN_PERIODS_IN_WINDOW * self.periods_s
-        )
-        if not distinct.any():
+        a0, a1, reduction = self._a0, self._a1, self._reduction
+        if not swell_reductions(
+            m00, m11, m01, b0, b1, det, raw_det, self.periods_s, span,
+            MIN_DISTINCT_FRACTION**2, MIN_PERIODS_IN_WINDOW, a0, a1, reduction,
+        ):  # fmt: skip
             return SwellEstimate(math.nan, 0.0, 0.0, False, span)
-        safe = np.where(distinct, det, 1.0)
-        a0 = (m11 * b0 - m01 * b1) / safe
-        a1 = (m00 * b1 - m01 * b0) / safe
-        reduction = np.where(distinct, a0 * b0 + a1 * b1, -math.inf)
         k = int(np.argmax(reduction))
         red = float(reduction[k])
         rss1 = max(rss0 - red, 1e-30)
@@ -362,7 +364,9 @@ class SwellDetector:
         amplitude = math.hypot(float(a0[k]), float(a1[k]))
         period = float(self.periods_s[k])
         # a line, not the edge of the range or of the region the free roll explains
-        interior = 0 < k < N_PERIODS - 1 and bool(distinct[k - 1] and distinct[k + 1])
+        interior = 0 < k < N_PERIODS - 1 and bool(
+            reduction[k - 1] != -math.inf and reduction[k + 1] != -math.inf
+        )  # (the neighbours distinct: only a candidate that is not has -inf)
         if interior:
             r_m, r_0, r_p = (float(reduction[j]) for j in (k - 1, k, k + 1))
             curv = r_m - 2.0 * r_0 + r_p

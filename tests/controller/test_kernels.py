@@ -7,7 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from controller.kernels import condensed_vectors, plan_outputs, relaxation_holds
+from controller.kernels import (
+    condensed_vectors,
+    plan_outputs,
+    relaxation_holds,
+    swell_reductions,
+)
 
 
 def condensed_vectors_reference(x0, GT, g0, i_hi, i_ub0, i_lb0, ub_first, lb_first):
@@ -278,3 +283,44 @@ def test_relaxation_holds_matches_numpy(seed: int) -> None:
     bl_broken[N - 1] = g[N - 1] + 1e-9
     broken = (w, A_gap, A_cap, kappa, bl_broken, bu_gap, bu_env + 10.0, bl_cap, bu_cap, nc - 2)
     assert relaxation_holds(*broken) is False
+
+
+def swell_reductions_reference(m00, m11, m01, b0, b1, det, raw_det, periods_s, span_s, f, p):
+    """numpy: the swell fit's candidates (`controller.swell`'s arithmetic in whole arrays)."""
+    distinct = (det > f * raw_det) & (span_s >= p * periods_s)
+    safe = np.where(distinct, det, 1.0)
+    a0 = (m11 * b0 - m01 * b1) / safe
+    a1 = (m00 * b1 - m01 * b0) / safe
+    return distinct.any(), a0, a1, np.where(distinct, a0 * b0 + a1 * b1, -math.inf)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_swell_reductions_are_numpys_to_the_bit(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = 64
+    m00, m11 = rng.uniform(1.0, 50.0, size=(2, n))
+    m01 = rng.uniform(-5.0, 5.0, size=n)
+    b0, b1 = rng.normal(size=(2, n))
+    det = m00 * m11 - m01 * m01
+    raw_det = det * rng.uniform(1.0, 40.0, size=n)  # some below the distinctness threshold
+    periods_s = np.geomspace(4.0, 30.0, n)
+    span_s = float(rng.uniform(20.0, 80.0))
+    f, p = 0.0625, 2.5
+    a0, a1, red = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    args = (m00, m11, m01, b0, b1, det, raw_det, periods_s, span_s, f, p)
+    got = swell_reductions(*args, a0, a1, red)
+    any_ref, a0_ref, a1_ref, red_ref = swell_reductions_reference(*args)
+    assert got is bool(any_ref) and 0 < np.sum(red_ref == -math.inf) < n
+    assert np.array_equal(a0, a0_ref) and np.array_equal(a1, a1_ref)
+    assert np.array_equal(red, red_ref)
+
+
+def test_swell_reductions_without_a_distinct_candidate_writes_nothing() -> None:
+    n = 8
+    ones = np.ones(n)
+    out = [np.full(n, 7.0) for _ in range(3)]
+    # every candidate's period longer than the window allows
+    assert not swell_reductions(
+        ones, ones, ones, ones, ones, ones, ones, np.full(n, 100.0), 10.0, 0.0, 2.5, *out
+    )
+    assert all(np.all(o == 7.0) for o in out)

@@ -72,7 +72,8 @@ class DAQPBackend:
     (``free_from`` within the horizon), hands over to the full workspace for the rest of the
     landing (until `reset`), which starts from the far solve's working set. The plans are
     the full QP's to DAQP's accuracy, not bit for bit; the hand-over step reports the
-    iterations of both solves (controller/README.md §2, "Two workspaces").
+    iterations of both solves, which share one budget (the full solve gets the iterations and
+    the time the far one left) (controller/README.md §2, "Two workspaces").
 
     ``deadline_s`` is DAQP's ``time_limit`` and caps its iterations
     (``solver.daqp_iteration_time_s`` per iteration, a deterministic bound); hitting either
@@ -225,12 +226,12 @@ class DAQPBackend:
         next solve on; None restores the configured `iteration_limit` (so does `reset`).
         A solve that reaches the limit reports `QPStatus.TIMEOUT`. Not for the hot path."""
         if iterations is None:
-            settings = self._settings
+            limit = int(self._settings["iter_limit"])
         else:
             limit = check_iteration_limit(iterations)
-            settings = {**self._settings, "iter_limit": limit}
-        self._model.settings = settings
-        self._far_model.settings = settings
+        self._budget = {"iter_limit": limit, "time_limit": self._settings["time_limit"]}
+        self._model.settings = self._budget
+        self._far_model.settings = self._budget
 
     def _scale_acceleration(self) -> None:
         qp, nu, c = self.qp, self._nu, self.acceleration_scale
@@ -272,6 +273,11 @@ class DAQPBackend:
 
     def _setup(self) -> None:
         self._fill(np.zeros(NX))
+        #: a solve's budget: DAQP's iteration and time limits (`set_iteration_limit`)
+        self._budget = {
+            "iter_limit": int(self._settings["iter_limit"]),
+            "time_limit": self._settings["time_limit"],
+        }
         self._model = self._new_model(self._A, self._bu.shape[0])
         self._far_model = self._new_model(self._A_far, self._m_far)
         self._far = True  # solve in the far workspace (until a check fails or `reset`)
@@ -287,7 +293,7 @@ class DAQPBackend:
         flag, _ = model.setup(self._H, self._f, A, self._bu[:m], self._bl[:m], sense)
         if flag < 0:
             raise SolverError(f"DAQP setup failed with exit flag {flag}")
-        model.settings = self._settings
+        model.settings = {**self._settings, **self._budget}
         return model
 
     def reset(self) -> None:
@@ -323,7 +329,18 @@ class DAQPBackend:
                 self._hand_over()
         # (a far solve out of budget is the step's result: the full one would not do better)
         if not self._far and flag != _DAQP_ITERLIMIT and flag != _DAQP_TIMELIMIT:
-            w, flag, it_full = self._solve_full()
+            if it == 0:
+                w, flag, it_full = self._solve_full()
+            else:  # the hand-over step: the full solve gets what the far one left of the budget
+                budget = self._budget
+                self._model.settings = {
+                    "iter_limit": max(1, int(budget["iter_limit"]) - it),
+                    "time_limit": max(1e-9, budget["time_limit"] - (time.perf_counter() - t0)),
+                }
+                try:
+                    w, flag, it_full = self._solve_full()
+                finally:
+                    self._model.settings = budget
             it += it_full
         t1 = time.perf_counter()
         if flag == _DAQP_OPTIMAL or flag == _DAQP_SOFT_OPTIMAL:

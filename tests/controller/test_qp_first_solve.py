@@ -136,3 +136,30 @@ def test_a_relaxation_moves_to_the_full_workspace(oscillator) -> None:
     r = be.solve(x0, free_from=30)
     assert r.status is QPStatus.SOLVED and not be._far
     np.testing.assert_allclose(be.solution, _cold(be)[0], rtol=0.0, atol=1e-9)
+
+
+def test_the_hand_over_step_shares_one_iteration_budget(oscillator) -> None:
+    """The step that hands over solves twice (far, then full): both within the one iteration
+    limit, the full solve getting what the far one left (`set_iteration_limit`)."""
+    states = [np.array([0.01, 0.002, 0.0, h, -1.0, -1.0, 0.0]) for h in np.linspace(15, 0.4, 40)]
+    be = _backend(oscillator, 50)
+    far_flags = []
+    totals = []
+    for x0 in states:
+        totals.append(be.solve(x0).iterations)
+        far_flags.append(be._far)
+    k = far_flags.index(False)  # the hand-over step, and its iterations (both solves)
+    total = totals[k]
+    probe = _backend(oscillator, 50)  # the far solve's share of that step
+    for x0 in states[:k]:
+        probe.solve(x0)
+    probe._fill(states[k])
+    _w, _flag, it_far = probe._solve_far()
+    cut = total - 2
+    assert not probe._far and 0 < it_far < cut
+    be = _backend(oscillator, 50)
+    for x0 in states[:k]:
+        be.solve(x0)
+    be.set_iteration_limit(cut)
+    r = be.solve(states[k])
+    assert r.status is QPStatus.TIMEOUT and it_far < r.iterations <= cut

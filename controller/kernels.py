@@ -26,6 +26,8 @@ __all__ = [
     "kalman_predict",
     "kalman_update",
     "plan_outputs",
+    "relaxation_holds",
+    "swell_reductions",
     "within_tolerance",
 ]
 
@@ -74,6 +76,64 @@ def condensed_vectors(
         v[j] += g0[j]
     v[i_ub0] = min(v[i_hi], ub_first)
     v[i_lb0] = max(v[i_hi + 1], lb_first)
+
+
+@njit(
+    "boolean(float64[::1], float64[:, ::1], float64[:, ::1], float64[::1], float64[::1],"
+    " float64[::1], float64[::1], float64[::1], float64[::1], int64)",
+    cache=True,
+)
+def relaxation_holds(
+    w: NDArray[np.float64],
+    A_gap: NDArray[np.float64],  # noqa: N803 - the rows' textbook name
+    A_cap: NDArray[np.float64],  # noqa: N803
+    kappa: NDArray[np.float64],
+    bl_gap: NDArray[np.float64],
+    bu_gap: NDArray[np.float64],
+    bu_env: NDArray[np.float64],
+    bl_cap: NDArray[np.float64],
+    bu_cap: NDArray[np.float64],
+    i_sg: int,
+) -> bool:
+    """Whether the condensed solution ``w`` meets the gap, envelope and contact-cap rows.
+
+    The envelope rows are not multiplied out: the row of segment ``i`` at sample ``k`` is
+    ``-v_k - kappa_i h_k - se`` (`controller.qp`), the cap row ``-v_k - se`` and the gap row
+    ``h_k + sg``, so it is ``cap_k - kappa_i (gap_k - sg)``: two rows' products per sample
+    instead of ``2 + S``. The envelope rows' lower bounds are ``-INF`` (not checked).
+
+    Parameters
+    ----------
+    w : ndarray, shape (nc,)
+        The condensed variables ``[u; sg; se]``.
+    A_gap, A_cap : ndarray, shape (N, nc)
+        The gap and contact-cap rows.
+    kappa : ndarray, shape (S + 1,)
+        The envelope segments' gains (1/s), in the rows' order.
+    bl_gap, bu_gap : ndarray, shape (N,)
+        The gap rows' bounds.
+    bu_env : ndarray, shape ((S + 1) N,)
+        The envelope rows' upper bounds, segment by segment.
+    bl_cap, bu_cap : ndarray, shape (N,)
+        The cap rows' bounds.
+    i_sg : int
+        The index of ``sg`` in ``w``.
+    """
+    N, nc = A_gap.shape
+    sg = w[i_sg]
+    for k in range(N):
+        g = 0.0
+        c = 0.0
+        for j in range(nc):
+            g += A_gap[k, j] * w[j]
+            c += A_cap[k, j] * w[j]
+        if g < bl_gap[k] or g > bu_gap[k] or c < bl_cap[k] or c > bu_cap[k]:
+            return False
+        h = g - sg
+        for i in range(kappa.shape[0]):
+            if c - kappa[i] * h > bu_env[i * N + k]:
+                return False
+    return True
 
 
 @njit(
@@ -398,4 +458,72 @@ def all_finite(x: NDArray[np.float64], P: NDArray[np.float64]) -> bool:  # noqa:
         for j in range(P.shape[1]):
             if not math.isfinite(P[i, j]):
                 return False
+    return True
+
+
+@njit(
+    "boolean(float64[::1], float64[::1], float64[::1], float64[::1], float64[::1], float64[::1],"
+    " float64[::1], float64[::1], float64, float64, float64, float64[::1], float64[::1],"
+    " float64[::1])",
+    cache=True,
+)
+def swell_reductions(
+    m00: NDArray[np.float64],
+    m11: NDArray[np.float64],
+    m01: NDArray[np.float64],
+    b0: NDArray[np.float64],
+    b1: NDArray[np.float64],
+    det: NDArray[np.float64],
+    raw_det: NDArray[np.float64],
+    periods_s: NDArray[np.float64],
+    span_s: float,
+    min_det_fraction: float,
+    min_periods: float,
+    a0: NDArray[np.float64],
+    a1: NDArray[np.float64],
+    reduction: NDArray[np.float64],
+) -> bool:
+    """Each swell candidate's least-squares pair and the residual's reduction by it
+    (`controller.swell.SwellDetector`'s fit), element by element in numpy's order of
+    operations (each element is one IEEE operation chain, so the results are numpy's to the
+    bit).
+
+    A candidate is distinct if ``det > min_det_fraction * raw_det`` and the window spans
+    ``min_periods`` of its periods; ``[a0, a1]`` solves its projected 2 x 2 Gram system
+    ``[[m00, m01], [m01, m11]] a = [b0, b1]`` and its reduction is ``a0 b0 + a1 b1`` (``-inf``
+    where not distinct; ``a0, a1`` there are those of a determinant 1).
+
+    Parameters
+    ----------
+    m00, m11, m01, b0, b1, det, raw_det : ndarray, shape (n,)
+        The projected Gram matrices, the correlations with the residual and the Gram
+        determinants with and without the projection.
+    periods_s : ndarray, shape (n,)
+        The candidates' periods (s).
+    span_s : float
+        The window's span (s).
+    min_det_fraction, min_periods : float
+        The distinctness thresholds.
+    a0, a1, reduction : ndarray, shape (n,)
+        Output.
+
+    Returns
+    -------
+    bool
+        Whether any candidate is distinct (if none, the outputs are not written).
+    """
+    n = m00.shape[0]
+    any_distinct = False
+    for j in range(n):
+        if det[j] > min_det_fraction * raw_det[j] and span_s >= min_periods * periods_s[j]:
+            any_distinct = True
+            break
+    if not any_distinct:
+        return False
+    for j in range(n):
+        distinct = det[j] > min_det_fraction * raw_det[j] and span_s >= min_periods * periods_s[j]
+        safe = det[j] if distinct else 1.0
+        a0[j] = (m11[j] * b0[j] - m01[j] * b1[j]) / safe
+        a1[j] = (m00[j] * b1[j] - m01[j] * b0[j]) / safe
+        reduction[j] = a0[j] * b0[j] + a1[j] * b1[j] if distinct else -math.inf
     return True

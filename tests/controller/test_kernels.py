@@ -7,7 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from controller.kernels import condensed_vectors, plan_outputs
+from controller.kernels import (
+    condensed_vectors,
+    plan_outputs,
+    relaxation_holds,
+    swell_reductions,
+)
 
 
 def condensed_vectors_reference(x0, GT, g0, i_hi, i_ub0, i_lb0, ub_first, lb_first):
@@ -237,3 +242,85 @@ def test_within_tolerance_and_all_finite() -> None:
     assert all_finite(np.zeros(3), P)
     P[1, 2] = math.inf
     assert not all_finite(np.zeros(3), P)
+
+
+def relaxation_holds_reference(
+    w, A_gap, A_cap, kappa, bl_gap, bu_gap, bu_env, bl_cap, bu_cap, i_sg
+):
+    """numpy: every gap, envelope (``cap - kappa_i (gap - e_sg)``, multiplied out) and cap
+    row within its bounds."""
+    N = A_gap.shape[0]
+    e_sg = np.zeros(w.shape[0])
+    e_sg[i_sg] = 1.0
+    A_env = np.vstack([A_cap - k * (A_gap - e_sg) for k in kappa])
+    return bool(
+        np.all(A_gap @ w >= bl_gap) and np.all(A_gap @ w <= bu_gap)
+        and np.all(A_env @ w <= bu_env)
+        and np.all(A_cap @ w >= bl_cap) and np.all(A_cap @ w <= bu_cap)
+    ) and bu_env.shape[0] == kappa.shape[0] * N  # fmt: skip
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_relaxation_holds_matches_numpy(seed: int) -> None:
+    """Random rows and a solution, with bounds at or near the rows' values, so that about
+    half the cases hold; the kernel and the multiplied-out rows agree."""
+    rng = np.random.default_rng(seed)
+    N, nc, S = 8, 10, 3
+    w = rng.normal(size=nc)
+    A_gap, A_cap = rng.normal(size=(N, nc)), rng.normal(size=(N, nc))
+    kappa = np.sort(rng.uniform(0.2, 2.0, size=S + 1))[::-1].copy()
+    g, c = A_gap @ w, A_cap @ w
+    env = np.concatenate([c - k * (g - w[nc - 2]) for k in kappa])
+    slack = 0.05 if seed % 2 else 1.0  # (a small slack: some draw below breaks a bound)
+    bl_gap = g - np.abs(rng.normal(size=N))
+    bu_gap = np.full(N, 1e30)
+    bu_env = env + slack * rng.normal(size=env.shape[0]) + 0.1
+    bl_cap, bu_cap = np.full(N, -1e30), c + np.abs(rng.normal(size=N))
+    args = (w, A_gap, A_cap, kappa, bl_gap, bu_gap, bu_env, bl_cap, bu_cap, nc - 2)
+    assert relaxation_holds(*args) is relaxation_holds_reference(*args)
+    # a gap or cap row broken alone is seen
+    bl_broken = bl_gap.copy()
+    bl_broken[N - 1] = g[N - 1] + 1e-9
+    broken = (w, A_gap, A_cap, kappa, bl_broken, bu_gap, bu_env + 10.0, bl_cap, bu_cap, nc - 2)
+    assert relaxation_holds(*broken) is False
+
+
+def swell_reductions_reference(m00, m11, m01, b0, b1, det, raw_det, periods_s, span_s, f, p):
+    """numpy: the swell fit's candidates (`controller.swell`'s arithmetic in whole arrays)."""
+    distinct = (det > f * raw_det) & (span_s >= p * periods_s)
+    safe = np.where(distinct, det, 1.0)
+    a0 = (m11 * b0 - m01 * b1) / safe
+    a1 = (m00 * b1 - m01 * b0) / safe
+    return distinct.any(), a0, a1, np.where(distinct, a0 * b0 + a1 * b1, -math.inf)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_swell_reductions_are_numpys_to_the_bit(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = 64
+    m00, m11 = rng.uniform(1.0, 50.0, size=(2, n))
+    m01 = rng.uniform(-5.0, 5.0, size=n)
+    b0, b1 = rng.normal(size=(2, n))
+    det = m00 * m11 - m01 * m01
+    raw_det = det * rng.uniform(1.0, 40.0, size=n)  # some below the distinctness threshold
+    periods_s = np.geomspace(4.0, 30.0, n)
+    span_s = float(rng.uniform(20.0, 80.0))
+    f, p = 0.0625, 2.5
+    a0, a1, red = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    args = (m00, m11, m01, b0, b1, det, raw_det, periods_s, span_s, f, p)
+    got = swell_reductions(*args, a0, a1, red)
+    any_ref, a0_ref, a1_ref, red_ref = swell_reductions_reference(*args)
+    assert got is bool(any_ref) and 0 < np.sum(red_ref == -math.inf) < n
+    assert np.array_equal(a0, a0_ref) and np.array_equal(a1, a1_ref)
+    assert np.array_equal(red, red_ref)
+
+
+def test_swell_reductions_without_a_distinct_candidate_writes_nothing() -> None:
+    n = 8
+    ones = np.ones(n)
+    out = [np.full(n, 7.0) for _ in range(3)]
+    # every candidate's period longer than the window allows
+    assert not swell_reductions(
+        ones, ones, ones, ones, ones, ones, ones, np.full(n, 100.0), 10.0, 0.0, 2.5, *out
+    )
+    assert all(np.all(o == 7.0) for o in out)

@@ -1053,19 +1053,29 @@ def _caused_roll_comparisons(
     results: Sequence[dict[str, Any]], per: Mapping[str, Any]
 ) -> dict[str, Any]:
     """Each MPC run's caused roll over the instant release's caused roll on the same case
-    (both transferred, the instant one causing more than `MIN_INSTANT_CAUSED_DEG`)."""
+    (both transferred, the instant one causing more than `MIN_INSTANT_CAUSED_DEG`); and the
+    same over the cases whose heel change exceeds the default ``caused_roll_floor_rad``
+    (``..._above_floor``), the ones ``"auto"`` shapes: at or below it ``"auto"`` transfers at
+    once, a ratio of 1 by design."""
+    from controller.config import LandingParams
+
+    floor_deg = math.degrees(LandingParams().caused_roll_floor_rad)
     out: dict[str, Any] = {}
     for name in per:
         if CONTROLLER_RUNS[name][0] != "mpc" or name == "mpc_instant_release":
             continue
-        ratios = []
+        ratios, above = [], []
         for r in results:
             m, ref = r["runs"].get(name, {}), r["runs"].get("mpc_instant_release", {})
             a, b = m.get("caused_roll_deg"), ref.get("caused_roll_deg")
             if a is None or b is None or not b > MIN_INSTANT_CAUSED_DEG:
                 continue
             ratios.append(a / b)
+            change = ref.get("heel_change_deg")
+            if change is not None and abs(change) > floor_deg:
+                above.append(a / b)
         out[f"caused_roll_over_instant_release[{name}]"] = _pct(ratios)
+        out[f"caused_roll_over_instant_release_above_floor[{name}]"] = _pct(above)
     return out
 
 
@@ -1223,7 +1233,7 @@ def format_report(payload: dict[str, Any]) -> str:
         "| comparison | p50 | p95 | max | n |",
         "|---|---|---|---|---|",
     ]
-    caused = sorted(k for k in c if k.startswith("caused_roll_over_instant_release["))
+    caused = sorted(k for k in c if k.startswith("caused_roll_over_instant_release"))
     for key in (
         *caused,
         "residual_roll_over_instant_release",

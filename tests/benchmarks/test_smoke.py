@@ -19,6 +19,7 @@ if importlib.util.find_spec("benchmarks") is None:  # benchmarks/ is a folder, n
 
 from benchmarks import landing, solve_time  # noqa: E402
 from benchmarks.common import SCHEMA_VERSION  # noqa: E402
+from controller.config import LandingParams  # noqa: E402
 
 _HAS_DASK = importlib.util.find_spec("distributed") is not None
 
@@ -208,6 +209,24 @@ def test_the_summary_groups_cases_by_ship_and_family() -> None:
         assert row["landed"] >= 1 and fam["landed"] >= 1
     assert sum(g["mpc"]["runs"] for k, g in groups.items() if k.startswith("ship")) == 3
     assert sum(g["mpc"]["early_contacts"] for k, g in groups.items() if k.startswith("family")) == 1
+
+
+def test_the_caused_roll_ratio_above_the_floor_leaves_out_the_small_heel_changes() -> None:
+    # three cases: heel changes 0.05 deg (at or below the default 0.1 deg floor: "auto"
+    # transfers at once) and 0.3, 0.6 deg; the instant release causes 0.2 deg on each
+    floor_deg = math.degrees(LandingParams().caused_roll_floor_rad)
+    changes, caused = [0.5 * floor_deg, 3.0 * floor_deg, 6.0 * floor_deg], [0.2, 0.05, 0.1]
+    results = [
+        {"case": {}, "runs": {"mpc": {"caused_roll_deg": a},
+                              "mpc_instant_release": {"caused_roll_deg": 0.2,
+                                                      "heel_change_deg": d}}}
+        for a, d in zip(caused, changes, strict=True)
+    ]  # fmt: skip
+    comp = landing._caused_roll_comparisons(results, {"mpc": {}, "mpc_instant_release": {}})
+    assert comp["caused_roll_over_instant_release[mpc]"]["n"] == 3
+    above = comp["caused_roll_over_instant_release_above_floor[mpc]"]
+    assert above["n"] == 2
+    assert above["max"] == pytest.approx(0.5)  # 0.1 / 0.2; the 1.0 below the floor is left out
 
 
 def test_the_wave_run_tells_the_mpc_the_swell_period_only_in_swell() -> None:

@@ -230,6 +230,13 @@ class LandingParams:
         [1e4, 1e10]; converts a rope-force rate into a pay-out speed.
     force_gain_1_s : float
         Proportional gain of the rope-force loop during load transfer (1/s), in [0, 50].
+    force_integral_gain_1_s2 : float
+        Integral gain of the rope-force loop during load transfer (1/s^2), in [0, 100]; 0: a
+        proportional loop. The integral takes out the error of the deck's estimated speed,
+        which the proportional loop alone turns into a force error of ``rope_stiffness_n_m``
+        times that error over ``force_gain_1_s`` (controller/README.md, "The force loop").
+    force_integral_max_m_s : float
+        Largest pay-out or hoisting speed (m/s) the integral may add, in [0, 1].
     transfer_period_factor : float
         Duration of the rope-force ramp as a multiple of the undamped roll period at the
         loaded static heel, in [0, 10]; 1 (one period) leaves no residual free oscillation in
@@ -326,7 +333,9 @@ class LandingParams:
     touchdown_confirm_s: float = 0.3
     touchdown_press_speed_m_s: float = 0.01
     rope_stiffness_n_m: float = 1.0e7
-    force_gain_1_s: float = 2.0
+    force_gain_1_s: float = 4.0
+    force_integral_gain_1_s2: float = 4.0
+    force_integral_max_m_s: float = 0.1
     transfer_period_factor: float = 1.0
     transfer_timing: bool = True
     transfer_min_roll_rad: float = 0.002
@@ -360,6 +369,8 @@ class LandingParams:
         "touchdown_press_speed_m_s": interval("[0, 0.1]", "m/s"),
         "rope_stiffness_n_m": interval("[1e4, 1e10]", "N/m"),
         "force_gain_1_s": interval("[0, 50]", "1/s"),
+        "force_integral_gain_1_s2": interval("[0, 100]", "1/s^2"),
+        "force_integral_max_m_s": interval("[0, 1]", "m/s"),
         "transfer_period_factor": interval("[0, 10]"),
         "transfer_min_roll_rad": interval("[0, 0.1]", "rad"),
         "transfer_min_s": interval("[0.1, 60]", "s"),

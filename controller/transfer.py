@@ -14,8 +14,10 @@ LOAD_TRANSFER
     second step goes back up to the touchdown's force (the rope
     takes weight back: the hook hoists relative to the deck); the last reference lies
     ``transfer_slack_fraction`` of the weight below the end force (a slack rope). Speed
-    reference: the deck's predicted speed plus ``(dF_ref/dt + k_F*(F_ref - F))/k_rope``; never
-    paying out relative to the deck while the laser sees a gap. The deck's predicted speed
+    reference: the deck's predicted speed plus ``(dF_ref/dt + k_F*(F_ref - F) + k_I*int(F_ref -
+    F))/k_rope`` (the integral clamped, held on the slack reference and in the air: it takes out
+    the error of the deck's estimated speed; controller/README.md, "The force loop's gains");
+    never paying out relative to the deck while the laser sees a gap. The deck's predicted speed
     (``deck_feedforward``, for the steps: `FEEDFORWARD_STRATEGIES`) is its estimated speed plus
     its acceleration (the roll model's
     ``p' = a21 e + a22 p + b2 dM``, times the deck slope) times the drive's lag and half a
@@ -50,6 +52,11 @@ BLIND_GAIN_1_S = 0.5
 #: present roll, cancels it worse with the feed-forward (paper scenario, 1.5 deg free roll:
 #: residual 0.193 deg against 0.037 deg), and the untimed ramp's reference moves slowly.
 FEEDFORWARD_STRATEGIES = ("instant", "zv", "zvd", "bangbang", "auto", "min_time")
+#: After a step of the rope-force reference the force loop's integral holds for this many
+#: proportional time constants (1/force_gain_1_s): e^-3, 5 % of the step, is left.
+INTEGRAL_HOLD_GAINS = 3.0
+#: The least gain (1/s) that hold is computed with (a proportional gain of 0 holds 30 s).
+INTEGRAL_HOLD_GAIN_MIN_1_S = 0.1
 #: Least static-heel change (rad) a timed transfer is planned for.
 MIN_HEEL_CHANGE_RAD = 1e-9
 #: Round-off allowed on the extra slack's cap (m).
@@ -132,6 +139,12 @@ class LoadTransfer:
         self._deck_accel = (0.0, 0.0, 0.0, 0.0)
         #: transfers started since the reset (a landing's second one steps down monotonically)
         self._starts = 0
+        #: the force loop's integral, as the speed it adds (m/s), and its last sample time (s)
+        self._integral_m_s = 0.0
+        self._integral_time_s = _NAN
+        self._integral_ref_n = _NAN
+        self._integral_hold_until_s = _NAN
+        self._touchdown_force_n = _NAN
 
     # ------------------------------------------------------------------ TOUCHDOWN
     def touchdown_speed_m_s(
@@ -201,11 +214,16 @@ class LoadTransfer:
         )
         f_hold = min(max(f_hold, f_end), self.start_force_n)
         self._hold_force_n = f_hold
+        self._touchdown_force_n = f_hold
         self._ramp_start_s = time_s
         self._ramp_duration_s = lp.transfer_period_factor * after.natural_period_s
         self.plan = (time_s, self._ramp_duration_s, _NAN)
         self._deck_accel = _deck_acceleration_terms(before)
         self._steps = ()
+        self._integral_m_s = 0.0
+        self._integral_time_s = _NAN
+        self._integral_ref_n = _NAN
+        self._integral_hold_until_s = _NAN
         strategy = lp.transfer_strategy
         if strategy != "timed" and strategy != "ramp":
             self._start_steps(
@@ -368,14 +386,59 @@ class LoadTransfer:
         v_deck = deck_speed_m_s + self._lead_s * deck_accel + self._sinkage_m_n * df_ref
         k_rope = lp.rope_stiffness_n_m
         flags = 0
+        in_air = not _isnan(gap_m) and gap_m > lp.contact_gap_m
         if not _isnan(rope_force_n):
-            target = v_deck + (df_ref + lp.force_gain_1_s * (f_ref - rope_force_n)) / k_rope
+            error_n = f_ref - rope_force_n
+            self._integrate(
+                time_s=time_s, rope_force_n=rope_force_n, f_ref=f_ref, f_end=f_end, in_air=in_air
+            )
+            target = v_deck + (df_ref + lp.force_gain_1_s * error_n) / k_rope + self._integral_m_s
         else:
-            target = v_deck + df_ref / k_rope
+            target = v_deck + df_ref / k_rope + self._integral_m_s
             flags = F_ROPE_MISSING
-        if not _isnan(gap_m) and gap_m > lp.contact_gap_m:
+        if in_air:
             target = max(target, v_deck)  # never pay out while the laser sees a gap
         return target, flags
+
+    def _integrate(
+        self, *, time_s: float, rope_force_n: float, f_ref: float, f_end: float, in_air: bool
+    ) -> None:
+        """The force loop's integral of ``F_ref - F`` over the sample since the last (its
+        speed, clamped to ``force_integral_max_m_s``): in contact, the error of the deck's
+        estimated speed. It holds where the error is not that:
+
+        * while the reference asks for a slack rope (below the end force: the error is the
+          slack) and while the laser sees a gap;
+        * for `INTEGRAL_HOLD_GAINS` over ``force_gain_1_s`` after the reference steps (the
+          proportional loop's own transient: ZVD's second step wound it up to 0.033 m/s of
+          pay-out and its transfer caused 0.66 deg against 0.05 deg on the calm paper case);
+        * while the reference asks for more than the rope held at the transfer's start (the
+          ramps start at the hanging force, above the touchdown's: the integral would take the
+          whole weight back onto the rope).
+        """
+        lp = self._lp
+        last, self._integral_time_s = self._integral_time_s, time_s
+        if f_ref != self._integral_ref_n:
+            self._integral_ref_n = f_ref
+            self._integral_hold_until_s = time_s + INTEGRAL_HOLD_GAINS / max(
+                lp.force_gain_1_s, INTEGRAL_HOLD_GAIN_MIN_1_S
+            )
+        if (
+            _isnan(last)
+            or lp.force_integral_gain_1_s2 <= 0.0
+            or in_air
+            or f_ref < f_end
+            or f_ref > self._touchdown_force_n
+            or time_s < self._integral_hold_until_s - TIME_ROUNDING_S
+        ):
+            return
+        dt = time_s - last
+        if not dt > 0.0:
+            return
+        error_n = f_ref - rope_force_n
+        v = self._integral_m_s + lp.force_integral_gain_1_s2 * error_n * dt / lp.rope_stiffness_n_m
+        cap = lp.force_integral_max_m_s
+        self._integral_m_s = min(max(v, -cap), cap)
 
     def ready_to_release(self, *, time_s: float, rope_force_n: float) -> bool:
         """The ramp has ended and the rope force is down to ``release_force_fraction`` of the

@@ -259,9 +259,14 @@ def test_transfer_strategy_config() -> None:
         MPCConfig.from_dict({"landing": {"transfer_strategy": 1}})
 
 
+#: The force loop proportional only (no integral), for reading the reference back.
+P_LOOP = {"force_integral_gain_1_s2": 0.0}
+
+
 def _force_reference(transfer: LoadTransfer, time_s: float, *, force_gain_1_s: float) -> float:
     """The rope-force reference, read back from the speed command with the rope at zero force
-    (deck still, no gap reading): ``v = k_F (F_ref - 0) / k_rope`` between steps."""
+    (deck still, no gap reading): ``v = k_F (F_ref - 0) / k_rope`` between steps, on a
+    proportional loop (`P_LOOP`)."""
     k_rope = LandingParams().rope_stiffness_n_m
     v, _ = transfer.transfer_speed_m_s(
         time_s=time_s, rope_force_n=0.0, gap_m=math.nan, deck_speed_m_s=0.0
@@ -272,7 +277,7 @@ def _force_reference(transfer: LoadTransfer, time_s: float, *, force_gain_1_s: f
 @pytest.mark.parametrize("strategy", ["instant", "zv", "zvd"])
 def test_force_reference_steps_down_on_the_model_period(strategy: str) -> None:
     zeta = 0.05
-    cfg = MPCConfig.from_dict({"landing": {"transfer_strategy": strategy}})
+    cfg = MPCConfig.from_dict({"landing": {"transfer_strategy": strategy, **P_LOOP}})
     weight_n = 353e3
     transfer = LoadTransfer(cfg, weight_n, 0.0)
     before = OperatingPoint(
@@ -321,7 +326,7 @@ def test_bangbang_force_reference_takes_weight_back_up_to_the_touchdown_force() 
     zeta = 0.05
     # no least deck share beyond the touchdown's: the step back up goes to the touchdown's force
     cfg = MPCConfig.from_dict(
-        {"landing": {"transfer_strategy": "bangbang", "transfer_deck_share_min": 0.0}}
+        {"landing": {"transfer_strategy": "bangbang", "transfer_deck_share_min": 0.0, **P_LOOP}}
     )
     lp = cfg.landing
     weight_n = 353e3
@@ -389,7 +394,7 @@ def test_bangbang_force_reference_takes_weight_back_up_to_the_touchdown_force() 
 
 def test_bangbang_keeps_the_least_deck_share() -> None:
     # default transfer_deck_share_min: the rope takes back at most 1 - 0.4 of the weight
-    cfg = MPCConfig.from_dict({"landing": {"transfer_strategy": "bangbang"}})
+    cfg = MPCConfig.from_dict({"landing": {"transfer_strategy": "bangbang", **P_LOOP}})
     lp = cfg.landing
     weight_n, zeta = 353e3, 0.05
     transfer = LoadTransfer(cfg, weight_n, 0.0)
@@ -531,3 +536,116 @@ def test_benchmark_scenario_sets_the_period_error_and_strategy() -> None:
     assert math.sqrt(base.plant.inertia_factor / sc.plant.inertia_factor) == pytest.approx(1.1)
     assert sc.roll.initial_heel_rad == 0.0
     assert MPCConfig.from_dict(sc.controller).landing.transfer_strategy == "zvd"
+
+
+def _taut_rope_loop(
+    *, integral_gain_1_s2: float, speed_error_m_s: float, duration_s: float, gap_m: float = math.nan
+) -> tuple[float, float, LoadTransfer]:
+    """The force loop on a taut rope resting on a deck that rises at 0.02 m/s, whose estimated
+    speed is ``speed_error_m_s`` off, the drum following its reference within the sample:
+    ``F = F0 + k_rope (z_hook - z_deck)``. ZV steps on a 200 s period hold the first step's
+    reference (half the weight, above the end force) for 100 s. Returns the final force
+    error ``F_ref - F`` (N), the reference, and the transfer."""
+    cfg = MPCConfig.from_dict(
+        {"landing": {"transfer_strategy": "zv", "force_integral_gain_1_s2": integral_gain_1_s2}}
+    )
+    weight_n, dt = 353e3, cfg.dt_s
+    op = OperatingPoint(
+        roll=oscillator_roll_model(200.0, 0.0, 1e10, 0.0), deck_height_m=0.0, deck_slope_m_rad=0.0
+    )
+    transfer = LoadTransfer(cfg, weight_n, 0.0)
+    transfer.start(
+        time_s=0.0,
+        rope_force_n=weight_n,
+        hanging_force_n=weight_n,
+        before=op,
+        after=op,
+        roll=(0, 0),
+    )
+    f_ref = weight_n * (1.0 - shaper_steps(strategy="zv", period_s=200.0, damping_ratio=0.0)[0][1])
+    k_rope, v_deck = cfg.landing.rope_stiffness_n_m, 0.02
+    f = weight_n
+    for k in range(round(duration_s / dt)):
+        v, _ = transfer.transfer_speed_m_s(
+            time_s=k * dt, rope_force_n=f, gap_m=gap_m, deck_speed_m_s=v_deck + speed_error_m_s
+        )
+        f += k_rope * (v - v_deck) * dt
+    return f_ref - f, f_ref, transfer
+
+
+def test_the_force_loop_integral_takes_out_the_deck_speed_error() -> None:
+    # oracle: a proportional loop settles where k_F e = -k_rope dv (the closed form of
+    # dF/dt = k_rope dv + k_F e at rest); the integral drives the error to zero
+    lp = LandingParams()
+    dv = 0.002
+    e_p, f_ref, _ = _taut_rope_loop(integral_gain_1_s2=0.0, speed_error_m_s=dv, duration_s=30.0)
+    closed_form = -lp.rope_stiffness_n_m * dv / lp.force_gain_1_s
+    assert e_p == pytest.approx(closed_form, rel=1e-6)
+    assert abs(closed_form) > 0.02 * f_ref  # 10 kN: a force error worth taking out
+    e_pi, _, _ = _taut_rope_loop(
+        integral_gain_1_s2=lp.force_integral_gain_1_s2, speed_error_m_s=dv, duration_s=30.0
+    )
+    assert abs(e_pi) < 1e-3 * abs(closed_form)
+
+
+def test_the_force_loop_integral_is_clamped_and_holds_in_the_air() -> None:
+    lp = LandingParams()
+    cap = lp.force_integral_max_m_s
+    dv = cap + 0.003  # beyond what the integral may take out: the rest as a proportional error
+    e, _, transfer = _taut_rope_loop(
+        integral_gain_1_s2=lp.force_integral_gain_1_s2, speed_error_m_s=dv, duration_s=60.0
+    )
+    assert e == pytest.approx(-lp.rope_stiffness_n_m * (dv - cap) / lp.force_gain_1_s, rel=1e-6)
+    # the laser sees a gap: the integral learns nothing
+    _, _, in_air = _taut_rope_loop(
+        integral_gain_1_s2=lp.force_integral_gain_1_s2,
+        speed_error_m_s=dv,
+        duration_s=5.0,
+        gap_m=0.2,
+    )
+    assert in_air._integral_m_s == 0.0
+
+
+def test_the_force_loop_integral_holds_after_a_step_and_above_the_touchdown_force() -> None:
+    from controller.transfer import INTEGRAL_HOLD_GAINS
+
+    lp = LandingParams()
+    weight_n, k_rope = 353e3, lp.rope_stiffness_n_m
+    op = OperatingPoint(
+        roll=oscillator_roll_model(PERIOD_S, 0.0, 1e10, 0.0),
+        deck_height_m=0.0,
+        deck_slope_m_rad=0.0,
+    )
+    hold_s = INTEGRAL_HOLD_GAINS / lp.force_gain_1_s
+
+    def integral_after(strategy: str, touchdown_force_n: float, times_s: list[float]) -> float:
+        cfg = MPCConfig.from_dict({"landing": {"transfer_strategy": strategy}})
+        transfer = LoadTransfer(cfg, weight_n, 0.0)
+        transfer.start(
+            time_s=0.0,
+            rope_force_n=touchdown_force_n,
+            hanging_force_n=weight_n,
+            before=op,
+            after=op,
+            roll=(0.0, 0.0),
+        )
+        for t in times_s:  # the rope held at the touchdown's force: a constant error
+            transfer.transfer_speed_m_s(
+                time_s=t, rope_force_n=touchdown_force_n, gap_m=math.nan, deck_speed_m_s=0.0
+            )
+        return transfer._integral_m_s
+
+    dt = 0.05
+    # ZV: the first step (half the weight) at 0; nothing is integrated within the hold
+    during = [k * dt for k in range(round(0.9 * hold_s / dt))]
+    assert integral_after("zv", weight_n, during) == 0.0
+    after = [k * dt for k in range(round((hold_s + 1.0) / dt))]
+    first_ref = weight_n * (
+        1.0 - shaper_steps(strategy="zv", period_s=PERIOD_S, damping_ratio=0.0)[0][1]
+    )
+    n_after = sum(1 for t in after if t >= hold_s - 1e-9)  # each adds the interval before it
+    expected = lp.force_integral_gain_1_s2 * (first_ref - weight_n) * dt * n_after / k_rope
+    assert integral_after("zv", weight_n, after) == pytest.approx(expected, rel=1e-9)
+    # the ramp starts at the hanging force, above a touchdown at 80 %: held while above it
+    t_ramp = [k * dt for k in range(round(0.15 * PERIOD_S / dt))]  # reference above 0.85 W
+    assert integral_after("ramp", 0.8 * weight_n, t_ramp) == 0.0

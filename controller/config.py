@@ -819,8 +819,12 @@ class IdentificationParams:
     merge_gate_sigmas : float
         `controller.identification.merge_identified` keeps the held GM when the latest fit
         differs from it by more than this many combined standard deviations, in (0, 20]: at 3,
-        a Gaussian fit with an honest std is kept out 0.27 % of the time, and a kept-out fit
-        that the next one confirms is taken.
+        a Gaussian fit with an honest std is kept out 0.27 % of the time.
+    gm_change_fits : int
+        How many kept-out fits that agree with each other (within the same gate) replace the
+        held GM as a genuine change, in [2, 10]. At 2, two fits biased alike by other cranes'
+        unannounced moments passed for a change on B-354's 200-move plan; at 3 a wrong held
+        GM is left after three clean landings.
     """
 
     heel_tolerance_rad: float = 0.005
@@ -833,6 +837,7 @@ class IdentificationParams:
     gm_plausible_min_factor: float = 0.3
     gm_plausible_max_factor: float = 3.0
     merge_gate_sigmas: float = 3.0
+    gm_change_fits: int = 3
 
     _RANGES: ClassVar[RangeTable] = {
         "heel_tolerance_rad": interval("(0, 0.2]", "rad"),
@@ -845,6 +850,7 @@ class IdentificationParams:
         "gm_plausible_min_factor": interval("(0, 1]"),
         "gm_plausible_max_factor": interval("[1, 100]"),
         "merge_gate_sigmas": interval("(0, 20]"),
+        "gm_change_fits": interval("[2, 10]"),
     }
 
     def __post_init__(self) -> None:

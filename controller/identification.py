@@ -1028,9 +1028,16 @@ class IdentifiedShip:
     gm_rejection : GMRejection
         Why that fit is not in ``gm_m`` (``NONE``: it is).
     gm_candidate_m, gm_candidate_std_m : float
-        The last fit the merge gate kept out (m), the candidate of a genuine change: the next
-        fit that agrees with it replaces the held estimate (`merge_identified`); ``nan``
-        when none is pending.
+        The candidate of a genuine change (m): the inverse-variance mean of the fits the merge
+        gate kept out that agree with each other (`merge_identified`); ``nan`` when none is
+        pending.
+    gm_candidate_fits : int
+        How many fits are in that candidate; at `IdentificationParams.gm_change_fits` it
+        replaces the held estimate.
+    heel_step_f_ratio : float
+        The F ratio of the unannounced heel step read in the landing's record
+        (`find_heel_step`; the larger of the two windows'), 0 when none was found. Such a
+        record's GM neither starts nor confirms a candidate of a change.
     """
 
     gm_m: float = math.nan
@@ -1063,6 +1070,8 @@ class IdentifiedShip:
     gm_rejection: GMRejection = GMRejection.NONE
     gm_candidate_m: float = math.nan
     gm_candidate_std_m: float = math.nan
+    gm_candidate_fits: int = 0
+    heel_step_f_ratio: float = 0.0
 
     def _use_equivalent(self) -> bool:
         eq_std, lin_std = self.equivalent_damping_ratio_std, self.linear_damping_ratio_std
@@ -1201,6 +1210,8 @@ def identify_landing(
         )
         return max(honest, profile_offset_std_rad(tw, yw, fit))
 
+    step_f: list[float] = []
+
     def step_level(
         tw: NDArray, yw: NDArray, period_s: float, side: str, fit: DecayFit
     ) -> tuple[float, float]:
@@ -1208,12 +1219,14 @@ def identify_landing(
 
         Its std is at least half the difference from the no-step fit's offset: over a short
         record a step and a second oscillation (a swell with the roll) fit alike, to the
-        noise, so the two readings bracket the heel."""
+        noise, so the two readings bracket the heel. A step taken puts its F ratio in
+        ``step_f``."""
         step = find_heel_step(
             tw, yw, period_guess_s=period_s, damping_guess=zeta_b, no_step_fit=fit
         )
         if step is None:
             return math.nan, math.nan
+        step_f.append(step.f_ratio)
         lvl, sd = (
             (step.level_end_rad, step.level_end_std_rad)
             if side == "end"
@@ -1276,6 +1289,7 @@ def identify_landing(
     if not free0 and gm.gm_m > 0.0:  # the period held: again with the identified stiffness
         heel0, heel0_std, gm = heel_before(d1 * gm.gm_after_m / (d0 * gm.gm_m))
     out["heel_before_rad"], out["heel_before_std_rad"] = heel0, heel0_std
+    out["heel_step_f_ratio"] = max(step_f, default=0.0)
     gm_std = max(gm.gm_std_m, p.gm_relative_std_floor * abs(gm.gm_m))
     out["gm_fit_m"], out["gm_fit_std_m"] = gm.gm_m, gm_std
     lo, hi = (f * float(ship.gm_m) for f in (p.gm_plausible_min_factor, p.gm_plausible_max_factor))
@@ -1338,30 +1352,46 @@ def _agree(a: tuple[float, float], b: tuple[float, float], k_sigmas: float) -> b
 
 
 def _gated_gm(
-    earlier: IdentifiedShip, latest: IdentifiedShip, k_sigmas: float
+    earlier: IdentifiedShip, latest: IdentifiedShip, params: IdentificationParams
 ) -> tuple[dict[str, Any], bool]:
     """The held GM after the latest fit (the merge gate, `merge_identified`): the fields to
     set, and whether the latest fit was kept out."""
+    k = params.merge_gate_sigmas
     held = (earlier.gm_m, earlier.gm_std_m)
     fit = (latest.gm_m, latest.gm_std_m)
     pending = (earlier.gm_candidate_m, earlier.gm_candidate_std_m)
-    no_candidate = {"gm_candidate_m": math.nan, "gm_candidate_std_m": math.nan}
+    n_pending = int(earlier.gm_candidate_fits) if _has(*pending) else 0
+    same_candidate = {
+        "gm_candidate_m": pending[0],
+        "gm_candidate_std_m": pending[1],
+        "gm_candidate_fits": n_pending,
+    }
+    no_candidate: dict[str, Any] = {
+        "gm_candidate_m": math.nan,
+        "gm_candidate_std_m": math.nan,
+        "gm_candidate_fits": 0,
+    }
     if not _has(*fit):
         keep = {"gm_m": held[0], "gm_std_m": held[1]} if _has(*held) else {}
-        return {**keep, "gm_candidate_m": pending[0], "gm_candidate_std_m": pending[1]}, False
-    if not _has(*held) or _agree(held, fit, k_sigmas):
+        return {**keep, **same_candidate}, False
+    if not _has(*held) or _agree(held, fit, k):
         gm, std = _weighted([p for p in (held, fit) if _has(*p)])
         return {"gm_m": gm, "gm_std_m": std, **no_candidate}, False
-    if _has(*pending) and _agree(pending, fit, k_sigmas):  # a change, confirmed
-        gm, std = _weighted([pending, fit])
-        return {"gm_m": gm, "gm_std_m": std, **no_candidate}, False
-    return {
+    kept_out = {
         "gm_m": held[0],
         "gm_std_m": held[1],
-        "gm_candidate_m": fit[0],
-        "gm_candidate_std_m": fit[1],
         "gm_rejection": latest.gm_rejection | GMRejection.DISAGREES,
-    }, True
+    }
+    if latest.heel_step_f_ratio > 0.0:  # an unexplained heel step: no evidence of a change
+        return {**kept_out, **same_candidate}, True
+    if n_pending and _agree(pending, fit, k):
+        cand, cand_std = _weighted([pending, fit])
+        if n_pending + 1 >= params.gm_change_fits:  # a change, confirmed
+            return {"gm_m": cand, "gm_std_m": cand_std, **no_candidate}, False
+        confirmed = {"gm_candidate_m": cand, "gm_candidate_std_m": cand_std}
+        return {**kept_out, **confirmed, "gm_candidate_fits": n_pending + 1}, True
+    fresh = {"gm_candidate_m": fit[0], "gm_candidate_std_m": fit[1], "gm_candidate_fits": 1}
+    return {**kept_out, **fresh}, True
 
 
 def merge_identified(
@@ -1377,18 +1407,25 @@ def merge_identified(
     swell is the latest landing's, or the earlier one's (with its time found) if the latest
     has none.
 
-    The GM is gated, so that one bad fit (another crane's unannounced moment inside the
+    The GM is gated, so that bad fits (another crane's unannounced moment inside the
     landing's record, a swell) cannot take over the held estimate: a fit that differs from
     the held GM by more than ``params.merge_gate_sigmas`` combined standard deviations
     (``sqrt(std_held**2 + std_fit**2)``) is kept out (``gm_rejection`` gains ``DISAGREES``)
-    and becomes the candidate (``gm_candidate_m``); the next fit that agrees with the
-    candidate within the same gate (and not with the held value) is a genuine change: the
-    held GM becomes the weighted mean of the two, the older estimate dropped. The inertia
-    (which the landing computed from its own GM) is not merged from a kept-out fit.
+    and starts a candidate of a change (``gm_candidate_m``, ``gm_candidate_fits`` 1); each
+    later kept-out fit that agrees with the candidate within the same gate joins it
+    (inverse-variance mean), one that does not replaces it. When ``params.gm_change_fits``
+    fits agree in the candidate, it is a genuine change: the held GM becomes the candidate,
+    the older estimate dropped. A fit whose record had an unexplained heel step
+    (``heel_step_f_ratio`` > 0, `find_heel_step`) is kept out but neither starts nor joins a
+    candidate: two records biased alike by other cranes' moments agree with each other
+    (on B-354's 200-move plan, two such fits 1.21 +- 0.11 m and 1.55 +- 0.11 m against
+    0.66 m and 0.57 m true made a "change" when two fits sufficed). A fit that agrees with
+    the held GM drops the candidate. The inertia (which the landing computed from its own
+    GM) is not merged from a kept-out fit.
     """
     if earlier is None:
         return latest
-    k = (IdentificationParams() if params is None else params).merge_gate_sigmas
+    p = IdentificationParams() if params is None else params
     out: dict[str, Any] = {}
     if math.isnan(latest.swell_period_s) and not math.isnan(earlier.swell_period_s):
         out.update(
@@ -1396,7 +1433,7 @@ def merge_identified(
             swell_amplitude_rad=earlier.swell_amplitude_rad,
             swell_time_s=earlier.swell_time_s,
         )
-    gm_fields, kept_out = _gated_gm(earlier, latest, k)
+    gm_fields, kept_out = _gated_gm(earlier, latest, p)
     out.update(gm_fields)
     for value_key, std_key in _MERGED:
         if value_key == "gm_m" or (kept_out and value_key == "inertia_kg_m2"):

@@ -470,20 +470,61 @@ def test_one_fit_that_disagrees_does_not_take_over_the_held_gm():
     assert math.isnan(m2.gm_candidate_m)
 
 
-def test_two_fits_that_agree_with_each_other_are_a_genuine_change():
+def test_fits_that_agree_with_each_other_are_a_genuine_change():
     from controller.identification import merge_identified
 
+    n = IdentificationParams().gm_change_fits
     held = IdentifiedShip(gm_m=1.0, gm_std_m=0.01, booked_gm_m=1.0, kg_shift_m=0.0)
-    first = IdentifiedShip(gm_m=0.85, gm_std_m=0.01, booked_gm_m=1.0, kg_shift_m=0.15)
-    second = IdentifiedShip(gm_m=0.86, gm_std_m=0.01, booked_gm_m=1.0, kg_shift_m=0.14)
-    m = merge_identified(merge_identified(held, first), second)
-    assert m.gm_rejection == GMRejection.NONE
-    assert m.gm_m == pytest.approx(0.855)  # the two new fits, the old estimate dropped
-    assert m.gm_std_m == pytest.approx(0.01 / math.sqrt(2))
-    # a second fit that agrees with neither replaces the candidate, the held value stays
+    fits = [IdentifiedShip(gm_m=0.85 + 0.005 * i, gm_std_m=0.01, booked_gm_m=1.0) for i in range(n)]
+    m = held
+    for i, fit in enumerate(fits[:-1]):
+        m = merge_identified(m, fit)
+        assert m.gm_m == 1.0 and m.gm_rejection & GMRejection.DISAGREES  # not yet a change
+        assert m.gm_candidate_fits == i + 1
+    m = merge_identified(m, fits[-1])
+    assert m.gm_rejection == GMRejection.NONE and m.gm_candidate_fits == 0
+    # the new fits' mean, the old estimate dropped
+    assert m.gm_m == pytest.approx(np.mean([f.gm_m for f in fits]))
+    assert m.gm_std_m == pytest.approx(0.01 / math.sqrt(n))
+    # a kept-out fit that agrees with neither the held GM nor the candidate replaces the
+    # candidate, the held value stays
     other = IdentifiedShip(gm_m=1.2, gm_std_m=0.01, booked_gm_m=1.0, kg_shift_m=-0.2)
-    m3 = merge_identified(merge_identified(held, first), other)
-    assert m3.gm_m == 1.0 and m3.gm_candidate_m == 1.2
+    m3 = merge_identified(merge_identified(held, fits[0]), other)
+    assert m3.gm_m == 1.0 and m3.gm_candidate_m == 1.2 and m3.gm_candidate_fits == 1
+
+
+def test_two_fits_biased_alike_are_not_a_change():
+    """B-354's 200-move plan, uncoordinated: QC2 held 0.658 +- 0.003 m (0.661 m true); two
+    landings with one unannounced transfer each fitted 1.206 +- 0.114 and 1.546 +- 0.113 m
+    (2.1 combined stds apart, so they agree). Two such fits are not a change."""
+    from controller.identification import merge_identified
+
+    held = IdentifiedShip(gm_m=0.658, gm_std_m=0.003, booked_gm_m=0.7)
+    m = merge_identified(held, IdentifiedShip(gm_m=1.206, gm_std_m=0.114, booked_gm_m=0.7))
+    m = merge_identified(m, IdentifiedShip(gm_m=1.546, gm_std_m=0.113, booked_gm_m=0.7))
+    assert m.gm_m == 0.658 and m.gm_rejection & GMRejection.DISAGREES
+    assert m.gm_candidate_fits == 2
+
+
+def test_a_fit_read_past_a_heel_step_neither_starts_nor_confirms_a_change():
+    from controller.identification import merge_identified
+
+    params = IdentificationParams(gm_change_fits=2)
+    held = IdentifiedShip(gm_m=1.0, gm_std_m=0.01, booked_gm_m=1.0)
+    clean = IdentifiedShip(gm_m=0.85, gm_std_m=0.01, booked_gm_m=1.0)
+    stepped = dataclasses.replace(clean, gm_m=0.86, heel_step_f_ratio=40.0)
+    m = merge_identified(held, stepped, params)  # kept out, no candidate
+    assert m.gm_m == 1.0 and m.gm_rejection & GMRejection.DISAGREES
+    assert math.isnan(m.gm_candidate_m) and m.gm_candidate_fits == 0
+    m = merge_identified(merge_identified(held, clean, params), stepped, params)
+    assert m.gm_m == 1.0 and m.gm_candidate_m == 0.85 and m.gm_candidate_fits == 1
+    # without the step the same fit confirms
+    m = merge_identified(
+        merge_identified(held, clean, params),
+        dataclasses.replace(stepped, heel_step_f_ratio=0.0),
+        params,
+    )
+    assert m.gm_m == pytest.approx(0.855) and m.gm_rejection == GMRejection.NONE
 
 
 def test_the_gate_is_k_combined_sigmas():
@@ -501,13 +542,22 @@ def test_the_gate_is_k_combined_sigmas():
 
 
 # ---------------------------------------------------------------------------- honest stds
-def _closed_form_record(b354, *, step_t_s=None, step_fraction=0.0, swell_fraction=0.0, phase=0.3):
-    """Closed form: the true ship's static heels (GM 0.85x booked), 0.3 / 0.4 deg linear free
-    rolls at her periods hanging (0-30 s) and loaded (40-80 s), plus an unannounced heel step
-    (a fraction of the container's heel change) and a 12.6 s swell (amplitude a fraction of
-    it), 0.02 deg white noise."""
+def _closed_form_record(
+    b354,
+    *,
+    step_t_s=None,
+    step_fraction=0.0,
+    swell_fraction=0.0,
+    phase=0.3,
+    gm_factor=0.85,
+    seed=0,
+):
+    """Closed form: the true ship's static heels (GM ``gm_factor`` x booked), 0.3 / 0.4 deg
+    linear free rolls at her periods hanging (0-30 s) and loaded (40-80 s), plus an
+    unannounced heel step (a fraction of the container's heel change) and a 12.6 s swell
+    (amplitude a fraction of it), 0.02 deg white noise."""
     point = _point()
-    true = _true_ship(b354, 0.85)
+    true = _true_ship(b354, gm_factor)
     loaded = _loaded(true, point)
     phi0, phi1 = true.static_heel_rad(0.0), loaded.static_heel_rad(0.0)
     dh = phi1 - phi0
@@ -525,7 +575,7 @@ def _closed_form_record(b354, *, step_t_s=None, step_fraction=0.0, swell_fractio
     if step_t_s is not None:
         heel = heel + np.where(t >= step_t_s, step_fraction * dh, 0.0)
     heel = heel + swell_fraction * abs(dh) * np.sin(2 * math.pi * t / 12.6 + phase)
-    heel = heel + np.random.default_rng(0).normal(0.0, NOISE_RAD, t.size)
+    heel = heel + np.random.default_rng(seed).normal(0.0, NOISE_RAD, t.size)
     return point, t, heel, true.gm_m
 
 
@@ -624,3 +674,38 @@ def test_a_non_physical_fit_is_rejected_not_merged(b354, gm_factor):
     held = IdentifiedShip(gm_m=b354.gm_m, gm_std_m=0.01, booked_gm_m=b354.gm_m, kg_shift_m=0.0)
     m = merge_identified(held, ident)
     assert m.gm_m == held.gm_m and m.gm_rejection == GMRejection.IMPLAUSIBLE
+
+
+@pytest.mark.parametrize("gm_factor", [0.9, 1.1])
+def test_a_genuine_gm_mismatch_is_learnt_within_a_few_landings(b354, gm_factor):
+    """A plant whose GM is 0.9x or 1.1x the booked one, clean landings (closed-form records,
+    a noise draw each): from no estimate, the first landing's GM is within 5 % of the truth;
+    from a wrong held estimate (the booked GM, std 0.5 %), the held GM stays until
+    `gm_change_fits` landings agree, then is within 5 % (and their std of it)."""
+    from controller.identification import merge_identified
+
+    n = IdentificationParams().gm_change_fits
+    idents = []
+    for seed in range(n):
+        point, t, heel, true_gm = _closed_form_record(b354, gm_factor=gm_factor, seed=seed)
+        idents.append(
+            identify_landing(
+                ship=b354,
+                point=point,
+                t_s=t,
+                heel_rad=heel,
+                contact_time_s=30.0,
+                settled_time_s=40.0,
+            )
+        )
+    assert all(i.heel_step_f_ratio == 0.0 for i in idents)
+    first = merge_identified(None, idents[0])
+    assert abs(first.gm_m - true_gm) <= 0.05 * true_gm
+    wrong = IdentifiedShip(gm_m=b354.gm_m, gm_std_m=0.005 * b354.gm_m, booked_gm_m=b354.gm_m)
+    held = wrong
+    for ident in idents[:-1]:
+        held = merge_identified(held, ident)
+        assert held.gm_m == wrong.gm_m
+    held = merge_identified(held, idents[-1])
+    assert held.gm_rejection == GMRejection.NONE
+    assert abs(held.gm_m - true_gm) <= min(0.05 * true_gm, 3.0 * held.gm_std_m)

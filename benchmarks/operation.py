@@ -1,8 +1,8 @@
 """A seeded Monte-Carlo over a bay plan worked by its cranes: coordinated against uncoordinated.
 
 ``python -m benchmarks.operation [--plan b354_40m_2c] [--n 8] [--moves N] [--workers 2]
-[--scheduler ADDRESS] [--controller mpc] [--static] [--seed 0] [--out operation.json]
-[--quiet]``
+[--scheduler ADDRESS] [--controller mpc] [--static] [--isolated] [--seed 0]
+[--out operation.json] [--quiet]``
 
 Each of the ``--n`` variants is the bundled plan (``--plan``, `sim.bayplan`; its first
 ``--moves`` moves if given) with, drawn from one seeded generator per variant
@@ -23,9 +23,11 @@ Every variant is worked twice with the same draws (and so the same noise): **unc
 (the other cranes' transfers are unknown moments to a landing's MPC) and **coordinated**
 (announced through the ship state, `sim.operation`); with ``--static`` a third time by
 static-method cranes (**static**, `sim.baselines.StaticBaseline`), the moves-per-hour
-reference. The runs go to local processes
-(``--workers``) or a Dask cluster (``--scheduler``) through `benchmarks.common.map_tasks`, the
-executor of `benchmarks.landing`.
+reference; with ``--isolated`` by MPC cranes whose landings have none of the other cranes'
+transfers in their windows (**isolated**, `sim.operation`): what the touchdown would be if
+the other cranes' moments cost nothing, the bound of what coordination can buy. The runs go
+to local processes (``--workers``) or a Dask cluster (``--scheduler``) through
+`benchmarks.common.map_tasks`, the executor of `benchmarks.landing`.
 
 Summary per mode (Markdown on stdout and next to the JSON): moves per hour per crane (p50 over
 the variants), cycle time p50/p95 and touchdown ``|v|`` p50/p95/max over every move of every
@@ -34,8 +36,12 @@ the alarms (counted by kind), the GM error (``|identified - true| / true`` over 
 `sim.operation`'s ``gm_error``: the largest over the variants and the p50 of their p95s); and,
 per variant, the coordinated run's p95 touchdown against the uncoordinated one's (the ratio's
 p50 over the variants) and, with ``--static``, each mode's moves per hour against the static
-cranes'. A table per variant lists its plant GM factor and swell, both modes' p95 touchdown,
-early contacts and largest GM error, and the moves-per-hour ratios.
+cranes'. The legs (`sim.operation`'s ``legs_s``) summed over every move of every variant: the
+summed cycle, the landing legs' share of it, each mode's summed cycle against the static
+cranes', and the bound with instant landings ``(L + S)/L`` (``S`` the static landing legs,
+``L`` the rest of the static cycles). A table per variant lists its plant GM factor and
+swell, the modes' p95 touchdown, early contacts and largest GM error, and the moves-per-hour
+ratios.
 """
 
 from __future__ import annotations
@@ -63,7 +69,9 @@ import numpy as np  # noqa: E402
 from benchmarks.common import map_tasks, note_commit_change, run_metadata, write_json  # noqa: E402
 
 __all__ = [
+    "ALL_MODES",
     "BENCHMARK",
+    "ISOLATED",
     "MODES",
     "apply_variant",
     "execute",
@@ -79,6 +87,11 @@ BENCHMARK = "operation"
 MODES: dict[str, bool] = {"uncoordinated": False, "coordinated": True}
 #: The mode of ``--static``: the variant worked by static-method cranes (uncoordinated).
 STATIC = "static"
+#: The mode of ``--isolated``: the MPC cranes, each landing without the other cranes'
+#: transfers in its window (`sim.operation`): the bound of what coordination can buy.
+ISOLATED = "isolated"
+#: Every mode in report order.
+ALL_MODES: tuple[str, ...] = (*MODES, ISOLATED, STATIC)
 _DEG = math.pi / 180.0
 _MAX_MASS_KG = 80e3
 
@@ -191,6 +204,7 @@ def run_variant(
             controller="static" if mode == STATIC else controller,
             seed=variant["seed"],
             coordinated=MODES.get(mode, False),
+            isolated=mode == ISOLATED,
         )
         s = res.summary()
         out["summary"] = s
@@ -223,12 +237,13 @@ def execute(
     scheduler: str | None = None,
     progress: bool = True,
     static: bool = False,
+    isolated: bool = False,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
-    """Every variant in every mode (and `STATIC` with ``static``); the results in (variant,
-    mode) order and the executor."""
+    """Every variant in every mode (and `ISOLATED` with ``isolated``, `STATIC` with
+    ``static``); the results in (variant, mode) order and the executor."""
     from sim.progress import progress as progress_bar
 
-    modes = [*MODES, STATIC] if static else list(MODES)
+    modes = [*MODES, *([ISOLATED] if isolated else []), *([STATIC] if static else [])]
     tasks = [(v, mode) for v in variants for mode in modes]
     results: dict[tuple[int, str], dict[str, Any]] = {}
     with progress_bar(
@@ -272,8 +287,24 @@ def _alarm_kind(text: str) -> str:
 
 
 def _modes(results: Sequence[dict[str, Any]]) -> list[str]:
-    """`MODES`, and `STATIC` if a result has it."""
-    return [*MODES, STATIC] if any(r["mode"] == STATIC for r in results) else list(MODES)
+    """`MODES`, and `ISOLATED` and `STATIC` if a result has them."""
+    present = {r["mode"] for r in results}
+    return [m for m in ALL_MODES if m in MODES or m in present]
+
+
+def _legs(rs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The legs summed over the runs' moves: the cycles' sum, the landing legs' and the
+    lift-offs' (the legs a controller sets), and the landing legs' share."""
+    cycle = sum(float(r["summary"].get("cycle_sum_s", math.nan)) for r in rs)
+    legs: Counter[str] = Counter()
+    for r in rs:
+        legs.update(r["summary"].get("legs_s", {}))
+    return {
+        "cycle_sum_s": cycle,
+        "landing_s": float(legs["landing"]),
+        "landing_share": float(legs["landing"]) / cycle if cycle > 0 else None,
+        "legs_s": dict(legs),
+    }
 
 
 def _gm_max(summary: dict[str, Any]) -> float | None:
@@ -316,6 +347,7 @@ def summarize_runs(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
             },
             "alarms": sum(alarms.values()),
             "alarms_by_kind": dict(sorted(alarms.items())),
+            "legs": _legs(rs),
             "wall_time_s": float(sum(r["wall_time_s"] for r in rs)),
         }
     by_variant: dict[int, dict[str, float]] = {}
@@ -343,7 +375,30 @@ def summarize_runs(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         },
     }
     out["per_variant"] = rows
+    out["leg_bound"] = _leg_bound(out)
     return out
+
+
+def _leg_bound(out: dict[str, Any]) -> dict[str, Any]:
+    """Moves per hour against the static cranes' from the summed cycles: each mode's ratio
+    ``C_static / C_mode`` (the summed cycle, all variants), and the bound with instant
+    landings ``(L + S)/(L + 0)``, ``S`` the static landing legs and ``L`` the rest of the
+    static cycles (empty without a static run)."""
+    st = out.get(STATIC, {}).get("legs")
+    if not st or not st["cycle_sum_s"] > 0:
+        return {}
+    rest = st["cycle_sum_s"] - st["landing_s"]
+    return {
+        "static_cycle_sum_s": st["cycle_sum_s"],
+        "static_landing_s": st["landing_s"],
+        "static_other_legs_s": rest,
+        "instant_landing_bound": st["cycle_sum_s"] / rest if rest > 0 else None,
+        "cycle_ratio_to_static": {
+            m: st["cycle_sum_s"] / d["legs"]["cycle_sum_s"]
+            for m, d in out.items()
+            if isinstance(d, dict) and "legs" in d and d["legs"]["cycle_sum_s"] > 0
+        },
+    }
 
 
 def _per_variant(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -366,6 +421,8 @@ def _per_variant(results: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
             row[f"touchdown_p95_{m}"] = None if s is None else s["touchdown_abs_m_s"]["p95"]
             row[f"early_contacts_{m}"] = None if s is None else int(s["early_contacts"])
             row[f"gm_error_max_{m}"] = None if s is None else _gm_max(s)
+        iso = runs.get(ISOLATED, {}).get("summary")
+        row["touchdown_p95_isolated"] = None if iso is None else iso["touchdown_abs_m_s"]["p95"]
         u, c = row["touchdown_p95_uncoordinated"], row["touchdown_p95_coordinated"]
         ok = all(v is not None and math.isfinite(v) for v in (u, c))
         row["touchdown_p95_ratio"] = c / u if ok and u > 0 else None
@@ -386,7 +443,7 @@ def format_report(payload: dict[str, Any]) -> str:
     """The Markdown summary."""
     cfg, s = payload["config"], payload["summary"]
     ex = payload["executor"]
-    modes = [m for m in (*MODES, STATIC) if m in s]
+    modes = [m for m in ALL_MODES if m in s]
     lines = [
         f"# Operation Monte-Carlo: {cfg['plan']} ({cfg['moves']} moves), {cfg['controller']}, "
         f"{cfg['n']} variants x {len(modes)} modes",
@@ -442,6 +499,13 @@ def format_report(payload: dict[str, Any]) -> str:
             )
         ),
     )
+    row(
+        "summed cycle / landing legs (share), s",
+        lambda d: (
+            f"{_f(d['legs']['cycle_sum_s'], '.0f')} / {_f(d['legs']['landing_s'], '.0f')} "
+            f"({_f(_scaled(d['legs']['landing_share']), '.1f')} %)"
+        ),
+    )
     p = s["paired"]
     r = p["touchdown_p95_ratio_coordinated_to_uncoordinated"]
     lines += [
@@ -458,9 +522,25 @@ def format_report(payload: dict[str, Any]) -> str:
             )
             + "."
         )
+    b = s.get("leg_bound", {})
+    if b:
+        lines.append(
+            "Summed cycles over the static cranes' (all variants): "
+            + ", ".join(f"{m} {v:.3f}x" for m, v in b["cycle_ratio_to_static"].items())
+            + f"; with instant landings at most {_f(b['instant_landing_bound'], '.3f')}x "
+            f"((L + S)/L: S {b['static_landing_s']:.0f} s of static landing legs, L "
+            f"{b['static_other_legs_s']:.0f} s of the other legs)."
+        )
+    if ISOLATED in s:
+        iso = s[ISOLATED]["touchdown_abs_m_s"]
+        lines.append(
+            "Isolated (no other cranes' transfers in a landing's window) touchdown |v| p50 / "
+            f"p95 / max: {_f(iso['p50'], '.3f')} / {_f(iso['p95'], '.3f')} / "
+            f"{_f(iso['max'], '.3f')} m/s."
+        )
     lines += [
         "",
-        "| variant | plant GM x | swell | p95 \\|v\\| unc. / coo., m/s | coo./unc. | early "
+        "| variant | plant GM x | swell | p95 \\|v\\| unc. / coo. / iso., m/s | coo./unc. | early "
         "unc. / coo. | GM \\|error\\| max unc. / coo., % | moves/h over static unc. / coo. |",
         "|---|---|---|---|---|---|---|---|",
     ]
@@ -468,7 +548,8 @@ def format_report(payload: dict[str, Any]) -> str:
         lines.append(
             f"| {v['variant']} | {_f(v['plant_gm_factor'], '.3f')} | {v['swell'] or '-'} | "
             f"{_f(v['touchdown_p95_uncoordinated'], '.3f')} / "
-            f"{_f(v['touchdown_p95_coordinated'], '.3f')} | "
+            f"{_f(v['touchdown_p95_coordinated'], '.3f')} / "
+            f"{_f(v.get('touchdown_p95_isolated'), '.3f')} | "
             f"{_f(v['touchdown_p95_ratio'], '.2f')} | "
             f"{_f(v['early_contacts_uncoordinated'], 'd')} / "
             f"{_f(v['early_contacts_coordinated'], 'd')} | "
@@ -500,6 +581,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--static",
         action="store_true",
         help="also work every variant with static-method cranes (the moves-per-hour reference)",
+    )
+    p.add_argument(
+        "--isolated",
+        action="store_true",
+        help="also work every variant with MPC cranes whose landings have no other cranes' "
+        "transfers in their windows (the bound of what coordination can buy)",
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="operation.json", help="JSON out (the .md next to it)")
@@ -538,6 +625,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         scheduler=args.scheduler,
         progress=not args.quiet,
         static=args.static,
+        isolated=args.isolated,
     )
     payload: dict[str, Any] = {
         "benchmark": BENCHMARK,
@@ -549,7 +637,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             "n": args.n,
             "seed": args.seed,
             "controller": args.controller,
-            "modes": {**MODES, **({STATIC: False} if args.static else {})},
+            "modes": {
+                **MODES,
+                **({ISOLATED: False} if args.isolated else {}),
+                **({STATIC: False} if args.static else {}),
+            },
             "sampling": "see benchmarks/operation.py (module docstring, sample_variants)",
         },
         "executor": info,

@@ -624,10 +624,15 @@ def _operation(args: argparse.Namespace) -> int:
             controller=args.controller,
             seed=args.seed,
             coordinated=args.coordinated,
+            isolated=args.isolated,
             progress=lambda done, _n: bar.update(done - bar.n),
         )
     s = result.summary()
-    mode = "coordinated" if args.coordinated else "uncoordinated"
+    mode = (
+        "coordinated"
+        if args.coordinated
+        else ("isolated (no other cranes' transfers)" if args.isolated else "uncoordinated")
+    )
     print(f"Operation: {plan.name} / {args.controller}, {mode} ({len(plan.cranes)} cranes)")
     print(f"  {'moves':<34}{s['moves']} ({s['landings']} landings)")
     print(f"  {'operation time':<34}{s['operation_s'] / 60:.1f} min")
@@ -754,6 +759,12 @@ def add_operation_parser(subparsers: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="the cranes share one ship state: each landing's MPC is told the other cranes' "
         "transfers in its window (controller/ship_state.py) as known moments",
+    )
+    p.add_argument(
+        "--isolated",
+        action="store_true",
+        help="each landing without the other cranes' transfers in its window (the bound of "
+        "what coordination can buy); not with --coordinated",
     )
     p.add_argument(
         "--gm-table",

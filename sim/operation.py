@@ -46,6 +46,11 @@ fits by their fate in `controller.identification.merge_identified`: ``taken``,
 ``implausible`` (outside the plausible range of the booked GM) or ``disagrees`` (kept out by
 the merge gate; each landing's ``gm_rejection``).
 
+Isolated (``isolated=True``, ``gantry-mpc operation --isolated``): no gantry loads, each
+landing as if its crane worked the ship alone (the condition at its start still holds every
+transfer ended by then): the bound of what coordination can buy, since a coordinated
+landing's plant still has the other cranes' moments, only known.
+
 Coordinated (``coordinated=True``, ``gantry-mpc operation --coordinated``): those gantry
 loads are ``announced``, so the landing's MPC takes their heeling moment as known
 (`controller.ship_state`, `sim.closed_loop.announced_moments`: the cranes sharing one ship
@@ -449,8 +454,9 @@ class OperationResult:
         return [f"move[{r.index}] ({r.move.crane}): {a}" for r in self.moves for a in r.alarms]
 
     def summary(self) -> dict[str, Any]:
-        """Moves per hour per crane, cycle time and touchdown percentiles, the largest heel and
-        trim, the GM error (module docstring), the alarms."""
+        """Moves per hour per crane, cycle time and touchdown percentiles, the cycles' sum and
+        each leg's share of it (``cycle_sum_s``, ``legs_s``: summed over the moves, by
+        `PHASES`), the largest heel and trim, the GM error (module docstring), the alarms."""
         per_crane = {}
         for c in self.cranes:
             rs = [r for r in self.moves if r.move.crane == c]
@@ -467,6 +473,10 @@ class OperationResult:
             if r.landing is not None and math.isfinite(r.landing["touchdown_rel_velocity_m_s"])
         ]
         end = max((r.end_s for r in self.moves), default=0.0)
+        legs: dict[str, float] = dict.fromkeys(PHASES, 0.0)
+        for r in self.moves:
+            for name, t0, t1 in r.legs:
+                legs[name] += t1 - t0
         return {
             "plan": self.plan,
             "controller": self.controller,
@@ -476,6 +486,8 @@ class OperationResult:
             "moves_per_hour": 3600.0 * len(self.moves) / end if end > 0 else math.nan,
             "per_crane": per_crane,
             "cycle_time_s": _pct(cycles),
+            "cycle_sum_s": float(sum(cycles)),
+            "legs_s": legs,
             "touchdown_abs_m_s": {**_pct(vtd), "max": max(vtd) if vtd else math.nan},
             "max_abs_heel_deg": max(
                 _max_abs_deg(self.heel_rad), _max_abs_deg(self.static_heel_rad)
@@ -596,6 +608,7 @@ def run_operation(
     controller: str = "mpc",
     seed: int | None = None,
     coordinated: bool = False,
+    isolated: bool = False,
     progress: Callable[[int, int], object] | None = None,
 ) -> OperationResult:
     """Work ``plan`` with its cranes (module docstring).
@@ -613,14 +626,17 @@ def run_operation(
         a landing's window is announced to it (its gantry loads ``announced``), so the MPC
         takes their moment as known and its identification subtracts their heel. Default
         False: the other cranes' transfers are unknown to it.
+    isolated : bool
+        Each landing without the other cranes' transfers in its window (no gantry loads;
+        module docstring); not with ``coordinated``. Default False.
     progress : callable, optional
         Called after every move with (moves done, moves in the plan).
 
     Raises
     ------
     ConfigError
-        On an unknown controller, or a condition the ship's tables do not cover (naming the
-        move).
+        On an unknown controller, ``coordinated`` with ``isolated``, or a condition the ship's
+        tables do not cover (naming the move).
 
     Notes
     -----
@@ -628,11 +644,21 @@ def run_operation(
     """
     if controller not in CONTROLLERS:
         raise ConfigError(f"controller: {controller!r} is not one of {', '.join(CONTROLLERS)}")
+    if coordinated and isolated:
+        raise ConfigError(
+            "isolated: True with coordinated: True; an isolated landing has no other cranes' "
+            "transfers to announce (allowed: one of them, or neither)"
+        )
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=BLAS_THREADS, user_api="blas"):
         return _work(
-            plan, controller=controller, seed=seed, coordinated=coordinated, progress=progress
+            plan,
+            controller=controller,
+            seed=seed,
+            coordinated=coordinated,
+            isolated=isolated,
+            progress=progress,
         )
 
 
@@ -642,6 +668,7 @@ def _work(
     controller: str,
     seed: int | None,
     coordinated: bool,
+    isolated: bool,
     progress: Callable[[int, int], object] | None,
 ) -> OperationResult:
     """`run_operation`'s body (its arguments checked)."""
@@ -678,9 +705,9 @@ def _work(
             try:
                 ship = ship_at(ship0, ledger, t0, conditions=conditions)
                 sc = plan.landing_scenario(move, ship).replace(
-                    gantries=tuple(
-                        _gantry_loads(ledger, t0, window_s, announced=bool(coordinated))
-                    ),
+                    gantries=()
+                    if isolated
+                    else tuple(_gantry_loads(ledger, t0, window_s, announced=bool(coordinated))),
                     roll=dataclasses.replace(
                         base.roll, initial_heel_rad=None, initial_rate_rad_s=0.0
                     ),
@@ -782,6 +809,7 @@ def _work(
             "source": plan.source,
             "settle_s": plan.settle_s,
             "coordinated": bool(coordinated),
+            "isolated": bool(isolated),
         },
     )
 

@@ -152,7 +152,43 @@ def test_the_per_variant_rows_pair_the_modes_and_the_static_cranes() -> None:
     )  # fmt: skip
     assert "| | uncoordinated | coordinated | static |" in text
     # p95 of (0.02, 0.04) and of (0.01, 0.02), their ratio, the GM errors in %, 60/40 and 66/40
-    assert "| 0 | 0.900 | - | 0.039 / 0.019 | 0.50 | 0 / 0 | 3.0 / 2.0 | 1.50 / 1.65 |" in text
+    assert "| 0 | 0.900 | - | 0.039 / 0.019 / - | 0.50 | 0 / 0 | 3.0 / 2.0 | 1.50 / 1.65 |" in text
+
+
+def test_the_leg_bound_and_the_isolated_mode() -> None:
+    """Summed legs over the runs: the static landing legs S = 30 + 20 s of 400 + 300 s, the rest
+    L = 650 s: instant landings give at most 700/650; the MPC's summed cycle 680 s gives
+    700/680."""
+
+    def legs(run: dict, cycle: float, landing: float) -> dict:
+        run["summary"]["cycle_sum_s"] = cycle
+        run["summary"]["legs_s"] = {"landing": landing, "hoist": cycle - landing}
+        return run
+
+    rs = [
+        legs(_fake(0, "uncoordinated", [90.0], [0.02, 0.04], 0.3), 400.0, 25.0),
+        legs(_fake(0, "coordinated", [90.0], [0.02, 0.03], 0.3), 400.0, 25.0),
+        legs(_fake(0, "isolated", [90.0], [0.01, 0.02], 0.3), 390.0, 15.0),
+        legs(_fake(0, "static", [90.0], [0.2, 0.3], 0.3, gm_max=float("nan")), 400.0, 30.0),
+        legs(_fake(1, "uncoordinated", [90.0], [0.05], 0.3), 280.0, 15.0),
+        legs(_fake(1, "coordinated", [90.0], [0.05], 0.3), 280.0, 15.0),
+        legs(_fake(1, "isolated", [90.0], [0.03], 0.3), 280.0, 15.0),
+        legs(_fake(1, "static", [90.0], [0.2], 0.3, gm_max=float("nan")), 300.0, 20.0),
+    ]
+    s = operation.summarize_runs(rs)
+    assert s["static"]["legs"]["landing_share"] == pytest.approx(50.0 / 700.0)
+    b = s["leg_bound"]
+    assert b["instant_landing_bound"] == pytest.approx(700.0 / 650.0)
+    assert b["cycle_ratio_to_static"]["uncoordinated"] == pytest.approx(700.0 / 680.0)
+    assert s["isolated"]["touchdown_abs_m_s"]["max"] == 0.03
+    v0 = s["per_variant"][0]
+    assert v0["touchdown_p95_isolated"] == pytest.approx(np.percentile([0.01, 0.02], 95))
+    text = operation.format_report(
+        {"config": {"plan": "p", "moves": 3, "controller": "mpc", "n": 2, "seed": 0},
+         "summary": s, "executor": {"executor": "serial", "workers": 1}, "wall_time_s": 1.0}
+    )  # fmt: skip
+    assert "| | uncoordinated | coordinated | isolated | static |" in text
+    assert "with instant landings at most 1.077x" in text
 
 
 def test_map_tasks_gives_the_same_results_serially_and_on_processes() -> None:

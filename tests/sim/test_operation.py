@@ -10,6 +10,7 @@ import pytest
 from threadpoolctl import threadpool_limits
 
 from controller.identification import IdentifiedShip
+from ship_model.errors import ConfigError
 from sim.bayplan import plan_from_dict
 from sim.closed_loop import make_controller, run
 from sim.operation import BLAS_THREADS, Transfer, _rebased, run_operation, ship_at
@@ -296,3 +297,16 @@ def test_coordinated_cranes_announce_the_transfers_of_each_window():
     assert figures(by_c[1]) != figures(by_u[1])
     assert by_c[2].landing["gantry_loads"] == 0
     assert figures(by_c[2]) == figures(by_u[2])
+    # isolated: B's landing without A's lift-off in its plant, on the same condition
+    iso = {r.index: r for r in run_operation(plan, isolated=True).moves}
+    assert iso[1].landing["gantry_loads"] == 0 and figures(iso[1]) != figures(by_u[1])
+    assert iso[1].landing["booked_gm_m"] == by_u[1].landing["booked_gm_m"]
+    assert figures(iso[2]) == figures(by_u[2])
+    with pytest.raises(ConfigError, match="isolated"):
+        run_operation(plan, coordinated=True, isolated=True)
+    # the summary's legs partition the summed cycle; the landing legs are the release times
+    s = unc.summary()
+    assert sum(s["legs_s"].values()) == pytest.approx(s["cycle_sum_s"], rel=1e-12)
+    assert s["cycle_sum_s"] == pytest.approx(sum(r.cycle_time_s for r in unc.moves), rel=1e-12)
+    releases = [r.landing["release_time_s"] for r in unc.moves if r.landing is not None]
+    assert s["legs_s"]["landing"] == pytest.approx(sum(releases), rel=1e-12)

@@ -820,6 +820,12 @@ class IdentificationParams:
         `controller.identification.merge_identified` keeps the held GM when the latest fit
         differs from it by more than this many combined standard deviations, in (0, 20]: at 3,
         a Gaussian fit with an honest std is kept out 0.27 % of the time.
+    booked_gm_relative_std : float
+        The booked GM's standard deviation as a fraction of it, in (0, 1]: the held estimate
+        before the first landing's fit (`controller.identification.merge_identified`). A
+        booklet's GM is off by its KG error; at 0.1 a plant 15 % off (the Monte-Carlo's
+        largest) is 1.5 of its stds away and a fit with an honest 1 % std moves the held GM
+        to within 0.15 % of its own value.
     gm_change_fits : int
         How many kept-out fits that agree with each other (within the same gate) replace the
         held GM as a genuine change, in [2, 10]. At 2, two fits biased alike by other cranes'
@@ -837,6 +843,7 @@ class IdentificationParams:
     gm_plausible_min_factor: float = 0.3
     gm_plausible_max_factor: float = 3.0
     merge_gate_sigmas: float = 3.0
+    booked_gm_relative_std: float = 0.1
     gm_change_fits: int = 3
 
     _RANGES: ClassVar[RangeTable] = {
@@ -850,6 +857,7 @@ class IdentificationParams:
         "gm_plausible_min_factor": interval("(0, 1]"),
         "gm_plausible_max_factor": interval("[1, 100]"),
         "merge_gate_sigmas": interval("(0, 20]"),
+        "booked_gm_relative_std": interval("(0, 1]"),
         "gm_change_fits": interval("[2, 10]"),
     }
 

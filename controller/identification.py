@@ -102,7 +102,9 @@ __all__ = [
     "apply_prior",
     "consistency_alarm",
     "decrement_analysis",
+    "UnmodelledMotion",
     "find_heel_step",
+    "find_unmodelled_sinusoid",
     "fit_roll_decay",
     "honest_offset_std_rad",
     "profile_offset_std_rad",
@@ -562,6 +564,108 @@ def find_heel_step(
         level_end_std_rad=math.sqrt(max(end_var, 0.0)),
         f_ratio=float(f_ratio),
     )
+
+
+# ---------------------------------------------------------------------------- a slow motion
+#: The F ratio a sinusoid common to a landing's two windows must exceed to be taken as a
+#: motion their decay fits leave out (`find_unmodelled_sinusoid`). On B-354's 200-move plan
+#: (120 landings a variant) the calm landings with no other crane's transfer in their window
+#: stayed at or below 8; every landing in a 0.55 deg swell was above 130, and those with an
+#: unannounced transfer went up to 4900.
+UNMODELLED_F_THRESHOLD = 25.0
+#: Candidate periods of that sinusoid, in the after window's roll period.
+UNMODELLED_PERIOD_FACTORS = np.geomspace(0.4, 1.6, 25)
+
+
+@dataclass(frozen=True)
+class UnmodelledMotion:
+    """A sinusoid common to a landing's two heel windows (`find_unmodelled_sinusoid`).
+
+    Attributes
+    ----------
+    period_s, amplitude_rad : float
+        Its period (s) and amplitude (rad).
+    f_ratio : float
+        Its F ratio against the two windows' decay models alone.
+    """
+
+    period_s: float
+    amplitude_rad: float
+    f_ratio: float
+
+
+def _free_columns(tt: NDArray, fit: DecayFit) -> list[NDArray]:
+    """A window's offset and free roll at its fit's frequency and decay (its decay model).
+
+    Without the derivative columns of `controller.swell`'s free basis: over a window of a
+    roll period or less those five columns fit nearly any smooth heel, a swell's included
+    (on B-354's plan in a 0.55 deg swell the test then missed records whose fits were 6 %
+    off with a 1 % std)."""
+    _, _, _, w, s = fit.params
+    e = np.exp(-s * tt)
+    return [np.ones_like(tt), e * np.cos(w * tt), e * np.sin(w * tt)]
+
+
+def find_unmodelled_sinusoid(
+    t_before_s: ArrayLike,
+    heel_before_rad: ArrayLike,
+    fit_before: DecayFit,
+    t_after_s: ArrayLike,
+    heel_after_rad: ArrayLike,
+    fit_after: DecayFit,
+) -> UnmodelledMotion | None:
+    """A slow motion through both windows of a landing that their decay fits leave out.
+
+    A swell (or another crane's moment) runs through the hanging and the loaded records
+    alike; over windows of a roll period or less each window's decay fit absorbs it into its
+    offset, with white residuals and a small std. Fitted jointly, each window with its own
+    offset and free roll at its fit's period and damping (`_free_columns`), plus one
+    sinusoid common to both (on the record's one clock) of a period
+    `UNMODELLED_PERIOD_FACTORS` times the after window's roll period, the motion stands
+    out: its F ratio ``((RSS0 - RSS1)/2)/(RSS1/(n - 8))`` exceeds `UNMODELLED_F_THRESHOLD`.
+    A candidate whose columns the free basis explains to more than
+    ``1 - controller.swell.MIN_DISTINCT_FRACTION`` of their energy is not considered (the
+    roll itself).
+
+    Returns
+    -------
+    UnmodelledMotion or None
+        The best candidate if it stands out, else None.
+    """
+    from controller.swell import MIN_DISTINCT_FRACTION
+
+    t0, y0 = _series(t_before_s, heel_before_rad)
+    t1, y1 = _series(t_after_s, heel_after_rad)
+    t = np.concatenate([t0, t1])
+    y = np.concatenate([y0, y1])
+    n0, n = t0.size, t0.size + t1.size
+    base = np.zeros((n, 6))
+    base[:n0, :3] = np.column_stack(_free_columns(t0 - fit_before.t0_s, fit_before))
+    base[n0:, 3:] = np.column_stack(_free_columns(t1 - fit_after.t0_s, fit_after))
+    q, _ = np.linalg.qr(base)
+    r0 = y - q @ (q.T @ y)
+    rss0 = float(r0 @ r0)
+    period = _TWO_PI / math.hypot(fit_after.params[3], fit_after.params[4])
+    best: tuple[float, float, float] | None = None
+    tc = t - float(t[0])
+    for factor in UNMODELLED_PERIOD_FACTORS:
+        w = _TWO_PI / (period * float(factor))
+        cols = np.column_stack([np.cos(w * tc), np.sin(w * tc)])
+        proj = cols - q @ (q.T @ cols)
+        if float(np.sum(proj**2)) < MIN_DISTINCT_FRACTION * float(np.sum(cols**2)):
+            continue
+        coef, *_ = np.linalg.lstsq(proj, r0, rcond=None)
+        r1 = r0 - proj @ coef
+        rss1 = float(r1 @ r1)
+        if best is None or rss1 < best[0]:
+            full, *_ = np.linalg.lstsq(np.column_stack([base, cols]), y, rcond=None)
+            best = (rss1, period * float(factor), math.hypot(full[6], full[7]))
+    if best is None or best[0] <= 0.0:
+        return None
+    f_ratio = ((rss0 - best[0]) / 2.0) / (best[0] / max(n - 8, 1))
+    if not f_ratio > UNMODELLED_F_THRESHOLD:
+        return None
+    return UnmodelledMotion(period_s=best[1], amplitude_rad=best[2], f_ratio=float(f_ratio))
 
 
 # ---------------------------------------------------------------------------- decrements
@@ -1038,6 +1142,11 @@ class IdentifiedShip:
         The F ratio of the unannounced heel step read in the landing's record
         (`find_heel_step`; the larger of the two windows'), 0 when none was found. Such a
         record's GM neither starts nor confirms a candidate of a change.
+    unmodelled_f_ratio : float
+        The F ratio of a sinusoid common to the two windows that their decay fits leave out
+        (`find_unmodelled_sinusoid`: a swell, another crane's moment), 0 when none stands out.
+        Its amplitude is in the static heels' stds; such a record's GM neither starts nor
+        confirms a candidate of a change either.
     """
 
     gm_m: float = math.nan
@@ -1072,6 +1181,7 @@ class IdentifiedShip:
     gm_candidate_std_m: float = math.nan
     gm_candidate_fits: int = 0
     heel_step_f_ratio: float = 0.0
+    unmodelled_f_ratio: float = 0.0
 
     def _use_equivalent(self) -> bool:
         eq_std, lin_std = self.equivalent_damping_ratio_std, self.linear_damping_ratio_std
@@ -1236,10 +1346,6 @@ def identify_landing(
         sd = max(sd, 0.5 * abs(lvl - fit.offset_rad))
         return lvl, math.sqrt(sd**2 + _swell_variance(dur, swell_amplitude_rad, swell_period_s))
 
-    heel1, heel1_std = step_level(ta, ya, period1_b, "start", fit1)
-    if not math.isfinite(heel1):
-        heel1, heel1_std = fit1.offset_rad, heel_std(fit1, ta, ya)
-    out["heel_after_rad"], out["heel_after_std_rad"] = heel1, heel1_std
     dec: DecrementFit | None = None
     period1 = period1_b
     if free1:
@@ -1266,6 +1372,19 @@ def identify_landing(
     fit_pre = _decay_fit(
         tb, yb, period_s=period1 * math.sqrt(stiffness_ratio), zeta=zeta, free_period=free0
     )
+    motion = find_unmodelled_sinusoid(tb, yb, fit_pre, ta, ya, fit1)
+    if motion is not None:
+        # a motion through the record that the windows' fits absorb: its share in each static
+        # heel goes into the heels' stds as a swell's would, at the larger of its amplitude
+        # and the hanging window's roll (the ship hangs at rest unless something moves her)
+        out["unmodelled_f_ratio"] = motion.f_ratio
+        amp = max(motion.amplitude_rad, fit_pre.amplitude_rad)
+        if not (math.isfinite(swell_amplitude_rad) and swell_amplitude_rad >= amp):
+            swell_amplitude_rad, swell_period_s = amp, motion.period_s
+    heel1, heel1_std = step_level(ta, ya, period1_b, "start", fit1)
+    if not math.isfinite(heel1):
+        heel1, heel1_std = fit1.offset_rad, heel_std(fit1, ta, ya)
+    out["heel_after_rad"], out["heel_after_std_rad"] = heel1, heel1_std
     step0 = step_level(tb, yb, period0_b, "end", fit_pre)
 
     def heel_before(ratio: float) -> tuple[float, float, GMEstimate]:
@@ -1382,7 +1501,8 @@ def _gated_gm(
         "gm_std_m": held[1],
         "gm_rejection": latest.gm_rejection | GMRejection.DISAGREES,
     }
-    if latest.heel_step_f_ratio > 0.0:  # an unexplained heel step: no evidence of a change
+    if latest.heel_step_f_ratio > 0.0 or latest.unmodelled_f_ratio > 0.0:
+        # an unexplained heel step or slow motion in the record: no evidence of a change
         return {**kept_out, **same_candidate}, True
     if n_pending and _agree(pending, fit, k):
         cand, cand_std = _weighted([pending, fit])
@@ -1422,10 +1542,24 @@ def merge_identified(
     0.66 m and 0.57 m true made a "change" when two fits sufficed). A fit that agrees with
     the held GM drops the candidate. The inertia (which the landing computed from its own
     GM) is not merged from a kept-out fit.
+
+    Without an earlier landing (``earlier`` None) the held GM is the booked one
+    (``latest.booked_gm_m``) with the std ``params.booked_gm_relative_std`` of it: the first
+    fit is gated and weighted against the booklet like any other (a record in a swell gives
+    a fit with a std of the order of the GM, which then hardly moves it); ``latest`` is
+    returned as it is when it has no booked GM.
     """
-    if earlier is None:
-        return latest
     p = IdentificationParams() if params is None else params
+    if earlier is None:
+        booked = latest.booked_gm_m
+        if not (math.isfinite(booked) and booked > 0.0):
+            return latest
+        earlier = IdentifiedShip(
+            gm_m=booked,
+            gm_std_m=p.booked_gm_relative_std * booked,
+            kg_shift_m=0.0,
+            booked_gm_m=booked,
+        )
     out: dict[str, Any] = {}
     if math.isnan(latest.swell_period_s) and not math.isnan(earlier.swell_period_s):
         out.update(

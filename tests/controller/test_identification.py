@@ -709,3 +709,80 @@ def test_a_genuine_gm_mismatch_is_learnt_within_a_few_landings(b354, gm_factor):
     held = merge_identified(held, idents[-1])
     assert held.gm_rejection == GMRejection.NONE
     assert abs(held.gm_m - true_gm) <= min(0.05 * true_gm, 3.0 * held.gm_std_m)
+
+
+# ---------------------------------------------------------------------------- a slow motion
+def _short_record(b354, *, swell_fraction, phase, gm_factor=0.95, period_s=13.6, seed=3):
+    """Closed form, the windows of an operation's landing: the true ship (GM ``gm_factor`` x
+    booked) at rest at her static heels hanging (0-14 s) and loaded (23-39 s, after a 0.1 deg
+    free roll the transfer set off), plus a sinusoid of ``period_s`` (a swell, its amplitude a
+    fraction of the heel change) through both, 0.02 deg white noise."""
+    point = _point()
+    true = _true_ship(b354, gm_factor)
+    loaded = _loaded(true, point)
+    phi0, phi1 = true.static_heel_rad(0.0), loaded.static_heel_rad(0.0)
+    lin = RollModel(loaded, point.roll_params).linearize()
+    wn, z = 2 * math.pi / lin.natural_period_s, 0.05
+    t0, t1 = np.arange(0.0, 14.0, 0.05), np.arange(23.0, 39.0, 0.05)
+    roll = 0.1 * DEG * np.exp(-z * wn * (t1 - 23.0)) * np.cos(wn * (t1 - 23.0))
+    t = np.concatenate([t0, t1])
+    heel = np.concatenate([np.full(t0.size, phi0), phi1 + roll])
+    heel = heel + swell_fraction * abs(phi1 - phi0) * np.sin(2 * math.pi * t / period_s + phase)
+    heel = heel + np.random.default_rng(seed).normal(0.0, NOISE_RAD, t.size)
+    return point, t, heel, true.gm_m
+
+
+@pytest.mark.parametrize("phase", [0.3, 1.5, 2.5, 4.0])
+def test_a_swell_through_both_short_windows_is_found_and_in_the_std(b354, phase):
+    """A 13.6 s swell as large as the heel change, no detector's swell given: each window's
+    decay fit absorbs it, the joint fit finds it (`find_unmodelled_sinusoid`); the GM is
+    within 3 of its stds of the truth, and merged on the booklet (5 % off) the held GM moves
+    less than halfway to the fit."""
+    from controller.identification import find_unmodelled_sinusoid, merge_identified
+
+    point, t, heel, true_gm = _short_record(b354, swell_fraction=1.0, phase=phase)
+    ident = identify_landing(
+        ship=b354, point=point, t_s=t, heel_rad=heel, contact_time_s=14.0, settled_time_s=23.0
+    )
+    assert ident.unmodelled_f_ratio > 0.0
+    before, after = t < 14.0, t >= 23.0
+    f0 = fit_roll_decay(t[before], heel[before], period_guess_s=18.1, free_period=False)
+    f1 = fit_roll_decay(t[after], heel[after], period_guess_s=18.3, free_period=False)
+    motion = find_unmodelled_sinusoid(t[before], heel[before], f0, t[after], heel[after], f1)
+    assert motion is not None and motion.f_ratio > 25.0  # the fits at the booked periods too
+    if ident.gm_rejection == GMRejection.NONE:
+        assert abs(ident.gm_m - true_gm) <= 3.0 * ident.gm_std_m
+    held = merge_identified(None, dataclasses.replace(ident, booked_gm_m=b354.gm_m))
+    fit = ident.gm_fit_m
+    assert abs(held.gm_m - b354.gm_m) <= 0.5 * abs(fit - b354.gm_m) + 1e-12
+    # such a record neither starts nor joins a candidate of a change
+    assert held.gm_candidate_fits == 0
+
+
+def test_a_calm_short_record_is_not_flagged(b354):
+    """The same windows without the swell: nothing found, the GM within 1 % of the truth."""
+    point, t, heel, true_gm = _short_record(b354, swell_fraction=0.0, phase=0.0)
+    ident = identify_landing(
+        ship=b354, point=point, t_s=t, heel_rad=heel, contact_time_s=14.0, settled_time_s=23.0
+    )
+    assert ident.unmodelled_f_ratio == 0.0 and ident.heel_step_f_ratio == 0.0
+    assert ident.gm_m == pytest.approx(true_gm, rel=0.01)
+
+
+def test_the_first_fit_is_weighted_against_the_booklet():
+    """No earlier landing: the held GM is the inverse-variance mean of the booked GM (std
+    `booked_gm_relative_std` of it) and the fit; a fit beyond the gate is kept out."""
+    from controller.identification import merge_identified
+
+    p = IdentificationParams()
+    booked, sb = 1.0, p.booked_gm_relative_std * 1.0
+    fit = IdentifiedShip(gm_m=0.9, gm_std_m=0.02, kg_shift_m=0.1, booked_gm_m=booked)
+    m = merge_identified(None, fit)
+    w0, w1 = 1 / sb**2, 1 / 0.02**2
+    assert m.gm_m == pytest.approx((w0 * booked + w1 * 0.9) / (w0 + w1))
+    assert m.gm_std_m == pytest.approx(1 / math.sqrt(w0 + w1))
+    assert m.gm_rejection == GMRejection.NONE
+    far = dataclasses.replace(fit, gm_m=booked - 3.5 * math.hypot(sb, 0.02))
+    m2 = merge_identified(None, far)
+    assert m2.gm_m == booked and m2.gm_rejection & GMRejection.DISAGREES
+    assert m2.gm_candidate_m == far.gm_m and m2.gm_candidate_fits == 1

@@ -139,6 +139,11 @@ class StepFlag(IntFlag):
     #: The tick only watched the ship, the hoist held by its drive (`LandingMPC.observe`; the
     #: gateway's ``Measurement.observe_only``): nothing was planned, the command is zero.
     OBSERVING = 1 << 38
+    #: The laser keeps reading the gap shorter than the estimate (its residual, averaged,
+    #: beyond its noise and a latency allowance; `controller.monitors.GapTrustMonitor`): the
+    #: plan takes the gap that much shorter, so that the envelope holds the container off a
+    #: deck the estimate places too low. Informational (the status is unchanged).
+    GAP_UNTRUSTED = 1 << 39
 
 
 @dataclass(frozen=True, slots=True)

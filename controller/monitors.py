@@ -1,5 +1,5 @@
-"""Fault monitors: frozen laser, laser drift, scanner bias, blind gap, drive tracking and the
-drive's lag.
+"""Fault monitors: frozen laser, laser drift, scanner bias, blind gap, the laser's trust in the
+estimate, drive tracking and the drive's lag.
 
 Each monitor keeps its own state, reads the observer through its public methods and returns
 flags; none writes another stage's state. A change a monitor wants elsewhere comes back as a
@@ -21,13 +21,14 @@ from typing import Any
 from controller.config import MPCConfig
 from controller.estimator import Sensor
 from controller.measurement import TIME_ROUNDING_S
-from controller.status import F_DRIVE_FAULT, F_GAP_DRIFT, F_SCAN_BIAS
+from controller.status import F_DRIVE_FAULT, F_GAP_DRIFT, F_GAP_UNTRUSTED, F_SCAN_BIAS
 
 __all__ = [
     "BlindGapMonitor",
     "DriveMonitor",
     "FrozenGapMonitor",
     "GapDriftMonitor",
+    "GapTrustMonitor",
     "Request",
     "ScanBiasMonitor",
 ]
@@ -73,6 +74,18 @@ SCAN_BIAS_MIN_SCANS = 3
 #: deviations of the (laser-only) observer for `SCAN_BIAS_CLEAR_S`.
 SCAN_BIAS_AGREE_SIGMA = 3.0
 SCAN_BIAS_CLEAR_S = 1.0
+#: The laser's trust in the estimate (`GapTrustMonitor`): time constant of the averaged
+#: residual (s).
+GAP_TRUST_TIME_CONSTANT_S = 0.25
+#: The laser's trust: the averaged residual's noise allowance (standard deviations of the
+#: average of ``estimator.gap_noise_m`` white noise).
+GAP_TRUST_SIGMA = 2.0
+#: The laser's trust: a latency this much shorter than ``estimator.gap_latency_s`` (s) times
+#: the closing speed is allowed (a laser with less latency reads the closing gap shorter).
+GAP_TRUST_LATENCY_TOLERANCE_S = 0.01
+#: The laser's trust: residuals are clipped to this (m), so that one spurious short return
+#: cannot hold the plan off by more than its share of the average.
+GAP_TRUST_CLIP_M = 0.1
 _NAN = math.nan
 _isnan = math.isnan
 
@@ -149,7 +162,8 @@ class GapDriftMonitor:
 
     Runs once an inclinometer reading or a fused deck scan has arrived: a second filter
     (``reference``, the same model without the laser) follows the encoder, the inclinometer
-    and the scans' readings (`controller.observer.DeckScanFusion`). A gap difference beyond
+    and the scans' readings (`controller.observer.DeckScanFusion`). While one of those has
+    reached it within `SCAN_DRIFT_FUSED_WITHIN_S`, a gap difference beyond
     ``gap_drift_sigma`` standard deviations plus ``gap_drift_margin_m``, at closing speeds
     under ``gap_drift_max_closing_speed_m_s``, held for ``gap_drift_confirm_s``, flags the laser
     (``GAP_DRIFT``; not used again until `reset`) and requests the observer's restart from the
@@ -197,6 +211,7 @@ class GapDriftMonitor:
         self._disagree_since_s = _NAN
         # the laser against the scan-fed reference (`_scan_check`)
         self._scan_fused_s = _NAN  # the last time scan readings reached the reference
+        self._heel_seen_s = _NAN  # the last time an inclinometer reading reached it
         self._scan_last_s = _NAN  # the last sample averaged
         self._scan_innovation_m = 0.0  # averaged raw laser minus the reference's prediction
         self._scan_allowance_m = 0.0  # averaged latency allowance
@@ -256,6 +271,8 @@ class GapDriftMonitor:
         )
         for r in scan_readings:
             ref.update_scan(r.value, r.row, r.offset, r.variance, r.gate)
+        if not _isnan(heel_rad):
+            self._heel_seen_s = time_s
         if scan_readings:
             self._scan_fused_s = time_s
             if _isnan(self._cal_start_s):
@@ -277,7 +294,14 @@ class GapDriftMonitor:
             gap_m=gap_m, closing_m_s=closing, time_s=time_s
         ):
             return self._flag(gap_m - ref.predicted_measurement(Sensor.GAP), time_s)
-        if abs(closing) > self._max_closing_m_s:
+        if abs(closing) > self._max_closing_m_s or not (
+            time_s - self._heel_seen_s <= SCAN_DRIFT_FUSED_WITHIN_S
+            or time_s - self._scan_fused_s <= SCAN_DRIFT_FUSED_WITHIN_S
+        ):
+            # (fast, or the reference has had no deck reading of its own lately: a scanner
+            # flagged or lost without an inclinometer leaves it on the encoder and the roll
+            # model alone, 0.8 m off after 5 s on a tender feeder, which is no evidence
+            # against the laser)
             self._disagree_since_s = _NAN
             return 0, None
         diff = observer.gap_m() - ref.gap_m()
@@ -526,6 +550,64 @@ class ScanBiasMonitor:
         self.biased = True
         self._end_run()
         return F_SCAN_BIAS, False, Request.RESTART_REFERENCE_FROM_OBSERVER
+
+
+class GapTrustMonitor:
+    """The laser against the observer's gap: a deck the estimate places too low holds the plan
+    off.
+
+    The observer's filter trusts its roll model: a deck driven by an unmodelled swell, or a
+    steady error the model's states cannot take (a landing point near the centreline, where
+    the heel barely moves the deck), leaves its gap estimate centimetres high through the
+    braking while its own standard deviation says millimetres, and its innovation gate then
+    rejects the laser readings that say so, until the persistent-rejection reset (on the wide
+    Monte-Carlo: 7 cm high at 0.13 m above the deck, then contact at -0.27 m/s while still
+    approaching). So each approach step's laser residual, the reading less the filter's
+    prediction of it after the update (a rejected reading's whole innovation), is averaged
+    (first order, `GAP_TRUST_TIME_CONSTANT_S`, clipped at `GAP_TRUST_CLIP_M`). Where the
+    average says the gap is shorter than the estimate by more than its noise
+    (`GAP_TRUST_SIGMA` standard deviations of the averaged ``estimator.gap_noise_m``) and a
+    latency allowance (`GAP_TRUST_LATENCY_TOLERANCE_S` times the closing speed), the plan
+    takes the gap that much shorter (`shift_m`, the planner's height shift; flag
+    ``GAP_UNTRUSTED``). The estimate itself is left to the filter.
+
+    One-sided, like the drift check: a laser reading longer than the estimate is left to the
+    filter (the longer gap is not the cautious one). A plan that takes the gap too short
+    reaches the deck slower than planned, and the phase supervisor declares contact on the
+    laser itself.
+
+    Parameters
+    ----------
+    config : MPCConfig
+    """
+
+    def __init__(self, config: MPCConfig) -> None:
+        self._noise_m = config.estimator.gap_noise_m
+        self.reset()
+
+    def reset(self) -> None:
+        self._residual_m = 0.0  # the averaged residual
+        self._last_s = _NAN  # the last residual averaged
+        #: The plan's height shift (m, <= 0: the gap taken that much shorter).
+        self.shift_m = 0.0
+
+    def update(self, *, residual_m: float, closing_m_s: float, time_s: float) -> int:
+        """Average one laser residual (m; nan: no reading this step, the average kept) at the
+        estimated closing speed (m/s); the flag of the step."""
+        if not _isnan(residual_m):
+            r = min(max(residual_m, -GAP_TRUST_CLIP_M), GAP_TRUST_CLIP_M)
+            last = self._last_s
+            self._last_s = time_s
+            if _isnan(last) or not time_s > last:
+                self._residual_m = r
+                a = 1.0
+            else:
+                a = min(1.0, (time_s - last) / GAP_TRUST_TIME_CONSTANT_S)
+                self._residual_m += a * (r - self._residual_m)
+            allowance = GAP_TRUST_SIGMA * self._noise_m * math.sqrt(a / (2.0 - a))
+            allowance += GAP_TRUST_LATENCY_TOLERANCE_S * abs(closing_m_s)
+            self.shift_m = min(0.0, self._residual_m + allowance)
+        return F_GAP_UNTRUSTED if self.shift_m < 0.0 else 0
 
 
 class BlindGapMonitor:

@@ -8,7 +8,8 @@ stage                 what it does                                        module
 measurement check     fields -> checked floats and flags; time stamps     `controller.measurement`
                       -> the interval to predict over
 monitors              frozen laser, laser drift, scanner bias, blind      `controller.monitors`
-                      gap, drive tracking and lag; flags and requests
+                      gap, the laser's trust in the estimate, drive
+                      tracking and lag; flags and requests
 ship-motion observer  the Kalman filter: deck, container, roll            `controller.observer`
 phase supervisor      APPROACH -> TOUCHDOWN -> LOAD_TRANSFER -> RELEASED  `controller.supervisor`
 planner               the approach QP and its plan                        `controller.planner`
@@ -45,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from controller.config import MPCConfig
-from controller.estimator import WaveKalmanFilter, make_filter
+from controller.estimator import Sensor, WaveKalmanFilter, make_filter
 from controller.guard import CommandGuard, max_viable_change
 from controller.interface import NO_PLAN, Command, Measurement, Phase, Status
 from controller.landing_model import (
@@ -65,6 +66,7 @@ from controller.monitors import (
     DriveMonitor,
     FrozenGapMonitor,
     GapDriftMonitor,
+    GapTrustMonitor,
     Request,
     ScanBiasMonitor,
 )
@@ -109,6 +111,7 @@ logger = logging.getLogger(__name__)
 
 _NAN = math.nan
 _isnan = math.isnan
+_S_GAP = int(Sensor.GAP)
 _perf_counter = time.perf_counter
 #: Clips that leave the plan: a command the guard changed is not the plan's (not held later).
 _PLAN_BREAKING_CLIPS = F_ACCEL_CLIPPED | F_SPEED_CLIPPED
@@ -165,6 +168,7 @@ class LandingController:
             config, make_filter(planner.hanging, config.estimator, model.deck_sinkage_m_n)
         )
         self.blind_gap = BlindGapMonitor(config)
+        self.gap_trust = GapTrustMonitor(config)
         self.scan_bias = ScanBiasMonitor(config)
         self.drive = DriveMonitor(config)
         self.supervisor = PhaseSupervisor(config, self._weight_n)
@@ -222,6 +226,7 @@ class LandingController:
         self.scan_bias.reset()
         self.frozen_gap.reset()
         self.blind_gap.reset()
+        self.gap_trust.reset()
         self.drive.reset()
         self.supervisor.reset()
         self.transfer.reset()
@@ -634,6 +639,15 @@ class LandingController:
                 weight_on_deck_n=on_deck,
             )
             flags |= obs_flags
+            if phase is Phase.APPROACH:
+                residual = _NAN
+                if not _isnan(g_eff):
+                    residual = g_eff - obs.filter.predicted_measurement(_S_GAP, on_deck)
+                flags |= self.gap_trust.update(
+                    residual_m=residual,
+                    closing_m_s=obs.deck_speed_m_s() - obs.container_speed_m_s(),
+                    time_s=t,
+                )
             readings: tuple = ()
             bias_request = None
             scan = obs.scan
@@ -873,10 +887,15 @@ class LandingController:
             if known.has_deck_offset:  # the deck's rise from now on (see above)
                 deck = known.sample(time_s + self._horizon_time_s)[1]
                 deck -= deck[0]
+        # (a deck the laser keeps reading closer than the estimate: the plan takes the gap
+        # that much shorter, `GapTrustMonitor`)
+        shift = self.gap_trust.shift_m
+        if drive.fault:
+            shift += self._lag_shift_m(speed)
         plan = planner.solve(
             roll_state=(heel, rate, disturbance),
             height_m=height,
-            height_shift_m=self._lag_shift_m(speed) if drive.fault else 0.0,
+            height_shift_m=shift,
             speed_m_s=speed,
             speed_ref_m_s=guard.speed_ref_m_s,
             change_m_s=guard.change_m_s,

@@ -48,6 +48,7 @@ F_SCAN_FROZEN = int(StepFlag.SCAN_FROZEN)
 F_SCAN_OUTLIER = int(StepFlag.SCAN_OUTLIER)
 F_SWELL = int(StepFlag.SWELL_DETECTED)
 F_SCAN_BIAS = int(StepFlag.SCAN_BIAS)
+F_GAP_UNTRUSTED = int(StepFlag.GAP_UNTRUSTED)
 
 #: Flags of a measurement that could not be used as it came (`Status.BAD_MEASUREMENT`).
 F_BAD = (

@@ -199,7 +199,7 @@ NODES: tuple[NodeSpec, ...] = (
     _c("phase", "Int32", "", 0, "controller.interface.Phase"),
     _c("status", "Int32", "", 4, "controller.interface.Status (4 = STALE before any step)"),
     _c("fallback", "Boolean", "", True, "The command is a safe fallback, not a plan"),
-    _c("flags", "UInt64", "", 0, "controller.interface.StepFlag bits (39 used)"),
+    _c("flags", "UInt64", "", 0, "controller.interface.StepFlag bits (40 used)"),
     _c("solve_time_s", "Double", "s", 0.0, "QP solve time of this step"),
     _c("step_time_s", "Double", "s", 0.0, "Controller step time"),
     _c("iterations", "UInt32", "", 0, "Solver iterations of this step"),

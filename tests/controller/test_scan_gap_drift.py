@@ -83,9 +83,10 @@ def _run(
     scans: bool,
     observer_follows: bool = False,
     monitor: GapDriftMonitor | None = None,
+    inclinometer: bool = False,
 ) -> float:
     """The time the monitor flags a laser reading ``PREDICTED_GAP_M + bias_m[k]`` at sample k
-    (nan if never)."""
+    (nan if never); with ``inclinometer`` a heel reading reaches the reference every sample."""
     cfg = MPCConfig()
     mon = GapDriftMonitor(cfg, _Reference()) if monitor is None else monitor
     obs = _Observer(closing_m_s)
@@ -104,7 +105,7 @@ def _run(
             substeps=0,
             position_m=10.0,
             speed_m_s=0.0,
-            heel_rad=math.nan,
+            heel_rad=0.0 if inclinometer else math.nan,
             heel_rate_rad_s=math.nan,
             gap_m=gap,
             time_s=t,
@@ -201,9 +202,25 @@ def test_without_scans_a_fast_descent_is_not_compared() -> None:
     gate (0.3 m/s); the scan's comparison of the raw reading runs at any speed."""
     t = np.arange(400) * DT_S
     bias = 0.02 * t
-    assert math.isnan(_run(bias, closing_m_s=1.0, scans=False, observer_follows=True))
+    assert math.isnan(
+        _run(bias, closing_m_s=1.0, scans=False, observer_follows=True, inclinometer=True)
+    )
     assert math.isfinite(_run(bias, closing_m_s=1.0, scans=True))
-    assert math.isfinite(_run(bias, closing_m_s=0.2, scans=False, observer_follows=True))
+    assert math.isfinite(
+        _run(bias, closing_m_s=0.2, scans=False, observer_follows=True, inclinometer=True)
+    )
+
+
+def test_a_reference_without_a_deck_reading_of_its_own_is_not_compared() -> None:
+    """Neither scans nor an inclinometer reaching the reference (a scanner flagged or lost,
+    no inclinometer): it runs on the encoder and the roll model alone, and a slow closing
+    laser 40 cm off it is not flagged; with a heel reading the same run is."""
+    t = np.arange(400) * DT_S
+    bias = 0.02 * t
+    assert math.isnan(_run(bias, closing_m_s=0.2, scans=False, observer_follows=True))
+    assert math.isfinite(
+        _run(bias, closing_m_s=0.2, scans=False, observer_follows=True, inclinometer=True)
+    )
 
 
 @pytest.mark.parametrize("scenario", ["paper", "swell"])

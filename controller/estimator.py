@@ -448,6 +448,17 @@ def _gap_now(fm: Any, x: NDArray[np.float64], sinkage_m_n: float, weight_n: floa
     return float(x[3] - fm.c * x[0] + fm.gap_offset + sinkage_m_n * weight_n)
 
 
+def _reset_seen_covariance(f: Any, fm: Any, sensor: int) -> None:
+    """The covariance of the states ``sensor`` sees back to the initial one, uncorrelated (the
+    reset after ``max_rejected_steps`` rejections, `kalman_update`), through ``f.P``."""
+    P = f.P
+    for i in np.flatnonzero(fm.seen[sensor]):
+        P[i, :] = 0.0
+        P[:, i] = 0.0
+        P[i, i] = fm.p0_diag[i]
+    f.P = P
+
+
 def _kernel_filter_step(
     x: NDArray,
     P: NDArray,
@@ -793,6 +804,12 @@ class KalmanFilter:
         x[3] = p3
         x[4] = p4
         return True
+
+    def reset_covariance(self, sensor: Sensor | int) -> None:
+        """Reset the covariance of the states ``sensor`` sees to the initial one, uncorrelated,
+        as after ``max_rejected_steps`` rejections of it: the filter then follows the sensor
+        (`controller.monitors.GapTrustMonitor`)."""
+        _reset_seen_covariance(self, self._fm, int(sensor))
 
     def extrapolate(self, speed_ref_m_s: float, moment_n_m: float = 0.0, steps: int = 1) -> None:
         """Propagate the estimate only (no covariance, no measurement): the roll after release.
@@ -1182,6 +1199,10 @@ class WaveKalmanFilter:
         for _ in range(steps):
             kalman_predict(x, P, fm.Ae, fm.Be, fm.Qd, speed_ref_m_s, moment_n_m)
 
+    def reset_covariance(self, sensor: Sensor | int) -> None:
+        """As `KalmanFilter.reset_covariance` (for the gap: the wave states too)."""
+        _reset_seen_covariance(self, self._fm, int(sensor))
+
     def extrapolate(self, speed_ref_m_s: float, moment_n_m: float = 0.0, steps: int = 1) -> None:
         """As `KalmanFilter.extrapolate` (the wave moment goes on oscillating)."""
         fm = self._fm
@@ -1335,6 +1356,8 @@ class ShipFilter(Protocol):
     def extrapolate(
         self, speed_ref_m_s: float, moment_n_m: float = 0.0, steps: int = 1
     ) -> None: ...
+
+    def reset_covariance(self, sensor: Sensor | int) -> None: ...
 
     def split_interval(self, interval_s: float) -> tuple[int, int]: ...
 

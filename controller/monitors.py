@@ -86,6 +86,11 @@ GAP_TRUST_LATENCY_TOLERANCE_S = 0.01
 #: The laser's trust: residuals are clipped to this (m), so that one spurious short return
 #: cannot hold the plan off by more than its share of the average.
 GAP_TRUST_CLIP_M = 0.1
+#: The laser's trust: an averaged residual this far below zero (m) resets the observer's
+#: covariance of what the laser sees (`Request.RESET_GAP_COVARIANCE`), at most once in
+#: `GAP_TRUST_RESET_HOLD_S`.
+GAP_TRUST_RESET_M = 0.03
+GAP_TRUST_RESET_HOLD_S = 0.5
 _NAN = math.nan
 _isnan = math.isnan
 
@@ -108,6 +113,9 @@ class Request(IntEnum):
     #: The scan's offset against the laser is estimated: the deck scan's readings take
     #: `GapDriftMonitor.scan_heel_offset_rad` off and are fused into the observer from now on.
     CALIBRATE_SCAN = 5
+    #: The laser keeps reading the gap far shorter than the estimate (`GapTrustMonitor`): the
+    #: observer's covariance of the states the laser sees is reset, so that it follows it.
+    RESET_GAP_COVARIANCE = 6
 
 
 class FrozenGapMonitor:
@@ -587,13 +595,18 @@ class GapTrustMonitor:
 
     def reset(self) -> None:
         self._residual_m = 0.0  # the averaged residual
-        self._last_s = _NAN  # the last residual averaged
+        self._last_s = _NAN  # the last residual averaged (nan: the next one seeds it)
+        self._reset_s = _NAN  # the last reset requested
         #: The plan's height shift (m, <= 0: the gap taken that much shorter).
         self.shift_m = 0.0
 
-    def update(self, *, residual_m: float, closing_m_s: float, time_s: float) -> int:
+    def update(
+        self, *, residual_m: float, closing_m_s: float, time_s: float
+    ) -> tuple[int, Request | None]:
         """Average one laser residual (m; nan: no reading this step, the average kept) at the
-        estimated closing speed (m/s); the flag of the step."""
+        estimated closing speed (m/s); the flag of the step and the request (a reset of the
+        observer's gap covariance, after which the average starts again)."""
+        request = None
         if not _isnan(residual_m):
             r = min(max(residual_m, -GAP_TRUST_CLIP_M), GAP_TRUST_CLIP_M)
             last = self._last_s
@@ -607,7 +620,13 @@ class GapTrustMonitor:
             allowance = GAP_TRUST_SIGMA * self._noise_m * math.sqrt(a / (2.0 - a))
             allowance += GAP_TRUST_LATENCY_TOLERANCE_S * abs(closing_m_s)
             self.shift_m = min(0.0, self._residual_m + allowance)
-        return F_GAP_UNTRUSTED if self.shift_m < 0.0 else 0
+            if self._residual_m < -GAP_TRUST_RESET_M and not (
+                time_s - self._reset_s < GAP_TRUST_RESET_HOLD_S - TIME_ROUNDING_S
+            ):
+                self._reset_s = time_s
+                self._last_s = _NAN
+                request = Request.RESET_GAP_COVARIANCE
+        return (F_GAP_UNTRUSTED if self.shift_m < 0.0 else 0), request
 
 
 class BlindGapMonitor:

@@ -643,11 +643,15 @@ class LandingController:
                 residual = _NAN
                 if not _isnan(g_eff):
                     residual = g_eff - obs.filter.predicted_measurement(_S_GAP, on_deck)
-                flags |= self.gap_trust.update(
+                trust_flags, trust_request = self.gap_trust.update(
                     residual_m=residual,
                     closing_m_s=obs.deck_speed_m_s() - obs.container_speed_m_s(),
                     time_s=t,
                 )
+                flags |= trust_flags
+                if trust_request is not None:
+                    self._apply(trust_request)
+                    flags |= F_EST_RESET
             readings: tuple = ()
             bias_request = None
             scan = obs.scan
@@ -829,6 +833,8 @@ class LandingController:
             self.gap_drift.restart_reference_from(self.observer.filter)
         elif request is Request.CALIBRATE_SCAN:
             self.observer.scan.calibrate(self.gap_drift.scan_heel_offset_rad)
+        elif request is Request.RESET_GAP_COVARIANCE:
+            self.observer.filter.reset_covariance(_S_GAP)
 
     def _enter(
         self, transition: Transition, *, time_s: float, rope_force_n: float, position_m: float

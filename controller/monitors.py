@@ -85,7 +85,7 @@ GAP_TRUST_SIGMA = 2.0
 GAP_TRUST_LATENCY_TOLERANCE_S = 0.01
 #: The laser's trust: residuals are clipped to this (m), so that one spurious short return
 #: cannot hold the plan off by more than its share of the average.
-GAP_TRUST_CLIP_M = 0.1
+GAP_TRUST_CLIP_M = 0.05
 #: The laser's trust: an averaged residual this far below zero (m) resets the observer's
 #: covariance of what the laser sees (`Request.RESET_GAP_COVARIANCE`), at most once in
 #: `GAP_TRUST_RESET_HOLD_S`.

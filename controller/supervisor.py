@@ -37,6 +37,9 @@ HANGING_FORCE_TIME_CONSTANT_S = 1.0
 #: In LOAD_TRANSFER, the ropes carry the whole load again when the rope force is back above
 #: ``1 - PRESS_AGAIN_DROP_SHARE * touchdown_force_drop_fraction`` of the hanging force.
 PRESS_AGAIN_DROP_SHARE = 0.5
+#: In APPROACH, the estimated gap at this fraction of ``landing.contact_gap_m`` declares the
+#: contact as the laser's reading at the contact gap does (see `PhaseSupervisor.update`).
+ESTIMATED_CONTACT_FRACTION = 0.5
 
 
 class Transition(IntEnum):
@@ -131,8 +134,23 @@ class PhaseSupervisor:
         gap_contact = gap_ok and gap_m <= self._contact_gap_m
         if phase is Phase.APPROACH:
             # (a noisy sample may declare it a little early: TOUCHDOWN then closes at the
-            # touchdown speed until the laser confirms the contact)
-            if gap_contact or (not gap_ok and f_drop and observer.gap_m() <= self._contact_gap_m):
+            # touchdown speed until the laser confirms the contact). The estimate's gap is the
+            # gap now, the laser's reading its latency old and noisy (on the wide Monte-Carlo
+            # a laser of 8 mm noise read 1.0-1.4 cm over the last five samples before a
+            # contact at 2.7 cm/s): the estimate at half the contact gap declares it too (at
+            # the full one, sooner than the laser, it closed at the touchdown speed on a deck
+            # it was still nearing under the plan, 2.4 against under 2 cm/s on the linear
+            # plant), while the laser reads under the lift-off gap (which would end the
+            # TOUCHDOWN again at once).
+            if (
+                gap_contact
+                or (not gap_ok and f_drop and observer.gap_m() <= self._contact_gap_m)
+                or (
+                    gap_ok
+                    and gap_m <= self._liftoff_gap_m
+                    and observer.gap_m() <= ESTIMATED_CONTACT_FRACTION * self._contact_gap_m
+                )
+            ):
                 self.phase = Phase.TOUCHDOWN
                 self._evidence_since_s = t
                 return Transition.CONTACT

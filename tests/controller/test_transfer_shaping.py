@@ -14,7 +14,13 @@ from scipy.optimize import fsolve, minimize
 
 from controller.config import TRANSFER_STRATEGIES, LandingParams, MPCConfig
 from controller.prediction import OperatingPoint, oscillator_roll_model
-from controller.transfer import LoadTransfer, budget_steps, min_time_steps, shaper_steps
+from controller.transfer import (
+    INTEGRAL_HOLD_GAINS,
+    LoadTransfer,
+    budget_steps,
+    min_time_steps,
+    shaper_steps,
+)
 from ship_model.errors import ConfigError
 from sim.closed_loop import make_controller, run
 from sim.scenario import load_scenario
@@ -607,8 +613,6 @@ def test_the_force_loop_integral_is_clamped_and_holds_in_the_air() -> None:
 
 
 def test_the_force_loop_integral_holds_after_a_step_and_above_the_touchdown_force() -> None:
-    from controller.transfer import INTEGRAL_HOLD_GAINS
-
     lp = LandingParams()
     weight_n, k_rope = 353e3, lp.rope_stiffness_n_m
     op = OperatingPoint(

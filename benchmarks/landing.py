@@ -45,7 +45,8 @@ MPC with the crane's deck scanner fitted,
 `sim.deck_scanner`, at the case's scan noise and latency. Opt-in, ``--runs ...,mpc_wave``: the
 MPC with the wave filter, ``estimator.wave_period_s`` set
 to each swell case's peak period, as a crane with a swell forecast runs it; calm cases as
-``mpc``.)
+``mpc``. Opt-in, ``--runs ...,mpc_oracle,mpc_scan_oracle``: the MPC told what it cannot know,
+`ORACLE_RUNS`, laser-only and with the scanner: a bound on what the observer's learning can buy.)
 The force loop (gain 2/s) and the hoist limits then bring the rope force below 2 % of the
 weight some 3-5 s after the first contact; a linear ramp of that length leaves
 ``sin(w*tau/2)/(w*tau/2)`` = 93-98 % of the free roll of a truly instant release at the roll
@@ -163,9 +164,17 @@ CONTROLLER_RUNS: dict[str, tuple[str, dict[str, Any], float]] = {
     "mpc_bangbang": ("mpc", {"landing": {"transfer_strategy": "bangbang"}}, 2.0),
     "mpc_min_time": ("mpc", {"landing": {"transfer_strategy": "min_time"}}, 2.0),
     "mpc_auto": ("mpc", {"landing": {"transfer_strategy": "auto"}}, 2.0),
+    # opt-in: the MPC told what it cannot know (`ORACLE_RUNS`), laser-only and with the scanner
+    "mpc_oracle": ("mpc", {}, 2.5),
+    "mpc_scan_oracle": ("mpc", {}, 2.5),
 }
 #: Runs whose scenario has the deck scanner fitted.
-SCANNER_RUNS: frozenset[str] = frozenset({"mpc_scan"})
+SCANNER_RUNS: frozenset[str] = frozenset({"mpc_scan", "mpc_scan_oracle"})
+#: Runs whose MPC is told what it cannot know, a bound on what learning the ship can buy: the
+#: plant has no mismatch to the controller's model (``[plant]`` GM, inertia and damping
+#: factors 1), the laser's latency is configured at its true value, and a swell case's peak
+#: period is given to the wave filter (as ``mpc_wave``). The sensors' noise is the case's.
+ORACLE_RUNS: frozenset[str] = frozenset({"mpc_oracle", "mpc_scan_oracle"})
 #: Runs that hold the hoist and let the MPC watch the ship before the descent (s): the
 #: trolley's travel over the ship is such a window (``[sim] observe_before_descent_s``).
 HOLD_RUNS: dict[str, float] = {"mpc_hold": 45.0}
@@ -698,10 +707,22 @@ def run_controller_config(
         # a controller that times the ramp against the roll would otherwise still wait for
         # the right phase and size the ramp: the reference is an immediate release
         ctrl_cfg["landing"] = {**ctrl_cfg.get("landing", {}), "transfer_timing": False}
-    if run_name == "mpc_wave" and case.get("swell_enabled"):
+    wave = run_name == "mpc_wave" or run_name in ORACLE_RUNS
+    if wave and case.get("swell_enabled"):
         est = {**ctrl_cfg.get("estimator", {}), "wave_period_s": float(case["swell_peak_period_s"])}
         ctrl_cfg["estimator"] = est
+    if run_name in ORACLE_RUNS:
+        est = {**ctrl_cfg.get("estimator", {}), "gap_latency_s": float(case["gap_latency_s"])}
+        ctrl_cfg["estimator"] = est
     return ctrl_cfg
+
+
+def run_case_draws(case: dict[str, Any], run_name: str) -> dict[str, Any]:
+    """The case as a run sees it: for `ORACLE_RUNS` without the plant-versus-model mismatch
+    (its GM, inertia and damping factors 1); the case itself otherwise."""
+    if run_name not in ORACLE_RUNS:
+        return case
+    return {**case, "gm_factor": 1.0, "inertia_factor": 1.0, "damping_factor": 1.0}
 
 
 def _one_run(
@@ -717,6 +738,7 @@ def _one_run(
 
     ctrl_name, _, periods_after = CONTROLLER_RUNS[run_name]
     ctrl_cfg = run_controller_config(case, run_name, backend, controller)
+    case = run_case_draws(case, run_name)
     probe = build_case_scenario(case, base=base)
     period = _loaded_period_s(probe)
     hold = HOLD_RUNS.get(run_name, 0.0)

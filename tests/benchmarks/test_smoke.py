@@ -331,3 +331,28 @@ def test_landing_on_a_local_dask_cluster(
         for run in ("mpc", "static"):
             for key in ("touchdown_rel_velocity_m_s", "landing_time_s", "residual_roll_deg"):
                 assert a["runs"][run][key] == b["runs"][run][key]
+
+
+def test_the_oracle_runs_tell_the_mpc_the_latency_the_period_and_the_plant() -> None:
+    cases = landing.sample_cases(8, seed=0)
+    swell = next(c for c in cases if c["swell_enabled"])
+    calm = next(c for c in cases if not c["swell_enabled"])
+    for run in ("mpc_oracle", "mpc_scan_oracle"):
+        est = landing.run_controller_config(swell, run, "daqp")["estimator"]
+        assert est == {
+            "wave_period_s": swell["swell_peak_period_s"],
+            "gap_latency_s": swell["gap_latency_s"],
+        }
+        est = landing.run_controller_config(calm, run, "daqp")["estimator"]
+        assert est == {"gap_latency_s": calm["gap_latency_s"]}
+        seen = landing.run_case_draws(swell, run)
+        assert (seen["gm_factor"], seen["inertia_factor"], seen["damping_factor"]) == (1, 1, 1)
+        assert {k: v for k, v in seen.items() if not k.endswith("_factor")} == {
+            k: v for k, v in swell.items() if not k.endswith("_factor")
+        }
+        plant = landing.build_case_scenario(seen).plant
+        assert (plant.gm_factor, plant.inertia_factor, plant.damping_factor) == (1, 1, 1)
+    assert swell["gm_factor"] != 1.0  # the case itself keeps its mismatch
+    assert landing.run_case_draws(swell, "mpc") is swell
+    assert "mpc_scan_oracle" in landing.SCANNER_RUNS
+    assert "mpc_oracle" not in landing.SCANNER_RUNS

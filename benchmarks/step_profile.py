@@ -21,18 +21,30 @@ step           the whole step: wall time around ``step()`` (as in `benchmarks.so
 
 Each stage's median and p99 (µs) are over the steps that solved a QP (the steps the step-time
 targets are about), pooled over the scenarios; ``step_all`` is the whole step over every tick.
+
+With ``--scanner on`` the scenarios fit their deck scanner (``[deck_scanner] enabled = true``);
+``--scanner both`` lands each scenario laser-only and then with the scanner, one row each, and
+prints the ratio of their step medians. Three parts of ``observer`` are timed besides (not
+subtracted from it; `SCAN_PARTS`, the table's last columns): ``scan_fit``
+(`DeckScanFusion.readings`: the profile's learning and each scan's fit and readings),
+``scan_fuse`` (`ScanBiasMonitor.update` and the observer's `apply_scan`) and ``drift``
+(`GapDriftMonitor.update`: the laser-free reference filter with its scan updates, and the
+laser's check against it), each median and p99 over the same steps as the stages (zero where a
+part did not run).
+
 The timers cost a little each (two ``perf_counter`` calls and a Python call, ~0.2 µs); they are
 counted in ``step``, so ``step`` here is a little above `benchmarks.solve_time`'s figure.
 
 Usage::
 
     python -m benchmarks.step_profile [--horizons 50,100] [--backends daqp,osqp]
-        [--scenarios paper,swell] [--out out/step_profile.json]
+        [--scenarios paper,swell] [--scanner off|on|both] [--out out/step_profile.json]
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -49,7 +61,7 @@ from benchmarks.common import (
     write_json,
 )
 
-__all__ = ["STAGES", "StageTimer", "main", "profile_scenario"]
+__all__ = ["SCAN_PARTS", "STAGES", "StageTimer", "main", "profile_scenario", "with_scanner"]
 
 #: The stages reported, in the order of a step.
 STAGES: tuple[str, ...] = (
@@ -64,6 +76,8 @@ STAGES: tuple[str, ...] = (
     "wiring",
     "step",
 )
+#: Parts of ``observer`` timed besides (the deck scanner's work), not in `STAGES`' sum.
+SCAN_PARTS: tuple[str, ...] = ("scan_fit", "scan_fuse", "drift")
 #: Closed-loop run length (s) and the untimed warm-up run's (s).
 DURATION_S = 40.0
 WARMUP_S = 3.0
@@ -77,7 +91,7 @@ class StageTimer:
 
     def __init__(self, controller: Any) -> None:
         self._ctl = controller
-        self._t: dict[str, float] = dict.fromkeys(STAGES, 0.0)
+        self._t: dict[str, float] = dict.fromkeys(STAGES + SCAN_PARTS, 0.0)
         self._solve_s = 0.0
         for name, method in (
             ("monitors", "_monitor"),
@@ -90,6 +104,14 @@ class StageTimer:
         check.check = self._timed("check", check.check)
         planner = controller.planner
         planner.solve = self._timed("planner", planner.solve)
+        scan = controller.observer.scan
+        scan.readings = self._timed("scan_fit", scan.readings)
+        for part, obj, method in (
+            ("scan_fuse", controller.scan_bias, "update"),
+            ("scan_fuse", controller.observer, "apply_scan"),
+            ("drift", controller.gap_drift, "update"),
+        ):
+            setattr(obj, method, self._timed(part, getattr(obj, method)))
         self._wrap_backend()
 
     def _timed(self, name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -165,16 +187,29 @@ class _Profiled:
         return cmd
 
 
+def with_scanner(scenario: Any) -> Any:
+    """``scenario`` with its deck scanner fitted (``[deck_scanner] enabled = true``)."""
+    return scenario.replace(deck_scanner=dataclasses.replace(scenario.deck_scanner, enabled=True))
+
+
 def profile_scenario(
-    scenario: Any, backend: str, horizon_steps: int, *, duration_s: float = DURATION_S
+    scenario: Any,
+    backend: str,
+    horizon_steps: int,
+    *,
+    duration_s: float = DURATION_S,
+    scanner: bool = False,
 ) -> tuple[list[dict[str, float]], list[bool]]:
-    """The stage times (s) of every step of one closed-loop landing, and which steps solved."""
+    """The stage times (s) of every step of one closed-loop landing, and which steps solved
+    (with ``scanner``, the scenario's deck scanner fitted)."""
     from benchmarks.solve_time import STOP_AFTER_CONTACT_S, scenario_variant
     from sim.closed_loop import make_controller, run
 
     sc = scenario_variant(
         scenario, backend=backend, horizon_steps=horizon_steps, duration_s=duration_s
     )
+    if scanner:
+        sc = with_scanner(sc)
     ctl = _Profiled(make_controller("mpc", sc))
     run(scenario_variant(sc, duration_s=min(WARMUP_S, sc.sim.duration_s)), ctl)  # warm-up
     run(sc, ctl, controller_name="mpc", stop_after_contact_s=STOP_AFTER_CONTACT_S)
@@ -182,11 +217,11 @@ def profile_scenario(
 
 
 def stage_table(rows: Sequence[dict[str, float]], solved: Sequence[bool]) -> dict[str, Any]:
-    """Median, p99 and max (µs) of each stage over the solved steps, and of the whole step over
-    every step (``step_all``)."""
+    """Median, p99 and max (µs) of each stage and of each of `SCAN_PARTS` over the solved
+    steps, and of the whole step over every step (``step_all``)."""
     mask = np.asarray(solved, dtype=bool)
     out: dict[str, Any] = {}
-    for k in STAGES:
+    for k in STAGES + SCAN_PARTS:
         v = np.array([r[k] for r in rows])
         out[k] = summarize(v[mask][1:].tolist())  # (the first solved step is the cold one)
     out["step_all"] = summarize([r["step"] for r in rows])
@@ -194,20 +229,47 @@ def stage_table(rows: Sequence[dict[str, float]], solved: Sequence[bool]) -> dic
 
 
 def _markdown(results: list[dict[str, Any]]) -> str:
+    cols = STAGES + SCAN_PARTS
     lines = [
-        "| backend | N | " + " | ".join(STAGES) + " |",
-        "|---|---|" + "---|" * len(STAGES),
+        "| backend | N | scanner | " + " | ".join(cols) + " |",
+        "|---|---|---|" + "---|" * len(cols),
     ]
     for r in results:
         cells = [
-            f"{r['stages'][k]['median_us']:.1f} / {r['stages'][k]['p99_us']:.1f}" for k in STAGES
+            f"{r['stages'][k]['median_us']:.1f} / {r['stages'][k]['p99_us']:.1f}" for k in cols
         ]
-        lines.append(f"| {r['backend']} | {r['horizon_steps']} | " + " | ".join(cells) + " |")
-    return (
-        "Per-stage time, median / p99 µs over the QP steps (pooled over the scenarios)\n\n"
+        lines.append(
+            f"| {r['backend']} | {r['horizon_steps']} | {'on' if r['scanner'] else 'off'} | "
+            + " | ".join(cells)
+            + " |"
+        )
+    text = (
+        "Per-stage time, median / p99 µs over the QP steps (pooled over the scenarios; "
+        + ", ".join(SCAN_PARTS)
+        + ": parts of observer)\n\n"
         + "\n".join(lines)
         + "\n"
     )
+    ratios = scanner_ratios(results)
+    if ratios:
+        text += "\nStep median with the scanner / laser-only: " + ", ".join(
+            f"{b} N={n} {x:.3f}" for (b, n), x in ratios.items()
+        )
+        text += "\n"
+    return text
+
+
+def scanner_ratios(results: Sequence[dict[str, Any]]) -> dict[tuple[str, int], float]:
+    """Per (backend, N) with both rows: the step median with the scanner over laser-only's."""
+    med = {
+        (r["backend"], r["horizon_steps"], r["scanner"]): r["stages"]["step"]["median_us"]
+        for r in results
+    }
+    return {
+        (b, n): med[(b, n, True)] / med[(b, n, False)]
+        for (b, n, s) in med
+        if s and (b, n, False) in med
+    }
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -255,6 +317,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         help=f"bundled scenarios, comma-separated (default: all: {','.join(bundled)})",
     )
     p.add_argument(
+        "--scanner",
+        choices=("off", "on", "both"),
+        default="off",
+        help="fit the scenarios' deck scanner: off, on, or both (each scenario laser-only, "
+        "then with the scanner; the step medians' ratio printed)",
+    )
+    p.add_argument(
         "--duration-s",
         type=ranged(interval("(0, 3600]"), "s"),
         default=DURATION_S,
@@ -273,24 +342,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     names = args.scenarios or bundled
     scenarios = [load_scenario(n) for n in names]
     results = []
+    scanner_modes = {"off": (False,), "on": (True,), "both": (False, True)}[args.scanner]
     for backend in args.backends:
         for n in args.horizons:
-            rows: list[dict[str, float]] = []
-            solved: list[bool] = []
+            pooled: dict[bool, tuple[list[dict[str, float]], list[bool]]] = {
+                mode: ([], []) for mode in scanner_modes
+            }
             for sc in scenarios:
-                print(f"profile: {backend} N={n} {sc.name} ...", file=sys.stderr, flush=True)
-                r, s = profile_scenario(sc, backend, n, duration_s=args.duration_s)
-                rows += r
-                solved += s
-            results.append(
-                {
-                    "backend": backend,
-                    "horizon_steps": n,
-                    "scenarios": names,
-                    "qp_steps": int(sum(solved)),
-                    "stages": stage_table(rows, solved),
-                }
-            )
+                for mode in scanner_modes:  # (interleaved: the same load on both)
+                    print(
+                        f"profile: {backend} N={n} {sc.name} scanner={'on' if mode else 'off'}",
+                        file=sys.stderr,
+                        flush=True,
+                    )
+                    r, s = profile_scenario(
+                        sc, backend, n, duration_s=args.duration_s, scanner=mode
+                    )
+                    pooled[mode][0].extend(r)
+                    pooled[mode][1].extend(s)
+            for mode, (rows, solved) in pooled.items():
+                results.append(
+                    {
+                        "backend": backend,
+                        "horizon_steps": n,
+                        "scanner": mode,
+                        "scenarios": names,
+                        "qp_steps": int(sum(solved)),
+                        "stages": stage_table(rows, solved),
+                    }
+                )
     text = _markdown(results)
     print(text)
     payload = {
@@ -300,7 +380,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         "thread_caps": caps,
         "duration_s": args.duration_s,
         "stages": list(STAGES),
+        "scan_parts": list(SCAN_PARTS),
+        "scanner": args.scanner,
         "results": results,
+        "scanner_step_median_ratio": [
+            {"backend": b, "horizon_steps": n, "ratio": x}
+            for (b, n), x in scanner_ratios(results).items()
+        ],
     }
     write_json(args.out, payload)
     args.out.with_suffix(".md").write_text(text)

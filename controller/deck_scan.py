@@ -34,6 +34,10 @@ noise averages down.
    squared (vertical: conservative by ``1/cos`` of the ray's angle from the vertical, under 7 %
    within +-20 deg) plus the profile's own variance where the point falls.
 
+The arithmetic of both steps runs as one compiled kernel (`controller.deck_scan_kernels`, whose
+module holds the tuning constants ``TUKEY_C``, ``MAD_TO_STD``, ``ROBUST_TOLERANCE``,
+``FINAL_TOLERANCE`` and ``FINAL_ITERATIONS``, exported here).
+
 Rates are not differentiated here: the pose, its covariance and the scan's time stamp are what a
 filter on the roll model takes. Points far from every reference (outside the profile or on an
 edge) are left out, not counted as outliers. A sway of the ship (not modelled) moves points
@@ -50,9 +54,25 @@ from typing import ClassVar
 
 import numpy as np
 
+from controller.deck_scan_kernels import (
+    FINAL_ITERATIONS,
+    FINAL_TOLERANCE,
+    FIT_FEW_POINTS,
+    FIT_NOT_CONVERGED,
+    MAD_TO_STD,
+    ROBUST_TOLERANCE,
+    TUKEY_C,
+    same_points,
+    scan_fit,
+)
 from ship_model.ranges import RangeTable, check_fields, interval
 
 __all__ = [
+    "FINAL_ITERATIONS",
+    "FINAL_TOLERANCE",
+    "MAD_TO_STD",
+    "ROBUST_TOLERANCE",
+    "TUKEY_C",
     "DeckProfile",
     "DeckScanFitConfig",
     "ScanFit",
@@ -60,19 +80,6 @@ __all__ = [
     "fit_scan",
     "learn_profile",
 ]
-
-#: Tukey's biweight tuning constant (95 % efficiency under Gaussian noise).
-TUKEY_C = 4.685
-#: MAD to standard deviation under Gaussian noise.
-MAD_TO_STD = 1.4826
-#: The robust iterations stop when the step is below this fraction of the pose's standard
-#: deviation in heel and in heave.
-ROBUST_TOLERANCE = 0.01
-#: The final least squares stop below this fraction (from 0.01, one Gauss-Newton step of the
-#: nearly linear problem takes the error to about 1e-4 of it).
-FINAL_TOLERANCE = 1e-4
-#: Most Gauss-Newton iterations of the final least squares.
-FINAL_ITERATIONS = 4
 
 
 class ScanQuality(IntEnum):
@@ -173,6 +180,8 @@ class DeckProfile:
     #: Per segment, with a segment of no reference before the first bin and after the last:
     #: rows start ``q_y``, height there, slope, variance there, its slope, 1.0 if a reference.
     _table: np.ndarray = field(init=False, repr=False)
+    #: ``y_m`` as a contiguous float array (the fit's kernel reads it).
+    _bins_y: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         y, z, v, ok = self.y_m, self.z_m, self.var_m2, self.segment_ok
@@ -185,9 +194,11 @@ class DeckProfile:
         table[2, 1:-1] = np.where(ok, np.diff(z) / dy, 0.0)
         table[4, 1:-1] = np.where(ok, np.diff(v) / dy, 0.0)
         table[5, 1:-1] = ok
-        for a in (y, z, v, ok, table):
+        bins_y = np.ascontiguousarray(y, dtype=np.float64)
+        for a in (y, z, v, ok, table, bins_y):
             a.setflags(write=False)
         object.__setattr__(self, "_table", table)
+        object.__setattr__(self, "_bins_y", bins_y)
 
     @property
     def n_segments_ok(self) -> int:
@@ -261,40 +272,6 @@ def to_ship_axes(
     return c * dy + s * dz, -s * dy + c * dz
 
 
-def _residuals(
-    profile: DeckProfile,
-    y_m: np.ndarray,
-    z_m: np.ndarray,
-    theta: tuple[float, float],
-    noise_var_m2: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Residuals, their Jacobian columns (heel, heave), variances and whether each has a
-    reference, at the pose ``theta``."""
-    heel, heave = theta
-    qy, qz = to_ship_axes(y_m, z_m, heel, heave, profile.pivot_y_m, profile.pivot_z_m)
-    f, df, var, ok = profile.lookup(qy)
-    r = qz - f
-    # dq/dheel = (q_z, -q_y), dq/dheave = (sin, cos); dr = dq_z - f' dq_y
-    j_heel = -qy - df * qz
-    j_heave = math.cos(heel) - df * math.sin(heel)
-    return r, j_heel, j_heave, var + noise_var_m2, ok
-
-
-def _solve(
-    r: np.ndarray, a: np.ndarray, b: np.ndarray, w: np.ndarray
-) -> tuple[float, float, np.ndarray] | None:
-    """The weighted Gauss-Newton step and ``(J' W J)^-1``; None if singular."""
-    jw = np.stack((a * w, b * w))
-    saa, sab, sbb = (jw @ np.stack((a, b)).T).ravel()[[0, 1, 3]].tolist()
-    ga, gb = (jw @ r).tolist()
-    det = saa * sbb - sab * sab
-    if not det > 1e-12 * max(saa * sbb, 1e-300):
-        return None
-    i00, i01, i11 = sbb / det, -sab / det, saa / det
-    inv = np.array([[i00, i01], [i01, i11]])
-    return -(i00 * ga + i01 * gb), -(i01 * ga + i11 * gb), inv
-
-
 def _no_pose(
     time_s: float, n: int, n_points: int, scale: float, iterations: int, quality: ScanQuality
 ) -> ScanFit:
@@ -338,85 +315,57 @@ def fit_scan(
     -------
     ScanFit
     """
-    y = np.asarray(y_m, dtype=float)
-    z = np.asarray(z_m, dtype=float)
+    y = np.ascontiguousarray(y_m, dtype=np.float64).ravel()
+    z = np.ascontiguousarray(z_m, dtype=np.float64).ravel()
     n = y.size
-    finite = np.isfinite(y) & np.isfinite(z)
-    n_points = int(np.count_nonzero(finite))
     c = config
-    if n_points < c.min_points or z.size != n:
-        return _no_pose(time_s, n, n_points, math.nan, 0, ScanQuality.FEW_POINTS)
-    yf, zf = y[finite], z[finite]
-    noise_var = c.range_noise_std_m**2
-    theta = (float(initial[0]), float(initial[1]))
-    if not (math.isfinite(theta[0]) and math.isfinite(theta[1])):
-        theta = (0.0, 0.0)
-    scale = math.inf
-    converged = False
-    it = 0
-    # 1. robust: Tukey's biweight on the normalised residuals, MAD scale; converged when the
-    #    step is below ROBUST_TOLERANCE of the pose's standard deviation
-    for it in range(1, c.max_iterations + 1):  # noqa: B007
-        r, ja, jb, var, ok = _residuals(profile, yf, zf, theta, noise_var)
-        n_ok = int(np.count_nonzero(ok))
-        if n_ok < c.min_points:
-            return _no_pose(time_s, n, n_points, scale, it, ScanQuality.FEW_POINTS)
-        rn = np.abs(r) / np.sqrt(var)
-        k = n_ok // 2
-        scale = max(1.0, MAD_TO_STD * float(np.partition(rn[ok], k)[k]))
-        u2 = (rn / (TUKEY_C * scale)) ** 2
-        w = np.where(ok & (u2 < 1.0), (1.0 - u2) ** 2 / var, 0.0)
-        step = _solve(r, ja, jb, w)
-        if step is None:
-            return _no_pose(time_s, n, n_points, scale, it, ScanQuality.FEW_POINTS)
-        theta = (theta[0] + step[0], theta[1] + step[1])
-        inv = step[2]
-        if step[0] ** 2 < ROBUST_TOLERANCE**2 * inv[0, 0] and (
-            step[1] ** 2 < ROBUST_TOLERANCE**2 * inv[1, 1]
-        ):
-            converged = True
-            break
-    # 2. gate, then weighted least squares on the inliers (Gauss-Newton to FINAL_TOLERANCE of
-    #    the standard deviation, at most FINAL_ITERATIONS)
-    gate2 = (c.gate_sigma * scale) ** 2
-    inl = np.zeros(0, dtype=bool)
-    inv = np.full((2, 2), math.inf)
-    r = np.zeros(0)
-    for _ in range(FINAL_ITERATIONS):
-        r, ja, jb, var, ok = _residuals(profile, yf, zf, theta, noise_var)
-        inl = ok & (r * r <= gate2 * var)
-        if np.count_nonzero(inl) < c.min_points:
-            return _no_pose(time_s, n, n_points, scale, it, ScanQuality.FEW_POINTS)
-        step = _solve(r, ja, jb, np.where(inl, 1.0 / var, 0.0))
-        if step is None:
-            return _no_pose(time_s, n, n_points, scale, it, ScanQuality.FEW_POINTS)
-        theta = (theta[0] + step[0], theta[1] + step[1])
-        inv = step[2]
-        if step[0] ** 2 < FINAL_TOLERANCE**2 * inv[0, 0] and (
-            step[1] ** 2 < FINAL_TOLERANCE**2 * inv[1, 1]
-        ):
-            break
-    n_inl = int(np.count_nonzero(inl))
-    quality = ScanQuality.OK
-    if not converged:
-        quality = ScanQuality.NOT_CONVERGED
+    if z.size != n:
+        return _no_pose(time_s, n, 0, math.nan, 0, ScanQuality.FEW_POINTS)
+    heel0, heave0 = float(initial[0]), float(initial[1])
+    if not (math.isfinite(heel0) and math.isfinite(heave0)):
+        heel0, heave0 = 0.0, 0.0
+    pose = np.empty(4)
+    cov = np.empty((2, 2))
+    inliers = np.empty(n, dtype=bool)
+    counts = np.empty(4, dtype=np.intp)
+    outcome = scan_fit(
+        y,
+        z,
+        profile._bins_y,
+        profile._table,
+        profile.pivot_y_m,
+        profile.pivot_z_m,
+        heel0,
+        heave0,
+        c.range_noise_std_m**2,
+        c.gate_sigma,
+        c.min_points,
+        c.max_iterations,
+        pose,
+        cov,
+        inliers,
+        counts,
+    )
+    heel, heave, scale, rms = pose.tolist()
+    iterations, n_points, n_ok, n_inl = counts.tolist()
+    if outcome == FIT_FEW_POINTS:
+        return _no_pose(time_s, n, n_points, scale, iterations, ScanQuality.FEW_POINTS)
+    quality = ScanQuality.NOT_CONVERGED if outcome == FIT_NOT_CONVERGED else ScanQuality.OK
     # (the fraction of the points with a reference: those on an edge or outside the profile
     # say nothing about the fit)
-    if n_inl < c.min_inlier_fraction * np.count_nonzero(ok) or scale > c.max_residual_scale:
+    if n_inl < c.min_inlier_fraction * n_ok or scale > c.max_residual_scale:
         quality = ScanQuality.POOR_FIT
-    if (
-        previous is not None
-        and np.array_equal(previous[0], y, equal_nan=True)
-        and np.array_equal(previous[1], z, equal_nan=True)
+    if previous is not None and same_points(
+        y,
+        z,
+        np.ascontiguousarray(previous[0], dtype=np.float64).ravel(),
+        np.ascontiguousarray(previous[1], dtype=np.float64).ravel(),
     ):
         quality = ScanQuality.FROZEN
-    inliers = np.zeros(n, dtype=bool)
-    inliers[np.flatnonzero(finite)[inl]] = True
     inliers.setflags(write=False)
-    inv.setflags(write=False)
-    rms = math.sqrt(float(np.mean(r[inl] ** 2)))
+    cov.setflags(write=False)
     return ScanFit(
-        time_s, theta[0], theta[1], inv, quality, n_points, n_inl, inliers, rms, scale, it
+        time_s, heel, heave, cov, quality, n_points, n_inl, inliers, rms, scale, iterations
     )
 
 

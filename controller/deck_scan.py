@@ -50,7 +50,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum
-from typing import ClassVar
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
@@ -180,8 +180,6 @@ class DeckProfile:
     #: Per segment, with a segment of no reference before the first bin and after the last:
     #: rows start ``q_y``, height there, slope, variance there, its slope, 1.0 if a reference.
     _table: np.ndarray = field(init=False, repr=False)
-    #: ``y_m`` as a contiguous float array (the fit's kernel reads it).
-    _bins_y: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         y, z, v, ok = self.y_m, self.z_m, self.var_m2, self.segment_ok
@@ -194,11 +192,9 @@ class DeckProfile:
         table[2, 1:-1] = np.where(ok, np.diff(z) / dy, 0.0)
         table[4, 1:-1] = np.where(ok, np.diff(v) / dy, 0.0)
         table[5, 1:-1] = ok
-        bins_y = np.ascontiguousarray(y, dtype=np.float64)
-        for a in (y, z, v, ok, table, bins_y):
+        for a in (y, z, v, ok, table):
             a.setflags(write=False)
         object.__setattr__(self, "_table", table)
-        object.__setattr__(self, "_bins_y", bins_y)
 
     @property
     def n_segments_ok(self) -> int:
@@ -212,9 +208,9 @@ class DeckProfile:
         return z0 + d * slope, slope, v0 + d * dv, ok > 0.0
 
 
-@dataclass(frozen=True, eq=False)
-class ScanFit:
-    """One scan's fit (arrays read-only).
+class ScanFit(NamedTuple):
+    """One scan's fit (arrays read-only; a named tuple, as the pipeline's other per-step
+    records).
 
     Attributes
     ----------
@@ -272,6 +268,9 @@ def to_ship_axes(
     return c * dy + s * dz, -s * dy + c * dz
 
 
+_new_fit = tuple.__new__  # (`ScanFit` from a tuple without its keyword-argument layer)
+
+
 def _no_pose(
     time_s: float, n: int, n_points: int, scale: float, iterations: int, quality: ScanQuality
 ) -> ScanFit:
@@ -279,8 +278,9 @@ def _no_pose(
     inl = np.zeros(n, dtype=bool)
     cov.setflags(write=False)
     inl.setflags(write=False)
-    return ScanFit(
-        time_s, math.nan, math.nan, cov, quality, n_points, 0, inl, math.nan, scale, iterations
+    return _new_fit(
+        ScanFit,
+        (time_s, math.nan, math.nan, cov, quality, n_points, 0, inl, math.nan, scale, iterations),
     )
 
 
@@ -324,14 +324,11 @@ def fit_scan(
     heel0, heave0 = float(initial[0]), float(initial[1])
     if not (math.isfinite(heel0) and math.isfinite(heave0)):
         heel0, heave0 = 0.0, 0.0
-    pose = np.empty(4)
     cov = np.empty((2, 2))
     inliers = np.empty(n, dtype=bool)
-    counts = np.empty(4, dtype=np.intp)
-    outcome = scan_fit(
+    outcome, iterations, n_points, n_ok, n_inl, heel, heave, scale, rms = scan_fit(
         y,
         z,
-        profile._bins_y,
         profile._table,
         profile.pivot_y_m,
         profile.pivot_z_m,
@@ -339,15 +336,11 @@ def fit_scan(
         heave0,
         c.range_noise_std_m**2,
         c.gate_sigma,
-        c.min_points,
-        c.max_iterations,
-        pose,
+        int(c.min_points),
+        int(c.max_iterations),
         cov,
         inliers,
-        counts,
     )
-    heel, heave, scale, rms = pose.tolist()
-    iterations, n_points, n_ok, n_inl = counts.tolist()
     if outcome == FIT_FEW_POINTS:
         return _no_pose(time_s, n, n_points, scale, iterations, ScanQuality.FEW_POINTS)
     quality = ScanQuality.NOT_CONVERGED if outcome == FIT_NOT_CONVERGED else ScanQuality.OK
@@ -364,8 +357,9 @@ def fit_scan(
         quality = ScanQuality.FROZEN
     inliers.setflags(write=False)
     cov.setflags(write=False)
-    return ScanFit(
-        time_s, heel, heave, cov, quality, n_points, n_inl, inliers, rms, scale, iterations
+    return _new_fit(
+        ScanFit,
+        (time_s, heel, heave, cov, quality, n_points, n_inl, inliers, rms, scale, iterations),
     )
 
 

@@ -1,5 +1,5 @@
 """Compiled deck-scan fit: the profile lookup, the robust and the final Gauss-Newton loops and the
-covariance of `controller.deck_scan.fit_scan`, in one call.
+covariance of `controller.deck_scan.fit_scan`, in one call; and the scan's per-point checks.
 
 `scan_fit` is `fit_scan`'s arithmetic (the module docstring of `controller.deck_scan` states the
 method) as the loops it computes, on work arrays allocated once per call; `fit_scan` turns its
@@ -33,6 +33,7 @@ __all__ = [
     "MAD_TO_STD",
     "ROBUST_TOLERANCE",
     "TUKEY_C",
+    "mask_scan",
     "same_points",
     "scan_fit",
 ]
@@ -128,6 +129,33 @@ def _residuals(
     return n_ok
 
 
+@njit(types.float64(types.float64[::1], types.intp, types.intp), cache=True)
+def _select(a: NDArray[np.float64], n: int, k: int) -> float:
+    """The ``k``-th smallest of the first ``n`` entries of ``a`` (0-based; ``a`` reordered):
+    Hoare's selection, partitioning about the middle element of the range left."""
+    lo, hi = 0, n - 1
+    while lo < hi:
+        pivot = a[(lo + hi) // 2]
+        i, j = lo, hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                a[i], a[j] = a[j], a[i]
+                i += 1
+                j -= 1
+        # now a[lo..j] <= pivot <= a[i..hi], and a[j+1..i-1] == pivot
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            return a[k]
+    return a[k]
+
+
 @njit(
     types.boolean(
         types.float64[::1], types.float64[::1], types.float64[::1], types.float64[::1],
@@ -172,18 +200,22 @@ def _gauss_newton_step(
     return True
 
 
+#: `scan_fit`'s result: outcome, robust iterations, finite returns, returns with a reference
+#: (at the last evaluation), inliers; heel (rad), heave (m), robust scale, inliers' RMS (m).
+_FIT_RESULT = types.Tuple((types.intp,) * 5 + (types.float64,) * 4)
+
+
 @njit(
-    types.intp(
-        _F1, _F1, _F1, _F2, types.float64, types.float64, types.float64, types.float64,
-        types.float64, types.float64, types.intp, types.intp, types.float64[::1],
-        types.float64[:, ::1], types.boolean[::1], types.intp[::1],
+    _FIT_RESULT(
+        _F1, _F1, _F2, types.float64, types.float64, types.float64, types.float64,
+        types.float64, types.float64, types.intp, types.intp, types.float64[:, ::1],
+        types.boolean[::1],
     ),
     cache=True,
 )  # fmt: skip
 def scan_fit(
     y_m: NDArray[np.float64],
     z_m: NDArray[np.float64],
-    bins_y_m: NDArray[np.float64],
     table: NDArray[np.float64],
     pivot_y_m: float,
     pivot_z_m: float,
@@ -193,21 +225,18 @@ def scan_fit(
     gate_sigma: float,
     min_points: int,
     max_iterations: int,
-    pose: NDArray[np.float64],
     covariance: NDArray[np.float64],
     inliers: NDArray[np.bool_],
-    counts: NDArray[np.intp],
-) -> int:
-    """One scan's fit (`controller.deck_scan.fit_scan`'s steps 1 and 2); its outcome.
+) -> tuple[int, int, int, int, int, float, float, float, float]:
+    """One scan's fit (`controller.deck_scan.fit_scan`'s steps 1 and 2).
 
     Parameters
     ----------
     y_m, z_m : ndarray, shape (n,)
         The scan's points in the crane's frame (m), ``nan`` where a ray returned nothing.
-    bins_y_m : ndarray, shape (nb,)
-        The profile's bin centres, increasing (`DeckProfile.y_m`).
     table : ndarray, shape (6, nb + 1)
-        The profile's segments (`DeckProfile`'s lookup table).
+        The profile's segments (`DeckProfile`'s lookup table; ``table[0, 1:]`` are its bins'
+        centres, increasing).
     pivot_y_m, pivot_z_m : float
         The profile's pivot (m).
     heel_rad, heave_m : float
@@ -220,27 +249,30 @@ def scan_fit(
         Fewest returns, references and inliers for a pose.
     max_iterations : int
         Robust iterations at most (>= 1).
-    pose : ndarray, shape (4,)
-        Output: heel (rad), heave (m), the robust scale and the inliers' RMS residual (m);
-        the scale only (``nan`` before the first iteration, ``inf`` in it) without a pose.
     covariance : ndarray, shape (2, 2)
         Output with a pose: ``(J' V^-1 J)^-1`` of the inliers.
     inliers : ndarray of bool, shape (n,)
         Output: the points kept by the gate (all False without a pose).
-    counts : ndarray of intp, shape (4,)
-        Output: the robust iterations done, the finite returns, the returns with a reference
-        at the last evaluation, the inliers.
 
     Returns
     -------
-    int
+    outcome : int
         `FIT_CONVERGED`, `FIT_NOT_CONVERGED` or `FIT_FEW_POINTS`.
+    iterations, n_points, n_reference, n_inliers : int
+        The robust iterations done, the finite returns, those with a reference at the last
+        evaluation, the inliers.
+    heel_rad, heave_m : float
+        The pose (``nan`` without one).
+    scale : float
+        The robust scale (``nan`` before the first iteration, ``inf`` in it).
+    rms_m : float
+        The inliers' RMS residual (``nan`` without a pose).
     """
+    nan = math.nan
     n = y_m.shape[0]
     for i in range(n):
         inliers[i] = False
-    counts[:] = 0
-    pose[2] = math.nan
+    bins_y = table[0, 1:]
     yf = np.empty(n)  # the finite returns, in order
     zf = np.empty(n)
     index = np.empty(n, dtype=np.intp)  # their places in the scan
@@ -251,9 +283,8 @@ def scan_fit(
             zf[m] = z_m[i]
             index[m] = i
             m += 1
-    counts[1] = m
     if m < min_points:
-        return FIT_FEW_POINTS
+        return FIT_FEW_POINTS, 0, m, 0, 0, nan, nan, nan, nan
     r = np.empty(m)
     ja = np.empty(m)
     jb = np.empty(m)
@@ -268,26 +299,24 @@ def scan_fit(
     scale = math.inf
     converged = False
     it = 0
+    n_ok = 0
     # 1. robust: Tukey's biweight on the normalised residuals, MAD scale; converged when the
     #    step is below ROBUST_TOLERANCE of the pose's standard deviation
     for it in range(1, max_iterations + 1):
         n_ok = _residuals(
-            yf, zf, m, bins_y_m, table, pivot_y_m, pivot_z_m, heel, heave, noise_var_m2,
+            yf, zf, m, bins_y, table, pivot_y_m, pivot_z_m, heel, heave, noise_var_m2,
             r, ja, jb, var, ok,
         )  # fmt: skip
-        counts[0] = it
-        counts[2] = n_ok
         if n_ok < min_points:
-            pose[2] = scale
-            return FIT_FEW_POINTS
+            return FIT_FEW_POINTS, it, m, n_ok, 0, nan, nan, scale, nan
         k = 0
         for i in range(m):
             rn[i] = abs(r[i]) / math.sqrt(var[i])
             if ok[i]:
                 rn_ok[k] = rn[i]
                 k += 1
-        # the MAD: the (n_ok // 2)-th smallest, as np.partition picks it
-        scale = max(1.0, MAD_TO_STD * np.partition(rn_ok[:n_ok], n_ok // 2)[n_ok // 2])
+        # the MAD: the (n_ok // 2)-th smallest, the element np.partition picks
+        scale = max(1.0, MAD_TO_STD * _select(rn_ok, n_ok, n_ok // 2))
         c = TUKEY_C * scale
         for i in range(m):
             u = rn[i] / c
@@ -298,8 +327,7 @@ def scan_fit(
             else:
                 w[i] = 0.0
         if not _gauss_newton_step(r, ja, jb, w, m, step):
-            pose[2] = scale
-            return FIT_FEW_POINTS
+            return FIT_FEW_POINTS, it, m, n_ok, 0, nan, nan, scale, nan
         heel += step[0]
         heave += step[1]
         if step[0] ** 2 < ROBUST_TOLERANCE**2 * step[2] and (
@@ -310,11 +338,10 @@ def scan_fit(
     # 2. gate, then weighted least squares on the inliers (Gauss-Newton to FINAL_TOLERANCE of
     #    the standard deviation, at most FINAL_ITERATIONS)
     gate2 = (gate_sigma * scale) ** 2
-    pose[2] = scale
     n_inl = 0
     for _ in range(FINAL_ITERATIONS):
-        counts[2] = _residuals(
-            yf, zf, m, bins_y_m, table, pivot_y_m, pivot_z_m, heel, heave, noise_var_m2,
+        n_ok = _residuals(
+            yf, zf, m, bins_y, table, pivot_y_m, pivot_z_m, heel, heave, noise_var_m2,
             r, ja, jb, var, ok,
         )  # fmt: skip
         n_inl = 0
@@ -325,30 +352,25 @@ def scan_fit(
                 n_inl += 1
             else:
                 w[i] = 0.0
-        if n_inl < min_points:
-            return FIT_FEW_POINTS
-        if not _gauss_newton_step(r, ja, jb, w, m, step):
-            return FIT_FEW_POINTS
+        if n_inl < min_points or not _gauss_newton_step(r, ja, jb, w, m, step):
+            return FIT_FEW_POINTS, it, m, n_ok, 0, nan, nan, scale, nan
         heel += step[0]
         heave += step[1]
         if step[0] ** 2 < FINAL_TOLERANCE**2 * step[2] and (
             step[1] ** 2 < FINAL_TOLERANCE**2 * step[4]
         ):
             break
-    pose[0] = heel
-    pose[1] = heave
     covariance[0, 0] = step[2]
     covariance[0, 1] = step[3]
     covariance[1, 0] = step[3]
     covariance[1, 1] = step[4]
-    counts[3] = n_inl
     ss = 0.0
     for i in range(m):  # (the last gate's inliers, at the pose before its step)
         if inl[i]:
             inliers[index[i]] = True
             ss += r[i] * r[i]
-    pose[3] = math.sqrt(ss / n_inl)
-    return FIT_CONVERGED if converged else FIT_NOT_CONVERGED
+    outcome = FIT_CONVERGED if converged else FIT_NOT_CONVERGED
+    return outcome, it, m, n_ok, n_inl, heel, heave, scale, math.sqrt(ss / n_inl)
 
 
 @njit(types.boolean(_F1, _F1, _F1, _F1), cache=True)
@@ -371,3 +393,13 @@ def same_points(
         if not (a == b or (math.isnan(a) and math.isnan(b))):
             return False
     return True
+
+
+@njit(types.void(types.float64[::1], types.float64[::1], types.float64), cache=True)
+def mask_scan(y_m: NDArray[np.float64], z_m: NDArray[np.float64], max_abs_m: float) -> None:
+    """In place: both coordinates of a point ``nan`` where either is not within ``max_abs_m``
+    (``nan``, infinite, far; `controller.measurement`'s check of a scan)."""
+    for i in range(y_m.shape[0]):
+        if not (abs(y_m[i]) <= max_abs_m and abs(z_m[i]) <= max_abs_m):
+            y_m[i] = math.nan
+            z_m[i] = math.nan

@@ -23,6 +23,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from controller.config import MPCConfig
+from controller.deck_scan_kernels import mask_scan
 from controller.interface import Measurement
 from controller.status import (
     F_BAD_GAP,
@@ -212,10 +213,7 @@ def _scan(m: Any, time_s: float) -> tuple[np.ndarray | None, np.ndarray | None, 
         or not time_s - MAX_SCAN_AGE_S <= ts <= time_s + TIME_ROUNDING_S
     ):
         return None, None, _NAN
-    bad = ~(np.abs(y) <= MAX_ABS_SCAN_M) | ~(np.abs(z) <= MAX_ABS_SCAN_M)  # nan, inf, far
-    if bad.any():
-        y[bad] = _NAN
-        z[bad] = _NAN
+    mask_scan(y, z, MAX_ABS_SCAN_M)  # nan, inf, far: both coordinates nan
     y.setflags(write=False)
     z.setflags(write=False)
     return y, z, ts

@@ -278,7 +278,7 @@ class GapDriftMonitor:
             substeps,
         )
         for r in scan_readings:
-            ref.update_scan(r.value, r.row, r.offset, r.variance, r.gate)
+            ref.update_scan(*r)  # (value, row, offset, variance, gate)
         if not _isnan(heel_rad):
             self._heel_seen_s = time_s
         if scan_readings:
@@ -507,12 +507,17 @@ class ScanBiasMonitor:
         ends a run of disagreeing scans; a rejected laser reading ends it (the laser, not the
         scan, may have stepped)."""
         z = [_NAN, _NAN]
-        for r in readings:
-            nu, S = filt.scan_innovation(r.value, r.row, r.offset, r.variance)
-            z[r.gate] = nu / math.sqrt(S) if S > 0.0 else _NAN
+        innovation = filt.scan_innovation
+        worst = 0.0  # the largest |z| (0 if none is finite)
+        for value, row, offset, variance, gate in readings:
+            nu, S = innovation(value, row, offset, variance)
+            if S > 0.0:
+                zk = nu / math.sqrt(S)
+                z[gate] = zk
+                if abs(zk) > worst:
+                    worst = abs(zk)
         previous = self._previous_z
         self._previous_z = z
-        worst = max((abs(v) for v in z if not _isnan(v)), default=0.0)
         self.last_ratio = worst
         if self.biased:
             if worst <= SCAN_BIAS_AGREE_SIGMA:

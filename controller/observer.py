@@ -207,10 +207,10 @@ class ShipMotionObserver:
     def apply_scan(self, readings: tuple[ScanReading, ...], filt: ShipFilter | None = None) -> int:
         """Fuse a scan's readings (`DeckScanFusion.readings`) into the observer's filter (or
         ``filt``); the flags (``SCAN_OUTLIER`` for a rejected one, ``ESTIMATOR_RESET``)."""
-        f = self.filter if filt is None else filt
+        update = (self.filter if filt is None else filt).update_scan
         flags = 0
         for r in readings:
-            out = f.update_scan(r.value, r.row, r.offset, r.variance, r.gate)
+            out = update(*r)  # (value, row, offset, variance, gate)
             if out == 1:
                 flags |= F_SCAN_OUTLIER
             elif out == 2:
@@ -270,6 +270,9 @@ class ScanReading(NamedTuple):
     variance: float
     #: which of the scan's two innovation gates (0: heel, 1: deck)
     gate: int
+
+
+_new_reading = tuple.__new__  # (`ScanReading` from a tuple without its keyword layer)
 
 
 class DeckScanFusion:
@@ -350,17 +353,17 @@ class DeckScanFusion:
         if y_m is None or z_m is None or not scan_time_s > self._last_scan_s:
             return (), 0
         self._last_scan_s = scan_time_s
-        if not self.seen:
+        if _isnan(self._seen_s):
             self._seen_s = time_s
             self.last_fused_s = max(time_s, self._start_s + SCAN_LEARN_DELAY_S)
         op = filt.model.op
         age = max(time_s - scan_time_s, 0.0)
-        x0, x1 = float(filt.x[0]), float(filt.x[1])
         if self.profile is None:
             if time_s - self._start_s < SCAN_LEARN_DELAY_S - 1e-9:
                 return (), 0
             if not self._learn:
                 c = float(op.deck_slope_m_rad)
+                x0, x1 = float(filt.x[0]), float(filt.x[1])
                 dphi = x0 - age * x1  # the filter's roll when the scan was taken
                 rise = c * dphi - deck_sinkage_m_n * weight_on_deck_n
                 self._ref_pose = (float(op.heel_rad) + dphi, -rise)
@@ -404,26 +407,31 @@ class DeckScanFusion:
             return (), F_SCAN_OUTLIER
         if q is not ScanQuality.OK:
             return (), 0
-        self._theta = (fit.heel_rad, fit.heave_m)
-        cov = fit.covariance
-        c00, c01, c11 = float(cov[0, 0]), float(cov[0, 1]), float(cov[1, 1])
+        fit_heel, fit_heave = fit.heel_rad, fit.heave_m
+        self._theta = (fit_heel, fit_heave)
+        c00, c01, _, c11 = fit.covariance.ravel().tolist()
         heel0 = float(op.heel_rad)
         c = float(op.deck_slope_m_rad)
         # the deck's rise at the landing point (relative to the operating point's deck
         # height) and its regression on the heel: cov(rise, heel) = -c01; both less the
         # reference pose's offset (`calibrate`)
         d = self._heel_offset_rad
-        heel = fit.heel_rad - d
-        rise = -fit.heave_m + self._ref_deck_height_m - float(op.deck_height_m) - c * d
+        heel = fit_heel - d
+        rise = -fit_heave + self._ref_deck_height_m - float(op.deck_height_m) - c * d
         a = -c01 / c00
         g = c - a
         return (
-            ScanReading(heel, (1.0, -age), heel0, c00 + SCAN_HEEL_STD_FLOOR_RAD**2, 0),
-            ScanReading(
-                rise - a * heel,
-                (g, -g * age),
-                -deck_sinkage_m_n * weight_on_deck_n - a * heel0,
-                max(c11 - c01 * c01 / c00, 0.0) + SCAN_DECK_STD_FLOOR_M**2,
-                1,
+            _new_reading(
+                ScanReading, (heel, (1.0, -age), heel0, c00 + SCAN_HEEL_STD_FLOOR_RAD**2, 0)
+            ),
+            _new_reading(
+                ScanReading,
+                (
+                    rise - a * heel,
+                    (g, -g * age),
+                    -deck_sinkage_m_n * weight_on_deck_n - a * heel0,
+                    max(c11 - c01 * c01 / c00, 0.0) + SCAN_DECK_STD_FLOOR_M**2,
+                    1,
+                ),
             ),
         ), 0

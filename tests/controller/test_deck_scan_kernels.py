@@ -33,7 +33,7 @@ from controller.deck_scan import (
     learn_profile,
     to_ship_axes,
 )
-from controller.deck_scan_kernels import same_points
+from controller.deck_scan_kernels import _select, mask_scan, same_points
 from sim.deck_scanner import deck_scanner
 from sim.faults import FaultConfig
 from sim.scenario import load_scenario
@@ -347,3 +347,32 @@ def test_same_points_is_array_equal_with_nans_equal() -> None:
     ):
         expected = np.array_equal(y, py, equal_nan=True) and np.array_equal(z, pz, equal_nan=True)
         assert same_points(y, z, py, pz) == expected
+
+
+def test_select_picks_the_element_np_partition_picks() -> None:
+    """The MAD's order statistic: Hoare's selection against ``np.partition``, ties included."""
+    rng = np.random.default_rng(11)
+    for trial in range(3000):
+        n = int(rng.integers(1, 60))
+        a = rng.integers(0, 4, n).astype(float) if trial % 2 else np.abs(rng.normal(size=n))
+        k = int(rng.integers(0, n))
+        buf = np.concatenate((a, rng.normal(size=3)))  # (entries past n are not looked at)
+        assert _select(buf, n, k) == np.partition(a, k)[k]
+        assert np.array_equal(np.sort(buf[:n]), np.sort(a))  # reordered, not changed
+
+
+def test_mask_scan_is_the_numpy_mask() -> None:
+    rng = np.random.default_rng(2)
+    y = rng.normal(0.0, 1.0e4, 200)
+    z = rng.normal(0.0, 1.0e4, 200)
+    y[::17] = np.nan
+    z[::13] = np.inf
+    y[5] = -np.inf
+    z[7] = 1.0e4  # at the limit: kept
+    bad = ~(np.abs(y) <= 1.0e4) | ~(np.abs(z) <= 1.0e4)
+    ry, rz = y.copy(), z.copy()
+    ry[bad] = np.nan
+    rz[bad] = np.nan
+    mask_scan(y, z, 1.0e4)
+    assert 0 < bad.sum() < bad.size and not bad[7]
+    assert np.array_equal(y, ry, equal_nan=True) and np.array_equal(z, rz, equal_nan=True)

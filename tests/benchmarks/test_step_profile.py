@@ -63,3 +63,25 @@ def test_the_script_writes_the_stage_table(tmp_path: Path) -> None:
     for k in step_profile.STAGES:
         assert r["stages"][k]["n"] == r["qp_steps"] - 1
     assert out.with_suffix(".md").read_text().count("| daqp | 20 |") == 1
+
+
+def test_the_scanner_option_profiles_both_rows_and_their_ratio(tmp_path: Path) -> None:
+    out = tmp_path / "sp.json"
+    rc = step_profile.main(
+        ["--horizons", "20", "--backends", "daqp", "--scenarios", "paper", "--duration-s", "14",
+         "--scanner", "both", "--out", str(out)]
+    )  # fmt: skip
+    assert rc == 0
+    d = json.loads(out.read_text())
+    off, on = d["results"]
+    assert (off["scanner"], on["scanner"]) == (False, True)
+    assert d["scan_parts"] == list(step_profile.SCAN_PARTS)
+    # the scanner's parts ran only with the scanner, on most of its QP steps
+    for part in step_profile.SCAN_PARTS:
+        assert off["stages"][part]["max_us"] == 0.0 and on["stages"][part]["median_us"] > 0.0
+    (ratio,) = d["scanner_step_median_ratio"]
+    med = on["stages"]["step"]["median_us"] / off["stages"]["step"]["median_us"]
+    assert ratio["ratio"] == med and ratio["horizon_steps"] == 20
+    assert (
+        "Step median with the scanner / laser-only: daqp N=20" in out.with_suffix(".md").read_text()
+    )

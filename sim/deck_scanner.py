@@ -78,7 +78,7 @@ class DeckScannerConfig:
     ----------
     enabled : bool
         Whether the crane carries the scanner and the controller receives its scans. Off by
-        default (the figures behind it, and the fit's about 60 % on the step median:
+        default (the figures behind it, and what it adds to the step median:
         controller/README.md §6, "The deck scanner").
     scanner_y_m : float
         Across the ship from her centreline, crane frame (m), in [-50, 50].

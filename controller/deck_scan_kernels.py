@@ -7,10 +7,11 @@ outcome into a `ScanFit`. Compiled by numba (``@njit(cache=True)``, explicit sig
 object mode) when this module is imported (with `controller`; from numba's on-disk cache after
 the first process), never in a step. Its numpy reference is in
 ``tests/controller/test_deck_scan_kernels.py``, which holds the two to the same qualities,
-inliers and iteration counts on the simulator's scans. The element-wise operations are numpy's,
-in numpy's order, so they give the same bits; the five sums of each Gauss-Newton step run in
-the order of the points, not the BLAS kernels' order, so the pose and its covariance can differ
-from numpy's in the last bits (within 1e-12 relative on those scans).
+inliers and iteration counts on the simulator's scans. The element-wise operations follow
+numpy's order of operations, and the MAD's order statistic (Hoare's selection, `_select`) is the
+element ``np.partition`` picks; the five sums of each Gauss-Newton step run in the order of the
+points, not the BLAS kernels' order, so the pose and its covariance can differ from numpy's in
+the last bits (at most 2.6e-13 relative on those scans; the test allows 1e-12).
 
 The tuning constants of the fit live here (and are exported by `controller.deck_scan`), so that
 numba's cache, keyed on this file, is rebuilt when one changes.

@@ -71,7 +71,9 @@ from controller.kernels import (
     all_finite,
     kalman_filter_step,
     kalman_predict,
+    kalman_scan_updates,
     kalman_update,
+    scan_z_scores,
     within_tolerance,
 )
 from controller.prediction import NE, PredictionModel, build_prediction_model, zoh
@@ -955,6 +957,20 @@ class KalmanFilter:
             fm.p0_diag,
         )
 
+    def update_scans(self, readings: tuple[Any, ...]) -> int:
+        """`update_scan` of each reading ``(value, row, offset, variance, gate)`` in turn (a
+        scan's two: one compiled call, `kalman_scan_updates`); outcome ``k`` (as `update`)
+        times ``4**k``, summed (0: all accepted)."""
+        if readings:
+            self._steady = None
+        return _update_scans(self, readings, _SCAN_SEEN)
+
+    def scan_z_scores(self, readings: tuple[Any, ...]) -> tuple[float, float, float]:
+        """The normalised innovations ``nu / sqrt(S)`` (`scan_innovation`) of a scan's readings
+        of gate 0 and of gate 1 (``nan`` where ``S <= 0`` or none), and the largest finite
+        ``|z|`` (0 if none), the filter unchanged."""
+        return _scan_z_scores(self, readings, False)
+
     # ------------------------------------------------------------------ outputs
     def gap_m(self, weight_on_deck_n: float = 0.0) -> float:
         """Estimated gap from the container's bottom to the deck now (m)."""
@@ -983,6 +999,47 @@ class KalmanFilter:
 
 #: The states a scan reading's genuine change resets (the roll: heel deviation and rate).
 _SCAN_SEEN = np.array([True, True, False, False, False])
+
+
+def _update_scans(f: Any, readings: tuple[Any, ...], seen: NDArray[np.bool_]) -> int:
+    """Both filters' `update_scans` (``seen``: the states a genuine change resets)."""
+    if len(readings) != 2:
+        out = 0
+        for k, r in enumerate(readings):
+            out += f.update_scan(*r) << (2 * k)
+        return out
+    (v0, (a0, b0), o0, s0, g0), (v1, (a1, b1), o1, s1, g1) = readings
+    g = f._scan_gate
+    return kalman_scan_updates(
+        f.x, f._P, f._scan_h,
+        v0, a0, b0, o0, s0, g0,
+        v1, a1, b1, o1, s1, g1,
+        g.gate2, g.rejected, g.max_rejected, seen, f._fm.p0_diag,
+    )  # fmt: skip
+
+
+def _scan_z_scores(
+    f: Any, readings: tuple[Any, ...], quadratic_form: bool
+) -> tuple[float, float, float]:
+    """Both filters' `scan_z_scores` (``quadratic_form``: the wave filter's ``S``)."""
+    if len(readings) != 2:
+        z = [_NAN, _NAN]
+        worst = 0.0
+        for value, row, offset, variance, gate in readings:
+            nu, S = f.scan_innovation(value, row, offset, variance)
+            if S > 0.0:
+                zk = nu / math.sqrt(S)
+                z[gate] = zk
+                if abs(zk) > worst:
+                    worst = abs(zk)
+        return z[0], z[1], worst
+    (v0, (a0, b0), o0, s0, g0), (v1, (a1, b1), o1, s1, g1) = readings
+    return scan_z_scores(
+        f.x, f._P,
+        v0, a0, b0, o0, s0, g0,
+        v1, a1, b1, o1, s1, g1,
+        quadratic_form,
+    )  # fmt: skip
 
 
 # ---------------------------------------------------------------------------- wave model
@@ -1276,6 +1333,14 @@ class WaveKalmanFilter:
             fm.p0_diag,
         )
 
+    def update_scans(self, readings: tuple[Any, ...]) -> int:
+        """As `KalmanFilter.update_scans`."""
+        return _update_scans(self, readings, _SCAN_SEEN_WAVE)
+
+    def scan_z_scores(self, readings: tuple[Any, ...]) -> tuple[float, float, float]:
+        """As `KalmanFilter.scan_z_scores`."""
+        return _scan_z_scores(self, readings, True)
+
     # ------------------------------------------------------------------ outputs
     def gap_m(self, weight_on_deck_n: float = 0.0) -> float:
         """As `KalmanFilter.gap_m`."""
@@ -1352,6 +1417,10 @@ class ShipFilter(Protocol):
     def update_scan(
         self, value: float, row: tuple[float, float], offset: float, variance: float, gate: int
     ) -> int: ...
+
+    def update_scans(self, readings: tuple[Any, ...]) -> int: ...
+
+    def scan_z_scores(self, readings: tuple[Any, ...]) -> tuple[float, float, float]: ...
 
     def extrapolate(
         self, speed_ref_m_s: float, moment_n_m: float = 0.0, steps: int = 1

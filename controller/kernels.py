@@ -24,9 +24,11 @@ __all__ = [
     "condensed_vectors",
     "kalman_filter_step",
     "kalman_predict",
+    "kalman_scan_updates",
     "kalman_update",
     "plan_outputs",
     "relaxation_holds",
+    "scan_z_scores",
     "swell_reductions",
     "within_tolerance",
 ]
@@ -432,6 +434,136 @@ def kalman_filter_step(
         elif res == 2:
             out |= 1 << (2 * s + 1)
     return out
+
+
+# A scan's two scalar readings of the roll (`controller.observer.ScanReading`: value, row
+# (h0, h1) on the heel deviation and the roll rate, offset, variance, gate), one call for both.
+_SCAN_PAIR = (
+    "float64, float64, float64, float64, float64, int64,"
+    " float64, float64, float64, float64, float64, int64"
+)
+
+
+@njit(
+    "int64(float64[::1], float64[:, ::1], float64[::1], " + _SCAN_PAIR + ", float64, int64[::1],"
+    " int64, boolean[::1], float64[::1])",
+    cache=True,
+)
+def kalman_scan_updates(
+    x: NDArray[np.float64],
+    P: NDArray[np.float64],  # noqa: N803 - textbook name
+    h: NDArray[np.float64],
+    value0: float,
+    h00: float,
+    h01: float,
+    offset0: float,
+    variance0: float,
+    gate0: int,
+    value1: float,
+    h10: float,
+    h11: float,
+    offset1: float,
+    variance1: float,
+    gate1: int,
+    gate2: float,
+    rejected: NDArray[np.int64],
+    max_rejected: int,
+    seen: NDArray[np.bool_],
+    p0_diag: NDArray[np.float64],
+) -> int:
+    """Two scan readings ``offset + h0 dphi + h1 p`` in turn (`kalman_update` each, the
+    second on the state the first left), in place: the filters' ``update_scan`` twice.
+
+    Parameters
+    ----------
+    x, P, gate2, max_rejected, seen, p0_diag
+        As `kalman_update`.
+    h : ndarray, shape (n,)
+        Work row: entries 0 and 1 are overwritten, the others must be 0.
+    value0, h00, h01, offset0, variance0, gate0 : float, float, float, float, float, int
+        The first reading: its value, its row on the heel deviation and the roll rate, its
+        value at ``dphi = p = 0``, its noise variance and the index of its gate in
+        ``rejected``.
+    value1, h10, h11, offset1, variance1, gate1
+        The second reading.
+    rejected : ndarray of int64
+        Consecutive rejections per gate (updated).
+
+    Returns
+    -------
+    int
+        The two outcomes of `kalman_update`, ``outcome0 + 4 * outcome1``.
+    """
+    nu = value0 - (offset0 + h00 * x[0] + h01 * x[1])
+    h[0] = h00
+    h[1] = h01
+    out0 = kalman_update(
+        x, P, h, nu, variance0, gate2, rejected, gate0, max_rejected, seen, p0_diag
+    )
+    nu = value1 - (offset1 + h10 * x[0] + h11 * x[1])
+    h[0] = h10
+    h[1] = h11
+    out1 = kalman_update(
+        x, P, h, nu, variance1, gate2, rejected, gate1, max_rejected, seen, p0_diag
+    )
+    return out0 + 4 * out1
+
+
+@njit(
+    "UniTuple(float64, 3)(float64[::1], float64[:, ::1], " + _SCAN_PAIR + ", boolean)",
+    cache=True,
+)
+def scan_z_scores(
+    x: NDArray[np.float64],
+    P: NDArray[np.float64],  # noqa: N803 - textbook name
+    value0: float,
+    h00: float,
+    h01: float,
+    offset0: float,
+    variance0: float,
+    gate0: int,
+    value1: float,
+    h10: float,
+    h11: float,
+    offset1: float,
+    variance1: float,
+    gate1: int,
+    quadratic_form: bool,
+) -> tuple[float, float, float]:
+    """The normalised innovations ``nu / sqrt(S)`` of two scan readings (as
+    `kalman_scan_updates` takes them) against the filter, which is left unchanged.
+
+    ``nu = value - (offset + h0 x0 + h1 x1)``; ``S = h0 (P h')_0 + h1 (P h')_1 + variance``, or
+    with ``quadratic_form`` ``h0^2 P00 + 2 h0 h1 P01 + h1^2 P11 + variance`` (the two filters'
+    ``scan_innovation``, in their orders of operations).
+
+    Returns
+    -------
+    z_gate0, z_gate1 : float
+        The score of the reading of gate 0 and of gate 1 (``nan`` where ``S <= 0`` or no
+        reading has that gate; the later reading's where both have it).
+    worst : float
+        The largest finite ``|z|`` of the two (0 if neither is).
+    """
+    z = (math.nan, math.nan)
+    worst = 0.0
+    p00, p01, p10, p11 = P[0, 0], P[0, 1], P[1, 0], P[1, 1]
+    for k in range(2):
+        if k == 0:
+            value, h0, h1, offset, variance, gate = value0, h00, h01, offset0, variance0, gate0
+        else:
+            value, h0, h1, offset, variance, gate = value1, h10, h11, offset1, variance1, gate1
+        nu = value - (offset + h0 * x[0] + h1 * x[1])
+        if quadratic_form:
+            S = h0 * h0 * p00 + 2.0 * h0 * h1 * p01 + h1 * h1 * p11 + variance
+        else:
+            S = h0 * (p00 * h0 + p01 * h1) + h1 * (p10 * h0 + p11 * h1) + variance
+        if S > 0.0:
+            zk = nu / math.sqrt(S)
+            z = (zk, z[1]) if gate == 0 else (z[0], zk)
+            if abs(zk) > worst:
+                worst = abs(zk)
+    return z[0], z[1], worst
 
 
 @njit("boolean(float64[:, ::1], float64[:, ::1], float64[:, ::1])", cache=True)

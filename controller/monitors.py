@@ -277,8 +277,8 @@ class GapDriftMonitor:
             0.0,
             substeps,
         )
-        for r in scan_readings:
-            ref.update_scan(*r)  # (value, row, offset, variance, gate)
+        if scan_readings:
+            ref.update_scans(scan_readings)
         if not _isnan(heel_rad):
             self._heel_seen_s = time_s
         if scan_readings:
@@ -450,7 +450,7 @@ class ScanBiasMonitor:
     A scan and the laser that disagree do not say, from their difference alone, which one
     is wrong; the time course does. Before fusing a scan's readings (`ScanReading`: its heel
     and its deck rise at the landing point), each is compared with the observer's prediction
-    of it (`ShipFilter.scan_innovation`: the estimate the laser, the encoder and the earlier
+    of it (`ShipFilter.scan_z_scores`: the estimate the laser, the encoder and the earlier
     scans hold), as a normalised innovation ``z = nu / sqrt(S)``. The ship cannot move her
     deck by many standard deviations of that prediction between two scans. So a reading whose
     ``z`` jumps by more than `SCAN_BIAS_SIGMA` from the previous scan's to beyond
@@ -475,7 +475,7 @@ class ScanBiasMonitor:
     def reset(self) -> None:
         #: The scanner is flagged: its readings are not fused.
         self.biased = False
-        self._previous_z = [_NAN, _NAN]  # per reading (gate): the last scan's z
+        self._previous_z = (_NAN, _NAN)  # per reading (gate): the last scan's z
         self._run_gate = -1  # the reading whose jump started the run, or -1
         self._run_sign = 0.0
         self._disagree_since_s = _NAN
@@ -506,16 +506,8 @@ class ScanBiasMonitor:
         gate rejected it. A step without a laser reading neither counts towards the flag nor
         ends a run of disagreeing scans; a rejected laser reading ends it (the laser, not the
         scan, may have stepped)."""
-        z = [_NAN, _NAN]
-        innovation = filt.scan_innovation
-        worst = 0.0  # the largest |z| (0 if none is finite)
-        for value, row, offset, variance, gate in readings:
-            nu, S = innovation(value, row, offset, variance)
-            if S > 0.0:
-                zk = nu / math.sqrt(S)
-                z[gate] = zk
-                if abs(zk) > worst:
-                    worst = abs(zk)
+        z0, z1, worst = filt.scan_z_scores(readings)  # worst: the largest finite |z|, or 0
+        z = (z0, z1)  # per reading's gate
         previous = self._previous_z
         self._previous_z = z
         self.last_ratio = worst

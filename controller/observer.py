@@ -207,14 +207,14 @@ class ShipMotionObserver:
     def apply_scan(self, readings: tuple[ScanReading, ...], filt: ShipFilter | None = None) -> int:
         """Fuse a scan's readings (`DeckScanFusion.readings`) into the observer's filter (or
         ``filt``); the flags (``SCAN_OUTLIER`` for a rejected one, ``ESTIMATOR_RESET``)."""
-        update = (self.filter if filt is None else filt).update_scan
+        out = (self.filter if filt is None else filt).update_scans(readings)
         flags = 0
-        for r in readings:
-            out = update(*r)  # (value, row, offset, variance, gate)
-            if out == 1:
+        while out:  # the outcomes, two bits a reading
+            if out & 3 == 1:
                 flags |= F_SCAN_OUTLIER
-            elif out == 2:
+            elif out & 3 == 2:
                 flags |= F_EST_RESET
+            out >>= 2
         if flags & F_SCAN_OUTLIER == 0 and readings:
             self.scan.fused()
         return flags

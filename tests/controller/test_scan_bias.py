@@ -40,6 +40,14 @@ class _Filter:
     ) -> tuple[float, float]:
         return (self.z if value == self.gate else 0.1), 1.0
 
+    def scan_z_scores(self, readings: tuple) -> tuple[float, float, float]:
+        """``nu / sqrt(S)`` per gate and the largest ``|z|``, from `scan_innovation`."""
+        z = [math.nan, math.nan]
+        for value, row, offset, variance, gate in readings:
+            nu, S = self.scan_innovation(value, row, offset, variance)
+            z[gate] = nu / math.sqrt(S)
+        return z[0], z[1], max(abs(z[0]), abs(z[1]))
+
 
 def _run(
     z: np.ndarray,

@@ -80,6 +80,85 @@ def test_update_scan_is_the_kalman_update_of_its_row(lin) -> None:  # noqa: ANN0
     np.testing.assert_allclose(kf.P, P0 - np.outer(K, h @ P0), rtol=1e-10, atol=1e-18)
 
 
+def _scan_filters(lin, kind: str) -> tuple:  # noqa: ANN001
+    """Two filters of ``kind`` in the same state after a few predictions."""
+    import dataclasses
+
+    from controller.config import EstimatorParams
+    from controller.estimator import WaveKalmanFilter
+    from controller.prediction import build_prediction_model
+
+    model = build_prediction_model(lin.model().before, 0.1, 0.3)
+    out = []
+    for _ in range(2):
+        if kind == "plain":
+            f = KalmanFilter(model, EstimatorParams())
+        else:
+            f = WaveKalmanFilter(model, dataclasses.replace(EstimatorParams(), wave_period_s=9.0))
+        f.initialize(10.0, -0.5)
+        f.predict(-0.5, 0.0, 3)
+        out.append(f)
+    return tuple(out)
+
+
+def _scan_pair(heel_rad: float, deck_m: float) -> tuple:
+    from controller.observer import ScanReading
+
+    return (
+        ScanReading(heel_rad, (1.0, -0.04), 0.001, 2e-7, 0),
+        ScanReading(deck_m, (-2.2, 0.088), -0.0005, 4.7e-6, 1),
+    )
+
+
+@pytest.mark.parametrize("kind", ["plain", "wave"])
+def test_update_scans_is_update_scan_of_each_reading_to_the_bit(lin, kind) -> None:  # noqa: ANN001
+    """Against the scalar `update_scan` in turn: accepted, rejected (a reading 1 rad off) and,
+    after ``max_rejected_steps`` rejections, accepted with the covariance reset; the outcomes
+    ``o0 + 4 o1``."""
+    fast, ref = _scan_filters(lin, kind)
+    steps = [_scan_pair(0.002, 0.004), _scan_pair(0.002, 1.0)] + [_scan_pair(1.0, 0.004)] * 12
+    outcomes = set()
+    for readings in steps:
+        expected = sum(ref.update_scan(*r) << (2 * k) for k, r in enumerate(readings))
+        got = fast.update_scans(readings)
+        assert got == expected
+        outcomes.add(got)
+        np.testing.assert_array_equal(fast.x, ref.x)
+        np.testing.assert_array_equal(fast.P, ref.P)
+    assert outcomes >= {0, 4, 1}  # accepted, the deck rejected, the heel rejected
+    assert any(o & 3 == 2 for o in outcomes)  # the heel accepted with the reset
+    assert fast.update_scans(()) == 0 and fast.update_scans(steps[0][:1]) == ref.update_scan(
+        *steps[0][0]
+    )
+    np.testing.assert_array_equal(fast.x, ref.x)
+
+
+@pytest.mark.parametrize("kind", ["plain", "wave"])
+def test_scan_z_scores_are_the_scan_innovations_normalised_to_the_bit(lin, kind) -> None:  # noqa: ANN001
+    """Against ``nu / sqrt(S)`` from `scan_innovation` per gate (``nan`` where ``S <= 0``), the
+    largest finite ``|z|``, and the filter unchanged."""
+    f, _ = _scan_filters(lin, kind)
+    x0, P0 = f.x.copy(), f.P.copy()
+    for readings in (
+        _scan_pair(0.002, 0.004),
+        _scan_pair(-0.5, 3.0),
+        (_scan_pair(0.0, 0.0)[0]._replace(variance=-1.0), _scan_pair(0.0, 0.3)[1]),
+        (_scan_pair(0.0, 0.0)[1], _scan_pair(0.1, 0.0)[0]),  # gates in the other order
+    ):
+        z = [math.nan, math.nan]
+        worst = 0.0
+        for value, row, offset, variance, gate in readings:
+            nu, S = f.scan_innovation(value, row, offset, variance)
+            if S > 0.0:
+                z[gate] = nu / math.sqrt(S)
+                worst = max(worst, abs(z[gate]))
+        z0, z1, w = f.scan_z_scores(readings)
+        np.testing.assert_array_equal([z0, z1, w], [z[0], z[1], worst])
+    assert math.isnan(f.scan_z_scores(readings[:1])[0])  # a single reading of gate 1
+    np.testing.assert_array_equal(f.x, x0)
+    np.testing.assert_array_equal(f.P, P0)
+
+
 # ---------------------------------------------------------------------------- closed loop
 def _flags(res: object) -> int:
     return int(np.bitwise_or.reduce(res.ticks["flags"].astype(np.int64)))  # type: ignore[attr-defined]

@@ -40,7 +40,7 @@ class _Reference:
     def filter_step(self, *args: object) -> None:
         pass
 
-    def update_scan(self, *args: object) -> int:
+    def update_scans(self, readings: object) -> int:
         return 0
 
     def predicted_measurement(self, sensor: object, weight_on_deck_n: float = 0.0) -> float:

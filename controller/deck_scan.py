@@ -57,13 +57,11 @@ import numpy as np
 from controller.deck_scan_kernels import (
     FINAL_ITERATIONS,
     FINAL_TOLERANCE,
-    FIT_FEW_POINTS,
-    FIT_NOT_CONVERGED,
     MAD_TO_STD,
+    QUALITY_FEW_POINTS,
     ROBUST_TOLERANCE,
     TUKEY_C,
-    same_points,
-    scan_fit,
+    scan_fit_quality,
 )
 from ship_model.ranges import RangeTable, check_fields, interval
 
@@ -77,6 +75,7 @@ __all__ = [
     "DeckScanFitConfig",
     "ScanFit",
     "ScanQuality",
+    "fit_pose",
     "fit_scan",
     "learn_profile",
 ]
@@ -318,48 +317,77 @@ def fit_scan(
     y = np.ascontiguousarray(y_m, dtype=np.float64).ravel()
     z = np.ascontiguousarray(z_m, dtype=np.float64).ravel()
     n = y.size
-    c = config
     if z.size != n:
         return _no_pose(time_s, n, 0, math.nan, 0, ScanQuality.FEW_POINTS)
-    heel0, heave0 = float(initial[0]), float(initial[1])
-    if not (math.isfinite(heel0) and math.isfinite(heave0)):
-        heel0, heave0 = 0.0, 0.0
+    if previous is None:
+        py = pz = _NO_POINTS
+    else:
+        py = np.ascontiguousarray(previous[0], dtype=np.float64).ravel()
+        pz = np.ascontiguousarray(previous[1], dtype=np.float64).ravel()
     cov = np.empty((2, 2))
     inliers = np.empty(n, dtype=bool)
-    outcome, iterations, n_points, n_ok, n_inl, heel, heave, scale, rms = scan_fit(
-        y,
-        z,
-        profile._table,
-        profile.pivot_y_m,
-        profile.pivot_z_m,
-        heel0,
-        heave0,
-        c.range_noise_std_m**2,
-        c.gate_sigma,
-        int(c.min_points),
-        int(c.max_iterations),
-        cov,
-        inliers,
+    q, iterations, n_points, n_inl, heel, heave, scale, rms, *_ = fit_pose(
+        profile, y, z, py, pz, config=config, initial=initial, covariance=cov, inliers=inliers
     )
-    if outcome == FIT_FEW_POINTS:
+    if q == QUALITY_FEW_POINTS:
         return _no_pose(time_s, n, n_points, scale, iterations, ScanQuality.FEW_POINTS)
-    quality = ScanQuality.NOT_CONVERGED if outcome == FIT_NOT_CONVERGED else ScanQuality.OK
-    # (the fraction of the points with a reference: those on an edge or outside the profile
-    # say nothing about the fit)
-    if n_inl < c.min_inlier_fraction * n_ok or scale > c.max_residual_scale:
-        quality = ScanQuality.POOR_FIT
-    if previous is not None and same_points(
-        y,
-        z,
-        np.ascontiguousarray(previous[0], dtype=np.float64).ravel(),
-        np.ascontiguousarray(previous[1], dtype=np.float64).ravel(),
-    ):
-        quality = ScanQuality.FROZEN
     inliers.setflags(write=False)
     cov.setflags(write=False)
     return _new_fit(
         ScanFit,
-        (time_s, heel, heave, cov, quality, n_points, n_inl, inliers, rms, scale, iterations),
+        (time_s, heel, heave, cov, _QUALITIES[q], n_points, n_inl, inliers, rms, scale, iterations),
+    )
+
+
+#: No previous scan (`fit_pose`).
+_NO_POINTS = np.empty(0)
+_NO_POINTS.setflags(write=False)
+_QUALITIES = tuple(ScanQuality)
+
+
+def fit_pose(
+    profile: DeckProfile,
+    y_m: np.ndarray,
+    z_m: np.ndarray,
+    previous_y_m: np.ndarray,
+    previous_z_m: np.ndarray,
+    *,
+    config: DeckScanFitConfig,
+    initial: tuple[float, float],
+    covariance: np.ndarray,
+    inliers: np.ndarray,
+) -> tuple[int, int, int, int, float, float, float, float, float, float, float]:
+    """`fit_scan`'s fit as plain numbers, on the caller's buffers (the observer's per-scan
+    path: no `ScanFit`, no arrays allocated).
+
+    ``y_m``, ``z_m`` and the previous scan's points (empty if none) are 1-D contiguous float64
+    arrays, the scan's two of one length; ``covariance`` (2, 2) float64 and ``inliers`` (n,)
+    bool are written (`controller.deck_scan_kernels.scan_fit_quality`, whose tuple this
+    returns: the grade as a `ScanQuality` value, iterations, returns, inliers, heel, heave,
+    scale, RMS, covariance 00, 01, 11).
+    """
+    heel0, heave0 = initial
+    if not (math.isfinite(heel0) and math.isfinite(heave0)):
+        heel0, heave0 = 0.0, 0.0
+    c = config
+    return scan_fit_quality(
+        y_m,
+        z_m,
+        previous_y_m,
+        previous_z_m,
+        profile._table,
+        profile.pivot_y_m,
+        profile.pivot_z_m,
+        float(heel0),
+        float(heave0),
+        c.range_noise_std_m**2,
+        c.gate_sigma,
+        int(c.min_points),
+        int(c.max_iterations),
+        c.min_inlier_fraction,
+        c.max_residual_scale,
+        covariance,
+        inliers,
     )
 
 

@@ -32,11 +32,17 @@ __all__ = [
     "FIT_FEW_POINTS",
     "FIT_NOT_CONVERGED",
     "MAD_TO_STD",
+    "QUALITY_FEW_POINTS",
+    "QUALITY_FROZEN",
+    "QUALITY_NOT_CONVERGED",
+    "QUALITY_OK",
+    "QUALITY_POOR_FIT",
     "ROBUST_TOLERANCE",
     "TUKEY_C",
     "mask_scan",
     "same_points",
     "scan_fit",
+    "scan_fit_quality",
 ]
 
 #: Tukey's biweight tuning constant (95 % efficiency under Gaussian noise).
@@ -56,6 +62,8 @@ FINAL_ITERATIONS = 4
 #: iterations that did not converge within ``max_iterations``, no pose (too few returns,
 #: references or inliers, or a singular step).
 FIT_CONVERGED, FIT_NOT_CONVERGED, FIT_FEW_POINTS = 0, 1, 2
+#: `scan_fit_quality`'s grades, the values of `controller.deck_scan.ScanQuality`.
+QUALITY_OK, QUALITY_NOT_CONVERGED, QUALITY_POOR_FIT, QUALITY_FROZEN, QUALITY_FEW_POINTS = range(5)
 
 _F1 = types.Array(types.float64, 1, "C", readonly=True)  # inputs: read-only arrays accepted
 _F2 = types.Array(types.float64, 2, "C", readonly=True)
@@ -394,6 +402,81 @@ def same_points(
         if not (a == b or (math.isnan(a) and math.isnan(b))):
             return False
     return True
+
+
+#: `scan_fit_quality`'s result: grade, robust iterations, finite returns, inliers; heel (rad),
+#: heave (m), robust scale, inliers' RMS (m), the covariance's entries 00, 01, 11.
+_QUALITY_RESULT = types.Tuple((types.intp,) * 4 + (types.float64,) * 7)
+
+
+@njit(
+    _QUALITY_RESULT(
+        _F1, _F1, _F1, _F1, _F2, types.float64, types.float64, types.float64, types.float64,
+        types.float64, types.float64, types.intp, types.intp, types.float64, types.float64,
+        types.float64[:, ::1], types.boolean[::1],
+    ),
+    cache=True,
+)  # fmt: skip
+def scan_fit_quality(
+    y_m: NDArray[np.float64],
+    z_m: NDArray[np.float64],
+    previous_y_m: NDArray[np.float64],
+    previous_z_m: NDArray[np.float64],
+    table: NDArray[np.float64],
+    pivot_y_m: float,
+    pivot_z_m: float,
+    heel_rad: float,
+    heave_m: float,
+    noise_var_m2: float,
+    gate_sigma: float,
+    min_points: int,
+    max_iterations: int,
+    min_inlier_fraction: float,
+    max_residual_scale: float,
+    covariance: NDArray[np.float64],
+    inliers: NDArray[np.bool_],
+) -> tuple[int, int, int, int, float, float, float, float, float, float, float]:
+    """One scan's fit (`scan_fit`) and its grade (`controller.deck_scan.fit_scan`'s rules):
+    `QUALITY_FEW_POINTS` without a pose, else `QUALITY_FROZEN` if the points are those of the
+    previous scan (`same_points`), else `QUALITY_POOR_FIT` with fewer inliers than
+    ``min_inlier_fraction`` of the returns with a reference or a robust scale above
+    ``max_residual_scale``, else `QUALITY_NOT_CONVERGED` or `QUALITY_OK`.
+
+    Parameters
+    ----------
+    y_m, z_m, table, pivot_y_m, pivot_z_m, heel_rad, heave_m, noise_var_m2, gate_sigma,
+    min_points, max_iterations, covariance, inliers
+        As `scan_fit` (``covariance`` written with a pose).
+    previous_y_m, previous_z_m : ndarray, shape (n_prev,)
+        The previous scan's points (empty if none).
+    min_inlier_fraction, max_residual_scale : float
+        The grade's thresholds (`controller.deck_scan.DeckScanFitConfig`).
+
+    Returns
+    -------
+    quality, iterations, n_points, n_inliers : int
+        The grade, the robust iterations, the finite returns, the inliers (0 without a pose).
+    heel_rad, heave_m, scale, rms_m : float
+        As `scan_fit`'s.
+    c00, c01, c11 : float
+        The pose's covariance (``inf`` without a pose).
+    """
+    outcome, iterations, n_points, n_ok, n_inl, heel, heave, scale, rms = scan_fit(
+        y_m, z_m, table, pivot_y_m, pivot_z_m, heel_rad, heave_m, noise_var_m2, gate_sigma,
+        min_points, max_iterations, covariance, inliers,
+    )  # fmt: skip
+    if outcome == FIT_FEW_POINTS:
+        inf = math.inf
+        return QUALITY_FEW_POINTS, iterations, n_points, 0, heel, heave, scale, rms, inf, inf, inf
+    quality = QUALITY_NOT_CONVERGED if outcome == FIT_NOT_CONVERGED else QUALITY_OK
+    # (the fraction of the points with a reference: those on an edge or outside the profile
+    # say nothing about the fit)
+    if n_inl < min_inlier_fraction * n_ok or scale > max_residual_scale:
+        quality = QUALITY_POOR_FIT
+    if previous_y_m.shape[0] > 0 and same_points(y_m, z_m, previous_y_m, previous_z_m):
+        quality = QUALITY_FROZEN
+    c00, c01, c11 = covariance[0, 0], covariance[0, 1], covariance[1, 1]
+    return quality, iterations, n_points, n_inl, heel, heave, scale, rms, c00, c01, c11
 
 
 @njit(types.void(types.float64[::1], types.float64[::1], types.float64), cache=True)

@@ -17,10 +17,11 @@ the profile (`controller.deck_scan.learn_profile`, ``SCAN_LEARN_SCANS`` scans) a
 the filter estimates for the first of them. The profile's pivot is the landing point itself
 at the static heel (crane-frame ``y`` = the deck slope ``dz/dphi`` there, ``z`` = the deck's
 height), so that a fit's heave is minus the deck's rise at the landing point. Each later scan
-(each time stamp once) is fitted (`fit_scan`, started from the previous pose, frozen scans
-detected) and, if its quality is `ScanQuality.OK`, fused as two readings of the roll: the
-heel, and the deck's rise at the landing point decorrelated from it (the rise less its
-regression on the heel, by the fit's covariance), each with the fit's variance plus a floor
+(each time stamp once) is fitted (`fit_pose`: `fit_scan`'s fit, on buffers the fusion keeps,
+started from the previous pose, frozen scans detected) and, if its quality is
+`ScanQuality.OK`, fused as two readings of the roll: the heel, and the deck's rise at the
+landing point decorrelated from it (the rise less its regression on the heel, by the fit's
+covariance), each with the fit's variance plus a floor
 (``SCAN_HEEL_STD_FLOOR_RAD``, ``SCAN_DECK_STD_FLOOR_M``: the profile's reference pose is
 the filter's estimate, not exact). Those readings reach the observer's filter only once the
 laser-drift monitor has estimated the scan's offset against the laser (`calibrate`; until
@@ -39,8 +40,9 @@ from controller.config import MPCConfig
 from controller.deck_scan import (
     DeckProfile,
     DeckScanFitConfig,
+    ScanFit,
     ScanQuality,
-    fit_scan,
+    fit_pose,
     learn_profile,
 )
 from controller.estimator import ShipFilter, make_filter
@@ -79,6 +81,14 @@ SCAN_HEEL_STD_FLOOR_RAD = 1.0e-4
 SCAN_DECK_STD_FLOOR_M = 1.0e-3
 _NAN = math.nan
 _isnan = math.isnan
+_OK, _POOR_FIT, _FROZEN, _FEW_POINTS = (
+    int(ScanQuality.OK),
+    int(ScanQuality.POOR_FIT),
+    int(ScanQuality.FROZEN),
+    int(ScanQuality.FEW_POINTS),
+)
+#: No previous scan.
+_NO_POINTS = np.empty(0)
 
 #: Most samples the estimator predicts across when time stamps jump (longer gaps re-initialise).
 MAX_PREDICT_STEPS = 50
@@ -302,13 +312,32 @@ class DeckScanFusion:
         self.last_fused_s = _NAN
         self._now_s = _NAN
         self._theta = (0.0, 0.0)
-        self._previous: tuple[np.ndarray, np.ndarray] | None = None
-        #: The last fit (diagnostics), or None.
-        self.last_fit: Any = None
+        self._previous = (_NO_POINTS, _NO_POINTS)  # the last scan's points (fitted or learnt)
+        # the last fit (`fit_pose`'s numbers, into these buffers) and its scan's time stamp
+        self._fit: tuple | None = None
+        self._fit_time_s = _NAN
+        self._covariance = np.empty((2, 2))
+        self._inliers = np.empty(0, dtype=bool)
         #: The scan's offset against the laser is set (`calibrate`): its readings are fused
         #: into the observer. Until then they reach only the laser-drift monitor's reference.
         self.calibrated = False
         self._heel_offset_rad = 0.0
+
+    @property
+    def last_fit(self) -> ScanFit | None:
+        """The last scan's fit (diagnostics, built when read), or None."""
+        f = self._fit
+        if f is None:
+            return None
+        q, iterations, n_points, n_inl, heel, heave, scale, rms, c00, c01, c11 = f
+        cov = np.array([[c00, c01], [c01, c11]])
+        inliers = self._inliers.copy() if q != _FEW_POINTS else np.zeros(self._inliers.size, bool)
+        cov.setflags(write=False)
+        inliers.setflags(write=False)
+        return ScanFit(
+            self._fit_time_s, heel, heave, cov, ScanQuality(q), n_points, n_inl, inliers, rms,
+            scale, iterations,
+        )  # fmt: skip
 
     @property
     def seen(self) -> bool:
@@ -386,30 +415,48 @@ class DeckScanFusion:
                 self._learn.clear()
                 return (), 0
             self._theta = self._ref_pose
-            self._previous = (y_m, z_m)
+            self._previous = (
+                np.ascontiguousarray(y_m, dtype=np.float64).ravel(),
+                np.ascontiguousarray(z_m, dtype=np.float64).ravel(),
+            )
             self.last_fused_s = time_s
             return (), 0
-        fit = fit_scan(
-            self.profile,
-            y_m,
-            z_m,
-            config=self.fit_config,
-            time_s=scan_time_s,
-            initial=self._theta,
-            previous=self._previous,
-        )
-        self._previous = (y_m, z_m)
-        self.last_fit = fit
-        q = fit.quality
-        if q is ScanQuality.FROZEN:
-            return (), F_SCAN_FROZEN
-        if q is ScanQuality.POOR_FIT:
-            return (), F_SCAN_OUTLIER
-        if q is not ScanQuality.OK:
+        y = np.ascontiguousarray(y_m, dtype=np.float64).ravel()
+        z = np.ascontiguousarray(z_m, dtype=np.float64).ravel()
+        py, pz = self._previous
+        self._previous = (y, z)
+        n = y.size
+        if self._inliers.size != n:
+            self._inliers = np.empty(n, dtype=bool)
+        if z.size != n:
+            self._fit = (_FEW_POINTS, 0, 0, 0, _NAN, _NAN, _NAN, _NAN, math.inf, math.inf, math.inf)
+            self._fit_time_s = scan_time_s
             return (), 0
-        fit_heel, fit_heave = fit.heel_rad, fit.heave_m
+        fit = fit_pose(
+            self.profile,
+            y,
+            z,
+            py,
+            pz,
+            config=self.fit_config,
+            initial=self._theta,
+            covariance=self._covariance,
+            inliers=self._inliers,
+        )
+        self._fit = fit
+        self._fit_time_s = scan_time_s
+        q = fit[0]
+        if q == _OK:
+            pass
+        elif q == _FROZEN:
+            return (), F_SCAN_FROZEN
+        elif q == _POOR_FIT:
+            return (), F_SCAN_OUTLIER
+        else:
+            return (), 0
+        fit_heel, fit_heave = fit[4], fit[5]
+        c00, c01, c11 = fit[8], fit[9], fit[10]
         self._theta = (fit_heel, fit_heave)
-        c00, c01, _, c11 = fit.covariance.ravel().tolist()
         heel0 = float(op.heel_rad)
         c = float(op.deck_slope_m_rad)
         # the deck's rise at the landing point (relative to the operating point's deck

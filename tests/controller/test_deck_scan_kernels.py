@@ -19,6 +19,7 @@ import math
 import numpy as np
 import pytest
 
+from controller import deck_scan_kernels
 from controller.deck_scan import (
     FINAL_ITERATIONS,
     FINAL_TOLERANCE,
@@ -29,6 +30,7 @@ from controller.deck_scan import (
     DeckScanFitConfig,
     ScanFit,
     ScanQuality,
+    fit_pose,
     fit_scan,
     learn_profile,
     to_ship_axes,
@@ -255,6 +257,40 @@ def _assert_same(fit: ScanFit, ref: ScanFit, where: str) -> None:
     assert np.all(np.abs(fit.covariance - cov) <= RTOL * np.sqrt(np.outer(sd, sd))), where
 
 
+def _assert_pose_is_the_fit(
+    profile: DeckProfile,
+    y: np.ndarray,
+    z: np.ndarray,
+    previous: tuple[np.ndarray, np.ndarray],
+    config: DeckScanFitConfig,
+    theta: tuple[float, float],
+    fit: ScanFit,
+) -> None:
+    """`fit_pose` (the observer's path, on buffers) gives `fit_scan`'s fit to the bit."""
+    cov = np.full((2, 2), np.nan)
+    inliers = np.ones(y.size, dtype=bool)
+    pose = fit_pose(
+        profile,
+        *(np.ascontiguousarray(a, dtype=float) for a in (y, z, *previous)),
+        config=config,
+        initial=theta,
+        covariance=cov,
+        inliers=inliers,
+    )
+    assert pose[0] == int(fit.quality)
+    assert pose[1:4] == (fit.iterations, fit.n_points, fit.n_inliers)
+    got = [*pose[4:8], pose[8], pose[9], pose[9], pose[10]]
+    want = [fit.heel_rad, fit.heave_m, fit.scale, fit.residual_rms_m, *fit.covariance.ravel()]
+    np.testing.assert_array_equal(got, want)
+    if fit.quality is not ScanQuality.FEW_POINTS:
+        np.testing.assert_array_equal(inliers, fit.inliers)
+
+
+def test_the_kernels_grades_are_scan_quality_s_values() -> None:
+    for q in ScanQuality:
+        assert getattr(deck_scan_kernels, f"QUALITY_{q.name}") == int(q)
+
+
 def _fit_along(name: str, config: DeckScanFitConfig) -> dict[ScanQuality, int]:
     """Fit every scan of a case by both (after the 5 the profile is learnt from); the count
     of each quality."""
@@ -277,6 +313,7 @@ def _fit_along(name: str, config: DeckScanFitConfig) -> dict[ScanQuality, int]:
         fit = fit_scan(profile, y, z, config=config, initial=theta, previous=previous)
         ref = fit_scan_reference(profile, y, z, config=config, initial=theta, previous=previous)
         _assert_same(fit, ref, f"{name}, scan {k}")
+        _assert_pose_is_the_fit(profile, y, z, previous, config, theta, fit)
         seen[ref.quality] = seen.get(ref.quality, 0) + 1
         previous = (y, z)
         if ref.quality is ScanQuality.OK:

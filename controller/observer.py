@@ -17,11 +17,11 @@ the profile (`controller.deck_scan.learn_profile`, ``SCAN_LEARN_SCANS`` scans) a
 the filter estimates for the first of them. The profile's pivot is the landing point itself
 at the static heel (crane-frame ``y`` = the deck slope ``dz/dphi`` there, ``z`` = the deck's
 height), so that a fit's heave is minus the deck's rise at the landing point. Each later scan
-(each time stamp once) is fitted (`fit_pose`: `fit_scan`'s fit, on buffers the fusion keeps,
-started from the previous pose, frozen scans detected) and, if its quality is
-`ScanQuality.OK`, fused as two readings of the roll: the heel, and the deck's rise at the
-landing point decorrelated from it (the rise less its regression on the heel, by the fit's
-covariance), each with the fit's variance plus a floor
+(each time stamp once) is fitted (`controller.deck_scan.fit_pose`'s kernel: `fit_scan`'s fit,
+on buffers the fusion keeps, started from the previous pose, frozen scans detected) and, if its
+quality is `ScanQuality.OK`, fused as two readings of the roll: the heel, and the deck's rise
+at the landing point decorrelated from it (the rise less its regression on the heel, by the
+fit's covariance), each with the fit's variance plus a floor
 (``SCAN_HEEL_STD_FLOOR_RAD``, ``SCAN_DECK_STD_FLOOR_M``: the profile's reference pose is
 the filter's estimate, not exact). Those readings reach the observer's filter only once the
 laser-drift monitor has estimated the scan's offset against the laser (`calibrate`; until
@@ -42,9 +42,9 @@ from controller.deck_scan import (
     DeckScanFitConfig,
     ScanFit,
     ScanQuality,
-    fit_pose,
     learn_profile,
 )
+from controller.deck_scan_kernels import scan_fit_quality
 from controller.estimator import ShipFilter, make_filter
 from controller.measurement import SampleInterval
 from controller.prediction import PredictionModel
@@ -81,14 +81,16 @@ SCAN_HEEL_STD_FLOOR_RAD = 1.0e-4
 SCAN_DECK_STD_FLOOR_M = 1.0e-3
 _NAN = math.nan
 _isnan = math.isnan
+_isfinite = math.isfinite
 _OK, _POOR_FIT, _FROZEN, _FEW_POINTS = (
     int(ScanQuality.OK),
     int(ScanQuality.POOR_FIT),
     int(ScanQuality.FROZEN),
     int(ScanQuality.FEW_POINTS),
 )
-#: No previous scan.
+#: No previous scan; no profile.
 _NO_POINTS = np.empty(0)
+_NO_TABLE = np.zeros((6, 1))
 
 #: Most samples the estimator predicts across when time stamps jump (longer gaps re-initialise).
 MAX_PREDICT_STEPS = 50
@@ -317,6 +319,9 @@ class DeckScanFusion:
         self._fit: tuple | None = None
         self._fit_time_s = _NAN
         self._covariance = np.empty((2, 2))
+        # the fit's arguments from the profile (table, pivot) and the config (limits)
+        self._fit_args: tuple[np.ndarray, float, float] = (_NO_TABLE, 0.0, 0.0)
+        self._fit_limits: tuple[float, float, int, int, float, float] = (1.0, 4.0, 6, 1, 0.0, 1.0)
         self._inliers = np.empty(0, dtype=bool)
         #: The scan's offset against the laser is set (`calibrate`): its readings are fused
         #: into the observer. Until then they reach only the laser-drift monitor's reference.
@@ -374,7 +379,9 @@ class DeckScanFusion:
         deck_sinkage_m_n: float,
     ) -> tuple[tuple[ScanReading, ...], int]:
         """The readings of this step's scan (none if there is no new usable one) and flags
-        (``SCAN_FROZEN``, ``SCAN_OUTLIER`` for a poor fit). ``filt`` supplies the model (heel
+        (``SCAN_FROZEN``, ``SCAN_OUTLIER`` for a poor fit). ``y_m`` and ``z_m`` are the checked
+        measurement's (`controller.measurement.CheckedMeasurement`: 1-D contiguous float64
+        arrays of one length, kept as the previous scan). ``filt`` supplies the model (heel
         and deck at the operating point, deck slope) and, while learning, the pose."""
         if _isnan(self._start_s):
             self._start_s = time_s
@@ -415,34 +422,32 @@ class DeckScanFusion:
                 self._learn.clear()
                 return (), 0
             self._theta = self._ref_pose
-            self._previous = (
-                np.ascontiguousarray(y_m, dtype=np.float64).ravel(),
-                np.ascontiguousarray(z_m, dtype=np.float64).ravel(),
+            self._previous = (y_m, z_m)
+            prof, fc = self.profile, self.fit_config
+            self._fit_args = (prof._table, prof.pivot_y_m, prof.pivot_z_m)
+            self._fit_limits = (
+                fc.range_noise_std_m**2,
+                fc.gate_sigma,
+                int(fc.min_points),
+                int(fc.max_iterations),
+                fc.min_inlier_fraction,
+                fc.max_residual_scale,
             )
             self.last_fused_s = time_s
             return (), 0
-        y = np.ascontiguousarray(y_m, dtype=np.float64).ravel()
-        z = np.ascontiguousarray(z_m, dtype=np.float64).ravel()
+        # (`fit_pose`'s call, its arguments kept from the profile's learning)
         py, pz = self._previous
-        self._previous = (y, z)
-        n = y.size
+        self._previous = (y_m, z_m)
+        n = y_m.size
         if self._inliers.size != n:
             self._inliers = np.empty(n, dtype=bool)
-        if z.size != n:
-            self._fit = (_FEW_POINTS, 0, 0, 0, _NAN, _NAN, _NAN, _NAN, math.inf, math.inf, math.inf)
-            self._fit_time_s = scan_time_s
-            return (), 0
-        fit = fit_pose(
-            self.profile,
-            y,
-            z,
-            py,
-            pz,
-            config=self.fit_config,
-            initial=self._theta,
-            covariance=self._covariance,
-            inliers=self._inliers,
-        )
+        heel_start, heave_start = self._theta
+        if not (_isfinite(heel_start) and _isfinite(heave_start)):
+            heel_start, heave_start = 0.0, 0.0
+        fit = scan_fit_quality(  # (mypy does not match star-arguments to numba's dispatcher)
+            y_m, z_m, py, pz, *self._fit_args, heel_start, heave_start, *self._fit_limits,  # type: ignore[arg-type]
+            self._covariance, self._inliers,
+        )  # fmt: skip
         self._fit = fit
         self._fit_time_s = scan_time_s
         q = fit[0]

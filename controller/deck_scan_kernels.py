@@ -40,6 +40,7 @@ __all__ = [
     "ROBUST_TOLERANCE",
     "TUKEY_C",
     "mask_scan",
+    "masked_scan",
     "same_points",
     "scan_fit",
     "scan_fit_quality",
@@ -487,3 +488,18 @@ def mask_scan(y_m: NDArray[np.float64], z_m: NDArray[np.float64], max_abs_m: flo
         if not (abs(y_m[i]) <= max_abs_m and abs(z_m[i]) <= max_abs_m):
             y_m[i] = math.nan
             z_m[i] = math.nan
+
+
+@njit(types.UniTuple(types.float64[::1], 2)(_F1, _F1, types.float64), cache=True)
+def masked_scan(
+    y_m: NDArray[np.float64], z_m: NDArray[np.float64], max_abs_m: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Copies of a scan's coordinates, masked as `mask_scan` does (over the points both
+    have; two arrays of different lengths are copied as they are beyond that)."""
+    y = y_m.copy()
+    z = z_m.copy()
+    for i in range(min(y.shape[0], z.shape[0])):
+        if not (abs(y[i]) <= max_abs_m and abs(z[i]) <= max_abs_m):
+            y[i] = math.nan
+            z[i] = math.nan
+    return y, z

@@ -23,7 +23,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from controller.config import MPCConfig
-from controller.deck_scan_kernels import mask_scan
+from controller.deck_scan_kernels import mask_scan, masked_scan
 from controller.interface import Measurement
 from controller.status import (
     F_BAD_GAP,
@@ -199,9 +199,16 @@ def _scan(m: Any, time_s: float) -> tuple[np.ndarray | None, np.ndarray | None, 
     """The scan of ``m`` checked (module docstring): ``(y, z, time)``, or ``(None, None, nan)``
     if malformed. Never raises."""
     try:
-        y = np.array(getattr(m, "scan_y_m", None), dtype=float)
-        z = np.array(getattr(m, "scan_z_m", None), dtype=float)
+        y_in: Any = getattr(m, "scan_y_m", None)
+        z_in: Any = getattr(m, "scan_z_m", None)
         ts = _field(m, "scan_time_s")
+        try:  # 1-D contiguous float64 arrays (a scanner's usual): copied and masked at once
+            y, z = masked_scan(y_in, z_in, MAX_ABS_SCAN_M)
+            masked = True
+        except TypeError:  # any other sequence, type or layout: converted, masked below
+            y = np.array(y_in, dtype=float)
+            z = np.array(z_in, dtype=float)
+            masked = False
     except Exception:  # a ragged or non-numeric sequence, an object without the fields
         return None, None, _NAN
     if (
@@ -213,7 +220,8 @@ def _scan(m: Any, time_s: float) -> tuple[np.ndarray | None, np.ndarray | None, 
         or not time_s - MAX_SCAN_AGE_S <= ts <= time_s + TIME_ROUNDING_S
     ):
         return None, None, _NAN
-    mask_scan(y, z, MAX_ABS_SCAN_M)  # nan, inf, far: both coordinates nan
+    if not masked:
+        mask_scan(y, z, MAX_ABS_SCAN_M)  # nan, inf, far: both coordinates nan
     y.setflags(write=False)
     z.setflags(write=False)
     return y, z, ts

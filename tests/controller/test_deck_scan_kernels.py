@@ -35,7 +35,7 @@ from controller.deck_scan import (
     learn_profile,
     to_ship_axes,
 )
-from controller.deck_scan_kernels import _select, mask_scan, same_points
+from controller.deck_scan_kernels import _select, mask_scan, masked_scan, same_points
 from sim.deck_scanner import deck_scanner
 from sim.faults import FaultConfig
 from sim.scenario import load_scenario
@@ -413,3 +413,21 @@ def test_mask_scan_is_the_numpy_mask() -> None:
     mask_scan(y, z, 1.0e4)
     assert 0 < bad.sum() < bad.size and not bad[7]
     assert np.array_equal(y, ry, equal_nan=True) and np.array_equal(z, rz, equal_nan=True)
+
+
+def test_masked_scan_is_mask_scan_on_copies() -> None:
+    rng = np.random.default_rng(3)
+    y = rng.normal(0.0, 1.0e4, 50)
+    z = rng.normal(0.0, 1.0e4, 50)
+    y[::7] = np.nan
+    z[::5] = -np.inf
+    y.setflags(write=False)
+    y0, z0 = y.copy(), z.copy()
+    my, mz = masked_scan(y, z, 1.0e4)
+    ry, rz = y.copy(), z.copy()
+    mask_scan(ry, rz, 1.0e4)
+    assert np.isnan(my).sum() > 7
+    assert np.array_equal(my, ry, equal_nan=True) and np.array_equal(mz, rz, equal_nan=True)
+    assert np.array_equal(y, y0, equal_nan=True) and np.array_equal(z, z0, equal_nan=True)
+    with pytest.raises(TypeError):  # (the measurement check converts these first)
+        masked_scan(np.arange(3), np.arange(3.0), 1.0e4)

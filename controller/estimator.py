@@ -70,6 +70,7 @@ from controller.config import EstimatorParams
 from controller.kernels import (
     all_finite,
     kalman_filter_step,
+    kalman_filter_step_scans,
     kalman_predict,
     kalman_scan_updates,
     kalman_update,
@@ -701,6 +702,55 @@ class KalmanFilter:
                 self._steady = cand
         return out
 
+    def filter_step_scans(
+        self,
+        speed_ref_m_s: float,
+        moment_n_m: float,
+        steps: int,
+        gap_m: float,
+        position_m: float,
+        speed_m_s: float,
+        heel_rad: float,
+        heel_rate_rad_s: float,
+        weight_on_deck_n: float,
+        substeps: int,
+        scans: tuple[Any, ...],
+    ) -> int:
+        """`filter_step`, then `update_scans` of ``scans``: `filter_step`'s bits (the scans'
+        outcomes are not reported; the laser-drift monitor's reference takes them so).
+
+        One compiled call (`kalman_filter_step_scans`) for a scan's two readings when the
+        sample takes the time-varying path and cannot return to a steady state (off it, and
+        neither a gap nor an inclinometer reading: every steady sensor set has one), the
+        laser-free reference's usual sample; else the two calls."""
+        if len(scans) != 2 or self._steady is not None or not (_isnan(gap_m) and _isnan(heel_rad)):
+            out = self.filter_step(
+                speed_ref_m_s,
+                moment_n_m,
+                steps,
+                gap_m,
+                position_m,
+                speed_m_s,
+                heel_rad,
+                heel_rate_rad_s,
+                weight_on_deck_n,
+                substeps,
+            )
+            if scans:
+                self.update_scans(scans)
+            return out
+        return _filter_step_scans(
+            self,
+            _SCAN_SEEN,
+            (gap_m, position_m, speed_m_s, heel_rad, heel_rate_rad_s),
+            speed_ref_m_s,
+            moment_n_m,
+            steps,
+            substeps,
+            weight_on_deck_n,
+            scans,
+        )
+
     def _steady_step(
         self,
         st: _Steady,
@@ -1018,6 +1068,40 @@ def _update_scans(f: Any, readings: tuple[Any, ...], seen: NDArray[np.bool_]) ->
     )  # fmt: skip
 
 
+def _filter_step_scans(
+    f: Any,
+    seen: NDArray[np.bool_],
+    readings: tuple[float, float, float, float, float],
+    speed_ref_m_s: float,
+    moment_n_m: float,
+    steps: int,
+    substeps: int,
+    weight_on_deck_n: float,
+    scans: tuple[Any, ...],
+) -> int:
+    """Both filters' time-varying `filter_step` and `update_scans` of two readings in one
+    compiled call (as `filter_step`'s time-varying path: the sub-steps first, the inputs kept,
+    the readings through the buffer); `filter_step`'s bits."""
+    fm = f._fm
+    if 0 < substeps < fm.n_sub:
+        f.predict(speed_ref_m_s, moment_n_m, 0, substeps)
+    f._u = (speed_ref_m_s, moment_n_m)
+    z = f._readings
+    for i, value in enumerate(readings):
+        z[i] = value
+    g = f._gate
+    (v0, (a0, b0), o0, s0, g0), (v1, (a1, b1), o1, s1, g1) = scans
+    out, _ = kalman_filter_step_scans(
+        f.x, f._P, fm.Ae, fm.Be, fm.Qd, steps, speed_ref_m_s, moment_n_m, z,
+        f.deck_sinkage_m_n * weight_on_deck_n, fm.H, fm.HU, fm.offset, fm.r, g.gate2,
+        g.rejected, g.max_rejected, fm.seen, fm.p0_diag, f._scan_h,
+        v0, a0, b0, o0, s0, g0,
+        v1, a1, b1, o1, s1, g1,
+        f._scan_gate.rejected, seen,
+    )  # fmt: skip
+    return int(out)
+
+
 def _scan_z_scores(
     f: Any, readings: tuple[Any, ...], quadratic_form: bool
 ) -> tuple[float, float, float]:
@@ -1240,6 +1324,49 @@ class WaveKalmanFilter:
             deck_sink_m=self.deck_sinkage_m_n * weight_on_deck_n,
         )
 
+    def filter_step_scans(
+        self,
+        speed_ref_m_s: float,
+        moment_n_m: float,
+        steps: int,
+        gap_m: float,
+        position_m: float,
+        speed_m_s: float,
+        heel_rad: float,
+        heel_rate_rad_s: float,
+        weight_on_deck_n: float,
+        substeps: int,
+        scans: tuple[Any, ...],
+    ) -> int:
+        """As `KalmanFilter.filter_step_scans` (one compiled call for any two readings)."""
+        if len(scans) != 2:
+            out = self.filter_step(
+                speed_ref_m_s,
+                moment_n_m,
+                steps,
+                gap_m,
+                position_m,
+                speed_m_s,
+                heel_rad,
+                heel_rate_rad_s,
+                weight_on_deck_n,
+                substeps,
+            )
+            if scans:
+                self.update_scans(scans)
+            return out
+        return _filter_step_scans(
+            self,
+            _SCAN_SEEN_WAVE,
+            (gap_m, position_m, speed_m_s, heel_rad, heel_rate_rad_s),
+            speed_ref_m_s,
+            moment_n_m,
+            steps,
+            substeps,
+            weight_on_deck_n,
+            scans,
+        )
+
     def predict(
         self,
         speed_ref_m_s: float,
@@ -1402,6 +1529,21 @@ class ShipFilter(Protocol):
         heel_rate_rad_s: float = _NAN,
         weight_on_deck_n: float = 0.0,
         substeps: int = 0,
+    ) -> int: ...
+
+    def filter_step_scans(
+        self,
+        speed_ref_m_s: float,
+        moment_n_m: float,
+        steps: int,
+        gap_m: float,
+        position_m: float,
+        speed_m_s: float,
+        heel_rad: float,
+        heel_rate_rad_s: float,
+        weight_on_deck_n: float,
+        substeps: int,
+        scans: tuple[Any, ...],
     ) -> int: ...
 
     def predict(

@@ -23,6 +23,7 @@ __all__ = [
     "all_finite",
     "condensed_vectors",
     "kalman_filter_step",
+    "kalman_filter_step_scans",
     "kalman_predict",
     "kalman_scan_updates",
     "kalman_update",
@@ -564,6 +565,65 @@ def scan_z_scores(
             if abs(zk) > worst:
                 worst = abs(zk)
     return z[0], z[1], worst
+
+
+@njit(
+    "UniTuple(int64, 2)(float64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1],"
+    " float64[:, ::1], int64, float64, float64, float64[::1], float64, float64[:, ::1],"
+    " float64[:, ::1], float64[::1], float64[::1], float64, int64[::1], int64,"
+    " boolean[:, ::1], float64[::1], float64[::1], " + _SCAN_PAIR + ", int64[::1], boolean[::1])",
+    cache=True,
+)
+def kalman_filter_step_scans(
+    x: NDArray[np.float64],
+    P: NDArray[np.float64],  # noqa: N803 - textbook name
+    A: NDArray[np.float64],  # noqa: N803
+    B: NDArray[np.float64],  # noqa: N803
+    Q: NDArray[np.float64],  # noqa: N803
+    steps: int,
+    speed_ref_m_s: float,
+    moment_n_m: float,
+    readings: NDArray[np.float64],
+    gap_extra_m: float,
+    H: NDArray[np.float64],  # noqa: N803
+    HU: NDArray[np.float64],  # noqa: N803
+    offset: NDArray[np.float64],
+    R: NDArray[np.float64],  # noqa: N803
+    gate2: float,
+    rejected: NDArray[np.int64],
+    max_rejected: int,
+    seen: NDArray[np.bool_],
+    p0_diag: NDArray[np.float64],
+    h: NDArray[np.float64],
+    value0: float,
+    h00: float,
+    h01: float,
+    offset0: float,
+    variance0: float,
+    gate0: int,
+    value1: float,
+    h10: float,
+    h11: float,
+    offset1: float,
+    variance1: float,
+    gate1: int,
+    scan_rejected: NDArray[np.int64],
+    scan_seen: NDArray[np.bool_],
+) -> tuple[int, int]:
+    """`kalman_filter_step`, then a scan's two readings (`kalman_scan_updates`, with the same
+    ``gate2`` and ``max_rejected``, the scan's own rejection counts ``scan_rejected`` and the
+    states ``scan_seen`` its genuine change resets): both outcomes, in one call."""
+    out = kalman_filter_step(
+        x, P, A, B, Q, steps, speed_ref_m_s, moment_n_m, readings, gap_extra_m, H, HU,
+        offset, R, gate2, rejected, max_rejected, seen, p0_diag,
+    )  # fmt: skip
+    scans = kalman_scan_updates(
+        x, P, h,
+        value0, h00, h01, offset0, variance0, gate0,
+        value1, h10, h11, offset1, variance1, gate1,
+        gate2, scan_rejected, max_rejected, scan_seen, p0_diag,
+    )  # fmt: skip
+    return out, scans
 
 
 @njit("boolean(float64[:, ::1], float64[:, ::1], float64[:, ::1])", cache=True)

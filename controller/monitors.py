@@ -265,7 +265,7 @@ class GapDriftMonitor:
         ref = self.reference
         if not ref.initialized:
             return 0, None
-        ref.filter_step(
+        ref.filter_step_scans(
             speed_ref_m_s,
             moment_n_m,
             steps,
@@ -276,9 +276,8 @@ class GapDriftMonitor:
             heel_rate_rad_s,
             0.0,
             substeps,
+            scan_readings,
         )
-        if scan_readings:
-            ref.update_scans(scan_readings)
         if not _isnan(heel_rad):
             self._heel_seen_s = time_s
         if scan_readings:

@@ -134,6 +134,25 @@ def test_update_scans_is_update_scan_of_each_reading_to_the_bit(lin, kind) -> No
 
 
 @pytest.mark.parametrize("kind", ["plain", "wave"])
+def test_filter_step_scans_is_filter_step_then_update_scans_to_the_bit(lin, kind) -> None:  # noqa: ANN001
+    """Against the two calls: encoder samples (the one-call path), with sub-steps, with a gap
+    and an inclinometer reading (the two calls, the steady path possible), a rejected scan."""
+    fast, ref = _scan_filters(lin, kind)
+    nan = math.nan
+    samples = [(nan, nan, 0)] * 30 + [(nan, nan, 3)] + [(7.0, nan, 0)] * 40 + [(nan, 0.02, 0)]
+    for k, (gap, heel, substeps) in enumerate(samples):
+        scans = _scan_pair(0.002 + 1e-4 * k, 1.0 if k == 12 else 0.004)
+        args = (-0.5, 1.0e3, 1, gap, 10.0 - 0.05 * k, -0.5, heel, nan, 0.0, substeps)
+        expected = ref.filter_step(*args)
+        ref.update_scans(scans)
+        assert fast.filter_step_scans(*args, scans) == expected
+        np.testing.assert_array_equal(fast.x, ref.x)
+        np.testing.assert_array_equal(fast.P, ref.P)
+    assert fast.filter_step_scans(*args, ()) == ref.filter_step(*args)
+    np.testing.assert_array_equal(fast.x, ref.x)
+
+
+@pytest.mark.parametrize("kind", ["plain", "wave"])
 def test_scan_z_scores_are_the_scan_innovations_normalised_to_the_bit(lin, kind) -> None:  # noqa: ANN001
     """Against ``nu / sqrt(S)`` from `scan_innovation` per gate (``nan`` where ``S <= 0``), the
     largest finite ``|z|``, and the filter unchanged."""

@@ -37,10 +37,7 @@ class _Reference:
     def __init__(self) -> None:
         self.x = np.zeros(5)
 
-    def filter_step(self, *args: object) -> None:
-        pass
-
-    def update_scans(self, readings: object) -> int:
+    def filter_step_scans(self, *args: object) -> int:
         return 0
 
     def predicted_measurement(self, sensor: object, weight_on_deck_n: float = 0.0) -> float:

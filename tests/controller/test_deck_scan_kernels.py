@@ -431,3 +431,53 @@ def test_masked_scan_is_mask_scan_on_copies() -> None:
     assert np.array_equal(y, y0, equal_nan=True) and np.array_equal(z, z0, equal_nan=True)
     with pytest.raises(TypeError):  # (the measurement check converts these first)
         masked_scan(np.arange(3), np.arange(3.0), 1.0e4)
+
+
+@pytest.mark.parametrize("name", ["fault_free", "frozen", "lost", "biased"])
+def test_the_fusions_fit_is_fit_scans_to_the_bit(name: str) -> None:
+    """`DeckScanFusion.readings` fits on its own buffers through the kernel: its `last_fit`
+    against `fit_scan` of the same scan, profile, start and previous scan, field by field;
+    readings exactly for the fits of quality OK."""
+    from types import SimpleNamespace
+
+    from controller.observer import SCAN_LEARN_DELAY_S, DeckScanFusion
+
+    faults, scanner = CASES[name]
+    scans, poses, water_m = _scans(faults, **scanner)
+    op = SimpleNamespace(heel_rad=float(poses[0, 0]), deck_slope_m_rad=0.0, deck_height_m=water_m)
+    filt = SimpleNamespace(model=SimpleNamespace(op=op), x=np.zeros(5))
+    fusion = DeckScanFusion()
+    dt_s = SCAN_LEARN_DELAY_S / 4
+    qualities = set()
+    for k, (y, z) in enumerate(scans):
+        y, z = (np.ascontiguousarray(a, dtype=float) for a in (y, z))
+        start, previous, learnt = fusion._theta, fusion._previous, fusion.profile is not None
+        readings, _ = fusion.readings(
+            time_s=k * dt_s,
+            y_m=y,
+            z_m=z,
+            scan_time_s=k * dt_s,
+            filt=filt,
+            weight_on_deck_n=0.0,
+            deck_sinkage_m_n=0.0,
+        )
+        if not learnt:
+            continue
+        fit, ref = (
+            fusion.last_fit,
+            fit_scan(
+                fusion.profile,
+                y,
+                z,
+                config=fusion.fit_config,
+                time_s=k * dt_s,
+                initial=start,
+                previous=previous,
+            ),
+        )
+        assert fit is not None
+        for a, b in zip(fit, ref, strict=True):
+            assert np.array_equal(a, b, equal_nan=True) or a is b, (k, fit, ref)
+        assert bool(readings) == (ref.quality is ScanQuality.OK)
+        qualities.add(ref.quality)
+    assert ScanQuality.OK in qualities and len(qualities) >= (1 if name == "fault_free" else 2)

@@ -1081,19 +1081,17 @@ def _filter_step_scans(
 ) -> int:
     """Both filters' time-varying `filter_step` and `update_scans` of two readings in one
     compiled call (as `filter_step`'s time-varying path: the sub-steps first, the inputs kept,
-    the readings through the buffer); `filter_step`'s bits."""
+    the readings (gap, position, speed, heel, heel rate) through the buffer); `filter_step`'s
+    bits."""
     fm = f._fm
     if 0 < substeps < fm.n_sub:
         f.predict(speed_ref_m_s, moment_n_m, 0, substeps)
     f._u = (speed_ref_m_s, moment_n_m)
-    z = f._readings
-    for i, value in enumerate(readings):
-        z[i] = value
     g = f._gate
     (v0, (a0, b0), o0, s0, g0), (v1, (a1, b1), o1, s1, g1) = scans
     out, _ = kalman_filter_step_scans(
-        f.x, f._P, fm.Ae, fm.Be, fm.Qd, steps, speed_ref_m_s, moment_n_m, z,
-        f.deck_sinkage_m_n * weight_on_deck_n, fm.H, fm.HU, fm.offset, fm.r, g.gate2,
+        f.x, f._P, fm.Ae, fm.Be, fm.Qd, steps, speed_ref_m_s, moment_n_m, f._readings,
+        *readings, f.deck_sinkage_m_n * weight_on_deck_n, fm.H, fm.HU, fm.offset, fm.r, g.gate2,
         g.rejected, g.max_rejected, fm.seen, fm.p0_diag, f._scan_h,
         v0, a0, b0, o0, s0, g0,
         v1, a1, b1, o1, s1, g1,

@@ -569,7 +569,8 @@ def scan_z_scores(
 
 @njit(
     "UniTuple(int64, 2)(float64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1],"
-    " float64[:, ::1], int64, float64, float64, float64[::1], float64, float64[:, ::1],"
+    " float64[:, ::1], int64, float64, float64, float64[::1], float64, float64, float64,"
+    " float64, float64, float64, float64[:, ::1],"
     " float64[:, ::1], float64[::1], float64[::1], float64, int64[::1], int64,"
     " boolean[:, ::1], float64[::1], float64[::1], " + _SCAN_PAIR + ", int64[::1], boolean[::1])",
     cache=True,
@@ -584,6 +585,11 @@ def kalman_filter_step_scans(
     speed_ref_m_s: float,
     moment_n_m: float,
     readings: NDArray[np.float64],
+    gap_m: float,
+    position_m: float,
+    speed_m_s: float,
+    heel_rad: float,
+    heel_rate_rad_s: float,
     gap_extra_m: float,
     H: NDArray[np.float64],  # noqa: N803
     HU: NDArray[np.float64],  # noqa: N803
@@ -610,9 +616,16 @@ def kalman_filter_step_scans(
     scan_rejected: NDArray[np.int64],
     scan_seen: NDArray[np.bool_],
 ) -> tuple[int, int]:
-    """`kalman_filter_step`, then a scan's two readings (`kalman_scan_updates`, with the same
-    ``gate2`` and ``max_rejected``, the scan's own rejection counts ``scan_rejected`` and the
-    states ``scan_seen`` its genuine change resets): both outcomes, in one call."""
+    """`kalman_filter_step` of the readings ``gap_m`` ... ``heel_rate_rad_s`` (``nan``: absent;
+    written into the buffer ``readings`` in `controller.estimator.Sensor`'s order), then a
+    scan's two readings (`kalman_scan_updates`, with the same ``gate2`` and ``max_rejected``,
+    the scan's own rejection counts ``scan_rejected`` and the states ``scan_seen`` its genuine
+    change resets): both outcomes, in one call."""
+    readings[0] = gap_m
+    readings[1] = position_m
+    readings[2] = speed_m_s
+    readings[3] = heel_rad
+    readings[4] = heel_rate_rad_s
     out = kalman_filter_step(
         x, P, A, B, Q, steps, speed_ref_m_s, moment_n_m, readings, gap_extra_m, H, HU,
         offset, R, gate2, rejected, max_rejected, seen, p0_diag,

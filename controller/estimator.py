@@ -70,8 +70,11 @@ from controller.config import EstimatorParams
 from controller.kernels import (
     all_finite,
     kalman_filter_step,
+    kalman_filter_step_scans,
     kalman_predict,
+    kalman_scan_updates,
     kalman_update,
+    scan_z_scores,
     within_tolerance,
 )
 from controller.prediction import NE, PredictionModel, build_prediction_model, zoh
@@ -699,6 +702,55 @@ class KalmanFilter:
                 self._steady = cand
         return out
 
+    def filter_step_scans(
+        self,
+        speed_ref_m_s: float,
+        moment_n_m: float,
+        steps: int,
+        gap_m: float,
+        position_m: float,
+        speed_m_s: float,
+        heel_rad: float,
+        heel_rate_rad_s: float,
+        weight_on_deck_n: float,
+        substeps: int,
+        scans: tuple[Any, ...],
+    ) -> int:
+        """`filter_step`, then `update_scans` of ``scans``: `filter_step`'s bits (the scans'
+        outcomes are not reported; the laser-drift monitor's reference takes them so).
+
+        One compiled call (`kalman_filter_step_scans`) for a scan's two readings when the
+        sample takes the time-varying path and cannot return to a steady state (off it, and
+        neither a gap nor an inclinometer reading: every steady sensor set has one), the
+        laser-free reference's usual sample; else the two calls."""
+        if len(scans) != 2 or self._steady is not None or not (_isnan(gap_m) and _isnan(heel_rad)):
+            out = self.filter_step(
+                speed_ref_m_s,
+                moment_n_m,
+                steps,
+                gap_m,
+                position_m,
+                speed_m_s,
+                heel_rad,
+                heel_rate_rad_s,
+                weight_on_deck_n,
+                substeps,
+            )
+            if scans:
+                self.update_scans(scans)
+            return out
+        return _filter_step_scans(
+            self,
+            _SCAN_SEEN,
+            (gap_m, position_m, speed_m_s, heel_rad, heel_rate_rad_s),
+            speed_ref_m_s,
+            moment_n_m,
+            steps,
+            substeps,
+            weight_on_deck_n,
+            scans,
+        )
+
     def _steady_step(
         self,
         st: _Steady,
@@ -955,6 +1007,20 @@ class KalmanFilter:
             fm.p0_diag,
         )
 
+    def update_scans(self, readings: tuple[Any, ...]) -> int:
+        """`update_scan` of each reading ``(value, row, offset, variance, gate)`` in turn (a
+        scan's two: one compiled call, `kalman_scan_updates`); outcome ``k`` (as `update`)
+        times ``4**k``, summed (0: all accepted)."""
+        if readings:
+            self._steady = None
+        return _update_scans(self, readings, _SCAN_SEEN)
+
+    def scan_z_scores(self, readings: tuple[Any, ...]) -> tuple[float, float, float]:
+        """The normalised innovations ``nu / sqrt(S)`` (`scan_innovation`) of a scan's readings
+        of gate 0 and of gate 1 (``nan`` where ``S <= 0`` or none), and the largest finite
+        ``|z|`` (0 if none), the filter unchanged."""
+        return _scan_z_scores(self, readings, False)
+
     # ------------------------------------------------------------------ outputs
     def gap_m(self, weight_on_deck_n: float = 0.0) -> float:
         """Estimated gap from the container's bottom to the deck now (m)."""
@@ -983,6 +1049,79 @@ class KalmanFilter:
 
 #: The states a scan reading's genuine change resets (the roll: heel deviation and rate).
 _SCAN_SEEN = np.array([True, True, False, False, False])
+
+
+def _update_scans(f: Any, readings: tuple[Any, ...], seen: NDArray[np.bool_]) -> int:
+    """Both filters' `update_scans` (``seen``: the states a genuine change resets)."""
+    if len(readings) != 2:
+        out = 0
+        for k, r in enumerate(readings):
+            out += f.update_scan(*r) << (2 * k)
+        return out
+    (v0, (a0, b0), o0, s0, g0), (v1, (a1, b1), o1, s1, g1) = readings
+    g = f._scan_gate
+    return kalman_scan_updates(
+        f.x, f._P, f._scan_h,
+        v0, a0, b0, o0, s0, g0,
+        v1, a1, b1, o1, s1, g1,
+        g.gate2, g.rejected, g.max_rejected, seen, f._fm.p0_diag,
+    )  # fmt: skip
+
+
+def _filter_step_scans(
+    f: Any,
+    seen: NDArray[np.bool_],
+    readings: tuple[float, float, float, float, float],
+    speed_ref_m_s: float,
+    moment_n_m: float,
+    steps: int,
+    substeps: int,
+    weight_on_deck_n: float,
+    scans: tuple[Any, ...],
+) -> int:
+    """Both filters' time-varying `filter_step` and `update_scans` of two readings in one
+    compiled call (as `filter_step`'s time-varying path: the sub-steps first, the inputs kept,
+    the readings (gap, position, speed, heel, heel rate) through the buffer); `filter_step`'s
+    bits."""
+    fm = f._fm
+    if 0 < substeps < fm.n_sub:
+        f.predict(speed_ref_m_s, moment_n_m, 0, substeps)
+    f._u = (speed_ref_m_s, moment_n_m)
+    g = f._gate
+    (v0, (a0, b0), o0, s0, g0), (v1, (a1, b1), o1, s1, g1) = scans
+    out, _ = kalman_filter_step_scans(
+        f.x, f._P, fm.Ae, fm.Be, fm.Qd, steps, speed_ref_m_s, moment_n_m, f._readings,
+        *readings, f.deck_sinkage_m_n * weight_on_deck_n, fm.H, fm.HU, fm.offset, fm.r, g.gate2,
+        g.rejected, g.max_rejected, fm.seen, fm.p0_diag, f._scan_h,
+        v0, a0, b0, o0, s0, g0,
+        v1, a1, b1, o1, s1, g1,
+        f._scan_gate.rejected, seen,
+    )  # fmt: skip
+    return int(out)
+
+
+def _scan_z_scores(
+    f: Any, readings: tuple[Any, ...], quadratic_form: bool
+) -> tuple[float, float, float]:
+    """Both filters' `scan_z_scores` (``quadratic_form``: the wave filter's ``S``)."""
+    if len(readings) != 2:
+        z = [_NAN, _NAN]
+        worst = 0.0
+        for value, row, offset, variance, gate in readings:
+            nu, S = f.scan_innovation(value, row, offset, variance)
+            if S > 0.0:
+                zk = nu / math.sqrt(S)
+                z[gate] = zk
+                if abs(zk) > worst:
+                    worst = abs(zk)
+        return z[0], z[1], worst
+    (v0, (a0, b0), o0, s0, g0), (v1, (a1, b1), o1, s1, g1) = readings
+    return scan_z_scores(
+        f.x, f._P,
+        v0, a0, b0, o0, s0, g0,
+        v1, a1, b1, o1, s1, g1,
+        quadratic_form,
+    )  # fmt: skip
 
 
 # ---------------------------------------------------------------------------- wave model
@@ -1183,6 +1322,49 @@ class WaveKalmanFilter:
             deck_sink_m=self.deck_sinkage_m_n * weight_on_deck_n,
         )
 
+    def filter_step_scans(
+        self,
+        speed_ref_m_s: float,
+        moment_n_m: float,
+        steps: int,
+        gap_m: float,
+        position_m: float,
+        speed_m_s: float,
+        heel_rad: float,
+        heel_rate_rad_s: float,
+        weight_on_deck_n: float,
+        substeps: int,
+        scans: tuple[Any, ...],
+    ) -> int:
+        """As `KalmanFilter.filter_step_scans` (one compiled call for any two readings)."""
+        if len(scans) != 2:
+            out = self.filter_step(
+                speed_ref_m_s,
+                moment_n_m,
+                steps,
+                gap_m,
+                position_m,
+                speed_m_s,
+                heel_rad,
+                heel_rate_rad_s,
+                weight_on_deck_n,
+                substeps,
+            )
+            if scans:
+                self.update_scans(scans)
+            return out
+        return _filter_step_scans(
+            self,
+            _SCAN_SEEN_WAVE,
+            (gap_m, position_m, speed_m_s, heel_rad, heel_rate_rad_s),
+            speed_ref_m_s,
+            moment_n_m,
+            steps,
+            substeps,
+            weight_on_deck_n,
+            scans,
+        )
+
     def predict(
         self,
         speed_ref_m_s: float,
@@ -1276,6 +1458,14 @@ class WaveKalmanFilter:
             fm.p0_diag,
         )
 
+    def update_scans(self, readings: tuple[Any, ...]) -> int:
+        """As `KalmanFilter.update_scans`."""
+        return _update_scans(self, readings, _SCAN_SEEN_WAVE)
+
+    def scan_z_scores(self, readings: tuple[Any, ...]) -> tuple[float, float, float]:
+        """As `KalmanFilter.scan_z_scores`."""
+        return _scan_z_scores(self, readings, True)
+
     # ------------------------------------------------------------------ outputs
     def gap_m(self, weight_on_deck_n: float = 0.0) -> float:
         """As `KalmanFilter.gap_m`."""
@@ -1339,6 +1529,21 @@ class ShipFilter(Protocol):
         substeps: int = 0,
     ) -> int: ...
 
+    def filter_step_scans(
+        self,
+        speed_ref_m_s: float,
+        moment_n_m: float,
+        steps: int,
+        gap_m: float,
+        position_m: float,
+        speed_m_s: float,
+        heel_rad: float,
+        heel_rate_rad_s: float,
+        weight_on_deck_n: float,
+        substeps: int,
+        scans: tuple[Any, ...],
+    ) -> int: ...
+
     def predict(
         self, speed_ref_m_s: float, moment_n_m: float = 0.0, steps: int = 1, substeps: int = 0
     ) -> None: ...
@@ -1352,6 +1557,10 @@ class ShipFilter(Protocol):
     def update_scan(
         self, value: float, row: tuple[float, float], offset: float, variance: float, gate: int
     ) -> int: ...
+
+    def update_scans(self, readings: tuple[Any, ...]) -> int: ...
+
+    def scan_z_scores(self, readings: tuple[Any, ...]) -> tuple[float, float, float]: ...
 
     def extrapolate(
         self, speed_ref_m_s: float, moment_n_m: float = 0.0, steps: int = 1

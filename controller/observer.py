@@ -17,10 +17,11 @@ the profile (`controller.deck_scan.learn_profile`, ``SCAN_LEARN_SCANS`` scans) a
 the filter estimates for the first of them. The profile's pivot is the landing point itself
 at the static heel (crane-frame ``y`` = the deck slope ``dz/dphi`` there, ``z`` = the deck's
 height), so that a fit's heave is minus the deck's rise at the landing point. Each later scan
-(each time stamp once) is fitted (`fit_scan`, started from the previous pose, frozen scans
-detected) and, if its quality is `ScanQuality.OK`, fused as two readings of the roll: the
-heel, and the deck's rise at the landing point decorrelated from it (the rise less its
-regression on the heel, by the fit's covariance), each with the fit's variance plus a floor
+(each time stamp once) is fitted (`controller.deck_scan.fit_pose`'s kernel: `fit_scan`'s fit,
+on buffers the fusion keeps, started from the previous pose, frozen scans detected) and, if its
+quality is `ScanQuality.OK`, fused as two readings of the roll: the heel, and the deck's rise
+at the landing point decorrelated from it (the rise less its regression on the heel, by the
+fit's covariance), each with the fit's variance plus a floor
 (``SCAN_HEEL_STD_FLOOR_RAD``, ``SCAN_DECK_STD_FLOOR_M``: the profile's reference pose is
 the filter's estimate, not exact). Those readings reach the observer's filter only once the
 laser-drift monitor has estimated the scan's offset against the laser (`calibrate`; until
@@ -39,10 +40,11 @@ from controller.config import MPCConfig
 from controller.deck_scan import (
     DeckProfile,
     DeckScanFitConfig,
+    ScanFit,
     ScanQuality,
-    fit_scan,
     learn_profile,
 )
+from controller.deck_scan_kernels import scan_fit_quality
 from controller.estimator import ShipFilter, make_filter
 from controller.measurement import SampleInterval
 from controller.prediction import PredictionModel
@@ -79,6 +81,16 @@ SCAN_HEEL_STD_FLOOR_RAD = 1.0e-4
 SCAN_DECK_STD_FLOOR_M = 1.0e-3
 _NAN = math.nan
 _isnan = math.isnan
+_isfinite = math.isfinite
+_OK, _POOR_FIT, _FROZEN, _FEW_POINTS = (
+    int(ScanQuality.OK),
+    int(ScanQuality.POOR_FIT),
+    int(ScanQuality.FROZEN),
+    int(ScanQuality.FEW_POINTS),
+)
+#: No previous scan; no profile.
+_NO_POINTS = np.empty(0)
+_NO_TABLE = np.zeros((6, 1))
 
 #: Most samples the estimator predicts across when time stamps jump (longer gaps re-initialise).
 MAX_PREDICT_STEPS = 50
@@ -207,14 +219,14 @@ class ShipMotionObserver:
     def apply_scan(self, readings: tuple[ScanReading, ...], filt: ShipFilter | None = None) -> int:
         """Fuse a scan's readings (`DeckScanFusion.readings`) into the observer's filter (or
         ``filt``); the flags (``SCAN_OUTLIER`` for a rejected one, ``ESTIMATOR_RESET``)."""
-        update = (self.filter if filt is None else filt).update_scan
+        out = (self.filter if filt is None else filt).update_scans(readings)
         flags = 0
-        for r in readings:
-            out = update(*r)  # (value, row, offset, variance, gate)
-            if out == 1:
+        while out:  # the outcomes, two bits a reading
+            if out & 3 == 1:
                 flags |= F_SCAN_OUTLIER
-            elif out == 2:
+            elif out & 3 == 2:
                 flags |= F_EST_RESET
+            out >>= 2
         if flags & F_SCAN_OUTLIER == 0 and readings:
             self.scan.fused()
         return flags
@@ -302,13 +314,35 @@ class DeckScanFusion:
         self.last_fused_s = _NAN
         self._now_s = _NAN
         self._theta = (0.0, 0.0)
-        self._previous: tuple[np.ndarray, np.ndarray] | None = None
-        #: The last fit (diagnostics), or None.
-        self.last_fit: Any = None
+        self._previous = (_NO_POINTS, _NO_POINTS)  # the last scan's points (fitted or learnt)
+        # the last fit (`fit_pose`'s numbers, into these buffers) and its scan's time stamp
+        self._fit: tuple | None = None
+        self._fit_time_s = _NAN
+        self._covariance = np.empty((2, 2))
+        # the fit's arguments from the profile (table, pivot) and the config (limits)
+        self._fit_args: tuple[np.ndarray, float, float] = (_NO_TABLE, 0.0, 0.0)
+        self._fit_limits: tuple[float, float, int, int, float, float] = (1.0, 4.0, 6, 1, 0.0, 1.0)
+        self._inliers = np.empty(0, dtype=bool)
         #: The scan's offset against the laser is set (`calibrate`): its readings are fused
         #: into the observer. Until then they reach only the laser-drift monitor's reference.
         self.calibrated = False
         self._heel_offset_rad = 0.0
+
+    @property
+    def last_fit(self) -> ScanFit | None:
+        """The last scan's fit (diagnostics, built when read), or None."""
+        f = self._fit
+        if f is None:
+            return None
+        q, iterations, n_points, n_inl, heel, heave, scale, rms, c00, c01, c11 = f
+        cov = np.array([[c00, c01], [c01, c11]])
+        inliers = self._inliers.copy() if q != _FEW_POINTS else np.zeros(self._inliers.size, bool)
+        cov.setflags(write=False)
+        inliers.setflags(write=False)
+        return ScanFit(
+            self._fit_time_s, heel, heave, cov, ScanQuality(q), n_points, n_inl, inliers, rms,
+            scale, iterations,
+        )  # fmt: skip
 
     @property
     def seen(self) -> bool:
@@ -345,7 +379,9 @@ class DeckScanFusion:
         deck_sinkage_m_n: float,
     ) -> tuple[tuple[ScanReading, ...], int]:
         """The readings of this step's scan (none if there is no new usable one) and flags
-        (``SCAN_FROZEN``, ``SCAN_OUTLIER`` for a poor fit). ``filt`` supplies the model (heel
+        (``SCAN_FROZEN``, ``SCAN_OUTLIER`` for a poor fit). ``y_m`` and ``z_m`` are the checked
+        measurement's (`controller.measurement.CheckedMeasurement`: 1-D contiguous float64
+        arrays of one length, kept as the previous scan). ``filt`` supplies the model (heel
         and deck at the operating point, deck slope) and, while learning, the pose."""
         if _isnan(self._start_s):
             self._start_s = time_s
@@ -387,29 +423,45 @@ class DeckScanFusion:
                 return (), 0
             self._theta = self._ref_pose
             self._previous = (y_m, z_m)
+            prof, fc = self.profile, self.fit_config
+            self._fit_args = (prof._table, prof.pivot_y_m, prof.pivot_z_m)
+            self._fit_limits = (
+                fc.range_noise_std_m**2,
+                fc.gate_sigma,
+                int(fc.min_points),
+                int(fc.max_iterations),
+                fc.min_inlier_fraction,
+                fc.max_residual_scale,
+            )
             self.last_fused_s = time_s
             return (), 0
-        fit = fit_scan(
-            self.profile,
-            y_m,
-            z_m,
-            config=self.fit_config,
-            time_s=scan_time_s,
-            initial=self._theta,
-            previous=self._previous,
-        )
+        # (`fit_pose`'s call, its arguments kept from the profile's learning)
+        py, pz = self._previous
         self._previous = (y_m, z_m)
-        self.last_fit = fit
-        q = fit.quality
-        if q is ScanQuality.FROZEN:
+        n = y_m.size
+        if self._inliers.size != n:
+            self._inliers = np.empty(n, dtype=bool)
+        heel_start, heave_start = self._theta
+        if not (_isfinite(heel_start) and _isfinite(heave_start)):
+            heel_start, heave_start = 0.0, 0.0
+        fit = scan_fit_quality(  # (mypy does not match star-arguments to numba's dispatcher)
+            y_m, z_m, py, pz, *self._fit_args, heel_start, heave_start, *self._fit_limits,  # type: ignore[arg-type]
+            self._covariance, self._inliers,
+        )  # fmt: skip
+        self._fit = fit
+        self._fit_time_s = scan_time_s
+        q = fit[0]
+        if q == _OK:
+            pass
+        elif q == _FROZEN:
             return (), F_SCAN_FROZEN
-        if q is ScanQuality.POOR_FIT:
+        elif q == _POOR_FIT:
             return (), F_SCAN_OUTLIER
-        if q is not ScanQuality.OK:
+        else:
             return (), 0
-        fit_heel, fit_heave = fit.heel_rad, fit.heave_m
+        fit_heel, fit_heave = fit[4], fit[5]
+        c00, c01, c11 = fit[8], fit[9], fit[10]
         self._theta = (fit_heel, fit_heave)
-        c00, c01, _, c11 = fit.covariance.ravel().tolist()
         heel0 = float(op.heel_rad)
         c = float(op.deck_slope_m_rad)
         # the deck's rise at the landing point (relative to the operating point's deck

@@ -19,6 +19,7 @@ import math
 import numpy as np
 import pytest
 
+from controller import deck_scan_kernels
 from controller.deck_scan import (
     FINAL_ITERATIONS,
     FINAL_TOLERANCE,
@@ -29,11 +30,12 @@ from controller.deck_scan import (
     DeckScanFitConfig,
     ScanFit,
     ScanQuality,
+    fit_pose,
     fit_scan,
     learn_profile,
     to_ship_axes,
 )
-from controller.deck_scan_kernels import _select, mask_scan, same_points
+from controller.deck_scan_kernels import _select, mask_scan, masked_scan, same_points
 from sim.deck_scanner import deck_scanner
 from sim.faults import FaultConfig
 from sim.scenario import load_scenario
@@ -255,6 +257,40 @@ def _assert_same(fit: ScanFit, ref: ScanFit, where: str) -> None:
     assert np.all(np.abs(fit.covariance - cov) <= RTOL * np.sqrt(np.outer(sd, sd))), where
 
 
+def _assert_pose_is_the_fit(
+    profile: DeckProfile,
+    y: np.ndarray,
+    z: np.ndarray,
+    previous: tuple[np.ndarray, np.ndarray],
+    config: DeckScanFitConfig,
+    theta: tuple[float, float],
+    fit: ScanFit,
+) -> None:
+    """`fit_pose` (the observer's path, on buffers) gives `fit_scan`'s fit to the bit."""
+    cov = np.full((2, 2), np.nan)
+    inliers = np.ones(y.size, dtype=bool)
+    pose = fit_pose(
+        profile,
+        *(np.ascontiguousarray(a, dtype=float) for a in (y, z, *previous)),
+        config=config,
+        initial=theta,
+        covariance=cov,
+        inliers=inliers,
+    )
+    assert pose[0] == int(fit.quality)
+    assert pose[1:4] == (fit.iterations, fit.n_points, fit.n_inliers)
+    got = [*pose[4:8], pose[8], pose[9], pose[9], pose[10]]
+    want = [fit.heel_rad, fit.heave_m, fit.scale, fit.residual_rms_m, *fit.covariance.ravel()]
+    np.testing.assert_array_equal(got, want)
+    if fit.quality is not ScanQuality.FEW_POINTS:
+        np.testing.assert_array_equal(inliers, fit.inliers)
+
+
+def test_the_kernels_grades_are_scan_quality_s_values() -> None:
+    for q in ScanQuality:
+        assert getattr(deck_scan_kernels, f"QUALITY_{q.name}") == int(q)
+
+
 def _fit_along(name: str, config: DeckScanFitConfig) -> dict[ScanQuality, int]:
     """Fit every scan of a case by both (after the 5 the profile is learnt from); the count
     of each quality."""
@@ -277,6 +313,7 @@ def _fit_along(name: str, config: DeckScanFitConfig) -> dict[ScanQuality, int]:
         fit = fit_scan(profile, y, z, config=config, initial=theta, previous=previous)
         ref = fit_scan_reference(profile, y, z, config=config, initial=theta, previous=previous)
         _assert_same(fit, ref, f"{name}, scan {k}")
+        _assert_pose_is_the_fit(profile, y, z, previous, config, theta, fit)
         seen[ref.quality] = seen.get(ref.quality, 0) + 1
         previous = (y, z)
         if ref.quality is ScanQuality.OK:
@@ -376,3 +413,71 @@ def test_mask_scan_is_the_numpy_mask() -> None:
     mask_scan(y, z, 1.0e4)
     assert 0 < bad.sum() < bad.size and not bad[7]
     assert np.array_equal(y, ry, equal_nan=True) and np.array_equal(z, rz, equal_nan=True)
+
+
+def test_masked_scan_is_mask_scan_on_copies() -> None:
+    rng = np.random.default_rng(3)
+    y = rng.normal(0.0, 1.0e4, 50)
+    z = rng.normal(0.0, 1.0e4, 50)
+    y[::7] = np.nan
+    z[::5] = -np.inf
+    y.setflags(write=False)
+    y0, z0 = y.copy(), z.copy()
+    my, mz = masked_scan(y, z, 1.0e4)
+    ry, rz = y.copy(), z.copy()
+    mask_scan(ry, rz, 1.0e4)
+    assert np.isnan(my).sum() > 7
+    assert np.array_equal(my, ry, equal_nan=True) and np.array_equal(mz, rz, equal_nan=True)
+    assert np.array_equal(y, y0, equal_nan=True) and np.array_equal(z, z0, equal_nan=True)
+    with pytest.raises(TypeError):  # (the measurement check converts these first)
+        masked_scan(np.arange(3), np.arange(3.0), 1.0e4)
+
+
+@pytest.mark.parametrize("name", ["fault_free", "frozen", "lost", "biased"])
+def test_the_fusions_fit_is_fit_scans_to_the_bit(name: str) -> None:
+    """`DeckScanFusion.readings` fits on its own buffers through the kernel: its `last_fit`
+    against `fit_scan` of the same scan, profile, start and previous scan, field by field;
+    readings exactly for the fits of quality OK."""
+    from types import SimpleNamespace
+
+    from controller.observer import SCAN_LEARN_DELAY_S, DeckScanFusion
+
+    faults, scanner = CASES[name]
+    scans, poses, water_m = _scans(faults, **scanner)
+    op = SimpleNamespace(heel_rad=float(poses[0, 0]), deck_slope_m_rad=0.0, deck_height_m=water_m)
+    filt = SimpleNamespace(model=SimpleNamespace(op=op), x=np.zeros(5))
+    fusion = DeckScanFusion()
+    dt_s = SCAN_LEARN_DELAY_S / 4
+    qualities = set()
+    for k, (y, z) in enumerate(scans):
+        y, z = (np.ascontiguousarray(a, dtype=float) for a in (y, z))
+        start, previous, learnt = fusion._theta, fusion._previous, fusion.profile is not None
+        readings, _ = fusion.readings(
+            time_s=k * dt_s,
+            y_m=y,
+            z_m=z,
+            scan_time_s=k * dt_s,
+            filt=filt,
+            weight_on_deck_n=0.0,
+            deck_sinkage_m_n=0.0,
+        )
+        if not learnt:
+            continue
+        fit, ref = (
+            fusion.last_fit,
+            fit_scan(
+                fusion.profile,
+                y,
+                z,
+                config=fusion.fit_config,
+                time_s=k * dt_s,
+                initial=start,
+                previous=previous,
+            ),
+        )
+        assert fit is not None
+        for a, b in zip(fit, ref, strict=True):
+            assert np.array_equal(a, b, equal_nan=True) or a is b, (k, fit, ref)
+        assert bool(readings) == (ref.quality is ScanQuality.OK)
+        qualities.add(ref.quality)
+    assert ScanQuality.OK in qualities and len(qualities) >= (1 if name == "fault_free" else 2)

@@ -8,9 +8,11 @@ solver's own time where it reports one and a status string; the caller times the
 
 Solvers (`make_peer` names):
 
-``ours_osqp`` / ``ours_daqp``
-    `controller.OSQPBackend` (sparse form, shifted warm start, the controller's settings) and
-    `controller.DAQPBackend` (condensed form, hot-started working set).
+``ours_osqp`` / ``ours_daqp`` / ``ours_active_set``
+    `controller.OSQPBackend` (sparse form, shifted warm start, the controller's settings),
+    `controller.DAQPBackend` (condensed form, hot-started working set) and
+    `controller.ActiveSetBackend` (the same condensed form on our compiled dual active-set
+    solver).
 ``osqp_default``
     The naive OSQP use: ``osqp.OSQP().setup(P, q, A, l, u)`` with **default settings**
     (``eps_abs = eps_rel = 1e-3``, no polishing, automatic rho interval) once, then per step
@@ -147,13 +149,16 @@ def _quiet_stdout() -> Iterator[None]:
 
 
 class OursPeer:
-    """One of our backends (`controller.OSQPBackend` / `DAQPBackend`) on the given QP."""
+    """One of our backends (`controller.OSQPBackend`, `DAQPBackend` or `ActiveSetBackend`) on
+    the given QP."""
 
     def __init__(self, name: str, qp: Any, cfg: Any) -> None:
-        from controller import DAQPBackend, OSQPBackend
+        from controller import ActiveSetBackend, DAQPBackend, OSQPBackend
 
         self.name = name
-        cls = OSQPBackend if name == "ours_osqp" else DAQPBackend
+        cls = {"ours_osqp": OSQPBackend, "ours_active_set": ActiveSetBackend}.get(
+            name, DAQPBackend
+        )
         self._backend = cls(qp, cfg)
 
     def reset(self) -> None:
@@ -469,6 +474,7 @@ class DoMpcPeer:
 PEERS: dict[str, Callable[[Any, Any], Any]] = {
     "ours_daqp": lambda qp, cfg: OursPeer("ours_daqp", qp, cfg),
     "ours_osqp": lambda qp, cfg: OursPeer("ours_osqp", qp, cfg),
+    "ours_active_set": lambda qp, cfg: OursPeer("ours_active_set", qp, cfg),
     "osqp_default": NaiveOSQPPeer,
     "casadi_qpoases": QpoasesPeer,
     "casadi_opti_ipopt": OptiIpoptPeer,

@@ -1,13 +1,15 @@
 """Solve time of the landing MPC on 2 cores: closed-loop runs and the same QP in peer tools.
 
-``python -m benchmarks.solve_time [--horizons 10,20,50,100,200,400] [--backends osqp,daqp]
-[--move-blocks 12] [--scenarios paper,swell,...] [--out out/solve_time.json] [--quick]``
+``python -m benchmarks.solve_time [--horizons 10,20,50,100,200,400]
+[--backends osqp,daqp,active_set] [--move-blocks 12] [--scenarios paper,swell,...]
+[--out out/solve_time.json] [--quick]``
 
 1. **Closed loop.** For every bundled scenario (or ``--scenarios``), backend and horizon ``N``
    (``[controller] backend, horizon_steps``; ``dt_s`` is the scenario's control period), one
    untimed warm-up run of ``--warmup-s`` seconds, then the timed run of at most
    ``--duration-s`` seconds, ended 2 s after the first contact (`sim.closed_loop.run`).
-   Besides the controller's backends, ``--backends ...,daqp_blocked`` runs DAQP with move
+   ``active_set`` is `controller.qp_active_set.ActiveSetBackend` (DAQP's problem, our compiled
+   solver). Besides the controller's backends, ``--backends ...,daqp_blocked`` runs DAQP with move
    blocking (``solver.daqp_move_blocks = --move-blocks``, at most ``N``): a smaller QP, not the
    same plan (controller/README.md §2). Per
    step: the wall time of the whole ``step()`` as the simulator measures it around the call
@@ -722,9 +724,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--backends",
         metavar="NAME,...",
-        type=name_list(("osqp", "daqp", "daqp_blocked"), what="backend"),
+        type=name_list(("osqp", "daqp", "active_set", "daqp_blocked"), what="backend"),
         default=["osqp", "daqp"],
-        help="closed-loop backends, comma-separated: osqp, daqp, and daqp_blocked (DAQP with "
+        help="closed-loop backends, comma-separated: osqp, daqp, active_set (the compiled dual "
+        "active-set solver on DAQP's problem) and daqp_blocked (DAQP with "
         "solver.daqp_move_blocks = --move-blocks)",
     )
     p.add_argument(

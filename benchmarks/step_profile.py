@@ -26,7 +26,7 @@ counted in ``step``, so ``step`` here is a little above `benchmarks.solve_time`'
 
 Usage::
 
-    python -m benchmarks.step_profile [--horizons 50,100] [--backends daqp,osqp]
+    python -m benchmarks.step_profile [--horizons 50,100] [--backends daqp,osqp,active_set]
         [--scenarios paper,swell] [--out out/step_profile.json]
 """
 
@@ -242,10 +242,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument(
         "--backends",
-        type=name_list(("daqp", "osqp"), what="backend"),
+        type=name_list(("daqp", "osqp", "active_set"), what="backend"),
         default=["daqp", "osqp"],
         metavar="NAME,...",
-        help="QP backends, comma-separated: daqp and/or osqp",
+        help="QP backends, comma-separated: daqp, osqp and/or active_set",
     )
     p.add_argument(
         "--scenarios",

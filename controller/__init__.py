@@ -40,11 +40,13 @@ from controller.qp import (
     QPStatus,
     make_backend,
 )
+from controller.qp_active_set import ActiveSetBackend
 from controller.qp_daqp import DAQPBackend
 from controller.qp_osqp import OSQPBackend
 from ship_model.errors import ConfigError, GantryMpcError, SolverError
 
 __all__ = [
+    "ActiveSetBackend",
     "ConsistencyAlarm",
     "IdentificationParams",
     "IdentifiedShip",

@@ -49,7 +49,7 @@ __all__ = [
 ]
 
 #: QP backends selectable with ``MPCConfig.backend``.
-BACKENDS: tuple[str, ...] = ("osqp", "daqp")
+BACKENDS: tuple[str, ...] = ("osqp", "daqp", "active_set")
 
 #: Terminal costs selectable with ``CostWeights.terminal_cost``.
 TERMINAL_COSTS: tuple[str, ...] = ("dare", "stage", "none")
@@ -899,7 +899,9 @@ class MPCConfig:
         Prediction horizon ``N`` (steps), in [10, 400].
     backend : str
         QP backend: ``"daqp"`` (condensed QP, the default: the faster one up to N = 200, alike
-        with OSQP at 400; controller/README.md §7-8) or ``"osqp"`` (sparse QP).
+        with OSQP at 400; controller/README.md §7-8), ``"osqp"`` (sparse QP) or
+        ``"active_set"`` (the condensed QP on the compiled dual active-set solver,
+        `controller.active_set`; controller/README.md §2).
     deadline_s : float or None
         Time limit of one QP solve (s), in (0, dt_s]; None (the default, omitted in TOML): the
         sample time ``dt_s``. OSQP's ``time_limit``; DAQP's time limit and iteration cap. A

@@ -1098,10 +1098,10 @@ def check_iteration_limit(iterations: int) -> int:
 
 
 def make_backend(qp: LandingQP, cfg: MPCConfig, time_limit_s: float | None = None) -> QPBackend:
-    """The backend named by ``cfg.backend`` (`controller.qp_osqp.OSQPBackend` or
-    `controller.qp_daqp.DAQPBackend`; each module imports its solver). ``time_limit_s``: the
-    solver's wall-time limit instead of ``cfg.solve_deadline_s`` (s, > 0; the backends'
-    argument of that name)."""
+    """The backend named by ``cfg.backend`` (`controller.qp_osqp.OSQPBackend`,
+    `controller.qp_daqp.DAQPBackend` or `controller.qp_active_set.ActiveSetBackend`; each
+    module imports its solver). ``time_limit_s``: the solver's wall-time limit instead of
+    ``cfg.solve_deadline_s`` (s, > 0; the backends' argument of that name)."""
     if cfg.backend == "osqp":
         from controller.qp_osqp import OSQPBackend
 
@@ -1110,4 +1110,8 @@ def make_backend(qp: LandingQP, cfg: MPCConfig, time_limit_s: float | None = Non
         from controller.qp_daqp import DAQPBackend
 
         return DAQPBackend(qp, cfg, time_limit_s=time_limit_s)
-    raise ConfigError(f"backend: {cfg.backend!r} is not one of ['osqp', 'daqp']")
+    if cfg.backend == "active_set":
+        from controller.qp_active_set import ActiveSetBackend
+
+        return ActiveSetBackend(qp, cfg, time_limit_s=time_limit_s)
+    raise ConfigError(f"backend: {cfg.backend!r} is not one of ['osqp', 'daqp', 'active_set']")

@@ -10,17 +10,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller.config import MPCConfig
-from controller.kernels import condensed_vectors, relaxation_holds
+from controller.kernels import relaxation_holds
 from controller.prediction import NX
 from controller.qp import (
-    INF,
     LandingQP,
     QPResult,
     QPStatus,
-    check_acceleration_scale,
     check_iteration_limit,
-    move_blocks,
 )
+from controller.qp_condensed import CondensedVectors
 from ship_model.errors import SolverError, require_range
 
 __all__ = ["DAQPBackend"]
@@ -37,7 +35,7 @@ _ACTIVE_TOL = 1e-9
 _REPRESENTATIVE_SETTINGS = {"iter_limit": 100_000, "time_limit": 1e6}
 
 
-class DAQPBackend:
+class DAQPBackend(CondensedVectors):
     """DAQP on the condensed form, hot-started from its workspace.
 
     The condensed ``H`` and constraint rows are formed at (re)linearisation; a step forms only
@@ -93,7 +91,6 @@ class DAQPBackend:
         import daqp
 
         self._daqp = daqp
-        self.qp = qp
         s = cfg.solver
         cap = int(cfg.solve_deadline_s / s.daqp_iteration_time_s)
         self.iteration_limit = max(10, min(s.daqp_iter_limit, cap))
@@ -104,35 +101,13 @@ class DAQPBackend:
             if time_limit_s is None
             else require_range("time_limit_s", time_limit_s, 0.0, None, low_inclusive=False),
         }
-        self._w = np.zeros(qp.nc)
-        self.acceleration_scale = 1.0
-        N, nb = qp.N, cfg.solver.daqp_move_blocks
-        #: block lengths of the plan's inputs (all ones without move blocking)
-        self.blocks = move_blocks(N, nb) if nb else np.ones(N, dtype=np.int64)
-        self._blocked = bool(nb) and self.blocks.shape[0] < N
-        self._nu = int(self.blocks.shape[0])  # input variables of the condensed QP
-        self._first = np.concatenate([[0], np.cumsum(self.blocks)[:-1]])  # first step of each
-        # T: the condensed variables [u; sg; se] from the blocked ones [v; sg; se]
-        T = np.zeros((qp.nc, self._nu + 2))
-        T[np.arange(N), np.repeat(np.arange(self._nu), self.blocks)] = 1.0
-        T[N, self._nu] = T[N + 1, self._nu + 1] = 1.0
-        self._T = T
-        self._load()
+        super().__init__(qp, cfg)
         self._start_sense: NDArray[np.int32] | None = None
         self._far_start_sense: NDArray[np.int32] | None = None
         self._setup()
         self._start_sense = self._representative_sense(self._model, self._bu.shape[0])
         self._far_start_sense = self._representative_sense(self._far_model, self._m_far)
         self._setup()
-
-    def representative_state(self) -> NDArray[np.float64]:
-        """The initial state of the representative solve (shape (7,)): at rest, twice the
-        distance the speed limit covers over the horizon above the deck (m)."""
-        qp, lim = self.qp, self.qp.limits
-        reach_m = max(abs(lim.speed_min_m_s), abs(lim.speed_max_m_s)) * qp.N * qp.model.dt_s
-        x0 = np.zeros(NX)
-        x0[3] = 2.0 * reach_m + 1.0
-        return x0
 
     def _representative_sense(self, model: Any, m: int) -> NDArray[np.int32] | None:
         """DAQP's flags of the representative solution's active bounds in ``model`` (its
@@ -152,46 +127,8 @@ class DAQPBackend:
         return sense
 
     def _load(self) -> None:
-        qp = self.qp
-        N, nu = qp.N, self._nu
-        nc, ng = nu + 2, qp.Ag.shape[0]
-        G, self._g0 = qp.condensed_gain()
-        Gk = qp.condensed_known_gain()
-        H, A = qp.H, qp.Ag
-        if self._blocked:
-            # f -> T' f; the simple bounds of u: those of each block's first step (the same
-            # for every step of a block: only the first step's differ, and it is a block of
-            # its own); the general rows keep their order (zero rows inside a block stay)
-            T = self._T
-            n0, m0 = qp.nc, qp.nc + ng
-            sel = np.concatenate(
-                [
-                    n0 + self._first, [n0 + N, n0 + N + 1], np.arange(n0 + qp.nc, n0 + m0),
-                    n0 + m0 + self._first, [n0 + m0 + N, n0 + m0 + N + 1],
-                    np.arange(n0 + m0 + qp.nc, n0 + 2 * m0), [n0 + 2 * m0, n0 + 2 * m0 + 1],
-                ]
-            )  # fmt: skip
-            G = np.vstack([T.T @ G[:n0], G[sel]])
-            Gk = np.vstack([T.T @ Gk[:n0], Gk[sel]])
-            self._g0 = np.concatenate([T.T @ self._g0[:n0], self._g0[sel]])
-            H = T.T @ H @ T
-            A = A @ T
-        self._GT = np.ascontiguousarray(G.T)  # x0 @ G' is the faster gemv
-        # the known inputs' gain on its nonzero rows alone (no simple bound, speed or jerk row
-        # depends on them)
-        self._k_rows = np.flatnonzero(np.any(Gk != 0.0, axis=1))
-        self._GkT = np.ascontiguousarray(Gk[self._k_rows].T)
-        self._v = np.zeros(self._g0.shape[0])
-        self._vk = np.zeros(self._k_rows.shape[0])
-        self._f = self._v[:nc]
-        self._bu = self._v[nc : 2 * nc + ng]
-        self._bl = self._v[2 * nc + ng : 3 * nc + 2 * ng]
-        self._i_hi = 3 * nc + 2 * ng
-        self._i_ub0 = nc
-        self._i_lb0 = 2 * nc + ng
-        self._nc = nc
-        self._H = np.array(0.5 * (H + H.T), order="C")  # DAQP wants writable buffers
-        self._A = np.array(A, order="C")
+        super()._load()
+        qp, N, nc = self.qp, self.qp.N, self._nc
         # the far workspace's rows: the speed and jerk rows, first in `LandingQP.Ag` (the
         # blocked rows keep their order)
         n_far = 2 * N - 1
@@ -208,18 +145,11 @@ class DAQPBackend:
         self._bl_gap, self._bu_gap = bl[m0 : m0 + N], bu[m0 : m0 + N]
         self._bu_env = bu[m0 + N : m0 + (1 + n_env) * N]
         self._bl_cap, self._bu_cap = bl[m0 + (1 + n_env) * N :], bu[m0 + (1 + n_env) * N :]
-        self._scale_acceleration()
 
     @property
     def time_limit_s(self) -> float:
         """The solver's wall-time limit per solve (s)."""
         return float(self._settings["time_limit"])
-
-    def set_acceleration_scale(self, scale: float) -> None:
-        """Scale the plan's acceleration bounds by ``scale`` in (0, 1] (a drive that
-        under-achieves its acceleration; vectors only, kept through `update_matrices`)."""
-        self.acceleration_scale = check_acceleration_scale(scale)
-        self._scale_acceleration()
 
     def set_iteration_limit(self, iterations: int | None) -> None:
         """Cut DAQP's ``iter_limit`` to ``iterations`` (an integer in [1, 100000]) from the
@@ -232,44 +162,6 @@ class DAQPBackend:
         self._budget = {"iter_limit": limit, "time_limit": self._settings["time_limit"]}
         self._model.settings = self._budget
         self._far_model.settings = self._budget
-
-    def _scale_acceleration(self) -> None:
-        qp, nu, c = self.qp, self._nu, self.acceleration_scale
-        nc, ng = self._nc, qp.Ag.shape[0]
-        first = self._first
-        self._g0[nc : nc + nu] = qp.ub0[first] * c
-        self._g0[2 * nc + ng : 2 * nc + ng + nu] = qp.lb0[first] * c
-        self._ub_first = float(qp.ub0[0]) * c
-        self._lb_first = float(qp.lb0[0]) * c
-
-    def _fill(
-        self,
-        x0: NDArray[np.float64],
-        free_from: int | None = None,
-        known: NDArray[np.float64] | None = None,
-    ) -> None:
-        v = self._v
-        condensed_vectors(
-            x0, self._GT, self._g0, v, self._i_hi, self._i_ub0, self._i_lb0,
-            self._ub_first, self._lb_first,
-        )  # fmt: skip
-        if known is not None:  # (zero gains on the simple bounds and the jerk window)
-            np.dot(known, self._GkT, out=self._vk)
-            v[self._k_rows] += self._vk
-        qp = self.qp
-        if free_from is not None and free_from < qp.N:
-            gap, env, cap = qp.relaxed_rows(free_from)
-            # sparse row r >= r_gap is condensed general row 2N - 1 + (r - r_gap)
-            o = 2 * qp.N - 1 - qp.r_gap
-            o_u = self._i_ub0 + self._nc + o
-            o_l = self._i_lb0 + self._nc + o
-            v[gap.start + o_l : gap.stop + o_l] = -INF
-            for sl in env:
-                v[sl.start + o_u : sl.stop + o_u] = INF
-            cg = slice(cap.start + o, cap.stop + o)
-            v[cap.start + o_u : cap.stop + o_u] = qp.cap_speed_m_s + qp.Gg[cg] @ x0
-            if known is not None:
-                v[cap.start + o_u : cap.stop + o_u] += qp.Gk[cg] @ known
 
     def _setup(self) -> None:
         self._fill(np.zeros(NX))
@@ -435,8 +327,3 @@ class DAQPBackend:
         model.update(f=self._f, bupper=self._bu[:m], blower=self._bl[:m])
         w, _fval, flag, info = model.solve()
         return w, int(flag), it + int(info["iterations"]), info["lam"]
-
-    @property
-    def solution(self) -> NDArray[np.float64]:
-        """The last condensed solution ``w = [u, sg, se]`` (a view)."""
-        return self._w

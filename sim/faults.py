@@ -70,8 +70,6 @@ import numpy as np
 
 from controller.interface import Measurement
 from controller.qp import QPResult, QPStatus
-from controller.qp_daqp import DAQPBackend
-from controller.qp_osqp import OSQPBackend
 from ship_model.errors import ConfigError
 from ship_model.ranges import RangeTable, check_fields, interval
 
@@ -556,7 +554,7 @@ class FaultyBackend:
     #: OSQP's status code for a primal infeasible problem.
     INFEASIBLE_RAW_STATUS = -3
 
-    def __init__(self, inner: OSQPBackend | DAQPBackend, injector: FaultInjector) -> None:
+    def __init__(self, inner: Any, injector: FaultInjector) -> None:
         self.inner = inner
         self.injector = injector
         self.qp = inner.qp

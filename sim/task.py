@@ -217,8 +217,9 @@ NO_TIME_LIMIT_S = 1.0e6
 def budget_backend(controller: Any) -> Any:
     """A QP backend of the controller's kind on its QP, bounded by iterations, not wall time.
 
-    The solve's budget is the iteration cap alone: OSQP's ``solver.osqp_max_iter``, DAQP's
-    ``min(solver.daqp_iter_limit, deadline / solver.daqp_iteration_time_s)`` (the deadline
+    The solve's budget is the iteration cap alone: OSQP's ``solver.osqp_max_iter``, DAQP's and
+    the active-set backend's ``min(solver.daqp_iter_limit, deadline /
+    solver.daqp_iteration_time_s)`` (the deadline
     turned into iterations by a model of the time one takes). What a run commands is then the
     same on a loaded machine as on an idle one; install it with
     ``controller.set_backend(budget_backend(controller))`` on a built controller
@@ -226,19 +227,17 @@ def budget_backend(controller: Any) -> Any:
     ``mpc_from_task(task, solver_time_limit_s=NO_TIME_LIMIT_S)``, unless ``[sim]
     solver_deadline = "wall_clock"``).
     """
-    from controller.qp_daqp import DAQPBackend
-    from controller.qp_osqp import OSQPBackend
+    from controller.qp import make_backend
 
-    cfg = controller.config
-    cls = OSQPBackend if cfg.backend == "osqp" else DAQPBackend
-    return cls(controller.qp, cfg, time_limit_s=NO_TIME_LIMIT_S)
+    return make_backend(controller.qp, controller.config, time_limit_s=NO_TIME_LIMIT_S)
 
 
 def bound_by_iterations(controller: Any) -> None:
     """Install `budget_backend` on ``controller`` unless it runs another kind of backend (a
     fault injector, a timing proxy), which is kept."""
+    from controller.qp_active_set import ActiveSetBackend
     from controller.qp_daqp import DAQPBackend
     from controller.qp_osqp import OSQPBackend
 
-    if type(controller.backend) in (DAQPBackend, OSQPBackend):
+    if type(controller.backend) in (DAQPBackend, OSQPBackend, ActiveSetBackend):
         controller.set_backend(budget_backend(controller))

@@ -68,7 +68,8 @@ def test_a_key_given_twice_is_refused() -> None:
         ("horizon_steps=50,5", "horizon_steps=5: horizon_steps: 5 steps is outside the allowed"
          " range [10, 400]"),
         ("weights.gap_weight_1_m2=-1", "weights.gap_weight_1_m2: -1"),
-        ("backend=daqp,cplex", "'cplex' is not one of the allowed values ['osqp', 'daqp']"),
+        ("backend=daqp,cplex", "'cplex' is not one of the allowed values ['osqp', 'daqp',"
+         " 'active_set']"),
         ("horizon_steps=fifty", "horizon_steps: expected an integer, got 'fifty'"),
     ],
 )  # fmt: skip

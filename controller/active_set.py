@@ -85,8 +85,8 @@ _INACTIVE, _ACTIVE, _IGNORED = 0, 1, 2
 #: ``state`` entries (the integer workspace's last block): the working set's size, the
 #: position of a dependent row in it (-1: none), the last solve's iterations, the iteration
 #: limit, whether ``r`` holds ``M y_ref``, the last solve's passes over all rows and its
-#: rows' dot products.
-_N_ACTIVE, _SING, _ITERATIONS, _LIMIT, _REF_VALID, _PASSES, _DOTS = range(7)
+#: rows' dot products, the working-set positions whose ``xf`` is valid.
+_N_ACTIVE, _SING, _ITERATIONS, _LIMIT, _REF_VALID, _PASSES, _DOTS, _REUSE = range(8)
 _N_STATE = 8
 #: The dot products' reassociation (vectorised sums); no flag that assumes finite values.
 _FASTMATH = {"reassoc", "contract"}
@@ -99,14 +99,19 @@ IA = NDArray[np.int64]
 @njit(cache=True)
 def _float_views(fw: FA, n: int, m: int) -> tuple[FA, ...]:
     """The float workspace's parts: per working-set position (``n + 1``: a dependent row may
-    sit at position ``n`` until it is resolved) ``D, lam, lam_star, d_w, x``; per variable
-    ``v, u, y, w, y_ref``; per row ``r`` (the rows' values at ``y_ref``)."""
+    sit at position ``n`` until it is resolved) ``D, lam, lam_star, d_w``, ``x`` (scratch)
+    and ``xf`` (``L^-1 (-d_W)``, kept for the positions before the first change); per
+    variable ``v, u, y, w, y_ref``; per row ``r`` (the rows' values at ``y_ref``) and the
+    normalised bounds ``sbu, sbl`` (``+-inf`` where there is none)."""
     k = n + 1
-    o = 5 * k
+    views = []
+    o = 0
+    for size in (k, k, k, k, k, k, n, n, n, n, n, m, m, m):
+        views.append(fw[o : o + size])
+        o += size
     return (
-        fw[0:k], fw[k : 2 * k], fw[2 * k : 3 * k], fw[3 * k : 4 * k], fw[4 * k : o],
-        fw[o : o + n], fw[o + n : o + 2 * n], fw[o + 2 * n : o + 3 * n],
-        fw[o + 3 * n : o + 4 * n], fw[o + 4 * n : o + 5 * n], fw[o + 5 * n : o + 5 * n + m],
+        views[0], views[1], views[2], views[3], views[4], views[5], views[6], views[7],
+        views[8], views[9], views[10], views[11], views[12], views[13],
     )  # fmt: skip
 
 
@@ -125,7 +130,7 @@ def _int_views(iw: IA, n: int, m: int) -> tuple[IA, ...]:
 
 def float_size(n: int, m: int) -> int:
     """Length of the float workspace for ``n`` variables and ``m`` rows."""
-    return 5 * (n + 1) + 5 * n + m
+    return 6 * (n + 1) + 5 * n + 3 * m
 
 
 def int_size(n: int, m: int) -> int:
@@ -140,11 +145,6 @@ def _dot(a: FA, b: FA) -> float:
     for j in range(a.shape[0]):
         s += a[j] * b[j]
     return s
-
-
-@njit(cache=True)
-def _bound(bu: FA, bl: FA, i: int, up: int) -> float:
-    return bu[i] if up == 1 else bl[i]
 
 
 @njit(cache=True, fastmath=_FASTMATH)
@@ -170,15 +170,12 @@ def _backward(L: FA, z: FA, out: FA, k: int) -> None:
 
 
 @njit(cache=True, error_model="numpy")
-def _add(
-    M: FA, L: FA, scale: FA, bu: FA, bl: FA, fw: FA, iw: IA, i: int, up: int, lam0: float,
-    zero_tol: float,
-) -> None:  # fmt: skip
+def _add(M: FA, L: FA, fw: FA, iw: IA, i: int, up: int, lam0: float, zero_tol: float) -> None:
     """Row ``i`` joins the working set at its upper (``up`` 1) or lower bound, with the
     multiplier ``lam0``; its factor row by a forward solve. A row that depends on the set
     (``D`` below ``zero_tol``, or ``n`` rows already) is marked singular."""
     m, n = M.shape
-    D, lam, _ls, d_w, x, v, _u, _y, _w, _yr, _r = _float_views(fw, n, m)
+    D, lam, _ls, d_w, x, _xf, v, _u, _y, _w, _yr, _r, sbu, sbl = _float_views(fw, n, m)
     W, upper, sense, _rows, state = _int_views(iw, n, m)
     k = state[_N_ACTIVE]
     mi = M[i]
@@ -193,7 +190,7 @@ def _add(
     W[k] = i
     upper[k] = up
     lam[k] = lam0
-    d_w[k] = scale[i] * _bound(bu, bl, i, up) + _dot(mi, v)
+    d_w[k] = (sbu[i] if up == 1 else sbl[i]) + _dot(mi, v)
     sense[i] = _ACTIVE
     state[_N_ACTIVE] = k + 1
     if d < zero_tol or k == n:
@@ -206,10 +203,12 @@ def _remove(L: FA, fw: FA, iw: IA, n: int, m: int, r: int, zero_tol: float) -> N
     """The row at working-set position ``r`` leaves: the rows after it move up one and the
     trailing block of the factor takes the rank-one update ``D_r l l'`` (``l`` the removed
     column below ``r``; Gill, Golub, Murray, Saunders 1974, method C1)."""
-    D, lam, _ls, d_w, z, _v, _u, _y, _w, _yr, _r = _float_views(fw, n, m)
+    D, lam, _ls, d_w, z, _xf, _v, _u, _y, _w, _yr, _r, _su, _sl = _float_views(fw, n, m)
     W, upper, sense, _rows, state = _int_views(iw, n, m)
     k = state[_N_ACTIVE]
     sense[W[r]] = _INACTIVE
+    if r < state[_REUSE]:
+        state[_REUSE] = r
     alpha = D[r]
     p_count = k - r - 1
     for j in range(p_count):
@@ -246,13 +245,18 @@ def _remove(L: FA, fw: FA, iw: IA, n: int, m: int, r: int, zero_tol: float) -> N
 
 
 @njit(cache=True, error_model="numpy")
-def _multipliers(L: FA, D: FA, d_w: FA, x: FA, lam_star: FA, k: int) -> None:
-    """``lam* = -(L D L')^-1 d_W`` on the first ``k`` positions (``x`` is scratch)."""
+def _multipliers(L: FA, D: FA, d_w: FA, xf: FA, x: FA, lam_star: FA, k: int, reuse: int) -> None:
+    """``lam* = -(L D L')^-1 d_W`` on the first ``k`` positions. The forward part ``xf =
+    L^-1 (-d_W)`` is kept from the last call for the first ``reuse`` positions (a row added
+    after them changes neither ``L`` nor ``d_W`` before it); ``x`` is scratch."""
+    for p in range(reuse, k):
+        s = -d_w[p]
+        row = L[p]
+        for q in range(p):
+            s -= row[q] * xf[q]
+        xf[p] = s
     for p in range(k):
-        x[p] = -d_w[p]
-    _forward(L, x, k)
-    for p in range(k):
-        x[p] /= D[p]
+        x[p] = xf[p] / D[p]
     _backward(L, x, lam_star, k)
 
 
@@ -308,12 +312,11 @@ def _primal(M: FA, W: IA, lam: FA, v: FA, u: FA, y: FA, k: int) -> None:
 
 
 @njit(cache=True)
-def _excess(value: float, s: float, bu_i: float, bl_i: float) -> tuple[float, int]:
+def _excess(value: float, sbu_i: float, sbl_i: float) -> tuple[float, int]:
     """How far a row of value ``value`` lies beyond the nearer of its normalised bounds
-    (negative: inside), and whether that is the upper one (an infinite bound lies at
-    ``-inf``)."""
-    hi = value - s * bu_i if bu_i < INF_BOUND else -np.inf
-    lo = s * bl_i - value if bl_i > -INF_BOUND else -np.inf
+    (negative: inside), and whether that is the upper one."""
+    hi = value - sbu_i
+    lo = sbl_i - value
     return (hi, 1) if hi >= lo else (lo, 0)
 
 
@@ -340,13 +343,11 @@ def _distance(a: FA, b: FA) -> float:
 
 
 @njit(cache=True)
-def _most_violated(
-    M: FA, MT: FA, scale: FA, bu: FA, bl: FA, fw: FA, iw: IA, primal_tol: float
-) -> tuple[int, int]:
+def _most_violated(M: FA, MT: FA, fw: FA, iw: IA, primal_tol: float) -> tuple[int, int]:
     """The most violated row at ``y`` beyond ``primal_tol`` and whether at its upper bound
     (-1: none), screened by the bound on the distance to the reference (module docstring)."""
     m, n = M.shape
-    _D, _l, _ls, _d, _x, _v, _u, y, _w, y_ref, r = _float_views(fw, n, m)
+    _D, _l, _ls, _d, _x, _xf, _v, _u, y, _w, y_ref, r, sbu, sbl = _float_views(fw, n, m)
     _W, _up, sense, rows, state = _int_views(iw, n, m)
     best = primal_tol
     ib = -1
@@ -354,15 +355,16 @@ def _most_violated(
     if state[_REF_VALID] == 1:
         delta = _distance(y, y_ref)
         count = 0
-        for i in range(m):
-            if sense[i] == _INACTIVE and _excess(r[i], scale[i], bu[i], bl[i])[0] + delta > 0.0:
+        for i in range(m):  # within delta of a bound at the reference
+            near = r[i] + delta > sbu[i] or r[i] - delta < sbl[i]
+            if near and sense[i] == _INACTIVE:
                 rows[count] = i
                 count += 1
         if count <= REFRESH_FRACTION * m:
             state[_DOTS] += count
             for t in range(count):
                 i = rows[t]
-                e, side = _excess(_dot(M[i], y), scale[i], bu[i], bl[i])
+                e, side = _excess(_dot(M[i], y), sbu[i], sbl[i])
                 if e > best:
                     best = e
                     ib = i
@@ -376,7 +378,7 @@ def _most_violated(
     for i in range(m):
         if sense[i] != _INACTIVE:
             continue
-        e, side = _excess(r[i], scale[i], bu[i], bl[i])
+        e, side = _excess(r[i], sbu[i], sbl[i])
         if e > best:
             best = e
             ib = i
@@ -437,7 +439,7 @@ def ldp_solve(
         iterations in ``state[_ITERATIONS]``.
     """
     m, n = M.shape
-    D, lam, lam_star, d_w, x, v, u, y, w, _yr, _r = _float_views(fw, n, m)
+    D, lam, lam_star, d_w, x, xf, v, u, y, w, _yr, _r, sbu, sbl = _float_views(fw, n, m)
     W, upper, sense, _rows, state = _int_views(iw, n, m)
     primal_tol, dual_tol, zero_tol = tol[0], tol[1], tol[2]
     state[_ITERATIONS] = 0
@@ -454,22 +456,28 @@ def ldp_solve(
     for j in range(n):
         if not np.isfinite(v[j]):
             return EXIT_NONFINITE
+    # the normalised bounds (an ignored row has none)
     for i in range(m):
         if np.isnan(bu[i]) or np.isnan(bl[i]):
             return EXIT_NONFINITE
-        if sense[i] != _IGNORED and scale[i] * (bl[i] - bu[i]) > primal_tol:
+        s = scale[i]
+        sbu[i] = s * bu[i] if bu[i] < INF_BOUND and sense[i] != _IGNORED else np.inf
+        sbl[i] = s * bl[i] if bl[i] > -INF_BOUND and sense[i] != _IGNORED else -np.inf
+        if sbl[i] - sbu[i] > primal_tol:
             return EXIT_INFEASIBLE  # (crossed bounds)
     # the previous working set: a dependent row left over, and rows whose bound is gone, leave
     if state[_SING] >= 0:
         _remove(L, fw, iw, n, m, state[_SING], zero_tol)
     for p in range(state[_N_ACTIVE] - 1, -1, -1):
-        if not abs(_bound(bu, bl, W[p], upper[p])) < INF_BOUND:
+        i = W[p]
+        if not abs(sbu[i] if upper[p] == 1 else sbl[i]) < np.inf:
             _remove(L, fw, iw, n, m, p, zero_tol)
             if state[_SING] >= 0:
                 _remove(L, fw, iw, n, m, state[_SING], zero_tol)
     for p in range(state[_N_ACTIVE]):
         i = W[p]
-        d_w[p] = scale[i] * _bound(bu, bl, i, upper[p]) + _dot(M[i], v)
+        d_w[p] = (sbu[i] if upper[p] == 1 else sbl[i]) + _dot(M[i], v)
+    state[_REUSE] = 0
 
     flag = EXIT_ITERLIMIT
     it = 0
@@ -484,7 +492,8 @@ def ldp_solve(
                 break
             _remove(L, fw, iw, n, m, r, zero_tol)
             continue
-        _multipliers(L, D, d_w, x, lam_star, k)
+        _multipliers(L, D, d_w, xf, x, lam_star, k, state[_REUSE])
+        state[_REUSE] = k
         r = _blocking(lam, lam_star, upper, k, dual_tol, False)
         if r >= 0:
             _remove(L, fw, iw, n, m, r, zero_tol)
@@ -492,11 +501,11 @@ def ldp_solve(
         for p in range(k):
             lam[p] = lam_star[p]
         _primal(M, W, lam, v, u, y, k)
-        i, up = _most_violated(M, MT, scale, bu, bl, fw, iw, primal_tol)
+        i, up = _most_violated(M, MT, fw, iw, primal_tol)
         if i < 0:
             flag = EXIT_OPTIMAL
             break
-        _add(M, L, scale, bu, bl, fw, iw, i, up, 0.0, zero_tol)
+        _add(M, L, fw, iw, i, up, 0.0, zero_tol)
     state[_ITERATIONS] = it
     if flag == EXIT_OPTIMAL:
         for i in range(n):  # w = R^-1 y
@@ -508,17 +517,14 @@ def ldp_solve(
 
 
 @njit(
-    "void(float64[:, ::1], float64[:, ::1], float64[::1], float64[::1], float64[::1],"
-    " float64[::1], int64[::1], int64[::1], int64[::1], float64)",
+    "void(float64[:, ::1], float64[:, ::1], float64[::1], int64[::1], int64[::1], int64[::1],"
+    " float64)",
     cache=True,
     error_model="numpy",
 )
 def ldp_start(
     M: NDArray[np.float64],  # noqa: N803
     L: NDArray[np.float64],  # noqa: N803
-    scale: NDArray[np.float64],
-    bu: NDArray[np.float64],
-    bl: NDArray[np.float64],
     fw: NDArray[np.float64],
     iw: NDArray[np.int64],
     rows: NDArray[np.int64],
@@ -527,7 +533,7 @@ def ldp_start(
 ) -> None:
     """Empty the working set, then add ``rows`` (at their upper bound where ``upper`` is 1)
     one by one with zero multipliers, leaving out each that depends on those before it (a
-    start for the next solve; the bounds only fill ``d_W``, which the solve recomputes)."""
+    start for the next solve, which fills ``d_W`` from its bounds)."""
     m, n = M.shape
     _W, _up, sense, _rows, state = _int_views(iw, n, m)
     for i in range(m):
@@ -539,7 +545,7 @@ def ldp_start(
         i = rows[t]
         if sense[i] != _INACTIVE:
             continue
-        _add(M, L, scale, bu, bl, fw, iw, i, upper[t], 0.0, zero_tol)
+        _add(M, L, fw, iw, i, upper[t], 0.0, zero_tol)
         if state[_SING] >= 0:
             _remove(L, fw, iw, n, m, state[_SING], zero_tol)
             state[_SING] = -1
@@ -616,7 +622,7 @@ class ActiveSetQP:
         self._iw = np.zeros(int_size(n, self.m), dtype=np.int64)
         self._L = np.zeros((n + 1, n + 1))
         views = _float_views(self._fw, n, self.m)
-        self._lam, self.w = views[1], views[8]
+        self._lam, self.w = views[1], views[9]
         self._W, self._upper, self._sense, _rows, self._state = _int_views(self._iw, n, self.m)
         self._state[_SING] = -1
         self.set_iteration_limit(iteration_limit)
@@ -687,10 +693,7 @@ class ActiveSetQP:
         if rows.size and not (rows.min() >= 0 and rows.max() < self.m):
             raise ConfigError(f"rows: row indices must be in [0, {self.m})")
         self._lam[:] = 0.0
-        ldp_start(
-            self._M, self._L, self._scale, np.zeros(self.m), np.zeros(self.m), self._fw,
-            self._iw, rows, upper, float(self._tol[2]),
-        )  # fmt: skip
+        ldp_start(self._M, self._L, self._fw, self._iw, rows, upper, float(self._tol[2]))
 
     def reset(self) -> None:
         """A cold start: an empty working set."""

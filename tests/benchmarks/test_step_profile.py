@@ -52,14 +52,16 @@ def test_the_timers_leave_the_commands_unchanged_and_time_each_stage_once() -> N
 def test_the_script_writes_the_stage_table(tmp_path: Path) -> None:
     out = tmp_path / "sp.json"
     rc = step_profile.main(
-        ["--horizons", "20", "--backends", "daqp", "--scenarios", "paper", "--duration-s", "14",
-         "--out", str(out)]
+        ["--horizons", "20", "--backends", "daqp,active_set", "--scenarios", "paper",
+         "--duration-s", "14", "--out", str(out)]
     )  # fmt: skip
     assert rc == 0
     d = json.loads(out.read_text())
     assert d["stages"] == list(step_profile.STAGES) and d["git_commit"]
-    (r,) = d["results"]
-    assert r["backend"] == "daqp" and r["horizon_steps"] == 20 and r["qp_steps"] > 50
-    for k in step_profile.STAGES:
-        assert r["stages"][k]["n"] == r["qp_steps"] - 1
-    assert out.with_suffix(".md").read_text().count("| daqp | 20 |") == 1
+    assert [r["backend"] for r in d["results"]] == ["daqp", "active_set"]
+    for r in d["results"]:
+        assert r["horizon_steps"] == 20 and r["qp_steps"] > 50
+        for k in step_profile.STAGES:
+            assert r["stages"][k]["n"] == r["qp_steps"] - 1
+    table = out.with_suffix(".md").read_text()
+    assert table.count("| daqp | 20 |") == 1 and table.count("| active_set | 20 |") == 1

@@ -202,46 +202,46 @@ def _add(M: FA, L: FA, fw: FA, iw: IA, i: int, up: int, lam0: float, zero_tol: f
 def _remove(L: FA, fw: FA, iw: IA, n: int, m: int, r: int, zero_tol: float) -> None:
     """The row at working-set position ``r`` leaves: the rows after it move up one and the
     trailing block of the factor takes the rank-one update ``D_r l l'`` (``l`` the removed
-    column below ``r``; Gill, Golub, Murray, Saunders 1974, method C1)."""
-    D, lam, _ls, d_w, z, _xf, _v, _u, _y, _w, _yr, _r, _su, _sl = _float_views(fw, n, m)
+    column below ``r``; Gill, Golub, Murray, Saunders 1974, method C1), row by row of ``L``
+    (contiguous), the columns' multipliers ``p`` and ``beta`` kept in ``lam_star`` and ``x``
+    (scratch here)."""
+    D, lam, p, d_w, beta, _xf, _v, _u, _y, _w, _yr, _r, _su, _sl = _float_views(fw, n, m)
     W, upper, sense, _rows, state = _int_views(iw, n, m)
     k = state[_N_ACTIVE]
     sense[W[r]] = _INACTIVE
     if r < state[_REUSE]:
         state[_REUSE] = r
     alpha = D[r]
-    p_count = k - r - 1
-    for j in range(p_count):
-        z[j] = L[r + 1 + j, r]
-    for i in range(r + 1, k):
-        for j in range(r):
-            L[i - 1, j] = L[i, j]
-        for j in range(r + 1, i):
-            L[i - 1, j - 1] = L[i, j]
     for i in range(r, k - 1):
-        D[i] = D[i + 1]
         W[i] = W[i + 1]
         upper[i] = upper[i + 1]
         lam[i] = lam[i + 1]
         d_w[i] = d_w[i + 1]
     state[_N_ACTIVE] = k - 1
     state[_SING] = -1
-    for j in range(p_count):
-        i = r + j
-        pj = z[j]
-        d_bar = D[i] + alpha * pj * pj
+    for t in range(k - r - 1):  # new row r + t: old row r + 1 + t without column r, updated
+        i = r + t
+        old = L[i + 1]
+        row = L[i]
+        z = old[r]
+        for j in range(r):
+            row[j] = old[j]
+        for j in range(t):
+            zj = old[r + 1 + j]
+            z -= p[j] * zj
+            row[r + j] = zj + beta[j] * z
+        d = D[i + 1]
+        d_bar = d + alpha * z * z
         if d_bar > 0.0:
-            beta = pj * alpha / d_bar
-            alpha = D[i] * alpha / d_bar
+            beta[t] = z * alpha / d_bar
+            alpha = d * alpha / d_bar
         else:
-            beta = 0.0
+            beta[t] = 0.0
             alpha = 0.0
+        p[t] = z
         D[i] = d_bar
         if d_bar < zero_tol:
             state[_SING] = i
-        for t in range(j + 1, p_count):
-            z[t] -= pj * L[r + t, i]
-            L[r + t, i] += beta * z[t]
 
 
 @njit(cache=True, error_model="numpy")

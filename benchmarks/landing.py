@@ -1390,7 +1390,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--backend",
         default=None,
-        choices=["osqp", "daqp"],
+        choices=["osqp", "daqp", "active_set"],
         help="MPC backend (default: the --config's backend, else daqp)",
     )
     p.add_argument(

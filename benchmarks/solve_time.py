@@ -784,7 +784,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--record-backend",
         default="daqp",
-        choices=("osqp", "daqp"),
+        choices=("osqp", "daqp", "active_set"),
         help="backend of the closed-loop run that records the same-QP states",
     )
     p.add_argument(

@@ -680,7 +680,7 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     p.add_argument(
         "--backend",
         default=None,
-        choices=["osqp", "daqp"],
+        choices=["osqp", "daqp", "active_set"],
         help="QP backend (default: the configuration's, else daqp)",
     )
     p.add_argument("--workers", type=int, default=2, help="local processes (1: in this process)")

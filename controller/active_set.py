@@ -104,14 +104,13 @@ def _float_views(fw: FA, n: int, m: int) -> tuple[FA, ...]:
     variable ``v, u, y, w, y_ref``; per row ``r`` (the rows' values at ``y_ref``) and the
     normalised bounds ``sbu, sbl`` (``+-inf`` where there is none)."""
     k = n + 1
-    views = []
-    o = 0
-    for size in (k, k, k, k, k, k, n, n, n, n, n, m, m, m):
-        views.append(fw[o : o + size])
-        o += size
+    a = 6 * k  # the per-variable parts start here, the per-row ones at b
+    b = a + 5 * n
     return (
-        views[0], views[1], views[2], views[3], views[4], views[5], views[6], views[7],
-        views[8], views[9], views[10], views[11], views[12], views[13],
+        fw[0:k], fw[k : 2 * k], fw[2 * k : 3 * k], fw[3 * k : 4 * k], fw[4 * k : 5 * k],
+        fw[5 * k : a], fw[a : a + n], fw[a + n : a + 2 * n], fw[a + 2 * n : a + 3 * n],
+        fw[a + 3 * n : a + 4 * n], fw[a + 4 * n : b], fw[b : b + m], fw[b + m : b + 2 * m],
+        fw[b + 2 * m : b + 3 * m],
     )  # fmt: skip
 
 

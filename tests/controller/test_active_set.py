@@ -276,3 +276,55 @@ def test_bad_construction_names_the_field(kwargs: dict, needle: str) -> None:
     args = {"H": np.eye(3), "A": np.ones((2, 3)), "ms": 3, **kwargs}
     with pytest.raises(ConfigError, match=needle):
         ActiveSetQP(args.pop("H"), args.pop("A"), args.pop("ms"), **args)
+
+
+def test_a_solve_allocates_nothing_beyond_its_arguments() -> None:
+    """numba's allocation counter over 20 hot solves (in a child process: the counter is
+    switched on before numba starts): one allocation per array argument (numba's wrapper of
+    each, 11 per call, as for any jitted function, measured beside it), none in the solve."""
+    import os
+    import subprocess
+    import sys
+    import textwrap
+
+    code = textwrap.dedent(
+        """
+        import numpy as np
+        from numba import njit
+        from numba.core.runtime import rtsys
+        from controller.active_set import ActiveSetQP
+
+        rng = np.random.default_rng(1)
+        n, mg = 30, 80
+        X = rng.normal(size=(n, n))
+        H = X @ X.T + 0.1 * np.eye(n)
+        A = rng.normal(size=(mg, n))
+        w0 = rng.normal(size=n)
+        c = np.concatenate([w0, A @ w0])
+        bu, bl = c + 0.5, c - 0.5
+        qp = ActiveSetQP(H, A, n)
+        f = rng.normal(size=n)
+        qp.solve(f, bu, bl)
+
+        @njit
+        def eleven(a, b, c, d, e, g, h, i, j, k, m):
+            return a.shape[0]
+
+        x = np.zeros(3)
+        eleven(x, x, x, x, x, x, x, x, x, x, x)
+        s0 = rtsys.get_allocation_stats().alloc
+        for _ in range(20):
+            eleven(x, x, x, x, x, x, x, x, x, x, x)
+        s1 = rtsys.get_allocation_stats().alloc
+        for k in range(20):
+            assert qp.solve(f + 0.05 * k, bu, bl) == 1
+        s2 = rtsys.get_allocation_stats().alloc
+        print(s1 - s0, s2 - s1)
+        """
+    )
+    env = {**os.environ, "NUMBA_NRT_STATS": "1"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
+    )
+    wrappers, solves = (int(v) for v in out.stdout.split())
+    assert wrappers == 220 and solves == wrappers

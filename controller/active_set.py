@@ -85,9 +85,10 @@ _INACTIVE, _ACTIVE, _IGNORED = 0, 1, 2
 #: ``state`` entries (the integer workspace's last block): the working set's size, the
 #: position of a dependent row in it (-1: none), the last solve's iterations, the iteration
 #: limit, whether ``r`` holds ``M y_ref``, the last solve's passes over all rows and its
-#: rows' dot products, the working-set positions whose ``xf`` is valid.
-_N_ACTIVE, _SING, _ITERATIONS, _LIMIT, _REF_VALID, _PASSES, _DOTS, _REUSE = range(8)
-_N_STATE = 8
+#: rows' dot products, the working-set positions whose ``xf`` is valid, and a count of the
+#: matrices set (a snapshot of other matrices is re-factorised when restored).
+_N_ACTIVE, _SING, _ITERATIONS, _LIMIT, _REF_VALID, _PASSES, _DOTS, _REUSE, _MATRICES = range(9)
+_N_STATE = 9
 #: The dot products' reassociation (vectorised sums); no flag that assumes finite values.
 _FASTMATH = {"reassoc", "contract"}
 #: Shorthands of the kernels' array types.
@@ -659,6 +660,7 @@ class ActiveSetQP:
         self._state[_N_ACTIVE] = 0
         self._state[_SING] = -1
         self._state[_REF_VALID] = 0
+        self._state[_MATRICES] += 1
         self.start_from(rows, upper)
 
     def set_iteration_limit(self, iterations: int) -> None:
@@ -703,13 +705,22 @@ class ActiveSetQP:
         return Snapshot(self._fw.copy(), self._iw.copy(), self._L.copy())
 
     def restore(self, snap: Snapshot) -> None:
-        """The state of `snapshot` (taken with these matrices), in place; the iteration
-        limit stays the current one."""
-        limit = int(self._state[_LIMIT])
+        """The state of `snapshot`, in place; the iteration limit stays the current one. A
+        snapshot taken before the last `set_matrices` gives its working set, re-factorised on
+        the present matrices (zero multipliers), and no reference values."""
+        limit, matrices = int(self._state[_LIMIT]), int(self._state[_MATRICES])
         np.copyto(self._fw, snap.fw)
         np.copyto(self._iw, snap.iw)
         np.copyto(self._L, snap.L)
         self._state[_LIMIT] = limit
+        if self._state[_MATRICES] != matrices:
+            self._state[_MATRICES] = matrices
+            self._state[_REF_VALID] = 0
+            self._sense[:] = np.where(self._scale == 0.0, _IGNORED, _INACTIVE)
+            rows, upper = self.working_set()
+            self._state[_N_ACTIVE] = 0
+            self._state[_SING] = -1
+            self.start_from(rows, upper)
 
     # ------------------------------------------------------------------ solve
     def solve(

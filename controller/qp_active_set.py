@@ -138,9 +138,7 @@ class ActiveSetBackend(CondensedVectors):
         sv = self._solver
         sv.set_matrices(self._H, self._A)
         now = sv.snapshot()
-        sv.restore(self._start)
-        rows, upper = sv.working_set()
-        sv.start_from(rows, upper)
+        sv.restore(self._start)  # (re-factorised on the new matrices)
         self._start = sv.snapshot()
         sv.restore(now)
 

@@ -243,6 +243,30 @@ def test_new_matrices_keep_the_working_set_that_stays_independent() -> None:
     np.testing.assert_allclose(qp.w, cold.w, rtol=0.0, atol=1e-10)
 
 
+def test_a_snapshot_of_other_matrices_restores_its_working_set_refactorised() -> None:
+    """A snapshot taken before `set_matrices` (its factor and reference values those of the
+    old matrices): restored, the next solve is the new problem's, as a cold solve's."""
+    rng = np.random.default_rng(17)
+    p = random_qp(rng, 20, 60, 20)
+    qp, flag = _solve(p)
+    assert flag == EXIT_OPTIMAL
+    snap = qp.snapshot()
+    A2 = p["A"]  # the same rows, a new H: new rows M in the solver's coordinates
+    H2 = p["H"] + np.diag(rng.uniform(0.0, 5.0, 20))
+    qp.set_matrices(H2, A2)
+    qp.restore(snap)
+    assert qp.working_set()[0].size > 0
+    bu = p["bu"].copy()
+    bl = p["bl"].copy()
+    cold = ActiveSetQP(H2, A2, 20)
+    for k in range(3):
+        f = p["f"] + k
+        assert qp.solve(f, bu, bl) == EXIT_OPTIMAL
+        cold.reset()
+        assert cold.solve(f, bu, bl) == EXIT_OPTIMAL
+        np.testing.assert_allclose(qp.w, cold.w, rtol=0.0, atol=1e-10)
+
+
 def test_snapshot_and_restore_repeat_a_solve_bit_for_bit() -> None:
     rng = np.random.default_rng(13)
     p = random_qp(rng, 20, 50, 20)

@@ -53,8 +53,9 @@ class ActiveSetBackend(CondensedVectors):
     The first solve after construction or `reset` starts from the working set, factor and
     reference values of a *representative* solve made once, cold, at construction: the
     container at rest twice the horizon's reach above the deck (`representative_state`),
-    as for DAQP. A hot start whose solve reports the QP infeasible is retried cold in the
-    same solve, with what is left of the iteration budget.
+    as for DAQP. A hot start whose iterations find the QP infeasible is retried cold in the
+    same solve, with what is left of the iteration budget (crossed bounds are reported
+    before any iteration, and the working set is kept for the next step).
 
     The budget is ``iteration_limit = max(10, min(solver.daqp_iter_limit, deadline_s /
     solver.daqp_iteration_time_s))`` iterations (DAQP's); reaching it gives
@@ -155,7 +156,8 @@ class ActiveSetBackend(CondensedVectors):
         t0 = time.perf_counter()
         flag = sv.solve(self._f, self._bu, self._bl)
         it = sv.iterations
-        if flag == EXIT_INFEASIBLE and it < self._limit:  # the hot start's fault? once cold
+        if flag == EXIT_INFEASIBLE and 0 < it < self._limit:  # the hot start's fault? cold
+            # (found by the iterations: crossed bounds are seen before any, whatever the start)
             sv.reset()
             sv.set_iteration_limit(self._limit - it)
             flag = sv.solve(self._f, self._bu, self._bl)

@@ -215,3 +215,23 @@ def test_the_config_names_the_backend() -> None:
 def test_make_backend_builds_it(oscillator) -> None:
     cfg = MPCConfig(horizon_steps=20, backend="active_set")
     assert type(make_backend(oscillator.qp(cfg), cfg)) is ActiveSetBackend
+
+
+def test_crossed_bounds_fail_the_solve_and_keep_the_working_set(oscillator) -> None:
+    """A previous change of the speed reference beyond what the jerk window can bring back
+    within the acceleration bound (the first input's bounds cross): an infeasible QP,
+    `QPStatus.FAILED` without an iteration; the next step's solve is hot as before."""
+    cfg = _cfg(40)
+    qp = oscillator.qp(cfg)
+    be, ref = (ActiveSetBackend(qp, cfg, time_limit_s=30.0) for _ in range(2))
+    x0 = np.array([0.015, 0.003, 0.002, 6.0, -1.2, -1.2, -0.01])
+    ref.solve(x0)
+    be.solve(x0)
+    crossed = x0.copy()
+    crossed[6] = -5.0 * qp.limits.du_max_m_s
+    r = be.solve(crossed)
+    assert r.status is QPStatus.FAILED and r.iterations == 0
+    assert be._bl[0] > be._bu[0]
+    a, b = be.solve(x0), ref.solve(x0)
+    assert a.status is QPStatus.SOLVED and a.iterations == b.iterations
+    assert np.array_equal(a.du_m_s, b.du_m_s)

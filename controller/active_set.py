@@ -102,8 +102,9 @@ def _float_views(fw: FA, n: int, m: int) -> tuple[FA, ...]:
     """The float workspace's parts: per working-set position (``n + 1``: a dependent row may
     sit at position ``n`` until it is resolved) ``D, lam, lam_star, d_w``, ``x`` (scratch)
     and ``xf`` (``L^-1 (-d_W)``, kept for the positions before the first change); per
-    variable ``v, u, y, w, y_ref``; per row ``r`` (the rows' values at ``y_ref``) and the
-    normalised bounds ``sbu, sbl`` (``+-inf`` where there is none)."""
+    variable ``v, u, y, w, y_ref``; per row ``r`` (the rows' values at ``y_ref``), the
+    normalised bounds ``sbu, sbl`` (``+-inf`` where there is none) and ``slack``, the
+    distance of ``r`` inside them (negative: outside)."""
     k = n + 1
     a = 6 * k  # the per-variable parts start here, the per-row ones at b
     b = a + 5 * n
@@ -111,7 +112,7 @@ def _float_views(fw: FA, n: int, m: int) -> tuple[FA, ...]:
         fw[0:k], fw[k : 2 * k], fw[2 * k : 3 * k], fw[3 * k : 4 * k], fw[4 * k : 5 * k],
         fw[5 * k : a], fw[a : a + n], fw[a + n : a + 2 * n], fw[a + 2 * n : a + 3 * n],
         fw[a + 3 * n : a + 4 * n], fw[a + 4 * n : b], fw[b : b + m], fw[b + m : b + 2 * m],
-        fw[b + 2 * m : b + 3 * m],
+        fw[b + 2 * m : b + 3 * m], fw[b + 3 * m : b + 4 * m],
     )  # fmt: skip
 
 
@@ -130,7 +131,7 @@ def _int_views(iw: IA, n: int, m: int) -> tuple[IA, ...]:
 
 def float_size(n: int, m: int) -> int:
     """Length of the float workspace for ``n`` variables and ``m`` rows."""
-    return 6 * (n + 1) + 5 * n + 3 * m
+    return 6 * (n + 1) + 5 * n + 4 * m
 
 
 def int_size(n: int, m: int) -> int:
@@ -175,7 +176,7 @@ def _add(M: FA, L: FA, fw: FA, iw: IA, i: int, up: int, lam0: float, zero_tol: f
     multiplier ``lam0``; its factor row by a forward solve. A row that depends on the set
     (``D`` below ``zero_tol``, or ``n`` rows already) is marked singular."""
     m, n = M.shape
-    D, lam, _ls, d_w, x, _xf, v, _u, _y, _w, _yr, _r, sbu, sbl = _float_views(fw, n, m)
+    D, lam, _ls, d_w, x, _xf, v, _u, _y, _w, _yr, _r, sbu, sbl, _sk = _float_views(fw, n, m)
     W, upper, sense, _rows, state = _int_views(iw, n, m)
     k = state[_N_ACTIVE]
     mi = M[i]
@@ -205,7 +206,7 @@ def _remove(L: FA, fw: FA, iw: IA, n: int, m: int, r: int, zero_tol: float) -> N
     column below ``r``; Gill, Golub, Murray, Saunders 1974, method C1), row by row of ``L``
     (contiguous), the columns' multipliers ``p`` and ``beta`` kept in ``lam_star`` and ``x``
     (scratch here)."""
-    D, lam, p, d_w, beta, _xf, _v, _u, _y, _w, _yr, _r, _su, _sl = _float_views(fw, n, m)
+    D, lam, p, d_w, beta, _xf, _v, _u, _y, _w, _yr, _r, _su, _sl, _sk = _float_views(fw, n, m)
     W, upper, sense, _rows, state = _int_views(iw, n, m)
     k = state[_N_ACTIVE]
     sense[W[r]] = _INACTIVE
@@ -347,7 +348,7 @@ def _most_violated(M: FA, MT: FA, fw: FA, iw: IA, primal_tol: float) -> tuple[in
     """The most violated row at ``y`` beyond ``primal_tol`` and whether at its upper bound
     (-1: none), screened by the bound on the distance to the reference (module docstring)."""
     m, n = M.shape
-    _D, _l, _ls, _d, _x, _xf, _v, _u, y, _w, y_ref, r, sbu, sbl = _float_views(fw, n, m)
+    _D, _l, _ls, _d, _x, _xf, _v, _u, y, _w, y_ref, r, sbu, sbl, slack = _float_views(fw, n, m)
     _W, _up, sense, rows, state = _int_views(iw, n, m)
     best = primal_tol
     ib = -1
@@ -356,8 +357,7 @@ def _most_violated(M: FA, MT: FA, fw: FA, iw: IA, primal_tol: float) -> tuple[in
         delta = _distance(y, y_ref)
         count = 0
         for i in range(m):  # within delta of a bound at the reference
-            near = r[i] + delta > sbu[i] or r[i] - delta < sbl[i]
-            if near and sense[i] == _INACTIVE:
+            if slack[i] < delta and sense[i] == _INACTIVE:
                 rows[count] = i
                 count += 1
         if count <= REFRESH_FRACTION * m:
@@ -376,10 +376,9 @@ def _most_violated(M: FA, MT: FA, fw: FA, iw: IA, primal_tol: float) -> tuple[in
     state[_REF_VALID] = 1
     state[_PASSES] += 1
     for i in range(m):
-        if sense[i] != _INACTIVE:
-            continue
         e, side = _excess(r[i], sbu[i], sbl[i])
-        if e > best:
+        slack[i] = -e
+        if e > best and sense[i] == _INACTIVE:
             best = e
             ib = i
             up = side
@@ -439,7 +438,7 @@ def ldp_solve(
         iterations in ``state[_ITERATIONS]``.
     """
     m, n = M.shape
-    D, lam, lam_star, d_w, x, xf, v, u, y, w, _yr, _r, sbu, sbl = _float_views(fw, n, m)
+    D, lam, lam_star, d_w, x, xf, v, u, y, w, _yr, r, sbu, sbl, slack = _float_views(fw, n, m)
     W, upper, sense, _rows, state = _int_views(iw, n, m)
     primal_tol, dual_tol, zero_tol = tol[0], tol[1], tol[2]
     state[_ITERATIONS] = 0
@@ -478,6 +477,9 @@ def ldp_solve(
         i = W[p]
         d_w[p] = (sbu[i] if upper[p] == 1 else sbl[i]) + _dot(M[i], v)
     state[_REUSE] = 0
+    if state[_REF_VALID] == 1:  # the reference values against the new bounds
+        for i in range(m):
+            slack[i] = min(sbu[i] - r[i], r[i] - sbl[i])
 
     flag = EXIT_ITERLIMIT
     it = 0

@@ -30,7 +30,7 @@ __all__ = ["PRIMAL_TOL", "ActiveSetBackend"]
 #: The solver's primal tolerance (a row's violation, divided by its length in the solver's
 #: coordinates, that adds it). Measured on every QP of the four bundled closed loops at
 #: N = 50 (DAQP driving, both solving each QP): at 1e-9 (and 1e-11) the plan is within
-#: 3.2e-14 m/s of DAQP's at ``primal_tol`` 1e-12, the exact optimum; at DAQP's 1e-7
+#: 2.1e-14 m/s of DAQP's at ``primal_tol`` 1e-12, the exact optimum; at DAQP's 1e-7
 #: (``solver.daqp_primal_tol``) both stop, on some post-contact QPs, with a row violated
 #: below the tolerance, DAQP up to 5.9e-7 m/s and this solver up to 1.3e-7 m/s from it.
 PRIMAL_TOL = 1e-9

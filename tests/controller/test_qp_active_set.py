@@ -20,7 +20,7 @@ from controller.qp_active_set import ActiveSetBackend
 from controller.qp_daqp import DAQPBackend
 from sim.scenario import list_scenarios, load_scenario
 
-#: The plans' tolerance against the exact optimum (m/s; measured: 3.2e-14 over the four
+#: The plans' tolerance against the exact optimum (m/s; measured: 2.1e-14 over the four
 #: closed loops, the solver's `PRIMAL_TOL` 1e-9 leaving no violation that moves the plan).
 PLAN_TOL_M_S = 1e-9
 

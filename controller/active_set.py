@@ -438,7 +438,7 @@ def ldp_solve(
         iterations in ``state[_ITERATIONS]``.
     """
     m, n = M.shape
-    D, lam, lam_star, d_w, x, xf, v, u, y, w, _yr, r, sbu, sbl, slack = _float_views(fw, n, m)
+    D, lam, lam_star, d_w, x, xf, v, u, y, w, _yr, r_ref, sbu, sbl, slack = _float_views(fw, n, m)
     W, upper, sense, _rows, state = _int_views(iw, n, m)
     primal_tol, dual_tol, zero_tol = tol[0], tol[1], tol[2]
     state[_ITERATIONS] = 0
@@ -479,7 +479,7 @@ def ldp_solve(
     state[_REUSE] = 0
     if state[_REF_VALID] == 1:  # the reference values against the new bounds
         for i in range(m):
-            slack[i] = min(sbu[i] - r[i], r[i] - sbl[i])
+            slack[i] = min(sbu[i] - r_ref[i], r_ref[i] - sbl[i])
 
     flag = EXIT_ITERLIMIT
     it = 0

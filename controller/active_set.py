@@ -171,13 +171,16 @@ def _backward(L: FA, z: FA, out: FA, k: int) -> None:
 
 
 @njit(cache=True, error_model="numpy")
-def _add(M: FA, L: FA, fw: FA, iw: IA, i: int, up: int, lam0: float, zero_tol: float) -> None:
+def _add(
+    M: FA, L: FA, fv: tuple[FA, ...], iv: tuple[IA, ...], i: int, up: int, lam0: float,
+    zero_tol: float,
+) -> None:  # fmt: skip
     """Row ``i`` joins the working set at its upper (``up`` 1) or lower bound, with the
     multiplier ``lam0``; its factor row by a forward solve. A row that depends on the set
     (``D`` below ``zero_tol``, or ``n`` rows already) is marked singular."""
-    m, n = M.shape
-    D, lam, _ls, d_w, x, _xf, v, _u, _y, _w, _yr, _r, sbu, sbl, _sk = _float_views(fw, n, m)
-    W, upper, sense, _rows, state = _int_views(iw, n, m)
+    n = M.shape[1]
+    D, lam, _ls, d_w, x, _xf, v, _u, _y, _w, _yr, _r, sbu, sbl, _sk = fv
+    W, upper, sense, _rows, state = iv
     k = state[_N_ACTIVE]
     mi = M[i]
     for p in range(k):  # M_W m_i, then L x = M_W m_i
@@ -200,14 +203,14 @@ def _add(M: FA, L: FA, fw: FA, iw: IA, i: int, up: int, lam0: float, zero_tol: f
 
 
 @njit(cache=True, error_model="numpy")
-def _remove(L: FA, fw: FA, iw: IA, n: int, m: int, r: int, zero_tol: float) -> None:
+def _remove(L: FA, fv: tuple[FA, ...], iv: tuple[IA, ...], r: int, zero_tol: float) -> None:
     """The row at working-set position ``r`` leaves: the rows after it move up one and the
     trailing block of the factor takes the rank-one update ``D_r l l'`` (``l`` the removed
     column below ``r``; Gill, Golub, Murray, Saunders 1974, method C1), row by row of ``L``
     (contiguous), the columns' multipliers ``p`` and ``beta`` kept in ``lam_star`` and ``x``
     (scratch here)."""
-    D, lam, p, d_w, beta, _xf, _v, _u, _y, _w, _yr, _r, _su, _sl, _sk = _float_views(fw, n, m)
-    W, upper, sense, _rows, state = _int_views(iw, n, m)
+    D, lam, p, d_w, beta, _xf, _v, _u, _y, _w, _yr, _r, _su, _sl, _sk = fv
+    W, upper, sense, _rows, state = iv
     k = state[_N_ACTIVE]
     sense[W[r]] = _INACTIVE
     if r < state[_REUSE]:
@@ -344,12 +347,14 @@ def _distance(a: FA, b: FA) -> float:
 
 
 @njit(cache=True)
-def _most_violated(M: FA, MT: FA, fw: FA, iw: IA, primal_tol: float) -> tuple[int, int]:
+def _most_violated(
+    M: FA, MT: FA, fv: tuple[FA, ...], iv: tuple[IA, ...], primal_tol: float
+) -> tuple[int, int]:
     """The most violated row at ``y`` beyond ``primal_tol`` and whether at its upper bound
     (-1: none), screened by the bound on the distance to the reference (module docstring)."""
     m, n = M.shape
-    _D, _l, _ls, _d, _x, _xf, _v, _u, y, _w, y_ref, r, sbu, sbl, slack = _float_views(fw, n, m)
-    _W, _up, sense, rows, state = _int_views(iw, n, m)
+    _D, _l, _ls, _d, _x, _xf, _v, _u, y, _w, y_ref, r, sbu, sbl, slack = fv
+    _W, _up, sense, rows, state = iv
     best = primal_tol
     ib = -1
     up = 1
@@ -438,8 +443,10 @@ def ldp_solve(
         iterations in ``state[_ITERATIONS]``.
     """
     m, n = M.shape
-    D, lam, lam_star, d_w, x, xf, v, u, y, w, _yr, r_ref, sbu, sbl, slack = _float_views(fw, n, m)
-    W, upper, sense, _rows, state = _int_views(iw, n, m)
+    fv = _float_views(fw, n, m)
+    iv = _int_views(iw, n, m)
+    D, lam, lam_star, d_w, x, xf, v, u, y, w, _yr, r_ref, sbu, sbl, slack = fv
+    W, upper, sense, _rows, state = iv
     primal_tol, dual_tol, zero_tol = tol[0], tol[1], tol[2]
     state[_ITERATIONS] = 0
     state[_PASSES] = 0
@@ -466,13 +473,13 @@ def ldp_solve(
             return EXIT_INFEASIBLE  # (crossed bounds)
     # the previous working set: a dependent row left over, and rows whose bound is gone, leave
     if state[_SING] >= 0:
-        _remove(L, fw, iw, n, m, state[_SING], zero_tol)
+        _remove(L, fv, iv, state[_SING], zero_tol)
     for p in range(state[_N_ACTIVE] - 1, -1, -1):
         i = W[p]
         if not abs(sbu[i] if upper[p] == 1 else sbl[i]) < np.inf:
-            _remove(L, fw, iw, n, m, p, zero_tol)
+            _remove(L, fv, iv, p, zero_tol)
             if state[_SING] >= 0:
-                _remove(L, fw, iw, n, m, state[_SING], zero_tol)
+                _remove(L, fv, iv, state[_SING], zero_tol)
     for p in range(state[_N_ACTIVE]):
         i = W[p]
         d_w[p] = (sbu[i] if upper[p] == 1 else sbl[i]) + _dot(M[i], v)
@@ -492,22 +499,22 @@ def ldp_solve(
             if r < 0:
                 flag = EXIT_INFEASIBLE
                 break
-            _remove(L, fw, iw, n, m, r, zero_tol)
+            _remove(L, fv, iv, r, zero_tol)
             continue
         _multipliers(L, D, d_w, xf, x, lam_star, k, state[_REUSE])
         state[_REUSE] = k
         r = _blocking(lam, lam_star, upper, k, dual_tol, False)
         if r >= 0:
-            _remove(L, fw, iw, n, m, r, zero_tol)
+            _remove(L, fv, iv, r, zero_tol)
             continue
         for p in range(k):
             lam[p] = lam_star[p]
         _primal(M, W, lam, v, u, y, k)
-        i, up = _most_violated(M, MT, fw, iw, primal_tol)
+        i, up = _most_violated(M, MT, fv, iv, primal_tol)
         if i < 0:
             flag = EXIT_OPTIMAL
             break
-        _add(M, L, fw, iw, i, up, 0.0, zero_tol)
+        _add(M, L, fv, iv, i, up, 0.0, zero_tol)
     state[_ITERATIONS] = it
     if flag == EXIT_OPTIMAL:
         for i in range(n):  # w = R^-1 y
@@ -537,7 +544,9 @@ def ldp_start(
     one by one with zero multipliers, leaving out each that depends on those before it (a
     start for the next solve, which fills ``d_W`` from its bounds)."""
     m, n = M.shape
-    _W, _up, sense, _rows, state = _int_views(iw, n, m)
+    fv = _float_views(fw, n, m)
+    iv = _int_views(iw, n, m)
+    _W, _up, sense, _rows, state = iv
     for i in range(m):
         if sense[i] == _ACTIVE:
             sense[i] = _INACTIVE
@@ -547,9 +556,9 @@ def ldp_start(
         i = rows[t]
         if sense[i] != _INACTIVE:
             continue
-        _add(M, L, fw, iw, i, upper[t], 0.0, zero_tol)
+        _add(M, L, fv, iv, i, upper[t], 0.0, zero_tol)
         if state[_SING] >= 0:
-            _remove(L, fw, iw, n, m, state[_SING], zero_tol)
+            _remove(L, fv, iv, state[_SING], zero_tol)
             state[_SING] = -1
 
 

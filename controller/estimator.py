@@ -723,24 +723,10 @@ class KalmanFilter:
         sample takes the time-varying path and cannot return to a steady state (off it, and
         neither a gap nor an inclinometer reading: every steady sensor set has one), the
         laser-free reference's usual sample; else the two calls."""
-        if len(scans) != 2 or self._steady is not None or not (_isnan(gap_m) and _isnan(heel_rad)):
-            out = self.filter_step(
-                speed_ref_m_s,
-                moment_n_m,
-                steps,
-                gap_m,
-                position_m,
-                speed_m_s,
-                heel_rad,
-                heel_rate_rad_s,
-                weight_on_deck_n,
-                substeps,
-            )
-            if scans:
-                self.update_scans(scans)
-            return out
+        one_call = self._steady is None and _isnan(gap_m) and _isnan(heel_rad)
         return _filter_step_scans(
             self,
+            one_call,
             _SCAN_SEEN,
             (gap_m, position_m, speed_m_s, heel_rad, heel_rate_rad_s),
             speed_ref_m_s,
@@ -1070,6 +1056,7 @@ def _update_scans(f: Any, readings: tuple[Any, ...], seen: NDArray[np.bool_]) ->
 
 def _filter_step_scans(
     f: Any,
+    one_call: bool,
     seen: NDArray[np.bool_],
     readings: tuple[float, float, float, float, float],
     speed_ref_m_s: float,
@@ -1079,10 +1066,18 @@ def _filter_step_scans(
     weight_on_deck_n: float,
     scans: tuple[Any, ...],
 ) -> int:
-    """Both filters' time-varying `filter_step` and `update_scans` of two readings in one
-    compiled call (as `filter_step`'s time-varying path: the sub-steps first, the inputs kept,
-    the readings (gap, position, speed, heel, heel rate) through the buffer); `filter_step`'s
-    bits."""
+    """Both filters' `filter_step_scans`: with ``one_call`` (the filter's time-varying path
+    applies) and two readings, `filter_step` and `update_scans` in one compiled call (as
+    `filter_step`'s time-varying path: the sub-steps first, the inputs kept, the readings
+    (gap, position, speed, heel, heel rate) through the buffer); else the two calls.
+    `filter_step`'s bits."""
+    if not one_call or len(scans) != 2:
+        out = int(
+            f.filter_step(speed_ref_m_s, moment_n_m, steps, *readings, weight_on_deck_n, substeps)
+        )
+        if scans:
+            f.update_scans(scans)
+        return out
     fm = f._fm
     if 0 < substeps < fm.n_sub:
         f.predict(speed_ref_m_s, moment_n_m, 0, substeps)
@@ -1337,24 +1332,9 @@ class WaveKalmanFilter:
         scans: tuple[Any, ...],
     ) -> int:
         """As `KalmanFilter.filter_step_scans` (one compiled call for any two readings)."""
-        if len(scans) != 2:
-            out = self.filter_step(
-                speed_ref_m_s,
-                moment_n_m,
-                steps,
-                gap_m,
-                position_m,
-                speed_m_s,
-                heel_rad,
-                heel_rate_rad_s,
-                weight_on_deck_n,
-                substeps,
-            )
-            if scans:
-                self.update_scans(scans)
-            return out
         return _filter_step_scans(
             self,
+            True,
             _SCAN_SEEN_WAVE,
             (gap_m, position_m, speed_m_s, heel_rad, heel_rate_rad_s),
             speed_ref_m_s,

@@ -1,7 +1,7 @@
 """Landing quality over a seeded Monte-Carlo of scenarios: the MPC against both baselines.
 
 ``python -m benchmarks.landing [--n 200] [--workers 2] [--out out/landing.json]
-[--scheduler ADDRESS] [--seed 0] [--backend daqp] [--config FILE.toml] [--set KEY=VALUE ...]``
+[--scheduler ADDRESS] [--seed 0] [--backend active_set] [--config FILE.toml] [--set KEY=VALUE ...]``
 
 Each case is the paper's landing (``sim/scenarios/paper.toml``: B-354, the hatch cover at
 x = 70 m) with, drawn from one seeded generator per case (`sample_cases`), in the default case
@@ -120,6 +120,7 @@ from benchmarks.common import (  # noqa: E402
     summarize,
     write_json,
 )
+from controller.config import BACKENDS, DEFAULT_BACKEND  # noqa: E402
 
 __all__ = [
     "BENCHMARK",
@@ -372,7 +373,7 @@ def _config_diff(cfg: Mapping[str, Any], default: Mapping[str, Any]) -> dict[str
 def resolve_mpc_config(
     controller: Mapping[str, Any] | None = None,
     *,
-    backend: str | None = "daqp",
+    backend: str | None = DEFAULT_BACKEND,
     case: dict[str, Any] | None = None,
     base: str = "paper",
 ) -> dict[str, Any]:
@@ -822,7 +823,7 @@ def _loaded_period_s(sc: Any) -> float:
 def run_case(
     case: dict[str, Any],
     runs: Sequence[str] = DEFAULT_RUNS,
-    backend: str | None = "daqp",
+    backend: str | None = DEFAULT_BACKEND,
     base: str = "paper",
     duration_s: float | None = None,
     controller: dict[str, Any] | None = None,
@@ -872,7 +873,7 @@ def execute(
     *,
     workers: int = 2,
     scheduler: str | None = None,
-    backend: str | None = "daqp",
+    backend: str | None = DEFAULT_BACKEND,
     runs: Sequence[str] = DEFAULT_RUNS,
     progress: bool = True,
     duration_s: float | None = None,
@@ -1412,8 +1413,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--backend",
         default=None,
-        choices=["osqp", "daqp", "active_set"],
-        help="MPC backend (default: the --config's backend, else daqp)",
+        choices=list(BACKENDS),
+        help=f"MPC backend (default: the --config's backend, else {DEFAULT_BACKEND})",
     )
     p.add_argument(
         "--config",
@@ -1463,7 +1464,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         table = controller_table(args.config, args.overrides)
     except ConfigError as exc:
         build_parser().error(str(exc))
-    backend = args.backend or str(table.get("backend", "daqp"))
+    backend = args.backend or str(table.get("backend", DEFAULT_BACKEND))
     t0 = time.perf_counter()
     meta = run_metadata(["dask", "distributed", "matplotlib"])  # the commit the run starts on
     cases = sample_cases(args.n, args.seed, args.cases)

@@ -1,7 +1,7 @@
 """Solve time of the landing MPC on 2 cores: closed-loop runs and the same QP in peer tools.
 
 ``python -m benchmarks.solve_time [--horizons 10,20,50,100,200,400]
-[--backends osqp,daqp,active_set] [--move-blocks 12] [--scenarios paper,swell,...]
+[--backends active_set,daqp,osqp] [--move-blocks 12] [--scenarios paper,swell,...]
 [--out out/solve_time.json] [--quick]``
 
 1. **Closed loop.** For every bundled scenario (or ``--scenarios``), backend and horizon ``N``
@@ -9,11 +9,13 @@
    untimed warm-up run of ``--warmup-s`` seconds, then the timed run of at most
    ``--duration-s`` seconds, ended 2 s after the first contact (`sim.closed_loop.run`).
    ``active_set`` is `controller.qp_active_set.ActiveSetBackend` (DAQP's problem, our compiled
-   solver). Besides the controller's backends, ``--backends ...,daqp_blocked`` runs DAQP with move
-   blocking (``solver.daqp_move_blocks = --move-blocks``, at most ``N``): a smaller QP, not the
-   same plan (controller/README.md §2). Per
-   step: the wall time of the whole ``step()`` as the simulator measures it around the call
-   (estimator, vector update, solve, checks), the controller's own ``Command.step_time_s`` and
+   solver; the default backend). Besides the controller's backends, ``--backends
+   ...,daqp_blocked,active_set_blocked`` runs that backend with move blocking
+   (``solver.daqp_move_blocks = --move-blocks``, at most ``N``): a smaller QP, not the same plan
+   (controller/README.md §2). Per step: the wall time of the whole ``step()`` as the simulator
+   measures it around the call (estimator, vector update, solve, checks), its thread CPU time
+   (`time.thread_time`: without the preemption by the machine's other work, the measure of the
+   1 ms deadline target), the controller's own ``Command.step_time_s`` and
    the QP solve alone (``Command.solve_time_s``), iterations, statuses. Statistics over the
    steps that solved a QP, **after the first step** (the first step initialises the estimator
    and solves cold; its time is reported apart), pooled over the scenarios and per scenario.
@@ -87,6 +89,7 @@ logger = logging.getLogger(__name__)
 
 #: Name written into the JSON.
 BENCHMARK = "solve_time"
+_thread_time = time.thread_time
 #: Peers that are too slow for every horizon and every state.
 SLOW_PEERS: tuple[str, ...] = ("casadi_opti_ipopt", "do_mpc")
 #: The closed-loop runs end this long after the first contact (the QP steps are over by then).
@@ -97,18 +100,24 @@ PEER_WARMUP_STEPS = 10
 
 # ---------------------------------------------------------------------------- closed loop
 class CommandRecorder:
-    """A `HoistController` that passes through to ``inner`` and keeps every `Command`."""
+    """A `HoistController` that passes through to ``inner`` and keeps every `Command`, with
+    the thread CPU time of each ``step()`` (s, `time.thread_time`: the time this thread ran,
+    without the time the machine's other work preempted it; the deadline target's measure)."""
 
     def __init__(self, inner: Any) -> None:
         self.inner = inner
         self.commands: list[Command] = []
+        self.cpu_s: list[float] = []
 
     def reset(self) -> None:
         self.inner.reset()
         self.commands.clear()
+        self.cpu_s.clear()
 
     def step(self, measurement: Measurement) -> Command:
+        t0 = _thread_time()
         cmd = self.inner.step(measurement)
+        self.cpu_s.append(_thread_time() - t0)
         self.commands.append(cmd)
         return cmd
 
@@ -140,16 +149,18 @@ def scenario_variant(
 
 
 #: Closed-loop backend names beyond the controller's own: name -> the backend it runs.
-BACKEND_VARIANTS: dict[str, str] = {"daqp_blocked": "daqp"}
+BACKEND_VARIANTS: dict[str, str] = {"daqp_blocked": "daqp", "active_set_blocked": "active_set"}
 
 
 def backend_run(name: str, horizon_steps: int, move_blocks: int) -> tuple[str, dict[str, Any]]:
     """The controller backend and extra ``[controller]`` keys of a closed-loop backend name.
 
-    ``daqp_blocked``: DAQP with ``solver.daqp_move_blocks = min(move_blocks, N)``.
+    ``daqp_blocked`` and ``active_set_blocked``: that backend with
+    ``solver.daqp_move_blocks = min(move_blocks, N)``.
     """
-    if name == "daqp_blocked":
-        return "daqp", {"solver": {"daqp_move_blocks": min(move_blocks, int(horizon_steps))}}
+    if name in BACKEND_VARIANTS:
+        blocks = {"solver": {"daqp_move_blocks": min(move_blocks, int(horizon_steps))}}
+        return BACKEND_VARIANTS[name], blocks
     return name, {}
 
 
@@ -188,27 +199,38 @@ def _stats_int(values: Sequence[int]) -> dict[str, float | int]:
     }
 
 
-def _timing_from(res: Any, commands: Sequence[Command]) -> dict[str, Any]:
-    """Per-step samples of one run: wall (sim), Command.step_time_s, solve, iterations."""
+def _timing_from(res: Any, commands: Sequence[Command], cpu_s: Sequence[float]) -> dict[str, Any]:
+    """Per-step samples of one run: wall (sim), thread CPU time (`CommandRecorder`),
+    Command.step_time_s, solve, iterations."""
     tk = res.ticks
     n = len(commands)
     wall = np.asarray(tk["wall_time_s"], dtype=float)[:n]
+    cpu = np.asarray(cpu_s, dtype=float)[:n]
     step = np.array([c.step_time_s for c in commands])
     solve = np.array([c.solve_time_s for c in commands])
     its = np.array([c.iterations for c in commands])
     qp_mask = (solve > 0.0) | (its > 0)
-    return {"wall": wall, "step": step, "solve": solve, "iterations": its, "qp": qp_mask}
+    return {
+        "wall": wall,
+        "cpu": cpu,
+        "step": step,
+        "solve": solve,
+        "iterations": its,
+        "qp": qp_mask,
+    }
 
 
 def _summarise_samples(samples: list[dict[str, Any]]) -> dict[str, Any]:
     """Statistics over several runs' samples (each without its first step)."""
     wall = np.concatenate([s["wall"][1:][s["qp"][1:]] for s in samples])
+    cpu = np.concatenate([s["cpu"][1:][s["qp"][1:]] for s in samples])
     step = np.concatenate([s["step"][1:][s["qp"][1:]] for s in samples])
     solve = np.concatenate([s["solve"][1:][s["qp"][1:]] for s in samples])
     its = np.concatenate([s["iterations"][1:][s["qp"][1:]] for s in samples])
     wall_all = np.concatenate([s["wall"][1:] for s in samples])
     return {
         "step_us": summarize(wall.tolist()),
+        "step_cpu_us": summarize(cpu.tolist()),
         "controller_step_us": summarize(step.tolist()),
         "solve_us": summarize(solve.tolist()),
         "iterations": _stats_int(its.tolist()),
@@ -263,7 +285,7 @@ def closed_loop_timing(
     if warmup_s > 0.0:
         warm = scenario_variant(sc, duration_s=min(warmup_s, sc.sim.duration_s))
         warm_res = run(warm, rec, controller_name="mpc")
-        warm_wall = _timing_from(warm_res, rec.commands)["wall"]
+        warm_wall = _timing_from(warm_res, rec.commands, rec.cpu_s)["wall"]
         if warm_wall.size:
             first_after_build_us = float(warm_wall[0] * 1e6)
     gc_was_enabled = gc.isenabled()
@@ -275,7 +297,7 @@ def closed_loop_timing(
     finally:
         if gc_was_enabled:
             gc.enable()
-    samples = _timing_from(res, rec.commands)
+    samples = _timing_from(res, rec.commands, rec.cpu_s)
     if warmup_s <= 0.0 and samples["wall"].size:
         first_after_build_us = float(samples["wall"][0] * 1e6)
     samples["build_s"] = build_s
@@ -454,13 +476,15 @@ def _f(v: Any, nd: int = 0) -> str:
 def _closed_loop_table(pooled: list[dict[str, Any]]) -> list[str]:
     lines = [
         "| backend | N | horizon s | QP steps | step median us | step p99 us | step max us |"
+        " step CPU median / p99 / max us |"
         " solve median us | solve p99 us | solve max us | iter median | iter p99 | iter max |"
         " first step us | build ms | first step after build us |"
         " floor step median / p99 us | step / floor (median, p99) | QP step statuses |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for p in pooled:
         s, v, it = p["step_us"], p["solve_us"], p["iterations"]
+        c = p.get("step_cpu_us", {})
         fl = p.get("floor_step_us", {})
         first = max(p["first_step_us"]) if p["first_step_us"] else math.nan
         build = max(p.get("build_ms") or [math.nan])
@@ -468,6 +492,7 @@ def _closed_loop_table(pooled: list[dict[str, Any]]) -> list[str]:
         lines.append(
             f"| {p['backend']} | {p['horizon_steps']} | {_f(p['horizon_s'], 2)} | {p['qp_steps']} |"
             f" {_f(s.get('median_us'))} | {_f(s.get('p99_us'))} | {_f(s.get('max_us'))} |"
+            f" {_f(c.get('median_us'))} / {_f(c.get('p99_us'))} / {_f(c.get('max_us'))} |"
             f" {_f(v.get('median_us'))} | {_f(v.get('p99_us'))} | {_f(v.get('max_us'))} |"
             f" {_f(it.get('median'), 0)} | {_f(it.get('p99'), 0)} | {_f(it.get('max'))} |"
             f" {_f(first)} | {_f(build, 1)} | {_f(first_built)} |"
@@ -586,6 +611,13 @@ def targets(
             "<= 1000",
             s.get("max_us", math.inf) <= 1000.0,
         )
+        cpu_max = best.get("step_cpu_us", {}).get("max_us")
+        add(
+            f"N=50 fastest backend ({best['backend']}) step max thread CPU us (after the first)",
+            cpu_max,
+            "<= 1000",
+            None if cpu_max is None else cpu_max <= 1000.0,
+        )
         # the first step after a reset and the first after construction, the larger
         firsts = list(best.get("first_step_us") or []) + list(
             best.get("first_step_after_build_us") or []
@@ -607,6 +639,13 @@ def targets(
                 "(report)",
                 None,
             )
+    # the cost of a long horizon, per backend (the target is on the one controller/README.md
+    # recommends for long horizons: a move-blocked backend)
+    for (b, n), p200 in sorted(by.items()):
+        p50 = by.get((b, 50))
+        if n == 200 and p50 and b != "osqp":
+            r = p200["step_us"]["median_us"] / p50["step_us"]["median_us"]
+            add(f"{b} step median N=200 / N=50", r, "<= 4.5", r <= 4.5)
     o50 = by.get(("osqp", 50))
     if o50:
         r_med, r_p99 = o50.get("step_median_over_floor"), o50.get("step_p99_over_floor")
@@ -699,7 +738,7 @@ def format_report(payload: dict[str, Any]) -> str:
 # ---------------------------------------------------------------------------- CLI
 def build_parser() -> argparse.ArgumentParser:
     """The benchmark's options (``python -m benchmarks.solve_time --help``)."""
-    from controller.config import HORIZON_STEPS_RANGE
+    from controller.config import BACKENDS, DEFAULT_BACKEND, HORIZON_STEPS_RANGE
     from ship_model.ranges import interval
     from sim.cli import BENCH_EXIT_CODES, HelpFormatter, int_in, int_list, name_list, ranged
 
@@ -724,14 +763,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--backends",
         metavar="NAME,...",
-        type=name_list(("osqp", "daqp", "active_set", "daqp_blocked"), what="backend"),
-        default=["osqp", "daqp"],
-        help="closed-loop backends, comma-separated: osqp, daqp, active_set (the compiled dual "
-        "active-set solver on DAQP's problem) and daqp_blocked (DAQP with "
-        "solver.daqp_move_blocks = --move-blocks)",
+        type=name_list((*BACKENDS, *BACKEND_VARIANTS), what="backend"),
+        default=["active_set", "daqp", "osqp"],
+        help="closed-loop backends, comma-separated: active_set (the default backend: the "
+        "compiled dual active-set solver on DAQP's problem), daqp, osqp, and daqp_blocked and "
+        "active_set_blocked (that backend with solver.daqp_move_blocks = --move-blocks)",
     )
     p.add_argument(
-        "--move-blocks", type=int_in(2, hi), default=12, help="blocks of the daqp_blocked runs"
+        "--move-blocks", type=int_in(2, hi), default=12, help="blocks of the *_blocked runs"
     )
     p.add_argument(
         "--scenarios",
@@ -783,8 +822,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--record-backend",
-        default="daqp",
-        choices=("osqp", "daqp", "active_set"),
+        default=DEFAULT_BACKEND,
+        choices=BACKENDS,
         help="backend of the closed-loop run that records the same-QP states",
     )
     p.add_argument(

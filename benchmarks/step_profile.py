@@ -37,7 +37,7 @@ counted in ``step``, so ``step`` here is a little above `benchmarks.solve_time`'
 
 Usage::
 
-    python -m benchmarks.step_profile [--horizons 50,100] [--backends daqp,osqp,active_set]
+    python -m benchmarks.step_profile [--horizons 50,100] [--backends active_set,daqp,osqp]
         [--scenarios paper,swell] [--scanner off|on|both] [--out out/step_profile.json]
 """
 
@@ -273,7 +273,7 @@ def scanner_ratios(results: Sequence[dict[str, Any]]) -> dict[tuple[str, int], f
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from controller.config import HORIZON_STEPS_RANGE
+    from controller.config import BACKENDS, HORIZON_STEPS_RANGE
     from ship_model.ranges import interval
     from sim.cli import (
         BENCH_EXIT_CODES,
@@ -304,10 +304,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument(
         "--backends",
-        type=name_list(("daqp", "osqp", "active_set"), what="backend"),
-        default=["daqp", "osqp"],
+        type=name_list(BACKENDS, what="backend"),
+        default=["active_set", "daqp", "osqp"],
         metavar="NAME,...",
-        help="QP backends, comma-separated: daqp, osqp and/or active_set",
+        help="QP backends, comma-separated: active_set (the default backend), daqp and/or osqp",
     )
     p.add_argument(
         "--scenarios",

@@ -60,6 +60,7 @@ import numpy as np  # noqa: E402
 
 from benchmarks import landing  # noqa: E402
 from benchmarks.common import note_commit_change, run_metadata, write_json  # noqa: E402
+from controller.config import BACKENDS, DEFAULT_BACKEND  # noqa: E402
 
 __all__ = [
     "BENCHMARK",
@@ -202,7 +203,7 @@ def run_sweep(
     n, seed : int
         The cases (`benchmarks.landing.sample_cases`), the same at every point.
     backend : str, optional
-        The QP backend; default: the table's ``backend``, else ``"daqp"``.
+        The QP backend; default: the table's ``backend``, else `DEFAULT_BACKEND`.
     workers : int
         Local processes (1: in this process); ignored with ``scheduler``.
     scheduler : str, optional
@@ -224,7 +225,7 @@ def run_sweep(
     meta = run_metadata(["dask", "distributed", "matplotlib"])
     base = dict(base or {})
     tables = point_tables(base, points)
-    backends = [backend or str(t.get("backend", "daqp")) for t in tables]
+    backends = [backend or str(t.get("backend", DEFAULT_BACKEND)) for t in tables]
     cases = landing.sample_cases(n, seed)
     for point, table in zip(points, tables[: len(tables) if cases else 0], strict=False):
         # a control period the plant cannot run at fails here, not in every run
@@ -680,8 +681,8 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
     p.add_argument(
         "--backend",
         default=None,
-        choices=["osqp", "daqp", "active_set"],
-        help="QP backend (default: the configuration's, else daqp)",
+        choices=list(BACKENDS),
+        help=f"QP backend (default: the configuration's, else {DEFAULT_BACKEND})",
     )
     p.add_argument("--workers", type=int, default=2, help="local processes (1: in this process)")
     p.add_argument(

@@ -11,7 +11,7 @@ Layout of the TOML file (all tables optional)::
 
     dt_s = 0.05
     horizon_steps = 100
-    backend = "daqp"          # or "osqp"
+    backend = "active_set"    # or "daqp", "osqp"
     [hoist]       # HoistLimits
     [weights]     # CostWeights
     [landing]     # LandingParams
@@ -35,6 +35,7 @@ from ship_model.ranges import Interval, RangeTable, check_fields, interval
 
 __all__ = [
     "BACKENDS",
+    "DEFAULT_BACKEND",
     "HORIZON_STEPS_RANGE",
     "TERMINAL_COSTS",
     "TRANSFER_STRATEGIES",
@@ -50,6 +51,9 @@ __all__ = [
 
 #: QP backends selectable with ``MPCConfig.backend``.
 BACKENDS: tuple[str, ...] = ("osqp", "daqp", "active_set")
+
+#: The default of ``MPCConfig.backend`` (why: controller/README.md §7).
+DEFAULT_BACKEND = "active_set"
 
 #: Terminal costs selectable with ``CostWeights.terminal_cost``.
 TERMINAL_COSTS: tuple[str, ...] = ("dare", "stage", "none")
@@ -898,10 +902,10 @@ class MPCConfig:
     horizon_steps : int
         Prediction horizon ``N`` (steps), in [10, 400].
     backend : str
-        QP backend: ``"daqp"`` (condensed QP, the default: the faster one up to N = 200, alike
-        with OSQP at 400; controller/README.md §7-8), ``"osqp"`` (sparse QP) or
-        ``"active_set"`` (the condensed QP on the compiled dual active-set solver,
-        `controller.active_set`; controller/README.md §2).
+        QP backend: ``"active_set"`` (the default: the condensed QP on our compiled dual
+        active-set solver, `controller.active_set`; controller/README.md §2), ``"daqp"`` (the
+        same condensed QP on DAQP) or ``"osqp"`` (the sparse QP). Why the default:
+        controller/README.md §7.
     deadline_s : float or None
         Time limit of one QP solve (s), in (0, dt_s]; None (the default, omitted in TOML): the
         sample time ``dt_s``. OSQP's ``time_limit``; DAQP's time limit and iteration cap. A
@@ -916,7 +920,7 @@ class MPCConfig:
 
     dt_s: float = 0.05
     horizon_steps: int = 100
-    backend: str = "daqp"
+    backend: str = DEFAULT_BACKEND
     deadline_s: float | None = None
     hoist: HoistLimits = field(default_factory=HoistLimits)
     weights: CostWeights = field(default_factory=CostWeights)

@@ -1,6 +1,6 @@
 """Record the replay traces of ``tests/data/replay/`` (see `sim.replay`).
 
-The cases: the four bundled scenarios with both QP backends (the scenario's duration); every
+The cases: the four bundled scenarios with each QP backend (the scenario's duration); every
 single fault of the fault campaign (`benchmarks.faults.FAULTS`, not the combinations nor the
 deck scanner's) on the paper scenario with the default backend (the campaign's 50 s); and the
 wave filter (``estimator.wave_period_s`` at the swell's peak period) on the swell scenario
@@ -38,6 +38,7 @@ if __name__ == "__main__" and any(os.environ.get(k) != v for k, v in _BLAS_ENV.i
     os.execve(sys.executable, [sys.executable, *sys.argv], {**os.environ, **_BLAS_ENV})
 
 from benchmarks.faults import FAULTS, apply_patch  # noqa: E402
+from controller.config import BACKENDS  # noqa: E402
 from sim.replay import BLAS_ENV, blas_pinned, record, save_trace  # noqa: E402
 from sim.scenario import list_scenarios  # noqa: E402
 
@@ -56,7 +57,7 @@ def cases() -> dict[str, dict[str, Any]]:
     """Trace name -> scenario document."""
     out: dict[str, dict[str, Any]] = {}
     for sc in list_scenarios():
-        for backend in ("daqp", "osqp"):
+        for backend in BACKENDS:
             doc = copy.deepcopy(_bundled(sc))
             doc.setdefault("controller", {})["backend"] = backend
             out[f"{sc}_{backend}"] = doc
@@ -74,7 +75,7 @@ def cases() -> dict[str, dict[str, Any]]:
     wave = {"estimator": {"wave_period_s": float(swell["swell"]["peak_period_s"])}}
     doc = copy.deepcopy(swell)
     doc.setdefault("controller", {}).update(copy.deepcopy(wave))
-    out["swell_daqp_wave"] = doc
+    out["swell_wave"] = doc
     drift = next(f for f in FAULTS if f.name == "gap_bias_drift_incl")
     doc = apply_patch(_bundled("swell"), drift.patch)
     doc.setdefault("sim", {})["duration_s"] = FAULT_DURATION_S

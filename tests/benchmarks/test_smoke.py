@@ -39,7 +39,8 @@ def solve_time_payload(tmp_path_factory: pytest.TempPathFactory) -> dict:
     out = tmp_path_factory.mktemp("st") / "solve_time.json"
     rc = solve_time.main(
         [
-            "--scenarios", "paper", "--horizons", "10", "--backends", "osqp,daqp,daqp_blocked",
+            "--scenarios", "paper", "--horizons", "10", "--backends",
+            "active_set,osqp,daqp,daqp_blocked,active_set_blocked",
             "--move-blocks", "4",
             "--duration-s", "4", "--warmup-s", "0.5", "--qp-horizons", "10",
             "--slow-peer-horizons", "10", "--peer-steps", "3", "--out", str(out),
@@ -62,22 +63,40 @@ def test_solve_time_json_has_the_expected_keys(solve_time_payload: dict) -> None
     assert d["config"]["controller_config"]["weights"]["terminal_cost"] in ("dare", "stage", "none")
     runs = d["closed_loop"]["runs"]
     assert {(r["backend"], r["horizon_steps"]) for r in runs} == {
+        ("active_set", 10),
         ("osqp", 10),
         ("daqp", 10),
         ("daqp_blocked", 10),
+        ("active_set_blocked", 10),
     }
     blocks = {r["backend"]: r["daqp_move_blocks"] for r in runs}
-    assert blocks == {"osqp": 0, "daqp": 0, "daqp_blocked": 4}
+    assert blocks == {
+        "active_set": 0,
+        "osqp": 0,
+        "daqp": 0,
+        "daqp_blocked": 4,
+        "active_set_blocked": 4,
+    }
     for r in runs:
-        for key in ("step_us", "controller_step_us", "solve_us", "iterations", "status_counts"):
+        for key in (
+            "step_us",
+            "step_cpu_us",
+            "controller_step_us",
+            "solve_us",
+            "iterations",
+            "status_counts",
+        ):
             assert key in r
+        # the thread CPU time of a step is at most its wall time (plus the clocks' resolution)
+        assert r["step_cpu_us"]["n"] == r["step_us"]["n"]
+        assert r["step_cpu_us"]["median_us"] <= r["step_us"]["median_us"] + 1.0
         # 4 s at the 0.05 s control period, the first step left out of the statistics
         assert r["ticks"] == 80
         assert r["qp_steps"] == r["step_us"]["n"] == r["solve_us"]["n"] <= 79
         assert sum(r["status_counts"].values()) == r["ticks"]
         s = r["step_us"]
         assert s["median_us"] <= s["p99_us"] <= s["max_us"]
-    assert len(d["closed_loop"]["pooled"]) == 3
+    assert len(d["closed_loop"]["pooled"]) == 5
     for p in d["closed_loop"]["pooled"]:
         # one scenario: one construction and the first step after it, both measured
         assert len(p["build_ms"]) == len(p["first_step_after_build_us"]) == 1

@@ -41,7 +41,7 @@ def _time_optimal_descent_s(height_m: float, cfg: MPCConfig) -> float:
     return height_m / v + v / a if height_m > v * v / a else 2 * math.sqrt(height_m / a)
 
 
-@pytest.mark.parametrize("backend", ["osqp", "daqp"])
+@pytest.mark.parametrize("backend", ["active_set", "daqp", "osqp"])
 def test_lands_softly_without_early_contact_and_releases(backend: str, lin) -> None:
     cfg = MPCConfig(dt_s=0.1, horizon_steps=50, backend=backend)
     ctl = LandingController(cfg, lin.model())
@@ -63,10 +63,11 @@ def test_lands_softly_without_early_contact_and_releases(backend: str, lin) -> N
     phases = [c.phase for c in cmds]
     assert phases == sorted(phases)  # APPROACH -> TOUCHDOWN -> LOAD_TRANSFER -> RELEASED
     statuses = {c.status for c in cmds}
-    if backend == "daqp":
-        # exact solves; with the gap weight 10 the plan rides the envelope, and one tick in
-        # ~250 cannot meet it after a noisy estimate (measured: one 0.9 mm/s slack, the same
-        # for slack weights 1e2..1e4, so a real infeasibility, not an inexact penalty)
+    if backend != "osqp":
+        # exact solves (the active-set solvers); with the gap weight 10 the plan rides the
+        # envelope, and one tick in ~250 cannot meet it after a noisy estimate (measured: one
+        # 0.9 mm/s slack, the same for slack weights 1e2..1e4, so a real infeasibility, not an
+        # inexact penalty)
         slack = [c.slack_m for c in cmds if c.status == Status.CONSTRAINT_SLACK]
         assert statuses <= {Status.OK, Status.SOLVER_INACCURATE, Status.CONSTRAINT_SLACK}
         assert len(slack) <= 2 and max(slack, default=0.0) < 0.002
@@ -82,7 +83,7 @@ def test_lands_softly_without_early_contact_and_releases(backend: str, lin) -> N
         assert max(c.slack_m for c in cmds) < 0.005
 
 
-@pytest.mark.parametrize("backend", ["daqp", "osqp"])
+@pytest.mark.parametrize("backend", ["active_set", "daqp", "osqp"])
 def test_two_degrees_of_heel_ten_metres_up_lands_softly_and_never_early(backend, lin) -> None:
     """Closed loop on the linear model: from 2 deg initial heel (the deck at
     the landing point rolls +-0.31 m) and 10 m above the deck, touchdown |v_rel| < 0.02 m/s and
@@ -278,7 +279,7 @@ def test_landing_mpc_from_the_b354_ship() -> None:
     point = LandingPoint(x_m=70.0, y_m=8.8, z_m=13.5, mass_kg=36000.0, water_level_m=-2.5)
     assert point.roll_params == params  # the default
     mpc = LandingMPC(ship, point, MPCConfig(dt_s=0.1, horizon_steps=50))
-    assert mpc.config.backend == "daqp"
+    assert mpc.config.backend == "active_set"  # the default
     lm = mpc.model
     loaded = ship.add_mass(36000.0, 70.0, 8.8, 13.5 + 0.5 * point.container_height_m)
     # the two operating points: the static heels before and after the weight is on the ship

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import pytest
 
+from controller.config import BACKENDS, DEFAULT_BACKEND
 from controller.interface import Phase, Status, StepFlag
 from sim.replay import check_in_subprocess, load_trace
 
@@ -111,7 +112,7 @@ def test_the_traces_are_the_recording_scripts_cases() -> None:
 
 
 def test_the_traces_exercise_every_phase_and_the_fault_paths() -> None:
-    """What the replay covers: every phase, both backends, the solver faults, the monitors."""
+    """What the replay covers: every phase, every backend, the solver faults, the monitors."""
     phases: set[int] = set()
     statuses: set[int] = set()
     flags = 0
@@ -122,9 +123,9 @@ def test_the_traces_exercise_every_phase_and_the_fault_paths() -> None:
         statuses |= set(int(s) for s in t.commands["status"])
         for f in t.commands["flags"]:
             flags |= int(f)
-        backends.add(t.document.get("controller", {}).get("backend", "daqp"))
+        backends.add(t.document.get("controller", {}).get("backend", DEFAULT_BACKEND))
     assert phases == {int(p) for p in Phase}
-    assert backends == {"daqp", "osqp"}
+    assert backends == set(BACKENDS)
     for s in (Status.OK, Status.SOLVER_FAILED, Status.BAD_MEASUREMENT, Status.DRIVE_FAULT):
         assert int(s) in statuses, s.name
     for f in (

@@ -16,11 +16,11 @@ and load transfer), the corruptions are laid over them. Every step must:
   bad or stale.
 
 The controller is the one the simulator builds for the bundled paper scenario (5 s horizon),
-once with the DAQP backend (`N_EXAMPLES_DAQP` examples: 10,000 steps) and once with OSQP, the
-simulator's default (`N_EXAMPLES_OSQP`: fewer, OSQP spends its whole iteration budget on absurd
-states), with DAQP and the wave filter (`N_EXAMPLES_WAVE`), and with the active-set backend
-(`N_EXAMPLES_ACTIVE_SET`). Each test counts the steps it ran and asserts the count; together
-at least `MIN_FUZZED_STEPS` + 7,500.
+once with the default backend, the active-set solver (`N_EXAMPLES_ACTIVE_SET` examples: 10,000
+steps), with DAQP (`N_EXAMPLES_DAQP`), with OSQP (`N_EXAMPLES_OSQP`: fewer, OSQP spends its
+whole iteration budget on absurd states), and with the default backend and the wave filter
+(`N_EXAMPLES_WAVE`). Each test counts the steps it ran and asserts the count; together at least
+`MIN_FUZZED_STEPS` + 7,500.
 """
 
 from __future__ import annotations
@@ -43,10 +43,10 @@ pytest.importorskip("controller.mpc")
 #: Steps per hypothesis example and numbers of examples: 100 x (100 + 25 + 25 + 25) = 17,500
 #: steps.
 STEPS_PER_EXAMPLE = 100
-N_EXAMPLES_DAQP = 100
+N_EXAMPLES_ACTIVE_SET = 100
+N_EXAMPLES_DAQP = 25
 N_EXAMPLES_OSQP = 25
 N_EXAMPLES_WAVE = 25
-N_EXAMPLES_ACTIVE_SET = 25
 MIN_FUZZED_STEPS = 10_000
 
 _COUNT: dict = {"steps": 0, "examples": 0, "phases": set()}
@@ -354,10 +354,10 @@ def _fuzzer(n_examples: int):
 @pytest.mark.parametrize(
     ("backend", "wave_period_s", "n_examples", "min_steps"),
     [
-        ("daqp", 0.0, N_EXAMPLES_DAQP, MIN_FUZZED_STEPS),
+        ("active_set", 0.0, N_EXAMPLES_ACTIVE_SET, MIN_FUZZED_STEPS),
+        ("daqp", 0.0, N_EXAMPLES_DAQP, 2_500),
         ("osqp", 0.0, N_EXAMPLES_OSQP, 2_500),
-        ("daqp", 10.0, N_EXAMPLES_WAVE, 2_500),  # the wave filter (estimator.wave_period_s)
-        ("active_set", 0.0, N_EXAMPLES_ACTIVE_SET, 2_500),
+        ("active_set", 10.0, N_EXAMPLES_WAVE, 2_500),  # the wave filter (estimator.wave_period_s)
     ],
 )
 def test_fuzz_step(backend, wave_period_s, n_examples, min_steps) -> None:

@@ -129,6 +129,26 @@ def _int_views(iw: IA, n: int, m: int) -> tuple[IA, ...]:
     )  # fmt: skip
 
 
+@njit(cache=True)
+def _matrix_views(mw: FA, n: int, m: int) -> tuple[FA, FA, FA, FA, FA, FA]:
+    """The matrix workspace's parts: ``M`` (m, n), ``MT`` (n, m), ``R_inv`` (n, n), the
+    factor ``L`` (n + 1, n + 1), ``scale`` (m) and ``tol`` (3), each contiguous (``M``
+    first, so its rows keep the array's alignment)."""
+    a = m * n
+    b = 2 * a + n * n
+    c = b + (n + 1) * (n + 1)
+    return (
+        mw[0:a].reshape((m, n)), mw[a : 2 * a].reshape((n, m)),
+        mw[2 * a : b].reshape((n, n)), mw[b:c].reshape((n + 1, n + 1)), mw[c : c + m],
+        mw[c + m : c + m + 3],
+    )  # fmt: skip
+
+
+def matrix_size(n: int, m: int) -> int:
+    """Length of the matrix workspace."""
+    return 2 * m * n + n * n + (n + 1) * (n + 1) + m + 3
+
+
 def float_size(n: int, m: int) -> int:
     """Length of the float workspace for ``n`` variables and ``m`` rows."""
     return 6 * (n + 1) + 5 * n + 4 * m
@@ -248,7 +268,7 @@ def _remove(L: FA, fv: tuple[FA, ...], iv: tuple[IA, ...], r: int, zero_tol: flo
             state[_SING] = i
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FASTMATH)
 def _multipliers(L: FA, D: FA, d_w: FA, xf: FA, x: FA, lam_star: FA, k: int, reuse: int) -> None:
     """``lam* = -(L D L')^-1 d_W`` on the first ``k`` positions. The forward part ``xf =
     L^-1 (-d_W)`` is kept from the last call for the first ``reuse`` positions (a row added
@@ -390,14 +410,37 @@ def _most_violated(
     return ib, up
 
 
+@njit(cache=True)
+def _normalised_bounds(
+    bu: FA, bl: FA, scale: FA, sbu: FA, sbl: FA, r_ref: FA, slack: FA, primal_tol: float,
+    ref_valid: int,
+) -> int:  # fmt: skip
+    """The normalised bounds ``sbu, sbl`` (``+-inf`` where there is none; an ignored row,
+    of scale 0, gets zeros or infinities and is never looked at) and, if ``ref_valid``,
+    each row's ``slack`` at the reference. Returns 0, `EXIT_NONFINITE` on a NaN bound, or
+    else `EXIT_INFEASIBLE` on crossed bounds."""
+    bad = False
+    crossed = False
+    for i in range(bu.shape[0]):
+        b_u = bu[i]
+        b_l = bl[i]
+        s = scale[i]
+        hi = s * b_u if b_u < INF_BOUND else np.inf
+        lo = s * b_l if b_l > -INF_BOUND else -np.inf
+        bad |= np.isnan(b_u) | np.isnan(b_l)
+        crossed |= lo - hi > primal_tol
+        sbu[i] = hi
+        sbl[i] = lo
+        if ref_valid == 1:  # the reference value against the new bounds
+            slack[i] = min(hi - r_ref[i], r_ref[i] - lo)
+    if bad:
+        return EXIT_NONFINITE
+    return EXIT_INFEASIBLE if crossed else 0
+
+
 # ---------------------------------------------------------------------------- the solve
-@njit(
-    "int64(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1],"
-    " float64[::1], float64[::1], float64[::1], float64[::1], int64[::1], float64[::1])",
-    cache=True,
-    error_model="numpy",
-)
-def ldp_solve(
+@njit(cache=True, error_model="numpy")
+def _ldp_solve(
     M: NDArray[np.float64],  # noqa: N803 - the method's textbook names
     MT: NDArray[np.float64],  # noqa: N803
     R_inv: NDArray[np.float64],  # noqa: N803
@@ -462,15 +505,9 @@ def ldp_solve(
     for j in range(n):
         if not np.isfinite(v[j]):
             return EXIT_NONFINITE
-    # the normalised bounds (an ignored row has none)
-    for i in range(m):
-        if np.isnan(bu[i]) or np.isnan(bl[i]):
-            return EXIT_NONFINITE
-        s = scale[i]
-        sbu[i] = s * bu[i] if bu[i] < INF_BOUND and sense[i] != _IGNORED else np.inf
-        sbl[i] = s * bl[i] if bl[i] > -INF_BOUND and sense[i] != _IGNORED else -np.inf
-        if sbl[i] - sbu[i] > primal_tol:
-            return EXIT_INFEASIBLE  # (crossed bounds)
+    bad = _normalised_bounds(bu, bl, scale, sbu, sbl, r_ref, slack, primal_tol, state[_REF_VALID])
+    if bad != 0:
+        return bad
     # the previous working set: a dependent row left over, and rows whose bound is gone, leave
     if state[_SING] >= 0:
         _remove(L, fv, iv, state[_SING], zero_tol)
@@ -484,9 +521,6 @@ def ldp_solve(
         i = W[p]
         d_w[p] = (sbu[i] if upper[p] == 1 else sbl[i]) + _dot(M[i], v)
     state[_REUSE] = 0
-    if state[_REF_VALID] == 1:  # the reference values against the new bounds
-        for i in range(m):
-            slack[i] = min(sbu[i] - r_ref[i], r_ref[i] - sbl[i])
 
     flag = EXIT_ITERLIMIT
     it = 0
@@ -518,11 +552,52 @@ def ldp_solve(
     state[_ITERATIONS] = it
     if flag == EXIT_OPTIMAL:
         for i in range(n):  # w = R^-1 y
-            s = 0.0
-            for j in range(i, n):
-                s += R_inv[i, j] * y[j]
-            w[i] = s
+            w[i] = _dot(R_inv[i, i:], y[i:])
     return flag
+
+
+@njit(
+    "int64(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1],"
+    " float64[::1], float64[::1], float64[::1], float64[::1], int64[::1], float64[::1])",
+    cache=True,
+    error_model="numpy",
+)
+def ldp_solve(
+    M: NDArray[np.float64],  # noqa: N803 - the method's textbook names
+    MT: NDArray[np.float64],  # noqa: N803
+    R_inv: NDArray[np.float64],  # noqa: N803
+    L: NDArray[np.float64],  # noqa: N803
+    scale: NDArray[np.float64],
+    f: NDArray[np.float64],
+    bu: NDArray[np.float64],
+    bl: NDArray[np.float64],
+    fw: NDArray[np.float64],
+    iw: NDArray[np.int64],
+    tol: NDArray[np.float64],
+) -> int:
+    """One solve from the workspace's working set, the matrices passed one by one (the
+    entry for compiled callers that hold them; `_ldp_solve` documents the arguments)."""
+    return _ldp_solve(M, MT, R_inv, L, scale, f, bu, bl, fw, iw, tol)
+
+
+@njit(
+    "int64(float64[::1], float64[::1], int64[::1], float64[::1], float64[::1], float64[::1])",
+    cache=True,
+)
+def ldp_solve_ws(
+    mw: NDArray[np.float64],
+    fw: NDArray[np.float64],
+    iw: NDArray[np.int64],
+    f: NDArray[np.float64],
+    bu: NDArray[np.float64],
+    bl: NDArray[np.float64],
+) -> int:
+    """One solve from the workspace's working set, the matrices in one array ``mw``
+    (`_matrix_views`): six arguments, as `ActiveSetQP.solve` calls it (a compiled call costs
+    ~0.1 us an argument from Python)."""
+    n, m = f.shape[0], bu.shape[0]
+    M, MT, R_inv, L, scale, tol = _matrix_views(mw, n, m)
+    return _ldp_solve(M, MT, R_inv, L, scale, f, bu, bl, fw, iw, tol)
 
 
 @njit(
@@ -622,16 +697,18 @@ class ActiveSetQP:
             raise ConfigError(f"ms: {ms!r}; allowed an integer in [0, {n}]")
         self.n, self.ms, self.mg = n, int(ms), A.shape[0]
         self.m = self.ms + self.mg
-        self._tol = np.array(
-            [
-                require_range("primal_tol", primal_tol, 1e-14, 1e-3),
-                require_range("dual_tol", dual_tol, 0.0, 1e-3),
-                require_range("zero_tol", zero_tol, 1e-16, 1e-3),
-            ]
-        )
+        tol = [
+            require_range("primal_tol", primal_tol, 1e-14, 1e-3),
+            require_range("dual_tol", dual_tol, 0.0, 1e-3),
+            require_range("zero_tol", zero_tol, 1e-16, 1e-3),
+        ]
+        self._mw = np.zeros(matrix_size(n, self.m))
         self._fw = np.zeros(float_size(n, self.m))
         self._iw = np.zeros(int_size(n, self.m), dtype=np.int64)
-        self._L = np.zeros((n + 1, n + 1))
+        self._M, self._MT, self._R_inv, self._L, self._scale, self._tol = _matrix_views(
+            self._mw, n, self.m
+        )
+        self._tol[:] = tol
         views = _float_views(self._fw, n, self.m)
         self._lam, self.w = views[1], views[9]
         self._W, self._upper, self._sense, _rows, self._state = _int_views(self._iw, n, self.m)
@@ -662,10 +739,10 @@ class ActiveSetQP:
         zero = norm2 < self._tol[2]
         scale = 1.0 / np.sqrt(np.where(zero, 1.0, norm2))
         scale[zero] = 0.0
-        self._R_inv = np.ascontiguousarray(R_inv)
-        self._M = np.ascontiguousarray(M * scale[:, None])
-        self._MT = np.ascontiguousarray(self._M.T)
-        self._scale = scale
+        np.copyto(self._R_inv, R_inv)
+        np.copyto(self._M, M * scale[:, None])
+        np.copyto(self._MT, self._M.T)
+        np.copyto(self._scale, scale)
         rows, upper = self.working_set()
         self._sense[:] = np.where(zero, _IGNORED, _INACTIVE)
         self._state[_N_ACTIVE] = 0
@@ -741,21 +818,7 @@ class ActiveSetQP:
         the working set the workspace holds. Returns the exit flag (`EXIT_OPTIMAL` ...); the
         solution is `w` (valid after `EXIT_OPTIMAL`), the work `iterations`. Never raises on
         values (contiguous float64 arrays of those shapes are the caller's part)."""
-        return int(
-            ldp_solve(
-                self._M,
-                self._MT,
-                self._R_inv,
-                self._L,
-                self._scale,
-                f,
-                bu,
-                bl,
-                self._fw,
-                self._iw,
-                self._tol,
-            )  # fmt: skip
-        )
+        return int(ldp_solve_ws(self._mw, self._fw, self._iw, f, bu, bl))
 
     @property
     def iterations(self) -> int:

@@ -305,7 +305,7 @@ def test_bad_construction_names_the_field(kwargs: dict, needle: str) -> None:
 def test_a_solve_allocates_nothing_beyond_its_arguments() -> None:
     """numba's allocation counter over 20 hot solves (in a child process: the counter is
     switched on before numba starts): one allocation per array argument (numba's wrapper of
-    each, 11 per call, as for any jitted function, measured beside it), none in the solve."""
+    each, 6 per call, as for any jitted function, measured beside it), none in the solve."""
     import os
     import subprocess
     import sys
@@ -331,14 +331,14 @@ def test_a_solve_allocates_nothing_beyond_its_arguments() -> None:
         qp.solve(f, bu, bl)
 
         @njit
-        def eleven(a, b, c, d, e, g, h, i, j, k, m):
+        def six(a, b, c, d, e, g):
             return a.shape[0]
 
         x = np.zeros(3)
-        eleven(x, x, x, x, x, x, x, x, x, x, x)
+        six(x, x, x, x, x, x)
         s0 = rtsys.get_allocation_stats().alloc
         for _ in range(20):
-            eleven(x, x, x, x, x, x, x, x, x, x, x)
+            six(x, x, x, x, x, x)
         s1 = rtsys.get_allocation_stats().alloc
         for k in range(20):
             assert qp.solve(f + 0.05 * k, bu, bl) == 1
@@ -351,4 +351,4 @@ def test_a_solve_allocates_nothing_beyond_its_arguments() -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
     )
     wrappers, solves = (int(v) for v in out.stdout.split())
-    assert wrappers == 220 and solves == wrappers
+    assert wrappers == 120 and solves == wrappers

@@ -130,23 +130,22 @@ def _int_views(iw: IA, n: int, m: int) -> tuple[IA, ...]:
 
 
 @njit(cache=True)
-def _matrix_views(mw: FA, n: int, m: int) -> tuple[FA, FA, FA, FA, FA, FA]:
-    """The matrix workspace's parts: ``M`` (m, n), ``MT`` (n, m), ``R_inv`` (n, n), the
-    factor ``L`` (n + 1, n + 1), ``scale`` (m) and ``tol`` (3), each contiguous (``M``
-    first, so its rows keep the array's alignment)."""
+def _matrix_views(mw: FA, n: int, m: int) -> tuple[FA, FA, FA, FA, FA]:
+    """The matrix workspace's parts: ``M`` (m, n), ``R_inv`` (n, n), the factor ``L``
+    (n + 1, n + 1), ``scale`` (m) and ``tol`` (3), each contiguous (``M`` first, so its
+    rows keep the array's alignment)."""
     a = m * n
-    b = 2 * a + n * n
+    b = a + n * n
     c = b + (n + 1) * (n + 1)
     return (
-        mw[0:a].reshape((m, n)), mw[a : 2 * a].reshape((n, m)),
-        mw[2 * a : b].reshape((n, n)), mw[b:c].reshape((n + 1, n + 1)), mw[c : c + m],
-        mw[c + m : c + m + 3],
+        mw[0:a].reshape((m, n)), mw[a:b].reshape((n, n)), mw[b:c].reshape((n + 1, n + 1)),
+        mw[c : c + m], mw[c + m : c + m + 3],
     )  # fmt: skip
 
 
 def matrix_size(n: int, m: int) -> int:
     """Length of the matrix workspace."""
-    return 2 * m * n + n * n + (n + 1) * (n + 1) + m + 3
+    return m * n + n * n + (n + 1) * (n + 1) + m + 3
 
 
 def float_size(n: int, m: int) -> int:
@@ -345,19 +344,6 @@ def _excess(value: float, sbu_i: float, sbl_i: float) -> tuple[float, int]:
 
 
 @njit(cache=True, fastmath=_FASTMATH)
-def _row_values(MT: FA, y: FA, r: FA) -> None:
-    """``r = M y`` column by column (``MT`` = ``M'``, contiguous along the rows)."""
-    n, m = MT.shape
-    for i in range(m):
-        r[i] = 0.0
-    for j in range(n):
-        yj = y[j]
-        col = MT[j]
-        for i in range(m):
-            r[i] += col[i] * yj
-
-
-@njit(cache=True, fastmath=_FASTMATH)
 def _distance(a: FA, b: FA) -> float:
     s = 0.0
     for j in range(a.shape[0]):
@@ -368,7 +354,7 @@ def _distance(a: FA, b: FA) -> float:
 
 @njit(cache=True)
 def _most_violated(
-    M: FA, MT: FA, fv: tuple[FA, ...], iv: tuple[IA, ...], primal_tol: float
+    M: FA, fv: tuple[FA, ...], iv: tuple[IA, ...], primal_tol: float
 ) -> tuple[int, int]:
     """The most violated row at ``y`` beyond ``primal_tol`` and whether at its upper bound
     (-1: none), screened by the bound on the distance to the reference (module docstring)."""
@@ -395,7 +381,8 @@ def _most_violated(
                     ib = i
                     up = side
             return ib, up
-    _row_values(MT, y, r)
+    for i in range(m):  # all rows' values, row by row (M is the only matrix a solve reads)
+        r[i] = _dot(M[i], y)
     for j in range(n):
         y_ref[j] = y[j]
     state[_REF_VALID] = 1
@@ -442,7 +429,6 @@ def _normalised_bounds(
 @njit(cache=True, error_model="numpy")
 def _ldp_solve(
     M: NDArray[np.float64],  # noqa: N803 - the method's textbook names
-    MT: NDArray[np.float64],  # noqa: N803
     R_inv: NDArray[np.float64],  # noqa: N803
     L: NDArray[np.float64],  # noqa: N803
     scale: NDArray[np.float64],
@@ -460,8 +446,6 @@ def _ldp_solve(
     M : ndarray, shape (m, n)
         The rows in ``u`` (``[I 0; A] R^-1``), each of unit length (zero rows: ``sense``
         `_IGNORED`).
-    MT : ndarray, shape (n, m)
-        ``M'`` (contiguous along the rows: the pass over all rows).
     R_inv : ndarray, shape (n, n)
         ``R^-1``, upper triangular.
     L : ndarray, shape (n + 1, n + 1)
@@ -544,7 +528,7 @@ def _ldp_solve(
         for p in range(k):
             lam[p] = lam_star[p]
         _primal(M, W, lam, v, u, y, k)
-        i, up = _most_violated(M, MT, fv, iv, primal_tol)
+        i, up = _most_violated(M, fv, iv, primal_tol)
         if i < 0:
             flag = EXIT_OPTIMAL
             break
@@ -576,8 +560,10 @@ def ldp_solve(
     tol: NDArray[np.float64],
 ) -> int:
     """One solve from the workspace's working set, the matrices passed one by one (the
-    entry for compiled callers that hold them; `_ldp_solve` documents the arguments)."""
-    return _ldp_solve(M, MT, R_inv, L, scale, f, bu, bl, fw, iw, tol)
+    entry for compiled callers that hold them; `_ldp_solve` documents the arguments).
+    ``MT`` is not read (any C-contiguous 2-D array; `ActiveSetQP` passes an empty one): a
+    pass over all rows reads ``M`` row by row, so a solve reads one matrix of ``m n``."""
+    return _ldp_solve(M, R_inv, L, scale, f, bu, bl, fw, iw, tol)
 
 
 @njit(
@@ -596,8 +582,8 @@ def ldp_solve_ws(
     (`_matrix_views`): six arguments, as `ActiveSetQP.solve` calls it (a compiled call costs
     ~0.1 us an argument from Python)."""
     n, m = f.shape[0], bu.shape[0]
-    M, MT, R_inv, L, scale, tol = _matrix_views(mw, n, m)
-    return _ldp_solve(M, MT, R_inv, L, scale, f, bu, bl, fw, iw, tol)
+    M, R_inv, L, scale, tol = _matrix_views(mw, n, m)
+    return _ldp_solve(M, R_inv, L, scale, f, bu, bl, fw, iw, tol)
 
 
 @njit(
@@ -705,9 +691,9 @@ class ActiveSetQP:
         self._mw = np.zeros(matrix_size(n, self.m))
         self._fw = np.zeros(float_size(n, self.m))
         self._iw = np.zeros(int_size(n, self.m), dtype=np.int64)
-        self._M, self._MT, self._R_inv, self._L, self._scale, self._tol = _matrix_views(
-            self._mw, n, self.m
-        )
+        self._M, self._R_inv, self._L, self._scale, self._tol = _matrix_views(self._mw, n, self.m)
+        #: `ldp_solve`'s ``MT`` argument, which it does not read.
+        self._MT = np.zeros((0, 0))
         self._tol[:] = tol
         views = _float_views(self._fw, n, self.m)
         self._lam, self.w = views[1], views[9]
@@ -741,7 +727,6 @@ class ActiveSetQP:
         scale[zero] = 0.0
         np.copyto(self._R_inv, R_inv)
         np.copyto(self._M, M * scale[:, None])
-        np.copyto(self._MT, self._M.T)
         np.copyto(self._scale, scale)
         rows, upper = self.working_set()
         self._sense[:] = np.where(zero, _IGNORED, _INACTIVE)

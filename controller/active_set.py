@@ -35,10 +35,17 @@ bounds ``s_i bl_i, s_i bu_i`` with ``s_i`` its normalisation). A row has unit le
 ``|y - y_ref|`` inside its (current) bounds cannot be violated at ``y`` and is skipped; only
 the others get a dot product. When more than `REFRESH_FRACTION` of the rows are left
 (``y`` far from the reference), all values are computed at once (one pass over ``M``,
-column by column) and ``y`` becomes the reference. The reference does not depend on the
+row by row) and ``y`` becomes the reference. The reference does not depend on the
 bounds, so it carries over from one solve to the next; the screened rows are those that
-can be active, whatever the step changed. The pivoting is DAQP's (the most violated row of
-all), the work that of the few rows near their bounds.
+can be active, whatever the step changed. Within a solve the bound follows ``y``'s path:
+with ``s`` the path's length since the solve's first screening (distance ``delta_1`` to
+the reference), a row skipped there cannot be violated before ``s`` reaches its slack
+less ``delta_1``, and a row computed at path length ``s'``, its value ``e`` inside its
+bounds, not before ``s' + e`` (its ``expiry``, one number a row: each later screening
+compares one array with ``s``). ``y`` moves little within a solve, so the later
+screenings compute few rows: 224 dot products a solve against 423 with the reference
+bound alone, N = 50, the four bundled closed loops. The pivoting is DAQP's (the most
+violated row of all), the work that of the few rows near their bounds.
 
 All arrays live in the workspace (`ActiveSetQP`); a solve allocates nothing. The kernels
 are compiled at import (``@njit(cache=True)``, from numba's on-disk cache after the first
@@ -85,10 +92,13 @@ _INACTIVE, _ACTIVE, _IGNORED = 0, 1, 2
 #: ``state`` entries (the integer workspace's last block): the working set's size, the
 #: position of a dependent row in it (-1: none), the last solve's iterations, the iteration
 #: limit, whether ``r`` holds ``M y_ref``, the last solve's passes over all rows and its
-#: rows' dot products, the working-set positions whose ``xf`` is valid, and a count of the
-#: matrices set (a snapshot of other matrices is re-factorised when restored).
-_N_ACTIVE, _SING, _ITERATIONS, _LIMIT, _REF_VALID, _PASSES, _DOTS, _REUSE, _MATRICES = range(9)
-_N_STATE = 9
+#: rows' dot products, the working-set positions whose ``xf`` is valid, a count of the
+#: matrices set (a snapshot of other matrices is re-factorised when restored) and the
+#: screenings so far in this solve.
+_N_ACTIVE, _SING, _ITERATIONS, _LIMIT, _REF_VALID, _PASSES, _DOTS, _REUSE, _MATRICES, _SCREENS = (
+    range(10)
+)
+_N_STATE = 10
 #: The dot products' reassociation (vectorised sums); no flag that assumes finite values.
 _FASTMATH = {"reassoc", "contract"}
 #: Shorthands of the kernels' array types.
@@ -102,17 +112,20 @@ def _float_views(fw: FA, n: int, m: int) -> tuple[FA, ...]:
     """The float workspace's parts: per working-set position (``n + 1``: a dependent row may
     sit at position ``n`` until it is resolved) ``D, lam, lam_star, d_w``, ``x`` (scratch)
     and ``xf`` (``L^-1 (-d_W)``, kept for the positions before the first change); per
-    variable ``v, u, y, w, y_ref``; per row ``r`` (the rows' values at ``y_ref``), the
-    normalised bounds ``sbu, sbl`` (``+-inf`` where there is none) and ``slack``, the
-    distance of ``r`` inside them (negative: outside)."""
+    variable ``v, u, y, w, y_ref`` and ``y_last`` (the last screening's ``y``); per row
+    ``r`` (the rows' values at ``y_ref``), the normalised bounds ``sbu, sbl`` (``+-inf``
+    where there is none), ``slack``, the distance of ``r`` inside them (negative: outside),
+    and ``expiry``, the path length up to which the row cannot be violated (``+inf`` for a
+    row in the working set); then ``path``, the path's length in this solve."""
     k = n + 1
     a = 6 * k  # the per-variable parts start here, the per-row ones at b
-    b = a + 5 * n
+    b = a + 6 * n
     return (
         fw[0:k], fw[k : 2 * k], fw[2 * k : 3 * k], fw[3 * k : 4 * k], fw[4 * k : 5 * k],
         fw[5 * k : a], fw[a : a + n], fw[a + n : a + 2 * n], fw[a + 2 * n : a + 3 * n],
-        fw[a + 3 * n : a + 4 * n], fw[a + 4 * n : b], fw[b : b + m], fw[b + m : b + 2 * m],
-        fw[b + 2 * m : b + 3 * m], fw[b + 3 * m : b + 4 * m],
+        fw[a + 3 * n : a + 4 * n], fw[a + 4 * n : a + 5 * n], fw[a + 5 * n : b],
+        fw[b : b + m], fw[b + m : b + 2 * m], fw[b + 2 * m : b + 3 * m],
+        fw[b + 3 * m : b + 4 * m], fw[b + 4 * m : b + 5 * m], fw[b + 5 * m : b + 5 * m + 1],
     )  # fmt: skip
 
 
@@ -150,7 +163,7 @@ def matrix_size(n: int, m: int) -> int:
 
 def float_size(n: int, m: int) -> int:
     """Length of the float workspace for ``n`` variables and ``m`` rows."""
-    return 6 * (n + 1) + 5 * n + 4 * m
+    return 6 * (n + 1) + 6 * n + 5 * m + 1
 
 
 def int_size(n: int, m: int) -> int:
@@ -198,7 +211,7 @@ def _add(
     multiplier ``lam0``; its factor row by a forward solve. A row that depends on the set
     (``D`` below ``zero_tol``, or ``n`` rows already) is marked singular."""
     n = M.shape[1]
-    D, lam, _ls, d_w, x, _xf, v, _u, _y, _w, _yr, _r, sbu, sbl, _sk = fv
+    D, lam, _ls, d_w, x, _xf, v, _u, _y, _w, _yr, _yl, _r, sbu, sbl, _sk, expiry, _s = fv
     W, upper, sense, _rows, state = iv
     k = state[_N_ACTIVE]
     mi = M[i]
@@ -215,6 +228,7 @@ def _add(
     lam[k] = lam0
     d_w[k] = (sbu[i] if up == 1 else sbl[i]) + _dot(mi, v)
     sense[i] = _ACTIVE
+    expiry[i] = np.inf
     state[_N_ACTIVE] = k + 1
     if d < zero_tol or k == n:
         state[_SING] = k
@@ -228,10 +242,11 @@ def _remove(L: FA, fv: tuple[FA, ...], iv: tuple[IA, ...], r: int, zero_tol: flo
     column below ``r``; Gill, Golub, Murray, Saunders 1974, method C1), row by row of ``L``
     (contiguous), the columns' multipliers ``p`` and ``beta`` kept in ``lam_star`` and ``x``
     (scratch here)."""
-    D, lam, p, d_w, beta, _xf, _v, _u, _y, _w, _yr, _r, _su, _sl, _sk = fv
+    D, lam, p, d_w, beta, _xf, _v, _u, _y, _w, _yr, _yl, _r, _su, _sl, _sk, expiry, _s = fv
     W, upper, sense, _rows, state = iv
     k = state[_N_ACTIVE]
     sense[W[r]] = _INACTIVE
+    expiry[W[r]] = -np.inf  # (looked at in the next screening)
     if r < state[_REUSE]:
         state[_REUSE] = r
     alpha = D[r]
@@ -359,23 +374,36 @@ def _most_violated(
     """The most violated row at ``y`` beyond ``primal_tol`` and whether at its upper bound
     (-1: none), screened by the bound on the distance to the reference (module docstring)."""
     m, n = M.shape
-    _D, _l, _ls, _d, _x, _xf, _v, _u, y, _w, y_ref, r, sbu, sbl, slack = fv
+    _D, _l, _ls, _d, _x, _xf, _v, _u, y, _w, y_ref, y_last, r, sbu, sbl, slack, expiry, path = fv
     _W, _up, sense, rows, state = iv
     best = primal_tol
     ib = -1
     up = 1
     if state[_REF_VALID] == 1:
-        delta = _distance(y, y_ref)
         count = 0
-        for i in range(m):  # within delta of a bound at the reference
-            if slack[i] < delta and sense[i] == _INACTIVE:
+        if state[_SCREENS] == 0:  # the solve's first: within delta of a bound at y_ref
+            delta = _distance(y, y_ref)
+            s_now = 0.0
+            for i in range(m):
+                inactive = sense[i] == _INACTIVE
+                rows[count] = i  # (kept if so: no branch)
+                count += (slack[i] < delta) & inactive
+                expiry[i] = slack[i] - delta if inactive else np.inf
+        else:  # within the path since the first of a bound, at y_ref or at the row's value
+            s_now = path[0] + _distance(y, y_last)
+            for i in range(m):
                 rows[count] = i
-                count += 1
+                count += expiry[i] <= s_now
+        path[0] = s_now
+        for j in range(n):
+            y_last[j] = y[j]
+        state[_SCREENS] += 1
         if count <= REFRESH_FRACTION * m:
             state[_DOTS] += count
             for t in range(count):
                 i = rows[t]
                 e, side = _excess(_dot(M[i], y), sbu[i], sbl[i])
+                expiry[i] = s_now - e
                 if e > best:
                     best = e
                     ib = i
@@ -385,11 +413,15 @@ def _most_violated(
         r[i] = _dot(M[i], y)
     for j in range(n):
         y_ref[j] = y[j]
+        y_last[j] = y[j]
+    path[0] = 0.0
     state[_REF_VALID] = 1
+    state[_SCREENS] = 1
     state[_PASSES] += 1
     for i in range(m):
         e, side = _excess(r[i], sbu[i], sbl[i])
         slack[i] = -e
+        expiry[i] = -e if sense[i] == _INACTIVE else np.inf
         if e > best and sense[i] == _INACTIVE:
             best = e
             ib = i
@@ -472,7 +504,7 @@ def _ldp_solve(
     m, n = M.shape
     fv = _float_views(fw, n, m)
     iv = _int_views(iw, n, m)
-    D, lam, lam_star, d_w, x, xf, v, u, y, w, _yr, r_ref, sbu, sbl, slack = fv
+    D, lam, lam_star, d_w, x, xf, v, u, y, w, _yr, _yl, r_ref, sbu, sbl, slack, _ex, _s = fv
     W, upper, sense, _rows, state = iv
     primal_tol, dual_tol, zero_tol = tol[0], tol[1], tol[2]
     state[_ITERATIONS] = 0
@@ -505,6 +537,7 @@ def _ldp_solve(
         i = W[p]
         d_w[p] = (sbu[i] if upper[p] == 1 else sbl[i]) + _dot(M[i], v)
     state[_REUSE] = 0
+    state[_SCREENS] = 0
 
     flag = EXIT_ITERLIMIT
     it = 0

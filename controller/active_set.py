@@ -145,20 +145,20 @@ def _int_views(iw: IA, n: int, m: int) -> tuple[IA, ...]:
 @njit(cache=True)
 def _matrix_views(mw: FA, n: int, m: int) -> tuple[FA, FA, FA, FA, FA]:
     """The matrix workspace's parts: ``M`` (m, n), ``R_inv`` (n, n), the factor ``L``
-    (n + 1, n + 1), ``scale`` (m) and ``tol`` (3), each contiguous (``M`` first, so its
+    (n + 1, n + 1), ``scale`` (m) and ``tol`` (4), each contiguous (``M`` first, so its
     rows keep the array's alignment)."""
     a = m * n
     b = a + n * n
     c = b + (n + 1) * (n + 1)
     return (
         mw[0:a].reshape((m, n)), mw[a:b].reshape((n, n)), mw[b:c].reshape((n + 1, n + 1)),
-        mw[c : c + m], mw[c + m : c + m + 3],
+        mw[c : c + m], mw[c + m : c + m + 4],
     )  # fmt: skip
 
 
 def matrix_size(n: int, m: int) -> int:
     """Length of the matrix workspace."""
-    return m * n + n * n + (n + 1) * (n + 1) + m + 3
+    return m * n + n * n + (n + 1) * (n + 1) + m + 4
 
 
 def float_size(n: int, m: int) -> int:
@@ -369,7 +369,7 @@ def _distance(a: FA, b: FA) -> float:
 
 @njit(cache=True)
 def _most_violated(
-    M: FA, fv: tuple[FA, ...], iv: tuple[IA, ...], primal_tol: float
+    M: FA, fv: tuple[FA, ...], iv: tuple[IA, ...], primal_tol: float, refresh_fraction: float
 ) -> tuple[int, int]:
     """The most violated row at ``y`` beyond ``primal_tol`` and whether at its upper bound
     (-1: none), screened by the bound on the distance to the reference (module docstring)."""
@@ -398,7 +398,7 @@ def _most_violated(
         for j in range(n):
             y_last[j] = y[j]
         state[_SCREENS] += 1
-        if count <= REFRESH_FRACTION * m:
+        if count <= refresh_fraction * m:
             state[_DOTS] += count
             for t in range(count):
                 i = rows[t]
@@ -490,10 +490,10 @@ def _ldp_solve(
     fw, iw : ndarray
         The float and integer workspaces (`_float_views`, `_int_views`; updated: the
         solution ``w``, the working set, the reference values, the state).
-    tol : ndarray, shape (3,)
+    tol : ndarray, shape (4,)
         ``primal_tol`` (a row's normalised violation that adds it), ``dual_tol`` (a
         multiplier's wrong sign that drops it), ``zero_tol`` (a factor pivot below which a
-        row depends on the set).
+        row depends on the set), the screening's ``refresh_fraction``.
 
     Returns
     -------
@@ -506,7 +506,7 @@ def _ldp_solve(
     iv = _int_views(iw, n, m)
     D, lam, lam_star, d_w, x, xf, v, u, y, w, _yr, _yl, r_ref, sbu, sbl, slack, _ex, _s = fv
     W, upper, sense, _rows, state = iv
-    primal_tol, dual_tol, zero_tol = tol[0], tol[1], tol[2]
+    primal_tol, dual_tol, zero_tol, refresh = tol[0], tol[1], tol[2], tol[3]
     state[_ITERATIONS] = 0
     state[_PASSES] = 0
     state[_DOTS] = 0
@@ -561,7 +561,7 @@ def _ldp_solve(
         for p in range(k):
             lam[p] = lam_star[p]
         _primal(M, W, lam, v, u, y, k)
-        i, up = _most_violated(M, fv, iv, primal_tol)
+        i, up = _most_violated(M, fv, iv, primal_tol, refresh)
         if i < 0:
             flag = EXIT_OPTIMAL
             break
@@ -686,6 +686,9 @@ class ActiveSetQP:
         [1e-16, 1e-3].
     iteration_limit : int
         Iterations per solve, in [1, 100000] (`set_iteration_limit`).
+    refresh_fraction : float
+        All rows are computed at a screening that leaves more than this fraction of them, in
+        [0, 1] (default `REFRESH_FRACTION`; 0: all at every screening, DAQP's plain search).
 
     Raises
     ------
@@ -704,6 +707,7 @@ class ActiveSetQP:
         dual_tol: float = 1e-12,
         zero_tol: float = 1e-11,
         iteration_limit: int = 2000,
+        refresh_fraction: float = REFRESH_FRACTION,
     ) -> None:
         H = np.asarray(H, dtype=float)
         A = np.asarray(A, dtype=float)
@@ -720,6 +724,7 @@ class ActiveSetQP:
             require_range("primal_tol", primal_tol, 1e-14, 1e-3),
             require_range("dual_tol", dual_tol, 0.0, 1e-3),
             require_range("zero_tol", zero_tol, 1e-16, 1e-3),
+            require_range("refresh_fraction", refresh_fraction, 0.0, 1.0),
         ]
         self._mw = np.zeros(matrix_size(n, self.m))
         self._fw = np.zeros(float_size(n, self.m))

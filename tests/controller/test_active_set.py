@@ -19,6 +19,7 @@ from controller.active_set import (
     EXIT_NONFINITE,
     EXIT_OPTIMAL,
     ActiveSetQP,
+    ldp_solve,
 )
 from ship_model.errors import ConfigError
 
@@ -293,6 +294,7 @@ def test_snapshot_and_restore_repeat_a_solve_bit_for_bit() -> None:
         ({"ms": 4}, "ms: 4"),
         ({"primal_tol": 0.1}, "primal_tol"),
         ({"iteration_limit": 0}, "iterations"),
+        ({"refresh_fraction": 1.5}, "refresh_fraction"),
         ({"H": np.full((3, 3), np.nan)}, "must be finite"),
     ],
 )
@@ -352,3 +354,77 @@ def test_a_solve_allocates_nothing_beyond_its_arguments() -> None:
     )
     wrappers, solves = (int(v) for v in out.stdout.split())
     assert wrappers == 120 and solves == wrappers
+
+
+def _drifting_sequence(rng: np.random.Generator, p: dict, steps: int):
+    """``steps`` problems whose linear term and finite bounds drift (a receding horizon's)."""
+    f, bu, bl = p["f"].copy(), p["bu"].copy(), p["bl"].copy()
+    finite_u, finite_l = bu < 1e29, bl > -1e29
+    for _ in range(steps):
+        f += 0.3 * rng.normal(size=f.shape)
+        shift = 0.05 * rng.normal(size=bu.shape)
+        bu[finite_u] += shift[finite_u]
+        bl[finite_l] += shift[finite_l]
+        yield f.copy(), bu.copy(), bl.copy()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_screening_changes_the_work_not_the_pivots(seed: int) -> None:
+    """Against the plain search (``refresh_fraction`` 0: every row computed at every
+    screening, DAQP's), a hot sequence with the screening takes the same pivots: the same
+    iterations and working sets, the same solutions bit for bit (a row's value is the same
+    dot product either way), for fewer row products."""
+    rng = np.random.default_rng(100 + seed)
+    p = random_qp(rng, 30, 80, 30)
+    screened = ActiveSetQP(p["H"], p["A"], p["ms"])
+    plain = ActiveSetQP(p["H"], p["A"], p["ms"], refresh_fraction=0.0)
+    work_screened = work_plain = 0
+    for f, bu, bl in _drifting_sequence(rng, p, 30):
+        assert screened.solve(f, bu, bl) == plain.solve(f, bu, bl) == EXIT_OPTIMAL
+        assert screened.iterations == plain.iterations
+        assert np.array_equal(screened.w, plain.w)
+        for a, b in zip(screened.working_set(), plain.working_set(), strict=True):
+            assert np.array_equal(a, b)
+        passes, dots = screened.row_work
+        work_screened += passes * screened.m + dots
+        passes, dots = plain.row_work
+        work_plain += passes * plain.m + dots
+    assert work_screened < work_plain
+
+
+def test_the_screening_on_a_landing_approach_takes_the_plain_searchs_pivots(oscillator) -> None:
+    """The landing QP (N = 50, the envelope's many rows near their bounds) along an approach
+    from 15 m to 0.3 m above the deck: as above, bit for bit against the plain search."""
+    from controller.config import MPCConfig
+    from controller.qp_active_set import ActiveSetBackend
+
+    cfg = MPCConfig(horizon_steps=50, dt_s=0.05, deadline_s=0.05)
+    be = ActiveSetBackend(oscillator.qp(cfg), cfg, time_limit_s=30.0)
+    screened = ActiveSetQP(be._H, be._A, be._nc, primal_tol=1e-9)
+    plain = ActiveSetQP(be._H, be._A, be._nc, primal_tol=1e-9, refresh_fraction=0.0)
+    far = np.array([0.026, -8.7e-5, 1.7e-6, 15.2, -0.0024, -0.0024, 0.0])
+    near = np.array([0.01, 0.002, 0.0, 0.3, -0.3, -0.3, 0.02])
+    iterations = 0
+    for t in np.linspace(0.0, 1.0, 40):
+        be._fill((1.0 - t) * far + t * near)
+        assert screened.solve(be._f, be._bu, be._bl) == EXIT_OPTIMAL
+        assert plain.solve(be._f, be._bu, be._bl) == EXIT_OPTIMAL
+        assert screened.iterations == plain.iterations
+        assert np.array_equal(screened.w, plain.w)
+        iterations += screened.iterations
+    assert iterations > 80  # the working set changed along the way
+
+
+def test_the_compiled_callers_entry_equals_the_workspaces() -> None:
+    """`ldp_solve` (the matrices one by one, for compiled callers) and `ActiveSetQP.solve`
+    (`ldp_solve_ws`, one matrix array) on a hot sequence: bit for bit."""
+    rng = np.random.default_rng(31)
+    p = random_qp(rng, 20, 60, 20)
+    a = ActiveSetQP(p["H"], p["A"], p["ms"])
+    b = ActiveSetQP(p["H"], p["A"], p["ms"])
+    for f, bu, bl in _drifting_sequence(rng, p, 10):
+        flag = ldp_solve(
+            b._M, b._MT, b._R_inv, b._L, b._scale, f, bu, bl, b._fw, b._iw, b._tol
+        )  # fmt: skip
+        assert flag == a.solve(f, bu, bl) == EXIT_OPTIMAL
+        assert a.iterations == b.iterations and np.array_equal(a.w, b.w)

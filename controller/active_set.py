@@ -35,10 +35,17 @@ bounds ``s_i bl_i, s_i bu_i`` with ``s_i`` its normalisation). A row has unit le
 ``|y - y_ref|`` inside its (current) bounds cannot be violated at ``y`` and is skipped; only
 the others get a dot product. When more than `REFRESH_FRACTION` of the rows are left
 (``y`` far from the reference), all values are computed at once (one pass over ``M``,
-column by column) and ``y`` becomes the reference. The reference does not depend on the
+row by row) and ``y`` becomes the reference. The reference does not depend on the
 bounds, so it carries over from one solve to the next; the screened rows are those that
-can be active, whatever the step changed. The pivoting is DAQP's (the most violated row of
-all), the work that of the few rows near their bounds.
+can be active, whatever the step changed. Within a solve the bound follows ``y``'s path:
+with ``s`` the path's length since the solve's first screening (distance ``delta_1`` to
+the reference), a row skipped there cannot be violated before ``s`` reaches its slack
+less ``delta_1``, and a row computed at path length ``s'``, its value ``e`` inside its
+bounds, not before ``s' + e`` (its ``expiry``, one number a row: each later screening
+compares one array with ``s``). ``y`` moves little within a solve, so the later
+screenings compute few rows: 224 dot products a solve against 423 with the reference
+bound alone, N = 50, the four bundled closed loops. The pivoting is DAQP's (the most
+violated row of all), the work that of the few rows near their bounds.
 
 All arrays live in the workspace (`ActiveSetQP`); a solve allocates nothing. The kernels
 are compiled at import (``@njit(cache=True)``, from numba's on-disk cache after the first
@@ -85,10 +92,13 @@ _INACTIVE, _ACTIVE, _IGNORED = 0, 1, 2
 #: ``state`` entries (the integer workspace's last block): the working set's size, the
 #: position of a dependent row in it (-1: none), the last solve's iterations, the iteration
 #: limit, whether ``r`` holds ``M y_ref``, the last solve's passes over all rows and its
-#: rows' dot products, the working-set positions whose ``xf`` is valid, and a count of the
-#: matrices set (a snapshot of other matrices is re-factorised when restored).
-_N_ACTIVE, _SING, _ITERATIONS, _LIMIT, _REF_VALID, _PASSES, _DOTS, _REUSE, _MATRICES = range(9)
-_N_STATE = 9
+#: rows' dot products, the working-set positions whose ``xf`` is valid, a count of the
+#: matrices set (a snapshot of other matrices is re-factorised when restored) and the
+#: screenings so far in this solve.
+_N_ACTIVE, _SING, _ITERATIONS, _LIMIT, _REF_VALID, _PASSES, _DOTS, _REUSE, _MATRICES, _SCREENS = (
+    range(10)
+)
+_N_STATE = 10
 #: The dot products' reassociation (vectorised sums); no flag that assumes finite values.
 _FASTMATH = {"reassoc", "contract"}
 #: Shorthands of the kernels' array types.
@@ -102,17 +112,20 @@ def _float_views(fw: FA, n: int, m: int) -> tuple[FA, ...]:
     """The float workspace's parts: per working-set position (``n + 1``: a dependent row may
     sit at position ``n`` until it is resolved) ``D, lam, lam_star, d_w``, ``x`` (scratch)
     and ``xf`` (``L^-1 (-d_W)``, kept for the positions before the first change); per
-    variable ``v, u, y, w, y_ref``; per row ``r`` (the rows' values at ``y_ref``), the
-    normalised bounds ``sbu, sbl`` (``+-inf`` where there is none) and ``slack``, the
-    distance of ``r`` inside them (negative: outside)."""
+    variable ``v, u, y, w, y_ref`` and ``y_last`` (the last screening's ``y``); per row
+    ``r`` (the rows' values at ``y_ref``), the normalised bounds ``sbu, sbl`` (``+-inf``
+    where there is none), ``slack``, the distance of ``r`` inside them (negative: outside),
+    and ``expiry``, the path length up to which the row cannot be violated (``+inf`` for a
+    row in the working set); then ``path``, the path's length in this solve."""
     k = n + 1
     a = 6 * k  # the per-variable parts start here, the per-row ones at b
-    b = a + 5 * n
+    b = a + 6 * n
     return (
         fw[0:k], fw[k : 2 * k], fw[2 * k : 3 * k], fw[3 * k : 4 * k], fw[4 * k : 5 * k],
         fw[5 * k : a], fw[a : a + n], fw[a + n : a + 2 * n], fw[a + 2 * n : a + 3 * n],
-        fw[a + 3 * n : a + 4 * n], fw[a + 4 * n : b], fw[b : b + m], fw[b + m : b + 2 * m],
-        fw[b + 2 * m : b + 3 * m], fw[b + 3 * m : b + 4 * m],
+        fw[a + 3 * n : a + 4 * n], fw[a + 4 * n : a + 5 * n], fw[a + 5 * n : b],
+        fw[b : b + m], fw[b + m : b + 2 * m], fw[b + 2 * m : b + 3 * m],
+        fw[b + 3 * m : b + 4 * m], fw[b + 4 * m : b + 5 * m], fw[b + 5 * m : b + 5 * m + 1],
     )  # fmt: skip
 
 
@@ -129,9 +142,28 @@ def _int_views(iw: IA, n: int, m: int) -> tuple[IA, ...]:
     )  # fmt: skip
 
 
+@njit(cache=True)
+def _matrix_views(mw: FA, n: int, m: int) -> tuple[FA, FA, FA, FA, FA]:
+    """The matrix workspace's parts: ``M`` (m, n), ``R_inv`` (n, n), the factor ``L``
+    (n + 1, n + 1), ``scale`` (m) and ``tol`` (4), each contiguous (``M`` first, so its
+    rows keep the array's alignment)."""
+    a = m * n
+    b = a + n * n
+    c = b + (n + 1) * (n + 1)
+    return (
+        mw[0:a].reshape((m, n)), mw[a:b].reshape((n, n)), mw[b:c].reshape((n + 1, n + 1)),
+        mw[c : c + m], mw[c + m : c + m + 4],
+    )  # fmt: skip
+
+
+def matrix_size(n: int, m: int) -> int:
+    """Length of the matrix workspace."""
+    return m * n + n * n + (n + 1) * (n + 1) + m + 4
+
+
 def float_size(n: int, m: int) -> int:
     """Length of the float workspace for ``n`` variables and ``m`` rows."""
-    return 6 * (n + 1) + 5 * n + 4 * m
+    return 6 * (n + 1) + 6 * n + 5 * m + 1
 
 
 def int_size(n: int, m: int) -> int:
@@ -179,7 +211,7 @@ def _add(
     multiplier ``lam0``; its factor row by a forward solve. A row that depends on the set
     (``D`` below ``zero_tol``, or ``n`` rows already) is marked singular."""
     n = M.shape[1]
-    D, lam, _ls, d_w, x, _xf, v, _u, _y, _w, _yr, _r, sbu, sbl, _sk = fv
+    D, lam, _ls, d_w, x, _xf, v, _u, _y, _w, _yr, _yl, _r, sbu, sbl, _sk, expiry, _s = fv
     W, upper, sense, _rows, state = iv
     k = state[_N_ACTIVE]
     mi = M[i]
@@ -196,6 +228,7 @@ def _add(
     lam[k] = lam0
     d_w[k] = (sbu[i] if up == 1 else sbl[i]) + _dot(mi, v)
     sense[i] = _ACTIVE
+    expiry[i] = np.inf
     state[_N_ACTIVE] = k + 1
     if d < zero_tol or k == n:
         state[_SING] = k
@@ -209,10 +242,11 @@ def _remove(L: FA, fv: tuple[FA, ...], iv: tuple[IA, ...], r: int, zero_tol: flo
     column below ``r``; Gill, Golub, Murray, Saunders 1974, method C1), row by row of ``L``
     (contiguous), the columns' multipliers ``p`` and ``beta`` kept in ``lam_star`` and ``x``
     (scratch here)."""
-    D, lam, p, d_w, beta, _xf, _v, _u, _y, _w, _yr, _r, _su, _sl, _sk = fv
+    D, lam, p, d_w, beta, _xf, _v, _u, _y, _w, _yr, _yl, _r, _su, _sl, _sk, expiry, _s = fv
     W, upper, sense, _rows, state = iv
     k = state[_N_ACTIVE]
     sense[W[r]] = _INACTIVE
+    expiry[W[r]] = -np.inf  # (looked at in the next screening)
     if r < state[_REUSE]:
         state[_REUSE] = r
     alpha = D[r]
@@ -248,7 +282,7 @@ def _remove(L: FA, fv: tuple[FA, ...], iv: tuple[IA, ...], r: int, zero_tol: flo
             state[_SING] = i
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=_FASTMATH)
 def _multipliers(L: FA, D: FA, d_w: FA, xf: FA, x: FA, lam_star: FA, k: int, reuse: int) -> None:
     """``lam* = -(L D L')^-1 d_W`` on the first ``k`` positions. The forward part ``xf =
     L^-1 (-d_W)`` is kept from the last call for the first ``reuse`` positions (a row added
@@ -325,19 +359,6 @@ def _excess(value: float, sbu_i: float, sbl_i: float) -> tuple[float, int]:
 
 
 @njit(cache=True, fastmath=_FASTMATH)
-def _row_values(MT: FA, y: FA, r: FA) -> None:
-    """``r = M y`` column by column (``MT`` = ``M'``, contiguous along the rows)."""
-    n, m = MT.shape
-    for i in range(m):
-        r[i] = 0.0
-    for j in range(n):
-        yj = y[j]
-        col = MT[j]
-        for i in range(m):
-            r[i] += col[i] * yj
-
-
-@njit(cache=True, fastmath=_FASTMATH)
 def _distance(a: FA, b: FA) -> float:
     s = 0.0
     for j in range(a.shape[0]):
@@ -348,41 +369,59 @@ def _distance(a: FA, b: FA) -> float:
 
 @njit(cache=True)
 def _most_violated(
-    M: FA, MT: FA, fv: tuple[FA, ...], iv: tuple[IA, ...], primal_tol: float
+    M: FA, fv: tuple[FA, ...], iv: tuple[IA, ...], primal_tol: float, refresh_fraction: float
 ) -> tuple[int, int]:
     """The most violated row at ``y`` beyond ``primal_tol`` and whether at its upper bound
     (-1: none), screened by the bound on the distance to the reference (module docstring)."""
     m, n = M.shape
-    _D, _l, _ls, _d, _x, _xf, _v, _u, y, _w, y_ref, r, sbu, sbl, slack = fv
+    _D, _l, _ls, _d, _x, _xf, _v, _u, y, _w, y_ref, y_last, r, sbu, sbl, slack, expiry, path = fv
     _W, _up, sense, rows, state = iv
     best = primal_tol
     ib = -1
     up = 1
     if state[_REF_VALID] == 1:
-        delta = _distance(y, y_ref)
         count = 0
-        for i in range(m):  # within delta of a bound at the reference
-            if slack[i] < delta and sense[i] == _INACTIVE:
+        if state[_SCREENS] == 0:  # the solve's first: within delta of a bound at y_ref
+            delta = _distance(y, y_ref)
+            s_now = 0.0
+            for i in range(m):
+                inactive = sense[i] == _INACTIVE
+                rows[count] = i  # (kept if so: no branch)
+                count += (slack[i] < delta) & inactive
+                expiry[i] = slack[i] - delta if inactive else np.inf
+        else:  # within the path since the first of a bound, at y_ref or at the row's value
+            s_now = path[0] + _distance(y, y_last)
+            for i in range(m):
                 rows[count] = i
-                count += 1
-        if count <= REFRESH_FRACTION * m:
+                count += expiry[i] <= s_now
+        path[0] = s_now
+        for j in range(n):
+            y_last[j] = y[j]
+        state[_SCREENS] += 1
+        if count <= refresh_fraction * m:
             state[_DOTS] += count
             for t in range(count):
                 i = rows[t]
                 e, side = _excess(_dot(M[i], y), sbu[i], sbl[i])
+                expiry[i] = s_now - e
                 if e > best:
                     best = e
                     ib = i
                     up = side
             return ib, up
-    _row_values(MT, y, r)
+    for i in range(m):  # all rows' values, row by row (M is the only matrix a solve reads)
+        r[i] = _dot(M[i], y)
     for j in range(n):
         y_ref[j] = y[j]
+        y_last[j] = y[j]
+    path[0] = 0.0
     state[_REF_VALID] = 1
+    state[_SCREENS] = 1
     state[_PASSES] += 1
     for i in range(m):
         e, side = _excess(r[i], sbu[i], sbl[i])
         slack[i] = -e
+        expiry[i] = -e if sense[i] == _INACTIVE else np.inf
         if e > best and sense[i] == _INACTIVE:
             best = e
             ib = i
@@ -390,16 +429,38 @@ def _most_violated(
     return ib, up
 
 
+@njit(cache=True)
+def _normalised_bounds(
+    bu: FA, bl: FA, scale: FA, sbu: FA, sbl: FA, r_ref: FA, slack: FA, primal_tol: float,
+    ref_valid: int,
+) -> int:  # fmt: skip
+    """The normalised bounds ``sbu, sbl`` (``+-inf`` where there is none; an ignored row,
+    of scale 0, gets zeros or infinities and is never looked at) and, if ``ref_valid``,
+    each row's ``slack`` at the reference. Returns 0, `EXIT_NONFINITE` on a NaN bound, or
+    else `EXIT_INFEASIBLE` on crossed bounds."""
+    bad = False
+    crossed = False
+    for i in range(bu.shape[0]):
+        b_u = bu[i]
+        b_l = bl[i]
+        s = scale[i]
+        hi = s * b_u if b_u < INF_BOUND else np.inf
+        lo = s * b_l if b_l > -INF_BOUND else -np.inf
+        bad |= np.isnan(b_u) | np.isnan(b_l)
+        crossed |= lo - hi > primal_tol
+        sbu[i] = hi
+        sbl[i] = lo
+        if ref_valid == 1:  # the reference value against the new bounds
+            slack[i] = min(hi - r_ref[i], r_ref[i] - lo)
+    if bad:
+        return EXIT_NONFINITE
+    return EXIT_INFEASIBLE if crossed else 0
+
+
 # ---------------------------------------------------------------------------- the solve
-@njit(
-    "int64(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1],"
-    " float64[::1], float64[::1], float64[::1], float64[::1], int64[::1], float64[::1])",
-    cache=True,
-    error_model="numpy",
-)
-def ldp_solve(
+@njit(cache=True, error_model="numpy")
+def _ldp_solve(
     M: NDArray[np.float64],  # noqa: N803 - the method's textbook names
-    MT: NDArray[np.float64],  # noqa: N803
     R_inv: NDArray[np.float64],  # noqa: N803
     L: NDArray[np.float64],  # noqa: N803
     scale: NDArray[np.float64],
@@ -417,8 +478,6 @@ def ldp_solve(
     M : ndarray, shape (m, n)
         The rows in ``u`` (``[I 0; A] R^-1``), each of unit length (zero rows: ``sense``
         `_IGNORED`).
-    MT : ndarray, shape (n, m)
-        ``M'`` (contiguous along the rows: the pass over all rows).
     R_inv : ndarray, shape (n, n)
         ``R^-1``, upper triangular.
     L : ndarray, shape (n + 1, n + 1)
@@ -431,10 +490,10 @@ def ldp_solve(
     fw, iw : ndarray
         The float and integer workspaces (`_float_views`, `_int_views`; updated: the
         solution ``w``, the working set, the reference values, the state).
-    tol : ndarray, shape (3,)
+    tol : ndarray, shape (4,)
         ``primal_tol`` (a row's normalised violation that adds it), ``dual_tol`` (a
         multiplier's wrong sign that drops it), ``zero_tol`` (a factor pivot below which a
-        row depends on the set).
+        row depends on the set), the screening's ``refresh_fraction``.
 
     Returns
     -------
@@ -445,9 +504,9 @@ def ldp_solve(
     m, n = M.shape
     fv = _float_views(fw, n, m)
     iv = _int_views(iw, n, m)
-    D, lam, lam_star, d_w, x, xf, v, u, y, w, _yr, r_ref, sbu, sbl, slack = fv
+    D, lam, lam_star, d_w, x, xf, v, u, y, w, _yr, _yl, r_ref, sbu, sbl, slack, _ex, _s = fv
     W, upper, sense, _rows, state = iv
-    primal_tol, dual_tol, zero_tol = tol[0], tol[1], tol[2]
+    primal_tol, dual_tol, zero_tol, refresh = tol[0], tol[1], tol[2], tol[3]
     state[_ITERATIONS] = 0
     state[_PASSES] = 0
     state[_DOTS] = 0
@@ -462,15 +521,9 @@ def ldp_solve(
     for j in range(n):
         if not np.isfinite(v[j]):
             return EXIT_NONFINITE
-    # the normalised bounds (an ignored row has none)
-    for i in range(m):
-        if np.isnan(bu[i]) or np.isnan(bl[i]):
-            return EXIT_NONFINITE
-        s = scale[i]
-        sbu[i] = s * bu[i] if bu[i] < INF_BOUND and sense[i] != _IGNORED else np.inf
-        sbl[i] = s * bl[i] if bl[i] > -INF_BOUND and sense[i] != _IGNORED else -np.inf
-        if sbl[i] - sbu[i] > primal_tol:
-            return EXIT_INFEASIBLE  # (crossed bounds)
+    bad = _normalised_bounds(bu, bl, scale, sbu, sbl, r_ref, slack, primal_tol, state[_REF_VALID])
+    if bad != 0:
+        return bad
     # the previous working set: a dependent row left over, and rows whose bound is gone, leave
     if state[_SING] >= 0:
         _remove(L, fv, iv, state[_SING], zero_tol)
@@ -484,9 +537,7 @@ def ldp_solve(
         i = W[p]
         d_w[p] = (sbu[i] if upper[p] == 1 else sbl[i]) + _dot(M[i], v)
     state[_REUSE] = 0
-    if state[_REF_VALID] == 1:  # the reference values against the new bounds
-        for i in range(m):
-            slack[i] = min(sbu[i] - r_ref[i], r_ref[i] - sbl[i])
+    state[_SCREENS] = 0
 
     flag = EXIT_ITERLIMIT
     it = 0
@@ -510,7 +561,7 @@ def ldp_solve(
         for p in range(k):
             lam[p] = lam_star[p]
         _primal(M, W, lam, v, u, y, k)
-        i, up = _most_violated(M, MT, fv, iv, primal_tol)
+        i, up = _most_violated(M, fv, iv, primal_tol, refresh)
         if i < 0:
             flag = EXIT_OPTIMAL
             break
@@ -518,11 +569,54 @@ def ldp_solve(
     state[_ITERATIONS] = it
     if flag == EXIT_OPTIMAL:
         for i in range(n):  # w = R^-1 y
-            s = 0.0
-            for j in range(i, n):
-                s += R_inv[i, j] * y[j]
-            w[i] = s
+            w[i] = _dot(R_inv[i, i:], y[i:])
     return flag
+
+
+@njit(
+    "int64(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1],"
+    " float64[::1], float64[::1], float64[::1], float64[::1], int64[::1], float64[::1])",
+    cache=True,
+    error_model="numpy",
+)
+def ldp_solve(
+    M: NDArray[np.float64],  # noqa: N803 - the method's textbook names
+    MT: NDArray[np.float64],  # noqa: N803
+    R_inv: NDArray[np.float64],  # noqa: N803
+    L: NDArray[np.float64],  # noqa: N803
+    scale: NDArray[np.float64],
+    f: NDArray[np.float64],
+    bu: NDArray[np.float64],
+    bl: NDArray[np.float64],
+    fw: NDArray[np.float64],
+    iw: NDArray[np.int64],
+    tol: NDArray[np.float64],
+) -> int:
+    """One solve from the workspace's working set, the matrices passed one by one (the
+    entry for compiled callers that hold them; `_ldp_solve` documents the arguments).
+    ``MT`` is not read (any C-contiguous 2-D array; `ActiveSetQP` passes an empty one): a
+    pass over all rows reads ``M`` row by row, so a solve reads one matrix of ``m n``."""
+    return _ldp_solve(M, R_inv, L, scale, f, bu, bl, fw, iw, tol)
+
+
+@njit(
+    "int64(float64[::1], float64[::1], int64[::1], float64[::1], float64[::1], float64[::1])",
+    cache=True,
+)
+def ldp_solve_ws(
+    mw: NDArray[np.float64],
+    fw: NDArray[np.float64],
+    iw: NDArray[np.int64],
+    f: NDArray[np.float64],
+    bu: NDArray[np.float64],
+    bl: NDArray[np.float64],
+) -> int:
+    """One solve from the workspace's working set, the matrices in one array ``mw``
+    (`_matrix_views`): six arguments, as `ActiveSetQP.solve` calls it (a compiled call costs
+    ~0.1 us an argument from Python)."""
+    n, m = f.shape[0], bu.shape[0]
+    M, R_inv, L, scale, tol = _matrix_views(mw, n, m)
+    return _ldp_solve(M, R_inv, L, scale, f, bu, bl, fw, iw, tol)
 
 
 @njit(
@@ -592,6 +686,9 @@ class ActiveSetQP:
         [1e-16, 1e-3].
     iteration_limit : int
         Iterations per solve, in [1, 100000] (`set_iteration_limit`).
+    refresh_fraction : float
+        All rows are computed at a screening that leaves more than this fraction of them, in
+        [0, 1] (default `REFRESH_FRACTION`; 0: all at every screening, DAQP's plain search).
 
     Raises
     ------
@@ -610,6 +707,7 @@ class ActiveSetQP:
         dual_tol: float = 1e-12,
         zero_tol: float = 1e-11,
         iteration_limit: int = 2000,
+        refresh_fraction: float = REFRESH_FRACTION,
     ) -> None:
         H = np.asarray(H, dtype=float)
         A = np.asarray(A, dtype=float)
@@ -622,16 +720,19 @@ class ActiveSetQP:
             raise ConfigError(f"ms: {ms!r}; allowed an integer in [0, {n}]")
         self.n, self.ms, self.mg = n, int(ms), A.shape[0]
         self.m = self.ms + self.mg
-        self._tol = np.array(
-            [
-                require_range("primal_tol", primal_tol, 1e-14, 1e-3),
-                require_range("dual_tol", dual_tol, 0.0, 1e-3),
-                require_range("zero_tol", zero_tol, 1e-16, 1e-3),
-            ]
-        )
+        tol = [
+            require_range("primal_tol", primal_tol, 1e-14, 1e-3),
+            require_range("dual_tol", dual_tol, 0.0, 1e-3),
+            require_range("zero_tol", zero_tol, 1e-16, 1e-3),
+            require_range("refresh_fraction", refresh_fraction, 0.0, 1.0),
+        ]
+        self._mw = np.zeros(matrix_size(n, self.m))
         self._fw = np.zeros(float_size(n, self.m))
         self._iw = np.zeros(int_size(n, self.m), dtype=np.int64)
-        self._L = np.zeros((n + 1, n + 1))
+        self._M, self._R_inv, self._L, self._scale, self._tol = _matrix_views(self._mw, n, self.m)
+        #: `ldp_solve`'s ``MT`` argument, which it does not read.
+        self._MT = np.zeros((0, 0))
+        self._tol[:] = tol
         views = _float_views(self._fw, n, self.m)
         self._lam, self.w = views[1], views[9]
         self._W, self._upper, self._sense, _rows, self._state = _int_views(self._iw, n, self.m)
@@ -662,10 +763,9 @@ class ActiveSetQP:
         zero = norm2 < self._tol[2]
         scale = 1.0 / np.sqrt(np.where(zero, 1.0, norm2))
         scale[zero] = 0.0
-        self._R_inv = np.ascontiguousarray(R_inv)
-        self._M = np.ascontiguousarray(M * scale[:, None])
-        self._MT = np.ascontiguousarray(self._M.T)
-        self._scale = scale
+        np.copyto(self._R_inv, R_inv)
+        np.copyto(self._M, M * scale[:, None])
+        np.copyto(self._scale, scale)
         rows, upper = self.working_set()
         self._sense[:] = np.where(zero, _IGNORED, _INACTIVE)
         self._state[_N_ACTIVE] = 0
@@ -741,21 +841,7 @@ class ActiveSetQP:
         the working set the workspace holds. Returns the exit flag (`EXIT_OPTIMAL` ...); the
         solution is `w` (valid after `EXIT_OPTIMAL`), the work `iterations`. Never raises on
         values (contiguous float64 arrays of those shapes are the caller's part)."""
-        return int(
-            ldp_solve(
-                self._M,
-                self._MT,
-                self._R_inv,
-                self._L,
-                self._scale,
-                f,
-                bu,
-                bl,
-                self._fw,
-                self._iw,
-                self._tol,
-            )  # fmt: skip
-        )
+        return int(ldp_solve_ws(self._mw, self._fw, self._iw, f, bu, bl))
 
     @property
     def iterations(self) -> int:

@@ -12,8 +12,10 @@ monitors       `_monitor` (frozen laser, drive tracking and lag identification)
 observer       `_observe` (the Kalman filter, and the laser-drift monitor beside it)
 supervisor     `_supervise` (phase transitions and what they start)
 planner        `Planner.solve` without the backend: x0, relaxations, output maps, touchdown
-vectors        the backend's `solve` without the solver: the QP's vectors from x0, the result
-solve          the solver alone (`QPResult.solve_time_s`)
+vectors        the backend's `solve` (or `solve_plan`, which forms the plan's outputs too)
+               without the solver: the QP's vectors from x0, the result
+solve          the solver alone (`QPResult.solve_time_s`; the active-set backend's is its one
+               compiled call: the vectors, the solve and the outputs)
 command        `_command`: the guard, the status, the plan arrays, the `Command`
 wiring         the rest of the step: the clock, the requests, the phase's command target
 step           the whole step: wall time around ``step()`` (as in `benchmarks.solve_time`)
@@ -139,6 +141,18 @@ class StageTimer:
             return res
 
         backend.solve = timed
+        solve_plan = getattr(backend, "solve_plan", None)
+        if solve_plan is None:
+            return
+
+        def timed_plan(*args: Any, **kwargs: Any) -> Any:
+            t0 = _pc()
+            planned = solve_plan(*args, **kwargs)
+            t["vectors"] += _pc() - t0
+            self._solve_s += planned.result.solve_time_s
+            return planned
+
+        backend.solve_plan = timed_plan
 
     def step(self, measurement: Any) -> tuple[Any, dict[str, float]]:
         """One controller step; its command and the exclusive time of each stage (s)."""

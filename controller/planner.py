@@ -113,6 +113,7 @@ class Planner:
         self.loaded = self._build(after)
         #: The QP's model (`hanging`, or rebuilt on an identified drive lag).
         self.model = self.hanging
+        self._deck_height_m = self.model.op.deck_height_m
         #: The drive lag of the QP's model (s).
         self.drive_lag_s = self._configured_lag_s
         self.qp = LandingQP(
@@ -155,6 +156,7 @@ class Planner:
     def _use_model(self, model: PredictionModel) -> None:
         """The QP, its backend and the plan's output maps on ``model`` (not the hot path)."""
         self.model = model
+        self._deck_height_m = model.op.deck_height_m
         self.qp.set_model(model)
         self.backend.update_matrices()  # (keeps its acceleration scale)
         self._load_output_maps()
@@ -302,11 +304,8 @@ class Planner:
         if known_moment_n_m is not None or deck_offset_m is not None:
             known = self._known_inputs(known_moment_n_m, deck_offset_m)
         flags = 0
-        x0 = self._x0
-        x0[0], x0[1], x0[2] = roll_state
-        x0[3] = height_m - self.model.op.deck_height_m + height_shift_m
-        x0[4] = speed_m_s
-        x0[5] = speed_ref_m_s
+        heel, rate, disturbance = roll_state
+        height = height_m - self._deck_height_m + height_shift_m
         # the QP's hard constraints are feasible iff the previous change can still be braked
         # at the (QP's) jerk limit before the speed limit: sum_{i>=1} max(|du_prev| - i*j, 0)
         # <= margin, i.e. |du_prev| <= max_viable_change(margin, j) + j; else start from less
@@ -339,7 +338,6 @@ class Planner:
             elif du_prev < -cap:
                 du_prev = -cap
                 flags |= F_JERK_RELAXED
-        x0[6] = du_prev
         # past the contact the previous plan predicted (plus a window) the envelope and the
         # floor give way to the contact cap (see LandingQP; vectors only)
         free_from = None
@@ -348,11 +346,29 @@ class Planner:
             k_free = (t_td - time_s + self._contact_window_s) / self._dt_s
             if k_free < self._n_steps:
                 free_from = max(1, int(math.ceil(k_free - _STEP_ROUNDING)))
+        x0 = self._x0
         be = self.backend
-        if known is not None:
-            res = be.solve(x0, free_from, known=known)
+        # a condensed backend forms the vectors and the plan's outputs in compiled calls
+        # around its solve (`CondensedVectors`); any other backend solves, and the outputs
+        # are formed here
+        solve_plan = getattr(be, "solve_plan", None)
+        planned = None
+        if solve_plan is not None:
+            planned = solve_plan(
+                x0, heel, rate, disturbance, height, speed_m_s, speed_ref_m_s, du_prev,
+                free_from, known,
+            )  # fmt: skip
+            res = planned.result
         else:
-            res = be.solve(x0) if free_from is None else be.solve(x0, free_from)
+            x0[0], x0[1], x0[2] = heel, rate, disturbance
+            x0[3] = height
+            x0[4] = speed_m_s
+            x0[5] = speed_ref_m_s
+            x0[6] = du_prev
+            if known is not None:
+                res = be.solve(x0, free_from, known=known)
+            else:
+                res = be.solve(x0) if free_from is None else be.solve(x0, free_from)
         self.last_result = res
         st = res.status
         if st is QPStatus.FAILED or st is QPStatus.TIMEOUT:
@@ -374,7 +390,11 @@ class Planner:
         self.valid = True
         self._position = 0
         self._held = 0
-        self._predict_outputs(x0, plan, known)
+        if planned is None:
+            self._predict_outputs(x0, plan, known)
+        else:
+            self._plan_outputs = planned.outputs
+            self._touchdown = (planned.k_contact * self._dt_s, planned.v_contact_m_s)
         self._solved_at_s = time_s
         td_t = self._touchdown[0]
         self._touchdown_at_s = time_s + td_t if not _isnan(td_t) else _NAN

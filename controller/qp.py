@@ -91,6 +91,7 @@ __all__ = [
     "INF",
     "NS",
     "LandingQP",
+    "PlanSolve",
     "QPBackend",
     "QPCost",
     "QPLimits",
@@ -103,6 +104,7 @@ __all__ = [
     "move_blocks",
     "stage_cost",
     "terminal_cost",
+    "unsolved",
 ]
 
 logger = logging.getLogger(__name__)
@@ -1061,6 +1063,37 @@ class QPResult(NamedTuple):
     iterations: int
     solve_time_s: float
     raw_status: int
+
+
+class PlanSolve(NamedTuple):
+    """One solve with the plan's outputs formed beside it (``solve_plan`` of the condensed
+    backends, `controller.qp_condensed.CondensedVectors`).
+
+    Attributes
+    ----------
+    result : QPResult
+        The solve (its ``du_m_s`` a view of the array that holds ``outputs``).
+    outputs : ndarray, shape (3 (N + 1),), or None
+        Read-only: the plan's gap (m), relative velocity (m/s) and speed reference (m/s) at
+        k = 0..N (`LandingQP`'s output maps); None when not solved.
+    k_contact : float
+        Samples from k = 0 to the plan's first contact (nan: none).
+    v_contact_m_s : float
+        The relative velocity there (m/s; nan without a contact).
+    """
+
+    result: QPResult
+    outputs: NDArray[np.float64] | None
+    k_contact: float
+    v_contact_m_s: float
+
+
+def unsolved(
+    status: QPStatus, horizon_steps: int, iterations: int, solve_time_s: float, raw_status: int
+) -> PlanSolve:
+    """The `PlanSolve` of a solve that gave no usable plan (zero inputs, no outputs)."""
+    res = QPResult(status, np.zeros(horizon_steps), 0.0, 0.0, iterations, solve_time_s, raw_status)
+    return PlanSolve(res, None, _NAN, _NAN)
 
 
 class QPBackend(Protocol):

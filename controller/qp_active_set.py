@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -21,8 +22,9 @@ from controller.active_set import (
     Snapshot,
 )
 from controller.config import MPCConfig
-from controller.qp import LandingQP, QPResult, QPStatus, check_iteration_limit
-from controller.qp_condensed import CondensedVectors
+from controller.plan_kernels import active_set_plan, plan_from_solution
+from controller.qp import LandingQP, PlanSolve, QPResult, QPStatus, check_iteration_limit, unsolved
+from controller.qp_condensed import NO_KNOWN, CondensedVectors
 from ship_model.errors import require_range
 
 __all__ = ["PRIMAL_TOL", "ActiveSetBackend"]
@@ -34,6 +36,8 @@ __all__ = ["PRIMAL_TOL", "ActiveSetBackend"]
 #: (``solver.daqp_primal_tol``) both stop, on some post-contact QPs, with a row violated
 #: below the tolerance, DAQP up to 5.9e-7 m/s and this solver up to 1.3e-7 m/s from it.
 PRIMAL_TOL = 1e-9
+
+_perf_counter = time.perf_counter
 
 #: The representative solve's iteration budget (no time limit: the start it leaves depends
 #: on the QP alone).
@@ -91,6 +95,7 @@ class ActiveSetBackend(CondensedVectors):
             iteration_limit=self.iteration_limit,
         )
         self._limit = self.iteration_limit
+        self._arrays = self._solver_arrays()
         self._start = self._representative_start()
         self.reset()
 
@@ -103,6 +108,12 @@ class ActiveSetBackend(CondensedVectors):
     def solver(self) -> ActiveSetQP:
         """The solver's workspace."""
         return self._solver
+
+    def _solver_arrays(self) -> tuple[Any, ...]:
+        """The solver's arrays as `active_set_plan` takes them (the same objects for the
+        workspace's life, until `ActiveSetQP.set_matrices` forms new matrices)."""
+        sv = self._solver
+        return (sv._M, sv._MT, sv._R_inv, sv._L, sv._scale, sv._fw, sv._iw, sv._tol, sv.w)
 
     def _representative_start(self) -> Snapshot:
         """The workspace after the representative solve, cold (the empty one if it failed)."""
@@ -138,6 +149,7 @@ class ActiveSetBackend(CondensedVectors):
             return  # only the vector maps changed (a new operating point)
         sv = self._solver
         sv.set_matrices(self._H, self._A)
+        self._arrays = self._solver_arrays()
         now = sv.snapshot()
         sv.restore(self._start)  # (re-factorised on the new matrices)
         self._start = sv.snapshot()
@@ -155,21 +167,9 @@ class ActiveSetBackend(CondensedVectors):
         self._fill(x0, free_from, known)
         t0 = time.perf_counter()
         flag = sv.solve(self._f, self._bu, self._bl)
-        it = sv.iterations
-        if flag == EXIT_INFEASIBLE and 0 < it < self._limit:  # the hot start's fault? cold
-            # (found by the iterations: crossed bounds are seen before any, whatever the start)
-            sv.reset()
-            sv.set_iteration_limit(self._limit - it)
-            flag = sv.solve(self._f, self._bu, self._bl)
-            sv.set_iteration_limit(self._limit)
-            it += sv.iterations
+        flag, it = self._cold_retry(flag)
         t1 = time.perf_counter()
-        if flag == EXIT_OPTIMAL:
-            status = QPStatus.SOLVED if t1 - t0 <= self._time_limit_s else QPStatus.TIMEOUT
-        elif flag == EXIT_ITERLIMIT:
-            status = QPStatus.TIMEOUT
-        else:
-            status = QPStatus.FAILED
+        status = self._status(flag, t1 - t0)
         N = self._nu
         w = sv.w
         if status is QPStatus.SOLVED and not math.isfinite(
@@ -191,3 +191,70 @@ class ActiveSetBackend(CondensedVectors):
             t1 - t0,
             int(flag),
         )
+
+    def solve_plan(
+        self,
+        x0: NDArray[np.float64],
+        heel_rad: float,
+        roll_rate_rad_s: float,
+        disturbance_rad: float,
+        height_m: float,
+        speed_m_s: float,
+        speed_ref_m_s: float,
+        change_m_s: float,
+        free_from: int | None = None,
+        known: NDArray[np.float64] | None = None,
+    ) -> PlanSolve:
+        """`solve` for the initial state of these seven entries (written into ``x0``, shape
+        (7,)), with the plan's outputs: the vectors, the solve and the outputs in one compiled
+        call (`controller.plan_kernels.active_set_plan`).
+
+        The solve time is that call's wall time: the solver's, and the vectors' and outputs'
+        arithmetic around it (about 1 µs at N = 50; controller/README.md §5).
+        """
+        kn = NO_KNOWN if known is None else known
+        ff = self.qp.N if free_from is None else free_from
+        out = np.empty(self._n_out)
+        M, MT, R_inv, L, scale, fw, iw, tol, w = self._arrays
+        t0 = _perf_counter()
+        flag, ok, sg, se, k, v = active_set_plan(
+            heel_rad, roll_rate_rad_s, disturbance_rad, height_m, speed_m_s, speed_ref_m_s,
+            change_m_s, ff, kn, x0, self._maps, self._lay, self._v, out,
+            M, MT, R_inv, L, scale, fw, iw, tol, w,
+        )  # fmt: skip
+        if flag == EXIT_OPTIMAL:
+            t1 = _perf_counter()
+            it = self._solver.iterations
+        else:
+            flag, it = self._cold_retry(flag)
+            t1 = _perf_counter()
+            if flag == EXIT_OPTIMAL:
+                ok, sg, se, k, v = plan_from_solution(w, x0, kn, self._maps, self._lay, out)
+        status = self._status(flag, t1 - t0)
+        if status is QPStatus.SOLVED and ok:
+            return self._planned(out, sg, se, k, v, status, it, t1 - t0, flag)
+        if status is QPStatus.SOLVED:
+            status = QPStatus.FAILED
+        return unsolved(status, self.qp.N, it, t1 - t0, int(flag))
+
+    def _cold_retry(self, flag: int) -> tuple[int, int]:
+        """After a solve with exit ``flag``: the exit flag and the iterations, with a cold
+        retry when the hot start's iterations found the QP infeasible (crossed bounds are seen
+        before any iteration, whatever the start)."""
+        sv = self._solver
+        it = sv.iterations
+        if flag == EXIT_INFEASIBLE and 0 < it < self._limit:  # the hot start's fault? cold
+            sv.reset()
+            sv.set_iteration_limit(self._limit - it)
+            flag = sv.solve(self._f, self._bu, self._bl)
+            sv.set_iteration_limit(self._limit)
+            it += sv.iterations
+        return flag, it
+
+    def _status(self, flag: int, wall_s: float) -> QPStatus:
+        """The status of a solve's exit flag and wall time."""
+        if flag == EXIT_OPTIMAL:
+            return QPStatus.SOLVED if wall_s <= self._time_limit_s else QPStatus.TIMEOUT
+        if flag == EXIT_ITERLIMIT:
+            return QPStatus.TIMEOUT
+        return QPStatus.FAILED

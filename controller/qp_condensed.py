@@ -13,9 +13,22 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller.config import MPCConfig
-from controller.kernels import condensed_vectors
+from controller.measurement import new_tuple
+from controller.plan_kernels import pack_plan_maps, plan_from_solution, plan_vectors
 from controller.prediction import NX
-from controller.qp import INF, LandingQP, check_acceleration_scale, move_blocks
+from controller.qp import (
+    INF,
+    LandingQP,
+    PlanSolve,
+    QPResult,
+    QPStatus,
+    check_acceleration_scale,
+    move_blocks,
+    unsolved,
+)
+
+#: The kernels' stand-in for no known inputs.
+NO_KNOWN = np.zeros(0)
 
 __all__ = ["CondensedVectors"]
 
@@ -60,41 +73,28 @@ class CondensedVectors:
         qp = self.qp
         N, nu = qp.N, self._nu
         nc, ng = nu + 2, qp.Ag.shape[0]
-        G, self._g0 = qp.condensed_gain()
-        Gk = qp.condensed_known_gain()
+        F, f0, Fk = qp.F, qp.f0, qp.Fk
         H, A = qp.H, qp.Ag
+        # the simple bounds of u: those of each block's first step (the same for every step of
+        # a block: only the first step's differ, and it is a block of its own)
+        keep = np.concatenate([self._first, [N, N + 1]])
         if self._blocked:
-            # f -> T' f; the simple bounds of u: those of each block's first step (the same
-            # for every step of a block: only the first step's differ, and it is a block of
-            # its own); the general rows keep their order (zero rows inside a block stay)
+            # f -> T' f; the general rows keep their order (zero rows inside a block stay)
             T = self._T
-            n0, m0 = qp.nc, qp.nc + ng
-            sel = np.concatenate(
-                [
-                    n0 + self._first, [n0 + N, n0 + N + 1], np.arange(n0 + qp.nc, n0 + m0),
-                    n0 + m0 + self._first, [n0 + m0 + N, n0 + m0 + N + 1],
-                    np.arange(n0 + m0 + qp.nc, n0 + 2 * m0), [n0 + 2 * m0, n0 + 2 * m0 + 1],
-                ]
-            )  # fmt: skip
-            G = np.vstack([T.T @ G[:n0], G[sel]])
-            Gk = np.vstack([T.T @ Gk[:n0], Gk[sel]])
-            self._g0 = np.concatenate([T.T @ self._g0[:n0], self._g0[sel]])
+            F, f0, Fk = T.T @ F, T.T @ f0, T.T @ Fk
             H = T.T @ H @ T
             A = A @ T
-        self._GT = np.ascontiguousarray(G.T)  # x0 @ G' is the faster gemv
-        # the known inputs' gain on its nonzero rows alone (no simple bound, speed or jerk row
-        # depends on them)
-        self._k_rows = np.flatnonzero(np.any(Gk != 0.0, axis=1))
-        self._GkT = np.ascontiguousarray(Gk[self._k_rows].T)
-        self._v = np.zeros(self._g0.shape[0])
-        self._vk = np.zeros(self._k_rows.shape[0])
+        self._ub0, self._lb0 = qp.ub0[keep], qp.lb0[keep]
+        self._FT = np.ascontiguousarray(F.T)  # (the kernels' products run along the rows)
+        self._f0 = np.ascontiguousarray(f0)
+        self._FkT = np.ascontiguousarray(Fk.T)
+        self._v = np.zeros(3 * nc + 3 * ng)  # [f; ub; ug; lb; lg; scratch] (`plan_vectors`)
         self._f = self._v[:nc]
         self._bu = self._v[nc : 2 * nc + ng]
         self._bl = self._v[2 * nc + ng : 3 * nc + 2 * ng]
-        self._i_hi = 3 * nc + 2 * ng
-        self._i_ub0 = nc
-        self._i_lb0 = 2 * nc + ng
         self._nc = nc
+        self._x0 = np.zeros(NX)  # the initial state of the last vectors formed
+        self._n_out = N + 2 + 3 * (N + 1)  # [du; sg; se; outputs] (`plan_from_solution`)
         self._H = np.array(0.5 * (H + H.T), order="C")  # (DAQP wants writable buffers)
         self._A = np.array(A, order="C")
         self._scale_acceleration()
@@ -106,13 +106,20 @@ class CondensedVectors:
         self._scale_acceleration()
 
     def _scale_acceleration(self) -> None:
+        """The kernels' maps with the acceleration bounds scaled (`pack_plan_maps`)."""
         qp, nu, c = self.qp, self._nu, self.acceleration_scale
-        nc, ng = self._nc, qp.Ag.shape[0]
-        first = self._first
-        self._g0[nc : nc + nu] = qp.ub0[first] * c
-        self._g0[2 * nc + ng : 2 * nc + ng + nu] = qp.lb0[first] * c
-        self._ub_first = float(qp.ub0[0]) * c
-        self._lb_first = float(qp.lb0[0]) * c
+        ub0, lb0 = self._ub0.copy(), self._lb0.copy()
+        ub0[:nu] *= c
+        lb0[:nu] *= c
+        ddu = min(INF, max(-INF, float(qp.limits.ddu_max_m_s)))
+        self._maps, self._lay = pack_plan_maps(
+            FT=self._FT, f0=self._f0, GT=np.ascontiguousarray(qp.Gg.T), ub0=ub0, lb0=lb0,
+            ug0=qp.ug0, lg0=qp.lg0, FkT=self._FkT, GkT=np.ascontiguousarray(qp.Gk.T),
+            YxT=np.ascontiguousarray(qp.Yx.T), YkT=np.ascontiguousarray(qp.Yk.T),
+            YuT=np.ascontiguousarray(qp.Yu.T), blocks=self.blocks,
+            ub_first=float(qp.ub0[0]) * c, lb_first=float(qp.lb0[0]) * c, ddu_m_s=ddu,
+            cap_speed_m_s=float(qp.cap_speed_m_s), g_gap=2 * qp.N - 1, n_env=qp.n_env,
+        )  # fmt: skip
 
     def _fill(
         self,
@@ -120,28 +127,65 @@ class CondensedVectors:
         free_from: int | None = None,
         known: NDArray[np.float64] | None = None,
     ) -> None:
-        v = self._v
-        condensed_vectors(
-            x0, self._GT, self._g0, v, self._i_hi, self._i_ub0, self._i_lb0,
-            self._ub_first, self._lb_first,
+        """The vectors for ``x0`` (`plan_vectors`; ``free_from`` and ``known`` as for
+        `controller.qp.LandingQP.condensed_vectors`)."""
+        plan_vectors(
+            float(x0[0]), float(x0[1]), float(x0[2]), float(x0[3]), float(x0[4]),
+            float(x0[5]), float(x0[6]), self._free(free_from), self._known(known),
+            self._x0, self._maps, self._lay, self._v,
         )  # fmt: skip
-        if known is not None:  # (zero gains on the simple bounds and the jerk window)
-            np.dot(known, self._GkT, out=self._vk)
-            v[self._k_rows] += self._vk
-        qp = self.qp
-        if free_from is not None and free_from < qp.N:
-            gap, env, cap = qp.relaxed_rows(free_from)
-            # sparse row r >= r_gap is condensed general row 2N - 1 + (r - r_gap)
-            o = 2 * qp.N - 1 - qp.r_gap
-            o_u = self._i_ub0 + self._nc + o
-            o_l = self._i_lb0 + self._nc + o
-            v[gap.start + o_l : gap.stop + o_l] = -INF
-            for sl in env:
-                v[sl.start + o_u : sl.stop + o_u] = INF
-            cg = slice(cap.start + o, cap.stop + o)
-            v[cap.start + o_u : cap.stop + o_u] = qp.cap_speed_m_s + qp.Gg[cg] @ x0
-            if known is not None:
-                v[cap.start + o_u : cap.stop + o_u] += qp.Gk[cg] @ known
+
+    def _free(self, free_from: int | None) -> int:
+        """``free_from`` as the kernels take it (N: none)."""
+        return self.qp.N if free_from is None else int(free_from)
+
+    @staticmethod
+    def _known(known: NDArray[np.float64] | None) -> NDArray[np.float64]:
+        """``known`` as the kernels take it (empty: none)."""
+        return NO_KNOWN if known is None else np.ascontiguousarray(known, dtype=np.float64)
+
+    def _plan(
+        self,
+        w: NDArray[np.float64],
+        x0: NDArray[np.float64],
+        known: NDArray[np.float64],
+        status: QPStatus,
+        iterations: int,
+        solve_time_s: float,
+        raw_status: int,
+    ) -> PlanSolve:
+        """The plan of the condensed solution ``w`` (`plan_from_solution`) from the initial state
+        ``x0``, as a `PlanSolve` (nothing but the status when not solved)."""
+        if status is QPStatus.SOLVED:
+            out = np.empty(self._n_out)
+            ok, sg, se, k, v = plan_from_solution(w, x0, known, self._maps, self._lay, out)
+            if ok:
+                return self._planned(
+                    out, sg, se, k, v, status, iterations, solve_time_s, raw_status
+                )
+            status = QPStatus.FAILED
+        return unsolved(status, self.qp.N, iterations, solve_time_s, raw_status)
+
+    def _planned(
+        self,
+        out: NDArray[np.float64],
+        sg: float,
+        se: float,
+        k_contact: float,
+        v_contact_m_s: float,
+        status: QPStatus,
+        iterations: int,
+        solve_time_s: float,
+        raw_status: int,
+    ) -> PlanSolve:
+        """A solved `PlanSolve` from `plan_from_solution`'s array ``out`` (a fresh one: the plan and
+        the command's arrays are views of it)."""
+        N = self.qp.N
+        self._w = out[: N + 2]
+        y = out[N + 2 :]
+        y.setflags(write=False)
+        res = new_tuple(QPResult, (status, out[:N], sg, se, iterations, solve_time_s, raw_status))
+        return new_tuple(PlanSolve, (res, y, k_contact, v_contact_m_s))
 
     @property
     def solution(self) -> NDArray[np.float64]:

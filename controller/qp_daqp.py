@@ -11,14 +11,16 @@ from numpy.typing import NDArray
 
 from controller.config import MPCConfig
 from controller.kernels import relaxation_holds
+from controller.plan_kernels import plan_vectors
 from controller.prediction import NX
 from controller.qp import (
     LandingQP,
+    PlanSolve,
     QPResult,
     QPStatus,
     check_iteration_limit,
 )
-from controller.qp_condensed import CondensedVectors
+from controller.qp_condensed import NO_KNOWN, CondensedVectors
 from ship_model.errors import SolverError, require_range
 
 __all__ = ["DAQPBackend"]
@@ -212,7 +214,70 @@ class DAQPBackend(CondensedVectors):
         known inputs, shape (`LandingQP.nk`,)) as for OSQP."""
         N = self._nu
         self._fill(x0, free_from, known)
+        w, flag, it, solve_s = self._solve_filled(free_from)
+        status = self._status(flag)
+        if status is QPStatus.SOLVED:
+            # the values used at once (later uses of the plan pass the controller's guard)
+            chk = float(w[0]) + float(w[N]) + float(w[N + 1])
+            if not math.isfinite(chk):
+                status = QPStatus.FAILED
+        if status is not QPStatus.SOLVED:
+            return QPResult(status, np.zeros(self.qp.N), 0.0, 0.0, it, solve_s, int(flag))
+        if self._blocked:
+            w = self._T @ w  # the plan's inputs, step by step
+        self._w = w  # a fresh array
+        sg = float(w[-2])
+        se = float(w[-1])
+        return QPResult(
+            status,
+            w[: self.qp.N],  # a view of that fresh array: nobody else writes it
+            sg if sg > 0.0 else 0.0,
+            se if se > 0.0 else 0.0,
+            it,
+            solve_s,
+            int(flag),
+        )
+
+    def solve_plan(
+        self,
+        x0: NDArray[np.float64],
+        heel_rad: float,
+        roll_rate_rad_s: float,
+        disturbance_rad: float,
+        height_m: float,
+        speed_m_s: float,
+        speed_ref_m_s: float,
+        change_m_s: float,
+        free_from: int | None = None,
+        known: NDArray[np.float64] | None = None,
+    ) -> PlanSolve:
+        """`solve` for the initial state of these seven entries (written into ``x0``, shape
+        (7,)), with the plan's outputs: the vectors in one compiled call
+        (`controller.plan_kernels.plan_vectors`), DAQP's solve, the plan and its outputs in
+        another (`plan_from_solution`)."""
+        kn = NO_KNOWN if known is None else known
+        plan_vectors(
+            heel_rad, roll_rate_rad_s, disturbance_rad, height_m, speed_m_s, speed_ref_m_s,
+            change_m_s, self.qp.N if free_from is None else free_from, kn, x0, self._maps,
+            self._lay, self._v,
+        )  # fmt: skip
+        w, flag, it, solve_s = self._solve_filled(free_from)
+        return self._plan(w, x0, kn, self._status(flag), it, solve_s, int(flag))
+
+    @staticmethod
+    def _status(flag: int) -> QPStatus:
+        """The status of DAQP's exit flag."""
+        if flag == _DAQP_OPTIMAL or flag == _DAQP_SOFT_OPTIMAL:
+            return QPStatus.SOLVED
+        if flag == _DAQP_ITERLIMIT or flag == _DAQP_TIMELIMIT:
+            return QPStatus.TIMEOUT
+        return QPStatus.FAILED
+
+    def _solve_filled(self, free_from: int | None) -> tuple[NDArray[np.float64], int, int, float]:
+        """Solve on the vectors formed: the solution, DAQP's exit flag, the iterations and the
+        solve's wall time (s)."""
         t0 = time.perf_counter()
+        w: NDArray[np.float64] = self._f  # (no solution unless a solve gives one)
         it, flag = 0, 0
         if self._far:
             if free_from is None or free_from >= self.qp.N:
@@ -234,34 +299,7 @@ class DAQPBackend(CondensedVectors):
                 finally:
                     self._model.settings = budget
             it += it_full
-        t1 = time.perf_counter()
-        if flag == _DAQP_OPTIMAL or flag == _DAQP_SOFT_OPTIMAL:
-            status = QPStatus.SOLVED
-        elif flag == _DAQP_ITERLIMIT or flag == _DAQP_TIMELIMIT:
-            status = QPStatus.TIMEOUT
-        else:
-            status = QPStatus.FAILED
-        if status is QPStatus.SOLVED:
-            # the values used at once (later uses of the plan pass the controller's guard)
-            chk = float(w[0]) + float(w[N]) + float(w[N + 1])
-            if not math.isfinite(chk):
-                status = QPStatus.FAILED
-        if status is not QPStatus.SOLVED:
-            return QPResult(status, np.zeros(self.qp.N), 0.0, 0.0, it, t1 - t0, int(flag))
-        if self._blocked:
-            w = self._T @ w  # the plan's inputs, step by step
-        self._w = w  # a fresh array
-        sg = float(w[-2])
-        se = float(w[-1])
-        return QPResult(
-            status,
-            w[: self.qp.N],  # a view of that fresh array: nobody else writes it
-            sg if sg > 0.0 else 0.0,
-            se if se > 0.0 else 0.0,
-            it,
-            t1 - t0,
-            int(flag),
-        )
+        return w, flag, it, time.perf_counter() - t0
 
     def _solve_far(self) -> tuple[NDArray[np.float64], int, int]:
         """Solve in the far workspace and check the rows it leaves out. Returns the solution,

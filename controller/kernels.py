@@ -1,4 +1,5 @@
-"""Compiled per-tick kernels: the planner's vector forming and its plan outputs.
+"""Compiled per-tick kernels: the plan's outputs, the DAQP far workspace's check, the Kalman
+filter and the swell fit (the condensed QP's vectors: `controller.plan_kernels`).
 
 Each kernel is a pure function on preallocated arrays, written as the loops it computes, and
 compiled by numba (``@njit(cache=True)``, no object mode) with an explicit signature: the
@@ -21,7 +22,6 @@ from numpy.typing import NDArray
 
 __all__ = [
     "all_finite",
-    "condensed_vectors",
     "kalman_filter_step",
     "kalman_filter_step_scans",
     "kalman_predict",
@@ -33,52 +33,6 @@ __all__ = [
     "swell_reductions",
     "within_tolerance",
 ]
-
-
-@njit(
-    "void(float64[::1], float64[:, ::1], float64[::1], float64[::1], int64, int64, int64,"
-    " float64, float64)",
-    cache=True,
-)
-def condensed_vectors(
-    x0: NDArray[np.float64],
-    GT: NDArray[np.float64],  # noqa: N803 - the map's textbook name
-    g0: NDArray[np.float64],
-    v: NDArray[np.float64],
-    i_hi: int,
-    i_ub0: int,
-    i_lb0: int,
-    ub_first: float,
-    lb_first: float,
-) -> None:
-    """The condensed QP's vectors ``v = x0 @ GT + g0``, the first input's bounds narrowed.
-
-    Parameters
-    ----------
-    x0 : ndarray, shape (nx,)
-        The QP's initial state.
-    GT : ndarray, shape (nx, nv)
-        The transposed affine map of the vectors (`controller.qp.LandingQP.condensed_gain`).
-    g0 : ndarray, shape (nv,)
-        Its constant part.
-    v : ndarray, shape (nv,)
-        Output: ``[f; bu; bl; du_prev + ddu; du_prev - ddu]``.
-    i_hi, i_ub0, i_lb0 : int
-        Indices of ``du_prev + ddu`` (``du_prev - ddu`` follows it) and of the first input's
-        upper and lower bounds in ``v``.
-    ub_first, lb_first : float
-        The first input's own bounds (m/s): the jerk window ``du_prev +- ddu`` narrows them.
-    """
-    nx, nv = GT.shape
-    for j in range(nv):
-        v[j] = 0.0
-    for i in range(nx):  # row by row of GT: the inner loop runs along contiguous memory
-        for j in range(nv):
-            v[j] += x0[i] * GT[i, j]
-    for j in range(nv):
-        v[j] += g0[j]
-    v[i_ub0] = min(v[i_hi], ub_first)
-    v[i_lb0] = max(v[i_hi + 1], lb_first)
 
 
 @njit(

@@ -18,13 +18,11 @@ vectors' buffer ``v``, the fresh output array ``out`` and the plan state as scal
 
 **Arithmetic.** The general rows' bounds share their ``x0`` part (``bu_g = Gg x0 + ug0``,
 ``bl_g = Gg x0 + lg0``): it is formed once, and the simple bounds, which do not depend on
-``x0``, are copied. Each product runs as ``y += x_i * row_i`` over the rows of a transposed map
-(contiguous inner loops, which the compiler vectorises without reordering a sum), so every
-entry is the sum of its terms in index order: the same bits as the loops of
-`controller.kernels.plan_outputs`. The output map of the inputs is lower triangular in each
-block (a sample depends on the inputs before it): the loop over an input starts at the first
-nonzero entry of its row in each block (found at packing, not assumed), which adds the same
-terms.
+``x0``, are copied. Every entry of a product is the sum of its terms in index order from 0
+(``x0``'s seven terms unrolled, `NX_STATE`; the known inputs' and the inputs' terms added row
+by row of the transposed map, along contiguous memory): the same bits as the loops of
+`controller.kernels` (the vectors differ from BLAS's by an ulp only in the contact cap's
+relaxed rows and in the known inputs' part, which BLAS summed before).
 
 **Cache.** numba's on-disk cache of a function is keyed on its own file only, and
 `active_set_plan` compiles `controller.active_set.ldp_solve` into itself: `SOLVER_SOURCE_SHA256`
@@ -86,11 +84,15 @@ INF = 1.0e30
     _O_YUT,  # (N, ny) of the inputs
     _O_PAR,  # (4,) the first input's own bounds, the jerk step, the contact cap's speed
     _L_BLOCKS,  # (nu,) in ``lay``: the block lengths
-    _L_YU_FIRST,  # (N, 3) in ``lay``: each input's first nonzero output column per block
-) = range(23)
+) = range(22)
 #: Entries of ``lay`` before its integer data.
-LAYOUT_SIZE = 23
+LAYOUT_SIZE = 22
 _NPAR = 4
+#: The initial state's entries (`controller.prediction.NX`): a constant, so that the compiler
+#: unrolls the sums over them (a loop of a run-time length is summed one entry at a time;
+#: unrolled, it is vectorised across the outputs: 1.1 instead of 6.0 µs for the 549 general
+#: rows at N = 50).
+NX_STATE = 7
 
 
 def pack_plan_maps(
@@ -147,6 +149,8 @@ def pack_plan_maps(
         The envelope's segments.
     """
     nx, nc = FT.shape
+    if nx != NX_STATE:
+        raise ValueError(f"pack_plan_maps: the state has {nx} entries, the kernels {NX_STATE}")
     ng = GT.shape[1]
     nk = FkT.shape[0]
     N, ny = YuT.shape
@@ -162,19 +166,9 @@ def pack_plan_maps(
     ]  # fmt: skip
     offsets = np.cumsum([0] + [p.size for p in parts])
     maps = np.ascontiguousarray(np.concatenate([np.ravel(p) for p in parts]), dtype=np.float64)
-    n1 = ny // 3
-    first = np.empty((N, 3), dtype=np.int64)
-    for i in range(N):
-        for c in range(3):
-            row = YuT[i, c * n1 : (c + 1) * n1]
-            nz = np.flatnonzero(row != 0.0)
-            first[i, c] = c * n1 + (int(nz[0]) if nz.size else n1)
     head = [nx, nk, N, blocks.shape[0], ng, g_known, int(g_gap), int(n_env)]
-    head += [int(o) for o in offsets[:-1]]
-    lay = np.array(head + [0, 0], dtype=np.int64)
-    lay[_L_BLOCKS] = LAYOUT_SIZE
-    lay[_L_YU_FIRST] = LAYOUT_SIZE + blocks.shape[0]
-    lay = np.concatenate([lay, np.asarray(blocks, dtype=np.int64), first.ravel()])
+    head += [int(o) for o in offsets[:-1]] + [LAYOUT_SIZE]
+    lay = np.concatenate([np.array(head, dtype=np.int64), np.asarray(blocks, dtype=np.int64)])
     return maps, np.ascontiguousarray(lay)
 
 
@@ -205,15 +199,45 @@ def _maps(maps: NDArray[np.float64], lay: NDArray[np.int64]) -> tuple[NDArray[np
 
 
 @njit(cache=True)
-def _axpy_rows(x: NDArray[np.float64], AT: NDArray[np.float64], y: NDArray[np.float64]) -> None:  # noqa: N803
-    """``y += AT' x`` for ``AT`` of ``x.shape[0]`` rows stored flat, row by row (each entry's
-    terms in index order; contiguous inner loops, vectorised)."""
+def _state_product(
+    x0: NDArray[np.float64], AT: NDArray[np.float64], y: NDArray[np.float64]
+) -> None:  # noqa: N803
+    """``y = AT' x0`` for ``AT`` of `NX_STATE` rows stored flat, row by row: each entry the
+    sum of its terms in index order, from 0."""
     n = y.shape[0]
-    for i in range(x.shape[0]):
+    for j in range(n):
+        s = 0.0
+        for i in range(NX_STATE):
+            s += x0[i] * AT[i * n + j]
+        y[j] = s
+
+
+@njit(cache=True)
+def _axpy_rows(x: NDArray[np.float64], AT: NDArray[np.float64], y: NDArray[np.float64]) -> None:  # noqa: N803
+    """``y += AT' x`` for ``AT`` of ``x.shape[0]`` rows stored flat, row by row.
+
+    Four rows per pass over ``y``: each entry still adds its terms one at a time in index
+    order (the same bits as a pass per row), but is loaded and stored once per four rows
+    (the inputs' 50 rows at N = 50: 1.4 -> 0.8 µs).
+    """
+    n = y.shape[0]
+    m = x.shape[0]
+    i = 0
+    while i + 4 <= m:
+        x0, x1, x2, x3 = x[i], x[i + 1], x[i + 2], x[i + 3]
+        r0 = AT[i * n : (i + 1) * n]
+        r1 = AT[(i + 1) * n : (i + 2) * n]
+        r2 = AT[(i + 2) * n : (i + 3) * n]
+        r3 = AT[(i + 3) * n : (i + 4) * n]
+        for j in range(n):
+            y[j] = y[j] + x0 * r0[j] + x1 * r1[j] + x2 * r2[j] + x3 * r3[j]
+        i += 4
+    while i < m:
         xi = x[i]
         row = AT[i * n : (i + 1) * n]
         for j in range(n):
             y[j] += xi * row[j]
+        i += 1
 
 
 @njit(cache=True)
@@ -234,8 +258,7 @@ def _vectors(
     lb = v[2 * nc + ng : 3 * nc + ng]
     lg = v[3 * nc + ng : 3 * nc + 2 * ng]
     pk = v[3 * nc + 2 * ng : 3 * nc + 3 * ng]  # (scratch: the known inputs' part)
-    f[:] = 0.0
-    _axpy_rows(x0, FT, f)
+    _state_product(x0, FT, f)
     for j in range(nc):
         f[j] += f0[j]
         ub[j] = ub0[j]
@@ -243,8 +266,7 @@ def _vectors(
     ddu = par[2]
     ub[0] = min(x0[x0.shape[0] - 1] + ddu, par[0])  # the jerk window on the first input
     lb[0] = max(x0[x0.shape[0] - 1] - ddu, par[1])
-    ug[:] = 0.0
-    _axpy_rows(x0, GT, ug)  # (the x0 part, both bounds')
+    _state_product(x0, GT, ug)  # (the x0 part, both bounds')
     for j in range(ng):
         lg[j] = ug[j] + lg0[j]
     # past the predicted contact (samples k >= free_from): the gap floor and the envelope give
@@ -360,19 +382,10 @@ def _outputs(
     out[N] = w[nu]
     out[N + 1] = w[nu + 1]
     y = out[N + 2 : N + 2 + ny]
-    y[:] = 0.0
-    _axpy_rows(x0, YxT, y)
+    _state_product(x0, YxT, y)
     if known.shape[0] > 0:
         _axpy_rows(known, YkT, y)
-    first = lay[lay[_L_YU_FIRST] : lay[_L_YU_FIRST] + 3 * N]
-    for i in range(N):  # (each block's entries before `first` are zero)
-        di = du[i]
-        for c in range(3):
-            j0 = first[3 * i + c]
-            yc = y[j0 : (c + 1) * n1]  # (views: loops from 0, which the compiler vectorises)
-            row = YuT[i * ny + j0 : i * ny + (c + 1) * n1]
-            for j in range(yc.shape[0]):
-                yc[j] += di * row[j]
+    _axpy_rows(du, YuT, y)
     sg, se = w[nu], w[nu + 1]
     sg = sg if sg > 0.0 else 0.0
     se = se if se > 0.0 else 0.0

@@ -50,12 +50,15 @@ affine in them, so the vectors get one more gain matrix times ``kv = [M; z]``
 (`LandingQP._known_terms`, the backends' ``solve(x0, free_from, known)``); ``P``, ``A`` and the
 gains on ``x0`` are unchanged, and a solve without ``known`` is the one before, to the bit.
 
-Per step only those vectors change. Each backend forms all of its vectors with **one**
-matrix-vector product (`LandingQP.sparse_gain` / `condensed_gain` stacked) into a preallocated
-buffer whose slices the solver reads. `controller.qp_osqp.OSQPBackend` solves the sparse
-form (warm-started with the previous primal and dual solution shifted by one step),
-`controller.qp_daqp.DAQPBackend` the condensed form (hot-started from the workspace's previous
-working set). Both return a `QPResult`.
+Per step only those vectors change, formed into a preallocated buffer whose slices the solver
+reads. `controller.qp_osqp.OSQPBackend` solves the sparse form (its vectors one
+matrix-vector product with `LandingQP.sparse_gain`; warm-started with the previous primal and
+dual solution shifted by one step) and returns a `QPResult`. `controller.qp_daqp.DAQPBackend`
+and `controller.qp_active_set.ActiveSetBackend` solve the condensed form (hot-started from the
+workspace's previous working set), their vectors and the plan's outputs formed by compiled
+kernels around the solve (`controller.qp_condensed.CondensedVectors`,
+`controller.plan_kernels`); their ``solve_plan`` returns a `PlanSolve`, the `QPResult` with
+the outputs.
 """
 
 from __future__ import annotations
@@ -826,15 +829,6 @@ class LandingQP:
         """``Gk`` with ``[q; l; u] += Gk kv`` (shape (n + 2m, `nk`); see `_known_terms`)."""
         return np.ascontiguousarray(np.vstack([self.Qk, self.Lk, self.Lk]))
 
-    def condensed_known_gain(self) -> NDArray[np.float64]:
-        """``Gk`` with ``[f; bu; bl; du_prev + ddu; du_prev - ddu] += Gk kv`` (the layout of
-        `condensed_gain`; the simple bounds and the jerk window do not depend on ``kv``)."""
-        nc = self.nc
-        Z = np.zeros((nc, self.nk))
-        return np.ascontiguousarray(
-            np.vstack([self.Fk, Z, self.Gk, Z, self.Gk, np.zeros((2, self.nk))])
-        )
-
     def set_model(self, model: PredictionModel) -> None:
         """Re-linearisation: new values (vectors' gains; matrices only if dt/lag changed).
 
@@ -905,23 +899,6 @@ class LandingQP:
         """``(G, g0)`` with ``[q; l; u] = G x0 + g0`` (shapes (n + 2m, 7), (n + 2m,))."""
         G = np.vstack([self.Qlin, self.Lx, self.Lx])
         g0 = np.concatenate([self.q0, self.l0, self.u0])
-        return np.ascontiguousarray(G), g0
-
-    def condensed_gain(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """``(G, g0)`` with ``[f; bu; bl; du_prev + ddu; du_prev - ddu] = G x0 + g0``.
-
-        ``bu = [ub; ug]`` and ``bl = [lb; lg]`` are DAQP's bounds (simple bounds first); the
-        last two entries narrow the first input's simple bounds to the jerk window.
-        """
-        nc, ng = self.nc, self.Ag.shape[0]
-        Z = np.zeros((nc, NX))
-        e = np.zeros((2, NX))
-        e[:, DREF] = 1.0
-        G = np.vstack([self.F, Z, self.Gg, Z, self.Gg, e])
-        ddu = _inf(self.limits.ddu_max_m_s)
-        g0 = np.concatenate([self.f0, self.ub0, self.ug0, self.lb0, self.lg0, [ddu, -ddu]])
-        if g0.shape[0] != nc + 2 * (nc + ng) + 2:  # pragma: no cover - internal invariant
-            raise SolverError("internal: condensed vector layout")
         return np.ascontiguousarray(G), g0
 
     # ------------------------------------------------------------------ per step (reference)

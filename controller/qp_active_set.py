@@ -213,29 +213,30 @@ class ActiveSetBackend(CondensedVectors):
         arithmetic around it (about 1 µs at N = 50; controller/README.md §5).
         """
         kn = NO_KNOWN if known is None else known
-        ff = self.qp.N if free_from is None else free_from
         out = np.empty(self._n_out)
         M, MT, R_inv, L, scale, fw, iw, tol, w = self._arrays
         t0 = _perf_counter()
         flag, ok, sg, se, k, v = active_set_plan(
             heel_rad, roll_rate_rad_s, disturbance_rad, height_m, speed_m_s, speed_ref_m_s,
-            change_m_s, ff, kn, x0, self._maps, self._lay, self._v, out,
-            M, MT, R_inv, L, scale, fw, iw, tol, w,
+            change_m_s, self._n_steps if free_from is None else free_from, kn, x0, self._maps,
+            self._lay, self._v, out, M, MT, R_inv, L, scale, fw, iw, tol, w,
         )  # fmt: skip
+        t1 = _perf_counter()
         if flag == EXIT_OPTIMAL:
-            t1 = _perf_counter()
             it = self._solver.iterations
         else:
             flag, it = self._cold_retry(flag)
             t1 = _perf_counter()
             if flag == EXIT_OPTIMAL:
                 ok, sg, se, k, v = plan_from_solution(w, x0, kn, self._maps, self._lay, out)
-        status = self._status(flag, t1 - t0)
-        if status is QPStatus.SOLVED and ok:
-            return self._planned(out, sg, se, k, v, status, it, t1 - t0, flag)
-        if status is QPStatus.SOLVED:
-            status = QPStatus.FAILED
-        return unsolved(status, self.qp.N, it, t1 - t0, int(flag))
+        wall_s = t1 - t0
+        if ok and wall_s <= self._time_limit_s:  # (ok: optimal, and a finite plan)
+            return self._planned(out, sg, se, k, v, it, wall_s, flag)
+        status = self._status(flag, wall_s)
+        return unsolved(
+            QPStatus.FAILED if status is QPStatus.SOLVED else status, self._n_steps, it,
+            wall_s, int(flag),
+        )  # fmt: skip
 
     def _cold_retry(self, flag: int) -> tuple[int, int]:
         """After a solve with exit ``flag``: the exit flag and the iterations, with a cold

@@ -2,9 +2,11 @@
 
 `CondensedVectors` holds what `controller.qp_daqp.DAQPBackend` and
 `controller.qp_active_set.ActiveSetBackend` solve: the condensed ``H`` and general rows of
-`controller.qp.LandingQP` (with move blocking, ``u = T v``), and one buffer ``[f; bu; bl; ...]``
-that a step fills with one matrix-vector product (`controller.kernels.condensed_vectors`);
-the solvers read its slices ``_f``, ``_bu`` and ``_bl`` (simple bounds first, DAQP's layout).
+`controller.qp.LandingQP` (with move blocking, ``u = T v``), and the maps of the compiled
+kernels (`controller.plan_kernels.pack_plan_maps`): a step forms the vectors into one buffer
+``[f; bu; bl; ...]`` (`plan_vectors`; the solvers read its slices ``_f``, ``_bu`` and ``_bl``,
+simple bounds first, DAQP's layout) and, from the solution, the plan and its outputs in one
+fresh array (`plan_from_solution`): ``solve_plan`` returns them as a `controller.qp.PlanSolve`.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from controller.qp import (
 
 #: The kernels' stand-in for no known inputs.
 NO_KNOWN = np.zeros(0)
+_SOLVED = QPStatus.SOLVED
 
 __all__ = ["CondensedVectors"]
 
@@ -45,6 +48,7 @@ class CondensedVectors:
 
     def __init__(self, qp: LandingQP, cfg: MPCConfig) -> None:
         self.qp = qp
+        self._n_steps = qp.N
         self._w = np.zeros(qp.nc)
         self.acceleration_scale = 1.0
         N, nb = qp.N, cfg.solver.daqp_move_blocks
@@ -160,9 +164,7 @@ class CondensedVectors:
             out = np.empty(self._n_out)
             ok, sg, se, k, v = plan_from_solution(w, x0, known, self._maps, self._lay, out)
             if ok:
-                return self._planned(
-                    out, sg, se, k, v, status, iterations, solve_time_s, raw_status
-                )
+                return self._planned(out, sg, se, k, v, iterations, solve_time_s, raw_status)
             status = QPStatus.FAILED
         return unsolved(status, self.qp.N, iterations, solve_time_s, raw_status)
 
@@ -173,18 +175,17 @@ class CondensedVectors:
         se: float,
         k_contact: float,
         v_contact_m_s: float,
-        status: QPStatus,
         iterations: int,
         solve_time_s: float,
         raw_status: int,
     ) -> PlanSolve:
         """A solved `PlanSolve` from `plan_from_solution`'s array ``out`` (a fresh one: the plan and
         the command's arrays are views of it)."""
-        N = self.qp.N
+        N = self._n_steps
         self._w = out[: N + 2]
         y = out[N + 2 :]
         y.setflags(write=False)
-        res = new_tuple(QPResult, (status, out[:N], sg, se, iterations, solve_time_s, raw_status))
+        res = new_tuple(QPResult, (_SOLVED, out[:N], sg, se, iterations, solve_time_s, raw_status))
         return new_tuple(PlanSolve, (res, y, k_contact, v_contact_m_s))
 
     @property

@@ -8,19 +8,10 @@ import numpy as np
 import pytest
 
 from controller.kernels import (
-    condensed_vectors,
     plan_outputs,
     relaxation_holds,
     swell_reductions,
 )
-
-
-def condensed_vectors_reference(x0, GT, g0, i_hi, i_ub0, i_lb0, ub_first, lb_first):
-    """numpy: ``x0 @ GT + g0`` with the first input's bounds narrowed to the jerk window."""
-    v = x0 @ GT + g0
-    v[i_ub0] = min(v[i_hi], ub_first)
-    v[i_lb0] = max(v[i_hi + 1], lb_first)
-    return v
 
 
 def plan_outputs_reference(x0, YxT, Yu, du):
@@ -35,20 +26,6 @@ def plan_outputs_reference(x0, YxT, Yu, du):
     w = gap[k - 1] / (gap[k - 1] - gap[k]) if gap[k - 1] > gap[k] else 1.0
     v = y[n1 + k - 1] + w * (y[n1 + k] - y[n1 + k - 1])
     return y, k - 1 + w, v
-
-
-@pytest.mark.parametrize("seed", range(5))
-def test_condensed_vectors_is_the_affine_map_with_the_jerk_window(seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    nv = 40
-    x0, GT, g0 = rng.normal(size=7), rng.normal(size=(7, nv)), rng.normal(size=nv)
-    i_hi, i_ub0, i_lb0 = nv - 2, 3, 20
-    ub_first, lb_first = rng.normal(size=2)
-    v = np.full(nv, np.nan)
-    condensed_vectors(x0, GT, g0, v, i_hi, i_ub0, i_lb0, ub_first, lb_first)
-    ref = condensed_vectors_reference(x0, GT, g0, i_hi, i_ub0, i_lb0, ub_first, lb_first)
-    np.testing.assert_allclose(v, ref, rtol=1e-14, atol=1e-14)
-    assert v[i_ub0] <= ub_first and v[i_lb0] >= lb_first
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -87,6 +87,8 @@ INF = 1.0e30
 ) = range(22)
 #: Entries of ``lay`` before its integer data.
 LAYOUT_SIZE = 22
+#: Rows of a map added per pass over the outputs (`_axpy_rows`, written for four).
+_ROWS_PER_PASS = 4
 _NPAR = 4
 #: The initial state's entries (`controller.prediction.NX`): a constant, so that the compiler
 #: unrolls the sums over them (a loop of a run-time length is summed one entry at a time;
@@ -166,7 +168,8 @@ def pack_plan_maps(
     ]  # fmt: skip
     offsets = np.cumsum([0] + [p.size for p in parts])
     maps = np.ascontiguousarray(np.concatenate([np.ravel(p) for p in parts]), dtype=np.float64)
-    head = [nx, nk, N, blocks.shape[0], ng, g_known, int(g_gap), int(n_env)]
+    nu = blocks.shape[0]
+    head = [nx, nk, N, nu, ng, g_known, int(g_gap), int(n_env)]
     head += [int(o) for o in offsets[:-1]] + [LAYOUT_SIZE]
     lay = np.concatenate([np.array(head, dtype=np.int64), np.asarray(blocks, dtype=np.int64)])
     return maps, np.ascontiguousarray(lay)
@@ -216,14 +219,14 @@ def _state_product(
 def _axpy_rows(x: NDArray[np.float64], AT: NDArray[np.float64], y: NDArray[np.float64]) -> None:  # noqa: N803
     """``y += AT' x`` for ``AT`` of ``x.shape[0]`` rows stored flat, row by row.
 
-    Four rows per pass over ``y``: each entry still adds its terms one at a time in index
-    order (the same bits as a pass per row), but is loaded and stored once per four rows
-    (the inputs' 50 rows at N = 50: 1.4 -> 0.8 µs).
+    `_ROWS_PER_PASS` rows per pass over ``y``: each entry still adds its terms one at a time
+    in index order (the same bits as a pass per row), but is loaded and stored once per four
+    rows (the inputs' 50 rows at N = 50: 1.4 -> 0.8 µs).
     """
     n = y.shape[0]
     m = x.shape[0]
     i = 0
-    while i + 4 <= m:
+    while i + _ROWS_PER_PASS <= m:
         x0, x1, x2, x3 = x[i], x[i + 1], x[i + 2], x[i + 3]
         r0 = AT[i * n : (i + 1) * n]
         r1 = AT[(i + 1) * n : (i + 2) * n]
@@ -231,7 +234,7 @@ def _axpy_rows(x: NDArray[np.float64], AT: NDArray[np.float64], y: NDArray[np.fl
         r3 = AT[(i + 3) * n : (i + 4) * n]
         for j in range(n):
             y[j] = y[j] + x0 * r0[j] + x1 * r1[j] + x2 * r2[j] + x3 * r3[j]
-        i += 4
+        i += _ROWS_PER_PASS
     while i < m:
         xi = x[i]
         row = AT[i * n : (i + 1) * n]

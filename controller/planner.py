@@ -34,7 +34,15 @@ from controller.interface import NO_PLAN, read_only
 from controller.kernels import plan_outputs
 from controller.measurement import new_tuple
 from controller.prediction import NX, OperatingPoint, PredictionModel, build_prediction_model
-from controller.qp import LandingQP, QPCost, QPLimits, QPResult, QPStatus, make_backend
+from controller.qp import (
+    OUTPUTS_AT,
+    LandingQP,
+    QPCost,
+    QPLimits,
+    QPResult,
+    QPStatus,
+    make_backend,
+)
 from controller.status import (
     F_JERK_RELAXED,
     F_SLACK,
@@ -59,6 +67,7 @@ _TOUCHDOWN_MEMORY_EXTRA_STEPS = 1.5
 _STEP_ROUNDING = 1e-9
 _NAN = math.nan
 _isnan = math.isnan
+_FAILED, _TIMEOUT, _INACCURATE = QPStatus.FAILED, QPStatus.TIMEOUT, QPStatus.INACCURATE
 
 
 class PlanStep(NamedTuple):
@@ -120,6 +129,7 @@ class Planner:
             self.model, QPCost.from_config(config), QPLimits.from_config(config), self._n_steps
         )
         self.backend: Any = make_backend(self.qp, config, time_limit_s=solver_time_limit_s)
+        self._limits = self.qp.limits  # (fixed for the QP's life)
         self.acceleration_scale = 1.0
         ql = self.qp.limits
         # beyond this margin to the speed limit the QP's jerk limit can brake any change the
@@ -138,6 +148,7 @@ class Planner:
         self._x0k = np.zeros(NX + 2 * n1)
         self._load_output_maps()
         self._n_outputs = 3 * (self._n_steps + 1)
+        self._planned_outputs_at = self._n_steps + OUTPUTS_AT  # (`PlanSolve.plan`)
         self._plan_time_s = read_only(np.arange(self._n_steps + 1, dtype=np.float64) * self._dt_s)
         self._lag_replans = 0
         self.reset()
@@ -250,7 +261,9 @@ class Planner:
         self.valid = False
         self._position = 0  # steps of the plan already used
         self._held = 0  # consecutive steps held
-        self._plan_outputs: NDArray[np.float64] | None = None  # gap, v_rel, speed reference
+        #: gap, v_rel, speed reference at k = 0..N, from `_outputs_at` on
+        self._plan_outputs: NDArray[np.float64] | None = None
+        self._outputs_at = 0
         self._touchdown = (_NAN, _NAN)  # (s from the solve, m/s) predicted by the plan
         self._touchdown_at_s = _NAN  # absolute time of that contact
         self._solved_at_s = _NAN  # time of that solve
@@ -310,21 +323,20 @@ class Planner:
         # at the (QP's) jerk limit before the speed limit: sum_{i>=1} max(|du_prev| - i*j, 0)
         # <= margin, i.e. |du_prev| <= max_viable_change(margin, j) + j; else start from less
         du_prev = change_m_s
-        ql = self.qp.limits
+        ql = self._limits
         j = ql.ddu_max_m_s
         # (a clamp within the solver's accuracy is its tolerance or round-off of a plan that
         # ends exactly on the bound, not flagged)
-        tol = self._relax_tolerance_m_s
         if du_prev > 0.0 and ql.speed_max_m_s - speed_ref_m_s < self._far_m_s:
             cap = max_viable_change(ql.speed_max_m_s - speed_ref_m_s, j) + j
             if du_prev > cap:
-                if du_prev - cap > tol:
+                if du_prev - cap > self._relax_tolerance_m_s:
                     flags |= F_JERK_RELAXED
                 du_prev = cap
         elif du_prev < 0.0 and speed_ref_m_s - ql.speed_min_m_s < self._far_m_s:
             cap = max_viable_change(speed_ref_m_s - ql.speed_min_m_s, j) + j
             if -du_prev > cap:
-                if -du_prev - cap > tol:
+                if -du_prev - cap > self._relax_tolerance_m_s:
                     flags |= F_JERK_RELAXED
                 du_prev = -cap
         scale = self.acceleration_scale
@@ -371,12 +383,12 @@ class Planner:
                 res = be.solve(x0) if free_from is None else be.solve(x0, free_from)
         self.last_result = res
         st = res.status
-        if st is QPStatus.FAILED or st is QPStatus.TIMEOUT:
+        if st is _FAILED or st is _TIMEOUT:
             flags |= F_SOLVER_FAILED
-            if st is QPStatus.TIMEOUT:
+            if st is _TIMEOUT:
                 flags |= F_SOLVER_TIMEOUT
             return new_tuple(PlanStep, (_NAN, flags, res.solve_time_s, res.iterations, 0.0, False))
-        if st is QPStatus.INACCURATE:
+        if st is _INACCURATE:
             flags |= F_SOLVER_INACCURATE
         slack = res.gap_slack_m
         if res.envelope_slack_m_s > slack:
@@ -392,8 +404,9 @@ class Planner:
         self._held = 0
         if planned is None:
             self._predict_outputs(x0, plan, known)
-        else:
-            self._plan_outputs = planned.outputs
+        else:  # (the outputs follow the inputs and the slacks)
+            self._plan_outputs = planned.plan
+            self._outputs_at = self._planned_outputs_at
             self._touchdown = (planned.k_contact * self._dt_s, planned.v_contact_m_s)
         self._solved_at_s = time_s
         td_t = self._touchdown[0]
@@ -446,6 +459,7 @@ class Planner:
             k_contact, v_contact_m_s = plan_outputs(xk, self._YxkT, self._YuT, du, y)
         y.setflags(write=False)
         self._plan_outputs = y
+        self._outputs_at = 0
         self._touchdown = (k_contact * self._dt_s, v_contact_m_s)
 
     def held_change(self) -> float | None:
@@ -470,8 +484,9 @@ class Planner:
         n1 = self._n_steps + 1
         td_t, td_v = self._touchdown
         pt = self._plan_time_s[: n1 - pos] if pos else self._plan_time_s
-        pg = po[pos:n1]
-        ps = po[2 * n1 + pos : 3 * n1]
+        o = self._outputs_at
+        pg = po[o + pos : o + n1]
+        ps = po[o + 2 * n1 + pos : o + 3 * n1]
         if pos:
             td_t -= pos * self._dt_s
             if not td_t > 0.0:

@@ -93,6 +93,7 @@ __all__ = [
     "HOIST",
     "INF",
     "NS",
+    "OUTPUTS_AT",
     "LandingQP",
     "PlanSolve",
     "QPBackend",
@@ -1049,10 +1050,12 @@ class PlanSolve(NamedTuple):
     Attributes
     ----------
     result : QPResult
-        The solve (its ``du_m_s`` a view of the array that holds ``outputs``).
-    outputs : ndarray, shape (3 (N + 1),), or None
-        Read-only: the plan's gap (m), relative velocity (m/s) and speed reference (m/s) at
-        k = 0..N (`LandingQP`'s output maps); None when not solved.
+        The solve (its ``du_m_s`` a view of ``plan``).
+    plan : ndarray, shape (N + 2 + 3 (N + 1),), or None
+        Read-only, fresh: ``[du; sg; se; y]``, the plan's inputs (m/s), its two slacks as
+        solved and, from `OUTPUTS_AT` + N on, its outputs ``y``: the gap (m), the relative
+        velocity (m/s) and the speed reference (m/s) at k = 0..N (`LandingQP`'s output maps).
+        None when not solved.
     k_contact : float
         Samples from k = 0 to the plan's first contact (nan: none).
     v_contact_m_s : float
@@ -1060,9 +1063,13 @@ class PlanSolve(NamedTuple):
     """
 
     result: QPResult
-    outputs: NDArray[np.float64] | None
+    plan: NDArray[np.float64] | None
     k_contact: float
     v_contact_m_s: float
+
+
+#: `PlanSolve.plan`'s outputs start at ``N + OUTPUTS_AT`` (after the inputs and the slacks).
+OUTPUTS_AT = 2
 
 
 def unsolved(

@@ -6,7 +6,7 @@
 kernels (`controller.plan_kernels.pack_plan_maps`): a step forms the vectors into one buffer
 ``[f; bu; bl; ...]`` (`plan_vectors`; the solvers read its slices ``_f``, ``_bu`` and ``_bl``,
 simple bounds first, DAQP's layout) and, from the solution, the plan and its outputs in one
-fresh array (`plan_from_solution`): ``solve_plan`` returns them as a `controller.qp.PlanSolve`.
+fresh array (`plan_from_solution`): ``solve_plan`` returns it as a `controller.qp.PlanSolve`.
 """
 
 from __future__ import annotations
@@ -181,14 +181,14 @@ class CondensedVectors:
     ) -> PlanSolve:
         """A solved `PlanSolve` from `plan_from_solution`'s array ``out`` (a fresh one: the plan and
         the command's arrays are views of it)."""
-        N = self._n_steps
-        self._w = out[: N + 2]
-        y = out[N + 2 :]
-        y.setflags(write=False)
-        res = new_tuple(QPResult, (_SOLVED, out[:N], sg, se, iterations, solve_time_s, raw_status))
-        return new_tuple(PlanSolve, (res, y, k_contact, v_contact_m_s))
+        out.setflags(write=False)  # (and so every view of it)
+        self._w = out
+        res = new_tuple(
+            QPResult, (_SOLVED, out[: self._n_steps], sg, se, iterations, solve_time_s, raw_status)
+        )
+        return new_tuple(PlanSolve, (res, out, k_contact, v_contact_m_s))
 
     @property
     def solution(self) -> NDArray[np.float64]:
         """The last condensed solution ``w = [u, sg, se]`` (a view)."""
-        return self._w
+        return self._w[: self._n_steps + 2]

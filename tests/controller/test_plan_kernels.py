@@ -217,10 +217,11 @@ def test_solve_plan_is_solve_then_the_planners_outputs(oscillator, backend) -> N
         )  # fmt: skip
         np.testing.assert_array_equal(a.solution, b.solution)
         y = qp.Yx @ x0 + qp.Yu @ res.du_m_s + (0.0 if known is None else qp.Yk @ known)
-        np.testing.assert_allclose(ps.outputs, y, rtol=1e-13, atol=1e-12)
-        assert not ps.outputs.flags.writeable
+        np.testing.assert_array_equal(ps.plan[: qp.N], res.du_m_s)
+        np.testing.assert_allclose(ps.plan[qp.N + 2 :], y, rtol=1e-13, atol=1e-12)
+        assert not ps.plan.flags.writeable and not ps.result.du_m_s.flags.writeable
     bad = a.solve_plan(np.empty(7), *map(float, STATES[0][:6]), math.nan)
-    assert bad.result.status is QPStatus.FAILED and bad.outputs is None
+    assert bad.result.status is QPStatus.FAILED and bad.plan is None
     assert math.isnan(bad.k_contact)
 
 
@@ -234,3 +235,32 @@ def test_the_fused_kernel_was_compiled_with_this_solver() -> None:
         f"controller/active_set.py changed: set SOLVER_SOURCE_SHA256 = {digest!r} in "
         "controller/plan_kernels.py"
     )
+
+
+@pytest.mark.parametrize("backend", ["daqp", "active_set"])
+def test_solve_plan_reports_a_timeout_and_crossed_bounds_as_solve_does(oscillator, backend):
+    """A cut iteration limit (`QPStatus.TIMEOUT`) and a previous change the jerk window cannot
+    bring back within the acceleration bound (`QPStatus.FAILED`, no iteration): the statuses,
+    iterations and exit flags of `solve`, no outputs; the next solve is hot as before."""
+    from controller.qp import make_backend
+
+    cfg = MPCConfig.from_dict({"dt_s": 0.1, "horizon_steps": 40, "backend": backend})
+    qp = oscillator.qp(cfg)
+    a, b = make_backend(qp, cfg, time_limit_s=30.0), make_backend(qp, cfg, time_limit_s=30.0)
+    x0 = np.array([0.015, 0.003, 0.002, 6.0, -1.2, -1.2, -0.01])
+    crossed = x0.copy()
+    crossed[6] = -5.0 * qp.limits.du_max_m_s
+    for be in (a, b):
+        be.set_iteration_limit(1)
+    for state in (x0, crossed):
+        ps = a.solve_plan(np.empty(7), *map(float, state))
+        res = b.solve(state)
+        assert ps.result.status is res.status is not QPStatus.SOLVED and ps.plan is None
+        assert (ps.result.iterations, ps.result.raw_status) == (res.iterations, res.raw_status)
+        assert np.all(ps.result.du_m_s == 0.0)
+    for be in (a, b):
+        be.set_iteration_limit(None)
+    ps, res = a.solve_plan(np.empty(7), *map(float, x0)), b.solve(x0)
+    assert ps.result.status is res.status is QPStatus.SOLVED
+    assert ps.result.iterations == res.iterations
+    np.testing.assert_array_equal(ps.result.du_m_s, res.du_m_s)

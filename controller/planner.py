@@ -129,6 +129,7 @@ class Planner:
             self.model, QPCost.from_config(config), QPLimits.from_config(config), self._n_steps
         )
         self.backend: Any = make_backend(self.qp, config, time_limit_s=solver_time_limit_s)
+        self._solves_plans = _solves_plans(self.backend)
         self._limits = self.qp.limits  # (fixed for the QP's life)
         self.acceleration_scale = 1.0
         ql = self.qp.limits
@@ -213,7 +214,9 @@ class Planner:
     # ------------------------------------------------------------------ backend
     def set_backend(self, backend: Any) -> Any:
         """Install another backend on this planner's `LandingQP`; returns the previous one
-        (see `LandingController.set_backend`)."""
+        (see `LandingController.set_backend`). One whose class defines ``solve_plan`` is
+        solved through it (`controller.qp.QPBackend`; a proxy that forwards other attributes
+        to a backend is solved through its ``solve``)."""
         for name in ("solve", "reset", "update_matrices"):
             if not callable(getattr(backend, name, None)):
                 raise ConfigError(
@@ -226,6 +229,7 @@ class Planner:
             )
         previous = self.backend
         self.backend = backend
+        self._solves_plans = _solves_plans(backend)
         want, self.acceleration_scale = self.acceleration_scale, _NAN
         self.set_acceleration_scale(want)  # the drive-fault scale holds on the new one
         return previous
@@ -363,10 +367,9 @@ class Planner:
         # a condensed backend forms the vectors and the plan's outputs in compiled calls
         # around its solve (`CondensedVectors`); any other backend solves, and the outputs
         # are formed here
-        solve_plan = getattr(be, "solve_plan", None)
         planned = None
-        if solve_plan is not None:
-            planned = solve_plan(
+        if self._solves_plans:
+            planned = be.solve_plan(
                 x0, heel, rate, disturbance, height, speed_m_s, speed_ref_m_s, du_prev,
                 free_from, known,
             )  # fmt: skip
@@ -497,3 +500,9 @@ class Planner:
     def initial_state(self) -> NDArray[np.float64]:
         """The QP's initial state of the last solve, shape (7,) (a view)."""
         return self._x0
+
+
+def _solves_plans(backend: Any) -> bool:
+    """Whether ``backend``'s class defines ``solve_plan`` (`controller.qp.QPBackend`): not a
+    proxy's attribute forwarding, which would pass its own ``solve`` by."""
+    return callable(getattr(type(backend), "solve_plan", None))

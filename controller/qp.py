@@ -1081,7 +1081,9 @@ def unsolved(
 
 
 class QPBackend(Protocol):
-    """What `LandingMPC` needs from a QP backend."""
+    """What `LandingMPC` needs from a QP backend. A backend whose class also defines
+    ``solve_plan`` (the condensed ones, `controller.qp_condensed.CondensedVectors`) is solved
+    through it, with the plan's outputs formed beside the solve (`PlanSolve`)."""
 
     qp: LandingQP
 

@@ -210,7 +210,7 @@ class ActiveSetBackend(CondensedVectors):
         call (`controller.plan_kernels.active_set_plan`).
 
         The solve time is that call's wall time: the solver's, and the vectors' and outputs'
-        arithmetic around it (about 1 µs at N = 50; controller/README.md §5).
+        arithmetic around it (about 1.5 µs at N = 50; controller/README.md §5).
         """
         kn = NO_KNOWN if known is None else known
         out = np.empty(self._n_out)

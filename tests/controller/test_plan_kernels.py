@@ -264,3 +264,45 @@ def test_solve_plan_reports_a_timeout_and_crossed_bounds_as_solve_does(oscillato
     assert ps.result.status is res.status is QPStatus.SOLVED
     assert ps.result.iterations == res.iterations
     np.testing.assert_array_equal(ps.result.du_m_s, res.du_m_s)
+
+
+@pytest.mark.parametrize("backend", ["daqp", "active_set"])
+def test_the_controller_plans_the_same_through_solve_plan_and_through_a_proxys_solve(lin, backend):
+    """The planner solves a condensed backend through `solve_plan`, and a proxy that forwards
+    its other attributes to that backend (as `benchmarks.solve_time`'s recorder does) through
+    the proxy's `solve`, with the outputs formed in the planner: the same commands to the
+    last bits (the same kernels), the proxy called every solve."""
+    from controller.mpc import LandingController
+    from sim.task import bound_by_iterations
+
+    class Proxy:
+        def __init__(self, inner):
+            self.inner, self.calls = inner, 0
+
+        def solve(self, x0, free_from=None, known=None):
+            self.calls += 1
+            return self.inner.solve(x0, free_from, known)
+
+        def __getattr__(self, name):
+            return getattr(self.inner, name)
+
+    cfg = MPCConfig(dt_s=0.1, horizon_steps=30, backend=backend)
+    ctls = [LandingController(cfg, lin.model()) for _ in range(2)]
+    for ctl in ctls:
+        bound_by_iterations(ctl)
+    proxy = Proxy(ctls[1].backend)
+    ctls[1].set_backend(proxy)
+    plants = [lin.Plant(seed=4) for _ in ctls]
+    for _ in range(60):
+        a, b = (ctl.step(p.measure()) for ctl, p in zip(ctls, plants, strict=True))
+        for cmd, p in ((a, plants[0]), (b, plants[1])):
+            p.advance(cmd.hoist_speed_ref_m_s)
+        assert (a.status, a.iterations) == (b.status, b.iterations)
+        assert a.hoist_speed_ref_m_s == b.hoist_speed_ref_m_s
+        np.testing.assert_array_equal(a.plan_gap_m, b.plan_gap_m)
+        np.testing.assert_array_equal(a.plan_speed_ref_m_s, b.plan_speed_ref_m_s)
+        np.testing.assert_array_equal(
+            [a.touchdown_time_s, a.touchdown_rel_velocity_m_s],
+            [b.touchdown_time_s, b.touchdown_rel_velocity_m_s],
+        )
+    assert proxy.calls >= 50

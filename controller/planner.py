@@ -129,7 +129,6 @@ class Planner:
             self.model, QPCost.from_config(config), QPLimits.from_config(config), self._n_steps
         )
         self.backend: Any = make_backend(self.qp, config, time_limit_s=solver_time_limit_s)
-        self._solves_plans = _solves_plans(self.backend)
         self._limits = self.qp.limits  # (fixed for the QP's life)
         self.acceleration_scale = 1.0
         ql = self.qp.limits
@@ -229,7 +228,6 @@ class Planner:
             )
         previous = self.backend
         self.backend = backend
-        self._solves_plans = _solves_plans(backend)
         want, self.acceleration_scale = self.acceleration_scale, _NAN
         self.set_acceleration_scale(want)  # the drive-fault scale holds on the new one
         return previous
@@ -368,7 +366,7 @@ class Planner:
         # around its solve (`CondensedVectors`); any other backend solves, and the outputs
         # are formed here
         planned = None
-        if self._solves_plans:
+        if _solves_plans(be):
             planned = be.solve_plan(
                 x0, heel, rate, disturbance, height, speed_m_s, speed_ref_m_s, du_prev,
                 free_from, known,
@@ -504,5 +502,6 @@ class Planner:
 
 def _solves_plans(backend: Any) -> bool:
     """Whether ``backend``'s class defines ``solve_plan`` (`controller.qp.QPBackend`): not a
-    proxy's attribute forwarding, which would pass its own ``solve`` by."""
-    return callable(getattr(type(backend), "solve_plan", None))
+    proxy's attribute forwarding, which would pass its own ``solve`` by. Asked each solve:
+    ``Planner.backend`` may be replaced directly."""
+    return getattr(type(backend), "solve_plan", None) is not None

@@ -34,7 +34,15 @@ from controller.interface import NO_PLAN, read_only
 from controller.kernels import plan_outputs
 from controller.measurement import new_tuple
 from controller.prediction import NX, OperatingPoint, PredictionModel, build_prediction_model
-from controller.qp import LandingQP, QPCost, QPLimits, QPResult, QPStatus, make_backend
+from controller.qp import (
+    OUTPUTS_AT,
+    LandingQP,
+    QPCost,
+    QPLimits,
+    QPResult,
+    QPStatus,
+    make_backend,
+)
 from controller.status import (
     F_JERK_RELAXED,
     F_SLACK,
@@ -59,6 +67,7 @@ _TOUCHDOWN_MEMORY_EXTRA_STEPS = 1.5
 _STEP_ROUNDING = 1e-9
 _NAN = math.nan
 _isnan = math.isnan
+_FAILED, _TIMEOUT, _INACCURATE = QPStatus.FAILED, QPStatus.TIMEOUT, QPStatus.INACCURATE
 
 
 class PlanStep(NamedTuple):
@@ -113,12 +122,14 @@ class Planner:
         self.loaded = self._build(after)
         #: The QP's model (`hanging`, or rebuilt on an identified drive lag).
         self.model = self.hanging
+        self._deck_height_m = self.model.op.deck_height_m
         #: The drive lag of the QP's model (s).
         self.drive_lag_s = self._configured_lag_s
         self.qp = LandingQP(
             self.model, QPCost.from_config(config), QPLimits.from_config(config), self._n_steps
         )
         self.backend: Any = make_backend(self.qp, config, time_limit_s=solver_time_limit_s)
+        self._limits = self.qp.limits  # (fixed for the QP's life)
         self.acceleration_scale = 1.0
         ql = self.qp.limits
         # beyond this margin to the speed limit the QP's jerk limit can brake any change the
@@ -137,6 +148,7 @@ class Planner:
         self._x0k = np.zeros(NX + 2 * n1)
         self._load_output_maps()
         self._n_outputs = 3 * (self._n_steps + 1)
+        self._planned_outputs_at = self._n_steps + OUTPUTS_AT  # (`PlanSolve.plan`)
         self._plan_time_s = read_only(np.arange(self._n_steps + 1, dtype=np.float64) * self._dt_s)
         self._lag_replans = 0
         self.reset()
@@ -155,6 +167,7 @@ class Planner:
     def _use_model(self, model: PredictionModel) -> None:
         """The QP, its backend and the plan's output maps on ``model`` (not the hot path)."""
         self.model = model
+        self._deck_height_m = model.op.deck_height_m
         self.qp.set_model(model)
         self.backend.update_matrices()  # (keeps its acceleration scale)
         self._load_output_maps()
@@ -200,7 +213,9 @@ class Planner:
     # ------------------------------------------------------------------ backend
     def set_backend(self, backend: Any) -> Any:
         """Install another backend on this planner's `LandingQP`; returns the previous one
-        (see `LandingController.set_backend`)."""
+        (see `LandingController.set_backend`). One whose class defines ``solve_plan`` is
+        solved through it (`controller.qp.QPBackend`; a proxy that forwards other attributes
+        to a backend is solved through its ``solve``)."""
         for name in ("solve", "reset", "update_matrices"):
             if not callable(getattr(backend, name, None)):
                 raise ConfigError(
@@ -248,7 +263,9 @@ class Planner:
         self.valid = False
         self._position = 0  # steps of the plan already used
         self._held = 0  # consecutive steps held
-        self._plan_outputs: NDArray[np.float64] | None = None  # gap, v_rel, speed reference
+        #: gap, v_rel, speed reference at k = 0..N, from `_outputs_at` on
+        self._plan_outputs: NDArray[np.float64] | None = None
+        self._outputs_at = 0
         self._touchdown = (_NAN, _NAN)  # (s from the solve, m/s) predicted by the plan
         self._touchdown_at_s = _NAN  # absolute time of that contact
         self._solved_at_s = _NAN  # time of that solve
@@ -302,30 +319,26 @@ class Planner:
         if known_moment_n_m is not None or deck_offset_m is not None:
             known = self._known_inputs(known_moment_n_m, deck_offset_m)
         flags = 0
-        x0 = self._x0
-        x0[0], x0[1], x0[2] = roll_state
-        x0[3] = height_m - self.model.op.deck_height_m + height_shift_m
-        x0[4] = speed_m_s
-        x0[5] = speed_ref_m_s
+        heel, rate, disturbance = roll_state
+        height = height_m - self._deck_height_m + height_shift_m
         # the QP's hard constraints are feasible iff the previous change can still be braked
         # at the (QP's) jerk limit before the speed limit: sum_{i>=1} max(|du_prev| - i*j, 0)
         # <= margin, i.e. |du_prev| <= max_viable_change(margin, j) + j; else start from less
         du_prev = change_m_s
-        ql = self.qp.limits
+        ql = self._limits
         j = ql.ddu_max_m_s
         # (a clamp within the solver's accuracy is its tolerance or round-off of a plan that
         # ends exactly on the bound, not flagged)
-        tol = self._relax_tolerance_m_s
         if du_prev > 0.0 and ql.speed_max_m_s - speed_ref_m_s < self._far_m_s:
             cap = max_viable_change(ql.speed_max_m_s - speed_ref_m_s, j) + j
             if du_prev > cap:
-                if du_prev - cap > tol:
+                if du_prev - cap > self._relax_tolerance_m_s:
                     flags |= F_JERK_RELAXED
                 du_prev = cap
         elif du_prev < 0.0 and speed_ref_m_s - ql.speed_min_m_s < self._far_m_s:
             cap = max_viable_change(speed_ref_m_s - ql.speed_min_m_s, j) + j
             if -du_prev > cap:
-                if -du_prev - cap > tol:
+                if -du_prev - cap > self._relax_tolerance_m_s:
                     flags |= F_JERK_RELAXED
                 du_prev = -cap
         scale = self.acceleration_scale
@@ -339,7 +352,6 @@ class Planner:
             elif du_prev < -cap:
                 du_prev = -cap
                 flags |= F_JERK_RELAXED
-        x0[6] = du_prev
         # past the contact the previous plan predicted (plus a window) the envelope and the
         # floor give way to the contact cap (see LandingQP; vectors only)
         free_from = None
@@ -348,19 +360,36 @@ class Planner:
             k_free = (t_td - time_s + self._contact_window_s) / self._dt_s
             if k_free < self._n_steps:
                 free_from = max(1, int(math.ceil(k_free - _STEP_ROUNDING)))
+        x0 = self._x0
         be = self.backend
-        if known is not None:
-            res = be.solve(x0, free_from, known=known)
+        # a condensed backend forms the vectors and the plan's outputs in compiled calls
+        # around its solve (`CondensedVectors`); any other backend solves, and the outputs
+        # are formed here
+        planned = None
+        if _solves_plans(be):
+            planned = be.solve_plan(
+                x0, heel, rate, disturbance, height, speed_m_s, speed_ref_m_s, du_prev,
+                free_from, known,
+            )  # fmt: skip
+            res = planned.result
         else:
-            res = be.solve(x0) if free_from is None else be.solve(x0, free_from)
+            x0[0], x0[1], x0[2] = heel, rate, disturbance
+            x0[3] = height
+            x0[4] = speed_m_s
+            x0[5] = speed_ref_m_s
+            x0[6] = du_prev
+            if known is not None:
+                res = be.solve(x0, free_from, known=known)
+            else:
+                res = be.solve(x0) if free_from is None else be.solve(x0, free_from)
         self.last_result = res
         st = res.status
-        if st is QPStatus.FAILED or st is QPStatus.TIMEOUT:
+        if st is _FAILED or st is _TIMEOUT:
             flags |= F_SOLVER_FAILED
-            if st is QPStatus.TIMEOUT:
+            if st is _TIMEOUT:
                 flags |= F_SOLVER_TIMEOUT
             return new_tuple(PlanStep, (_NAN, flags, res.solve_time_s, res.iterations, 0.0, False))
-        if st is QPStatus.INACCURATE:
+        if st is _INACCURATE:
             flags |= F_SOLVER_INACCURATE
         slack = res.gap_slack_m
         if res.envelope_slack_m_s > slack:
@@ -374,7 +403,12 @@ class Planner:
         self.valid = True
         self._position = 0
         self._held = 0
-        self._predict_outputs(x0, plan, known)
+        if planned is None:
+            self._predict_outputs(x0, plan, known)
+        else:  # (the outputs follow the inputs and the slacks)
+            self._plan_outputs = planned.plan
+            self._outputs_at = self._planned_outputs_at
+            self._touchdown = (planned.k_contact * self._dt_s, planned.v_contact_m_s)
         self._solved_at_s = time_s
         td_t = self._touchdown[0]
         self._touchdown_at_s = time_s + td_t if not _isnan(td_t) else _NAN
@@ -426,6 +460,7 @@ class Planner:
             k_contact, v_contact_m_s = plan_outputs(xk, self._YxkT, self._YuT, du, y)
         y.setflags(write=False)
         self._plan_outputs = y
+        self._outputs_at = 0
         self._touchdown = (k_contact * self._dt_s, v_contact_m_s)
 
     def held_change(self) -> float | None:
@@ -450,8 +485,9 @@ class Planner:
         n1 = self._n_steps + 1
         td_t, td_v = self._touchdown
         pt = self._plan_time_s[: n1 - pos] if pos else self._plan_time_s
-        pg = po[pos:n1]
-        ps = po[2 * n1 + pos : 3 * n1]
+        o = self._outputs_at
+        pg = po[o + pos : o + n1]
+        ps = po[o + 2 * n1 + pos : o + 3 * n1]
         if pos:
             td_t -= pos * self._dt_s
             if not td_t > 0.0:
@@ -462,3 +498,10 @@ class Planner:
     def initial_state(self) -> NDArray[np.float64]:
         """The QP's initial state of the last solve, shape (7,) (a view)."""
         return self._x0
+
+
+def _solves_plans(backend: Any) -> bool:
+    """Whether ``backend``'s class defines ``solve_plan`` (`controller.qp.QPBackend`): not a
+    proxy's attribute forwarding, which would pass its own ``solve`` by. Asked each solve:
+    ``Planner.backend`` may be replaced directly."""
+    return getattr(type(backend), "solve_plan", None) is not None

@@ -69,13 +69,30 @@ from numpy.typing import NDArray
 from controller.config import EstimatorParams
 from controller.kernels import (
     all_finite,
-    kalman_filter_step,
     kalman_filter_step_scans,
     kalman_predict,
     kalman_scan_updates,
     kalman_update,
     scan_z_scores,
     within_tolerance,
+)
+from controller.observer_kernels import (
+    IO_CLOSING,
+    IO_DECK_SLOPE,
+    IO_FINITE,
+    IO_GAP_EXTRA,
+    IO_GAP_PREDICTED,
+    IO_GATE2,
+    IO_MASK,
+    IO_MAX_REJECTED,
+    IO_MOMENT,
+    IO_OUTCOME,
+    IO_READINGS,
+    IO_SIZE,
+    IO_SPEED_REF,
+    IO_STEPS,
+    filter_sample,
+    model_stack,
 )
 from controller.prediction import NE, PredictionModel, build_prediction_model, zoh
 
@@ -276,6 +293,10 @@ class _FilterModel:
         self.H = np.ascontiguousarray(h)
         self.HU = np.ascontiguousarray(self.hu)
         self.seen = _seen_states(self.h_now, (0, 1, 2))
+        #: the model as `filter_sample` takes it (`controller.observer_kernels.model_stack`)
+        self.stack = model_stack(
+            self.Ae, self.Be, self.Qd, self.H, self.HU, self.offset, self.r, self.p0_diag
+        )
         self.r_list = tuple(float(v) for v in self.r)
         # the hot path's scalars (structure of Ae, Be: prediction.AE_MASK, BE_MASK)
         self.coef = _coef(self.Ae, self.Be)
@@ -440,6 +461,22 @@ def _rebase(x: NDArray[np.float64], old: Any, new: Any, moment_states: tuple[int
         x[i] *= k
 
 
+def _mask(gap: float, position: float, speed: float, heel: float, rate: float) -> int:
+    """The sensor set (bit ``1 << Sensor``) of the finite readings."""
+    mask = 0
+    if not _isnan(position):
+        mask |= _POS
+    if not _isnan(speed):
+        mask |= _SPD
+    if not _isnan(gap):
+        mask |= _GAP
+    if not _isnan(heel):
+        mask |= _HEEL
+    if not _isnan(rate):
+        mask |= _RATE
+    return mask
+
+
 def _split_interval(fm: Any, interval_s: float) -> tuple[int, int]:
     """``(steps, substeps)`` of an interval for a prepared model (`KalmanFilter.split_interval`)."""
     n = int(round(interval_s / fm.sub_dt_s)) if interval_s > 0.0 else 0
@@ -462,45 +499,47 @@ def _reset_seen_covariance(f: Any, fm: Any, sensor: int) -> None:
     f.P = P
 
 
-def _kernel_filter_step(
-    x: NDArray,
-    P: NDArray,
-    fm: Any,
-    gate: _SensorGate,
-    z: NDArray,
-    readings: tuple[float, float, float, float, float],
-    *,
+def _new_io(params: EstimatorParams) -> NDArray[np.float64]:
+    """A filter's `filter_sample` array, its constant inputs set (the deck slope by
+    `_set_io_model`)."""
+    io = np.zeros(IO_SIZE)
+    io[IO_GATE2] = params.innovation_gate_sigma**2
+    io[IO_MAX_REJECTED] = params.max_rejected_steps
+    return io
+
+
+def _set_io_model(io: NDArray[np.float64], fm: Any) -> None:
+    """The model's inputs of the `filter_sample` array ``io`` (the deck slope)."""
+    io[IO_DECK_SLOPE] = fm.c
+
+
+def _sample(
+    f: Any,
     steps: int,
     speed_ref_m_s: float,
     moment_n_m: float,
-    deck_sink_m: float,
+    gap_m: float,
+    position_m: float,
+    speed_m_s: float,
+    heel_rad: float,
+    heel_rate_rad_s: float,
+    weight_on_deck_n: float,
 ) -> int:
-    """Both filters' time-varying sample: the readings (gap, position, speed, heel, heel rate)
-    into the buffer ``z``, then one `kalman_filter_step` on the filter's model ``fm`` (a
-    `_FilterModel` or `_WaveFilterModel`) and gate, updating ``x`` and ``P`` in place."""
-    for i, value in enumerate(readings):
-        z[i] = value
-    return kalman_filter_step(
-        x,
-        P,
-        fm.Ae,
-        fm.Be,
-        fm.Qd,
-        steps,
-        speed_ref_m_s,
-        moment_n_m,
-        z,
-        deck_sink_m,
-        fm.H,
-        fm.HU,
-        fm.offset,
-        fm.r,
-        gate.gate2,
-        gate.rejected,
-        gate.max_rejected,
-        fm.seen,
-        fm.p0_diag,
-    )
+    """Both filters' time-varying sample: the inputs into the filter's array ``f.io``, then one
+    `filter_sample` on its model (a `_FilterModel` or `_WaveFilterModel`'s stack) and gate,
+    updating ``x`` and ``P`` in place (``io``'s outputs: `KalmanFilter.io`)."""
+    io = f.io
+    io[IO_SPEED_REF] = speed_ref_m_s
+    io[IO_MOMENT] = moment_n_m
+    io[IO_STEPS] = steps
+    io[IO_READINGS] = gap_m
+    io[IO_READINGS + 1] = position_m
+    io[IO_READINGS + 2] = speed_m_s
+    io[IO_READINGS + 3] = heel_rad
+    io[IO_READINGS + 4] = heel_rate_rad_s
+    io[IO_GAP_EXTRA] = f.deck_sinkage_m_n * weight_on_deck_n
+    fm = f._fm
+    return filter_sample(f.x, f._P, fm.stack, fm.seen, f._gate.rejected, io)
 
 
 def _kernel_update(
@@ -527,7 +566,7 @@ class KalmanFilter:
     """Kalman filter on the estimator model of a `PredictionModel` (see the module docstring).
 
     The time-varying path runs as compiled kernels on the estimate and the (5, 5) covariance
-    (`controller.kernels.kalman_filter_step`: one call a sample); the steady path as plain
+    (`controller.observer_kernels.filter_sample`: one call a sample); the steady path as plain
     float arithmetic with the precomputed gains.
 
     Parameters
@@ -555,6 +594,10 @@ class KalmanFilter:
         self._P = np.zeros((NE, NE))
         #: this sample's readings, indexed by Sensor (nan: absent), for the kernel
         self._readings = np.zeros(_NS)
+        #: `filter_step`'s inputs and, after it, its outputs for the observer stage (the
+        #: gap's prediction, the closing speed, the sensor set, finiteness:
+        #: `controller.observer_kernels.IO_GAP_PREDICTED` ...)
+        self.io = _new_io(params)
         #: the scan readings' row (dphi, p; the other states' coefficients stay 0)
         self._scan_h = np.zeros(NE)
         #: the inputs [r, dM] held since the last prediction (the delayed readings' input term)
@@ -603,6 +646,7 @@ class KalmanFilter:
         self.model = fm.model
         self.Qd, self.Ae, self.AeT, self.Be = fm.Qd, fm.Ae, fm.AeT, fm.Be
         self._h, self._r, self._offset, self._P0 = fm.h, fm.r, fm.offset, fm.P0
+        _set_io_model(self.io, fm)
         self._steady = None
 
     # ------------------------------------------------------------------ life cycle
@@ -650,21 +694,15 @@ class KalmanFilter:
         int
             Bitmask: `REJECTED_BIT` [sensor] for a reading rejected by the gate,
             `RESET_BIT` [sensor] for one accepted after repeated rejections.
+
+        After it, `io` holds the sample's outputs (`controller.observer_kernels.IO_OUTCOME`
+        .. `IO_FINITE`: the gap's prediction after the update, the closing speed, the sensor
+        set, finiteness).
         """
-        mask = 0
-        if not _isnan(position_m):
-            mask |= _POS
-        if not _isnan(speed_m_s):
-            mask |= _SPD
-        if not _isnan(gap_m):
-            mask |= _GAP
-        if not _isnan(heel_rad):
-            mask |= _HEEL
-        if not _isnan(heel_rate_rad_s):
-            mask |= _RATE
         st = self._steady
-        if st is not None and steps == 1 and substeps == 0 and st.mask == mask:
-            if self._steady_step(
+        if st is not None and steps == 1 and substeps == 0:
+            mask = _mask(gap_m, position_m, speed_m_s, heel_rad, heel_rate_rad_s)
+            if st.mask == mask and self._steady_step(
                 st,
                 speed_ref_m_s,
                 moment_n_m,
@@ -675,32 +713,44 @@ class KalmanFilter:
                 heel_rate_rad_s,
                 weight_on_deck_n,
             ):
+                self._steady_outputs(mask, weight_on_deck_n)
                 return 0
             # a reading failed its gate: redo this sample on the time-varying path, from the
             # steady covariance (which the filter holds), which rejects the same reading
         self._steady = None
-        if 0 < substeps < self._fm.n_sub:
+        fm = self._fm
+        if 0 < substeps < fm.n_sub:
             self.predict(speed_ref_m_s, moment_n_m, 0, substeps)
         self._u = (speed_ref_m_s, moment_n_m)
-        fm, P = self._fm, self._P
-        out = _kernel_filter_step(
-            self.x,
-            P,
-            fm,
-            self._gate,
-            self._readings,
-            (gap_m, position_m, speed_m_s, heel_rad, heel_rate_rad_s),
-            steps=steps,
-            speed_ref_m_s=speed_ref_m_s,
-            moment_n_m=moment_n_m,
-            deck_sink_m=self.deck_sinkage_m_n * weight_on_deck_n,
+        out = _sample(
+            self,
+            steps,
+            speed_ref_m_s,
+            moment_n_m,
+            gap_m,
+            position_m,
+            speed_m_s,
+            heel_rad,
+            heel_rate_rad_s,
+            weight_on_deck_n,
         )
         if out == 0:
-            cand = fm.steady.get(mask)
-            if cand is not None and within_tolerance(P, cand.P, cand.tol):
-                P[:] = cand.P
-                self._steady = cand
+            cand = fm.steady.get(int(self.io[IO_MASK]))
+            if cand is not None:
+                P = self._P
+                if within_tolerance(P, cand.P, cand.tol):
+                    P[:] = cand.P
+                    self._steady = cand
         return out
+
+    def _steady_outputs(self, mask: int, weight_on_deck_n: float) -> None:
+        """`io`'s outputs after a steady-path sample (as `filter_sample` writes them)."""
+        io, x = self.io, self.x
+        io[IO_OUTCOME] = 0
+        io[IO_GAP_PREDICTED] = self._predicted(_S_GAP, weight_on_deck_n, x.tolist())
+        io[IO_CLOSING] = self._fm.c * float(x[1]) - float(x[4])
+        io[IO_MASK] = mask
+        io[IO_FINITE] = 1.0 if all_finite(x, self._P) else 0.0
 
     def filter_step_scans(
         self,
@@ -1187,6 +1237,9 @@ class _WaveFilterModel:
         self.H = np.ascontiguousarray(self.h)
         self.HU = np.ascontiguousarray(self.hu)
         self.seen = _seen_states(self.h_now, _GAP_SEEN_WAVE)
+        self.stack = model_stack(
+            self.Ae, self.Be, self.Qd, self.H, self.HU, self.offset, self.r, self.p0_diag
+        )
         self.gap_offset = float(self.offset[Sensor.GAP])
         self.heel0 = float(op.heel_rad)
         self.steady: dict[int, _Steady] = {}
@@ -1232,6 +1285,7 @@ class WaveKalmanFilter:
         self._gate = _SensorGate(params)
         self._scan_gate = _SensorGate(params)
         self._readings = np.zeros(_NS)
+        self.io = _new_io(params)
         self._scan_h = np.zeros(NW)
         self.initialized = False
         self.model: PredictionModel = model
@@ -1266,6 +1320,7 @@ class WaveKalmanFilter:
         self._fm = fm
         self.model = fm.model
         self.Qd, self.Ae, self.AeT, self.Be = fm.Qd, fm.Ae, fm.AeT, fm.Be
+        _set_io_model(self.io, fm)
 
     # ------------------------------------------------------------------ life cycle
     def reset(self) -> None:
@@ -1304,17 +1359,17 @@ class WaveKalmanFilter:
         if 0 < substeps < self._fm.n_sub:
             self.predict(speed_ref_m_s, moment_n_m, 0, substeps)
         self._u = (speed_ref_m_s, moment_n_m)
-        return _kernel_filter_step(
-            self.x,
-            self._P,
-            self._fm,
-            self._gate,
-            self._readings,
-            (gap_m, position_m, speed_m_s, heel_rad, heel_rate_rad_s),
-            steps=steps,
-            speed_ref_m_s=speed_ref_m_s,
-            moment_n_m=moment_n_m,
-            deck_sink_m=self.deck_sinkage_m_n * weight_on_deck_n,
+        return _sample(
+            self,
+            steps,
+            speed_ref_m_s,
+            moment_n_m,
+            gap_m,
+            position_m,
+            speed_m_s,
+            heel_rad,
+            heel_rate_rad_s,
+            weight_on_deck_n,
         )
 
     def filter_step_scans(
@@ -1475,6 +1530,8 @@ class ShipFilter(Protocol):
     """What the observer and the monitors use of a filter (`KalmanFilter`, `WaveKalmanFilter`)."""
 
     x: NDArray[np.float64]
+    #: `filter_step`'s inputs and outputs (`controller.observer_kernels.filter_sample`)
+    io: NDArray[np.float64]
     initialized: bool
     model: PredictionModel
 

@@ -597,7 +597,7 @@ class GapTrustMonitor:
         self.shift_m = 0.0
 
     def update(
-        self, *, residual_m: float, closing_m_s: float, time_s: float
+        self, residual_m: float, closing_m_s: float, time_s: float
     ) -> tuple[int, Request | None]:
         """Average one laser residual (m; nan: no reading this step, the average kept) at the
         estimated closing speed (m/s); the flag of the step and the request (a reset of the

@@ -609,7 +609,7 @@ class LandingController:
         on_deck = self.supervisor.weight_on_deck_n
         contact_phase = phase is Phase.TOUCHDOWN or phase is Phase.LOAD_TRANSFER
         f_ok = not _isnan(f)
-        steps, substeps = (1, 0) if interval.nominal else obs.steps(interval=interval)
+        steps, substeps = (1, 0) if interval.nominal else obs.steps(interval)
         if not obs.initialized or interval.reinit:
             if _isnan(z):
                 return flags | F_NOT_INIT, False
@@ -657,36 +657,27 @@ class LandingController:
                 # the encoder follows the rope end: in contact it runs below the container by
                 # the relieved rope stretch
                 g_eff = gap - on_deck / self._rope_stiffness_n_m
-            obs_flags = obs.update(
-                speed_ref_m_s=guard.speed_ref_m_s,
-                moment_n_m=moment,
-                steps=steps,
-                substeps=substeps,
-                gap_m=g_eff,
-                position_m=z,
-                speed_m_s=v,
-                heel_rad=heel,
-                heel_rate_rad_s=rate,
-                weight_on_deck_n=on_deck,
+            obs_flags = obs.sample(
+                guard.speed_ref_m_s, moment, steps, substeps, g_eff, z, v, heel, rate, on_deck
             )
             flags |= obs_flags
+            # (the filter's outputs after the sample: `KalmanFilter.io`; the estimate is
+            # finite unless a stage below changes the filter: `touched`)
+            finite, gap_predicted, closing = obs.sample_outputs()
+            touched = False
             if phase is Phase.APPROACH:
-                residual = _NAN
-                if not _isnan(g_eff):
-                    residual = g_eff - obs.filter.predicted_measurement(_S_GAP, on_deck)
-                trust_flags, trust_request = self.gap_trust.update(
-                    residual_m=residual,
-                    closing_m_s=obs.deck_speed_m_s() - obs.container_speed_m_s(),
-                    time_s=t,
-                )
+                residual = _NAN if _isnan(g_eff) else g_eff - gap_predicted
+                trust_flags, trust_request = self.gap_trust.update(residual, closing, t)
                 flags |= trust_flags
                 if trust_request is not None:
                     self._apply(trust_request)
                     flags |= F_EST_RESET
+                    touched = True
             readings: tuple = ()
             bias_request = None
             scan = obs.scan
             if checked.scan_y_m is not None or scan.seen:
+                touched = True
                 readings, scan_flags = obs.scan_readings(
                     time_s=t,
                     y_m=checked.scan_y_m,
@@ -749,24 +740,31 @@ class LandingController:
                     flags |= drift_flags
                     if drift_request is not None:
                         self._apply(drift_request)
+                        touched = True
             if bias_request is not None:  # (after the laser-free filter's step of this tick)
                 self._apply(bias_request)
             if self.swell is not None:
-                flags |= self._look_for_swell(time_s=t, moment_n_m=moment, phase=phase)
+                wave_switched = self._wave_switched
+                flags |= self._look_for_swell(t, moment, phase)
+                touched = touched or self._wave_switched != wave_switched
+            if not touched:
+                if finite:
+                    return flags, True
+                obs.reset()
+                return flags | F_EST_RESET | F_NOT_INIT, False
         if not obs.is_finite:  # cannot happen with finite inputs; be safe anyway
             obs.reset()
             return flags | F_EST_RESET | F_NOT_INIT, False
         return flags, True
 
-    def _look_for_swell(self, *, time_s: float, moment_n_m: float, phase: Phase) -> int:
+    def _look_for_swell(self, time_s: float, moment_n_m: float, phase: Phase) -> int:
         """Feed the swell detector the roll about its equilibrium; once swell is found, the
         flag, and during the approach the switch to the wave filter at its period."""
         det = self.swell
         if det is None:  # pragma: no cover - the caller checks
             return 0
-        x = self.observer.filter.x
-        roll = float(x[0]) - float(x[2]) - self._moment_heel_rad_n_m * moment_n_m
-        det.update(time_s, roll)
+        x0, _, x2 = self.observer.filter.x[:3].tolist()
+        det.update(time_s, x0 - x2 - self._moment_heel_rad_n_m * moment_n_m)
         if not det.detected:
             return 0
         if not self._wave_switched and phase is Phase.APPROACH:

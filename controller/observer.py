@@ -47,6 +47,7 @@ from controller.deck_scan import (
 from controller.deck_scan_kernels import scan_fit_quality
 from controller.estimator import ShipFilter, make_filter
 from controller.measurement import SampleInterval
+from controller.observer_kernels import IO_OUTCOME
 from controller.prediction import PredictionModel
 from controller.status import (
     F_EST_RESET,
@@ -182,6 +183,26 @@ class ShipMotionObserver:
     ) -> int:
         """Predict over the interval and apply the finite readings; the step's flags
         (outliers rejected, sensors reset)."""
+        return self.sample(
+            speed_ref_m_s, moment_n_m, steps, substeps, gap_m, position_m, speed_m_s, heel_rad,
+            heel_rate_rad_s, weight_on_deck_n,
+        )  # fmt: skip
+
+    def sample(
+        self,
+        speed_ref_m_s: float,
+        moment_n_m: float,
+        steps: int,
+        substeps: int,
+        gap_m: float,
+        position_m: float,
+        speed_m_s: float,
+        heel_rad: float,
+        heel_rate_rad_s: float,
+        weight_on_deck_n: float,
+    ) -> int:
+        """`update` with positional arguments (the controller's tick: a keyword costs about
+        0.1 µs); then `sample_outputs` holds the sample's outputs."""
         out = self.filter.filter_step(
             speed_ref_m_s,
             moment_n_m,
@@ -195,6 +216,14 @@ class ShipMotionObserver:
             substeps,
         )
         return outcome_flags(out) if out else 0
+
+    def sample_outputs(self) -> tuple[bool, float, float]:
+        """After `sample` (or `update`): whether the estimate is finite, the laser's prediction
+        after the update (m: the reading less it is the gap-trust monitor's residual) and the
+        closing speed, deck speed less container speed (m/s), from the filter's kernel
+        (`controller.observer_kernels.filter_sample`)."""
+        _, predicted, closing, _, finite = self.filter.io[IO_OUTCOME:].tolist()
+        return finite != 0.0, predicted, closing
 
     def scan_readings(
         self,

@@ -1,0 +1,206 @@
+"""Compiled kernels of the observer stage: the Kalman filter's sample in one call.
+
+`filter_sample` is `controller.kernels.kalman_filter_step` (the predictions, then each finite
+reading) with the numbers the observer stage reads right after it: the gap's prediction after
+the update (the gap-trust monitor's residual), the closing speed, the sensor set and whether
+the estimate is finite. It takes the filter's model as one stack of (n, n) slabs
+(`model_stack`) and its scalars through one float64 array (`IO_*`), so that the call passes six
+arguments, not nineteen: a numba call costs about 0.1 µs an argument on this machine (1.9 µs
+for `kalman_filter_step`'s nineteen, 0.6 µs for six). It runs `kalman_predict` and
+`kalman_update` themselves, in `kalman_filter_step`'s order, so the estimate and the covariance
+are `kalman_filter_step`'s to the bit.
+
+Compiled at import from numba's on-disk cache (``cache=True``, explicit signatures), as
+`controller.kernels`; tested against numpy references in ``tests/controller/test_kernels.py``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from controller.kernels import kalman_predict, kalman_update
+
+__all__ = [
+    "IO_CLOSING",
+    "IO_DECK_SLOPE",
+    "IO_FINITE",
+    "IO_GAP_EXTRA",
+    "IO_GAP_PREDICTED",
+    "IO_GATE2",
+    "IO_MASK",
+    "IO_MAX_REJECTED",
+    "IO_MOMENT",
+    "IO_OUTCOME",
+    "IO_READINGS",
+    "IO_SIZE",
+    "IO_SPEED_REF",
+    "IO_STEPS",
+    "M_A",
+    "M_B",
+    "M_H",
+    "M_Q",
+    "M_VECTORS",
+    "filter_sample",
+    "model_stack",
+]
+
+# `filter_sample`'s io array: inputs
+IO_SPEED_REF = 0  #: speed reference held over the sample, m/s
+IO_MOMENT = 1  #: known heeling moment, N*m
+IO_STEPS = 2  #: samples to predict (a whole number)
+IO_READINGS = 3  #: 3..7: gap, position, speed, heel, heel rate (`Sensor` order; nan: absent)
+IO_GAP_EXTRA = 8  #: the deck's sinkage under the weight on it, m (added to the gap's row)
+IO_GATE2 = 9  #: the innovation gate on nu^2 / S
+IO_MAX_REJECTED = 10  #: rejections in a row accepted as a genuine change
+IO_DECK_SLOPE = 11  #: the deck's slope dz/dphi at the landing point, m/rad
+# outputs
+IO_OUTCOME = 12  #: `kalman_filter_step`'s outcome bits
+IO_GAP_PREDICTED = 13  #: the gap's prediction (as it arrives) after the update, m
+IO_CLOSING = 14  #: deck speed less container speed, c*p - v (m/s)
+IO_MASK = 15  #: the sensor set read (bit 1 << Sensor per finite reading)
+IO_FINITE = 16  #: 1.0 if the estimate and the covariance are finite, else 0.0
+IO_SIZE = 17
+
+# the slabs of `model_stack`, each (n, n)
+M_A = 0  #: Ae
+M_B = 1  #: Be in columns 0 (speed reference) and 1 (moment)
+M_Q = 2  #: Qd
+M_H = 3  #: the sensors' delayed rows (rows 0..4, `Sensor` order)
+#: rows: 0 the initial variances, 1 the readings' offsets, 2 their noise variances, 3 and 4
+#: the delayed rows' coefficients of the speed reference and of the moment (columns 0..4)
+M_VECTORS = 4
+_N_SLABS = 5
+_NS = 5  # sensors
+
+
+def model_stack(
+    Ae: NDArray[np.float64],  # noqa: N803 - textbook names
+    Be: NDArray[np.float64],  # noqa: N803
+    Qd: NDArray[np.float64],  # noqa: N803
+    H: NDArray[np.float64],  # noqa: N803
+    HU: NDArray[np.float64],  # noqa: N803
+    offset: NDArray[np.float64],
+    R: NDArray[np.float64],  # noqa: N803
+    p0_diag: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """The filter's model as `filter_sample` takes it: a C-contiguous (5, n, n) stack of slabs
+    (`M_A`, `M_B`, `M_Q`, `M_H`, `M_VECTORS`), zero where a slab is not full (n >= 5).
+
+    Parameters
+    ----------
+    Ae, Qd : ndarray, shape (n, n)
+    Be : ndarray, shape (n, 2)
+    H : ndarray, shape (5, n)
+    HU : ndarray, shape (5, 2)
+    offset, R : ndarray, shape (5,)
+    p0_diag : ndarray, shape (n,)
+    """
+    n = Ae.shape[0]
+    if n < _NS:
+        raise ValueError(f"model_stack: the filter needs at least {_NS} states, got {n}")
+    M = np.zeros((_N_SLABS, n, n))
+    M[M_A] = Ae
+    M[M_B, :, :2] = Be
+    M[M_Q] = Qd
+    M[M_H, :_NS] = H
+    v = M[M_VECTORS]
+    v[0] = p0_diag
+    v[1, :_NS] = offset
+    v[2, :_NS] = R
+    v[3, :_NS] = HU[:, 0]
+    v[4, :_NS] = HU[:, 1]
+    return M
+
+
+@njit(
+    "int64(float64[::1], float64[:, ::1], float64[:, :, ::1], boolean[:, ::1], int64[::1],"
+    " float64[::1])",
+    cache=True,
+)
+def filter_sample(
+    x: NDArray[np.float64],
+    P: NDArray[np.float64],  # noqa: N803 - textbook name
+    M: NDArray[np.float64],  # noqa: N803
+    seen: NDArray[np.bool_],
+    rejected: NDArray[np.int64],
+    io: NDArray[np.float64],
+) -> int:
+    """One time-varying sample of the filter in place, and what the observer reads after it.
+
+    ``steps`` predictions (`kalman_predict`), then each finite reading in the order position,
+    speed, gap, heel, heel rate (`kalman_update`, gated): `kalman_filter_step`'s operations in
+    its order. Then into ``io``: the outcome bits, the gap's prediction ``h_gap x + hu_gap u +
+    offset + extra`` after the update, the closing speed ``c*p - v``, the sensor set and
+    whether ``x`` and ``P`` are finite.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+    P : ndarray, shape (n, n)
+    M : ndarray, shape (5, n, n)
+        The model (`model_stack`).
+    seen : ndarray of bool, shape (5, n)
+        Per sensor, the states a genuine change resets (`kalman_update`).
+    rejected : ndarray of int64, shape (5,)
+        Consecutive rejections per sensor (updated).
+    io : ndarray, shape (IO_SIZE,)
+        The inputs (`IO_SPEED_REF` .. `IO_DECK_SLOPE`); the outputs are written (`IO_OUTCOME`
+        .. `IO_FINITE`).
+
+    Returns
+    -------
+    int
+        The outcome bits: ``1 << 2 s`` for sensor ``s`` rejected, ``1 << (2 s + 1)`` for one
+        accepted after repeated rejections (`controller.estimator.REJECTED_BIT`, `RESET_BIT`).
+    """
+    A, B, Q, H, vec = M[M_A], M[M_B], M[M_Q], M[M_H], M[M_VECTORS]
+    p0_diag, offset, R, hu_r, hu_m = vec[0], vec[1], vec[2], vec[3], vec[4]
+    r, m = io[IO_SPEED_REF], io[IO_MOMENT]
+    gap_extra = io[IO_GAP_EXTRA]
+    gate2, max_rejected = io[IO_GATE2], int(io[IO_MAX_REJECTED])
+    for _ in range(int(io[IO_STEPS])):
+        kalman_predict(x, P, A, B, Q, r, m)
+    n = x.shape[0]
+    out = 0
+    mask = 0
+    for s in (1, 2, 0, 3, 4):  # position, speed, gap, heel, heel rate
+        value = io[IO_READINGS + s]
+        if math.isnan(value):
+            continue
+        mask |= 1 << s
+        y = 0.0
+        for k in range(n):
+            y += H[s, k] * x[k]
+        y += hu_r[s] * r + hu_m[s] * m
+        y += offset[s]
+        if s == 0:
+            y += gap_extra
+        res = kalman_update(
+            x, P, H[s], value - y, R[s], gate2, rejected, s, max_rejected, seen[s], p0_diag
+        )
+        if res == 1:
+            out |= 1 << (2 * s)
+        elif res == 2:
+            out |= 1 << (2 * s + 1)
+    # the gap's prediction after the update (`KalmanFilter.predicted_measurement`'s sums)
+    y = 0.0
+    for k in range(n):
+        y += H[0, k] * x[k]
+    y += hu_r[0] * r + hu_m[0] * m
+    io[IO_GAP_PREDICTED] = y + offset[0] + gap_extra
+    io[IO_CLOSING] = io[IO_DECK_SLOPE] * x[1] - x[4]
+    io[IO_OUTCOME] = out
+    io[IO_MASK] = mask
+    finite = True
+    for i in range(n):
+        if not math.isfinite(x[i]):
+            finite = False
+        for j in range(n):
+            if not math.isfinite(P[i, j]):
+                finite = False
+    io[IO_FINITE] = 1.0 if finite else 0.0
+    return out

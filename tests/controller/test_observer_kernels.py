@@ -1,0 +1,129 @@
+"""The observer stage's kernels (`controller.observer_kernels`) against numpy references and
+against `controller.kernels.kalman_filter_step`, whose operations `filter_sample` repeats."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from controller.kernels import kalman_filter_step
+from controller.observer_kernels import (
+    IO_CLOSING,
+    IO_DECK_SLOPE,
+    IO_FINITE,
+    IO_GAP_EXTRA,
+    IO_GAP_PREDICTED,
+    IO_GATE2,
+    IO_MASK,
+    IO_MAX_REJECTED,
+    IO_MOMENT,
+    IO_OUTCOME,
+    IO_READINGS,
+    IO_SIZE,
+    IO_SPEED_REF,
+    IO_STEPS,
+    M_A,
+    M_B,
+    M_H,
+    M_Q,
+    M_VECTORS,
+    filter_sample,
+    model_stack,
+)
+
+
+def _problem(seed: int, n: int):
+    """A random filter: stable-ish ``A``, inputs, SPD ``P`` and ``Q``, the five sensors' rows
+    (gap, position, speed, heel, heel rate), their input terms, offsets and noises."""
+    rng = np.random.default_rng(seed)
+    A = np.eye(n) + 0.1 * rng.normal(size=(n, n))
+    B = rng.normal(size=(n, 2))
+    L = rng.normal(size=(n, n))
+    P = L @ L.T + n * np.eye(n)
+    Mq = rng.normal(size=(n, n))
+    Q = 0.01 * (Mq @ Mq.T)
+    H = np.zeros((5, n))
+    H[0], H[1, 3], H[2, 4], H[3, 0], H[4] = rng.normal(size=n), 1.0, 1.0, 1.0, rng.normal(size=n)
+    HU = rng.normal(size=(5, 2)) * np.array([[1.0], [0.0], [0.0], [1.0], [1.0]])
+    offset = np.array([-5.0, 0.0, 0.0, 0.02, 0.0])
+    R = np.array([1e-4, 1e-6, 1e-4, 1e-6, 1e-6])
+    p0 = np.full(n, 1e-3)
+    return rng.normal(size=n), P, A, B, Q, H, HU, offset, R, p0
+
+
+def _io(r, m, steps, readings, extra, gate2, max_rejected, c):
+    io = np.full(IO_SIZE, np.nan)
+    io[IO_SPEED_REF], io[IO_MOMENT], io[IO_STEPS] = r, m, steps
+    io[IO_READINGS : IO_READINGS + 5] = readings
+    io[IO_GAP_EXTRA], io[IO_GATE2], io[IO_MAX_REJECTED], io[IO_DECK_SLOPE] = (
+        extra, gate2, max_rejected, c,
+    )  # fmt: skip
+    return io
+
+
+def test_model_stack_holds_each_matrix_in_its_slab() -> None:
+    x, P, A, B, Q, H, HU, offset, R, p0 = _problem(1, 7)
+    M = model_stack(A, B, Q, H, HU, offset, R, p0)
+    assert M.shape == (5, 7, 7) and M.flags.c_contiguous
+    assert np.array_equal(M[M_A], A) and np.array_equal(M[M_Q], Q)
+    assert np.array_equal(M[M_B][:, :2], B) and not M[M_B][:, 2:].any()
+    assert np.array_equal(M[M_H][:5], H) and not M[M_H][5:].any()
+    v = M[M_VECTORS]
+    assert np.array_equal(v[0], p0) and np.array_equal(v[1, :5], offset)
+    assert np.array_equal(v[2, :5], R) and np.array_equal(v[3:5, :5], HU.T)
+    with pytest.raises(ValueError, match="at least 5 states"):
+        model_stack(A[:4, :4], B[:4], Q[:4, :4], H[:, :4], HU, offset, R, p0[:4])
+
+
+@pytest.mark.parametrize("n", [5, 7])
+@pytest.mark.parametrize(
+    "readings",
+    [
+        [2.0, 1.5, -0.2, np.nan, 0.01],  # no inclinometer
+        [np.nan, 1.5, -0.2, 0.003, np.nan],  # no laser
+        [1e3, 1.5, -0.2, 0.003, 0.01],  # the laser far off: rejected
+    ],
+)
+def test_filter_sample_is_kalman_filter_step_to_the_bit(n: int, readings: list[float]) -> None:
+    """The estimate, covariance, rejection counts and outcome of `kalman_filter_step`, bit for
+    bit, over three samples (the third in a row of a far-off laser reading: accepted as a
+    genuine change, the covariance of what it sees reset)."""
+    x, P, A, B, Q, H, HU, offset, R, p0 = _problem(3 + n, n)
+    seen = np.ascontiguousarray(np.abs(H) > 0.0)
+    M = model_stack(A, B, Q, H, HU, offset, R, p0)
+    x2, P2 = x.copy(), P.copy()
+    rej, rej2 = np.zeros(5, dtype=np.int64), np.zeros(5, dtype=np.int64)
+    z = np.array(readings)
+    r, m, extra, gate2 = 0.4, 1.0e3, -0.003, 9.0
+    for steps in (2, 1, 1):
+        ref = kalman_filter_step(
+            x, P, A, B, Q, steps, r, m, z, extra, H, HU, offset, R, gate2, rej, 3, seen, p0
+        )
+        io = _io(r, m, steps, z, extra, gate2, 3, -0.4)
+        out = filter_sample(x2, P2, M, seen, rej2, io)
+        assert out == ref == io[IO_OUTCOME]
+        assert np.array_equal(x2, x) and np.array_equal(P2, P) and np.array_equal(rej2, rej)
+    if readings[0] == 1e3:
+        assert ref & (1 << 1)  # the third rejection: accepted, reset (RESET_BIT of the gap)
+
+
+def test_filter_sample_outputs_are_the_observers_numbers() -> None:
+    """The gap's prediction after the update (the delayed row, its input term, offset and
+    sinkage), the closing speed ``c p - v``, the sensor set and finiteness, against numpy."""
+    x, P, A, B, Q, H, HU, offset, R, p0 = _problem(21, 5)
+    seen = np.ascontiguousarray(np.abs(H) > 0.0)
+    M = model_stack(A, B, Q, H, HU, offset, R, p0)
+    r, m, extra, c = -0.3, 2.0e3, 0.002, -0.45
+    io = _io(r, m, 1, [2.0, 1.5, -0.2, np.nan, 0.01], extra, 1e12, 3, c)
+    assert filter_sample(x, P, M, seen, np.zeros(5, dtype=np.int64), io) == 0
+    expected = H[0] @ x + HU[0] @ np.array([r, m]) + offset[0] + extra
+    assert io[IO_GAP_PREDICTED] == pytest.approx(expected, rel=1e-14, abs=1e-14)
+    assert io[IO_CLOSING] == c * x[1] - x[4]
+    assert io[IO_MASK] == 0b10111  # gap, position, speed, heel rate
+    assert io[IO_FINITE] == 1.0
+    io[IO_READINGS : IO_READINGS + 5] = [math.inf, np.nan, np.nan, np.nan, np.nan]
+    io[IO_GATE2] = math.inf  # (the infinite reading passes the gate)
+    filter_sample(x, P, M, seen, np.zeros(5, dtype=np.int64), io)
+    assert io[IO_FINITE] == 0.0 and io[IO_MASK] == 0b1

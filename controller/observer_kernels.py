@@ -1,4 +1,5 @@
-"""Compiled kernels of the observer stage: the Kalman filter's sample in one call.
+"""Compiled kernels of the observer stage: the Kalman filter's sample in one call, and the
+swell detector's fit.
 
 `filter_sample` is `controller.kernels.kalman_filter_step` (the predictions, then each finite
 reading) with the numbers the observer stage reads right after it: the gap's prediction after
@@ -9,6 +10,11 @@ arguments, not nineteen: a numba call costs about 0.1 µs an argument on this ma
 for `kalman_filter_step`'s nineteen, 0.6 µs for six). It runs `kalman_predict` and
 `kalman_update` themselves, in `kalman_filter_step`'s order, so the estimate and the covariance
 are `kalman_filter_step`'s to the bit.
+
+`swell_basis` and `swell_candidate_sums` are the swell detector's staged fit
+(`controller.swell`): the window's free basis and residual in one call, then each candidate's
+sums, a share of the window's blocks a sample. In numpy the stages cost 5-20 µs a sample (each a
+few calls on (n, 64) arrays); compiled, about 1-2 µs at the landings' 30-block windows.
 
 Compiled at import from numba's on-disk cache (``cache=True``, explicit signatures), as
 `controller.kernels`; tested against numpy references in ``tests/controller/test_kernels.py``.
@@ -44,8 +50,20 @@ __all__ = [
     "M_H",
     "M_Q",
     "M_VECTORS",
+    "SWELL_ACC_ROWS",
+    "SWELL_B0",
+    "SWELL_B1",
+    "SWELL_DET",
+    "SWELL_M00",
+    "SWELL_M01",
+    "SWELL_M11",
+    "SWELL_N_FREE",
+    "SWELL_RAW_DET",
+    "SWELL_SUM_ROWS",
     "filter_sample",
     "model_stack",
+    "swell_basis",
+    "swell_candidate_sums",
 ]
 
 # `filter_sample`'s io array: inputs
@@ -204,3 +222,187 @@ def filter_sample(
                 finite = False
     io[IO_FINITE] = 1.0 if finite else 0.0
     return out
+
+
+# ---------------------------------------------------------------------------- swell detector
+#: Columns of the swell fit's offset and free-roll basis (`controller.swell.N_FREE`).
+SWELL_N_FREE = 7
+#: Rows of `swell_candidate_sums`' output: each candidate's projected Gram matrix ``m00, m11,
+#: m01``, its correlations ``b0, b1`` with the residual, and the Gram determinants with and
+#: without the projection.
+SWELL_M00, SWELL_M11, SWELL_M01, SWELL_B0, SWELL_B1, SWELL_DET, SWELL_RAW_DET = range(7)
+SWELL_SUM_ROWS = 7
+
+
+@njit(
+    "Tuple((int64, float64))(float64[::1], float64[::1], float64, float64, float64,"
+    " float64[:, ::1], float64[::1])",
+    cache=True,
+)
+def swell_basis(
+    t_s: NDArray[np.float64],
+    y: NDArray[np.float64],
+    window_s: float,
+    decay_1_s: float,
+    wd_rad_s: float,
+    q0: NDArray[np.float64],
+    r0: NDArray[np.float64],
+) -> tuple[int, float]:
+    """The window of a swell fit, its free basis' orthonormal columns and the roll's residual.
+
+    The window is the blocks within ``window_s`` of the newest. Its basis is
+    `controller.swell.SwellDetector._free_columns` (the offset, the free roll
+    ``e^(-decay tau) (cos, sin)(wd tau)`` and those times ``u`` and ``u^2``, ``u`` the time to
+    the newest block over the span), made orthonormal by LAPACK's QR (``np.linalg.qr``, the
+    same ``dgeqrf`` and ``dorgqr`` as `controller.swell._orthonormal`); the residual is
+    ``y - Q0 (Q0' y)``.
+
+    Parameters
+    ----------
+    t_s, y : ndarray, shape (n,)
+        The blocks' times (s, increasing) and roll (rad).
+    window_s : float
+        The window's length, s.
+    decay_1_s, wd_rad_s : float
+        The free roll's decay rate (1/s) and damped frequency (rad/s).
+    q0 : ndarray, shape (>= n, 7)
+        Output: rows ``first .. n - 1`` less ``first`` hold the window's orthonormal basis.
+    r0 : ndarray, shape (>= n,)
+        Output: likewise the residual.
+
+    Returns
+    -------
+    first : int
+        The window's first block (``t_s[first:]``; ``n - first < 16``: too short, nothing
+        written).
+    rss0 : float
+        The residual's sum of squares.
+    """
+    n = t_s.shape[0]
+    newest = t_s[n - 1]
+    first = 0
+    while first < n and not t_s[first] >= newest - window_s:
+        first += 1
+    m = n - first
+    if m < 16:
+        return first, 0.0
+    span = newest - t_s[first]
+    scale = max(span, 1.0)
+    free = np.empty((m, SWELL_N_FREE))
+    for i in range(m):
+        tau = t_s[first + i] - newest  # <= 0: the free roll's envelope grows into the past
+        env = math.exp(-decay_1_s * tau)
+        c = env * math.cos(wd_rad_s * tau)
+        s = env * math.sin(wd_rad_s * tau)
+        u = tau / scale
+        free[i, 0] = 1.0
+        free[i, 1] = c
+        free[i, 2] = s
+        free[i, 3] = u * c
+        free[i, 4] = u * s
+        free[i, 5] = u * u * c
+        free[i, 6] = u * u * s
+    q, _ = np.linalg.qr(free)
+    proj = np.zeros(SWELL_N_FREE)  # Q0' y
+    for i in range(m):
+        for k in range(SWELL_N_FREE):
+            proj[k] += q[i, k] * y[first + i]
+    rss0 = 0.0
+    for i in range(m):
+        fit = 0.0
+        for k in range(SWELL_N_FREE):
+            q0[i, k] = q[i, k]
+            fit += q[i, k] * proj[k]
+        r0[i] = y[first + i] - fit
+        rss0 += r0[i] * r0[i]
+    return first, rss0
+
+
+#: Rows of `swell_candidate_sums`' accumulators: ``Q0'C`` (7 rows), ``Q0'S`` (7), ``C'C``,
+#: ``S'S``, ``C'S``, ``r0'C``, ``r0'S``, each per candidate (columns).
+SWELL_ACC_ROWS = 2 * SWELL_N_FREE + 5
+
+
+@njit(
+    "void(float64[:, ::1], float64[::1], float64[:, ::1], float64[:, ::1], int64, int64,"
+    " float64[:, ::1], float64[:, ::1])",
+    cache=True,
+)
+def swell_candidate_sums(
+    q0: NDArray[np.float64],
+    r0: NDArray[np.float64],
+    C: NDArray[np.float64],  # noqa: N803 - the columns' names in the fit
+    S: NDArray[np.float64],  # noqa: N803
+    i0: int,
+    i1: int,
+    acc: NDArray[np.float64],
+    sums: NDArray[np.float64],
+) -> None:
+    """Blocks ``i0 .. i1 - 1`` of every swell candidate's sums (``C[:, j]``, ``S[:, j]``: the
+    cosine and sine of candidate ``j`` at the window's blocks), added into ``acc``; from the
+    last share (``i1`` = the window's length) each candidate's projected Gram matrix into
+    ``sums``.
+
+    With ``qc = Q0' C_j``, ``qs = Q0' S_j`` (the columns on the free basis): ``m00 = C'C -
+    |qc|^2``, ``m11 = S'S - |qs|^2``, ``m01 = C'S - qc.qs``, ``b0 = r0'C``, ``b1 = r0'S``,
+    ``det = m00 m11 - m01^2`` and ``raw_det = C'C S'S - (C'S)^2`` (`controller.swell._FitJob`;
+    ``r0`` is orthogonal to ``Q0``). The loops run over the blocks outside and the candidates
+    inside, along the rows (the candidates' sums side by side: SIMD), each sum in the blocks'
+    order whatever the shares.
+
+    Parameters
+    ----------
+    q0 : ndarray, shape (m, 7)
+        The window's orthonormal free basis (`swell_basis`).
+    r0 : ndarray, shape (m,)
+        The roll's residual after it.
+    C, S : ndarray, shape (m, n_candidates)
+        The candidates' cosines and sines at the window's blocks.
+    i0, i1 : int
+        The blocks of this share (``0 <= i0 <= i1 <= m``; ``i0 = 0`` clears ``acc`` first).
+    acc : ndarray, shape (SWELL_ACC_ROWS, n_candidates)
+        The sums so far (updated).
+    sums : ndarray, shape (SWELL_SUM_ROWS, n_candidates)
+        Output when ``i1 = m``: rows `SWELL_M00` .. `SWELL_RAW_DET`.
+    """
+    m, nc = q0.shape[0], C.shape[1]
+    nf = SWELL_N_FREE
+    cc, ss, cs, bc, bs = 2 * nf, 2 * nf + 1, 2 * nf + 2, 2 * nf + 3, 2 * nf + 4
+    if i0 == 0:
+        acc[:, :] = 0.0
+    for i in range(i0, i1):
+        ci, si, ri = C[i], S[i], r0[i]
+        for k in range(nf):
+            qik = q0[i, k]
+            a_c, a_s = acc[k], acc[nf + k]
+            for j in range(nc):
+                a_c[j] += qik * ci[j]
+                a_s[j] += qik * si[j]
+        a_cc, a_ss, a_cs, a_bc, a_bs = acc[cc], acc[ss], acc[cs], acc[bc], acc[bs]
+        for j in range(nc):
+            a_cc[j] += ci[j] * ci[j]
+            a_ss[j] += si[j] * si[j]
+            a_cs[j] += ci[j] * si[j]
+            a_bc[j] += ri * ci[j]
+            a_bs[j] += ri * si[j]
+    if i1 < m:
+        return
+    for j in range(nc):
+        pcc = 0.0
+        pss = 0.0
+        pcs = 0.0
+        for k in range(nf):
+            qc, qs = acc[k, j], acc[nf + k, j]
+            pcc += qc * qc
+            pss += qs * qs
+            pcs += qc * qs
+        m00 = acc[cc, j] - pcc
+        m11 = acc[ss, j] - pss
+        m01 = acc[cs, j] - pcs
+        sums[SWELL_M00, j] = m00
+        sums[SWELL_M11, j] = m11
+        sums[SWELL_M01, j] = m01
+        sums[SWELL_B0, j] = acc[bc, j]
+        sums[SWELL_B1, j] = acc[bs, j]
+        sums[SWELL_DET, j] = m00 * m11 - m01 * m01
+        sums[SWELL_RAW_DET, j] = acc[cc, j] * acc[ss, j] - acc[cs, j] * acc[cs, j]

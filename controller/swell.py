@@ -32,10 +32,14 @@ carries the whole fit (`fit`, the one-shot evaluation, costs 0.4-1.6 ms for 80-2
    its time from the first block since `reset` (``cos(w (t - t0))``, ``sin(w (t - t0))``), and
    kept in the ring beside it: 128 evaluations a block instead of 128 n a fit;
 2. the next samples, a stage each (`_FitJob`, eight stages; two a sample when a block has
-   fewer than nine samples, ``dt_s`` > 0.055 s): the window; its free basis; the basis' QR;
-   the roll's residual; the projections of every candidate's two columns on the free basis
-   and on the residual (matrix products); the columns' Gram sums; their projected Gram
-   matrices; the best candidate and the judgement.
+   fewer than nine samples, ``dt_s`` > 0.055 s): the window, its free basis, the basis' QR
+   and the roll's residual (`controller.observer_kernels.swell_basis`); then in six stages,
+   a sixth of the window's blocks each, every candidate's projections of its two columns on
+   the free basis and on the residual and their Gram sums
+   (`controller.observer_kernels.swell_candidate_sums`, which ends with the projected Gram
+   matrices); the best candidate and the judgement. Compiled, on the detector's buffers: a
+   sample's stage costs about 1-2 µs at a landing's 30-block window (5-20 µs as numpy
+   calls), so that the stage adds little to the controller step's median.
 
 The sums of the fit do not depend on the time origin of the sinusoids (a rotation of the
 pair ``cos, sin``: the F ratio, the amplitude and the ``distinct`` test are invariant), so
@@ -54,6 +58,19 @@ import numpy as np
 from scipy.linalg.lapack import dgeqrf, dorgqr
 
 from controller.kernels import swell_reductions
+from controller.observer_kernels import (
+    SWELL_ACC_ROWS,
+    SWELL_B0,
+    SWELL_B1,
+    SWELL_DET,
+    SWELL_M00,
+    SWELL_M01,
+    SWELL_M11,
+    SWELL_RAW_DET,
+    SWELL_SUM_ROWS,
+    swell_basis,
+    swell_candidate_sums,
+)
 
 __all__ = [
     "BLOCK_S",
@@ -171,12 +188,19 @@ class SwellDetector:
 
     def reset(self) -> None:
         """Forget the window and the detection."""
-        self._t = np.zeros(self._capacity)
-        self._y = np.zeros(self._capacity)
-        # each block's cosines and sines of the candidates (rows), stored twice (slots k and
-        # k + capacity) so that the window is always one contiguous slice of rows
-        self._cos = np.zeros((2 * self._capacity, N_PERIODS))
-        self._sin = np.zeros((2 * self._capacity, N_PERIODS))
+        cap = self._capacity
+        # each block's time, roll, and cosines and sines of the candidates (rows), stored twice
+        # (slots k and k + capacity) so that the window is always one contiguous slice
+        self._t = np.zeros(2 * cap)
+        self._y = np.zeros(2 * cap)
+        self._cos = np.zeros((2 * cap, N_PERIODS))
+        self._sin = np.zeros((2 * cap, N_PERIODS))
+        # the staged fit's buffers (`_FitJob`): the window's orthonormal free basis, the
+        # roll's residual, the candidates' sums (`controller.observer_kernels`)
+        self._q0 = np.zeros((cap, N_FREE))
+        self._r0 = np.zeros(cap)
+        self._acc = np.zeros((SWELL_ACC_ROWS, N_PERIODS))
+        self._sums = np.zeros((SWELL_SUM_ROWS, N_PERIODS))
         self._t0_s = math.nan  # the sinusoids' time origin: the first block's time
         self._job: _FitJob | None = None
         self._stages_per_sample = 1
@@ -251,28 +275,25 @@ class SwellDetector:
         if self._t0_s != self._t0_s:
             self._t0_s = t_s
         h, cap = self._head, self._capacity
-        self._t[h] = t_s
-        self._y[h] = y
+        self._t[h] = self._t[h + cap] = t_s
+        self._y[h] = self._y[h + cap] = y
         ph = self._omega * (t_s - self._t0_s)
         self._cos[h] = self._cos[h + cap] = np.cos(ph)
         self._sin[h] = self._sin[h + cap] = np.sin(ph)
         self._head = (h + 1) % cap
         self._n = min(self._n + 1, cap)
 
-    def _window_rows(self) -> tuple[np.ndarray, np.ndarray, slice]:
-        """`window`, and the rows of ``_cos``/``_sin`` that hold its blocks (one slice)."""
-        t, y = self.window()
-        m, cap = t.size, self._capacity
-        start = (self._head - m) % cap
-        return t, y, slice(start, start + m)
+    def _ring(self) -> slice:
+        """The slots of the blocks in the ring, oldest first (one slice of the doubled ring)."""
+        start = (self._head - self._n) % self._capacity
+        return slice(start, start + self._n)
 
     def window(self) -> tuple[np.ndarray, np.ndarray]:
         """The window's block times (s) and roll (rad), oldest first, within `window_s` of
-        the newest."""
-        n, cap = self._n, self._capacity
-        idx = (self._head - n + np.arange(n)) % cap
-        t, y = self._t[idx], self._y[idx]
-        keep = t >= t[-1] - self.window_s if n else np.zeros(0, dtype=bool)
+        the newest (copies)."""
+        ring = self._ring()
+        t, y = self._t[ring], self._y[ring]
+        keep = t >= t[-1] - self.window_s if t.size else np.zeros(0, dtype=bool)
         return t[keep], y[keep]
 
     def _judge(self, est: SwellEstimate, newest_s: float) -> None:
@@ -383,6 +404,9 @@ class SwellDetector:
         return SwellEstimate(period, amplitude, f_ratio, detected, span)
 
 
+_EMPTY = np.zeros(0)
+
+
 class _FitJob:
     """One fit of a detector's window in `N_STAGES` stages (the module docstring's step 2),
     `advance` doing the next one; `done` once judged.
@@ -391,25 +415,28 @@ class _FitJob:
     cosines and sines at the blocks' own times (their time origin drops out): for the two
     columns ``C, S`` of a candidate and the free basis ``Q0``, ``m00 = C'C - |Q0'C|^2``,
     ``m01 = C'S - (Q0'C).(Q0'S)``, ``m11 = S'S - |Q0'S|^2``, ``b = r0'[C S]`` (``r0`` is
-    orthogonal to ``Q0``) and the raw determinant ``C'C S'S - (C'S)^2``.
+    orthogonal to ``Q0``) and the raw determinant ``C'C S'S - (C'S)^2``. Compiled
+    (`controller.observer_kernels`): the window, its basis and the residual in the first stage
+    (`swell_basis`), the candidates' sums in the next `SUM_STAGES`, a share of the window's
+    blocks each (`swell_candidate_sums`), the best candidate and the judgement in the last; into the
+    detector's buffers (no allocation a sample but the basis' QR).
     """
 
-    #: The stages: the window; its free basis; the basis' QR; the roll's residual; the
-    #: candidates' projections on the basis and the residual; their Gram sums; their
-    #: projected Gram matrices; the best candidate and the judgement.
+    #: The stages: the window, its free basis and the roll's residual; the candidates' sums
+    #: in `SUM_STAGES` shares; the best candidate and the judgement.
     N_STAGES = 8
+    SUM_STAGES = N_STAGES - 2
 
     def __init__(self, det: SwellDetector) -> None:
         self._det = det
         self._stage = 0
         self.done = False
         self.newest_s = math.nan
-        self._t = self._y = self._free = self._q0 = self._r0 = np.zeros(0)
-        self._rows = slice(0)
-        self._qc = self._qs = self._bc = self._bs = np.zeros(0)
-        self._gram: tuple[np.ndarray, ...] = ()
-        self._projected: tuple[np.ndarray, ...] = ()
+        self._m = 0
+        self._span_s = 0.0
         self._rss0 = 0.0
+        # the window's views: the basis, the residual, the candidates' cosines and sines
+        self._q0 = self._r0 = self._cos = self._sin = _EMPTY
 
     def advance(self) -> SwellEstimate | None:
         """Do the next stage; the estimate at the last one (None while pending, or for a
@@ -418,56 +445,43 @@ class _FitJob:
         stage = self._stage
         self._stage += 1
         if stage == 0:
-            self._t, self._y, self._rows = det._window_rows()
-            if self._t.size < 16:
+            ring = det._ring()
+            t = det._t[ring]
+            first, self._rss0 = swell_basis(
+                t, det._y[ring], det.window_s, det._decay_1_s, det._wd_rad_s, det._q0, det._r0
+            )
+            m = t.size - first
+            if m < 16:
                 self.done = True
-            else:
-                self.newest_s = float(self._t[-1])
+                return None
+            self._m = m
+            self.newest_s = float(t[-1])
+            self._span_s = float(t[-1] - t[first])
+            rows = slice(ring.start + first, ring.stop)
+            self._q0, self._r0 = det._q0[:m], det._r0[:m]
+            self._cos, self._sin = det._cos[rows], det._sin[rows]
             return None
-        if stage == 1:
-            self._free = det._free_columns(self._t)
-        elif stage == 2:
-            self._q0 = _orthonormal(self._free)
-        elif stage == 3:
-            q0, y = self._q0, self._y
-            self._r0 = r0 = y - q0 @ (q0.T @ y)
-            self._rss0 = float(r0 @ r0)
-        elif stage == 4:
-            C, S = det._cos[self._rows], det._sin[self._rows]
-            q0t = self._q0.T
-            self._qc, self._qs = q0t @ C, q0t @ S
-            self._bc, self._bs = self._r0 @ C, self._r0 @ S
-        elif stage == 5:
-            C, S = det._cos[self._rows], det._sin[self._rows]
-            self._gram = (
-                np.einsum("ij,ij->j", C, C),
-                np.einsum("ij,ij->j", S, S),
-                np.einsum("ij,ij->j", C, S),
+        if stage <= self.SUM_STAGES:  # this stage's share of the window's blocks
+            k, m = stage - 1, self._m
+            i0, i1 = k * m // self.SUM_STAGES, (k + 1) * m // self.SUM_STAGES
+            swell_candidate_sums(
+                self._q0, self._r0, self._cos, self._sin, i0, i1, det._acc, det._sums
             )
-        elif stage == 6:
-            cc, ss, cs = self._gram
-            qc, qs = self._qc, self._qs
-            m00 = cc - np.einsum("ij,ij->j", qc, qc)
-            m11 = ss - np.einsum("ij,ij->j", qs, qs)
-            m01 = cs - np.einsum("ij,ij->j", qc, qs)
-            self._projected = (m00, m11, m01, m00 * m11 - m01 * m01, cc * ss - cs * cs)
-        else:
-            self.done = True
-            m00, m11, m01, d, raw_d = self._projected
-            t = self._t
-            return det._best(
-                n=t.size,
-                span=float(t[-1] - t[0]),
-                rss0=self._rss0,
-                m00=m00,
-                m11=m11,
-                m01=m01,
-                b0=self._bc,
-                b1=self._bs,
-                det=d,
-                raw_det=raw_d,
-            )
-        return None
+            return None
+        self.done = True
+        sums = det._sums
+        return det._best(
+            n=self._m,
+            span=self._span_s,
+            rss0=self._rss0,
+            m00=sums[SWELL_M00],
+            m11=sums[SWELL_M11],
+            m01=sums[SWELL_M01],
+            b0=sums[SWELL_B0],
+            b1=sums[SWELL_B1],
+            det=sums[SWELL_DET],
+            raw_det=sums[SWELL_RAW_DET],
+        )
 
 
 def _orthonormal(free: np.ndarray) -> np.ndarray:

@@ -29,8 +29,19 @@ from controller.observer_kernels import (
     M_H,
     M_Q,
     M_VECTORS,
+    SWELL_ACC_ROWS,
+    SWELL_B0,
+    SWELL_B1,
+    SWELL_DET,
+    SWELL_M00,
+    SWELL_M01,
+    SWELL_M11,
+    SWELL_RAW_DET,
+    SWELL_SUM_ROWS,
     filter_sample,
     model_stack,
+    swell_basis,
+    swell_candidate_sums,
 )
 
 
@@ -127,3 +138,71 @@ def test_filter_sample_outputs_are_the_observers_numbers() -> None:
     io[IO_GATE2] = math.inf  # (the infinite reading passes the gate)
     filter_sample(x, P, M, seen, np.zeros(5, dtype=np.int64), io)
     assert io[IO_FINITE] == 0.0 and io[IO_MASK] == 0b1
+
+
+# ---------------------------------------------------------------------------- swell detector
+def _free_columns_reference(t, decay, wd):
+    """numpy: the offset and free-roll basis (`SwellDetector._free_columns`'s formula)."""
+    tau = t - t[-1]
+    env = np.exp(-decay * tau)
+    c, s = env * np.cos(wd * tau), env * np.sin(wd * tau)
+    u = tau / max(t[-1] - t[0], 1.0)
+    return np.column_stack((np.ones(t.size), c, s, u * c, u * s, u * u * c, u * u * s))
+
+
+@pytest.mark.parametrize(("n", "window_s"), [(40, 100.0), (40, 12.0), (30, 7.0)])
+def test_swell_basis_is_the_windows_orthonormal_free_basis_and_residual(
+    n: int, window_s: float
+) -> None:
+    """The window (the blocks within ``window_s`` of the newest), an orthonormal basis of its
+    free columns (the projection ``Q Q'`` equals numpy's least squares on them) and the roll's
+    residual after it; a window under 16 blocks is not fitted."""
+    rng = np.random.default_rng(n)
+    t = np.cumsum(rng.uniform(0.45, 0.55, size=n))
+    y = 0.01 * np.sin(0.7 * t) + 1e-3 * rng.normal(size=n)
+    q0, r0 = np.full((n, 7), np.nan), np.full(n, np.nan)
+    first, rss0 = swell_basis(t, y, window_s, 0.03, 0.52, q0, r0)
+    keep = t >= t[-1] - window_s
+    assert first == int(np.argmax(keep)) and keep[first:].all()
+    m = n - first
+    if m < 16:
+        assert rss0 == 0.0 and np.isnan(r0).all()
+        return
+    F = _free_columns_reference(t[first:], 0.03, 0.52)
+    coef, *_ = np.linalg.lstsq(F, y[first:], rcond=None)
+    r_ref = y[first:] - F @ coef
+    Q = q0[:m]
+    np.testing.assert_allclose(Q.T @ Q, np.eye(7), atol=1e-12)
+    np.testing.assert_allclose(Q @ (Q.T @ F), F, atol=1e-10)  # spans the free columns
+    np.testing.assert_allclose(r0[:m], r_ref, atol=1e-12)
+    assert rss0 == pytest.approx(float(r_ref @ r_ref), rel=1e-9)
+
+
+@pytest.mark.parametrize("shares", [1, 3, 6])
+def test_swell_candidate_sums_are_the_projected_gram_matrices(shares: int) -> None:
+    """Every candidate's projected Gram matrix, correlations with the residual and the two
+    determinants, against numpy's matrix products; the same to the bit however the blocks are
+    shared out."""
+    rng = np.random.default_rng(5)
+    m, nc = 37, 64
+    q0, _ = np.linalg.qr(rng.normal(size=(m, 7)))
+    q0 = np.ascontiguousarray(q0)
+    y = rng.normal(size=m)
+    r0 = y - q0 @ (q0.T @ y)
+    C, S = rng.normal(size=(m, nc)), rng.normal(size=(m, nc))
+    acc = np.full((SWELL_ACC_ROWS, nc), np.nan)
+    sums = np.full((SWELL_SUM_ROWS, nc), np.nan)
+    for k in range(shares):
+        swell_candidate_sums(q0, r0, C, S, k * m // shares, (k + 1) * m // shares, acc, sums)
+    qc, qs = q0.T @ C, q0.T @ S
+    cc, ss, cs = (C * C).sum(0), (S * S).sum(0), (C * S).sum(0)
+    m00, m11, m01 = cc - (qc * qc).sum(0), ss - (qs * qs).sum(0), cs - (qc * qs).sum(0)
+    expected = {
+        SWELL_M00: m00, SWELL_M11: m11, SWELL_M01: m01, SWELL_B0: r0 @ C, SWELL_B1: r0 @ S,
+        SWELL_DET: m00 * m11 - m01 * m01, SWELL_RAW_DET: cc * ss - cs * cs,
+    }  # fmt: skip
+    for row, ref in expected.items():
+        np.testing.assert_allclose(sums[row], ref, rtol=1e-11, atol=1e-11)
+    one = np.full_like(sums, np.nan)
+    swell_candidate_sums(q0, r0, C, S, 0, m, np.zeros_like(acc), one)
+    assert np.array_equal(one, sums)

@@ -28,7 +28,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from controller.kernels import kalman_predict, kalman_update
+from controller.kernels import kalman_predict, kalman_update, swell_reductions
 
 __all__ = [
     "IO_CLOSING",
@@ -63,7 +63,9 @@ __all__ = [
     "filter_sample",
     "model_stack",
     "swell_basis",
+    "swell_best",
     "swell_candidate_sums",
+    "swell_push",
 ]
 
 # `filter_sample`'s io array: inputs
@@ -406,3 +408,108 @@ def swell_candidate_sums(
         sums[SWELL_B1, j] = acc[bs, j]
         sums[SWELL_DET, j] = m00 * m11 - m01 * m01
         sums[SWELL_RAW_DET, j] = acc[cc, j] * acc[ss, j] - acc[cs, j] * acc[cs, j]
+
+
+@njit(
+    "void(float64[::1], float64[::1], float64[:, ::1], float64[:, ::1], float64[::1], int64,"
+    " float64, float64, float64)",
+    cache=True,
+)
+def swell_push(
+    t_s: NDArray[np.float64],
+    y: NDArray[np.float64],
+    C: NDArray[np.float64],  # noqa: N803 - the columns' names in the fit
+    S: NDArray[np.float64],  # noqa: N803
+    omega_rad_s: NDArray[np.float64],
+    slot: int,
+    block_t_s: float,
+    block_y: float,
+    origin_s: float,
+) -> None:
+    """A completed block into the swell detector's doubled ring (capacity ``t_s.size // 2``),
+    at ``slot`` and ``slot + capacity``: its time, its roll, and each candidate's
+    ``cos(w (t - origin))`` and ``sin(w (t - origin))`` (`controller.swell.SwellDetector`).
+
+    Parameters
+    ----------
+    t_s, y : ndarray, shape (2 capacity,)
+    C, S : ndarray, shape (2 capacity, n_candidates)
+    omega_rad_s : ndarray, shape (n_candidates,)
+        The candidates' angular frequencies.
+    slot : int
+        In ``[0, capacity)``.
+    block_t_s, block_y : float
+        The block's mean time (s) and roll (rad).
+    origin_s : float
+        The sinusoids' time origin (s).
+    """
+    cap = t_s.shape[0] // 2
+    t_s[slot] = t_s[slot + cap] = block_t_s
+    y[slot] = y[slot + cap] = block_y
+    dt = block_t_s - origin_s
+    for j in range(omega_rad_s.shape[0]):
+        ph = omega_rad_s[j] * dt
+        C[slot, j] = C[slot + cap, j] = math.cos(ph)
+        S[slot, j] = S[slot + cap, j] = math.sin(ph)
+
+
+@njit(
+    "Tuple((int64, boolean, float64))(float64[:, ::1], float64[::1], float64, float64,"
+    " float64, float64[::1], float64[::1], float64[::1])",
+    cache=True,
+)
+def swell_best(
+    sums: NDArray[np.float64],
+    periods_s: NDArray[np.float64],
+    span_s: float,
+    min_det_fraction: float,
+    min_periods: float,
+    a0: NDArray[np.float64],
+    a1: NDArray[np.float64],
+    reduction: NDArray[np.float64],
+) -> tuple[int, bool, float]:
+    """The best swell candidate of a fit's sums (`controller.swell.SwellDetector._best`):
+    each candidate's pair and reduction (`controller.kernels.swell_reductions`), the largest
+    reduction (the first one, as ``np.argmax``; a ``nan`` first), and whether it is a line
+    inside the range (both neighbours distinct, the reductions concave there) with the
+    parabola's shift of its peak in grid steps.
+
+    Parameters
+    ----------
+    sums : ndarray, shape (SWELL_SUM_ROWS, n)
+        The candidates' sums (`swell_candidate_sums`).
+    periods_s : ndarray, shape (n,)
+    span_s, min_det_fraction, min_periods : float
+        As `controller.kernels.swell_reductions`.
+    a0, a1, reduction : ndarray, shape (n,)
+        Output (`controller.kernels.swell_reductions`).
+
+    Returns
+    -------
+    k : int
+        The best candidate, -1 if none is distinct.
+    interior : bool
+    shift : float
+        The peak's shift from ``k`` (grid steps; 0 unless interior).
+    """
+    if not swell_reductions(
+        sums[SWELL_M00], sums[SWELL_M11], sums[SWELL_M01], sums[SWELL_B0], sums[SWELL_B1],
+        sums[SWELL_DET], sums[SWELL_RAW_DET], periods_s, span_s, min_det_fraction,
+        min_periods, a0, a1, reduction,
+    ):  # fmt: skip
+        return -1, False, 0.0
+    n = reduction.shape[0]
+    k = 0
+    for j in range(n):
+        if math.isnan(reduction[j]):
+            k = j
+            break
+        if reduction[j] > reduction[k]:
+            k = j
+    if not (0 < k < n - 1) or reduction[k - 1] == -math.inf or reduction[k + 1] == -math.inf:
+        return k, False, 0.0  # (the neighbours distinct: only a candidate that is not has -inf)
+    r_m, r_0, r_p = reduction[k - 1], reduction[k], reduction[k + 1]
+    curv = r_m - 2.0 * r_0 + r_p
+    if not curv < 0.0:
+        return k, False, 0.0
+    return k, True, 0.5 * (r_m - r_p) / curv

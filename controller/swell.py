@@ -57,7 +57,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg.lapack import dgeqrf, dorgqr
 
-from controller.kernels import swell_reductions
 from controller.observer_kernels import (
     SWELL_ACC_ROWS,
     SWELL_B0,
@@ -69,7 +68,9 @@ from controller.observer_kernels import (
     SWELL_RAW_DET,
     SWELL_SUM_ROWS,
     swell_basis,
+    swell_best,
     swell_candidate_sums,
+    swell_push,
 )
 
 __all__ = [
@@ -275,11 +276,7 @@ class SwellDetector:
         if self._t0_s != self._t0_s:
             self._t0_s = t_s
         h, cap = self._head, self._capacity
-        self._t[h] = self._t[h + cap] = t_s
-        self._y[h] = self._y[h + cap] = y
-        ph = self._omega * (t_s - self._t0_s)
-        self._cos[h] = self._cos[h + cap] = np.cos(ph)
-        self._sin[h] = self._sin[h + cap] = np.sin(ph)
+        swell_push(self._t, self._y, self._cos, self._sin, self._omega, h, t_s, y, self._t0_s)
         self._head = (h + 1) % cap
         self._n = min(self._n + 1, cap)
 
@@ -339,10 +336,13 @@ class SwellDetector:
         b0, b1 = r0 @ Cp, r0 @ Sp
         det = m00 * m11 - m01 * m01
         raw_det = (C * C).sum(0) * (S * S).sum(0) - (C * S).sum(0) ** 2
-        return self._best(
-            n=n, span=span, rss0=rss0, m00=m00, m11=m11, m01=m01, b0=b0, b1=b1, det=det,
-            raw_det=raw_det,
-        )  # fmt: skip
+        sums = np.empty((SWELL_SUM_ROWS, N_PERIODS))
+        for row, value in (
+            (SWELL_M00, m00), (SWELL_M11, m11), (SWELL_M01, m01), (SWELL_B0, b0),
+            (SWELL_B1, b1), (SWELL_DET, det), (SWELL_RAW_DET, raw_det),
+        ):  # fmt: skip
+            sums[row] = value
+        return self._best(n=n, span=span, rss0=rss0, sums=sums)
 
     def _free_columns(self, t_s: np.ndarray) -> np.ndarray:
         """The offset and free-roll basis (n, 7) at the window's times."""
@@ -360,41 +360,28 @@ class SwellDetector:
         n: int,
         span: float,
         rss0: float,
-        m00: np.ndarray,
-        m11: np.ndarray,
-        m01: np.ndarray,
-        b0: np.ndarray,
-        b1: np.ndarray,
-        det: np.ndarray,
-        raw_det: np.ndarray,
+        sums: np.ndarray,
     ) -> SwellEstimate:
         """The best candidate and the detection tests (module docstring), from each
         candidate's projected Gram matrix ``[[m00, m01], [m01, m11]]``, its correlations
         ``b0, b1`` with the residual and the Gram determinants with and without the
-        projection."""
+        projection (``sums``' rows, `controller.observer_kernels.SWELL_M00` ...)."""
         a0, a1, reduction = self._a0, self._a1, self._reduction
-        if not swell_reductions(
-            m00, m11, m01, b0, b1, det, raw_det, self.periods_s, span,
-            MIN_DISTINCT_FRACTION**2, MIN_PERIODS_IN_WINDOW, a0, a1, reduction,
-        ):  # fmt: skip
+        # the best candidate and whether it is a line, not the edge of the range or of the
+        # region the free roll explains (`controller.observer_kernels.swell_best`)
+        k, interior, shift = swell_best(
+            sums, self.periods_s, span, MIN_DISTINCT_FRACTION**2, MIN_PERIODS_IN_WINDOW, a0, a1,
+            reduction,
+        )  # fmt: skip
+        if k < 0:
             return SwellEstimate(math.nan, 0.0, 0.0, False, span)
-        k = int(np.argmax(reduction))
-        red = float(reduction[k])
+        red = reduction.item(k)
         rss1 = max(rss0 - red, 1e-30)
         f_ratio = (red / 2.0) / (rss1 / max(n - N_FREE - 2, 1))
-        amplitude = math.hypot(float(a0[k]), float(a1[k]))
-        period = float(self.periods_s[k])
-        # a line, not the edge of the range or of the region the free roll explains
-        interior = 0 < k < N_PERIODS - 1 and bool(
-            reduction[k - 1] != -math.inf and reduction[k + 1] != -math.inf
-        )  # (the neighbours distinct: only a candidate that is not has -inf)
+        amplitude = math.hypot(a0.item(k), a1.item(k))
+        period = self.periods_s.item(k)
         if interior:
-            r_m, r_0, r_p = (float(reduction[j]) for j in (k - 1, k, k + 1))
-            curv = r_m - 2.0 * r_0 + r_p
-            interior = curv < 0.0
-            if interior:
-                shift = 0.5 * (r_m - r_p) / curv
-                period = float(self.periods_s[k] * math.exp(shift * self._log_step))
+            period = float(self.periods_s[k] * math.exp(shift * self._log_step))
         detected = (
             interior
             and f_ratio > self.f_threshold
@@ -469,19 +456,7 @@ class _FitJob:
             )
             return None
         self.done = True
-        sums = det._sums
-        return det._best(
-            n=self._m,
-            span=self._span_s,
-            rss0=self._rss0,
-            m00=sums[SWELL_M00],
-            m11=sums[SWELL_M11],
-            m01=sums[SWELL_M01],
-            b0=sums[SWELL_B0],
-            b1=sums[SWELL_B1],
-            det=sums[SWELL_DET],
-            raw_det=sums[SWELL_RAW_DET],
-        )
+        return det._best(n=self._m, span=self._span_s, rss0=self._rss0, sums=det._sums)
 
 
 def _orthonormal(free: np.ndarray) -> np.ndarray:

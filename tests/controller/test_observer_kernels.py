@@ -41,7 +41,9 @@ from controller.observer_kernels import (
     filter_sample,
     model_stack,
     swell_basis,
+    swell_best,
     swell_candidate_sums,
+    swell_push,
 )
 
 
@@ -206,3 +208,60 @@ def test_swell_candidate_sums_are_the_projected_gram_matrices(shares: int) -> No
     one = np.full_like(sums, np.nan)
     swell_candidate_sums(q0, r0, C, S, 0, m, np.zeros_like(acc), one)
     assert np.array_equal(one, sums)
+
+
+def test_swell_push_writes_both_slots_of_the_doubled_ring() -> None:
+    cap, nc = 5, 64
+    t, y = np.zeros(2 * cap), np.zeros(2 * cap)
+    C, S = np.zeros((2 * cap, nc)), np.zeros((2 * cap, nc))
+    omega = 2.0 * np.pi / np.geomspace(4.0, 30.0, nc)
+    swell_push(t, y, C, S, omega, 3, 12.25, -0.004, 0.25)
+    assert t[3] == t[3 + cap] == 12.25 and y[3] == y[3 + cap] == -0.004
+    np.testing.assert_allclose(C[[3, 3 + cap]], np.cos(omega * 12.0)[None].repeat(2, 0), atol=1e-15)
+    np.testing.assert_allclose(S[[3, 3 + cap]], np.sin(omega * 12.0)[None].repeat(2, 0), atol=1e-15)
+    assert not np.delete(C, [3, 3 + cap], axis=0).any() and not np.delete(t, [3, 3 + cap]).any()
+
+
+def _swell_best_reference(sums, periods, span, min_det_fraction, min_periods):
+    """numpy: the reductions, ``np.argmax`` and the interior parabola's shift."""
+    m00, m11, m01, b0, b1, det, raw = (sums[r] for r in range(SWELL_SUM_ROWS))
+    distinct = (det > min_det_fraction * raw) & (span >= min_periods * periods)
+    if not distinct.any():
+        return -1, False, 0.0
+    safe = np.where(distinct, det, 1.0)
+    a0, a1 = (m11 * b0 - m01 * b1) / safe, (m00 * b1 - m01 * b0) / safe
+    red = np.where(distinct, a0 * b0 + a1 * b1, -np.inf)
+    k = int(np.argmax(red))
+    if not 0 < k < red.size - 1 or np.isinf(red[k - 1]) or np.isinf(red[k + 1]):
+        return k, False, 0.0
+    curv = red[k - 1] - 2.0 * red[k] + red[k + 1]
+    if not curv < 0.0:
+        return k, False, 0.0
+    return k, True, 0.5 * (red[k - 1] - red[k + 1]) / curv
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_swell_best_is_numpys_argmax_and_parabola(seed: int) -> None:
+    """Random sums with a peaked line (interior or at an edge), some candidates not distinct,
+    and none distinct: the same candidate, interior flag and shift as numpy."""
+    rng = np.random.default_rng(seed)
+    nc = 64
+    periods = np.geomspace(4.0, 30.0, nc)
+    sums = np.empty((SWELL_SUM_ROWS, nc))
+    sums[SWELL_M00] = rng.uniform(1.0, 2.0, nc)
+    sums[SWELL_M11] = rng.uniform(1.0, 2.0, nc)
+    sums[SWELL_M01] = rng.uniform(-0.2, 0.2, nc)
+    peak = [20, 0, 63, 40, 5, 30][seed]
+    line = np.exp(-0.5 * ((np.arange(nc) - peak - rng.uniform(-0.4, 0.4)) / 3.0) ** 2)
+    sums[SWELL_B0], sums[SWELL_B1] = line + 0.01 * rng.normal(size=nc), 0.01 * rng.normal(size=nc)
+    sums[SWELL_DET] = sums[SWELL_M00] * sums[SWELL_M11] - sums[SWELL_M01] ** 2
+    sums[SWELL_RAW_DET] = 2.0 * sums[SWELL_DET]
+    sums[SWELL_DET, rng.choice(nc, size=8, replace=False)] = 0.0  # not distinct
+    span = [100.0, 100.0, 100.0, 60.0, 100.0, 1.0][seed]  # 60 s: only periods <= 24 s
+    a0, a1, red = np.zeros(nc), np.zeros(nc), np.zeros(nc)
+    got = swell_best(sums, periods, span, 0.0625, 2.5, a0, a1, red)
+    ref = _swell_best_reference(sums, periods, span, 0.0625, 2.5)
+    assert got[:2] == ref[:2]
+    assert got[2] == pytest.approx(ref[2], rel=1e-12, abs=1e-15)
+    if seed == 5:
+        assert got == (-1, False, 0.0)  # a 1 s window spans no period: none distinct

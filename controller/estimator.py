@@ -74,7 +74,6 @@ from controller.kernels import (
     kalman_scan_updates,
     kalman_update,
     scan_z_scores,
-    within_tolerance,
 )
 from controller.observer_kernels import (
     IO_CLOSING,
@@ -90,9 +89,11 @@ from controller.observer_kernels import (
     IO_READINGS,
     IO_SIZE,
     IO_SPEED_REF,
+    IO_STEADY,
     IO_STEPS,
     filter_sample,
     model_stack,
+    steady_stack,
 )
 from controller.prediction import NE, PredictionModel, build_prediction_model, zoh
 
@@ -321,6 +322,10 @@ class _FilterModel:
                 st = self._steady_state(mask, gate2, tol)
                 if st is not None:
                     self.steady[mask] = st
+        #: the steady states as `filter_sample` takes them
+        self.steady_P, self.steady_known = steady_stack(
+            NE, {mask: (st.P, st.tol) for mask, st in self.steady.items()}
+        )
 
     def _substeps(
         self, model: PredictionModel, p: EstimatorParams, Ac: NDArray, G: NDArray, Qc: NDArray
@@ -513,35 +518,6 @@ def _set_io_model(io: NDArray[np.float64], fm: Any) -> None:
     io[IO_DECK_SLOPE] = fm.c
 
 
-def _sample(
-    f: Any,
-    steps: int,
-    speed_ref_m_s: float,
-    moment_n_m: float,
-    gap_m: float,
-    position_m: float,
-    speed_m_s: float,
-    heel_rad: float,
-    heel_rate_rad_s: float,
-    weight_on_deck_n: float,
-) -> int:
-    """Both filters' time-varying sample: the inputs into the filter's array ``f.io``, then one
-    `filter_sample` on its model (a `_FilterModel` or `_WaveFilterModel`'s stack) and gate,
-    updating ``x`` and ``P`` in place (``io``'s outputs: `KalmanFilter.io`)."""
-    io = f.io
-    io[IO_SPEED_REF] = speed_ref_m_s
-    io[IO_MOMENT] = moment_n_m
-    io[IO_STEPS] = steps
-    io[IO_READINGS] = gap_m
-    io[IO_READINGS + 1] = position_m
-    io[IO_READINGS + 2] = speed_m_s
-    io[IO_READINGS + 3] = heel_rad
-    io[IO_READINGS + 4] = heel_rate_rad_s
-    io[IO_GAP_EXTRA] = f.deck_sinkage_m_n * weight_on_deck_n
-    fm = f._fm
-    return filter_sample(f.x, f._P, fm.stack, fm.seen, f._gate.rejected, io)
-
-
 def _kernel_update(
     x: NDArray, P: NDArray, fm: Any, gate: _SensorGate, s: int, nu: float, r: float
 ) -> int:
@@ -722,25 +698,24 @@ class KalmanFilter:
         if 0 < substeps < fm.n_sub:
             self.predict(speed_ref_m_s, moment_n_m, 0, substeps)
         self._u = (speed_ref_m_s, moment_n_m)
-        out = _sample(
-            self,
-            steps,
-            speed_ref_m_s,
-            moment_n_m,
-            gap_m,
-            position_m,
-            speed_m_s,
-            heel_rad,
-            heel_rate_rad_s,
-            weight_on_deck_n,
-        )
-        if out == 0:
-            cand = fm.steady.get(int(self.io[IO_MASK]))
-            if cand is not None:
-                P = self._P
-                if within_tolerance(P, cand.P, cand.tol):
-                    P[:] = cand.P
-                    self._steady = cand
+        # the inputs into `io`, then one `filter_sample` on the model's stack (both filters
+        # write them so, in their own `filter_step`: a helper's call costs 0.4 µs a sample)
+        io = self.io
+        io[IO_SPEED_REF] = speed_ref_m_s
+        io[IO_MOMENT] = moment_n_m
+        io[IO_STEPS] = steps
+        io[IO_READINGS] = gap_m
+        io[IO_READINGS + 1] = position_m
+        io[IO_READINGS + 2] = speed_m_s
+        io[IO_READINGS + 3] = heel_rad
+        io[IO_READINGS + 4] = heel_rate_rad_s
+        io[IO_GAP_EXTRA] = self.deck_sinkage_m_n * weight_on_deck_n
+        out = filter_sample(
+            self.x, self._P, fm.stack, fm.seen, self._gate.rejected, fm.steady_P,
+            fm.steady_known, io,
+        )  # fmt: skip
+        if out == 0 and io.item(IO_STEADY):  # (the covariance is the steady one already)
+            self._steady = fm.steady[int(io.item(IO_MASK))]
         return out
 
     def _steady_outputs(self, mask: int, weight_on_deck_n: float) -> None:
@@ -751,6 +726,7 @@ class KalmanFilter:
         io[IO_CLOSING] = self._fm.c * float(x[1]) - float(x[4])
         io[IO_MASK] = mask
         io[IO_FINITE] = 1.0 if all_finite(x, self._P) else 0.0
+        io[IO_STEADY] = 1.0
 
     def filter_step_scans(
         self,
@@ -1243,6 +1219,7 @@ class _WaveFilterModel:
         self.gap_offset = float(self.offset[Sensor.GAP])
         self.heel0 = float(op.heel_rad)
         self.steady: dict[int, _Steady] = {}
+        self.steady_P, self.steady_known = steady_stack(NW, {})
         # sub-steps (`KalmanFilter.split_interval`): the model over j sub-steps, j < n_sub
         n_sub = _n_substeps(model.dt_s, p)
         self.n_sub = n_sub
@@ -1356,20 +1333,31 @@ class WaveKalmanFilter:
         substeps: int = 0,
     ) -> int:
         """As `KalmanFilter.filter_step` (always the time-varying path)."""
-        if 0 < substeps < self._fm.n_sub:
+        fm = self._fm
+        if 0 < substeps < fm.n_sub:
             self.predict(speed_ref_m_s, moment_n_m, 0, substeps)
         self._u = (speed_ref_m_s, moment_n_m)
-        return _sample(
-            self,
-            steps,
-            speed_ref_m_s,
-            moment_n_m,
-            gap_m,
-            position_m,
-            speed_m_s,
-            heel_rad,
-            heel_rate_rad_s,
-            weight_on_deck_n,
+        io = self.io  # (as `KalmanFilter.filter_step`)
+        io[IO_SPEED_REF] = speed_ref_m_s
+        io[IO_MOMENT] = moment_n_m
+        io[IO_STEPS] = steps
+        io[IO_READINGS] = gap_m
+        io[IO_READINGS + 1] = position_m
+        io[IO_READINGS + 2] = speed_m_s
+        io[IO_READINGS + 3] = heel_rad
+        io[IO_READINGS + 4] = heel_rate_rad_s
+        io[IO_GAP_EXTRA] = self.deck_sinkage_m_n * weight_on_deck_n
+        return int(
+            filter_sample(
+                self.x,
+                self._P,
+                fm.stack,
+                fm.seen,
+                self._gate.rejected,
+                fm.steady_P,
+                fm.steady_known,
+                io,
+            )  # fmt: skip
         )
 
     def filter_step_scans(

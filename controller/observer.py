@@ -47,7 +47,7 @@ from controller.deck_scan import (
 from controller.deck_scan_kernels import scan_fit_quality
 from controller.estimator import ShipFilter, make_filter
 from controller.measurement import SampleInterval
-from controller.observer_kernels import IO_OUTCOME
+from controller.observer_kernels import IO_FINITE, IO_OUTCOME
 from controller.prediction import PredictionModel
 from controller.status import (
     F_EST_RESET,
@@ -137,6 +137,8 @@ class ShipMotionObserver:
         self.set_model = f.set_model
         self.reset = f.reset
         self.extrapolate = f.extrapolate
+        self._split_interval = f.split_interval
+        self._filter_step = f.filter_step
 
     def use_filter(self, f: ShipFilter, *, carry: bool) -> None:
         """Run on the filter ``f`` from now on (not for the hot path). With ``carry`` it takes
@@ -162,7 +164,7 @@ class ShipMotionObserver:
         samples)."""
         if interval.nominal:
             return 1, 0
-        steps, substeps = self.filter.split_interval(interval.dt_s)
+        steps, substeps = self._split_interval(interval.dt_s)
         if steps > MAX_PREDICT_STEPS:
             return MAX_PREDICT_STEPS, 0
         return steps, substeps
@@ -203,7 +205,7 @@ class ShipMotionObserver:
     ) -> int:
         """`update` with positional arguments (the controller's tick: a keyword costs about
         0.1 µs); then `sample_outputs` holds the sample's outputs."""
-        out = self.filter.filter_step(
+        out = self._filter_step(
             speed_ref_m_s,
             moment_n_m,
             steps,
@@ -222,7 +224,7 @@ class ShipMotionObserver:
         after the update (m: the reading less it is the gap-trust monitor's residual) and the
         closing speed, deck speed less container speed (m/s), from the filter's kernel
         (`controller.observer_kernels.filter_sample`)."""
-        _, predicted, closing, _, finite = self.filter.io[IO_OUTCOME:].tolist()
+        _, predicted, closing, _, finite = self.filter.io[IO_OUTCOME : IO_FINITE + 1].tolist()
         return finite != 0.0, predicted, closing
 
     def scan_readings(

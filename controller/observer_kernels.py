@@ -44,12 +44,14 @@ __all__ = [
     "IO_READINGS",
     "IO_SIZE",
     "IO_SPEED_REF",
+    "IO_STEADY",
     "IO_STEPS",
     "M_A",
     "M_B",
     "M_H",
     "M_Q",
     "M_VECTORS",
+    "N_SENSOR_SETS",
     "SWELL_ACC_ROWS",
     "SWELL_B0",
     "SWELL_B1",
@@ -62,6 +64,7 @@ __all__ = [
     "SWELL_SUM_ROWS",
     "filter_sample",
     "model_stack",
+    "steady_stack",
     "swell_basis",
     "swell_best",
     "swell_candidate_sums",
@@ -83,7 +86,13 @@ IO_GAP_PREDICTED = 13  #: the gap's prediction (as it arrives) after the update,
 IO_CLOSING = 14  #: deck speed less container speed, c*p - v (m/s)
 IO_MASK = 15  #: the sensor set read (bit 1 << Sensor per finite reading)
 IO_FINITE = 16  #: 1.0 if the estimate and the covariance are finite, else 0.0
-IO_SIZE = 17
+#: 1.0 if the sample was clean and the covariance reached the sensor set's steady state (and
+#: was set to it), else 0.0
+IO_STEADY = 17
+IO_SIZE = 18
+#: Sensor sets (bit ``1 << Sensor`` per reading): the first index of `filter_sample`'s
+#: ``steady`` stack.
+N_SENSOR_SETS = 32
 
 # the slabs of `model_stack`, each (n, n)
 M_A = 0  #: Ae
@@ -95,6 +104,20 @@ M_H = 3  #: the sensors' delayed rows (rows 0..4, `Sensor` order)
 M_VECTORS = 4
 _N_SLABS = 5
 _NS = 5  # sensors
+
+
+def steady_stack(
+    n: int, steady: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]]
+) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+    """`filter_sample`'s ``steady`` and ``steady_known`` from ``{sensor set: (P, tol)}`` (each
+    (n, n); an empty dict for a filter without a steady path)."""
+    stack = np.zeros((N_SENSOR_SETS, 2, n, n))
+    known = np.zeros(N_SENSOR_SETS, dtype=bool)
+    for mask, (P, tol) in steady.items():  # noqa: N806
+        stack[mask, 0] = P
+        stack[mask, 1] = tol
+        known[mask] = True
+    return stack, known
 
 
 def model_stack(
@@ -138,7 +161,7 @@ def model_stack(
 
 @njit(
     "int64(float64[::1], float64[:, ::1], float64[:, :, ::1], boolean[:, ::1], int64[::1],"
-    " float64[::1])",
+    " float64[:, :, :, ::1], boolean[::1], float64[::1])",
     cache=True,
 )
 def filter_sample(
@@ -147,15 +170,20 @@ def filter_sample(
     M: NDArray[np.float64],  # noqa: N803
     seen: NDArray[np.bool_],
     rejected: NDArray[np.int64],
+    steady: NDArray[np.float64],
+    steady_known: NDArray[np.bool_],
     io: NDArray[np.float64],
 ) -> int:
     """One time-varying sample of the filter in place, and what the observer reads after it.
 
     ``steps`` predictions (`kalman_predict`), then each finite reading in the order position,
     speed, gap, heel, heel rate (`kalman_update`, gated): `kalman_filter_step`'s operations in
-    its order. Then into ``io``: the outcome bits, the gap's prediction ``h_gap x + hu_gap u +
-    offset + extra`` after the update, the closing speed ``c*p - v``, the sensor set and
-    whether ``x`` and ``P`` are finite.
+    its order. A clean sample (no reading rejected or reset) whose sensor set has a steady
+    state takes its covariance if every upper-triangle entry is within the tolerance
+    (`controller.kernels.within_tolerance`'s test; `controller.estimator.KalmanFilter`'s return
+    to the steady path). Then into ``io``: the outcome bits, the gap's prediction ``h_gap x +
+    hu_gap u + offset + extra`` after the update, the closing speed ``c*p - v``, the sensor
+    set, whether ``x`` and ``P`` are finite and whether the steady state was reached.
 
     Parameters
     ----------
@@ -167,9 +195,13 @@ def filter_sample(
         Per sensor, the states a genuine change resets (`kalman_update`).
     rejected : ndarray of int64, shape (5,)
         Consecutive rejections per sensor (updated).
+    steady : ndarray, shape (N_SENSOR_SETS, 2, n, n)
+        Per sensor set, its steady covariance and the tolerance of each entry.
+    steady_known : ndarray of bool, shape (N_SENSOR_SETS,)
+        The sensor sets that have a steady state.
     io : ndarray, shape (IO_SIZE,)
         The inputs (`IO_SPEED_REF` .. `IO_DECK_SLOPE`); the outputs are written (`IO_OUTCOME`
-        .. `IO_FINITE`).
+        .. `IO_STEADY`).
 
     Returns
     -------
@@ -206,6 +238,17 @@ def filter_sample(
             out |= 1 << (2 * s)
         elif res == 2:
             out |= 1 << (2 * s + 1)
+    reached = False
+    if out == 0 and steady_known[mask]:
+        P_st, tol = steady[mask, 0], steady[mask, 1]  # noqa: N806
+        reached = True
+        for i in range(n):
+            for j in range(i, n):
+                if abs(P[i, j] - P_st[i, j]) > tol[i, j]:
+                    reached = False
+        if reached:
+            P[:, :] = P_st
+    io[IO_STEADY] = 1.0 if reached else 0.0
     # the gap's prediction after the update (`KalmanFilter.predicted_measurement`'s sums)
     y = 0.0
     for k in range(n):

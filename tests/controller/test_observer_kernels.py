@@ -23,6 +23,7 @@ from controller.observer_kernels import (
     IO_READINGS,
     IO_SIZE,
     IO_SPEED_REF,
+    IO_STEADY,
     IO_STEPS,
     M_A,
     M_B,
@@ -40,11 +41,14 @@ from controller.observer_kernels import (
     SWELL_SUM_ROWS,
     filter_sample,
     model_stack,
+    steady_stack,
     swell_basis,
     swell_best,
     swell_candidate_sums,
     swell_push,
 )
+
+_NO_STEADY = steady_stack(5, {})
 
 
 def _problem(seed: int, n: int):
@@ -115,7 +119,7 @@ def test_filter_sample_is_kalman_filter_step_to_the_bit(n: int, readings: list[f
             x, P, A, B, Q, steps, r, m, z, extra, H, HU, offset, R, gate2, rej, 3, seen, p0
         )
         io = _io(r, m, steps, z, extra, gate2, 3, -0.4)
-        out = filter_sample(x2, P2, M, seen, rej2, io)
+        out = filter_sample(x2, P2, M, seen, rej2, *steady_stack(n, {}), io)
         assert out == ref == io[IO_OUTCOME]
         assert np.array_equal(x2, x) and np.array_equal(P2, P) and np.array_equal(rej2, rej)
     if readings[0] == 1e3:
@@ -130,7 +134,7 @@ def test_filter_sample_outputs_are_the_observers_numbers() -> None:
     M = model_stack(A, B, Q, H, HU, offset, R, p0)
     r, m, extra, c = -0.3, 2.0e3, 0.002, -0.45
     io = _io(r, m, 1, [2.0, 1.5, -0.2, np.nan, 0.01], extra, 1e12, 3, c)
-    assert filter_sample(x, P, M, seen, np.zeros(5, dtype=np.int64), io) == 0
+    assert filter_sample(x, P, M, seen, np.zeros(5, dtype=np.int64), *_NO_STEADY, io) == 0
     expected = H[0] @ x + HU[0] @ np.array([r, m]) + offset[0] + extra
     assert io[IO_GAP_PREDICTED] == pytest.approx(expected, rel=1e-14, abs=1e-14)
     assert io[IO_CLOSING] == c * x[1] - x[4]
@@ -138,8 +142,43 @@ def test_filter_sample_outputs_are_the_observers_numbers() -> None:
     assert io[IO_FINITE] == 1.0
     io[IO_READINGS : IO_READINGS + 5] = [math.inf, np.nan, np.nan, np.nan, np.nan]
     io[IO_GATE2] = math.inf  # (the infinite reading passes the gate)
-    filter_sample(x, P, M, seen, np.zeros(5, dtype=np.int64), io)
+    filter_sample(x, P, M, seen, np.zeros(5, dtype=np.int64), *_NO_STEADY, io)
     assert io[IO_FINITE] == 0.0 and io[IO_MASK] == 0b1
+
+
+def test_filter_sample_takes_the_steady_covariance_within_its_tolerance() -> None:
+    """A clean sample whose sensor set has a steady state takes its covariance when every
+    upper-triangle entry is within the tolerance (`within_tolerance`'s test), else keeps its
+    own; a set without one, or a rejected reading, never does."""
+    from controller.kernels import within_tolerance
+
+    x, P, A, B, Q, H, HU, offset, R, p0 = _problem(8, 5)
+    seen = np.ascontiguousarray(np.abs(H) > 0.0)
+    M = model_stack(A, B, Q, H, HU, offset, R, p0)
+    readings = [2.0, 1.5, -0.2, np.nan, np.nan]  # the set 0b111
+    x1, P1 = x.copy(), P.copy()
+    filter_sample(
+        x1,
+        P1,
+        M,
+        seen,
+        np.zeros(5, dtype=np.int64),
+        *_NO_STEADY,
+        _io(0.1, 0.0, 1, readings, 0.0, 1e12, 3, 0.0),
+    )
+    P_st = P1 + 1e-3 * np.eye(5)
+    for scale, expected in ((2e-3, True), (5e-4, False)):
+        tol = np.full((5, 5), scale)
+        steady, known = steady_stack(5, {0b111: (P_st, tol), 0b11: (P_st, np.full((5, 5), 1.0))})
+        assert within_tolerance(P1, P_st, tol) is expected
+        x2, P2 = x.copy(), P.copy()
+        io = _io(0.1, 0.0, 1, readings, 0.0, 1e12, 3, 0.0)
+        filter_sample(x2, P2, M, seen, np.zeros(5, dtype=np.int64), steady, known, io)
+        assert io[IO_STEADY] == float(expected)
+        assert np.array_equal(P2, P_st if expected else P1) and np.array_equal(x2, x1)
+    io = _io(0.1, 0.0, 1, [1e3, 1.5, -0.2, np.nan, np.nan], 0.0, 9.0, 3, 0.0)  # rejected
+    filter_sample(x.copy(), P.copy(), M, seen, np.zeros(5, dtype=np.int64), steady, known, io)
+    assert io[IO_OUTCOME] != 0 and io[IO_STEADY] == 0.0
 
 
 # ---------------------------------------------------------------------------- swell detector

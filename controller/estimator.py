@@ -79,15 +79,19 @@ from controller.observer_kernels import (
     IO_CLOSING,
     IO_DECK_SLOPE,
     IO_FINITE,
+    IO_GAP,
     IO_GAP_EXTRA,
     IO_GAP_PREDICTED,
     IO_GATE2,
+    IO_HEEL,
+    IO_HEEL_RATE,
     IO_MASK,
     IO_MAX_REJECTED,
     IO_MOMENT,
     IO_OUTCOME,
-    IO_READINGS,
+    IO_POSITION,
     IO_SIZE,
+    IO_SPEED,
     IO_SPEED_REF,
     IO_STEADY,
     IO_STEPS,
@@ -704,11 +708,11 @@ class KalmanFilter:
         io[IO_SPEED_REF] = speed_ref_m_s
         io[IO_MOMENT] = moment_n_m
         io[IO_STEPS] = steps
-        io[IO_READINGS] = gap_m
-        io[IO_READINGS + 1] = position_m
-        io[IO_READINGS + 2] = speed_m_s
-        io[IO_READINGS + 3] = heel_rad
-        io[IO_READINGS + 4] = heel_rate_rad_s
+        io[IO_GAP] = gap_m
+        io[IO_POSITION] = position_m
+        io[IO_SPEED] = speed_m_s
+        io[IO_HEEL] = heel_rad
+        io[IO_HEEL_RATE] = heel_rate_rad_s
         io[IO_GAP_EXTRA] = self.deck_sinkage_m_n * weight_on_deck_n
         out = filter_sample(
             self.x, self._P, fm.stack, fm.seen, self._gate.rejected, fm.steady_P,
@@ -1341,11 +1345,11 @@ class WaveKalmanFilter:
         io[IO_SPEED_REF] = speed_ref_m_s
         io[IO_MOMENT] = moment_n_m
         io[IO_STEPS] = steps
-        io[IO_READINGS] = gap_m
-        io[IO_READINGS + 1] = position_m
-        io[IO_READINGS + 2] = speed_m_s
-        io[IO_READINGS + 3] = heel_rad
-        io[IO_READINGS + 4] = heel_rate_rad_s
+        io[IO_GAP] = gap_m
+        io[IO_POSITION] = position_m
+        io[IO_SPEED] = speed_m_s
+        io[IO_HEEL] = heel_rad
+        io[IO_HEEL_RATE] = heel_rate_rad_s
         io[IO_GAP_EXTRA] = self.deck_sinkage_m_n * weight_on_deck_n
         return int(
             filter_sample(

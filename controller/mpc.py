@@ -91,6 +91,7 @@ from controller.status import (
     F_SPEED_CLIPPED,
     F_STALE,
     F_SWELL,
+    outcome_flags,
     status_of,
 )
 from controller.supervisor import PhaseSupervisor, Transition
@@ -113,6 +114,14 @@ _NAN = math.nan
 _isnan = math.isnan
 _S_GAP = int(Sensor.GAP)
 _perf_counter = time.perf_counter
+#: The phases as module constants for `_observe`'s tests (``Phase.APPROACH`` is an enum
+#: attribute lookup, about 90 ns on CPython 3.11, against 10 ns for a global)
+_APPROACH, _TOUCHDOWN, _LOAD_TRANSFER, _RELEASED = (
+    Phase.APPROACH,
+    Phase.TOUCHDOWN,
+    Phase.LOAD_TRANSFER,
+    Phase.RELEASED,
+)
 #: Clips that leave the plan: a command the guard changed is not the plan's (not held later).
 _PLAN_BREAKING_CLIPS = F_ACCEL_CLIPPED | F_SPEED_CLIPPED
 #: Flags that make a command a fallback.
@@ -607,7 +616,7 @@ class LandingController:
         obs, guard = self.observer, self.guard
         t, _, z, v, f, heel, rate = checked[:7]
         on_deck = self.supervisor.weight_on_deck_n
-        contact_phase = phase is Phase.TOUCHDOWN or phase is Phase.LOAD_TRANSFER
+        contact_phase = phase is _TOUCHDOWN or phase is _LOAD_TRANSFER
         f_ok = not _isnan(f)
         steps, substeps = (1, 0) if interval.nominal else obs.steps(interval)
         if not obs.initialized or interval.reinit:
@@ -621,7 +630,7 @@ class LandingController:
             if not guard.started:
                 # bumpless start from the measured speed, unless a command went out already
                 flags |= guard.start_from(v_init)
-            gap_used = gap if phase is not Phase.RELEASED else _NAN
+            gap_used = gap if phase is not _RELEASED else _NAN
             if contact_phase and f_ok and not _isnan(gap_used):
                 gap_used -= on_deck / self._rope_stiffness_n_m  # see below
             if not (_isnan(gap_used) and _isnan(heel) and _isnan(rate)):
@@ -637,7 +646,7 @@ class LandingController:
                     heel_rate_rad_s=rate,
                     weight_on_deck_n=on_deck,
                 )
-        elif phase is Phase.RELEASED:
+        elif phase is _RELEASED:
             # the container rests on the deck: nothing measures it any more; the roll estimate
             # is extrapolated (the RELEASED commands use the rope force and the encoder)
             known = self._known_moments
@@ -657,15 +666,16 @@ class LandingController:
                 # the encoder follows the rope end: in contact it runs below the container by
                 # the relieved rope stretch
                 g_eff = gap - on_deck / self._rope_stiffness_n_m
-            obs_flags = obs.sample(
-                guard.speed_ref_m_s, moment, steps, substeps, g_eff, z, v, heel, rate, on_deck
+            out = obs.filter_step(
+                guard.speed_ref_m_s, moment, steps, g_eff, z, v, heel, rate, on_deck, substeps
             )
+            obs_flags = outcome_flags(out) if out else 0
             flags |= obs_flags
             # (the filter's outputs after the sample: `KalmanFilter.io`; the estimate is
             # finite unless a stage below changes the filter: `touched`)
             finite, gap_predicted, closing = obs.sample_outputs()
             touched = False
-            if phase is Phase.APPROACH:
+            if phase is _APPROACH:
                 residual = _NAN if _isnan(g_eff) else g_eff - gap_predicted
                 trust_flags, trust_request = self.gap_trust.update(residual, closing, t)
                 flags |= trust_flags
@@ -695,7 +705,7 @@ class LandingController:
                         filt=obs.filter,
                         laser_seen=not _isnan(g_eff),
                         laser_rejected=obs_flags & F_GAP_OUTLIER != 0,
-                        approaching=phase is Phase.APPROACH,
+                        approaching=phase is _APPROACH,
                         time_s=t,
                     )
                     scan_flags |= bias_flags
@@ -704,7 +714,7 @@ class LandingController:
                     else:
                         readings = ()
                 flags |= scan_flags | scan.absent_flag(t)
-            if phase is Phase.APPROACH or phase is Phase.TOUCHDOWN:
+            if phase is _APPROACH or phase is _TOUCHDOWN:
                 drift = self.gap_drift
                 drift_steps, drift_substeps = steps, substeps
                 if (not _isnan(heel) or readings) and not drift.active:  # start it
@@ -724,7 +734,7 @@ class LandingController:
                 if drift.active:
                     drift_flags, drift_request = drift.update(
                         observer=obs,
-                        approaching=phase is Phase.APPROACH,
+                        approaching=phase is _APPROACH,
                         speed_ref_m_s=guard.speed_ref_m_s,
                         moment_n_m=moment,
                         steps=drift_steps,
@@ -767,7 +777,7 @@ class LandingController:
         det.update(time_s, x0 - x2 - self._moment_heel_rad_n_m * moment_n_m)
         if not det.detected:
             return 0
-        if not self._wave_switched and phase is Phase.APPROACH:
+        if not self._wave_switched and phase is _APPROACH:
             self._use_wave_filter(det.period_s)
         return F_SWELL
 

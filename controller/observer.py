@@ -138,7 +138,9 @@ class ShipMotionObserver:
         self.reset = f.reset
         self.extrapolate = f.extrapolate
         self._split_interval = f.split_interval
-        self._filter_step = f.filter_step
+        #: `ShipFilter.filter_step` (the tick calls it directly: `update` without its
+        #: keyword layer; then `sample_outputs`)
+        self.filter_step = f.filter_step
 
     def use_filter(self, f: ShipFilter, *, carry: bool) -> None:
         """Run on the filter ``f`` from now on (not for the hot path). With ``carry`` it takes
@@ -184,28 +186,8 @@ class ShipMotionObserver:
         weight_on_deck_n: float,
     ) -> int:
         """Predict over the interval and apply the finite readings; the step's flags
-        (outliers rejected, sensors reset)."""
-        return self.sample(
-            speed_ref_m_s, moment_n_m, steps, substeps, gap_m, position_m, speed_m_s, heel_rad,
-            heel_rate_rad_s, weight_on_deck_n,
-        )  # fmt: skip
-
-    def sample(
-        self,
-        speed_ref_m_s: float,
-        moment_n_m: float,
-        steps: int,
-        substeps: int,
-        gap_m: float,
-        position_m: float,
-        speed_m_s: float,
-        heel_rad: float,
-        heel_rate_rad_s: float,
-        weight_on_deck_n: float,
-    ) -> int:
-        """`update` with positional arguments (the controller's tick: a keyword costs about
-        0.1 µs); then `sample_outputs` holds the sample's outputs."""
-        out = self._filter_step(
+        (outliers rejected, sensors reset); then `sample_outputs` holds the sample's outputs."""
+        out = self.filter_step(
             speed_ref_m_s,
             moment_n_m,
             steps,
@@ -220,7 +202,7 @@ class ShipMotionObserver:
         return outcome_flags(out) if out else 0
 
     def sample_outputs(self) -> tuple[bool, float, float]:
-        """After `sample` (or `update`): whether the estimate is finite, the laser's prediction
+        """After `filter_step` (or `update`): whether the estimate is finite, the laser's prediction
         after the update (m: the reading less it is the gap-trust monitor's residual) and the
         closing speed, deck speed less container speed (m/s), from the filter's kernel
         (`controller.observer_kernels.filter_sample`)."""

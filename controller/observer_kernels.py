@@ -34,15 +34,20 @@ __all__ = [
     "IO_CLOSING",
     "IO_DECK_SLOPE",
     "IO_FINITE",
+    "IO_GAP",
     "IO_GAP_EXTRA",
     "IO_GAP_PREDICTED",
     "IO_GATE2",
+    "IO_HEEL",
+    "IO_HEEL_RATE",
     "IO_MASK",
     "IO_MAX_REJECTED",
     "IO_MOMENT",
     "IO_OUTCOME",
+    "IO_POSITION",
     "IO_READINGS",
     "IO_SIZE",
+    "IO_SPEED",
     "IO_SPEED_REF",
     "IO_STEADY",
     "IO_STEPS",
@@ -75,7 +80,9 @@ __all__ = [
 IO_SPEED_REF = 0  #: speed reference held over the sample, m/s
 IO_MOMENT = 1  #: known heeling moment, N*m
 IO_STEPS = 2  #: samples to predict (a whole number)
-IO_READINGS = 3  #: 3..7: gap, position, speed, heel, heel rate (`Sensor` order; nan: absent)
+#: 3..7: the readings in `Sensor` order (nan: absent): gap, position, speed, heel, heel rate
+IO_READINGS = 3
+IO_GAP, IO_POSITION, IO_SPEED, IO_HEEL, IO_HEEL_RATE = range(IO_READINGS, IO_READINGS + 5)
 IO_GAP_EXTRA = 8  #: the deck's sinkage under the weight on it, m (added to the gap's row)
 IO_GATE2 = 9  #: the innovation gate on nu^2 / S
 IO_MAX_REJECTED = 10  #: rejections in a row accepted as a genuine change

@@ -91,6 +91,7 @@ from controller.status import (
     F_SPEED_CLIPPED,
     F_STALE,
     F_SWELL,
+    outcome_flags,
     status_of,
 )
 from controller.supervisor import PhaseSupervisor, Transition
@@ -113,6 +114,14 @@ _NAN = math.nan
 _isnan = math.isnan
 _S_GAP = int(Sensor.GAP)
 _perf_counter = time.perf_counter
+#: The phases as module constants for `_observe`'s tests (``Phase.APPROACH`` is an enum
+#: attribute lookup, about 90 ns on CPython 3.11, against 10 ns for a global)
+_APPROACH, _TOUCHDOWN, _LOAD_TRANSFER, _RELEASED = (
+    Phase.APPROACH,
+    Phase.TOUCHDOWN,
+    Phase.LOAD_TRANSFER,
+    Phase.RELEASED,
+)
 #: Clips that leave the plan: a command the guard changed is not the plan's (not held later).
 _PLAN_BREAKING_CLIPS = F_ACCEL_CLIPPED | F_SPEED_CLIPPED
 #: Flags that make a command a fallback.
@@ -607,9 +616,9 @@ class LandingController:
         obs, guard = self.observer, self.guard
         t, _, z, v, f, heel, rate = checked[:7]
         on_deck = self.supervisor.weight_on_deck_n
-        contact_phase = phase is Phase.TOUCHDOWN or phase is Phase.LOAD_TRANSFER
+        contact_phase = phase is _TOUCHDOWN or phase is _LOAD_TRANSFER
         f_ok = not _isnan(f)
-        steps, substeps = (1, 0) if interval.nominal else obs.steps(interval=interval)
+        steps, substeps = (1, 0) if interval.nominal else obs.steps(interval)
         if not obs.initialized or interval.reinit:
             if _isnan(z):
                 return flags | F_NOT_INIT, False
@@ -621,7 +630,7 @@ class LandingController:
             if not guard.started:
                 # bumpless start from the measured speed, unless a command went out already
                 flags |= guard.start_from(v_init)
-            gap_used = gap if phase is not Phase.RELEASED else _NAN
+            gap_used = gap if phase is not _RELEASED else _NAN
             if contact_phase and f_ok and not _isnan(gap_used):
                 gap_used -= on_deck / self._rope_stiffness_n_m  # see below
             if not (_isnan(gap_used) and _isnan(heel) and _isnan(rate)):
@@ -637,7 +646,7 @@ class LandingController:
                     heel_rate_rad_s=rate,
                     weight_on_deck_n=on_deck,
                 )
-        elif phase is Phase.RELEASED:
+        elif phase is _RELEASED:
             # the container rests on the deck: nothing measures it any more; the roll estimate
             # is extrapolated (the RELEASED commands use the rope force and the encoder)
             known = self._known_moments
@@ -657,36 +666,28 @@ class LandingController:
                 # the encoder follows the rope end: in contact it runs below the container by
                 # the relieved rope stretch
                 g_eff = gap - on_deck / self._rope_stiffness_n_m
-            obs_flags = obs.update(
-                speed_ref_m_s=guard.speed_ref_m_s,
-                moment_n_m=moment,
-                steps=steps,
-                substeps=substeps,
-                gap_m=g_eff,
-                position_m=z,
-                speed_m_s=v,
-                heel_rad=heel,
-                heel_rate_rad_s=rate,
-                weight_on_deck_n=on_deck,
+            out = obs.filter_step(
+                guard.speed_ref_m_s, moment, steps, g_eff, z, v, heel, rate, on_deck, substeps
             )
+            obs_flags = outcome_flags(out) if out else 0
             flags |= obs_flags
-            if phase is Phase.APPROACH:
-                residual = _NAN
-                if not _isnan(g_eff):
-                    residual = g_eff - obs.filter.predicted_measurement(_S_GAP, on_deck)
-                trust_flags, trust_request = self.gap_trust.update(
-                    residual_m=residual,
-                    closing_m_s=obs.deck_speed_m_s() - obs.container_speed_m_s(),
-                    time_s=t,
-                )
+            # (the filter's outputs after the sample: `KalmanFilter.io`; the estimate is
+            # finite unless a stage below changes the filter: `touched`)
+            finite, gap_predicted, closing = obs.sample_outputs()
+            touched = False
+            if phase is _APPROACH:
+                residual = _NAN if _isnan(g_eff) else g_eff - gap_predicted
+                trust_flags, trust_request = self.gap_trust.update(residual, closing, t)
                 flags |= trust_flags
                 if trust_request is not None:
                     self._apply(trust_request)
                     flags |= F_EST_RESET
+                    touched = True
             readings: tuple = ()
             bias_request = None
             scan = obs.scan
             if checked.scan_y_m is not None or scan.seen:
+                touched = True
                 readings, scan_flags = obs.scan_readings(
                     time_s=t,
                     y_m=checked.scan_y_m,
@@ -704,7 +705,7 @@ class LandingController:
                         filt=obs.filter,
                         laser_seen=not _isnan(g_eff),
                         laser_rejected=obs_flags & F_GAP_OUTLIER != 0,
-                        approaching=phase is Phase.APPROACH,
+                        approaching=phase is _APPROACH,
                         time_s=t,
                     )
                     scan_flags |= bias_flags
@@ -713,7 +714,7 @@ class LandingController:
                     else:
                         readings = ()
                 flags |= scan_flags | scan.absent_flag(t)
-            if phase is Phase.APPROACH or phase is Phase.TOUCHDOWN:
+            if phase is _APPROACH or phase is _TOUCHDOWN:
                 drift = self.gap_drift
                 drift_steps, drift_substeps = steps, substeps
                 if (not _isnan(heel) or readings) and not drift.active:  # start it
@@ -733,7 +734,7 @@ class LandingController:
                 if drift.active:
                     drift_flags, drift_request = drift.update(
                         observer=obs,
-                        approaching=phase is Phase.APPROACH,
+                        approaching=phase is _APPROACH,
                         speed_ref_m_s=guard.speed_ref_m_s,
                         moment_n_m=moment,
                         steps=drift_steps,
@@ -749,27 +750,34 @@ class LandingController:
                     flags |= drift_flags
                     if drift_request is not None:
                         self._apply(drift_request)
+                        touched = True
             if bias_request is not None:  # (after the laser-free filter's step of this tick)
                 self._apply(bias_request)
             if self.swell is not None:
-                flags |= self._look_for_swell(time_s=t, moment_n_m=moment, phase=phase)
+                wave_switched = self._wave_switched
+                flags |= self._look_for_swell(t, moment, phase)
+                touched = touched or self._wave_switched != wave_switched
+            if not touched:
+                if finite:
+                    return flags, True
+                obs.reset()
+                return flags | F_EST_RESET | F_NOT_INIT, False
         if not obs.is_finite:  # cannot happen with finite inputs; be safe anyway
             obs.reset()
             return flags | F_EST_RESET | F_NOT_INIT, False
         return flags, True
 
-    def _look_for_swell(self, *, time_s: float, moment_n_m: float, phase: Phase) -> int:
+    def _look_for_swell(self, time_s: float, moment_n_m: float, phase: Phase) -> int:
         """Feed the swell detector the roll about its equilibrium; once swell is found, the
         flag, and during the approach the switch to the wave filter at its period."""
         det = self.swell
         if det is None:  # pragma: no cover - the caller checks
             return 0
-        x = self.observer.filter.x
-        roll = float(x[0]) - float(x[2]) - self._moment_heel_rad_n_m * moment_n_m
-        det.update(time_s, roll)
+        x0, _, x2 = self.observer.filter.x[:3].tolist()
+        det.update(time_s, x0 - x2 - self._moment_heel_rad_n_m * moment_n_m)
         if not det.detected:
             return 0
-        if not self._wave_switched and phase is Phase.APPROACH:
+        if not self._wave_switched and phase is _APPROACH:
             self._use_wave_filter(det.period_s)
         return F_SWELL
 

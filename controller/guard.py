@@ -31,13 +31,12 @@ __all__ = [
     "solver_accuracy",
 ]
 
-_isnan = math.isnan
+_isfinite = math.isfinite
 
 #: A clip smaller than this is round-off of the limits themselves (m/s).
 CLIP_TOLERANCE_M_S = 1e-9
 #: Round-off between the jerk window and the braking bound on the edge of the viable set (m/s).
 EDGE_TOLERANCE_M_S = 1e-12
-_INF = math.inf
 
 
 def max_viable_change(margin_m_s: float, jerk_step_m_s: float) -> float:
@@ -149,7 +148,7 @@ class CommandGuard:
         flags of what was clipped. The new command is ``speed_ref_m_s``."""
         du = change_m_s
         flags = 0
-        if _isnan(du) or du == _INF or du == -_INF:
+        if not _isfinite(du):
             du = 0.0
             flags = F_INTERNAL
         r, up, ddu, dmax = (

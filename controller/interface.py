@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from enum import IntEnum, IntFlag
 from typing import Protocol
 
@@ -239,6 +239,65 @@ class Command:
     plan_time_s: NDArray[np.float64] = field(default_factory=_no_plan, compare=False)
     plan_gap_m: NDArray[np.float64] = field(default_factory=_no_plan, compare=False)
     plan_speed_ref_m_s: NDArray[np.float64] = field(default_factory=_no_plan, compare=False)
+
+
+_new_object = object.__new__
+(
+    _set_speed_ref,
+    _set_phase,
+    _set_status,
+    _set_fallback,
+    _set_solve_time,
+    _set_step_time,
+    _set_iterations,
+    _set_slack,
+    _set_flags,
+    _set_touchdown_time,
+    _set_touchdown_rel_velocity,
+    _set_plan_time,
+    _set_plan_gap,
+    _set_plan_speed_ref,
+) = (getattr(Command, f.name).__set__ for f in fields(Command))
+
+
+def make_command(
+    hoist_speed_ref_m_s: float,
+    phase: Phase,
+    status: Status,
+    fallback: bool,
+    solve_time_s: float,
+    step_time_s: float,
+    iterations: int,
+    slack_m: float,
+    flags: int,
+    touchdown_time_s: float,
+    touchdown_rel_velocity_m_s: float,
+    plan_time_s: NDArray[np.float64],
+    plan_gap_m: NDArray[np.float64],
+    plan_speed_ref_m_s: NDArray[np.float64],
+) -> Command:
+    """A `Command` with every field given, in the order of its fields, for the hot path.
+
+    The same object as ``Command(...)`` with those values; it fills the slots directly
+    instead of through the frozen dataclass's ``__init__`` (one ``object.__setattr__`` a
+    field: ~0.6 against ~1.6 us for the 14 fields on this machine).
+    """
+    c = _new_object(Command)
+    _set_speed_ref(c, hoist_speed_ref_m_s)
+    _set_phase(c, phase)
+    _set_status(c, status)
+    _set_fallback(c, fallback)
+    _set_solve_time(c, solve_time_s)
+    _set_step_time(c, step_time_s)
+    _set_iterations(c, iterations)
+    _set_slack(c, slack_m)
+    _set_flags(c, flags)
+    _set_touchdown_time(c, touchdown_time_s)
+    _set_touchdown_rel_velocity(c, touchdown_rel_velocity_m_s)
+    _set_plan_time(c, plan_time_s)
+    _set_plan_gap(c, plan_gap_m)
+    _set_plan_speed_ref(c, plan_speed_ref_m_s)
+    return c
 
 
 class HoistController(Protocol):

@@ -105,8 +105,8 @@ class MeasurementCheck:
         """The fields of ``m`` checked; rope forces above ``max_rope_force_factor`` times
         ``rope_force_scale_n`` (the larger of the hanging force and the container's weight, N)
         are implausible."""
-        flags = 0
-        # the fields as read (None: not a real number), then checked in place
+        # the fields as read (None: not a real number), then checked in place; each check
+        # tests the usual case first (a float in its range: one chained comparison)
         t: Any
         gap: Any
         z: Any
@@ -115,23 +115,29 @@ class MeasurementCheck:
         heel: Any
         rate: Any
         if type(m) is Measurement:  # the usual case: its fields read directly, no getattr
-            t, gap_raw, z, v, f, heel, rate, scan_y = (
-                m.time_s,
-                m.gap_m,
-                m.hoist_position_m,
-                m.hoist_speed_m_s,
-                m.rope_force_n,
-                m.heel_rad,
-                m.heel_rate_rad_s,
-                m.scan_y_m,
-            )
-            t = t if type(t) is float else _number(t)
-            gap = gap_raw if type(gap_raw) is float else _number(gap_raw)
-            z = z if type(z) is float else _number(z)
-            v = v if type(v) is float else _number(v)
-            f = f if type(f) is float else _number(f)
-            heel = heel if type(heel) is float else _number(heel)
-            rate = rate if type(rate) is float else _number(rate)
+            t = m.time_s
+            gap = gap_raw = m.gap_m
+            z = m.hoist_position_m
+            v = m.hoist_speed_m_s
+            f = m.rope_force_n
+            heel = m.heel_rad
+            rate = m.heel_rate_rad_s
+            scan_y = m.scan_y_m
+            scan_z = m.scan_z_m
+            if type(t) is not float:
+                t = _number(t)
+            if type(gap) is not float:
+                gap = _number(gap)
+            if type(z) is not float:
+                z = _number(z)
+            if type(v) is not float:
+                v = _number(v)
+            if type(f) is not float:
+                f = _number(f)
+            if type(heel) is not float:
+                heel = _number(heel)
+            if type(rate) is not float:
+                rate = _number(rate)
         else:  # any object with those attributes (a missing one: bad)
             t = _field(m, "time_s")
             gap_raw = getattr(m, "gap_m", 0.0)
@@ -142,18 +148,20 @@ class MeasurementCheck:
             heel = _field(m, "heel_rad")
             rate = _field(m, "heel_rate_rad_s") if hasattr(m, "heel_rate_rad_s") else _NAN
             scan_y = getattr(m, "scan_y_m", None)
+            scan_z = getattr(m, "scan_z_m", None) if scan_y is None else None
+        flags = 0
         if t is None or not -MAX_ABS_TIME_S < t < MAX_ABS_TIME_S:
-            flags |= F_BAD_TIME
+            flags = F_BAD_TIME
             t = _NAN
-        if gap is None:
-            if gap_raw is None:  # the sensor gave nothing: a dropout
-                flags |= F_GAP_DROPOUT
-            else:
-                flags |= F_BAD_GAP
+        if gap is not None and self._gap_min_m <= gap <= self._gap_max_m:
+            pass
+        elif gap is None:
+            # (None as read: the sensor gave nothing, a dropout; else not a number)
+            flags |= F_GAP_DROPOUT if gap_raw is None else F_BAD_GAP
             gap = _NAN
-        elif _isnan(gap):
+        elif gap != gap:
             flags |= F_GAP_DROPOUT
-        elif not self._gap_min_m <= gap <= self._gap_max_m:
+        else:
             flags |= F_BAD_GAP
             gap = _NAN
         if z is None or not self._position_min_m <= z <= self._position_max_m:
@@ -163,29 +171,25 @@ class MeasurementCheck:
         if v is None or not -v_max <= v <= v_max:
             flags |= F_BAD_SPEED
             v = _NAN
-        if f is None:
-            flags |= F_BAD_ROPE_FORCE
-            f = _NAN
-        elif not _isnan(f) and not (
-            self._min_rope_force_n <= f <= self._max_rope_force_factor * rope_force_scale_n
-        ):
+        f_max = self._max_rope_force_factor * rope_force_scale_n
+        if f is not None and (f != f or self._min_rope_force_n <= f <= f_max):
+            pass  # (nan: no load cell)
+        else:
             flags |= F_BAD_ROPE_FORCE
             f = _NAN
         heel_max = self._max_abs_heel_rad
-        if heel is None:
-            flags |= F_BAD_HEEL
-            heel = _NAN
-        elif not _isnan(heel) and not -heel_max <= heel <= heel_max:
+        if heel is not None and (heel != heel or -heel_max <= heel <= heel_max):
+            pass  # (nan: no inclinometer)
+        else:
             flags |= F_BAD_HEEL
             heel = _NAN
         rate_max = self._max_abs_heel_rate_rad_s
-        if rate is None:
+        if rate is not None and (rate != rate or -rate_max <= rate <= rate_max):
+            pass  # (nan: no gyro)
+        else:
             flags |= F_BAD_HEEL_RATE
             rate = _NAN
-        elif not _isnan(rate) and not -rate_max <= rate <= rate_max:
-            flags |= F_BAD_HEEL_RATE
-            rate = _NAN
-        if scan_y is None and getattr(m, "scan_z_m", None) is None:
+        if scan_y is None and scan_z is None:
             return new_tuple(
                 CheckedMeasurement, (t, gap, z, v, f, heel, rate, flags, None, None, _NAN)
             )

@@ -48,7 +48,7 @@ import numpy as np
 from controller.config import MPCConfig
 from controller.estimator import Sensor, WaveKalmanFilter, make_filter
 from controller.guard import CommandGuard, max_viable_change
-from controller.interface import NO_PLAN, Command, Measurement, Phase, Status
+from controller.interface import NO_PLAN, Command, Measurement, Phase, Status, make_command
 from controller.landing_model import (
     LandingModel,
     LandingPoint,
@@ -113,6 +113,11 @@ _NAN = math.nan
 _isnan = math.isnan
 _S_GAP = int(Sensor.GAP)
 _perf_counter = time.perf_counter
+# (the members as module constants: an enum class attribute costs ~0.1 us a read)
+_APPROACH = Phase.APPROACH
+_TOUCHDOWN = Phase.TOUCHDOWN
+_LOAD_TRANSFER = Phase.LOAD_TRANSFER
+_NO_TRANSITION = Transition.NONE
 #: Clips that leave the plan: a command the guard changed is not the plan's (not held later).
 _PLAN_BREAKING_CLIPS = F_ACCEL_CLIPPED | F_SPEED_CLIPPED
 #: Flags that make a command a fallback.
@@ -502,8 +507,9 @@ class LandingController:
         measurement (None when its time is bad or stale: nothing else ran), the gap the
         monitors passed on, the flags, and whether the estimate is usable."""
         sup = self.supervisor
+        hanging_n, weight_n = sup.hanging_force_n, self._weight_n
         checked = self.measurement_check.check(
-            m, rope_force_scale_n=max(sup.hanging_force_n, self._weight_n)
+            m, rope_force_scale_n=weight_n if weight_n > hanging_n else hanging_n
         )
         flags = checked.flags
         if flags & F_BAD_TIME:
@@ -568,30 +574,26 @@ class LandingController:
     ) -> tuple[float, int, Request | None]:
         """The laser's and the drive's monitors: the gap the observer may use, flags, and the
         drive monitor's request."""
-        gap = checked.gap_m
+        if not (phase is _APPROACH or phase is _TOUCHDOWN):
+            return checked.gap_m, self.drive.idle(), None
+        t, gap, dt_s = checked.time_s, checked.gap_m, interval.dt_s
         flags = 0
-        request = None
-        if phase is Phase.APPROACH or phase is Phase.TOUCHDOWN:
-            obs = self.observer
-            if not _isnan(gap) and self.frozen_gap.update(
-                gap_m=gap, time_s=checked.time_s, dt_s=interval.dt_s, observer=obs
-            ):
-                flags |= F_GAP_FROZEN
-                gap = _NAN  # not used: the filter runs on the encoder and the model
-            if self.gap_drift.drifting:
-                flags |= F_GAP_DRIFT
-                gap = _NAN
-            if obs.initialized and not interval.reinit:
-                drive_flags, request = self.drive.update(
-                    speed_m_s=checked.hoist_speed_m_s,
-                    dt_s=interval.dt_s,
-                    speed_ref_m_s=self.guard.speed_ref_m_s,
-                    time_s=checked.time_s,
-                )
-                flags |= drive_flags
-        else:
-            flags |= self.drive.idle()
-        return gap, flags, request
+        obs = self.observer
+        if gap == gap and self.frozen_gap.update(gap_m=gap, time_s=t, dt_s=dt_s, observer=obs):
+            flags = F_GAP_FROZEN
+            gap = _NAN  # not used: the filter runs on the encoder and the model
+        if self.gap_drift.drifting:
+            flags |= F_GAP_DRIFT
+            gap = _NAN
+        if obs.initialized and not interval.reinit:
+            drive_flags, request = self.drive.update(
+                speed_m_s=checked.hoist_speed_m_s,
+                dt_s=dt_s,
+                speed_ref_m_s=self.guard.speed_ref_m_s,
+                time_s=t,
+            )
+            return gap, flags | drive_flags, request
+        return gap, flags, None
 
     def _observe(
         self,
@@ -790,17 +792,18 @@ class LandingController:
     def _supervise(self, *, checked: CheckedMeasurement, gap: float) -> int:
         """The phase supervisor's transition and what it does to the other stages; flags."""
         t = checked.time_s
-        self.blind_gap.update(gap_seen=not _isnan(gap), time_s=t)
+        blind = self.blind_gap
+        blind.update(gap_seen=gap == gap, time_s=t)
         transition = self.supervisor.update(
             time_s=t,
             gap_m=gap,
             rope_force_n=checked.rope_force_n,
             observer=self.observer,
-            blind_monitor=self.blind_gap,
+            blind_monitor=blind,
             drive_fault=self.drive.fault,
             transfer=self.transfer,
         )
-        if transition is Transition.NONE:
+        if transition is _NO_TRANSITION:
             return 0
         return self._enter(
             transition,
@@ -813,12 +816,13 @@ class LandingController:
         self, *, checked: CheckedMeasurement, gap: float, flags: int, t0: float
     ) -> Command:
         """The command of the phase the supervisor is in."""
-        sup, obs, guard = self.supervisor, self.observer, self.guard
-        t, f = checked.time_s, checked.rope_force_n
+        sup = self.supervisor
         phase = sup.phase
-        if phase is Phase.APPROACH:
-            return self._approach_command(flags=flags, t0=t0, time_s=t)
-        if phase is Phase.TOUCHDOWN:
+        if phase is _APPROACH:
+            return self._approach_command(flags=flags, t0=t0, time_s=checked.time_s)
+        obs, guard = self.observer, self.guard
+        t, f = checked.time_s, checked.rope_force_n
+        if phase is _TOUCHDOWN:
             pessimistic_gap_m = _NAN
             if sup.blind:
                 flags |= F_BLIND
@@ -834,7 +838,7 @@ class LandingController:
             if self.drive.stuck:
                 target = self.drive.measured_speed_m_s
             return self._command(change_m_s=guard.toward(target), flags=flags, t0=t0)
-        if phase is Phase.LOAD_TRANSFER:
+        if phase is _LOAD_TRANSFER:
             target, transfer_flags = self.transfer.transfer_speed_m_s(
                 time_s=t,
                 rope_force_n=f,
@@ -961,7 +965,7 @@ class LandingController:
         """No fresh plan: the last one held (APPROACH), else towards zero speed (in contact
         phases: the deck's speed)."""
         phase = self.supervisor.phase
-        if phase is Phase.APPROACH:
+        if phase is _APPROACH:
             held = self.planner.held_change()
             if held is not None:
                 return self._command(
@@ -977,7 +981,7 @@ class LandingController:
             self.planner.valid = False
         target = 0.0
         obs = self.observer
-        if (phase is Phase.TOUCHDOWN or phase is Phase.LOAD_TRANSFER) and obs.initialized:
+        if (phase is _TOUCHDOWN or phase is _LOAD_TRANSFER) and obs.initialized:
             target = obs.deck_speed_m_s()
             if not math.isfinite(target):
                 target = 0.0
@@ -1004,33 +1008,31 @@ class LandingController:
     ) -> Command:
         """The guarded command of the step (`CommandGuard.limit`) with its status and plan."""
         planner = self.planner
-        if not keep_plan:
-            planner.valid = False
-        flags |= self.guard.limit(change_m_s)
-        if keep_plan and flags & _PLAN_BREAKING_CLIPS:
-            planner.valid = False
-        if flags & _FALLBACK_FLAGS:
-            fallback = True
+        guard = self.guard
+        flags |= guard.limit(change_m_s)
         if keep_plan:
+            if flags & _PLAN_BREAKING_CLIPS:
+                planner.valid = False
             plan_t, plan_gap, plan_speed, td_t, td_v = planner.command_plan()
         else:
+            planner.valid = False
             plan_t = plan_gap = plan_speed = NO_PLAN
             td_t = td_v = _NAN
-        return Command(
-            hoist_speed_ref_m_s=self.guard.speed_ref_m_s,
-            phase=self.supervisor.phase,
-            status=status_of(flags),
-            fallback=fallback,
-            solve_time_s=solve_time_s,
-            step_time_s=_perf_counter() - t0,
-            iterations=iterations,
-            slack_m=slack,
-            flags=flags,
-            touchdown_time_s=td_t,
-            touchdown_rel_velocity_m_s=td_v,
-            plan_time_s=plan_t,
-            plan_gap_m=plan_gap,
-            plan_speed_ref_m_s=plan_speed,
+        return make_command(
+            guard.speed_ref_m_s,
+            self.supervisor.phase,
+            status_of(flags),
+            fallback or flags & _FALLBACK_FLAGS != 0,
+            solve_time_s,
+            _perf_counter() - t0,
+            iterations,
+            slack,
+            flags,
+            td_t,
+            td_v,
+            plan_t,
+            plan_gap,
+            plan_speed,
         )
 
 
@@ -1141,7 +1143,7 @@ class LandingMPC(LandingController):
 
     def step(self, measurement: Measurement) -> Command:
         """`LandingController.step`; the tick's measured heel is kept for `identified`."""
-        command = super().step(measurement)
+        command = LandingController.step(self, measurement)
         try:
             heel = float(measurement.heel_rad)
             if heel == heel:  # not nan

@@ -92,26 +92,50 @@ def outcome_flags(outcome: int) -> int:
     return flags
 
 
+# (the members as module constants: an `IntEnum` class attribute costs ~0.1 us a read)
+_OK = Status.OK
+_SOLVER_FAILED = Status.SOLVER_FAILED
+_DRIVE_FAULT = Status.DRIVE_FAULT
+_STALE_MEASUREMENT = Status.STALE_MEASUREMENT
+_BAD_MEASUREMENT = Status.BAD_MEASUREMENT
+_COMMAND_LIMITED = Status.COMMAND_LIMITED
+_GAP_DROPOUT = Status.GAP_DROPOUT
+_OUTLIER_REJECTED = Status.OUTLIER_REJECTED
+_SOLVER_INACCURATE = Status.SOLVER_INACCURATE
+_CONSTRAINT_SLACK = Status.CONSTRAINT_SLACK
+_FAILED = F_SOLVER_FAILED | F_INTERNAL
+#: Flags that set no status (informational): a step with no other flag is OK.
+_STATUS_FLAGS = (
+    _FAILED
+    | F_DRIVE_FAULT
+    | F_STALE
+    | F_BAD
+    | F_LIMITED
+    | F_GAP_DROPOUT
+    | F_OUTLIER
+    | F_SOLVER_INACCURATE
+    | F_SLACK
+)
+
+
 def status_of(flags: int) -> Status:
     """The single most important status of a step's flags."""
-    if not flags:
-        return Status.OK
-    if flags & (F_SOLVER_FAILED | F_INTERNAL):
-        return Status.SOLVER_FAILED
+    if not flags & _STATUS_FLAGS:
+        return _OK
+    if flags & _FAILED:
+        return _SOLVER_FAILED
     if flags & F_DRIVE_FAULT:
-        return Status.DRIVE_FAULT
+        return _DRIVE_FAULT
     if flags & F_STALE:
-        return Status.STALE_MEASUREMENT
+        return _STALE_MEASUREMENT
     if flags & F_BAD:
-        return Status.BAD_MEASUREMENT
+        return _BAD_MEASUREMENT
     if flags & F_LIMITED:
-        return Status.COMMAND_LIMITED
+        return _COMMAND_LIMITED
     if flags & F_GAP_DROPOUT:
-        return Status.GAP_DROPOUT
+        return _GAP_DROPOUT
     if flags & F_OUTLIER:
-        return Status.OUTLIER_REJECTED
+        return _OUTLIER_REJECTED
     if flags & F_SOLVER_INACCURATE:
-        return Status.SOLVER_INACCURATE
-    if flags & F_SLACK:
-        return Status.CONSTRAINT_SLACK
-    return Status.OK
+        return _SOLVER_INACCURATE
+    return _CONSTRAINT_SLACK

@@ -31,6 +31,11 @@ from controller.measurement import TIME_ROUNDING_S
 __all__ = ["PhaseSupervisor", "Transition"]
 
 _isnan = math.isnan
+# (the members as module constants: an enum class attribute costs ~0.1 us a read)
+_APPROACH = Phase.APPROACH
+_TOUCHDOWN = Phase.TOUCHDOWN
+_LOAD_TRANSFER = Phase.LOAD_TRANSFER
+_RELEASED = Phase.RELEASED
 
 #: Time constant (s) of the hanging-force filter (a first-order lag on the rope force).
 HANGING_FORCE_TIME_CONSTANT_S = 1.0
@@ -60,6 +65,15 @@ class Transition(IntEnum):
     RELEASE = 6
 
 
+_NONE = Transition.NONE
+_CONTACT = Transition.CONTACT
+_BLIND_CONTACT = Transition.BLIND_CONTACT
+_LIFTOFF = Transition.LIFTOFF
+_TRANSFER = Transition.TRANSFER
+_PRESS_AGAIN = Transition.PRESS_AGAIN
+_RELEASE = Transition.RELEASE
+
+
 class PhaseSupervisor:
     """The landing's phase and its timers (see the module docstring).
 
@@ -77,13 +91,17 @@ class PhaseSupervisor:
         self._liftoff_gap_m = lp.liftoff_gap_m
         self._confirm_s = lp.touchdown_confirm_s
         self._drop_fraction = lp.touchdown_force_drop_fraction
+        #: The rope force's share of the hanging force at and below which it has dropped.
+        self._dropped_share = 1.0 - self._drop_fraction
+        #: The estimated gap that declares the contact in APPROACH (m; see `update`).
+        self._estimated_contact_gap_m = ESTIMATED_CONTACT_FRACTION * self._contact_gap_m
         self._blind_margin_m = config.measurement.blind_gap_margin_m
         self._hang_gain = min(1.0, config.dt_s / HANGING_FORCE_TIME_CONSTANT_S)
         self._weight_n = weight_n
         self.reset()
 
     def reset(self) -> None:
-        self.phase = Phase.APPROACH
+        self.phase = _APPROACH
         #: The approach ended in the blind creep (until the contact is confirmed or lost).
         self.blind = False
         #: The rope force with the container hanging (N; the weight until measured).
@@ -98,11 +116,11 @@ class PhaseSupervisor:
         """The weight on the deck before this step's estimate: in the contact phases, the
         hanging force less the rope force (within [0, weight]); none while approaching."""
         phase = self.phase
-        if phase is Phase.TOUCHDOWN or phase is Phase.LOAD_TRANSFER:
+        if phase is _TOUCHDOWN or phase is _LOAD_TRANSFER:
             if not _isnan(rope_force_n):
                 w = self.hanging_force_n - rope_force_n
                 self.weight_on_deck_n = min(max(w, 0.0), self._weight_n)
-        elif phase is Phase.APPROACH:
+        elif phase is _APPROACH:
             self.weight_on_deck_n = 0.0
 
     def update(
@@ -121,18 +139,18 @@ class PhaseSupervisor:
         load transfer's release condition (all read, none written)."""
         t = time_s
         f = rope_force_n
-        f_ok = not _isnan(f)
-        gap_ok = not _isnan(gap_m)
+        f_ok = f == f  # (not nan)
+        gap_ok = gap_m == gap_m
         phase = self.phase
-        if phase is Phase.APPROACH and f_ok and (not gap_ok or gap_m > self._liftoff_gap_m):
+        if phase is _APPROACH and f_ok and (not gap_ok or gap_m > self._liftoff_gap_m):
             if not self._hanging_measured:
                 self.hanging_force_n = f
                 self._hanging_measured = True
             else:
                 self.hanging_force_n += self._hang_gain * (f - self.hanging_force_n)
-        f_drop = f_ok and f <= (1.0 - self._drop_fraction) * self.hanging_force_n
+        f_drop = f_ok and f <= self._dropped_share * self.hanging_force_n
         gap_contact = gap_ok and gap_m <= self._contact_gap_m
-        if phase is Phase.APPROACH:
+        if phase is _APPROACH:
             # (a noisy sample may declare it a little early: TOUCHDOWN then closes at the
             # touchdown speed until the laser confirms the contact). The estimate's gap is the
             # gap now, the laser's reading its latency old and noisy (on the wide Monte-Carlo
@@ -148,23 +166,23 @@ class PhaseSupervisor:
                 or (
                     gap_ok
                     and gap_m <= self._liftoff_gap_m
-                    and observer.gap_m() <= ESTIMATED_CONTACT_FRACTION * self._contact_gap_m
+                    and observer.gap_m() <= self._estimated_contact_gap_m
                 )
             ):
-                self.phase = Phase.TOUCHDOWN
+                self.phase = _TOUCHDOWN
                 self._evidence_since_s = t
-                return Transition.CONTACT
+                return _CONTACT
             if (not gap_ok and blind_monitor.close(time_s=t, observer=observer)) or (
                 drive_fault and observer.gap_m() < self._blind_margin_m
             ):
                 # the gap has not been measured for a while and may be small: creep down on
                 # the pessimistic estimate and let the rope force confirm the contact
-                self.phase = Phase.TOUCHDOWN
+                self.phase = _TOUCHDOWN
                 self._evidence_since_s = t
                 self.blind = True
-                return Transition.BLIND_CONTACT
-            return Transition.NONE
-        if phase is Phase.TOUCHDOWN:
+                return _BLIND_CONTACT
+            return _NONE
+        if phase is _TOUCHDOWN:
             # evidence must hold for touchdown_confirm_s without interruption (a light
             # container's rope force dips by a few per cent when it bounces on the ropes)
             evidence = (f_drop and (gap_contact or not gap_ok)) or (not f_ok and gap_contact)
@@ -173,32 +191,32 @@ class PhaseSupervisor:
                 lift += self._blind_margin_m
             if gap_ok and gap_m > lift:
                 self.blind = False
-                self.phase = Phase.APPROACH
-                return Transition.LIFTOFF
+                self.phase = _APPROACH
+                return _LIFTOFF
             if not evidence:
                 self._evidence_since_s = t
             elif t - self._evidence_since_s >= self._confirm_s - TIME_ROUNDING_S:
                 self.blind = False
-                self.phase = Phase.LOAD_TRANSFER
+                self.phase = _LOAD_TRANSFER
                 self._transfer_since_s = t
-                return Transition.TRANSFER
-            return Transition.NONE
-        if phase is Phase.LOAD_TRANSFER:
+                return _TRANSFER
+            return _NONE
+        if phase is _LOAD_TRANSFER:
             held = (
                 f_ok
                 and f >= (1.0 - PRESS_AGAIN_DROP_SHARE * self._drop_fraction) * self.hanging_force_n
             )
             if gap_ok and gap_m > self._liftoff_gap_m:
-                self.phase = Phase.APPROACH
-                return Transition.LIFTOFF
+                self.phase = _APPROACH
+                return _LIFTOFF
             if held and t - self._transfer_since_s >= self._confirm_s:
                 # the ropes carry the whole load again: the container is not resting on the
                 # deck; press again
-                self.phase = Phase.TOUCHDOWN
+                self.phase = _TOUCHDOWN
                 self._evidence_since_s = t
-                return Transition.PRESS_AGAIN
+                return _PRESS_AGAIN
             if transfer.ready_to_release(time_s=t, rope_force_n=f):
-                self.phase = Phase.RELEASED
+                self.phase = _RELEASED
                 self.weight_on_deck_n = self._weight_n
-                return Transition.RELEASE
-        return Transition.NONE
+                return _RELEASE
+        return _NONE

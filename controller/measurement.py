@@ -101,7 +101,7 @@ class MeasurementCheck:
         self._max_abs_heel_rad = lim.max_abs_heel_rad
         self._max_abs_heel_rate_rad_s = lim.max_abs_heel_rate_rad_s
 
-    def check(self, m: Any, *, rope_force_scale_n: float) -> CheckedMeasurement:
+    def check(self, m: Any, rope_force_scale_n: float) -> CheckedMeasurement:
         """The fields of ``m`` checked; rope forces above ``max_rope_force_factor`` times
         ``rope_force_scale_n`` (the larger of the hanging force and the container's weight, N)
         are implausible."""

@@ -639,7 +639,7 @@ class BlindGapMonitor:
     def reset(self) -> None:
         self._last_gap_s = _NAN  # last time a gap reading was used
 
-    def update(self, *, gap_seen: bool, time_s: float) -> None:
+    def update(self, gap_seen: bool, time_s: float) -> None:
         if gap_seen or _isnan(self._last_gap_s):
             self._last_gap_s = time_s
 
@@ -711,15 +711,15 @@ class DriveMonitor:
         return F_DRIVE_FAULT if self.fault else 0
 
     def update(
-        self, *, speed_m_s: float, dt_s: float, speed_ref_m_s: float, time_s: float
+        self, speed_m_s: float, dt_s: float, speed_ref_m_s: float, time_s: float
     ) -> tuple[int, Request | None]:
         """One sample of the encoder speed ``speed_m_s`` after ``dt_s`` with the reference
         ``speed_ref_m_s`` held (flags, request)."""
-        if _isnan(speed_m_s) or not dt_s > 0.0:
-            return (F_DRIVE_FAULT if self.fault else 0), None
         v = speed_m_s
         vm = self._model_speed_m_s
-        if _isnan(vm):
+        if v != v or not dt_s > 0.0:  # (v nan: no encoder speed)
+            return (F_DRIVE_FAULT if self.fault else 0), None
+        if vm != vm:  # the model starts at the encoder
             self._model_speed_m_s = v
             return (F_DRIVE_FAULT if self.fault else 0), None
         r = speed_ref_m_s
@@ -732,9 +732,8 @@ class DriveMonitor:
         res = v - vm
         request = None
         # (against the demanded acceleration; while held, any large residual keeps it)
-        bad = abs(res) > self._fault_error_m_s and (res * demand < 0.0 or self.stuck)
-        t = time_s
-        if bad:
+        if abs(res) > self._fault_error_m_s and (res * demand < 0.0 or self.stuck):
+            t = time_s
             if _isnan(self._bad_since_s):
                 self._bad_since_s = t
             if t - self._bad_since_s >= self._confirm_s - TIME_ROUNDING_S:
@@ -750,7 +749,15 @@ class DriveMonitor:
             self._bad_since_s = _NAN
             self.stuck = False
         self.measured_speed_m_s = v
-        self._identify_lag(v, r, dt_s)
+        # the lag's least squares (class docstring): a sample off the reference by at least
+        # LAG_MIN_SPEED_ERROR_M_S after one used (the previous speed nan: none), while the
+        # drive follows (inline: a call costs ~0.3 us of a tick)
+        e0 = self._lag_v_prev - r
+        self._lag_v_prev = v
+        if abs(e0) >= LAG_MIN_SPEED_ERROR_M_S and self._lag_factor_max > 1.0 and not self.stuck:
+            self._lag_sxy = LAG_FORGETTING_FACTOR * self._lag_sxy + (v - r) * e0
+            self._lag_sxx = LAG_FORGETTING_FACTOR * self._lag_sxx + e0 * e0
+            self._lag_dt_s = dt_s
         return (F_DRIVE_FAULT if self.fault else 0), request
 
     def _factors(self, dt_s: float) -> None:
@@ -759,18 +766,6 @@ class DriveMonitor:
         self._lag_factor = math.exp(-dt_s / tau) if tau > 0.0 else 0.0
         self._pull = min(1.0, dt_s / self._time_constant_s)
         self._factors_dt_s = dt_s
-
-    def _identify_lag(self, v: float, r: float, dt_s: float) -> None:
-        v_prev = self._lag_v_prev
-        self._lag_v_prev = v
-        if _isnan(v_prev) or self._lag_factor_max <= 1.0 or self.stuck:
-            return
-        e0 = v_prev - r
-        if abs(e0) < LAG_MIN_SPEED_ERROR_M_S:
-            return
-        self._lag_sxy = LAG_FORGETTING_FACTOR * self._lag_sxy + (v - r) * e0
-        self._lag_sxx = LAG_FORGETTING_FACTOR * self._lag_sxx + e0 * e0
-        self._lag_dt_s = dt_s
 
     @property
     def lag_estimate_s(self) -> float:

@@ -91,6 +91,7 @@ from controller.status import (
     F_SPEED_CLIPPED,
     F_STALE,
     F_SWELL,
+    STATUS_FLAGS,
     status_of,
 )
 from controller.supervisor import PhaseSupervisor, Transition
@@ -118,6 +119,7 @@ _APPROACH = Phase.APPROACH
 _TOUCHDOWN = Phase.TOUCHDOWN
 _LOAD_TRANSFER = Phase.LOAD_TRANSFER
 _NO_TRANSITION = Transition.NONE
+_OK = Status.OK
 #: Clips that leave the plan: a command the guard changed is not the plan's (not held later).
 _PLAN_BREAKING_CLIPS = F_ACCEL_CLIPPED | F_SPEED_CLIPPED
 #: Flags that make a command a fallback.
@@ -508,9 +510,7 @@ class LandingController:
         monitors passed on, the flags, and whether the estimate is usable."""
         sup = self.supervisor
         hanging_n, weight_n = sup.hanging_force_n, self._weight_n
-        checked = self.measurement_check.check(
-            m, rope_force_scale_n=weight_n if weight_n > hanging_n else hanging_n
-        )
+        checked = self.measurement_check.check(m, weight_n if weight_n > hanging_n else hanging_n)
         flags = checked.flags
         if flags & F_BAD_TIME:
             return None, _NAN, flags, False
@@ -521,11 +521,10 @@ class LandingController:
         if self._swell_prior_pending:
             flags |= self._take_swell_prior(checked.time_s)
         phase = sup.phase
-        gap_m, monitor_flags, request = self._monitor(
-            checked=checked, interval=interval, phase=phase
-        )
+        gap_m, monitor_flags, request = self._monitor(checked, interval, phase)
         flags |= monitor_flags
-        sup.load_on_deck(rope_force_n=checked.rope_force_n)
+        if phase is _TOUCHDOWN or phase is _LOAD_TRANSFER:
+            sup.load_on_deck(checked.rope_force_n)
         flags, usable = self._observe(
             checked=checked, gap=gap_m, interval=interval, phase=phase, flags=flags
         )
@@ -538,8 +537,12 @@ class LandingController:
         """One controller tick; never raises (see the module docstring)."""
         self._commanded = True
         t0 = _perf_counter()
-        try:
-            return self._step(measurement, t0)
+        try:  # the tick, stage by stage
+            checked, gap_m, flags, usable = self._sense(measurement)
+            if checked is None or not usable:
+                return self._fallback(flags=flags, t0=t0)
+            flags |= self._supervise(checked, gap_m)
+            return self._phase_command(checked, gap_m, flags, t0)
         except Exception:  # the last line of defence: step() must not raise
             logger.exception("LandingController.step: internal error; safe command returned")
             try:
@@ -561,16 +564,8 @@ class LandingController:
         change = self.guard.toward(0.0)
         return self._command(change_m_s=change, flags=F_INTERNAL | F_DECEL, t0=t0, fallback=True)
 
-    def _step(self, m: Measurement, t0: float) -> Command:
-        """The tick, stage by stage (see the module docstring)."""
-        checked, gap_m, flags, usable = self._sense(m)
-        if checked is None or not usable:
-            return self._fallback(flags=flags, t0=t0)
-        flags |= self._supervise(checked=checked, gap=gap_m)
-        return self._phase_command(checked=checked, gap=gap_m, flags=flags, t0=t0)
-
     def _monitor(
-        self, *, checked: CheckedMeasurement, interval: SampleInterval, phase: Phase
+        self, checked: CheckedMeasurement, interval: SampleInterval, phase: Phase
     ) -> tuple[float, int, Request | None]:
         """The laser's and the drive's monitors: the gap the observer may use, flags, and the
         drive monitor's request."""
@@ -585,12 +580,9 @@ class LandingController:
         if self.gap_drift.drifting:
             flags |= F_GAP_DRIFT
             gap = _NAN
-        if obs.initialized and not interval.reinit:
+        if obs.filter.initialized and not interval.reinit:
             drive_flags, request = self.drive.update(
-                speed_m_s=checked.hoist_speed_m_s,
-                dt_s=dt_s,
-                speed_ref_m_s=self.guard.speed_ref_m_s,
-                time_s=t,
+                checked.hoist_speed_m_s, dt_s, self.guard.speed_ref_m_s, t
             )
             return gap, flags | drive_flags, request
         return gap, flags, None
@@ -789,19 +781,13 @@ class LandingController:
         self._wave_switched = True
         logger.info("swell found: the wave filter runs at %.2f s", period_s)
 
-    def _supervise(self, *, checked: CheckedMeasurement, gap: float) -> int:
+    def _supervise(self, checked: CheckedMeasurement, gap: float) -> int:
         """The phase supervisor's transition and what it does to the other stages; flags."""
         t = checked.time_s
         blind = self.blind_gap
-        blind.update(gap_seen=gap == gap, time_s=t)
+        blind.update(gap == gap, t)
         transition = self.supervisor.update(
-            time_s=t,
-            gap_m=gap,
-            rope_force_n=checked.rope_force_n,
-            observer=self.observer,
-            blind_monitor=blind,
-            drive_fault=self.drive.fault,
-            transfer=self.transfer,
+            t, gap, checked.rope_force_n, self.observer, blind, self.drive.fault, self.transfer
         )
         if transition is _NO_TRANSITION:
             return 0
@@ -813,7 +799,7 @@ class LandingController:
         )
 
     def _phase_command(
-        self, *, checked: CheckedMeasurement, gap: float, flags: int, t0: float
+        self, checked: CheckedMeasurement, gap: float, flags: int, t0: float
     ) -> Command:
         """The command of the phase the supervisor is in."""
         sup = self.supervisor
@@ -1021,7 +1007,7 @@ class LandingController:
         return make_command(
             guard.speed_ref_m_s,
             self.supervisor.phase,
-            status_of(flags),
+            status_of(flags) if flags & STATUS_FLAGS else _OK,
             fallback or flags & _FALLBACK_FLAGS != 0,
             solve_time_s,
             _perf_counter() - t0,

@@ -104,8 +104,9 @@ _OUTLIER_REJECTED = Status.OUTLIER_REJECTED
 _SOLVER_INACCURATE = Status.SOLVER_INACCURATE
 _CONSTRAINT_SLACK = Status.CONSTRAINT_SLACK
 _FAILED = F_SOLVER_FAILED | F_INTERNAL
-#: Flags that set no status (informational): a step with no other flag is OK.
-_STATUS_FLAGS = (
+#: The flags that set a status (`status_of`); a step with none of them is OK (the others are
+#: informational).
+STATUS_FLAGS = (
     _FAILED
     | F_DRIVE_FAULT
     | F_STALE
@@ -120,7 +121,7 @@ _STATUS_FLAGS = (
 
 def status_of(flags: int) -> Status:
     """The single most important status of a step's flags."""
-    if not flags & _STATUS_FLAGS:
+    if not flags & STATUS_FLAGS:
         return _OK
     if flags & _FAILED:
         return _SOLVER_FAILED

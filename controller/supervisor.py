@@ -20,7 +20,6 @@ the air) and the part of the weight resting on the deck.
 
 from __future__ import annotations
 
-import math
 from enum import IntEnum
 from typing import Any
 
@@ -30,7 +29,6 @@ from controller.measurement import TIME_ROUNDING_S
 
 __all__ = ["PhaseSupervisor", "Transition"]
 
-_isnan = math.isnan
 # (the members as module constants: an enum class attribute costs ~0.1 us a read)
 _APPROACH = Phase.APPROACH
 _TOUCHDOWN = Phase.TOUCHDOWN
@@ -112,20 +110,18 @@ class PhaseSupervisor:
         self._evidence_since_s = 0.0  # TOUCHDOWN: since when the contact evidence holds
         self._transfer_since_s = 0.0
 
-    def load_on_deck(self, *, rope_force_n: float) -> None:
-        """The weight on the deck before this step's estimate: in the contact phases, the
-        hanging force less the rope force (within [0, weight]); none while approaching."""
+    def load_on_deck(self, rope_force_n: float) -> None:
+        """The weight on the deck before this step's estimate, in the contact phases (TOUCHDOWN,
+        LOAD_TRANSFER; the controller calls it in those alone): the hanging force less the rope
+        force (within [0, weight]). None while approaching (`reset`, a lift-off), all of it
+        once released."""
         phase = self.phase
-        if phase is _TOUCHDOWN or phase is _LOAD_TRANSFER:
-            if not _isnan(rope_force_n):
-                w = self.hanging_force_n - rope_force_n
-                self.weight_on_deck_n = min(max(w, 0.0), self._weight_n)
-        elif phase is _APPROACH:
-            self.weight_on_deck_n = 0.0
+        if (phase is _TOUCHDOWN or phase is _LOAD_TRANSFER) and rope_force_n == rope_force_n:
+            w = self.hanging_force_n - rope_force_n
+            self.weight_on_deck_n = min(max(w, 0.0), self._weight_n)
 
     def update(
         self,
-        *,
         time_s: float,
         gap_m: float,
         rope_force_n: float,
@@ -192,6 +188,7 @@ class PhaseSupervisor:
             if gap_ok and gap_m > lift:
                 self.blind = False
                 self.phase = _APPROACH
+                self.weight_on_deck_n = 0.0
                 return _LIFTOFF
             if not evidence:
                 self._evidence_since_s = t
@@ -208,6 +205,7 @@ class PhaseSupervisor:
             )
             if gap_ok and gap_m > self._liftoff_gap_m:
                 self.phase = _APPROACH
+                self.weight_on_deck_n = 0.0
                 return _LIFTOFF
             if held and t - self._transfer_since_s >= self._confirm_s:
                 # the ropes carry the whole load again: the container is not resting on the

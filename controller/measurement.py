@@ -280,18 +280,20 @@ class SampleClock:
         """The interval to ``time_s`` (a checked, finite time stamp), or None when it does not
         advance (the step is stale); a usable one becomes the last time stamp."""
         t_last = self.last_time_s
-        dts = 0.0
-        nominal = True
-        reinit = False
-        flags = 0
-        if t_last is not None:
-            if not time_s > t_last:
-                return None
-            dts = time_s - t_last
-            ratio = dts / self._dt_s
-            if abs(ratio - 1.0) > self._timing_tolerance:
-                flags = F_JITTER
-            nominal = ratio == 1.0
-            reinit = dts > self._stale_timeout_s
+        if t_last is None:  # the first sample
+            self.last_time_s = time_s
+            return new_tuple(SampleInterval, (0.0, True, False, 0))
+        if not time_s > t_last:
+            return None
         self.last_time_s = time_s
-        return new_tuple(SampleInterval, (dts, nominal, reinit, flags))
+        dts = time_s - t_last
+        ratio = dts / self._dt_s
+        return new_tuple(
+            SampleInterval,
+            (
+                dts,
+                ratio == 1.0,
+                dts > self._stale_timeout_s,
+                F_JITTER if abs(ratio - 1.0) > self._timing_tolerance else 0,
+            ),
+        )

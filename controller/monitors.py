@@ -683,11 +683,6 @@ class DriveMonitor:
         self._confirm_s = ep.drive_fault_confirm_s
         self._lag_factor_max = ep.drive_lag_max_factor
         self._dt_s = config.dt_s
-        # the model's factors over the last interval (`_factors`): exp(-dt/tau) and the pull
-        # towards the encoder; an interval is nominal on most ticks
-        self._factors_dt_s = _NAN
-        self._lag_factor = 0.0
-        self._pull = 0.0
         self.reset()
 
     def reset(self) -> None:
@@ -723,11 +718,11 @@ class DriveMonitor:
             self._model_speed_m_s = v
             return (F_DRIVE_FAULT if self.fault else 0), None
         r = speed_ref_m_s
-        if dt_s != self._factors_dt_s:
-            self._factors(dt_s)
+        tau = self._lag_s
+        a = math.exp(-dt_s / tau) if tau > 0.0 else 0.0
         demand = r - vm  # the direction the model accelerates
-        vm = r + (vm - r) * self._lag_factor  # exact lag over dt_s with r held
-        vm += (v - vm) * self._pull
+        vm = r + (vm - r) * a  # exact lag over dt_s with r held
+        vm += (v - vm) * min(1.0, dt_s / self._time_constant_s)
         self._model_speed_m_s = vm
         res = v - vm
         request = None
@@ -759,13 +754,6 @@ class DriveMonitor:
             self._lag_sxx = LAG_FORGETTING_FACTOR * self._lag_sxx + e0 * e0
             self._lag_dt_s = dt_s
         return (F_DRIVE_FAULT if self.fault else 0), request
-
-    def _factors(self, dt_s: float) -> None:
-        """The drive model's factors over an interval of ``dt_s``."""
-        tau = self._lag_s
-        self._lag_factor = math.exp(-dt_s / tau) if tau > 0.0 else 0.0
-        self._pull = min(1.0, dt_s / self._time_constant_s)
-        self._factors_dt_s = dt_s
 
     @property
     def lag_estimate_s(self) -> float:

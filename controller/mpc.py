@@ -150,6 +150,10 @@ class LandingController:
         On a bad configuration or model (naming the field).
     """
 
+    #: The heel record `step` keeps (`LandingMPC`'s, for `identified`; None: none): (time s,
+    #: measured heel rad, phase) of each tick with a heel reading.
+    _heel_log: deque[tuple[float, float, int]] | None = None
+
     def __init__(
         self, config: MPCConfig, model: LandingModel, *, solver_time_limit_s: float | None = None
     ) -> None:
@@ -505,7 +509,7 @@ class LandingController:
         return self._sense(m)[2]
 
     def _sense(self, m: Measurement) -> tuple[CheckedMeasurement | None, float, int, bool]:
-        """The tick's stages up to the observer (`_step` and `observe` share them): the checked
+        """The tick's stages up to the observer (`step` and `observe` share them): the checked
         measurement (None when its time is bad or stale: nothing else ran), the gap the
         monitors passed on, the flags, and whether the estimate is usable."""
         sup = self.supervisor
@@ -540,24 +544,39 @@ class LandingController:
         try:  # the tick, stage by stage
             checked, gap_m, flags, usable = self._sense(measurement)
             if checked is None or not usable:
-                return self._fallback(flags=flags, t0=t0)
-            flags |= self._supervise(checked, gap_m)
-            return self._phase_command(checked, gap_m, flags, t0)
+                command = self._fallback(flags=flags, t0=t0)
+            else:
+                flags |= self._supervise(checked, gap_m)
+                command = self._phase_command(checked, gap_m, flags, t0)
         except Exception:  # the last line of defence: step() must not raise
             logger.exception("LandingController.step: internal error; safe command returned")
+            command = self._safe_command(t0)
+        log = self._heel_log
+        if log is not None:  # `LandingMPC`'s heel record (here: a call less a tick)
             try:
-                return self._emergency(t0)
-            except Exception:  # pragma: no cover - pure float math below
-                g = self.guard
-                r = min(max(g.speed_ref_m_s, g.speed_min_m_s), g.speed_max_m_s)
-                if not math.isfinite(r):
-                    r = 0.0
-                return Command(
-                    hoist_speed_ref_m_s=r,
-                    phase=self.supervisor.phase,
-                    status=Status.SOLVER_FAILED,
-                    fallback=True,
-                )
+                heel = float(measurement.heel_rad)
+                if heel == heel:  # not nan
+                    log.append((float(measurement.time_s), heel, int(command.phase)))
+            except Exception:  # a malformed measurement: nothing to keep (never raises)
+                pass
+        return command
+
+    def _safe_command(self, t0: float) -> Command:
+        """After an internal error: towards zero speed (`_emergency`), or if even that fails,
+        the last command within the speed limits."""
+        try:
+            return self._emergency(t0)
+        except Exception:  # pragma: no cover - pure float math below
+            g = self.guard
+            r = min(max(g.speed_ref_m_s, g.speed_min_m_s), g.speed_max_m_s)
+            if not math.isfinite(r):
+                r = 0.0
+            return Command(
+                hoist_speed_ref_m_s=r,
+                phase=self.supervisor.phase,
+                status=Status.SOLVER_FAILED,
+                fallback=True,
+            )
 
     def _emergency(self, t0: float) -> Command:
         self.planner.valid = False
@@ -1126,17 +1145,6 @@ class LandingMPC(LandingController):
         """`LandingController.reset`, and a fresh heel log."""
         super().reset()
         self._heel_log.clear()
-
-    def step(self, measurement: Measurement) -> Command:
-        """`LandingController.step`; the tick's measured heel is kept for `identified`."""
-        command = LandingController.step(self, measurement)
-        try:
-            heel = float(measurement.heel_rad)
-            if heel == heel:  # not nan
-                self._heel_log.append((float(measurement.time_s), heel, int(command.phase)))
-        except Exception:  # a malformed measurement: nothing to keep (step() never raises)
-            pass
-        return command
 
     @property
     def model_ship(self) -> Any:

@@ -280,7 +280,8 @@ def make_command(
 
     The same object as ``Command(...)`` with those values; it fills the slots directly
     instead of through the frozen dataclass's ``__init__`` (one ``object.__setattr__`` a
-    field: ~0.6 against ~1.6 us for the 14 fields on this machine).
+    field). Measured here with the caches cold as in a step: ~1.9 µs, against ~3.4 µs for
+    ``Command(...)`` positional and ~4.3 µs by keyword.
     """
     c = _new_object(Command)
     _set_speed_ref(c, hoist_speed_ref_m_s)

@@ -48,7 +48,7 @@ import numpy as np
 from controller.config import MPCConfig
 from controller.estimator import Sensor, WaveKalmanFilter, make_filter
 from controller.guard import CommandGuard, max_viable_change
-from controller.interface import NO_PLAN, Command, Measurement, Phase, Status
+from controller.interface import NO_PLAN, Command, Measurement, Phase, Status, make_command
 from controller.landing_model import (
     LandingModel,
     LandingPoint,
@@ -91,6 +91,7 @@ from controller.status import (
     F_SPEED_CLIPPED,
     F_STALE,
     F_SWELL,
+    STATUS_FLAGS,
     outcome_flags,
     status_of,
 )
@@ -114,14 +115,14 @@ _NAN = math.nan
 _isnan = math.isnan
 _S_GAP = int(Sensor.GAP)
 _perf_counter = time.perf_counter
-#: The phases as module constants for `_observe`'s tests (``Phase.APPROACH`` is an enum
-#: attribute lookup, about 90 ns on CPython 3.11, against 10 ns for a global)
-_APPROACH, _TOUCHDOWN, _LOAD_TRANSFER, _RELEASED = (
-    Phase.APPROACH,
-    Phase.TOUCHDOWN,
-    Phase.LOAD_TRANSFER,
-    Phase.RELEASED,
-)
+# (the members as module constants: an enum class attribute costs ~0.1 us a read, a global
+# ~10 ns)
+_APPROACH = Phase.APPROACH
+_TOUCHDOWN = Phase.TOUCHDOWN
+_LOAD_TRANSFER = Phase.LOAD_TRANSFER
+_RELEASED = Phase.RELEASED
+_NO_TRANSITION = Transition.NONE
+_OK = Status.OK
 #: Clips that leave the plan: a command the guard changed is not the plan's (not held later).
 _PLAN_BREAKING_CLIPS = F_ACCEL_CLIPPED | F_SPEED_CLIPPED
 #: Flags that make a command a fallback.
@@ -151,6 +152,10 @@ class LandingController:
     ConfigError
         On a bad configuration or model (naming the field).
     """
+
+    #: The heel record `step` keeps (`LandingMPC`'s, for `identified`; None: none): (time s,
+    #: measured heel rad, phase) of each tick with a heel reading.
+    _heel_log: deque[tuple[float, float, int]] | None = None
 
     def __init__(
         self, config: MPCConfig, model: LandingModel, *, solver_time_limit_s: float | None = None
@@ -507,13 +512,12 @@ class LandingController:
         return self._sense(m)[2]
 
     def _sense(self, m: Measurement) -> tuple[CheckedMeasurement | None, float, int, bool]:
-        """The tick's stages up to the observer (`_step` and `observe` share them): the checked
+        """The tick's stages up to the observer (`step` and `observe` share them): the checked
         measurement (None when its time is bad or stale: nothing else ran), the gap the
         monitors passed on, the flags, and whether the estimate is usable."""
         sup = self.supervisor
-        checked = self.measurement_check.check(
-            m, rope_force_scale_n=max(sup.hanging_force_n, self._weight_n)
-        )
+        hanging_n, weight_n = sup.hanging_force_n, self._weight_n
+        checked = self.measurement_check.check(m, weight_n if weight_n > hanging_n else hanging_n)
         flags = checked.flags
         if flags & F_BAD_TIME:
             return None, _NAN, flags, False
@@ -524,11 +528,10 @@ class LandingController:
         if self._swell_prior_pending:
             flags |= self._take_swell_prior(checked.time_s)
         phase = sup.phase
-        gap_m, monitor_flags, request = self._monitor(
-            checked=checked, interval=interval, phase=phase
-        )
+        gap_m, monitor_flags, request = self._monitor(checked, interval, phase)
         flags |= monitor_flags
-        sup.load_on_deck(rope_force_n=checked.rope_force_n)
+        if phase is _TOUCHDOWN or phase is _LOAD_TRANSFER:
+            sup.load_on_deck(checked.rope_force_n)
         flags, usable = self._observe(
             checked=checked, gap=gap_m, interval=interval, phase=phase, flags=flags
         )
@@ -541,66 +544,70 @@ class LandingController:
         """One controller tick; never raises (see the module docstring)."""
         self._commanded = True
         t0 = _perf_counter()
-        try:
-            return self._step(measurement, t0)
+        try:  # the tick, stage by stage
+            checked, gap_m, flags, usable = self._sense(measurement)
+            if checked is None or not usable:
+                command = self._fallback(flags=flags, t0=t0)
+            else:
+                flags |= self._supervise(checked, gap_m)
+                command = self._phase_command(checked, gap_m, flags, t0)
         except Exception:  # the last line of defence: step() must not raise
             logger.exception("LandingController.step: internal error; safe command returned")
+            command = self._safe_command(t0)
+        log = self._heel_log
+        if log is not None:  # `LandingMPC`'s heel record (here: a call less a tick)
             try:
-                return self._emergency(t0)
-            except Exception:  # pragma: no cover - pure float math below
-                g = self.guard
-                r = min(max(g.speed_ref_m_s, g.speed_min_m_s), g.speed_max_m_s)
-                if not math.isfinite(r):
-                    r = 0.0
-                return Command(
-                    hoist_speed_ref_m_s=r,
-                    phase=self.supervisor.phase,
-                    status=Status.SOLVER_FAILED,
-                    fallback=True,
-                )
+                heel = float(measurement.heel_rad)
+                if heel == heel:  # not nan
+                    log.append((float(measurement.time_s), heel, int(command.phase)))
+            except Exception:  # a malformed measurement: nothing to keep (never raises)
+                pass
+        return command
+
+    def _safe_command(self, t0: float) -> Command:
+        """After an internal error: towards zero speed (`_emergency`), or if even that fails,
+        the last command within the speed limits."""
+        try:
+            return self._emergency(t0)
+        except Exception:  # pragma: no cover - pure float math below
+            g = self.guard
+            r = min(max(g.speed_ref_m_s, g.speed_min_m_s), g.speed_max_m_s)
+            if not math.isfinite(r):
+                r = 0.0
+            return Command(
+                hoist_speed_ref_m_s=r,
+                phase=self.supervisor.phase,
+                status=Status.SOLVER_FAILED,
+                fallback=True,
+            )
 
     def _emergency(self, t0: float) -> Command:
         self.planner.valid = False
         change = self.guard.toward(0.0)
         return self._command(change_m_s=change, flags=F_INTERNAL | F_DECEL, t0=t0, fallback=True)
 
-    def _step(self, m: Measurement, t0: float) -> Command:
-        """The tick, stage by stage (see the module docstring)."""
-        checked, gap_m, flags, usable = self._sense(m)
-        if checked is None or not usable:
-            return self._fallback(flags=flags, t0=t0)
-        flags |= self._supervise(checked=checked, gap=gap_m)
-        return self._phase_command(checked=checked, gap=gap_m, flags=flags, t0=t0)
-
     def _monitor(
-        self, *, checked: CheckedMeasurement, interval: SampleInterval, phase: Phase
+        self, checked: CheckedMeasurement, interval: SampleInterval, phase: Phase
     ) -> tuple[float, int, Request | None]:
         """The laser's and the drive's monitors: the gap the observer may use, flags, and the
         drive monitor's request."""
-        gap = checked.gap_m
+        if not (phase is _APPROACH or phase is _TOUCHDOWN):
+            return checked.gap_m, self.drive.idle(), None
+        t, gap, dt_s = checked.time_s, checked.gap_m, interval.dt_s
         flags = 0
-        request = None
-        if phase is Phase.APPROACH or phase is Phase.TOUCHDOWN:
-            obs = self.observer
-            if not _isnan(gap) and self.frozen_gap.update(
-                gap_m=gap, time_s=checked.time_s, dt_s=interval.dt_s, observer=obs
-            ):
-                flags |= F_GAP_FROZEN
-                gap = _NAN  # not used: the filter runs on the encoder and the model
-            if self.gap_drift.drifting:
-                flags |= F_GAP_DRIFT
-                gap = _NAN
-            if obs.initialized and not interval.reinit:
-                drive_flags, request = self.drive.update(
-                    speed_m_s=checked.hoist_speed_m_s,
-                    dt_s=interval.dt_s,
-                    speed_ref_m_s=self.guard.speed_ref_m_s,
-                    time_s=checked.time_s,
-                )
-                flags |= drive_flags
-        else:
-            flags |= self.drive.idle()
-        return gap, flags, request
+        obs = self.observer
+        if gap == gap and self.frozen_gap.update(gap_m=gap, time_s=t, dt_s=dt_s, observer=obs):
+            flags = F_GAP_FROZEN
+            gap = _NAN  # not used: the filter runs on the encoder and the model
+        if self.gap_drift.drifting:
+            flags |= F_GAP_DRIFT
+            gap = _NAN
+        if obs.filter.initialized and not interval.reinit:
+            drive_flags, request = self.drive.update(
+                checked.hoist_speed_m_s, dt_s, self.guard.speed_ref_m_s, t
+            )
+            return gap, flags | drive_flags, request
+        return gap, flags, None
 
     def _observe(
         self,
@@ -795,20 +802,15 @@ class LandingController:
         self._wave_switched = True
         logger.info("swell found: the wave filter runs at %.2f s", period_s)
 
-    def _supervise(self, *, checked: CheckedMeasurement, gap: float) -> int:
+    def _supervise(self, checked: CheckedMeasurement, gap: float) -> int:
         """The phase supervisor's transition and what it does to the other stages; flags."""
         t = checked.time_s
-        self.blind_gap.update(gap_seen=not _isnan(gap), time_s=t)
+        blind = self.blind_gap
+        blind.update(gap == gap, t)
         transition = self.supervisor.update(
-            time_s=t,
-            gap_m=gap,
-            rope_force_n=checked.rope_force_n,
-            observer=self.observer,
-            blind_monitor=self.blind_gap,
-            drive_fault=self.drive.fault,
-            transfer=self.transfer,
+            t, gap, checked.rope_force_n, self.observer, blind, self.drive.fault, self.transfer
         )
-        if transition is Transition.NONE:
+        if transition is _NO_TRANSITION:
             return 0
         return self._enter(
             transition,
@@ -818,15 +820,16 @@ class LandingController:
         )
 
     def _phase_command(
-        self, *, checked: CheckedMeasurement, gap: float, flags: int, t0: float
+        self, checked: CheckedMeasurement, gap: float, flags: int, t0: float
     ) -> Command:
         """The command of the phase the supervisor is in."""
-        sup, obs, guard = self.supervisor, self.observer, self.guard
-        t, f = checked.time_s, checked.rope_force_n
+        sup = self.supervisor
         phase = sup.phase
-        if phase is Phase.APPROACH:
-            return self._approach_command(flags=flags, t0=t0, time_s=t)
-        if phase is Phase.TOUCHDOWN:
+        if phase is _APPROACH:
+            return self._approach_command(flags=flags, t0=t0, time_s=checked.time_s)
+        obs, guard = self.observer, self.guard
+        t, f = checked.time_s, checked.rope_force_n
+        if phase is _TOUCHDOWN:
             pessimistic_gap_m = _NAN
             if sup.blind:
                 flags |= F_BLIND
@@ -842,7 +845,7 @@ class LandingController:
             if self.drive.stuck:
                 target = self.drive.measured_speed_m_s
             return self._command(change_m_s=guard.toward(target), flags=flags, t0=t0)
-        if phase is Phase.LOAD_TRANSFER:
+        if phase is _LOAD_TRANSFER:
             target, transfer_flags = self.transfer.transfer_speed_m_s(
                 time_s=t,
                 rope_force_n=f,
@@ -969,7 +972,7 @@ class LandingController:
         """No fresh plan: the last one held (APPROACH), else towards zero speed (in contact
         phases: the deck's speed)."""
         phase = self.supervisor.phase
-        if phase is Phase.APPROACH:
+        if phase is _APPROACH:
             held = self.planner.held_change()
             if held is not None:
                 return self._command(
@@ -985,7 +988,7 @@ class LandingController:
             self.planner.valid = False
         target = 0.0
         obs = self.observer
-        if (phase is Phase.TOUCHDOWN or phase is Phase.LOAD_TRANSFER) and obs.initialized:
+        if (phase is _TOUCHDOWN or phase is _LOAD_TRANSFER) and obs.initialized:
             target = obs.deck_speed_m_s()
             if not math.isfinite(target):
                 target = 0.0
@@ -1012,33 +1015,31 @@ class LandingController:
     ) -> Command:
         """The guarded command of the step (`CommandGuard.limit`) with its status and plan."""
         planner = self.planner
-        if not keep_plan:
-            planner.valid = False
-        flags |= self.guard.limit(change_m_s)
-        if keep_plan and flags & _PLAN_BREAKING_CLIPS:
-            planner.valid = False
-        if flags & _FALLBACK_FLAGS:
-            fallback = True
+        guard = self.guard
+        flags |= guard.limit(change_m_s)
         if keep_plan:
+            if flags & _PLAN_BREAKING_CLIPS:
+                planner.valid = False
             plan_t, plan_gap, plan_speed, td_t, td_v = planner.command_plan()
         else:
+            planner.valid = False
             plan_t = plan_gap = plan_speed = NO_PLAN
             td_t = td_v = _NAN
-        return Command(
-            hoist_speed_ref_m_s=self.guard.speed_ref_m_s,
-            phase=self.supervisor.phase,
-            status=status_of(flags),
-            fallback=fallback,
-            solve_time_s=solve_time_s,
-            step_time_s=_perf_counter() - t0,
-            iterations=iterations,
-            slack_m=slack,
-            flags=flags,
-            touchdown_time_s=td_t,
-            touchdown_rel_velocity_m_s=td_v,
-            plan_time_s=plan_t,
-            plan_gap_m=plan_gap,
-            plan_speed_ref_m_s=plan_speed,
+        return make_command(
+            guard.speed_ref_m_s,
+            self.supervisor.phase,
+            status_of(flags) if flags & STATUS_FLAGS else _OK,
+            fallback or flags & _FALLBACK_FLAGS != 0,
+            solve_time_s,
+            _perf_counter() - t0,
+            iterations,
+            slack,
+            flags,
+            td_t,
+            td_v,
+            plan_t,
+            plan_gap,
+            plan_speed,
         )
 
 
@@ -1146,17 +1147,6 @@ class LandingMPC(LandingController):
         """`LandingController.reset`, and a fresh heel log."""
         super().reset()
         self._heel_log.clear()
-
-    def step(self, measurement: Measurement) -> Command:
-        """`LandingController.step`; the tick's measured heel is kept for `identified`."""
-        command = super().step(measurement)
-        try:
-            heel = float(measurement.heel_rad)
-            if heel == heel:  # not nan
-                self._heel_log.append((float(measurement.time_s), heel, int(command.phase)))
-        except Exception:  # a malformed measurement: nothing to keep (step() never raises)
-            pass
-        return command
 
     @property
     def model_ship(self) -> Any:

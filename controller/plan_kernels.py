@@ -54,7 +54,7 @@ __all__ = [
 
 #: sha256 of controller/active_set.py, whose `ldp_solve` `active_set_plan` is compiled with
 #: (see the module docstring; `tests/controller/test_plan_kernels.py` checks it).
-SOLVER_SOURCE_SHA256 = "73c656f4a98ecd20c4bdfcb58776c078678167920be430ab69749a05e5cf6cdf"
+SOLVER_SOURCE_SHA256 = "68319592a8f2ea9368184018de175e71e91c80d8179a30ec975fb22ca6a6dc34"
 
 #: The backends' infinite bound (`controller.qp.INF`).
 INF = 1.0e30

@@ -372,7 +372,9 @@ def _most_violated(
     M: FA, fv: tuple[FA, ...], iv: tuple[IA, ...], primal_tol: float, refresh_fraction: float
 ) -> tuple[int, int]:
     """The most violated row at ``y`` beyond ``primal_tol`` and whether at its upper bound
-    (-1: none), screened by the bound on the distance to the reference (module docstring)."""
+    (-1: none), screened by the bound on the distance to the reference at the solve's first
+    screening, by each row's ``expiry`` along ``y``'s path at the later ones (module
+    docstring); all rows computed when more than ``refresh_fraction`` of them are left."""
     m, n = M.shape
     _D, _l, _ls, _d, _x, _xf, _v, _u, y, _w, y_ref, y_last, r, sbu, sbl, slack, expiry, path = fv
     _W, _up, sense, rows, state = iv

@@ -552,7 +552,7 @@ class LandingController:
             logger.exception("LandingController.step: internal error; safe command returned")
             command = self._safe_command(t0)
         log = self._heel_log
-        if log is not None:  # `LandingMPC`'s heel record (here: a call less a tick)
+        if log is not None:  # `LandingMPC`'s heel record (here, not in an override: a call less)
             try:
                 heel = float(measurement.heel_rad)
                 if heel == heel:  # not nan

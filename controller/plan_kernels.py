@@ -54,7 +54,7 @@ __all__ = [
 
 #: sha256 of controller/active_set.py, whose `ldp_solve` `active_set_plan` is compiled with
 #: (see the module docstring; `tests/controller/test_plan_kernels.py` checks it).
-SOLVER_SOURCE_SHA256 = "68319592a8f2ea9368184018de175e71e91c80d8179a30ec975fb22ca6a6dc34"
+SOLVER_SOURCE_SHA256 = "dd0d209610dccff764311b6664a23746d4a1f8d87a9d9cba3da5f504d2855081"
 
 #: The backends' infinite bound (`controller.qp.INF`).
 INF = 1.0e30

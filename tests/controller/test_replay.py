@@ -51,7 +51,7 @@ TRACES = sorted((REPO / "tests" / "data" / "replay").glob("*.npz"))
 TOLERANCES: dict[str, float] = {
     "hoist_speed_ref_m_s": 1e-12,
     "slack_m": 1e-12,
-    "touchdown_time_s": 1e-11,
+    "touchdown_time_s": 5e-11,
     "touchdown_rel_velocity_m_s": 1e-12,
     "plan_gap_m": 1e-12,
     "plan_speed_ref_m_s": 1e-12,

@@ -3,21 +3,24 @@ swell detector's fit.
 
 `filter_sample` is `controller.kernels.kalman_filter_step` (the predictions, then each finite
 reading) with the numbers the observer stage reads right after it: the gap's prediction after
-the update (the gap-trust monitor's residual), the closing speed, the sensor set and whether
-the estimate is finite. It takes the filter's model as one stack of (n, n) slabs
-(`model_stack`) and its scalars through one float64 array (`IO_*`), so that the call passes six
-arguments, not nineteen: a numba call costs about 0.1 µs an argument on this machine (1.9 µs
-for `kalman_filter_step`'s nineteen, 0.6 µs for six). It runs `kalman_predict` and
-`kalman_update` themselves, in `kalman_filter_step`'s order, so the estimate and the covariance
-are `kalman_filter_step`'s to the bit.
+the update (the gap-trust monitor's residual), the closing speed, the sensor set, whether the
+estimate is finite, and the return to the steady path (`controller.kernels.within_tolerance`'s
+test against the sensor set's steady covariance, `steady_stack`). It takes the filter's model
+as one stack of (n, n) slabs (`model_stack`) and its scalars through one float64 array
+(`IO_*`), so that the call passes eight arguments, not nineteen and a second call: a numba call
+costs about 0.1 µs an argument on this machine (1.9 µs for `kalman_filter_step`'s nineteen,
+0.6 µs for six). It runs `kalman_predict` and `kalman_update` themselves, in
+`kalman_filter_step`'s order, so the estimate and the covariance are `kalman_filter_step`'s to
+the bit.
 
-`swell_basis` and `swell_candidate_sums` are the swell detector's staged fit
-(`controller.swell`): the window's free basis and residual in one call, then each candidate's
-sums, a share of the window's blocks a sample. In numpy the stages cost 5-20 µs a sample (each a
-few calls on (n, 64) arrays); compiled, about 1-2 µs at the landings' 30-block windows.
+`swell_push`, `swell_basis`, `swell_candidate_sums` and `swell_best` are the swell detector's
+staged fit (`controller.swell`): a completed block into the ring, the window's free basis and
+residual, the candidates' sums a share of the window's blocks a sample, and the best candidate
+(figures in `controller.swell`'s docstring).
 
 Compiled at import from numba's on-disk cache (``cache=True``, explicit signatures), as
-`controller.kernels`; tested against numpy references in ``tests/controller/test_kernels.py``.
+`controller.kernels`; tested against numpy references in
+``tests/controller/test_observer_kernels.py``.
 """
 
 from __future__ import annotations

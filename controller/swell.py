@@ -37,9 +37,10 @@ carries the whole fit (`fit`, the one-shot evaluation, costs 0.4-1.6 ms for 80-2
    a sixth of the window's blocks each, every candidate's projections of its two columns on
    the free basis and on the residual and their Gram sums
    (`controller.observer_kernels.swell_candidate_sums`, which ends with the projected Gram
-   matrices); the best candidate and the judgement. Compiled, on the detector's buffers: a
-   sample's stage costs about 1-2 µs at a landing's 30-block window (5-20 µs as numpy
-   calls), so that the stage adds little to the controller step's median.
+   matrices); the best candidate and the judgement. Compiled, on the detector's buffers
+   (a landing's 33-block window, a loaded machine): a share of the sums 2.4-3.1 µs a
+   sample, the judgement 4 µs, the basis 8 µs, the block's push 3.5 µs (as numpy calls
+   13-34 µs a stage, 15 µs the push), so that the stages add little to the step's median.
 
 The sums of the fit do not depend on the time origin of the sinusoids (a rotation of the
 pair ``cos, sin``: the F ratio, the amplitude and the ``distinct`` test are invariant), so

@@ -20,7 +20,12 @@ residual, the candidates' sums a share of the window's blocks a sample, and the 
 
 Compiled at import from numba's on-disk cache (``cache=True``, explicit signatures), as
 `controller.kernels`; tested against numpy references in
-``tests/controller/test_observer_kernels.py``.
+``tests/controller/test_observer_kernels.py``. numba keys a function's cache on its own file
+alone, and these kernels hold `controller.kernels`' `kalman_predict`, `kalman_update` and
+`swell_reductions` compiled into them: `KERNELS_SOURCE_SHA256` is the hash of the
+``controller/kernels.py`` they were compiled with, and a test fails when that file changes
+alone (updating the hash changes this file, which rebuilds the cache), as
+`controller.plan_kernels.SOLVER_SOURCE_SHA256` does for the solver.
 """
 
 from __future__ import annotations
@@ -33,7 +38,11 @@ from numpy.typing import NDArray
 
 from controller.kernels import kalman_predict, kalman_update, swell_reductions
 
+#: sha256 of controller/kernels.py, whose kernels these are compiled with (module docstring).
+KERNELS_SOURCE_SHA256 = "fb27d7209e912b2e72933418d23a3457aca4c839a27572f85c8d331e4ac350e3"
+
 __all__ = [
+    "KERNELS_SOURCE_SHA256",
     "IO_CLOSING",
     "IO_DECK_SLOPE",
     "IO_FINITE",

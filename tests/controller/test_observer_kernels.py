@@ -304,3 +304,20 @@ def test_swell_best_is_numpys_argmax_and_parabola(seed: int) -> None:
     assert got[2] == pytest.approx(ref[2], rel=1e-12, abs=1e-15)
     if seed == 5:
         assert got == (-1, False, 0.0)  # a 1 s window spans no period: none distinct
+
+
+def test_the_kernels_were_compiled_with_this_kernels_module() -> None:
+    """numba's cache of these kernels is keyed on controller/observer_kernels.py alone, and
+    they hold controller/kernels.py's filter updates: when that file changes, set
+    `KERNELS_SOURCE_SHA256` to the hash this test prints (which rebuilds the cache)."""
+    import hashlib
+    from pathlib import Path
+
+    import controller.kernels
+    from controller.observer_kernels import KERNELS_SOURCE_SHA256
+
+    digest = hashlib.sha256(Path(controller.kernels.__file__).read_bytes()).hexdigest()
+    assert digest == KERNELS_SOURCE_SHA256, (
+        f"controller/kernels.py changed: set KERNELS_SOURCE_SHA256 = {digest!r} in "
+        "controller/observer_kernels.py"
+    )

@@ -9,17 +9,22 @@ exactly; the float fields bit for bit unless `TOLERANCES` names them. A stage wh
 is rewritten (not only moved) may be given an absolute tolerance (in the field's unit) here,
 naming the stage and the measured difference; about 1e-12, never near the solver's accuracy.
 
-The compiled kernels (`controller.kernels`: the condensed QP's vectors and the plan's outputs)
-sum in their loops' order, not the BLAS kernels': the QP's vectors differ from the recorded
-ones by about an ulp (1.8e-15 on entries of order 1-10), which DAQP's solve carries into the
-plan. Largest differences over all the traces: speed reference 1.2e-13 m/s, slack 2.0e-13,
-plan gap 2.4e-13 m, plan speed reference 1.3e-13 m/s, touchdown speed 5.3e-14 m/s, touchdown
-time 1.1e-12 s; every discrete field equal. Tolerances: 1e-12 in the field's unit (about 5x to
-20x the figures, 1e-6 below DAQP's primal tolerance), and 1e-11 s for the touchdown time: it
-is the gap's zero crossing interpolated within a sample, ``dt * dg / (g_{k-1} - g_k)``, which
-turns the gap's 2.4e-13 m into about 1e-12 s over a step's fall of about a centimetre.
+The compiled kernels (`controller.plan_kernels`: the condensed QP's vectors and the plan's
+outputs, for the active-set backend in one call with its solver; `controller.active_set`'s
+vectorised sums) sum in their loops' order, not the BLAS kernels' nor the order the traces
+were recorded with: the QP's vectors differ by about an ulp (1.8e-15 on entries of order
+1-10), which the solve carries into the plan. Largest differences over all the traces: speed
+reference 1.1e-13 m/s, slack 1.8e-13, plan gap 2.4e-13 m, plan speed reference 7.8e-13 m/s,
+touchdown speed 1.2e-13 m/s, touchdown time 1.5e-11 s; every discrete field equal.
+Tolerances: 1e-12 in the field's unit (1e-5 below DAQP's primal tolerance, and below the
+active-set solver's 1e-9), and 5e-11 s for the touchdown time: it is the gap's zero crossing
+interpolated within a sample, ``dt * dg / (g_{k-1} - g_k)``, which turns the plan gap's
+tolerance of 1e-12 m into 5e-11 s over a step's fall of 1 mm (the envelope's 0.02 m/s touchdown
+speed over the 0.05 s sample; the 1.5e-11 s is on fault_drive_accel_half's slow final
+approach).
 
-The Kalman filter's kernels (`kalman_filter_step` and its parts) give the five-state filter's
+The Kalman filter's kernels (`kalman_filter_step` and its parts, and
+`controller.observer_kernels.filter_sample` that runs them) give the five-state filter's
 estimate and covariance bit for bit (its structured ``Ae`` has exact zeros, so the loops add
 the same terms in the same order); the wave filter's (seven states, numpy before) differ by
 up to 2.5e-13 of each state's range, and its two traces' commands by at most 2.9e-14 m/s

@@ -670,18 +670,30 @@ def targets(
             ">= 4",
             None if r is None else r >= 4.0,
         )
-        best_ours = "ours_daqp"
-        if "ours_osqp" in sv and sv["ours_osqp"].get("call_us") and sv["ours_daqp"].get("call_us"):
-            if sv["ours_osqp"]["call_us"]["median_us"] < sv["ours_daqp"]["call_us"]["median_us"]:
-                best_ours = "ours_osqp"
-        r = ratio("do_mpc", f"ratio_median_vs_{best_ours}")
+
+        # against the fastest of our backends on this QP (the smallest median call)
+        def call(name: str, key: str) -> float | None:
+            e = sv.get(name, {})
+            if not e.get("available") or "error" in e or not e.get("call_us"):
+                return None
+            v = e["call_us"].get(key)
+            return None if v is None else float(v)
+
+        ours = [n for n in ("ours_daqp", "ours_osqp", "ours_active_set") if call(n, "median_us")]
+        best_ours = min(ours, key=lambda n: call(n, "median_us") or math.inf, default="ours_daqp")
+
+        def over_best(peer: str, key: str) -> float | None:
+            a, b = call(peer, key), call(best_ours, key)
+            return None if a is None or not b else a / b
+
+        r = over_best("do_mpc", "median_us")
         add(
             f"same QP N=50: do-mpc median / {best_ours} median",
             r,
             ">= 1500",
             None if r is None else r >= 1500.0,
         )
-        r = ratio("casadi_qpoases", f"ratio_p99_vs_{best_ours}")
+        r = over_best("casadi_qpoases", "p99_us")
         add(
             f"same QP N=50: qpOASES p99 / {best_ours} p99",
             r,

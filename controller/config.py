@@ -746,7 +746,8 @@ class SolverSettings:
         ``min(daqp_iter_limit, deadline_s / daqp_iteration_time_s)`` (a deterministic bound
         beside DAQP's own time limit).
     daqp_move_blocks : int
-        Move blocking for the DAQP backend, 0 (off, the default) or in [2, horizon_steps]:
+        Move blocking for the condensed backends (``"active_set"`` and ``"daqp"``), 0 (off,
+        the default) or in [2, horizon_steps]:
         the plan's speed changes are held constant over this many blocks of the horizon, of
         lengths growing from one step (`controller.qp.move_blocks`), so the condensed QP has
         ``daqp_move_blocks + 2`` variables instead of ``N + 2``. The first block is the first

@@ -25,6 +25,7 @@ __all__ = [
     "kalman_filter_step",
     "kalman_filter_step_scans",
     "kalman_predict",
+    "kalman_readings",
     "kalman_scan_updates",
     "kalman_update",
     "plan_outputs",
@@ -306,6 +307,65 @@ def kalman_update(
     return outcome
 
 
+@njit(cache=True, inline="always")
+def kalman_readings(
+    x: NDArray[np.float64],
+    P: NDArray[np.float64],  # noqa: N803 - textbook name
+    readings: NDArray[np.float64],
+    gap_extra_m: float,
+    speed_ref_m_s: float,
+    moment_n_m: float,
+    H: NDArray[np.float64],  # noqa: N803
+    hu_r: NDArray[np.float64],
+    hu_m: NDArray[np.float64],
+    offset: NDArray[np.float64],
+    R: NDArray[np.float64],  # noqa: N803
+    gate2: float,
+    rejected: NDArray[np.int64],
+    max_rejected: int,
+    seen: NDArray[np.bool_],
+    p0_diag: NDArray[np.float64],
+) -> tuple[int, int]:
+    """Each finite reading's gated update (`kalman_update`) in the order position, speed, gap,
+    heel, heel rate, the prediction ``H[s] x + hu_r[s] r + hu_m[s] dM + offset[s]`` (+ the
+    deck's sinkage for the gap) formed against the state as the earlier readings left it: the
+    update part of `kalman_filter_step` and of `controller.observer_kernels.filter_sample`
+    (inlined into both by numba, ``inline="always"``, so each compiles to the loop it held
+    before; the observer stage's median with it and without it, alternating runs of
+    `benchmarks.step_profile` in one checkout: 13.2 and 10.8 against 16.4 and 15.1 µs, no
+    cost; arguments as `kalman_filter_step`'s, ``hu_r``, ``hu_m`` the columns of its ``HU``).
+
+    Returns
+    -------
+    tuple of int
+        The outcome bits (as `kalman_filter_step`'s) and the mask of the readings present
+        (bit ``s`` for sensor ``s``).
+    """
+    n = x.shape[0]
+    out = 0
+    mask = 0
+    for s in (1, 2, 0, 3, 4):  # position, speed, gap, heel, heel rate
+        value = readings[s]
+        if math.isnan(value):
+            continue
+        mask |= 1 << s
+        y = 0.0
+        for k in range(n):
+            y += H[s, k] * x[k]
+        y += hu_r[s] * speed_ref_m_s + hu_m[s] * moment_n_m
+        y += offset[s]
+        if s == 0:
+            y += gap_extra_m
+        res = kalman_update(
+            x, P, H[s], value - y, R[s], gate2, rejected, s, max_rejected, seen[s], p0_diag
+        )
+        if res == 1:
+            out |= 1 << (2 * s)
+        elif res == 2:
+            out |= 1 << (2 * s + 1)
+    return out, mask
+
+
 @njit(
     "int64(float64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1],"
     " int64, float64, float64, float64[::1], float64, float64[:, ::1], float64[:, ::1],"
@@ -368,26 +428,24 @@ def kalman_filter_step(
     """
     for _ in range(steps):
         kalman_predict(x, P, A, B, Q, speed_ref_m_s, moment_n_m)
-    n = x.shape[0]
-    out = 0
-    for s in (1, 2, 0, 3, 4):  # position, speed, gap, heel, heel rate
-        value = readings[s]
-        if math.isnan(value):
-            continue
-        y = 0.0
-        for k in range(n):
-            y += H[s, k] * x[k]
-        y += HU[s, 0] * speed_ref_m_s + HU[s, 1] * moment_n_m
-        y += offset[s]
-        if s == 0:
-            y += gap_extra_m
-        res = kalman_update(
-            x, P, H[s], value - y, R[s], gate2, rejected, s, max_rejected, seen[s], p0_diag
-        )
-        if res == 1:
-            out |= 1 << (2 * s)
-        elif res == 2:
-            out |= 1 << (2 * s + 1)
+    out, _ = kalman_readings(
+        x,
+        P,
+        readings,
+        gap_extra_m,
+        speed_ref_m_s,
+        moment_n_m,
+        H,
+        HU[:, 0],
+        HU[:, 1],
+        offset,
+        R,
+        gate2,
+        rejected,
+        max_rejected,
+        seen,
+        p0_diag,
+    )
     return out
 
 

@@ -9,8 +9,8 @@ test against the sensor set's steady covariance, `steady_stack`). It takes the f
 as one stack of (n, n) slabs (`model_stack`) and its scalars through one float64 array
 (`IO_*`), so that the call passes eight arguments, not nineteen and a second call: a numba call
 costs about 0.1 µs an argument on this machine (1.9 µs for `kalman_filter_step`'s nineteen,
-0.6 µs for six). It runs `kalman_predict` and `kalman_update` themselves, in
-`kalman_filter_step`'s order, so the estimate and the covariance are `kalman_filter_step`'s to
+0.6 µs for six). It runs `kalman_predict` and `kalman_readings` (the readings' updates) as
+`kalman_filter_step` does, so the estimate and the covariance are `kalman_filter_step`'s to
 the bit.
 
 `swell_push`, `swell_basis`, `swell_candidate_sums` and `swell_best` are the swell detector's
@@ -21,7 +21,7 @@ residual, the candidates' sums a share of the window's blocks a sample, and the 
 Compiled at import from numba's on-disk cache (``cache=True``, explicit signatures), as
 `controller.kernels`; tested against numpy references in
 ``tests/controller/test_observer_kernels.py``. numba keys a function's cache on its own file
-alone, and these kernels hold `controller.kernels`' `kalman_predict`, `kalman_update` and
+alone, and these kernels hold `controller.kernels`' `kalman_predict`, `kalman_readings` and
 `swell_reductions` compiled into them: `KERNELS_SOURCE_SHA256` is the hash of the
 ``controller/kernels.py`` they were compiled with, and a test fails when that file changes
 alone (updating the hash changes this file, which rebuilds the cache), as
@@ -36,10 +36,10 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from controller.kernels import kalman_predict, kalman_update, swell_reductions
+from controller.kernels import kalman_predict, kalman_readings, swell_reductions
 
 #: sha256 of controller/kernels.py, whose kernels these are compiled with (module docstring).
-KERNELS_SOURCE_SHA256 = "fb27d7209e912b2e72933418d23a3457aca4c839a27572f85c8d331e4ac350e3"
+KERNELS_SOURCE_SHA256 = "64f9cd511beb364848a5023272f1e05bd28d9acddf96884149c2af959fea3aaa"
 
 __all__ = [
     "KERNELS_SOURCE_SHA256",
@@ -235,28 +235,25 @@ def filter_sample(
     gate2, max_rejected = io[IO_GATE2], int(io[IO_MAX_REJECTED])
     for _ in range(int(io[IO_STEPS])):
         kalman_predict(x, P, A, B, Q, r, m)
+    out, mask = kalman_readings(
+        x,
+        P,
+        io[IO_READINGS : IO_READINGS + 5],
+        gap_extra,
+        r,
+        m,
+        H,
+        hu_r,
+        hu_m,
+        offset,
+        R,
+        gate2,
+        rejected,
+        max_rejected,
+        seen,
+        p0_diag,
+    )
     n = x.shape[0]
-    out = 0
-    mask = 0
-    for s in (1, 2, 0, 3, 4):  # position, speed, gap, heel, heel rate
-        value = io[IO_READINGS + s]
-        if math.isnan(value):
-            continue
-        mask |= 1 << s
-        y = 0.0
-        for k in range(n):
-            y += H[s, k] * x[k]
-        y += hu_r[s] * r + hu_m[s] * m
-        y += offset[s]
-        if s == 0:
-            y += gap_extra
-        res = kalman_update(
-            x, P, H[s], value - y, R[s], gate2, rejected, s, max_rejected, seen[s], p0_diag
-        )
-        if res == 1:
-            out |= 1 << (2 * s)
-        elif res == 2:
-            out |= 1 << (2 * s + 1)
     reached = False
     if out == 0 and steady_known[mask]:
         P_st, tol = steady[mask, 0], steady[mask, 1]  # noqa: N806

@@ -576,14 +576,13 @@ def _ldp_solve(
 
 
 @njit(
-    "int64(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1],"
+    "int64(float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[::1],"
     " float64[::1], float64[::1], float64[::1], float64[::1], int64[::1], float64[::1])",
     cache=True,
     error_model="numpy",
 )
 def ldp_solve(
     M: NDArray[np.float64],  # noqa: N803 - the method's textbook names
-    MT: NDArray[np.float64],  # noqa: N803
     R_inv: NDArray[np.float64],  # noqa: N803
     L: NDArray[np.float64],  # noqa: N803
     scale: NDArray[np.float64],
@@ -595,9 +594,7 @@ def ldp_solve(
     tol: NDArray[np.float64],
 ) -> int:
     """One solve from the workspace's working set, the matrices passed one by one (the
-    entry for compiled callers that hold them; `_ldp_solve` documents the arguments).
-    ``MT`` is not read (any C-contiguous 2-D array; `ActiveSetQP` passes an empty one): a
-    pass over all rows reads ``M`` row by row, so a solve reads one matrix of ``m n``."""
+    entry for compiled callers that hold them; `_ldp_solve` documents the arguments)."""
     return _ldp_solve(M, R_inv, L, scale, f, bu, bl, fw, iw, tol)
 
 
@@ -732,8 +729,6 @@ class ActiveSetQP:
         self._fw = np.zeros(float_size(n, self.m))
         self._iw = np.zeros(int_size(n, self.m), dtype=np.int64)
         self._M, self._R_inv, self._L, self._scale, self._tol = _matrix_views(self._mw, n, self.m)
-        #: `ldp_solve`'s ``MT`` argument, which it does not read.
-        self._MT = np.zeros((0, 0))
         self._tol[:] = tol
         views = _float_views(self._fw, n, self.m)
         self._lam, self.w = views[1], views[9]

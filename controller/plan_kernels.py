@@ -54,7 +54,7 @@ __all__ = [
 
 #: sha256 of controller/active_set.py, whose `ldp_solve` `active_set_plan` is compiled with
 #: (see the module docstring; `tests/controller/test_plan_kernels.py` checks it).
-SOLVER_SOURCE_SHA256 = "dd0d209610dccff764311b6664a23746d4a1f8d87a9d9cba3da5f504d2855081"
+SOLVER_SOURCE_SHA256 = "a41012604d548b89081677d71dc1825dcd23142ae8e98f1080c83f10001a0b67"
 
 #: The backends' infinite bound (`controller.qp.INF`).
 INF = 1.0e30
@@ -452,7 +452,7 @@ def plan_from_solution(
 @njit(
     "Tuple((int64, boolean, float64, float64, float64, float64))(float64, float64, float64,"
     " float64, float64, float64, float64, int64, float64[::1], float64[::1], float64[::1],"
-    " int64[::1], float64[::1], float64[::1], float64[:, ::1], float64[:, ::1], float64[:, ::1],"
+    " int64[::1], float64[::1], float64[::1], float64[:, ::1], float64[:, ::1],"
     " float64[:, ::1], float64[::1], float64[::1], int64[::1], float64[::1], float64[::1])",
     cache=True,
     error_model="numpy",
@@ -473,7 +473,6 @@ def active_set_plan(
     v: NDArray[np.float64],
     out: NDArray[np.float64],
     M: NDArray[np.float64],  # noqa: N803 - the solver's names
-    MT: NDArray[np.float64],  # noqa: N803
     R_inv: NDArray[np.float64],  # noqa: N803
     L: NDArray[np.float64],  # noqa: N803
     scale: NDArray[np.float64],
@@ -489,7 +488,7 @@ def active_set_plan(
     ----------
     heel_rad ... out
         As `plan_vectors` and `plan_from_solution`.
-    M, MT, R_inv, L, scale, fw, iw, tol
+    M, R_inv, L, scale, fw, iw, tol
         The solver's arrays (`controller.active_set.ActiveSetQP`).
     w : ndarray, shape (nu + 2,)
         The solver's solution (a view of ``fw``).
@@ -511,7 +510,7 @@ def active_set_plan(
     _vectors(x0, free_from, known, maps, lay, v)
     nc, ng = lay[_NU] + 2, lay[_NG]
     flag = ldp_solve(
-        M, MT, R_inv, L, scale, v[:nc], v[nc : 2 * nc + ng], v[2 * nc + ng : 3 * nc + 2 * ng],
+        M, R_inv, L, scale, v[:nc], v[nc : 2 * nc + ng], v[2 * nc + ng : 3 * nc + 2 * ng],
         fw, iw, tol,
     )  # fmt: skip
     if flag != EXIT_OPTIMAL:

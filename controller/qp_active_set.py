@@ -113,7 +113,7 @@ class ActiveSetBackend(CondensedVectors):
         """The solver's arrays as `active_set_plan` takes them (the same objects for the
         workspace's life, until `ActiveSetQP.set_matrices` forms new matrices)."""
         sv = self._solver
-        return (sv._M, sv._MT, sv._R_inv, sv._L, sv._scale, sv._fw, sv._iw, sv._tol, sv.w)
+        return (sv._M, sv._R_inv, sv._L, sv._scale, sv._fw, sv._iw, sv._tol, sv.w)
 
     def _representative_start(self) -> Snapshot:
         """The workspace after the representative solve, cold (the empty one if it failed)."""
@@ -214,12 +214,12 @@ class ActiveSetBackend(CondensedVectors):
         """
         kn = NO_KNOWN if known is None else known
         out = np.empty(self._n_out)
-        M, MT, R_inv, L, scale, fw, iw, tol, w = self._arrays
+        M, R_inv, L, scale, fw, iw, tol, w = self._arrays
         t0 = _perf_counter()
         flag, ok, sg, se, k, v = active_set_plan(
             heel_rad, roll_rate_rad_s, disturbance_rad, height_m, speed_m_s, speed_ref_m_s,
             change_m_s, self._n_steps if free_from is None else free_from, kn, x0, self._maps,
-            self._lay, self._v, out, M, MT, R_inv, L, scale, fw, iw, tol, w,
+            self._lay, self._v, out, M, R_inv, L, scale, fw, iw, tol, w,
         )  # fmt: skip
         t1 = _perf_counter()
         if flag == EXIT_OPTIMAL:

@@ -424,7 +424,7 @@ def test_the_compiled_callers_entry_equals_the_workspaces() -> None:
     b = ActiveSetQP(p["H"], p["A"], p["ms"])
     for f, bu, bl in _drifting_sequence(rng, p, 10):
         flag = ldp_solve(
-            b._M, b._MT, b._R_inv, b._L, b._scale, f, bu, bl, b._fw, b._iw, b._tol
+            b._M, b._R_inv, b._L, b._scale, f, bu, bl, b._fw, b._iw, b._tol
         )  # fmt: skip
         assert flag == a.solve(f, bu, bl) == EXIT_OPTIMAL
         assert a.iterations == b.iterations and np.array_equal(a.w, b.w)

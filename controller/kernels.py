@@ -651,7 +651,7 @@ def kalman_filter_step_scans(
     return out, scans
 
 
-@njit("boolean(float64[:, ::1], float64[:, ::1], float64[:, ::1])", cache=True)
+@njit("boolean(float64[:, ::1], float64[:, ::1], float64[:, ::1])", cache=True, inline="always")
 def within_tolerance(
     P: NDArray[np.float64],  # noqa: N803 - textbook name
     P_ref: NDArray[np.float64],  # noqa: N803
@@ -666,7 +666,7 @@ def within_tolerance(
     return True
 
 
-@njit("boolean(float64[::1], float64[:, ::1])", cache=True)
+@njit("boolean(float64[::1], float64[:, ::1])", cache=True, inline="always")
 def all_finite(x: NDArray[np.float64], P: NDArray[np.float64]) -> bool:  # noqa: N803
     """Whether every entry of ``x`` and ``P`` is finite."""
     for i in range(x.shape[0]):

@@ -21,11 +21,11 @@ residual, the candidates' sums a share of the window's blocks a sample, and the 
 Compiled at import from numba's on-disk cache (``cache=True``, explicit signatures), as
 `controller.kernels`; tested against numpy references in
 ``tests/controller/test_observer_kernels.py``. numba keys a function's cache on its own file
-alone, and these kernels hold `controller.kernels`' `kalman_predict`, `kalman_readings` and
-`swell_reductions` compiled into them: `KERNELS_SOURCE_SHA256` is the hash of the
-``controller/kernels.py`` they were compiled with, and a test fails when that file changes
-alone (updating the hash changes this file, which rebuilds the cache), as
-`controller.plan_kernels.SOLVER_SOURCE_SHA256` does for the solver.
+alone, and these kernels hold `controller.kernels`' `kalman_predict`, `kalman_readings`,
+`within_tolerance`, `all_finite` and `swell_reductions` compiled into them:
+`KERNELS_SOURCE_SHA256` is the hash of the ``controller/kernels.py`` they were compiled with,
+and a test fails when that file changes alone (updating the hash changes this file, which
+rebuilds the cache), as `controller.plan_kernels.SOLVER_SOURCE_SHA256` does for the solver.
 """
 
 from __future__ import annotations
@@ -36,10 +36,16 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from controller.kernels import kalman_predict, kalman_readings, swell_reductions
+from controller.kernels import (
+    all_finite,
+    kalman_predict,
+    kalman_readings,
+    swell_reductions,
+    within_tolerance,
+)
 
 #: sha256 of controller/kernels.py, whose kernels these are compiled with (module docstring).
-KERNELS_SOURCE_SHA256 = "64f9cd511beb364848a5023272f1e05bd28d9acddf96884149c2af959fea3aaa"
+KERNELS_SOURCE_SHA256 = "f8fa76d382f19357f5d2b0963c0b5c4b326fc448f934c8d68b1fd7dbcae7f573"
 
 __all__ = [
     "KERNELS_SOURCE_SHA256",
@@ -256,12 +262,8 @@ def filter_sample(
     n = x.shape[0]
     reached = False
     if out == 0 and steady_known[mask]:
-        P_st, tol = steady[mask, 0], steady[mask, 1]  # noqa: N806
-        reached = True
-        for i in range(n):
-            for j in range(i, n):
-                if abs(P[i, j] - P_st[i, j]) > tol[i, j]:
-                    reached = False
+        P_st = steady[mask, 0]  # noqa: N806
+        reached = within_tolerance(P, P_st, steady[mask, 1])
         if reached:
             P[:, :] = P_st
     io[IO_STEADY] = 1.0 if reached else 0.0
@@ -274,14 +276,7 @@ def filter_sample(
     io[IO_CLOSING] = io[IO_DECK_SLOPE] * x[1] - x[4]
     io[IO_OUTCOME] = out
     io[IO_MASK] = mask
-    finite = True
-    for i in range(n):
-        if not math.isfinite(x[i]):
-            finite = False
-        for j in range(n):
-            if not math.isfinite(P[i, j]):
-                finite = False
-    io[IO_FINITE] = 1.0 if finite else 0.0
+    io[IO_FINITE] = 1.0 if all_finite(x, P) else 0.0
     return out
 
 

@@ -21,7 +21,9 @@
    and solves cold; its time is reported apart), pooled over the scenarios and per scenario.
    Also per run: the construction (``make_controller``, ``build ms``) and the first step after
    it (the warm-up run's first step, ``first step after build us``); the first-step target
-   takes the larger of that and the timed run's first step (after a `reset`).
+   takes the larger of that and the timed run's first step (after a `reset`). ``--no-prime``
+   runs the controllers without the primer a `reset` steps (``solver.prime_on_reset``,
+   controller/README.md §5, "The first step").
 2. **The floor.** At every horizon and sample time of the closed-loop runs, in the same run:
    a bare 4-state linear landing MPC (roll oscillator and hoist; gap, speed and acceleration
    constraints only), condensed and solved by DAQP hot-started in a tight loop
@@ -854,6 +856,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--disable-gc", action="store_true", help="cyclic GC off during the timed closed-loop runs"
     )
+    p.add_argument(
+        "--no-prime",
+        action="store_true",
+        help="solver.prime_on_reset = false in the closed-loop runs (no primer stepped at reset)",
+    )
     p.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
     return p
 
@@ -890,6 +897,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 bar.set_postfix_str(f"closed loop {backend} N={n} {name}")
                 logger.info("closed loop: %s N=%d %s", backend, n, name)
                 real, extra = backend_run(backend, n, args.move_blocks)
+                if args.no_prime:
+                    solver = {**extra.get("solver", {}), "prime_on_reset": False}
+                    extra = {**extra, "solver": solver}
                 summary, smp = closed_loop_timing(
                     sc,
                     real,
@@ -966,6 +976,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "peer_steps": peer_steps,
             "quick": quick,
             "disable_gc": args.disable_gc,
+            "prime_on_reset": not args.no_prime,
             "controller_config": _controller_config(qp_sc),
             "statistics": "QP steps after the first step; step = wall time around step()",
         },

@@ -757,6 +757,13 @@ class SolverSettings:
         tightened by this much inside the QP (m/s), in [0, 0.01], so that a solution that is
         only accurate to the solver's tolerance still meets the true limits (the command's
         final guard then clips nothing). Same for both backends.
+    prime_on_reset : bool
+        Keep a private second controller (built at construction from the same config and
+        model) and step it a few ticks at rest at every ``reset``, so that the landing's first
+        step runs code that has just run, in warm caches (controller/README.md §5, "The first
+        step", with what it costs: a second construction, the second controller's memory, and
+        its reset and ticks in every ``reset``). The commands do not depend on it (tested).
+        Off for runs with no deadline (sweeps, tests of something else).
     """
 
     osqp_eps_abs: float = 1.0e-4
@@ -773,6 +780,7 @@ class SolverSettings:
     daqp_iteration_time_s: float = 2.0e-6
     daqp_move_blocks: int = 0
     constraint_margin_m_s: float = 1.0e-4
+    prime_on_reset: bool = True
 
     _RANGES: ClassVar[RangeTable] = {
         "osqp_eps_abs": interval("[1e-10, 1e-2]"),
@@ -793,6 +801,7 @@ class SolverSettings:
         check_fields(self, "solver", self._RANGES)
         _require_bool("solver.osqp_polishing", self.osqp_polishing)
         _require_bool("solver.osqp_shift_dual", self.osqp_shift_dual)
+        _require_bool("solver.prime_on_reset", self.prime_on_reset)
 
 
 @dataclass(frozen=True)

@@ -132,7 +132,8 @@ _FALLBACK_FLAGS = F_PLAN_HELD | F_DECEL | F_INTERNAL
 SWELL_MIN_PERIOD_S = 4.0
 SWELL_MAX_PERIOD_S = 30.0
 SWELL_F_THRESHOLD = 20.0
-#: Ticks stepped at construction before the final `reset` (`LandingController._warm_up`).
+#: Ticks stepped at construction before the final `reset` (`LandingController._warm_up`), and
+#: by the primer at every `reset` (`LandingController._prime`).
 WARM_UP_TICKS = 3
 
 
@@ -216,41 +217,65 @@ class LandingController:
         #: ``estimator.swell_prior_max_age_s``
         self._swell_prior: tuple[float, float, float] | None = None
         self._swell_prior_pending = False
+        #: the private controller `reset` steps at rest (``solver.prime_on_reset``): the same
+        #: config and model, with no primer of its own; None: off
+        self._primer: LandingController | None = None
+        if config.solver.prime_on_reset:
+            self._primer = LandingController(
+                dataclasses.replace(
+                    config, solver=dataclasses.replace(config.solver, prime_on_reset=False)
+                ),
+                model,
+                solver_time_limit_s=solver_time_limit_s,
+            )
         self.reset()
         self._warm_up()
 
-    def _warm_up(self) -> None:
-        """Step `WARM_UP_TICKS` ticks of a container hanging at rest high above the deck, then
-        `reset`: the first real step after construction runs code that has run before (the
-        interpreter's specialised bytecode, numba's dispatch, both DAQP workspaces, the
-        filter's initialisation) instead of paying for it (controller/README.md §5).
-
-        The ticks put the container twice the horizon's reach at the speed limit above the
-        deck, measured by the laser, the encoder and the load cell; `reset` then restores
-        every stage (the same measurements after `reset` give bit-identical commands, and
-        `tests/controller/test_mpc.py` compares a warmed and an unwarmed controller).
-        """
+    def _rest_measurement(self, k: int) -> Measurement:
+        """Tick ``k`` of a container hanging at rest high above the deck: twice the horizon's
+        reach at the speed limit, measured by the laser, the encoder and the load cell."""
         cfg, before = self.config, self.model.before
         lim = self.planner.qp.limits
         reach_m = max(abs(lim.speed_min_m_s), abs(lim.speed_max_m_s)) * cfg.horizon_s
         gap_m = 2.0 * reach_m + 1.0
+        return Measurement(
+            time_s=k * cfg.dt_s,
+            gap_m=gap_m,
+            hoist_position_m=before.deck_height_m + gap_m,
+            hoist_speed_m_s=0.0,
+            rope_force_n=self._weight_n,
+        )
+
+    def _warm_up(self) -> None:
+        """Step `WARM_UP_TICKS` ticks at rest (`_rest_measurement`), then `reset`: the first
+        real step after construction runs code that has run before (the interpreter's
+        specialised bytecode, numba's dispatch, both DAQP workspaces, the filter's
+        initialisation) instead of paying for it (controller/README.md §5).
+
+        `reset` then restores every stage (the same measurements after `reset` give
+        bit-identical commands, and `tests/controller/test_mpc.py` compares a warmed and an
+        unwarmed controller).
+        """
         for k in range(WARM_UP_TICKS):
-            LandingController.step(
-                self,
-                Measurement(
-                    time_s=k * cfg.dt_s,
-                    gap_m=gap_m,
-                    hoist_position_m=before.deck_height_m + gap_m,
-                    hoist_speed_m_s=0.0,
-                    rope_force_n=self._weight_n,
-                ),
-            )
+            LandingController.step(self, self._rest_measurement(k))
         self.reset()
+
+    def _prime(self) -> None:
+        """Step the primer (``solver.prime_on_reset``) `WARM_UP_TICKS` ticks at rest from its
+        own reset: the landing's first step after this `reset` then runs code that has just
+        run, in the caches whatever ran before the reset left cold (controller/README.md §5,
+        "The first step"). This controller's state is not touched."""
+        primer = self._primer
+        if primer is None:
+            return
+        primer.reset()
+        for k in range(WARM_UP_TICKS):
+            LandingController.step(primer, primer._rest_measurement(k))
 
     # ------------------------------------------------------------------ life cycle
     def reset(self) -> None:
         """Start a new landing: APPROACH, no estimate, zero previous command, fresh solver,
-        the configured filter and no swell found."""
+        the configured filter and no swell found; then the primer's ticks (`_prime`)."""
         self.planner.reset()
         obs = self.observer
         if self._wave_switched:
@@ -277,6 +302,7 @@ class LandingController:
         self.transfer.reset()
         self.guard.reset()
         self.clock.reset()
+        self._prime()
 
     def set_operating_points(
         self, before: OperatingPoint | None = None, after: OperatingPoint | None = None

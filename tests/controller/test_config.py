@@ -59,6 +59,7 @@ def test_defaults_are_valid_and_round_trip_through_toml(tmp_path) -> None:
         ({"estimator": {"max_rejected_steps": 0}}, r"estimator\.max_rejected_steps"),
         ({"measurement": {"hoist_position_max_m": -200.0}}, r"measurement\.hoist_position_max_m"),
         ({"solver": {"osqp_polishing": 1}}, r"solver\.osqp_polishing: expected true or false"),
+        ({"solver": {"prime_on_reset": "yes"}}, r"solver\.prime_on_reset: expected true or false"),
         ({"hoist": {"foo": 1.0}}, r"hoist: unknown key\(s\) \['foo'\]"),
         ({"foo": 1.0}, r"config: unknown key\(s\) \['foo'\]"),
         ({"hoist": 1.0}, r"hoist: expected a table"),

@@ -12,6 +12,7 @@ import controller.mpc as mpc_module
 from controller.config import MPCConfig
 from controller.interface import Command, Measurement, Phase, Status, StepFlag
 from controller.mpc import LandingController, max_viable_change
+from controller.ship_state import MomentSchedule
 from ship_model.constants import G_M_S2
 from sim.task import bound_by_iterations
 
@@ -242,6 +243,45 @@ def test_the_construction_warm_up_leaves_no_trace(lin, backend, monkeypatch) -> 
         assert a.hoist_speed_ref_m_s == b.hoist_speed_ref_m_s
         assert np.array_equal(a.plan_gap_m, b.plan_gap_m)
         plant.advance(a.hoist_speed_ref_m_s)
+
+
+@pytest.mark.parametrize("backend", ["active_set", "daqp"])
+def test_the_primer_leaves_no_trace(lin, backend) -> None:
+    """``solver.prime_on_reset`` on and off, fed the same two landings with a `reset` between
+    them, a carried swell and known moments, give the same commands, field by field, and the
+    primer's stages are its own (`LandingController._prime`)."""
+    ctls = []
+    for prime in (True, False):
+        cfg = MPCConfig(dt_s=0.1, horizon_steps=50, backend=backend)
+        cfg = dataclasses.replace(cfg, solver=dataclasses.replace(cfg.solver, prime_on_reset=prime))
+        ctl = LandingController(cfg, lin.model())
+        bound_by_iterations(ctl)
+        assert ctl.carry_swell(period_s=9.0, amplitude_rad=0.004, found_time_s=0.0)
+        ctl.set_known_moments(
+            MomentSchedule(
+                time_s=np.array([0.0, 3.0, 6.0]), moment_n_m=np.array([0.0, 2.0e6, 2.0e6])
+            )
+        )
+        ctls.append(ctl)
+    primed, plain = ctls
+    assert plain._primer is None and primed._primer is not None
+    assert primed._primer._primer is None
+    for name in ("planner", "observer", "supervisor", "guard", "clock", "swell"):
+        assert getattr(primed._primer, name) is not getattr(primed, name)
+    for landing in range(2):
+        for ctl in ctls:
+            ctl.reset()
+        plant = lin.Plant(seed=5 + landing)
+        for _ in range(80):
+            m = plant.measure()
+            a, b = primed.step(m), plain.step(m)
+            assert (a.phase, a.status, a.flags, a.iterations, a.fallback) == (
+                b.phase, b.status, b.flags, b.iterations, b.fallback,
+            )  # fmt: skip
+            assert a.hoist_speed_ref_m_s == b.hoist_speed_ref_m_s
+            assert np.array_equal(a.plan_gap_m, b.plan_gap_m)
+            plant.advance(a.hoist_speed_ref_m_s)
+    assert primed.swell_period_s == plain.swell_period_s
 
 
 def test_touchdown_returns_to_approach_on_liftoff(lin) -> None:

@@ -269,7 +269,8 @@ def test_baselines_take_a_missing_gap_as_a_dropout(paper):
 
 def test_make_controller_builds_one_backend_bounded_by_iterations(monkeypatch):
     """The MPC's QP backend is built once (one representative solve), with the budget's time
-    limit (`sim.task.NO_TIME_LIMIT_S`), not built and then replaced."""
+    limit (`sim.task.NO_TIME_LIMIT_S`), not built and then replaced; so is its primer's
+    (``solver.prime_on_reset``, a controller of its own)."""
     from controller.qp_daqp import DAQPBackend
     from sim.scenario import load_scenario
     from sim.task import NO_TIME_LIMIT_S
@@ -285,5 +286,6 @@ def test_make_controller_builds_one_backend_bounded_by_iterations(monkeypatch):
     sc = load_scenario("paper")
     sc = sc.replace(controller={**sc.controller, "backend": "daqp"})
     ctl = make_controller("mpc", sc)
-    assert built == [ctl.backend]
+    assert built == [ctl.backend, ctl._primer.backend]
     assert ctl.backend.time_limit_s == NO_TIME_LIMIT_S
+    assert ctl._primer.backend.time_limit_s == NO_TIME_LIMIT_S

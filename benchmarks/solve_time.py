@@ -258,11 +258,15 @@ def closed_loop_timing(
     warmup_s: float = 3.0,
     controller: dict[str, Any] | None = None,
     disable_gc: bool = False,
+    freeze_gc: bool = False,
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """One timed closed-loop run of the MPC (after an untimed warm-up run).
 
     ``disable_gc`` switches Python's cyclic garbage collector off for the timed run (what a
     real-time deployment would do; reference counting still frees everything here).
+    ``freeze_gc`` collects, then moves every object to the permanent generation
+    (`gc.freeze`) before the timed run and back after it: the collector stays on, but its
+    collections scan only what the run allocates (controller/README.md §5).
 
     Returns
     -------
@@ -291,14 +295,19 @@ def closed_loop_timing(
         if warm_wall.size:
             first_after_build_us = float(warm_wall[0] * 1e6)
     gc_was_enabled = gc.isenabled()
-    if disable_gc:
+    if disable_gc or freeze_gc:
         gc.collect()
+    if freeze_gc:
+        gc.freeze()
+    if disable_gc:
         gc.disable()
     try:
         res = run(sc, rec, controller_name="mpc", stop_after_contact_s=STOP_AFTER_CONTACT_S)
     finally:
         if gc_was_enabled:
             gc.enable()
+        if freeze_gc:
+            gc.unfreeze()
     samples = _timing_from(res, rec.commands, rec.cpu_s)
     if warmup_s <= 0.0 and samples["wall"].size:
         first_after_build_us = float(samples["wall"][0] * 1e6)
@@ -318,8 +327,10 @@ def closed_loop_timing(
         "dt_s": float(cfg.dt_s) if cfg is not None else sc.sim.control_period_s,
         "horizon_s": float(cfg.horizon_s) if cfg is not None else math.nan,
         "daqp_move_blocks": int(cfg.solver.daqp_move_blocks) if cfg is not None else 0,
+        "prime_on_reset": bool(cfg.solver.prime_on_reset) if cfg is not None else False,
         "duration_s": sc.sim.duration_s,
         "gc_disabled": bool(disable_gc),
+        "gc_frozen": bool(freeze_gc),
         "build_s": build_s,
         "ticks": len(rec.commands),
         **_summarise_samples([samples]),
@@ -857,6 +868,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--disable-gc", action="store_true", help="cyclic GC off during the timed closed-loop runs"
     )
     p.add_argument(
+        "--freeze-gc",
+        action="store_true",
+        help="gc.collect() and gc.freeze() before each timed closed-loop run (the GC stays on)",
+    )
+    p.add_argument(
         "--no-prime",
         action="store_true",
         help="solver.prime_on_reset = false in the closed-loop runs (no primer stepped at reset)",
@@ -908,6 +924,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     warmup_s=args.warmup_s,
                     controller=extra,
                     disable_gc=args.disable_gc,
+                    freeze_gc=args.freeze_gc,
                 )
                 summary["backend"] = backend
                 runs.append(summary)
@@ -976,6 +993,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "peer_steps": peer_steps,
             "quick": quick,
             "disable_gc": args.disable_gc,
+            "freeze_gc": args.freeze_gc,
             "prime_on_reset": not args.no_prime,
             "controller_config": _controller_config(qp_sc),
             "statistics": "QP steps after the first step; step = wall time around step()",

@@ -131,6 +131,41 @@ def test_solve_time_peers_solve_the_same_qp(solve_time_payload: dict) -> None:
         assert e["states"] == (3 if name in solve_time.SLOW_PEERS else cmp["states"])
 
 
+@pytest.mark.parametrize(("freeze", "disable"), [(True, False), (False, True)])
+def test_the_gc_and_prime_options_reach_the_timed_run(monkeypatch, freeze, disable) -> None:
+    """``freeze_gc`` freezes the heap and ``disable_gc`` turns the collector off for the timed
+    run only; the ``controller`` keys reach the controller built."""
+    import gc
+
+    from sim.scenario import load_scenario
+
+    seen: list[tuple[int, bool]] = []
+    real_run = solve_time.run
+
+    def run(*args, **kwargs):
+        seen.append((gc.get_freeze_count(), gc.isenabled()))
+        return real_run(*args, **kwargs)
+
+    monkeypatch.setattr(solve_time, "run", run)
+    was_enabled = gc.isenabled()
+    summary, _ = solve_time.closed_loop_timing(
+        load_scenario("paper"),
+        "active_set",
+        10,
+        duration_s=2.0,
+        warmup_s=0.5,
+        controller={"solver": {"prime_on_reset": False}},
+        freeze_gc=freeze,
+        disable_gc=disable,
+    )
+    (warm_frozen, warm_enabled), (timed_frozen, timed_enabled) = seen
+    assert warm_frozen == 0 and warm_enabled == was_enabled
+    assert (timed_frozen > 0) is freeze and timed_enabled is (was_enabled and not disable)
+    assert gc.get_freeze_count() == 0 and gc.isenabled() == was_enabled
+    assert (summary["gc_frozen"], summary["gc_disabled"]) == (freeze, disable)
+    assert summary["prime_on_reset"] is False
+
+
 def test_recorded_x0_reproduce_the_controller_plan() -> None:
     """The recorded x0 and the controller's own QP give back the plan it applied."""
     from sim.scenario import load_scenario

@@ -2,7 +2,7 @@
 
 ``gantry-mpc serve [--endpoint opc.tcp://127.0.0.1:4840] [--controller mpc|static|reactive]
 [--scenario NAME|FILE] [--config MPC.toml] [--ship NAME|FILE] [--landing-point X Y Z]
-[--container-t T] [--watchdog-timeout S] [--run-for S]``
+[--container-t T] [--watchdog-timeout S] [--gc-policy landing|python] [--run-for S]``
 
 The landing is taken from a scenario (default ``paper``: ship, container, hoist limits, control
 period), with the ship, the landing point (ship axes: x from the AP, y to port, z the landing
@@ -35,6 +35,7 @@ import tomllib
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
+from gateway.gc_policy import GC_POLICIES
 from gateway.nodes import DEFAULT_ENDPOINT
 from ship_model.errors import ConfigError, GantryMpcError
 
@@ -109,6 +110,13 @@ def add_serve_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--step-in-thread", action="store_true", help="run controller steps in a worker thread"
+    )
+    p.add_argument(
+        "--gc-policy",
+        default="landing",
+        choices=GC_POLICIES,
+        help="the cyclic garbage collector: off from a landing's first step to its end, "
+        "collected between landings (landing), or left alone (python); gateway/README.md",
     )
     p.add_argument(
         "--run-for",
@@ -215,6 +223,7 @@ def build_serve(args: argparse.Namespace) -> tuple[Any, Any, GatewayConfig]:
         watchdog_period_s=min(0.02, timeout) if timeout > 0 else 0.02,
         heartbeat_period_s=float(args.heartbeat_period),
         step_in_thread=bool(args.step_in_thread),
+        gc_policy=str(args.gc_policy),
         security=security_from_args(args),
     )
     return sc, controller, cfg

@@ -55,8 +55,9 @@ ROOT_NAME = "GantryMpc"
 #: NodeId string of the reset method (a child of the root object).
 RESET_METHOD = "GantryMpc.Reset"
 #: Bumped when a node is added, renamed, removed, retyped or changes meaning
-#: (``Config.layout_version``). 3: the deck scan's nodes; 4: ``Measurement.observe_only``.
-LAYOUT_VERSION = 4
+#: (``Config.layout_version``). 3: the deck scan's nodes; 4: ``Measurement.observe_only``;
+#: 5: ``Config.gc_policy`` and ``Diagnostics.gc_unreachable``.
+LAYOUT_VERSION = 5
 
 MEASUREMENT = "Measurement"
 COMMAND = "Command"
@@ -218,6 +219,13 @@ NODES: tuple[NodeSpec, ...] = (
     _d("internal_errors", "UInt32", "", 0, "Controller exceptions / malformed commands"),
     _d("limited_commands", "UInt32", "", 0, "Commands clipped by the gateway's limiter"),
     _d("last_error", "String", "", "", "Last internal error (empty if none)"),
+    _d(
+        "gc_unreachable",
+        "UInt32",
+        "",
+        0,
+        "Unreachable objects the last landing's gc.collect() found (gc_policy landing)",
+    ),
     # Config: written once at start.
     _g("layout_version", "UInt32", "", LAYOUT_VERSION, "Version of this node layout"),
     _g("controller", "String", "", "", "Controller name (mpc, static, reactive, ...)"),
@@ -232,6 +240,7 @@ NODES: tuple[NodeSpec, ...] = (
     _g("max_accel_m_s2", "Double", "m/s^2", _NAN, "Hoist acceleration limit enforced"),
     _g("watchdog_timeout_s", "Double", "s", _NAN, "Measurement age that trips the watchdog"),
     _g("heartbeat_period_s", "Double", "s", _NAN, "Period of Diagnostics.heartbeat"),
+    _g("gc_policy", "String", "", "", "Garbage-collector policy (python, landing)"),
 )
 
 _BY_ID: dict[str, NodeSpec] = {n.node_id: n for n in NODES}

@@ -89,6 +89,7 @@ from controller.config import HoistLimits
 from controller.interface import Command, HoistController, Measurement, Phase, Status, StepFlag
 from controller.status import status_of
 from gateway import nodes as N
+from gateway.gc_policy import GC_POLICIES, make_gc_policy
 from gateway.ramp import JerkLimitedStop
 from gateway.security import APPLICATION_URI, SecurityConfig, configure_server
 from ship_model.errors import ConfigError, GantryMpcError, require_range
@@ -246,6 +247,11 @@ class GatewayConfig:
     security : gateway.security.SecurityConfig, optional
         OPC UA security (policies, certificates, trust list, users); None = policy None,
         anonymous sessions, loopback only.
+    gc_policy : str
+        The process's cyclic garbage collector (`gateway.gc_policy`): ``"landing"`` (default)
+        collects and freezes at start and keeps the GC off from a landing's first step to its
+        end, collecting between landings; ``"python"`` leaves it alone. Reported in
+        ``Config.gc_policy``.
     """
 
     endpoint: str = DEFAULT_ENDPOINT
@@ -265,6 +271,7 @@ class GatewayConfig:
     container_mass_kg: float = math.nan
     landing_point_m: tuple[float, float, float] = (math.nan, math.nan, math.nan)
     security: SecurityConfig | None = None
+    gc_policy: str = "landing"
 
     _RANGES: ClassVar[RangeTable] = {
         "control_period_s": interval("(0, 2]", "s"),
@@ -293,6 +300,10 @@ class GatewayConfig:
             low_inclusive=False,
             unit="s",
         )
+        if self.gc_policy not in GC_POLICIES:
+            raise ConfigError(
+                f"{p}.gc_policy: {self.gc_policy!r}; allowed: {', '.join(GC_POLICIES)}"
+            )
         if not isinstance(self.step_in_thread, bool):
             raise ConfigError(
                 f"{p}.step_in_thread: expected true or false, got {self.step_in_thread!r}"
@@ -416,6 +427,7 @@ class GatewayServer:
         self._t_trip = self._t_start
         self._last_cmd: Command | None = None
         self._errors_logged = 0
+        self._gc = make_gc_policy(self.config.gc_policy)
 
     def _clear_state(self) -> None:
         self._last_seq: int | None = None
@@ -568,22 +580,27 @@ class GatewayServer:
             asyncio.create_task(self._watchdog_loop(), name="gateway-watchdog"),
             asyncio.create_task(self._heartbeat_loop(), name="gateway-heartbeat"),
         ]
+        self._gc.start()
         logger.info("gateway listening on %s (controller %s)", self._endpoint, cfg.controller_name)
 
     async def stop(self) -> None:
-        """Stop the periodic tasks and the server (idempotent)."""
-        for t in self._tasks:
-            t.cancel()
-        for t in self._tasks:
-            try:
-                await t
-            except asyncio.CancelledError:
-                pass
-        self._tasks = []
-        srv, self._server = self._server, None
-        if srv is not None:
-            await srv.stop()
-            logger.info("gateway on %s stopped", self._endpoint)
+        """Stop the periodic tasks and the server (idempotent); the process's GC as found at
+        start (`GatewayConfig.gc_policy`)."""
+        try:
+            for t in self._tasks:
+                t.cancel()
+            for t in self._tasks:
+                try:
+                    await t
+                except asyncio.CancelledError:
+                    pass
+            self._tasks = []
+            srv, self._server = self._server, None
+            if srv is not None:
+                await srv.stop()
+                logger.info("gateway on %s stopped", self._endpoint)
+        finally:
+            self._gc.stop()
 
     async def __aenter__(self) -> GatewayServer:
         await self.start()
@@ -632,6 +649,7 @@ class GatewayServer:
             "max_accel_m_s2": cfg.max_accel_m_s2,
             "watchdog_timeout_s": cfg.watchdog_timeout_s,
             "heartbeat_period_s": cfg.heartbeat_period_s,
+            "gc_policy": cfg.gc_policy,
         }
         for name, v in values.items():
             await self._write(f"{N.CONFIG}.{name}", v)
@@ -697,6 +715,8 @@ class GatewayServer:
                     await self._publish(safe, self._last_seq, "step", limit=False)
                 except Exception:  # pragma: no cover - nothing more we can do
                     logger.exception("gateway: could not publish the safe command")
+                finally:
+                    await self._end_landing("step raised")
 
     async def _step_locked(self, dv: ua.DataValue, rx: float) -> None:
         raw = dv.Value.Value if dv is not None and dv.Value is not None else None
@@ -727,6 +747,7 @@ class GatewayServer:
         if self._observe_only():
             cmd = await self._controller_observe(meas)
         else:
+            self._gc.step()  # the first step after the start or a Reset starts a landing
             cmd = await self._controller_step(meas)
         if in_flags:
             await self._count("bad_inputs")
@@ -746,6 +767,18 @@ class GatewayServer:
         else:
             await self._publish(cmd, seq, "step")
         await self._count("steps")
+        if cmd.phase is Phase.RELEASED:
+            await self._end_landing("released")
+        elif self._tripped:
+            await self._end_landing("watchdog")
+        elif cmd.flags & StepFlag.INTERNAL_ERROR:
+            await self._end_landing("step raised")
+
+    async def _end_landing(self, reason: str) -> None:
+        """A landing's end for the GC policy; its collection's count to the diagnostics."""
+        found = self._gc.end_landing(reason)
+        if found is not None:
+            await self._write(f"{N.DIAGNOSTICS}.gc_unreachable", found)
 
     async def _trip(self, now: float, reason: str) -> None:
         """Enter the watchdog's safe stop (call with the lock held)."""
@@ -961,15 +994,16 @@ class GatewayServer:
             if not self._tripped:
                 await self._trip(now, "no fresh measurement")
             last = self._last_cmd
-            if (
+            held = (
                 self._u == 0.0
                 and last is not None
                 and last.status == Status.STALE_MEASUREMENT
                 and last.fallback
-            ):
-                return  # stopped and reported: hold
-            cmd = self._stop_command(int(StepFlag.STALE_TIME | StepFlag.DECELERATING), now)
-            await self._publish(cmd, None, "watchdog", limit=False, at_s=now)
+            )  # stopped and reported: hold
+            if not held:
+                cmd = self._stop_command(int(StepFlag.STALE_TIME | StepFlag.DECELERATING), now)
+                await self._publish(cmd, None, "watchdog", limit=False, at_s=now)
+            await self._end_landing("watchdog")
 
     async def _heartbeat_loop(self) -> None:
         beat = 0
@@ -992,11 +1026,13 @@ class GatewayServer:
         if lock is None:  # pragma: no cover
             return []
         async with lock:
+            await self._end_landing("reset")
             try:
                 self.controller.reset()
             except Exception as exc:
                 await self._internal_error(exc)
                 raise ua.UaStatusCodeError(ua.StatusCodes.BadInternalError) from exc
+            self._gc.arm()
             self._clear_state()
             # A new landing starts from the hoist as measured, not from the last command.
             self._limiter_from_measurement = True

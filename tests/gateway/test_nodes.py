@@ -45,7 +45,7 @@ def test_measurement_nodes_are_the_measurement_fields_plus_mode_and_sequence() -
     assert (mode.data_type, mode.initial) == ("Boolean", False)  # stepping unless set
     assert [n.name for n in N.NODES if n.is_array] == list(ARRAYS)
     assert all(N.node(N.MEASUREMENT, f).max_length == MAX_SCAN_POINTS for f in ARRAYS)
-    assert N.LAYOUT_VERSION == 4
+    assert N.LAYOUT_VERSION == 5
 
 
 def test_command_nodes_cover_every_command_field() -> None:

@@ -2,7 +2,8 @@
 the command, with one controller behind the OPC UA gateway on loopback.
 
 ``python -m benchmarks.gateway [--out gateway.json] [--controller mpc|static|reactive]
-[--scenario paper] [--server process|thread] [--duration S] [--paced-cycles N] [--period S]``
+[--scenario paper] [--server process|thread] [--gc-policy landing|python] [--duration S]
+[--paced-cycles N] [--period S]``
 
 Three runs of the same scenario, seed and controller:
 
@@ -10,7 +11,11 @@ Three runs of the same scenario, seed and controller:
 2. **lock-step**: the same landing with every step through the gateway (`gateway.plc`), as fast
    as the handshake goes: end-to-end latency (Write issued -> Read answered), the Write round
    trip (the gateway steps inside it), the cycle time (latency plus the plant's integration),
-   and the landing metrics beside the in-process ones (they must be identical);
+   the controller's step time as the gateway reports it (``Command.step_time_s``: the deadline
+   per ``--gc-policy``), the landing metrics beside the in-process ones (they must be
+   identical), and, for a server process, its resident memory before the landing and its peak
+   after it (``VmRSS``, ``VmHWM`` of ``/proc/PID/status``; Linux) with the objects the
+   landing's closing ``gc.collect()`` found unreachable (``Diagnostics.gc_unreachable``);
 3. **paced**: the PLC cycles on the wall clock at ``--period`` (default: the control period) for
    ``--paced-cycles`` cycles, like a PLC task: cycle time, jitter (start of cycle k minus its
    schedule ``t0 + k*period``) and latency under a realistic load;
@@ -25,7 +30,10 @@ Three runs of the same scenario, seed and controller:
    (median and quartiles), the cost of the encryption.
 
 The gateway runs in a separate process by default (``gateway.cli serve``, its own interpreter
-and GIL, as in deployment); ``--server thread`` runs it in this process. The first
+and GIL, as in deployment), with ``--gc-policy`` (`GatewayConfig.gc_policy`; the security
+runs' servers too); ``--server thread`` runs it in this process (then the GC collections
+during the lock-step and paced runs, `gc.callbacks`, are the gateway's as well, and reported;
+the server's resident memory is reported for a server process). The first
 ``--warmup`` cycles of each run are left out of the statistics. Threads are capped at 2 and the
 process (and its server child) pinned to 2 cores.
 """
@@ -38,7 +46,9 @@ _CAPS = cap_threads(2)
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
+import gc  # noqa: E402
 import logging  # noqa: E402
+import math  # noqa: E402
 import os  # noqa: E402
 import queue  # noqa: E402
 import subprocess  # noqa: E402
@@ -50,6 +60,8 @@ from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
+
+from controller.interface import Phase  # noqa: E402
 
 logger = logging.getLogger(__name__)
 
@@ -128,12 +140,77 @@ def _stop_server_process(proc: subprocess.Popen[str]) -> str:
     return last
 
 
-def _lockstep_stats(timing: Any, warmup: int) -> dict[str, Any]:
+def _memory_kib(pid: int) -> dict[str, int] | None:
+    """``VmRSS`` and ``VmHWM`` (peak) of a process, KiB (None off Linux)."""
+    try:
+        text = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return None
+    out = {}
+    for line in text.splitlines():
+        key, _, value = line.partition(":")
+        if key in ("VmRSS", "VmHWM"):
+            out[key] = int(value.split()[0])
+    return out
+
+
+def _gc_unreachable(endpoint: str) -> int:
+    """``Diagnostics.gc_unreachable`` of a gateway (one short session)."""
+    import asyncio
+
+    from gateway import nodes as N
+    from gateway.plc import PlcClient
+
+    async def read() -> int:
+        async with PlcClient(endpoint) as plc:
+            return int((await plc.read_group(N.DIAGNOSTICS))["gc_unreachable"])
+
+    return asyncio.run(read())
+
+
+class _GcLog:
+    """The cyclic GC's collections in this process (``gc.callbacks``): generation, start
+    (``perf_counter``) and duration, s. With ``--server thread`` the gateway's among them."""
+
+    def __init__(self) -> None:
+        self.events: list[tuple[int, float, float]] = []
+        self._t0 = 0.0
+
+    def __call__(self, phase: str, info: dict[str, int]) -> None:
+        if phase == "start":
+            self._t0 = time.perf_counter()
+        else:
+            self.events.append((info["generation"], self._t0, time.perf_counter() - self._t0))
+
+    def during(self, t_from_s: float, t_to_s: float) -> list[dict[str, float]]:
+        """The collections that started in [t_from_s, t_to_s]."""
+        return [
+            {"generation": g, "duration_us": d * 1e6}
+            for g, t, d in self.events
+            if t_from_s <= t <= t_to_s
+        ]
+
+
+def _release_cycle(phase: np.ndarray) -> int:
+    """The first cycle whose command is RELEASED (the landing's end), or the run's length."""
+    released = np.flatnonzero(phase == int(Phase.RELEASED))
+    return int(released[0]) if released.size else phase.size
+
+
+def _lockstep_stats(timing: Any, warmup: int, phase: np.ndarray) -> dict[str, Any]:
+    """The lock-step run's figures; ``phase``: the command's phase per tick (one cycle each)."""
     ok = np.isfinite(timing.latency_s)
     idx = np.arange(timing.latency_s.size) >= warmup
     sel = ok & idx
     cycle = np.diff(timing.cycle_start_s)[warmup:]
+    landing: dict[str, Any] = {"n": 0}
+    if phase.size == timing.step_s.size:
+        # the landing proper: the cycles before the first RELEASED command (gc_policy landing:
+        # the cyclic GC off)
+        end = _release_cycle(phase)
+        landing = summarize(timing.step_s[sel & (np.arange(phase.size) < end)].tolist())
     return {
+        "controller_step_to_release": landing,
         "cycles": int(timing.latency_s.size),
         "failures": int(timing.failures),
         "reads_per_cycle_max": int(timing.reads.max()) if timing.reads.size else 0,
@@ -222,7 +299,12 @@ def _make_pki(root: Path) -> tuple[list[str], Any]:
 
 
 def _security_runs(
-    modes: Sequence[str], scenario: str, watchdog_s: float, rounds: int, warmup: int
+    modes: Sequence[str],
+    scenario: str,
+    watchdog_s: float,
+    rounds: int,
+    warmup: int,
+    gc_policy: str,
 ) -> dict[str, Any]:
     """Paired round trips: one server process per mode, cycled in turn (rotating the order
     each round), so that every mode sees the same machine load; reactive controller."""
@@ -256,7 +338,9 @@ def _security_runs(
         endpoints: dict[str, tuple[str, Any]] = {}
         try:
             for mode in modes:
-                extra = [] if mode == "none" else [*server_args, "--security-policy", mode]
+                extra = ["--gc-policy", gc_policy]
+                if mode != "none":
+                    extra += [*server_args, "--security-policy", mode]
                 sec = None if mode == "none" else dataclasses.replace(client, policy=mode)
                 proc, ep = _start_server_process(
                     "reactive", scenario, 3600.0, 600.0 + 0.2 * rounds * len(modes), extra
@@ -325,11 +409,19 @@ def _crypto_cpu(modes: Sequence[str], size_b: int = 512, reps: int = 2000) -> di
 
 
 def main(argv: list[str] | None = None) -> int:
+    from gateway.gc_policy import GC_POLICIES
+
     ap = argparse.ArgumentParser(prog="python -m benchmarks.gateway", description=__doc__)
     ap.add_argument("--out", help="write the results as JSON")
     ap.add_argument("--controller", default="mpc", help="mpc, static or reactive")
     ap.add_argument("--scenario", default="paper", help="bundled scenario name or TOML")
     ap.add_argument("--server", choices=("process", "thread"), default="process")
+    ap.add_argument(
+        "--gc-policy",
+        choices=GC_POLICIES,
+        default="landing",
+        help="the gateway's garbage-collector policy (GatewayConfig.gc_policy)",
+    )
     ap.add_argument("--duration", type=float, help="lock-step landing length, s (sim time)")
     ap.add_argument("--paced-cycles", type=int, default=400, help="cycles of the paced run")
     ap.add_argument("--period", type=float, help="paced period, s (default: control period)")
@@ -383,7 +475,9 @@ def main(argv: list[str] | None = None) -> int:
     proc = None
     thread = None
     if args.server == "process":
-        proc, endpoint = _start_server_process(name, args.scenario, watchdog_s, bound_s)
+        proc, endpoint = _start_server_process(
+            name, args.scenario, watchdog_s, bound_s, ["--gc-policy", args.gc_policy]
+        )
     else:
         cfg = GatewayConfig.from_task(
             sc.task(),
@@ -391,28 +485,59 @@ def main(argv: list[str] | None = None) -> int:
             controller_name=name,
             scenario_name=sc.name,
             watchdog_timeout_s=watchdog_s,
+            gc_policy=args.gc_policy,
         )
         thread = GatewayThread(make_controller(name, sc), cfg).start()
         endpoint = thread.endpoint
     server_summary = ""
+    memory: dict[str, Any] = {}
     try:
         print(f"lock-step landing through {endpoint} ({args.server}) ...", flush=True)
         with RemoteController(endpoint, response_timeout_s=30.0) as plc:
+            if proc is not None:
+                memory["before_lockstep_kib"] = _memory_kib(proc.pid)
+            gc_log = _GcLog()
+            gc.callbacks.append(gc_log)
             t0 = time.perf_counter()
-            r_ua = run(sc, plc, controller_name=f"{name} via OPC UA")
+            try:
+                r_ua = run(sc, plc, controller_name=f"{name} via OPC UA")
+            finally:
+                gc.callbacks.remove(gc_log)
             wall_ua = time.perf_counter() - t0
-            lock = _lockstep_stats(plc.timing, args.warmup)
+            lock = _lockstep_stats(plc.timing, args.warmup, r_ua.ticks["phase"])
+            server_gc_policy = plc.gateway_config.get("gc_policy")
+            starts = plc.timing.cycle_start_s
+            if thread is not None and starts.size == r_ua.ticks["phase"].size:
+                end = min(_release_cycle(r_ua.ticks["phase"]), starts.size - 1)
+                memory["collections_to_release"] = gc_log.during(starts[0], starts[end])
+                memory["collections_lockstep"] = gc_log.during(starts[0], math.inf)
+        memory["gc_unreachable_after_lockstep"] = _gc_unreachable(endpoint)
+        if proc is not None:
+            memory["after_lockstep_kib"] = after = _memory_kib(proc.pid)
+            before = memory["before_lockstep_kib"]
+            if before and after:
+                memory["rss_growth_lockstep_kib"] = after["VmRSS"] - before["VmRSS"]
+                memory["peak_rise_lockstep_kib"] = after["VmHWM"] - before["VmHWM"]
         print(f"paced run: {n_paced} cycles at {period * 1e3:.1f} ms ...", flush=True)
         with RemoteController(endpoint, period_s=period, response_timeout_s=30.0) as plc:
-            r_paced = run(paced_sc, plc, controller_name=f"{name} via OPC UA, paced")
+            gc_log = _GcLog()
+            gc.callbacks.append(gc_log)
+            try:
+                r_paced = run(paced_sc, plc, controller_name=f"{name} via OPC UA, paced")
+            finally:
+                gc.callbacks.remove(gc_log)
             paced = _paced_stats(plc.timing, period, args.warmup)
+            if thread is not None:
+                memory["collections_paced"] = gc_log.during(-math.inf, math.inf)
     finally:
         if proc is not None:
             server_summary = _stop_server_process(proc)
         if thread is not None:
             thread.stop()
     sec_cycles = max(int(args.security_cycles), args.warmup + 2)
-    security = _security_runs(modes, args.scenario, watchdog_s, sec_cycles, args.warmup)
+    security = _security_runs(
+        modes, args.scenario, watchdog_s, sec_cycles, args.warmup, args.gc_policy
+    )
     crypto = _crypto_cpu(modes)
 
     step_in = r_in.ticks["step_time_s"][args.warmup :]
@@ -427,6 +552,8 @@ def main(argv: list[str] | None = None) -> int:
             "scenario": sc.name,
             "controller": name,
             "server": args.server,
+            "gc_policy": args.gc_policy,
+            "server_gc_policy": server_gc_policy,
             "endpoint": endpoint,
             "control_period_s": sc.sim.control_period_s,
             "duration_s": sc.sim.duration_s,
@@ -438,6 +565,7 @@ def main(argv: list[str] | None = None) -> int:
             "one Read of the command",
         },
         "lockstep": {**lock, "wall_time_s": wall_ua},
+        "server_gc_and_memory": memory,
         "paced": {**paced, "landed": bool(r_paced.metrics.landed)},
         "in_process": {
             "wall_time_s": wall_in,
@@ -457,13 +585,16 @@ def main(argv: list[str] | None = None) -> int:
 
     print()
     print(
-        f"Gateway timing: {sc.name} / {name}, server in a {args.server}, loopback "
+        f"Gateway timing: {sc.name} / {name}, server in a {args.server} "
+        f"(gc_policy {server_gc_policy}), loopback "
         f"(load average {load0[0]:.2f} -> {os.getloadavg()[0]:.2f})"
     )
     print(f"{'':34}{'p50 us':>9} {'p99 us':>9} {'max us':>9}   n")
     rows = [
+        ("in-process controller step", payload["in_process"]["controller_step"]),
         ("lock-step latency (write->read)", lock["latency"]),
         ("  of which controller step", lock["controller_step_server"]),
+        ("    descent to release", lock["controller_step_to_release"]),
         ("  transport (latency - step)", lock["transport"]),
         ("lock-step write round trip", lock["write_round_trip"]),
         ("lock-step cycle time", lock["cycle_time"]),
@@ -502,6 +633,28 @@ def main(argv: list[str] | None = None) -> int:
         f"  failures: lock-step {lock['failures']}, paced {paced['failures']}; "
         f"paced overruns (> 1.5 period): {paced['overruns']}; {server_summary}"
     )
+    if memory:
+        before, after = memory.get("before_lockstep_kib"), memory.get("after_lockstep_kib")
+        rss = (
+            f"server RSS {before['VmRSS'] / 1024:.1f} -> {after['VmRSS'] / 1024:.1f} MiB "
+            f"over the lock-step landing ({memory['rss_growth_lockstep_kib']:+d} KiB), peak "
+            f"{before['VmHWM'] / 1024:.1f} -> {after['VmHWM'] / 1024:.1f} MiB "
+            f"({memory['peak_rise_lockstep_kib']:+d} KiB);\n  "
+            if before and after
+            else ""
+        )
+        print(
+            f"  {rss}the landing's gc.collect() found "
+            f"{memory['gc_unreachable_after_lockstep']} unreachable objects"
+        )
+        for key, label in (
+            ("collections_to_release", "descent to release"),
+            ("collections_lockstep", "whole lock-step run"),
+            ("collections_paced", "paced run"),
+        ):
+            if key in memory:
+                found = [f"gen{c['generation']} {c['duration_us']:.0f} us" for c in memory[key]]
+                print(f"  GC collections (this process), {label}: {', '.join(found) or 'none'}")
     if security:
         print()
         print(

@@ -280,7 +280,8 @@ async def _serve(controller: Any, cfg: GatewayConfig, run_for_s: float | None) -
     async with GatewayServer(controller, cfg) as gw:
         print(
             f"gantry-mpc gateway listening on {gw.endpoint} "
-            f"(controller {cfg.controller_name}, watchdog {cfg.watchdog_timeout_s:g} s)",
+            f"(controller {cfg.controller_name}, watchdog {cfg.watchdog_timeout_s:g} s, "
+            f"gc_policy {cfg.gc_policy})",
             flush=True,
         )
         await gw.serve(duration_s=run_for_s, stop_event=stop)

@@ -54,6 +54,14 @@ def test_landing_point_mass_and_ship_reach_the_controller_and_config() -> None:
     assert cfg.max_accel_m_s2 == sc.hoist.max_accel_m_s2
 
 
+def test_gc_policy_option_reaches_the_config() -> None:
+    assert build_serve(_parse("--controller", "reactive"))[2].gc_policy == "landing"
+    cfg = build_serve(_parse("--controller", "reactive", "--gc-policy", "python"))[2]
+    assert cfg.gc_policy == "python"
+    with pytest.raises(SystemExit):  # argparse: not one of the choices
+        _parse("--gc-policy", "off")
+
+
 def test_mpc_config_file_sets_the_period(tmp_path: Path) -> None:
     pytest.importorskip("controller.mpc")
     toml = tmp_path / "mpc.toml"

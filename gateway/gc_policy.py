@@ -98,8 +98,6 @@ class GcPolicy:
     ``Reset()``, `end_landing` at a landing's end and `stop` when it stops.
     """
 
-    name = "python"
-
     def start(self) -> None:
         """The gateway is up."""
 
@@ -120,8 +118,6 @@ class GcPolicy:
 
 class LandingGc(GcPolicy):
     """The ``"landing"`` policy (module docstring) for one gateway."""
-
-    name = "landing"
 
     def __init__(self) -> None:
         self._started = False

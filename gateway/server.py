@@ -778,7 +778,7 @@ class GatewayServer:
         """A landing's end for the GC policy; its collection's count to the diagnostics."""
         found = self._gc.end_landing(reason)
         if found is not None:
-            await self._write(f"{N.DIAGNOSTICS}.gc_unreachable", found)
+            await self._write(f"{N.DIAGNOSTICS}.gc_unreachable", min(found, _U32))
 
     async def _trip(self, now: float, reason: str) -> None:
         """Enter the watchdog's safe stop (call with the lock held)."""

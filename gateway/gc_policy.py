@@ -1,10 +1,9 @@
 """The gateway's garbage-collector policy (`GatewayConfig.gc_policy`; gateway/README.md, "The
 garbage collector").
 
-With Python's cyclic GC on, the longest controller step of a landing is the tick a young
-collection lands in (2.0-2.3 ms in a process that has imported numba, casadi and scipy, against
-a median step of ~60-90 us at N = 50; controller/README.md §5), while a landing makes almost no
-reference cycles. So the ``"landing"`` policy runs the cyclic GC the way real-time Python is run:
+With Python's cyclic GC on, the longest controller step of a landing is the tick a collection
+lands in, while a landing makes almost no reference cycles (controller/README.md §5; the
+gateway's figures in gateway/README.md, "The garbage collector"). So the ``"landing"`` policy runs the cyclic GC the way real-time Python is run:
 
 * when a gateway starts (the controller built, the server up): ``gc.collect()``, then
   ``gc.freeze()`` (what exists then is never scanned again);

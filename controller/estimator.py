@@ -63,9 +63,9 @@ from enum import IntEnum
 from typing import Any, Protocol
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import NDArray
 
+from controller import linalg_cache
 from controller.config import EstimatorParams
 from controller.kernels import (
     all_finite,
@@ -356,7 +356,7 @@ class _FilterModel:
         H = self.h[sensors]
         R = np.diag(self.r[sensors])
         try:
-            P = scipy.linalg.solve_discrete_are(self.AeT, H.T, self.Qd, R)
+            P = linalg_cache.solve_discrete_are(self.AeT, H.T, self.Qd, R)
         except (np.linalg.LinAlgError, ValueError) as exc:  # pragma: no cover - not detectable
             logger.debug("no steady-state filter for sensor set %#x: %s", mask, exc)
             return None
@@ -383,7 +383,7 @@ def _delayed_row(Ac: NDArray, Bc: NDArray, h: NDArray, latency_s: float) -> tupl
     M = np.zeros((n + m, n + m))
     M[:n, :n] = Ac
     M[:n, n:] = Bc
-    E = scipy.linalg.expm(M * latency_s)
+    E = linalg_cache.expm(M * latency_s)
     back = np.linalg.inv(E[:n, :n])
     row = h @ back
     return row, -(row @ E[:n, n:])
@@ -416,7 +416,7 @@ def _discrete_process_noise(Ae_c: NDArray, G: NDArray, Qc: NDArray, dt: float) -
     M[:n, :n] = -Ae_c
     M[:n, n:] = G @ Qc @ G.T
     M[n:, n:] = Ae_c.T
-    E = scipy.linalg.expm(M * dt)
+    E = linalg_cache.expm(M * dt)
     Phi = E[n:, n:].T
     Qd = Phi @ E[:n, n:]
     return 0.5 * (Qd + Qd.T)

@@ -35,9 +35,9 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
+from controller import linalg_cache
 from ship_model.errors import ConfigError, require_finite, require_range
 
 __all__ = [
@@ -205,7 +205,7 @@ def zoh(A: ArrayLike, B: ArrayLike, dt_s: float) -> tuple[NDArray[np.float64], N
     block = np.zeros((n + m, n + m))
     block[:n, :n] = A_
     block[:n, n:] = B_
-    ex = scipy.linalg.expm(block * dt)
+    ex = linalg_cache.expm(block * dt)
     return ex[:n, :n].copy(), ex[:n, n:].copy()
 
 

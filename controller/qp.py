@@ -70,10 +70,10 @@ from enum import IntEnum
 from typing import NamedTuple, Protocol
 
 import numpy as np
-import scipy.linalg
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from controller import linalg_cache
 from controller.config import MPCConfig
 from controller.prediction import (
     A_MASK,
@@ -370,12 +370,12 @@ def terminal_cost(model: PredictionModel, cost: QPCost) -> NDArray[np.float64]:
     try:
         if model.op.damping_ratio <= 0.0:
             raise np.linalg.LinAlgError("undamped roll: uncontrollable modes on the unit circle")
-        P = scipy.linalg.solve_discrete_are(model.A_dev, model.B_dev, Q, Rm, s=S)
+        P = linalg_cache.solve_discrete_are(model.A_dev, model.B_dev, Q, Rm, s=S)
     except (np.linalg.LinAlgError, ValueError) as exc:
         logger.warning("full DARE terminal cost unavailable (%s); using the hoist-block DARE", exc)
         P = Q.copy()
         h = slice(0, 4)
-        P[h, h] = scipy.linalg.solve_discrete_are(
+        P[h, h] = linalg_cache.solve_discrete_are(
             model.A_dev[h, h], model.B_dev[h], Q[h, h], Rm, s=S[h]
         )
     return 0.5 * (P + P.T)

@@ -3,7 +3,8 @@ garbage collector").
 
 With Python's cyclic GC on, the longest controller step of a landing is the tick a collection
 lands in, while a landing makes almost no reference cycles (controller/README.md §5; the
-gateway's figures in gateway/README.md, "The garbage collector"). So the ``"landing"`` policy runs the cyclic GC the way real-time Python is run:
+gateway's figures in gateway/README.md, "The garbage collector"). So the ``"landing"`` policy
+runs the cyclic GC the way real-time Python is run:
 
 * when a gateway starts (the controller built, the server up): ``gc.collect()``, then
   ``gc.freeze()`` (what exists then is never scanned again);

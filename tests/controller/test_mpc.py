@@ -233,10 +233,15 @@ def test_the_construction_warm_up_leaves_no_trace(lin, backend, monkeypatch) -> 
     cold = LandingController(cfg, lin.model())
     for ctl in (warmed, cold):
         bound_by_iterations(ctl)
-    plant = lin.Plant(seed=4)
-    for _ in range(80):
+    _assert_same_landing(warmed, cold, lin.Plant(seed=4))
+
+
+def _assert_same_landing(first, second, plant, ticks: int = 80) -> None:
+    """``first`` and ``second`` fed the same measurements (``plant`` driven by ``first``'s
+    commands) give the same commands, field by field."""
+    for _ in range(ticks):
         m = plant.measure()
-        a, b = warmed.step(m), cold.step(m)
+        a, b = first.step(m), second.step(m)
         assert (a.phase, a.status, a.flags, a.iterations, a.fallback) == (
             b.phase, b.status, b.flags, b.iterations, b.fallback,
         )  # fmt: skip
@@ -271,16 +276,7 @@ def test_the_primer_leaves_no_trace(lin, backend) -> None:
     for landing in range(2):
         for ctl in ctls:
             ctl.reset()
-        plant = lin.Plant(seed=5 + landing)
-        for _ in range(80):
-            m = plant.measure()
-            a, b = primed.step(m), plain.step(m)
-            assert (a.phase, a.status, a.flags, a.iterations, a.fallback) == (
-                b.phase, b.status, b.flags, b.iterations, b.fallback,
-            )  # fmt: skip
-            assert a.hoist_speed_ref_m_s == b.hoist_speed_ref_m_s
-            assert np.array_equal(a.plan_gap_m, b.plan_gap_m)
-            plant.advance(a.hoist_speed_ref_m_s)
+        _assert_same_landing(primed, plain, lin.Plant(seed=5 + landing))
     assert primed.swell_period_s == plain.swell_period_s
 
 

@@ -220,7 +220,8 @@ class LandingController:
         #: the private controller `reset` steps at rest (``solver.prime_on_reset``): the same
         #: config and model, with no primer of its own; None: off
         self._primer: LandingController | None = None
-        if config.solver.prime_on_reset:
+        self.reset()
+        if config.solver.prime_on_reset:  # (after the first reset: `_warm_up`'s reset primes)
             self._primer = LandingController(
                 dataclasses.replace(
                     config, solver=dataclasses.replace(config.solver, prime_on_reset=False)
@@ -228,7 +229,6 @@ class LandingController:
                 model,
                 solver_time_limit_s=solver_time_limit_s,
             )
-        self.reset()
         self._warm_up()
 
     def _rest_measurement(self, k: int) -> Measurement:
